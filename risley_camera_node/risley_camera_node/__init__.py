@@ -1,0 +1,1 @@
+"""risley camera node (ROS 2 wrapper around risley_core)."""

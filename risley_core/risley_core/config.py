@@ -1,0 +1,136 @@
+"""Read the system geometry from a ROS 2 parameter file (config/risley.yaml).
+
+The file is an ordinary ROS 2 parameter file (`/**:` or a node name, then
+`ros__parameters:`); nested mappings become dotted parameter names, as ROS does.
+Keys ending in `_deg` hold degrees and are converted here; everything else is SI.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+from .geometry import Camera, GeometryError, PrismPair, System
+
+__all__ = ["ConfigError", "default_config_path", "load_parameters", "system_from_parameters",
+           "load_system", "GEOMETRY_KEYS"]
+
+# The fixed keys scripts and tools depend on (lengths in metres).
+GEOMETRY_KEYS = (
+    "prism.refractive_index", "prism.wedge_angle_deg", "prism.thin_end_thickness",
+    "prism.clear_aperture", "prism.plane_separation",
+    "camera.focal_length", "camera.pixel_size", "camera.width", "camera.height",
+    "camera.principal_point", "camera.sensor_to_prism", "target.distance",
+)
+
+
+class ConfigError(ValueError):
+    """The parameter file is missing, malformed or holds a bad value."""
+
+
+def default_config_path() -> Path:
+    """config/risley.yaml of the source tree, else the installed copy."""
+    root = os.environ.get("RISLEY_ROOT")
+    candidates = [Path(root) / "config" / "risley.yaml"] if root else []
+    candidates.append(Path.cwd() / "config" / "risley.yaml")
+    try:
+        from ament_index_python.packages import get_package_share_directory
+
+        candidates.append(Path(get_package_share_directory("risley_core")) / "config" / "risley.yaml")
+    except Exception:  # noqa: BLE001 - ament_index missing or package not installed
+        pass
+    for path in candidates:
+        if path.is_file():
+            return path
+    return candidates[0]
+
+
+def _flatten(prefix: str, value: Any, out: dict[str, Any]) -> None:
+    if isinstance(value, dict):
+        for key, item in value.items():
+            _flatten(f"{prefix}.{key}" if prefix else str(key), item, out)
+    else:
+        out[prefix] = value
+
+
+def load_parameters(path: str | os.PathLike, node_name: str | None = None) -> dict[str, Any]:
+    """Flat {dotted name: value} of the file's `/**` section, overlaid by the section
+    of `node_name` when given, as ROS applies them."""
+    path = Path(path)
+    try:
+        document = yaml.safe_load(path.read_text())
+    except OSError as exc:
+        raise ConfigError(f"cannot read parameter file {path}: {exc.strerror}") from exc
+    except yaml.YAMLError as exc:
+        raise ConfigError(f"parameter file {path} is not valid YAML: {exc}") from exc
+    if not isinstance(document, dict):
+        raise ConfigError(f"parameter file {path} must map node names to 'ros__parameters'")
+    params: dict[str, Any] = {}
+    sections = ["/**"] + ([node_name, "/" + node_name] if node_name else [])
+    found = False
+    for section in sections:
+        body = document.get(section)
+        if body is None:
+            continue
+        if not isinstance(body, dict) or "ros__parameters" not in body:
+            raise ConfigError(f"{path}: section '{section}' has no 'ros__parameters'")
+        found = True
+        _flatten("", body["ros__parameters"], params)
+    if not found:
+        raise ConfigError(f"{path}: no '/**' section with 'ros__parameters'")
+    return params
+
+
+def _number(params: dict[str, Any], key: str) -> float:
+    if key not in params:
+        raise ConfigError(f"parameter '{key}' is missing")
+    value = params[key]
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise ConfigError(f"parameter '{key}' = {value!r} must be a number")
+    return float(value)
+
+
+def _integer(params: dict[str, Any], key: str) -> int:
+    value = params.get(key)
+    if isinstance(value, bool) or not isinstance(value, int):
+        raise ConfigError(f"parameter '{key}' = {value!r} must be an integer")
+    return value
+
+
+def system_from_parameters(params: dict[str, Any]) -> System:
+    """Build and validate the `System` from flat parameters (see GEOMETRY_KEYS)."""
+    pp = params.get("camera.principal_point")
+    if not (isinstance(pp, (list, tuple)) and len(pp) == 2):
+        raise ConfigError(f"parameter 'camera.principal_point' = {pp!r} must be two numbers [c_x, c_y] in px")
+    try:
+        prisms = PrismPair(
+            refractive_index=_number(params, "prism.refractive_index"),
+            wedge_angle=math.radians(_number(params, "prism.wedge_angle_deg")),
+            thin_end_thickness=_number(params, "prism.thin_end_thickness"),
+            clear_aperture=_number(params, "prism.clear_aperture"),
+            plane_separation=_number(params, "prism.plane_separation"),
+        )
+        camera = Camera(
+            focal_length=_number(params, "camera.focal_length"),
+            pixel_size=_number(params, "camera.pixel_size"),
+            width=_integer(params, "camera.width"),
+            height=_integer(params, "camera.height"),
+            principal_point=(float(pp[0]), float(pp[1])),
+            sensor_to_prism=_number(params, "camera.sensor_to_prism"),
+        )
+        return System(prisms, camera, _number(params, "target.distance"))
+    except GeometryError as exc:
+        raise ConfigError(str(exc)) from exc
+    except (TypeError, ValueError) as exc:
+        if isinstance(exc, ConfigError):
+            raise
+        raise ConfigError(str(exc)) from exc
+
+
+def load_system(path: str | os.PathLike | None = None) -> System:
+    """The `System` described by a parameter file (default: config/risley.yaml)."""
+    return system_from_parameters(load_parameters(path or default_config_path()))

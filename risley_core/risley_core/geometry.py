@@ -1,0 +1,206 @@
+"""Geometry of the camera and the Risley prism pair, in the paper's frames.
+
+Frames and conventions (Li et al., Opt. Express 2020, Sec. 2 and Fig. 1-3); every
+other module follows these, and this is the one place that defines them:
+
+* Prism frame O_P X_P Y_P Z_P: origin at the centre of surface 1 (the plane face of
+  prism 1, facing the camera), Z_P along the optical axis towards the target.
+  Lengths in metres, angles in radians.
+* Surfaces, in the order a camera ray meets them (the paper traces from the camera
+  to the target, the reverse of the light, which is allowed by reversibility):
+  surface 1 = plane face of prism 1 at z = 0, normal N1 = [0, 0, 1];
+  surface 2 = wedge face of prism 1, normal
+  N2 = [cos(theta_r1) sin(alpha), sin(theta_r1) sin(alpha), cos(alpha)];
+  surface 3 = wedge face of prism 2, normal
+  N3 = [-cos(theta_r2) sin(alpha), -sin(theta_r2) sin(alpha), cos(alpha)];
+  surface 4 = plane face of prism 2 at z = D1, normal N4 = [0, 0, 1];
+  the target plane ("surface 5") at z = D1 + D2.
+  All normals point along +Z_P, the direction of travel of the traced ray.
+* With these normals, prism 1 is thinnest (thickness d0) at the rim in the direction
+  theta_r1 and prism 2 thinnest at the rim in the direction theta_r2; each prism
+  deviates the ray towards its thick end, so theta_r1 = theta_r2 = theta gives the
+  largest pitch, towards azimuth theta + pi.  D1 is the distance between the two
+  plane faces (surfaces 1 and 4), as in the paper's Fig. 2.
+* Camera: pinhole, image coordinates x_m = (u - c_x) * pixel_size and
+  y_m = (v - c_y) * pixel_size, with u the column and v the row of a pixel.  The
+  camera frame maps to the prism frame as [x, y, z]_P = [-y, x, z]_C (the paper's
+  eq. 5); the optical centre lies on Z_P at z = -(dt - f), dt being the distance from
+  the image sensor to surface 1.
+* Pitch rho = angle between a direction and +Z_P (computed with atan2); azimuth
+  phi = atan2(y, x) in the prism frame.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from .optics import refract
+
+__all__ = ["GeometryError", "PrismPair", "Camera", "System"]
+
+
+class GeometryError(ValueError):
+    """A geometry parameter is outside its physically allowed range."""
+
+
+def _require(ok: bool, name: str, value: object, allowed: str) -> None:
+    if not ok:
+        raise GeometryError(f"{name} = {value!r} is not allowed: must be {allowed}")
+
+
+def _finite(name: str, value: float) -> float:
+    value = float(value)
+    _require(math.isfinite(value), name, value, "a finite number")
+    return value
+
+
+@dataclass(frozen=True)
+class PrismPair:
+    """Two identical wedge prisms in the plane-wedge / wedge-plane arrangement.
+
+    refractive_index n, wedge_angle alpha [rad], thin_end_thickness d0 [m],
+    clear_aperture Dp [m] (diameter), plane_separation D1 [m] between surfaces 1 and 4.
+    """
+
+    refractive_index: float
+    wedge_angle: float
+    thin_end_thickness: float
+    clear_aperture: float
+    plane_separation: float
+
+    def __post_init__(self) -> None:
+        n = _finite("prism.refractive_index", self.refractive_index)
+        alpha = _finite("prism.wedge_angle", self.wedge_angle)
+        d0 = _finite("prism.thin_end_thickness", self.thin_end_thickness)
+        dp = _finite("prism.clear_aperture", self.clear_aperture)
+        d1 = _finite("prism.plane_separation", self.plane_separation)
+        _require(n > 1.0, "prism.refractive_index", n, "> 1")
+        _require(d0 > 0.0, "prism.thin_end_thickness", d0, "> 0 m")
+        _require(dp > 0.0, "prism.clear_aperture", dp, "> 0 m")
+        alpha_max = max_wedge_angle(n)
+        _require(
+            0.0 < alpha < alpha_max,
+            "prism.wedge_angle",
+            f"{math.degrees(alpha):.6g} deg",
+            f"in (0, {math.degrees(alpha_max):.6g}) deg for n = {n:g}: at larger wedge "
+            "angles the on-axis ray is totally internally reflected at surface 4 when "
+            "the prisms are aligned",
+        )
+        d1_min = 2.0 * (d0 + dp * math.tan(alpha))
+        _require(
+            d1 > d1_min,
+            "prism.plane_separation",
+            d1,
+            f"> 2 (d0 + Dp tan(alpha)) = {d1_min:.6g} m, or the thick ends of the "
+            "prisms overlap when they face each other",
+        )
+
+    # Axial positions of the wedge faces at the rotation axis: the thin end (d0) is
+    # at the rim in the direction theta_r, so the axis sits (Dp / 2) tan(alpha) deeper.
+    @property
+    def surface2_axial_z(self) -> float:
+        return self.thin_end_thickness + 0.5 * self.clear_aperture * math.tan(self.wedge_angle)
+
+    @property
+    def surface3_axial_z(self) -> float:
+        return (
+            self.plane_separation
+            - self.thin_end_thickness
+            - 0.5 * self.clear_aperture * math.tan(self.wedge_angle)
+        )
+
+    @property
+    def first_order_deviation(self) -> float:
+        """Thin-prism deviation (n - 1) alpha of one prism [rad]."""
+        return (self.refractive_index - 1.0) * self.wedge_angle
+
+
+def _aligned_axis_ray_ok(n: float, alpha: float) -> bool:
+    """True if the on-axis ray passes both prisms aligned (theta_r1 = theta_r2 = 0)."""
+    sa, ca = math.sin(alpha), math.cos(alpha)
+    ax, ay, az = 0.0, 0.0, 1.0  # unchanged by surface 1 (normal incidence)
+    ax, ay, az, tir2 = refract(ax, ay, az, sa, 0.0, ca, n)
+    ax, ay, az, _ = refract(ax, ay, az, -sa, 0.0, ca, 1.0 / n)
+    _, _, _, tir4 = refract(ax, ay, az, 0.0, 0.0, 1.0, n)
+    return not (tir2 or tir4)
+
+
+def max_wedge_angle(n: float) -> float:
+    """Largest wedge angle [rad] at which the aligned pair transmits the axis ray."""
+    lo, hi = 0.0, math.asin(1.0 / n)
+    for _ in range(60):
+        mid = 0.5 * (lo + hi)
+        if _aligned_axis_ray_ok(n, mid):
+            lo = mid
+        else:
+            hi = mid
+    return lo
+
+
+@dataclass(frozen=True)
+class Camera:
+    """Pinhole camera behind the prism pair.
+
+    focal_length f [m], pixel_size [m], width and height [px], principal_point
+    (c_x, c_y) [px], sensor_to_prism dt [m] from the image sensor to surface 1.
+    """
+
+    focal_length: float
+    pixel_size: float
+    width: int
+    height: int
+    principal_point: tuple[float, float]
+    sensor_to_prism: float
+
+    def __post_init__(self) -> None:
+        f = _finite("camera.focal_length", self.focal_length)
+        p = _finite("camera.pixel_size", self.pixel_size)
+        _require(f > 0.0, "camera.focal_length", f, "> 0 m")
+        _require(p > 0.0, "camera.pixel_size", p, "> 0 m")
+        for name, value in (("camera.width", self.width), ("camera.height", self.height)):
+            _require(
+                isinstance(value, (int, np.integer)) and not isinstance(value, bool) and value >= 1,
+                name, value, "an integer >= 1 px",
+            )
+        pp = tuple(self.principal_point)
+        _require(len(pp) == 2, "camera.principal_point", pp, "two numbers (c_x, c_y) in px")
+        cx, cy = (_finite("camera.principal_point", c) for c in pp)
+        _require(-0.5 <= cx <= self.width - 0.5, "camera.principal_point[0]", cx,
+                 f"within the sensor, [-0.5, {self.width - 0.5}] px")
+        _require(-0.5 <= cy <= self.height - 0.5, "camera.principal_point[1]", cy,
+                 f"within the sensor, [-0.5, {self.height - 0.5}] px")
+        object.__setattr__(self, "principal_point", (cx, cy))
+        dt = _finite("camera.sensor_to_prism", self.sensor_to_prism)
+        _require(dt > f, "camera.sensor_to_prism", dt,
+                 f"> camera.focal_length = {f:g} m (the optical centre must lie behind surface 1)")
+
+    @property
+    def field_angle_vertical(self) -> float:
+        """Full vertical field angle [rad] (the paper's theta_c = 23.32 deg)."""
+        return 2.0 * math.atan(0.5 * self.height * self.pixel_size / self.focal_length)
+
+    def image_coordinates(self, u, v):
+        """Pixel (u, v) -> image coordinates (x_m, y_m) [m] on the sensor."""
+        cx, cy = self.principal_point
+        return (np.asarray(u, float) - cx) * self.pixel_size, (np.asarray(v, float) - cy) * self.pixel_size
+
+
+@dataclass(frozen=True)
+class System:
+    """Camera + prism pair + target plane at distance D2 beyond surface 4."""
+
+    prisms: PrismPair
+    camera: Camera
+    target_distance: float
+
+    def __post_init__(self) -> None:
+        d2 = _finite("target.distance", self.target_distance)
+        _require(d2 > 0.0, "target.distance", d2, "> 0 m (the target lies beyond surface 4)")
+
+    @property
+    def target_plane_z(self) -> float:
+        """z of the target plane in the prism frame [m]."""
+        return self.prisms.plane_separation + self.target_distance

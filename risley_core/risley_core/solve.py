@@ -1,0 +1,453 @@
+"""Inverse solutions: prism angles that point the camera boresight at a target point.
+
+Methods (Sec. 3.1 of the paper):
+
+* ``"two-step"``: the classical two-step method made exact for the direction: the
+  pitch of the direction from the centre of surface 4 to the target fixes the relative
+  angle of the prisms by a 1-D solve of the exact trace, the azimuth fixes their
+  common rotation.  It ignores that the exit point M4 moves with the prism angles,
+  which is the near-distance error of the paper's Fig. 9.
+* ``"first-order"``: the same two steps with the thin-prism closed form
+  rho = 2 (n - 1) alpha cos(Delta / 2), azimuth = common angle + pi.
+* ``"irm"``: the paper's iterative refinement method: aim the two-step direction from
+  the current exit point M4, trace forward to the new M4, repeat until the boresight
+  hits the target within `tolerance` (default 0.1 um).  `iterations` counts passes.
+* ``"exact"`` (default): the boresight hit point on the target plane, as a function of
+  the relative angle Delta alone (the pair is rotationally symmetric about Z_P), is
+  solved for the target's radius by a safeguarded secant in u = cos(Delta / 2), then
+  the common angle is set from the azimuth.  It reaches the same tolerance as IRM in
+  a few traces; `iterations` counts trace evaluations.
+
+Parametrisation: theta_r1 = c + Delta / 2, theta_r2 = c - Delta / 2 (solution set 1)
+and theta_r1 = c' - Delta / 2, theta_r2 = c' + Delta / 2 (solution set 2, the mirror
+image), Delta in [0, pi].  Delta = 0 gives the largest pitch; Delta = pi makes the
+pair a tilted parallel plate whose boresight leaves parallel to Z_P but displaced,
+which is why a disc around the axis of the target plane (region R2, the blind zone)
+cannot be reached: see `Annulus`.
+"""
+
+from __future__ import annotations
+
+import bisect
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .geometry import PrismPair
+from .optics import ARRAY, SCALAR
+from .trace import prism_constants, trace_components
+
+__all__ = [
+    "METHODS", "STATUS_OK", "STATUS_BLIND_ZONE", "STATUS_OUT_OF_RANGE",
+    "Annulus", "Solution", "BatchSolution", "Solver", "wrap_to_pi", "nearest_equivalent",
+    "choose_solution",
+]
+
+METHODS = ("exact", "irm", "two-step", "first-order")
+STATUS_OK = "ok"
+STATUS_BLIND_ZONE = "blind_zone"
+STATUS_OUT_OF_RANGE = "out_of_range"
+
+TWO_PI = 2.0 * math.pi
+# Indices into the tuple returned by trace_components.
+_M4X, _M4Y, _M5X, _M5Y = 9, 10, 12, 13
+_A4X, _A4Y, _A4Z = 27, 28, 29
+
+
+def wrap_to_pi(angle):
+    """Angle in [-pi, pi); +pi maps to -pi so the 180-degree tie breaks one way."""
+    return angle - TWO_PI * np.floor((np.asarray(angle) + math.pi) / TWO_PI)
+
+
+def _wrap_scalar(angle: float) -> float:
+    return angle - TWO_PI * math.floor((angle + math.pi) / TWO_PI)
+
+
+def nearest_equivalent(angle, reference):
+    """The angle equal to `angle` modulo 2 pi that is nearest `reference`."""
+    return reference + wrap_to_pi(np.asarray(angle) - reference)
+
+
+def choose_solution(set1, set2, current=None):
+    """Pick the solution set needing the least motion from `current`.
+
+    Each set is (theta1, theta2).  With `current` both are first unwrapped to the
+    nearest equivalent angles (continuous rotation: no full turn at +-pi); the cost is
+    the larger of the two axis moves (equal motors move in parallel), then their sum;
+    exact ties go to set 1.  Without `current` set 1 is returned wrapped to [-pi, pi).
+    Returns (theta1, theta2, index) with index 1 or 2.
+    """
+    if current is None:
+        return _wrap_scalar(set1[0]), _wrap_scalar(set1[1]), 1
+    c1, c2 = float(current[0]), float(current[1])
+    best = None
+    for index, (t1, t2) in enumerate((set1, set2), start=1):
+        t1 = c1 + _wrap_scalar(t1 - c1)
+        t2 = c2 + _wrap_scalar(t2 - c2)
+        d1, d2 = abs(t1 - c1), abs(t2 - c2)
+        cost = (max(d1, d2), d1 + d2)
+        if best is None or cost < best[0]:
+            best = (cost, t1, t2, index)
+    assert best is not None
+    return best[1], best[2], best[3]
+
+
+@dataclass(frozen=True)
+class Annulus:
+    """Where the boresight can point on the plane at `distance` D2 beyond surface 4.
+
+    Radii are measured on the target plane from the Z_P axis [m]; the pitch angles are
+    those of the boresight's emergent direction at the edges [rad].  The inner disc of
+    radius `inner_radius` is the blind zone: at Delta = pi the pair acts as a tilted
+    parallel plate and shifts the boresight sideways by the exit-point offset
+    d_m,min, and every other Delta pushes it further out.
+    """
+
+    distance: float
+    inner_radius: float
+    outer_radius: float
+    inner_u: float  # u = cos(Delta / 2) at the inner edge
+    max_pitch: float  # pitch of the boresight at Delta = 0 [rad]
+    # R(u) tabulated on [inner_u, 1]: the solver's starting bracket.
+    grid_u: tuple[float, ...] = field(default=(), repr=False)
+    grid_radius: tuple[float, ...] = field(default=(), repr=False)
+
+
+@dataclass(frozen=True)
+class Solution:
+    """Prism angles [rad] for one target; `alternative` is the other solution set."""
+
+    theta1: float
+    theta2: float
+    iterations: int
+    residual: float  # distance on the target plane from boresight hit to target [m]
+    status: str  # "ok", "blind_zone" or "out_of_range"
+    alternative: tuple[float, float]
+    branch: int  # which solution set theta1, theta2 belong to (1 or 2)
+    method: str
+
+
+@dataclass(frozen=True)
+class BatchSolution:
+    """`Solver.solve_batch` result: arrays of shape (N,), sets 1 and 2."""
+
+    theta1: np.ndarray  # (N, 2): column 0 solution set 1, column 1 set 2
+    theta2: np.ndarray
+    iterations: np.ndarray
+    residual: np.ndarray
+    status: np.ndarray  # strings
+
+
+class Solver:
+    """Inverse solutions for one prism pair; see the module docstring for methods."""
+
+    def __init__(self, prisms: PrismPair, tolerance: float = 1e-7, max_iterations: int = 50):
+        if not (tolerance > 0.0 and math.isfinite(tolerance)):
+            raise ValueError(f"tolerance = {tolerance!r} must be > 0 m")
+        if int(max_iterations) < 1:
+            raise ValueError(f"max_iterations = {max_iterations!r} must be >= 1")
+        self.prisms = prisms
+        self.tolerance = float(tolerance)
+        self.max_iterations = int(max_iterations)
+        self._k = prism_constants(prisms)
+        self._annuli: dict[float, Annulus] = {}
+
+    # -- the boresight as a function of u = cos(Delta / 2), common angle 0 ----------
+    def _boresight(self, u, z5, ops=SCALAR):
+        s = ops.sqrt(1.0 - u * u)
+        return trace_components(self._k, u, s, u, -s, 0.0 * u, 0.0 * u, 1.0 + 0.0 * u,
+                                0.0 * u, 0.0 * u, z5, ops)
+
+    def _radius(self, u, z5, ops=SCALAR):
+        out = self._boresight(u, z5, ops)
+        return ops.hypot(out[_M5X], out[_M5Y]), out
+
+    def _pitch(self, u, z5, ops=SCALAR):
+        out = self._boresight(u, z5, ops)
+        return ops.atan2(ops.hypot(out[_A4X], out[_A4Y]), out[_A4Z]), out
+
+    def annulus(self, distance: float) -> Annulus:
+        """Reachable annulus on the plane at D2 = `distance` [m] (cached)."""
+        distance = float(distance)
+        found = self._annuli.get(distance)
+        if found is None:
+            found = self._compute_annulus(distance)
+            if len(self._annuli) > 4096:
+                self._annuli.clear()
+            self._annuli[distance] = found
+        return found
+
+    def _compute_annulus(self, distance: float) -> Annulus:
+        if not (distance > 0.0 and math.isfinite(distance)):
+            raise ValueError(f"target distance {distance!r} must be > 0 m beyond surface 4")
+        z5 = self.prisms.plane_separation + distance
+        # R(u) rises from the parallel-plate shift at u = 0; find its minimum on a grid
+        # and refine by golden section so a non-monotone start cannot fool the solve.
+        grid = np.linspace(0.0, 1.0, 65)
+        radii, _ = self._radius(grid, z5, ARRAY)
+        i = int(np.argmin(radii))
+        lo, hi = grid[max(i - 1, 0)], grid[min(i + 1, len(grid) - 1)]
+        g = (math.sqrt(5.0) - 1.0) / 2.0
+        for _ in range(60):
+            a, b = hi - g * (hi - lo), lo + g * (hi - lo)
+            if self._radius(a, z5)[0] <= self._radius(b, z5)[0]:
+                hi = b
+            else:
+                lo = a
+        u_min = 0.5 * (lo + hi) if i > 0 else 0.0
+        grid_u = np.linspace(u_min, 1.0, 129)
+        grid_r, out = self._radius(grid_u, z5, ARRAY)
+        if np.any(np.diff(grid_r) <= 0.0):
+            raise ValueError(f"boresight radius is not monotone in the relative angle at "
+                             f"D2 = {distance:g} m; this geometry is not supported")
+        pitch = float(np.arctan2(np.hypot(out[_A4X][-1], out[_A4Y][-1]), out[_A4Z][-1]))
+        return Annulus(distance, float(grid_r[0]), float(grid_r[-1]), u_min, pitch,
+                       tuple(grid_u.tolist()), tuple(grid_r.tolist()))
+
+    # -- solving ---------------------------------------------------------------------
+    def _check_target(self, target) -> tuple[float, float, float]:
+        try:
+            x, y, z = (float(c) for c in target)
+        except (TypeError, ValueError):
+            raise ValueError(f"target {target!r} must be three numbers [x, y, z] in metres")
+        if not all(math.isfinite(c) for c in (x, y, z)):
+            raise ValueError(f"target {target!r} must be finite")
+        if z <= self.prisms.plane_separation:
+            raise ValueError(
+                f"target z = {z:g} m must lie beyond surface 4 "
+                f"(z > D1 = {self.prisms.plane_separation:g} m)")
+        return x, y, z
+
+    def solve(self, target, current=None, method: str = "exact") -> Solution:
+        """Prism angles for the boresight to hit `target` [x, y, z] (prism frame, m).
+
+        `current` (theta1, theta2) picks the solution set needing least motion and
+        unwraps it against the current angles.
+        """
+        x, y, z = self._check_target(target)
+        if method == "irm":
+            # IRM converges on one exit point, so each set gets its own iteration; set
+            # 2 for (x, y) is the mirror image (y -> -y, angles negated) of set 1 for
+            # (x, -y), by the mirror symmetry of the pair about the X_P Z_P plane.
+            first = self._solve_irm(x, y, z)
+            mirrored = self._solve_irm(x, -y, z)
+            second = ((-mirrored[0][0], -mirrored[0][1]),) + mirrored[1:]
+            candidates = (first, second)
+        elif method == "exact":
+            sets, iterations, residual, status = self._solve_exact(x, y, z)
+            candidates = tuple((angles, iterations, residual, status) for angles in sets)
+        elif method in ("two-step", "first-order"):
+            sets, residual, status, _ = self._solve_two_step(x, y, z, (0.0, 0.0),
+                                                             method == "first-order")
+            candidates = tuple((angles, 1, residual, status) for angles in sets)
+        else:
+            raise ValueError(f"method {method!r} is not one of {', '.join(METHODS)}")
+        t1, t2, branch = choose_solution(candidates[0][0], candidates[1][0], current)
+        other = candidates[2 - branch][0]
+        if current is not None:
+            c1, c2 = float(current[0]), float(current[1])
+            other = (c1 + _wrap_scalar(other[0] - c1), c2 + _wrap_scalar(other[1] - c2))
+        else:
+            other = (_wrap_scalar(other[0]), _wrap_scalar(other[1]))
+        _, iterations, residual, status = candidates[branch - 1]
+        return Solution(t1, t2, iterations, residual, status, other, branch, method)
+
+    def _angles(self, u: float, psi0: float, phi: float):
+        half = math.atan2(math.sqrt(max(0.0, 1.0 - u * u)), u)  # Delta / 2
+        c1, c2 = phi - psi0, phi + psi0
+        return (c1 + half, c1 - half), (c2 - half, c2 + half)
+
+    def _solve_exact(self, x, y, z):
+        annulus = self.annulus(z - self.prisms.plane_separation)
+        r_target = math.hypot(x, y)
+        if r_target >= annulus.outer_radius:
+            u, status, iterations = 1.0, STATUS_OUT_OF_RANGE, 0
+            r, out = self._radius(1.0, z)
+        elif r_target <= annulus.inner_radius:
+            u, status, iterations = annulus.inner_u, STATUS_BLIND_ZONE, 0
+            r, out = self._radius(u, z)
+        else:
+            status = STATUS_OK
+            # Start from the tabulated R(u): bracket and linear-interpolation guess.
+            gu, gr = annulus.grid_u, annulus.grid_radius
+            i = min(max(bisect.bisect_right(gr, r_target), 1), len(gr) - 1)
+            guess = gu[i - 1] + (gu[i] - gu[i - 1]) * (r_target - gr[i - 1]) / (gr[i] - gr[i - 1])
+            u, r, out, iterations = _secant_increasing(
+                lambda w: self._radius(w, z), r_target, gu[i - 1], gu[i], gr[i - 1], gr[i],
+                guess, 1e-2 * self.tolerance, self.max_iterations)
+        # The common rotation puts the hit on the target's azimuth, so only the radius
+        # can miss (outside the annulus: the closest reachable point).
+        psi0 = math.atan2(out[_M5Y], out[_M5X])
+        return self._angles(u, psi0, math.atan2(y, x)), iterations, abs(r - r_target), status
+
+    def _solve_two_step(self, x, y, z, exit_xy, first_order: bool):
+        """Aim along the direction from exit point (x, y, D1) to the target.
+
+        Returns (sets, residual, status, exit point (x, y) of the solution)."""
+        d1 = self.prisms.plane_separation
+        dx, dy, dz = x - exit_xy[0], y - exit_xy[1], z - d1
+        pitch = math.atan2(math.hypot(dx, dy), dz)
+        phi = math.atan2(dy, dx)
+        annulus = self.annulus(z - d1)
+        status = STATUS_OK
+        r_target = math.hypot(x, y)
+        if r_target >= annulus.outer_radius:
+            status = STATUS_OUT_OF_RANGE
+        elif r_target <= annulus.inner_radius:
+            status = STATUS_BLIND_ZONE
+        if first_order:
+            u = min(1.0, pitch / (2.0 * self.prisms.first_order_deviation))
+            psi0 = -math.pi  # thin-prism azimuth: common angle + pi
+            out = self._boresight(u, z)
+        elif pitch >= annulus.max_pitch:
+            u = 1.0
+            out = self._boresight(u, z)
+            psi0 = math.atan2(out[_A4Y], out[_A4X])
+        else:
+            u, _, out, _ = _secant_increasing(
+                lambda w: self._pitch(w, z), pitch, 0.0, 1.0, 0.0, annulus.max_pitch,
+                pitch / annulus.max_pitch, 1e-13, self.max_iterations)
+            psi0 = math.atan2(out[_A4Y], out[_A4X])
+        sets = self._angles(u, psi0, phi)
+        # Where the boresight really lands, the c = 0 hit rotated by phi - psi0.
+        r_hit = math.hypot(out[_M5X], out[_M5Y])
+        psi_hit = math.atan2(out[_M5Y], out[_M5X])
+        residual = _miss(r_hit, psi_hit + phi - psi0, r_target, math.atan2(y, x))
+        # Exit point M4 of solution set 1 (set 2 is its mirror image and hits the same).
+        rot = phi - psi0
+        cr, sr = math.cos(rot), math.sin(rot)
+        exit_new = (cr * out[_M4X] - sr * out[_M4Y], sr * out[_M4X] + cr * out[_M4Y])
+        return sets, residual, status, exit_new
+
+    def _solve_irm(self, x, y, z):
+        """IRM for solution set 1: (angles, iterations, residual, status)."""
+        exit_xy = (0.0, 0.0)
+        iteration = 0
+        for iteration in range(1, self.max_iterations + 1):
+            sets, residual, status, exit_xy = self._solve_two_step(x, y, z, exit_xy, False)
+            if residual <= self.tolerance or status != STATUS_OK:
+                break
+        if status != STATUS_OK:
+            # Outside the annulus the fixed point does not exist: closest pointing.
+            sets, _, residual, status = self._solve_exact(x, y, z)
+        return sets[0], iteration, residual, status
+
+    def solve_batch(self, targets, method: str = "exact") -> BatchSolution:
+        """Solve N targets (N, 3); `method` "exact" is vectorised, others loop."""
+        targets = np.atleast_2d(np.asarray(targets, float))
+        if targets.ndim != 2 or targets.shape[1] != 3:
+            raise ValueError(f"targets must have shape (N, 3), not {targets.shape}")
+        if method != "exact":
+            sols = [self.solve(t, method=method) for t in targets]
+            th1 = np.array([[s.theta1, s.alternative[0]] for s in sols]).reshape(-1, 2)
+            th2 = np.array([[s.theta2, s.alternative[1]] for s in sols]).reshape(-1, 2)
+            return BatchSolution(th1, th2, np.array([s.iterations for s in sols], int),
+                                 np.array([s.residual for s in sols]),
+                                 np.array([s.status for s in sols], dtype=object))
+        return self._solve_exact_batch(targets)
+
+    def _solve_exact_batch(self, targets) -> BatchSolution:
+        for t in targets:
+            self._check_target(t)
+        x, y, z = targets.T
+        d1 = self.prisms.plane_separation
+        r_target = np.hypot(x, y)
+        phi = np.arctan2(y, x)
+        n = len(x)
+        lo, hi, r_lo, r_hi, guess = (np.empty(n) for _ in range(5))
+        r_in, r_out = np.empty(n), np.empty(n)
+        distances = z - d1
+        for distance in np.unique(distances):
+            a = self.annulus(distance)
+            sel = distances == distance
+            gu, gr = np.asarray(a.grid_u), np.asarray(a.grid_radius)
+            i = np.clip(np.searchsorted(gr, r_target[sel], side="right"), 1, len(gr) - 1)
+            lo[sel], hi[sel], r_lo[sel], r_hi[sel] = gu[i - 1], gu[i], gr[i - 1], gr[i]
+            guess[sel] = np.interp(r_target[sel], gr, gu)
+            r_in[sel], r_out[sel] = a.inner_radius, a.outer_radius
+        status = np.full(n, STATUS_OK, dtype=object)
+        status[r_target >= r_out] = STATUS_OUT_OF_RANGE
+        status[r_target <= r_in] = STATUS_BLIND_ZONE
+        r_goal = np.clip(r_target, r_lo, r_hi)
+        u, r, out, iterations = _secant_increasing_array(
+            lambda w: self._radius(w, z, ARRAY), r_goal, lo, hi, r_lo, r_hi, guess,
+            1e-2 * self.tolerance, self.max_iterations)
+        psi0 = np.arctan2(out[_M5Y], out[_M5X])
+        half = np.arctan2(np.sqrt(np.maximum(0.0, 1.0 - u * u)), u)
+        c1, c2 = phi - psi0, phi + psi0
+        th1 = np.stack([c1 + half, c2 - half], axis=1)
+        th2 = np.stack([c1 - half, c2 + half], axis=1)
+        residual = np.abs(r - r_target)
+        iterations = np.where(status == STATUS_OK, iterations, 0)
+        return BatchSolution(wrap_to_pi(th1), wrap_to_pi(th2), iterations, residual, status)
+
+
+def _miss(r_hit: float, psi_hit: float, r_target: float, phi_target: float) -> float:
+    """Distance between two points of the target plane given in polar form [m]."""
+    dx = r_hit * math.cos(psi_hit) - r_target * math.cos(phi_target)
+    dy = r_hit * math.sin(psi_hit) - r_target * math.sin(phi_target)
+    return math.hypot(dx, dy)
+
+
+def _secant_increasing(f, goal, lo, hi, f_lo, f_hi, guess, tol, max_iterations):
+    """Root of f(u) = goal for f increasing on [lo, hi], f(lo) <= goal <= f(hi).
+
+    Secant steps from `guess`, falling back to bisection whenever a step would leave
+    the bracket.  f returns (value, aux).  Returns (u, f(u), aux, evaluations).
+    """
+    g_lo, g_hi = f_lo - goal, f_hi - goal
+    u = min(max(guess, lo), hi)
+    u_prev = g_prev = None
+    value, aux = f(u)
+    for evaluations in range(1, max_iterations + 1):
+        g = value - goal
+        if abs(g) <= tol or hi - lo <= 1e-15:
+            return u, value, aux, evaluations
+        if g < 0.0:
+            lo, g_lo = u, g
+        else:
+            hi, g_hi = u, g
+        if u_prev is not None and g != g_prev:
+            step = u - g * (u - u_prev) / (g - g_prev)
+        else:
+            step = lo - g_lo * (hi - lo) / (g_hi - g_lo)
+        if not lo < step < hi:
+            step = 0.5 * (lo + hi)
+        u_prev, g_prev, u = u, g, step
+        value, aux = f(u)
+    return u, value, aux, max_iterations
+
+
+def _secant_increasing_array(f, goal, lo, hi, f_lo, f_hi, guess, tol, max_iterations):
+    """Elementwise `_secant_increasing` over numpy arrays."""
+    lo, hi = lo.astype(float).copy(), hi.astype(float).copy()
+    g_lo, g_hi = f_lo - goal, f_hi - goal
+    u = np.clip(guess, lo, hi)
+    u_prev = np.full_like(u, np.nan)
+    g_prev = np.full_like(u, np.nan)
+    iterations = np.zeros(u.shape, int)
+    done = np.zeros(u.shape, bool)
+    value, aux = f(u)
+    for evaluation in range(1, max_iterations + 1):
+        g = value - goal
+        newly = ~done & ((np.abs(g) <= tol) | (hi - lo <= 1e-15))
+        iterations[newly] = evaluation
+        done |= newly
+        if done.all():
+            break
+        below = g < 0.0
+        lo = np.where(below & ~done, u, lo)
+        g_lo = np.where(below & ~done, g, g_lo)
+        hi = np.where(~below & ~done, u, hi)
+        g_hi = np.where(~below & ~done, g, g_hi)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            secant = u - g * (u - u_prev) / (g - g_prev)
+            falsi = lo - g_lo * (hi - lo) / (g_hi - g_lo)
+        step = np.where(np.isfinite(secant), secant, falsi)
+        step = np.where((step > lo) & (step < hi), step, 0.5 * (lo + hi))
+        step = np.where(done, u, step)
+        u_prev, g_prev, u = u, g, step
+        value, aux = f(u)
+    iterations[~done] = max_iterations
+    return u, value, aux, iterations

@@ -1,0 +1,217 @@
+"""Forward ray trace through the prism pair (Sec. 2.1) and the image-based inverse
+ray trace from a pixel to the target (Sec. 2.2).
+
+Frames, normals and angles are those of `risley_core.geometry`.  The trace runs
+from the camera towards the target: A0 is the ray leaving the camera, M1 its point
+on surface 1, A_i the direction after surface i and M_{i+1} the next intersection
+(eq. 3), M5 on the target plane z = D1 + D2.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from .geometry import Camera, PrismPair, System
+from .optics import ARRAY, SCALAR, refract
+
+__all__ = [
+    "STATUS_OK", "STATUS_TIR", "STATUS_VIGNETTED", "STATUS_NAMES",
+    "RayTrace", "BatchTrace", "trace", "trace_batch", "pixel_ray", "locate", "locate_batch",
+]
+
+STATUS_OK = 0
+STATUS_TIR = 1  # totally internally reflected at a glass -> air surface
+STATUS_VIGNETTED = 2  # crosses a prism face outside the clear aperture
+STATUS_NAMES = {STATUS_OK: "ok", STATUS_TIR: "tir", STATUS_VIGNETTED: "vignetted"}
+
+
+def prism_constants(prisms: PrismPair) -> tuple[float, ...]:
+    """Numbers the inner loop needs, computed once per prism pair."""
+    return (
+        prisms.refractive_index,
+        math.sin(prisms.wedge_angle),
+        math.cos(prisms.wedge_angle),
+        prisms.surface2_axial_z,
+        prisms.surface3_axial_z,
+        prisms.plane_separation,
+        (0.5 * prisms.clear_aperture) ** 2,
+    )
+
+
+def trace_components(k, c1, s1, c2, s2, ax, ay, az, mx, my, z5, ops=SCALAR):
+    """Trace ray (A0, M1) through surfaces 1-4 to the plane z = z5.
+
+    k: `prism_constants`; (c1, s1), (c2, s2): cos and sin of theta_r1, theta_r2.
+    Works on floats or on numpy arrays (with ops=ARRAY).  Returns the components of
+    M1..M5 and A0..A4 as a flat tuple of 30 values, then the tir and vignetted flags.
+    """
+    n, sa, ca, z2, z3, z4, r2 = k
+    inv_n = 1.0 / n
+    a0 = (ax, ay, az)
+    m1 = (mx, my, 0.0 * mx)
+    # Surface 1 (z = 0, N1 = Z): air -> glass.
+    ax, ay, az, _ = refract(ax, ay, az, 0.0, 0.0, 1.0, inv_n, ops)
+    a1 = (ax, ay, az)
+    # Surface 2: plane through (0, 0, z2) with N2 = [c1 sa, s1 sa, ca]; glass -> air.
+    nx, ny, nz = c1 * sa, s1 * sa, ca
+    t = (nz * z2 - nx * mx - ny * my) / (nx * ax + ny * ay + nz * az)
+    px, py, pz = mx + t * ax, my + t * ay, t * az
+    m2 = (px, py, pz)
+    ax, ay, az, tir2 = refract(ax, ay, az, nx, ny, nz, n, ops)
+    a2 = (ax, ay, az)
+    # Surface 3: plane through (0, 0, z3) with N3 = [-c2 sa, -s2 sa, ca]; air -> glass.
+    nx, ny, nz = -c2 * sa, -s2 * sa, ca
+    t = (nz * (z3 - pz) - nx * px - ny * py) / (nx * ax + ny * ay + nz * az)
+    px, py, pz = px + t * ax, py + t * ay, pz + t * az
+    m3 = (px, py, pz)
+    ax, ay, az, _ = refract(ax, ay, az, nx, ny, nz, inv_n, ops)
+    a3 = (ax, ay, az)
+    # Surface 4 (z = D1, N4 = Z): glass -> air.
+    t = (z4 - pz) / az
+    px, py, pz = px + t * ax, py + t * ay, pz + t * az
+    m4 = (px, py, pz)
+    ax, ay, az, tir4 = refract(ax, ay, az, 0.0, 0.0, 1.0, n, ops)
+    a4 = (ax, ay, az)
+    # Target plane z = z5.
+    t = (z5 - pz) / az
+    m5 = (px + t * ax, py + t * ay, pz + t * az)
+    vignetted = (
+        (m1[0] * m1[0] + m1[1] * m1[1] > r2)
+        | (m2[0] * m2[0] + m2[1] * m2[1] > r2)
+        | (m3[0] * m3[0] + m3[1] * m3[1] > r2)
+        | (m4[0] * m4[0] + m4[1] * m4[1] > r2)
+    )
+    return (*m1, *m2, *m3, *m4, *m5, *a0, *a1, *a2, *a3, *a4, tir2 | tir4, vignetted)
+
+
+@dataclass(frozen=True)
+class RayTrace:
+    """One traced ray: points M1..M5 (rows of `points`) and directions A0..A4."""
+
+    points: np.ndarray  # (5, 3) [m]; M5 is NaN when no target plane was given
+    directions: np.ndarray  # (5, 3) unit vectors
+    status: str  # "ok", "tir" or "vignetted"
+
+    @property
+    def exit_point(self) -> np.ndarray:
+        """M4, where the ray leaves surface 4 [m]."""
+        return self.points[3]
+
+    @property
+    def direction(self) -> np.ndarray:
+        """A4, the emergent direction."""
+        return self.directions[4]
+
+    @property
+    def target_point(self) -> np.ndarray:
+        """M5, the intersection with the target plane [m]."""
+        return self.points[4]
+
+
+@dataclass(frozen=True)
+class BatchTrace:
+    """N traced rays: `points` and `directions` are (N, 5, 3), `status` (N,) codes."""
+
+    points: np.ndarray
+    directions: np.ndarray
+    status: np.ndarray
+
+    @property
+    def exit_point(self) -> np.ndarray:
+        return self.points[:, 3]
+
+    @property
+    def direction(self) -> np.ndarray:
+        return self.directions[:, 4]
+
+    @property
+    def target_point(self) -> np.ndarray:
+        return self.points[:, 4]
+
+
+def _status_code(tir, vignetted):
+    return np.where(tir, STATUS_TIR, np.where(vignetted, STATUS_VIGNETTED, STATUS_OK))
+
+
+def _unit(v) -> tuple[float, float, float]:
+    x, y, z = (float(c) for c in v)
+    norm = math.sqrt(x * x + y * y + z * z)
+    if not (norm > 0.0 and math.isfinite(norm)) or z <= 0.0:
+        raise ValueError(f"direction {v!r} must be finite with a positive z component")
+    return x / norm, y / norm, z / norm
+
+
+def trace(prisms: PrismPair, theta1: float, theta2: float, distance: float | None = None,
+          direction=(0.0, 0.0, 1.0), start=(0.0, 0.0)) -> RayTrace:
+    """Trace the ray leaving the camera along `direction` from `start` (x, y on
+    surface 1) with prism angles theta1, theta2 [rad]; M5 at D2 = `distance` [m]."""
+    ax, ay, az = _unit(direction)
+    z5 = math.nan if distance is None else prisms.plane_separation + float(distance)
+    with np.errstate(invalid="ignore"):
+        out = trace_components(prism_constants(prisms), math.cos(theta1), math.sin(theta1),
+                               math.cos(theta2), math.sin(theta2), ax, ay, az,
+                               float(start[0]), float(start[1]), z5)
+    values = np.array(out[:30], dtype=float)
+    status = STATUS_NAMES[int(_status_code(out[30], out[31]))]
+    return RayTrace(values[:15].reshape(5, 3), values[15:].reshape(5, 3), status)
+
+
+def trace_batch(prisms: PrismPair, theta1, theta2, distance=None,
+                directions=None, starts=None) -> BatchTrace:
+    """Vectorised `trace`: theta1, theta2 (N,), directions (N, 3), starts (N, 2)."""
+    theta1, theta2 = np.asarray(theta1, float), np.asarray(theta2, float)
+    directions = np.asarray([0.0, 0.0, 1.0] if directions is None else directions, float)
+    starts = np.asarray([0.0, 0.0] if starts is None else starts, float)
+    shape = np.broadcast_shapes(theta1.shape, theta2.shape, directions.shape[:-1],
+                                starts.shape[:-1])
+    theta1, theta2 = np.broadcast_to(theta1, shape), np.broadcast_to(theta2, shape)
+    directions = np.broadcast_to(directions, shape + (3,))
+    directions = directions / np.linalg.norm(directions, axis=-1, keepdims=True)
+    starts = np.broadcast_to(starts, shape + (2,))
+    z5 = np.nan if distance is None else prisms.plane_separation + np.asarray(distance, float)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        out = trace_components(
+            prism_constants(prisms), np.cos(theta1), np.sin(theta1), np.cos(theta2),
+            np.sin(theta2), directions[..., 0], directions[..., 1], directions[..., 2],
+            starts[..., 0], starts[..., 1], z5 + 0.0 * theta1, ARRAY)
+    values = np.stack(np.broadcast_arrays(*out[:30]), axis=-1)
+    return BatchTrace(values[..., :15].reshape(shape + (5, 3)),
+                      values[..., 15:].reshape(shape + (5, 3)),
+                      _status_code(out[30], out[31]))
+
+
+def pixel_ray(camera: Camera, u, v):
+    """Pixel (u, v) -> camera ray in the prism frame: (A0, M1), eqs. (4)-(6).
+
+    A0^P = [-y_m, x_m, f] / |.|, M1 = [-y_m, x_m, 0] (dt - f) / f.  Works on scalars
+    or arrays; returns arrays of shape (..., 3).
+    """
+    xm, ym = camera.image_coordinates(u, v)
+    f = camera.focal_length
+    norm = np.sqrt(xm * xm + ym * ym + f * f)
+    a0 = np.stack([-ym / norm, xm / norm, np.full_like(xm, f) / norm], axis=-1)
+    scale = (camera.sensor_to_prism - f) / f
+    m1 = np.stack([-ym * scale, xm * scale, np.zeros_like(xm)], axis=-1)
+    return a0, m1
+
+
+def locate(system: System, pixel, theta1: float, theta2: float,
+           distance: float | None = None) -> RayTrace:
+    """Image-based inverse ray trace: the target M5 seen at `pixel` (u, v) [px],
+    on the plane at D2 = `distance` (default: the system's)."""
+    u, v = (float(c) for c in pixel)
+    if not (math.isfinite(u) and math.isfinite(v)):
+        raise ValueError(f"pixel {pixel!r} must be finite")
+    a0, m1 = pixel_ray(system.camera, u, v)
+    d2 = system.target_distance if distance is None else distance
+    return trace(system.prisms, theta1, theta2, d2, direction=a0, start=m1[:2])
+
+
+def locate_batch(system: System, u, v, theta1, theta2, distance=None) -> BatchTrace:
+    """Vectorised `locate` over arrays of pixels and prism angles."""
+    a0, m1 = pixel_ray(system.camera, u, v)
+    d2 = system.target_distance if distance is None else distance
+    return trace_batch(system.prisms, theta1, theta2, d2, directions=a0, starts=m1[..., :2])

@@ -1,0 +1,25 @@
+from glob import glob
+
+from setuptools import find_packages, setup
+
+package_name = "risley_core"
+
+setup(
+    name=package_name,
+    version="0.1.0",
+    packages=find_packages(exclude=["test"]),
+    data_files=[
+        ("share/ament_index/resource_index/packages", ["resource/" + package_name]),
+        ("share/" + package_name, ["package.xml"]),
+        ("share/" + package_name + "/config", glob("../config/*.yaml")),
+    ],
+    install_requires=["setuptools"],
+    zip_safe=True,
+    maintainer="risley developers",
+    maintainer_email="risley@example.org",
+    description="ROS-free optics, solvers and tools of the risley Risley-prism tracker.",
+    license="Apache-2.0",
+    entry_points={
+        "console_scripts": ["risley = risley_core.cli:main"],
+    },
+)

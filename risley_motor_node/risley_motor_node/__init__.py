@@ -1,0 +1,1 @@
+"""risley motor node (ROS 2 wrapper around risley_core)."""

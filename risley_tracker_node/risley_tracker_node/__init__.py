@@ -1,0 +1,1 @@
+"""risley tracker node (ROS 2 wrapper around risley_core)."""
