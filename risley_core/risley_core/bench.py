@@ -1,5 +1,6 @@
 """`risley bench`: time one inverse solve, default and IRM, beside scipy's
-least_squares on the same problem, all measured in this run."""
+least_squares on the same problem, all measured in this run.
+"""
 
 from __future__ import annotations
 

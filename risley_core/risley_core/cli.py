@@ -11,8 +11,9 @@ import argparse
 import json
 import math
 import sys
+from collections.abc import Callable
 from importlib.metadata import entry_points
-from typing import Any, Callable
+from typing import Any
 
 from . import __version__
 from .config import ConfigError, default_config_path, load_parameters, system_from_parameters

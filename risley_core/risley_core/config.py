@@ -33,16 +33,16 @@ class ConfigError(ValueError):
 
 
 def default_config_path() -> Path:
-    """config/risley.yaml of the source tree, else the installed copy."""
+    """config/risley.yaml of the source tree ($RISLEY_ROOT or the working directory),
+    else the copy installed in share/risley_core/config.
+    """
     root = os.environ.get("RISLEY_ROOT")
     candidates = [Path(root) / "config" / "risley.yaml"] if root else []
     candidates.append(Path.cwd() / "config" / "risley.yaml")
-    try:
-        from ament_index_python.packages import get_package_share_directory
-
-        candidates.append(Path(get_package_share_directory("risley_core")) / "config" / "risley.yaml")
-    except Exception:  # noqa: BLE001 - ament_index missing or package not installed
-        pass
+    # Installed layout: <prefix>/lib/python3.X/site-packages/risley_core/config.py and
+    # <prefix>/share/risley_core/config/risley.yaml.
+    for parent in Path(__file__).resolve().parents:
+        candidates.append(parent / "share" / "risley_core" / "config" / "risley.yaml")
     for path in candidates:
         if path.is_file():
             return path
@@ -59,7 +59,8 @@ def _flatten(prefix: str, value: Any, out: dict[str, Any]) -> None:
 
 def load_parameters(path: str | os.PathLike, node_name: str | None = None) -> dict[str, Any]:
     """Flat {dotted name: value} of the file's `/**` section, overlaid by the section
-    of `node_name` when given, as ROS applies them."""
+    of `node_name` when given, as ROS applies them.
+    """
     path = Path(path)
     try:
         document = yaml.safe_load(path.read_text())

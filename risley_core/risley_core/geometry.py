@@ -202,5 +202,5 @@ class System:
 
     @property
     def target_plane_z(self) -> float:
-        """z of the target plane in the prism frame [m]."""
+        """Z of the target plane in the prism frame [m]."""
         return self.prisms.plane_separation + self.target_distance

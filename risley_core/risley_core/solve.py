@@ -210,7 +210,7 @@ class Solver:
         try:
             x, y, z = (float(c) for c in target)
         except (TypeError, ValueError):
-            raise ValueError(f"target {target!r} must be three numbers [x, y, z] in metres")
+            raise ValueError(f"target {target!r} must be three numbers [x, y, z] in metres") from None
         if not all(math.isfinite(c) for c in (x, y, z)):
             raise ValueError(f"target {target!r} must be finite")
         if z <= self.prisms.plane_separation:
@@ -226,6 +226,7 @@ class Solver:
         unwraps it against the current angles.
         """
         x, y, z = self._check_target(target)
+        candidates: tuple[tuple, tuple]
         if method == "irm":
             # IRM converges on one exit point, so each set gets its own iteration; set
             # 2 for (x, y) is the mirror image (y -> -y, angles negated) of set 1 for
@@ -236,11 +237,11 @@ class Solver:
             candidates = (first, second)
         elif method == "exact":
             sets, iterations, residual, status = self._solve_exact(x, y, z)
-            candidates = tuple((angles, iterations, residual, status) for angles in sets)
+            candidates = ((sets[0], iterations, residual, status), (sets[1], iterations, residual, status))
         elif method in ("two-step", "first-order"):
             sets, residual, status, _ = self._solve_two_step(x, y, z, (0.0, 0.0),
                                                              method == "first-order")
-            candidates = tuple((angles, 1, residual, status) for angles in sets)
+            candidates = ((sets[0], 1, residual, status), (sets[1], 1, residual, status))
         else:
             raise ValueError(f"method {method!r} is not one of {', '.join(METHODS)}")
         t1, t2, branch = choose_solution(candidates[0][0], candidates[1][0], current)
@@ -284,7 +285,8 @@ class Solver:
     def _solve_two_step(self, x, y, z, exit_xy, first_order: bool):
         """Aim along the direction from exit point (x, y, D1) to the target.
 
-        Returns (sets, residual, status, exit point (x, y) of the solution)."""
+        Returns (sets, residual, status, exit point (x, y) of the solution).
+        """
         d1 = self.prisms.plane_separation
         dx, dy, dz = x - exit_xy[0], y - exit_xy[1], z - d1
         pitch = math.atan2(math.hypot(dx, dy), dz)
@@ -324,9 +326,10 @@ class Solver:
         """IRM for solution set 1: (angles, iterations, residual, status)."""
         exit_xy = (0.0, 0.0)
         iteration = 0
-        for iteration in range(1, self.max_iterations + 1):
+        while True:
+            iteration += 1
             sets, residual, status, exit_xy = self._solve_two_step(x, y, z, exit_xy, False)
-            if residual <= self.tolerance or status != STATUS_OK:
+            if residual <= self.tolerance or status != STATUS_OK or iteration >= self.max_iterations:
                 break
         if status != STATUS_OK:
             # Outside the annulus the fixed point does not exist: closest pointing.

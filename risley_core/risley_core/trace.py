@@ -147,13 +147,21 @@ def _unit(v) -> tuple[float, float, float]:
 def trace(prisms: PrismPair, theta1: float, theta2: float, distance: float | None = None,
           direction=(0.0, 0.0, 1.0), start=(0.0, 0.0)) -> RayTrace:
     """Trace the ray leaving the camera along `direction` from `start` (x, y on
-    surface 1) with prism angles theta1, theta2 [rad]; M5 at D2 = `distance` [m]."""
+    surface 1) with prism angles theta1, theta2 [rad]; M5 at D2 = `distance` [m].
+    """
     ax, ay, az = _unit(direction)
     z5 = math.nan if distance is None else prisms.plane_separation + float(distance)
-    with np.errstate(invalid="ignore"):
-        out = trace_components(prism_constants(prisms), math.cos(theta1), math.sin(theta1),
-                               math.cos(theta2), math.sin(theta2), ax, ay, az,
-                               float(start[0]), float(start[1]), z5)
+    k = prism_constants(prisms)
+    c1, s1, c2, s2 = math.cos(theta1), math.sin(theta1), math.cos(theta2), math.sin(theta2)
+    mx, my = float(start[0]), float(start[1])
+    try:
+        out = trace_components(k, c1, s1, c2, s2, ax, ay, az, mx, my, z5)
+    except (ZeroDivisionError, ValueError):
+        # A ray that failed (TIR) can divide by zero further on; numpy gives inf/NaN.
+        f = np.float64
+        with np.errstate(invalid="ignore", divide="ignore"):
+            out = trace_components(k, f(c1), f(s1), f(c2), f(s2), f(ax), f(ay), f(az), f(mx),
+                                   f(my), f(z5), ops=ARRAY)
     values = np.array(out[:30], dtype=float)
     status = STATUS_NAMES[int(_status_code(out[30], out[31]))]
     return RayTrace(values[:15].reshape(5, 3), values[15:].reshape(5, 3), status)
@@ -201,7 +209,8 @@ def pixel_ray(camera: Camera, u, v):
 def locate(system: System, pixel, theta1: float, theta2: float,
            distance: float | None = None) -> RayTrace:
     """Image-based inverse ray trace: the target M5 seen at `pixel` (u, v) [px],
-    on the plane at D2 = `distance` (default: the system's)."""
+    on the plane at D2 = `distance` (default: the system's).
+    """
     u, v = (float(c) for c in pixel)
     if not (math.isfinite(u) and math.isfinite(v)):
         raise ValueError(f"pixel {pixel!r} must be finite")
