@@ -19,7 +19,7 @@ from .optics import ARRAY, SCALAR, refract
 
 __all__ = [
     "STATUS_OK", "STATUS_TIR", "STATUS_VIGNETTED", "STATUS_NAMES",
-    "RayTrace", "BatchTrace", "trace", "trace_batch", "pixel_ray", "locate", "locate_batch",
+    "RayTrace", "BatchTrace", "trace", "trace_batch", "pixel_ray", "locate", "locate_batch", "project",
 ]
 
 STATUS_OK = 0
@@ -113,7 +113,8 @@ class RayTrace:
 
 @dataclass(frozen=True)
 class BatchTrace:
-    """N traced rays: `points` and `directions` are (N, 5, 3), `status` (N,) codes."""
+    """Traced rays of any batch shape S: `points`, `directions` are S + (5, 3),
+    `status` S codes."""
 
     points: np.ndarray
     directions: np.ndarray
@@ -121,15 +122,15 @@ class BatchTrace:
 
     @property
     def exit_point(self) -> np.ndarray:
-        return self.points[:, 3]
+        return self.points[..., 3, :]
 
     @property
     def direction(self) -> np.ndarray:
-        return self.directions[:, 4]
+        return self.directions[..., 4, :]
 
     @property
     def target_point(self) -> np.ndarray:
-        return self.points[:, 4]
+        return self.points[..., 4, :]
 
 
 def _status_code(tir, vignetted):
@@ -224,3 +225,47 @@ def locate_batch(system: System, u, v, theta1, theta2, distance=None) -> BatchTr
     a0, m1 = pixel_ray(system.camera, u, v)
     d2 = system.target_distance if distance is None else distance
     return trace_batch(system.prisms, theta1, theta2, d2, directions=a0, starts=m1[..., :2])
+
+
+def project(system: System, point, theta1: float, theta2: float, guess=None,
+            tolerance: float = 1e-6, max_iterations: int = 30):
+    """Pixel (u, v) at which the camera sees `point` [m, prism frame]: the inverse of
+    `locate`, by Newton's method on the pixel (finite-difference Jacobian of 0.5 px).
+
+    Returns None where it does not converge (the point cannot be seen).  `tolerance`
+    is in pixels.
+    """
+    x, y, z = (float(c) for c in point)
+    cam = system.camera
+    k = prism_constants(system.prisms)
+    c1, s1, c2, s2 = math.cos(theta1), math.sin(theta1), math.cos(theta2), math.sin(theta2)
+    f, scale = cam.focal_length, (cam.sensor_to_prism - cam.focal_length) / cam.focal_length
+    cx, cy = cam.principal_point
+
+    def hit(u: float, v: float) -> tuple[float, float]:
+        xm, ym = (u - cx) * cam.pixel_size, (v - cy) * cam.pixel_size
+        norm = math.sqrt(xm * xm + ym * ym + f * f)
+        out = trace_components(k, c1, s1, c2, s2, -ym / norm, xm / norm, f / norm,
+                               -ym * scale, xm * scale, z)
+        return out[12] - x, out[13] - y
+
+    u, v = (cx, cy) if guess is None else (float(guess[0]), float(guess[1]))
+    h = 0.5
+    try:
+        for _ in range(max_iterations):
+            fx, fy = hit(u, v)
+            ax, ay = hit(u + h, v)
+            bx, by = hit(u, v + h)
+            j11, j21 = (ax - fx) / h, (ay - fy) / h
+            j12, j22 = (bx - fx) / h, (by - fy) / h
+            det = j11 * j22 - j12 * j21
+            if det == 0.0 or not math.isfinite(det):
+                return None
+            du = (j22 * fx - j12 * fy) / det
+            dv = (-j21 * fx + j11 * fy) / det
+            u, v = u - du, v - dv
+            if abs(du) < tolerance and abs(dv) < tolerance:
+                return u, v
+    except (ZeroDivisionError, ValueError):
+        return None
+    return None

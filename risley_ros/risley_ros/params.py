@@ -8,6 +8,7 @@ from typing import Any
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 from rclpy.exceptions import InvalidParameterValueException
 from rclpy.node import Node
+
 from risley_core.config import ConfigError, system_from_parameters
 from risley_core.geometry import System
 from risley_core.params import GEOMETRY_SPECS, ParameterError, ParamSpec

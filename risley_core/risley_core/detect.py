@@ -1,0 +1,111 @@
+"""Detection of the white circular marker with a sub-pixel centroid (OpenCV).
+
+Search a region of interest around the last position first, then the whole frame.
+Inside it, pixels brighter than halfway between the local background (median) and
+the brightest pixel form blobs; a blob is the marker only if its area, fill ratio
+(a disc fills pi/4 of its box), aspect ratio and contrast fit, and it does not touch
+the frame border (its centroid would be biased).  The centroid is intensity-weighted
+over the blob grown by two pixels, background subtracted, so anti-aliased edges
+count by their coverage.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+__all__ = ["Detection", "DetectorSettings", "MarkerDetector"]
+
+
+@dataclass(frozen=True)
+class Detection:
+    u: float  # column [px]
+    v: float  # row [px]
+    area: float  # [px]
+    fill_ratio: float  # area / bounding-box area (pi / 4 for a disc)
+    contrast: float  # blob peak minus background [DN]
+
+
+@dataclass(frozen=True)
+class DetectorSettings:
+    min_area: float = 30.0  # [px]
+    max_area: float = 60000.0  # [px]
+    min_fill_ratio: float = 0.6
+    max_aspect_ratio: float = 1.6
+    min_contrast: float = 60.0  # [DN]
+    roi_half_size: int = 160  # [px]
+
+
+class MarkerDetector:
+    def __init__(self, settings: DetectorSettings | None = None):
+        self.settings = settings or DetectorSettings()
+        self._kernel = np.ones((5, 5), np.uint8)
+
+    def detect(self, image: np.ndarray, near=None) -> Detection | None:
+        """The marker in a 2-D intensity image, searched near (u, v) first."""
+        if image.ndim != 2:
+            raise ValueError(f"image must be 2-D (intensity), got shape {image.shape}")
+        if near is not None:
+            h = self.settings.roi_half_size
+            u0, v0 = int(round(near[0])), int(round(near[1]))
+            ua, va = max(0, u0 - h), max(0, v0 - h)
+            ub, vb = min(image.shape[1], u0 + h + 1), min(image.shape[0], v0 + h + 1)
+            if ua < ub and va < vb:
+                found = self._detect_in(image, ua, va, ub, vb, near)
+                if found is not None:
+                    return found
+        return self._detect_in(image, 0, 0, image.shape[1], image.shape[0], near)
+
+    def _detect_in(self, image, ua, va, ub, vb, near) -> Detection | None:
+        s = self.settings
+        roi = image[va:vb, ua:ub]
+        background = float(np.median(roi))
+        peak = float(roi.max())
+        if peak - background < s.min_contrast:
+            return None
+        level = 0.5 * (background + peak)
+        binary = (roi > level).astype(np.uint8)
+        count, labels, stats, _ = cv2.connectedComponentsWithStats(binary, connectivity=8)
+        best = None
+        height, width = image.shape
+        for k in range(1, count):
+            x, y, w, h, area = (int(c) for c in stats[k])
+            if not (s.min_area <= area <= s.max_area):
+                continue
+            fill = area / float(w * h)
+            if fill < s.min_fill_ratio or max(w, h) > s.max_aspect_ratio * min(w, h):
+                continue
+            gx, gy = ua + x, va + y
+            if gx <= 1 or gy <= 1 or gx + w >= width - 1 or gy + h >= height - 1:
+                continue  # touches the frame border: centroid would be biased
+            found = self._centroid(image, labels == k, ua, va, area, fill, background)
+            if found is None or found.contrast < s.min_contrast:
+                continue
+            score: float
+            if near is None:
+                score = -float(area)
+            else:
+                score = math.hypot(found.u - near[0], found.v - near[1])
+            if best is None or score < best[0]:
+                best = (score, found)
+        return None if best is None else best[1]
+
+    def _centroid(self, image, mask, ua, va, area, fill, background) -> Detection | None:
+        ys, xs = np.nonzero(mask)
+        ya, yb = max(0, ys.min() - 3), ys.max() + 4
+        xa, xb = max(0, xs.min() - 3), xs.max() + 4
+        grown = cv2.dilate(mask[ya:yb, xa:xb].astype(np.uint8), self._kernel) > 0
+        patch = image[va + ya:va + yb, ua + xa:ua + xb].astype(np.float64)
+        grown = grown[:patch.shape[0], :patch.shape[1]]
+        weight = np.where(grown, np.clip(patch - background, 0.0, None), 0.0)
+        total = weight.sum()
+        if total <= 0.0:
+            return None
+        rows, cols = np.mgrid[0:patch.shape[0], 0:patch.shape[1]]
+        u = ua + xa + float((weight * cols).sum() / total)
+        v = va + ya + float((weight * rows).sum() / total)
+        contrast = float(patch[grown].max() - background)
+        return Detection(u, v, float(area), fill, contrast)

@@ -1,0 +1,154 @@
+"""Camera images of the target plane seen through the prism pair (the simulator).
+
+Each pixel looks along its inverse-traced ray (`trace.locate_batch`) to the plane at
+D2.  Two levels of exactness:
+
+* the marker (a white disc of diameter `marker_diameter` on the plane) is shaded from
+  an exact per-pixel trace of every pixel in a box around its projection, with
+  analytic edge coverage (anti-aliasing over one pixel footprint);
+* the textured dark background is looked up through plane coordinates traced exactly
+  on a coarse grid (every `grid_step` px) and bilinearly interpolated; its error is
+  irrelevant to tracking and stated by `interpolation_error`.
+
+Sensor noise is Gaussian, `noise_sigma` digital numbers.  No motion blur, no lens
+distortion (the paper's pinhole model).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+from .geometry import System
+from .trace import locate_batch, project
+
+__all__ = ["RenderSettings", "Renderer"]
+
+
+@dataclass(frozen=True)
+class RenderSettings:
+    marker_diameter: float = 0.02  # [m]
+    marker_level: float = 230.0  # [DN]
+    background_level: float = 35.0  # mean [DN]
+    background_contrast: float = 20.0  # texture peak-to-peak-ish [DN]
+    texture_scale: float = 0.01  # feature size of the texture on the plane [m]
+    noise_sigma: float = 2.0  # [DN]
+    grid_step: int = 16  # [px] of the coarse background trace
+    seed: int = 0
+
+
+class Renderer:
+    """Renders mono8 frames of `system` (the true one: model errors go in here)."""
+
+    def __init__(self, system: System, settings: RenderSettings | None = None):
+        self.system = system
+        self.settings = settings or RenderSettings()
+        cam = system.camera
+        s = self.settings
+        if s.grid_step < 1:
+            raise ValueError(f"grid_step = {s.grid_step} must be >= 1 px")
+        self.width, self.height = cam.width, cam.height
+        # Coarse grid reaching past the last pixel, so pixel u sits at index u / step.
+        self._gu = np.arange(0, cam.width + s.grid_step, s.grid_step, dtype=float)
+        self._gv = np.arange(0, cam.height + s.grid_step, s.grid_step, dtype=float)
+        # The background is drawn at half resolution and scaled up: it only has to
+        # look like a textured scene.  Pixel u of the half image is at 2u + 0.5.
+        self._bg_size = ((cam.width + 1) // 2, (cam.height + 1) // 2)
+        uu, vv = np.meshgrid(2.0 * np.arange(self._bg_size[0], dtype=np.float32) + 0.5,
+                             2.0 * np.arange(self._bg_size[1], dtype=np.float32) + 0.5)
+        self._maps = cv2.convertMaps(uu / s.grid_step, vv / s.grid_step, cv2.CV_16SC2)
+        self._rng = np.random.default_rng(s.seed)
+        # A bank of noise larger than the frame; each frame takes a random window.
+        self._noise_bank = self._rng.normal(0.0, s.noise_sigma, (cam.height + 97, cam.width + 89)
+                                            ).astype(np.float32)
+        self._make_texture()
+        # Footprint of one pixel on the plane, for the marker's edge coverage.
+        self._footprint = system.target_distance * cam.pixel_size / cam.focal_length
+
+    def _make_texture(self) -> None:
+        s, d2 = self.settings, self.system.target_distance
+        cam = self.system.camera
+        half_fov = math.atan(0.5 * math.hypot(cam.width, cam.height) * cam.pixel_size / cam.focal_length)
+        self._tex_half = (d2 + self.system.prisms.plane_separation) * math.tan(half_fov + 0.25) + 0.05
+        texel = s.texture_scale / 4.0
+        n = int(min(4096, math.ceil(2 * self._tex_half / texel)))
+        self._texel = 2 * self._tex_half / n
+        rng = np.random.default_rng(s.seed + 1)
+        noise = rng.normal(0.0, 1.0, (n, n)).astype(np.float32)
+        sigma = max(1.0, s.texture_scale / self._texel / 2.0)
+        tex = np.asarray(cv2.GaussianBlur(noise, (0, 0), sigma), dtype=np.float32)
+        gain = s.background_contrast / (4.0 * float(tex.std()) + 1e-12)
+        self._texture = (tex * gain + s.background_level).astype(np.float32)
+
+    def _coarse(self, theta1: float, theta2: float):
+        uu, vv = np.meshgrid(self._gu, self._gv)
+        hits = locate_batch(self.system, uu, vv, theta1, theta2).target_point
+        return hits[..., 0].astype(np.float32), hits[..., 1].astype(np.float32)
+
+    def background_coordinates(self, theta1: float, theta2: float):
+        """Plane (x, y) [m] at the half-resolution background pixels, interpolated
+        from the coarse exact trace: two float32 arrays."""
+        gx, gy = self._coarse(theta1, theta2)
+        x = cv2.remap(gx, self._maps[0], self._maps[1], cv2.INTER_LINEAR)
+        y = cv2.remap(gy, self._maps[0], self._maps[1], cv2.INTER_LINEAR)
+        return x, y
+
+    def interpolation_error(self, theta1: float, theta2: float, samples: int = 2000) -> float:
+        """Largest error of the interpolated background coordinates at random pixels
+        against the exact trace, in pixel footprints (i.e. in pixels)."""
+        gx, gy = self._coarse(theta1, theta2)
+        u = self._rng.uniform(0, self.width - 1, samples).astype(np.float32)
+        v = self._rng.uniform(0, self.height - 1, samples).astype(np.float32)
+        mu, mv = (u / self.settings.grid_step)[None, :], (v / self.settings.grid_step)[None, :]
+        x = cv2.remap(gx, mu, mv, cv2.INTER_LINEAR)[0]
+        y = cv2.remap(gy, mu, mv, cv2.INTER_LINEAR)[0]
+        exact = locate_batch(self.system, u.astype(float), v.astype(float), theta1, theta2).target_point
+        err = np.hypot(x - exact[:, 0], y - exact[:, 1])
+        return float(err.max() / self._footprint)
+
+    def render(self, theta1: float, theta2: float, marker_xy, marker_shift_px=(0.0, 0.0)) -> np.ndarray:
+        """A mono8 frame with prism angles theta1, theta2 [rad] and the marker centred
+        at `marker_xy` [m] on the plane (None: no marker).  `marker_shift_px` moves
+        the marker by that many pixels' footprint (detection-noise injection)."""
+        s = self.settings
+        x, y = self.background_coordinates(theta1, theta2)
+        x += self._tex_half
+        x /= self._texel
+        y += self._tex_half
+        y /= self._texel
+        half = cv2.remap(self._texture, x, y, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REFLECT)
+        frame = np.asarray(cv2.resize(half, (2 * self._bg_size[0], 2 * self._bg_size[1]),
+                                      interpolation=cv2.INTER_LINEAR), dtype=np.float32)
+        frame = frame[:self.height, :self.width]
+        if marker_xy is not None:
+            mx = float(marker_xy[0]) + marker_shift_px[0] * self._footprint
+            my = float(marker_xy[1]) + marker_shift_px[1] * self._footprint
+            self._draw_marker(frame, theta1, theta2, mx, my)
+        if s.noise_sigma > 0:
+            i = int(self._rng.integers(0, self._noise_bank.shape[0] - self.height + 1))
+            j = int(self._rng.integers(0, self._noise_bank.shape[1] - self.width + 1))
+            frame += self._noise_bank[i:i + self.height, j:j + self.width]
+        return np.clip(frame, 0, 255).astype(np.uint8)
+
+    def _draw_marker(self, frame, theta1, theta2, mx, my) -> None:
+        s = self.settings
+        z = self.system.target_plane_z
+        centre = project(self.system, (mx, my, z), theta1, theta2)
+        if centre is None:
+            return
+        radius_px = 0.5 * s.marker_diameter / self._footprint
+        half = int(math.ceil(1.3 * radius_px + 3))
+        u0, v0 = int(round(centre[0])), int(round(centre[1]))
+        ua, ub = max(0, u0 - half), min(self.width, u0 + half + 1)
+        va, vb = max(0, v0 - half), min(self.height, v0 + half + 1)
+        if ua >= ub or va >= vb:
+            return
+        uu, vv = np.meshgrid(np.arange(ua, ub, dtype=float), np.arange(va, vb, dtype=float))
+        hits = locate_batch(self.system, uu, vv, theta1, theta2).target_point
+        dist = np.hypot(hits[..., 0] - mx, hits[..., 1] - my)
+        coverage = np.clip(0.5 + (0.5 * s.marker_diameter - dist) / self._footprint, 0.0, 1.0)
+        box = frame[va:vb, ua:ub]
+        box += (coverage * (s.marker_level - box)).astype(np.float32)

@@ -1,0 +1,282 @@
+"""The tracking law: from a marker detection to a prism command (paper Fig. 8, 16).
+
+Per frame: the marker's pixel and the prism angles at the frame's exposure time give
+the target point on the plane at D2 (`trace.locate`); the solver turns a target
+point into prism angles.  Two modes:
+
+* ``one_shot`` (the static experiment, Sec. 4.1): once the prisms stand still, one
+  adjustment per new target; a target counts as new when its image is more than
+  `new_target_px` from the image centre.
+* ``continuous`` (the dynamic experiment, Sec. 4.2): every frame, the target's
+  velocity on the plane is estimated from the last observations (least-squares line,
+  constant velocity) and sent as feed-forward: the command is the solution for the
+  target at the exposure time, stamped with that time, plus the prism velocities that
+  keep up with the target.  Motors extrapolate the setpoint along the feed-forward
+  (`motion.Reference`), which covers the loop latency.  Velocities beyond the motor
+  limit are clipped and flagged.
+
+Lost target: hold for `lost_hold_time`, then a widening spiral search on the plane
+around the last position for `search_time`, then hold with status ``lost``.
+"""
+
+from __future__ import annotations
+
+import bisect
+import math
+from dataclasses import dataclass, field
+
+from .geometry import System
+from .solve import STATUS_OK, Solver
+from .trace import locate
+
+__all__ = ["TrackerSettings", "Command", "Observation", "Tracker", "AngleHistory"]
+
+STATUS_CODES = {"ok": 0, "blind_zone": 1, "out_of_range": 2, "lost": 3, "searching": 4}
+
+
+@dataclass(frozen=True)
+class TrackerSettings:
+    mode: str = "continuous"  # or "one_shot"
+    method: str = "exact"  # inverse solver
+    max_velocity: float = math.radians(150.0)  # [rad/s] motor limit
+    velocity_window: float = 0.2  # [s] of observations for the velocity estimate
+    maneuver_threshold: float = 0.5e-3  # [m] prediction miss that restarts the estimate
+    feed_forward: bool = True
+    new_target_px: float = 15.0  # one_shot: error that means a new target [px]
+    settle_velocity: float = math.radians(0.5)  # one_shot: prisms at rest below [rad/s]
+    settle_time: float = 0.2  # one_shot: wait at least this after a command [s]
+    lost_hold_time: float = 0.5  # [s]
+    search_time: float = 5.0  # [s]
+    search_radius_rate: float = 0.02  # [m/s] growth of the search spiral
+    search_angular_rate: float = 2.0  # [rad/s] of the search spiral
+
+    def __post_init__(self) -> None:
+        if self.mode not in ("continuous", "one_shot"):
+            raise ValueError(f"tracker mode {self.mode!r} must be 'continuous' or 'one_shot'")
+
+
+@dataclass
+class Command:
+    theta1: float
+    theta2: float
+    omega1: float
+    omega2: float
+    stamp: float  # time the setpoint is valid [s]
+
+
+@dataclass
+class Observation:
+    stamp: float
+    detected: bool
+    u: float = math.nan
+    v: float = math.nan
+    error_u: float = math.nan
+    error_v: float = math.nan
+    error: float = math.nan
+    target_point: tuple[float, float, float] = (math.nan, math.nan, math.nan)
+    status: str = "ok"
+    status_text: str = ""
+    theta1: float = math.nan
+    theta2: float = math.nan
+    command_theta1: float = math.nan
+    command_theta2: float = math.nan
+    iterations: int = 0
+    residual: float = math.nan
+
+    @property
+    def status_code(self) -> int:
+        return STATUS_CODES[self.status]
+
+
+class AngleHistory:
+    """Prism angles over time, to read them at a frame's exposure time."""
+
+    def __init__(self, horizon: float = 2.0):
+        self.horizon = horizon
+        self._t: list[float] = []
+        self._samples: list[tuple[float, float, float, float]] = []
+
+    def add(self, t: float, theta1: float, theta2: float, omega1: float = 0.0, omega2: float = 0.0) -> None:
+        if self._t and t <= self._t[-1]:
+            if t < self._t[-1] - self.horizon:
+                self._t.clear()  # time jumped back (a restarted clock): start over
+                self._samples.clear()
+            else:
+                return
+        self._t.append(t)
+        self._samples.append((theta1, theta2, omega1, omega2))
+        cut = bisect.bisect_left(self._t, t - self.horizon)
+        if cut > 64:
+            del self._t[:cut], self._samples[:cut]
+
+    def at(self, t: float, max_extrapolation: float = 0.05):
+        """(theta1, theta2, omega1, omega2) at time t, linearly interpolated, or
+        extrapolated along the velocity by at most `max_extrapolation` s; None if
+        there is no sample close enough."""
+        if not self._t:
+            return None
+        i = bisect.bisect_left(self._t, t)
+        if i < len(self._t) and self._t[i] == t:
+            return self._samples[i]
+        if 0 < i < len(self._t):
+            t0, t1 = self._t[i - 1], self._t[i]
+            a, b = self._samples[i - 1], self._samples[i]
+            w = (t - t0) / (t1 - t0)
+            return tuple(p + w * (q - p) for p, q in zip(a, b))
+        j = 0 if i == 0 else len(self._t) - 1
+        dt = t - self._t[j]
+        if abs(dt) > max_extrapolation:
+            return None
+        s = self._samples[j]
+        return (s[0] + s[2] * dt, s[1] + s[3] * dt, s[2], s[3])
+
+
+@dataclass
+class _State:
+    history: list[tuple[float, float, float]] = field(default_factory=list)  # (t, x, y)
+    last_seen: float | None = None
+    last_pixel: tuple[float, float] | None = None
+    last_command: Command | None = None
+    adjusted: bool = False  # one_shot: an adjustment for the current target was made
+    waiting_since: float | None = None  # one_shot: exposure stamp of the last command
+
+
+class Tracker:
+    """Turns observations into commands; holds no ROS state."""
+
+    def __init__(self, system: System, solver: Solver | None = None,
+                 settings: TrackerSettings | None = None):
+        self.system = system
+        self.solver = solver or Solver(system.prisms)
+        self.settings = settings or TrackerSettings()
+        self.state = _State()
+        self._z = system.target_plane_z
+
+    @property
+    def predicted_pixel(self):
+        """Where to look for the marker first."""
+        return self.state.last_pixel
+
+    def step(self, stamp: float, detection, angles) -> tuple[Command | None, Observation]:
+        """One frame: `detection` (u, v) or None, `angles` = (theta1, theta2, omega1,
+        omega2) at the exposure time `stamp` [s]."""
+        st, cfg = self.state, self.settings
+        t1, t2, w1, w2 = angles
+        obs = Observation(stamp=stamp, detected=detection is not None, theta1=t1, theta2=t2)
+        current = (st.last_command.theta1, st.last_command.theta2) if st.last_command else (t1, t2)
+        if detection is None:
+            return self._lost(stamp, obs, current)
+        cx, cy = self.system.camera.principal_point
+        u, v = float(detection[0]), float(detection[1])
+        obs.u, obs.v = u, v
+        obs.error_u, obs.error_v = u - cx, v - cy
+        obs.error = math.hypot(obs.error_u, obs.error_v)
+        st.last_pixel = (u, v)
+        st.last_seen = stamp
+        point = locate(self.system, (u, v), t1, t2).target_point
+        obs.target_point = (float(point[0]), float(point[1]), float(point[2]))
+        if len(st.history) >= 2:
+            # A target that turns or starts misses the constant-velocity prediction:
+            # keep only the newest point, so the estimate follows within two frames.
+            vx, vy = self._velocity()
+            t0, x0, y0 = st.history[-1]
+            miss = math.hypot(x0 + vx * (stamp - t0) - point[0], y0 + vy * (stamp - t0) - point[1])
+            if miss > cfg.maneuver_threshold:
+                del st.history[:-1]
+        st.history.append((stamp, obs.target_point[0], obs.target_point[1]))
+        while st.history and st.history[0][0] < stamp - cfg.velocity_window:
+            st.history.pop(0)
+        if cfg.mode == "one_shot":
+            return self._one_shot(stamp, obs, current, (w1, w2))
+        vx, vy = self._velocity() if cfg.feed_forward else (0.0, 0.0)
+        return self._aim(stamp, obs, current, vx, vy), obs
+
+    def _velocity(self) -> tuple[float, float]:
+        h = self.state.history
+        if len(h) < 2:
+            return 0.0, 0.0
+        t0 = h[-1][0]
+        ts = [t - t0 for t, _, _ in h]
+        mt = sum(ts) / len(ts)
+        den = sum((t - mt) ** 2 for t in ts)
+        if den <= 0.0:
+            return 0.0, 0.0
+        mx = sum(x for _, x, _ in h) / len(h)
+        my = sum(y for _, _, y in h) / len(h)
+        vx = sum((t - mt) * (x - mx) for t, (_, x, _) in zip(ts, h)) / den
+        vy = sum((t - mt) * (y - my) for t, (_, _, y) in zip(ts, h)) / den
+        return vx, vy
+
+    def _aim(self, stamp, obs, current, vx, vy) -> Command:
+        """Command pointing at obs.target_point moving at (vx, vy) on the plane."""
+        cfg = self.settings
+        x, y, z = obs.target_point
+        sol = self.solver.solve((x, y, z), current=current, method=cfg.method)
+        w1 = w2 = 0.0
+        if sol.status == STATUS_OK and (vx or vy):
+            dt = 0.01
+            ahead = self.solver.solve((x + vx * dt, y + vy * dt, z), current=(sol.theta1, sol.theta2),
+                                      method=cfg.method)
+            if ahead.status == STATUS_OK:
+                w1, w2 = (ahead.theta1 - sol.theta1) / dt, (ahead.theta2 - sol.theta2) / dt
+        obs.status, obs.iterations, obs.residual = sol.status, sol.iterations, sol.residual
+        fastest = max(abs(w1), abs(w2))
+        if fastest > cfg.max_velocity:
+            scale = cfg.max_velocity / fastest
+            w1, w2 = w1 * scale, w2 * scale
+            obs.status_text = (f"target needs {math.degrees(fastest):.0f} deg/s, motors give "
+                               f"{math.degrees(cfg.max_velocity):.0f} deg/s (restricted region)")
+        if sol.status != STATUS_OK:
+            obs.status_text = f"target unreachable ({sol.status}); pointing at the closest reachable point"
+        command = Command(sol.theta1, sol.theta2, w1, w2, stamp)
+        obs.command_theta1, obs.command_theta2 = command.theta1, command.theta2
+        self.state.last_command = command
+        return command
+
+    def _one_shot(self, stamp, obs, current, omegas):
+        st, cfg = self.state, self.settings
+        moving = max(abs(omegas[0]), abs(omegas[1])) > cfg.settle_velocity
+        if st.waiting_since is not None:
+            # A command was sent: give the motors time to start, then wait for rest.
+            if moving or stamp - st.waiting_since < cfg.settle_time:
+                obs.status_text = "adjusting"
+                return None, obs
+            st.waiting_since = None
+        if moving:
+            obs.status_text = "prisms moving"
+            return None, obs
+        if st.adjusted and obs.error <= cfg.new_target_px:
+            obs.status_text = "holding after one adjustment"
+            return None, obs
+        command = self._aim(stamp, obs, current, 0.0, 0.0)
+        st.adjusted = True
+        st.waiting_since = stamp
+        obs.status_text = obs.status_text or "one adjustment"
+        return command, obs
+
+    def _lost(self, stamp, obs, current):
+        st, cfg = self.state, self.settings
+        if st.last_seen is None or not st.history:
+            obs.status, obs.status_text = "lost", "no marker seen yet"
+            return None, obs
+        since = stamp - st.last_seen
+        _, x0, y0 = st.history[-1]
+        if since <= cfg.lost_hold_time:
+            obs.status, obs.status_text = "lost", f"marker not seen for {since:.2f} s; holding"
+            if st.last_command is None or st.last_command.omega1 or st.last_command.omega2:
+                sol = self.solver.solve((x0, y0, self._z), current=current, method=cfg.method)
+                st.last_command = Command(sol.theta1, sol.theta2, 0.0, 0.0, stamp)
+                return st.last_command, obs
+            return None, obs
+        tau = since - cfg.lost_hold_time
+        if tau <= cfg.search_time:
+            r = cfg.search_radius_rate * tau
+            a = cfg.search_angular_rate * tau
+            sol = self.solver.solve((x0 + r * math.cos(a), y0 + r * math.sin(a), self._z),
+                                    current=current, method=cfg.method)
+            obs.status, obs.status_text = "searching", f"spiral search, radius {r * 1e3:.0f} mm"
+            st.last_command = Command(sol.theta1, sol.theta2, 0.0, 0.0, stamp)
+            obs.command_theta1, obs.command_theta2 = sol.theta1, sol.theta2
+            return st.last_command, obs
+        obs.status, obs.status_text = "lost", f"marker lost for {since:.1f} s; search ended"
+        return None, obs

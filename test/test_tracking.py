@@ -1,0 +1,128 @@
+"""The tracking law closed around the simulated camera and motors (no ROS)."""
+
+import math
+
+import numpy as np
+import pytest
+
+from risley_core.loop import LoopSettings, simulate
+from risley_core.motion import Axis, AxisLimits, Reference, unwrap_near
+from risley_core.solve import Solver
+from risley_core.targets import TargetPath, paper_dynamic_path, paper_static_points
+from risley_core.tracking import AngleHistory, Tracker, TrackerSettings
+
+
+def start_at(system, path):
+    x, y, _ = path.at(0.0)
+    s = Solver(system.prisms).solve((x, y, system.target_plane_z))
+    return (s.theta1, s.theta2)
+
+
+def rmse(values):
+    v = np.asarray(values, float)
+    return float(np.sqrt(np.nanmean(v**2)))
+
+
+def test_dynamic_tracking_at_50_mm_per_s_perfect_model(system):
+    path = TargetPath("waypoints", paper_dynamic_path(), speed=0.05, loop=False, acceleration=0.5)
+    records = simulate(system, system, path,
+                       LoopSettings(duration=path.duration, motor_rate=1000,
+                                    start_angles=start_at(system, path)),
+                       TrackerSettings())
+    errors = [r.error_px for r in records]
+    assert all(r.detected is not None for r in records)
+    assert rmse(errors) < 1.5
+    assert np.nanmedian(errors) < 0.3
+
+
+def test_static_one_shot_makes_one_adjustment_per_target(system):
+    points = paper_static_points(4)
+    path = TargetPath("static", points, dwell=1.5, loop=False)
+    records = simulate(system, system, path,
+                       LoopSettings(duration=path.duration - 0.01, motor_rate=1000,
+                                    start_angles=start_at(system, path)),
+                       TrackerSettings(mode="one_shot"))
+    commands = [(r.stamp, path.at(r.stamp)[2]) for r in records if r.commanded]
+    # One command per target point, and after it the target sits at the centre.
+    assert sorted(i for _, i in commands) == [0, 1, 2, 3]
+    for i in range(4):
+        last = [r.error_px for r in records if path.at(r.stamp)[2] == i][-1]
+        assert last < 0.5
+
+
+def test_tracker_holds_then_searches_then_reports_lost(system):
+    tracker = Tracker(system, settings=TrackerSettings(lost_hold_time=0.5, search_time=1.0))
+    cx, cy = system.camera.principal_point
+    cmd, obs = tracker.step(0.0, (cx + 20, cy), (0.3, -0.4, 0.0, 0.0))
+    assert cmd is not None and obs.status == "ok"
+    _, obs = tracker.step(0.3, None, (0.3, -0.4, 0.0, 0.0))
+    assert obs.status == "lost" and "holding" in obs.status_text
+    cmd, obs = tracker.step(1.0, None, (0.3, -0.4, 0.0, 0.0))
+    assert obs.status == "searching" and cmd is not None
+    cmd, obs = tracker.step(2.0, None, (0.3, -0.4, 0.0, 0.0))
+    assert obs.status == "lost" and "search ended" in obs.status_text and cmd is None
+
+
+def test_unreachable_target_gets_closest_pointing_and_status(system):
+    tracker = Tracker(system)
+    solver = Solver(system.prisms)
+    s = solver.solve((0.0, 0.0, system.target_plane_z))  # blind zone: closest pointing
+    cx, cy = system.camera.principal_point
+    # The marker seen at the image centre with the prisms at that pointing lies on the
+    # blind-zone edge; one seen a little towards the axis is inside the blind zone.
+    _, obs = tracker.step(0.0, (cx, cy), (s.theta1, s.theta2, 0.0, 0.0))
+    assert obs.status in ("ok", "blind_zone")
+    inside = [obs]
+    for du in (-40, 40):
+        for dv in (-40, 40):
+            inside.append(tracker.step(0.1, (cx + du, cy + dv), (s.theta1, s.theta2, 0.0, 0.0))[1])
+    assert any(o.status == "blind_zone" for o in inside)
+    assert all(math.isfinite(o.command_theta1) for o in inside)
+
+
+def test_angle_history_interpolates_and_refuses_to_guess_far(system):
+    h = AngleHistory()
+    h.add(0.0, 0.0, 1.0, 1.0, 0.0)
+    h.add(0.01, 0.01, 1.0, 1.0, 0.0)
+    assert h.at(0.005) == pytest.approx((0.005, 1.0, 1.0, 0.0))
+    assert h.at(0.02) == pytest.approx((0.02, 1.0, 1.0, 0.0))  # 10 ms extrapolation
+    assert h.at(0.5) is None and h.at(-0.5) is None
+
+
+def test_axis_respects_limits_and_reaches_the_setpoint():
+    limits = AxisLimits(math.radians(150), math.radians(3000))
+    axis = Axis(limits)
+    peak = 0.0
+    for _ in range(3000):
+        axis.step(0.001, 2.0)
+        peak = max(peak, abs(axis.velocity))
+    assert peak <= limits.max_velocity + 1e-12
+    assert axis.position == pytest.approx(2.0, abs=1e-4)
+
+
+def test_reference_extrapolates_then_holds():
+    ref = Reference(1.0, 0.5, 10.0, max_extrapolation=0.2)
+    assert ref.at(10.1) == pytest.approx((1.05, 0.5))
+    assert ref.at(11.0) == pytest.approx((1.1, 0.0))
+
+
+def test_unwrap_never_turns_a_full_circle():
+    assert unwrap_near(-math.pi + 0.01, math.pi - 0.01) == pytest.approx(math.pi + 0.01)
+    assert unwrap_near(0.2 + 6 * math.pi, 0.1) == pytest.approx(0.2)
+    assert unwrap_near(math.pi, 0.0) == pytest.approx(-math.pi)  # the tie, one way
+
+
+def test_target_paths_are_continuous_and_documented_modes():
+    path = TargetPath("waypoints", paper_dynamic_path(), speed=0.05, acceleration=0.5, loop=False)
+    ts = np.linspace(0, path.duration, 4000)
+    xy = np.array([path.at(t)[:2] for t in ts])
+    step = np.hypot(*np.diff(xy, axis=0).T)
+    assert step.max() <= 0.05 * (ts[1] - ts[0]) * 1.001  # never faster than `speed`
+    assert path.at(0)[:2] == pytest.approx(paper_dynamic_path()[0])
+    assert path.at(path.duration)[:2] == pytest.approx(paper_dynamic_path()[-1])
+    circle = TargetPath("circle", center=(0.1, 0.0), radius=0.03, speed=0.05)
+    assert math.dist(circle.at(1.234)[:2], (0.1, 0.0)) == pytest.approx(0.03)
+    eight = TargetPath("figure_eight", center=(0.1, 0.0), radius=0.03, speed=0.05)
+    assert eight.at(0.0)[:2] == pytest.approx((0.1, 0.0))
+    with pytest.raises(ValueError, match="target.mode"):
+        TargetPath("zigzag")
