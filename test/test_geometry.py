@@ -5,6 +5,7 @@ from dataclasses import replace
 
 import pytest
 import yaml
+
 from conftest import CONFIG
 from risley_core.config import ConfigError, load_parameters, system_from_parameters
 from risley_core.geometry import Camera, GeometryError, PrismPair, System

@@ -7,6 +7,7 @@ import math
 
 import numpy as np
 import pytest
+
 from risley_core.geometry import PrismPair
 from risley_core.solve import Solver, choose_solution, nearest_equivalent, wrap_to_pi
 from risley_core.trace import trace
