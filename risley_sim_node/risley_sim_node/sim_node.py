@@ -1,16 +1,256 @@
-"""Entry point of the risley sim node.
+"""risley sim node: the camera and the prism motors, simulated.
 
-Skeleton: the node itself is the subject of the node-graph issue (#3).  It exists so
-that the package builds and `ros2 run risley_sim_node sim_node` resolves.
+Renders the target plane through the prism pair at the current prism angles
+(`risley_core.render`), moves the target (`risley_core.targets`), simulates both
+rotation stages (`risley_core.motion`, the same law as the serial device) or leaves
+them to the motor node, and can drive /clock so the graph runs on simulated time.
+
+The simulated bench is the nominal geometry of the parameter file plus the errors
+under `errors.*`, which the tracker is not told of.
+
+Topics: /camera/image_raw, /camera/camera_info (out); /prisms/joint_states (out when
+it simulates the motors, in otherwise); /prisms/command (in); /sim/target (out, the
+true target in the prism frame); /clock (out with sim.publish_clock); /diagnostics.
 """
 
-import sys
+from __future__ import annotations
+
+import math
+import threading
+import time
+from dataclasses import replace
+
+import numpy as np
+from geometry_msgs.msg import PointStamped
+from rclpy.node import Node
+from rclpy.qos import QoSProfile, ReliabilityPolicy
+from rclpy.time import Time
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import CameraInfo, Image, JointState
+
+from risley_core.geometry import Camera, PrismPair, System
+from risley_core.motion import Axis, AxisLimits, Reference, quantize
+from risley_core.params import INF, ParameterError, ParamSpec
+from risley_core.render import Renderer, RenderSettings
+from risley_core.targets import MODES, TargetPath
+from risley_msgs.msg import PrismCommand
+from risley_ros import diagnostics
+from risley_ros.images import numpy_to_image
+from risley_ros.node_main import run
+from risley_ros.params import declare, declare_system
+from risley_ros.topics import camera_info_from, command_is_finite, joint_state, read_joint_state
+
+SPECS = (
+    ParamSpec("sim.camera_rate", 30.0, "camera frame rate", "Hz", 0.1, 500.0),
+    ParamSpec("sim.motor_rate", 200.0, "motor simulation and /prisms/joint_states rate", "Hz", 10.0, 5000.0),
+    ParamSpec("sim.simulate_motors", True, "simulate the motors (false: the motor node drives them)"),
+    ParamSpec("sim.publish_clock", False, "publish /clock and run on simulated time"),
+    ParamSpec("sim.time_scale", 1.0, "simulated seconds per wall second with sim.publish_clock", "",
+              0.01, 100.0),
+    ParamSpec("sim.noise_sigma", 2.0, "sensor noise, standard deviation", "DN", 0.0, 100.0),
+    ParamSpec("sim.seed", 0, "random seed of texture and noise", "", 0, 2**31 - 1),
+    ParamSpec("sim.start_delay", 0.0, "time before the target starts moving", "s", 0.0, 3600.0),
+    ParamSpec("marker.diameter", 0.02, "diameter of the white marker on the target plane", "m", 1e-4, 1.0),
+    ParamSpec("motor.max_velocity_deg", 150.0, "prism speed limit", "deg/s", 1e-3, 1e5),
+    ParamSpec("motor.max_acceleration_deg", 3000.0, "prism acceleration limit", "deg/s^2", 1e-3, 1e7),
+    ParamSpec("motor.encoder_counts", 65536, "encoder counts per turn", "", 16, 2**31 - 1),
+    ParamSpec("motor.initial_angles_deg", [0.0, 0.0], "prism angles at start", "deg", -1e6, 1e6),
+    ParamSpec("target.mode", "waypoints", "target motion", choices=MODES),
+    ParamSpec("target.waypoints", [0.08, -0.05, 0.11, 0.0, 0.08, 0.05],
+              "flat list x1, y1, x2, y2, ... in the prism frame", "m", -100.0, 100.0),
+    ParamSpec("target.speed", 0.05, "target speed along the path", "m/s", 1e-6, 100.0),
+    ParamSpec("target.acceleration", 0.0, "acceleration of waypoint moves (0: instant corners)",
+              "m/s^2", 0.0, 1e4),
+    ParamSpec("target.dwell", 2.0, "time at each point in static mode", "s", 1e-3, 1e6),
+    ParamSpec("target.center", [0.1, 0.0], "centre (x, y) of circle and figure_eight", "m", -100.0, 100.0),
+    ParamSpec("target.radius", 0.03, "radius of circle and figure_eight", "m", 1e-6, 100.0),
+    ParamSpec("target.loop", True, "start the waypoints over after the last one"),
+    # Model errors of the simulated bench, unknown to the tracker (all zero by default).
+    ParamSpec("errors.focal_length", 0.0, "true minus nominal focal length", "m", -0.01, 0.01),
+    ParamSpec("errors.principal_point", [0.0, 0.0], "true minus nominal principal point", "px",
+              -500.0, 500.0),
+    ParamSpec("errors.wedge_angle_deg", 0.0, "true minus nominal wedge angle", "deg", -5.0, 5.0),
+    ParamSpec("errors.refractive_index", 0.0, "true minus nominal refractive index", "", -0.2, 0.2),
+    ParamSpec("errors.plane_separation", 0.0, "true minus nominal D1", "m", -0.05, 0.05),
+    ParamSpec("errors.sensor_to_prism", 0.0, "true minus nominal dt", "m", -0.05, 0.05),
+    ParamSpec("errors.target_distance", 0.0, "true minus nominal D2", "m", -10.0, 10.0),
+    ParamSpec("errors.encoder_offset_deg", [0.0, 0.0], "true prism angle minus encoder reading", "deg",
+              -180.0, 180.0),
+    ParamSpec("errors.detection_noise", 0.0, "random shift of the rendered marker per frame, std",
+              "px", 0.0, 100.0),
+)
 
 
-def main(argv=None) -> int:
-    print("risley_sim_node: not implemented yet (see issue #3)", file=sys.stderr)
-    return 1
+def true_system(nominal: System, p: dict) -> System:
+    """The simulated bench: nominal geometry plus the errors of `p`."""
+    pr, cam = nominal.prisms, nominal.camera
+    prisms = PrismPair(
+        refractive_index=pr.refractive_index + p["errors.refractive_index"],
+        wedge_angle=pr.wedge_angle + math.radians(p["errors.wedge_angle_deg"]),
+        thin_end_thickness=pr.thin_end_thickness,
+        clear_aperture=pr.clear_aperture,
+        plane_separation=pr.plane_separation + p["errors.plane_separation"])
+    pp = p["errors.principal_point"]
+    camera = Camera(
+        focal_length=cam.focal_length + p["errors.focal_length"], pixel_size=cam.pixel_size,
+        width=cam.width, height=cam.height,
+        principal_point=(cam.principal_point[0] + pp[0], cam.principal_point[1] + pp[1]),
+        sensor_to_prism=cam.sensor_to_prism + p["errors.sensor_to_prism"])
+    return replace(nominal, prisms=prisms, camera=camera,
+                   target_distance=nominal.target_distance + p["errors.target_distance"])
+
+
+def target_path(p: dict) -> TargetPath:
+    flat = p["target.waypoints"]
+    if len(flat) % 2 or not flat:
+        raise ParameterError(f"parameter 'target.waypoints' = {flat!r} is not allowed: must be a "
+                             "flat list x1, y1, x2, y2, ... with an even number of values")
+    points = tuple((flat[i], flat[i + 1]) for i in range(0, len(flat), 2))
+    try:
+        return TargetPath(p["target.mode"], points, speed=p["target.speed"], dwell=p["target.dwell"],
+                          center=tuple(p["target.center"]), radius=p["target.radius"],
+                          loop=p["target.loop"], acceleration=p["target.acceleration"])
+    except ValueError as exc:
+        raise ParameterError(str(exc)) from None
+
+
+class SimNode(Node):
+    def __init__(self, **kwargs):
+        super().__init__("sim", **kwargs)
+        nominal = declare_system(self)
+        p = self.p = declare(self, SPECS)
+        try:
+            self.true = true_system(nominal, p)
+        except ValueError as exc:  # the errors make an impossible geometry
+            raise ParameterError(f"errors.*: {exc}") from None
+        self.path = target_path(p)
+        self.renderer = Renderer(self.true, RenderSettings(
+            marker_diameter=p["marker.diameter"], noise_sigma=p["sim.noise_sigma"], seed=p["sim.seed"]))
+        self._rng = np.random.default_rng(p["sim.seed"] + 7)
+        limits = AxisLimits(math.radians(p["motor.max_velocity_deg"]),
+                            math.radians(p["motor.max_acceleration_deg"]))
+        start = [math.radians(a) for a in p["motor.initial_angles_deg"]]
+        self.offsets = [math.radians(a) for a in p["errors.encoder_offset_deg"]]
+        self.axes = [Axis(limits, a) for a in start]  # true prism angles
+        self.refs = [Reference(a, 0.0, -INF) for a in start]
+        self._lock = threading.Lock()
+        self.measured = None  # (t, angles) from the motor node when it drives the motors
+
+        reliable = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
+        self.pub_image = self.create_publisher(Image, "/camera/image_raw", QoSProfile(depth=2))
+        self.pub_info = self.create_publisher(CameraInfo, "/camera/camera_info", reliable)
+        self.pub_target = self.create_publisher(PointStamped, "/sim/target", reliable)
+        self.pub_clock = (self.create_publisher(Clock, "/clock", QoSProfile(depth=10))
+                          if p["sim.publish_clock"] else None)
+        if p["sim.simulate_motors"]:
+            self.pub_joints = self.create_publisher(JointState, "/prisms/joint_states", QoSProfile(depth=50))
+            self.create_subscription(PrismCommand, "/prisms/command", self.on_command, QoSProfile(depth=1))
+        else:
+            self.create_subscription(JointState, "/prisms/joint_states", self.on_joints, QoSProfile(depth=50))
+        self.diag = diagnostics.Diagnostics(self, hardware_id="risley simulator")
+        self.info = camera_info_from(nominal.camera)  # what a calibrated camera would publish
+        self.dt = 1.0 / p["sim.motor_rate"]
+        self.frame_period = 1.0 / p["sim.camera_rate"]
+        self.sim_time = 1.0 if self.pub_clock else None  # simulated clock [s]
+        self.t_prev = None
+        self.t_start = None
+        self.next_frame = None
+        self.frames = 0
+        period = self.dt / p["sim.time_scale"] if self.pub_clock else self.dt
+        self.timer = self.create_timer(period, self.tick)
+        self.get_logger().info(
+            f"simulating {nominal.camera.width}x{nominal.camera.height} px at {p['sim.camera_rate']:g} Hz, "
+            f"motors {'simulated' if p['sim.simulate_motors'] else 'from the motor node'}, "
+            f"target {p['target.mode']}")
+
+    def now(self) -> float:
+        if self.sim_time is not None:
+            return self.sim_time
+        return self.get_clock().now().nanoseconds * 1e-9
+
+    def on_command(self, msg: PrismCommand) -> None:
+        if not command_is_finite(msg):
+            self.get_logger().warning("rejected a /prisms/command with NaN or inf")
+            return
+        stamp = Time.from_msg(msg.header.stamp).nanoseconds * 1e-9
+        with self._lock:
+            # Commands are in encoder angles; the stages move the true angle.
+            self.refs = [Reference(msg.prism1_angle + self.offsets[0], msg.prism1_velocity, stamp),
+                         Reference(msg.prism2_angle + self.offsets[1], msg.prism2_velocity, stamp)]
+
+    def on_joints(self, msg: JointState) -> None:
+        try:
+            angles = read_joint_state(msg)[:2]
+        except ValueError as exc:
+            self.get_logger().warning(f"skipped a joint state: {exc}")
+            return
+        with self._lock:
+            for axis, a, off in zip(self.axes, angles, self.offsets):
+                axis.position = a + off
+
+    def tick(self) -> None:
+        if self.sim_time is not None:
+            self.sim_time += self.dt
+            clock = Clock()
+            clock.clock = _stamp(self.sim_time)
+            self.pub_clock.publish(clock)
+        t = self.now()
+        if self.t_prev is None:
+            self.t_prev, self.t_start, self.next_frame = t, t, t
+        dt, self.t_prev = t - self.t_prev, t
+        with self._lock:
+            if self.p["sim.simulate_motors"] and dt > 0.0:
+                # Integrate the servo in steps of 1 ms at most, whatever the tick rate.
+                n = max(1, math.ceil(dt / 1e-3))
+                for i in range(1, n + 1):
+                    ti = t - dt + dt * i / n
+                    for axis, ref in zip(self.axes, self.refs):
+                        target, ff = ref.at(ti)
+                        axis.step(dt / n, target, ff)
+            angles = [a.position for a in self.axes]
+            velocities = [a.velocity for a in self.axes]
+        stamp = _stamp(t)
+        if self.p["sim.simulate_motors"]:
+            counts = self.p["motor.encoder_counts"]
+            enc = [quantize(a - off, counts) for a, off in zip(angles, self.offsets)]
+            self.pub_joints.publish(joint_state(stamp, enc, velocities))
+        x, y, _ = self.path.at(max(0.0, t - self.t_start - self.p["sim.start_delay"]))
+        point = PointStamped()
+        point.header.stamp, point.header.frame_id = stamp, "prism"
+        point.point.x, point.point.y, point.point.z = x, y, self.true.target_plane_z
+        self.pub_target.publish(point)
+        if t + 1e-9 >= self.next_frame:
+            late = math.ceil((t - self.next_frame) / self.frame_period)
+            self.next_frame += self.frame_period * max(1, late)
+            self.render(stamp, angles, (x, y))
+
+    def render(self, stamp, angles, xy) -> None:
+        start = time.perf_counter()
+        noise = self.p["errors.detection_noise"]
+        shift = tuple(self._rng.normal(0.0, noise, 2)) if noise > 0 else (0.0, 0.0)
+        frame = self.renderer.render(angles[0], angles[1], xy, marker_shift_px=shift)
+        msg = numpy_to_image(frame, "mono8", stamp, "camera")
+        self.info.header.stamp = stamp
+        self.pub_image.publish(msg)
+        self.pub_info.publish(self.info)
+        self.frames += 1
+        elapsed = time.perf_counter() - start
+        if elapsed < self.frame_period:
+            self.diag.set(diagnostics.OK, "rendering", frames=self.frames, render_ms=f"{elapsed * 1e3:.1f}")
+        else:
+            self.diag.set(diagnostics.WARN, "rendering slower than the camera rate", frames=self.frames,
+                          render_ms=f"{elapsed * 1e3:.1f}")
+
+
+def _stamp(t: float):
+    return Time(nanoseconds=int(round(t * 1e9))).to_msg()
+
+
+def main(args=None) -> int:
+    return run(SimNode, args)
 
 
 if __name__ == "__main__":
+    import sys
+
     sys.exit(main())

@@ -1,16 +1,198 @@
-"""Entry point of the risley tracker node.
+"""risley tracker node: marker detection, inverse trace, inverse solve, prism commands.
 
-Skeleton: the node itself is the subject of the node-graph issue (#3).  It exists so
-that the package builds and `ros2 run risley_tracker_node tracker_node` resolves.
+Per frame (paper Fig. 8): detect the marker (`risley_core.detect`), read the prism
+angles at the frame's exposure time from /prisms/joint_states, locate the target on
+the plane at D2 and solve for the prism angles (`risley_core.tracking`), publish
+/prisms/command and /tracker/observation.  Frames are processed by a worker thread
+that always takes the newest frame: when processing cannot keep up, older frames are
+dropped, never queued.
 """
 
-import sys
+from __future__ import annotations
+
+import math
+import threading
+
+from rclpy.node import Node
+from rclpy.qos import QoSProfile, ReliabilityPolicy
+from rclpy.time import Time
+from sensor_msgs.msg import Image, JointState
+
+from risley_core.detect import DetectorSettings, MarkerDetector
+from risley_core.params import ParamSpec
+from risley_core.solve import METHODS, Solver
+from risley_core.tracking import AngleHistory, Tracker, TrackerSettings
+from risley_msgs.msg import PrismCommand, TrackerObservation
+from risley_ros import diagnostics
+from risley_ros.images import ImageError, to_gray
+from risley_ros.node_main import run
+from risley_ros.params import declare, declare_system
+from risley_ros.topics import read_joint_state
+
+SPECS = (
+    ParamSpec("tracker.mode", "continuous", "one_shot: one adjustment per new target (static test); "
+              "continuous: track a moving target", choices=("continuous", "one_shot")),
+    ParamSpec("tracker.method", "exact", "inverse solver", choices=METHODS),
+    ParamSpec("tracker.velocity_window", 0.2, "observations used for the target velocity", "s", 0.0, 10.0),
+    ParamSpec("tracker.maneuver_threshold", 0.5e-3, "prediction miss that restarts the velocity estimate",
+              "m", 1e-6, 1.0),
+    ParamSpec("tracker.feed_forward", True, "send the target's velocity as feed-forward"),
+    ParamSpec("tracker.new_target_px", 15.0, "one_shot: image error that means a new target", "px",
+              0.0, 1e5),
+    ParamSpec("tracker.settle_velocity_deg", 0.5, "one_shot: prisms count as at rest below", "deg/s",
+              0.0, 1e4),
+    ParamSpec("tracker.settle_time", 0.2, "one_shot: wait at least this after a command", "s", 0.0, 60.0),
+    ParamSpec("tracker.lost_hold_time", 0.5, "hold after the marker is lost", "s", 0.0, 3600.0),
+    ParamSpec("tracker.search_time", 5.0, "spiral search after holding", "s", 0.0, 3600.0),
+    ParamSpec("tracker.search_radius_rate", 0.02, "growth of the search spiral", "m/s", 0.0, 10.0),
+    ParamSpec("motor.max_velocity_deg", 150.0, "prism speed limit", "deg/s", 1e-3, 1e5),
+    ParamSpec("solver.tolerance", 1e-7, "boresight miss allowed on the target plane", "m", 1e-12, 1e-2),
+    ParamSpec("solver.max_iterations", 50, "iterations of the inverse solver", "", 1, 10000),
+    ParamSpec("detector.min_area", 30.0, "smallest marker blob", "px", 1.0, 1e7),
+    ParamSpec("detector.max_area", 60000.0, "largest marker blob", "px", 1.0, 1e8),
+    ParamSpec("detector.min_contrast", 60.0, "marker above background", "DN", 1.0, 65535.0),
+    ParamSpec("detector.min_fill_ratio", 0.6, "blob area / box area (a disc: 0.785)", "", 0.0, 1.0),
+    ParamSpec("detector.roi_half_size", 160, "half size of the search window at the last position",
+              "px", 8, 100000),
+)
 
 
-def main(argv=None) -> int:
-    print("risley_tracker_node: not implemented yet (see issue #3)", file=sys.stderr)
-    return 1
+class TrackerNode(Node):
+    def __init__(self, **kwargs):
+        super().__init__("tracker", **kwargs)
+        self.system = declare_system(self)
+        p = declare(self, SPECS)
+        solver = Solver(self.system.prisms, tolerance=p["solver.tolerance"],
+                        max_iterations=p["solver.max_iterations"])
+        self.tracker = Tracker(self.system, solver, TrackerSettings(
+            mode=p["tracker.mode"], method=p["tracker.method"],
+            max_velocity=math.radians(p["motor.max_velocity_deg"]),
+            velocity_window=p["tracker.velocity_window"],
+            maneuver_threshold=p["tracker.maneuver_threshold"],
+            feed_forward=p["tracker.feed_forward"], new_target_px=p["tracker.new_target_px"],
+            settle_velocity=math.radians(p["tracker.settle_velocity_deg"]),
+            settle_time=p["tracker.settle_time"], lost_hold_time=p["tracker.lost_hold_time"],
+            search_time=p["tracker.search_time"], search_radius_rate=p["tracker.search_radius_rate"]))
+        self.detector = MarkerDetector(DetectorSettings(
+            min_area=p["detector.min_area"], max_area=p["detector.max_area"],
+            min_contrast=p["detector.min_contrast"], min_fill_ratio=p["detector.min_fill_ratio"],
+            roi_half_size=p["detector.roi_half_size"]))
+        self.angles = AngleHistory()
+        self._angles_lock = threading.Lock()
+        self.pub_command = self.create_publisher(
+            PrismCommand, "/prisms/command", QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE))
+        self.pub_obs = self.create_publisher(TrackerObservation, "/tracker/observation", QoSProfile(depth=10))
+        # Reliable, keep-last 2: best-effort loses most 1.4 MB frames between processes
+        # (fragmented samples); the worker still drops old frames rather than queueing.
+        self.create_subscription(Image, "/camera/image_raw", self.on_image, QoSProfile(depth=2))
+        self.create_subscription(JointState, "/prisms/joint_states", self.on_joints, QoSProfile(depth=50))
+        self.diag = diagnostics.Diagnostics(self, hardware_id="risley tracker")
+        self.frames = self.dropped = self.skipped = 0
+        self._frame = None
+        self._wake = threading.Condition()
+        self._stop = threading.Event()
+        self._worker = threading.Thread(target=self._work, name="tracker_worker", daemon=True)
+        self._worker.start()
+        self.get_logger().info(f"tracking in {p['tracker.mode']} mode with the {p['tracker.method']} solver")
+
+    # -- callbacks: never block ----------------------------------------------------
+    def on_joints(self, msg: JointState) -> None:
+        try:
+            values = read_joint_state(msg)
+        except ValueError as exc:
+            self.get_logger().warning(f"skipped a joint state: {exc}", throttle_duration_sec=2.0)
+            return
+        with self._angles_lock:
+            self.angles.add(Time.from_msg(msg.header.stamp).nanoseconds * 1e-9, *values)
+
+    def on_image(self, msg: Image) -> None:
+        cam = self.system.camera
+        if (msg.width, msg.height) != (cam.width, cam.height):
+            self._skip(f"image of {msg.width}x{msg.height} px, camera.width/height say "
+                       f"{cam.width}x{cam.height}")
+            return
+        with self._wake:
+            if self._frame is not None:
+                self.dropped += 1  # the worker is behind: the newest frame wins
+            self._frame = msg
+            self._wake.notify()
+
+    def _skip(self, reason: str) -> None:
+        self.skipped += 1
+        self.get_logger().warning(f"skipped a frame: {reason}", throttle_duration_sec=2.0)
+        self.diag.set(diagnostics.WARN, f"skipping frames: {reason}", skipped=self.skipped)
+
+    # -- the worker ------------------------------------------------------------------
+    def _work(self) -> None:
+        while not self._stop.is_set():
+            with self._wake:
+                while self._frame is None and not self._stop.is_set():
+                    self._wake.wait(0.2)
+                msg, self._frame = self._frame, None
+            if msg is not None:
+                try:
+                    self.process(msg)
+                except Exception as exc:  # noqa: BLE001 - one bad frame must not stop tracking
+                    self.get_logger().error(f"frame failed: {type(exc).__name__}: {exc}")
+
+    def process(self, msg: Image) -> None:
+        try:
+            gray = to_gray(msg)
+        except ImageError as exc:
+            self._skip(str(exc))
+            return
+        stamp = Time.from_msg(msg.header.stamp).nanoseconds * 1e-9
+        with self._angles_lock:
+            angles = self.angles.at(stamp)
+        if angles is None:
+            self._skip("no prism angles at the frame's exposure time (is /prisms/joint_states published?)")
+            return
+        found = self.detector.detect(gray, near=self.tracker.predicted_pixel)
+        command, obs = self.tracker.step(stamp, None if found is None else (found.u, found.v), angles)
+        if command is not None:
+            out = PrismCommand()
+            out.header.stamp = msg.header.stamp
+            out.header.frame_id = "prism"
+            out.prism1_angle, out.prism2_angle = command.theta1, command.theta2
+            out.prism1_velocity, out.prism2_velocity = command.omega1, command.omega2
+            self.pub_command.publish(out)
+        self.frames += 1
+        latency = self.get_clock().now().nanoseconds * 1e-9 - stamp
+        self.pub_obs.publish(observation_message(obs, msg.header.stamp, latency))
+        self.diag.set(diagnostics.OK if obs.status == "ok" else diagnostics.WARN,
+                      obs.status_text or obs.status, frames=self.frames, dropped=self.dropped,
+                      latency_ms=f"{latency * 1e3:.1f}", error_px=f"{obs.error:.2f}")
+
+    def close(self) -> None:
+        self._stop.set()
+        with self._wake:
+            self._wake.notify()
+        self._worker.join(timeout=2.0)
+
+
+def observation_message(obs, stamp, latency: float) -> TrackerObservation:
+    msg = TrackerObservation()
+    msg.header.stamp = stamp
+    msg.header.frame_id = "camera"
+    msg.detected = obs.detected
+    msg.u, msg.v = obs.u, obs.v
+    msg.error_u, msg.error_v, msg.error = obs.error_u, obs.error_v, obs.error
+    msg.target_point.x, msg.target_point.y, msg.target_point.z = obs.target_point
+    msg.status = obs.status_code
+    msg.status_text = obs.status_text or obs.status
+    msg.prism1_angle, msg.prism2_angle = obs.theta1, obs.theta2
+    msg.command_prism1_angle, msg.command_prism2_angle = obs.command_theta1, obs.command_theta2
+    msg.solver_iterations = int(obs.iterations)
+    msg.solver_residual = float(obs.residual)
+    msg.latency = float(latency)
+    return msg
+
+
+def main(args=None) -> int:
+    return run(TrackerNode, args)
 
 
 if __name__ == "__main__":
+    import sys
+
     sys.exit(main())

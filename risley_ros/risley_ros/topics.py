@@ -1,0 +1,58 @@
+"""Message helpers shared by the nodes: joint states, camera info, checks."""
+
+from __future__ import annotations
+
+import math
+
+from sensor_msgs.msg import CameraInfo, JointState
+
+from risley_core.geometry import Camera
+
+JOINTS = ("prism1", "prism2")
+
+
+def joint_state(stamp, positions, velocities) -> JointState:
+    """/prisms/joint_states message: joints prism1, prism2 [rad, rad/s]."""
+    msg = JointState()
+    msg.header.stamp = stamp
+    msg.name = list(JOINTS)
+    msg.position = [float(a) for a in positions]
+    msg.velocity = [float(w) for w in velocities]
+    return msg
+
+
+def read_joint_state(msg: JointState):
+    """(theta1, theta2, omega1, omega2) from a JointState, or raise ValueError saying
+    what is wrong (missing joints, NaN)."""
+    try:
+        i, j = msg.name.index(JOINTS[0]), msg.name.index(JOINTS[1])
+        positions = (msg.position[i], msg.position[j])
+    except (ValueError, IndexError):
+        raise ValueError(f"joint_states must name {JOINTS[0]} and {JOINTS[1]} with positions, "
+                         f"got names {list(msg.name)}") from None
+    velocities = (msg.velocity[i], msg.velocity[j]) if len(msg.velocity) > max(i, j) else (0.0, 0.0)
+    values = positions + velocities
+    if not all(math.isfinite(v) for v in values):
+        raise ValueError(f"joint_states hold a non-finite value: {values}")
+    return values
+
+
+def command_is_finite(msg) -> bool:
+    return all(math.isfinite(v) for v in (msg.prism1_angle, msg.prism2_angle,
+                                          msg.prism1_velocity, msg.prism2_velocity))
+
+
+def camera_info_from(camera: Camera, frame_id: str = "camera") -> CameraInfo:
+    """CameraInfo of the pinhole camera: K from f / pixel size and the principal point,
+    no distortion (the paper's model)."""
+    fx = camera.focal_length / camera.pixel_size
+    cx, cy = camera.principal_point
+    info = CameraInfo()
+    info.header.frame_id = frame_id
+    info.width, info.height = camera.width, camera.height
+    info.distortion_model = "plumb_bob"
+    info.d = [0.0] * 5
+    info.k = [fx, 0.0, cx, 0.0, fx, cy, 0.0, 0.0, 1.0]
+    info.r = [1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0]
+    info.p = [fx, 0.0, cx, 0.0, 0.0, fx, cy, 0.0, 0.0, 0.0, 1.0, 0.0]
+    return info
