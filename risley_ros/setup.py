@@ -23,6 +23,7 @@ setup(
         "risley.commands": [
             "launch = risley_ros.launcher:register",
             "record = risley_ros.recorder:register",
+            "experiment = risley_ros.experiment:register",
         ],
     },
 )

@@ -204,3 +204,30 @@ class System:
     def target_plane_z(self) -> float:
         """Z of the target plane in the prism frame [m]."""
         return self.prisms.plane_separation + self.target_distance
+
+
+def perturbed(system: System, *, focal_length: float = 0.0, principal_point=(0.0, 0.0),
+              wedge_angle: float = 0.0, refractive_index: float = 0.0, plane_separation: float = 0.0,
+              sensor_to_prism: float = 0.0, target_distance: float = 0.0) -> System:
+    """`system` with each named quantity changed by the given amount (SI, rad): the
+    true bench of a simulation whose nominal model is `system`."""
+    pr, cam = system.prisms, system.camera
+    prisms = PrismPair(pr.refractive_index + refractive_index, pr.wedge_angle + wedge_angle,
+                       pr.thin_end_thickness, pr.clear_aperture, pr.plane_separation + plane_separation)
+    cx, cy = cam.principal_point
+    camera = Camera(cam.focal_length + focal_length, cam.pixel_size, cam.width, cam.height,
+                    (cx + principal_point[0], cy + principal_point[1]), cam.sensor_to_prism + sensor_to_prism)
+    return System(prisms, camera, system.target_distance + target_distance)
+
+
+def perturbed_from_parameters(system: System, params: dict) -> System:
+    """`perturbed` with the simulator's `errors.*` parameters (missing ones are 0)."""
+    get = params.get
+    return perturbed(
+        system, focal_length=get("errors.focal_length", 0.0),
+        principal_point=tuple(get("errors.principal_point", (0.0, 0.0))),
+        wedge_angle=math.radians(get("errors.wedge_angle_deg", 0.0)),
+        refractive_index=get("errors.refractive_index", 0.0),
+        plane_separation=get("errors.plane_separation", 0.0),
+        sensor_to_prism=get("errors.sensor_to_prism", 0.0),
+        target_distance=get("errors.target_distance", 0.0))

@@ -18,7 +18,6 @@ from __future__ import annotations
 import math
 import threading
 import time
-from dataclasses import replace
 
 import numpy as np
 from geometry_msgs.msg import PointStamped
@@ -28,7 +27,7 @@ from rclpy.time import Time
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import CameraInfo, Image, JointState
 
-from risley_core.geometry import Camera, PrismPair, System
+from risley_core.geometry import perturbed_from_parameters
 from risley_core.motion import Axis, AxisLimits, Reference, quantize
 from risley_core.params import INF, ParameterError, ParamSpec
 from risley_core.render import Renderer, RenderSettings
@@ -81,25 +80,6 @@ SPECS = (
 )
 
 
-def true_system(nominal: System, p: dict) -> System:
-    """The simulated bench: nominal geometry plus the errors of `p`."""
-    pr, cam = nominal.prisms, nominal.camera
-    prisms = PrismPair(
-        refractive_index=pr.refractive_index + p["errors.refractive_index"],
-        wedge_angle=pr.wedge_angle + math.radians(p["errors.wedge_angle_deg"]),
-        thin_end_thickness=pr.thin_end_thickness,
-        clear_aperture=pr.clear_aperture,
-        plane_separation=pr.plane_separation + p["errors.plane_separation"])
-    pp = p["errors.principal_point"]
-    camera = Camera(
-        focal_length=cam.focal_length + p["errors.focal_length"], pixel_size=cam.pixel_size,
-        width=cam.width, height=cam.height,
-        principal_point=(cam.principal_point[0] + pp[0], cam.principal_point[1] + pp[1]),
-        sensor_to_prism=cam.sensor_to_prism + p["errors.sensor_to_prism"])
-    return replace(nominal, prisms=prisms, camera=camera,
-                   target_distance=nominal.target_distance + p["errors.target_distance"])
-
-
 def target_path(p: dict) -> TargetPath:
     flat = p["target.waypoints"]
     if len(flat) % 2 or not flat:
@@ -120,7 +100,7 @@ class SimNode(Node):
         nominal = declare_system(self)
         p = self.p = declare(self, SPECS)
         try:
-            self.true = true_system(nominal, p)
+            self.true = perturbed_from_parameters(nominal, p)
         except ValueError as exc:  # the errors make an impossible geometry
             raise ParameterError(f"errors.*: {exc}") from None
         self.path = target_path(p)
@@ -214,12 +194,13 @@ class SimNode(Node):
             counts = self.p["motor.encoder_counts"]
             enc = [quantize(a - off, counts) for a, off in zip(angles, self.offsets)]
             self.pub_joints.publish(joint_state(stamp, enc, velocities))
-        x, y, _ = self.path.at(max(0.0, t - self.t_start - self.p["sim.start_delay"]))
-        point = PointStamped()
-        point.header.stamp, point.header.frame_id = stamp, "prism"
-        point.point.x, point.point.y, point.point.z = x, y, self.true.target_plane_z
-        self.pub_target.publish(point)
         if t + 1e-9 >= self.next_frame:
+            # The truth goes out with each frame, under the frame's stamp.
+            x, y, _ = self.path.at(max(0.0, t - self.t_start - self.p["sim.start_delay"]))
+            point = PointStamped()
+            point.header.stamp, point.header.frame_id = stamp, "prism"
+            point.point.x, point.point.y, point.point.z = x, y, self.true.target_plane_z
+            self.pub_target.publish(point)
             late = math.ceil((t - self.next_frame) / self.frame_period)
             self.next_frame += self.frame_period * max(1, late)
             self.render(stamp, angles, (x, y))

@@ -1,0 +1,299 @@
+"""`risley experiment`: the paper's Sec. 4 experiments through the node graph.
+
+Each run starts the `sim` graph (sim node + tracker node, separate processes over DDS
+on loopback) with a parameter overlay, listens to /tracker/observation, /sim/target
+and /prisms/joint_states, records them to a rosbag2 MCAP bag, then scores it
+(`risley_core.evaluation`):
+
+* static (Sec. 4.1): 35 target points, the tracker in one_shot mode (one adjustment
+  per new target); the deviation after the adjustment, RMSE beside the paper's 4.01 px;
+* dynamic (Sec. 4.2): the path Q1 -> Q2 -> Q3 -> Q4 (shifted into the tracking region,
+  see `risley_core.targets.PAPER_PATH_OFFSET`) at 50 mm/s and 200 mm/s, the tracker in
+  continuous mode; RMSE over the frames beside the paper's 8.49 px.
+
+Each once with the perfect model and once with the calibration errors of
+`REALISTIC_ERRORS` injected into the simulated bench.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import threading
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import yaml
+
+from risley_core.config import load_parameters, system_from_parameters
+from risley_core.evaluation import Row, dynamic_errors, plot_dynamic, plot_static, rmse, static_point_errors
+from risley_core.geometry import perturbed_from_parameters
+from risley_core.solve import Solver
+from risley_core.targets import PAPER_PATH_OFFSET, TargetPath, paper_dynamic_path, paper_static_points
+from risley_core.trace import project
+from risley_ros.launcher import Graph
+
+# Calibration errors a real bench of the paper's kind has after a careful but ordinary
+# calibration (values in the units of the sim's errors.* parameters).
+REALISTIC_ERRORS = {
+    "errors.focal_length": 0.048e-3,  # +0.3 % of f = 16 mm (intrinsic calibration)
+    "errors.principal_point": [2.0, -1.5],  # px (intrinsic calibration)
+    "errors.wedge_angle_deg": 0.03,  # about 2 arcmin, within a +-3' wedge tolerance
+    "errors.refractive_index": 0.001,  # glass melt tolerance
+    "errors.plane_separation": 0.3e-3,  # D1 assembly
+    "errors.sensor_to_prism": 0.5e-3,  # dt, camera-to-prism mounting
+    "errors.target_distance": 2.0e-3,  # D2 of the manipulator's plane
+    "errors.encoder_offset_deg": [0.05, -0.04],  # encoder zero of each stage
+    "errors.detection_noise": 0.1,  # px per frame
+}
+
+PAPER_STATIC_RMSE = 4.0058
+PAPER_DYNAMIC_RMSE = 8.487
+
+
+@dataclass
+class Run:
+    name: str
+    kind: str  # static | dynamic
+    overlay: dict
+    path: TargetPath
+    start_delay: float
+    errors: dict
+
+
+class Listener:
+    """Collects what the experiment scores, in the experiment's own process."""
+
+    def __init__(self, bag_path: Path | None):
+        import rclpy
+        from geometry_msgs.msg import PointStamped
+        from rclpy.executors import SingleThreadedExecutor
+        from rclpy.qos import QoSProfile
+        from sensor_msgs.msg import JointState
+
+        from risley_msgs.msg import TrackerObservation
+
+        self.context = rclpy.Context()
+        rclpy.init(context=self.context)
+        self.node = rclpy.create_node("risley_experiment", context=self.context)
+        self.observations: list = []
+        self.targets: dict[int, tuple[float, float, float]] = {}
+        self.joints: dict[int, tuple[float, float]] = {}
+        self.first_target_stamp: float | None = None
+        q = QoSProfile(depth=200)
+        self.node.create_subscription(TrackerObservation, "/tracker/observation", self._obs, q)
+        self.node.create_subscription(PointStamped, "/sim/target", self._target, q)
+        self.node.create_subscription(JointState, "/prisms/joint_states", self._joints, q)
+        self.recorder = None
+        if bag_path is not None:
+            try:
+                from risley_ros.recorder import BagRecorder
+
+                self.recorder = BagRecorder(self.node, bag_path, ["/tracker/observation", "/sim/target",
+                                                                  "/prisms/joint_states", "/prisms/command",
+                                                                  "/diagnostics"])
+            except ImportError as exc:
+                self.node.get_logger().warning(f"no bag: {exc}")
+        self.executor = SingleThreadedExecutor(context=self.context)
+        self.executor.add_node(self.node)
+        self._thread = threading.Thread(target=self._spin, daemon=True)
+        self._stop = threading.Event()
+        self._thread.start()
+
+    def _spin(self) -> None:
+        while not self._stop.is_set():
+            self.executor.spin_once(timeout_sec=0.05)
+
+    @staticmethod
+    def _ns(stamp) -> int:
+        return stamp.sec * 1_000_000_000 + stamp.nanosec
+
+    def _obs(self, m) -> None:
+        self.observations.append(m)
+
+    def _target(self, m) -> None:
+        ns = self._ns(m.header.stamp)
+        if self.first_target_stamp is None:
+            self.first_target_stamp = ns * 1e-9
+        self.targets[ns] = (m.point.x, m.point.y, m.point.z)
+
+    def _joints(self, m) -> None:
+        if len(m.position) >= 2:
+            self.joints[self._ns(m.header.stamp)] = (m.position[0], m.position[1])
+
+    def close(self) -> None:
+        self._stop.set()
+        self._thread.join(timeout=2.0)
+        if self.recorder is not None:
+            self.recorder.close()
+        self.executor.shutdown()
+        self.node.destroy_node()
+        self.context.try_shutdown()
+
+
+def _rows(listener: Listener, true_system, offsets, nominal_pp) -> list[Row]:
+    rows = []
+    for m in listener.observations:
+        ns = Listener._ns(m.header.stamp)
+        truth = (math.nan, math.nan)
+        target, enc = listener.targets.get(ns), listener.joints.get(ns)
+        if target is not None and enc is not None:
+            pix = project(true_system, target, enc[0] + offsets[0], enc[1] + offsets[1])
+            if pix is not None:
+                truth = (pix[0] - nominal_pp[0], pix[1] - nominal_pp[1])
+        rows.append(Row(ns * 1e-9, m.detected, m.error_u, m.error_v, m.status_text, *truth))
+    return rows
+
+
+def _overlay_for(run: Run, params_path: Path) -> None:
+    params = {**run.overlay, **run.errors}
+    tree: dict = {}
+    for key, value in params.items():
+        node = tree
+        *parents, leaf = key.split(".")
+        for p in parents:
+            node = node.setdefault(p, {})
+        node[leaf] = value
+    params_path.write_text(yaml.safe_dump({"/**": {"ros__parameters": tree}}, sort_keys=False))
+
+
+def build_runs(config: Path, quick: bool) -> list[Run]:
+    system = system_from_parameters(load_parameters(config))
+    solver = Solver(system.prisms)
+    z = system.target_plane_z
+    count = 8 if quick else 35
+    points = sorted(paper_static_points(count), key=lambda p: math.atan2(p[1], p[0]))
+    dwell = 1.5
+    static_path = TargetPath("static", tuple(points), dwell=dwell, loop=False)
+    runs = []
+    for label, errors in (("perfect", {}), ("realistic", REALISTIC_ERRORS)):
+        runs.append(Run(f"static-{label}", "static", {
+            "tracker.mode": "one_shot", "target.mode": "static",
+            "target.waypoints": [c for p in points for c in p], "target.dwell": dwell,
+            "target.loop": False, "sim.start_delay": 2.0,
+            "motor.initial_angles_deg": [0.0, 180.0]}, static_path, 2.0, errors))
+        speeds = (0.05,) if quick else (0.05, 0.2)
+        corners = ((0.5,) if label == "realistic" or quick else (0.5, 0.0))
+        for speed in speeds:
+            for accel in corners:
+                path = TargetPath("waypoints", paper_dynamic_path(), speed=speed, loop=False,
+                                  acceleration=accel)
+                x, y, _ = path.at(0.0)
+                start = solver.solve((x, y, z))
+                suffix = "" if accel else "-instant-corners"
+                runs.append(Run(f"dynamic-{int(speed * 1000)}mm-{label}{suffix}", "dynamic", {
+                    "tracker.mode": "continuous", "target.mode": "waypoints",
+                    "target.waypoints": [c for p in paper_dynamic_path() for c in p],
+                    "target.speed": speed, "target.acceleration": accel, "target.loop": False,
+                    "sim.start_delay": 2.0,
+                    "motor.initial_angles_deg": [math.degrees(start.theta1), math.degrees(start.theta2)]},
+                    path, 2.0, errors))
+    return runs
+
+
+def execute(run: Run, config: Path, out: Path, echo: bool) -> dict:
+    run_dir = out / run.name
+    run_dir.mkdir(parents=True, exist_ok=True)
+    overlay = run_dir / "params.yaml"
+    _overlay_for(run, overlay)
+    params = load_parameters(config)
+    nominal = system_from_parameters(params)
+    truth = perturbed_from_parameters(nominal, run.errors)  # the sim's own error model
+    offsets = [math.radians(a) for a in run.errors.get("errors.encoder_offset_deg", (0.0, 0.0))]
+    listener = Listener(run_dir / "bag")
+    graph = Graph("sim", [str(config), str(overlay)], echo=echo, log_dir=str(run_dir / "logs"))
+    try:
+        deadline = time.monotonic() + 30.0
+        while listener.first_target_stamp is None and time.monotonic() < deadline:
+            if graph.failed():
+                raise RuntimeError(f"{graph.failed()[0].name} exited; see {run_dir / 'logs'}")
+            time.sleep(0.05)
+        if listener.first_target_stamp is None:
+            raise RuntimeError("the sim did not start within 30 s")
+        t0 = listener.first_target_stamp + run.start_delay
+        end = t0 + run.path.duration + (0.0 if run.kind == "static" else 0.5)
+        while listener.targets and max(listener.targets) * 1e-9 < end + 0.3:
+            if graph.failed():
+                raise RuntimeError(f"{graph.failed()[0].name} exited; see {run_dir / 'logs'}")
+            time.sleep(0.1)
+    finally:
+        graph.stop()
+        listener.close()
+    rows = _rows(listener, truth, offsets, nominal.camera.principal_point)
+    result: dict = {"name": run.name, "kind": run.kind, "frames": len(rows)}
+    if run.kind == "static":
+        count = len(run.path.waypoints)
+        points = static_point_errors(rows, t0, run.path.dwell, count)
+        good = [p for p in points if p is not None]
+        result.update(points=points, reached=len(good), count=count,
+                      rmse=rmse(math.hypot(*p) for p in good))
+    else:
+        errors = dynamic_errors(rows, t0, end)
+        stamps = [r.stamp - t0 for r in rows if t0 <= r.stamp <= end]
+        truth_e = [math.hypot(r.truth_u, r.truth_v) for r in rows if t0 <= r.stamp <= end]
+        result.update(rmse=rmse(errors), truth_rmse=rmse(truth_e), missed=int(sum(map(math.isnan, errors))),
+                      max=float(max((e for e in errors if e == e), default=math.nan)),
+                      series=[stamps, [float(e) for e in errors]])
+    (run_dir / "result.json").write_text(json.dumps(result, indent=1))
+    return result
+
+
+def main(args) -> int:
+    config = Path(args.config or "config/risley.yaml")
+    out = Path(args.output)
+    out.mkdir(parents=True, exist_ok=True)
+    runs = build_runs(config, args.quick)
+    if args.only:
+        runs = [r for r in runs if any(key in r.name for key in args.only)]
+    print(f"risley experiment: {len(runs)} runs through the sim graph; output in {out.resolve()}")
+    ox, oy = PAPER_PATH_OFFSET
+    print(f"dynamic path: the paper's Q1..Q4 shifted by ({ox * 1e3:+.0f}, {oy * 1e3:+.0f}) mm into the "
+          "tracking region")
+    results = []
+    for i, run in enumerate(runs, 1):
+        print(f"[{i}/{len(runs)}] {run.name} ({run.path.duration + run.start_delay:.0f} s) ...", flush=True)
+        result = execute(run, config, out, args.verbose)
+        results.append(result)
+        extra = (f"{result['reached']}/{result['count']} points" if run.kind == "static"
+                 else f"max {result['max']:.2f} px, truth RMSE {result['truth_rmse']:.2f} px, "
+                      f"{result['missed']} frames without detection")
+        print(f"      RMSE {result['rmse']:.3f} px ({extra})", flush=True)
+    _report(results, out)
+    return 0
+
+
+def _report(results: list[dict], out: Path) -> None:
+    static = {r["name"].removeprefix("static-"): r["points"] for r in results if r["kind"] == "static"}
+    if static:
+        plot_static(static, out / "fig15_static_errors.png", PAPER_STATIC_RMSE)
+    dynamic = {r["name"].removeprefix("dynamic-"): (r["series"][0], r["series"][1])
+               for r in results if r["kind"] == "dynamic"}
+    if dynamic:
+        import numpy as np
+
+        plot_dynamic({k: (np.asarray(t), np.asarray(e)) for k, (t, e) in dynamic.items()},
+                     out / "fig18_dynamic_errors.png", PAPER_DYNAMIC_RMSE)
+    lines = ["", f"{'run':<40} {'RMSE [px]':>10} {'paper [px]':>11}"]
+    for r in results:
+        paper = PAPER_STATIC_RMSE if r["kind"] == "static" else PAPER_DYNAMIC_RMSE
+        lines.append(f"{r['name']:<40} {r['rmse']:>10.3f} {paper:>11.2f}")
+    lines.append("")
+    lines.append(f"figures: {out / 'fig15_static_errors.png'}, {out / 'fig18_dynamic_errors.png'}")
+    lines.append(f"bags and logs: {out}/<run>/bag, {out}/<run>/logs")
+    text = "\n".join(lines)
+    print(text)
+    (out / "summary.txt").write_text(text + "\n")
+    summary = [{k: v for k, v in r.items() if k not in ("series", "points")} for r in results]
+    (out / "summary.json").write_text(json.dumps(summary, indent=1))
+
+
+def register(sub) -> None:
+    p = sub.add_parser("experiment", help="the paper's static and dynamic tests through the sim graph",
+                       description=__doc__)
+    p.add_argument("--config", default=None, help="parameter file (default config/risley.yaml)")
+    p.add_argument("--output", default="output/experiment", help="output folder")
+    p.add_argument("--quick", action="store_true", help="8 static points and 50 mm/s only")
+    p.add_argument("--only", nargs="*", help="run only the runs whose name contains one of these")
+    p.add_argument("--verbose", action="store_true", help="show the nodes' output")
+    p.set_defaults(func=main)
