@@ -1,0 +1,122 @@
+"""End to end: the node graph as separate processes over DDS on loopback.
+
+The target moves at 50 mm/s along the paper's path; the tracking error is computed
+from the truth the sim publishes (/sim/target) and the prism angles
+(/prisms/joint_states), not from the tracker's own report.
+"""
+
+import math
+import os
+import subprocess
+import time
+
+import numpy as np
+import pytest
+import yaml
+
+from conftest import CONFIG
+from risley_core.targets import TargetPath, paper_dynamic_path
+from risley_core.trace import project
+from risley_ros.experiment import Listener
+from risley_ros.launcher import Graph, executable
+
+pytestmark = pytest.mark.skipif(os.environ.get("ROS_AUTOMATIC_DISCOVERY_RANGE") != "LOCALHOST",
+                                reason="ROS tests need ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST")
+
+
+def overlay(tmp_path, system, solver, speed=0.05, extra=None):
+    path = TargetPath("waypoints", paper_dynamic_path(), speed=speed, acceleration=0.5, loop=False)
+    x, y, _ = path.at(0.0)
+    start = solver.solve((x, y, system.target_plane_z))
+    params = {"target": {"mode": "waypoints", "waypoints": [c for p in paper_dynamic_path() for c in p],
+                         "speed": speed, "acceleration": 0.5, "loop": False},
+              "sim": {"start_delay": 2.0},
+              "motor": {"initial_angles_deg": [math.degrees(start.theta1), math.degrees(start.theta2)]}}
+    for key, value in (extra or {}).items():
+        params.setdefault(key, {}).update(value)
+    f = tmp_path / "overlay.yaml"
+    f.write_text(yaml.safe_dump({"/**": {"ros__parameters": params}}))
+    return f, path
+
+
+def truth_errors(listener, system, t_from, t_to):
+    """Pixel distance of the true target's image from the image centre, per frame."""
+    cx, cy = system.camera.principal_point
+    errors = []
+    for ns, target in sorted(listener.targets.items()):
+        t = ns * 1e-9
+        angles = listener.joints.get(ns)
+        if angles is None or not (t_from <= t <= t_to):
+            continue
+        pix = project(system, target, *angles)
+        errors.append(math.inf if pix is None else math.hypot(pix[0] - cx, pix[1] - cy))
+    return np.array(errors)
+
+
+def run_graph(graph_name, tmp_path, system, solver, speed=0.05, extra=None, parameters=None):
+    f, path = overlay(tmp_path, system, solver, speed, extra)
+    listener = Listener(None)
+    graph = Graph(graph_name, [str(CONFIG), str(f)], parameters=parameters, echo=False,
+                  log_dir=str(tmp_path / "logs"))
+    try:
+        deadline = time.monotonic() + 30
+        while listener.first_target_stamp is None and time.monotonic() < deadline:
+            assert not graph.failed(), f"{graph.failed()[0].name} died: {''.join(graph.failed()[0].lines)}"
+            time.sleep(0.05)
+        assert listener.first_target_stamp is not None, "no /sim/target within 30 s"
+        t0 = listener.first_target_stamp + 2.0
+        end = t0 + path.duration
+        deadline = time.monotonic() + path.duration + 20
+        while max(listener.targets) * 1e-9 < end and time.monotonic() < deadline:
+            assert not graph.failed(), f"{graph.failed()[0].name} died: {''.join(graph.failed()[0].lines)}"
+            time.sleep(0.1)
+    finally:
+        codes = graph.stop()
+        listener.close()
+    return listener, t0, end, codes
+
+
+def test_sim_graph_tracks_a_target_at_50_mm_per_s(tmp_path, system, solver):
+    listener, t0, end, codes = run_graph("sim", tmp_path, system, solver)
+    errors = truth_errors(listener, system, t0, end)
+    assert len(errors) > 0.7 * 30 * (end - t0), "too few frames reached the tracker"
+    rmse = float(np.sqrt(np.mean(errors**2)))
+    # The simulated bench reaches about 1 px; the bound leaves room for a loaded CI machine.
+    assert rmse < 4.0, f"RMSE {rmse:.2f} px"
+    assert np.percentile(errors, 50) < 1.0
+    assert len(listener.observations) > 0 and all(o.status == 0 for o in listener.observations[-20:])
+    assert all(c in (0, -2, 130) for c in codes.values()), codes  # clean exits on SIGINT
+
+
+def test_launch_command_starts_and_stops_the_graph(tmp_path):
+    p = subprocess.run(["risley", "launch", "sim", "--params-file", str(CONFIG), "--duration", "4"],
+                       capture_output=True, text=True, timeout=60)
+    assert p.returncode == 0, p.stdout[-2000:] + p.stderr[-2000:]
+    assert "[sim_node]" in p.stdout and "[tracker_node]" in p.stdout
+    left = subprocess.run(["pgrep", "-f", "lib/risley_sim_node/sim_node"], capture_output=True, text=True)
+    assert left.stdout.strip() == ""
+
+
+def test_launch_rejects_unknown_graph_and_missing_file(tmp_path):
+    p = subprocess.run(["risley", "launch", "moon", "--params-file", str(CONFIG)], capture_output=True,
+                       text=True, timeout=30)
+    assert p.returncode == 2 and "invalid choice" in p.stderr
+    p = subprocess.run(["risley", "launch", "sim", "--params-file", str(tmp_path / "none.yaml")],
+                       capture_output=True, text=True, timeout=30)
+    assert p.returncode == 2 and "does not exist" in p.stderr
+
+
+@pytest.mark.parametrize("package, node, param, name", [
+    ("risley_sim_node", "sim_node", "sim.camera_rate:=-5.0", "sim.camera_rate"),
+    ("risley_sim_node", "sim_node", "target.mode:=zigzag", "target.mode"),
+    ("risley_sim_node", "sim_node", "prism.refractive_index:=0.9", "prism.refractive_index"),
+    ("risley_tracker_node", "tracker_node", "tracker.mode:=bogus", "tracker.mode"),
+    ("risley_tracker_node", "tracker_node", "solver.tolerance:=0.5", "solver.tolerance"),
+])
+def test_bad_parameter_stops_the_node_at_start_naming_it(package, node, param, name):
+    p = subprocess.run([executable(package, node), "--ros-args", "--params-file", str(CONFIG), "-p", param],
+                       capture_output=True, text=True, timeout=30)
+    assert p.returncode == 2, p.stdout + p.stderr
+    text = p.stdout + p.stderr
+    assert name in text and ("must be" in text or "allowed" in text), text
+    assert "Traceback" not in text
