@@ -49,7 +49,8 @@ def test_tracker_skips_bad_images_and_rejects_nan_joint_states(context, system):
     try:
         images = helper.create_publisher(Image, "/camera/image_raw", 2)
         joints = helper.create_publisher(JointState, "/prisms/joint_states", 10)
-        spin_until(executor, lambda: images.get_subscription_count() > 0 and joints.get_subscription_count() > 0)
+        spin_until(executor, lambda: min(images.get_subscription_count(),
+                                         joints.get_subscription_count()) > 0)
         now = tracker.get_clock().now()
         # NaN in a joint state: logged and skipped, never stored.
         joints.publish(joint_state(now.to_msg(), [math.nan, 0.0], [0.0, 0.0]))
