@@ -11,6 +11,7 @@
   <exec_depend>sensor_msgs</exec_depend>
   <exec_depend>diagnostic_msgs</exec_depend>
   <exec_depend>risley_core</exec_depend>
+  <exec_depend>risley_ros</exec_depend>
   <exec_depend>python3-opencv</exec_depend>
 
   <test_depend>python3-pytest</test_depend>

@@ -12,6 +12,8 @@
   <exec_depend>diagnostic_msgs</exec_depend>
   <exec_depend>risley_msgs</exec_depend>
   <exec_depend>risley_core</exec_depend>
+  <exec_depend>risley_ros</exec_depend>
+  <exec_depend>lifecycle_msgs</exec_depend>
   <exec_depend>python3-serial</exec_depend>
 
   <test_depend>python3-pytest</test_depend>

@@ -14,9 +14,12 @@ setup(
     zip_safe=True,
     maintainer="risley developers",
     maintainer_email="risley@example.org",
-    description="risley motor node.",
+    description="risley motor node and serial device emulator.",
     license="Apache-2.0",
     entry_points={
-        "console_scripts": ["motor_node = risley_motor_node.motor_node:main"],
+        "console_scripts": [
+            "motor_node = risley_motor_node.motor_node:main",
+            "motor_emulator = risley_motor_node.emulator:main",
+        ],
     },
 )

@@ -15,6 +15,11 @@
   <exec_depend>diagnostic_msgs</exec_depend>
   <exec_depend>risley_msgs</exec_depend>
   <exec_depend>risley_core</exec_depend>
+  <exec_depend>ament_index_python</exec_depend>
+  <exec_depend>geometry_msgs</exec_depend>
+  <exec_depend>python3-yaml</exec_depend>
+  <exec_depend>python3-matplotlib</exec_depend>
+  <!-- rosbags (risley record) has no rosdep key: pip install rosbags, see README. -->
   <exec_depend>launch</exec_depend>
   <exec_depend>launch_ros</exec_depend>
   <test_depend>python3-pytest</test_depend>

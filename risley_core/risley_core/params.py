@@ -38,6 +38,11 @@ class ParamSpec:
     def allowed(self) -> str:
         if self.choices is not None:
             return "one of " + ", ".join(repr(c) for c in self.choices)
+        scalar = self.default[0] if isinstance(self.default, (list, tuple)) and self.default else self.default
+        if isinstance(scalar, bool):
+            return "true or false"
+        if isinstance(scalar, str):
+            return "a string"
         lo = "-inf" if self.low is None else f"{self.low:g}"
         hi = "inf" if self.high is None else f"{self.high:g}"
         return f"in [{lo}, {hi}]" + (f" {self.unit}" if self.unit else "")

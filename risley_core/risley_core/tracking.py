@@ -109,6 +109,11 @@ class AngleHistory:
         if cut > 64:
             del self._t[:cut], self._samples[:cut]
 
+    @property
+    def newest(self) -> float | None:
+        """Time of the newest sample."""
+        return self._t[-1] if self._t else None
+
     def at(self, t: float, max_extrapolation: float = 0.05):
         """(theta1, theta2, omega1, omega2) at time t, linearly interpolated, or
         extrapolated along the velocity by at most `max_extrapolation` s; None if

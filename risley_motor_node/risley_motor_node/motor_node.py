@@ -1,15 +1,373 @@
-"""Entry point of the risley motor node.
+"""motor_node: drives the two prism rotation stages over serial (risley_core.protocol).
 
-Skeleton: the node itself is the subject of the node-graph issue (#3).  It exists so
-that the package builds and `ros2 run risley_motor_node motor_node` resolves.
+A lifecycle node with ros2_control hardware semantics: configure opens the port and
+sends CONFIGURE (limits, watchdog); activate sends ENABLE; each cycle (motor.rate)
+reads the STATUS replies, publishes /prisms/joint_states (the latest reply, stamped
+with the time its request was written, when the device sampled its encoders: at most
+one cycle before now), then writes the next SETPOINT; deactivate sends DISABLE;
+`close()` (at exit) sends DISABLE and closes the port.  With `autostart` (default)
+it walks configure -> activate by itself.
+
+Commands (/prisms/command, risley_msgs/PrismCommand) with a non-finite value are
+rejected.  Angles are unwrapped against the measured ones, so a command 2 pi k away
+never spins a full turn; each cycle the command's reference (extrapolated along its
+feed-forward velocity) is followed by a `SetpointShaper` inside the velocity and
+acceleration limits, and only that is streamed.  One error path: a port that fails
+(SerialException / OSError, or serial.max_missing_replies replies in a row missing)
+is closed, reported ERROR on /diagnostics with its name, and reopened every
+motor.reconnect_period s until it answers again, without restarting the node.
 """
 
+from __future__ import annotations
+
+import math
 import sys
+import time
+
+import serial
+from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
+from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.time import Time
+from sensor_msgs.msg import JointState
+
+from risley_core import protocol as p
+from risley_core.motion import AxisLimits, Reference, unwrap_near
+from risley_core.params import ParameterError, ParamSpec
+from risley_msgs.msg import PrismCommand
+from risley_ros.diagnostics import ERROR, OK, WARN, Diagnostics
+from risley_ros.node_main import run
+from risley_ros.params import declare
+
+SUCCESS, FAILURE = TransitionCallbackReturn.SUCCESS, TransitionCallbackReturn.FAILURE
+JOINTS = ["prism1", "prism2"]
+MAX_COMMAND_ANGLE = 1e6  # [rad]; beyond that unwrapping loses all precision
+DEVICE_FAULTS = p.ERR_BAD_CRC | p.ERR_UNKNOWN_TYPE | p.ERR_BAD_LENGTH | p.ERR_BAD_VALUE
+
+SPECS = (
+    ParamSpec("serial.port", "/dev/ttyUSB0", "serial device of the stage controller (prefer a "
+              "stable path such as /dev/serial/by-id/...)"),
+    ParamSpec("serial.baudrate", 1000000, "serial baud rate", "baud", 1200, 12000000),
+    ParamSpec("serial.timeout", 0.05, "time a STATUS reply may take before it counts as missing",
+              "s", 0.001, 1.0),
+    ParamSpec("serial.max_missing_replies", 20, "replies missing in a row after which the port "
+              "counts as lost and is reopened", "", 1, 100000),
+    ParamSpec("motor.rate", 200.0, "control cycle and /prisms/joint_states rate", "Hz", 1.0, 1000.0),
+    ParamSpec("motor.max_velocity_deg", 150.0, "velocity limit of each stage", "deg/s", 0.001, 36000.0),
+    ParamSpec("motor.max_acceleration_deg", 3000.0, "acceleration limit of each stage", "deg/s^2",
+              0.001, 1e7),
+    ParamSpec("motor.watchdog_timeout", 0.2, "the device stops the stages when no setpoint came for "
+              "this long (must be > 2 / motor.rate)", "s", 0.002, 10.0),
+    ParamSpec("motor.reconnect_period", 1.0, "period of attempts to reopen a lost port", "s", 0.05, 60.0),
+    ParamSpec("autostart", True, "walk configure -> activate at start, so that `ros2 run` just works"),
+)
+
+
+class LinkError(Exception):
+    """The device does not answer as it should."""
+
+
+class MotorNode(LifecycleNode):
+    def __init__(self, **kwargs):
+        super().__init__("motor_node", **kwargs)
+        v = declare(self, SPECS)
+        if v["motor.watchdog_timeout"] <= 2.0 / v["motor.rate"]:
+            raise ParameterError(
+                f"parameter 'motor.watchdog_timeout' = {v['motor.watchdog_timeout']!r} is not allowed: "
+                f"must be > 2 / motor.rate = {2.0 / v['motor.rate']:g} s, or the watchdog trips "
+                "between two setpoints")
+        self._port = v["serial.port"]
+        self._baudrate = v["serial.baudrate"]
+        self._timeout = v["serial.timeout"]
+        self._max_missing = v["serial.max_missing_replies"]
+        self._reconnect_period = v["motor.reconnect_period"]
+        self._config = p.Configure(math.radians(v["motor.max_velocity_deg"]),
+                                   math.radians(v["motor.max_acceleration_deg"]),
+                                   v["motor.watchdog_timeout"])
+        self._shaper = p.SetpointShaper(AxisLimits(self._config.max_velocity,
+                                                   self._config.max_acceleration))
+        self._link = p.HostLink(self._timeout)
+        self._serial: serial.Serial | None = None
+        self._lc = "unconfigured"
+        self._autostart = bool(v["autostart"])
+        self._fault: str | None = None
+        self._status: p.Status | None = None
+        self._command: tuple[tuple[float, float, float, float], float] | None = None
+        self._refs: tuple[Reference, Reference] | None = None
+        self._last_cycle: float | None = None
+        self._last_reenable = -math.inf
+        self._missing_reported = 0
+        self._sent_at: dict[int, Time] = {}  # SEQ -> when the request was written (256 at most)
+        self._closed = False
+        self.counters = dict(published=0, commands=0, rejected_commands=0, port_failures=0, reconnects=0,
+                             device_errors=0, watchdog_replies=0)
+
+        self._diag = Diagnostics(self, hardware_id=self._port, period=0.5)
+        self._pub = self.create_lifecycle_publisher(JointState, "/prisms/joint_states", 10)
+        qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1, reliability=ReliabilityPolicy.RELIABLE)
+        self.create_subscription(PrismCommand, "/prisms/command", self._on_command, qos)
+        self.create_timer(1.0 / v["motor.rate"], self._cycle)
+        self.create_timer(self._reconnect_period, self._supervise)
+        self.create_timer(0.5, self._report)
+        self._supervise()
+
+    # -- lifecycle (ros2_control hardware semantics) -------------------------------------
+    def on_configure(self, state: LifecycleState) -> TransitionCallbackReturn:
+        try:
+            self._connect(enable=False)
+        except (serial.SerialException, OSError, LinkError) as exc:
+            self._fail(f"configure failed: {exc}")
+            return FAILURE
+        self._lc = "inactive"
+        return SUCCESS
+
+    def on_activate(self, state: LifecycleState) -> TransitionCallbackReturn:
+        self._lc = "active"
+        self._refs, self._command = None, None  # start by holding the present position
+        try:
+            self._enable()
+            self.get_logger().info(f"active: streaming setpoints to {self._port}")
+        except (serial.SerialException, OSError, LinkError) as exc:
+            self._fail(f"enable failed: {exc}")  # the error path re-enables once it answers
+        return super().on_activate(state)
+
+    def on_deactivate(self, state: LifecycleState) -> TransitionCallbackReturn:
+        self._lc = "inactive"
+        self._disable()
+        return super().on_deactivate(state)
+
+    def on_cleanup(self, state: LifecycleState) -> TransitionCallbackReturn:
+        self._lc = "unconfigured"
+        self._close_port()
+        self._fault = None
+        return SUCCESS
+
+    def on_shutdown(self, state: LifecycleState) -> TransitionCallbackReturn:
+        self.close()
+        return SUCCESS
+
+    def on_error(self, state: LifecycleState) -> TransitionCallbackReturn:
+        self._lc = "unconfigured"
+        self._close_port()
+        return SUCCESS
+
+    def close(self) -> None:
+        """Stop the stages (DISABLE) and close the port; called once at exit."""
+        if self._closed:
+            return
+        self._closed = True
+        self._disable()
+        self._close_port()
+        self._lc = "finalized"
+
+    # -- serial link --------------------------------------------------------------------
+    def _connect(self, enable: bool) -> None:
+        self._close_port()
+        self._serial = serial.Serial(self._port, self._baudrate, timeout=0,
+                                     write_timeout=self._timeout, exclusive=True)
+        self._link.reset()
+        try:
+            status = self._transact(p.CONFIGURE, p.configure_payload(self._config))
+            if status.error & p.ERR_BAD_VALUE:
+                raise LinkError("the device rejected CONFIGURE")
+            if status.error & p.ERR_CLAMPED:
+                self.get_logger().warning("the device clamped the configured limits to its maxima")
+            if enable:
+                self._enable()
+        except BaseException:
+            self._close_port()
+            raise
+        if self._fault is not None:
+            self.counters["reconnects"] += 1
+            self.get_logger().info(f"serial port {self._port} is back")
+        self._fault = None
+        self._diag.set(OK, f"connected to {self._port}", port=self._port)
+        self._diag.publish()
+
+    def _enable(self) -> None:
+        status = self._transact(p.ENABLE)  # _on_status resets the shaper to the reply
+        self._last_cycle = None
+        if self._refs is not None:  # after a reconnect: resume the last command, unwrapped anew
+            (r1, r2), (m1, m2) = self._refs, status.positions
+            self._refs = (Reference(unwrap_near(r1.angle, m1), r1.velocity, r1.stamp),
+                          Reference(unwrap_near(r2.angle, m2), r2.velocity, r2.stamp))
+
+    def _disable(self) -> None:
+        if self._serial is None:
+            return
+        try:
+            self._transact(p.DISABLE)
+        except (serial.SerialException, OSError, LinkError) as exc:
+            self.get_logger().warning(f"DISABLE not confirmed on {self._port}: {exc}")
+
+    def _close_port(self) -> None:
+        if self._serial is not None:
+            try:
+                self._serial.close()
+            except (serial.SerialException, OSError):
+                pass
+            self._serial = None
+
+    def _write(self, kind: int, payload: bytes = b"") -> int:
+        """Send a request; return its SEQ."""
+        assert self._serial is not None
+        frame = self._link.request(kind, payload, time.monotonic())
+        self._sent_at[frame[4]] = self.get_clock().now()
+        self._serial.write(frame)
+        return frame[4]
+
+    def _read(self) -> list[p.Status]:
+        assert self._serial is not None
+        missing = self._link.missing
+        replies = self._link.receive(self._serial.read(4096), time.monotonic())
+        for status in replies:
+            self._on_status(status)
+        if self._link.missing > missing:
+            self.get_logger().warning(f"{self._link.missing} STATUS replies missing so far on {self._port}",
+                                      throttle_duration_sec=2.0)
+        return replies
+
+    def _transact(self, kind: int, payload: bytes = b"") -> p.Status:
+        """Write a request and wait (at most serial.timeout) for its reply."""
+        seq = self._write(kind, payload)
+        deadline = time.monotonic() + self._timeout
+        while True:
+            for status in self._read():
+                if status.seq == seq:
+                    if status.error & (p.ERR_BAD_CRC | p.ERR_BAD_LENGTH):
+                        raise LinkError(f"{p.TYPE_NAMES[kind]} arrived damaged "
+                                        f"({p.describe_errors(status.error)})")
+                    return status
+            if time.monotonic() > deadline:
+                raise LinkError(f"no reply to {p.TYPE_NAMES[kind]} within {self._timeout:g} s")
+            time.sleep(0.0005)
+
+    def _fail(self, reason: str) -> None:
+        """The one error path: close, report, and let _supervise reopen."""
+        self._close_port()
+        self._status = None
+        retry = self._autostart or self._lc in ("inactive", "active")
+        message = f"serial port {self._port}: {reason}; " + (
+            f"reopening every {self._reconnect_period:g} s" if retry else "configure again to retry")
+        if self._fault is None:
+            self.counters["port_failures"] += 1
+            self.get_logger().error(message)
+        else:
+            self.get_logger().warning(message, throttle_duration_sec=10.0)
+        self._fault = reason
+        self._diag.set(ERROR, message, port=self._port)
+        self._diag.publish()
+
+    def _supervise(self) -> None:
+        if self._closed:
+            return
+        if self._autostart and self._lc == "unconfigured":
+            if self.trigger_configure() == SUCCESS:
+                self._autostart = False
+                self.trigger_activate()
+        elif self._lc in ("inactive", "active") and self._serial is None:
+            try:
+                self._connect(enable=self._lc == "active")
+            except (serial.SerialException, OSError, LinkError) as exc:
+                self._fail(f"reopen failed: {exc}")
+
+    # -- data path ----------------------------------------------------------------------
+    def _on_command(self, msg: PrismCommand) -> None:
+        values = (msg.prism1_angle, msg.prism2_angle, msg.prism1_velocity, msg.prism2_velocity)
+        if not all(math.isfinite(x) for x in values) or \
+                max(abs(values[0]), abs(values[1])) > MAX_COMMAND_ANGLE:
+            self.counters["rejected_commands"] += 1
+            self.get_logger().error(f"rejected /prisms/command {values}: values must be finite, angles "
+                                    f"within +-{MAX_COMMAND_ANGLE:g} rad", throttle_duration_sec=1.0)
+            return
+        stamp = Time.from_msg(msg.header.stamp).nanoseconds * 1e-9
+        self._command = (values, stamp if stamp > 0.0 else self._now())
+        self.counters["commands"] += 1
+
+    def _on_status(self, status: p.Status) -> None:
+        self._status = status
+        if status.request == p.ENABLE:  # the device now holds where it is: stream from there
+            self._shaper.reset(status.positions, status.velocities)
+        if status.error & p.ERR_WATCHDOG:
+            self.counters["watchdog_replies"] += 1
+            self._shaper.reset(status.positions, status.velocities)
+            self.get_logger().warning("device watchdog tripped: stages stopped", throttle_duration_sec=2.0)
+        if status.error & DEVICE_FAULTS:
+            self.counters["device_errors"] += 1
+            self.get_logger().warning(f"device reports {p.describe_errors(status.error)}",
+                                      throttle_duration_sec=2.0)
+        if self._lc == "active" and not status.state & p.STATE_ENABLED \
+                and status.request == p.SETPOINT and self._serial is not None:
+            now = time.monotonic()  # the device lost power or was reset: enable it again
+            if now - self._last_reenable > self._reconnect_period:
+                self._last_reenable = now
+                self.get_logger().warning("device is not enabled: sending CONFIGURE and ENABLE")
+                self._write(p.CONFIGURE, p.configure_payload(self._config))
+                self._write(p.ENABLE)
+
+    def _now(self) -> float:
+        return self.get_clock().now().nanoseconds * 1e-9
+
+    def _cycle(self) -> None:
+        if self._lc != "active" or self._serial is None:
+            return
+        try:
+            replies = self._read()  # read ...
+            if self._link.consecutive_missing >= self._max_missing:
+                raise LinkError(f"{self._link.consecutive_missing} STATUS replies missing in a row")
+            stamp = self.get_clock().now()
+            if replies:  # stamped when its request was written: the device samples on receipt
+                self._publish(replies[-1], self._sent_at.get(replies[-1].seq, stamp).to_msg())
+            now = stamp.nanoseconds * 1e-9
+            self._write(p.SETPOINT, p.setpoint_payload(self._next_setpoint(now)))  # ... then write
+        except serial.SerialTimeoutException as exc:
+            self.get_logger().warning(f"write to {self._port} timed out: {exc}", throttle_duration_sec=2.0)
+        except (serial.SerialException, OSError, LinkError) as exc:
+            self._fail(str(exc))
+
+    def _next_setpoint(self, now: float) -> p.Setpoint:
+        mono = time.monotonic()
+        dt = 0.0 if self._last_cycle is None else mono - self._last_cycle
+        self._last_cycle = mono
+        measured = self._status.positions if self._status is not None else (
+            self._shaper.axes[0].position, self._shaper.axes[1].position)
+        if self._command is not None:
+            (a1, a2, v1, v2), stamp = self._command
+            self._command = None
+            self._refs = (Reference(unwrap_near(a1, measured[0]), v1, stamp),
+                          Reference(unwrap_near(a2, measured[1]), v2, stamp))
+        if self._refs is None:
+            self._refs = (Reference(measured[0], 0.0, now), Reference(measured[1], 0.0, now))
+        (t1, f1), (t2, f2) = self._refs[0].at(now), self._refs[1].at(now)
+        return self._shaper.step(dt, (t1, t2), (f1, f2))
+
+    def _publish(self, status: p.Status, stamp) -> None:
+        msg = JointState()
+        msg.header.stamp = stamp
+        msg.name = JOINTS
+        msg.position = [status.position1, status.position2]
+        msg.velocity = [status.velocity1, status.velocity2]
+        self._pub.publish(msg)
+        self.counters["published"] += 1
+
+    def _report(self) -> None:
+        link = self._link
+        values = dict(port=self._port, lifecycle_state=self._lc, replies=link.replies,
+                      missing_replies=link.missing, **self.counters)
+        new_missing, self._missing_reported = link.missing - self._missing_reported, link.missing
+        if self._fault is not None:
+            self._diag.set(ERROR, self._diag.message, **values)
+        elif new_missing and self._lc == "active":
+            self._diag.set(WARN, f"{self._port}: {new_missing} STATUS replies missing", **values)
+        elif self._status is not None and self._status.error & p.ERR_WATCHDOG:
+            self._diag.set(WARN, f"{self._port}: device watchdog tripped, stages stopped", **values)
+        elif self._lc == "active":
+            self._diag.set(OK, f"streaming setpoints to {self._port}", **values)
+        else:
+            self._diag.set(OK, f"{self._lc} ({self._port})", **values)
 
 
 def main(argv=None) -> int:
-    print("risley_motor_node: not implemented yet (see issue #3)", file=sys.stderr)
-    return 1
+    return run(MotorNode, argv)
 
 
 if __name__ == "__main__":

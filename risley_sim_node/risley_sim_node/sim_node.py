@@ -21,6 +21,8 @@ import time
 
 import numpy as np
 from geometry_msgs.msg import PointStamped
+from rclpy.clock import Clock as RosClock
+from rclpy.clock import ClockType
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rclpy.time import Time
@@ -136,8 +138,13 @@ class SimNode(Node):
         self.t_start = None
         self.next_frame = None
         self.frames = 0
-        period = self.dt / p["sim.time_scale"] if self.pub_clock else self.dt
-        self.timer = self.create_timer(period, self.tick)
+        if self.pub_clock:
+            # The sim is the clock: its own ticks run on the steady wall clock, even when
+            # use_sim_time is set for every node of the graph.
+            self.timer = self.create_timer(self.dt / p["sim.time_scale"], self.tick,
+                                           clock=RosClock(clock_type=ClockType.STEADY_TIME))
+        else:
+            self.timer = self.create_timer(self.dt, self.tick)
         self.get_logger().info(
             f"simulating {nominal.camera.width}x{nominal.camera.height} px at {p['sim.camera_rate']:g} Hz, "
             f"motors {'simulated' if p['sim.simulate_motors'] else 'from the motor node'}, "

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import math
 import threading
+import time
 
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
@@ -142,8 +143,7 @@ class TrackerNode(Node):
             self._skip(str(exc))
             return
         stamp = Time.from_msg(msg.header.stamp).nanoseconds * 1e-9
-        with self._angles_lock:
-            angles = self.angles.at(stamp)
+        angles = self._angles_at(stamp)
         if angles is None:
             self._skip("no prism angles at the frame's exposure time (is /prisms/joint_states published?)")
             return
@@ -162,6 +162,18 @@ class TrackerNode(Node):
         self.diag.set(diagnostics.OK if obs.status == "ok" else diagnostics.WARN,
                       obs.status_text or obs.status, frames=self.frames, dropped=self.dropped,
                       latency_ms=f"{latency * 1e3:.1f}", error_px=f"{obs.error:.2f}")
+
+    def _angles_at(self, stamp: float, wait: float = 0.1):
+        """Prism angles at `stamp`; a frame may arrive before the joint states of its
+        exposure time, so wait for them briefly (bounded) before giving up."""
+        deadline = time.monotonic() + wait
+        while True:
+            with self._angles_lock:
+                angles = self.angles.at(stamp)
+                newest = self.angles.newest
+            if angles is not None or (newest is not None and newest >= stamp) or time.monotonic() > deadline:
+                return angles
+            time.sleep(0.002)
 
     def close(self) -> None:
         self._stop.set()

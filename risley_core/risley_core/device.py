@@ -1,0 +1,186 @@
+"""The prism-stage controller (firmware model) behind the serial protocol.
+
+ROS-free.  A `Device` answers protocol frames (`risley_core.protocol`) and moves two
+rotation stages with the servo law of `risley_core.motion.Axis`, so the emulator and
+the simulator move the prisms alike.  What the firmware does:
+
+* limits in the device: every setpoint is followed inside the configured velocity
+  and acceleration limits (the Axis law), the feed-forward velocity is clamped to
+  the velocity limit (flag CLAMPED), CONFIGURE values above the hardware maxima are
+  clamped to them (flag CLAMPED), non-finite or non-positive values are rejected
+  (flag BAD_VALUE);
+* between SETPOINTs each stage follows the last setpoint moved on along its velocity
+  (`motion.Reference`, extrapolated for at most the watchdog timeout);
+* watchdog: enabled and no accepted SETPOINT for longer than the watchdog timeout,
+  the stages decelerate to standstill (`Axis.stop`) and every reply carries the
+  WATCHDOG flag until the next accepted SETPOINT or ENABLE;
+* DISABLE decelerates to standstill and leaves the motors unpowered; SETPOINTs are
+  then ignored (flag NOT_ENABLED);
+* positions are reported quantised to the encoder (`counts_per_turn`).
+
+Time is whatever clock the caller passes as `now` [s] (monotonic in the emulator).
+"""
+
+from __future__ import annotations
+
+import math
+
+from . import protocol as p
+from .motion import Axis, AxisLimits, Reference, quantize
+
+__all__ = ["Device", "DEFAULT_COUNTS_PER_TURN"]
+
+DEFAULT_COUNTS_PER_TURN = 65536
+
+
+class Device:
+    """Two stages, their controller and its end of the serial protocol."""
+
+    def __init__(self, max_velocity: float = math.radians(150.0),
+                 max_acceleration: float = math.radians(3000.0),
+                 counts_per_turn: int = DEFAULT_COUNTS_PER_TURN, watchdog_timeout: float = 0.2,
+                 now: float = 0.0, positions: tuple[float, float] = (0.0, 0.0),
+                 max_substep: float = 0.001):
+        if not (isinstance(counts_per_turn, int) and 1 <= counts_per_turn < 2**32):
+            raise ValueError(f"counts_per_turn = {counts_per_turn!r} must be an integer in [1, 2^32)")
+        if not (watchdog_timeout > 0.0 and math.isfinite(watchdog_timeout)):
+            raise ValueError(f"watchdog_timeout = {watchdog_timeout!r} must be > 0 and finite")
+        self.hardware_limits = AxisLimits(max_velocity, max_acceleration)
+        self.limits = self.hardware_limits
+        self.counts_per_turn = counts_per_turn
+        self.watchdog_timeout = float(watchdog_timeout)
+        self.max_substep = max_substep
+        self.axes = (Axis(self.limits, positions[0]), Axis(self.limits, positions[1]))
+        self.references = [Reference(a.position, 0.0, now) for a in self.axes]
+        self.enabled = False
+        self.configured = False
+        self.watchdog_tripped = False
+        self.t0 = now
+        self._last_step = now
+        self._last_setpoint = now
+        self.parser = p.StreamParser()
+        self.requests = 0  # frames answered
+
+    # -- dynamics ---------------------------------------------------------------------
+    @property
+    def tracking(self) -> bool:
+        return self.enabled and not self.watchdog_tripped
+
+    def step(self, now: float) -> None:
+        """Advance the stages to time `now` [s] (in substeps of at most max_substep)."""
+        dt = now - self._last_step
+        if dt <= 0.0:
+            return
+        n = max(1, math.ceil(dt / self.max_substep))
+        h = dt / n
+        t = self._last_step
+        for _ in range(n):
+            t += h
+            if self.tracking and t - self._last_setpoint > self.watchdog_timeout:
+                self.watchdog_tripped = True
+            for axis, ref in zip(self.axes, self.references):
+                if self.tracking:
+                    target, ff = ref.at(t)
+                    axis.step(h, target, ff)
+                elif axis.velocity != 0.0:
+                    axis.stop(h)
+        self._last_step = now
+
+    # -- protocol ---------------------------------------------------------------------
+    def receive(self, data: bytes, now: float) -> bytes:
+        """Bytes from the line (any chunking) -> the STATUS replies to the frames in it."""
+        return b"".join(self._answer(event, now) for event in self.parser.feed(data))
+
+    def handle(self, frame_bytes: bytes, now: float) -> bytes:
+        """One frame as written by the host -> its STATUS reply.  Bytes that do not
+        hold a complete frame are answered with BAD_LENGTH (SEQ 0, request 0x00)."""
+        parser = p.StreamParser()
+        events = parser.feed(frame_bytes)
+        if not events:
+            self.step(now)
+            return self._reply(0, 0, p.ERR_BAD_LENGTH | p.ERR_RESYNC)
+        extra = p.ERR_RESYNC if parser.take_discarded() else 0
+        return b"".join(self._answer(event, now, extra) for event in events)
+
+    def status(self, seq: int = 0, request: int = 0, error: int = 0) -> p.Status:
+        """The STATUS the device would send now."""
+        cpt = self.counts_per_turn
+        a1, a2 = self.axes
+        moving = max(abs(a1.velocity), abs(a2.velocity)) > 2.0 * math.pi / cpt
+        state = ((p.STATE_ENABLED if self.enabled else 0)
+                 | (p.STATE_CONFIGURED if self.configured else 0)
+                 | (p.STATE_MOVING if moving else 0)
+                 | (p.STATE_TRACKING if self.tracking else 0))
+        if self.watchdog_tripped:
+            error |= p.ERR_WATCHDOG
+        return p.Status(seq, error, state, request, cpt, self._last_step - self.t0,
+                        quantize(a1.position, cpt), a1.velocity,
+                        quantize(a2.position, cpt), a2.velocity)
+
+    def _reply(self, seq: int, request: int, error: int) -> bytes:
+        self.requests += 1
+        return p.encode_status(self.status(seq, request, error))
+
+    def _answer(self, event: p.Frame | p.BadFrame, now: float, extra: int = 0) -> bytes:
+        self.step(now)
+        error = extra | (p.ERR_RESYNC if self.parser.take_discarded() else 0)
+        if isinstance(event, p.BadFrame):
+            error |= p.ERR_BAD_CRC if event.reason == "crc" else p.ERR_BAD_LENGTH
+            return self._reply(event.seq, 0, error)
+        kind = event.type
+        if kind not in p.REQUEST_TYPES:
+            return self._reply(event.seq, kind, error | p.ERR_UNKNOWN_TYPE)
+        if len(event.payload) != p.PAYLOAD_SIZE[kind]:
+            return self._reply(event.seq, kind, error | p.ERR_BAD_LENGTH)
+        if kind == p.ENABLE:
+            self._enable(now)
+        elif kind == p.DISABLE:
+            self.enabled = False
+            self.watchdog_tripped = False
+        elif kind == p.CONFIGURE:
+            error |= self._configure(p.decode_configure(event.payload), now)
+        elif kind == p.SETPOINT:
+            error |= self._setpoint(p.decode_setpoint(event.payload), now)
+        return self._reply(event.seq, kind, error)
+
+    def _hold(self, now: float) -> None:
+        self.references = [Reference(a.position, 0.0, now, self.watchdog_timeout) for a in self.axes]
+
+    def _enable(self, now: float) -> None:
+        if not self.enabled:
+            self._hold(now)  # power up holding the present position
+        self.enabled = True
+        self.watchdog_tripped = False
+        self._last_setpoint = now
+
+    def _configure(self, cfg: p.Configure, now: float) -> int:
+        values = (cfg.max_velocity, cfg.max_acceleration, cfg.watchdog_timeout)
+        if not all(math.isfinite(v) and v > 0.0 for v in values):
+            return p.ERR_BAD_VALUE
+        hw = self.hardware_limits
+        vmax = min(cfg.max_velocity, hw.max_velocity)
+        amax = min(cfg.max_acceleration, hw.max_acceleration)
+        clamped = vmax < cfg.max_velocity or amax < cfg.max_acceleration
+        self.limits = AxisLimits(vmax, amax)
+        for axis in self.axes:
+            axis.limits = self.limits
+        self.watchdog_timeout = cfg.watchdog_timeout
+        for ref in self.references:
+            ref.max_extrapolation = self.watchdog_timeout
+        self.configured = True
+        return p.ERR_CLAMPED if clamped else 0
+
+    def _setpoint(self, sp: p.Setpoint, now: float) -> int:
+        values = (sp.position1, sp.velocity1, sp.position2, sp.velocity2)
+        if not all(math.isfinite(v) for v in values):
+            return p.ERR_BAD_VALUE
+        if not self.enabled:
+            return p.ERR_NOT_ENABLED
+        vmax = self.limits.max_velocity
+        v1 = min(vmax, max(-vmax, sp.velocity1))
+        v2 = min(vmax, max(-vmax, sp.velocity2))
+        self.references = [Reference(sp.position1, v1, now, self.watchdog_timeout),
+                           Reference(sp.position2, v2, now, self.watchdog_timeout)]
+        self._last_setpoint = now
+        self.watchdog_tripped = False
+        return p.ERR_CLAMPED if (v1 != sp.velocity1 or v2 != sp.velocity2) else 0

@@ -1,0 +1,573 @@
+"""Serial protocol between the host (motor node) and the prism-stage controller.
+
+ROS-free; used by the motor node (host side), the device model `risley_core.device`
+and the pty emulator.  Firmware writers: everything needed is in this docstring.
+
+Frame
+-----
+All multi-byte fields are little-endian; floats are IEEE 754 binary64.
+
+======  ====  ==========================================================
+offset  size  field
+======  ====  ==========================================================
+0       1     SYNC0 = 0xA5
+1       1     SYNC1 = 0x5A
+2       1     LEN: payload length N in bytes, 0 .. 64 (`MAX_PAYLOAD`)
+3       1     TYPE: message type (table below)
+4       1     SEQ: sequence number; the host counts 0 .. 255 and wraps, the
+              device echoes the SEQ of the request in its STATUS reply
+5       N     PAYLOAD
+5 + N   2     CRC: CRC-16/CCITT-FALSE of bytes 2 .. 4 + N (LEN, TYPE, SEQ,
+              PAYLOAD; not the sync bytes), low byte first
+======  ====  ==========================================================
+
+A frame is 7 + N bytes.  CRC-16/CCITT-FALSE: polynomial 0x1021, initial value
+0xFFFF, no reflection of input or output, final XOR 0x0000; its check value (CRC of
+the ASCII bytes "123456789") is 0x29B1.
+
+Examples: PING with SEQ 0 is ``a5 5a 00 01 00 ad ff``; ENABLE with SEQ 1 is
+``a5 5a 00 02 01 df ba``; SETPOINT with SEQ 2, position1 = 1.0, velocity1 = 0.5,
+position2 = -1.0, velocity2 = 0.0 is ``a5 5a 20 05 02``, then the four doubles
+``000000000000f03f 000000000000e03f 000000000000f0bf 0000000000000000``, then
+``a1 6d``.
+
+Exchange: the host sends requests and the device answers each with a STATUS,
+in order.  The host may send the next request before the previous reply arrived
+(the motor node writes one SETPOINT per cycle and reads the replies at the start of
+the next); replies are matched to requests by SEQ.  At 1 Mbaud a SETPOINT (39 bytes)
+and its STATUS (55 bytes) take about 0.9 ms on the line.
+
+Message types
+-------------
+
+=====  ===========  ====  ======================================================
+TYPE   name         N     payload
+=====  ===========  ====  ======================================================
+0x01   PING         0     -
+0x02   ENABLE       0     - (power the motors; hold the present position; clears
+                          the watchdog flag)
+0x03   DISABLE      0     - (decelerate to standstill, then motors off)
+0x04   CONFIGURE    24    f64 max_velocity [rad/s], f64 max_acceleration
+                          [rad/s^2], f64 watchdog_timeout [s]; all finite, > 0;
+                          values above the hardware maxima are clamped to them
+0x05   SETPOINT     32    f64 position1 [rad], f64 velocity1 [rad/s],
+                          f64 position2 [rad], f64 velocity2 [rad/s]: positions
+                          continuous (multi-turn), velocities the feed-forward;
+                          the device moves the setpoint on along its velocity
+                          until the next SETPOINT (for at most the watchdog
+                          timeout)
+0x06   READ_STATUS  0     -
+0x81   STATUS       48    device -> host, the reply to every request (below)
+=====  ===========  ====  ======================================================
+
+The device answers every frame it receives with exactly one STATUS, including
+frames it rejects (bad CRC, bad length, unknown type); the host never sends STATUS.
+A frame with a bad CRC is answered with the SEQ as received, which may be corrupt.
+Bytes that are not part of a frame are skipped: the receiver looks for SYNC0 SYNC1,
+and after a rejected frame it resumes the search at the byte after that frame's
+SYNC0, so a frame hidden behind a corrupted LEN is still found.  A frame start whose
+claimed LEN is not complete yet, but inside which a complete frame with a valid CRC
+already begins, is rejected at once (BAD_LENGTH) instead of holding that frame back.
+
+STATUS payload (48 bytes)
+-------------------------
+
+======  ====  ====  ============================================================
+offset  size  type  field
+======  ====  ====  ============================================================
+0       1     u8    error: error flags (below) concerning the answered request
+1       1     u8    state: state flags (below)
+2       1     u8    request: TYPE of the answered frame, 0x00 if it was rejected
+                    before its TYPE could be trusted (bad CRC, bad LEN)
+3       1     u8    reserved, 0
+4       4     u32   counts_per_turn: encoder resolution
+8       8     u64   time: device time [us] since power-up
+16      8     f64   position1 [rad], continuous, quantised to the encoder
+24      8     f64   velocity1 [rad/s], the controller's velocity estimate
+32      8     f64   position2 [rad]
+40      8     f64   velocity2 [rad/s]
+======  ====  ====  ============================================================
+
+Error flags (STATUS byte 0)
+
+=====  ============  ==============================================================
+bit    name          meaning
+=====  ============  ==============================================================
+0x01   BAD_CRC       the answered frame's CRC did not match; nothing was executed
+0x02   UNKNOWN_TYPE  the answered frame's TYPE is not a request; nothing executed
+0x04   BAD_LENGTH    LEN is above MAX_PAYLOAD, or is not the size of TYPE's payload,
+                     or the frame was cut short by the next frame; nothing executed
+0x08   WATCHDOG      enabled and no valid SETPOINT for longer than the watchdog
+                     timeout: the motors were decelerated to standstill; set in
+                     every reply until the next accepted SETPOINT or ENABLE
+0x10   CLAMPED       a SETPOINT velocity or a CONFIGURE value was above the limit
+                     and was clamped to it (the request was executed)
+0x20   NOT_ENABLED   SETPOINT while disabled: ignored
+0x40   BAD_VALUE     a payload value is not finite or not > 0 where it must be:
+                     the request was rejected
+0x80   RESYNC        bytes were discarded since the previous reply (garbage on
+                     the line, or the rest of a rejected frame)
+=====  ============  ==============================================================
+
+State flags (STATUS byte 1): 0x01 ENABLED (motors powered), 0x02 CONFIGURED (a
+CONFIGURE was accepted since power-up), 0x04 MOVING (an axis turns faster than one
+encoder count per second), 0x08 TRACKING (enabled and following setpoints, i.e. the
+watchdog has not stopped it).
+
+Dynamics: the device moves each stage with the servo law of `risley_core.motion.Axis`
+inside the configured limits, however far a setpoint jumps.  The host must rate-limit
+what it streams too (`SetpointShaper`), and stream SETPOINTs faster than the
+watchdog timeout.
+"""
+
+from __future__ import annotations
+
+import math
+import struct
+from dataclasses import dataclass
+
+from .motion import Axis, AxisLimits
+
+__all__ = [
+    "SYNC", "MAX_PAYLOAD", "HEADER_SIZE", "OVERHEAD",
+    "PING", "ENABLE", "DISABLE", "CONFIGURE", "SETPOINT", "READ_STATUS", "STATUS",
+    "REQUEST_TYPES", "PAYLOAD_SIZE", "TYPE_NAMES",
+    "ERR_BAD_CRC", "ERR_UNKNOWN_TYPE", "ERR_BAD_LENGTH", "ERR_WATCHDOG", "ERR_CLAMPED",
+    "ERR_NOT_ENABLED", "ERR_BAD_VALUE", "ERR_RESYNC", "ERROR_NAMES",
+    "STATE_ENABLED", "STATE_CONFIGURED", "STATE_MOVING", "STATE_TRACKING",
+    "ProtocolError", "Frame", "BadFrame", "Configure", "Setpoint", "Status",
+    "crc16", "encode_frame", "decode_frame", "encode_ping", "encode_enable",
+    "encode_disable", "encode_read_status", "encode_configure", "encode_setpoint",
+    "configure_payload", "setpoint_payload",
+    "encode_status", "decode_configure", "decode_setpoint", "decode_status",
+    "describe_errors", "StreamParser", "HostLink", "SetpointShaper",
+]
+
+SYNC = b"\xa5\x5a"
+MAX_PAYLOAD = 64
+HEADER_SIZE = 5  # SYNC0 SYNC1 LEN TYPE SEQ
+OVERHEAD = HEADER_SIZE + 2  # header + CRC
+
+PING, ENABLE, DISABLE, CONFIGURE, SETPOINT, READ_STATUS = 0x01, 0x02, 0x03, 0x04, 0x05, 0x06
+STATUS = 0x81
+REQUEST_TYPES = (PING, ENABLE, DISABLE, CONFIGURE, SETPOINT, READ_STATUS)
+TYPE_NAMES = {PING: "PING", ENABLE: "ENABLE", DISABLE: "DISABLE", CONFIGURE: "CONFIGURE",
+              SETPOINT: "SETPOINT", READ_STATUS: "READ_STATUS", STATUS: "STATUS"}
+
+_CONFIGURE = struct.Struct("<ddd")
+_SETPOINT = struct.Struct("<dddd")
+_STATUS = struct.Struct("<BBBBIQdddd")
+PAYLOAD_SIZE = {PING: 0, ENABLE: 0, DISABLE: 0, CONFIGURE: _CONFIGURE.size,
+                SETPOINT: _SETPOINT.size, READ_STATUS: 0, STATUS: _STATUS.size}
+
+ERR_BAD_CRC = 0x01
+ERR_UNKNOWN_TYPE = 0x02
+ERR_BAD_LENGTH = 0x04
+ERR_WATCHDOG = 0x08
+ERR_CLAMPED = 0x10
+ERR_NOT_ENABLED = 0x20
+ERR_BAD_VALUE = 0x40
+ERR_RESYNC = 0x80
+ERROR_NAMES = {ERR_BAD_CRC: "bad_crc", ERR_UNKNOWN_TYPE: "unknown_type",
+               ERR_BAD_LENGTH: "bad_length", ERR_WATCHDOG: "watchdog", ERR_CLAMPED: "clamped",
+               ERR_NOT_ENABLED: "not_enabled", ERR_BAD_VALUE: "bad_value", ERR_RESYNC: "resync"}
+
+STATE_ENABLED = 0x01
+STATE_CONFIGURED = 0x02
+STATE_MOVING = 0x04
+STATE_TRACKING = 0x08
+
+
+class ProtocolError(ValueError):
+    """A frame or payload that cannot be encoded or decoded; the message says why."""
+
+
+def _crc_table() -> tuple[int, ...]:
+    table = []
+    for byte in range(256):
+        crc = byte << 8
+        for _ in range(8):
+            crc = ((crc << 1) ^ 0x1021) if crc & 0x8000 else (crc << 1)
+        table.append(crc & 0xFFFF)
+    return tuple(table)
+
+
+_TABLE = _crc_table()
+
+
+def crc16(data: bytes | bytearray | memoryview, crc: int = 0xFFFF) -> int:
+    """CRC-16/CCITT-FALSE (poly 0x1021, init 0xFFFF, no reflection, xorout 0)."""
+    table = _TABLE
+    for byte in bytes(data):
+        crc = ((crc << 8) & 0xFFFF) ^ table[((crc >> 8) ^ byte) & 0xFF]
+    return crc
+
+
+@dataclass(frozen=True)
+class Frame:
+    """A frame that passed the length and CRC checks."""
+
+    type: int
+    seq: int
+    payload: bytes
+
+
+@dataclass(frozen=True)
+class BadFrame:
+    """A frame start whose frame was rejected: `reason` is "crc", "length" (LEN above
+    the maximum) or "truncated" (a complete valid frame began inside its LEN)."""
+
+    reason: str
+    type: int
+    seq: int
+
+
+@dataclass(frozen=True)
+class Configure:
+    """CONFIGURE payload: limits of both stages and the watchdog timeout (SI)."""
+
+    max_velocity: float
+    max_acceleration: float
+    watchdog_timeout: float
+
+
+@dataclass(frozen=True)
+class Setpoint:
+    """SETPOINT payload: continuous positions [rad] and feed-forward [rad/s]."""
+
+    position1: float
+    velocity1: float
+    position2: float
+    velocity2: float
+
+
+@dataclass(frozen=True)
+class Status:
+    """STATUS payload, plus the SEQ of the frame it answers."""
+
+    seq: int
+    error: int
+    state: int
+    request: int
+    counts_per_turn: int
+    time: float  # device time [s]
+    position1: float
+    velocity1: float
+    position2: float
+    velocity2: float
+
+    @property
+    def positions(self) -> tuple[float, float]:
+        return self.position1, self.position2
+
+    @property
+    def velocities(self) -> tuple[float, float]:
+        return self.velocity1, self.velocity2
+
+
+def describe_errors(error: int) -> str:
+    """The names of the set error flags, e.g. "bad_crc|resync"; "" when none."""
+    return "|".join(name for bit, name in ERROR_NAMES.items() if error & bit)
+
+
+def _byte(name: str, value: int) -> int:
+    if not isinstance(value, int) or not 0 <= value <= 255:
+        raise ProtocolError(f"{name} = {value!r} must be an integer in [0, 255]")
+    return value
+
+
+def encode_frame(type_: int, seq: int, payload: bytes = b"") -> bytes:
+    """SYNC, LEN, TYPE, SEQ, PAYLOAD, CRC as bytes."""
+    _byte("type", type_)
+    _byte("seq", seq)
+    if len(payload) > MAX_PAYLOAD:
+        raise ProtocolError(f"payload of {len(payload)} bytes is longer than {MAX_PAYLOAD}")
+    body = bytes((len(payload), type_, seq)) + bytes(payload)
+    return SYNC + body + struct.pack("<H", crc16(body))
+
+
+def decode_frame(data: bytes) -> Frame:
+    """Exactly one frame; raises ProtocolError saying what is wrong with it."""
+    data = bytes(data)
+    if len(data) < OVERHEAD:
+        raise ProtocolError(f"frame of {len(data)} bytes is shorter than the {OVERHEAD}-byte minimum")
+    if data[:2] != SYNC:
+        raise ProtocolError(f"frame starts with {data[:2].hex()}, not the sync bytes {SYNC.hex()}")
+    n = data[2]
+    if n > MAX_PAYLOAD:
+        raise ProtocolError(f"LEN = {n} is above the maximum payload of {MAX_PAYLOAD} bytes")
+    if len(data) != OVERHEAD + n:
+        raise ProtocolError(f"frame of {len(data)} bytes, but LEN = {n} makes it {OVERHEAD + n}")
+    (received,) = struct.unpack_from("<H", data, HEADER_SIZE + n)
+    computed = crc16(data[2:HEADER_SIZE + n])
+    if received != computed:
+        raise ProtocolError(f"CRC mismatch: frame carries 0x{received:04X}, content gives 0x{computed:04X}")
+    return Frame(type=data[3], seq=data[4], payload=data[HEADER_SIZE:HEADER_SIZE + n])
+
+
+def _finite(name: str, value: float) -> float:
+    value = float(value)
+    if not math.isfinite(value):
+        raise ProtocolError(f"{name} = {value!r} must be finite")
+    return value
+
+
+def encode_ping(seq: int) -> bytes:
+    return encode_frame(PING, seq)
+
+
+def encode_enable(seq: int) -> bytes:
+    return encode_frame(ENABLE, seq)
+
+
+def encode_disable(seq: int) -> bytes:
+    return encode_frame(DISABLE, seq)
+
+
+def encode_read_status(seq: int) -> bytes:
+    return encode_frame(READ_STATUS, seq)
+
+
+def configure_payload(cfg: Configure) -> bytes:
+    values = [_finite(name, getattr(cfg, name)) for name in
+              ("max_velocity", "max_acceleration", "watchdog_timeout")]
+    for name, value in zip(("max_velocity", "max_acceleration", "watchdog_timeout"), values):
+        if value <= 0.0:
+            raise ProtocolError(f"{name} = {value!r} must be > 0")
+    return _CONFIGURE.pack(*values)
+
+
+def setpoint_payload(sp: Setpoint) -> bytes:
+    names = ("position1", "velocity1", "position2", "velocity2")
+    return _SETPOINT.pack(*(_finite(name, getattr(sp, name)) for name in names))
+
+
+def encode_configure(seq: int, cfg: Configure) -> bytes:
+    return encode_frame(CONFIGURE, seq, configure_payload(cfg))
+
+
+def encode_setpoint(seq: int, sp: Setpoint) -> bytes:
+    return encode_frame(SETPOINT, seq, setpoint_payload(sp))
+
+
+def encode_status(status: Status) -> bytes:
+    time_us = max(0, min(2**64 - 1, int(round(status.time * 1e6))))
+    payload = _STATUS.pack(status.error & 0xFF, status.state & 0xFF, status.request & 0xFF, 0,
+                           status.counts_per_turn, time_us, status.position1, status.velocity1,
+                           status.position2, status.velocity2)
+    return encode_frame(STATUS, status.seq, payload)
+
+
+def _check_size(type_: int, payload: bytes) -> None:
+    want = PAYLOAD_SIZE[type_]
+    if len(payload) != want:
+        raise ProtocolError(f"{TYPE_NAMES[type_]} payload of {len(payload)} bytes, expected {want}")
+
+
+def decode_configure(payload: bytes) -> Configure:
+    _check_size(CONFIGURE, payload)
+    return Configure(*_CONFIGURE.unpack(payload))
+
+
+def decode_setpoint(payload: bytes) -> Setpoint:
+    _check_size(SETPOINT, payload)
+    return Setpoint(*_SETPOINT.unpack(payload))
+
+
+def decode_status(frame: Frame) -> Status:
+    if frame.type != STATUS:
+        raise ProtocolError(f"frame of type 0x{frame.type:02X} is not a STATUS (0x{STATUS:02X})")
+    _check_size(STATUS, frame.payload)
+    error, state, request, _, cpt, time_us, p1, v1, p2, v2 = _STATUS.unpack(frame.payload)
+    return Status(frame.seq, error, state, request, cpt, time_us * 1e-6, p1, v1, p2, v2)
+
+
+class StreamParser:
+    """Frames out of a byte stream in any chunking; never raises on bad input.
+
+    `feed` returns, in order, a `Frame` for every valid frame and a `BadFrame` for
+    every frame start that was rejected (LEN above `max_payload`, bad CRC, or cut
+    short).  After a rejection the search resumes one byte after the rejected SYNC0.
+    A frame that is not complete yet is kept until more bytes come, unless a
+    complete valid frame already starts inside it (a frame cut short, or a LEN
+    corrupted upwards): then it is dropped at once rather than delaying that frame.
+    The buffer never holds more than one frame's worth of bytes."""
+
+    def __init__(self, max_payload: int = MAX_PAYLOAD):
+        self.max_payload = max_payload
+        self._buf = bytearray()
+        self.frames = 0
+        self.bad_crc = 0
+        self.bad_length = 0
+        self.discarded = 0  # bytes skipped, in total
+        self._discarded_unreported = 0
+
+    def reset(self) -> None:
+        """Forget buffered bytes (after reopening a port)."""
+        self._buf.clear()
+
+    def take_discarded(self) -> int:
+        """Bytes discarded since the previous call."""
+        n, self._discarded_unreported = self._discarded_unreported, 0
+        return n
+
+    def _discard(self, n: int) -> None:
+        self.discarded += n
+        self._discarded_unreported += n
+
+    def _complete_frame_after(self, start: int) -> int | None:
+        """Start of the first complete, valid frame at or after `start`, or None."""
+        buf = self._buf
+        k = buf.find(SYNC, start)
+        while 0 <= k <= len(buf) - OVERHEAD:
+            n = buf[k + 2]
+            end = k + OVERHEAD + n
+            if n <= self.max_payload and end <= len(buf) and \
+                    crc16(memoryview(buf)[k + 2:end - 2]) == buf[end - 2] | (buf[end - 1] << 8):
+                return k
+            k = buf.find(SYNC, k + 1)
+        return None
+
+    def feed(self, data: bytes | bytearray | memoryview) -> list[Frame | BadFrame]:
+        buf = self._buf
+        buf += data
+        events: list[Frame | BadFrame] = []
+        i = 0
+        while True:
+            j = buf.find(SYNC, i)
+            if j < 0:
+                keep = 1 if len(buf) > i and buf[-1] == SYNC[0] else 0
+                self._discard(len(buf) - i - keep)
+                i = len(buf) - keep
+                break
+            self._discard(j - i)
+            i = j
+            if len(buf) - i < HEADER_SIZE:
+                break
+            n, type_, seq = buf[i + 2], buf[i + 3], buf[i + 4]
+            if n > self.max_payload:
+                self.bad_length += 1
+                events.append(BadFrame("length", type_, seq))
+                self._discard(1)
+                i += 1
+                continue
+            end = i + OVERHEAD + n
+            if len(buf) < end:
+                k = self._complete_frame_after(i + 1)
+                if k is None:
+                    break  # wait for the rest
+                self.bad_length += 1  # cut short: a whole frame already follows
+                events.append(BadFrame("truncated", type_, seq))
+                self._discard(k - i)
+                i = k
+                continue
+            received = buf[end - 2] | (buf[end - 1] << 8)
+            if crc16(memoryview(buf)[i + 2:end - 2]) != received:
+                self.bad_crc += 1
+                events.append(BadFrame("crc", type_, seq))
+                self._discard(1)
+                i += 1
+                continue
+            self.frames += 1
+            events.append(Frame(type_, seq, bytes(buf[i + HEADER_SIZE:end - 2])))
+            i = end
+        del buf[:i]
+        return events
+
+
+class HostLink:
+    """Host-side bookkeeping, free of any serial library: sequence numbers, the
+    parser, STATUS replies matched to requests by SEQ, and missing replies.
+
+    `request` returns the bytes to write; `receive` takes the bytes read and returns
+    the STATUS replies that answer a pending request; a request without a reply
+    after `reply_timeout` s counts as missing (`missing`, `consecutive_missing`)."""
+
+    def __init__(self, reply_timeout: float):
+        self.reply_timeout = reply_timeout
+        self.parser = StreamParser()
+        self._seq = 0
+        self._pending: dict[int, tuple[int, float]] = {}
+        self.sent = 0
+        self.replies = 0
+        self.missing = 0
+        self.consecutive_missing = 0
+        self.unmatched = 0  # frames that answer no pending request, or are not STATUS
+
+    def reset(self) -> None:
+        """Forget pending requests and buffered bytes (after reopening the port)."""
+        self.parser.reset()
+        self._pending.clear()
+        self.consecutive_missing = 0
+
+    @property
+    def pending(self) -> int:
+        return len(self._pending)
+
+    def request(self, type_: int, payload: bytes, now: float) -> bytes:
+        seq = self._seq
+        self._seq = (self._seq + 1) & 0xFF
+        frame = encode_frame(type_, seq, payload)
+        self._pending[seq] = (type_, now)
+        self.sent += 1
+        return frame
+
+    def receive(self, data: bytes, now: float) -> list[Status]:
+        out = []
+        for event in self.parser.feed(data):
+            if not isinstance(event, Frame) or event.type != STATUS:
+                self.unmatched += 1
+                continue
+            try:
+                status = decode_status(event)
+            except ProtocolError:
+                self.unmatched += 1
+                continue
+            pending = self._pending.get(status.seq)
+            if pending is None or status.request not in (0, pending[0]):
+                self.unmatched += 1
+                continue
+            del self._pending[status.seq]
+            self.replies += 1
+            self.consecutive_missing = 0
+            out.append(status)
+        self.expire(now)
+        return out
+
+    def expire(self, now: float) -> int:
+        """Count requests older than the reply timeout as missing; return how many."""
+        late = [seq for seq, (_, sent) in self._pending.items() if now - sent > self.reply_timeout]
+        for seq in late:
+            del self._pending[seq]
+        self.missing += len(late)
+        self.consecutive_missing += len(late)
+        return len(late)
+
+
+class SetpointShaper:
+    """What the host streams, kept inside the limits: one `Axis` per stage (the
+    device's own servo law) follows the reference; its position and velocity are the
+    SETPOINT.  So a command far away is streamed as a ramp at most at max velocity,
+    never as a jump."""
+
+    def __init__(self, limits: AxisLimits, max_substep: float = 0.002):
+        self.limits = limits
+        self.max_substep = max_substep
+        self.axes = (Axis(limits), Axis(limits))
+
+    def reset(self, positions: tuple[float, float], velocities: tuple[float, float]) -> None:
+        """Start from the measured state; velocities are clamped to the limit."""
+        vmax = self.limits.max_velocity
+        for axis, p, v in zip(self.axes, positions, velocities):
+            axis.position = float(p)
+            axis.velocity = max(-vmax, min(vmax, float(v)))
+
+    def step(self, dt: float, targets: tuple[float, float], feed_forward: tuple[float, float]) -> Setpoint:
+        if dt > 0.0:
+            n = max(1, math.ceil(dt / self.max_substep))
+            h = dt / n
+            for axis, target, ff in zip(self.axes, targets, feed_forward):
+                for _ in range(n):
+                    axis.step(h, target, ff)
+        a1, a2 = self.axes
+        return Setpoint(a1.position, a1.velocity, a2.position, a2.velocity)

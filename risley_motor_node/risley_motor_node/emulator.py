@@ -1,0 +1,182 @@
+"""motor_emulator: the prism-stage controller on a pseudo-terminal, for tests and demos.
+
+Runs `risley_core.device.Device` (the firmware model, the same `Axis` law as the
+simulator) at about 1 kHz behind a pty in raw mode.  The first line on stdout is the
+device path to open (a symlink, stable across replugs); events go to stderr.
+
+SIGUSR1 unplugs the device: the pty is closed (a host that has it open sees EIO / no
+data), the symlink is removed, and after --unplug-seconds a new pty appears behind
+the same symlink.  The controller state (positions) survives, as when a USB-serial
+cable is pulled from a powered controller.  SIGINT / SIGTERM exit cleanly (status 0).
+Needs no ROS.
+
+    motor_emulator --link /tmp/risley-motor --counts-per-turn 65536
+"""
+
+from __future__ import annotations
+
+import argparse
+import errno
+import math
+import os
+import select
+import signal
+import sys
+import termios
+import time
+import tty
+
+from risley_core.device import DEFAULT_COUNTS_PER_TURN, Device
+
+TICK = 0.001  # [s] device step period
+
+
+class PtyPort:
+    """A pty whose slave is reachable through a symlink at `link`."""
+
+    def __init__(self, link: str):
+        self.link = link
+        self.master: int | None = None
+        self.slave: int | None = None
+        self.name = ""
+
+    def open(self) -> None:
+        master, slave = os.openpty()
+        tty.setraw(slave, termios.TCSANOW)
+        os.set_blocking(master, False)
+        self.master, self.slave = master, slave  # keep the slave open: no EIO on master reads
+        self.name = os.ttyname(slave)
+        tmp = f"{self.link}.{os.getpid()}.tmp"
+        if os.path.lexists(tmp):
+            os.unlink(tmp)
+        os.symlink(self.name, tmp)
+        os.replace(tmp, self.link)  # atomic re-point
+
+    def close(self) -> None:
+        if os.path.islink(self.link):
+            os.unlink(self.link)
+        for fd in (self.master, self.slave):
+            if fd is not None:
+                os.close(fd)
+        self.master = self.slave = None
+
+    def read(self) -> bytes:
+        assert self.master is not None
+        try:
+            return os.read(self.master, 4096)
+        except BlockingIOError:
+            return b""
+        except OSError as exc:
+            if exc.errno == errno.EIO:
+                return b""
+            raise
+
+    def write(self, data: bytes) -> int:
+        """Write what fits; a host that does not read loses replies (UART overrun)."""
+        assert self.master is not None
+        try:
+            return os.write(self.master, data)
+        except (BlockingIOError, InterruptedError):
+            return 0
+        except OSError as exc:
+            if exc.errno == errno.EIO:
+                return 0
+            raise
+
+
+def log(message: str) -> None:
+    print(f"[motor_emulator] {message}", file=sys.stderr, flush=True)
+
+
+def parse_args(argv: list[str] | None) -> argparse.Namespace:
+    ap = argparse.ArgumentParser(prog="motor_emulator", description=__doc__.split("\n\n")[0])
+    ap.add_argument("--link", default=f"/tmp/risley-motor-{os.getpid()}",
+                    help="symlink to create, pointing at the pty slave (default %(default)s)")
+    ap.add_argument("--counts-per-turn", type=int, default=DEFAULT_COUNTS_PER_TURN,
+                    help="encoder counts per turn (default %(default)s)")
+    ap.add_argument("--max-velocity-deg", type=float, default=150.0,
+                    help="hardware velocity limit [deg/s] (default %(default)s)")
+    ap.add_argument("--max-acceleration-deg", type=float, default=3000.0,
+                    help="hardware acceleration limit [deg/s^2] (default %(default)s)")
+    ap.add_argument("--watchdog-timeout", type=float, default=0.2,
+                    help="watchdog timeout until CONFIGURE sets one [s] (default %(default)s)")
+    ap.add_argument("--unplug-seconds", type=float, default=1.0,
+                    help="how long SIGUSR1 keeps the device unplugged [s] (default %(default)s)")
+    ap.add_argument("--duration", type=float, default=0.0,
+                    help="exit after this many seconds; 0 runs until SIGINT/SIGTERM")
+    args = ap.parse_args(argv)
+    checks = [("--counts-per-turn", args.counts_per_turn, 1 <= args.counts_per_turn < 2**32),
+              ("--max-velocity-deg", args.max_velocity_deg, args.max_velocity_deg > 0),
+              ("--max-acceleration-deg", args.max_acceleration_deg, args.max_acceleration_deg > 0),
+              ("--watchdog-timeout", args.watchdog_timeout, args.watchdog_timeout > 0),
+              ("--unplug-seconds", args.unplug_seconds, args.unplug_seconds >= 0),
+              ("--duration", args.duration, args.duration >= 0)]
+    for name, value, ok in checks:
+        if not (ok and math.isfinite(value)):
+            ap.error(f"{name} = {value} is out of range")
+    return args
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = parse_args(argv)
+    flags = {"stop": False, "unplug": False}
+
+    def on_stop(signum, frame):
+        flags["stop"] = True
+
+    def on_unplug(signum, frame):
+        flags["unplug"] = True
+
+    signal.signal(signal.SIGINT, on_stop)
+    signal.signal(signal.SIGTERM, on_stop)
+    signal.signal(signal.SIGUSR1, on_unplug)
+
+    start = time.monotonic()
+    device = Device(math.radians(args.max_velocity_deg), math.radians(args.max_acceleration_deg),
+                    args.counts_per_turn, args.watchdog_timeout, now=start)
+    port = PtyPort(args.link)
+    port.open()
+    print(args.link, flush=True)
+    log(f"{args.link} -> {port.name}")
+    next_tick = start + TICK
+    try:
+        while not flags["stop"]:
+            now = time.monotonic()
+            if args.duration and now - start >= args.duration:
+                break
+            if flags["unplug"]:
+                flags["unplug"] = False
+                port.close()
+                log(f"unplugged for {args.unplug_seconds:g} s")
+                until = now + args.unplug_seconds
+                while not flags["stop"] and time.monotonic() < until:
+                    time.sleep(min(0.01, max(0.0, until - time.monotonic())))
+                    device.step(time.monotonic())
+                if flags["stop"]:
+                    break
+                port.open()
+                device.parser.reset()
+                log(f"replugged: {args.link} -> {port.name}")
+                continue
+            assert port.master is not None
+            ready, _, _ = select.select([port.master], [], [], max(0.0, next_tick - now))
+            now = time.monotonic()
+            if ready:
+                data = port.read()
+                if data:
+                    replies = device.receive(data, now)
+                    if replies:
+                        port.write(replies)
+            if now >= next_tick:
+                device.step(now)
+                next_tick += TICK
+                if next_tick < now:  # fell behind: skip, do not catch up in a burst
+                    next_tick = now + TICK
+    finally:
+        port.close()
+    log("stopped")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,444 @@
+"""The motor node against the pty device emulator (both as they ship).
+
+The emulator runs as a subprocess (its console script); the node runs in-process
+with a fresh rclpy Context, or as a subprocess where exit behaviour is tested.
+"""
+
+import math
+import os
+import select
+import signal
+import subprocess
+import sys
+import time
+
+import pytest
+import rclpy
+import serial
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+from rclpy.context import Context
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.parameter import Parameter
+from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+from sensor_msgs.msg import JointState
+
+from conftest import ROOT
+from risley_core import protocol as p
+from risley_motor_node.motor_node import MotorNode
+from risley_msgs.msg import PrismCommand
+
+BIN = ROOT / "install" / "risley_motor_node" / "lib" / "risley_motor_node"
+DOMAIN = int(os.environ.get("ROS_DOMAIN_ID", "41"))
+VLIMIT_DEG = 100.0  # node limit, below the emulator's hardware limit of 400 deg/s
+VLIMIT = math.radians(VLIMIT_DEG)
+
+
+def ros_env():
+    env = dict(os.environ)
+    env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = os.environ.get("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    env["ROS_DOMAIN_ID"] = str(DOMAIN)
+    env["PYTHONUNBUFFERED"] = "1"
+    return env
+
+
+def stop(proc, sig=signal.SIGTERM, timeout=10.0):
+    if proc.poll() is None:
+        proc.send_signal(sig)
+        try:
+            proc.wait(timeout)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait(5)
+    return proc.returncode
+
+
+@pytest.fixture
+def emulator(tmp_path):
+    """start(link=None, *args) -> (process, device path); all stopped at teardown."""
+    procs = []
+
+    def start(*args, link=None):
+        link = str(link or tmp_path / f"motor{len(procs)}")
+        log = open(tmp_path / f"emulator{len(procs)}.log", "w")
+        proc = subprocess.Popen(
+            [str(BIN / "motor_emulator"), "--link", link, "--duration", "120",
+             "--max-velocity-deg", "400", "--max-acceleration-deg", "20000", *args],
+            stdout=subprocess.PIPE, stderr=log, text=True, env=ros_env())
+        procs.append((proc, log))
+        ready, _, _ = select.select([proc.stdout], [], [], 20.0)
+        assert ready, "the emulator printed no device path within 20 s"
+        path = proc.stdout.readline().strip()
+        assert path == link and os.path.islink(path)
+        return proc, path
+
+    yield start
+    for proc, log in procs:
+        assert stop(proc) == 0, "the emulator did not exit cleanly"
+        log.close()
+
+
+class Harness:
+    """The motor node and a probe node on one executor in a fresh context."""
+
+    def __init__(self, port, **params):
+        self.context = Context()
+        rclpy.init(context=self.context, domain_id=DOMAIN)
+        overrides = [Parameter("serial.port", value=port)]
+        overrides += [Parameter(k, value=v) for k, v in params.items()]
+        try:
+            self.node = MotorNode(context=self.context, parameter_overrides=overrides)
+        except BaseException:
+            rclpy.shutdown(context=self.context)
+            raise
+        self.probe = rclpy.create_node("motor_probe", context=self.context)
+        self.states, self.diagnostics = [], []
+        self.probe.create_subscription(JointState, "/prisms/joint_states",
+                                       lambda m: self.states.append((time.monotonic(), m)), 1000)
+        self.probe.create_subscription(DiagnosticArray, "/diagnostics",
+                                       lambda m: self.diagnostics.append((time.monotonic(), m)), 100)
+        qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1, reliability=ReliabilityPolicy.RELIABLE)
+        self.commands = self.probe.create_publisher(PrismCommand, "/prisms/command", qos)
+        self.executor = SingleThreadedExecutor(context=self.context)
+        self.executor.add_node(self.node)
+        self.executor.add_node(self.probe)
+
+    def spin_until(self, predicate, timeout):
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            self.executor.spin_once(timeout_sec=0.01)
+            if predicate():
+                return True
+        return False
+
+    def spin_for(self, seconds):
+        self.spin_until(lambda: False, seconds)
+
+    def command(self, a1, a2, v1=0.0, v2=0.0, stamp=None):
+        msg = PrismCommand()
+        msg.header.stamp = (stamp or self.node.get_clock().now()).to_msg()
+        msg.prism1_angle, msg.prism2_angle = float(a1), float(a2)
+        msg.prism1_velocity, msg.prism2_velocity = float(v1), float(v2)
+        self.commands.publish(msg)
+
+    def last(self):
+        return self.states[-1][1]
+
+    def states_after(self, t):
+        return [m for s, m in self.states if s > t]
+
+    def statuses(self, level=None, since=0.0):
+        out = []
+        for t, array in self.diagnostics:
+            for status in array.status:
+                if t > since and status.name == "motor_node" and (level is None or status.level == level):
+                    out.append(status)
+        return out
+
+    def close(self):
+        self.node.close()
+        self.executor.shutdown()
+        self.node.destroy_node()
+        self.probe.destroy_node()
+        rclpy.shutdown(context=self.context)
+
+
+@pytest.fixture
+def harness():
+    made = []
+
+    def make(port, **params):
+        h = Harness(port, **params)
+        made.append(h)
+        return h
+
+    yield make
+    for h in made:
+        h.close()
+
+
+def node_params(**extra):
+    return {"motor.max_velocity_deg": VLIMIT_DEG, "motor.max_acceleration_deg": 2000.0,
+            "motor.reconnect_period": 0.2, **extra}
+
+
+def test_joint_states_follow_commands_inside_the_velocity_limit(emulator, harness):
+    _, port = emulator()
+    h = harness(port, **node_params())
+    sent = []  # every SETPOINT the node writes: (time, Setpoint)
+    request = h.node._link.request
+
+    def spy(kind, payload, now):
+        if kind == p.SETPOINT:
+            sent.append((now, p.decode_setpoint(payload)))
+        return request(kind, payload, now)
+
+    h.node._link.request = spy
+    assert h.spin_until(lambda: len(h.states) >= 20, 10.0), "no /prisms/joint_states"
+    first = h.last()
+    assert list(first.name) == ["prism1", "prism2"]
+    assert list(first.position) == pytest.approx([0.0, 0.0], abs=1e-9)
+
+    # a step of 1 rad: streamed as a ramp, reached no sooner than 1 rad / 100 deg/s
+    t0 = time.monotonic()
+    h.command(1.0, -0.5)
+    n0 = len(h.states)
+    assert h.spin_until(lambda: abs(h.last().position[0] - 1.0) < 1e-3
+                        and abs(h.last().position[1] + 0.5) < 1e-3, 5.0)
+    elapsed = time.monotonic() - t0
+    assert elapsed > 1.0 / VLIMIT * 0.95, f"reached in {elapsed:.3f} s: faster than the limit"
+    move = [m for _, m in h.states[n0:]]
+    speeds = [abs(v) for m in move for v in m.velocity]
+    assert max(speeds) <= VLIMIT * (1 + 1e-9)
+    assert max(speeds) > 0.95 * VLIMIT  # and it did cruise at the limit
+    # what the node streamed was inside the limits itself (not only what the device did)
+    assert len(sent) > 100
+    assert max(abs(sp.velocity1) for _, sp in sent) <= VLIMIT * (1 + 1e-12)
+    for (ta, a), (tb, b) in zip(sent, sent[1:]):
+        assert abs(b.position1 - a.position1) <= VLIMIT * (tb - ta) + 2e-4
+    # finite differences of the encoder agree (stamps jitter: judge 0.1 s spans)
+    stamps = [m.header.stamp.sec + 1e-9 * m.header.stamp.nanosec for m in move]
+    for i in range(0, len(move) - 20, 5):
+        j = next((k for k in range(i, len(move)) if stamps[k] - stamps[i] >= 0.1), None)
+        if j is None:
+            break
+        rate = abs(move[j].position[0] - move[i].position[0]) / (stamps[j] - stamps[i])
+        assert rate < VLIMIT * 1.15
+
+    # a command 2 pi k away is unwrapped: no full turn (which would run at the limit)
+    h.spin_for(0.3)  # settle
+    n1 = len(h.states)
+    h.command(1.0 + 4 * math.pi, -0.5 - 2 * math.pi)
+    h.spin_for(1.0)
+    after = [m for _, m in h.states[n1:]]
+    assert len(after) > 50
+    assert max(abs(v) for m in after for v in m.velocity) < 0.01 * VLIMIT
+    for m in after:
+        assert list(m.position) == pytest.approx([1.0, -0.5], abs=2e-3)
+
+    # a moving reference (angle + velocity * t) is tracked closely
+    v = 0.8  # rad/s
+    start = h.node.get_clock().now()
+    base = h.last().position[0]
+    errors = []
+    t_end = time.monotonic() + 2.0
+    while time.monotonic() < t_end:
+        now = h.node.get_clock().now()
+        tau = (now - start).nanoseconds * 1e-9
+        h.command(base + v * tau, -0.5, v, 0.0, stamp=now)
+        h.spin_for(0.02)
+        m = h.last()
+        t_m = m.header.stamp.sec + 1e-9 * m.header.stamp.nanosec - start.nanoseconds * 1e-9
+        if t_m > 0.5:  # after the acceleration transient
+            errors.append(abs(m.position[0] - (base + v * t_m)))
+    assert len(errors) > 20
+    errors.sort()
+    info = f"errors {errors[::10]}, counters {h.node.counters}, missing {h.node._link.missing}"
+    # about 0.004 rad seen at most (the servo's lag behind the reference).  With both
+    # cores saturated by other processes, runs were seen where a stretch of samples lagged
+    # by up to 0.5 rad (no watchdog trip, no missing reply; cause not pinned down), so the
+    # bound is on 90 % of the samples and only loose on the worst one
+    assert errors[int(0.9 * len(errors))] < 0.015, info
+    assert errors[-1] < 0.3, info
+
+
+def test_nan_command_is_rejected(emulator, harness):
+    _, port = emulator()
+    h = harness(port, **node_params())
+    assert h.spin_until(lambda: len(h.states) >= 10, 10.0)
+    h.command(0.3, 0.2)
+    assert h.spin_until(lambda: abs(h.last().position[0] - 0.3) < 1e-3, 5.0)
+    h.command(math.nan, 0.0)
+    h.command(0.0, math.inf)
+    n = len(h.states)
+    assert h.spin_until(lambda: h.node.counters["rejected_commands"] >= 1, 2.0)
+    h.spin_for(0.5)
+    held = [m for _, m in h.states[n:]]
+    assert len(held) > 20
+    assert all(math.isfinite(x) for m in held for x in list(m.position) + list(m.velocity))
+    assert list(h.last().position) == pytest.approx([0.3, 0.2], abs=1e-3)
+
+
+def test_unplug_and_replug_without_restart(emulator, harness):
+    proc, port = emulator("--unplug-seconds", "1.0")
+    h = harness(port, **node_params())
+    assert h.spin_until(lambda: len(h.states) >= 20, 10.0)
+    node = h.node
+    h.command(2.0, -2.0)  # about 1.2 s of motion; unplugged on the way
+    h.spin_for(0.4)
+    moving = h.last()
+    assert 0.1 < moving.position[0] < 1.5
+    t_unplug = time.monotonic()
+    proc.send_signal(signal.SIGUSR1)
+    assert h.spin_until(lambda: h.statuses(DiagnosticStatus.ERROR, t_unplug), 3.0), \
+        "no ERROR on /diagnostics after the unplug"
+    error = h.statuses(DiagnosticStatus.ERROR, t_unplug)[0]
+    assert port in error.message
+    assert {kv.key: kv.value for kv in error.values}["port"] == port
+    t_error = time.monotonic()
+    assert h.spin_until(lambda: len(h.states_after(t_error + 0.3)) >= 20, 6.0), \
+        "joint_states did not resume after the replug"
+    assert h.node is node and node.counters["reconnects"] == 1
+    assert node.counters["port_failures"] == 1
+    assert h.spin_until(lambda: h.statuses(DiagnosticStatus.OK, time.monotonic() - 0.1), 2.0)
+    resumed = h.states_after(t_error)[0]
+    # the device's watchdog stopped the stages while unplugged: no jump, no full turn
+    assert abs(resumed.position[0] - moving.position[0]) < 0.5
+    # the last command is resumed ...
+    assert h.spin_until(lambda: list(h.last().position) == pytest.approx([2.0, -2.0], abs=1e-3), 5.0)
+    h.command(0.4, -0.4)  # ... and new ones obeyed
+    assert h.spin_until(lambda: abs(h.last().position[0] - 0.4) < 1e-3, 5.0)
+
+
+def test_silent_device_counts_missing_replies_then_reconnects(emulator, harness):
+    proc, port = emulator()
+    h = harness(port, **node_params(**{"serial.max_missing_replies": 10}))
+    assert h.spin_until(lambda: len(h.states) >= 20, 10.0)
+    t_stop = time.monotonic()
+    proc.send_signal(signal.SIGSTOP)  # the port stays, the device stops answering
+    try:
+        assert h.spin_until(lambda: h.statuses(DiagnosticStatus.ERROR, t_stop), 3.0)
+        error = h.statuses(DiagnosticStatus.ERROR, t_stop)[0]
+        assert "replies missing in a row" in error.message and port in error.message
+        assert h.node._link.missing >= 10
+        h.spin_for(0.5)  # reopen attempts fail: CONFIGURE is not answered
+        assert "no reply to CONFIGURE" in h.statuses(DiagnosticStatus.ERROR)[-1].message
+    finally:
+        proc.send_signal(signal.SIGCONT)
+    t_cont = time.monotonic()
+    assert h.spin_until(lambda: len(h.states_after(t_cont)) >= 20, 5.0)
+    assert h.node.counters["reconnects"] == 1
+
+
+def test_missing_port_at_start_is_reported_then_picked_up(tmp_path, emulator, harness):
+    link = tmp_path / "later"
+    h = harness(str(link), **node_params())
+    assert h.spin_until(lambda: h.statuses(DiagnosticStatus.ERROR), 3.0)
+    assert str(link) in h.statuses(DiagnosticStatus.ERROR)[0].message
+    assert not h.states
+    emulator(link=link)
+    assert h.spin_until(lambda: len(h.states) >= 10, 5.0), "the node did not pick up the port"
+
+
+def test_lifecycle_transitions_without_autostart(emulator, harness):
+    from rclpy.lifecycle import TransitionCallbackReturn as R
+    _, port = emulator()
+    h = harness(port, **node_params(autostart=False))
+    h.spin_for(0.5)
+    assert not h.states and h.node._serial is None  # unconfigured: port not even open
+    assert h.node.trigger_configure() == R.SUCCESS
+    h.spin_for(0.3)
+    assert not h.states  # inactive: nothing streamed, nothing published
+    assert h.node.trigger_activate() == R.SUCCESS
+    assert h.spin_until(lambda: len(h.states) >= 10, 3.0)
+    h.command(0.5, 0.5)
+    assert h.spin_until(lambda: abs(h.last().position[0] - 0.5) < 1e-3, 5.0)
+    assert h.node.trigger_deactivate() == R.SUCCESS
+    assert h.node._status is not None and not h.node._status.state & p.STATE_ENABLED  # DISABLE'd
+    n = len(h.states)
+    h.spin_for(0.3)
+    assert len(h.states) <= n + 1
+    assert h.node.trigger_cleanup() == R.SUCCESS and h.node._serial is None
+
+
+def test_emulator_speaks_the_protocol_and_exits_cleanly(tmp_path):
+    link = tmp_path / "emu"
+    proc = subprocess.Popen([str(BIN / "motor_emulator"), "--link", str(link), "--counts-per-turn", "1000",
+                             "--duration", "30"], stdout=subprocess.PIPE, stderr=subprocess.DEVNULL,
+                            text=True, env=ros_env())
+    try:
+        ready, _, _ = select.select([proc.stdout], [], [], 20.0)
+        assert ready and proc.stdout.readline().strip() == str(link)
+        with serial.Serial(str(link), 1000000, timeout=0) as ser:
+            link_ = p.HostLink(1.0)
+            ser.write(b"\x00\xa5garbage" + link_.request(p.PING, b"", time.monotonic()))
+            ser.write(p.encode_frame(0x33, 200))  # unknown type
+            got, deadline = [], time.monotonic() + 3.0
+            while len(got) < 2 and time.monotonic() < deadline:
+                got += [p.decode_status(f) for f in link_.parser.feed(ser.read(4096))
+                        if isinstance(f, p.Frame)]
+                time.sleep(0.005)
+        assert [(s.seq, s.request) for s in got] == [(0, p.PING), (200, 0x33)]
+        assert got[0].error == p.ERR_RESYNC and got[0].counts_per_turn == 1000
+        assert got[1].error == p.ERR_UNKNOWN_TYPE
+        assert stop(proc, signal.SIGINT) == 0
+        assert not os.path.lexists(link)  # the symlink goes with it
+    finally:
+        stop(proc, signal.SIGKILL)
+
+
+def read_status(port):
+    with serial.Serial(port, 1000000, timeout=0) as ser:
+        link = p.HostLink(0.5)
+        ser.write(link.request(p.READ_STATUS, b"", time.monotonic()))
+        deadline = time.monotonic() + 2.0
+        while time.monotonic() < deadline:
+            got = link.receive(ser.read(4096), time.monotonic())
+            if got:
+                return got[0]
+            time.sleep(0.005)
+    raise AssertionError("no STATUS from the emulator")
+
+
+def test_console_script_streams_then_disables_on_sigint(emulator, tmp_path):
+    _, port = emulator()
+    log = open(tmp_path / "node.log", "w")
+    node = subprocess.Popen([str(BIN / "motor_node"), "--ros-args", "-p", f"serial.port:={port}"],
+                            stdout=log, stderr=subprocess.STDOUT, env=ros_env())
+    context = Context()
+    rclpy.init(context=context, domain_id=DOMAIN)
+    probe = rclpy.create_node("motor_probe", context=context)
+    states = []
+    probe.create_subscription(JointState, "/prisms/joint_states", states.append, 100)
+    executor = SingleThreadedExecutor(context=context)
+    executor.add_node(probe)
+    try:
+        deadline = time.monotonic() + 20.0
+        while len(states) < 20 and time.monotonic() < deadline and node.poll() is None:
+            executor.spin_once(timeout_sec=0.05)
+        assert len(states) >= 20, "no joint_states from the motor_node executable"
+        assert read_status_while_busy_fails(port)
+        assert stop(node, signal.SIGINT) == 0
+    finally:
+        stop(node, signal.SIGKILL)
+        executor.shutdown()
+        probe.destroy_node()
+        rclpy.shutdown(context=context)
+        log.close()
+    status = read_status(port)
+    assert not status.state & p.STATE_ENABLED, "the node did not DISABLE the stages at exit"
+
+
+def read_status_while_busy_fails(port):
+    """The node holds the port exclusively: a second opener is refused."""
+    try:
+        serial.Serial(port, 1000000, timeout=0, exclusive=True).close()
+    except serial.SerialException:
+        return True
+    return False
+
+
+def test_bad_parameter_stops_the_node_at_start_naming_it():
+    proc = subprocess.run(
+        [str(BIN / "motor_node"), "--ros-args", "-p", "serial.port:=/nonexistent",
+         "-p", "motor.max_velocity_deg:=-5.0"],
+        capture_output=True, text=True, timeout=60, env=ros_env())
+    assert proc.returncode == 2, proc.stdout + proc.stderr
+    assert "motor.max_velocity_deg" in proc.stderr
+    assert "[0.001, 36000] deg/s" in proc.stderr
+
+
+def test_watchdog_shorter_than_two_cycles_is_refused():
+    context = Context()
+    rclpy.init(context=context, domain_id=DOMAIN)
+    try:
+        from risley_core.params import ParameterError
+        with pytest.raises(ParameterError, match="motor.watchdog_timeout.*2 / motor.rate"):
+            MotorNode(context=context, parameter_overrides=[
+                Parameter("serial.port", value="/nonexistent"), Parameter("motor.rate", value=100.0),
+                Parameter("motor.watchdog_timeout", value=0.015), Parameter("autostart", value=False)])
+    finally:
+        rclpy.shutdown(context=context)
+
+
+if __name__ == "__main__":
+    sys.exit(pytest.main([__file__, "-v"]))

@@ -1,0 +1,368 @@
+"""The serial protocol and the device model (risley_core.protocol, .device); no ROS."""
+
+import math
+import struct
+
+import pytest
+
+from risley_core import protocol as p
+from risley_core.device import Device
+from risley_core.motion import AxisLimits
+
+VMAX = math.radians(150.0)
+AMAX = math.radians(3000.0)
+
+
+def reply(data):
+    """The one STATUS in `data`."""
+    return p.decode_status(p.decode_frame(data))
+
+
+def enabled_device(**kwargs):
+    dev = Device(VMAX, AMAX, **kwargs)
+    assert reply(dev.handle(p.encode_enable(0), 0.0)).error == 0
+    return dev
+
+
+def run(dev, t0, t1, dt=0.001):
+    """Step the device from t0 to t1 at 1 kHz; return [(t, velocity1, position1)]."""
+    out = []
+    n = round((t1 - t0) / dt)
+    for k in range(1, n + 1):
+        t = t0 + k * dt
+        dev.step(t)
+        out.append((t, dev.axes[0].velocity, dev.axes[0].position))
+    return out
+
+
+# -- CRC and frames ----------------------------------------------------------------------
+
+def test_crc16_ccitt_false_check_value():
+    assert p.crc16(b"123456789") == 0x29B1
+    assert p.crc16(b"") == 0xFFFF
+
+
+def test_frame_layout_is_sync_len_type_seq_payload_crc_little_endian():
+    frame = p.encode_frame(0x05, 7, b"\x01\x02\x03")
+    assert frame[:5] == bytes([0xA5, 0x5A, 3, 0x05, 7])
+    assert frame[5:8] == b"\x01\x02\x03"
+    assert struct.unpack("<H", frame[8:])[0] == p.crc16(frame[2:8])
+    assert len(frame) == p.OVERHEAD + 3
+    assert p.encode_ping(0).hex() == "a55a000100adff"  # the example in the docstring
+
+
+def test_payload_sizes_match_the_documented_layout():
+    assert p.PAYLOAD_SIZE == {p.PING: 0, p.ENABLE: 0, p.DISABLE: 0, p.CONFIGURE: 24,
+                              p.SETPOINT: 32, p.READ_STATUS: 0, p.STATUS: 48}
+    assert max(p.PAYLOAD_SIZE.values()) <= p.MAX_PAYLOAD
+
+
+def test_round_trips():
+    cfg = p.Configure(2.5, 50.0, 0.2)
+    frame = p.decode_frame(p.encode_configure(9, cfg))
+    assert (frame.type, frame.seq) == (p.CONFIGURE, 9)
+    assert p.decode_configure(frame.payload) == cfg
+
+    sp = p.Setpoint(7.123456789012345, -0.5, -1e3, 2.0)
+    frame = p.decode_frame(p.encode_setpoint(255, sp))
+    assert (frame.type, frame.seq) == (p.SETPOINT, 255)
+    assert p.decode_setpoint(frame.payload) == sp  # float64: exact
+
+    st = p.Status(seq=3, error=p.ERR_WATCHDOG | p.ERR_RESYNC, state=p.STATE_ENABLED,
+                  request=p.SETPOINT, counts_per_turn=65536, time=12.345678,
+                  position1=1.0, velocity1=-2.0, position2=3.0, velocity2=-4.0)
+    back = reply(p.encode_status(st))
+    assert back.time == pytest.approx(st.time, abs=1e-6)  # microseconds on the wire
+    assert back == p.Status(**{**st.__dict__, "time": back.time})
+    assert p.describe_errors(back.error) == "watchdog|resync"
+
+    for encode, kind in ((p.encode_ping, p.PING), (p.encode_enable, p.ENABLE),
+                         (p.encode_disable, p.DISABLE), (p.encode_read_status, p.READ_STATUS)):
+        assert p.decode_frame(encode(1)) == p.Frame(kind, 1, b"")
+
+
+@pytest.mark.parametrize("data, match", [
+    (b"\xa5\x5a\x00", "shorter"),
+    (b"\x00\x5a\x00\x01\x00\xad\xff", "sync"),
+    (p.encode_ping(0) + b"\x00", "LEN = 0 makes it 7"),
+    (p.encode_ping(0)[:-1] + b"\x00", "CRC mismatch"),
+    (b"\xa5\x5a\xff\x01\x00" + bytes(257), "above the maximum"),
+])
+def test_decode_frame_says_what_is_wrong(data, match):
+    with pytest.raises(p.ProtocolError, match=match):
+        p.decode_frame(data)
+
+
+def test_encoders_refuse_bad_values():
+    with pytest.raises(p.ProtocolError, match="velocity2 = nan must be finite"):
+        p.encode_setpoint(0, p.Setpoint(0.0, 0.0, 0.0, math.nan))
+    with pytest.raises(p.ProtocolError, match="watchdog_timeout = 0.0 must be > 0"):
+        p.encode_configure(0, p.Configure(1.0, 1.0, 0.0))
+    with pytest.raises(p.ProtocolError, match="seq = 256"):
+        p.encode_ping(256)
+    with pytest.raises(p.ProtocolError, match="longer than 64"):
+        p.encode_frame(p.PING, 0, bytes(65))
+    with pytest.raises(p.ProtocolError, match="payload of 3 bytes, expected 32"):
+        p.decode_setpoint(b"abc")
+    with pytest.raises(p.ProtocolError, match="not a STATUS"):
+        p.decode_status(p.decode_frame(p.encode_ping(0)))
+
+
+# -- stream parser ------------------------------------------------------------------------
+
+FRAMES = [p.encode_ping(1), p.encode_setpoint(2, p.Setpoint(1.0, 2.0, 3.0, 4.0)),
+          p.encode_configure(3, p.Configure(1.0, 2.0, 0.5)), p.encode_read_status(4)]
+
+
+def frames_of(events):
+    return [(e.type, e.seq) for e in events if isinstance(e, p.Frame)]
+
+
+def test_parser_finds_frames_in_any_chunking():
+    stream = b"".join(FRAMES)
+    want = [(p.PING, 1), (p.SETPOINT, 2), (p.CONFIGURE, 3), (p.READ_STATUS, 4)]
+    for chunk in (1, 2, 5, 7, 64, len(stream)):
+        parser = p.StreamParser()
+        events = []
+        for i in range(0, len(stream), chunk):
+            events += parser.feed(stream[i:i + chunk])
+        assert frames_of(events) == want and len(events) == 4, chunk
+        assert parser.discarded == 0
+
+
+def test_parser_resyncs_after_garbage():
+    garbage = bytes([0x00, 0xA5, 0x11, 0x5A, 0xA5, 0xA5, 0xFF, 0x42]) + b"\xa5"
+    parser = p.StreamParser()
+    events = parser.feed(garbage + FRAMES[0] + garbage + b"\xa5\x5a" + FRAMES[1])
+    assert frames_of(events) == [(p.PING, 1), (p.SETPOINT, 2)]
+    assert parser.discarded >= 2 * len(garbage)
+    assert parser.take_discarded() == parser.discarded and parser.take_discarded() == 0
+
+
+def test_parser_rejects_a_corrupted_frame_and_keeps_the_next():
+    bad = bytearray(FRAMES[1])
+    bad[10] ^= 0x04  # one bit flipped in the payload
+    parser = p.StreamParser()
+    events = parser.feed(bytes(bad) + FRAMES[2])
+    assert events[0] == p.BadFrame("crc", p.SETPOINT, 2)
+    assert frames_of(events) == [(p.CONFIGURE, 3)]
+    assert parser.bad_crc == 1
+
+
+def test_parser_finds_frames_behind_a_corrupted_length():
+    bad = bytearray(FRAMES[0])
+    bad[2] = 60  # LEN corrupted upwards: the "frame" would swallow the next two
+    parser = p.StreamParser()
+    events = parser.feed(bytes(bad) + FRAMES[1] + FRAMES[3])
+    assert isinstance(events[0], p.BadFrame) and events[0].reason == "truncated"
+    assert frames_of(events) == [(p.SETPOINT, 2), (p.READ_STATUS, 4)]
+
+
+def test_truncated_frame_waits_for_the_rest():
+    parser = p.StreamParser()
+    frame = FRAMES[1]
+    assert parser.feed(frame[:3]) == []
+    assert parser.feed(frame[3:20]) == []
+    assert frames_of(parser.feed(frame[20:])) == [(p.SETPOINT, 2)]
+    assert parser.discarded == 0
+
+
+def test_length_above_maximum_is_rejected_at_once():
+    parser = p.StreamParser()
+    events = parser.feed(b"\xa5\x5a\xc8\x05\x09" + FRAMES[0])
+    assert events[0] == p.BadFrame("length", p.SETPOINT, 9)
+    assert frames_of(events) == [(p.PING, 1)]
+    assert parser.bad_length == 1
+
+
+def test_parser_never_raises_and_stays_bounded_on_random_bytes():
+    import random
+    rng = random.Random(1)
+    parser = p.StreamParser()
+    found = 0
+    for _ in range(300):
+        junk = bytes(rng.choice((0xA5, 0x5A, rng.randrange(256))) for _ in range(rng.randrange(80)))
+        found += len(frames_of(parser.feed(junk + (FRAMES[0] if rng.random() < 0.3 else b""))))
+        assert len(parser._buf) <= p.OVERHEAD + p.MAX_PAYLOAD
+    assert found > 50  # the frames sprinkled in are still found
+
+
+# -- device ------------------------------------------------------------------------------
+
+def test_device_answers_every_request_with_its_seq_and_type():
+    dev = Device()
+    for seq, frame in enumerate([p.encode_ping(10), p.encode_read_status(11), p.encode_enable(12),
+                                 p.encode_disable(13)]):
+        st = reply(dev.handle(frame, 0.001 * seq))
+        assert (st.seq, st.request, st.error) == (10 + seq, frame[3], 0)
+        assert st.counts_per_turn == 65536
+
+
+def test_device_flags_bad_crc_and_executes_nothing():
+    dev = Device()
+    bad = bytearray(p.encode_enable(5))
+    bad[-1] ^= 0xFF
+    st = reply(dev.handle(bytes(bad), 0.0))
+    assert st.error & p.ERR_BAD_CRC and st.seq == 5 and st.request == 0
+    assert not st.state & p.STATE_ENABLED and not dev.enabled
+
+
+def test_device_flags_unknown_type_and_bad_length():
+    dev = Device()
+    st = reply(dev.handle(p.encode_frame(0x42, 6), 0.0))
+    assert st.error == p.ERR_UNKNOWN_TYPE and st.request == 0x42
+    st = reply(dev.handle(p.encode_frame(p.SETPOINT, 7, bytes(16)), 0.0))
+    assert st.error == p.ERR_BAD_LENGTH and st.request == p.SETPOINT
+    st = reply(dev.handle(p.encode_ping(8)[:-2], 0.0))  # cut short
+    assert st.error & p.ERR_BAD_LENGTH
+
+
+def test_device_over_a_stream_reports_resync_after_garbage():
+    dev = Device()
+    out = dev.receive(b"\x13\x37" + p.encode_ping(1) + p.encode_ping(2), 0.0)
+    parser = p.StreamParser()
+    statuses = [p.decode_status(f) for f in parser.feed(out)]
+    assert [s.seq for s in statuses] == [1, 2]
+    assert statuses[0].error == p.ERR_RESYNC and statuses[1].error == 0
+
+
+def test_setpoint_rejections():
+    dev = Device()
+    st = reply(dev.handle(p.encode_setpoint(1, p.Setpoint(1.0, 0.0, 1.0, 0.0)), 0.0))
+    assert st.error == p.ERR_NOT_ENABLED
+    dev.handle(p.encode_enable(2), 0.0)
+    nan = p.encode_frame(p.SETPOINT, 3, struct.pack("<dddd", math.nan, 0.0, 0.0, 0.0))
+    st = reply(dev.handle(nan, 0.01))
+    assert st.error == p.ERR_BAD_VALUE
+    run(dev, 0.01, 0.1)
+    assert dev.axes[0].position == 0.0  # nothing executed
+    negative = p.encode_frame(p.CONFIGURE, 4, struct.pack("<ddd", 1.0, -1.0, 0.2))
+    st = reply(dev.handle(negative, 0.1))
+    assert st.error == p.ERR_BAD_VALUE and dev.limits.max_acceleration == AMAX
+
+
+def test_far_setpoint_is_approached_at_max_velocity_never_faster():
+    dev = enabled_device()
+    target = 10.0  # rad: about 3.8 s at 150 deg/s
+    t, trace = 0.0, []
+    while t < 5.0:  # stream the same setpoint at 100 Hz (feeds the watchdog)
+        st = reply(dev.handle(p.encode_setpoint(1, p.Setpoint(target, 0.0, -target, 0.0)), t))
+        assert st.error == 0
+        trace += run(dev, t, t + 0.01)
+        t += 0.01
+    speeds = [abs(v) for _, v, _ in trace]
+    assert max(speeds) <= VMAX * (1 + 1e-12)
+    assert max(speeds) == pytest.approx(VMAX, rel=1e-9)
+    # cruise: position advances at exactly max velocity
+    (ta, _, pa), (tb, _, pb) = trace[1000], trace[3000]
+    assert (pb - pa) / (tb - ta) == pytest.approx(VMAX, rel=1e-6)
+    accel = [abs(b[1] - a[1]) / (b[0] - a[0]) for a, b in zip(trace, trace[1:])]
+    assert max(accel) <= AMAX * (1 + 1e-6)
+    assert dev.axes[0].position == pytest.approx(target, abs=1e-6)
+    assert dev.axes[1].position == pytest.approx(-target, abs=1e-6)
+
+
+def test_feed_forward_is_clamped_and_flagged():
+    dev = enabled_device()
+    st = reply(dev.handle(p.encode_setpoint(1, p.Setpoint(0.0, 10 * VMAX, 0.0, 0.0)), 0.0))
+    assert st.error == p.ERR_CLAMPED
+    trace = run(dev, 0.0, 0.15)
+    assert max(abs(v) for _, v, _ in trace) <= VMAX * (1 + 1e-12)
+
+
+def test_configure_limits_are_clamped_to_the_hardware_and_enforced():
+    dev = enabled_device()
+    st = reply(dev.handle(p.encode_configure(1, p.Configure(2 * VMAX, AMAX / 2, 0.3)), 0.0))
+    assert st.error == p.ERR_CLAMPED and st.state & p.STATE_CONFIGURED
+    assert dev.limits == AxisLimits(VMAX, AMAX / 2) and dev.watchdog_timeout == 0.3
+    dev.handle(p.encode_setpoint(2, p.Setpoint(5.0, 0.0, 0.0, 0.0)), 0.0)
+    trace = run(dev, 0.0, 0.25)
+    accel = [abs(b[1] - a[1]) / (b[0] - a[0]) for a, b in zip(trace, trace[1:])]
+    assert max(accel) <= AMAX / 2 * (1 + 1e-6)
+
+
+def test_watchdog_stops_the_motors_and_flags_until_next_setpoint():
+    dev = enabled_device(watchdog_timeout=0.2)
+    dev.handle(p.encode_setpoint(1, p.Setpoint(100.0, 0.0, 100.0, 0.0)), 0.0)
+    run(dev, 0.0, 0.2)
+    st = reply(dev.handle(p.encode_read_status(2), 0.2))
+    assert not st.error & p.ERR_WATCHDOG and st.state & p.STATE_TRACKING
+    v_at_trip = abs(dev.axes[0].velocity)
+    assert v_at_trip > 0.5 * VMAX
+    trace = run(dev, 0.2, 0.6)
+    st = reply(dev.handle(p.encode_ping(3), 0.6))
+    assert st.error & p.ERR_WATCHDOG and not st.state & p.STATE_TRACKING
+    assert st.state & p.STATE_ENABLED
+    # decelerated at the acceleration limit to standstill, within v / a of the trip
+    stop_time = v_at_trip / AMAX
+    stopped = [t for t, v, _ in trace if v == 0.0]
+    assert stopped and stopped[0] == pytest.approx(0.2 + 0.001 + stop_time, abs=0.003)
+    assert st.velocity1 == 0.0 and st.velocity2 == 0.0 and not st.state & p.STATE_MOVING
+    assert reply(dev.handle(p.encode_read_status(4), 0.7)).error & p.ERR_WATCHDOG  # latched
+    st = reply(dev.handle(p.encode_setpoint(5, p.Setpoint(st.position1, 0.0, st.position2, 0.0)), 0.7))
+    assert st.error == 0 and st.state & p.STATE_TRACKING
+
+
+def test_disable_stops_and_ignores_setpoints():
+    dev = enabled_device()
+    dev.handle(p.encode_setpoint(1, p.Setpoint(50.0, 0.0, 0.0, 0.0)), 0.0)
+    run(dev, 0.0, 0.1)
+    dev.handle(p.encode_disable(2), 0.1)
+    run(dev, 0.1, 0.3)
+    assert dev.axes[0].velocity == 0.0
+    st = reply(dev.handle(p.encode_setpoint(3, p.Setpoint(50.0, 0.0, 0.0, 0.0)), 0.3))
+    assert st.error == p.ERR_NOT_ENABLED and not st.state & p.STATE_ENABLED
+
+
+def test_encoder_quantization():
+    dev = Device(VMAX, AMAX, counts_per_turn=1000)
+    dev.handle(p.encode_enable(0), 0.0)
+    dev.handle(p.encode_setpoint(1, p.Setpoint(0.123456, 0.0, -2.5, 0.0)), 0.0)
+    run(dev, 0.0, 0.1)
+    count = 2 * math.pi / 1000
+    st = reply(dev.handle(p.encode_read_status(2), 0.1))
+    for reported, axis in zip(st.positions, dev.axes):
+        assert reported / count == pytest.approx(round(reported / count), abs=1e-9)
+        assert abs(reported - axis.position) <= count / 2 + 1e-12
+    assert st.counts_per_turn == 1000
+    assert st.positions != (dev.axes[0].position, dev.axes[1].position)
+
+
+def test_device_time_is_microseconds_since_power_up():
+    dev = Device(now=100.0)
+    assert reply(dev.handle(p.encode_ping(0), 101.25)).time == pytest.approx(1.25, abs=1e-6)
+
+
+# -- host side -------------------------------------------------------------------------
+
+def test_host_link_matches_replies_and_counts_missing_ones():
+    dev = Device()
+    link = p.HostLink(reply_timeout=0.05)
+    first = link.request(p.PING, b"", 0.0)
+    lost = link.request(p.READ_STATUS, b"", 0.0)  # never delivered
+    third = link.request(p.ENABLE, b"", 0.0)
+    assert [first[4], lost[4], third[4]] == [0, 1, 2]
+    replies = link.receive(dev.handle(first, 0.0) + dev.handle(third, 0.0), 0.01)
+    assert [(r.seq, r.request) for r in replies] == [(0, p.PING), (2, p.ENABLE)]
+    assert link.missing == 0 and link.pending == 1
+    link.receive(b"", 0.1)
+    assert link.missing == 1 and link.consecutive_missing == 1 and link.pending == 0
+    stray = p.encode_status(dev.status(seq=77, request=p.PING))
+    assert link.receive(stray, 0.1) == [] and link.unmatched == 1
+    link.receive(dev.handle(link.request(p.PING, b"", 0.2), 0.2), 0.2)
+    assert link.consecutive_missing == 0 and link.replies == 3
+
+
+def test_setpoint_shaper_streams_inside_the_limits():
+    limits = AxisLimits(VMAX, AMAX)
+    shaper = p.SetpointShaper(limits)
+    shaper.reset((0.0, 0.0), (0.0, 0.0))
+    sps = [shaper.step(0.005, (3.0, -3.0), (0.0, 0.0)) for _ in range(600)]
+    v = [sp.velocity1 for sp in sps]
+    pos = [0.0] + [sp.position1 for sp in sps]
+    assert max(abs(x) for x in v) <= VMAX * (1 + 1e-12)
+    assert max(abs(b - a) for a, b in zip(pos, pos[1:])) <= VMAX * 0.005 * (1 + 1e-9)
+    assert sps[-1].position1 == pytest.approx(3.0, abs=1e-6)
+    assert sps[-1].position2 == pytest.approx(-3.0, abs=1e-6)
+    shaper.reset((0.0, 0.0), (100.0, -100.0))
+    assert shaper.axes[0].velocity == VMAX and shaper.axes[1].velocity == -VMAX
