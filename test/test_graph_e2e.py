@@ -17,6 +17,7 @@ import yaml
 from conftest import CONFIG
 from risley_core.targets import TargetPath, paper_dynamic_path
 from risley_core.trace import project
+from risley_core.tracking import AngleHistory
 from risley_ros.experiment import Listener
 from risley_ros.launcher import Graph, executable
 
@@ -42,13 +43,16 @@ def overlay(tmp_path, system, solver, speed=0.05, extra=None):
 def truth_errors(listener, system, t_from, t_to):
     """Pixel distance of the true target's image from the image centre, per frame."""
     cx, cy = system.camera.principal_point
+    history = AngleHistory(horizon=1e9)
+    for ns, (a1, a2) in sorted(listener.joints.items()):
+        history.add(ns * 1e-9, a1, a2)
     errors = []
     for ns, target in sorted(listener.targets.items()):
         t = ns * 1e-9
-        angles = listener.joints.get(ns)
+        angles = history.at(t, max_extrapolation=0.0)  # joint states bracket the frame
         if angles is None or not (t_from <= t <= t_to):
             continue
-        pix = project(system, target, *angles)
+        pix = project(system, target, *angles[:2])
         errors.append(math.inf if pix is None else math.hypot(pix[0] - cx, pix[1] - cy))
     return np.array(errors)
 
@@ -86,6 +90,19 @@ def test_sim_graph_tracks_a_target_at_50_mm_per_s(tmp_path, system, solver):
     assert np.percentile(errors, 50) < 1.0
     assert len(listener.observations) > 0 and all(o.status == 0 for o in listener.observations[-20:])
     assert all(c in (0, -2, 130) for c in codes.values()), codes  # clean exits on SIGINT
+
+
+def test_sim_motor_graph_tracks_through_the_serial_emulator(tmp_path, system, solver):
+    """The same loop with the motors behind the serial protocol: emulator on a pty,
+    motor node, sim rendering from the motor node's joint states, tracker."""
+    listener, t0, end, codes = run_graph("sim-motor", tmp_path, system, solver)
+    errors = truth_errors(listener, system, t0, end)
+    assert len(errors) > 0.6 * 30 * (end - t0), "too few frames"
+    rmse = float(np.sqrt(np.mean(errors**2)))
+    assert rmse < 4.0, f"RMSE {rmse:.2f} px"
+    assert np.percentile(errors, 50) < 1.0
+    log = (tmp_path / "logs" / "motor_node.log").read_text()
+    assert "Traceback" not in log
 
 
 def test_launch_command_starts_and_stops_the_graph(tmp_path):

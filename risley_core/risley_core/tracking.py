@@ -16,7 +16,8 @@ point into prism angles.  Two modes:
   limit are clipped and flagged.
 
 Lost target: hold for `lost_hold_time`, then a widening spiral search on the plane
-around the last position for `search_time`, then hold with status ``lost``.
+around the last position for `search_time`, then hold with status ``lost``.  A
+marker never seen is looked for by a spiral sweep over the whole reachable annulus.
 """
 
 from __future__ import annotations
@@ -144,6 +145,7 @@ class _State:
     last_command: Command | None = None
     adjusted: bool = False  # one_shot: an adjustment for the current target was made
     waiting_since: float | None = None  # one_shot: exposure stamp of the last command
+    acquire_start: float | None = None  # when the sweep for a never-seen marker began
 
 
 class Tracker:
@@ -259,11 +261,27 @@ class Tracker:
         obs.status_text = obs.status_text or "one adjustment"
         return command, obs
 
+    def _acquire(self, stamp, obs, current):
+        """Never seen: sweep a spiral over the whole reachable annulus, repeatedly."""
+        st, cfg = self.state, self.settings
+        if st.acquire_start is None:
+            st.acquire_start = stamp
+        annulus = self.solver.annulus(self.system.target_distance)
+        span = annulus.outer_radius - annulus.inner_radius
+        tau = stamp - st.acquire_start
+        r = annulus.inner_radius + (cfg.search_radius_rate * tau) % span
+        a = cfg.search_angular_rate * tau
+        sol = self.solver.solve((r * math.cos(a), r * math.sin(a), self._z), current=current,
+                                method=cfg.method)
+        obs.status, obs.status_text = "searching", f"no marker seen yet; spiral sweep at {r * 1e3:.0f} mm"
+        st.last_command = Command(sol.theta1, sol.theta2, 0.0, 0.0, stamp)
+        obs.command_theta1, obs.command_theta2 = sol.theta1, sol.theta2
+        return st.last_command, obs
+
     def _lost(self, stamp, obs, current):
         st, cfg = self.state, self.settings
         if st.last_seen is None or not st.history:
-            obs.status, obs.status_text = "lost", "no marker seen yet"
-            return None, obs
+            return self._acquire(stamp, obs, current)
         since = stamp - st.last_seen
         _, x0, y0 = st.history[-1]
         if since <= cfg.lost_hold_time:

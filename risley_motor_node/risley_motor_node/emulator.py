@@ -102,6 +102,8 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
                     help="watchdog timeout until CONFIGURE sets one [s] (default %(default)s)")
     ap.add_argument("--unplug-seconds", type=float, default=1.0,
                     help="how long SIGUSR1 keeps the device unplugged [s] (default %(default)s)")
+    ap.add_argument("--initial-angles-deg", type=float, nargs=2, default=(0.0, 0.0), metavar=("A1", "A2"),
+                    help="prism angles at power-on [deg] (default 0 0)")
     ap.add_argument("--duration", type=float, default=0.0,
                     help="exit after this many seconds; 0 runs until SIGINT/SIGTERM")
     args = ap.parse_args(argv)
@@ -133,7 +135,8 @@ def main(argv: list[str] | None = None) -> int:
 
     start = time.monotonic()
     device = Device(math.radians(args.max_velocity_deg), math.radians(args.max_acceleration_deg),
-                    args.counts_per_turn, args.watchdog_timeout, now=start)
+                    args.counts_per_turn, args.watchdog_timeout, now=start,
+                    positions=tuple(math.radians(a) for a in args.initial_angles_deg))
     port = PtyPort(args.link)
     port.open()
     print(args.link, flush=True)

@@ -78,7 +78,11 @@ class Graph:
         port = None
         try:
             if graph == "sim-motor":
-                port = self._start_emulator(env)
+                # The emulated stages power on where the parameter files put the sim's.
+                angles = None
+                for f in params_files:
+                    angles = _first_section(f).get("motor", {}).get("initial_angles_deg", angles)
+                port = self._start_emulator(env, angles)
             for package, name, args in GRAPHS[graph]:
                 cmd = [executable(package, name), "--ros-args"]
                 for f in params_files:
@@ -99,8 +103,11 @@ class Graph:
         threading.Thread(target=self._pump, args=(child,), daemon=True).start()
         return child
 
-    def _start_emulator(self, env: dict) -> str:
-        child = self._spawn("motor_emulator", [executable("risley_motor_node", "motor_emulator")], env)
+    def _start_emulator(self, env: dict, initial_angles_deg) -> str:
+        cmd = [executable("risley_motor_node", "motor_emulator")]
+        if initial_angles_deg is not None:
+            cmd += ["--initial-angles-deg", *(str(float(a)) for a in initial_angles_deg)]
+        child = self._spawn("motor_emulator", cmd, env)
         deadline = time.monotonic() + 10.0
         while time.monotonic() < deadline:
             if child.lines:
@@ -132,19 +139,18 @@ class Graph:
         return [c for c in self.children if c.process.poll() is not None]
 
     def stop(self, timeout: float = 8.0) -> dict[str, int]:
-        """SIGINT to every child (last started first), then SIGTERM, then SIGKILL."""
+        """Stop the children, last started first, each before the next (the motor node
+        disables the motors before its emulator goes): SIGINT, then SIGTERM, SIGKILL."""
         self._stopping = True
         for c in reversed(self.children):
-            if c.process.poll() is None:
-                _signal(c.process, signal.SIGINT)
-        deadline = time.monotonic() + timeout
-        for sig in (signal.SIGTERM, signal.SIGKILL):
-            for c in self.children:
+            for sig, wait in ((signal.SIGINT, timeout), (signal.SIGTERM, 2.0), (signal.SIGKILL, 2.0)):
+                if c.process.poll() is not None:
+                    break
+                _signal(c.process, sig)
                 try:
-                    c.process.wait(max(0.0, deadline - time.monotonic()))
+                    c.process.wait(wait)
                 except subprocess.TimeoutExpired:
-                    _signal(c.process, sig)
-            deadline = time.monotonic() + 2.0
+                    continue
         return {c.name: c.process.wait() for c in self.children}
 
     def __enter__(self) -> Graph:
@@ -152,6 +158,17 @@ class Graph:
 
     def __exit__(self, *exc) -> None:
         self.stop()
+
+
+def _first_section(path: str) -> dict:
+    """The nested ros__parameters of a file's `/**` section ({} if none)."""
+    import yaml
+
+    try:
+        doc = yaml.safe_load(Path(path).read_text()) or {}
+        return doc.get("/**", {}).get("ros__parameters", {}) or {}
+    except (OSError, yaml.YAMLError, AttributeError):
+        return {}
 
 
 def _signal(process: subprocess.Popen, sig: int) -> None:

@@ -34,6 +34,7 @@ from risley_core.motion import Axis, AxisLimits, Reference, quantize
 from risley_core.params import INF, ParameterError, ParamSpec
 from risley_core.render import Renderer, RenderSettings
 from risley_core.targets import MODES, TargetPath
+from risley_core.tracking import AngleHistory
 from risley_msgs.msg import PrismCommand
 from risley_ros import diagnostics
 from risley_ros.images import numpy_to_image
@@ -51,6 +52,8 @@ SPECS = (
     ParamSpec("sim.noise_sigma", 2.0, "sensor noise, standard deviation", "DN", 0.0, 100.0),
     ParamSpec("sim.seed", 0, "random seed of texture and noise", "", 0, 2**31 - 1),
     ParamSpec("sim.start_delay", 0.0, "time before the target starts moving", "s", 0.0, 3600.0),
+    ParamSpec("sim.exposure_delay", 0.02, "with the motor node: frames show the joint states of this "
+              "long ago", "s", 0.0, 1.0),
     ParamSpec("marker.diameter", 0.02, "diameter of the white marker on the target plane", "m", 1e-4, 1.0),
     ParamSpec("motor.max_velocity_deg", 150.0, "prism speed limit", "deg/s", 1e-3, 1e5),
     ParamSpec("motor.max_acceleration_deg", 3000.0, "prism acceleration limit", "deg/s^2", 1e-3, 1e7),
@@ -116,7 +119,7 @@ class SimNode(Node):
         self.axes = [Axis(limits, a) for a in start]  # true prism angles
         self.refs = [Reference(a, 0.0, -INF) for a in start]
         self._lock = threading.Lock()
-        self.measured = None  # (t, angles) from the motor node when it drives the motors
+        self.measured = AngleHistory()  # encoder angles from the motor node, when it drives them
 
         reliable = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
         self.pub_image = self.create_publisher(Image, "/camera/image_raw", QoSProfile(depth=2))
@@ -172,8 +175,7 @@ class SimNode(Node):
             self.get_logger().warning(f"skipped a joint state: {exc}")
             return
         with self._lock:
-            for axis, a, off in zip(self.axes, angles, self.offsets):
-                axis.position = a + off
+            self.measured.add(Time.from_msg(msg.header.stamp).nanoseconds * 1e-9, *angles)
 
     def tick(self) -> None:
         if self.sim_time is not None:
@@ -196,21 +198,34 @@ class SimNode(Node):
                         axis.step(dt / n, target, ff)
             angles = [a.position for a in self.axes]
             velocities = [a.velocity for a in self.axes]
-        stamp = _stamp(t)
         if self.p["sim.simulate_motors"]:
             counts = self.p["motor.encoder_counts"]
             enc = [quantize(a - off, counts) for a, off in zip(angles, self.offsets)]
-            self.pub_joints.publish(joint_state(stamp, enc, velocities))
-        if t + 1e-9 >= self.next_frame:
-            # The truth goes out with each frame, under the frame's stamp.
-            x, y, _ = self.path.at(max(0.0, t - self.t_start - self.p["sim.start_delay"]))
-            point = PointStamped()
-            point.header.stamp, point.header.frame_id = stamp, "prism"
-            point.point.x, point.point.y, point.point.z = x, y, self.true.target_plane_z
-            self.pub_target.publish(point)
-            late = math.ceil((t - self.next_frame) / self.frame_period)
-            self.next_frame += self.frame_period * max(1, late)
-            self.render(stamp, angles, (x, y))
+            self.pub_joints.publish(joint_state(_stamp(t), enc, velocities))
+        if t + 1e-9 < self.next_frame:
+            return
+        late = math.ceil((t - self.next_frame) / self.frame_period)
+        self.next_frame += self.frame_period * max(1, late)
+        exposure = t
+        if not self.p["sim.simulate_motors"]:
+            # Expose a little in the past, where the motor node's joint states bracket
+            # the exposure time, so the frame shows the angles they report for it.
+            exposure = t - self.p["sim.exposure_delay"]
+            with self._lock:
+                measured = self.measured.at(exposure, max_extrapolation=0.01)
+            if measured is None:
+                self.get_logger().warning("no joint states from the motor node: frame not rendered",
+                                          throttle_duration_sec=2.0)
+                return
+            angles = [a + off for a, off in zip(measured[:2], self.offsets)]
+        stamp = _stamp(exposure)
+        # The truth goes out with each frame, under the frame's stamp.
+        x, y, _ = self.path.at(max(0.0, exposure - self.t_start - self.p["sim.start_delay"]))
+        point = PointStamped()
+        point.header.stamp, point.header.frame_id = stamp, "prism"
+        point.point.x, point.point.y, point.point.z = x, y, self.true.target_plane_z
+        self.pub_target.publish(point)
+        self.render(stamp, angles, (x, y))
 
     def render(self, stamp, angles, xy) -> None:
         start = time.perf_counter()
