@@ -1,8 +1,11 @@
-# risley: parameters of the paper's bench (Li et al., Opt. Express 2020, Sec. 2.1, 4).
-# A ROS 2 parameter file: every node and the `risley` command read it.
-# SI units: lengths in metres; angles in degrees only under keys ending in _deg.
+# risley: the paper's bench (Li et al., Opt. Express 2020, Sec. 2.1 and 4) and the
+# settings of every node.  A ROS 2 parameter file: every node and the `risley`
+# command read it; a node ignores the keys of the others.
+# SI units: lengths in metres, times in seconds; angles in degrees only under keys
+# ending in _deg.  `ros2 param describe <node> <key>` gives each key's allowed range.
 /**:
   ros__parameters:
+    # ---- geometry (fixed keys; scripts depend on them) -------------------------
     prism:
       refractive_index: 1.517        # n (K9 / N-BK7-like glass)
       wedge_angle_deg: 10.0          # alpha
@@ -18,8 +21,80 @@
       height: 1024                   # [px]
       principal_point: [679.5, 511.5]  # (c_x, c_y) [px], the sensor centre
       sensor_to_prism: 0.060         # dt [m], image sensor to surface 1
+      # camera node only: what to read and how to publish it
+      source: "0"                    # V4L2 device number or path, video file, image folder
+      rate: 30.0                     # [Hz] for video files and folders
+      loop: false
+      encoding: mono8
+      frame_id: camera
     target:
       distance: 1.0                  # D2 [m], surface 4 to the target plane
+      # sim node only: how the target moves on that plane (prism frame, metres)
+      mode: waypoints                # static | waypoints | circle | figure_eight
+      waypoints: [0.08, -0.05, 0.11, 0.0, 0.08, 0.05]   # x1, y1, x2, y2, ...
+      speed: 0.05                    # [m/s]
+      acceleration: 0.0              # [m/s^2] of waypoint moves; 0: instant corners
+      dwell: 2.0                     # [s] at each point in static mode
+      center: [0.1, 0.0]             # [m] circle and figure_eight
+      radius: 0.03                   # [m]
+      loop: true
     solver:
       tolerance: 1.0e-7              # boresight miss allowed on the target plane [m]
       max_iterations: 50
+    # ---- motors: the sim's simulated stages and the motor node's real ones ------
+    motor:
+      max_velocity_deg: 150.0        # [deg/s], the paper's motors (Sec. 4)
+      max_acceleration_deg: 3000.0   # [deg/s^2]
+      encoder_counts: 65536          # per turn (sim)
+      initial_angles_deg: [0.0, 0.0] # (sim)
+      rate: 200.0                    # [Hz] control cycle and joint states (motor node)
+      watchdog_timeout: 0.2          # [s] device stops the stages without setpoints
+      reconnect_period: 1.0          # [s] between attempts to reopen a lost port
+    serial:
+      port: /dev/ttyUSB0             # the stage controller (motor node)
+      baudrate: 1000000
+      timeout: 0.05                  # [s] for a STATUS reply
+      max_missing_replies: 20
+    # ---- tracker node ----------------------------------------------------------
+    tracker:
+      mode: continuous               # continuous (dynamic test) | one_shot (static test)
+      method: exact                  # exact | irm | two-step | first-order
+      velocity_window: 0.2           # [s]
+      maneuver_threshold: 0.0005     # [m]
+      feed_forward: true
+      new_target_px: 15.0            # one_shot [px]
+      settle_velocity_deg: 0.5       # one_shot [deg/s]
+      settle_time: 0.2               # one_shot [s]
+      lost_hold_time: 0.5            # [s]
+      search_time: 5.0               # [s]
+      search_radius_rate: 0.02       # [m/s]
+    detector:
+      min_area: 30.0                 # [px]
+      max_area: 60000.0              # [px]
+      min_contrast: 60.0             # [DN]
+      min_fill_ratio: 0.6
+      roi_half_size: 160             # [px]
+    # ---- sim node --------------------------------------------------------------
+    sim:
+      camera_rate: 30.0              # [Hz]
+      motor_rate: 200.0              # [Hz] motor simulation and joint states
+      simulate_motors: true          # false: the motor node drives the stages
+      publish_clock: false           # true: run on simulated time (/clock)
+      time_scale: 1.0                # simulated s per wall s with publish_clock
+      noise_sigma: 2.0               # [DN]
+      seed: 0
+      start_delay: 0.0               # [s] before the target starts moving
+      exposure_delay: 0.02           # [s] with the motor node
+    marker:
+      diameter: 0.02                 # [m]
+    # Model errors of the simulated bench, unknown to the tracker (sim node).
+    errors:
+      focal_length: 0.0              # [m]
+      principal_point: [0.0, 0.0]    # [px]
+      wedge_angle_deg: 0.0
+      refractive_index: 0.0
+      plane_separation: 0.0          # [m]
+      sensor_to_prism: 0.0           # [m]
+      target_distance: 0.0           # [m]
+      encoder_offset_deg: [0.0, 0.0]
+      detection_noise: 0.0           # [px]

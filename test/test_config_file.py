@@ -1,0 +1,40 @@
+"""config/risley.yaml: every key is one a node declares, with an allowed value, and
+its defaults are the nodes' defaults (so the file documents what runs)."""
+
+import pytest
+
+from conftest import CONFIG
+from risley_camera_node.camera_node import CAMERA_SPECS
+from risley_core.config import load_parameters
+from risley_core.params import GEOMETRY_SPECS
+from risley_motor_node.motor_node import SPECS as MOTOR_SPECS
+from risley_sim_node.sim_node import SPECS as SIM_SPECS
+from risley_tracker_node.tracker_node import SPECS as TRACKER_SPECS
+
+ALL = {s.name: s for specs in (GEOMETRY_SPECS, SIM_SPECS, TRACKER_SPECS, MOTOR_SPECS, CAMERA_SPECS)
+       for s in specs}
+SHARED_KEYS = ("motor.max_velocity_deg", "motor.max_acceleration_deg")
+
+
+def test_every_key_of_the_file_is_declared_by_a_node_and_allowed():
+    params = load_parameters(CONFIG)
+    unknown = sorted(k for k in params if k not in ALL)
+    assert not unknown, f"keys no node declares (typos?): {unknown}"
+    for key, value in params.items():
+        ALL[key].check(value)
+
+
+def test_file_values_are_the_node_defaults():
+    params = load_parameters(CONFIG)
+    for key, value in params.items():
+        default = ALL[key].default
+        assert value == pytest.approx(default) if isinstance(default, (int, float, list)) \
+            and not isinstance(default, bool) else value == default, key
+
+
+def test_shared_keys_mean_the_same_in_every_node():
+    for key in SHARED_KEYS:
+        found = [specs for specs in (SIM_SPECS, TRACKER_SPECS, MOTOR_SPECS)
+                 if any(s.name == key for s in specs)]
+        defaults = {next(s for s in specs if s.name == key).default for specs in found}
+        assert len(found) >= 2 and len(defaults) == 1, key
