@@ -62,7 +62,7 @@
       velocity_window: 0.2           # [s]
       maneuver_threshold: 0.0005     # [m]
       feed_forward: true
-      new_target_px: 15.0            # one_shot [px]
+      new_target_px: 3.0             # one_shot: marker moved at rest = new target [px]
       settle_velocity_deg: 0.5       # one_shot [deg/s]
       settle_time: 0.2               # one_shot [s]
       lost_hold_time: 0.5            # [s]

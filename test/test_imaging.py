@@ -72,6 +72,16 @@ def test_detector_rejects_blobs_that_are_not_the_marker():
     assert (found.u, found.v) == pytest.approx((100, 100), abs=0.05)
 
 
+def test_marker_cut_by_the_search_window_is_found_in_the_whole_frame():
+    image = np.full((600, 800), 30, np.uint8)
+    cv2.circle(image, (400, 300), 25, 240, -1)
+    detector = MarkerDetector()
+    # Window centred 150 px away: the disc straddles the window's edge.
+    for near in [(250, 300), (400, 150), (560, 450)]:
+        found = detector.detect(image, near=near)
+        assert (found.u, found.v) == pytest.approx((400, 300), abs=0.05)
+
+
 def test_detector_needs_a_2d_image():
     with pytest.raises(ValueError, match="2-D"):
         MarkerDetector().detect(np.zeros((10, 10, 3), np.uint8))

@@ -50,6 +50,17 @@ def test_static_one_shot_makes_one_adjustment_per_target(system):
         assert last < 0.5
 
 
+def test_one_shot_notices_a_new_target_close_to_the_last(system):
+    """A target moved by 4 mm (about 10 px) still gets its own adjustment."""
+    path = TargetPath("static", ((0.10, 0.05), (0.104, 0.05)), dwell=1.5, loop=False)
+    records = simulate(system, system, path,
+                       LoopSettings(duration=path.duration - 0.01, motor_rate=1000,
+                                    start_angles=start_at(system, path)),
+                       TrackerSettings(mode="one_shot"))
+    assert sorted({path.at(r.stamp)[2] for r in records if r.commanded}) == [0, 1]
+    assert records[-1].error_px < 0.5
+
+
 def test_tracker_holds_then_searches_then_reports_lost(system):
     tracker = Tracker(system, settings=TrackerSettings(lost_hold_time=0.5, search_time=1.0))
     cx, cy = system.camera.principal_point

@@ -70,7 +70,6 @@ class MarkerDetector:
         binary = (roi > level).astype(np.uint8)
         count, labels, stats, _ = cv2.connectedComponentsWithStats(binary, connectivity=8)
         best = None
-        height, width = image.shape
         for k in range(1, count):
             x, y, w, h, area = (int(c) for c in stats[k])
             if not (s.min_area <= area <= s.max_area):
@@ -78,9 +77,10 @@ class MarkerDetector:
             fill = area / float(w * h)
             if fill < s.min_fill_ratio or max(w, h) > s.max_aspect_ratio * min(w, h):
                 continue
-            gx, gy = ua + x, va + y
-            if gx <= 1 or gy <= 1 or gx + w >= width - 1 or gy + h >= height - 1:
-                continue  # touches the frame border: centroid would be biased
+            if x <= 1 or y <= 1 or x + w >= roi.shape[1] - 1 or y + h >= roi.shape[0] - 1:
+                # Cut by the search window (then the whole frame is searched) or by the
+                # frame border: its centroid would be biased.
+                continue
             found = self._centroid(image, labels == k, ua, va, area, fill, background)
             if found is None or found.contrast < s.min_contrast:
                 continue
@@ -95,11 +95,10 @@ class MarkerDetector:
 
     def _centroid(self, image, mask, ua, va, area, fill, background) -> Detection | None:
         ys, xs = np.nonzero(mask)
-        ya, yb = max(0, ys.min() - 3), ys.max() + 4
-        xa, xb = max(0, xs.min() - 3), xs.max() + 4
+        ya, yb = max(0, ys.min() - 3), min(mask.shape[0], ys.max() + 4)
+        xa, xb = max(0, xs.min() - 3), min(mask.shape[1], xs.max() + 4)
         grown = cv2.dilate(mask[ya:yb, xa:xb].astype(np.uint8), self._kernel) > 0
         patch = image[va + ya:va + yb, ua + xa:ua + xb].astype(np.float64)
-        grown = grown[:patch.shape[0], :patch.shape[1]]
         weight = np.where(grown, np.clip(patch - background, 0.0, None), 0.0)
         total = weight.sum()
         if total <= 0.0:

@@ -5,8 +5,9 @@ the target point on the plane at D2 (`trace.locate`); the solver turns a target
 point into prism angles.  Two modes:
 
 * ``one_shot`` (the static experiment, Sec. 4.1): once the prisms stand still, one
-  adjustment per new target; a target counts as new when its image is more than
-  `new_target_px` from the image centre.
+  adjustment per new target; a target counts as new when, with the prisms at rest,
+  its image moves more than `new_target_px` from where it rested after the last
+  adjustment.
 * ``continuous`` (the dynamic experiment, Sec. 4.2): every frame, the target's
   velocity on the plane is estimated from the last observations (least-squares line,
   constant velocity) and sent as feed-forward: the command is the solution for the
@@ -43,7 +44,7 @@ class TrackerSettings:
     velocity_window: float = 0.2  # [s] of observations for the velocity estimate
     maneuver_threshold: float = 0.5e-3  # [m] prediction miss that restarts the estimate
     feed_forward: bool = True
-    new_target_px: float = 15.0  # one_shot: error that means a new target [px]
+    new_target_px: float = 3.0  # one_shot: marker motion at rest that means a new target [px]
     settle_velocity: float = math.radians(0.5)  # one_shot: prisms at rest below [rad/s]
     settle_time: float = 0.2  # one_shot: wait at least this after a command [s]
     lost_hold_time: float = 0.5  # [s]
@@ -146,6 +147,7 @@ class _State:
     adjusted: bool = False  # one_shot: an adjustment for the current target was made
     waiting_since: float | None = None  # one_shot: exposure stamp of the last command
     acquire_start: float | None = None  # when the sweep for a never-seen marker began
+    held_pixel: tuple[float, float] | None = None  # one_shot: marker pixel after adjusting
 
 
 class Tracker:
@@ -252,11 +254,16 @@ class Tracker:
         if moving:
             obs.status_text = "prisms moving"
             return None, obs
-        if st.adjusted and obs.error <= cfg.new_target_px:
+        pixel = (obs.u, obs.v)
+        if st.adjusted and st.held_pixel is None:
+            st.held_pixel = pixel  # where the marker rests after the adjustment
+        if st.adjusted and math.dist(pixel, st.held_pixel) <= cfg.new_target_px:
             obs.status_text = "holding after one adjustment"
             return None, obs
+        # First target, or the marker moved while the prisms stood still: a new target.
         command = self._aim(stamp, obs, current, 0.0, 0.0)
         st.adjusted = True
+        st.held_pixel = None
         st.waiting_since = stamp
         obs.status_text = obs.status_text or "one adjustment"
         return command, obs

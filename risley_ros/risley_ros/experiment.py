@@ -77,6 +77,9 @@ class Listener:
         self.context = rclpy.Context()
         rclpy.init(context=self.context)
         self.node = rclpy.create_node("risley_experiment", context=self.context)
+        from rclpy.logging import LoggingSeverity
+
+        self.node.get_logger().set_level(LoggingSeverity.WARN)  # the recorder's per-topic notes
         self.observations: list = []
         self.targets: dict[int, tuple[float, float, float]] = {}
         self.joints: dict[int, tuple[float, float]] = {}

@@ -38,8 +38,8 @@ SPECS = (
     ParamSpec("tracker.maneuver_threshold", 0.5e-3, "prediction miss that restarts the velocity estimate",
               "m", 1e-6, 1.0),
     ParamSpec("tracker.feed_forward", True, "send the target's velocity as feed-forward"),
-    ParamSpec("tracker.new_target_px", 15.0, "one_shot: image error that means a new target", "px",
-              0.0, 1e5),
+    ParamSpec("tracker.new_target_px", 3.0, "one_shot: marker motion with the prisms at rest that means "
+              "a new target", "px", 0.0, 1e5),
     ParamSpec("tracker.settle_velocity_deg", 0.5, "one_shot: prisms count as at rest below", "deg/s",
               0.0, 1e4),
     ParamSpec("tracker.settle_time", 0.2, "one_shot: wait at least this after a command", "s", 0.0, 60.0),
