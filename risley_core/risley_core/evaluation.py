@@ -106,21 +106,33 @@ def plot_static(errors: dict[str, list], path, paper_rmse: float = 4.0058) -> No
     plt.close(fig)
 
 
-def plot_dynamic(series: dict[str, tuple[np.ndarray, np.ndarray]], path, paper_rmse: float = 8.487) -> None:
-    """Fig. 18(b)-like: total pixel deviation against time for each run."""
+def plot_dynamic(series: dict[str, tuple], path, paper_rmse: float = 8.487,
+                 detail: str | None = None) -> None:
+    """Fig. 18-like.  (a) the image-point deviations du, dv of the run `detail` against
+    time; (b) the total deviation of every run.  `series` maps a label to (t, total)
+    or (t, total, du, dv)."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, ax = plt.subplots(figsize=(10, 4.2))
-    for label, (t, e) in series.items():
-        ax.plot(t, e, lw=1.0, label=f"{label}: RMSE {rmse(e):.2f} px")
-    ax.axhline(paper_rmse, color="g", ls=":", label=f"paper RMSE {paper_rmse:.3f} px")
-    ax.set_xlabel("time since the target started [s]")
-    ax.set_ylabel("Δe [px]")
-    ax.set_title("Dynamic test: pixel deviation of the target from the image centre")
-    ax.legend(fontsize=8)
+    fig, (ax1, ax2) = plt.subplots(2, 1, figsize=(10, 7), sharex=True)
+    if detail in series and len(series[detail]) == 4:
+        t, _, du, dv = series[detail]
+        ax1.plot(t, du, lw=1.0, label="u − u0")
+        ax1.plot(t, dv, lw=1.0, label="v − v0")
+        ax1.axhline(0.0, color="k", ls=":", lw=0.8)
+        ax1.set_title(f"(a) image point of the target against the image centre, {detail}")
+        ax1.set_ylabel("deviation [px]")
+        ax1.legend(fontsize=8)
+    for label, values in series.items():
+        t, e = values[0], values[1]
+        ax2.plot(t, e, lw=1.0, label=f"{label}: RMSE {rmse(e):.2f} px")
+    ax2.axhline(paper_rmse, color="g", ls=":", label=f"paper RMSE {paper_rmse:.3f} px")
+    ax2.set_xlabel("time since the target started [s]")
+    ax2.set_ylabel("Δe [px]")
+    ax2.set_title("(b) total pixel deviation of the target from the image centre")
+    ax2.legend(fontsize=8)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)

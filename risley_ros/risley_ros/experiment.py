@@ -233,11 +233,13 @@ def execute(run: Run, config: Path, out: Path, echo: bool) -> dict:
                       rmse=rmse(math.hypot(*p) for p in good))
     else:
         errors = dynamic_errors(rows, t0, end)
-        stamps = [r.stamp - t0 for r in rows if t0 <= r.stamp <= end]
+        window = [r for r in rows if t0 <= r.stamp <= end]
+        stamps = [r.stamp - t0 for r in window]
         truth_e = [math.hypot(r.truth_u, r.truth_v) for r in rows if t0 <= r.stamp <= end]
         result.update(rmse=rmse(errors), truth_rmse=rmse(truth_e), missed=int(sum(map(math.isnan, errors))),
                       max=float(max((e for e in errors if e == e), default=math.nan)),
-                      series=[stamps, [float(e) for e in errors]])
+                      series=[stamps, [float(e) for e in errors], [r.error_u for r in window],
+                              [r.error_v for r in window]])
     (run_dir / "result.json").write_text(json.dumps(result, indent=1))
     return result
 
@@ -270,13 +272,12 @@ def _report(results: list[dict], out: Path) -> None:
     static = {r["name"].removeprefix("static-"): r["points"] for r in results if r["kind"] == "static"}
     if static:
         plot_static(static, out / "fig15_static_errors.png", PAPER_STATIC_RMSE)
-    dynamic = {r["name"].removeprefix("dynamic-"): (r["series"][0], r["series"][1])
-               for r in results if r["kind"] == "dynamic"}
+    dynamic = {r["name"].removeprefix("dynamic-"): r["series"] for r in results if r["kind"] == "dynamic"}
     if dynamic:
         import numpy as np
 
-        plot_dynamic({k: (np.asarray(t), np.asarray(e)) for k, (t, e) in dynamic.items()},
-                     out / "fig18_dynamic_errors.png", PAPER_DYNAMIC_RMSE)
+        plot_dynamic({k: tuple(np.asarray(v, float) for v in series) for k, series in dynamic.items()},
+                     out / "fig18_dynamic_errors.png", PAPER_DYNAMIC_RMSE, detail="50mm-realistic")
     lines = ["", f"{'run':<40} {'RMSE [px]':>10} {'paper [px]':>11}"]
     for r in results:
         paper = PAPER_STATIC_RMSE if r["kind"] == "static" else PAPER_DYNAMIC_RMSE
