@@ -16,7 +16,7 @@ import yaml
 
 from conftest import CONFIG
 from risley_core.targets import TargetPath, paper_dynamic_path
-from risley_core.trace import project
+from risley_core.trace import locate, project
 from risley_core.tracking import AngleHistory
 from risley_ros.experiment import Listener
 from risley_ros.launcher import Graph, executable
@@ -137,3 +137,90 @@ def test_bad_parameter_stops_the_node_at_start_naming_it(package, node, param, n
     text = p.stdout + p.stderr
     assert name in text and ("must be" in text or "allowed" in text), text
     assert "Traceback" not in text
+
+
+def test_sim_time_graph_runs_on_the_sims_clock(tmp_path, system, solver):
+    """With sim.publish_clock and use_sim_time every node stamps with /clock, which
+    runs time_scale times faster than the wall clock as far as the CPU allows."""
+    import rclpy
+    from rosgraph_msgs.msg import Clock
+
+    f, _ = overlay(tmp_path, system, solver, extra={"sim": {"publish_clock": True, "time_scale": 2.0}})
+    context = rclpy.Context()
+    rclpy.init(context=context)
+    node = rclpy.create_node("clock_probe", context=context)
+    ticks = []
+    node.create_subscription(Clock, "/clock", lambda m: ticks.append(
+        (time.monotonic(), m.clock.sec + m.clock.nanosec * 1e-9)), 10)
+    seen = []
+    from risley_msgs.msg import TrackerObservation
+
+    node.create_subscription(TrackerObservation, "/tracker/observation", seen.append, 10)
+    graph = Graph("sim", [str(CONFIG), str(f)], parameters=["use_sim_time:=true"], echo=False)
+    try:
+        deadline = time.monotonic() + 25
+        while time.monotonic() < deadline and len(seen) < 60:
+            _spin(node, context)
+            assert not graph.failed(), "".join(graph.failed()[0].lines)
+    finally:
+        graph.stop()
+        node.destroy_node()
+        context.try_shutdown()
+    assert len(seen) >= 60, f"{len(seen)} observations"
+    (w0, s0), (w1, s1) = ticks[0], ticks[-1]
+    assert (s1 - s0) / (w1 - w0) > 1.1  # faster than real time
+    # Observations carry simulated stamps (the sim's clock starts at 1 s).
+    stamps = [o.header.stamp.sec + o.header.stamp.nanosec * 1e-9 for o in seen]
+    assert max(stamps) <= s1 + 1e-6 and min(stamps) >= 1.0
+    assert np.median([o.error for o in seen[-30:]]) < 1.0
+
+
+def _spin(node, context):
+    from rclpy.executors import SingleThreadedExecutor
+
+    executor = SingleThreadedExecutor(context=context)
+    executor.add_node(node)
+    executor.spin_once(timeout_sec=0.05)
+    executor.remove_node(node)
+    executor.shutdown()
+
+
+def test_hardware_graph_runs_with_a_folder_camera_and_the_emulated_motors(tmp_path, system):
+    """The bench graph (camera + motor + tracker) with stand-ins for the hardware: an
+    image folder of rendered frames as the camera and the pty emulator as the stages."""
+    import cv2
+
+    from risley_core.render import Renderer
+
+    frames = tmp_path / "frames"
+    frames.mkdir()
+    renderer = Renderer(system)
+    target = locate(system, (800.0, 430.0), 0.0, 0.0).target_point[:2]  # in view at angles 0, 0
+    for i in range(5):
+        cv2.imwrite(str(frames / f"{i:03d}.png"), renderer.render(0.0, 0.0, target))
+    link = str(tmp_path / "motor")
+    emulator = subprocess.Popen([executable("risley_motor_node", "motor_emulator"), "--link", link],
+                                stdout=subprocess.PIPE, text=True)
+    try:
+        assert emulator.stdout.readline().strip() == link
+        listener = Listener(None)
+        graph = Graph("hardware", [str(CONFIG)], parameters=[f"camera.source:={frames}", "camera.loop:=true",
+                                                             "camera.rate:=10.0", f"serial.port:={link}"],
+                      echo=False)
+        try:
+            deadline = time.monotonic() + 25
+            while time.monotonic() < deadline and len(listener.observations) < 10:
+                assert not graph.failed(), "".join(graph.failed()[0].lines)
+                time.sleep(0.1)
+        finally:
+            codes = graph.stop()
+            listener.close()
+    finally:
+        emulator.send_signal(2)
+        emulator.wait(10)
+    obs = listener.observations
+    assert len(obs) >= 10, f"{len(obs)} observations"
+    # Frames show the marker off centre; the tracker sees it and commands the motors.
+    assert all(o.detected for o in obs) and obs[0].error > 20, [(o.detected, o.status_text) for o in obs]
+    assert len(listener.joints) > 50  # the motor node published the emulator's encoders
+    assert all(c in (0, -2, 130) for c in codes.values()), codes
