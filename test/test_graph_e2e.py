@@ -141,48 +141,42 @@ def test_bad_parameter_stops_the_node_at_start_naming_it(package, node, param, n
 
 def test_sim_time_graph_runs_on_the_sims_clock(tmp_path, system, solver):
     """With sim.publish_clock and use_sim_time every node stamps with /clock, which
-    runs time_scale times faster than the wall clock as far as the CPU allows."""
+    runs at sim.time_scale simulated seconds per wall second.  A scale below 1 is
+    used here because a busy CI machine cannot promise one above."""
     import rclpy
+    from rclpy.executors import SingleThreadedExecutor
     from rosgraph_msgs.msg import Clock
 
-    f, _ = overlay(tmp_path, system, solver, extra={"sim": {"publish_clock": True, "time_scale": 2.0}})
+    from risley_msgs.msg import TrackerObservation
+
+    f, _ = overlay(tmp_path, system, solver, extra={"sim": {"publish_clock": True, "time_scale": 0.5}})
     context = rclpy.Context()
     rclpy.init(context=context)
     node = rclpy.create_node("clock_probe", context=context)
-    ticks = []
+    ticks, seen = [], []
     node.create_subscription(Clock, "/clock", lambda m: ticks.append(
         (time.monotonic(), m.clock.sec + m.clock.nanosec * 1e-9)), 10)
-    seen = []
-    from risley_msgs.msg import TrackerObservation
-
     node.create_subscription(TrackerObservation, "/tracker/observation", seen.append, 10)
+    executor = SingleThreadedExecutor(context=context)
+    executor.add_node(node)
     graph = Graph("sim", [str(CONFIG), str(f)], parameters=["use_sim_time:=true"], echo=False)
     try:
-        deadline = time.monotonic() + 25
+        deadline = time.monotonic() + 30
         while time.monotonic() < deadline and len(seen) < 60:
-            _spin(node, context)
+            executor.spin_once(timeout_sec=0.05)
             assert not graph.failed(), "".join(graph.failed()[0].lines)
     finally:
         graph.stop()
+        executor.shutdown()
         node.destroy_node()
         context.try_shutdown()
     assert len(seen) >= 60, f"{len(seen)} observations"
     (w0, s0), (w1, s1) = ticks[0], ticks[-1]
-    assert (s1 - s0) / (w1 - w0) > 1.1  # faster than real time
+    assert 0.3 < (s1 - s0) / (w1 - w0) < 0.6  # half speed, not the wall clock
     # Observations carry simulated stamps (the sim's clock starts at 1 s).
     stamps = [o.header.stamp.sec + o.header.stamp.nanosec * 1e-9 for o in seen]
     assert max(stamps) <= s1 + 1e-6 and min(stamps) >= 1.0
     assert np.median([o.error for o in seen[-30:]]) < 1.0
-
-
-def _spin(node, context):
-    from rclpy.executors import SingleThreadedExecutor
-
-    executor = SingleThreadedExecutor(context=context)
-    executor.add_node(node)
-    executor.spin_once(timeout_sec=0.05)
-    executor.remove_node(node)
-    executor.shutdown()
 
 
 def test_hardware_graph_runs_with_a_folder_camera_and_the_emulated_motors(tmp_path, system):
@@ -209,7 +203,8 @@ def test_hardware_graph_runs_with_a_folder_camera_and_the_emulated_motors(tmp_pa
                       echo=False)
         try:
             deadline = time.monotonic() + 25
-            while time.monotonic() < deadline and len(listener.observations) < 10:
+            while time.monotonic() < deadline and (len(listener.observations) < 10
+                                                   or len(listener.joints) < 50):
                 assert not graph.failed(), "".join(graph.failed()[0].lines)
                 time.sleep(0.1)
         finally:
