@@ -221,10 +221,11 @@ def build_parser() -> argparse.ArgumentParser:
                    help="current prism angles [rad], to choose and unwrap the solution")
     p.add_argument("--method", choices=METHODS, help="inverse method (default: exact)")
 
-    from . import bench, demo
+    from . import analysis, bench, demo
 
     demo.register(sub, _add_common)
     bench.register(sub, _add_common)
+    analysis.register(sub, _add_common)
     _register_plugins(sub)
     return parser
 

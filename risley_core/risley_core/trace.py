@@ -19,7 +19,8 @@ from .optics import ARRAY, SCALAR, refract
 
 __all__ = [
     "STATUS_OK", "STATUS_TIR", "STATUS_VIGNETTED", "STATUS_NAMES",
-    "RayTrace", "BatchTrace", "trace", "trace_batch", "pixel_ray", "locate", "locate_batch", "project",
+    "RayTrace", "BatchTrace", "trace", "trace_batch", "pixel_ray", "image_ray", "locate", "locate_batch",
+    "project", "pair_constants",
 ]
 
 STATUS_OK = 0
@@ -28,17 +29,17 @@ STATUS_VIGNETTED = 2  # crosses a prism face outside the clear aperture
 STATUS_NAMES = {STATUS_OK: "ok", STATUS_TIR: "tir", STATUS_VIGNETTED: "vignetted"}
 
 
+def pair_constants(n, alpha, d0, dp, d1, sin=math.sin, cos=math.cos, tan=math.tan) -> tuple:
+    """What the inner loop needs from (n, alpha, d0, Dp, D1); with numpy's sin, cos
+    and tan it also takes complex values (complex-step derivatives, `analysis`)."""
+    lift = 0.5 * dp * tan(alpha)  # the axis sits this much deeper than the thin end
+    return (n, sin(alpha), cos(alpha), d0 + lift, d1 - d0 - lift, d1, (0.5 * dp) ** 2)
+
+
 def prism_constants(prisms: PrismPair) -> tuple[float, ...]:
-    """Numbers the inner loop needs, computed once per prism pair."""
-    return (
-        prisms.refractive_index,
-        math.sin(prisms.wedge_angle),
-        math.cos(prisms.wedge_angle),
-        prisms.surface2_axial_z,
-        prisms.surface3_axial_z,
-        prisms.plane_separation,
-        (0.5 * prisms.clear_aperture) ** 2,
-    )
+    """`pair_constants` of a prism pair, computed once per pair."""
+    return pair_constants(prisms.refractive_index, prisms.wedge_angle, prisms.thin_end_thickness,
+                          prisms.clear_aperture, prisms.plane_separation)
 
 
 def trace_components(k, c1, s1, c2, s2, ax, ay, az, mx, my, z5, ops=SCALAR):
@@ -194,16 +195,20 @@ def trace_batch(prisms: PrismPair, theta1, theta2, distance=None,
 
 def pixel_ray(camera: Camera, u, v):
     """Pixel (u, v) -> camera ray in the prism frame: (A0, M1), eqs. (4)-(6).
-
-    A0^P = [-y_m, x_m, f] / |.|, M1 = [-y_m, x_m, 0] (dt - f) / f.  Works on scalars
-    or arrays; returns arrays of shape (..., 3).
-    """
+    Works on scalars or arrays; returns arrays of shape (..., 3)."""
     xm, ym = camera.image_coordinates(u, v)
-    f = camera.focal_length
+    return image_ray(xm, ym, camera.focal_length, camera.sensor_to_prism)
+
+
+def image_ray(xm, ym, f, dt):
+    """Image point (x_m, y_m) [m] -> (A0, M1) in the prism frame:
+    A0^P = [-y_m, x_m, f] / |.| and M1 = [-y_m, x_m, 0] (dt - f) / f (eqs. 5, 6).
+    Plain arithmetic on numpy values, so complex f or dt pass through."""
+    xm, ym = np.asarray(xm), np.asarray(ym)
     norm = np.sqrt(xm * xm + ym * ym + f * f)
-    a0 = np.stack([-ym / norm, xm / norm, np.full_like(xm, f) / norm], axis=-1)
-    scale = (camera.sensor_to_prism - f) / f
-    m1 = np.stack([-ym * scale, xm * scale, np.zeros_like(xm)], axis=-1)
+    a0 = np.stack(np.broadcast_arrays(-ym / norm, xm / norm, f / norm), axis=-1)
+    scale = (dt - f) / f
+    m1 = np.stack(np.broadcast_arrays(-ym * scale, xm * scale, 0.0 * xm * scale), axis=-1)
     return a0, m1
 
 
