@@ -105,6 +105,7 @@ def test_report_is_written_with_every_figure(system, tmp_path):
     text = report.read_text()
     for name in ("fig4_sensitivity_f.png", "fig5_sensitivity_alpha.png", "fig6_sensitivity_maps.png",
                  "fig7_exit_offset.png", "fig9_spiral.png", "fig11_speed_ratios.png",
+                 "fig12_tracking_region.png",
                  "sec32_paper_comparison.csv", "fig9_spiral.csv"):
         assert (tmp_path / name).stat().st_size > 1000, name
     assert "| rho_o, D2 = 500 mm [deg] | 9.57 |" in text

@@ -378,6 +378,36 @@ def write_report(system: System, out: Path, progress=print) -> Path:
     fig.tight_layout()
     fig.savefig(out / "fig11_speed_ratios.png", dpi=100)
     plt.close(fig)
+    # Fig. 12: the regions on the target plane of the bench (150 deg/s, 50 mm/s, D2).
+    bench = tracking_region(system, system.target_distance, math.radians(150.0), 0.05)
+    radius_at = {}
+    rho12, r12, _, _ = speed_ratios(system, system.target_distance, dl)
+    for name, rho_limit in (("inner", bench.rho_inner), ("outer", bench.rho_outer)):
+        radius_at[name] = float(np.interp(rho_limit, rho12[::-1], r12[::-1]))
+    fig, ax = plt.subplots(figsize=(5.5, 5.5))
+    edges = [(r12.max(), "#f4b6b6", "R4: radial speed limit"), (radius_at["outer"], "#b8e0b8", "R1: smooth"),
+             (radius_at["inner"], "#f7dca0", "R3: tangential speed limit"),
+             (bench.blind_radius, "#555555", "R2: blind zone")]
+    for radius, color, label in edges:
+        ax.add_patch(plt.Circle((0, 0), radius * 1e3, color=color,
+                                label=f"{label} (< {radius * 1e3:.1f} mm)"))
+    lim = r12.max() * 1.05e3
+    ax.set_xlim(-lim, lim)
+    ax.set_ylim(-lim, lim)
+    ax.set_aspect("equal")
+    ax.set_xlabel("x on the target plane [mm]")
+    ax.set_ylabel("y [mm]")
+    ax.set_title(f"Tracking regions, D2 = {system.target_distance * 1e3:.0f} mm, 150 deg/s, 50 mm/s")
+    ax.legend(fontsize=7, loc="upper right")
+    fig.tight_layout()
+    fig.savefig(out / "fig12_tracking_region.png", dpi=100)
+    plt.close(fig)
+    lines += [f"Fig. 12 for the bench (150 deg/s motors, 50 mm/s, D2 = {system.target_distance:g} m, exact "
+              f"model): R2 blind zone r < {bench.blind_radius * 1e3:.2f} mm; R3 up to rho_i = "
+              f"{math.degrees(bench.rho_inner):.3f} deg (r = {radius_at['inner'] * 1e3:.1f} mm); R1 up to "
+              f"rho_o = {math.degrees(bench.rho_outer):.3f} deg (r = {radius_at['outer'] * 1e3:.1f} mm); "
+              f"R4 to rho_max = {math.degrees(bench.rho_max):.3f} deg.", "",
+              "![](fig12_tracking_region.png)", ""]
     comparison = paper_comparison(system)
     _csv(out / "sec32_paper_comparison.csv", ["quantity", "paper", "exact", "far_field", "note"],
          [[r["quantity"], r["paper"], r["exact"], r["far_field"], r["note"]] for r in comparison])
