@@ -47,6 +47,7 @@
       max_acceleration_deg: 3000.0   # [deg/s^2]
       encoder_counts: 65536          # per turn (sim)
       initial_angles_deg: [0.0, 0.0] # (sim)
+      encoder_offset_deg: [0.0, 0.0] # (tracker) true angle = encoder + offset; from `risley calibrate`
       rate: 200.0                    # [Hz] control cycle and joint states (motor node)
       watchdog_timeout: 0.2          # [s] device stops the stages without setpoints
       reconnect_period: 1.0          # [s] between attempts to reopen a lost port
@@ -68,6 +69,7 @@
       lost_hold_time: 0.5            # [s]
       search_time: 5.0               # [s]
       search_radius_rate: 0.02       # [m/s]
+      ranging: false                 # estimate D2 from the prisms' baseline (target.distance = prior)
     detector:
       min_area: 30.0                 # [px]
       max_area: 60000.0              # [px]

@@ -24,6 +24,7 @@ setup(
             "launch = risley_ros.launcher:register",
             "record = risley_ros.recorder:register",
             "experiment = risley_ros.experiment:register",
+            "calibrate = risley_ros.calibrate:register",
         ],
     },
 )

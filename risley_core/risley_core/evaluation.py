@@ -28,7 +28,7 @@ class Row:
     error_u: float
     error_v: float
     status_text: str
-    truth_u: float = math.nan  # true target image minus image centre, when known
+    truth_u: float = math.nan  # true target image minus the true optical axis, when known
     truth_v: float = math.nan
 
 
@@ -39,10 +39,11 @@ def rmse(values) -> float:
 
 
 def static_point_errors(rows: list[Row], start: float, dwell: float, count: int,
-                        tail: float = 0.3) -> list[tuple[float, float] | None]:
+                        tail: float = 0.3, truth: bool = False) -> list[tuple[float, float] | None]:
     """Per target point i (shown from start + i dwell for dwell s): the mean (du, dv)
     over the last `tail` s of its dwell, from frames taken after the adjustment
-    ("holding after one adjustment").  None where the tracker never got there."""
+    ("holding after one adjustment"); the detected error, or with `truth` the true
+    pointing error.  None where the tracker never got there."""
     out: list[tuple[float, float] | None] = []
     for i in range(count):
         t1 = start + (i + 1) * dwell
@@ -51,7 +52,9 @@ def static_point_errors(rows: list[Row], start: float, dwell: float, count: int,
         if not held:
             out.append(None)
             continue
-        out.append((float(np.mean([r.error_u for r in held])), float(np.mean([r.error_v for r in held]))))
+        du = [r.truth_u if truth else r.error_u for r in held]
+        dv = [r.truth_v if truth else r.error_v for r in held]
+        out.append((float(np.mean(du)), float(np.mean(dv))))
     return out
 
 

@@ -48,14 +48,20 @@ class FrameRecord:
 
 def simulate(nominal: System, true: System, path: TargetPath, settings: LoopSettings,
              tracker_settings: TrackerSettings, encoder_offsets=(0.0, 0.0),
-             renderer: Renderer | None = None) -> list[FrameRecord]:
-    """Run the loop for `settings.duration` s; one record per camera frame."""
+             renderer: Renderer | None = None, model_offsets=(0.0, 0.0),
+             tracker: Tracker | None = None) -> list[FrameRecord]:
+    """Run the loop for `settings.duration` s; one record per camera frame.
+
+    `encoder_offsets` are the bench's (true angle = encoder + offset, unknown to the
+    tracker); `model_offsets` those the tracker was told (a calibration's estimate),
+    applied as the tracker node does: added to the encoder readings, subtracted from
+    the commands, which are in encoder angles."""
     limits = AxisLimits(settings.max_velocity, settings.max_acceleration)
     axes = [Axis(limits, a) for a in settings.start_angles]
     refs = [Reference(a, 0.0, 0.0) for a in settings.start_angles]
     renderer = renderer or Renderer(true)
     detector = MarkerDetector()
-    tracker = Tracker(nominal, settings=tracker_settings)
+    tracker = tracker or Tracker(nominal, settings=tracker_settings)
     cx, cy = true.camera.principal_point
     dt = 1.0 / settings.motor_rate
     frame_period = 1.0 / settings.camera_rate
@@ -67,8 +73,9 @@ def simulate(nominal: System, true: System, path: TargetPath, settings: LoopSett
         t = k * dt
         while pending and pending[0][0] <= t:  # commands reaching the motors
             _, sent = pending.pop(0)
-            refs = [Reference(sent.theta1, sent.omega1, sent.stamp),
-                    Reference(sent.theta2, sent.omega2, sent.stamp)]
+            # Encoder command -> true angle: minus the model's offset, plus the bench's.
+            refs = [Reference(sent.theta1 - model_offsets[0] + encoder_offsets[0], sent.omega1, sent.stamp),
+                    Reference(sent.theta2 - model_offsets[1] + encoder_offsets[1], sent.omega2, sent.stamp)]
         if t + 1e-12 >= next_frame:
             next_frame += frame_period
             tx, ty, _ = path.at(t)
@@ -76,8 +83,8 @@ def simulate(nominal: System, true: System, path: TargetPath, settings: LoopSett
             image = renderer.render(*true_angles, (tx, ty))
             found = detector.detect(image, near=tracker.predicted_pixel)
             # The tracker reads encoders: quantised, with the zero offsets it is not told of.
-            enc = [quantize(a.position, settings.encoder_counts) - off
-                   for a, off in zip(axes, encoder_offsets)]
+            enc = [quantize(a.position, settings.encoder_counts) - off + model
+                   for a, off, model in zip(axes, encoder_offsets, model_offsets)]
             command, obs = tracker.step(t, None if found is None else (found.u, found.v),
                                         (enc[0], enc[1], axes[0].velocity, axes[1].velocity))
             if command is not None:

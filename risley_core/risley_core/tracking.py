@@ -16,6 +16,16 @@ point into prism angles.  Two modes:
   (`motion.Reference`), which covers the loop latency.  Velocities beyond the motor
   limit are clipped and flagged.
 
+Ranging (`ranging`, `risley_core.ranging`): D2 is estimated instead of trusted.
+At-rest frames of a static target are rays (M4, A4) from different exit points when
+the prisms stand at different orientations; the running estimate (a Gaussian prior at
+the configured D2 with a standard deviation of D2 itself, then the triangulation of
+every static target on the one plane) replaces D2 in `locate` and the solver.  To
+create the baseline, once per static target while sigma(D2) / D2 > `ranging_goal`,
+the tracker moves the prisms to the other solution set of the same pointing, observes
+again and re-aims with the new estimate (one_shot: up to three commands for that
+target instead of one; later targets on the plane need no switch).
+
 Lost target: hold for `lost_hold_time`, then a widening spiral search on the plane
 around the last position for `search_time`, then hold with status ``lost``.  A
 marker never seen is looked for by a spiral sweep over the whole reachable annulus.
@@ -28,6 +38,7 @@ import math
 from dataclasses import dataclass, field
 
 from .geometry import System
+from .ranging import RangeAccumulator
 from .solve import STATUS_OK, Solver
 from .trace import locate
 
@@ -51,6 +62,11 @@ class TrackerSettings:
     search_time: float = 5.0  # [s]
     search_radius_rate: float = 0.02  # [m/s] growth of the search spiral
     search_angular_rate: float = 2.0  # [rad/s] of the search spiral
+    ranging: bool = False  # estimate D2 from the prisms' baseline (see the module docstring)
+    ranging_sigma_px: float = 0.1  # ranging: detection noise assumed [px]
+    ranging_goal: float = 0.02  # ranging: switch solution sets while sigma(D2) / D2 exceeds this
+    ranging_frames: int = 5  # ranging: at-rest frames observed per orientation
+    ranging_static_rate: float = 2e-3  # ranging: a target slower than this [rad/s] is static
 
     def __post_init__(self) -> None:
         if self.mode not in ("continuous", "one_shot"):
@@ -148,6 +164,10 @@ class _State:
     waiting_since: float | None = None  # one_shot: exposure stamp of the last command
     acquire_start: float | None = None  # when the sweep for a never-seen marker began
     held_pixel: tuple[float, float] | None = None  # one_shot: marker pixel after adjusting
+    range_phase: str | None = None  # ranging: None, "aimed", "switched" or "final"
+    range_frames: int = 0  # ranging: at-rest frames at the present orientation
+    switch_since: float | None = None  # ranging (continuous): stamp of the set switch
+    switched: bool = False  # ranging (continuous): this static target had its switch
 
 
 class Tracker:
@@ -159,7 +179,22 @@ class Tracker:
         self.solver = solver or Solver(system.prisms)
         self.settings = settings or TrackerSettings()
         self.state = _State()
-        self._z = system.target_plane_z
+        cfg = self.settings
+        self.ranger = (RangeAccumulator(system, system.target_distance, system.target_distance,
+                                        cfg.ranging_sigma_px) if cfg.ranging else None)
+
+        self.distance = system.target_distance  # D2 in use [m]; ranging: the committed estimate
+
+    def _commit(self) -> None:
+        """Ranging: use the running estimate from now on.  Points on the plane scale
+        with D2, so the velocity history restarts."""
+        assert self.ranger is not None
+        self.distance = self.ranger.distance
+        del self.state.history[:-1]
+
+    @property
+    def _z(self) -> float:
+        return self.system.prisms.plane_separation + self.distance
 
     @property
     def predicted_pixel(self):
@@ -182,7 +217,7 @@ class Tracker:
         obs.error = math.hypot(obs.error_u, obs.error_v)
         st.last_pixel = (u, v)
         st.last_seen = stamp
-        point = locate(self.system, (u, v), t1, t2).target_point
+        point = locate(self.system, (u, v), t1, t2, distance=self.distance).target_point
         obs.target_point = (float(point[0]), float(point[1]), float(point[2]))
         if len(st.history) >= 2:
             # A target that turns or starts misses the constant-velocity prediction:
@@ -197,6 +232,8 @@ class Tracker:
             st.history.pop(0)
         if cfg.mode == "one_shot":
             return self._one_shot(stamp, obs, current, (w1, w2))
+        if self.ranger is not None and self._range_continuous(stamp, obs, current, (w1, w2)):
+            return (None if st.switch_since != stamp else st.last_command), obs
         vx, vy = self._velocity() if cfg.feed_forward else (0.0, 0.0)
         return self._aim(stamp, obs, current, vx, vy), obs
 
@@ -258,9 +295,16 @@ class Tracker:
         if st.adjusted and st.held_pixel is None:
             st.held_pixel = pixel  # where the marker rests after the adjustment
         if st.adjusted and math.dist(pixel, st.held_pixel) <= cfg.new_target_px:
+            if self.ranger is not None:
+                return self._range_static(stamp, obs, current), obs
             obs.status_text = "holding after one adjustment"
             return None, obs
         # First target, or the marker moved while the prisms stood still: a new target.
+        if self.ranger is not None:
+            self.ranger.new_segment()
+            self.ranger.add(obs.u, obs.v, obs.theta1, obs.theta2)
+            st.range_phase, st.range_frames = "aimed", 0
+            self._relocate(obs)
         command = self._aim(stamp, obs, current, 0.0, 0.0)
         st.adjusted = True
         st.held_pixel = None
@@ -268,12 +312,90 @@ class Tracker:
         obs.status_text = obs.status_text or "one adjustment"
         return command, obs
 
+    def _relocate(self, obs) -> None:
+        """Commit the newest distance estimate and locate obs.target_point with it."""
+        self._commit()
+        p = locate(self.system, (obs.u, obs.v), obs.theta1, obs.theta2, distance=self.distance).target_point
+        obs.target_point = (float(p[0]), float(p[1]), float(p[2]))
+
+    def _ranging_wanted(self) -> bool:
+        assert self.ranger is not None
+        return self.ranger.sigma > self.settings.ranging_goal * self.ranger.distance
+
+    def _switch(self, stamp, obs, current) -> Command:
+        """Command the other solution set of the present pointing (the baseline)."""
+        sol = self.solver.solve((obs.target_point[0], obs.target_point[1], self._z), current=current,
+                                method=self.settings.method)
+        command = Command(sol.alternative[0], sol.alternative[1], 0.0, 0.0, stamp)
+        obs.command_theta1, obs.command_theta2 = command.theta1, command.theta2
+        obs.status_text = "ranging: switching to the other solution set"
+        self.state.last_command = command
+        return command
+
+    def _range_static(self, stamp, obs, current):
+        """one_shot with ranging, the target at rest after a command: observe, switch the
+        solution set once if the distance is not known well enough, re-aim."""
+        st, cfg = self.state, self.settings
+        assert self.ranger is not None
+        self.ranger.add(obs.u, obs.v, obs.theta1, obs.theta2)
+        st.range_frames += 1
+        obs.status_text = (f"ranging: D2 = {self.ranger.distance:.4f} +- {self.ranger.sigma:.4f} m; "
+                           "holding")
+        if st.range_phase is None or st.range_frames < cfg.ranging_frames:
+            return None
+        self._relocate(obs)
+        if st.range_phase == "aimed" and self._ranging_wanted():
+            command = self._switch(stamp, obs, current)
+            st.range_phase = "switched"
+        elif st.range_phase == "switched":
+            command = self._aim(stamp, obs, current, 0.0, 0.0)  # with the new estimate
+            obs.status_text = f"ranging: re-aimed at D2 = {self.ranger.distance:.4f} m"
+            st.range_phase = "final"
+        else:
+            st.range_phase = None
+            return None
+        st.range_frames, st.held_pixel, st.waiting_since = 0, None, stamp
+        return command
+
+    def _range_continuous(self, stamp, obs, current, omegas) -> bool:
+        """Continuous mode with ranging: collect at-rest frames of a static target, switch the
+        solution set once per static target.  True: send no tracking command (switching;
+        the switch command itself is st.last_command stamped `stamp`)."""
+        st, cfg = self.state, self.settings
+        assert self.ranger is not None
+        at_rest = max(abs(omegas[0]), abs(omegas[1])) <= cfg.settle_velocity
+        if st.switch_since is not None:
+            if not at_rest or stamp - st.switch_since < cfg.settle_time:
+                obs.status_text = "ranging: switching to the other solution set"
+                return True
+            st.switch_since = None
+            del st.history[:-1]  # the points seen while switching are no velocity
+        vx, vy = self._velocity()
+        static = math.hypot(vx, vy) <= cfg.ranging_static_rate * self.distance
+        if not static:
+            self.ranger.new_segment()
+            st.switched, st.range_frames = False, 0
+            return False
+        if not at_rest:
+            return False
+        self.ranger.add(obs.u, obs.v, obs.theta1, obs.theta2)
+        st.range_frames += 1
+        if st.range_frames == cfg.ranging_frames:
+            if not st.switched and self._ranging_wanted():
+                self._switch(stamp, obs, current)
+                st.switched, st.switch_since, st.range_frames = True, stamp, 0
+                return True
+            elif abs(self.ranger.distance - self.distance) > self.ranger.sigma:
+                self._relocate(obs)  # the estimate moved: use it from now on
+                st.history[-1] = (stamp, obs.target_point[0], obs.target_point[1])
+        return False
+
     def _acquire(self, stamp, obs, current):
         """Never seen: sweep a spiral over the whole reachable annulus, repeatedly."""
         st, cfg = self.state, self.settings
         if st.acquire_start is None:
             st.acquire_start = stamp
-        annulus = self.solver.annulus(self.system.target_distance)
+        annulus = self.solver.annulus(self.distance)
         span = annulus.outer_radius - annulus.inner_radius
         tau = stamp - st.acquire_start
         r = annulus.inner_radius + (cfg.search_radius_rate * tau) % span
@@ -289,6 +411,9 @@ class Tracker:
         st, cfg = self.state, self.settings
         if st.last_seen is None or not st.history:
             return self._acquire(stamp, obs, current)
+        if self.ranger is not None:
+            self.ranger.new_segment()  # unseen, the target may move
+            st.switched, st.switch_since, st.range_phase = False, None, None
         since = stamp - st.last_seen
         _, x0, y0 = st.history[-1]
         if since <= cfg.lost_hold_time:

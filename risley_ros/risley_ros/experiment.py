@@ -135,7 +135,11 @@ class Listener:
         self.context.try_shutdown()
 
 
-def _rows(listener: Listener, true_system, offsets, nominal_pp) -> list[Row]:
+def _rows(listener: Listener, true_system, offsets) -> list[Row]:
+    """Observation rows with the pointing error: the true target imaged through the
+    true bench at the true prism angles, against the true optical axis (principal
+    point), which is where the boresight is."""
+    axis = true_system.camera.principal_point
     rows = []
     for m in listener.observations:
         ns = Listener._ns(m.header.stamp)
@@ -144,7 +148,7 @@ def _rows(listener: Listener, true_system, offsets, nominal_pp) -> list[Row]:
         if target is not None and enc is not None:
             pix = project(true_system, target, enc[0] + offsets[0], enc[1] + offsets[1])
             if pix is not None:
-                truth = (pix[0] - nominal_pp[0], pix[1] - nominal_pp[1])
+                truth = (pix[0] - axis[0], pix[1] - axis[1])
         rows.append(Row(ns * 1e-9, m.detected, m.error_u, m.error_v, m.status_text, *truth))
     return rows
 
@@ -223,20 +227,23 @@ def execute(run: Run, config: Path, out: Path, echo: bool) -> dict:
     finally:
         graph.stop()
         listener.close()
-    rows = _rows(listener, truth, offsets, nominal.camera.principal_point)
+    rows = _rows(listener, truth, offsets)
     result: dict = {"name": run.name, "kind": run.kind, "frames": len(rows)}
     if run.kind == "static":
         count = len(run.path.waypoints)
         points = static_point_errors(rows, t0, run.path.dwell, count)
         good = [p for p in points if p is not None]
+        pointing = [p for p in static_point_errors(rows, t0, run.path.dwell, count, truth=True) if p]
         result.update(points=points, reached=len(good), count=count,
-                      rmse=rmse(math.hypot(*p) for p in good))
+                      rmse=rmse(math.hypot(*p) for p in good),
+                      pointing_rmse=rmse(math.hypot(*p) for p in pointing))
     else:
         errors = dynamic_errors(rows, t0, end)
         window = [r for r in rows if t0 <= r.stamp <= end]
         stamps = [r.stamp - t0 for r in window]
-        truth_e = [math.hypot(r.truth_u, r.truth_v) for r in rows if t0 <= r.stamp <= end]
-        result.update(rmse=rmse(errors), truth_rmse=rmse(truth_e), missed=int(sum(map(math.isnan, errors))),
+        truth_e = [math.hypot(r.truth_u, r.truth_v) for r in window]
+        result.update(rmse=rmse(errors), pointing_rmse=rmse(truth_e),
+                      missed=int(sum(map(math.isnan, errors))),
                       max=float(max((e for e in errors if e == e), default=math.nan)),
                       series=[stamps, [float(e) for e in errors], [r.error_u for r in window],
                               [r.error_v for r in window]])
@@ -261,9 +268,9 @@ def main(args) -> int:
         result = execute(run, config, out, args.verbose)
         results.append(result)
         extra = (f"{result['reached']}/{result['count']} points" if run.kind == "static"
-                 else f"max {result['max']:.2f} px, truth RMSE {result['truth_rmse']:.2f} px, "
-                      f"{result['missed']} frames without detection")
-        print(f"      RMSE {result['rmse']:.3f} px ({extra})", flush=True)
+                 else f"max {result['max']:.2f} px, {result['missed']} frames without detection")
+        print(f"      RMSE {result['rmse']:.3f} px in the image, pointing {result['pointing_rmse']:.3f} px "
+              f"({extra})", flush=True)
     _report(results, out)
     return 0
 
@@ -278,10 +285,12 @@ def _report(results: list[dict], out: Path) -> None:
 
         plot_dynamic({k: tuple(np.asarray(v, float) for v in series) for k, series in dynamic.items()},
                      out / "fig18_dynamic_errors.png", PAPER_DYNAMIC_RMSE, detail="50mm-realistic")
-    lines = ["", f"{'run':<40} {'RMSE [px]':>10} {'paper [px]':>11}"]
+    lines = ["", "RMSE: image = marker's detected pixel minus the tracker's image centre (the "
+             "paper's measure);", "pointing = the true target's image minus the true optical axis.",
+             "", f"{'run':<40} {'image [px]':>11} {'pointing [px]':>14} {'paper [px]':>11}"]
     for r in results:
         paper = PAPER_STATIC_RMSE if r["kind"] == "static" else PAPER_DYNAMIC_RMSE
-        lines.append(f"{r['name']:<40} {r['rmse']:>10.3f} {paper:>11.2f}")
+        lines.append(f"{r['name']:<40} {r['rmse']:>11.3f} {r['pointing_rmse']:>14.3f} {paper:>11.2f}")
     lines.append("")
     lines.append(f"figures: {out / 'fig15_static_errors.png'}, {out / 'fig18_dynamic_errors.png'}")
     lines.append(f"bags and logs: {out}/<run>/bag, {out}/<run>/logs")

@@ -46,7 +46,13 @@ SPECS = (
     ParamSpec("tracker.lost_hold_time", 0.5, "hold after the marker is lost", "s", 0.0, 3600.0),
     ParamSpec("tracker.search_time", 5.0, "spiral search after holding", "s", 0.0, 3600.0),
     ParamSpec("tracker.search_radius_rate", 0.02, "growth of the search spiral", "m/s", 0.0, 10.0),
+    ParamSpec("tracker.ranging", False, "estimate D2 by triangulation over prism orientations (the "
+              "configured target.distance is then only the prior); switches solution sets once per "
+              "static target"),
     ParamSpec("motor.max_velocity_deg", 150.0, "prism speed limit", "deg/s", 1e-3, 1e5),
+    ParamSpec("motor.encoder_offset_deg", [0.0, 0.0], "encoder zero offsets from a calibration: true "
+              "prism angle = encoder reading + offset (commands are sent in encoder angles)", "deg",
+              -180.0, 180.0),
     ParamSpec("solver.tolerance", 1e-7, "boresight miss allowed on the target plane", "m", 1e-12, 1e-2),
     ParamSpec("solver.max_iterations", 50, "iterations of the inverse solver", "", 1, 10000),
     ParamSpec("detector.min_area", 30.0, "smallest marker blob", "px", 1.0, 1e7),
@@ -73,11 +79,13 @@ class TrackerNode(Node):
             feed_forward=p["tracker.feed_forward"], new_target_px=p["tracker.new_target_px"],
             settle_velocity=math.radians(p["tracker.settle_velocity_deg"]),
             settle_time=p["tracker.settle_time"], lost_hold_time=p["tracker.lost_hold_time"],
-            search_time=p["tracker.search_time"], search_radius_rate=p["tracker.search_radius_rate"]))
+            search_time=p["tracker.search_time"], search_radius_rate=p["tracker.search_radius_rate"],
+            ranging=p["tracker.ranging"]))
         self.detector = MarkerDetector(DetectorSettings(
             min_area=p["detector.min_area"], max_area=p["detector.max_area"],
             min_contrast=p["detector.min_contrast"], min_fill_ratio=p["detector.min_fill_ratio"],
             roi_half_size=p["detector.roi_half_size"]))
+        self.offsets = [math.radians(a) for a in p["motor.encoder_offset_deg"]]
         self.angles = AngleHistory()
         self._angles_lock = threading.Lock()
         self.pub_command = self.create_publisher(
@@ -103,8 +111,10 @@ class TrackerNode(Node):
         except ValueError as exc:
             self.get_logger().warning(f"skipped a joint state: {exc}", throttle_duration_sec=2.0)
             return
-        with self._angles_lock:
-            self.angles.add(Time.from_msg(msg.header.stamp).nanoseconds * 1e-9, *values)
+        t1, t2, w1, w2 = values
+        with self._angles_lock:  # true angles: encoder + calibrated zero offset
+            self.angles.add(Time.from_msg(msg.header.stamp).nanoseconds * 1e-9,
+                            t1 + self.offsets[0], t2 + self.offsets[1], w1, w2)
 
     def on_image(self, msg: Image) -> None:
         cam = self.system.camera
@@ -153,7 +163,9 @@ class TrackerNode(Node):
             out = PrismCommand()
             out.header.stamp = msg.header.stamp
             out.header.frame_id = "prism"
-            out.prism1_angle, out.prism2_angle = command.theta1, command.theta2
+            # Commands are in encoder angles.
+            out.prism1_angle = command.theta1 - self.offsets[0]
+            out.prism2_angle = command.theta2 - self.offsets[1]
             out.prism1_velocity, out.prism2_velocity = command.omega1, command.omega2
             self.pub_command.publish(out)
         self.frames += 1

@@ -1,0 +1,554 @@
+"""Calibration of the bench from images of a marker at known positions (ROS-free).
+
+The paper says the system must be calibrated but gives no procedure; this is one.
+
+Data: the marker is fixed at one or more known positions (x, y) [m] of the prism
+frame on the target plane z = D1 + D2 (D2 itself is a parameter).  The prisms are
+driven to planned orientations; at each, with the prisms at rest, the encoder angles
+(theta1, theta2) [rad] and the detected marker pixel (u, v) are one `Observation`.
+
+Model: the pixel at which the camera sees target i is `trace.project` of the
+candidate `System` at angles encoder + zero offset (true angle = encoder + offset, as
+the simulator and the tracker node define it).  Parameters (`PARAMETERS`, SI/rad):
+encoder offsets of both prisms, f, c_x, c_y, wedge angle alpha, refractive index n,
+D1, dt and D2.  The fit is `scipy.optimize.least_squares` of the reprojection error
+[px], plus Gaussian priors (`DEFAULT_PRIORS`, stated sigmas) on the parameters the
+images cannot separate.  Standard errors: the posterior covariance
+(J_w^T J_w)^-1 with the pixel residuals weighted by the residual standard deviation
+s = sqrt(RSS / (2N - p)) estimated from the fit and the priors by their sigmas.
+
+Plan (`orientations`): for each known target, both solution sets of the boresight
+solve (`solve.Solver`), then, from each, prism angles that put the target at pixels
+spread over the image (a ring of points well inside the frame), found by Newton on
+the prism angles with `project` and kept only if the marker is in view with a margin
+and the ray is neither vignetted nor totally reflected.
+
+Identifiability, measured on the paper's bench (config/risley.yaml) with the
+simulator's REALISTIC_ERRORS, 3 known targets at (60, 0), (-55, 95), (-75, -130) mm,
+`orientations(n=13)`: 70 orientations (the far-out pixels of the ring are beyond the
+prisms' 10.5 deg reach for some targets and are skipped), 0.1 px noise.  Jacobian
+columns scaled by the prior sigmas below (offsets by 0.1 deg, c_x, c_y by 10 px), so a
+singular value is the RSS pixel change per sigma; data only, no priors:
+
+    singular values: 84 84 28 14 3.3 3.0 1.2 0.22 0.057 0.044
+
+* The weakest direction (0.044) is n -0.80, dt -0.36, D2 +0.35, alpha +0.27, D1 +0.12,
+  f +0.10: mostly n against alpha (the deviation is (n - 1) alpha to first order,
+  correlation(alpha, n) = -0.74: the exact trace at a 10 deg wedge and the pixels
+  spread over the field separate them only partly), with dt and D2.
+* D1 and D2 enter the target's depth D1 + D2 together: correlation 0.92; f against
+  D2 (the far-field image scale is f / (D1 + D2)): 0.83; dt against D2: -0.83,
+  against D1: -0.75 (dt moves the pinhole along the axis by mm at a metre); f
+  against n: -0.78.
+* Data-only standard errors: dt 3.3 mm, D2 5.3 mm, alpha 0.059 deg, n 0.004 - no
+  better than the tolerances below; f 0.049 mm, D1 0.32 mm.  The encoder offsets
+  (0.0033 deg) and the principal point (0.013 px) are well determined and
+  uncorrelated with the rest (|r| < 0.25).  A common encoder offset would be
+  degenerate with the targets' azimuth; here the target positions are known.
+
+Hence priors (`DEFAULT_PRIORS`, mean = nominal): f 0.16 mm (1 %), alpha 0.05 deg,
+n 0.002, D1 1 mm, dt 2 mm, D2 5 mm; the encoder offsets and the principal point are
+free.  With them (same data): SE f 0.030 mm, alpha 0.028 deg, n 0.0016, D1 0.15 mm,
+dt 1.5 mm, D2 2.5 mm.  What the tracker needs is well determined: after the
+calibration the static one-shot RMSE (35 points, in-process loop) is 0.05 px against
+2.7 px uncalibrated.  With only boresight observations (marker at the image centre)
+f and dt do not enter at all (a null direction; test_calibration.py).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import yaml
+
+from .geometry import Camera, PrismPair, System
+from .optics import ARRAY
+from .solve import Solver
+from .trace import project, trace_components
+
+__all__ = [
+    "PARAMETERS", "UNITS", "DISPLAY", "DEFAULT_PRIORS", "Observation", "Planned", "CalibrationResult",
+    "parameter_vector", "system_from_vector", "offsets_from_vector", "predict", "orientations",
+    "synthesize", "observe_rendered", "fit", "identifiability", "parameter_file", "write_parameter_file",
+    "report",
+]
+
+PARAMETERS = ("encoder_offset1", "encoder_offset2", "focal_length", "principal_point_x",
+              "principal_point_y", "wedge_angle", "refractive_index", "plane_separation",
+              "sensor_to_prism", "target_distance")
+UNITS = ("rad", "rad", "m", "px", "px", "rad", "", "m", "m", "m")
+# For printing: (factor, unit) from SI.
+DISPLAY = ((180 / math.pi, "deg"), (180 / math.pi, "deg"), (1e3, "mm"), (1.0, "px"), (1.0, "px"),
+           (180 / math.pi, "deg"), (1.0, ""), (1e3, "mm"), (1e3, "mm"), (1e3, "mm"))
+
+# Prior sigmas (SI/rad) of the parameters the images cannot separate (see the module
+# docstring): mechanical and catalogue tolerances of a bench of the paper's kind.
+DEFAULT_PRIORS = {
+    "focal_length": 0.16e-3,  # 1 % of 16 mm (lens tolerance)
+    "wedge_angle": math.radians(0.05),  # 3 arcmin wedge tolerance
+    "refractive_index": 0.002,  # glass melt tolerance
+    "plane_separation": 1.0e-3,  # D1, assembly
+    "sensor_to_prism": 2.0e-3,  # dt, camera mount
+    "target_distance": 5.0e-3,  # D2, measured with a rule
+}
+# Typical sizes, to scale the Jacobian's columns when no prior is given.
+_SCALES = np.array([math.radians(0.1), math.radians(0.1), 0.16e-3, 10.0, 10.0, math.radians(0.05),
+                    0.002, 1.0e-3, 2.0e-3, 5.0e-3])
+# Finite-difference steps of the fit's Jacobian (central differences).
+_STEPS = np.array([1e-6, 1e-6, 1e-7, 1e-3, 1e-3, 1e-6, 1e-6, 1e-6, 1e-6, 1e-5])
+
+
+@dataclass(frozen=True)
+class Observation:
+    """Encoder angles [rad] at rest, the detected marker pixel [px], which target."""
+
+    theta1: float
+    theta2: float
+    u: float
+    v: float
+    target: int
+
+
+@dataclass(frozen=True)
+class Planned:
+    """An orientation to visit: encoder angles [rad] and the target it images."""
+
+    theta1: float
+    theta2: float
+    target: int
+    pixel: tuple[float, float]  # where the nominal model expects the marker [px]
+
+
+def parameter_vector(system: System, offsets: Sequence[float] = (0.0, 0.0)) -> np.ndarray:
+    cam, pr = system.camera, system.prisms
+    return np.array([offsets[0], offsets[1], cam.focal_length, cam.principal_point[0],
+                     cam.principal_point[1], pr.wedge_angle, pr.refractive_index, pr.plane_separation,
+                     cam.sensor_to_prism, system.target_distance], float)
+
+
+def system_from_vector(nominal: System, p) -> System:
+    """The System of parameter vector `p` (fixed parts: d0, Dp, pixel size, image size)."""
+    pr, cam = nominal.prisms, nominal.camera
+    prisms = PrismPair(float(p[6]), float(p[5]), pr.thin_end_thickness, pr.clear_aperture, float(p[7]))
+    camera = Camera(float(p[2]), cam.pixel_size, cam.width, cam.height, (float(p[3]), float(p[4])),
+                    float(p[8]))
+    return System(prisms, camera, float(p[9]))
+
+
+def offsets_from_vector(p) -> tuple[float, float]:
+    return float(p[0]), float(p[1])
+
+
+def predict(nominal: System, params: np.ndarray, x, y, theta1, theta2, guess=None,
+            iterations: int = 30, tolerance: float = 1e-10):
+    """Vectorised `trace.project`: pixels (u, v) [px] at which target (x, y) on the plane
+    at D2 is seen at encoder angles theta1, theta2, for parameter rows `params` (M, 10)
+    (or one row for all).  Newton on the pixel, from `guess` (u, v) or the principal
+    point.  Returns u, v and a mask of rays that converged, are not vignetted or
+    totally reflected, and land on the sensor."""
+    params = np.atleast_2d(np.asarray(params, float))
+    x, y, theta1, theta2 = (np.asarray(a, float) for a in (x, y, theta1, theta2))
+    m = np.broadcast_shapes(params.shape[:1], x.shape, theta1.shape)[0]
+    p = np.broadcast_to(params, (m, params.shape[1]))
+    off1, off2, f, cx, cy, alpha, n, d1, dt, d2 = (p[:, j] for j in range(10))
+    pr, cam = nominal.prisms, nominal.camera
+    pix = cam.pixel_size
+    sa, ca = np.sin(alpha), np.cos(alpha)
+    half_tan = 0.5 * pr.clear_aperture * np.tan(alpha)
+    k = (n, sa, ca, pr.thin_end_thickness + half_tan, d1 - pr.thin_end_thickness - half_tan, d1,
+         (0.5 * pr.clear_aperture) ** 2)
+    t1, t2 = np.broadcast_to(theta1, (m,)) + off1, np.broadcast_to(theta2, (m,)) + off2
+    c1, s1, c2, s2 = np.cos(t1), np.sin(t1), np.cos(t2), np.sin(t2)
+    z5 = d1 + d2
+    scale = (dt - f) / f
+    tx, ty = np.broadcast_to(x, (m,)), np.broadcast_to(y, (m,))
+
+    def hit(u, v):
+        xm, ym = (u - cx) * pix, (v - cy) * pix
+        norm = np.sqrt(xm * xm + ym * ym + f * f)
+        out = trace_components(k, c1, s1, c2, s2, -ym / norm, xm / norm, f / norm, -ym * scale,
+                               xm * scale, z5, ARRAY)
+        return out[12] - tx, out[13] - ty, out[30] | out[31]
+
+    if guess is None:
+        u, v = cx.copy(), cy.copy()
+    else:
+        u = np.broadcast_to(np.asarray(guess[0], float), (m,)).copy()
+        v = np.broadcast_to(np.asarray(guess[1], float), (m,)).copy()
+    h = 0.5
+    done = np.zeros(m, bool)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        for _ in range(iterations):
+            fx, fy, _ = hit(u, v)
+            ax, ay, _ = hit(u + h, v)
+            bx, by, _ = hit(u, v + h)
+            j11, j21, j12, j22 = (ax - fx) / h, (ay - fy) / h, (bx - fx) / h, (by - fy) / h
+            det = j11 * j22 - j12 * j21
+            du = (j22 * fx - j12 * fy) / det
+            dv = (-j21 * fx + j11 * fy) / det
+            du, dv = np.where(done, 0.0, du), np.where(done, 0.0, dv)
+            u, v = u - du, v - dv
+            done |= (np.abs(du) < tolerance) & (np.abs(dv) < tolerance)
+            if done.all():
+                break
+        _, _, bad = hit(u, v)
+    ok = done & ~bad & np.isfinite(u) & np.isfinite(v)
+    ok &= (u >= -0.5) & (u <= cam.width - 0.5) & (v >= -0.5) & (v <= cam.height - 0.5)
+    return u, v, ok
+
+
+# --- the plan --------------------------------------------------------------------------
+def _pixel_pattern(camera: Camera, count: int, margin: float) -> list[list[tuple[float, float]]]:
+    """`count` places spread over the image inside `margin`: the centre, then
+    directions around it, each a list of candidate pixels from far out (0.9 of the
+    usable half size; 0.5 for every other direction) inwards, tried in order."""
+    cx, cy = 0.5 * (camera.width - 1), 0.5 * (camera.height - 1)
+    ax, ay = 0.5 * camera.width - margin, 0.5 * camera.height - margin
+    places = [[(cx, cy)]]
+    ring = max(1, count - 1)
+    for i in range(ring):
+        a = 2 * math.pi * i / ring
+        scales = (0.9, 0.7, 0.5, 0.3) if i % 2 == 0 else (0.5, 0.3)
+        places.append([(cx + s * ax * math.cos(a), cy + s * ay * math.sin(a)) for s in scales])
+    return places[:count]
+
+
+def _aim_pixel(system: System, point, start, pixel, iterations: int = 25):
+    """Prism angles near `start` at which `point` is seen at `pixel` (Newton on the
+    angles with a finite-difference Jacobian and step halving); None if not found."""
+    t = np.array(start, float)
+    goal = np.array(pixel, float)
+    guess = None
+
+    def seen(angles, g):
+        return project(system, point, float(angles[0]), float(angles[1]), guess=g, tolerance=1e-8)
+
+    cur = seen(t, guess)
+    if cur is None:
+        return None
+    h = 1e-4
+    for _ in range(iterations):
+        err = np.array(cur) - goal
+        if np.hypot(*err) < 1e-3:
+            return float(t[0]), float(t[1])
+        a = seen(t + (h, 0.0), cur)
+        b = seen(t + (0.0, h), cur)
+        if a is None or b is None:
+            return None
+        jac = np.column_stack([(np.array(a) - cur) / h, (np.array(b) - cur) / h])
+        try:
+            step = np.linalg.solve(jac, -err)
+        except np.linalg.LinAlgError:
+            return None
+        step *= min(1.0, 0.3 / max(1e-12, float(np.abs(step).max())))  # at most 0.3 rad a step
+        for _ in range(12):
+            trial = seen(t + step, cur)
+            if trial is not None and np.hypot(*(np.array(trial) - goal)) < np.hypot(*err):
+                t, cur = t + step, trial
+                break
+            step *= 0.5
+        else:
+            return None
+    return None
+
+
+def orientations(system: System, targets: Sequence[Sequence[float]], n: int = 13,
+                 margin: float = 80.0, solver: Solver | None = None) -> list[Planned]:
+    """Prism orientations to visit (encoder = model angles, offsets taken as 0): for
+    each target (x, y) on the plane at D2, from each of the two boresight solution
+    sets, up to `n` orientations that put the marker at spread-out pixels at least
+    `margin` px inside the frame (the marker must stay in view and whole)."""
+    solver = solver or Solver(system.prisms)
+    z = system.target_plane_z
+    cam = system.camera
+    plan: list[Planned] = []
+    base = parameter_vector(system)
+    for index, (x, y) in enumerate(targets):
+        sol = solver.solve((x, y, z))
+        for start in ((sol.theta1, sol.theta2), sol.alternative):
+            current = start
+            for candidates in _pixel_pattern(cam, n, margin):
+                angles = None
+                for pixel in candidates:
+                    angles = _aim_pixel(system, (x, y, z), current, pixel)
+                    if angles is None:
+                        angles = _aim_pixel(system, (x, y, z), start, pixel)
+                    if angles is not None:
+                        break
+                if angles is None:
+                    continue
+                u, v, ok = predict(system, base, x, y, angles[0], angles[1])
+                inside = (margin <= u[0] <= cam.width - 1 - margin
+                          and margin <= v[0] <= cam.height - 1 - margin)
+                if ok[0] and inside:
+                    plan.append(Planned(angles[0], angles[1], index, (float(u[0]), float(v[0]))))
+                    current = angles
+    return plan
+
+
+# --- observations -----------------------------------------------------------------------
+def synthesize(true: System, offsets: Sequence[float], targets, plan: Sequence[Planned],
+               noise: float = 0.1, rng: np.random.Generator | None = None) -> list[Observation]:
+    """Observations of the plan on a true bench with encoder `offsets` (true angle =
+    encoder + offset): exact projections plus Gaussian pixel noise [px]."""
+    rng = rng or np.random.default_rng(0)
+    p = parameter_vector(true, offsets)
+    th1 = np.array([q.theta1 for q in plan])
+    th2 = np.array([q.theta2 for q in plan])
+    xy = np.array([targets[q.target] for q in plan], float)
+    u, v, ok = predict(true, p, xy[:, 0], xy[:, 1], th1, th2)
+    out = []
+    for i, q in enumerate(plan):
+        if ok[i]:
+            du, dv = rng.normal(0.0, noise, 2) if noise > 0 else (0.0, 0.0)
+            out.append(Observation(q.theta1, q.theta2, float(u[i] + du), float(v[i] + dv), q.target))
+    return out
+
+
+def observe_rendered(true: System, offsets: Sequence[float], targets, plan: Sequence[Planned],
+                     detection_noise: float = 0.1, encoder_counts: int = 2**16,
+                     rng: np.random.Generator | None = None, renderer=None, detector=None
+                     ) -> list[Observation]:
+    """Observations as the simulator makes them: the prisms at rest at the planned
+    encoder angles (quantised; true = encoder + offset), a rendered frame
+    (`render.Renderer`, marker shifted by `detection_noise` px as the sim node does),
+    the marker found by `detect.MarkerDetector`."""
+    from .detect import MarkerDetector
+    from .motion import quantize
+    from .render import Renderer
+
+    rng = rng or np.random.default_rng(1)
+    renderer = renderer or Renderer(true)
+    detector = detector or MarkerDetector()
+    out = []
+    for q in plan:
+        enc = (quantize(q.theta1, encoder_counts), quantize(q.theta2, encoder_counts))
+        shift = tuple(rng.normal(0.0, detection_noise, 2)) if detection_noise > 0 else (0.0, 0.0)
+        image = renderer.render(enc[0] + offsets[0], enc[1] + offsets[1], targets[q.target],
+                                marker_shift_px=shift)
+        found = detector.detect(image, near=q.pixel)
+        if found is not None:
+            out.append(Observation(enc[0], enc[1], found.u, found.v, q.target))
+    return out
+
+
+# --- the fit ----------------------------------------------------------------------------
+@dataclass
+class CalibrationResult:
+    nominal: System
+    names: tuple[str, ...]
+    estimate: np.ndarray  # (10,) SI/rad
+    start: np.ndarray  # the nominal vector the fit started from (prior means)
+    standard_error: np.ndarray  # (10,), 0 for fixed parameters
+    correlation: np.ndarray  # (10, 10) posterior
+    free: tuple[bool, ...]
+    residual_rms: float  # [px]
+    residual_sigma: float  # s = sqrt(RSS / (2N - p)) [px]
+    observations: int
+    priors: dict[str, float] = field(default_factory=dict)
+    data_singular_values: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    data_correlation: np.ndarray = field(default_factory=lambda: np.zeros((0, 0)))
+    weakest_direction: np.ndarray = field(default_factory=lambda: np.zeros(0))
+
+    @property
+    def system(self) -> System:
+        return system_from_vector(self.nominal, self.estimate)
+
+    @property
+    def encoder_offsets(self) -> tuple[float, float]:
+        return offsets_from_vector(self.estimate)
+
+    def z_scores(self, truth: np.ndarray) -> np.ndarray:
+        se = np.where(self.standard_error > 0, self.standard_error, np.nan)
+        return (self.estimate - truth) / se
+
+
+def _arrays(observations: Sequence[Observation], targets):
+    xy = np.array([targets[o.target] for o in observations], float).reshape(-1, 2)
+    th = np.array([(o.theta1, o.theta2) for o in observations], float).reshape(-1, 2)
+    uv = np.array([(o.u, o.v) for o in observations], float).reshape(-1, 2)
+    return xy, th, uv
+
+
+def _residuals_and_jacobian(nominal, p, xy, th, uv, free_idx):
+    """Pixel residuals (2N,) and their Jacobian (2N, len(free_idx)), central differences
+    over the free parameters, all in one vectorised projection."""
+    nobs = len(xy)
+    rows = [p]
+    for j in free_idx:
+        for sgn in (1.0, -1.0):
+            q = p.copy()
+            q[j] += sgn * _STEPS[j]
+            rows.append(q)
+    r = len(rows)
+    params = np.repeat(np.array(rows), nobs, axis=0)
+    tile = lambda a: np.tile(a, r)  # noqa: E731
+    u, v, ok = predict(nominal, params, tile(xy[:, 0]), tile(xy[:, 1]), tile(th[:, 0]), tile(th[:, 1]),
+                       guess=(tile(uv[:, 0]), tile(uv[:, 1])))
+    u, v = u.reshape(r, nobs), v.reshape(r, nobs)
+    ok = ok.reshape(r, nobs)
+    res = np.concatenate([u[0] - uv[:, 0], v[0] - uv[:, 1]])
+    res = np.where(np.concatenate([ok[0], ok[0]]), res, 1e3)  # an unseen prediction: a big miss
+    jac = np.empty((2 * nobs, len(free_idx)))
+    for k, j in enumerate(free_idx):
+        a, b = 1 + 2 * k, 2 + 2 * k
+        jac[:, k] = np.concatenate([u[a] - u[b], v[a] - v[b]]) / (2 * _STEPS[j])
+    return res, np.nan_to_num(jac)
+
+
+def _correlation(cov: np.ndarray) -> np.ndarray:
+    d = np.sqrt(np.clip(np.diag(cov), 1e-300, None))
+    return cov / np.outer(d, d)
+
+
+def identifiability(jacobian: np.ndarray, scales: np.ndarray, sigma: float = 1.0):
+    """Of a pixel Jacobian (2N, p): singular values of J diag(scales) [px per scale],
+    the right singular vector of the smallest, and the data-only correlation matrix
+    (from (J^T J)^-1)."""
+    js = jacobian * scales
+    _, s, vt = np.linalg.svd(js, full_matrices=False)
+    cov = np.linalg.pinv(js.T @ js) * sigma**2
+    return s, vt[-1], _correlation(cov)
+
+
+def fit(observations: Sequence[Observation], targets, nominal: System,
+        priors: dict[str, float] | None = None, fixed: Sequence[str] = (),
+        start_offsets: Sequence[float] = (0.0, 0.0), pixel_sigma: float = 0.1) -> CalibrationResult:
+    """Least-squares calibration.  `priors` {name: sigma} (default `DEFAULT_PRIORS`;
+    the prior mean is the nominal value), `fixed` names held at nominal.  The pixel
+    residuals are weighted by `pixel_sigma` during the fit; the covariance uses the
+    residual standard deviation estimated from the fit instead."""
+    from scipy.optimize import least_squares
+
+    priors = dict(DEFAULT_PRIORS if priors is None else priors)
+    unknown = sorted((set(priors) | set(fixed)) - set(PARAMETERS))
+    if unknown:
+        raise ValueError(f"unknown parameter(s) {unknown}; known: {', '.join(PARAMETERS)}")
+    if len(observations) < 6:
+        raise ValueError(f"{len(observations)} observations are too few for a calibration")
+    start = parameter_vector(nominal, start_offsets)
+    free_idx = [j for j, name in enumerate(PARAMETERS) if name not in fixed]
+    prior_idx = [k for k, j in enumerate(free_idx) if PARAMETERS[j] in priors]
+    prior_sig = np.array([priors[PARAMETERS[free_idx[k]]] for k in prior_idx])
+    xy, th, uv = _arrays(observations, targets)
+    scales = _SCALES[free_idx]
+    cache: dict = {}
+
+    def full(z):
+        p = start.copy()
+        p[free_idx] = start[free_idx] + z * scales
+        return p
+
+    def evaluate(z):
+        key = z.tobytes()
+        if key not in cache:
+            cache.clear()
+            res, jac = _residuals_and_jacobian(nominal, full(z), xy, th, uv, free_idx)
+            pr = (z[prior_idx] * scales[prior_idx]) / prior_sig
+            jp = np.zeros((len(prior_idx), len(free_idx)))
+            jp[np.arange(len(prior_idx)), prior_idx] = scales[prior_idx] / prior_sig
+            cache[key] = (np.concatenate([res / pixel_sigma, pr]),
+                          np.vstack([jac * scales / pixel_sigma, jp]))
+        return cache[key]
+
+    sol = least_squares(lambda z: evaluate(z)[0], np.zeros(len(free_idx)), jac=lambda z: evaluate(z)[1],
+                        method="trf", x_scale=1.0, xtol=1e-12, ftol=1e-12, gtol=1e-12, max_nfev=200)
+    p = full(sol.x)
+    res, jac = _residuals_and_jacobian(nominal, p, xy, th, uv, free_idx)
+    nres = res.size
+    dof = max(1, nres - len(free_idx))
+    s = float(np.sqrt(res @ res / dof))
+    info = jac.T @ jac / s**2
+    for k, sig in zip(prior_idx, prior_sig):
+        info[k, k] += 1.0 / sig**2
+    cov_free = np.linalg.inv(info)
+    cov = np.zeros((10, 10))
+    cov[np.ix_(free_idx, free_idx)] = cov_free
+    se = np.sqrt(np.diag(cov))
+    corr = np.eye(10)
+    corr[np.ix_(free_idx, free_idx)] = _correlation(cov_free)
+    sv, weak, dcorr_free = identifiability(jac, scales, s)
+    weakest = np.zeros(10)
+    weakest[free_idx] = weak
+    dcorr = np.eye(10)
+    dcorr[np.ix_(free_idx, free_idx)] = dcorr_free
+    return CalibrationResult(
+        nominal=nominal, names=PARAMETERS, estimate=p, start=start, standard_error=se, correlation=corr,
+        free=tuple(name not in fixed for name in PARAMETERS), residual_rms=float(np.sqrt(np.mean(res**2))),
+        residual_sigma=s, observations=len(observations),
+        priors={PARAMETERS[free_idx[k]]: float(sig) for k, sig in zip(prior_idx, prior_sig)},
+        data_singular_values=sv, data_correlation=dcorr, weakest_direction=weakest)
+
+
+# --- output -----------------------------------------------------------------------------
+def parameter_file(result: CalibrationResult) -> dict:
+    """The calibrated geometry as a ROS 2 parameter file document (`/**` /
+    `ros__parameters`), the keys of config/risley.yaml plus motor.encoder_offset_deg."""
+    s, (o1, o2) = result.system, result.encoder_offsets
+    pr, cam = s.prisms, s.camera
+    tree = {
+        "prism": {"refractive_index": float(pr.refractive_index),
+                  "wedge_angle_deg": math.degrees(pr.wedge_angle),
+                  "thin_end_thickness": float(pr.thin_end_thickness),
+                  "clear_aperture": float(pr.clear_aperture),
+                  "plane_separation": float(pr.plane_separation)},
+        "camera": {"focal_length": float(cam.focal_length), "pixel_size": float(cam.pixel_size),
+                   "width": int(cam.width), "height": int(cam.height),
+                   "principal_point": [float(c) for c in cam.principal_point],
+                   "sensor_to_prism": float(cam.sensor_to_prism)},
+        "target": {"distance": float(s.target_distance)},
+        "motor": {"encoder_offset_deg": [math.degrees(o1), math.degrees(o2)]},
+    }
+    return {"/**": {"ros__parameters": tree}}
+
+
+def write_parameter_file(result: CalibrationResult, path: str | Path) -> Path:
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    lines = [f"# risley calibration: {result.observations} observations, reprojection RMS "
+             f"{result.residual_rms:.3f} px.  Load after config/risley.yaml:",
+             "#   --params-file config/risley.yaml --params-file THIS_FILE",
+             "# estimate +- standard error:"]
+    for j, name in enumerate(result.names):
+        factor, unit = DISPLAY[j]
+        se = result.standard_error[j] * factor
+        lines.append(f"#   {name:<18} {result.estimate[j] * factor:.8g} +- {se:.3g} {unit}")
+    text = "\n".join(lines) + "\n" + yaml.safe_dump(parameter_file(result), sort_keys=False)
+    path.write_text(text)
+    return path
+
+
+def report(result: CalibrationResult, truth: np.ndarray | None = None) -> str:
+    """Estimates with standard errors (and z-scores against `truth`), correlations and
+    the data-only singular values, as text."""
+    out = [f"{result.observations} observations, reprojection RMS {result.residual_rms:.3f} px, "
+           f"residual sigma {result.residual_sigma:.3f} px"]
+    z = None if truth is None else result.z_scores(truth)
+    head = f"{'parameter':<18} {'nominal':>12} {'estimate':>12} {'SE':>9} {'unit':<4} {'prior':>8}"
+    out.append(head + ("" if truth is None else f" {'true':>12} {'z':>6}"))
+    for j, name in enumerate(result.names):
+        factor, unit = DISPLAY[j]
+        prior = result.priors.get(name)
+        line = (f"{name:<18} {result.start[j] * factor:>12.6f} {result.estimate[j] * factor:>12.6f} "
+                f"{result.standard_error[j] * factor:>9.2g} {unit:<4} "
+                f"{'-' if prior is None else f'{prior * factor:.2g}':>8}")
+        if truth is not None and z is not None:
+            line += f" {truth[j] * factor:>12.6f} {z[j]:>6.2f}"
+        out.append(line)
+    short = ("off1", "off2", "f", "cx", "cy", "alpha", "n", "D1", "dt", "D2")
+    out.append("posterior correlation:")
+    out.append("       " + " ".join(f"{s:>6}" for s in short))
+    for i, s in enumerate(short):
+        out.append(f"{s:>6} " + " ".join(f"{c:>6.2f}" for c in result.correlation[i]))
+    out.append("data-only (no priors) correlation:")
+    for i, s in enumerate(short):
+        out.append(f"{s:>6} " + " ".join(f"{c:>6.2f}" for c in result.data_correlation[i]))
+    out.append("data-only singular values [px per prior sigma / typical size]: "
+               + " ".join(f"{v:.2g}" for v in result.data_singular_values))
+    out.append("weakest direction: " + ", ".join(
+        f"{short[j]} {c:+.2f}" for j, c in enumerate(result.weakest_direction) if abs(c) > 0.05))
+    return "\n".join(out)

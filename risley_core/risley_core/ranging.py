@@ -1,0 +1,463 @@
+"""Ranging: the target distance D2 from the prisms' own baseline (no D2 given).
+
+Each observation, a marker pixel (u, v) at prism angles (theta1, theta2), is one ray
+in the prism frame: the camera ray of the pixel (`trace.pixel_ray`, eqs. 4-6) traced
+through the prisms leaves surface 4 at M4 along A4.  Different prism orientations
+move M4 by millimetres and turn A4, so rays of a static target seen at two or more
+orientations cross at the target: a triangulation with a baseline of a few mm.
+
+* `triangulate`: the linear least-squares closest point of the rays (perpendicular
+  distances, closed form), then Gauss-Newton on the reprojection error in pixels
+  (`trace.project`), which is the maximum-likelihood point for Gaussian pixel noise.
+  Its covariance is first-order propagation of the pixel noise sigma [px]:
+  cov = sigma^2 (H^T H)^-1, H = d(pixel)/d(point) of every observation, obtained by
+  implicit differentiation of the inverse trace (the pixel Jacobian of the ray's hit on
+  the plane through the point, by central differences of 0.25 px, exact for the
+  locally linear trace to ~1e-6 relative).  `distance_jacobian` is the brute-force
+  check: central differences of the whole estimator with respect to every pixel.
+* `RangeAccumulator`: the tracker's running estimate.  Observations come in segments,
+  one per static target; all targets lie on the plane z = D1 + D2 (the model of the
+  paper), so each segment has its own (x, y) and all share z.  Per segment the
+  normal equations of the pixel-weighted linearised reprojection residual
+  r = J^-1 ([x, y] - M4_xy - (z - D1) A4_xy / A4_z) are reduced to the information
+  on z (Schur complement), and added to a Gaussian prior on D2.
+
+Which orientations: the two solution sets of one pointing (`Solver.solve` returns the
+`alternative`) see the same point with the boresight, from exit points mirrored about
+the plane through the axis and the target; their separation is the baseline
+(`ranging_study` measures it).  The distance precision is then about
+sigma_angle D2^2 / baseline (sigma_angle = sigma_px * pixel / f).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from .geometry import System
+from .trace import pixel_ray, project, trace_batch
+
+__all__ = [
+    "RangingError", "RangeObservation", "RangeEstimate", "observation_rays", "closest_point",
+    "baseline", "triangulate", "distance_jacobian", "RangeAccumulator", "pair_for_target",
+    "ranging_study",
+]
+
+_JACOBIAN_STEP = 0.25  # [px] central differences of the (locally linear) inverse trace
+
+
+class RangingError(ValueError):
+    """The observations cannot fix a point (too few, parallel rays, behind the prisms)."""
+
+
+@dataclass(frozen=True)
+class RangeObservation:
+    """The marker seen at pixel (u, v) [px] with the prisms at theta1, theta2 [rad]."""
+
+    u: float
+    v: float
+    theta1: float
+    theta2: float
+
+
+@dataclass(frozen=True)
+class RangeEstimate:
+    point: np.ndarray  # (3,) target in the prism frame [m]
+    distance: float  # D2 = z - D1 [m]
+    sigma_distance: float  # standard uncertainty of D2 for `sigma_px` [m]
+    covariance: np.ndarray  # (3, 3) of `point` [m^2]
+    sigma_px: float  # pixel noise assumed [px]
+    rms_reprojection: float  # [px]
+    baseline: float  # exit-point spread across the line of sight [m]
+    parallax: float  # largest angle between two rays [rad]
+    iterations: int  # Gauss-Newton passes (0: linear estimate only)
+
+
+def _as_arrays(observations):
+    obs = [o if isinstance(o, RangeObservation) else RangeObservation(*o) for o in observations]
+    if len(obs) < 2:
+        raise RangingError(f"ranging needs at least two observations at different prism "
+                           f"orientations, got {len(obs)}")
+    a = np.array([[o.u, o.v, o.theta1, o.theta2] for o in obs], dtype=float)
+    if not np.all(np.isfinite(a)):
+        raise RangingError("observations must be finite (pixel and prism angles)")
+    return a
+
+
+def observation_rays(system: System, u, v, theta1, theta2):
+    """Rays (M4, A4) leaving surface 4 for pixels (u, v) at prism angles: arrays (..., 3)."""
+    a0, m1 = pixel_ray(system.camera, u, v)
+    t = trace_batch(system.prisms, theta1, theta2, None, directions=a0, starts=m1[..., :2])
+    if np.any(t.status != 0):
+        raise RangingError("an observation's ray does not pass the prisms (TIR or vignetted)")
+    return t.exit_point, t.direction
+
+
+def _parallax(directions) -> float:
+    d = np.asarray(directions, float)
+    cos = np.clip(d @ d.T, -1.0, 1.0)
+    return float(np.arccos(cos.min()))
+
+
+def baseline(origins, directions) -> float:
+    """Largest separation of two ray origins across the mean line of sight [m]."""
+    o, d = np.asarray(origins, float), np.asarray(directions, float)
+    mean = d.mean(axis=0)
+    mean /= np.linalg.norm(mean)
+    perp = o - np.outer(o @ mean, mean)
+    diff = perp[:, None, :] - perp[None, :, :]
+    return float(np.sqrt((diff**2).sum(axis=-1).max()))
+
+
+def closest_point(origins, directions, min_parallax: float = 1e-7) -> np.ndarray:
+    """Point with the least sum of squared perpendicular distances to the rays [m].
+
+    Raises RangingError for fewer than two rays or rays within `min_parallax` rad of
+    parallel (no triangulation possible)."""
+    o, d = np.asarray(origins, float), np.asarray(directions, float)
+    if len(o) < 2:
+        raise RangingError(f"ranging needs at least two rays, got {len(o)}")
+    d = d / np.linalg.norm(d, axis=1, keepdims=True)
+    spread = _parallax(d)
+    if not spread > min_parallax:
+        raise RangingError(f"the rays are parallel (largest angle between them {spread:.3g} rad "
+                           f"<= {min_parallax:g} rad): observe at other prism orientations")
+    proj = np.eye(3)[None, :, :] - d[:, :, None] * d[:, None, :]
+    a = proj.sum(axis=0)
+    b = np.einsum("nij,nj->i", proj, o)
+    return np.linalg.solve(a, b)
+
+
+def _hit_jacobians(system: System, pixels, angles, z):
+    """Per observation: J = d(hit on plane z)/d(pixel) (2 x 2, m/px) and t = A4_xy / A4_z,
+    central differences of `_JACOBIAN_STEP` px."""
+    pixels, angles = np.asarray(pixels, float), np.asarray(angles, float)
+    h = _JACOBIAN_STEP
+    offsets = np.array([[0, 0], [h, 0], [-h, 0], [0, h], [0, -h]], float)
+    p = pixels[:, None, :] + offsets[None, :, :]  # (N, 5, 2)
+    a0, m1 = pixel_ray(system.camera, p[..., 0], p[..., 1])
+    z = np.broadcast_to(np.asarray(z, float), (len(pixels),))[:, None]
+    tr = trace_batch(system.prisms, angles[:, None, 0], angles[:, None, 1],
+                     z - system.prisms.plane_separation + 0.0 * p[..., 0], directions=a0,
+                     starts=m1[..., :2])
+    hit = tr.target_point[..., :2]  # (N, 5, 2)
+    jac = np.stack([(hit[:, 1] - hit[:, 2]) / (2 * h), (hit[:, 3] - hit[:, 4]) / (2 * h)], axis=-1)
+    a4 = tr.direction[:, 0]
+    return jac, a4[:, :2] / a4[:, 2:3], tr.exit_point[:, 0], hit[:, 0]
+
+
+def triangulate(system: System, observations, sigma_px: float = 0.1, refine: bool = True,
+                max_iterations: int = 10, tolerance: float = 1e-10) -> RangeEstimate:
+    """The static target seen in `observations` (RangeObservation or (u, v, theta1,
+    theta2) tuples): closest point of the rays, then (`refine`) least reprojection
+    error in pixels; D2 and its standard uncertainty for pixel noise `sigma_px`."""
+    if not sigma_px >= 0.0:
+        raise ValueError(f"sigma_px = {sigma_px!r} must be >= 0 px")
+    a = _as_arrays(observations)
+    origins, directions = observation_rays(system, a[:, 0], a[:, 1], a[:, 2], a[:, 3])
+    point = closest_point(origins, directions)
+    d1 = system.prisms.plane_separation
+    if point[2] <= d1:
+        raise RangingError(f"the rays converge at z = {point[2]:.4g} m, not beyond surface 4 "
+                           f"(z > {d1:g} m): the target moved, or the pixels are wrong")
+    iterations = 0
+    pixels, angles = a[:, :2], a[:, 2:]
+    while refine and iterations < max_iterations:
+        iterations += 1
+        res, h = _residuals(system, point, pixels, angles)
+        step = np.linalg.lstsq(h, res, rcond=None)[0]
+        point = point + step
+        if float(np.abs(step).max()) < tolerance:
+            break
+    res, h = _residuals(system, point, pixels, angles)
+    cov = sigma_px**2 * np.linalg.inv(h.T @ h)
+    return RangeEstimate(point, float(point[2] - d1), float(math.sqrt(cov[2, 2])), cov,
+                         float(sigma_px), float(np.sqrt(np.mean(res**2) * 2.0)),
+                         baseline(origins, directions), _parallax(directions),
+                         iterations if refine else 0)
+
+
+def _residuals(system: System, point, pixels, angles):
+    """Reprojection residuals (observed - projected) [px], (2N,), and H = d(projected
+    pixel)/d(point), (2N, 3), by the implicit function theorem on the inverse trace."""
+    seen = []
+    for (u, v), (t1, t2) in zip(pixels, angles):
+        p = project(system, point, float(t1), float(t2), guess=(u, v), tolerance=1e-9)
+        if p is None:
+            raise RangingError(f"the point {np.round(point, 4).tolist()} cannot be seen at prism "
+                               f"angles ({t1:.4f}, {t2:.4f}) rad")
+        seen.append(p)
+    projected = np.asarray(seen, float)
+    jac, t, _, _ = _hit_jacobians(system, projected, angles, point[2])
+    # hit(pixel, z) = (x, y): J d(pixel) + t dz = d(x, y).
+    c = np.concatenate([np.broadcast_to(np.eye(2), (len(t), 2, 2)), -t[:, :, None]], axis=2)
+    h = np.linalg.solve(jac, c)  # (N, 2, 3)
+    return (pixels - projected).reshape(-1), h.reshape(-1, 3)
+
+
+def distance_jacobian(system: System, observations, refine: bool = True, step: float = 1e-3):
+    """Derivative d D2 / d(u_i, v_i) [m/px], (N, 2), by central differences of `step` px of the whole
+    estimator `triangulate` (the check of its first-order uncertainty)."""
+    a = _as_arrays(observations)
+    out = np.zeros((len(a), 2))
+    for i in range(len(a)):
+        for j in range(2):
+            plus, minus = a.copy(), a.copy()
+            plus[i, j] += step
+            minus[i, j] -= step
+            dp = triangulate(system, plus, refine=refine).distance
+            dm = triangulate(system, minus, refine=refine).distance
+            out[i, j] = (dp - dm) / (2 * step)
+    return out
+
+
+@dataclass
+class _Segment:
+    rows: list[tuple[float, float, float, float]] = field(default_factory=list)
+
+
+class RangeAccumulator:
+    """Running estimate of D2 from observations in segments (one per static target,
+    all on one plane), with the Gaussian prior `prior_distance` +- `prior_sigma` [m].
+
+    `max_rows` observations are kept per segment (the newest are dropped beyond it:
+    one orientation only adds noise averaging, not baseline); closed segments keep only
+    their information on z.
+    """
+
+    def __init__(self, system: System, prior_distance: float, prior_sigma: float,
+                 sigma_px: float = 0.1, max_rows: int = 200):
+        if not (prior_sigma > 0.0 and sigma_px > 0.0):
+            raise ValueError("prior_sigma and sigma_px must be > 0")
+        self.system = system
+        self.prior = (float(prior_distance), float(prior_sigma))
+        self.sigma_px = float(sigma_px)
+        self.max_rows = int(max_rows)
+        self._closed_info = 0.0  # sum of information on z of closed segments [1/m^2]
+        self._closed_rhs = 0.0  # sum of information * z
+        self._open = _Segment()
+        self._estimate = (float(prior_distance), float(prior_sigma))
+        self.count = 0
+
+    @property
+    def distance(self) -> float:
+        return self._estimate[0]
+
+    @property
+    def sigma(self) -> float:
+        return self._estimate[1]
+
+    def add(self, u: float, v: float, theta1: float, theta2: float) -> None:
+        if len(self._open.rows) < self.max_rows:
+            self._open.rows.append((float(u), float(v), float(theta1), float(theta2)))
+            self.count += 1
+            self._update()
+
+    def new_segment(self) -> None:
+        """The target moved: later observations see another point (same plane)."""
+        if self._open.rows:
+            info, rhs = self._segment_information(self._open, self._z())
+            self._closed_info += info
+            self._closed_rhs += rhs
+        self._open = _Segment()
+
+    def _z(self) -> float:
+        return self.system.prisms.plane_separation + self._estimate[0]
+
+    def _segment_information(self, seg: _Segment, z_lin: float) -> tuple[float, float]:
+        """Information on z and information * z of one segment, weights linearised at z_lin."""
+        if len(seg.rows) < 2:
+            return 0.0, 0.0
+        a = np.asarray(seg.rows, float)
+        try:
+            jac, t, m4, _ = _hit_jacobians(self.system, a[:, :2], a[:, 2:], z_lin)
+            g = np.linalg.inv(jac)  # pixel residual per metre on the plane
+        except np.linalg.LinAlgError:
+            return 0.0, 0.0
+        if not np.all(np.isfinite(g)):
+            return 0.0, 0.0
+        d1 = self.system.prisms.plane_separation
+        c = np.concatenate([np.broadcast_to(np.eye(2), (len(t), 2, 2)), -t[:, :, None]], axis=2)
+        m = m4[:, :2] - d1 * t  # hit(z) = m + z t
+        gc = g @ c  # (N, 2, 3)
+        gm = np.einsum("nij,nj->ni", g, m)
+        n = np.einsum("nki,nkj->ij", gc, gc) / self.sigma_px**2
+        b = np.einsum("nki,nk->i", gc, gm) / self.sigma_px**2
+        axy, c_z, d_z = n[:2, :2], n[:2, 2], n[2, 2]
+        try:
+            w = np.linalg.solve(axy, np.stack([c_z, b[:2]], axis=1))
+        except np.linalg.LinAlgError:
+            return 0.0, 0.0
+        info = float(d_z - c_z @ w[:, 0])
+        rhs = float(b[2] - c_z @ w[:, 1])
+        return max(info, 0.0), rhs if info > 0.0 else 0.0
+
+    def _update(self) -> None:
+        d_prior, s_prior = self.prior
+        d1 = self.system.prisms.plane_separation
+        for _ in range(2):  # relinearise the weights once at the new estimate
+            info, rhs = self._segment_information(self._open, self._z())
+            total = 1.0 / s_prior**2 + self._closed_info + info
+            z = ((d1 + d_prior) / s_prior**2 + self._closed_rhs + rhs) / total
+            z = max(z, d1 + 1e-3)  # never at or behind surface 4
+            self._estimate = (z - d1, 1.0 / math.sqrt(total))
+
+
+def pair_for_target(system: System, solver, point, current=None):
+    """The two solution sets of pointing at `point`: ((theta1, theta2), (theta1', theta2'))."""
+    sol = solver.solve(point, current=current)
+    return (sol.theta1, sol.theta2), tuple(sol.alternative)
+
+
+def _best_pair_search(system: System, point, steps: int = 48):
+    """Over a grid of prism orientations where `point` is imaged, the pair of rays with
+    the largest exit-point baseline: (baseline [m], parallax [rad], observations)."""
+    cam = system.camera
+    grid = np.linspace(-math.pi, math.pi, steps, endpoint=False)
+    seen = []
+    for t1 in grid:
+        for t2 in grid:
+            p = project(system, point, float(t1), float(t2))
+            if p is None or not (0 <= p[0] <= cam.width - 1 and 0 <= p[1] <= cam.height - 1):
+                continue
+            seen.append((p[0], p[1], float(t1), float(t2)))
+    a = np.asarray(seen, float)
+    o, d = observation_rays(system, a[:, 0], a[:, 1], a[:, 2], a[:, 3])
+    mean = d.mean(axis=0)
+    mean /= np.linalg.norm(mean)
+    perp = o - np.outer(o @ mean, mean)
+    diff = np.sqrt(((perp[:, None, :] - perp[None, :, :]) ** 2).sum(-1))
+    i, j = np.unravel_index(int(np.argmax(diff)), diff.shape)
+    return float(diff[i, j]), float(np.arccos(np.clip(d[i] @ d[j], -1, 1))), [tuple(a[i]), tuple(a[j])]
+
+
+def ranging_study(system: System | None = None, sigma_px: float = 0.1, quick: bool = False,
+                  print_table: bool = True) -> dict:
+    """Measured figures of ranging, printed as tables (see the module docstring).
+
+    1. geometry: baseline and first-order sigma(D2) at `sigma_px`, for the two solution
+       sets of one pointing and for the best pair found on a grid of orientations, over
+       D2 = 0.5 .. 5 m (the target 8 deg off axis);
+    2. the in-process loop (render + detect) with the true D2 different from the
+       configured 1 m: the tracker's ranging estimate and the static one-shot RMSE and
+       a slow dynamic path's RMSE, ranging against the configured (wrong) D2 and the
+       known true D2.
+    """
+    from .config import load_system
+    from .solve import Solver
+
+    if system is None:
+        from pathlib import Path
+        system = load_system(Path(__file__).resolve().parents[2] / "config" / "risley.yaml")
+    solver = Solver(system.prisms)
+    d1 = system.prisms.plane_separation
+    distances = (0.5, 1.0, 2.0, 5.0) if quick else (0.5, 1.0, 1.5, 2.0, 3.0, 4.0, 5.0)
+    geometry_rows = []
+    pitch = math.radians(8.0)
+    for d2 in distances:
+        r = d2 * math.tan(pitch)
+        point = (r * math.cos(0.6), r * math.sin(0.6), d1 + d2)
+        sys_d = System(system.prisms, system.camera, d2)
+        a, b = pair_for_target(sys_d, solver, point)
+        cx, cy = system.camera.principal_point
+        obs = [(cx, cy, *a), (cx, cy, *b)]
+        est = triangulate(sys_d, obs, sigma_px=sigma_px)
+        row = {"distance": d2, "alt_baseline": est.baseline, "alt_parallax": est.parallax,
+               "alt_sigma": est.sigma_distance, "alt_error": est.distance - d2}
+        if not quick or d2 in (1.0, 5.0):
+            bl, par, pair = _best_pair_search(sys_d, point, steps=36 if quick else 48)
+            row.update(best_baseline=bl, best_parallax=par,
+                       best_sigma=triangulate(sys_d, pair, sigma_px=sigma_px).sigma_distance)
+        geometry_rows.append(row)
+    loop_distances = (0.5, 2.0, 4.0) if quick else (0.5, 1.0, 2.0, 3.0, 5.0)
+    loop_rows = [_loop_run(system, d2, quick) for d2 in loop_distances]
+    if print_table:
+        _print_tables(geometry_rows, loop_rows, sigma_px)
+    return {"geometry": geometry_rows, "loop": loop_rows}
+
+
+class _HoldThenPath:
+    """A target resting at the start of `path` for `hold` s, then moving along it."""
+
+    def __init__(self, path, hold: float):
+        self.path, self.hold = path, hold
+        self.duration = hold + path.duration
+
+    def at(self, t: float):
+        return self.path.at(max(0.0, t - self.hold))
+
+
+def _loop_run(system: System, true_d2: float, quick: bool) -> dict:
+    """Static one-shot and slow dynamic runs at true D2 = `true_d2`, configured 1 m."""
+    from .geometry import perturbed
+    from .loop import LoopSettings, simulate
+    from .solve import Solver
+    from .targets import TargetPath, paper_dynamic_path, paper_static_points
+    from .tracking import Tracker, TrackerSettings
+
+    true = perturbed(system, target_distance=true_d2 - system.target_distance)
+    scale = true_d2 / 1.0  # keep the paper's angular layout at every distance
+    npts = 4 if quick else 8
+    # Visited in order of azimuth, as the experiment does (neighbours stay in view).
+    points = tuple(sorted(((x * scale, y * scale) for x, y in paper_static_points(npts)),
+                          key=lambda p: math.atan2(p[1], p[0])))
+    out: dict = {"true_distance": true_d2}
+
+    def start(path):
+        x, y, _ = path.at(0.0)
+        s = Solver(true.prisms).solve((x, y, true.target_plane_z))
+        return (s.theta1, s.theta2)
+
+    static = TargetPath("static", points, dwell=3.0, loop=False)
+    dyn_pts = tuple((x * scale, y * scale) for x, y in paper_dynamic_path())
+    dynamic: Any = _HoldThenPath(TargetPath("waypoints", dyn_pts, speed=0.05 * scale, loop=False,
+                                       acceleration=0.5 * scale), hold=3.0)
+    for label, nominal, ranging in (("known", true, False), ("wrong", system, False),
+                                    ("ranging", system, True)):
+        # Static: the error at the end of each dwell (after its adjustments).
+        tr = Tracker(nominal, settings=TrackerSettings(mode="one_shot", ranging=ranging))
+        recs = simulate(nominal, true, static, LoopSettings(duration=static.duration - 0.01,
+                                                            start_angles=start(static)),
+                        tr.settings, tracker=tr)
+        last = {}
+        for r in recs:
+            last[static.at(r.stamp)[2]] = r.error_px
+        err = np.array(list(last.values()))
+        out[f"static_{label}"] = float(np.sqrt(np.nanmean(err**2)))
+        if tr.ranger is not None:
+            out["static_estimate"] = tr.ranger.distance
+            out["static_sigma"] = tr.ranger.sigma
+        tr = Tracker(nominal, settings=TrackerSettings(ranging=ranging))
+        recs = simulate(nominal, true, dynamic, LoopSettings(duration=dynamic.duration,
+                                                             start_angles=start(dynamic)),
+                        tr.settings, tracker=tr)
+        e = np.array([r.error_px for r in recs if r.stamp >= dynamic.hold])
+        out[f"dynamic_{label}"] = float(np.sqrt(np.nanmean(e**2)))
+        if tr.ranger is not None:
+            out["dynamic_estimate"] = tr.ranger.distance
+            out["dynamic_used"] = tr.distance
+            out["dynamic_sigma"] = tr.ranger.sigma
+    return out
+
+
+def _print_tables(geometry_rows, loop_rows, sigma_px) -> None:
+    print(f"Ranging geometry (target 8 deg off axis, sigma = {sigma_px:g} px, first order):")
+    print(" D2 [m] | both sets: baseline [mm] parallax [mrad] sigma(D2) [mm] noiseless err [um]"
+          " | best grid pair: baseline [mm] sigma(D2) [mm]")
+    for r in geometry_rows:
+        best = (f"{r['best_baseline'] * 1e3:8.2f} {r['best_sigma'] * 1e3:10.1f}"
+                if "best_baseline" in r else "       -          -")
+        print(f" {r['distance']:6.2f} | {r['alt_baseline'] * 1e3:8.2f} {r['alt_parallax'] * 1e3:10.3f}"
+              f" {r['alt_sigma'] * 1e3:12.1f} {r['alt_error'] * 1e6:14.3f}       | {best}")
+    print("\nIn-process loop, configured D2 = 1 m; RMSE [px] of known true D2 / configured (wrong)"
+          " D2 / ranging:")
+    print(" true D2 [m] | estimate [m] +- sigma | static one-shot: known wrong ranging"
+          " | dynamic (50 mm/s at 1 m, scaled): known wrong ranging | dyn. estimate")
+    for r in loop_rows:
+        print(f" {r['true_distance']:11.2f} | {r['static_estimate']:8.4f} +- {r['static_sigma']:.4f}"
+              f" | {r['static_known']:6.2f} {r['static_wrong']:6.2f} {r['static_ranging']:6.2f}"
+              f" | {r['dynamic_known']:6.2f} {r['dynamic_wrong']:6.2f} {r['dynamic_ranging']:6.2f}"
+              f" | {r['dynamic_estimate']:.4f} +- {r['dynamic_sigma']:.4f} (used {r['dynamic_used']:.4f})")
