@@ -121,3 +121,12 @@ def test_node_section_overrides_wildcard(tmp_path):
     path.write_text(yaml.safe_dump(doc))
     assert load_parameters(path)["target.distance"] == 1.0
     assert load_parameters(path, "tracker")["target.distance"] == 2.5
+
+
+def test_written_overlay_reads_back_as_the_same_parameters(tmp_path):
+    from risley_core.config import write_parameters
+
+    params = {"target.mode": "static", "target.waypoints": [0.1, 0.2], "errors.focal_length": 4.8e-5,
+              "sim.start_delay": 2.0}
+    path = write_parameters(tmp_path / "overlay.yaml", params)
+    assert load_parameters(path) == params

@@ -17,7 +17,7 @@ import yaml
 from .geometry import Camera, GeometryError, PrismPair, System
 
 __all__ = ["ConfigError", "default_config_path", "load_parameters", "system_from_parameters",
-           "load_system", "GEOMETRY_KEYS"]
+           "load_system", "GEOMETRY_KEYS", "parameter_document", "write_parameters"]
 
 # The fixed keys scripts and tools depend on (lengths in metres).
 GEOMETRY_KEYS = (
@@ -135,3 +135,23 @@ def system_from_parameters(params: dict[str, Any]) -> System:
 def load_system(path: str | os.PathLike | None = None) -> System:
     """The `System` described by a parameter file (default: config/risley.yaml)."""
     return system_from_parameters(load_parameters(path or default_config_path()))
+
+
+def parameter_document(params: dict[str, Any]) -> dict:
+    """A ROS 2 parameter file document (`/**` / `ros__parameters`) from flat dotted
+    names, nested as ROS writes them: the inverse of `load_parameters`."""
+    tree: dict = {}
+    for key, value in params.items():
+        node = tree
+        *parents, leaf = key.split(".")
+        for part in parents:
+            node = node.setdefault(part, {})
+        node[leaf] = value
+    return {"/**": {"ros__parameters": tree}}
+
+
+def write_parameters(path: str | os.PathLike, params: dict[str, Any]) -> Path:
+    """Write flat dotted parameters as a ROS 2 parameter file (an overlay)."""
+    path = Path(path)
+    path.write_text(yaml.safe_dump(parameter_document(params), sort_keys=False))
+    return path

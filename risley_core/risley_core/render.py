@@ -7,8 +7,9 @@ D2.  Two levels of exactness:
   an exact per-pixel trace of every pixel in a box around its projection, with
   analytic edge coverage (anti-aliasing over one pixel footprint);
 * the textured dark background is looked up through plane coordinates traced exactly
-  on a coarse grid (every `grid_step` px) and bilinearly interpolated; its error is
-  irrelevant to tracking and stated by `interpolation_error`.
+  on a coarse grid (every `grid_step` px) and bilinearly interpolated, at a quarter of
+  the resolution and scaled up; its error is irrelevant to tracking and stated by
+  `interpolation_error`.
 
 Sensor noise is Gaussian, `noise_sigma` digital numbers.  No motion blur, no lens
 distortion (the paper's pinhole model).
@@ -26,6 +27,8 @@ from .geometry import System
 from .trace import locate_batch, project
 
 __all__ = ["RenderSettings", "Renderer"]
+
+BACKGROUND_SCALE = 4  # the background is drawn at 1/4 resolution
 
 
 @dataclass(frozen=True)
@@ -54,11 +57,12 @@ class Renderer:
         # Coarse grid reaching past the last pixel, so pixel u sits at index u / step.
         self._gu = np.arange(0, cam.width + s.grid_step, s.grid_step, dtype=float)
         self._gv = np.arange(0, cam.height + s.grid_step, s.grid_step, dtype=float)
-        # The background is drawn at half resolution and scaled up: it only has to
-        # look like a textured scene.  Pixel u of the half image is at 2u + 0.5.
-        self._bg_size = ((cam.width + 1) // 2, (cam.height + 1) // 2)
-        uu, vv = np.meshgrid(2.0 * np.arange(self._bg_size[0], dtype=np.float32) + 0.5,
-                             2.0 * np.arange(self._bg_size[1], dtype=np.float32) + 0.5)
+        # The background is drawn at a quarter of the resolution and scaled up: it only
+        # has to look like a textured scene.  Pixel u of the small image is at 4u + 1.5.
+        b = BACKGROUND_SCALE
+        self._bg_size = (-(-cam.width // b), -(-cam.height // b))
+        uu, vv = np.meshgrid(b * np.arange(self._bg_size[0], dtype=np.float32) + 0.5 * (b - 1),
+                             b * np.arange(self._bg_size[1], dtype=np.float32) + 0.5 * (b - 1))
         self._maps = cv2.convertMaps(uu / s.grid_step, vv / s.grid_step, cv2.CV_16SC2)
         self._rng = np.random.default_rng(s.seed)
         # A bank of noise larger than the frame; each frame takes a random window.
@@ -120,7 +124,8 @@ class Renderer:
         y += self._tex_half
         y /= self._texel
         half = cv2.remap(self._texture, x, y, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REFLECT)
-        frame = np.asarray(cv2.resize(half, (2 * self._bg_size[0], 2 * self._bg_size[1]),
+        b = BACKGROUND_SCALE
+        frame = np.asarray(cv2.resize(half, (b * self._bg_size[0], b * self._bg_size[1]),
                                       interpolation=cv2.INTER_LINEAR), dtype=np.float32)
         frame = frame[:self.height, :self.width]
         if marker_xy is not None:
@@ -131,7 +136,8 @@ class Renderer:
             i = int(self._rng.integers(0, self._noise_bank.shape[0] - self.height + 1))
             j = int(self._rng.integers(0, self._noise_bank.shape[1] - self.width + 1))
             frame += self._noise_bank[i:i + self.height, j:j + self.width]
-        return np.clip(frame, 0, 255).astype(np.uint8)
+        np.clip(frame, 0, 255, out=frame)
+        return frame.astype(np.uint8)
 
     def _draw_marker(self, frame, theta1, theta2, mx, my) -> None:
         s = self.settings

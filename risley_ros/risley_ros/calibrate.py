@@ -33,10 +33,9 @@ import time
 from pathlib import Path
 
 import numpy as np
-import yaml
 
 from risley_core import calibration as cal
-from risley_core.config import load_parameters, system_from_parameters
+from risley_core.config import load_parameters, system_from_parameters, write_parameters
 from risley_core.geometry import System, perturbed_from_parameters
 from risley_core.trace import locate_batch
 
@@ -184,17 +183,6 @@ class _Driver:
         self.context.try_shutdown()
 
 
-def _overlay(path: Path, params: dict) -> None:
-    tree: dict = {}
-    for key, value in params.items():
-        node = tree
-        *parents, leaf = key.split(".")
-        for p in parents:
-            node = node.setdefault(p, {})
-        node[leaf] = value
-    path.write_text(yaml.safe_dump({"/**": {"ros__parameters": tree}}, sort_keys=False))
-
-
 def observe_ros(config: Path, out: Path, nominal: System, targets, plan, errors: dict,
                 echo: bool = False, timeout: float = 10.0) -> list[cal.Observation]:
     """Run the sim node (no tracker) once per target and observe the plan."""
@@ -209,7 +197,7 @@ def observe_ros(config: Path, out: Path, nominal: System, targets, plan, errors:
         if not steps:
             continue
         overlay = out / f"sim_target{index}.yaml"
-        _overlay(overlay, {**errors, "target.mode": "static",
+        write_parameters(overlay, {**errors, "target.mode": "static",
                            "target.waypoints": [float(xy[0]), float(xy[1])], "target.loop": True,
                            "target.dwell": 1000.0,
                            "motor.initial_angles_deg": [math.degrees(steps[0].theta1),

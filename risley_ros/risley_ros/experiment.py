@@ -24,9 +24,7 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
-import yaml
-
-from risley_core.config import load_parameters, system_from_parameters
+from risley_core.config import load_parameters, system_from_parameters, write_parameters
 from risley_core.evaluation import Row, dynamic_errors, plot_dynamic, plot_static, rmse, static_point_errors
 from risley_core.geometry import perturbed_from_parameters
 from risley_core.solve import Solver
@@ -153,18 +151,6 @@ def _rows(listener: Listener, true_system, offsets) -> list[Row]:
     return rows
 
 
-def _overlay_for(run: Run, params_path: Path) -> None:
-    params = {**run.overlay, **run.errors}
-    tree: dict = {}
-    for key, value in params.items():
-        node = tree
-        *parents, leaf = key.split(".")
-        for p in parents:
-            node = node.setdefault(p, {})
-        node[leaf] = value
-    params_path.write_text(yaml.safe_dump({"/**": {"ros__parameters": tree}}, sort_keys=False))
-
-
 def build_runs(config: Path, quick: bool) -> list[Run]:
     system = system_from_parameters(load_parameters(config))
     solver = Solver(system.prisms)
@@ -203,7 +189,7 @@ def execute(run: Run, config: Path, out: Path, echo: bool) -> dict:
     run_dir = out / run.name
     run_dir.mkdir(parents=True, exist_ok=True)
     overlay = run_dir / "params.yaml"
-    _overlay_for(run, overlay)
+    write_parameters(overlay, {**run.overlay, **run.errors})
     params = load_parameters(config)
     nominal = system_from_parameters(params)
     truth = perturbed_from_parameters(nominal, run.errors)  # the sim's own error model
