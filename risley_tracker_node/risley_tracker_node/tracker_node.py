@@ -175,9 +175,10 @@ class TrackerNode(Node):
                       obs.status_text or obs.status, frames=self.frames, dropped=self.dropped,
                       latency_ms=f"{latency * 1e3:.1f}", error_px=f"{obs.error:.2f}")
 
-    def _angles_at(self, stamp: float, wait: float = 0.1):
+    def _angles_at(self, stamp: float, wait: float = 0.03):
         """Prism angles at `stamp`; a frame may arrive before the joint states of its
-        exposure time, so wait for them briefly (bounded) before giving up."""
+        exposure time, so wait for them briefly (30 ms: longer would stall the worker
+        when joint states are missing) before giving up."""
         deadline = time.monotonic() + wait
         while True:
             with self._angles_lock:
