@@ -14,6 +14,7 @@ import math
 import threading
 import time
 
+from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rclpy.time import Time
@@ -94,7 +95,10 @@ class TrackerNode(Node):
         # Reliable, keep-last 2: best-effort loses most 1.4 MB frames between processes
         # (fragmented samples); the worker still drops old frames rather than queueing.
         self.create_subscription(Image, "/camera/image_raw", self.on_image, QoSProfile(depth=2))
-        self.create_subscription(JointState, "/prisms/joint_states", self.on_joints, QoSProfile(depth=50))
+        # Joint states in a callback group of their own: taking a 1.4 MB image must not
+        # hold them up (run with two executor threads, see main()).
+        self.create_subscription(JointState, "/prisms/joint_states", self.on_joints, QoSProfile(depth=200),
+                                 callback_group=MutuallyExclusiveCallbackGroup())
         self.diag = diagnostics.Diagnostics(self, hardware_id="risley tracker")
         self.frames = self.dropped = self.skipped = 0
         self._frame = None
@@ -178,14 +182,19 @@ class TrackerNode(Node):
     def _angles_at(self, stamp: float, wait: float = 0.03):
         """Prism angles at `stamp`; a frame may arrive before the joint states of its
         exposure time, so wait for them briefly (30 ms: longer would stall the worker
-        when joint states are missing) before giving up."""
+        when joint states are missing), then extrapolate a little."""
         deadline = time.monotonic() + wait
         while True:
             with self._angles_lock:
                 angles = self.angles.at(stamp)
                 newest = self.angles.newest
-            if angles is not None or (newest is not None and newest >= stamp) or time.monotonic() > deadline:
+            if angles is not None or (newest is not None and newest >= stamp):
                 return angles
+            if time.monotonic() > deadline:
+                # Joint states late (a loaded machine): extrapolate along the last
+                # velocity for up to 0.1 s rather than drop the frame.
+                with self._angles_lock:
+                    return self.angles.at(stamp, max_extrapolation=0.1)
             time.sleep(0.002)
 
     def close(self) -> None:
@@ -214,7 +223,7 @@ def observation_message(obs, stamp, latency: float) -> TrackerObservation:
 
 
 def main(args=None) -> int:
-    return run(TrackerNode, args)
+    return run(TrackerNode, args, threads=2)
 
 
 if __name__ == "__main__":
