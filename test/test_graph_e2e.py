@@ -15,6 +15,7 @@ import pytest
 import yaml
 
 from conftest import CONFIG
+from risley_core.evaluation import path_start_time
 from risley_core.targets import TargetPath, paper_dynamic_path
 from risley_core.trace import locate, project
 from risley_core.tracking import AngleHistory
@@ -68,8 +69,7 @@ def run_graph(graph_name, tmp_path, system, solver, speed=0.05, extra=None, para
             assert not graph.failed(), f"{graph.failed()[0].name} died: {''.join(graph.failed()[0].lines)}"
             time.sleep(0.05)
         assert listener.first_target_stamp is not None, "no /sim/target within 30 s"
-        t0 = listener.first_target_stamp + 2.0
-        end = t0 + path.duration
+        end = listener.first_target_stamp + 2.0 + path.duration
         deadline = time.monotonic() + path.duration + 20
         while max(listener.targets) * 1e-9 < end and time.monotonic() < deadline:
             assert not graph.failed(), f"{graph.failed()[0].name} died: {''.join(graph.failed()[0].lines)}"
@@ -77,6 +77,10 @@ def run_graph(graph_name, tmp_path, system, solver, speed=0.05, extra=None, para
     finally:
         codes = graph.stop()
         listener.close()
+    # The window is where the target really moved (the listener may have joined late).
+    t0 = path_start_time([(ns * 1e-9, x, y) for ns, (x, y, _) in sorted(listener.targets.items())], path)
+    end = t0 + path.duration
+    assert max(listener.targets) * 1e-9 >= end, "the run ended before the path did"
     return listener, t0, end, codes
 
 

@@ -137,3 +137,18 @@ def test_target_paths_are_continuous_and_documented_modes():
     assert eight.at(0.0)[:2] == pytest.approx((0.1, 0.0))
     with pytest.raises(ValueError, match="target.mode"):
         TargetPath("zigzag")
+
+
+def test_path_start_is_found_from_late_samples():
+    from risley_core.evaluation import path_start_time
+
+    path = TargetPath("waypoints", paper_dynamic_path(), speed=0.05, acceleration=0.5, loop=False)
+    start = 12.345
+    # Samples at 30 Hz, the first 1.3 s after the path began (a late listener).
+    samples = [(t, *path.at(t - start)[:2]) for t in np.arange(start + 1.3, start + 5.0, 1 / 30)]
+    assert path_start_time(samples, path) == pytest.approx(start, abs=1e-6)
+    static = TargetPath("static", ((0.1, 0.0), (0.0, 0.1), (0.05, 0.05)), dwell=1.5, loop=False)
+    samples = [(t, *static.at(t - start)[:2]) for t in np.arange(start + 0.4, start + 4.0, 1 / 30)]
+    assert path_start_time(samples, static) == pytest.approx(start, abs=1 / 30)
+    with pytest.raises(ValueError, match="never moved"):
+        path_start_time([(1.0, *path.at(0.0)[:2])], path)

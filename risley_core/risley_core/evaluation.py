@@ -139,3 +139,35 @@ def plot_dynamic(series: dict[str, tuple], path, paper_rmse: float = 8.487,
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
+
+
+def path_start_time(samples, path) -> float:
+    """When the target began `path`, from (t, x, y) samples of where it was.
+
+    A listener may subscribe after the simulator started, so the first sample is no
+    clock: for a moving path, the first sample off the start point, less the time the
+    path takes to get that far; for a static one, the first sample at the second
+    point less one dwell (to within a frame).  Raises ValueError if it never started.
+    """
+    x0, y0, _ = path.at(0.0)
+    if path.mode == "static":
+        if len(path.waypoints) < 2:
+            raise ValueError("a single static point has no visible start")
+        x1, y1 = path.waypoints[1]
+        for t, x, y in samples:
+            if math.hypot(x - x1, y - y1) < 1e-9:
+                return t - path.dwell
+        raise ValueError("the target never reached its second point")
+    for t, x, y in samples:
+        d = math.hypot(x - x0, y - y0)
+        if d > 1e-9:
+            lo, hi = 0.0, path.duration  # time at which the path is d from its start
+            for _ in range(60):
+                mid = 0.5 * (lo + hi)
+                px, py, _ = path.at(mid)
+                if math.hypot(px - x0, py - y0) < d:
+                    lo = mid
+                else:
+                    hi = mid
+            return t - 0.5 * (lo + hi)
+    raise ValueError("the target never moved")

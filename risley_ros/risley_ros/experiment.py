@@ -25,7 +25,15 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from risley_core.config import load_parameters, system_from_parameters, write_parameters
-from risley_core.evaluation import Row, dynamic_errors, plot_dynamic, plot_static, rmse, static_point_errors
+from risley_core.evaluation import (
+    Row,
+    dynamic_errors,
+    path_start_time,
+    plot_dynamic,
+    plot_static,
+    rmse,
+    static_point_errors,
+)
 from risley_core.geometry import perturbed_from_parameters
 from risley_core.solve import Solver
 from risley_core.targets import PAPER_PATH_OFFSET, TargetPath, paper_dynamic_path, paper_static_points
@@ -204,8 +212,8 @@ def execute(run: Run, config: Path, out: Path, echo: bool) -> dict:
             time.sleep(0.05)
         if listener.first_target_stamp is None:
             raise RuntimeError("the sim did not start within 30 s")
-        t0 = listener.first_target_stamp + run.start_delay
-        end = t0 + run.path.duration + (0.0 if run.kind == "static" else 0.5)
+        # A first guess to know how long to listen; the start is measured afterwards.
+        end = listener.first_target_stamp + run.start_delay + run.path.duration + 0.5
         while listener.targets and max(listener.targets) * 1e-9 < end + 0.3:
             if graph.failed():
                 raise RuntimeError(f"{graph.failed()[0].name} exited; see {run_dir / 'logs'}")
@@ -213,6 +221,9 @@ def execute(run: Run, config: Path, out: Path, echo: bool) -> dict:
     finally:
         graph.stop()
         listener.close()
+    samples = [(ns * 1e-9, x, y) for ns, (x, y, _) in sorted(listener.targets.items())]
+    t0 = path_start_time(samples, run.path)
+    end = t0 + run.path.duration + (0.0 if run.kind == "static" else 0.5)
     rows = _rows(listener, truth, offsets)
     result: dict = {"name": run.name, "kind": run.kind, "frames": len(rows)}
     if run.kind == "static":
