@@ -223,7 +223,7 @@ def observation_message(obs, stamp, latency: float) -> TrackerObservation:
 
 
 def main(args=None) -> int:
-    return run(TrackerNode, args, threads=2)
+    return run(TrackerNode, args)
 
 
 if __name__ == "__main__":
