@@ -14,7 +14,6 @@ import math
 import threading
 import time
 
-from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rclpy.time import Time
@@ -95,10 +94,9 @@ class TrackerNode(Node):
         # Reliable, keep-last 2: best-effort loses most 1.4 MB frames between processes
         # (fragmented samples); the worker still drops old frames rather than queueing.
         self.create_subscription(Image, "/camera/image_raw", self.on_image, QoSProfile(depth=2))
-        # Joint states in a callback group of their own: taking a 1.4 MB image must not
-        # hold them up (run with two executor threads, see main()).
-        self.create_subscription(JointState, "/prisms/joint_states", self.on_joints, QoSProfile(depth=200),
-                                 callback_group=MutuallyExclusiveCallbackGroup())
+        # Both callbacks only store their message, so one executor thread serves them;
+        # rclpy's MultiThreadedExecutor spun at more than a core here and starved the worker.
+        self.create_subscription(JointState, "/prisms/joint_states", self.on_joints, QoSProfile(depth=200))
         self.diag = diagnostics.Diagnostics(self, hardware_id="risley tracker")
         self.frames = self.dropped = self.skipped = 0
         self._frame = None
