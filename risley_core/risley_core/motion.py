@@ -52,7 +52,9 @@ class Reference:
     angle: float
     velocity: float
     stamp: float
-    max_extrapolation: float = 0.25
+    # Three camera frames at 30 Hz: bridges a late command, but a stalled tracker
+    # does not drive the prisms on along a stale feed-forward for long.
+    max_extrapolation: float = 0.1
 
     def at(self, t: float) -> tuple[float, float]:
         """(angle, velocity) of the reference at time t [s]."""

@@ -26,7 +26,6 @@ import time
 
 import serial
 from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
-from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.time import Time
 from sensor_msgs.msg import JointState
 
@@ -37,6 +36,7 @@ from risley_msgs.msg import PrismCommand
 from risley_ros.diagnostics import ERROR, OK, WARN, Diagnostics
 from risley_ros.node_main import run
 from risley_ros.params import declare
+from risley_ros.topics import COMMAND_SUB_QOS, JOINT_STATE_PUB_QOS
 
 SUCCESS, FAILURE = TransitionCallbackReturn.SUCCESS, TransitionCallbackReturn.FAILURE
 JOINTS = ["prism1", "prism2"]
@@ -102,9 +102,8 @@ class MotorNode(LifecycleNode):
                              device_errors=0, watchdog_replies=0)
 
         self._diag = Diagnostics(self, hardware_id=self._port, period=0.5)
-        self._pub = self.create_lifecycle_publisher(JointState, "/prisms/joint_states", 10)
-        qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1, reliability=ReliabilityPolicy.RELIABLE)
-        self.create_subscription(PrismCommand, "/prisms/command", self._on_command, qos)
+        self._pub = self.create_lifecycle_publisher(JointState, "/prisms/joint_states", JOINT_STATE_PUB_QOS)
+        self.create_subscription(PrismCommand, "/prisms/command", self._on_command, COMMAND_SUB_QOS)
         self.create_timer(1.0 / v["motor.rate"], self._cycle)
         self.create_timer(self._reconnect_period, self._supervise)
         self.create_timer(0.5, self._report)

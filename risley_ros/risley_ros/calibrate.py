@@ -95,10 +95,11 @@ class _Driver:
     def __init__(self):
         import rclpy
         from rclpy.executors import SingleThreadedExecutor
-        from rclpy.qos import QoSProfile, ReliabilityPolicy
+        from rclpy.qos import QoSProfile
         from sensor_msgs.msg import Image, JointState
 
         from risley_msgs.msg import PrismCommand
+        from risley_ros.topics import COMMAND_PUB_QOS, JOINT_STATE_SUB_QOS
 
         self.context = rclpy.Context()
         rclpy.init(context=self.context)
@@ -107,9 +108,8 @@ class _Driver:
         self.joints: list[tuple[float, float, float, float, float]] = []  # t, th1, th2, w1, w2
         self.frame = None  # (stamp [s], msg)
         self._cmd_type = PrismCommand
-        self.pub = self.node.create_publisher(PrismCommand, "/prisms/command",
-                                              QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE))
-        self.node.create_subscription(JointState, "/prisms/joint_states", self._joint, QoSProfile(depth=50))
+        self.pub = self.node.create_publisher(PrismCommand, "/prisms/command", COMMAND_PUB_QOS)
+        self.node.create_subscription(JointState, "/prisms/joint_states", self._joint, JOINT_STATE_SUB_QOS)
         self.node.create_subscription(Image, "/camera/image_raw", self._image, QoSProfile(depth=2))
         self.executor = SingleThreadedExecutor(context=self.context)
         self.executor.add_node(self.node)

@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import json
 import math
+import shutil
 import threading
 import time
 from dataclasses import dataclass
@@ -93,6 +94,7 @@ class Listener:
         q = QoSProfile(depth=200)
         self.node.create_subscription(TrackerObservation, "/tracker/observation", self._obs, q)
         self.node.create_subscription(PointStamped, "/sim/target", self._target, q)
+        # Reliable: scoring wants every sample, late or not.
         self.node.create_subscription(JointState, "/prisms/joint_states", self._joints, q)
         self.recorder = None
         if bag_path is not None:
@@ -195,7 +197,10 @@ def build_runs(config: Path, quick: bool) -> list[Run]:
 
 def execute(run: Run, config: Path, out: Path, echo: bool) -> dict:
     run_dir = out / run.name
-    run_dir.mkdir(parents=True, exist_ok=True)
+    if run_dir.exists():
+        # The run's folder is the experiment's own: a rerun replaces it.
+        shutil.rmtree(run_dir)
+    run_dir.mkdir(parents=True)
     overlay = run_dir / "params.yaml"
     write_parameters(overlay, {**run.overlay, **run.errors})
     params = load_parameters(config)

@@ -4,11 +4,23 @@ from __future__ import annotations
 
 import math
 
+from rclpy.qos import QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import CameraInfo, JointState
 
 from risley_core.geometry import Camera
 
 JOINTS = ("prism1", "prism2")
+
+# The control streams, /prisms/joint_states (200 Hz) and /prisms/command (camera
+# rate), are published reliable, so that any subscriber matches (a reliable one such
+# as a recorder, too), and taken best effort by the nodes that act on them: on a
+# reliable reader one lost sample holds back every later one until the writer repairs
+# it, and the tracker then had no joint states for up to a second.  A lost sample of
+# these streams is replaced by the next one a few milliseconds later.
+JOINT_STATE_PUB_QOS = QoSProfile(depth=200)
+JOINT_STATE_SUB_QOS = QoSProfile(depth=200, reliability=ReliabilityPolicy.BEST_EFFORT)
+COMMAND_PUB_QOS = QoSProfile(depth=1)
+COMMAND_SUB_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT)
 
 
 def joint_state(stamp, positions, velocities) -> JointState:

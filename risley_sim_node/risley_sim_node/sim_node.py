@@ -40,7 +40,15 @@ from risley_ros import diagnostics
 from risley_ros.images import numpy_to_image
 from risley_ros.node_main import run
 from risley_ros.params import declare, declare_system
-from risley_ros.topics import camera_info_from, command_is_finite, joint_state, read_joint_state
+from risley_ros.topics import (
+    COMMAND_SUB_QOS,
+    JOINT_STATE_PUB_QOS,
+    JOINT_STATE_SUB_QOS,
+    camera_info_from,
+    command_is_finite,
+    joint_state,
+    read_joint_state,
+)
 
 SPECS = (
     ParamSpec("sim.camera_rate", 30.0, "camera frame rate", "Hz", 0.1, 500.0),
@@ -128,10 +136,10 @@ class SimNode(Node):
         self.pub_clock = (self.create_publisher(Clock, "/clock", QoSProfile(depth=10))
                           if p["sim.publish_clock"] else None)
         if p["sim.simulate_motors"]:
-            self.pub_joints = self.create_publisher(JointState, "/prisms/joint_states", QoSProfile(depth=50))
-            self.create_subscription(PrismCommand, "/prisms/command", self.on_command, QoSProfile(depth=1))
+            self.pub_joints = self.create_publisher(JointState, "/prisms/joint_states", JOINT_STATE_PUB_QOS)
+            self.create_subscription(PrismCommand, "/prisms/command", self.on_command, COMMAND_SUB_QOS)
         else:
-            self.create_subscription(JointState, "/prisms/joint_states", self.on_joints, QoSProfile(depth=50))
+            self.create_subscription(JointState, "/prisms/joint_states", self.on_joints, JOINT_STATE_SUB_QOS)
         self.diag = diagnostics.Diagnostics(self, hardware_id="risley simulator")
         self.info = camera_info_from(nominal.camera)  # what a calibrated camera would publish
         self.dt = 1.0 / p["sim.motor_rate"]

@@ -15,7 +15,7 @@ import threading
 import time
 
 from rclpy.node import Node
-from rclpy.qos import QoSProfile, ReliabilityPolicy
+from rclpy.qos import QoSProfile
 from rclpy.time import Time
 from sensor_msgs.msg import Image, JointState
 
@@ -28,7 +28,7 @@ from risley_ros import diagnostics
 from risley_ros.images import ImageError, to_gray
 from risley_ros.node_main import run
 from risley_ros.params import declare, declare_system
-from risley_ros.topics import read_joint_state
+from risley_ros.topics import COMMAND_PUB_QOS, JOINT_STATE_SUB_QOS, read_joint_state
 
 SPECS = (
     ParamSpec("tracker.mode", "continuous", "one_shot: one adjustment per new target (static test); "
@@ -89,14 +89,14 @@ class TrackerNode(Node):
         self.angles = AngleHistory()
         self._angles_lock = threading.Lock()
         self.pub_command = self.create_publisher(
-            PrismCommand, "/prisms/command", QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE))
+            PrismCommand, "/prisms/command", COMMAND_PUB_QOS)
         self.pub_obs = self.create_publisher(TrackerObservation, "/tracker/observation", QoSProfile(depth=10))
         # Reliable, keep-last 2: best-effort loses most 1.4 MB frames between processes
         # (fragmented samples); the worker still drops old frames rather than queueing.
         self.create_subscription(Image, "/camera/image_raw", self.on_image, QoSProfile(depth=2))
         # Both callbacks only store their message, so one executor thread serves them;
         # rclpy's MultiThreadedExecutor spun at more than a core here and starved the worker.
-        self.create_subscription(JointState, "/prisms/joint_states", self.on_joints, QoSProfile(depth=200))
+        self.create_subscription(JointState, "/prisms/joint_states", self.on_joints, JOINT_STATE_SUB_QOS)
         self.diag = diagnostics.Diagnostics(self, hardware_id="risley tracker")
         self.frames = self.dropped = self.skipped = 0
         self._frame = None
@@ -177,10 +177,13 @@ class TrackerNode(Node):
                       obs.status_text or obs.status, frames=self.frames, dropped=self.dropped,
                       latency_ms=f"{latency * 1e3:.1f}", error_px=f"{obs.error:.2f}")
 
-    def _angles_at(self, stamp: float, wait: float = 0.03):
+    def _angles_at(self, stamp: float, wait: float = 0.05):
         """Prism angles at `stamp`; a frame may arrive before the joint states of its
-        exposure time, so wait for them briefly (30 ms: longer would stall the worker
-        when joint states are missing), then extrapolate a little."""
+        exposure time, so wait for them briefly (50 ms: longer would stall the worker
+        when joint states are missing), then extrapolate by two joint-state periods at
+        most.  Angles extrapolated further are guesses (the stages accelerate at the
+        corners of a path); a target located with them corrupts the velocity estimate,
+        so such a frame is skipped."""
         deadline = time.monotonic() + wait
         while True:
             with self._angles_lock:
@@ -189,10 +192,8 @@ class TrackerNode(Node):
             if angles is not None or (newest is not None and newest >= stamp):
                 return angles
             if time.monotonic() > deadline:
-                # Joint states late (a loaded machine): extrapolate along the last
-                # velocity for up to 0.1 s rather than drop the frame.
                 with self._angles_lock:
-                    return self.angles.at(stamp, max_extrapolation=0.1)
+                    return self.angles.at(stamp, max_extrapolation=0.01)
             time.sleep(0.002)
 
     def close(self) -> None:
