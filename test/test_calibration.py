@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from risley_core import calibration as cal
-from risley_core.config import load_parameters, system_from_parameters
+from risley_core.config import ConfigError, load_parameters, system_from_parameters
 from risley_core.geometry import perturbed
 from risley_core.loop import LoopSettings, simulate
 from risley_core.solve import Solver
@@ -111,7 +111,7 @@ def test_degenerate_directions_are_detected_and_held_by_the_priors(system, plan,
 def test_parameter_file_round_trips(tmp_path, system, fitted):
     result, _ = fitted
     path = cal.write_parameter_file(result, tmp_path / "calibrated.yaml")
-    params = load_parameters(path)
+    params = load_parameters(path, "tracker")
     back = system_from_parameters(params)
     assert cal.parameter_vector(back, [math.radians(a) for a in params["motor.encoder_offset_deg"]]) \
         == pytest.approx(result.estimate, rel=1e-12, abs=1e-15)
@@ -122,12 +122,19 @@ def test_parameter_file_round_trips(tmp_path, system, fitted):
     merged = {**base, **params}
     assert system_from_parameters(merged) == back
     assert set(params) - set(base) == set()  # only keys config/risley.yaml has (and nodes declare)
+    # For the tracker only: the simulator builds its true bench from config/risley.yaml.
+    with pytest.raises(ConfigError):
+        load_parameters(path, "sim")
 
 
-def test_one_shot_rmse_falls_below_half_a_pixel_after_calibration(system, plan):
+def test_from_rendered_frames_the_estimates_hold_and_one_shot_rmse_falls_below_half_a_pixel(system, plan):
+    """The whole chain as the simulator runs it: rendered frames on the textured
+    background, the tracker's detector, the fit, then the static test."""
     true = true_bench(system)
     obs = cal.observe_rendered(true, OFFSETS, TARGETS, plan, detection_noise=0.1)
     result = cal.fit(obs, TARGETS, system)
+    z = result.z_scores(cal.parameter_vector(true, OFFSETS))
+    assert np.all(np.abs(z) < 3.0), dict(zip(result.names, np.round(z, 2)))
     points = sorted(paper_static_points(5), key=lambda p: math.atan2(p[1], p[0]))
     path = TargetPath("static", tuple(points), dwell=1.2, loop=False)
     x, y, _ = path.at(0.0)

@@ -485,9 +485,14 @@ def fit(observations: Sequence[Observation], targets, nominal: System,
 
 
 # --- output -----------------------------------------------------------------------------
+TRACKER_NODE = "tracker"  # the node that uses the calibration (risley_tracker_node)
+
+
 def parameter_file(result: CalibrationResult) -> dict:
-    """The calibrated geometry as a ROS 2 parameter file document (`/**` /
-    `ros__parameters`), the keys of config/risley.yaml plus motor.encoder_offset_deg."""
+    """The calibrated geometry as a ROS 2 parameter file document for the tracker node
+    (`/tracker` / `ros__parameters`): the keys of config/risley.yaml plus
+    motor.encoder_offset_deg.  Only the tracker: a simulator given the same file
+    would build its true bench from the calibrated one."""
     s, (o1, o2) = result.system, result.encoder_offsets
     pr, cam = s.prisms, s.camera
     tree = {
@@ -503,7 +508,7 @@ def parameter_file(result: CalibrationResult) -> dict:
         "target": {"distance": float(s.target_distance)},
         "motor": {"encoder_offset_deg": [math.degrees(o1), math.degrees(o2)]},
     }
-    return {"/**": {"ros__parameters": tree}}
+    return {f"/{TRACKER_NODE}": {"ros__parameters": tree}}
 
 
 def write_parameter_file(result: CalibrationResult, path: str | Path) -> Path:

@@ -4,9 +4,11 @@ Search a region of interest around the last position first, then the whole frame
 Inside it, pixels brighter than halfway between the local background (median) and
 the brightest pixel form blobs; a blob is the marker only if its area, fill ratio
 (a disc fills pi/4 of its box), aspect ratio and contrast fit, and it does not touch
-the frame border (its centroid would be biased).  The centroid is intensity-weighted
-over the blob grown by two pixels, background subtracted, so anti-aliased edges
-count by their coverage.
+the frame border (its centroid would be biased).  The centroid is weighted by the
+intensity above that threshold over the blob grown by two pixels: a textured
+background then adds nothing (subtracting the median instead let the texture around
+the marker pull the centroid by 0.05 px, a bias the calibration could not explain),
+and anti-aliased edges still count by their coverage.
 """
 
 from __future__ import annotations
@@ -81,7 +83,7 @@ class MarkerDetector:
                 # Cut by the search window (then the whole frame is searched) or by the
                 # frame border: its centroid would be biased.
                 continue
-            found = self._centroid(image, labels == k, ua, va, area, fill, background)
+            found = self._centroid(image, labels == k, ua, va, area, fill, background, level)
             if found is None or found.contrast < s.min_contrast:
                 continue
             score: float
@@ -93,13 +95,13 @@ class MarkerDetector:
                 best = (score, found)
         return None if best is None else best[1]
 
-    def _centroid(self, image, mask, ua, va, area, fill, background) -> Detection | None:
+    def _centroid(self, image, mask, ua, va, area, fill, background, level) -> Detection | None:
         ys, xs = np.nonzero(mask)
         ya, yb = max(0, ys.min() - 3), min(mask.shape[0], ys.max() + 4)
         xa, xb = max(0, xs.min() - 3), min(mask.shape[1], xs.max() + 4)
         grown = cv2.dilate(mask[ya:yb, xa:xb].astype(np.uint8), self._kernel) > 0
         patch = image[va + ya:va + yb, ua + xa:ua + xb].astype(np.float64)
-        weight = np.where(grown, np.clip(patch - background, 0.0, None), 0.0)
+        weight = np.where(grown, np.clip(patch - level, 0.0, None), 0.0)
         total = weight.sum()
         if total <= 0.0:
             return None

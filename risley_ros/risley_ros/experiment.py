@@ -12,7 +12,9 @@ and /prisms/joint_states, records them to a rosbag2 MCAP bag, then scores it
   continuous mode; RMSE over the frames beside the paper's 8.49 px.
 
 Each once with the perfect model and once with the calibration errors of
-`REALISTIC_ERRORS` injected into the simulated bench.
+`REALISTIC_ERRORS` injected into the simulated bench.  With `--calibration FILE` (the
+parameter file `risley calibrate --sim` wrote for the tracker) the realistic static
+and 50 mm/s runs are repeated with the tracker loading it.
 """
 
 from __future__ import annotations
@@ -22,7 +24,7 @@ import math
 import shutil
 import threading
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 from risley_core.config import load_parameters, system_from_parameters, write_parameters
@@ -67,6 +69,7 @@ class Run:
     path: TargetPath
     start_delay: float
     errors: dict
+    extra_files: tuple[str, ...] = ()  # parameter files after the overlay (the calibration)
 
 
 class Listener:
@@ -161,7 +164,7 @@ def _rows(listener: Listener, true_system, offsets) -> list[Row]:
     return rows
 
 
-def build_runs(config: Path, quick: bool) -> list[Run]:
+def build_runs(config: Path, quick: bool, calibration: Path | None = None) -> list[Run]:
     system = system_from_parameters(load_parameters(config))
     solver = Solver(system.prisms)
     z = system.target_plane_z
@@ -192,6 +195,9 @@ def build_runs(config: Path, quick: bool) -> list[Run]:
                     "sim.start_delay": 2.0,
                     "motor.initial_angles_deg": [math.degrees(start.theta1), math.degrees(start.theta2)]},
                     path, 2.0, errors))
+    if calibration is not None:
+        for run in [r for r in runs if r.name in ("static-realistic", "dynamic-50mm-realistic")]:
+            runs.append(replace(run, name=f"{run.name}-calibrated", extra_files=(str(calibration),)))
     return runs
 
 
@@ -208,7 +214,8 @@ def execute(run: Run, config: Path, out: Path, echo: bool) -> dict:
     truth = perturbed_from_parameters(nominal, run.errors)  # the sim's own error model
     offsets = [math.radians(a) for a in run.errors.get("errors.encoder_offset_deg", (0.0, 0.0))]
     listener = Listener(run_dir / "bag")
-    graph = Graph("sim", [str(config), str(overlay)], echo=echo, log_dir=str(run_dir / "logs"))
+    graph = Graph("sim", [str(config), str(overlay), *run.extra_files], echo=echo,
+                  log_dir=str(run_dir / "logs"))
     try:
         deadline = time.monotonic() + 30.0
         while listener.first_target_stamp is None and time.monotonic() < deadline:
@@ -257,7 +264,12 @@ def main(args) -> int:
     config = Path(args.config or "config/risley.yaml")
     out = Path(args.output)
     out.mkdir(parents=True, exist_ok=True)
-    runs = build_runs(config, args.quick)
+    calibration = Path(args.calibration) if args.calibration else None
+    if calibration is not None and not calibration.is_file():
+        print(f"risley experiment: --calibration {calibration}: no such file (write it with "
+              "`risley calibrate --sim`)")
+        return 2
+    runs = build_runs(config, args.quick, calibration)
     if args.only:
         runs = [r for r in runs if any(key in r.name for key in args.only)]
     print(f"risley experiment: {len(runs)} runs through the sim graph; output in {out.resolve()}")
@@ -311,4 +323,7 @@ def register(sub) -> None:
     p.add_argument("--quick", action="store_true", help="8 static points and 50 mm/s only")
     p.add_argument("--only", nargs="*", help="run only the runs whose name contains one of these")
     p.add_argument("--verbose", action="store_true", help="show the nodes' output")
+    p.add_argument("--calibration", default=None, metavar="FILE",
+                   help="the tracker's calibrated parameter file (risley calibrate --sim): repeat the "
+                        "realistic static and 50 mm/s runs with it")
     p.set_defaults(func=main)
