@@ -223,3 +223,47 @@ def test_hardware_graph_runs_with_a_folder_camera_and_the_emulated_motors(tmp_pa
     assert all(o.detected for o in obs) and obs[0].error > 20, [(o.detected, o.status_text) for o in obs]
     assert len(listener.joints) > 50  # the motor node published the emulator's encoders
     assert all(c in (0, -2, 130) for c in codes.values()), codes
+
+
+def test_ranging_through_the_graph_finds_an_unknown_distance(tmp_path, system, solver):
+    """tracker.ranging with the target 1.5 m away while the YAML says 1 m: the
+    estimate on /tracker/observation converges to the truth within its stated
+    uncertainty and the one-shot adjustments end on the target."""
+    true_d2 = 1.5
+    points = [(0.06 * true_d2, 0.02 * true_d2), (-0.03 * true_d2, 0.07 * true_d2)]
+    true_z = system.prisms.plane_separation + true_d2
+    start = solver.solve((points[0][0], points[0][1], true_z))
+    params = {"target": {"mode": "static", "waypoints": [c for p in points for c in p], "dwell": 5.0,
+                         "loop": False},
+              "errors": {"target_distance": true_d2 - system.target_distance},
+              "tracker": {"mode": "one_shot", "ranging": True},
+              "sim": {"start_delay": 0.5},
+              "motor": {"initial_angles_deg": [math.degrees(start.theta1), math.degrees(start.theta2)]}}
+    f = tmp_path / "ranging.yaml"
+    f.write_text(yaml.safe_dump({"/**": {"ros__parameters": params}}))
+    listener = Listener(None)
+    graph = Graph("sim", [str(CONFIG), str(f)], echo=False, log_dir=str(tmp_path / "logs"))
+    try:
+        deadline = time.monotonic() + 30
+        while listener.first_target_stamp is None and time.monotonic() < deadline:
+            time.sleep(0.05)
+        assert listener.first_target_stamp is not None, "no /sim/target within 30 s"
+        end = listener.first_target_stamp + 0.5 + 2 * 5.0
+        deadline = time.monotonic() + 40
+        while max(listener.targets) * 1e-9 < end and time.monotonic() < deadline:
+            assert not graph.failed(), "".join(graph.failed()[0].lines)
+            time.sleep(0.1)
+    finally:
+        graph.stop()
+        listener.close()
+    last = listener.observations[-1]
+    assert last.detected
+    # The distance in use is the estimate, close to the truth; the estimate's sigma is honest.
+    assert abs(last.target_distance - true_d2) < 0.05, last.target_distance
+    assert abs(last.target_distance_estimate - true_d2) < 4 * last.target_distance_sigma + 1e-3
+    assert 0.0 < last.target_distance_sigma < 0.05
+    # And the last adjustment put the marker on the image centre.
+    assert last.error < 1.0, last.error
+    # Scored from the truth at the end of each dwell.
+    truth = truth_errors(listener, system, -math.inf, math.inf)  # /sim/target holds the true z
+    assert truth[-1] < 1.0, truth[-10:]

@@ -100,6 +100,9 @@ class Observation:
     command_theta2: float = math.nan
     iterations: int = 0
     residual: float = math.nan
+    distance: float = math.nan  # D2 the target was located at [m]
+    distance_estimate: float = math.nan  # ranging: the running estimate of D2 [m]
+    distance_sigma: float = math.nan  # ranging: its standard deviation [m]
 
     @property
     def status_code(self) -> int:
@@ -204,6 +207,13 @@ class Tracker:
     def step(self, stamp: float, detection, angles) -> tuple[Command | None, Observation]:
         """One frame: `detection` (u, v) or None, `angles` = (theta1, theta2, omega1,
         omega2) at the exposure time `stamp` [s]."""
+        command, obs = self._step(stamp, detection, angles)
+        obs.distance = self.distance
+        if self.ranger is not None:
+            obs.distance_estimate, obs.distance_sigma = self.ranger.distance, self.ranger.sigma
+        return command, obs
+
+    def _step(self, stamp: float, detection, angles) -> tuple[Command | None, Observation]:
         st, cfg = self.state, self.settings
         t1, t2, w1, w2 = angles
         obs = Observation(stamp=stamp, detected=detection is not None, theta1=t1, theta2=t2)

@@ -17,6 +17,10 @@ float64 error_v                # v - c_y [px]
 float64 error                  # sqrt(error_u^2 + error_v^2) [px]
 
 geometry_msgs/Point target_point   # located target M5 in the prism frame O_P [m]
+float64 target_distance            # D2 the target was located at [m]: target.distance, or the
+                                   # ranging estimate in use with tracker.ranging
+float64 target_distance_estimate   # tracker.ranging: the running estimate of D2 [m]; NaN without
+float64 target_distance_sigma      # tracker.ranging: its standard deviation [m]; NaN without
 uint8 status                       # one of STATUS_*
 string status_text                 # human-readable reason
 

@@ -211,6 +211,9 @@ def observation_message(obs, stamp, latency: float) -> TrackerObservation:
     msg.u, msg.v = obs.u, obs.v
     msg.error_u, msg.error_v, msg.error = obs.error_u, obs.error_v, obs.error
     msg.target_point.x, msg.target_point.y, msg.target_point.z = obs.target_point
+    msg.target_distance = float(obs.distance)
+    msg.target_distance_estimate = float(obs.distance_estimate)
+    msg.target_distance_sigma = float(obs.distance_sigma)
     msg.status = obs.status_code
     msg.status_text = obs.status_text or obs.status
     msg.prism1_angle, msg.prism2_angle = obs.theta1, obs.theta2
