@@ -137,3 +137,27 @@ def test_tracker_in_ranging_mode_finds_the_true_distance(system, mode):
                          LoopSettings(duration=2.99, start_angles=(s2.theta1, s2.theta2)),
                          TrackerSettings(mode="one_shot"))
         assert wrong[-1].error_px > 3.0
+
+
+def test_continuous_ranging_keeps_its_estimate_when_a_static_target_starts_moving(system):
+    """At 5 m (configured 1 m) the target rests, then accelerates away.  The frames
+    from the other solution set are taken only if the marker stayed on its pixel, so a
+    target that starts moving during a switch does not pass for parallax (it used to
+    pull the estimate to 3.1 m)."""
+    from risley_core.ranging import _HoldThenPath
+    from risley_core.targets import paper_dynamic_path
+
+    true = perturbed(system, target_distance=4.0)
+    points = tuple((5 * x, 5 * y) for x, y in paper_dynamic_path())
+    path = _HoldThenPath(TargetPath("waypoints", points, speed=0.25, acceleration=2.5, loop=False), hold=3.0)
+    x, y, _ = path.at(0.0)
+    s = Solver(true.prisms).solve((x, y, true.target_plane_z))
+    tracker = Tracker(system, settings=TrackerSettings(ranging=True))
+    records = simulate(system, true, path, LoopSettings(duration=4.5, start_angles=(s.theta1, s.theta2)),
+                       tracker.settings, tracker=tracker)
+    est, sigma = tracker.ranger.distance, tracker.ranger.sigma
+    assert sigma < 0.15
+    assert abs(est - 5.0) < 3 * sigma + 0.05, (est, sigma)
+    assert abs(tracker.distance - 5.0) < 0.2  # the estimate in use
+    moving = [r.error_px for r in records if r.stamp > 3.5]
+    assert np.sqrt(np.mean(np.square(moving))) < 2.0

@@ -171,6 +171,8 @@ class _State:
     range_frames: int = 0  # ranging: at-rest frames at the present orientation
     switch_since: float | None = None  # ranging (continuous): stamp of the set switch
     switched: bool = False  # ranging (continuous): this static target had its switch
+    # ranging (continuous): frames (u, v, theta1, theta2) at the other set, until they agree
+    pending: list[tuple[float, float, float, float]] = field(default_factory=list)
 
 
 class Tracker:
@@ -378,8 +380,32 @@ class Tracker:
             if not at_rest or stamp - st.switch_since < cfg.settle_time:
                 obs.status_text = "ranging: switching to the other solution set"
                 return True
+            # Hold the other set for ranging_frames frames; they enter the estimate only
+            # if the marker stayed on its pixel.  A target that started moving during
+            # the switch would otherwise pass for parallax (at 5 m one such frame took
+            # the estimate from 4.9 m to 3.1 m).
+            frame = (obs.u, obs.v, obs.theta1, obs.theta2)
+            tolerance = 4.0 * math.sqrt(2.0) * cfg.ranging_sigma_px
+            if st.pending and math.hypot(obs.u - st.pending[0][0], obs.v - st.pending[0][1]) > tolerance:
+                st.pending.clear()
+                st.switch_since = None
+                self.ranger.new_segment()
+                st.switched, st.range_frames = False, 0
+                del st.history[:-1]
+                return False
+            st.pending.append(frame)
+            if len(st.pending) < cfg.ranging_frames:
+                obs.status_text = "ranging: observing from the other solution set"
+                return True
+            for f in st.pending:
+                self.ranger.add(*f)
+            st.pending.clear()
             st.switch_since = None
             del st.history[:-1]  # the points seen while switching are no velocity
+            if abs(self.ranger.distance - self.distance) > self.ranger.sigma:
+                self._relocate(obs)
+                st.history[-1] = (stamp, obs.target_point[0], obs.target_point[1])
+            return False
         vx, vy = self._velocity()
         static = math.hypot(vx, vy) <= cfg.ranging_static_rate * self.distance
         if not static:
