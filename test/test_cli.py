@@ -100,3 +100,8 @@ def test_demo_prints_the_fig9_comparison():
     assert 3e-3 < s["two_step_error_max"] < 6e-3
     assert s["irm_error_max"] <= 1e-7 and s["exact_error_max"] <= 1e-7
     assert s["irm_iterations_max"] < 9
+
+
+def test_ranging_command_is_there():
+    p = risley("ranging", "--help")
+    assert p.returncode == 0 and "--sigma-px" in p.stdout

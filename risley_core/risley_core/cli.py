@@ -221,11 +221,12 @@ def build_parser() -> argparse.ArgumentParser:
                    help="current prism angles [rad], to choose and unwrap the solution")
     p.add_argument("--method", choices=METHODS, help="inverse method (default: exact)")
 
-    from . import analysis, bench, demo
+    from . import analysis, bench, demo, ranging
 
     demo.register(sub, _add_common)
     bench.register(sub, _add_common)
     analysis.register(sub, _add_common)
+    ranging.register(sub, _add_common)
     _register_plugins(sub)
     return parser
 

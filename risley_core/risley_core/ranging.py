@@ -461,3 +461,24 @@ def _print_tables(geometry_rows, loop_rows, sigma_px) -> None:
               f" | {r['static_known']:6.2f} {r['static_wrong']:6.2f} {r['static_ranging']:6.2f}"
               f" | {r['dynamic_known']:6.2f} {r['dynamic_wrong']:6.2f} {r['dynamic_ranging']:6.2f}"
               f" | {r['dynamic_estimate']:.4f} +- {r['dynamic_sigma']:.4f} (used {r['dynamic_used']:.4f})")
+
+
+def main(args) -> int:
+    from .cli import load_config
+
+    system, _ = load_config(args.config)
+    result = ranging_study(system, sigma_px=args.sigma_px, quick=args.quick)
+    if args.json:
+        import json
+
+        print(json.dumps(result))
+    return 0
+
+
+def register(sub, add_common) -> None:
+    p = sub.add_parser("ranging", help="ranging without D2: baseline, sigma(D2) and tracking against "
+                       "distance (0.5-5 m)", description=ranging_study.__doc__)
+    add_common(p)
+    p.add_argument("--sigma-px", type=float, default=0.1, help="detection noise assumed [px]")
+    p.add_argument("--quick", action="store_true", help="fewer distances and points (about 1 minute)")
+    p.set_defaults(func=main)
