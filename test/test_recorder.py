@@ -398,3 +398,62 @@ def test_risley_record_needs_topics_or_all():
     code, text = _finish(_record("-o", "/tmp/never_written_by_this_test"))
     assert code == 2 and "--topics" in text and "--all" in text, text
     assert not os.path.exists("/tmp/never_written_by_this_test")
+
+
+def test_calibration_offline_from_a_recorded_bag(context, tmp_path):
+    """`risley calibrate --bag`: observations recorded as the tracker publishes them
+    (/tracker/observation, with /sim/target for the known positions) through the
+    recorder, read back, the at-rest frames selected, the fit recovering the bench."""
+    from geometry_msgs.msg import PointStamped
+
+    from risley_core import calibration as cal
+    from risley_core.config import load_system
+    from risley_core.geometry import perturbed
+    from risley_ros.calibrate import observations_from_bag
+
+    nominal = load_system(CONFIG)
+    true = perturbed(nominal, focal_length=0.048e-3, principal_point=(2.0, -1.5), target_distance=2e-3)
+    offsets = (np.radians(0.05), np.radians(-0.04))
+    targets = ((0.06, 0.0), (-0.055, 0.095), (-0.075, -0.13))
+    plan = cal.orientations(nominal, targets, 9)
+    node = rclpy.create_node("calibration_bag_writer", context=context)
+    pub_obs = node.create_publisher(TrackerObservation, "/tracker/observation", QoSProfile(depth=1000))
+    pub_target = node.create_publisher(PointStamped, "/sim/target", QoSProfile(depth=1000))
+    executor = SingleThreadedExecutor(context=context)
+    executor.add_node(node)
+    bag = tmp_path / "calibration_bag"
+    recorder = BagRecorder(node, bag, ["/tracker/observation", "/sim/target"], depth=1000)
+    rng = np.random.default_rng(5)
+    frames = at_rest = 0
+    try:
+        assert _spin_until(executor, lambda: not recorder.missing, 10.0), recorder.missing
+        for q in plan:
+            # Three frames at rest per orientation; the first one counts as arriving.
+            seen = cal.synthesize(true, offsets, targets, [q, q, q], noise=0.1, rng=rng)
+            at_rest += max(0, len(seen) - 1)
+            for obs in seen:
+                frames += 1
+                stamp = rclpy.time.Time(nanoseconds=frames * 33_000_000).to_msg()
+                m = TrackerObservation(detected=True, u=obs.u, v=obs.v, prism1_angle=obs.theta1,
+                                       prism2_angle=obs.theta2)
+                m.header.stamp = stamp
+                t = PointStamped()
+                t.header.stamp = stamp
+                t.point.x, t.point.y = targets[obs.target]
+                pub_obs.publish(m)
+                pub_target.publish(t)
+                executor.spin_once(timeout_sec=0.0)
+        expected = {"/tracker/observation": frames, "/sim/target": frames}
+        assert _spin_until(executor, lambda: recorder.counts == expected, 10.0), recorder.counts
+    finally:
+        recorder.close()
+        executor.shutdown()
+        node.destroy_node()
+    observations, positions = observations_from_bag(bag, nominal, sim_targets=True)
+    assert sorted(positions) == sorted(targets)
+    assert len(observations) == at_rest > 80  # the first frame at each orientation is not at rest
+    result = cal.fit(observations, positions, nominal)
+    z = result.z_scores(cal.parameter_vector(true, offsets))
+    assert np.all(np.abs(z) < 3.0), dict(zip(result.names, np.round(z, 2)))
+    se = dict(zip(result.names, result.standard_error))
+    assert se["principal_point_x"] < 0.05 and se["encoder_offset1"] < np.radians(0.01)
