@@ -122,7 +122,11 @@ def test_parameter_file_round_trips(tmp_path, system, fitted):
     merged = {**base, **params}
     assert system_from_parameters(merged) == back
     assert set(params) - set(base) == set()  # only keys config/risley.yaml has (and nodes declare)
-    # For the tracker only: the simulator builds its true bench from config/risley.yaml.
+    # For the tracker and the camera's CameraInfo: the simulator builds its true bench
+    # from config/risley.yaml.
+    camera = load_parameters(path, "camera")
+    assert set(camera) == {k for k in params if k.startswith("camera.")}
+    assert camera["camera.principal_point"] == params["camera.principal_point"]
     with pytest.raises(ConfigError):
         load_parameters(path, "sim")
 

@@ -486,13 +486,15 @@ def fit(observations: Sequence[Observation], targets, nominal: System,
 
 # --- output -----------------------------------------------------------------------------
 TRACKER_NODE = "tracker"  # the node that uses the calibration (risley_tracker_node)
+CAMERA_NODE = "camera"  # publishes CameraInfo from camera.* (risley_camera_node)
 
 
 def parameter_file(result: CalibrationResult) -> dict:
-    """The calibrated geometry as a ROS 2 parameter file document for the tracker node
-    (`/tracker` / `ros__parameters`): the keys of config/risley.yaml plus
-    motor.encoder_offset_deg.  Only the tracker: a simulator given the same file
-    would build its true bench from the calibrated one."""
+    """The calibrated geometry as a ROS 2 parameter file document: for the tracker node
+    (`/tracker` / `ros__parameters`) the keys of config/risley.yaml plus
+    motor.encoder_offset_deg, for the camera node the camera.* keys (its CameraInfo).
+    Not for every node (`/**`): a simulator given the same file would build its true
+    bench from the calibrated one."""
     s, (o1, o2) = result.system, result.encoder_offsets
     pr, cam = s.prisms, s.camera
     tree = {
@@ -508,7 +510,8 @@ def parameter_file(result: CalibrationResult) -> dict:
         "target": {"distance": float(s.target_distance)},
         "motor": {"encoder_offset_deg": [math.degrees(o1), math.degrees(o2)]},
     }
-    return {f"/{TRACKER_NODE}": {"ros__parameters": tree}}
+    return {f"/{TRACKER_NODE}": {"ros__parameters": tree},
+            f"/{CAMERA_NODE}": {"ros__parameters": {"camera": dict(tree["camera"])}}}
 
 
 def write_parameter_file(result: CalibrationResult, path: str | Path) -> Path:
