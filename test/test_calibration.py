@@ -129,6 +129,12 @@ def test_parameter_file_round_trips(tmp_path, system, fitted):
     assert camera["camera.principal_point"] == params["camera.principal_point"]
     with pytest.raises(ConfigError):
         load_parameters(path, "sim")
+    # rcl itself parses it (it refuses YAML aliases, which PyYAML writes for a shared list).
+    assert "&" not in path.read_text() and "*id" not in path.read_text()
+    rclpy = pytest.importorskip("rclpy")
+    context = rclpy.Context()
+    rclpy.init(context=context, args=["--ros-args", "--params-file", str(path)])
+    context.try_shutdown()
 
 
 def test_from_rendered_frames_the_estimates_hold_and_one_shot_rmse_falls_below_half_a_pixel(system, plan):

@@ -63,8 +63,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
-import yaml
 
+from .config import dump_parameter_document
 from .geometry import Camera, PrismPair, System
 from .optics import ARRAY
 from .solve import Solver
@@ -525,7 +525,7 @@ def write_parameter_file(result: CalibrationResult, path: str | Path) -> Path:
         factor, unit = DISPLAY[j]
         se = result.standard_error[j] * factor
         lines.append(f"#   {name:<18} {result.estimate[j] * factor:.8g} +- {se:.3g} {unit}")
-    text = "\n".join(lines) + "\n" + yaml.safe_dump(parameter_file(result), sort_keys=False)
+    text = "\n".join(lines) + "\n" + dump_parameter_document(parameter_file(result))
     path.write_text(text)
     return path
 

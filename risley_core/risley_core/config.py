@@ -17,7 +17,8 @@ import yaml
 from .geometry import Camera, GeometryError, PrismPair, System
 
 __all__ = ["ConfigError", "default_config_path", "load_parameters", "system_from_parameters",
-           "load_system", "GEOMETRY_KEYS", "parameter_document", "write_parameters"]
+           "load_system", "GEOMETRY_KEYS", "parameter_document", "dump_parameter_document",
+           "write_parameters"]
 
 # The fixed keys scripts and tools depend on (lengths in metres).
 GEOMETRY_KEYS = (
@@ -150,8 +151,20 @@ def parameter_document(params: dict[str, Any]) -> dict:
     return {"/**": {"ros__parameters": tree}}
 
 
+class _NoAliasDumper(yaml.SafeDumper):
+    def ignore_aliases(self, data) -> bool:
+        return True
+
+
+def dump_parameter_document(document: dict) -> str:
+    """YAML text of a parameter file document.  Never with anchors and aliases (PyYAML
+    writes them for a list used twice): rcl's parser refuses them ("Will not support
+    aliasing") and the node does not start."""
+    return yaml.dump(document, Dumper=_NoAliasDumper, sort_keys=False)
+
+
 def write_parameters(path: str | os.PathLike, params: dict[str, Any]) -> Path:
     """Write flat dotted parameters as a ROS 2 parameter file (an overlay)."""
     path = Path(path)
-    path.write_text(yaml.safe_dump(parameter_document(params), sort_keys=False))
+    path.write_text(dump_parameter_document(parameter_document(params)))
     return path
