@@ -497,21 +497,22 @@ def parameter_file(result: CalibrationResult) -> dict:
     bench from the calibrated one."""
     s, (o1, o2) = result.system, result.encoder_offsets
     pr, cam = s.prisms, s.camera
+    camera = {"focal_length": float(cam.focal_length), "pixel_size": float(cam.pixel_size),
+              "width": int(cam.width), "height": int(cam.height),
+              "principal_point": [float(c) for c in cam.principal_point],
+              "sensor_to_prism": float(cam.sensor_to_prism)}
     tree = {
         "prism": {"refractive_index": float(pr.refractive_index),
                   "wedge_angle_deg": math.degrees(pr.wedge_angle),
                   "thin_end_thickness": float(pr.thin_end_thickness),
                   "clear_aperture": float(pr.clear_aperture),
                   "plane_separation": float(pr.plane_separation)},
-        "camera": {"focal_length": float(cam.focal_length), "pixel_size": float(cam.pixel_size),
-                   "width": int(cam.width), "height": int(cam.height),
-                   "principal_point": [float(c) for c in cam.principal_point],
-                   "sensor_to_prism": float(cam.sensor_to_prism)},
+        "camera": camera,
         "target": {"distance": float(s.target_distance)},
         "motor": {"encoder_offset_deg": [math.degrees(o1), math.degrees(o2)]},
     }
     return {f"/{TRACKER_NODE}": {"ros__parameters": tree},
-            f"/{CAMERA_NODE}": {"ros__parameters": {"camera": dict(tree["camera"])}}}
+            f"/{CAMERA_NODE}": {"ros__parameters": {"camera": camera}}}
 
 
 def write_parameter_file(result: CalibrationResult, path: str | Path) -> Path:
