@@ -14,13 +14,13 @@ import threading
 from collections.abc import Callable
 
 import rclpy
-from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor, SingleThreadedExecutor
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.signals import SignalHandlerOptions
 
 from risley_core.params import ParameterError
 
 
-def run(make_node: Callable[[], object], args=None, threads: int = 1) -> int:
+def run(make_node: Callable[[], object], args=None) -> int:
     """rclpy.init, build the node, spin until Ctrl-C or SIGTERM, tear down.
 
     A ParameterError at construction is a fatal start-up error: it is printed with
@@ -36,7 +36,9 @@ def run(make_node: Callable[[], object], args=None, threads: int = 1) -> int:
         except ParameterError as exc:
             print(f"[FATAL] {exc}", file=sys.stderr)
             return 2
-        executor = MultiThreadedExecutor(num_threads=threads) if threads > 1 else SingleThreadedExecutor()
+        # One thread: rclpy's MultiThreadedExecutor spun at more than a core in the
+        # tracker; the nodes keep callbacks short and do heavy work in their own threads.
+        executor = SingleThreadedExecutor()
         executor.add_node(node)
         try:
             while not stop.is_set() and rclpy.ok():
