@@ -155,7 +155,7 @@ class _Driver:
         rest_since = None
         last_cmd = 0.0
         while time.monotonic() < deadline:
-            if time.monotonic() - last_cmd > 0.1:  # re-send: the receiver holds a setpoint 0.25 s
+            if time.monotonic() - last_cmd > 0.1:  # re-send: commands are taken best effort
                 self.command(theta1, theta2)
                 last_cmd = time.monotonic()
             with self.lock:
