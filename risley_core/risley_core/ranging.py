@@ -467,7 +467,7 @@ def main(args) -> int:
     from .cli import load_config
 
     system, _ = load_config(args.config)
-    result = ranging_study(system, sigma_px=args.sigma_px, quick=args.quick)
+    result = ranging_study(system, sigma_px=args.sigma_px, quick=args.quick, print_table=not args.json)
     if args.json:
         import json
 

@@ -387,10 +387,7 @@ class Tracker:
             frame = (obs.u, obs.v, obs.theta1, obs.theta2)
             tolerance = 4.0 * math.sqrt(2.0) * cfg.ranging_sigma_px
             if st.pending and math.hypot(obs.u - st.pending[0][0], obs.v - st.pending[0][1]) > tolerance:
-                st.pending.clear()
-                st.switch_since = None
-                self.ranger.new_segment()
-                st.switched, st.range_frames = False, 0
+                self._restart_segment()
                 del st.history[:-1]
                 return False
             st.pending.append(frame)
@@ -402,15 +399,12 @@ class Tracker:
             st.pending.clear()
             st.switch_since = None
             del st.history[:-1]  # the points seen while switching are no velocity
-            if abs(self.ranger.distance - self.distance) > self.ranger.sigma:
-                self._relocate(obs)
-                st.history[-1] = (stamp, obs.target_point[0], obs.target_point[1])
+            self._adopt_moved_estimate(stamp, obs)
             return False
         vx, vy = self._velocity()
         static = math.hypot(vx, vy) <= cfg.ranging_static_rate * self.distance
         if not static:
-            self.ranger.new_segment()
-            st.switched, st.range_frames = False, 0
+            self._restart_segment()
             return False
         if not at_rest:
             return False
@@ -421,10 +415,26 @@ class Tracker:
                 self._switch(stamp, obs, current)
                 st.switched, st.switch_since, st.range_frames = True, stamp, 0
                 return True
-            elif abs(self.ranger.distance - self.distance) > self.ranger.sigma:
-                self._relocate(obs)  # the estimate moved: use it from now on
-                st.history[-1] = (stamp, obs.target_point[0], obs.target_point[1])
+            else:
+                self._adopt_moved_estimate(stamp, obs)
         return False
+
+    def _restart_segment(self) -> None:
+        """Continuous ranging: the target moves (or may have): close its segment and
+        forget the switch made for it, with any frames not yet confirmed."""
+        assert self.ranger is not None
+        st = self.state
+        self.ranger.new_segment()
+        st.pending.clear()
+        st.switched, st.switch_since, st.range_frames = False, None, 0
+
+    def _adopt_moved_estimate(self, stamp, obs) -> None:
+        """Continuous ranging: once the estimate has moved by more than its sigma, use it
+        from now on (obs and the newest velocity sample are located anew)."""
+        assert self.ranger is not None
+        if abs(self.ranger.distance - self.distance) > self.ranger.sigma:
+            self._relocate(obs)
+            self.state.history[-1] = (stamp, obs.target_point[0], obs.target_point[1])
 
     def _acquire(self, stamp, obs, current):
         """Never seen: sweep a spiral over the whole reachable annulus, repeatedly."""
@@ -448,8 +458,8 @@ class Tracker:
         if st.last_seen is None or not st.history:
             return self._acquire(stamp, obs, current)
         if self.ranger is not None:
-            self.ranger.new_segment()  # unseen, the target may move
-            st.switched, st.switch_since, st.range_phase = False, None, None
+            self._restart_segment()  # unseen, the target may move
+            st.range_phase = None
         since = stamp - st.last_seen
         _, x0, y0 = st.history[-1]
         if since <= cfg.lost_hold_time:
