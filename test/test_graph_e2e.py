@@ -58,22 +58,31 @@ def truth_errors(listener, system, t_from, t_to):
     return np.array(errors)
 
 
+def listen(graph, listener, span, slack):
+    """Wait for the sim's first /sim/target, then until the truth covers `span` s after
+    it (at most `span` + `slack` s of wall time); fail if a node dies."""
+    def alive():
+        assert not graph.failed(), f"{graph.failed()[0].name} died: {''.join(graph.failed()[0].lines)}"
+
+    deadline = time.monotonic() + 30
+    while listener.first_target_stamp is None and time.monotonic() < deadline:
+        alive()
+        time.sleep(0.05)
+    assert listener.first_target_stamp is not None, "no /sim/target within 30 s"
+    end = listener.first_target_stamp + span
+    deadline = time.monotonic() + span + slack
+    while max(listener.targets) * 1e-9 < end and time.monotonic() < deadline:
+        alive()
+        time.sleep(0.1)
+
+
 def run_graph(graph_name, tmp_path, system, solver, speed=0.05, extra=None, parameters=None):
     f, path = overlay(tmp_path, system, solver, speed, extra)
     listener = Listener(None)
     graph = Graph(graph_name, [str(CONFIG), str(f)], parameters=parameters, echo=False,
                   log_dir=str(tmp_path / "logs"))
     try:
-        deadline = time.monotonic() + 30
-        while listener.first_target_stamp is None and time.monotonic() < deadline:
-            assert not graph.failed(), f"{graph.failed()[0].name} died: {''.join(graph.failed()[0].lines)}"
-            time.sleep(0.05)
-        assert listener.first_target_stamp is not None, "no /sim/target within 30 s"
-        end = listener.first_target_stamp + 2.0 + path.duration
-        deadline = time.monotonic() + path.duration + 20
-        while max(listener.targets) * 1e-9 < end and time.monotonic() < deadline:
-            assert not graph.failed(), f"{graph.failed()[0].name} died: {''.join(graph.failed()[0].lines)}"
-            time.sleep(0.1)
+        listen(graph, listener, 2.0 + path.duration, 18.0)
     finally:
         codes = graph.stop()
         listener.close()
@@ -244,15 +253,7 @@ def test_ranging_through_the_graph_finds_an_unknown_distance(tmp_path, system, s
     listener = Listener(None)
     graph = Graph("sim", [str(CONFIG), str(f)], echo=False, log_dir=str(tmp_path / "logs"))
     try:
-        deadline = time.monotonic() + 30
-        while listener.first_target_stamp is None and time.monotonic() < deadline:
-            time.sleep(0.05)
-        assert listener.first_target_stamp is not None, "no /sim/target within 30 s"
-        end = listener.first_target_stamp + 0.5 + 2 * 5.0
-        deadline = time.monotonic() + 40
-        while max(listener.targets) * 1e-9 < end and time.monotonic() < deadline:
-            assert not graph.failed(), "".join(graph.failed()[0].lines)
-            time.sleep(0.1)
+        listen(graph, listener, 0.5 + 2 * 5.0, 29.5)
     finally:
         graph.stop()
         listener.close()
@@ -264,6 +265,6 @@ def test_ranging_through_the_graph_finds_an_unknown_distance(tmp_path, system, s
     assert 0.0 < last.target_distance_sigma < 0.05
     # And the last adjustment put the marker on the image centre.
     assert last.error < 1.0, last.error
-    # Scored from the truth at the end of each dwell.
+    # And from the truth: the true target's image at the last frame.
     truth = truth_errors(listener, system, -math.inf, math.inf)  # /sim/target holds the true z
     assert truth[-1] < 1.0, truth[-10:]
