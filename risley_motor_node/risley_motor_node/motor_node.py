@@ -206,10 +206,10 @@ class MotorNode(LifecycleNode):
                 pass
             self._serial = None
 
-    def _write(self, kind: int, payload: bytes = b"") -> int:
-        """Send a request; return its SEQ."""
+    def _write(self, kind: int, payload: bytes = b"", at: float | None = None) -> int:
+        """Send a request, sent at monotonic time `at` (default: now); return its SEQ."""
         assert self._serial is not None
-        frame = self._link.request(kind, payload, time.monotonic())
+        frame = self._link.request(kind, payload, time.monotonic() if at is None else at)
         self._sent_at[frame[4]] = self.get_clock().now()
         self._serial.write(frame)
         return frame[4]
@@ -317,14 +317,17 @@ class MotorNode(LifecycleNode):
             if replies:  # stamped when its request was written: the device samples on receipt
                 self._publish(replies[-1], self._sent_at.get(replies[-1].seq, stamp).to_msg())
             now = stamp.nanoseconds * 1e-9
-            self._write(p.SETPOINT, p.setpoint_payload(self._next_setpoint(now)))  # ... then write
+            # One monotonic time for the shaper's step and the request, so the streamed
+            # steps keep to max velocity over the times the requests carry.
+            mono = time.monotonic()
+            setpoint = self._next_setpoint(now, mono)
+            self._write(p.SETPOINT, p.setpoint_payload(setpoint), at=mono)  # ... then write
         except serial.SerialTimeoutException as exc:
             self.get_logger().warning(f"write to {self._port} timed out: {exc}", throttle_duration_sec=2.0)
         except (serial.SerialException, OSError, LinkError) as exc:
             self._fail(str(exc))
 
-    def _next_setpoint(self, now: float) -> p.Setpoint:
-        mono = time.monotonic()
+    def _next_setpoint(self, now: float, mono: float) -> p.Setpoint:
         dt = 0.0 if self._last_cycle is None else mono - self._last_cycle
         self._last_cycle = mono
         measured = self._status.positions if self._status is not None else (
