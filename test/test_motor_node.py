@@ -98,6 +98,10 @@ class Harness:
                                        lambda m: self.diagnostics.append((time.monotonic(), m)), 100)
         qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1, reliability=ReliabilityPolicy.RELIABLE)
         self.commands = self.probe.create_publisher(PrismCommand, "/prisms/command", qos)
+        # A resting command is re-sent at 30 Hz with fresh stamps, as the tracker does:
+        # the node stops the stages when commands stop (motor.command_timeout).
+        self.held = None
+        self.probe.create_timer(1 / 30, self._resend)
         self.executor = SingleThreadedExecutor(context=self.context)
         self.executor.add_node(self.node)
         self.executor.add_node(self.probe)
@@ -113,12 +117,23 @@ class Harness:
     def spin_for(self, seconds):
         self.spin_until(lambda: False, seconds)
 
-    def command(self, a1, a2, v1=0.0, v2=0.0, stamp=None):
+    def command(self, a1, a2, v1=0.0, v2=0.0, stamp=None, hold=True):
+        """Publish a command; one without velocity or stamp is held (re-sent) until the
+        next, unless hold is false."""
         msg = PrismCommand()
         msg.header.stamp = (stamp or self.node.get_clock().now()).to_msg()
         msg.prism1_angle, msg.prism2_angle = float(a1), float(a2)
         msg.prism1_velocity, msg.prism2_velocity = float(v1), float(v2)
         self.commands.publish(msg)
+        self.held = msg if hold and stamp is None and v1 == v2 == 0.0 else None
+
+    def _resend(self):
+        if self.held is not None:
+            self.held.header.stamp = self.node.get_clock().now().to_msg()
+            self.commands.publish(self.held)
+
+    def rejected(self, kind="command"):
+        return self.node._rejected.counts.get(f"rejected_{kind}", 0)
 
     def last(self):
         return self.states[-1][1]
@@ -250,7 +265,7 @@ def test_nan_command_is_rejected(emulator, harness):
     h.command(math.nan, 0.0)
     h.command(0.0, math.inf)
     n = len(h.states)
-    assert h.spin_until(lambda: h.node.counters["rejected_commands"] >= 1, 2.0)
+    assert h.spin_until(lambda: h.rejected() >= 1, 2.0)
     h.spin_for(0.5)
     held = [m for _, m in h.states[n:]]
     assert len(held) > 20
@@ -300,8 +315,8 @@ def test_silent_device_counts_missing_replies_then_reconnects(emulator, harness)
         error = h.statuses(DiagnosticStatus.ERROR, t_stop)[0]
         assert "replies missing in a row" in error.message and port in error.message
         assert h.node._link.missing >= 10
-        h.spin_for(0.5)  # reopen attempts fail: CONFIGURE is not answered
-        assert "no reply to CONFIGURE" in h.statuses(DiagnosticStatus.ERROR)[-1].message
+        h.spin_for(0.5)  # reopen attempts fail: IDENTIFY is not answered
+        assert "no reply to IDENTIFY" in h.statuses(DiagnosticStatus.ERROR)[-1].message
     finally:
         proc.send_signal(signal.SIGCONT)
     t_cont = time.monotonic()

@@ -53,7 +53,8 @@ def test_frame_layout_is_sync_len_type_seq_payload_crc_little_endian():
 
 def test_payload_sizes_match_the_documented_layout():
     assert p.PAYLOAD_SIZE == {p.PING: 0, p.ENABLE: 0, p.DISABLE: 0, p.CONFIGURE: 24,
-                              p.SETPOINT: 32, p.READ_STATUS: 0, p.STATUS: 48}
+                              p.SETPOINT: 32, p.READ_STATUS: 0, p.IDENTIFY: 0, p.STATUS: 48,
+                              p.IDENTITY: 56}
     assert max(p.PAYLOAD_SIZE.values()) <= p.MAX_PAYLOAD
 
 

@@ -104,15 +104,15 @@ def test_sim_rejects_a_nan_command(context):
     try:
         pub = helper.create_publisher(PrismCommand, "/prisms/command", 1)
         spin_until(executor, lambda: pub.get_subscription_count() > 0)
-        before = [r.angle for r in sim.refs]
         cmd = PrismCommand()
         cmd.prism1_angle = math.nan
         pub.publish(cmd)
-        spin_until(executor, lambda: False, timeout=0.3)
-        assert [r.angle for r in sim.refs] == before
-        cmd.prism1_angle = 0.5
+        assert spin_until(executor, lambda: sim.rejected.counts.get("rejected_command") == 1)
+        assert sim.commands.accepted == 0 and sim.commands.references(sim.now()) is None
+        cmd.prism1_angle = 0.5  # unstamped: valid from its arrival
         pub.publish(cmd)
-        assert spin_until(executor, lambda: sim.refs[0].angle == pytest.approx(0.5))
+        assert spin_until(executor, lambda: sim.commands.accepted == 1)
+        assert sim.commands.references(sim.now())[0].angle == pytest.approx(0.5)
     finally:
         executor.shutdown()
         sim.destroy_node()

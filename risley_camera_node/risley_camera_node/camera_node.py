@@ -27,46 +27,30 @@ import sys
 import threading
 import time
 
-from rclpy.exceptions import InvalidParameterValueException
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import CameraInfo, Image
 
 from risley_core.params import ParameterError, ParamSpec
-from risley_ros.diagnostics import ERROR, OK, WARN, Diagnostics
+from risley_ros.diagnostics import ERROR, OK, WARN, Diagnostics, Rejections
 from risley_ros.images import numpy_to_image
 from risley_ros.node_main import run
-from risley_ros.params import declare, declare_system, descriptor
+from risley_ros.params import declare, declare_system
 from risley_ros.topics import camera_info_from
 
 from .sources import ENCODINGS, FrameError, SourceError, open_source
 
 CAMERA_SPECS = (
+    # `-p camera.source:=0` reaches the node as an integer: taken as its text.
     ParamSpec("camera.source", "0", "frame source: V4L2 device number ('0') or path ('/dev/video0'), "
-              "a video file, or a folder of png/jpg/bmp/tif images"),
+              "a video file, or a folder of png/jpg/bmp/tif images", coerce_str=True),
     ParamSpec("camera.rate", 30.0, "frame rate of video files and image folders (devices run at "
               "their own rate)", "Hz", 0.01, 1000.0),
     ParamSpec("camera.loop", False, "replay a video file or image folder from the start at its end"),
     ParamSpec("camera.encoding", "mono8", "encoding of the published images", choices=ENCODINGS),
-    ParamSpec("camera.frame_id", "camera", "frame_id of the images and camera_info (as the sim node)"),
+    ParamSpec("camera.frame_id", "camera", "frame_id of the images and camera_info (as the sim node)",
+              coerce_str=True),
 )
-# Declared with dynamic typing and converted, because `-p camera.source:=0` and
-# `-p camera.rate:=15` reach the node as integers.
-COERCED = {"camera.source": str, "camera.rate": float, "camera.frame_id": str}
-
-
-def _declare_coerced(node: Node, spec: ParamSpec, kind: type):
-    desc = descriptor(spec)
-    desc.dynamic_typing = True
-    try:
-        value = node.declare_parameter(spec.name, spec.default, desc).value
-    except InvalidParameterValueException:
-        value = None  # outside the descriptor's range: reported below with the range
-    if value is None or isinstance(value, bool) or (kind is float and not isinstance(value, (int, float))) \
-            or (kind is str and not isinstance(value, (str, int))):
-        raise ParameterError(f"parameter '{spec.name}' is not allowed: must be "
-                             + (spec.allowed if kind is float else "a string"))
-    return spec.check(kind(value))
 
 
 # REP 2003: sensor drivers publish reliable.
@@ -82,9 +66,7 @@ class CameraNode(Node):
     def __init__(self, **kwargs):
         super().__init__("camera", **kwargs)
         self._camera = declare_system(self).camera
-        params = declare(self, [s for s in CAMERA_SPECS if s.name not in COERCED])
-        params.update({s.name: _declare_coerced(self, s, COERCED[s.name]) for s in CAMERA_SPECS
-                       if s.name in COERCED})
+        params = declare(self, CAMERA_SPECS)
         self._rate = params["camera.rate"]
         self._encoding = params["camera.encoding"]
         self._frame_id = params["camera.frame_id"]
@@ -99,6 +81,7 @@ class CameraNode(Node):
         self._image_pub = self.create_publisher(Image, "camera/image_raw", DRIVER_QOS)
         self._info_pub = self.create_publisher(CameraInfo, "camera/camera_info", DRIVER_QOS)
         self._diag = Diagnostics(self, hardware_id=self._source.description)
+        self._rejected = Rejections(self)
         # Every key up front: the capture thread only changes values, never the dict's size.
         self._diag.set(OK, "capturing", source=self._source.description, frames=0, rate=0.0, size="",
                        encoding=self._encoding)
@@ -131,7 +114,8 @@ class CameraNode(Node):
                 try:
                     frame = self._source.read(self.get_clock().now)
                 except FrameError as exc:
-                    self.get_logger().warning(f"{exc}; skipped")
+                    self._rejected("frame", str(exc))
+                    self._diag.update(**self._rejected.as_values())
                     continue
                 except SourceError as exc:
                     self._reconnect(exc)
@@ -179,7 +163,7 @@ class CameraNode(Node):
         self._rate_window = [t for t in self._rate_window if now - t < 1.0] + [now]
         rate = (len(self._rate_window) - 1) / max(now - self._rate_window[0], 1e-9) \
             if len(self._rate_window) > 1 else 0.0
-        self._diag.values.update(frames=str(self._frames), rate=f"{rate:.1f}", size=f"{width}x{height}")
+        self._diag.update(frames=self._frames, rate=f"{rate:.1f}", size=f"{width}x{height}")
 
     # --- shutdown -------------------------------------------------------------------
     def close(self) -> None:

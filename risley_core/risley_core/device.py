@@ -16,7 +16,9 @@ the simulator move the prisms alike.  What the firmware does:
   WATCHDOG flag until the next accepted SETPOINT or ENABLE;
 * DISABLE decelerates to standstill and leaves the motors unpowered; SETPOINTs are
   then ignored (flag NOT_ENABLED);
-* positions are reported quantised to the encoder (`counts_per_turn`).
+* positions are reported quantised to the encoder (`counts_per_turn`);
+* IDENTIFY is answered with an IDENTITY: protocol version, encoder resolution,
+  hardware maxima and `device_id`.
 
 Time is whatever clock the caller passes as `now` [s] (monotonic in the emulator).
 """
@@ -40,7 +42,7 @@ class Device:
                  max_acceleration: float = math.radians(3000.0),
                  counts_per_turn: int = DEFAULT_COUNTS_PER_TURN, watchdog_timeout: float = 0.2,
                  now: float = 0.0, positions: tuple[float, float] = (0.0, 0.0),
-                 max_substep: float = 0.001):
+                 max_substep: float = 0.001, device_id: str = "risley emulator"):
         if not (isinstance(counts_per_turn, int) and 1 <= counts_per_turn < 2**32):
             raise ValueError(f"counts_per_turn = {counts_per_turn!r} must be an integer in [1, 2^32)")
         if not (watchdog_timeout > 0.0 and math.isfinite(watchdog_timeout)):
@@ -48,6 +50,8 @@ class Device:
         self.hardware_limits = AxisLimits(max_velocity, max_acceleration)
         self.limits = self.hardware_limits
         self.counts_per_turn = counts_per_turn
+        self.device_id = device_id
+        p.encode_identity(self._identity(0))  # a device_id the protocol cannot carry fails here
         self.watchdog_timeout = float(watchdog_timeout)
         self.max_substep = max_substep
         self.axes = (Axis(self.limits, positions[0]), Axis(self.limits, positions[1]))
@@ -132,6 +136,9 @@ class Device:
             return self._reply(event.seq, kind, error | p.ERR_UNKNOWN_TYPE)
         if len(event.payload) != p.PAYLOAD_SIZE[kind]:
             return self._reply(event.seq, kind, error | p.ERR_BAD_LENGTH)
+        if kind == p.IDENTIFY:
+            self.requests += 1
+            return p.encode_identity(self._identity(event.seq))
         if kind == p.ENABLE:
             self._enable(now)
         elif kind == p.DISABLE:
@@ -142,6 +149,11 @@ class Device:
         elif kind == p.SETPOINT:
             error |= self._setpoint(p.decode_setpoint(event.payload), now)
         return self._reply(event.seq, kind, error)
+
+    def _identity(self, seq: int) -> p.Identity:
+        hw = self.hardware_limits
+        return p.Identity(seq, p.PROTOCOL_VERSION, self.counts_per_turn, hw.max_velocity,
+                          hw.max_acceleration, self.device_id)
 
     def _hold(self, now: float) -> None:
         self.references = [Reference(a.position, 0.0, now, self.watchdog_timeout) for a in self.axes]

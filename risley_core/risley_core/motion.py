@@ -8,6 +8,14 @@ continuous] valid at `stamp`, with a feed-forward velocity [rad/s]; between
 commands the reference moves on as angle + velocity * (t - stamp), for at most
 `max_extrapolation` s, then holds.  The servo follows the reference with a
 time-optimal braking law inside the velocity and acceleration limits.
+
+`CommandInput` is the receiving end shared by the simulator and the motor node: it
+checks each command (finite, angles within `MAX_COMMAND_ANGLE`, stamp neither older
+than the command timeout nor in the future), clamps the feed-forward to the velocity
+limit before anything is extrapolated along it, unwraps the angles against the
+measured ones, and says when the command stream has gone stale: with no fresh
+command for `command_timeout` s the stages decelerate to rest (ros2_control's
+command timeout), whatever the last command was.
 """
 
 from __future__ import annotations
@@ -15,9 +23,19 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-__all__ = ["AxisLimits", "Axis", "Reference", "clamp", "unwrap_near", "quantize"]
+__all__ = ["AxisLimits", "Axis", "Reference", "clamp", "unwrap_near", "quantize", "CommandInput",
+           "CommandRejectedError", "check_stage_state", "MAX_COMMAND_ANGLE", "MAX_STAGE_VELOCITY",
+           "MAX_EXTRAPOLATION", "MAX_FUTURE_STAMP"]
 
 TWO_PI = 2.0 * math.pi
+# Three camera frames at 30 Hz: bridges a late command, but a stalled tracker does not
+# drive the prisms on along a stale feed-forward for long.
+MAX_EXTRAPOLATION = 0.1  # [s]
+MAX_COMMAND_ANGLE = 1e6  # [rad]; beyond that unwrapping loses all precision
+# No rotation stage turns faster (about 10^4 rpm): a larger reading is a fault.
+MAX_STAGE_VELOCITY = 1000.0  # [rad/s]
+# Clocks of one machine agree; this allows for a stamp taken on another, NTP-synced one.
+MAX_FUTURE_STAMP = 0.05  # [s]
 
 
 def clamp(x: float, lo: float, hi: float) -> float:
@@ -52,9 +70,7 @@ class Reference:
     angle: float
     velocity: float
     stamp: float
-    # Three camera frames at 30 Hz: bridges a late command, but a stalled tracker
-    # does not drive the prisms on along a stale feed-forward for long.
-    max_extrapolation: float = 0.1
+    max_extrapolation: float = MAX_EXTRAPOLATION
 
     def at(self, t: float) -> tuple[float, float]:
         """(angle, velocity) of the reference at time t [s]."""
@@ -104,3 +120,101 @@ def quantize(angle: float, counts_per_turn: int) -> float:
     """Encoder reading of `angle` for an encoder of `counts_per_turn` counts."""
     step = TWO_PI / counts_per_turn
     return math.floor(angle / step + 0.5) * step
+
+
+def check_stage_state(positions, velocities) -> None:
+    """Raise ValueError unless the measured state of both stages is plausible: finite,
+    angles within MAX_COMMAND_ANGLE, speeds within MAX_STAGE_VELOCITY."""
+    for name, values, bound in (("position", positions, MAX_COMMAND_ANGLE),
+                                ("velocity", velocities, MAX_STAGE_VELOCITY)):
+        for i, value in enumerate(values, 1):
+            if not math.isfinite(value):
+                raise ValueError(f"{name}{i} = {value!r} is not finite")
+            if abs(value) > bound:
+                raise ValueError(f"{name}{i} = {value!r} is beyond +-{bound:g}")
+
+
+class CommandRejectedError(ValueError):
+    """A command that must not move the stages; the message says why."""
+
+
+class CommandInput:
+    """The receiving end of /prisms/command for both stages (see the module doc).
+
+    `accept` takes a command (encoder angles, feed-forward, stamp) at time `now`
+    and raises CommandRejectedError saying why when it is not allowed; `references(now)`
+    gives the two references to follow, or None when the stages must stop: no
+    command yet, or none fresh for `command_timeout` s.  Times are seconds of one
+    clock (the node's)."""
+
+    def __init__(self, max_velocity: float, command_timeout: float,
+                 max_future: float = MAX_FUTURE_STAMP):
+        if not (max_velocity > 0.0 and math.isfinite(max_velocity)):
+            raise ValueError(f"max_velocity = {max_velocity!r} must be > 0 and finite")
+        if not (command_timeout > 0.0 and math.isfinite(command_timeout)):
+            raise ValueError(f"command_timeout = {command_timeout!r} must be > 0 and finite")
+        self.max_velocity = max_velocity
+        self.command_timeout = command_timeout
+        self.max_future = max_future
+        self._refs: tuple[Reference, Reference] | None = None
+        self.accepted = 0
+        self.clamped = 0  # accepted with the feed-forward clamped to the limit
+        self.timeouts = 0  # times the stream went stale while the stages followed it
+        self._timed_out = True
+
+    def accept(self, angles: tuple[float, float], velocities: tuple[float, float], stamp: float,
+               now: float, measured: tuple[float, float] | None = None) -> bool:
+        """Take a command; True if its feed-forward had to be clamped.  `stamp` 0 means
+        "now" (an unstamped command); `measured` angles, when given, unwrap it."""
+        values = (*angles, *velocities, stamp)
+        if not all(math.isfinite(v) for v in values):
+            raise CommandRejectedError(f"values must be finite, got angles {angles}, velocities "
+                                       f"{velocities}, stamp {stamp}")
+        if max(abs(angles[0]), abs(angles[1])) > MAX_COMMAND_ANGLE:
+            raise CommandRejectedError(f"angles {angles} rad are beyond +-{MAX_COMMAND_ANGLE:g} rad")
+        if stamp == 0.0:
+            stamp = now
+        if stamp > now + self.max_future:
+            raise CommandRejectedError(f"stamped {stamp - now:.3f} s in the future")
+        if now - stamp > self.command_timeout:
+            raise CommandRejectedError(f"stale: stamped {now - stamp:.3f} s ago, more than "
+                                       f"motor.command_timeout = {self.command_timeout:g} s")
+        vmax = self.max_velocity
+        v1, v2 = (clamp(v, -vmax, vmax) for v in velocities)
+        a1, a2 = angles
+        if measured is not None:
+            a1, a2 = unwrap_near(a1, measured[0]), unwrap_near(a2, measured[1])
+        self._refs = (Reference(a1, v1, stamp), Reference(a2, v2, stamp))
+        self._timed_out = False
+        self.accepted += 1
+        clamped = (v1, v2) != tuple(velocities)
+        self.clamped += clamped
+        return clamped
+
+    def references(self, now: float) -> tuple[Reference, Reference] | None:
+        """What to follow at `now`, or None: stop (decelerate to rest)."""
+        if self._refs is None or self._timed_out:
+            return None
+        if now - self._refs[0].stamp > self.command_timeout:
+            self._timed_out = True
+            self.timeouts += 1
+            return None
+        return self._refs
+
+    @property
+    def stale(self) -> bool:
+        """The last `references` call found no fresh command."""
+        return self._timed_out
+
+    def rewrap(self, measured: tuple[float, float]) -> None:
+        """Unwrap the present command anew against `measured` (after a reconnect, the
+        device may count from another turn)."""
+        if self._refs is not None:
+            r1, r2 = self._refs
+            self._refs = (Reference(unwrap_near(r1.angle, measured[0]), r1.velocity, r1.stamp),
+                          Reference(unwrap_near(r2.angle, measured[1]), r2.velocity, r2.stamp))
+
+    def clear(self) -> None:
+        """Forget the command: stop until the next one."""
+        self._refs = None
+        self._timed_out = True

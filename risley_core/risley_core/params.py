@@ -23,7 +23,11 @@ class ParameterError(ValueError):
 
 @dataclass(frozen=True)
 class ParamSpec:
-    """One parameter: `low`/`high` bound numbers (inclusive), `choices` strings."""
+    """One parameter: `low`/`high` bound numbers (inclusive), `choices` strings.
+
+    The type is the default's: bool, int, float (an int is taken as that float), str
+    (with `coerce_str` a number is taken as its text, e.g. a device number), or a list
+    of numbers or strings, of the default's length unless `fixed_length` is false."""
 
     name: str
     default: Any
@@ -33,46 +37,83 @@ class ParamSpec:
     high: float | None = None
     choices: tuple[str, ...] | None = None
     read_only: bool = True
+    fixed_length: bool = True
+    coerce_str: bool = False
+
+    @property
+    def _element(self) -> Any:
+        d = self.default
+        return (d[0] if d else 0.0) if isinstance(d, (list, tuple)) else d
+
+    @property
+    def is_list(self) -> bool:
+        return isinstance(self.default, (list, tuple))
 
     @property
     def allowed(self) -> str:
         if self.choices is not None:
             return "one of " + ", ".join(repr(c) for c in self.choices)
-        scalar = self.default[0] if isinstance(self.default, (list, tuple)) and self.default else self.default
+        scalar = self._element
         if isinstance(scalar, bool):
-            return "true or false"
-        if isinstance(scalar, str):
-            return "a string"
-        lo = "-inf" if self.low is None else f"{self.low:g}"
-        hi = "inf" if self.high is None else f"{self.high:g}"
-        return f"in [{lo}, {hi}]" + (f" {self.unit}" if self.unit else "")
+            one, many = "true or false", "booleans"
+        elif isinstance(scalar, str):
+            one, many = "a string", "strings"
+        else:
+            integer = isinstance(scalar, int)
+
+            def bound(x: float | None, inf: str) -> str:
+                return inf if x is None else f"{int(x)}" if integer and math.isfinite(x) else f"{x:g}"
+
+            bounds = f" in [{bound(self.low, '-inf')}, {bound(self.high, 'inf')}]" + (
+                f" {self.unit}" if self.unit else "")
+            one = ("an integer" if integer else "a number") + bounds
+            many = ("integers" if integer else "numbers") + bounds
+        if not self.is_list:
+            return one
+        return f"a list of {len(self.default)} {many}" if self.fixed_length else f"a list of {many}"
 
     def check(self, value: Any) -> Any:
-        """Return `value` if allowed, else raise ParameterError naming the range."""
-        def fail() -> ParameterError:
-            return ParameterError(
-                f"parameter '{self.name}' = {value!r} is not allowed: must be {self.allowed}")
+        """`value` converted to the parameter's type if allowed, else ParameterError
+        naming the parameter, the value and what is allowed."""
+        def fail(why: str = "") -> ParameterError:
+            return ParameterError(f"parameter '{self.name}' = {value!r} is not allowed: must be "
+                                  f"{self.allowed}{why}")
 
         if self.choices is not None:
-            if value not in self.choices:
+            if not isinstance(value, str) or value not in self.choices:
                 raise fail()
             return value
-        items = value if isinstance(value, (list, tuple)) else [value]
-        for item in items:
-            if isinstance(item, bool) or isinstance(item, str):
-                if isinstance(self.default, (bool, str)) or (
-                        isinstance(self.default, (list, tuple)) and self.default
-                        and isinstance(self.default[0], str)):
-                    continue
+        if not self.is_list:
+            return self._check_one(value, fail)
+        if isinstance(value, (str, bytes)) or not hasattr(value, "__iter__"):
+            raise fail()
+        items = list(value)
+        if self.fixed_length and len(items) != len(self.default):
+            raise fail(f" (got {len(items)} values)")
+        return [self._check_one(item, fail) for item in items]
+
+    def _check_one(self, item: Any, fail) -> Any:
+        kind = self._element
+        if isinstance(kind, bool):
+            if not isinstance(item, bool):
                 raise fail()
-            if isinstance(item, (int, float)):
-                if math.isnan(item):
-                    raise fail()
-                if self.low is not None and item < self.low:
-                    raise fail()
-                if self.high is not None and item > self.high:
-                    raise fail()
-        return value
+            return item
+        if isinstance(kind, str):
+            if isinstance(item, str):
+                return item
+            if self.coerce_str and isinstance(item, int) and not isinstance(item, bool):
+                return str(item)
+            raise fail()
+        if isinstance(item, bool) or not isinstance(item, (int, float)):
+            raise fail()
+        if isinstance(kind, int) and not isinstance(item, int):
+            raise fail()
+        if isinstance(kind, float):
+            item = float(item)
+        if math.isnan(item) or (self.low is not None and item < self.low) or \
+                (self.high is not None and item > self.high):
+            raise fail()
+        return item
 
 
 # The geometry keys of config/risley.yaml.  The ranges are the single-value limits;

@@ -2,6 +2,15 @@
 
 ROS-free; used by the motor node (host side), the device model `risley_core.device`
 and the pty emulator.  Firmware writers: everything needed is in this docstring.
+This is protocol version 2 (`PROTOCOL_VERSION`); version 1 had no IDENTIFY.
+
+Line
+----
+Asynchronous serial, 8 data bits, no parity, 1 stop bit (8N1), no flow control
+(neither RTS/CTS nor XON/XOFF: every byte value may appear in a frame).  The host
+opens the port at `serial.baudrate` (default 1 000 000 baud) and holds an exclusive
+lock on it; a USB-serial device ignores the rate.  The host writes a frame in one
+piece; the device must not expect any gap between or inside frames.
 
 Frame
 -----
@@ -25,17 +34,35 @@ A frame is 7 + N bytes.  CRC-16/CCITT-FALSE: polynomial 0x1021, initial value
 0xFFFF, no reflection of input or output, final XOR 0x0000; its check value (CRC of
 the ASCII bytes "123456789") is 0x29B1.
 
-Examples: PING with SEQ 0 is ``a5 5a 00 01 00 ad ff``; ENABLE with SEQ 1 is
-``a5 5a 00 02 01 df ba``; SETPOINT with SEQ 2, position1 = 1.0, velocity1 = 0.5,
-position2 = -1.0, velocity2 = 0.0 is ``a5 5a 20 05 02``, then the four doubles
-``000000000000f03f 000000000000e03f 000000000000f0bf 0000000000000000``, then
-``a1 6d``.
+Examples (checked by test_motor_protocol.py): PING with SEQ 0 is
+``a5 5a 00 01 00 ad ff``; ENABLE with SEQ 1 is ``a5 5a 00 02 01 df ba``; IDENTIFY
+with SEQ 3 is ``a5 5a 00 07 03 68 65``; SETPOINT with SEQ 2, position1 = 1.0,
+velocity1 = 0.5, position2 = -1.0, velocity2 = 0.0 is ``a5 5a 20 05 02``, then the
+four doubles ``000000000000f03f 000000000000e03f 000000000000f0bf 0000000000000000``,
+then ``a1 6d``.
 
-Exchange: the host sends requests and the device answers each with a STATUS,
-in order.  The host may send the next request before the previous reply arrived
-(the motor node writes one SETPOINT per cycle and reads the replies at the start of
-the next); replies are matched to requests by SEQ.  At 1 Mbaud a SETPOINT (39 bytes)
-and its STATUS (55 bytes) take about 0.9 ms on the line.
+Exchange: the host sends requests and the device answers each with exactly one
+reply, in order: an IDENTITY for an accepted IDENTIFY, a STATUS for everything else.
+The host may send the next request before the previous reply arrived (the motor node
+writes one SETPOINT per cycle and reads the replies at the start of the next);
+replies are matched to requests by SEQ.  At 1 Mbaud a SETPOINT (39 bytes) and its
+STATUS (55 bytes) take about 0.9 ms on the line.
+
+Timing: the device must start its reply within 5 ms of the request's last byte.
+The host counts a reply missing after `serial.timeout` (default 50 ms, settable up
+to 1 s for a slow device) and treats the port as lost after
+`serial.max_missing_replies` (default 20) missing or invalid replies in a row: it
+closes the port and reopens it every `motor.reconnect_period` s, starting over with
+IDENTIFY.  The host streams a SETPOINT every 1 / `motor.rate` s (default 5 ms).
+
+Session, as the host runs it: open the port; IDENTIFY (the reply must be an IDENTITY
+of this protocol version; with `serial.device_id` set its device_id must equal it,
+and after a reconnect it must be the device_id seen first, so that another unit that
+appeared behind the same path is never driven); CONFIGURE (limits and watchdog);
+ENABLE when the node activates; SETPOINTs; DISABLE when it deactivates or exits.
+
+Defaults of a device at power-up, before any CONFIGURE: disabled, watchdog timeout
+0.2 s, limits = its hardware maxima (reported in IDENTITY).
 
 Message types
 -------------
@@ -57,11 +84,14 @@ TYPE   name         N     payload
                           until the next SETPOINT (for at most the watchdog
                           timeout)
 0x06   READ_STATUS  0     -
-0x81   STATUS       48    device -> host, the reply to every request (below)
+0x07   IDENTIFY     0     - (answered by IDENTITY; nothing else changes)
+0x81   STATUS       48    device -> host, the reply to every other request (below)
+0x82   IDENTITY     56    device -> host, the reply to IDENTIFY (below)
 =====  ===========  ====  ======================================================
 
-The device answers every frame it receives with exactly one STATUS, including
-frames it rejects (bad CRC, bad length, unknown type); the host never sends STATUS.
+The device answers every frame it receives with exactly one reply, including
+frames it rejects (bad CRC, bad length, unknown type), which get a STATUS; the host
+never sends STATUS or IDENTITY.
 A frame with a bad CRC is answered with the SEQ as received, which may be corrupt.
 Bytes that are not part of a frame are skipped: the receiver looks for SYNC0 SYNC1,
 and after a rejected frame it resumes the search at the byte after that frame's
@@ -87,6 +117,26 @@ offset  size  type  field
 32      8     f64   position2 [rad]
 40      8     f64   velocity2 [rad/s]
 ======  ====  ====  ============================================================
+
+Every value in a STATUS must be finite; positions within +-1e6 rad, velocities
+within +-1000 rad/s (`motion.MAX_COMMAND_ANGLE`, `motion.MAX_STAGE_VELOCITY`),
+counts_per_turn >= 1.  The host takes a STATUS outside these ranges for a device
+fault: it is counted, never published, and counts as a missing reply.
+
+IDENTITY payload (56 bytes)
+---------------------------
+
+======  ====  ========  ==========================================================
+offset  size  type      field
+======  ====  ========  ==========================================================
+0       2     u16       protocol_version: 2
+2       2     u16       reserved, 0
+4       4     u32       counts_per_turn: encoder resolution
+8       8     f64       max_velocity: hardware maximum [rad/s], finite, > 0
+16      8     f64       max_acceleration: hardware maximum [rad/s^2], finite, > 0
+24      32    char[32]  device_id: printable ASCII, NUL-padded, unique per unit
+                        (vendor, model and serial number, e.g. "acme RS-2 SN00417")
+======  ====  ========  ==========================================================
 
 Error flags (STATUS byte 0)
 
@@ -126,20 +176,22 @@ import math
 import struct
 from dataclasses import dataclass
 
-from .motion import Axis, AxisLimits
+from .motion import Axis, AxisLimits, check_stage_state
 
 __all__ = [
     "SYNC", "MAX_PAYLOAD", "HEADER_SIZE", "OVERHEAD",
-    "PING", "ENABLE", "DISABLE", "CONFIGURE", "SETPOINT", "READ_STATUS", "STATUS",
+    "PROTOCOL_VERSION", "DEVICE_ID_SIZE",
+    "PING", "ENABLE", "DISABLE", "CONFIGURE", "SETPOINT", "READ_STATUS", "IDENTIFY", "STATUS", "IDENTITY",
     "REQUEST_TYPES", "PAYLOAD_SIZE", "TYPE_NAMES",
     "ERR_BAD_CRC", "ERR_UNKNOWN_TYPE", "ERR_BAD_LENGTH", "ERR_WATCHDOG", "ERR_CLAMPED",
     "ERR_NOT_ENABLED", "ERR_BAD_VALUE", "ERR_RESYNC", "ERROR_NAMES",
     "STATE_ENABLED", "STATE_CONFIGURED", "STATE_MOVING", "STATE_TRACKING",
-    "ProtocolError", "Frame", "BadFrame", "Configure", "Setpoint", "Status",
+    "ProtocolError", "Frame", "BadFrame", "Configure", "Setpoint", "Status", "Identity",
     "crc16", "encode_frame", "decode_frame", "encode_ping", "encode_enable",
     "encode_disable", "encode_read_status", "encode_configure", "encode_setpoint",
     "configure_payload", "setpoint_payload",
-    "encode_status", "decode_configure", "decode_setpoint", "decode_status",
+    "encode_status", "decode_configure", "decode_setpoint", "decode_status", "check_status",
+    "encode_identify", "encode_identity", "decode_identity",
     "describe_errors", "StreamParser", "HostLink", "SetpointShaper",
 ]
 
@@ -148,17 +200,22 @@ MAX_PAYLOAD = 64
 HEADER_SIZE = 5  # SYNC0 SYNC1 LEN TYPE SEQ
 OVERHEAD = HEADER_SIZE + 2  # header + CRC
 
-PING, ENABLE, DISABLE, CONFIGURE, SETPOINT, READ_STATUS = 0x01, 0x02, 0x03, 0x04, 0x05, 0x06
-STATUS = 0x81
-REQUEST_TYPES = (PING, ENABLE, DISABLE, CONFIGURE, SETPOINT, READ_STATUS)
+PROTOCOL_VERSION = 2
+PING, ENABLE, DISABLE, CONFIGURE, SETPOINT, READ_STATUS, IDENTIFY = 0x01, 0x02, 0x03, 0x04, 0x05, 0x06, 0x07
+STATUS, IDENTITY = 0x81, 0x82
+REQUEST_TYPES = (PING, ENABLE, DISABLE, CONFIGURE, SETPOINT, READ_STATUS, IDENTIFY)
 TYPE_NAMES = {PING: "PING", ENABLE: "ENABLE", DISABLE: "DISABLE", CONFIGURE: "CONFIGURE",
-              SETPOINT: "SETPOINT", READ_STATUS: "READ_STATUS", STATUS: "STATUS"}
+              SETPOINT: "SETPOINT", READ_STATUS: "READ_STATUS", IDENTIFY: "IDENTIFY", STATUS: "STATUS",
+              IDENTITY: "IDENTITY"}
+DEVICE_ID_SIZE = 32
 
 _CONFIGURE = struct.Struct("<ddd")
 _SETPOINT = struct.Struct("<dddd")
 _STATUS = struct.Struct("<BBBBIQdddd")
+_IDENTITY = struct.Struct(f"<HHIdd{DEVICE_ID_SIZE}s")
 PAYLOAD_SIZE = {PING: 0, ENABLE: 0, DISABLE: 0, CONFIGURE: _CONFIGURE.size,
-                SETPOINT: _SETPOINT.size, READ_STATUS: 0, STATUS: _STATUS.size}
+                SETPOINT: _SETPOINT.size, READ_STATUS: 0, IDENTIFY: 0, STATUS: _STATUS.size,
+                IDENTITY: _IDENTITY.size}
 
 ERR_BAD_CRC = 0x01
 ERR_UNKNOWN_TYPE = 0x02
@@ -265,6 +322,18 @@ class Status:
         return self.velocity1, self.velocity2
 
 
+@dataclass(frozen=True)
+class Identity:
+    """IDENTITY payload, plus the SEQ of the IDENTIFY it answers."""
+
+    seq: int
+    protocol_version: int
+    counts_per_turn: int
+    max_velocity: float  # hardware maximum [rad/s]
+    max_acceleration: float  # hardware maximum [rad/s^2]
+    device_id: str
+
+
 def describe_errors(error: int) -> str:
     """The names of the set error flags, e.g. "bad_crc|resync"; "" when none."""
     return "|".join(name for bit, name in ERROR_NAMES.items() if error & bit)
@@ -328,6 +397,43 @@ def encode_read_status(seq: int) -> bytes:
     return encode_frame(READ_STATUS, seq)
 
 
+def encode_identify(seq: int) -> bytes:
+    return encode_frame(IDENTIFY, seq)
+
+
+def encode_identity(identity: Identity) -> bytes:
+    """The device's IDENTITY frame; raises ProtocolError for a device_id that is not
+    printable ASCII of at most DEVICE_ID_SIZE bytes, or limits that are not > 0."""
+    text = identity.device_id
+    if not (text.isascii() and text.isprintable() and 0 < len(text) <= DEVICE_ID_SIZE):
+        raise ProtocolError(f"device_id {text!r} must be 1 to {DEVICE_ID_SIZE} printable ASCII characters")
+    for name in ("max_velocity", "max_acceleration"):
+        if not _finite(name, getattr(identity, name)) > 0.0:
+            raise ProtocolError(f"{name} = {getattr(identity, name)!r} must be > 0")
+    payload = _IDENTITY.pack(identity.protocol_version & 0xFFFF, 0, identity.counts_per_turn,
+                             identity.max_velocity, identity.max_acceleration, text.encode("ascii"))
+    return encode_frame(IDENTITY, identity.seq, payload)
+
+
+def decode_identity(frame: Frame) -> Identity:
+    """An IDENTITY frame; raises ProtocolError saying what is wrong with it."""
+    if frame.type != IDENTITY:
+        raise ProtocolError(f"frame of type 0x{frame.type:02X} is not an IDENTITY (0x{IDENTITY:02X})")
+    _check_size(IDENTITY, frame.payload)
+    version, _, cpt, vmax, amax, raw = _IDENTITY.unpack(frame.payload)
+    text = raw.rstrip(b"\0")
+    try:
+        device_id = text.decode("ascii")
+    except UnicodeDecodeError:
+        raise ProtocolError(f"device_id {text!r} is not ASCII") from None
+    if not device_id.isprintable() or not device_id:
+        raise ProtocolError(f"device_id {text!r} is empty or not printable")
+    if not (math.isfinite(vmax) and vmax > 0.0 and math.isfinite(amax) and amax > 0.0) or cpt < 1:
+        raise ProtocolError(f"IDENTITY limits are not plausible: max_velocity {vmax!r}, "
+                            f"max_acceleration {amax!r}, counts_per_turn {cpt}")
+    return Identity(frame.seq, version, cpt, vmax, amax, device_id)
+
+
 def configure_payload(cfg: Configure) -> bytes:
     values = [_finite(name, getattr(cfg, name)) for name in
               ("max_velocity", "max_acceleration", "watchdog_timeout")]
@@ -380,6 +486,17 @@ def decode_status(frame: Frame) -> Status:
     _check_size(STATUS, frame.payload)
     error, state, request, _, cpt, time_us, p1, v1, p2, v2 = _STATUS.unpack(frame.payload)
     return Status(frame.seq, error, state, request, cpt, time_us * 1e-6, p1, v1, p2, v2)
+
+
+def check_status(status: Status) -> Status:
+    """`status` if its values are in the documented ranges, else ProtocolError."""
+    try:
+        check_stage_state(status.positions, status.velocities)
+    except ValueError as exc:
+        raise ProtocolError(f"STATUS {exc}") from None
+    if status.counts_per_turn < 1:
+        raise ProtocolError(f"STATUS counts_per_turn = {status.counts_per_turn} is not >= 1")
+    return status
 
 
 class StreamParser:
@@ -477,11 +594,14 @@ class StreamParser:
 
 class HostLink:
     """Host-side bookkeeping, free of any serial library: sequence numbers, the
-    parser, STATUS replies matched to requests by SEQ, and missing replies.
+    parser, replies matched to requests by SEQ, and missing replies.
 
     `request` returns the bytes to write; `receive` takes the bytes read and returns
-    the STATUS replies that answer a pending request; a request without a reply
-    after `reply_timeout` s counts as missing (`missing`, `consecutive_missing`)."""
+    the replies (STATUS, or IDENTITY to an IDENTIFY) that answer a pending request.
+    A request without a reply after `reply_timeout` s counts as missing (`missing`,
+    `consecutive_missing`); so does a reply whose values are outside the documented
+    ranges (`check_status`), which is counted in `invalid` and never returned, its
+    reason kept in `last_invalid`."""
 
     def __init__(self, reply_timeout: float):
         self.reply_timeout = reply_timeout
@@ -492,7 +612,9 @@ class HostLink:
         self.replies = 0
         self.missing = 0
         self.consecutive_missing = 0
-        self.unmatched = 0  # frames that answer no pending request, or are not STATUS
+        self.invalid = 0
+        self.last_invalid = ""
+        self.unmatched = 0  # frames that answer no pending request, or are no reply
 
     def reset(self) -> None:
         """Forget pending requests and buffered bytes (after reopening the port)."""
@@ -512,27 +634,38 @@ class HostLink:
         self.sent += 1
         return frame
 
-    def receive(self, data: bytes, now: float) -> list[Status]:
+    def receive(self, data: bytes, now: float) -> list[Status | Identity]:
         out = []
         for event in self.parser.feed(data):
-            if not isinstance(event, Frame) or event.type != STATUS:
-                self.unmatched += 1
-                continue
-            try:
-                status = decode_status(event)
-            except ProtocolError:
-                self.unmatched += 1
-                continue
-            pending = self._pending.get(status.seq)
-            if pending is None or status.request not in (0, pending[0]):
-                self.unmatched += 1
-                continue
-            del self._pending[status.seq]
-            self.replies += 1
-            self.consecutive_missing = 0
-            out.append(status)
+            reply = self._match(event)
+            if reply is not None:
+                out.append(reply)
         self.expire(now)
         return out
+
+    def _match(self, event: Frame | BadFrame) -> Status | Identity | None:
+        if not isinstance(event, Frame) or event.type not in (STATUS, IDENTITY):
+            self.unmatched += 1
+            return None
+        pending = self._pending.get(event.seq)
+        # An IDENTITY answers only an IDENTIFY; a STATUS names the request it answers
+        # (0x00: rejected before its TYPE could be trusted).
+        if pending is None or (event.type == IDENTITY) != (pending[0] == IDENTIFY) or (
+                event.type == STATUS and len(event.payload) > 2 and event.payload[2] not in (0, pending[0])):
+            self.unmatched += 1
+            return None
+        del self._pending[event.seq]
+        try:
+            reply: Status | Identity = (check_status(decode_status(event)) if event.type == STATUS
+                                        else decode_identity(event))
+        except ProtocolError as exc:
+            self.invalid += 1
+            self.consecutive_missing += 1
+            self.last_invalid = str(exc)
+            return None
+        self.replies += 1
+        self.consecutive_missing = 0
+        return reply
 
     def expire(self, now: float) -> int:
         """Count requests older than the reply timeout as missing; return how many."""
@@ -562,12 +695,18 @@ class SetpointShaper:
             axis.position = float(p)
             axis.velocity = max(-vmax, min(vmax, float(v)))
 
-    def step(self, dt: float, targets: tuple[float, float], feed_forward: tuple[float, float]) -> Setpoint:
+    def step(self, dt: float, targets: tuple[float, float] | None,
+             feed_forward: tuple[float, float] = (0.0, 0.0)) -> Setpoint:
+        """Advance by dt [s] towards `targets` moving at `feed_forward`; with targets
+        None, decelerate to rest at the acceleration limit (a stale command stream)."""
         if dt > 0.0:
             n = max(1, math.ceil(dt / self.max_substep))
             h = dt / n
-            for axis, target, ff in zip(self.axes, targets, feed_forward):
+            for i, axis in enumerate(self.axes):
                 for _ in range(n):
-                    axis.step(h, target, ff)
+                    if targets is None:
+                        axis.stop(h)
+                    else:
+                        axis.step(h, targets[i], feed_forward[i])
         a1, a2 = self.axes
         return Setpoint(a1.position, a1.velocity, a2.position, a2.velocity)

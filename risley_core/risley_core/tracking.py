@@ -38,6 +38,7 @@ import math
 from dataclasses import dataclass, field
 
 from .geometry import System
+from .motion import MAX_EXTRAPOLATION
 from .ranging import RangeAccumulator
 from .solve import STATUS_OK, Solver
 from .trace import locate
@@ -100,6 +101,7 @@ class Observation:
     command_theta2: float = math.nan
     iterations: int = 0
     residual: float = math.nan
+    required_velocity: float = 0.0  # fastest stage speed the target asked for [rad/s]
     distance: float = math.nan  # D2 the target was located at [m]
     distance_estimate: float = math.nan  # ranging: the running estimate of D2 [m]
     distance_sigma: float = math.nan  # ranging: its standard deviation [m]
@@ -278,7 +280,7 @@ class Tracker:
             if ahead.status == STATUS_OK:
                 w1, w2 = (ahead.theta1 - sol.theta1) / dt, (ahead.theta2 - sol.theta2) / dt
         obs.status, obs.iterations, obs.residual = sol.status, sol.iterations, sol.residual
-        fastest = max(abs(w1), abs(w2))
+        fastest = obs.required_velocity = max(abs(w1), abs(w2))
         if fastest > cfg.max_velocity:
             scale = cfg.max_velocity / fastest
             w1, w2 = w1 * scale, w2 * scale
@@ -290,6 +292,16 @@ class Tracker:
         obs.command_theta1, obs.command_theta2 = command.theta1, command.theta2
         self.state.last_command = command
         return command
+
+    def hold(self, stamp: float) -> Command | None:
+        """The last command once more, stamped `stamp`, for a frame that needs no new one:
+        the stages stop when commands stop coming (`motion.CommandInput`), so a command
+        goes out with every frame.  It holds where the last one's reference ends."""
+        last = self.state.last_command
+        if last is None:
+            return None
+        dt = min(max(stamp - last.stamp, 0.0), MAX_EXTRAPOLATION)
+        return Command(last.theta1 + last.omega1 * dt, last.theta2 + last.omega2 * dt, 0.0, 0.0, stamp)
 
     def _one_shot(self, stamp, obs, current, omegas):
         st, cfg = self.state, self.settings

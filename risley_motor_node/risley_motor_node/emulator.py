@@ -8,7 +8,10 @@ SIGUSR1 unplugs the device: the pty is closed (a host that has it open sees EIO 
 data), the symlink is removed, and after --unplug-seconds a new pty appears behind
 the same symlink.  The controller state (positions) survives, as when a USB-serial
 cable is pulled from a powered controller.  SIGINT / SIGTERM exit cleanly (status 0).
-Needs no ROS.
+Its IDENTITY carries `--device-id` (default: derived from the link path, so an
+emulator restarted on the same link is the same unit and another link another one).
+Events go to stderr with the monotonic time, among them when the watchdog trips and
+when the stages have come to rest after it.  Needs no ROS.
 
     motor_emulator --link /tmp/risley-motor --counts-per-turn 65536
 """
@@ -17,6 +20,7 @@ from __future__ import annotations
 
 import argparse
 import errno
+import hashlib
 import math
 import os
 import select
@@ -85,7 +89,28 @@ class PtyPort:
 
 
 def log(message: str) -> None:
-    print(f"[motor_emulator] {message}", file=sys.stderr, flush=True)
+    print(f"[motor_emulator] [{time.monotonic():.4f}] {message}", file=sys.stderr, flush=True)
+
+
+class EventLog:
+    """Logs the watchdog tripping and the stages coming to rest after it."""
+
+    def __init__(self, device: Device):
+        self.device = device
+        self.tripped = False
+        self.resting = True
+
+    def check(self) -> None:
+        d = self.device
+        if d.watchdog_tripped and not self.tripped:
+            log("watchdog tripped: no setpoint for "
+                f"{d.watchdog_timeout:g} s, decelerating the stages")
+            self.resting = False
+        self.tripped = d.watchdog_tripped
+        at_rest = all(a.velocity == 0.0 for a in d.axes)
+        if at_rest and not self.resting and not d.tracking:
+            log("stages at rest")
+        self.resting = at_rest
 
 
 def parse_args(argv: list[str] | None) -> argparse.Namespace:
@@ -104,6 +129,8 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
                     help="how long SIGUSR1 keeps the device unplugged [s] (default %(default)s)")
     ap.add_argument("--initial-angles-deg", type=float, nargs=2, default=(0.0, 0.0), metavar=("A1", "A2"),
                     help="prism angles at power-on [deg] (default 0 0)")
+    ap.add_argument("--device-id", default=None,
+                    help="device_id of the IDENTITY reply (default: 'risley-emulator' and a hash of --link)")
     ap.add_argument("--duration", type=float, default=0.0,
                     help="exit after this many seconds; 0 runs until SIGINT/SIGTERM")
     args = ap.parse_args(argv)
@@ -116,6 +143,9 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
     for name, value, ok in checks:
         if not (ok and math.isfinite(value)):
             ap.error(f"{name} = {value} is out of range")
+    if args.device_id is None:
+        digest = hashlib.sha256(os.path.abspath(args.link).encode()).hexdigest()[:8]
+        args.device_id = f"risley-emulator {digest}"
     return args
 
 
@@ -134,13 +164,19 @@ def main(argv: list[str] | None = None) -> int:
     signal.signal(signal.SIGUSR1, on_unplug)
 
     start = time.monotonic()
-    device = Device(math.radians(args.max_velocity_deg), math.radians(args.max_acceleration_deg),
-                    args.counts_per_turn, args.watchdog_timeout, now=start,
-                    positions=tuple(math.radians(a) for a in args.initial_angles_deg))
+    try:
+        device = Device(math.radians(args.max_velocity_deg), math.radians(args.max_acceleration_deg),
+                        args.counts_per_turn, args.watchdog_timeout, now=start,
+                        positions=tuple(math.radians(a) for a in args.initial_angles_deg),
+                        device_id=args.device_id)
+    except ValueError as exc:
+        print(f"motor_emulator: {exc}", file=sys.stderr)
+        return 2
+    events = EventLog(device)
     port = PtyPort(args.link)
     port.open()
     print(args.link, flush=True)
-    log(f"{args.link} -> {port.name}")
+    log(f"{args.link} -> {port.name}, device_id {args.device_id!r}")
     next_tick = start + TICK
     try:
         while not flags["stop"]:
@@ -172,6 +208,7 @@ def main(argv: list[str] | None = None) -> int:
                         port.write(replies)
             if now >= next_tick:
                 device.step(now)
+                events.check()
                 next_tick += TICK
                 if next_tick < now:  # fell behind: skip, do not catch up in a burst
                     next_tick = now + TICK

@@ -1,19 +1,26 @@
 """motor_node: drives the two prism rotation stages over serial (risley_core.protocol).
 
-A lifecycle node with ros2_control hardware semantics: configure opens the port and
-sends CONFIGURE (limits, watchdog); activate sends ENABLE; each cycle (motor.rate)
+A lifecycle node with ros2_control hardware semantics: configure opens the port
+(with an exclusive lock), checks the device's IDENTITY (protocol version; the
+`serial.device_id` if set, and after a reconnect the unit seen first) and sends
+CONFIGURE (limits, watchdog); activate sends ENABLE; each cycle (motor.rate)
 reads the STATUS replies, publishes /prisms/joint_states (the latest reply, stamped
 with the time its request was written, when the device sampled its encoders: at most
 one cycle before now), then writes the next SETPOINT; deactivate sends DISABLE;
 `close()` (at exit) sends DISABLE and closes the port.  With `autostart` (default)
 it walks configure -> activate by itself.
 
-Commands (/prisms/command, risley_msgs/PrismCommand) with a non-finite value are
-rejected.  Angles are unwrapped against the measured ones, so a command 2 pi k away
-never spins a full turn; each cycle the command's reference (extrapolated along its
-feed-forward velocity) is followed by a `SetpointShaper` inside the velocity and
-acceleration limits, and only that is streamed.  One error path: a port that fails
-(SerialException / OSError, or serial.max_missing_replies replies in a row missing)
+Commands (/prisms/command, risley_msgs/PrismCommand) are checked by
+`risley_core.motion.CommandInput`: non-finite values, stamps in the future or older
+than motor.command_timeout are rejected (counted, logged rate-limited), the
+feed-forward is clamped to the velocity limit, and with no fresh command for
+motor.command_timeout the stages decelerate to rest.  Angles are unwrapped against
+the measured ones, so a command 2 pi k away never spins a full turn; each cycle the
+command's reference (extrapolated along its feed-forward velocity) is followed by a
+`SetpointShaper` inside the velocity and acceleration limits, and only that is
+streamed.  A STATUS with values outside the documented ranges is never published.
+One error path: a port that fails (SerialException / OSError, or
+serial.max_missing_replies replies in a row missing or invalid, or another device)
 is closed, reported ERROR on /diagnostics with its name, and reopened every
 motor.reconnect_period s until it answers again, without restarting the node.
 """
@@ -30,22 +37,22 @@ from rclpy.time import Time
 from sensor_msgs.msg import JointState
 
 from risley_core import protocol as p
-from risley_core.motion import AxisLimits, Reference, unwrap_near
+from risley_core.motion import AxisLimits, CommandInput
 from risley_core.params import ParameterError, ParamSpec
 from risley_msgs.msg import PrismCommand
-from risley_ros.diagnostics import ERROR, OK, WARN, Diagnostics
+from risley_ros.diagnostics import ERROR, OK, WARN, Diagnostics, Rejections
 from risley_ros.node_main import run
 from risley_ros.params import declare
-from risley_ros.topics import COMMAND_SUB_QOS, JOINT_STATE_PUB_QOS
+from risley_ros.topics import COMMAND_SUB_QOS, JOINT_STATE_PUB_QOS, joint_state, stamp_seconds
 
 SUCCESS, FAILURE = TransitionCallbackReturn.SUCCESS, TransitionCallbackReturn.FAILURE
-JOINTS = ["prism1", "prism2"]
-MAX_COMMAND_ANGLE = 1e6  # [rad]; beyond that unwrapping loses all precision
 DEVICE_FAULTS = p.ERR_BAD_CRC | p.ERR_UNKNOWN_TYPE | p.ERR_BAD_LENGTH | p.ERR_BAD_VALUE
 
 SPECS = (
     ParamSpec("serial.port", "/dev/ttyUSB0", "serial device of the stage controller (prefer a "
               "stable path such as /dev/serial/by-id/...)"),
+    ParamSpec("serial.device_id", "", "device_id the controller must report in its IDENTITY (empty: "
+              "any, but after a reconnect always the unit seen first)"),
     ParamSpec("serial.baudrate", 1000000, "serial baud rate", "baud", 1200, 12000000),
     ParamSpec("serial.timeout", 0.05, "time a STATUS reply may take before it counts as missing",
               "s", 0.001, 1.0),
@@ -57,6 +64,8 @@ SPECS = (
               0.001, 1e7),
     ParamSpec("motor.watchdog_timeout", 0.2, "the device stops the stages when no setpoint came for "
               "this long (must be > 2 / motor.rate)", "s", 0.002, 10.0),
+    ParamSpec("motor.command_timeout", 0.5, "with no fresh /prisms/command for this long the stages "
+              "decelerate to rest (a command older than this is rejected)", "s", 0.01, 60.0),
     ParamSpec("motor.reconnect_period", 1.0, "period of attempts to reopen a lost port", "s", 0.05, 60.0),
     ParamSpec("autostart", True, "walk configure -> activate at start, so that `ros2 run` just works"),
 )
@@ -64,6 +73,10 @@ SPECS = (
 
 class LinkError(Exception):
     """The device does not answer as it should."""
+
+
+class WrongDeviceError(LinkError):
+    """Another device (or protocol) answers on the port: never drive it."""
 
 
 class MotorNode(LifecycleNode):
@@ -76,6 +89,7 @@ class MotorNode(LifecycleNode):
                 f"must be > 2 / motor.rate = {2.0 / v['motor.rate']:g} s, or the watchdog trips "
                 "between two setpoints")
         self._port = v["serial.port"]
+        self._device_id = v["serial.device_id"]  # required, or the first one seen
         self._baudrate = v["serial.baudrate"]
         self._timeout = v["serial.timeout"]
         self._max_missing = v["serial.max_missing_replies"]
@@ -91,15 +105,17 @@ class MotorNode(LifecycleNode):
         self._autostart = bool(v["autostart"])
         self._fault: str | None = None
         self._status: p.Status | None = None
-        self._command: tuple[tuple[float, float, float, float], float] | None = None
-        self._refs: tuple[Reference, Reference] | None = None
+        self._identity: p.Identity | None = None
+        self._commands = CommandInput(self._config.max_velocity, v["motor.command_timeout"])
+        self._stopping_reported = True  # no command yet: nothing to report
         self._last_cycle: float | None = None
         self._last_reenable = -math.inf
         self._missing_reported = 0
         self._sent_at: dict[int, Time] = {}  # SEQ -> when the request was written (256 at most)
         self._closed = False
-        self.counters = dict(published=0, commands=0, rejected_commands=0, port_failures=0, reconnects=0,
-                             device_errors=0, watchdog_replies=0)
+        self.counters = dict(published=0, port_failures=0, reconnects=0, device_errors=0,
+                             watchdog_replies=0, wrong_device=0)
+        self._rejected = Rejections(self)
 
         self._diag = Diagnostics(self, hardware_id=self._port, period=0.5)
         self._pub = self.create_lifecycle_publisher(JointState, "/prisms/joint_states", JOINT_STATE_PUB_QOS)
@@ -121,7 +137,7 @@ class MotorNode(LifecycleNode):
 
     def on_activate(self, state: LifecycleState) -> TransitionCallbackReturn:
         self._lc = "active"
-        self._refs, self._command = None, None  # start by holding the present position
+        self._commands.clear()  # start by holding the present position
         try:
             self._enable()
             self.get_logger().info(f"active: streaming setpoints to {self._port}")
@@ -161,10 +177,14 @@ class MotorNode(LifecycleNode):
     # -- serial link --------------------------------------------------------------------
     def _connect(self, enable: bool) -> None:
         self._close_port()
-        self._serial = serial.Serial(self._port, self._baudrate, timeout=0,
-                                     write_timeout=self._timeout, exclusive=True)
+        # 8N1, no flow control (the protocol docstring); the lock keeps a second host off.
+        self._serial = serial.Serial(self._port, self._baudrate, timeout=0, write_timeout=self._timeout,
+                                     exclusive=True, bytesize=serial.EIGHTBITS, parity=serial.PARITY_NONE,
+                                     stopbits=serial.STOPBITS_ONE, xonxoff=False, rtscts=False)
         self._link.reset()
         try:
+            self._serial.reset_input_buffer()  # what an earlier session left on the line
+            self._identify()
             status = self._transact(p.CONFIGURE, p.configure_payload(self._config))
             if status.error & p.ERR_BAD_VALUE:
                 raise LinkError("the device rejected CONFIGURE")
@@ -182,13 +202,37 @@ class MotorNode(LifecycleNode):
         self._diag.set(OK, f"connected to {self._port}", port=self._port)
         self._diag.publish()
 
+    def _identify(self) -> None:
+        """IDENTIFY: the right protocol, and the right unit (see `serial.device_id`)."""
+        try:
+            reply = self._transact(p.IDENTIFY)
+        except LinkError as exc:
+            raise WrongDeviceError(f"no IDENTITY ({exc}): not a stage controller of protocol version "
+                              f"{p.PROTOCOL_VERSION}") from None
+        if not isinstance(reply, p.Identity):
+            raise WrongDeviceError(f"IDENTIFY was answered by a STATUS ({p.describe_errors(reply.error)}): "
+                              f"not a stage controller of protocol version {p.PROTOCOL_VERSION}")
+        if reply.protocol_version != p.PROTOCOL_VERSION:
+            raise WrongDeviceError(f"the device speaks protocol version {reply.protocol_version}, this node "
+                              f"{p.PROTOCOL_VERSION}")
+        if self._device_id and reply.device_id != self._device_id:
+            raise WrongDeviceError(f"device_id {reply.device_id!r} answers, not {self._device_id!r} "
+                              + ("(serial.device_id)" if self._identity is None else "(the unit this node "
+                                 "drove before the port was lost)"))
+        if self._identity is None:
+            hw = reply
+            self.get_logger().info(f"{self._port}: {hw.device_id!r}, protocol {hw.protocol_version}, "
+                                   f"{hw.counts_per_turn} counts/turn, hardware maxima "
+                                   f"{math.degrees(hw.max_velocity):g} deg/s, "
+                                   f"{math.degrees(hw.max_acceleration):g} deg/s^2")
+        self._identity = reply
+        self._device_id = reply.device_id  # a reconnect must find the same unit
+
     def _enable(self) -> None:
         status = self._transact(p.ENABLE)  # _on_status resets the shaper to the reply
         self._last_cycle = None
-        if self._refs is not None:  # after a reconnect: resume the last command, unwrapped anew
-            (r1, r2), (m1, m2) = self._refs, status.positions
-            self._refs = (Reference(unwrap_near(r1.angle, m1), r1.velocity, r1.stamp),
-                          Reference(unwrap_near(r2.angle, m2), r2.velocity, r2.stamp))
+        # After a reconnect: resume the last command (if fresh), unwrapped anew.
+        self._commands.rewrap(status.positions)
 
     def _disable(self) -> None:
         if self._serial is None:
@@ -214,28 +258,31 @@ class MotorNode(LifecycleNode):
         self._serial.write(frame)
         return frame[4]
 
-    def _read(self) -> list[p.Status]:
+    def _read(self) -> list[p.Status | p.Identity]:
         assert self._serial is not None
-        missing = self._link.missing
+        missing, invalid = self._link.missing, self._link.invalid
         replies = self._link.receive(self._serial.read(4096), time.monotonic())
-        for status in replies:
-            self._on_status(status)
+        for reply in replies:
+            if isinstance(reply, p.Status):
+                self._on_status(reply)
         if self._link.missing > missing:
             self.get_logger().warning(f"{self._link.missing} STATUS replies missing so far on {self._port}",
                                       throttle_duration_sec=2.0)
+        for _ in range(self._link.invalid - invalid):
+            self._rejected("device_reply", f"{self._link.last_invalid} (device fault; not published)")
         return replies
 
-    def _transact(self, kind: int, payload: bytes = b"") -> p.Status:
+    def _transact(self, kind: int, payload: bytes = b"") -> p.Status | p.Identity:
         """Write a request and wait (at most serial.timeout) for its reply."""
         seq = self._write(kind, payload)
         deadline = time.monotonic() + self._timeout
         while True:
-            for status in self._read():
-                if status.seq == seq:
-                    if status.error & (p.ERR_BAD_CRC | p.ERR_BAD_LENGTH):
+            for reply in self._read():
+                if reply.seq == seq:
+                    if isinstance(reply, p.Status) and reply.error & (p.ERR_BAD_CRC | p.ERR_BAD_LENGTH):
                         raise LinkError(f"{p.TYPE_NAMES[kind]} arrived damaged "
-                                        f"({p.describe_errors(status.error)})")
-                    return status
+                                        f"({p.describe_errors(reply.error)})")
+                    return reply
             if time.monotonic() > deadline:
                 raise LinkError(f"no reply to {p.TYPE_NAMES[kind]} within {self._timeout:g} s")
             time.sleep(0.0005)
@@ -266,21 +313,27 @@ class MotorNode(LifecycleNode):
         elif self._lc in ("inactive", "active") and self._serial is None:
             try:
                 self._connect(enable=self._lc == "active")
+            except WrongDeviceError as exc:
+                self.counters["wrong_device"] += 1
+                self._fail(f"refusing the device: {exc}")
             except (serial.SerialException, OSError, LinkError) as exc:
                 self._fail(f"reopen failed: {exc}")
 
     # -- data path ----------------------------------------------------------------------
     def _on_command(self, msg: PrismCommand) -> None:
-        values = (msg.prism1_angle, msg.prism2_angle, msg.prism1_velocity, msg.prism2_velocity)
-        if not all(math.isfinite(x) for x in values) or \
-                max(abs(values[0]), abs(values[1])) > MAX_COMMAND_ANGLE:
-            self.counters["rejected_commands"] += 1
-            self.get_logger().error(f"rejected /prisms/command {values}: values must be finite, angles "
-                                    f"within +-{MAX_COMMAND_ANGLE:g} rad", throttle_duration_sec=1.0)
+        measured = self._status.positions if self._status is not None else (
+            self._shaper.axes[0].position, self._shaper.axes[1].position)
+        try:
+            clamped = self._commands.accept((msg.prism1_angle, msg.prism2_angle),
+                                            (msg.prism1_velocity, msg.prism2_velocity),
+                                            stamp_seconds(msg.header.stamp), self._now(), measured)
+        except ValueError as exc:
+            self._rejected("command", str(exc))
             return
-        stamp = Time.from_msg(msg.header.stamp).nanoseconds * 1e-9
-        self._command = (values, stamp if stamp > 0.0 else self._now())
-        self.counters["commands"] += 1
+        self._stopping_reported = False
+        if clamped:
+            self._rejected.note("clamped_commands", f"feed-forward ({msg.prism1_velocity:g}, "
+                                f"{msg.prism2_velocity:g}) rad/s clamped to motor.max_velocity_deg")
 
     def _on_status(self, status: p.Status) -> None:
         self._status = status
@@ -310,12 +363,14 @@ class MotorNode(LifecycleNode):
         if self._lc != "active" or self._serial is None:
             return
         try:
-            replies = self._read()  # read ...
+            statuses = [r for r in self._read() if isinstance(r, p.Status)]  # read ...
             if self._link.consecutive_missing >= self._max_missing:
-                raise LinkError(f"{self._link.consecutive_missing} STATUS replies missing in a row")
+                what = f"missing or invalid (last: {self._link.last_invalid})" if self._link.invalid \
+                    else "missing"
+                raise LinkError(f"{self._link.consecutive_missing} STATUS replies {what} in a row")
             stamp = self.get_clock().now()
-            if replies:  # stamped when its request was written: the device samples on receipt
-                self._publish(replies[-1], self._sent_at.get(replies[-1].seq, stamp).to_msg())
+            if statuses:  # stamped when its request was written: the device samples on receipt
+                self._publish(statuses[-1], self._sent_at.get(statuses[-1].seq, stamp).to_msg())
             now = stamp.nanoseconds * 1e-9
             # One monotonic time for the shaper's step and the request, so the streamed
             # steps keep to max velocity over the times the requests carry.
@@ -330,31 +385,27 @@ class MotorNode(LifecycleNode):
     def _next_setpoint(self, now: float, mono: float) -> p.Setpoint:
         dt = 0.0 if self._last_cycle is None else mono - self._last_cycle
         self._last_cycle = mono
-        measured = self._status.positions if self._status is not None else (
-            self._shaper.axes[0].position, self._shaper.axes[1].position)
-        if self._command is not None:
-            (a1, a2, v1, v2), stamp = self._command
-            self._command = None
-            self._refs = (Reference(unwrap_near(a1, measured[0]), v1, stamp),
-                          Reference(unwrap_near(a2, measured[1]), v2, stamp))
-        if self._refs is None:
-            self._refs = (Reference(measured[0], 0.0, now), Reference(measured[1], 0.0, now))
-        (t1, f1), (t2, f2) = self._refs[0].at(now), self._refs[1].at(now)
+        refs = self._commands.references(now)
+        if refs is None:  # no fresh command: decelerate to rest inside the limits
+            if not self._stopping_reported:
+                self._stopping_reported = True
+                self.get_logger().warning(
+                    f"no fresh /prisms/command for motor.command_timeout = "
+                    f"{self._commands.command_timeout:g} s: decelerating the stages to rest")
+            return self._shaper.step(dt, None)
+        (t1, f1), (t2, f2) = refs[0].at(now), refs[1].at(now)
         return self._shaper.step(dt, (t1, t2), (f1, f2))
 
     def _publish(self, status: p.Status, stamp) -> None:
-        msg = JointState()
-        msg.header.stamp = stamp
-        msg.name = JOINTS
-        msg.position = [status.position1, status.position2]
-        msg.velocity = [status.velocity1, status.velocity2]
-        self._pub.publish(msg)
+        self._pub.publish(joint_state(stamp, status.positions, status.velocities))
         self.counters["published"] += 1
 
     def _report(self) -> None:
         link = self._link
-        values = dict(port=self._port, lifecycle_state=self._lc, replies=link.replies,
-                      missing_replies=link.missing, **self.counters)
+        values = dict(port=self._port, device_id=self._device_id, lifecycle_state=self._lc,
+                      replies=link.replies, missing_replies=link.missing, invalid_replies=link.invalid,
+                      commands=self._commands.accepted, command_timeouts=self._commands.timeouts,
+                      **self.counters, **self._rejected.as_values())
         new_missing, self._missing_reported = link.missing - self._missing_reported, link.missing
         if self._fault is not None:
             self._diag.set(ERROR, self._diag.message, **values)
@@ -362,6 +413,8 @@ class MotorNode(LifecycleNode):
             self._diag.set(WARN, f"{self._port}: {new_missing} STATUS replies missing", **values)
         elif self._status is not None and self._status.error & p.ERR_WATCHDOG:
             self._diag.set(WARN, f"{self._port}: device watchdog tripped, stages stopped", **values)
+        elif self._lc == "active" and self._commands.stale and self._commands.accepted:
+            self._diag.set(WARN, f"{self._port}: no fresh /prisms/command, stages stopped", **values)
         elif self._lc == "active":
             self._diag.set(OK, f"streaming setpoints to {self._port}", **values)
         else:

@@ -1,6 +1,10 @@
-"""Publishing /diagnostics without diagnostic_updater (not on PyPI)."""
+"""Publishing /diagnostics without diagnostic_updater (not on PyPI), and counting
+what a node skips."""
 
 from __future__ import annotations
+
+import threading
+import time
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rclpy.node import Node
@@ -10,27 +14,84 @@ OK, WARN, ERROR, STALE = (DiagnosticStatus.OK, DiagnosticStatus.WARN, Diagnostic
 
 
 class Diagnostics:
-    """One DiagnosticStatus per node, published on /diagnostics at `period` s."""
+    """One DiagnosticStatus per node, published on /diagnostics at `period` s.
+
+    `set` may be called from any thread (the tracker's worker, the camera's capture
+    thread) while the timer publishes: a lock keeps the values consistent."""
 
     def __init__(self, node: Node, hardware_id: str = "", period: float = 1.0):
         self._node = node
         self._pub = node.create_publisher(DiagnosticArray, "/diagnostics", 10)
         self._name = f"{node.get_name()}"
         self._hardware_id = hardware_id
-        self.level, self.message, self.values = OK, "starting", {}
+        self._lock = threading.Lock()
+        self.level, self.message = OK, "starting"
+        self._values: dict[str, str] = {}
         self._timer = node.create_timer(period, self.publish)
 
     def set(self, level: bytes | int, message: str, **values) -> None:
-        self.level = level
-        self.message = message
-        self.values.update({k: str(v) for k, v in values.items()})
+        with self._lock:
+            self.level = level
+            self.message = message
+            self._values.update({k: str(v) for k, v in values.items()})
+
+    def update(self, **values) -> None:
+        """Change values, keep level and message."""
+        with self._lock:
+            self._values.update({k: str(v) for k, v in values.items()})
+
+    @property
+    def values(self) -> dict[str, str]:
+        """A copy of the present values."""
+        with self._lock:
+            return dict(self._values)
 
     def publish(self) -> None:
-        status = DiagnosticStatus(name=self._name, hardware_id=self._hardware_id,
-                                  message=self.message)
-        status.level = self.level if isinstance(self.level, bytes) else bytes([self.level])
-        status.values = [KeyValue(key=k, value=v) for k, v in self.values.items()]
+        with self._lock:
+            status = DiagnosticStatus(name=self._name, hardware_id=self._hardware_id,
+                                      message=self.message)
+            status.level = self.level if isinstance(self.level, bytes) else bytes([self.level])
+            status.values = [KeyValue(key=k, value=v) for k, v in self._values.items()]
         msg = DiagnosticArray()
         msg.header.stamp = self._node.get_clock().now().to_msg()
         msg.status = [status]
         self._pub.publish(msg)
+
+
+class Rejections:
+    """Counts the inputs a node skips (or changes), per kind, and logs them rate-limited
+    per kind: the first at once, then at most one line per `period` s saying how many
+    more came.  `counts` maps "rejected_<kind>" (or a key given to `note`) to totals,
+    which the node puts on /diagnostics."""
+
+    def __init__(self, node: Node, period: float = 2.0):
+        self._logger = node.get_logger()
+        self._period = period
+        self._lock = threading.Lock()
+        self.counts: dict[str, int] = {}
+        self._last_log: dict[str, float] = {}
+        self._unlogged: dict[str, int] = {}
+
+    def __call__(self, kind: str, reason: str) -> None:
+        """A message of `kind` ("command", "joint_state", "frame", ...) was skipped."""
+        self.note(f"rejected_{kind}", f"skipped a {kind.replace('_', ' ')}: {reason}")
+
+    def note(self, key: str, message: str) -> None:
+        """Count one event under `key` and log `message` unless one of its kind was
+        logged less than `period` s ago."""
+        now = time.monotonic()
+        with self._lock:
+            self.counts[key] = self.counts.get(key, 0) + 1
+            if now - self._last_log.get(key, -1e18) < self._period:
+                self._unlogged[key] = self._unlogged.get(key, 0) + 1
+                return
+            more = self._unlogged.pop(key, 0)
+            self._last_log[key] = now
+            total = self.counts[key]
+        suffix = f" ({more} more since the last report, {total} in all)" if more else f" ({total} in all)"
+        self._logger.warning(message + suffix)
+
+    def as_values(self) -> dict[str, int]:
+        """A copy of the counts, for /diagnostics."""
+        with self._lock:
+            return dict(self.counts)

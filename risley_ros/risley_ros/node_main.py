@@ -18,14 +18,47 @@ from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.signals import SignalHandlerOptions
 
 from risley_core.params import ParameterError
+from risley_ros.params import set_startup_arguments
+
+
+def _unreadable_parameter_file(args: list[str]) -> str | None:
+    """Why a --params-file of `args` cannot be used (rcl would say it less clearly),
+    or None."""
+    import yaml
+
+    for i, arg in enumerate(args[:-1]):
+        if arg != "--params-file":
+            continue
+        path = args[i + 1]
+        try:
+            with open(path) as f:
+                doc = yaml.safe_load(f)
+        except OSError as exc:
+            return f"parameter file {path}: {exc.strerror}"
+        except yaml.YAMLError as exc:
+            return f"parameter file {path} is not valid YAML: {exc}".replace("\n", " ")
+        if not isinstance(doc, dict):
+            return f"parameter file {path} must map node names to {{ros__parameters: ...}}"
+    return None
 
 
 def run(make_node: Callable[[], object], args=None) -> int:
     """rclpy.init, build the node, spin until Ctrl-C or SIGTERM, tear down.
 
-    A ParameterError at construction is a fatal start-up error: it is printed with
-    the parameter's name and allowed range and the process exits with status 2."""
-    rclpy.init(args=sys.argv if args is None else args, signal_handler_options=SignalHandlerOptions.NO)
+    A ParameterError at construction, a parameter file that cannot be read and
+    arguments rcl refuses are fatal start-up errors: one [FATAL] line saying what is
+    wrong (for a parameter its name and what is allowed) and exit status 2."""
+    args = sys.argv if args is None else args
+    problem = _unreadable_parameter_file(args)
+    if problem:
+        print(f"[FATAL] {problem}", file=sys.stderr)
+        return 2
+    try:
+        rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    except Exception as exc:  # noqa: BLE001 - rcl's own reason, without a traceback
+        print(f"[FATAL] cannot start: {exc}", file=sys.stderr)
+        return 2
+    set_startup_arguments(args)
     stop = threading.Event()
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, lambda *_: stop.set())

@@ -1,10 +1,25 @@
-"""Declare node parameters from risley_core ParamSpecs, with ROS descriptors."""
+"""Declare node parameters from risley_core ParamSpecs, with ROS descriptors.
+
+Every value a node starts with is checked by its spec before it is declared: type
+(an integer is taken for a float parameter, as YAML and `-p` write 15 for 15.0),
+range and list length.  A value that is not allowed stops the node with the
+parameter's name and what is allowed (`ParameterError`, a FATAL line from
+`node_main.run`), never a silent default.
+
+rcl merges the values it reads for one name from parameter files and `-p` into one
+record, and when their types differ rclpy reads only one of them (a `-p
+sim.camera_rate:=abc` after a file holding 30.0 arrives as 30.0).  So the start-up
+arguments are checked too, each value as written (`check_startup_arguments`).
+"""
 
 from __future__ import annotations
 
 import math
+import re
+from pathlib import Path
 from typing import Any
 
+import yaml
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 from rclpy.exceptions import InvalidParameterValueException
 from rclpy.node import Node
@@ -14,6 +29,12 @@ from risley_core.geometry import System
 from risley_core.params import GEOMETRY_SPECS, ParameterError, ParamSpec
 
 _BIG = 1e300  # FloatingPointRange needs finite bounds
+_startup_arguments: list[str] = []
+
+
+def set_startup_arguments(args: list[str]) -> None:
+    """The process's command line, as given to rclpy.init (node_main.run)."""
+    _startup_arguments[:] = list(args)
 
 
 def descriptor(spec: ParamSpec) -> ParameterDescriptor:
@@ -39,22 +60,120 @@ def descriptor(spec: ParamSpec) -> ParameterDescriptor:
 
 def declare(node: Node, specs) -> dict[str, Any]:
     """Declare each spec; return name -> value.  Raises ParameterError naming the
-    parameter and its allowed range when a value given at start is not allowed."""
+    parameter and what is allowed when a value given at start is not allowed."""
+    specs = list(specs)
+    check_startup_arguments(node, specs, _startup_arguments)
+    # rclpy's table of the values given at start (parameter files, -p, and the
+    # parameter_overrides of the constructor), merged by name.
+    overrides = getattr(node, "_parameter_overrides", {})
     values = {}
     for spec in specs:
+        given = overrides.get(spec.name)
+        value = spec.check(_plain(given.value) if given is not None else spec.default)
         try:
-            param = node.declare_parameter(spec.name, spec.default, descriptor(spec))
+            # The checked value, of the declared type: an integer given for a float is
+            # declared as that float instead of failing rclpy's strict type check.
+            param = node.declare_parameter(spec.name, value, descriptor(spec), ignore_override=True)
         except InvalidParameterValueException as exc:
             raise ParameterError(
                 f"parameter '{spec.name}' is not allowed: must be {spec.allowed} ({exc})") from None
-        except Exception as exc:  # noqa: BLE001 - wrong type given on the command line
-            raise ParameterError(
-                f"parameter '{spec.name}': {type(exc).__name__}: {exc}; must be {spec.allowed}") from None
-        value = param.value
-        if isinstance(value, (list, tuple)) or type(value).__name__ == "array":
-            value = list(value)
-        values[spec.name] = spec.check(value)
+        values[spec.name] = spec.check(_plain(param.value))
     return values
+
+
+def _plain(value: Any) -> Any:
+    """Array values as rclpy gives them (array.array, numpy) as lists."""
+    if isinstance(value, (list, tuple)) or type(value).__name__ in ("array", "ndarray"):
+        return list(value)
+    return value
+
+
+def check_startup_arguments(node: Node, specs, args: list[str]) -> None:
+    """Check every value the ROS arguments in `args` give this node for one of `specs`,
+    as written: `-p NAME:=VALUE` / `--param` (optionally `NODE:NAME:=VALUE`) and the
+    sections of each `--params-file` that apply to the node.  Raises ParameterError
+    naming the parameter, the value, where it came from and what is allowed."""
+    by_name = {s.name: s for s in specs}
+    fqn = node.get_fully_qualified_name()
+    for source, name, value in startup_values(args, fqn):
+        spec = by_name.get(name)
+        if spec is None:
+            continue
+        try:
+            spec.check(value)
+        except ParameterError as exc:
+            raise ParameterError(f"{exc} (given by {source})") from None
+
+
+def startup_values(args: list[str], fqn: str) -> list[tuple[str, str, Any]]:
+    """(source, name, value) for every parameter value `args` give the node named
+    `fqn` (e.g. "/tracker"), in order."""
+    out: list[tuple[str, str, Any]] = []
+    inside = False
+    i = 0
+    while i < len(args):
+        arg = args[i]
+        if arg == "--ros-args":
+            inside = True
+        elif arg == "--":
+            inside = False
+        elif inside and arg in ("-p", "--param") and i + 1 < len(args):
+            i += 1
+            text = args[i]
+            name, sep, raw = text.partition(":=")
+            if sep:
+                node_part, colon, param = name.rpartition(":")
+                if not colon or _node_matches(node_part, fqn):
+                    out.append((f"{arg} {text}", param if colon else name, _yaml_value(raw)))
+        elif inside and arg == "--params-file" and i + 1 < len(args):
+            i += 1
+            out += _file_values(args[i], fqn)
+        i += 1
+    return out
+
+
+def _yaml_value(text: str) -> Any:
+    """A `-p` value as rcl reads it: YAML ('15' an integer, 'abc' a string)."""
+    try:
+        return yaml.safe_load(text)
+    except yaml.YAMLError:
+        return text
+
+
+def _file_values(path: str, fqn: str) -> list[tuple[str, str, Any]]:
+    try:
+        doc = yaml.safe_load(Path(path).read_text())
+    except (OSError, yaml.YAMLError):
+        return []  # rcl reports an unreadable file itself, at rclpy.init
+    out = []
+    for pattern, section in (doc or {}).items() if isinstance(doc, dict) else ():
+        params = section.get("ros__parameters") if isinstance(section, dict) else None
+        if isinstance(pattern, str) and isinstance(params, dict) and _node_matches(pattern, fqn):
+            for name, value in _flatten(params).items():
+                out.append((f"--params-file {path} ({pattern})", name, value))
+    return out
+
+
+def _flatten(tree: dict, prefix: str = "") -> dict[str, Any]:
+    flat: dict[str, Any] = {}
+    for key, value in tree.items():
+        name = f"{prefix}{key}"
+        if isinstance(value, dict):
+            flat.update(_flatten(value, name + "."))
+        else:
+            flat[name] = value
+    return flat
+
+
+def _node_matches(pattern: str, fqn: str) -> bool:
+    """Whether a parameter-file section or a `-p NODE:` prefix applies to `fqn`, by
+    rcl's rule: a node name or a fully qualified one, `*` for one name token and `**`
+    for any number."""
+    if not pattern.startswith("/"):  # rcl reads "sim" as "/sim"
+        pattern = "/" + pattern
+    regex = "".join(".*" if tok == "**" else "[^/]*" if tok == "*" else re.escape(tok)
+                    for tok in re.split(r"(\*\*|\*)", pattern))
+    return re.fullmatch(regex, fqn) is not None
 
 
 def declare_system(node: Node) -> System:

@@ -2,12 +2,12 @@
 
 from __future__ import annotations
 
-import math
-
+from builtin_interfaces.msg import Time as TimeMsg
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import CameraInfo, JointState
 
 from risley_core.geometry import Camera
+from risley_core.motion import MAX_FUTURE_STAMP, check_stage_state
 
 JOINTS = ("prism1", "prism2")
 
@@ -23,6 +23,33 @@ COMMAND_PUB_QOS = QoSProfile(depth=1)
 COMMAND_SUB_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT)
 
 
+def stamp_seconds(stamp: TimeMsg) -> float:
+    """A header stamp in seconds; raises ValueError for one that is no time: negative
+    seconds (rclpy's Time.from_msg raises on them too, from inside a callback) or
+    nanoseconds of 1e9 or more."""
+    if stamp.sec < 0:
+        raise ValueError(f"stamp {stamp.sec} s {stamp.nanosec} ns is negative")
+    if stamp.nanosec >= 1_000_000_000:
+        raise ValueError(f"stamp nanosec = {stamp.nanosec} is not below 1e9")
+    return stamp.sec + stamp.nanosec * 1e-9
+
+
+def to_stamp(seconds: float) -> TimeMsg:
+    """Seconds (>= 0) as a header stamp."""
+    ns = int(round(seconds * 1e9))
+    return TimeMsg(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
+
+
+def fresh_stamp(stamp: TimeMsg, now: float, max_future: float = MAX_FUTURE_STAMP) -> float:
+    """`stamp_seconds`, and not later than `now` + `max_future`: a sample from the future
+    would hide the real ones that follow it (they arrive "out of order")."""
+    t = stamp_seconds(stamp)
+    if t > now + max_future:
+        raise ValueError(f"stamped {t - now:.3f} s in the future (more than {max_future:g} s ahead of "
+                         "this node's clock)")
+    return t
+
+
 def joint_state(stamp, positions, velocities) -> JointState:
     """/prisms/joint_states message: joints prism1, prism2 [rad, rad/s]."""
     msg = JointState()
@@ -35,7 +62,7 @@ def joint_state(stamp, positions, velocities) -> JointState:
 
 def read_joint_state(msg: JointState):
     """(theta1, theta2, omega1, omega2) from a JointState, or raise ValueError saying
-    what is wrong (missing joints, NaN)."""
+    what is wrong (missing joints, NaN, implausible values; `check_stage_state`)."""
     try:
         i, j = msg.name.index(JOINTS[0]), msg.name.index(JOINTS[1])
         positions = (msg.position[i], msg.position[j])
@@ -43,15 +70,8 @@ def read_joint_state(msg: JointState):
         raise ValueError(f"joint_states must name {JOINTS[0]} and {JOINTS[1]} with positions, "
                          f"got names {list(msg.name)}") from None
     velocities = (msg.velocity[i], msg.velocity[j]) if len(msg.velocity) > max(i, j) else (0.0, 0.0)
-    values = positions + velocities
-    if not all(math.isfinite(v) for v in values):
-        raise ValueError(f"joint_states hold a non-finite value: {values}")
-    return values
-
-
-def command_is_finite(msg) -> bool:
-    return all(math.isfinite(v) for v in (msg.prism1_angle, msg.prism2_angle,
-                                          msg.prism1_velocity, msg.prism2_velocity))
+    check_stage_state(positions, velocities)
+    return positions + velocities
 
 
 def camera_info_from(camera: Camera, frame_id: str = "camera") -> CameraInfo:

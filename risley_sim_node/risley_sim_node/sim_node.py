@@ -25,13 +25,12 @@ from rclpy.clock import Clock as RosClock
 from rclpy.clock import ClockType
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
-from rclpy.time import Time
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import CameraInfo, Image, JointState
 
 from risley_core.geometry import perturbed_from_parameters
-from risley_core.motion import Axis, AxisLimits, Reference, quantize
-from risley_core.params import INF, ParameterError, ParamSpec
+from risley_core.motion import Axis, AxisLimits, CommandInput, quantize
+from risley_core.params import ParameterError, ParamSpec
 from risley_core.render import Renderer, RenderSettings
 from risley_core.targets import MODES, TargetPath
 from risley_core.tracking import AngleHistory
@@ -45,9 +44,11 @@ from risley_ros.topics import (
     JOINT_STATE_PUB_QOS,
     JOINT_STATE_SUB_QOS,
     camera_info_from,
-    command_is_finite,
+    fresh_stamp,
     joint_state,
     read_joint_state,
+    stamp_seconds,
+    to_stamp,
 )
 
 SPECS = (
@@ -65,11 +66,13 @@ SPECS = (
     ParamSpec("marker.diameter", 0.02, "diameter of the white marker on the target plane", "m", 1e-4, 1.0),
     ParamSpec("motor.max_velocity_deg", 150.0, "prism speed limit", "deg/s", 1e-3, 1e5),
     ParamSpec("motor.max_acceleration_deg", 3000.0, "prism acceleration limit", "deg/s^2", 1e-3, 1e7),
+    ParamSpec("motor.command_timeout", 0.5, "with no fresh /prisms/command for this long the stages "
+              "decelerate to rest", "s", 0.01, 60.0),
     ParamSpec("motor.encoder_counts", 65536, "encoder counts per turn", "", 16, 2**31 - 1),
     ParamSpec("motor.initial_angles_deg", [0.0, 0.0], "prism angles at start", "deg", -1e6, 1e6),
     ParamSpec("target.mode", "waypoints", "target motion", choices=MODES),
     ParamSpec("target.waypoints", [0.08, -0.05, 0.11, 0.0, 0.08, 0.05],
-              "flat list x1, y1, x2, y2, ... in the prism frame", "m", -100.0, 100.0),
+              "flat list x1, y1, x2, y2, ... in the prism frame", "m", -100.0, 100.0, fixed_length=False),
     ParamSpec("target.speed", 0.05, "target speed along the path", "m/s", 1e-6, 100.0),
     ParamSpec("target.acceleration", 0.0, "acceleration of waypoint moves (0: instant corners)",
               "m/s^2", 0.0, 1e4),
@@ -125,7 +128,7 @@ class SimNode(Node):
         start = [math.radians(a) for a in p["motor.initial_angles_deg"]]
         self.offsets = [math.radians(a) for a in p["errors.encoder_offset_deg"]]
         self.axes = [Axis(limits, a) for a in start]  # true prism angles
-        self.refs = [Reference(a, 0.0, -INF) for a in start]
+        self.commands = CommandInput(limits.max_velocity, p["motor.command_timeout"])
         self._lock = threading.Lock()
         self.measured = AngleHistory()  # encoder angles from the motor node, when it drives them
 
@@ -141,6 +144,7 @@ class SimNode(Node):
         else:
             self.create_subscription(JointState, "/prisms/joint_states", self.on_joints, JOINT_STATE_SUB_QOS)
         self.diag = diagnostics.Diagnostics(self, hardware_id="risley simulator")
+        self.rejected = diagnostics.Rejections(self)
         self.info = camera_info_from(nominal.camera)  # what a calibrated camera would publish
         self.dt = 1.0 / p["sim.motor_rate"]
         self.frame_period = 1.0 / p["sim.camera_rate"]
@@ -167,29 +171,34 @@ class SimNode(Node):
         return self.get_clock().now().nanoseconds * 1e-9
 
     def on_command(self, msg: PrismCommand) -> None:
-        if not command_is_finite(msg):
-            self.get_logger().warning("rejected a /prisms/command with NaN or inf")
+        try:
+            stamp = stamp_seconds(msg.header.stamp)
+            with self._lock:
+                # Commands are in encoder angles (the stages turn the true ones).
+                clamped = self.commands.accept((msg.prism1_angle, msg.prism2_angle),
+                                               (msg.prism1_velocity, msg.prism2_velocity), stamp, self.now())
+        except ValueError as exc:  # a malformed stamp, or motion.CommandRejectedError
+            self.rejected("command", str(exc))
             return
-        stamp = Time.from_msg(msg.header.stamp).nanoseconds * 1e-9
-        with self._lock:
-            # Commands are in encoder angles; the stages move the true angle.
-            self.refs = [Reference(msg.prism1_angle + self.offsets[0], msg.prism1_velocity, stamp),
-                         Reference(msg.prism2_angle + self.offsets[1], msg.prism2_velocity, stamp)]
+        if clamped:
+            self.rejected.note("clamped_commands", f"feed-forward ({msg.prism1_velocity:g}, "
+                               f"{msg.prism2_velocity:g}) rad/s clamped to motor.max_velocity_deg")
 
     def on_joints(self, msg: JointState) -> None:
         try:
+            stamp = fresh_stamp(msg.header.stamp, self.now())
             angles = read_joint_state(msg)[:2]
         except ValueError as exc:
-            self.get_logger().warning(f"skipped a joint state: {exc}")
+            self.rejected("joint_state", str(exc))
             return
         with self._lock:
-            self.measured.add(Time.from_msg(msg.header.stamp).nanoseconds * 1e-9, *angles)
+            self.measured.add(stamp, *angles)
 
     def tick(self) -> None:
         if self.sim_time is not None:
             self.sim_time += self.dt
             clock = Clock()
-            clock.clock = _stamp(self.sim_time)
+            clock.clock = to_stamp(self.sim_time)
             self.pub_clock.publish(clock)
         t = self.now()
         if self.t_prev is None:
@@ -201,15 +210,19 @@ class SimNode(Node):
                 n = max(1, math.ceil(dt / 1e-3))
                 for i in range(1, n + 1):
                     ti = t - dt + dt * i / n
-                    for axis, ref in zip(self.axes, self.refs):
-                        target, ff = ref.at(ti)
-                        axis.step(dt / n, target, ff)
+                    refs = self.commands.references(ti)
+                    for axis, ref, offset in zip(self.axes, refs or (None, None), self.offsets):
+                        if ref is None:  # no fresh command: decelerate to rest
+                            axis.stop(dt / n)
+                        else:
+                            target, ff = ref.at(ti)
+                            axis.step(dt / n, target + offset, ff)
             angles = [a.position for a in self.axes]
             velocities = [a.velocity for a in self.axes]
         if self.p["sim.simulate_motors"]:
             counts = self.p["motor.encoder_counts"]
             enc = [quantize(a - off, counts) for a, off in zip(angles, self.offsets)]
-            self.pub_joints.publish(joint_state(_stamp(t), enc, velocities))
+            self.pub_joints.publish(joint_state(to_stamp(t), enc, velocities))
         if t + 1e-9 < self.next_frame:
             return
         late = math.ceil((t - self.next_frame) / self.frame_period)
@@ -226,7 +239,7 @@ class SimNode(Node):
                                           throttle_duration_sec=2.0)
                 return
             angles = [a + off for a, off in zip(measured[:2], self.offsets)]
-        stamp = _stamp(exposure)
+        stamp = to_stamp(exposure)
         # The truth goes out with each frame, under the frame's stamp.
         x, y, _ = self.path.at(max(0.0, exposure - self.t_start - self.p["sim.start_delay"]))
         point = PointStamped()
@@ -246,15 +259,15 @@ class SimNode(Node):
         self.pub_info.publish(self.info)
         self.frames += 1
         elapsed = time.perf_counter() - start
-        if elapsed < self.frame_period:
-            self.diag.set(diagnostics.OK, "rendering", frames=self.frames, render_ms=f"{elapsed * 1e3:.1f}")
+        values = dict(frames=self.frames, render_ms=f"{elapsed * 1e3:.1f}",
+                      commands=self.commands.accepted, command_timeouts=self.commands.timeouts,
+                      **self.rejected.as_values())
+        if elapsed >= self.frame_period:
+            self.diag.set(diagnostics.WARN, "rendering slower than the camera rate", **values)
+        elif self.commands.stale and self.commands.accepted:
+            self.diag.set(diagnostics.WARN, "no fresh /prisms/command: stages stopped", **values)
         else:
-            self.diag.set(diagnostics.WARN, "rendering slower than the camera rate", frames=self.frames,
-                          render_ms=f"{elapsed * 1e3:.1f}")
-
-
-def _stamp(t: float):
-    return Time(nanoseconds=int(round(t * 1e9))).to_msg()
+            self.diag.set(diagnostics.OK, "rendering", **values)
 
 
 def main(args=None) -> int:

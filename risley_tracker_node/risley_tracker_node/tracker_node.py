@@ -5,7 +5,16 @@ angles at the frame's exposure time from /prisms/joint_states, locate the target
 the plane at D2 and solve for the prism angles (`risley_core.tracking`), publish
 /prisms/command and /tracker/observation.  Frames are processed by a worker thread
 that always takes the newest frame: when processing cannot keep up, older frames are
-dropped, never queued.
+dropped, never queued.  Every processed frame sends a command (the last one again
+when the tracking law needs no new one), since the stages stop when commands stop
+(motor.command_timeout): a tracker that dies or loses its inputs stops the prisms.
+
+Inputs are checked before use: a frame or joint state with a stamp that is no time
+or lies in the future, joint states with missing or implausible values, frames of
+the wrong size or encoding are skipped, counted on /diagnostics (`rejected_*`) and
+logged rate-limited.  /diagnostics also says when the target outruns the prisms
+(the feed-forward is clipped), when the error over the last 2 s exceeds
+tracker.warn_error_px, and when frames or joint states stop coming.
 """
 
 from __future__ import annotations
@@ -13,10 +22,10 @@ from __future__ import annotations
 import math
 import threading
 import time
+from collections import deque
 
 from rclpy.node import Node
 from rclpy.qos import QoSProfile
-from rclpy.time import Time
 from sensor_msgs.msg import Image, JointState
 
 from risley_core.detect import DetectorSettings, MarkerDetector
@@ -28,7 +37,13 @@ from risley_ros import diagnostics
 from risley_ros.images import ImageError, to_gray
 from risley_ros.node_main import run
 from risley_ros.params import declare, declare_system
-from risley_ros.topics import COMMAND_PUB_QOS, JOINT_STATE_SUB_QOS, read_joint_state
+from risley_ros.topics import (
+    COMMAND_PUB_QOS,
+    JOINT_STATE_SUB_QOS,
+    fresh_stamp,
+    read_joint_state,
+    stamp_seconds,
+)
 
 SPECS = (
     ParamSpec("tracker.mode", "continuous", "one_shot: one adjustment per new target (static test); "
@@ -46,6 +61,8 @@ SPECS = (
     ParamSpec("tracker.lost_hold_time", 0.5, "hold after the marker is lost", "s", 0.0, 3600.0),
     ParamSpec("tracker.search_time", 5.0, "spiral search after holding", "s", 0.0, 3600.0),
     ParamSpec("tracker.search_radius_rate", 0.02, "growth of the search spiral", "m/s", 0.0, 10.0),
+    ParamSpec("tracker.warn_error_px", 10.0, "/diagnostics warns when the 95th percentile of the "
+              "pointing error over the last 2 s exceeds this", "px", 0.01, 1e5),
     ParamSpec("tracker.ranging", False, "estimate D2 by triangulation over prism orientations (the "
               "configured target.distance is then only the prior); switches solution sets once per "
               "static target"),
@@ -86,6 +103,8 @@ class TrackerNode(Node):
             min_contrast=p["detector.min_contrast"], min_fill_ratio=p["detector.min_fill_ratio"],
             roi_half_size=p["detector.roi_half_size"]))
         self.offsets = [math.radians(a) for a in p["motor.encoder_offset_deg"]]
+        self.max_velocity = math.radians(p["motor.max_velocity_deg"])
+        self.warn_error_px = p["tracker.warn_error_px"]
         self.angles = AngleHistory()
         self._angles_lock = threading.Lock()
         self.pub_command = self.create_publisher(
@@ -98,42 +117,68 @@ class TrackerNode(Node):
         # rclpy's MultiThreadedExecutor spun at more than a core here and starved the worker.
         self.create_subscription(JointState, "/prisms/joint_states", self.on_joints, JOINT_STATE_SUB_QOS)
         self.diag = diagnostics.Diagnostics(self, hardware_id="risley tracker")
-        self.frames = self.dropped = self.skipped = 0
+        self.rejected = diagnostics.Rejections(self)
+        self.frames = self.dropped = 0
+        self._recent: deque[tuple[float, float, float]] = deque()  # (stamp, error px, needed rad/s)
+        self._last_frame_at = self._last_joints_at = time.monotonic()
         self._frame = None
         self._wake = threading.Condition()
         self._stop = threading.Event()
         self._worker = threading.Thread(target=self._work, name="tracker_worker", daemon=True)
         self._worker.start()
+        self.create_timer(1.0, self._watch_inputs)
         self.get_logger().info(f"tracking in {p['tracker.mode']} mode with the {p['tracker.method']} solver")
+
+    def _now(self) -> float:
+        return self.get_clock().now().nanoseconds * 1e-9
+
+    @property
+    def skipped(self) -> int:
+        """Frames skipped (rejected on arrival or by the worker)."""
+        return self.rejected.counts.get("rejected_frame", 0)
 
     # -- callbacks: never block ----------------------------------------------------
     def on_joints(self, msg: JointState) -> None:
         try:
-            values = read_joint_state(msg)
+            stamp = fresh_stamp(msg.header.stamp, self._now())
+            t1, t2, w1, w2 = read_joint_state(msg)
         except ValueError as exc:
-            self.get_logger().warning(f"skipped a joint state: {exc}", throttle_duration_sec=2.0)
+            self.rejected("joint_state", str(exc))
             return
-        t1, t2, w1, w2 = values
+        self._last_joints_at = time.monotonic()
         with self._angles_lock:  # true angles: encoder + calibrated zero offset
-            self.angles.add(Time.from_msg(msg.header.stamp).nanoseconds * 1e-9,
-                            t1 + self.offsets[0], t2 + self.offsets[1], w1, w2)
+            self.angles.add(stamp, t1 + self.offsets[0], t2 + self.offsets[1], w1, w2)
 
     def on_image(self, msg: Image) -> None:
         cam = self.system.camera
-        if (msg.width, msg.height) != (cam.width, cam.height):
-            self._skip(f"image of {msg.width}x{msg.height} px, camera.width/height say "
-                       f"{cam.width}x{cam.height}")
+        try:
+            fresh_stamp(msg.header.stamp, self._now())
+        except ValueError as exc:
+            self.rejected("frame", str(exc))
             return
+        if (msg.width, msg.height) != (cam.width, cam.height):
+            self.rejected("frame", f"image of {msg.width}x{msg.height} px, camera.width/height say "
+                          f"{cam.width}x{cam.height}")
+            return
+        self._last_frame_at = time.monotonic()
         with self._wake:
             if self._frame is not None:
                 self.dropped += 1  # the worker is behind: the newest frame wins
             self._frame = msg
             self._wake.notify()
 
-    def _skip(self, reason: str) -> None:
-        self.skipped += 1
-        self.get_logger().warning(f"skipped a frame: {reason}", throttle_duration_sec=2.0)
-        self.diag.set(diagnostics.WARN, f"skipping frames: {reason}", skipped=self.skipped)
+    def _watch_inputs(self) -> None:
+        """Say on /diagnostics when an input stream has stopped."""
+        now = time.monotonic()
+        for name, since in (("frames on /camera/image_raw", self._last_frame_at),
+                            ("joint states on /prisms/joint_states", self._last_joints_at)):
+            if now - since > 2.0:
+                self.diag.set(diagnostics.WARN, f"no {name} for {now - since:.0f} s: not tracking, "
+                              "the stages stop (motor.command_timeout)", **self._counts())
+                return
+
+    def _counts(self) -> dict:
+        return dict(frames=self.frames, dropped=self.dropped, **self.rejected.as_values())
 
     # -- the worker ------------------------------------------------------------------
     def _work(self) -> None:
@@ -146,21 +191,24 @@ class TrackerNode(Node):
                 try:
                     self.process(msg)
                 except Exception as exc:  # noqa: BLE001 - one bad frame must not stop tracking
-                    self.get_logger().error(f"frame failed: {type(exc).__name__}: {exc}")
+                    self.rejected("frame", f"processing failed: {type(exc).__name__}: {exc}")
 
     def process(self, msg: Image) -> None:
         try:
             gray = to_gray(msg)
         except ImageError as exc:
-            self._skip(str(exc))
+            self.rejected("frame", str(exc))
             return
-        stamp = Time.from_msg(msg.header.stamp).nanoseconds * 1e-9
+        stamp = stamp_seconds(msg.header.stamp)  # checked on arrival
         angles = self._angles_at(stamp)
         if angles is None:
-            self._skip("no prism angles at the frame's exposure time (is /prisms/joint_states published?)")
+            self.rejected("frame", "no prism angles at the frame's exposure time (is /prisms/joint_states "
+                          "published?)")
             return
         found = self.detector.detect(gray, near=self.tracker.predicted_pixel)
         command, obs = self.tracker.step(stamp, None if found is None else (found.u, found.v), angles)
+        if command is None:
+            command = self.tracker.hold(stamp)  # keeps the stages' command stream fresh
         if command is not None:
             out = PrismCommand()
             out.header.stamp = msg.header.stamp
@@ -171,11 +219,32 @@ class TrackerNode(Node):
             out.prism1_velocity, out.prism2_velocity = command.omega1, command.omega2
             self.pub_command.publish(out)
         self.frames += 1
-        latency = self.get_clock().now().nanoseconds * 1e-9 - stamp
+        latency = self._now() - stamp
         self.pub_obs.publish(observation_message(obs, msg.header.stamp, latency))
-        self.diag.set(diagnostics.OK if obs.status == "ok" else diagnostics.WARN,
-                      obs.status_text or obs.status, frames=self.frames, dropped=self.dropped,
-                      latency_ms=f"{latency * 1e3:.1f}", error_px=f"{obs.error:.2f}")
+        self._report(obs, stamp, latency)
+
+    def _report(self, obs, stamp: float, latency: float) -> None:
+        """/diagnostics from the last 2 s of frames: OK only if the target is followed."""
+        recent = self._recent
+        recent.append((stamp, obs.error if obs.detected else math.inf, obs.required_velocity))
+        while recent and (recent[0][0] < stamp - 2.0 or recent[0][0] > stamp):
+            recent.popleft()
+        errors = sorted(e for _, e, _ in recent)
+        p95 = errors[min(len(errors) - 1, int(0.95 * len(errors)))]
+        needed = max(w for _, _, w in recent)
+        values = dict(self._counts(), latency_ms=f"{latency * 1e3:.1f}", error_px=f"{obs.error:.2f}",
+                      error_p95_px=f"{p95:.2f}", needed_velocity_deg=f"{math.degrees(needed):.0f}")
+        if obs.status != "ok":
+            self.diag.set(diagnostics.WARN, obs.status_text or obs.status, **values)
+        elif needed > self.max_velocity:
+            self.diag.set(diagnostics.WARN, f"the target needs up to {math.degrees(needed):.0f} deg/s of the "
+                          f"prisms, motor.max_velocity_deg is {math.degrees(self.max_velocity):g}: it cannot "
+                          "be followed closely here", **values)
+        elif p95 > self.warn_error_px:
+            self.diag.set(diagnostics.WARN, f"error p95 {p95:.1f} px over the last 2 s is above "
+                          f"tracker.warn_error_px = {self.warn_error_px:g}", **values)
+        else:
+            self.diag.set(diagnostics.OK, obs.status_text or obs.status, **values)
 
     def _angles_at(self, stamp: float, wait: float = 0.05):
         """Prism angles at `stamp`; a frame may arrive before the joint states of its
