@@ -37,3 +37,71 @@ def solver(system):
 
 def deg(x):
     return math.radians(x)
+
+
+# -- figures of the fault-injection suite (test/faults) -------------------------------------
+# Each fault case records what it measured (time to detect, to recover, frames accepted,
+# crashes); the run prints them at its end and writes output/faults/figures.json, so
+# the README's reliability figures come from `./scripts/test.sh test/faults`.
+FIGURES: dict[str, dict] = {}
+
+
+def record_figure(case: str, **figures) -> None:
+    FIGURES.setdefault(case, {}).update(figures)
+
+
+def _format(value) -> str:
+    if isinstance(value, float):
+        return f"{value:.3g}"
+    return str(value)
+
+
+def pytest_terminal_summary(terminalreporter):
+    if not FIGURES:
+        return
+    import json
+
+    terminalreporter.section("fault-injection figures")
+    for case in sorted(FIGURES):
+        terminalreporter.write_line(
+            f"{case}: " + ", ".join(f"{k}={_format(v)}" for k, v in FIGURES[case].items()))
+    out = ROOT / "output" / "faults"
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "figures.json").write_text(json.dumps(FIGURES, indent=1, sort_keys=True))
+    terminalreporter.write_line(f"written to {out / 'figures.json'}")
+
+
+# -- the motor node beside its emulator (test_motor_node.py, test/faults) -------------------
+@pytest.fixture
+def emulator(tmp_path):
+    """start(*args, link=None) -> (process, device path); all stopped at teardown, each
+    of them expected to exit cleanly."""
+    from motor_harness import start_emulator, stop
+
+    procs: list = []
+
+    def start(*args, link=None):
+        link = link or tmp_path / f"motor{len(procs)}"
+        return start_emulator(link, tmp_path / f"emulator{len(procs)}.log", *args, procs=procs)
+
+    yield start
+    for proc, log in procs:
+        assert stop(proc) == 0, "the emulator did not exit cleanly"
+        log.close()
+
+
+@pytest.fixture
+def harness():
+    """make(port, **params) -> motor_harness.Harness; all closed at teardown."""
+    from motor_harness import Harness
+
+    made = []
+
+    def make(port, **params):
+        h = Harness(port, **params)
+        made.append(h)
+        return h
+
+    yield make
+    for h in made:
+        h.close()

@@ -649,8 +649,9 @@ class HostLink:
             return None
         pending = self._pending.get(event.seq)
         # An IDENTITY answers only an IDENTIFY; a STATUS names the request it answers
-        # (0x00: rejected before its TYPE could be trusted).
-        if pending is None or (event.type == IDENTITY) != (pending[0] == IDENTIFY) or (
+        # (0x00: rejected before its TYPE could be trusted; an IDENTIFY that a device of
+        # protocol version 1 does not know is answered by a STATUS too).
+        if pending is None or (event.type == IDENTITY and pending[0] != IDENTIFY) or (
                 event.type == STATUS and len(event.payload) > 2 and event.payload[2] not in (0, pending[0])):
             self.unmatched += 1
             return None

@@ -111,6 +111,8 @@ class MotorNode(LifecycleNode):
         self._last_cycle: float | None = None
         self._last_reenable = -math.inf
         self._missing_reported = 0
+        self._device_errors_reported = 0
+        self._last_device_error = ""
         self._sent_at: dict[int, Time] = {}  # SEQ -> when the request was written (256 at most)
         self._closed = False
         self.counters = dict(published=0, port_failures=0, reconnects=0, device_errors=0,
@@ -272,20 +274,24 @@ class MotorNode(LifecycleNode):
             self._rejected("device_reply", f"{self._link.last_invalid} (device fault; not published)")
         return replies
 
-    def _transact(self, kind: int, payload: bytes = b"") -> p.Status | p.Identity:
-        """Write a request and wait (at most serial.timeout) for its reply."""
-        seq = self._write(kind, payload)
-        deadline = time.monotonic() + self._timeout
-        while True:
-            for reply in self._read():
-                if reply.seq == seq:
-                    if isinstance(reply, p.Status) and reply.error & (p.ERR_BAD_CRC | p.ERR_BAD_LENGTH):
-                        raise LinkError(f"{p.TYPE_NAMES[kind]} arrived damaged "
-                                        f"({p.describe_errors(reply.error)})")
+    def _transact(self, kind: int, payload: bytes = b"", attempts: int = 3) -> p.Status | p.Identity:
+        """Write a request and wait (at most serial.timeout) for its reply; a request
+        lost or damaged on the line is sent again (these requests are idempotent), up
+        to `attempts` times in all, before the link counts as failed."""
+        for _ in range(attempts):
+            seq = self._write(kind, payload)
+            deadline = time.monotonic() + self._timeout
+            problem = f"no reply to {p.TYPE_NAMES[kind]} within {self._timeout:g} s"
+            reply = None
+            while reply is None and time.monotonic() <= deadline:
+                reply = next((r for r in self._read() if r.seq == seq), None)
+                if reply is None:
+                    time.sleep(0.0005)
+            if reply is not None:
+                if not (isinstance(reply, p.Status) and reply.error & (p.ERR_BAD_CRC | p.ERR_BAD_LENGTH)):
                     return reply
-            if time.monotonic() > deadline:
-                raise LinkError(f"no reply to {p.TYPE_NAMES[kind]} within {self._timeout:g} s")
-            time.sleep(0.0005)
+                problem = f"{p.TYPE_NAMES[kind]} arrived damaged ({p.describe_errors(reply.error)})"
+        raise LinkError(problem + (f" ({attempts} attempts)" if attempts > 1 else ""))
 
     def _fail(self, reason: str) -> None:
         """The one error path: close, report, and let _supervise reopen."""
@@ -345,6 +351,7 @@ class MotorNode(LifecycleNode):
             self.get_logger().warning("device watchdog tripped: stages stopped", throttle_duration_sec=2.0)
         if status.error & DEVICE_FAULTS:
             self.counters["device_errors"] += 1
+            self._last_device_error = p.describe_errors(status.error & DEVICE_FAULTS)
             self.get_logger().warning(f"device reports {p.describe_errors(status.error)}",
                                       throttle_duration_sec=2.0)
         if self._lc == "active" and not status.state & p.STATE_ENABLED \
@@ -407,10 +414,15 @@ class MotorNode(LifecycleNode):
                       commands=self._commands.accepted, command_timeouts=self._commands.timeouts,
                       **self.counters, **self._rejected.as_values())
         new_missing, self._missing_reported = link.missing - self._missing_reported, link.missing
+        errors = self.counters["device_errors"]
+        new_errors, self._device_errors_reported = errors - self._device_errors_reported, errors
         if self._fault is not None:
             self._diag.set(ERROR, self._diag.message, **values)
         elif new_missing and self._lc == "active":
             self._diag.set(WARN, f"{self._port}: {new_missing} STATUS replies missing", **values)
+        elif new_errors:
+            self._diag.set(WARN, f"{self._port}: the device reported {new_errors} faults "
+                           f"({self._last_device_error})", **values)
         elif self._status is not None and self._status.error & p.ERR_WATCHDOG:
             self._diag.set(WARN, f"{self._port}: device watchdog tripped, stages stopped", **values)
         elif self._lc == "active" and self._commands.stale and self._commands.accepted:

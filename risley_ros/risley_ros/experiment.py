@@ -94,6 +94,7 @@ class Listener:
         self.targets: dict[int, tuple[float, float, float]] = {}
         self.joints: dict[int, tuple[float, float]] = {}
         self.first_target_stamp: float | None = None
+        self.newest_target_stamp = -math.inf
         q = QoSProfile(depth=200)
         self.node.create_subscription(TrackerObservation, "/tracker/observation", self._obs, q)
         self.node.create_subscription(PointStamped, "/sim/target", self._target, q)
@@ -131,6 +132,7 @@ class Listener:
         if self.first_target_stamp is None:
             self.first_target_stamp = ns * 1e-9
         self.targets[ns] = (m.point.x, m.point.y, m.point.z)
+        self.newest_target_stamp = max(self.newest_target_stamp, ns * 1e-9)
 
     def _joints(self, m) -> None:
         if len(m.position) >= 2:
@@ -226,9 +228,21 @@ def execute(run: Run, config: Path, out: Path, echo: bool) -> dict:
             raise RuntimeError("the sim did not start within 30 s")
         # A first guess to know how long to listen; the start is measured afterwards.
         end = listener.first_target_stamp + run.start_delay + run.path.duration + 0.5
-        while listener.targets and max(listener.targets) * 1e-9 < end + 0.3:
+        # Wall-clock bounds too: a sim that hangs without exiting must not block this.
+        limit = (end - listener.first_target_stamp) + 60.0
+        deadline = time.monotonic() + limit
+        count, progress = len(listener.targets), time.monotonic()
+        while listener.newest_target_stamp < end + 0.3:
             if graph.failed():
                 raise RuntimeError(f"{graph.failed()[0].name} exited; see {run_dir / 'logs'}")
+            now = time.monotonic()
+            if len(listener.targets) != count:
+                count, progress = len(listener.targets), now
+            elif now - progress > 10.0:
+                raise RuntimeError(f"no /sim/target for {now - progress:.0f} s: the sim hangs; see "
+                                   f"{run_dir / 'logs'}")
+            if now > deadline:
+                raise RuntimeError(f"the run did not end within {limit:.0f} s; see {run_dir / 'logs'}")
             time.sleep(0.1)
     finally:
         graph.stop()

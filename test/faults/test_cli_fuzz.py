@@ -11,21 +11,14 @@ import shutil
 import subprocess
 import sys
 import time
-from pathlib import Path
 
 import pytest
 
+from conftest import CONFIG, ROOT, record_figure
 from risley_core import cli
 from risley_core.cli import COMMANDS, MAX_ANGLE, MAX_LENGTH, MAX_LINE_BYTES, _run_batch, load_config
 from risley_core.solve import METHODS
 
-try:  # test/faults/conftest.py may collect the figures of the fault tests
-    from conftest import record_figure
-except ImportError:
-    record_figure = None
-
-ROOT = Path(__file__).resolve().parents[2]
-CONFIG = ROOT / "config" / "risley.yaml"
 LINES = 2000
 
 
@@ -43,8 +36,7 @@ def strict_loads(text):
 
 def report(case, **figures):
     print(f"{case}: " + ", ".join(f"{k}={v}" for k, v in figures.items()))
-    if record_figure is not None:
-        record_figure(case, **figures)
+    record_figure(case, **figures)
 
 
 # -- the fuzzer ---------------------------------------------------------------------------
