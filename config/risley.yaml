@@ -50,9 +50,11 @@
       encoder_offset_deg: [0.0, 0.0] # (tracker) true angle = encoder + offset; from `risley calibrate`
       rate: 200.0                    # [Hz] control cycle and joint states (motor node)
       watchdog_timeout: 0.2          # [s] device stops the stages without setpoints
+      command_timeout: 0.25          # [s] stages decelerate to rest without fresh commands (sim, motor node)
       reconnect_period: 1.0          # [s] between attempts to reopen a lost port
     serial:
       port: /dev/ttyUSB0             # the stage controller (motor node)
+      device_id: ""                  # required IDENTITY device_id ("": any, then always the same unit)
       baudrate: 1000000
       timeout: 0.05                  # [s] for a STATUS reply
       max_missing_replies: 20

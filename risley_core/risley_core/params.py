@@ -12,7 +12,7 @@ import math
 from dataclasses import dataclass
 from typing import Any
 
-__all__ = ["ParameterError", "ParamSpec", "GEOMETRY_SPECS", "check_all", "INF"]
+__all__ = ["ParameterError", "ParamSpec", "GEOMETRY_SPECS", "COMMAND_TIMEOUT_SPEC", "check_all", "INF"]
 
 INF = math.inf
 
@@ -133,6 +133,12 @@ GEOMETRY_SPECS = (
     ParamSpec("camera.sensor_to_prism", 0.06, "distance dt from image sensor to surface 1", "m", 0.0, 10.0),
     ParamSpec("target.distance", 1.0, "distance D2 from surface 4 to the target plane", "m", 0.0, 1e6),
 )
+
+
+# The receiving end of /prisms/command (sim and motor node; risley_core.motion.CommandInput).
+COMMAND_TIMEOUT_SPEC = ParamSpec(
+    "motor.command_timeout", 0.25, "with no fresh /prisms/command for this long the stages decelerate "
+    "to rest; a command stamped longer ago is rejected (the tracker sends one per frame)", "s", 0.01, 60.0)
 
 
 def check_all(specs, values: dict[str, Any]) -> dict[str, Any]:

@@ -38,7 +38,7 @@ from sensor_msgs.msg import JointState
 
 from risley_core import protocol as p
 from risley_core.motion import AxisLimits, CommandInput
-from risley_core.params import ParameterError, ParamSpec
+from risley_core.params import COMMAND_TIMEOUT_SPEC, ParameterError, ParamSpec
 from risley_msgs.msg import PrismCommand
 from risley_ros.diagnostics import ERROR, OK, WARN, Diagnostics, Rejections
 from risley_ros.node_main import run
@@ -64,8 +64,7 @@ SPECS = (
               0.001, 1e7),
     ParamSpec("motor.watchdog_timeout", 0.2, "the device stops the stages when no setpoint came for "
               "this long (must be > 2 / motor.rate)", "s", 0.002, 10.0),
-    ParamSpec("motor.command_timeout", 0.5, "with no fresh /prisms/command for this long the stages "
-              "decelerate to rest (a command older than this is rejected)", "s", 0.01, 60.0),
+    COMMAND_TIMEOUT_SPEC,
     ParamSpec("motor.reconnect_period", 1.0, "period of attempts to reopen a lost port", "s", 0.05, 60.0),
     ParamSpec("autostart", True, "walk configure -> activate at start, so that `ros2 run` just works"),
 )

@@ -30,7 +30,7 @@ from sensor_msgs.msg import CameraInfo, Image, JointState
 
 from risley_core.geometry import perturbed_from_parameters
 from risley_core.motion import Axis, AxisLimits, CommandInput, quantize
-from risley_core.params import ParameterError, ParamSpec
+from risley_core.params import COMMAND_TIMEOUT_SPEC, ParameterError, ParamSpec
 from risley_core.render import Renderer, RenderSettings
 from risley_core.targets import MODES, TargetPath
 from risley_core.tracking import AngleHistory
@@ -66,8 +66,7 @@ SPECS = (
     ParamSpec("marker.diameter", 0.02, "diameter of the white marker on the target plane", "m", 1e-4, 1.0),
     ParamSpec("motor.max_velocity_deg", 150.0, "prism speed limit", "deg/s", 1e-3, 1e5),
     ParamSpec("motor.max_acceleration_deg", 3000.0, "prism acceleration limit", "deg/s^2", 1e-3, 1e7),
-    ParamSpec("motor.command_timeout", 0.5, "with no fresh /prisms/command for this long the stages "
-              "decelerate to rest", "s", 0.01, 60.0),
+    COMMAND_TIMEOUT_SPEC,
     ParamSpec("motor.encoder_counts", 65536, "encoder counts per turn", "", 16, 2**31 - 1),
     ParamSpec("motor.initial_angles_deg", [0.0, 0.0], "prism angles at start", "deg", -1e6, 1e6),
     ParamSpec("target.mode", "waypoints", "target motion", choices=MODES),

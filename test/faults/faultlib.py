@@ -56,13 +56,15 @@ class Faults:
 class FakeDevice:
     """risley_core.device.Device on a pty, in a thread, with `faults` applied to its
     replies.  `executed` lists the SETPOINTs the device took (to check that nothing
-    damaged was executed); `requests` counts the frames of each type it answered."""
+    damaged was executed); `requests` counts the frames of each type it answered;
+    `trace` samples the stages (time, positions, velocities) about every millisecond."""
 
     def __init__(self, link: str, device_id: str = "fake stage 0001", **device_args):
         self.link = link
         self.faults = Faults()
         self.device = Device(now=time.monotonic(), device_id=device_id, **device_args)
         self.executed: list[p.Setpoint] = []
+        self.trace: list[tuple[float, float, float, float, float]] = []  # t, positions, velocities
         self.requests: dict[int, int] = {}
         self.lock = threading.Lock()
         original = self.device._setpoint
@@ -124,6 +126,9 @@ class FakeDevice:
                         if out:
                             self._queue.append((now + self.faults.delay, out))
                 self.device.step(now)
+                a1, a2 = self.device.axes
+                self.trace.append((now, a1.position, a2.position, a1.velocity, a2.velocity))
+                del self.trace[:-50000]
                 due = [q for q in self._queue if q[0] <= now]
                 self._queue = [q for q in self._queue if q[0] > now]
             for _, out in due:
@@ -258,3 +263,62 @@ class Output:
                     return t
             time.sleep(0.01)
         return None
+
+
+class InProcess:
+    """Nodes in one process with a probe node on one executor, spun by the test."""
+
+    def __init__(self):
+        import rclpy
+        from rclpy.executors import SingleThreadedExecutor
+
+        self.context = rclpy.Context()
+        rclpy.init(context=self.context, domain_id=int(os.environ.get("ROS_DOMAIN_ID", "41")))
+        self.probe = rclpy.create_node("fault_probe", context=self.context)
+        self.executor = SingleThreadedExecutor(context=self.context)
+        self.executor.add_node(self.probe)
+        self.nodes: list = []
+
+    def add(self, cls, **params):
+        from rclpy.parameter import Parameter
+
+        overrides = [Parameter(k, value=v) for k, v in params.items()]
+        node = cls(context=self.context, parameter_overrides=overrides)
+        self.nodes.append(node)
+        self.executor.add_node(node)
+        return node
+
+    def spin_until(self, condition, timeout: float) -> bool:
+        end = time.monotonic() + timeout
+        while time.monotonic() < end:
+            self.executor.spin_once(timeout_sec=0.005)
+            if condition():
+                return True
+        return False
+
+    def spin_for(self, seconds: float) -> None:
+        self.spin_until(lambda: False, seconds)
+
+    def publisher(self, msg_type, topic: str, depth: int = 10):
+        pub = self.probe.create_publisher(msg_type, topic, depth)
+        assert self.spin_until(lambda: pub.get_subscription_count() > 0, 5.0), f"no subscriber on {topic}"
+        return pub
+
+    def collect(self, msg_type, topic: str, depth: int = 200) -> list:
+        """(monotonic time, message) of every message on `topic` from now on."""
+        got: list = []
+        self.probe.create_subscription(msg_type, topic, lambda m: got.append((time.monotonic(), m)), depth)
+        return got
+
+    def now(self):
+        return self.probe.get_clock().now()
+
+    def close(self) -> None:
+        for node in self.nodes:
+            close = getattr(node, "close", None)
+            if close is not None:
+                close()
+        self.executor.shutdown()
+        for node in [*self.nodes, self.probe]:
+            node.destroy_node()
+        self.context.try_shutdown()
