@@ -18,6 +18,9 @@ from risley_core.solve import Solver  # noqa: E402
 
 CONFIG = ROOT / "config" / "risley.yaml"
 os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+# scripts/test.sh gives each run a domain; a bare `pytest` gets one too, so the nodes
+# it starts and the probes that listen to them meet (and no other run's).
+os.environ.setdefault("ROS_DOMAIN_ID", str(os.getpid() % 100 + 1))
 
 
 @pytest.fixture(scope="session")

@@ -170,12 +170,12 @@ class TrackerNode(Node):
     def _watch_inputs(self) -> None:
         """Say on /diagnostics when an input stream has stopped."""
         now = time.monotonic()
-        for name, since in (("frames on /camera/image_raw", self._last_frame_at),
-                            ("joint states on /prisms/joint_states", self._last_joints_at)):
-            if now - since > 2.0:
-                self.diag.set(diagnostics.WARN, f"no {name} for {now - since:.0f} s: not tracking, "
-                              "the stages stop (motor.command_timeout)", **self._counts())
-                return
+        stale = [f"no {name} for {now - since:.0f} s" for name, since in (
+            ("frames on /camera/image_raw", self._last_frame_at),
+            ("joint states on /prisms/joint_states", self._last_joints_at)) if now - since > 2.0]
+        if stale:
+            self.diag.set(diagnostics.WARN, " and ".join(stale) + ": not tracking, the stages stop "
+                          "(motor.command_timeout)", **self._counts())
 
     def _counts(self) -> dict:
         return dict(frames=self.frames, dropped=self.dropped, **self.rejected.as_values())

@@ -1,0 +1,196 @@
+"""Floods and oversized input at node processes: memory stays bounded, frames are
+dropped (not queued), and a stream of bad input is logged at a bounded rate.
+
+Each case records its figures (conftest.record_figure)."""
+
+import math
+import os
+import signal
+import statistics
+import subprocess
+import time
+
+import numpy as np
+import pytest
+from diagnostic_msgs.msg import DiagnosticArray
+from faultlib import FakeDevice, InProcess, Output, rss_mb
+from sensor_msgs.msg import Image, JointState
+
+from conftest import CONFIG, ROOT, record_figure
+from risley_core.render import Renderer
+from risley_msgs.msg import PrismCommand, TrackerObservation
+from risley_ros.images import numpy_to_image
+from risley_ros.topics import joint_state
+
+INSTALL = ROOT / "install"
+
+
+def start(package, executable, *args):
+    env = dict(os.environ, PYTHONUNBUFFERED="1")
+    proc = subprocess.Popen([str(INSTALL / package / "lib" / package / executable), "--ros-args",
+                             "--params-file", str(CONFIG), *args],
+                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, env=env)
+    return proc, Output(proc)
+
+
+def finish(proc, timeout=10.0):
+    if proc.poll() is None:
+        proc.send_signal(signal.SIGINT)
+        try:
+            proc.wait(timeout)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait(5)
+    return proc.returncode
+
+
+@pytest.fixture
+def graph():
+    g = InProcess()
+    yield g
+    g.close()
+
+
+def diagnostic_values(graph, name):
+    """Latest /diagnostics values of node `name`, as a dict (kept up to date)."""
+    latest: dict = {}
+
+    def take(msg):
+        for status in msg.status:
+            if status.name == name:
+                latest.clear()
+                latest.update({kv.key: kv.value for kv in status.values}, message=status.message)
+
+    graph.probe.create_subscription(DiagnosticArray, "/diagnostics", take, 50)
+    return latest
+
+
+def test_huge_images_leave_no_memory_behind(graph):
+    proc, out = start("risley_tracker_node", "tracker_node")
+    try:
+        values = diagnostic_values(graph, "tracker")
+        pub = graph.publisher(Image, "/camera/image_raw", 2)
+        graph.spin_for(1.0)
+        before = rss_mb(proc.pid)
+        big = Image(height=10000, width=10000, encoding="mono8", step=10000, data=bytes(100_000_000))
+        for _ in range(3):
+            big.header.stamp = graph.now().to_msg()
+            pub.publish(big)
+            graph.spin_for(1.0)
+        assert graph.spin_until(lambda: values.get("rejected_frame") == "3", 5.0), values
+        after = rss_mb(proc.pid)
+        alive = proc.poll() is None
+    finally:
+        code = finish(proc)
+    record_figure("tracker_huge_images", images=3, rejected=3, rss_before_mb=before, rss_after_mb=after,
+                  growth_mb=after - before)
+    assert alive and code == 0, out.text()
+    assert after - before < 30.0  # a 100 MB buffer kept would show; it was 96 MB before the fix
+
+
+def test_bad_input_streams_are_logged_at_a_bounded_rate(graph, tmp_path):
+    """Before: the sim logged every rejected command (49 lines/s at 50 Hz), the tracker
+    every failing frame, the camera node every corrupt file (28 lines/s)."""
+    corrupt = tmp_path / "corrupt"
+    corrupt.mkdir()
+    for i in range(5):
+        (corrupt / f"{i:03d}.png").write_bytes(b"not a png" * (i + 1))
+    procs = {"sim": start("risley_sim_node", "sim_node"),
+             "tracker": start("risley_tracker_node", "tracker_node"),
+             "camera": start("risley_camera_node", "camera_node", "-p", f"camera.source:={corrupt}",
+                             "-p", "camera.loop:=true", "-p", "camera.rate:=30.0",
+                             "-r", "__node:=camera_corrupt", "-r", "camera/image_raw:=/corrupt/image_raw")}
+    try:
+        commands = graph.publisher(PrismCommand, "/prisms/command")
+        images = graph.publisher(Image, "/camera/image_raw", 2)
+        graph.spin_for(1.0)
+        seconds = 4.0
+        t0 = time.monotonic()
+        small = numpy_to_image(np.zeros((10, 10), np.uint8), "mono8")
+        bad = PrismCommand()
+        bad.prism1_angle = math.nan
+        sent = 0
+        while time.monotonic() - t0 < seconds:
+            bad.header.stamp = small.header.stamp = graph.now().to_msg()
+            commands.publish(bad)
+            images.publish(small)
+            sent += 1
+            graph.spin_for(0.02)  # 50 Hz
+        graph.spin_for(0.3)
+        lines = {name: out.count("skipped a", since=t0) for name, (_, out) in procs.items()}
+        alive = all(proc.poll() is None for proc, _ in procs.values())
+    finally:
+        for proc, _ in procs.values():
+            finish(proc)
+    record_figure("log_rate_under_bad_input", seconds=seconds, messages_per_node=sent,
+                  sim_lines=lines["sim"], tracker_lines=lines["tracker"], camera_lines=lines["camera"])
+    assert alive
+    # One line at the first, then at most one per 2 s per kind.
+    assert all(1 <= n <= seconds / 2.0 + 2 for n in lines.values()), lines
+
+
+def test_image_flood_is_dropped_not_queued(graph, system, solver):
+    """200 Hz of full frames (with joint states) at a tracker built for 30 Hz: it takes
+    the newest frame, drops the rest, and stays on time and in memory."""
+    proc, out = start("risley_tracker_node", "tracker_node")
+    try:
+        values = diagnostic_values(graph, "tracker")
+        obs = graph.collect(TrackerObservation, "/tracker/observation")
+        images = graph.publisher(Image, "/camera/image_raw", 2)
+        joints = graph.publisher(JointState, "/prisms/joint_states")
+        s = solver.solve((0.1, 0.02, system.target_plane_z))
+        frame = Renderer(system).render(s.theta1, s.theta2, (0.1, 0.02))
+        graph.spin_for(1.0)
+        before = rss_mb(proc.pid)
+        seconds, sent = 5.0, 0
+        t0 = time.monotonic()
+        while time.monotonic() - t0 < seconds:
+            stamp = graph.now().to_msg()
+            joints.publish(joint_state(stamp, [s.theta1, s.theta2], [0.0, 0.0]))
+            images.publish(numpy_to_image(frame, "mono8", stamp, "camera"))
+            sent += 1
+            graph.spin_for(max(0.0, t0 + sent / 200.0 - time.monotonic()))
+        graph.spin_for(1.5)
+        after = rss_mb(proc.pid)
+        alive = proc.poll() is None
+    finally:
+        code = finish(proc)
+    latencies = sorted(m.latency for _, m in obs)
+    processed = len(latencies)
+    p95 = latencies[int(0.95 * (processed - 1))] if latencies else math.nan
+    record_figure("tracker_image_flood_200hz", sent=sent, processed=processed,
+                  dropped=values.get("dropped"), latency_p50_ms=1e3 * statistics.median(latencies),
+                  latency_p95_ms=1e3 * p95, rss_growth_mb=after - before)
+    assert alive and code == 0, out.text()
+    assert processed > 50 and int(values["dropped"]) > 0
+    assert p95 < 0.25 and after - before < 50.0
+
+
+def test_command_flood_leaves_the_control_cycle_on_time(tmp_path, harness):
+    device = FakeDevice(str(tmp_path / "stage"))
+    try:
+        h = harness(device.link, **{"motor.max_velocity_deg": 100.0, "motor.max_acceleration_deg": 2000.0})
+        assert h.spin_until(lambda: len(h.states) >= 20, 10.0)
+        flood = PrismCommand()
+        count = [0]
+
+        def publish():
+            flood.header.stamp = h.node.get_clock().now().to_msg()
+            flood.prism1_angle, flood.prism2_angle = 0.2, -0.2
+            h.commands.publish(flood)
+            count[0] += 1
+
+        h.probe.create_timer(0.0005, publish)  # as fast as the executor allows, 2 kHz asked
+        t0 = time.monotonic()
+        h.spin_for(3.0)
+        t1 = time.monotonic()
+        states = [t for t, _ in h.states if t0 + 0.5 <= t <= t1]
+        rate = (len(states) - 1) / (states[-1] - states[0])
+        watchdog = h.node.counters["watchdog_replies"]
+        record_figure("motor_node_command_flood", commands_per_s=count[0] / (t1 - t0),
+                      joint_state_rate_hz=rate, watchdog_trips=watchdog,
+                      commands_taken=h.node._commands.accepted)
+        assert count[0] / (t1 - t0) > 500 and rate > 150 and watchdog == 0
+        assert h.last().position == pytest.approx([0.2, -0.2], abs=1e-3)
+    finally:
+        device.close()
