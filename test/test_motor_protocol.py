@@ -367,3 +367,79 @@ def test_setpoint_shaper_streams_inside_the_limits():
     assert sps[-1].position2 == pytest.approx(-3.0, abs=1e-6)
     shaper.reset((0.0, 0.0), (100.0, -100.0))
     assert shaper.axes[0].velocity == VMAX and shaper.axes[1].velocity == -VMAX
+
+
+# -- the docstring is the firmware writer's spec: its examples and tables must hold --------
+
+def test_docstring_example_frames_are_what_the_encoders_write():
+    import re
+
+    doc = p.__doc__
+    examples = doc[doc.index("Examples (checked"):doc.index("Exchange:")]
+    found = {name: re.search(rf"{name}\s+with SEQ (\d+)[^`]*``([0-9a-f ]+)``", examples)
+             for name in ("PING", "ENABLE", "IDENTIFY")}
+    encoders = {"PING": p.encode_ping, "ENABLE": p.encode_enable, "IDENTIFY": p.encode_identify}
+    for name, m in found.items():
+        assert m, f"no {name} example in the docstring"
+        assert encoders[name](int(m.group(1))).hex(" ") == m.group(2).strip()
+    setpoint = re.search(r"SETPOINT with SEQ 2.*?``([0-9a-f ]+)``, then the\s+four doubles"
+                         r"\s+``([0-9a-f ]+)``,\s+then ``([0-9a-f ]+)``", examples, re.S)
+    assert setpoint, "no SETPOINT example"
+    written = p.encode_setpoint(2, p.Setpoint(1.0, 0.5, -1.0, 0.0)).hex()
+    assert written == "".join(g.replace(" ", "") for g in setpoint.groups())
+
+
+def test_docstring_tables_give_the_payload_sizes_and_the_protocol_version():
+    import re
+
+    doc = p.__doc__
+    for name, kind in (("STATUS", p.STATUS), ("IDENTITY", p.IDENTITY)):
+        assert re.search(rf"{name} payload \({p.PAYLOAD_SIZE[kind]} bytes\)", doc)
+    for name, kind in p.TYPE_NAMES.items():
+        row = re.search(rf"^0x{name:02X}\s+{kind}\s+(\d+)\s", doc, re.M)
+        assert row and int(row.group(1)) == p.PAYLOAD_SIZE[name], kind
+    assert f"protocol version {p.PROTOCOL_VERSION}" in doc and "8N1" in doc and "within 5 ms" in doc
+
+
+def test_identity_round_trip_and_refusals():
+    ident = p.Identity(9, p.PROTOCOL_VERSION, 4096, 2.5, 50.0, "acme RS-2 SN00417")
+    back = p.decode_identity(p.decode_frame(p.encode_identity(ident)))
+    assert back == ident
+    with pytest.raises(p.ProtocolError, match="printable ASCII"):
+        p.encode_identity(p.Identity(0, 2, 1, 1.0, 1.0, "x" * 33))
+    with pytest.raises(p.ProtocolError, match="must be > 0"):
+        p.encode_identity(p.Identity(0, 2, 1, 0.0, 1.0, "ok"))
+    raw = p.decode_frame(p.encode_identity(ident))
+    bad = p.Frame(p.IDENTITY, 9, raw.payload[:24] + b"\xff" + raw.payload[25:])
+    with pytest.raises(p.ProtocolError, match="not ASCII"):
+        p.decode_identity(bad)
+
+
+def test_device_answers_identify_with_its_identity():
+    dev = Device(VMAX, AMAX, counts_per_turn=1000, device_id="emulated unit 7")
+    ident = p.decode_identity(p.decode_frame(dev.handle(p.encode_identify(5), 0.0)))
+    assert (ident.seq, ident.protocol_version, ident.counts_per_turn, ident.device_id) == \
+        (5, p.PROTOCOL_VERSION, 1000, "emulated unit 7")
+    assert ident.max_velocity == VMAX and ident.max_acceleration == AMAX
+    assert not dev.enabled and not dev.configured  # nothing else changes
+
+
+def test_host_link_takes_no_implausible_status_and_counts_it_missing():
+    dev = Device()
+    link = p.HostLink(reply_timeout=0.05)
+    req = link.request(p.READ_STATUS, b"", 0.0)
+    good = dev.status(seq=req[4], request=p.READ_STATUS)
+    for bad in (math.nan, math.inf, 1e300):
+        st = p.Status(**{**good.__dict__, "position1": bad})
+        assert link.receive(p.encode_status(st), 0.0) == []
+        req = link.request(p.READ_STATUS, b"", 0.0)
+        good = dev.status(seq=req[4], request=p.READ_STATUS)
+    assert link.invalid == 3 and link.consecutive_missing == 3 and "position1" in link.last_invalid
+    assert link.receive(p.encode_status(good), 0.0) == [good]
+    assert link.consecutive_missing == 0
+    # An IDENTITY answers an IDENTIFY only; a STATUS may answer one (protocol 1 devices).
+    ping = link.request(p.PING, b"", 0.0)
+    assert link.receive(dev.handle(p.encode_identify(ping[4]), 0.0), 0.0) == []
+    ident = link.request(p.IDENTIFY, b"", 0.0)
+    old = p.encode_status(dev.status(seq=ident[4], request=p.IDENTIFY, error=p.ERR_UNKNOWN_TYPE))
+    assert [r.error for r in link.receive(old, 0.0)] == [p.ERR_UNKNOWN_TYPE]
