@@ -57,6 +57,9 @@ REALISTIC_ERRORS = {
     "errors.detection_noise": 0.1,  # px per frame
 }
 
+# A run whose sim publishes no /sim/target for this long has hung: it is stopped.
+STALL_TIMEOUT = 10.0  # [s]
+
 PAPER_STATIC_RMSE = 4.0058
 PAPER_DYNAMIC_RMSE = 8.487
 
@@ -238,7 +241,7 @@ def execute(run: Run, config: Path, out: Path, echo: bool) -> dict:
             now = time.monotonic()
             if len(listener.targets) != count:
                 count, progress = len(listener.targets), now
-            elif now - progress > 10.0:
+            elif now - progress > STALL_TIMEOUT:
                 raise RuntimeError(f"no /sim/target for {now - progress:.0f} s: the sim hangs; see "
                                    f"{run_dir / 'logs'}")
             if now > deadline:
