@@ -38,3 +38,21 @@ def test_shared_keys_mean_the_same_in_every_node():
                  if any(s.name == key for s in specs)]
         defaults = {next(s for s in specs if s.name == key).default for specs in found}
         assert len(found) >= 2 and len(defaults) == 1, key
+
+
+def test_parameter_files_are_typed_as_rcl_types_them(tmp_path):
+    """The `risley` command reads a parameter file as the nodes get it (rcl's typing,
+    not PyYAML's YAML 1.1): 1e-9 is a double, y a boolean, 0x10 an integer, quoted
+    text a string, and a malformed date no error."""
+    from risley_core.config import load_parameters
+    from risley_core.paramfile import rcl_scalar
+
+    assert rcl_scalar("1e-9") == 1e-9 and rcl_scalar("y") is True and rcl_scalar("0x10") == 16
+    assert rcl_scalar("2024-13-01") == "2024-13-01" and rcl_scalar("1e999") == "1e999"
+    assert rcl_scalar("010") == 8 and rcl_scalar("-.inf") == float("-inf")
+    f = tmp_path / "p.yaml"
+    f.write_text('/**:\n  ros__parameters:\n    solver:\n      tolerance: 1e-9\n'
+                 '    a: "1e-9"\n    b: [1, 2.5e3]\n    c: off\n')
+    params = load_parameters(f)
+    assert params["solver.tolerance"] == 1e-9 and params["a"] == "1e-9"
+    assert params["b"] == [1, 2500.0] and params["c"] is False

@@ -15,6 +15,7 @@ from typing import Any
 import yaml
 
 from .geometry import Camera, GeometryError, PrismPair, System
+from .paramfile import load_rcl_yaml
 
 __all__ = ["ConfigError", "default_config_path", "load_parameters", "system_from_parameters",
            "load_system", "GEOMETRY_KEYS", "parameter_document", "dump_parameter_document",
@@ -64,9 +65,11 @@ def load_parameters(path: str | os.PathLike, node_name: str | None = None) -> di
     """
     path = Path(path)
     try:
-        document = yaml.safe_load(path.read_text())
+        document = load_rcl_yaml(path.read_text())  # values typed as the nodes get them
     except OSError as exc:
         raise ConfigError(f"cannot read parameter file {path}: {exc.strerror}") from exc
+    except UnicodeDecodeError as exc:
+        raise ConfigError(f"parameter file {path} is not UTF-8 text: {exc}") from exc
     except yaml.YAMLError as exc:
         raise ConfigError(f"parameter file {path} is not valid YAML: {exc}") from exc
     if not isinstance(document, dict):

@@ -164,10 +164,12 @@ def _first_section(path: str) -> dict:
     """The nested ros__parameters of a file's `/**` section ({} if none)."""
     import yaml
 
+    from risley_core.paramfile import load_rcl_yaml
+
     try:
-        doc = yaml.safe_load(Path(path).read_text()) or {}
+        doc = load_rcl_yaml(Path(path).read_text()) or {}
         return doc.get("/**", {}).get("ros__parameters", {}) or {}
-    except (OSError, yaml.YAMLError, AttributeError):
+    except (OSError, ValueError, yaml.YAMLError, AttributeError):
         return {}
 
 

@@ -19,6 +19,7 @@ import rclpy
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.signals import SignalHandlerOptions
 
+from risley_core.paramfile import load_rcl_yaml
 from risley_core.params import ParameterError
 from risley_ros.params import set_startup_arguments
 
@@ -50,10 +51,13 @@ def _unreadable_parameter_file(args: list[str]) -> str | None:
             continue
         path = args[i + 1]
         try:
-            with open(path) as f:
-                doc = yaml.safe_load(f)
+            # Typed as rcl types it: PyYAML's own typing fails on values rcl reads
+            # as strings (2024-13-01 is an impossible date to PyYAML).
+            doc = load_rcl_yaml(Path(path).read_text())
         except OSError as exc:
             return f"parameter file {path}: {exc.strerror}"
+        except UnicodeDecodeError as exc:
+            return f"parameter file {path} is not UTF-8 text: {exc}"
         except yaml.YAMLError as exc:
             return f"parameter file {path} is not valid YAML: {exc}".replace("\n", " ")
         if not isinstance(doc, dict):

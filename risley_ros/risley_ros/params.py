@@ -9,7 +9,8 @@ parameter's name and what is allowed (`ParameterError`, a FATAL line from
 rcl merges the values it reads for one name from parameter files and `-p` into one
 record, and when their types differ rclpy reads only one of them (a `-p
 sim.camera_rate:=abc` after a file holding 30.0 arrives as 30.0).  So the start-up
-arguments are checked too, each value as written (`check_startup_arguments`).
+arguments are checked too, each value as written (`check_startup_arguments`), typed
+as rcl types it (`load_rcl_yaml`).
 """
 
 from __future__ import annotations
@@ -26,6 +27,7 @@ from rclpy.node import Node
 
 from risley_core.config import ConfigError, system_from_parameters
 from risley_core.geometry import System
+from risley_core.paramfile import load_rcl_yaml
 from risley_core.params import GEOMETRY_SPECS, ParameterError, ParamSpec
 
 _BIG = 1e300  # FloatingPointRange needs finite bounds
@@ -135,15 +137,15 @@ def startup_values(args: list[str], fqn: str) -> list[tuple[str, str, Any]]:
 def _yaml_value(text: str) -> Any:
     """A `-p` value as rcl reads it: YAML ('15' an integer, 'abc' a string)."""
     try:
-        return yaml.safe_load(text)
+        return load_rcl_yaml(text)
     except yaml.YAMLError:
         return text
 
 
 def _file_values(path: str, fqn: str) -> list[tuple[str, str, Any]]:
     try:
-        doc = yaml.safe_load(Path(path).read_text())
-    except (OSError, yaml.YAMLError):
+        doc = load_rcl_yaml(Path(path).read_text())
+    except (OSError, ValueError, yaml.YAMLError):  # ValueError: not UTF-8 text
         return []  # rcl reports an unreadable file itself, at rclpy.init
     out = []
     for pattern, section in (doc or {}).items() if isinstance(doc, dict) else ():

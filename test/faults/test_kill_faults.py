@@ -94,13 +94,18 @@ def child(graph, name):
     return next(c for c in graph.children if c.name == name)
 
 
-def rest_after(probe, t0):
-    """(time after t0 at which the stages came to rest for good, travel after t0 [rad])."""
-    after = [(t, m) for t, m in list(probe.states) if t >= t0]
-    moving = [t for t, m in after if max(abs(v) for v in m.velocity) > 1e-3]
-    start = after[0][1].position
-    travel = max(max(abs(m.position[i] - start[i]) for i in range(2)) for _, m in after)
-    return (moving[-1] - t0 if moving else 0.0), travel
+def rest_after(probe, killed_at):
+    """(time after `killed_at` [s, wall clock = ROS time] at which the stages came to
+    rest for good, travel after it [rad], speed at it [rad/s]), from the joint states'
+    own stamps: the probe may receive them late on a busy machine."""
+    def stamp(m):
+        return m.header.stamp.sec + m.header.stamp.nanosec * 1e-9
+
+    after = [m for _, m in list(probe.states) if stamp(m) >= killed_at]
+    moving = [stamp(m) for m in after if max(abs(v) for v in m.velocity) > 1e-3]
+    start = after[0].position
+    travel = max(max(abs(m.position[i] - start[i]) for i in range(2)) for m in after)
+    return (moving[-1] - killed_at if moving else 0.0), travel, max(abs(v) for v in after[0].velocity)
 
 
 def jump_overlay(tmp_path, system: System, solver, extra=None):
@@ -120,15 +125,16 @@ def test_kill_tracker_mid_move_the_motor_node_stops_the_stages(tmp_path, probe, 
     overlay = jump_overlay(tmp_path, system, solver)
     with Graph("sim-motor", [str(CONFIG), str(overlay)], echo=False, log_dir=str(tmp_path / "logs")) as graph:
         assert probe.wait(lambda: probe.speed() > 0.8 * VMAX, 30.0), "the stages never moved fast"
-        t_kill = time.monotonic()
+        t_kill, killed_at = time.monotonic(), time.time()
         os.kill(child(graph, "tracker_node").process.pid, signal.SIGKILL)
         assert probe.wait(lambda: time.monotonic() - t_kill > 2.0 and probe.speed() < 1e-3, 5.0)
-        rest, travel = rest_after(probe, t_kill)
+        rest, travel, speed = rest_after(probe, killed_at)
         warned = probe.wait(lambda: any("no fresh /prisms/command" in s.message for s in
                                         probe.status("motor_node", DiagnosticStatus.WARN, t_kill)), 3.0)
         alive = [c.name for c in graph.children if c.process.poll() is None]
-    record_figure("kill_tracker_mid_move", time_to_rest_s=rest, travel_after_kill_rad=travel,
-                  survivors=len(alive))
+    record_figure("kill_tracker_mid_move", speed_at_kill=speed, time_to_rest_s=rest,
+                  travel_after_kill_rad=travel, survivors=len(alive))
+    assert speed > 0.5 * VMAX  # it was killed mid-move
     # The last command came at most a frame (and its latency) before the kill; then the
     # command timeout, braking, and a joint-state period.
     assert rest < COMMAND_TIMEOUT + 0.1 + VMAX / AMAX + 0.1
@@ -192,15 +198,16 @@ def test_kill_camera_in_the_hardware_graph_stops_the_stages(tmp_path, probe, sys
         with Graph("hardware", [str(CONFIG), str(overlay)], echo=False,
                    log_dir=str(tmp_path / "logs")) as graph:
             assert probe.wait(lambda: probe.speed() > 0.1, 30.0), "the stages never moved"
-            t_kill = time.monotonic()
+            t_kill, killed_at = time.monotonic(), time.time()
             os.kill(child(graph, "camera_node").process.pid, signal.SIGKILL)
             assert probe.wait(lambda: time.monotonic() - t_kill > 1.5 and probe.speed() < 1e-3, 5.0)
-            rest, travel = rest_after(probe, t_kill)
+            rest, travel, speed = rest_after(probe, killed_at)
             assert probe.wait(lambda: any("no frames" in s.message for s in
                                           probe.status("tracker", DiagnosticStatus.WARN, t_kill)), 5.0)
             alive = [c.name for c in graph.children if c.process.poll() is None]
     finally:
         stop(emu)
-    record_figure("kill_camera", time_to_rest_s=rest, travel_after_kill_rad=travel, survivors=len(alive))
+    record_figure("kill_camera", speed_at_kill=speed, time_to_rest_s=rest, travel_after_kill_rad=travel,
+                  survivors=len(alive))
     assert rest < COMMAND_TIMEOUT + 0.2 + VMAX / AMAX + 0.1
     assert set(alive) == {"motor_node", "tracker_node"}

@@ -8,6 +8,7 @@ import os
 import signal
 import statistics
 import subprocess
+import threading
 import time
 
 import numpy as np
@@ -166,31 +167,38 @@ def test_image_flood_is_dropped_not_queued(graph, system, solver):
     assert p95 < 0.25 and after - before < 50.0
 
 
-def test_command_flood_leaves_the_control_cycle_on_time(tmp_path, harness):
+def test_command_flood_leaves_the_control_cycle_on_time(tmp_path, graph):
+    """Commands at about 2 kHz into a motor node process (commands keep-last 1, taken
+    best effort): its 200 Hz cycle keeps its rate and the device watchdog never trips."""
     device = FakeDevice(str(tmp_path / "stage"))
+    proc, out = start("risley_motor_node", "motor_node", "-p", f"serial.port:={device.link}")
     try:
-        h = harness(device.link, **{"motor.max_velocity_deg": 100.0, "motor.max_acceleration_deg": 2000.0})
-        assert h.spin_until(lambda: len(h.states) >= 20, 10.0)
+        values = diagnostic_values(graph, "motor_node")
+        states = graph.collect(JointState, "/prisms/joint_states", 1000)
+        pub = graph.publisher(PrismCommand, "/prisms/command", 1)
+        assert graph.spin_until(lambda: len(states) > 50, 15.0), out.text()
         flood = PrismCommand()
-        count = [0]
-
-        def publish():
-            flood.header.stamp = h.node.get_clock().now().to_msg()
-            flood.prism1_angle, flood.prism2_angle = 0.2, -0.2
-            h.commands.publish(flood)
-            count[0] += 1
-
-        h.probe.create_timer(0.0005, publish)  # as fast as the executor allows, 2 kHz asked
-        t0 = time.monotonic()
-        h.spin_for(3.0)
-        t1 = time.monotonic()
-        states = [t for t, _ in h.states if t0 + 0.5 <= t <= t1]
-        rate = (len(states) - 1) / (states[-1] - states[0])
-        watchdog = h.node.counters["watchdog_replies"]
-        record_figure("motor_node_command_flood", commands_per_s=count[0] / (t1 - t0),
-                      joint_state_rate_hz=rate, watchdog_trips=watchdog,
-                      commands_taken=h.node._commands.accepted)
-        assert count[0] / (t1 - t0) > 500 and rate > 150 and watchdog == 0
-        assert h.last().position == pytest.approx([0.2, -0.2], abs=1e-3)
+        flood.prism1_angle, flood.prism2_angle = 0.2, -0.2
+        sent, seconds = 0, 3.0
+        spinner = threading.Thread(target=graph.spin_for, args=(seconds + 0.5,))
+        spinner.start()  # the probe listens while this thread floods
+        t0 = time.time()
+        while time.time() - t0 < seconds:
+            flood.header.stamp = graph.now().to_msg()
+            pub.publish(flood)
+            sent += 1
+            time.sleep(0.0003)
+        spinner.join()
+        stamps = [m.header.stamp.sec + 1e-9 * m.header.stamp.nanosec for _, m in states]
+        during = [t for t in stamps if t0 + 0.5 <= t <= t0 + seconds]
+        rate = (len(during) - 1) / (during[-1] - during[0])
+        alive = proc.poll() is None
     finally:
+        code = finish(proc)
         device.close()
+    watchdog = int(values.get("watchdog_replies", "-1"))
+    record_figure("motor_node_command_flood", commands_per_s=sent / seconds, joint_state_rate_hz=rate,
+                  watchdog_trips=watchdog, commands_taken=values.get("commands"))
+    assert alive and code == 0, out.text()
+    assert sent / seconds > 500 and rate > 150 and watchdog == 0
+    assert states[-1][1].position == pytest.approx([0.2, -0.2], abs=1e-3)
