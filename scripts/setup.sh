@@ -61,9 +61,6 @@ cat > "$root/env.sh" <<ENV
 # Loopback only: no DDS discovery traffic may leave this machine.
 export ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST
 export RMW_IMPLEMENTATION=\${RMW_IMPLEMENTATION:-rmw_fastrtps_cpp}
-# The project's Fast DDS profile (config/fastdds.xml), unless one of your own is set.
-export FASTRTPS_DEFAULT_PROFILES_FILE=\${FASTRTPS_DEFAULT_PROFILES_FILE:-$root/config/fastdds.xml}
-export RMW_FASTRTPS_USE_QOS_FROM_XML=\${RMW_FASTRTPS_USE_QOS_FROM_XML:-1}
 source "$venv/bin/activate"
 export CMAKE_PREFIX_PATH="$venv\${CMAKE_PREFIX_PATH:+:\$CMAKE_PREFIX_PATH}"
 export AMENT_PREFIX_PATH="$venv\${AMENT_PREFIX_PATH:+:\$AMENT_PREFIX_PATH}"

@@ -8,7 +8,6 @@ invalidate the context under a running callback instead.
 
 from __future__ import annotations
 
-import os
 import signal
 import sys
 import threading
@@ -22,23 +21,6 @@ from rclpy.signals import SignalHandlerOptions
 from risley_core.paramfile import load_rcl_yaml
 from risley_core.params import ParameterError
 from risley_ros.params import set_startup_arguments
-
-
-def use_project_middleware_settings() -> None:
-    """Load the project's Fast DDS profile (config/fastdds.xml: sample buffers freed
-    once taken) unless the user named a profile file of their own.  Must run before
-    the first DDS participant of the process exists."""
-    if os.environ.get("FASTRTPS_DEFAULT_PROFILES_FILE") or os.environ.get("FASTDDS_DEFAULT_PROFILES_FILE"):
-        return
-    try:
-        from ament_index_python.packages import PackageNotFoundError, get_package_share_directory
-
-        path = Path(get_package_share_directory("risley_ros")) / "config" / "fastdds.xml"
-    except (ImportError, PackageNotFoundError):
-        return
-    if path.is_file():
-        os.environ["FASTRTPS_DEFAULT_PROFILES_FILE"] = str(path)
-        os.environ.setdefault("RMW_FASTRTPS_USE_QOS_FROM_XML", "1")
 
 
 def _unreadable_parameter_file(args: list[str]) -> str | None:
@@ -76,7 +58,6 @@ def run(make_node: Callable[[], object], args=None) -> int:
     if problem:
         print(f"[FATAL] {problem}", file=sys.stderr)
         return 2
-    use_project_middleware_settings()
     try:
         rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     except Exception as exc:  # noqa: BLE001 - rcl's own reason, without a traceback

@@ -26,8 +26,8 @@ from risley_ros.topics import joint_state
 INSTALL = ROOT / "install"
 
 
-def start(package, executable, *args):
-    env = dict(os.environ, PYTHONUNBUFFERED="1")
+def start(package, executable, *args, env=None):
+    env = dict(os.environ, PYTHONUNBUFFERED="1", **(env or {}))
     proc = subprocess.Popen([str(INSTALL / package / "lib" / package / executable), "--ros-args",
                              "--params-file", str(CONFIG), *args],
                             stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, env=env)
@@ -66,27 +66,37 @@ def diagnostic_values(graph, name):
     return latest
 
 
-def test_huge_images_leave_no_memory_behind(graph):
-    proc, out = start("risley_tracker_node", "tracker_node")
+FREE_BUFFERS = {"FASTRTPS_DEFAULT_PROFILES_FILE": str(ROOT / "config" / "fastdds_free_buffers.xml"),
+                "RMW_FASTRTPS_USE_QOS_FROM_XML": "1"}
+
+
+@pytest.mark.parametrize("profile", ["rmw_default", "free_buffers"])
+def test_huge_images_are_rejected_and_memory_stays_bounded(graph, profile):
+    """Three 10000 x 10000 images: rejected, the tracker lives.  With rmw's memory
+    policy DDS keeps a buffer of the largest sample (one, not one per image); with
+    config/fastdds_free_buffers.xml it keeps none."""
+    env = FREE_BUFFERS if profile == "free_buffers" else {}
+    proc, out = start("risley_tracker_node", "tracker_node", env=env)
     try:
         values = diagnostic_values(graph, "tracker")
         pub = graph.publisher(Image, "/camera/image_raw", 2)
         graph.spin_for(1.0)
-        before = rss_mb(proc.pid)
+        rss = [rss_mb(proc.pid)]
         big = Image(height=10000, width=10000, encoding="mono8", step=10000, data=bytes(100_000_000))
-        for _ in range(3):
+        for i in range(3):
             big.header.stamp = graph.now().to_msg()
             pub.publish(big)
-            graph.spin_for(1.0)
-        assert graph.spin_until(lambda: values.get("rejected_frame") == "3", 5.0), values
-        after = rss_mb(proc.pid)
+            assert graph.spin_until(lambda n=i + 1: values.get("rejected_frame") == str(n), 5.0), values
+            graph.spin_for(0.5)
+            rss.append(rss_mb(proc.pid))
         alive = proc.poll() is None
     finally:
         code = finish(proc)
-    record_figure("tracker_huge_images", images=3, rejected=3, rss_before_mb=before, rss_after_mb=after,
-                  growth_mb=after - before)
+    record_figure(f"tracker_huge_images_{profile}", images=3, rejected=3, rss_before_mb=rss[0],
+                  growth_after_first_mb=rss[1] - rss[0], growth_after_third_mb=rss[3] - rss[0])
     assert alive and code == 0, out.text()
-    assert after - before < 30.0  # a 100 MB buffer kept would show; it was 96 MB before the fix
+    assert rss[3] - rss[1] < 10.0  # nothing accumulates
+    assert rss[3] - rss[0] < (30.0 if profile == "free_buffers" else 110.0)  # at most one 100 MB buffer
 
 
 def test_bad_input_streams_are_logged_at_a_bounded_rate(graph, tmp_path):
