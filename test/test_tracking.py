@@ -117,6 +117,42 @@ def test_reference_extrapolates_then_holds():
     assert ref.at(11.0) == pytest.approx((1.1, 0.0))
 
 
+def test_command_input_checks_clamps_and_times_out():
+    from risley_core.motion import CommandInput, CommandRejectedError
+
+    ci = CommandInput(max_velocity=2.0, command_timeout=0.25)
+    assert ci.references(10.0) is None  # no command yet: stop
+    assert ci.accept((1.0, -1.0), (1e9, 0.5), 10.0, 10.01) is True  # clamped
+    r1, r2 = ci.references(10.05)
+    assert (r1.velocity, r2.velocity) == (2.0, 0.5) and ci.clamped == 1
+    assert r1.at(11.0) == pytest.approx((1.0 + 2.0 * 0.1, 0.0))  # 0.1 s along it, then held
+    assert ci.references(10.2) is not None
+    assert ci.references(10.26) is None and ci.stale and ci.timeouts == 1
+    assert ci.references(10.3) is None and ci.timeouts == 1  # counted once
+    for angles, velocities, stamp, why in (((math.nan, 0.0), (0.0, 0.0), 20.0, "finite"),
+                                           ((2e6, 0.0), (0.0, 0.0), 20.0, "beyond"),
+                                           ((0.0, 0.0), (0.0, 0.0), 20.5, "future"),
+                                           ((0.0, 0.0), (0.0, 0.0), 19.0, "stale")):
+        with pytest.raises(CommandRejectedError, match=why):
+            ci.accept(angles, velocities, stamp, 20.0)
+    assert ci.accepted == 1
+    ci.accept((7.0, -7.0), (0.0, 0.0), 0.0, 30.0, measured=(0.5, -0.5))  # unstamped: now; unwrapped
+    r1, r2 = ci.references(30.1)
+    assert (r1.stamp, r1.angle, r2.angle) == pytest.approx((30.0, 7.0 - 2 * math.pi, -7.0 + 2 * math.pi))
+
+
+def test_tracker_hold_repeats_the_last_command_at_rest(system):
+    from risley_core.tracking import Command
+
+    tracker = Tracker(system)
+    assert tracker.hold(1.0) is None
+    tracker.state.last_command = Command(0.3, -0.2, 1.0, -2.0, 5.0)
+    held = tracker.hold(5.02)
+    assert (held.theta1, held.theta2) == pytest.approx((0.32, -0.24))
+    assert (held.omega1, held.omega2, held.stamp) == (0.0, 0.0, 5.02)
+    assert tracker.hold(9.0).theta1 == pytest.approx(0.3 + 1.0 * 0.1)  # where the reference ends
+
+
 def test_unwrap_never_turns_a_full_circle():
     assert unwrap_near(-math.pi + 0.01, math.pi - 0.01) == pytest.approx(math.pi + 0.01)
     assert unwrap_near(0.2 + 6 * math.pi, 0.1) == pytest.approx(0.2)
