@@ -15,6 +15,7 @@ import numpy as np
 import pytest
 from diagnostic_msgs.msg import DiagnosticArray
 from faultlib import FakeDevice, InProcess, Output, rss_mb
+from motor_harness import stop
 from sensor_msgs.msg import Image, JointState
 
 from conftest import CONFIG, ROOT, record_figure
@@ -34,15 +35,8 @@ def start(package, executable, *args, env=None):
     return proc, Output(proc)
 
 
-def finish(proc, timeout=10.0):
-    if proc.poll() is None:
-        proc.send_signal(signal.SIGINT)
-        try:
-            proc.wait(timeout)
-        except subprocess.TimeoutExpired:
-            proc.kill()
-            proc.wait(5)
-    return proc.returncode
+def finish(proc):
+    return stop(proc, signal.SIGINT)
 
 
 @pytest.fixture
