@@ -88,7 +88,8 @@ class MotorNode(LifecycleNode):
                 f"must be > 2 / motor.rate = {2.0 / v['motor.rate']:g} s, or the watchdog trips "
                 "between two setpoints")
         self._port = v["serial.port"]
-        self._device_id = v["serial.device_id"]  # required, or the first one seen
+        self._required_device_id = v["serial.device_id"]
+        self._device_id = self._required_device_id  # required, or the first one seen
         self._baudrate = v["serial.baudrate"]
         self._timeout = v["serial.timeout"]
         self._max_missing = v["serial.max_missing_replies"]
@@ -131,6 +132,8 @@ class MotorNode(LifecycleNode):
         try:
             self._connect(enable=False)
         except (serial.SerialException, OSError, LinkError) as exc:
+            if isinstance(exc, WrongDeviceError):
+                self.counters["wrong_device"] += 1
             self._fail(f"configure failed: {exc}")
             return FAILURE
         self._lc = "inactive"
@@ -155,6 +158,8 @@ class MotorNode(LifecycleNode):
         self._lc = "unconfigured"
         self._close_port()
         self._fault = None
+        # A configure after cleanup may meet another unit on purpose (a swapped device).
+        self._identity, self._device_id = None, self._required_device_id
         return SUCCESS
 
     def on_shutdown(self, state: LifecycleState) -> TransitionCallbackReturn:
@@ -205,21 +210,21 @@ class MotorNode(LifecycleNode):
 
     def _identify(self) -> None:
         """IDENTIFY: the right protocol, and the right unit (see `serial.device_id`)."""
+        version = f"not a stage controller of protocol version {p.PROTOCOL_VERSION}"
         try:
             reply = self._transact(p.IDENTIFY)
         except LinkError as exc:
-            raise WrongDeviceError(f"no IDENTITY ({exc}): not a stage controller of protocol version "
-                              f"{p.PROTOCOL_VERSION}") from None
+            raise WrongDeviceError(f"no IDENTITY ({exc}): {version}") from None
         if not isinstance(reply, p.Identity):
             raise WrongDeviceError(f"IDENTIFY was answered by a STATUS ({p.describe_errors(reply.error)}): "
-                              f"not a stage controller of protocol version {p.PROTOCOL_VERSION}")
+                                   f"{version}")
         if reply.protocol_version != p.PROTOCOL_VERSION:
             raise WrongDeviceError(f"the device speaks protocol version {reply.protocol_version}, this node "
-                              f"{p.PROTOCOL_VERSION}")
+                                   f"{p.PROTOCOL_VERSION}")
         if self._device_id and reply.device_id != self._device_id:
-            raise WrongDeviceError(f"device_id {reply.device_id!r} answers, not {self._device_id!r} "
-                              + ("(serial.device_id)" if self._identity is None else "(the unit this node "
-                                 "drove before the port was lost)"))
+            which = "(serial.device_id)" if self._identity is None else \
+                "(the unit this node drove before the port was lost)"
+            raise WrongDeviceError(f"device_id {reply.device_id!r} answers, not {self._device_id!r} {which}")
         if self._identity is None:
             hw = reply
             self.get_logger().info(f"{self._port}: {hw.device_id!r}, protocol {hw.protocol_version}, "
