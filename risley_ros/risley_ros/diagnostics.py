@@ -69,6 +69,7 @@ class Rejections:
         self._period = period
         self._lock = threading.Lock()
         self.counts: dict[str, int] = {}
+        self.last: dict[str, str] = {}  # the latest message of each key
         self._last_log: dict[str, float] = {}
         self._unlogged: dict[str, int] = {}
 
@@ -82,6 +83,7 @@ class Rejections:
         now = time.monotonic()
         with self._lock:
             self.counts[key] = self.counts.get(key, 0) + 1
+            self.last[key] = message
             if now - self._last_log.get(key, -1e18) < self._period:
                 self._unlogged[key] = self._unlogged.get(key, 0) + 1
                 return

@@ -120,7 +120,8 @@ class TrackerNode(Node):
         self.rejected = diagnostics.Rejections(self)
         self.frames = self.dropped = 0
         self._recent: deque[tuple[float, float, float]] = deque()  # (stamp, error px, needed rad/s)
-        self._last_frame_at = self._last_joints_at = time.monotonic()
+        self._last_frame_at = self._last_joints_at = self._last_processed_at = time.monotonic()
+        self._skipped_seen = 0  # frames skipped before the last processed one
         self._frame = None
         self._wake = threading.Condition()
         self._stop = threading.Event()
@@ -168,11 +169,16 @@ class TrackerNode(Node):
             self._wake.notify()
 
     def _watch_inputs(self) -> None:
-        """Say on /diagnostics when an input stream has stopped."""
+        """Say on /diagnostics when an input stream has stopped, or every frame is skipped."""
         now = time.monotonic()
         stale = [f"no {name} for {now - since:.0f} s" for name, since in (
             ("frames on /camera/image_raw", self._last_frame_at),
             ("joint states on /prisms/joint_states", self._last_joints_at)) if now - since > 2.0]
+        skipped = self.skipped
+        if now - self._last_processed_at > 2.0 and skipped > self._skipped_seen:
+            last = self.rejected.last["rejected_frame"]
+            stale.append(f"no frame processed for {now - self._last_processed_at:.0f} s, "
+                         f"{skipped - self._skipped_seen} skipped; last: {last}")
         if stale:
             self.diag.set(diagnostics.WARN, " and ".join(stale) + ": not tracking, the stages stop "
                           "(motor.command_timeout)", **self._counts())
@@ -219,6 +225,7 @@ class TrackerNode(Node):
             out.prism1_velocity, out.prism2_velocity = command.omega1, command.omega2
             self.pub_command.publish(out)
         self.frames += 1
+        self._last_processed_at, self._skipped_seen = time.monotonic(), self.skipped
         latency = self._now() - stamp
         self.pub_obs.publish(observation_message(obs, msg.header.stamp, latency))
         self._report(obs, stamp, latency)

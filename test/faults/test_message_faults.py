@@ -284,6 +284,9 @@ def test_tracker_skips_every_bad_joint_state_and_image(graph, system):
         images.publish(msg)
         graph.spin_for(0.1)  # one at a time: the worker takes the newest frame only
     assert graph.spin_until(lambda: tracker.skipped == len(frames), 3.0), tracker.rejected.counts
+    # Frames that all fail are not silence: /diagnostics says why they are skipped.
+    assert graph.spin_until(lambda: "skipped; last: skipped a frame" in tracker.diag.message, 4.0), \
+        tracker.diag.message
     record_figure("tracker_bad_inputs", joint_states_sent=len(BAD_JOINT_STATES),
                   joint_states_rejected=tracker.rejected.counts["rejected_joint_state"],
                   frames_sent=len(frames), frames_rejected=tracker.skipped, frames_processed=tracker.frames)
