@@ -20,6 +20,6 @@ setup(
     description="ROS-free optics, solvers and tools of the risley Risley-prism tracker.",
     license="Apache-2.0",
     entry_points={
-        "console_scripts": ["risley = risley_core.cli:main"],
+        "console_scripts": ["risley = risley_core.apps.cli:main"],
     },
 )

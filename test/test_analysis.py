@@ -6,14 +6,8 @@ import math
 import numpy as np
 import pytest
 
-from risley_core.analysis import (
-    RPM_PAPER,
-    sensitivities,
-    speed_ratios,
-    tracking_region,
-    write_report,
-)
-from risley_core.trace import locate, trace
+from risley_core.apps.analysis import RPM_PAPER, sensitivities, speed_ratios, tracking_region, write_report
+from risley_core.optics.trace import locate, trace
 
 D135 = math.radians(135.0)
 

@@ -1,4 +1,4 @@
-"""Calibration (risley_core.calibration): recovery of injected errors, standard errors,
+"""Calibration (risley_core.calibration.fit): recovery of injected errors, standard errors,
 identifiability, the parameter file, and the tracking improvement it buys."""
 
 import math
@@ -6,13 +6,13 @@ import math
 import numpy as np
 import pytest
 
-from risley_core import calibration as cal
-from risley_core.config import ConfigError, load_parameters, system_from_parameters
-from risley_core.geometry import perturbed
-from risley_core.loop import LoopSettings, simulate
-from risley_core.solve import Solver
-from risley_core.targets import TargetPath, paper_static_points
-from risley_core.tracking import TrackerSettings
+from risley_core.calibration import fit as cal
+from risley_core.config.files import ConfigError, load_parameters, system_from_parameters
+from risley_core.control.targets import TargetPath, paper_static_points
+from risley_core.control.tracking import TrackerSettings
+from risley_core.optics.geometry import perturbed
+from risley_core.optics.solve import Solver
+from risley_core.simulation.loop import LoopSettings, simulate
 
 TARGETS = ((0.06, 0.0), (-0.055, 0.095), (-0.075, -0.13))
 # The values of risley_ros.experiment.REALISTIC_ERRORS (kept ROS-free here).

@@ -27,7 +27,7 @@ from sensor_msgs.msg import CameraInfo, Image  # noqa: E402
 
 from risley_camera_node.camera_node import CameraNode  # noqa: E402
 from risley_camera_node.sources import FolderSource, SourceError, VideoSource, convert, open_source  # noqa: E402
-from risley_core.config import load_parameters  # noqa: E402
+from risley_core.config.files import load_parameters  # noqa: E402
 from risley_ros.images import image_to_numpy  # noqa: E402
 
 EXECUTABLE = ROOT / "install" / "risley_camera_node" / "lib" / "risley_camera_node" / "camera_node"

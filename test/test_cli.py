@@ -14,7 +14,7 @@ from conftest import CONFIG, ROOT
 
 def risley(*args, stdin=None):
     exe = shutil.which("risley")
-    cmd = [exe] if exe else [sys.executable, "-m", "risley_core.cli"]
+    cmd = [exe] if exe else [sys.executable, "-m", "risley_core.apps.cli"]
     env = dict(os.environ, PYTHONPATH=os.pathsep.join(sys.path))
     return subprocess.run(cmd + list(args), input=stdin, capture_output=True, text=True,
                           env=env, cwd=ROOT, timeout=120)

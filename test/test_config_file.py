@@ -5,8 +5,8 @@ import pytest
 
 from conftest import CONFIG
 from risley_camera_node.camera_node import CAMERA_SPECS
-from risley_core.config import load_parameters
-from risley_core.params import GEOMETRY_SPECS
+from risley_core.config.files import load_parameters
+from risley_core.config.specs import GEOMETRY_SPECS
 from risley_motor_node.motor_node import SPECS as MOTOR_SPECS
 from risley_sim_node.sim_node import SPECS as SIM_SPECS
 from risley_tracker_node.tracker_node import SPECS as TRACKER_SPECS
@@ -44,8 +44,8 @@ def test_parameter_files_are_typed_as_rcl_types_them(tmp_path):
     """The `risley` command reads a parameter file as the nodes get it (rcl's typing,
     not PyYAML's YAML 1.1): 1e-9 is a double, y a boolean, 0x10 an integer, quoted
     text a string, and a malformed date no error."""
-    from risley_core.config import load_parameters
-    from risley_core.paramfile import rcl_scalar
+    from risley_core.config.files import load_parameters
+    from risley_core.config.rcl_yaml import rcl_scalar
 
     assert rcl_scalar("1e-9") == 1e-9 and rcl_scalar("y") is True and rcl_scalar("0x10") == 16
     assert rcl_scalar("2024-13-01") == "2024-13-01" and rcl_scalar("1e999") == "1e999"

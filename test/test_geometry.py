@@ -7,8 +7,8 @@ import pytest
 import yaml
 
 from conftest import CONFIG
-from risley_core.config import ConfigError, load_parameters, system_from_parameters
-from risley_core.geometry import Camera, GeometryError, PrismPair, System
+from risley_core.config.files import ConfigError, load_parameters, system_from_parameters
+from risley_core.optics.geometry import Camera, GeometryError, PrismPair, System
 
 
 def test_config_holds_the_papers_system(system):
@@ -124,7 +124,7 @@ def test_node_section_overrides_wildcard(tmp_path):
 
 
 def test_written_overlay_reads_back_as_the_same_parameters(tmp_path):
-    from risley_core.config import write_parameters
+    from risley_core.config.files import write_parameters
 
     params = {"target.mode": "static", "target.waypoints": [0.1, 0.2], "errors.focal_length": 4.8e-5,
               "sim.start_delay": 2.0}

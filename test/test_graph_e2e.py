@@ -15,10 +15,10 @@ import pytest
 import yaml
 
 from conftest import CONFIG
-from risley_core.evaluation import path_start_time
-from risley_core.targets import TargetPath, paper_dynamic_path
-from risley_core.trace import locate, project
-from risley_core.tracking import AngleHistory
+from risley_core.apps.evaluation import path_start_time
+from risley_core.control.targets import TargetPath, paper_dynamic_path
+from risley_core.control.tracking import AngleHistory
+from risley_core.optics.trace import locate, project
 from risley_ros.experiment import Listener
 from risley_ros.launcher import Graph, executable
 
@@ -197,7 +197,7 @@ def test_hardware_graph_runs_with_a_folder_camera_and_the_emulated_motors(tmp_pa
     image folder of rendered frames as the camera and the pty emulator as the stages."""
     import cv2
 
-    from risley_core.render import Renderer
+    from risley_core.imaging.render import Renderer
 
     frames = tmp_path / "frames"
     frames.mkdir()

@@ -6,9 +6,9 @@ import cv2
 import numpy as np
 import pytest
 
-from risley_core.detect import MarkerDetector
-from risley_core.render import Renderer
-from risley_core.trace import locate, project
+from risley_core.imaging.detect import MarkerDetector
+from risley_core.imaging.render import Renderer
+from risley_core.optics.trace import locate, project
 
 
 @pytest.fixture(scope="module")

@@ -22,7 +22,8 @@ from rclpy.executors import SingleThreadedExecutor
 from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
 
-from risley_core import protocol as p
+from risley_core.hardware import protocol as p
+from risley_core.hardware.host import HostLink
 from risley_motor_node.motor_node import MotorNode
 
 
@@ -219,7 +220,7 @@ def test_emulator_speaks_the_protocol_and_exits_cleanly(tmp_path):
         ready, _, _ = select.select([proc.stdout], [], [], 20.0)
         assert ready and proc.stdout.readline().strip() == str(link)
         with serial.Serial(str(link), 1000000, timeout=0) as ser:
-            link_ = p.HostLink(1.0)
+            link_ = HostLink(1.0)
             ser.write(b"\x00\xa5garbage" + link_.request(p.PING, b"", time.monotonic()))
             ser.write(p.encode_frame(0x33, 200))  # unknown type
             got, deadline = [], time.monotonic() + 3.0
@@ -238,7 +239,7 @@ def test_emulator_speaks_the_protocol_and_exits_cleanly(tmp_path):
 
 def read_status(port):
     with serial.Serial(port, 1000000, timeout=0) as ser:
-        link = p.HostLink(0.5)
+        link = HostLink(0.5)
         ser.write(link.request(p.READ_STATUS, b"", time.monotonic()))
         deadline = time.monotonic() + 2.0
         while time.monotonic() < deadline:
@@ -301,7 +302,7 @@ def test_watchdog_shorter_than_two_cycles_is_refused():
     context = Context()
     rclpy.init(context=context, domain_id=DOMAIN)
     try:
-        from risley_core.params import ParameterError
+        from risley_core.config.specs import ParameterError
         with pytest.raises(ParameterError, match="motor.watchdog_timeout.*2 / motor.rate"):
             MotorNode(context=context, parameter_overrides=[
                 Parameter("serial.port", value="/nonexistent"), Parameter("motor.rate", value=100.0),

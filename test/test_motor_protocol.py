@@ -1,13 +1,14 @@
-"""The serial protocol and the device model (risley_core.protocol, .device); no ROS."""
+"""The serial protocol and the device model (risley_core.hardware.protocol, .device); no ROS."""
 
 import math
 import struct
 
 import pytest
 
-from risley_core import protocol as p
-from risley_core.device import Device
-from risley_core.motion import AxisLimits
+from risley_core.control.motion import AxisLimits
+from risley_core.hardware import protocol as p
+from risley_core.hardware.device import Device
+from risley_core.hardware.host import HostLink, SetpointShaper
 
 VMAX = math.radians(150.0)
 AMAX = math.radians(3000.0)
@@ -338,7 +339,7 @@ def test_device_time_is_microseconds_since_power_up():
 
 def test_host_link_matches_replies_and_counts_missing_ones():
     dev = Device()
-    link = p.HostLink(reply_timeout=0.05)
+    link = HostLink(reply_timeout=0.05)
     first = link.request(p.PING, b"", 0.0)
     lost = link.request(p.READ_STATUS, b"", 0.0)  # never delivered
     third = link.request(p.ENABLE, b"", 0.0)
@@ -356,7 +357,7 @@ def test_host_link_matches_replies_and_counts_missing_ones():
 
 def test_setpoint_shaper_streams_inside_the_limits():
     limits = AxisLimits(VMAX, AMAX)
-    shaper = p.SetpointShaper(limits)
+    shaper = SetpointShaper(limits)
     shaper.reset((0.0, 0.0), (0.0, 0.0))
     sps = [shaper.step(0.005, (3.0, -3.0), (0.0, 0.0)) for _ in range(600)]
     v = [sp.velocity1 for sp in sps]
@@ -426,7 +427,7 @@ def test_device_answers_identify_with_its_identity():
 
 def test_host_link_takes_no_implausible_status_and_counts_it_missing():
     dev = Device()
-    link = p.HostLink(reply_timeout=0.05)
+    link = HostLink(reply_timeout=0.05)
     req = link.request(p.READ_STATUS, b"", 0.0)
     good = dev.status(seq=req[4], request=p.READ_STATUS)
     for bad in (math.nan, math.inf, 1e300):

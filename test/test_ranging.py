@@ -5,19 +5,14 @@ import math
 import numpy as np
 import pytest
 
-from risley_core.geometry import System, perturbed
-from risley_core.loop import LoopSettings, simulate
-from risley_core.ranging import (
-    RangeAccumulator,
-    RangingError,
-    distance_jacobian,
-    pair_for_target,
-    triangulate,
-)
-from risley_core.solve import Solver
-from risley_core.targets import TargetPath
-from risley_core.trace import project
-from risley_core.tracking import Tracker, TrackerSettings
+from risley_core.apps.ranging_study import pair_for_target
+from risley_core.control.ranging import RangeAccumulator, RangingError, distance_jacobian, triangulate
+from risley_core.control.targets import TargetPath
+from risley_core.control.tracking import Tracker, TrackerSettings
+from risley_core.optics.geometry import System, perturbed
+from risley_core.optics.solve import Solver
+from risley_core.optics.trace import project
+from risley_core.simulation.loop import LoopSettings, simulate
 
 
 def observations(system, point, angle_sets):
@@ -144,8 +139,8 @@ def test_continuous_ranging_keeps_its_estimate_when_a_static_target_starts_movin
     from the other solution set are taken only if the marker stayed on its pixel, so a
     target that starts moving during a switch does not pass for parallax (it used to
     pull the estimate to 3.1 m)."""
-    from risley_core.ranging import _HoldThenPath
-    from risley_core.targets import paper_dynamic_path
+    from risley_core.apps.ranging_study import _HoldThenPath
+    from risley_core.control.targets import paper_dynamic_path
 
     true = perturbed(system, target_distance=4.0)
     points = tuple((5 * x, 5 * y) for x, y in paper_dynamic_path())

@@ -8,9 +8,9 @@ import math
 import numpy as np
 import pytest
 
-from risley_core.geometry import PrismPair
-from risley_core.solve import Solver, choose_solution, nearest_equivalent, wrap_to_pi
-from risley_core.trace import trace
+from risley_core.optics.geometry import PrismPair
+from risley_core.optics.solve import Solver, choose_solution, nearest_equivalent, wrap_to_pi
+from risley_core.optics.trace import trace
 
 TOL = 1e-7  # the paper's IRM threshold, 0.1 um
 

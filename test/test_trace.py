@@ -11,9 +11,9 @@ import numpy as np
 import pytest
 from scipy.optimize import minimize
 
-from risley_core.geometry import PrismPair
-from risley_core.optics import refract
-from risley_core.trace import STATUS_NAMES, locate, locate_batch, pixel_ray, trace, trace_batch
+from risley_core.optics.geometry import PrismPair
+from risley_core.optics.snell import refract
+from risley_core.optics.trace import STATUS_NAMES, locate, locate_batch, pixel_ray, trace, trace_batch
 
 ANGLES = [(0.0, 0.0), (0.3, -1.2), (2.0, 2.5), (-2.8, 1.1), (math.pi, 0.0), (1.0, 1.0 + math.pi)]
 RAYS = [((0, 0, 1), (0, 0)), ((0.05, -0.08, 1), (0.003, -0.002)), ((-0.1, 0.1, 1), (-0.01, 0.006))]

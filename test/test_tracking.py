@@ -5,11 +5,11 @@ import math
 import numpy as np
 import pytest
 
-from risley_core.loop import LoopSettings, simulate
-from risley_core.motion import Axis, AxisLimits, Reference, unwrap_near
-from risley_core.solve import Solver
-from risley_core.targets import TargetPath, paper_dynamic_path, paper_static_points
-from risley_core.tracking import AngleHistory, Tracker, TrackerSettings
+from risley_core.control.motion import Axis, AxisLimits, Reference, unwrap_near
+from risley_core.control.targets import TargetPath, paper_dynamic_path, paper_static_points
+from risley_core.control.tracking import AngleHistory, Tracker, TrackerSettings
+from risley_core.optics.solve import Solver
+from risley_core.simulation.loop import LoopSettings, simulate
 
 
 def start_at(system, path):
@@ -118,7 +118,7 @@ def test_reference_extrapolates_then_holds():
 
 
 def test_command_input_checks_clamps_and_times_out():
-    from risley_core.motion import CommandInput, CommandRejectedError
+    from risley_core.control.motion import CommandInput, CommandRejectedError
 
     ci = CommandInput(max_velocity=2.0, command_timeout=0.25)
     assert ci.references(10.0) is None  # no command yet: stop
@@ -142,7 +142,7 @@ def test_command_input_checks_clamps_and_times_out():
 
 
 def test_tracker_hold_repeats_the_last_command_at_rest(system):
-    from risley_core.tracking import Command
+    from risley_core.control.tracking import Command
 
     tracker = Tracker(system)
     assert tracker.hold(1.0) is None
@@ -176,7 +176,7 @@ def test_target_paths_are_continuous_and_documented_modes():
 
 
 def test_path_start_is_found_from_late_samples():
-    from risley_core.evaluation import path_start_time
+    from risley_core.apps.evaluation import path_start_time
 
     path = TargetPath("waypoints", paper_dynamic_path(), speed=0.05, acceleration=0.5, loop=False)
     start = 12.345

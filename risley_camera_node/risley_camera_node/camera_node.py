@@ -31,7 +31,7 @@ from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import CameraInfo, Image
 
-from risley_core.params import ParameterError, ParamSpec
+from risley_core.config.specs import ParameterError, ParamSpec
 from risley_ros.diagnostics import ERROR, OK, WARN, Diagnostics, Rejections
 from risley_ros.images import numpy_to_image
 from risley_ros.node_main import run

@@ -4,12 +4,12 @@ Implements Li et al., "Risley-prism-based tracking model for fast locating a tar
 using imaging feedback", Opt. Express 28 (2020): the forward trace by vector Snell
 refraction (`trace`), the image-based inverse ray trace (`trace.locate`), the
 inverse solutions (`solve`) and reachability (`solve.Annulus`).  Frames and angle
-conventions are defined once, in `risley_core.geometry`.
+conventions are defined once, in `risley_core.optics.geometry`.
 """
 
-from .geometry import Camera, GeometryError, PrismPair, System
-from .solve import Annulus, Solution, Solver
-from .trace import RayTrace, locate, trace
+from risley_core.optics.geometry import Camera, GeometryError, PrismPair, System
+from risley_core.optics.solve import Annulus, Solution, Solver
+from risley_core.optics.trace import RayTrace, locate, trace
 
 __all__ = ["Camera", "GeometryError", "PrismPair", "System", "Annulus", "Solution",
            "Solver", "RayTrace", "locate", "trace"]

@@ -1,6 +1,6 @@
 """motor_emulator: the prism-stage controller on a pseudo-terminal, for tests and demos.
 
-Runs `risley_core.device.Device` (the firmware model, the same `Axis` law as the
+Runs `risley_core.hardware.device.Device` (the firmware model, the same `Axis` law as the
 simulator) at about 1 kHz behind a pty in raw mode.  The first line on stdout is the
 device path to open (a symlink, stable across replugs); events go to stderr.
 
@@ -30,7 +30,7 @@ import termios
 import time
 import tty
 
-from risley_core.device import DEFAULT_COUNTS_PER_TURN, Device
+from risley_core.hardware.device import DEFAULT_COUNTS_PER_TURN, Device
 
 TICK = 0.001  # [s] device step period
 

@@ -1,4 +1,4 @@
-"""motor_node: drives the two prism rotation stages over serial (risley_core.protocol).
+"""motor_node: drives the two prism rotation stages over serial (risley_core.hardware.protocol).
 
 A lifecycle node with ros2_control hardware semantics: configure opens the port
 (with an exclusive lock), checks the device's IDENTITY (protocol version; the
@@ -11,7 +11,7 @@ one cycle before now), then writes the next SETPOINT; deactivate sends DISABLE;
 it walks configure -> activate by itself.
 
 Commands (/prisms/command, risley_msgs/PrismCommand) are checked by
-`risley_core.motion.CommandInput`: non-finite values, stamps in the future or older
+`risley_core.control.motion.CommandInput`: non-finite values, stamps in the future or older
 than motor.command_timeout are rejected (counted, logged rate-limited), the
 feed-forward is clamped to the velocity limit, and with no fresh command for
 motor.command_timeout the stages decelerate to rest.  Angles are unwrapped against
@@ -36,9 +36,10 @@ from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackRet
 from rclpy.time import Time
 from sensor_msgs.msg import JointState
 
-from risley_core import protocol as p
-from risley_core.motion import AxisLimits, CommandInput
-from risley_core.params import COMMAND_TIMEOUT_SPEC, ParameterError, ParamSpec
+from risley_core.config.specs import COMMAND_TIMEOUT_SPEC, ParameterError, ParamSpec
+from risley_core.control.motion import AxisLimits, CommandInput
+from risley_core.hardware import protocol as p
+from risley_core.hardware.host import HostLink, SetpointShaper
 from risley_msgs.msg import PrismCommand
 from risley_ros.diagnostics import ERROR, OK, WARN, Diagnostics, Rejections
 from risley_ros.node_main import run
@@ -97,9 +98,9 @@ class MotorNode(LifecycleNode):
         self._config = p.Configure(math.radians(v["motor.max_velocity_deg"]),
                                    math.radians(v["motor.max_acceleration_deg"]),
                                    v["motor.watchdog_timeout"])
-        self._shaper = p.SetpointShaper(AxisLimits(self._config.max_velocity,
+        self._shaper = SetpointShaper(AxisLimits(self._config.max_velocity,
                                                    self._config.max_acceleration))
-        self._link = p.HostLink(self._timeout)
+        self._link = HostLink(self._timeout)
         self._serial: serial.Serial | None = None
         self._lc = "unconfigured"
         self._autostart = bool(v["autostart"])

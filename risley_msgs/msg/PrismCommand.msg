@@ -1,7 +1,7 @@
 # Setpoint for the two rotation stages of a Risley prism pair.
 #
 # Angles are the paper's rotation angles theta_r1, theta_r2 about Z_P of the prism
-# frame O_P (see risley_core/risley_core/geometry.py). They are continuous (unwrapped):
+# frame O_P (see risley_core/optics/geometry.py). They are continuous (unwrapped):
 # a command of 7.0 rad means one full turn past 0.717 rad, never a jump at +-pi.
 # The stamp is the time at which the setpoint is meant to be reached.
 

@@ -1,13 +1,13 @@
 """`risley calibrate`: calibrate the bench from images of a marker at known positions.
 
-The procedure and the model are `risley_core.calibration` (ROS-free); this module
+The procedure and the model are `risley_core.calibration.fit` (ROS-free); this module
 gets the observations and writes the calibrated parameter file:
 
 * ``--sim``: starts the sim node alone (no tracker) with `REALISTIC_ERRORS` injected
   by a parameter overlay, one run per known target position (the sim's static
   target), drives the prisms through the planned orientations by publishing
   /prisms/command, waits for the stages to settle, detects the marker in
-  /camera/image_raw (`risley_core.detect`) and reads the encoder angles of that frame
+  /camera/image_raw (`risley_core.imaging.detect`) and reads the encoder angles of that frame
   from /prisms/joint_states.  ``--inprocess`` does the same without ROS (render and
   detect in this process, `calibration.observe_rendered`).
 * ``--bag PATH``: offline, from a rosbag2 bag with /tracker/observation (pixel,
@@ -34,10 +34,15 @@ from pathlib import Path
 
 import numpy as np
 
-from risley_core import calibration as cal
-from risley_core.config import load_parameters, system_from_parameters, write_parameters
-from risley_core.geometry import System, perturbed_from_parameters
-from risley_core.trace import locate_batch
+from risley_core.calibration import fit as cal
+from risley_core.config.files import (
+    default_config_path,
+    load_parameters,
+    system_from_parameters,
+    write_parameters,
+)
+from risley_core.optics.geometry import System, perturbed_from_parameters
+from risley_core.optics.trace import locate_batch
 
 DEFAULT_TARGETS = ((0.06, 0.0), (-0.055, 0.095), (-0.075, -0.13))  # [m] on the plane at D2
 
@@ -186,7 +191,7 @@ class _Driver:
 def observe_ros(config: Path, out: Path, nominal: System, targets, plan, errors: dict,
                 echo: bool = False, timeout: float = 10.0) -> list[cal.Observation]:
     """Run the sim node (no tracker) once per target and observe the plan."""
-    from risley_core.detect import MarkerDetector
+    from risley_core.imaging.detect import MarkerDetector
     from risley_ros.images import to_gray
     from risley_ros.launcher import executable, ros_env
 
@@ -244,7 +249,7 @@ def observe_ros(config: Path, out: Path, nominal: System, targets, plan, errors:
 def main(args) -> int:
     from risley_ros.experiment import REALISTIC_ERRORS
 
-    config = Path(args.config or "config/risley.yaml")
+    config = Path(args.config) if args.config else default_config_path()
     params = load_parameters(config)
     nominal = system_from_parameters(params)
     out = Path(args.output)

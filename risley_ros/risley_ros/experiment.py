@@ -3,12 +3,12 @@
 Each run starts the `sim` graph (sim node + tracker node, separate processes over DDS
 on loopback) with a parameter overlay, listens to /tracker/observation, /sim/target
 and /prisms/joint_states, records them to a rosbag2 MCAP bag, then scores it
-(`risley_core.evaluation`):
+(`risley_core.apps.evaluation`):
 
 * static (Sec. 4.1): 35 target points, the tracker in one_shot mode (one adjustment
   per new target); the deviation after the adjustment, RMSE beside the paper's 4.01 px;
 * dynamic (Sec. 4.2): the path Q1 -> Q2 -> Q3 -> Q4 (shifted into the tracking region,
-  see `risley_core.targets.PAPER_PATH_OFFSET`) at 50 mm/s and 200 mm/s, the tracker in
+  see `risley_core.control.targets.PAPER_PATH_OFFSET`) at 50 mm/s and 200 mm/s, the tracker in
   continuous mode; RMSE over the frames beside the paper's 8.49 px.
 
 Each once with the perfect model and once with the calibration errors of
@@ -27,8 +27,7 @@ import time
 from dataclasses import dataclass, replace
 from pathlib import Path
 
-from risley_core.config import load_parameters, system_from_parameters, write_parameters
-from risley_core.evaluation import (
+from risley_core.apps.evaluation import (
     Row,
     dynamic_errors,
     path_start_time,
@@ -37,10 +36,16 @@ from risley_core.evaluation import (
     rmse,
     static_point_errors,
 )
-from risley_core.geometry import perturbed_from_parameters
-from risley_core.solve import Solver
-from risley_core.targets import PAPER_PATH_OFFSET, TargetPath, paper_dynamic_path, paper_static_points
-from risley_core.trace import project
+from risley_core.config.files import (
+    default_config_path,
+    load_parameters,
+    system_from_parameters,
+    write_parameters,
+)
+from risley_core.control.targets import PAPER_PATH_OFFSET, TargetPath, paper_dynamic_path, paper_static_points
+from risley_core.optics.geometry import perturbed_from_parameters
+from risley_core.optics.solve import Solver
+from risley_core.optics.trace import project
 from risley_ros.launcher import Graph
 
 # Calibration errors a real bench of the paper's kind has after a careful but ordinary
@@ -278,7 +283,7 @@ def execute(run: Run, config: Path, out: Path, echo: bool) -> dict:
 
 
 def main(args) -> int:
-    config = Path(args.config or "config/risley.yaml")
+    config = Path(args.config) if args.config else default_config_path()
     out = Path(args.output)
     out.mkdir(parents=True, exist_ok=True)
     calibration = Path(args.calibration) if args.calibration else None

@@ -164,7 +164,7 @@ def _first_section(path: str) -> dict:
     """The nested ros__parameters of a file's `/**` section ({} if none)."""
     import yaml
 
-    from risley_core.paramfile import load_rcl_yaml
+    from risley_core.config.rcl_yaml import load_rcl_yaml
 
     try:
         doc = load_rcl_yaml(Path(path).read_text()) or {}

@@ -25,10 +25,10 @@ from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescri
 from rclpy.exceptions import InvalidParameterValueException
 from rclpy.node import Node
 
-from risley_core.config import ConfigError, system_from_parameters
-from risley_core.geometry import System
-from risley_core.paramfile import load_rcl_yaml
-from risley_core.params import GEOMETRY_SPECS, ParameterError, ParamSpec
+from risley_core.config.files import ConfigError, system_from_parameters
+from risley_core.config.rcl_yaml import load_rcl_yaml
+from risley_core.config.specs import GEOMETRY_SPECS, ParameterError, ParamSpec
+from risley_core.optics.geometry import System
 
 _BIG = 1e300  # FloatingPointRange needs finite bounds
 _startup_arguments: list[str] = []

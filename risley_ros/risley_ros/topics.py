@@ -6,8 +6,8 @@ from builtin_interfaces.msg import Time as TimeMsg
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import CameraInfo, JointState
 
-from risley_core.geometry import Camera
-from risley_core.motion import MAX_FUTURE_STAMP, check_stage_state
+from risley_core.control.motion import MAX_FUTURE_STAMP, check_stage_state
+from risley_core.optics.geometry import Camera
 
 JOINTS = ("prism1", "prism2")
 

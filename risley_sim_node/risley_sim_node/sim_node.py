@@ -1,8 +1,8 @@
 """risley sim node: the camera and the prism motors, simulated.
 
 Renders the target plane through the prism pair at the current prism angles
-(`risley_core.render`), moves the target (`risley_core.targets`), simulates both
-rotation stages (`risley_core.motion`, the same law as the serial device) or leaves
+(`risley_core.imaging.render`), moves the target (`risley_core.control.targets`), simulates both
+rotation stages (`risley_core.control.motion`, the same law as the serial device) or leaves
 them to the motor node, and can drive /clock so the graph runs on simulated time.
 
 The simulated bench is the nominal geometry of the parameter file plus the errors
@@ -28,12 +28,12 @@ from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import CameraInfo, Image, JointState
 
-from risley_core.geometry import perturbed_from_parameters
-from risley_core.motion import Axis, AxisLimits, CommandInput, quantize
-from risley_core.params import COMMAND_TIMEOUT_SPEC, ParameterError, ParamSpec
-from risley_core.render import Renderer, RenderSettings
-from risley_core.targets import MODES, TargetPath
-from risley_core.tracking import AngleHistory
+from risley_core.config.specs import COMMAND_TIMEOUT_SPEC, ParameterError, ParamSpec
+from risley_core.control.motion import Axis, AxisLimits, CommandInput, quantize
+from risley_core.control.targets import MODES, TargetPath
+from risley_core.control.tracking import AngleHistory
+from risley_core.imaging.render import Renderer, RenderSettings
+from risley_core.optics.geometry import perturbed_from_parameters
 from risley_msgs.msg import PrismCommand
 from risley_ros import diagnostics
 from risley_ros.images import numpy_to_image

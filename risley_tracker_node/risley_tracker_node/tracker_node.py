@@ -1,8 +1,8 @@
 """risley tracker node: marker detection, inverse trace, inverse solve, prism commands.
 
-Per frame (paper Fig. 8): detect the marker (`risley_core.detect`), read the prism
+Per frame (paper Fig. 8): detect the marker (`risley_core.imaging.detect`), read the prism
 angles at the frame's exposure time from /prisms/joint_states, locate the target on
-the plane at D2 and solve for the prism angles (`risley_core.tracking`), publish
+the plane at D2 and solve for the prism angles (`risley_core.control.tracking`), publish
 /prisms/command and /tracker/observation.  Frames are processed by a worker thread
 that always takes the newest frame: when processing cannot keep up, older frames are
 dropped, never queued.  Every processed frame sends a command (the last one again
@@ -28,10 +28,10 @@ from rclpy.node import Node
 from rclpy.qos import QoSProfile
 from sensor_msgs.msg import Image, JointState
 
-from risley_core.detect import DetectorSettings, MarkerDetector
-from risley_core.params import ParamSpec
-from risley_core.solve import METHODS, Solver
-from risley_core.tracking import AngleHistory, Tracker, TrackerSettings
+from risley_core.config.specs import ParamSpec
+from risley_core.control.tracking import AngleHistory, Tracker, TrackerSettings
+from risley_core.imaging.detect import DetectorSettings, MarkerDetector
+from risley_core.optics.solve import METHODS, Solver
 from risley_msgs.msg import PrismCommand, TrackerObservation
 from risley_ros import diagnostics
 from risley_ros.images import ImageError, to_gray

@@ -15,8 +15,8 @@ import time
 import tty
 from dataclasses import dataclass, field
 
-from risley_core import protocol as p
-from risley_core.device import Device
+from risley_core.hardware import protocol as p
+from risley_core.hardware.device import Device
 
 
 def _raw_pty():
@@ -54,7 +54,7 @@ class Faults:
 
 
 class FakeDevice:
-    """risley_core.device.Device on a pty, in a thread, with `faults` applied to its
+    """risley_core.hardware.device.Device on a pty, in a thread, with `faults` applied to its
     replies.  `executed` lists the SETPOINTs the device took (to check that nothing
     damaged was executed); `requests` counts the frames of each type it answered;
     `trace` samples the stages (time, positions, velocities) about every millisecond."""

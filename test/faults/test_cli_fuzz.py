@@ -15,9 +15,10 @@ import time
 import pytest
 
 from conftest import CONFIG, ROOT, record_figure
-from risley_core import cli
-from risley_core.cli import COMMANDS, MAX_ANGLE, MAX_LENGTH, MAX_LINE_BYTES, _run_batch, load_config
-from risley_core.solve import METHODS
+from risley_core.apps import cli
+from risley_core.apps.cli import COMMANDS, MAX_ANGLE, MAX_LENGTH, MAX_LINE_BYTES, _run_batch
+from risley_core.config.files import load_config
+from risley_core.optics.solve import METHODS
 
 LINES = 2000
 

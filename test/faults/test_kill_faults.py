@@ -20,9 +20,9 @@ from rclpy.executors import SingleThreadedExecutor
 from sensor_msgs.msg import JointState
 
 from conftest import CONFIG, record_figure
-from risley_core.config import write_parameters
-from risley_core.geometry import System
-from risley_core.render import Renderer
+from risley_core.config.files import write_parameters
+from risley_core.imaging.render import Renderer
+from risley_core.optics.geometry import System
 from risley_ros.launcher import Graph
 
 VMAX = math.radians(150.0)  # config/risley.yaml

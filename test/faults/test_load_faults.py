@@ -19,7 +19,7 @@ from motor_harness import stop
 from sensor_msgs.msg import Image, JointState
 
 from conftest import CONFIG, ROOT, record_figure
-from risley_core.render import Renderer
+from risley_core.imaging.render import Renderer
 from risley_msgs.msg import PrismCommand, TrackerObservation
 from risley_ros.images import numpy_to_image
 from risley_ros.topics import joint_state

@@ -17,8 +17,8 @@ from faultlib import FakeDevice, InProcess
 from sensor_msgs.msg import Image, JointState
 
 from conftest import record_figure
-from risley_core.motion import MAX_EXTRAPOLATION
-from risley_core.tracking import Observation
+from risley_core.control.motion import MAX_EXTRAPOLATION
+from risley_core.control.tracking import Observation
 from risley_msgs.msg import PrismCommand, TrackerObservation
 from risley_ros.images import numpy_to_image
 from risley_ros.topics import joint_state, to_stamp

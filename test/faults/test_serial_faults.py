@@ -14,7 +14,7 @@ from diagnostic_msgs.msg import DiagnosticStatus
 from faultlib import FakeDevice, Relay, frames_in
 
 from conftest import record_figure
-from risley_core import protocol as p
+from risley_core.hardware import protocol as p
 
 RATE = 200.0
 PARAMS = {"motor.max_velocity_deg": 100.0, "motor.max_acceleration_deg": 2000.0,

@@ -1,6 +1,6 @@
 """Serial protocol between the host (motor node) and the prism-stage controller.
 
-ROS-free; used by the motor node (host side), the device model `risley_core.device`
+ROS-free; used by the motor node (host side), the device model `risley_core.hardware.device`
 and the pty emulator.  Firmware writers: everything needed is in this docstring.
 This is protocol version 2 (`PROTOCOL_VERSION`); version 1 had no IDENTIFY.
 
@@ -164,10 +164,10 @@ CONFIGURE was accepted since power-up), 0x04 MOVING (an axis turns faster than o
 encoder count per second), 0x08 TRACKING (enabled and following setpoints, i.e. the
 watchdog has not stopped it).
 
-Dynamics: the device moves each stage with the servo law of `risley_core.motion.Axis`
+Dynamics: the device moves each stage with the servo law of `risley_core.control.motion.Axis`
 inside the configured limits, however far a setpoint jumps.  The host must rate-limit
-what it streams too (`SetpointShaper`), and stream SETPOINTs faster than the
-watchdog timeout.
+what it streams too (`risley_core.hardware.host.SetpointShaper`), and stream SETPOINTs
+faster than the watchdog timeout.
 """
 
 from __future__ import annotations
@@ -176,7 +176,7 @@ import math
 import struct
 from dataclasses import dataclass
 
-from .motion import Axis, AxisLimits, check_stage_state
+from risley_core.control.motion import check_stage_state
 
 __all__ = [
     "SYNC", "MAX_PAYLOAD", "HEADER_SIZE", "OVERHEAD",
@@ -192,7 +192,7 @@ __all__ = [
     "configure_payload", "setpoint_payload",
     "encode_status", "decode_configure", "decode_setpoint", "decode_status", "check_status",
     "encode_identify", "encode_identity", "decode_identity",
-    "describe_errors", "StreamParser", "HostLink", "SetpointShaper",
+    "describe_errors", "StreamParser",
 ]
 
 SYNC = b"\xa5\x5a"
@@ -590,124 +590,3 @@ class StreamParser:
             i = end
         del buf[:i]
         return events
-
-
-class HostLink:
-    """Host-side bookkeeping, free of any serial library: sequence numbers, the
-    parser, replies matched to requests by SEQ, and missing replies.
-
-    `request` returns the bytes to write; `receive` takes the bytes read and returns
-    the replies (STATUS, or IDENTITY to an IDENTIFY) that answer a pending request.
-    A request without a reply after `reply_timeout` s counts as missing (`missing`,
-    `consecutive_missing`); so does a reply whose values are outside the documented
-    ranges (`check_status`), which is counted in `invalid` and never returned, its
-    reason kept in `last_invalid`."""
-
-    def __init__(self, reply_timeout: float):
-        self.reply_timeout = reply_timeout
-        self.parser = StreamParser()
-        self._seq = 0
-        self._pending: dict[int, tuple[int, float]] = {}
-        self.sent = 0
-        self.replies = 0
-        self.missing = 0
-        self.consecutive_missing = 0
-        self.invalid = 0
-        self.last_invalid = ""
-        self.unmatched = 0  # frames that answer no pending request, or are no reply
-
-    def reset(self) -> None:
-        """Forget pending requests and buffered bytes (after reopening the port)."""
-        self.parser.reset()
-        self._pending.clear()
-        self.consecutive_missing = 0
-
-    @property
-    def pending(self) -> int:
-        return len(self._pending)
-
-    def request(self, type_: int, payload: bytes, now: float) -> bytes:
-        seq = self._seq
-        self._seq = (self._seq + 1) & 0xFF
-        frame = encode_frame(type_, seq, payload)
-        self._pending[seq] = (type_, now)
-        self.sent += 1
-        return frame
-
-    def receive(self, data: bytes, now: float) -> list[Status | Identity]:
-        out = []
-        for event in self.parser.feed(data):
-            reply = self._match(event)
-            if reply is not None:
-                out.append(reply)
-        self.expire(now)
-        return out
-
-    def _match(self, event: Frame | BadFrame) -> Status | Identity | None:
-        if not isinstance(event, Frame) or event.type not in (STATUS, IDENTITY):
-            self.unmatched += 1
-            return None
-        pending = self._pending.get(event.seq)
-        # An IDENTITY answers only an IDENTIFY; a STATUS names the request it answers
-        # (0x00: rejected before its TYPE could be trusted; an IDENTIFY that a device of
-        # protocol version 1 does not know is answered by a STATUS too).
-        if pending is None or (event.type == IDENTITY and pending[0] != IDENTIFY) or (
-                event.type == STATUS and len(event.payload) > 2 and event.payload[2] not in (0, pending[0])):
-            self.unmatched += 1
-            return None
-        del self._pending[event.seq]
-        try:
-            reply: Status | Identity = (check_status(decode_status(event)) if event.type == STATUS
-                                        else decode_identity(event))
-        except ProtocolError as exc:
-            self.invalid += 1
-            self.consecutive_missing += 1
-            self.last_invalid = str(exc)
-            return None
-        self.replies += 1
-        self.consecutive_missing = 0
-        return reply
-
-    def expire(self, now: float) -> int:
-        """Count requests older than the reply timeout as missing; return how many."""
-        late = [seq for seq, (_, sent) in self._pending.items() if now - sent > self.reply_timeout]
-        for seq in late:
-            del self._pending[seq]
-        self.missing += len(late)
-        self.consecutive_missing += len(late)
-        return len(late)
-
-
-class SetpointShaper:
-    """What the host streams, kept inside the limits: one `Axis` per stage (the
-    device's own servo law) follows the reference; its position and velocity are the
-    SETPOINT.  So a command far away is streamed as a ramp at most at max velocity,
-    never as a jump."""
-
-    def __init__(self, limits: AxisLimits, max_substep: float = 0.002):
-        self.limits = limits
-        self.max_substep = max_substep
-        self.axes = (Axis(limits), Axis(limits))
-
-    def reset(self, positions: tuple[float, float], velocities: tuple[float, float]) -> None:
-        """Start from the measured state; velocities are clamped to the limit."""
-        vmax = self.limits.max_velocity
-        for axis, p, v in zip(self.axes, positions, velocities):
-            axis.position = float(p)
-            axis.velocity = max(-vmax, min(vmax, float(v)))
-
-    def step(self, dt: float, targets: tuple[float, float] | None,
-             feed_forward: tuple[float, float] = (0.0, 0.0)) -> Setpoint:
-        """Advance by dt [s] towards `targets` moving at `feed_forward`; with targets
-        None, decelerate to rest at the acceleration limit (a stale command stream)."""
-        if dt > 0.0:
-            n = max(1, math.ceil(dt / self.max_substep))
-            h = dt / n
-            for i, axis in enumerate(self.axes):
-                for _ in range(n):
-                    if targets is None:
-                        axis.stop(h)
-                    else:
-                        axis.step(h, targets[i], feed_forward[i])
-        a1, a2 = self.axes
-        return Setpoint(a1.position, a1.velocity, a2.position, a2.velocity)

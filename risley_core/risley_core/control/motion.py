@@ -44,7 +44,7 @@ def clamp(x: float, lo: float, hi: float) -> float:
 
 def unwrap_near(angle: float, reference: float) -> float:
     """`angle` plus a multiple of 2 pi, nearest `reference`; the tie at exactly pi
-    goes to the negative side (same rule as risley_core.solve.wrap_to_pi)."""
+    goes to the negative side (same rule as risley_core.optics.solve.wrap_to_pi)."""
     d = angle - reference
     return reference + d - TWO_PI * math.floor((d + math.pi) / TWO_PI)
 

@@ -25,7 +25,7 @@ orientations cross at the target: a triangulation with a baseline of a few mm.
 Which orientations: the two solution sets of one pointing (`Solver.solve` returns the
 `alternative`) see the same point with the boresight, from exit points mirrored about
 the plane through the axis and the target; their separation is the baseline
-(`ranging_study` measures it).  The distance precision is then about
+(`risley_core.apps.ranging_study` measures it).  The distance precision is then about
 sigma_angle D2^2 / baseline (sigma_angle = sigma_px * pixel / f).
 """
 
@@ -33,17 +33,15 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import Any
 
 import numpy as np
 
-from .geometry import System
-from .trace import pixel_ray, project, trace_batch
+from risley_core.optics.geometry import System
+from risley_core.optics.trace import pixel_ray, project, trace_batch
 
 __all__ = [
     "RangingError", "RangeObservation", "RangeEstimate", "observation_rays", "closest_point",
-    "baseline", "triangulate", "distance_jacobian", "RangeAccumulator", "pair_for_target",
-    "ranging_study",
+    "baseline", "triangulate", "distance_jacobian", "RangeAccumulator",
 ]
 
 _JACOBIAN_STEP = 0.25  # [px] central differences of the (locally linear) inverse trace
@@ -304,181 +302,3 @@ class RangeAccumulator:
             z = ((d1 + d_prior) / s_prior**2 + self._closed_rhs + rhs) / total
             z = max(z, d1 + 1e-3)  # never at or behind surface 4
             self._estimate = (z - d1, 1.0 / math.sqrt(total))
-
-
-def pair_for_target(system: System, solver, point, current=None):
-    """The two solution sets of pointing at `point`: ((theta1, theta2), (theta1', theta2'))."""
-    sol = solver.solve(point, current=current)
-    return (sol.theta1, sol.theta2), tuple(sol.alternative)
-
-
-def _best_pair_search(system: System, point, steps: int = 48):
-    """Over a grid of prism orientations where `point` is imaged, the pair of rays with
-    the largest exit-point baseline: (baseline [m], parallax [rad], observations)."""
-    cam = system.camera
-    grid = np.linspace(-math.pi, math.pi, steps, endpoint=False)
-    seen = []
-    for t1 in grid:
-        for t2 in grid:
-            p = project(system, point, float(t1), float(t2))
-            if p is None or not (0 <= p[0] <= cam.width - 1 and 0 <= p[1] <= cam.height - 1):
-                continue
-            seen.append((p[0], p[1], float(t1), float(t2)))
-    a = np.asarray(seen, float)
-    o, d = observation_rays(system, a[:, 0], a[:, 1], a[:, 2], a[:, 3])
-    mean = d.mean(axis=0)
-    mean /= np.linalg.norm(mean)
-    perp = o - np.outer(o @ mean, mean)
-    diff = np.sqrt(((perp[:, None, :] - perp[None, :, :]) ** 2).sum(-1))
-    i, j = np.unravel_index(int(np.argmax(diff)), diff.shape)
-    return float(diff[i, j]), float(np.arccos(np.clip(d[i] @ d[j], -1, 1))), [tuple(a[i]), tuple(a[j])]
-
-
-def ranging_study(system: System | None = None, sigma_px: float = 0.1, quick: bool = False,
-                  print_table: bool = True) -> dict:
-    """Measured figures of ranging, printed as tables (see the module docstring).
-
-    1. geometry: baseline and first-order sigma(D2) at `sigma_px`, for the two solution
-       sets of one pointing and for the best pair found on a grid of orientations, over
-       D2 = 0.5 .. 5 m (the target 8 deg off axis);
-    2. the in-process loop (render + detect) with the true D2 different from the
-       configured 1 m: the tracker's ranging estimate and the static one-shot RMSE and
-       a slow dynamic path's RMSE, ranging against the configured (wrong) D2 and the
-       known true D2.
-    """
-    from .config import load_system
-    from .solve import Solver
-
-    if system is None:
-        from pathlib import Path
-        system = load_system(Path(__file__).resolve().parents[2] / "config" / "risley.yaml")
-    solver = Solver(system.prisms)
-    d1 = system.prisms.plane_separation
-    distances = (0.5, 1.0, 2.0, 5.0) if quick else (0.5, 1.0, 1.5, 2.0, 3.0, 4.0, 5.0)
-    geometry_rows = []
-    pitch = math.radians(8.0)
-    for d2 in distances:
-        r = d2 * math.tan(pitch)
-        point = (r * math.cos(0.6), r * math.sin(0.6), d1 + d2)
-        sys_d = System(system.prisms, system.camera, d2)
-        a, b = pair_for_target(sys_d, solver, point)
-        cx, cy = system.camera.principal_point
-        obs = [(cx, cy, *a), (cx, cy, *b)]
-        est = triangulate(sys_d, obs, sigma_px=sigma_px)
-        row = {"distance": d2, "alt_baseline": est.baseline, "alt_parallax": est.parallax,
-               "alt_sigma": est.sigma_distance, "alt_error": est.distance - d2}
-        if not quick or d2 in (1.0, 5.0):
-            bl, par, pair = _best_pair_search(sys_d, point, steps=36 if quick else 48)
-            row.update(best_baseline=bl, best_parallax=par,
-                       best_sigma=triangulate(sys_d, pair, sigma_px=sigma_px).sigma_distance)
-        geometry_rows.append(row)
-    loop_distances = (0.5, 2.0, 4.0) if quick else (0.5, 1.0, 2.0, 3.0, 5.0)
-    loop_rows = [_loop_run(system, d2, quick) for d2 in loop_distances]
-    if print_table:
-        _print_tables(geometry_rows, loop_rows, sigma_px)
-    return {"geometry": geometry_rows, "loop": loop_rows}
-
-
-class _HoldThenPath:
-    """A target resting at the start of `path` for `hold` s, then moving along it."""
-
-    def __init__(self, path, hold: float):
-        self.path, self.hold = path, hold
-        self.duration = hold + path.duration
-
-    def at(self, t: float):
-        return self.path.at(max(0.0, t - self.hold))
-
-
-def _loop_run(system: System, true_d2: float, quick: bool) -> dict:
-    """Static one-shot and slow dynamic runs at true D2 = `true_d2`, configured 1 m."""
-    from .geometry import perturbed
-    from .loop import LoopSettings, simulate
-    from .solve import Solver
-    from .targets import TargetPath, paper_dynamic_path, paper_static_points
-    from .tracking import Tracker, TrackerSettings
-
-    true = perturbed(system, target_distance=true_d2 - system.target_distance)
-    scale = true_d2 / 1.0  # keep the paper's angular layout at every distance
-    npts = 4 if quick else 8
-    # Visited in order of azimuth, as the experiment does (neighbours stay in view).
-    points = tuple(sorted(((x * scale, y * scale) for x, y in paper_static_points(npts)),
-                          key=lambda p: math.atan2(p[1], p[0])))
-    out: dict = {"true_distance": true_d2}
-
-    def start(path):
-        x, y, _ = path.at(0.0)
-        s = Solver(true.prisms).solve((x, y, true.target_plane_z))
-        return (s.theta1, s.theta2)
-
-    static = TargetPath("static", points, dwell=3.0, loop=False)
-    dyn_pts = tuple((x * scale, y * scale) for x, y in paper_dynamic_path())
-    dynamic: Any = _HoldThenPath(TargetPath("waypoints", dyn_pts, speed=0.05 * scale, loop=False,
-                                       acceleration=0.5 * scale), hold=3.0)
-    for label, nominal, ranging in (("known", true, False), ("wrong", system, False),
-                                    ("ranging", system, True)):
-        # Static: the error at the end of each dwell (after its adjustments).
-        tr = Tracker(nominal, settings=TrackerSettings(mode="one_shot", ranging=ranging))
-        recs = simulate(nominal, true, static, LoopSettings(duration=static.duration - 0.01,
-                                                            start_angles=start(static)),
-                        tr.settings, tracker=tr)
-        last = {}
-        for r in recs:
-            last[static.at(r.stamp)[2]] = r.error_px
-        err = np.array(list(last.values()))
-        out[f"static_{label}"] = float(np.sqrt(np.nanmean(err**2)))
-        if tr.ranger is not None:
-            out["static_estimate"] = tr.ranger.distance
-            out["static_sigma"] = tr.ranger.sigma
-        tr = Tracker(nominal, settings=TrackerSettings(ranging=ranging))
-        recs = simulate(nominal, true, dynamic, LoopSettings(duration=dynamic.duration,
-                                                             start_angles=start(dynamic)),
-                        tr.settings, tracker=tr)
-        e = np.array([r.error_px for r in recs if r.stamp >= dynamic.hold])
-        out[f"dynamic_{label}"] = float(np.sqrt(np.nanmean(e**2)))
-        if tr.ranger is not None:
-            out["dynamic_estimate"] = tr.ranger.distance
-            out["dynamic_used"] = tr.distance
-            out["dynamic_sigma"] = tr.ranger.sigma
-    return out
-
-
-def _print_tables(geometry_rows, loop_rows, sigma_px) -> None:
-    print(f"Ranging geometry (target 8 deg off axis, sigma = {sigma_px:g} px, first order):")
-    print(" D2 [m] | both sets: baseline [mm] parallax [mrad] sigma(D2) [mm] noiseless err [um]"
-          " | best grid pair: baseline [mm] sigma(D2) [mm]")
-    for r in geometry_rows:
-        best = (f"{r['best_baseline'] * 1e3:8.2f} {r['best_sigma'] * 1e3:10.1f}"
-                if "best_baseline" in r else "       -          -")
-        print(f" {r['distance']:6.2f} | {r['alt_baseline'] * 1e3:8.2f} {r['alt_parallax'] * 1e3:10.3f}"
-              f" {r['alt_sigma'] * 1e3:12.1f} {r['alt_error'] * 1e6:14.3f}       | {best}")
-    print("\nIn-process loop, configured D2 = 1 m; RMSE [px] of known true D2 / configured (wrong)"
-          " D2 / ranging:")
-    print(" true D2 [m] | estimate [m] +- sigma | static one-shot: known wrong ranging"
-          " | dynamic (50 mm/s at 1 m, scaled): known wrong ranging | dyn. estimate")
-    for r in loop_rows:
-        print(f" {r['true_distance']:11.2f} | {r['static_estimate']:8.4f} +- {r['static_sigma']:.4f}"
-              f" | {r['static_known']:6.2f} {r['static_wrong']:6.2f} {r['static_ranging']:6.2f}"
-              f" | {r['dynamic_known']:6.2f} {r['dynamic_wrong']:6.2f} {r['dynamic_ranging']:6.2f}"
-              f" | {r['dynamic_estimate']:.4f} +- {r['dynamic_sigma']:.4f} (used {r['dynamic_used']:.4f})")
-
-
-def main(args) -> int:
-    from .cli import load_config
-
-    system, _ = load_config(args.config)
-    result = ranging_study(system, sigma_px=args.sigma_px, quick=args.quick, print_table=not args.json)
-    if args.json:
-        import json
-
-        print(json.dumps(result))
-    return 0
-
-
-def register(sub, add_common) -> None:
-    p = sub.add_parser("ranging", help="ranging without D2: baseline, sigma(D2) and tracking against "
-                       "distance (0.5-5 m)", description=ranging_study.__doc__)
-    add_common(p)
-    p.add_argument("--sigma-px", type=float, default=0.1, help="detection noise assumed [px]")
-    p.add_argument("--quick", action="store_true", help="fewer distances and points (about 1 minute)")
-    p.set_defaults(func=main)

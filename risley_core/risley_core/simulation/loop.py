@@ -12,13 +12,13 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from .detect import MarkerDetector
-from .geometry import System
-from .motion import Axis, AxisLimits, Reference, quantize
-from .render import Renderer
-from .targets import TargetPath
-from .trace import project
-from .tracking import Tracker, TrackerSettings
+from risley_core.control.motion import Axis, AxisLimits, Reference, quantize
+from risley_core.control.targets import TargetPath
+from risley_core.control.tracking import Tracker, TrackerSettings
+from risley_core.imaging.detect import MarkerDetector
+from risley_core.imaging.render import Renderer
+from risley_core.optics.geometry import System
+from risley_core.optics.trace import project
 
 __all__ = ["LoopSettings", "FrameRecord", "simulate"]
 

@@ -16,7 +16,7 @@ point into prism angles.  Two modes:
   (`motion.Reference`), which covers the loop latency.  Velocities beyond the motor
   limit are clipped and flagged.
 
-Ranging (`ranging`, `risley_core.ranging`): D2 is estimated instead of trusted.
+Ranging (`ranging`, `risley_core.control.ranging`): D2 is estimated instead of trusted.
 At-rest frames of a static target are rays (M4, A4) from different exit points when
 the prisms stand at different orientations; the running estimate (a Gaussian prior at
 the configured D2 with a standard deviation of D2 itself, then the triangulation of
@@ -37,11 +37,11 @@ import bisect
 import math
 from dataclasses import dataclass, field
 
-from .geometry import System
-from .motion import MAX_EXTRAPOLATION
-from .ranging import RangeAccumulator
-from .solve import STATUS_OK, Solver
-from .trace import locate
+from risley_core.control.motion import MAX_EXTRAPOLATION
+from risley_core.control.ranging import RangeAccumulator
+from risley_core.optics.geometry import System
+from risley_core.optics.solve import STATUS_OK, Solver
+from risley_core.optics.trace import locate
 
 __all__ = ["TrackerSettings", "Command", "Observation", "Tracker", "AngleHistory"]
 

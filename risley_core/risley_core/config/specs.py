@@ -117,7 +117,7 @@ class ParamSpec:
 
 
 # The geometry keys of config/risley.yaml.  The ranges are the single-value limits;
-# cross-parameter limits (prisms overlapping, TIR) are checked by risley_core.geometry.
+# cross-parameter limits (prisms overlapping, TIR) are checked by risley_core.optics.geometry.
 GEOMETRY_SPECS = (
     ParamSpec("prism.refractive_index", 1.517, "refractive index n of both prisms", "", 1.0, 4.0),
     ParamSpec("prism.wedge_angle_deg", 10.0, "wedge angle alpha of both prisms", "deg", 0.0, 45.0),
@@ -135,7 +135,7 @@ GEOMETRY_SPECS = (
 )
 
 
-# The receiving end of /prisms/command (sim and motor node; risley_core.motion.CommandInput).
+# The receiving end of /prisms/command (sim and motor node; risley_core.control.motion.CommandInput).
 COMMAND_TIMEOUT_SPEC = ParamSpec(
     "motor.command_timeout", 0.25, "with no fresh /prisms/command for this long the stages decelerate "
     "to rest; a command stamped longer ago is rejected (the tracker sends one per frame)", "s", 0.01, 60.0)

@@ -14,11 +14,12 @@ from typing import Any
 
 import yaml
 
-from .geometry import Camera, GeometryError, PrismPair, System
-from .paramfile import load_rcl_yaml
+from risley_core.config.rcl_yaml import load_rcl_yaml
+from risley_core.optics.geometry import Camera, GeometryError, PrismPair, System
+from risley_core.optics.solve import Solver
 
 __all__ = ["ConfigError", "default_config_path", "load_parameters", "system_from_parameters",
-           "load_system", "GEOMETRY_KEYS", "parameter_document", "dump_parameter_document",
+           "load_system", "load_config", "GEOMETRY_KEYS", "parameter_document", "dump_parameter_document",
            "write_parameters"]
 
 # The fixed keys scripts and tools depend on (lengths in metres).
@@ -41,7 +42,7 @@ def default_config_path() -> Path:
     root = os.environ.get("RISLEY_ROOT")
     candidates = [Path(root) / "config" / "risley.yaml"] if root else []
     candidates.append(Path.cwd() / "config" / "risley.yaml")
-    # Installed layout: <prefix>/lib/python3.X/site-packages/risley_core/config.py and
+    # Installed layout: <prefix>/lib/python3.X/site-packages/risley_core/config/files.py and
     # <prefix>/share/risley_core/config/risley.yaml.
     for parent in Path(__file__).resolve().parents:
         candidates.append(parent / "share" / "risley_core" / "config" / "risley.yaml")
@@ -139,6 +140,17 @@ def system_from_parameters(params: dict[str, Any]) -> System:
 def load_system(path: str | os.PathLike | None = None) -> System:
     """The `System` described by a parameter file (default: config/risley.yaml)."""
     return system_from_parameters(load_parameters(path or default_config_path()))
+
+
+def load_config(path: str | os.PathLike | None) -> tuple[System, Solver]:
+    """The `System` and a `Solver` with the file's `solver.*` settings (default file:
+    config/risley.yaml)."""
+    params = load_parameters(path or default_config_path())
+    system = system_from_parameters(params)
+    solver = Solver(system.prisms,
+                    tolerance=float(params.get("solver.tolerance", 1e-7)),
+                    max_iterations=int(params.get("solver.max_iterations", 50)))
+    return system, solver
 
 
 def parameter_document(params: dict[str, Any]) -> dict:

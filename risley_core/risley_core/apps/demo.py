@@ -10,7 +10,7 @@ import time
 
 import numpy as np
 
-from .trace import trace
+from risley_core.optics.trace import trace
 
 
 def spiral_targets(system, inner: float, outer: float, turns: float, count: int) -> np.ndarray:
@@ -44,7 +44,7 @@ def run_spiral(system, solver, targets) -> list[dict]:
 
 
 def main(args) -> int:
-    from .cli import load_config
+    from risley_core.config.files import load_config
 
     system, solver = load_config(args.config)
     annulus = solver.annulus(system.target_distance)

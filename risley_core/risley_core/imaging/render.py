@@ -23,8 +23,8 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from .geometry import System
-from .trace import locate_batch, project
+from risley_core.optics.geometry import System
+from risley_core.optics.trace import locate_batch, project
 
 __all__ = ["RenderSettings", "Renderer"]
 

@@ -26,8 +26,8 @@ def _median_time(fn, targets, repeats: int) -> float:
 def run(system, solver, count: int = 50, repeats: int = 20, seed: int = 1) -> dict:
     from scipy.optimize import least_squares
 
-    from .optics import SCALAR
-    from .trace import prism_constants, trace_components
+    from risley_core.optics.snell import SCALAR
+    from risley_core.optics.trace import prism_constants, trace_components
 
     annulus = solver.annulus(system.target_distance)
     rng = np.random.default_rng(seed)
@@ -62,7 +62,7 @@ def run(system, solver, count: int = 50, repeats: int = 20, seed: int = 1) -> di
 
 
 def main(args) -> int:
-    from .cli import load_config
+    from risley_core.config.files import load_config
 
     system, solver = load_config(args.config)
     r = run(system, solver, args.targets, args.repeats)

@@ -1,7 +1,7 @@
 """Forward ray trace through the prism pair (Sec. 2.1) and the image-based inverse
 ray trace from a pixel to the target (Sec. 2.2).
 
-Frames, normals and angles are those of `risley_core.geometry`.  The trace runs
+Frames, normals and angles are those of `risley_core.optics.geometry`.  The trace runs
 from the camera towards the target: A0 is the ray leaving the camera, M1 its point
 on surface 1, A_i the direction after surface i and M_{i+1} the next intersection
 (eq. 3), M5 on the target plane z = D1 + D2.
@@ -14,8 +14,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .geometry import Camera, PrismPair, System
-from .optics import ARRAY, SCALAR, refract
+from risley_core.optics.geometry import Camera, PrismPair, System
+from risley_core.optics.snell import ARRAY, SCALAR, refract
 
 __all__ = [
     "STATUS_OK", "STATUS_TIR", "STATUS_VIGNETTED", "STATUS_NAMES",

@@ -29,8 +29,8 @@ from types import SimpleNamespace
 
 import numpy as np
 
-from .geometry import System
-from .trace import image_ray, pair_constants, prism_constants, trace_batch, trace_components
+from risley_core.optics.geometry import System
+from risley_core.optics.trace import image_ray, pair_constants, prism_constants, trace_batch, trace_components
 
 __all__ = ["COMPLEX", "sensitivities", "exit_offset_curve", "speed_ratios", "tracking_region",
            "paper_comparison", "write_report"]
@@ -185,7 +185,7 @@ def _csv(path: Path, header, rows) -> None:
 
 
 def main(args) -> int:
-    from .cli import load_config
+    from risley_core.config.files import load_config
 
     system, _ = load_config(args.config)
     report = write_report(system, Path(args.output), progress=lambda m: print(f"[analyze] {m}", flush=True))
@@ -324,8 +324,8 @@ def write_report(system: System, out: Path, progress=print) -> Path:
               "paper states.", "", "![](fig7_exit_offset.png)", ""]
 
     progress("Fig. 9: spiral, two-step against IRM")
-    from .demo import run_spiral, spiral_targets
-    from .solve import Solver
+    from risley_core.apps.demo import run_spiral, spiral_targets
+    from risley_core.optics.solve import Solver
 
     solver = Solver(system.prisms)
     annulus = solver.annulus(system.target_distance)
@@ -412,7 +412,7 @@ def write_report(system: System, out: Path, progress=print) -> Path:
     _csv(out / "sec32_paper_comparison.csv", ["quantity", "paper", "exact", "far_field", "note"],
          [[r["quantity"], r["paper"], r["exact"], r["far_field"], r["note"]] for r in comparison])
     lines += ["## Fig. 11, 12 and the case example of Sec. 3.2", "",
-              "Definitions in `risley_core/analysis.py`: Δω/v_r = 1/|dR/dΔ|, ω/v_t = 1/R with R the "
+              "Definitions in `risley_core/apps/analysis.py`: Δω/v_r = 1/|dR/dΔ|, ω/v_t = 1/R with R the "
               "boresight's radius on the target plane; limits 2 ω_max / v_max and ω_max / v_max. "
               "'exact' uses the traced hit point, 'far-field' R = D2 tan ρ (exit offset ignored).", "",
               "| quantity | paper | ours, exact | ours, far-field | far-field vs paper | note |",

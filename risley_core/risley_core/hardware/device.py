@@ -1,7 +1,7 @@
 """The prism-stage controller (firmware model) behind the serial protocol.
 
-ROS-free.  A `Device` answers protocol frames (`risley_core.protocol`) and moves two
-rotation stages with the servo law of `risley_core.motion.Axis`, so the emulator and
+ROS-free.  A `Device` answers protocol frames (`risley_core.hardware.protocol`) and moves two
+rotation stages with the servo law of `risley_core.control.motion.Axis`, so the emulator and
 the simulator move the prisms alike.  What the firmware does:
 
 * limits in the device: every setpoint is followed inside the configured velocity
@@ -27,8 +27,8 @@ from __future__ import annotations
 
 import math
 
-from . import protocol as p
-from .motion import Axis, AxisLimits, Reference, quantize
+from risley_core.control.motion import Axis, AxisLimits, Reference, quantize
+from risley_core.hardware import protocol as p
 
 __all__ = ["Device", "DEFAULT_COUNTS_PER_TURN"]
 

@@ -34,9 +34,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .geometry import PrismPair
-from .optics import ARRAY, SCALAR
-from .trace import prism_constants, trace_components
+from risley_core.optics.geometry import PrismPair
+from risley_core.optics.snell import ARRAY, SCALAR
+from risley_core.optics.trace import prism_constants, trace_components
 
 __all__ = [
     "METHODS", "STATUS_OK", "STATUS_BLIND_ZONE", "STATUS_OUT_OF_RANGE",

@@ -37,7 +37,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .optics import refract
+from risley_core.optics.snell import refract
 
 __all__ = ["GeometryError", "PrismPair", "Camera", "System"]
 

@@ -16,11 +16,11 @@ from collections.abc import Callable, Iterator
 from importlib.metadata import entry_points
 from typing import Any
 
-from . import __version__
-from .config import ConfigError, default_config_path, load_parameters, system_from_parameters
-from .geometry import System
-from .solve import METHODS, Solver
-from .trace import locate, trace
+from risley_core import __version__
+from risley_core.config.files import ConfigError, load_config
+from risley_core.optics.geometry import System
+from risley_core.optics.solve import METHODS, Solver
+from risley_core.optics.trace import locate, trace
 
 PLUGIN_GROUP = "risley.commands"
 
@@ -292,15 +292,6 @@ def _run_batch(name: str, system: System, solver: Solver, stdin, stdout) -> int:
     return EXIT_INTERNAL if internal else EXIT_MALFORMED if malformed else EXIT_OK
 
 
-def load_config(path: str | None) -> tuple[System, Solver]:
-    params = load_parameters(path or default_config_path())
-    system = system_from_parameters(params)
-    solver = Solver(system.prisms,
-                    tolerance=float(params.get("solver.tolerance", 1e-7)),
-                    max_iterations=int(params.get("solver.max_iterations", 50)))
-    return system, solver
-
-
 def _command_main(args: argparse.Namespace) -> int:
     system, solver = load_config(args.config)
     if args.batch:
@@ -367,12 +358,12 @@ def build_parser() -> argparse.ArgumentParser:
                    help="current prism angles [rad], to choose and unwrap the solution")
     p.add_argument("--method", choices=METHODS, help="inverse method (default: exact)")
 
-    from . import analysis, bench, demo, ranging
+    from risley_core.apps import analysis, bench, demo, ranging_study
 
     demo.register(sub, _add_common)
     bench.register(sub, _add_common)
     analysis.register(sub, _add_common)
-    ranging.register(sub, _add_common)
+    ranging_study.register(sub, _add_common)
     _register_plugins(sub)
     return parser
 

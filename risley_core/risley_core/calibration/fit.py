@@ -64,11 +64,11 @@ from pathlib import Path
 
 import numpy as np
 
-from .config import dump_parameter_document
-from .geometry import Camera, PrismPair, System
-from .optics import ARRAY
-from .solve import Solver
-from .trace import project, trace_components
+from risley_core.config.files import dump_parameter_document
+from risley_core.optics.geometry import Camera, PrismPair, System
+from risley_core.optics.snell import ARRAY
+from risley_core.optics.solve import Solver
+from risley_core.optics.trace import project, trace_components
 
 __all__ = [
     "PARAMETERS", "UNITS", "DISPLAY", "DEFAULT_PRIORS", "Observation", "Planned", "CalibrationResult",
@@ -317,9 +317,9 @@ def observe_rendered(true: System, offsets: Sequence[float], targets, plan: Sequ
     encoder angles (quantised; true = encoder + offset), a rendered frame
     (`render.Renderer`, marker shifted by `detection_noise` px as the sim node does),
     the marker found by `detect.MarkerDetector`."""
-    from .detect import MarkerDetector
-    from .motion import quantize
-    from .render import Renderer
+    from risley_core.control.motion import quantize
+    from risley_core.imaging.detect import MarkerDetector
+    from risley_core.imaging.render import Renderer
 
     rng = rng or np.random.default_rng(1)
     renderer = renderer or Renderer(true)

@@ -1,0 +1,6 @@
+"""The prism-stage controller: the serial protocol's bytes (`protocol`, the firmware
+writer's specification), the host's session and setpoint shaping (`host`), and the
+controller's firmware model behind the emulator (`device`).
+
+May import `risley_core.control` (the servo law the device runs).
+"""

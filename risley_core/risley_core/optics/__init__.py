@@ -1,0 +1,6 @@
+"""The optics of the paper, Sec. 2-3: frames and geometry (`geometry`), vector Snell
+refraction (`snell`), the forward trace and the image-based inverse trace (`trace`),
+the inverse solutions and reachability (`solve`).
+
+The bottom layer: imports no other part of risley_core (numpy only).
+"""
