@@ -3,9 +3,9 @@
 <package format="3">
   <name>risley_ros</name>
   <version>0.1.0</version>
-  <description>ROS glue shared by the risley nodes (parameters with descriptors, image conversion,
-    diagnostics, node start-up), launch files, and the `risley launch` / `risley record`
-    subcommands.</description>
+  <description>ROS glue shared by the risley nodes: parameters with descriptors, message
+    checks and conversions, diagnostics and rate-limited rejections, node start-up and
+    shutdown.</description>
   <maintainer email="risley@example.org">risley developers</maintainer>
   <license>Apache-2.0</license>
 
@@ -14,15 +14,9 @@
   <exec_depend>builtin_interfaces</exec_depend>
   <exec_depend>sensor_msgs</exec_depend>
   <exec_depend>diagnostic_msgs</exec_depend>
-  <exec_depend>risley_msgs</exec_depend>
   <exec_depend>risley_core</exec_depend>
   <exec_depend>ament_index_python</exec_depend>
-  <exec_depend>geometry_msgs</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
-  <exec_depend>python3-matplotlib</exec_depend>
-  <!-- rosbags (risley record) has no rosdep key: pip install rosbags, see README. -->
-  <exec_depend>launch</exec_depend>
-  <exec_depend>launch_ros</exec_depend>
   <test_depend>python3-pytest</test_depend>
 
   <export>

@@ -41,8 +41,8 @@ fi
 source "$venv/bin/activate"
 export CMAKE_PREFIX_PATH="$venv${CMAKE_PREFIX_PATH:+:$CMAKE_PREFIX_PATH}"
 export AMENT_PREFIX_PATH="$venv${AMENT_PREFIX_PATH:+:$AMENT_PREFIX_PATH}"
-packages=(risley_msgs risley_core risley_ros risley_camera_node risley_tracker_node risley_motor_node risley_sim_node)
-src_hash="$(find "${packages[@]}" config -type f -not -path '*/__pycache__/*' -not -name '*.pyc' \
+packages=(risley_msgs risley_core risley_ros risley_camera_node risley_tracker_node risley_motor_node risley_sim_node risley_tools risley_bringup)
+src_hash="$(find "${packages[@]}" -type f -not -path '*/__pycache__/*' -not -name '*.pyc' \
   -not -path '*.egg-info/*' \
   -print0 | sort -z | xargs -0 sha256sum | sha256sum | cut -d' ' -f1)"
 if [ "$(cat install/.risley-source 2>/dev/null)" != "$src_hash" ] || [ ! -f install/setup.bash ]; then

@@ -15,7 +15,7 @@ from risley_core.optics.solve import Solver
 from risley_core.simulation.loop import LoopSettings, simulate
 
 TARGETS = ((0.06, 0.0), (-0.055, 0.095), (-0.075, -0.13))
-# The values of risley_ros.experiment.REALISTIC_ERRORS (kept ROS-free here).
+# The values of risley_tools.experiment.REALISTIC_ERRORS (kept ROS-free here).
 OFFSETS = (math.radians(0.05), math.radians(-0.04))
 
 

@@ -3,7 +3,7 @@ its defaults are the nodes' defaults (so the file documents what runs)."""
 
 import pytest
 
-from conftest import CONFIG
+from conftest import CONFIG, ROOT
 from risley_camera_node.camera_node import CAMERA_SPECS
 from risley_core.config.files import load_parameters
 from risley_core.config.specs import GEOMETRY_SPECS
@@ -56,3 +56,21 @@ def test_parameter_files_are_typed_as_rcl_types_them(tmp_path):
     params = load_parameters(f)
     assert params["solver.tolerance"] == 1e-9 and params["a"] == "1e-9"
     assert params["b"] == [1, 2500.0] and params["c"] is False
+
+
+def test_the_default_config_is_found_one_way(tmp_path, monkeypatch):
+    """Source tree ($RISLEY_ROOT, then the working directory), then the copy
+    risley_bringup installs under an $AMENT_PREFIX_PATH prefix."""
+    from risley_core.config.files import default_config_path
+
+    installed = tmp_path / "prefix" / "share" / "risley_bringup" / "config" / "risley.yaml"
+    installed.parent.mkdir(parents=True)
+    installed.write_text("/**:\n  ros__parameters: {}\n")
+    elsewhere = tmp_path / "elsewhere"
+    elsewhere.mkdir()
+    monkeypatch.chdir(elsewhere)
+    monkeypatch.delenv("RISLEY_ROOT", raising=False)
+    monkeypatch.setenv("AMENT_PREFIX_PATH", f"{tmp_path / 'nothing'}:{tmp_path / 'prefix'}")
+    assert default_config_path() == installed
+    monkeypatch.setenv("RISLEY_ROOT", str(ROOT))
+    assert default_config_path() == ROOT / "config" / "risley.yaml"

@@ -1,7 +1,7 @@
 """risley experiment: the runs it makes (the runs themselves are the e2e tests' graph)."""
 
 from conftest import CONFIG
-from risley_ros.experiment import REALISTIC_ERRORS, build_runs, main
+from risley_tools.experiment import REALISTIC_ERRORS, build_runs, main
 
 
 def test_runs_cover_both_tests_perfect_and_realistic():

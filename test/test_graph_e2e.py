@@ -19,8 +19,8 @@ from risley_core.apps.evaluation import path_start_time
 from risley_core.control.targets import TargetPath, paper_dynamic_path
 from risley_core.control.tracking import AngleHistory
 from risley_core.optics.trace import locate, project
-from risley_ros.experiment import Listener
-from risley_ros.launcher import Graph, executable
+from risley_tools.experiment import Listener
+from risley_tools.launcher import Graph, executable
 
 pytestmark = pytest.mark.skipif(os.environ.get("ROS_AUTOMATIC_DISCOVERY_RANGE") != "LOCALHOST",
                                 reason="ROS tests need ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST")

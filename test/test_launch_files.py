@@ -6,7 +6,7 @@ import ast
 import pytest
 
 from conftest import ROOT
-from risley_ros.launcher import GRAPHS
+from risley_tools.launcher import GRAPHS
 
 FILES = {"sim": "sim.launch.py", "sim-motor": "sim_motor.launch.py", "hardware": "hardware.launch.py"}
 
@@ -22,6 +22,6 @@ def launched_nodes(path):
 
 @pytest.mark.parametrize("graph", sorted(FILES))
 def test_launch_file_matches_the_launcher_graph(graph):
-    path = ROOT / "risley_ros" / "launch" / FILES[graph]
+    path = ROOT / "risley_bringup" / "launch" / FILES[graph]
     assert launched_nodes(path) == {(pkg, exe) for pkg, exe, _ in GRAPHS[graph]}
     assert "ROS_AUTOMATIC_DISCOVERY_RANGE" in path.read_text()

@@ -32,7 +32,7 @@ from std_msgs.msg import String  # noqa: E402
 
 from risley_camera_node.camera_node import CameraNode  # noqa: E402
 from risley_msgs.msg import PrismCommand, TrackerObservation  # noqa: E402
-from risley_ros.recorder import BagRecorder, RecorderError, make_typestore, read_bag  # noqa: E402
+from risley_tools.recorder import BagRecorder, RecorderError, make_typestore, read_bag  # noqa: E402
 
 N = 20
 PREFIX = f"/rec_test_{os.getpid()}"
@@ -409,7 +409,7 @@ def test_calibration_offline_from_a_recorded_bag(context, tmp_path):
     from risley_core.calibration import fit as cal
     from risley_core.config.files import load_system
     from risley_core.optics.geometry import perturbed
-    from risley_ros.calibrate import observations_from_bag
+    from risley_tools.calibrate import observations_from_bag
 
     nominal = load_system(CONFIG)
     true = perturbed(nominal, focal_length=0.048e-3, principal_point=(2.0, -1.5), target_distance=2e-3)

@@ -23,7 +23,7 @@ from conftest import CONFIG, record_figure
 from risley_core.config.files import write_parameters
 from risley_core.imaging.render import Renderer
 from risley_core.optics.geometry import System
-from risley_ros.launcher import Graph
+from risley_tools.launcher import Graph
 
 VMAX = math.radians(150.0)  # config/risley.yaml
 AMAX = math.radians(3000.0)

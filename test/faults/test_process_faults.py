@@ -11,9 +11,9 @@ import pytest
 import rclpy
 
 from conftest import CONFIG, record_figure
-from risley_ros import experiment
 from risley_ros.diagnostics import Diagnostics
-from risley_ros.launcher import Graph
+from risley_tools import experiment
+from risley_tools.launcher import Graph
 
 
 def test_experiment_stops_a_run_whose_sim_hangs(tmp_path, monkeypatch):

@@ -36,16 +36,20 @@ class ConfigError(ValueError):
 
 
 def default_config_path() -> Path:
-    """config/risley.yaml of the source tree ($RISLEY_ROOT or the working directory),
-    else the copy installed in share/risley_core/config.
+    """The parameter file of the paper's system: config/risley.yaml of the source tree
+    ($RISLEY_ROOT, else the working directory), else the copy the risley_bringup
+    package installs, share/risley_bringup/config/risley.yaml under a prefix of
+    $AMENT_PREFIX_PATH (set by sourcing a ROS workspace; read here as ament_index does,
+    without importing ROS) or beside this module.  The one way everything here finds
+    the default file.
     """
     root = os.environ.get("RISLEY_ROOT")
     candidates = [Path(root) / "config" / "risley.yaml"] if root else []
     candidates.append(Path.cwd() / "config" / "risley.yaml")
-    # Installed layout: <prefix>/lib/python3.X/site-packages/risley_core/config/files.py and
-    # <prefix>/share/risley_core/config/risley.yaml.
-    for parent in Path(__file__).resolve().parents:
-        candidates.append(parent / "share" / "risley_core" / "config" / "risley.yaml")
+    prefixes = [Path(p) for p in os.environ.get("AMENT_PREFIX_PATH", "").split(os.pathsep) if p]
+    # <prefix>/lib/python3.X/site-packages/risley_core/config/files.py in a plain install.
+    prefixes += list(Path(__file__).parents)
+    candidates += [prefix / "share" / "risley_bringup" / "config" / "risley.yaml" for prefix in prefixes]
     for path in candidates:
         if path.is_file():
             return path

@@ -1,4 +1,4 @@
-"""ros2 launch risley_ros sim.launch.py [params_file:=FILE]: sim + tracker."""
+"""ros2 launch risley_bringup sim.launch.py [params_file:=FILE]: sim + tracker."""
 
 import os
 
@@ -10,7 +10,7 @@ from launch_ros.actions import Node
 
 
 def generate_launch_description():
-    default = os.path.join(get_package_share_directory("risley_core"), "config", "risley.yaml")
+    default = os.path.join(get_package_share_directory("risley_bringup"), "config", "risley.yaml")
     params = LaunchConfiguration("params_file")
     return LaunchDescription([
         DeclareLaunchArgument("params_file", default_value=default, description="ROS 2 parameter file"),

@@ -1,4 +1,4 @@
-"""ros2 launch risley_ros sim_motor.launch.py: motor emulator on a pty + motor node +
+"""ros2 launch risley_bringup sim_motor.launch.py: motor emulator on a pty + motor node +
 sim (rendering only) + tracker, the serial path closed in simulation."""
 
 import os
@@ -13,7 +13,7 @@ LINK = "/tmp/risley-motor-emulator"
 
 
 def generate_launch_description():
-    default = os.path.join(get_package_share_directory("risley_core"), "config", "risley.yaml")
+    default = os.path.join(get_package_share_directory("risley_bringup"), "config", "risley.yaml")
     params = LaunchConfiguration("params_file")
     emulator = os.path.join(get_package_prefix("risley_motor_node"), "lib", "risley_motor_node",
                             "motor_emulator")

@@ -46,7 +46,7 @@ from risley_core.control.targets import PAPER_PATH_OFFSET, TargetPath, paper_dyn
 from risley_core.optics.geometry import perturbed_from_parameters
 from risley_core.optics.solve import Solver
 from risley_core.optics.trace import project
-from risley_ros.launcher import Graph
+from risley_tools.launcher import Graph
 
 # Calibration errors a real bench of the paper's kind has after a careful but ordinary
 # calibration (values in the units of the sim's errors.* parameters).
@@ -111,7 +111,7 @@ class Listener:
         self.recorder = None
         if bag_path is not None:
             try:
-                from risley_ros.recorder import BagRecorder
+                from risley_tools.recorder import BagRecorder
 
                 self.recorder = BagRecorder(self.node, bag_path, ["/tracker/observation", "/sim/target",
                                                                   "/prisms/joint_states", "/prisms/command",

@@ -61,7 +61,7 @@ def observations_from_bag(path, nominal: System, targets=None, applied_offsets=(
     """(observations, targets) from a bag's /tracker/observation (and /sim/target with
     `sim_targets`).  Only detected frames taken at rest (angles within
     `rest_tolerance` rad of the previous frame's) count."""
-    from risley_ros.recorder import read_bag
+    from risley_tools.recorder import read_bag
 
     topics = ["/tracker/observation"] + (["/sim/target"] if sim_targets else [])
     rows, truth = [], {}
@@ -193,7 +193,7 @@ def observe_ros(config: Path, out: Path, nominal: System, targets, plan, errors:
     """Run the sim node (no tracker) once per target and observe the plan."""
     from risley_core.imaging.detect import MarkerDetector
     from risley_ros.images import to_gray
-    from risley_ros.launcher import executable, ros_env
+    from risley_tools.launcher import executable, ros_env
 
     detector = MarkerDetector()
     observations: list[cal.Observation] = []
@@ -247,7 +247,7 @@ def observe_ros(config: Path, out: Path, nominal: System, targets, plan, errors:
 
 
 def main(args) -> int:
-    from risley_ros.experiment import REALISTIC_ERRORS
+    from risley_tools.experiment import REALISTIC_ERRORS
 
     config = Path(args.config) if args.config else default_config_path()
     params = load_parameters(config)
