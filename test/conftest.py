@@ -23,6 +23,24 @@ os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
 os.environ.setdefault("ROS_DOMAIN_ID", str(os.getpid() % 100 + 1))
 
 
+TEST_TIME_LIMIT = 480  # [s]; the slowest test takes about 30 s
+
+
+@pytest.fixture(autouse=True)
+def time_limit():
+    """End a test that hangs (SIGALRM in the main thread) instead of the whole run."""
+    import signal
+
+    def expired(signum, frame):
+        raise TimeoutError(f"the test ran for more than {TEST_TIME_LIMIT} s")
+
+    previous = signal.signal(signal.SIGALRM, expired)
+    signal.alarm(TEST_TIME_LIMIT)
+    yield
+    signal.alarm(0)
+    signal.signal(signal.SIGALRM, previous)
+
+
 @pytest.fixture(scope="session")
 def system():
     return load_system(CONFIG)

@@ -7,22 +7,20 @@ import numpy as np
 import pytest
 
 from risley_core.calibration import fit as cal
+from risley_core.calibration.errors import REALISTIC_ERRORS
 from risley_core.config.files import ConfigError, load_parameters, system_from_parameters
 from risley_core.control.targets import TargetPath, paper_static_points
 from risley_core.control.tracking import TrackerSettings
-from risley_core.optics.geometry import perturbed
+from risley_core.optics.geometry import perturbed_from_parameters
 from risley_core.optics.solve import Solver
 from risley_core.simulation.loop import LoopSettings, simulate
 
 TARGETS = ((0.06, 0.0), (-0.055, 0.095), (-0.075, -0.13))
-# The values of risley_tools.experiment.REALISTIC_ERRORS (kept ROS-free here).
-OFFSETS = (math.radians(0.05), math.radians(-0.04))
+OFFSETS = tuple(math.radians(a) for a in REALISTIC_ERRORS["errors.encoder_offset_deg"])
 
 
 def true_bench(system):
-    return perturbed(system, focal_length=0.048e-3, principal_point=(2.0, -1.5),
-                     wedge_angle=math.radians(0.03), refractive_index=0.001, plane_separation=0.3e-3,
-                     sensor_to_prism=0.5e-3, target_distance=2.0e-3)
+    return perturbed_from_parameters(system, REALISTIC_ERRORS)
 
 
 @pytest.fixture(scope="module")

@@ -1,7 +1,8 @@
 """risley experiment: the runs it makes (the runs themselves are the e2e tests' graph)."""
 
 from conftest import CONFIG
-from risley_tools.experiment import REALISTIC_ERRORS, build_runs, main
+from risley_core.calibration.errors import REALISTIC_ERRORS
+from risley_tools.experiment import build_runs, main
 
 
 def test_runs_cover_both_tests_perfect_and_realistic():

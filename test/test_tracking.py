@@ -188,3 +188,17 @@ def test_path_start_is_found_from_late_samples():
     assert path_start_time(samples, static) == pytest.approx(start, abs=1 / 30)
     with pytest.raises(ValueError, match="never moved"):
         path_start_time([(1.0, *path.at(0.0)[:2])], path)
+
+
+def test_status_codes_are_those_of_the_observation_message():
+    """One table of the status codes (risley_core.control.tracking.STATUS_CODES); the
+    message's STATUS_* constants must say the same."""
+    import re
+
+    from conftest import ROOT
+    from risley_core.control.tracking import STATUS_CODES
+
+    text = (ROOT / "risley_msgs" / "msg" / "TrackerObservation.msg").read_text()
+    constants = {m.group(1).lower(): int(m.group(2))
+                 for m in re.finditer(r"^uint8 STATUS_([A-Z_]+) = (\d+)", text, re.M)}
+    assert constants == STATUS_CODES

@@ -36,7 +36,13 @@ from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackRet
 from rclpy.time import Time
 from sensor_msgs.msg import JointState
 
-from risley_core.config.specs import COMMAND_TIMEOUT_SPEC, ParameterError, ParamSpec
+from risley_core.config.specs import (
+    COMMAND_TIMEOUT_SPEC,
+    MAX_ACCELERATION_SPEC,
+    MAX_VELOCITY_SPEC,
+    ParameterError,
+    ParamSpec,
+)
 from risley_core.control.motion import AxisLimits, CommandInput
 from risley_core.hardware import protocol as p
 from risley_core.hardware.host import HostLink, SetpointShaper
@@ -44,7 +50,7 @@ from risley_msgs.msg import PrismCommand
 from risley_ros.diagnostics import ERROR, OK, WARN, Diagnostics, Rejections
 from risley_ros.node_main import run
 from risley_ros.params import declare
-from risley_ros.topics import COMMAND_SUB_QOS, JOINT_STATE_PUB_QOS, joint_state, stamp_seconds
+from risley_ros.topics import COMMAND_SUB_QOS, JOINT_STATE_PUB_QOS, clock_seconds, joint_state, stamp_seconds
 
 SUCCESS, FAILURE = TransitionCallbackReturn.SUCCESS, TransitionCallbackReturn.FAILURE
 DEVICE_FAULTS = p.ERR_BAD_CRC | p.ERR_UNKNOWN_TYPE | p.ERR_BAD_LENGTH | p.ERR_BAD_VALUE
@@ -60,9 +66,8 @@ SPECS = (
     ParamSpec("serial.max_missing_replies", 20, "replies missing in a row after which the port "
               "counts as lost and is reopened", "", 1, 100000),
     ParamSpec("motor.rate", 200.0, "control cycle and /prisms/joint_states rate", "Hz", 1.0, 1000.0),
-    ParamSpec("motor.max_velocity_deg", 150.0, "velocity limit of each stage", "deg/s", 0.001, 36000.0),
-    ParamSpec("motor.max_acceleration_deg", 3000.0, "acceleration limit of each stage", "deg/s^2",
-              0.001, 1e7),
+    MAX_VELOCITY_SPEC,
+    MAX_ACCELERATION_SPEC,
     ParamSpec("motor.watchdog_timeout", 0.2, "the device stops the stages when no setpoint came for "
               "this long (must be > 2 / motor.rate)", "s", 0.002, 10.0),
     COMMAND_TIMEOUT_SPEC,
@@ -369,7 +374,7 @@ class MotorNode(LifecycleNode):
                 self._write(p.ENABLE)
 
     def _now(self) -> float:
-        return self.get_clock().now().nanoseconds * 1e-9
+        return clock_seconds(self)
 
     def _cycle(self) -> None:
         if self._lc != "active" or self._serial is None:

@@ -34,6 +34,17 @@ def stamp_seconds(stamp: TimeMsg) -> float:
     return stamp.sec + stamp.nanosec * 1e-9
 
 
+def stamp_nanoseconds(stamp) -> int:
+    """A stamp (builtin_interfaces/Time, or a bag's deserialised one) as integer
+    nanoseconds: an exact key to join messages of one frame by."""
+    return stamp.sec * 1_000_000_000 + stamp.nanosec
+
+
+def clock_seconds(node) -> float:
+    """The node's clock (ROS time: simulated with use_sim_time) in seconds."""
+    return node.get_clock().now().nanoseconds * 1e-9
+
+
 def to_stamp(seconds: float) -> TimeMsg:
     """Seconds (>= 0) as a header stamp."""
     ns = int(round(seconds * 1e9))

@@ -28,7 +28,13 @@ from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import CameraInfo, Image, JointState
 
-from risley_core.config.specs import COMMAND_TIMEOUT_SPEC, ParameterError, ParamSpec
+from risley_core.config.specs import (
+    COMMAND_TIMEOUT_SPEC,
+    MAX_ACCELERATION_SPEC,
+    MAX_VELOCITY_SPEC,
+    ParameterError,
+    ParamSpec,
+)
 from risley_core.control.motion import Axis, AxisLimits, CommandInput, quantize
 from risley_core.control.targets import MODES, TargetPath
 from risley_core.control.tracking import AngleHistory
@@ -44,6 +50,7 @@ from risley_ros.topics import (
     JOINT_STATE_PUB_QOS,
     JOINT_STATE_SUB_QOS,
     camera_info_from,
+    clock_seconds,
     fresh_stamp,
     joint_state,
     read_joint_state,
@@ -64,8 +71,8 @@ SPECS = (
     ParamSpec("sim.exposure_delay", 0.02, "with the motor node: frames show the joint states of this "
               "long ago", "s", 0.0, 1.0),
     ParamSpec("marker.diameter", 0.02, "diameter of the white marker on the target plane", "m", 1e-4, 1.0),
-    ParamSpec("motor.max_velocity_deg", 150.0, "prism speed limit", "deg/s", 1e-3, 1e5),
-    ParamSpec("motor.max_acceleration_deg", 3000.0, "prism acceleration limit", "deg/s^2", 1e-3, 1e7),
+    MAX_VELOCITY_SPEC,
+    MAX_ACCELERATION_SPEC,
     COMMAND_TIMEOUT_SPEC,
     ParamSpec("motor.encoder_counts", 65536, "encoder counts per turn", "", 16, 2**31 - 1),
     ParamSpec("motor.initial_angles_deg", [0.0, 0.0], "prism angles at start", "deg", -1e6, 1e6),
@@ -167,7 +174,7 @@ class SimNode(Node):
     def now(self) -> float:
         if self.sim_time is not None:
             return self.sim_time
-        return self.get_clock().now().nanoseconds * 1e-9
+        return clock_seconds(self)
 
     def on_command(self, msg: PrismCommand) -> None:
         try:

@@ -25,8 +25,6 @@ to load after config/risley.yaml with a second --params-file.
 from __future__ import annotations
 
 import math
-import signal
-import subprocess
 import sys
 import threading
 import time
@@ -61,12 +59,13 @@ def observations_from_bag(path, nominal: System, targets=None, applied_offsets=(
     """(observations, targets) from a bag's /tracker/observation (and /sim/target with
     `sim_targets`).  Only detected frames taken at rest (angles within
     `rest_tolerance` rad of the previous frame's) count."""
+    from risley_ros.topics import stamp_nanoseconds
     from risley_tools.recorder import read_bag
 
     topics = ["/tracker/observation"] + (["/sim/target"] if sim_targets else [])
     rows, truth = [], {}
     for topic, _, msg in read_bag(path, topics):
-        stamp = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+        stamp = stamp_nanoseconds(msg.header.stamp)
         if topic == "/sim/target":
             truth[stamp] = (float(msg.point.x), float(msg.point.y))
         else:
@@ -126,24 +125,26 @@ class _Driver:
         while not self._stop.is_set():
             self.executor.spin_once(timeout_sec=0.05)
 
-    @staticmethod
-    def _sec(stamp) -> float:
-        return stamp.sec + stamp.nanosec * 1e-9
-
     def _joint(self, m):
-        from risley_ros.topics import read_joint_state
+        from risley_ros.topics import read_joint_state, stamp_seconds
 
         try:
-            values = read_joint_state(m)
+            stamp, values = stamp_seconds(m.header.stamp), read_joint_state(m)
         except ValueError:
-            return
+            return  # the sim publishes none such; skipped without a word
         with self.lock:
-            self.joints.append((self._sec(m.header.stamp), *values))
+            self.joints.append((stamp, *values))
             del self.joints[:-400]
 
     def _image(self, m):
+        from risley_ros.topics import stamp_seconds
+
+        try:
+            stamp = stamp_seconds(m.header.stamp)
+        except ValueError:
+            return
         with self.lock:
-            self.frame = (self._sec(m.header.stamp), m)
+            self.frame = (stamp, m)
 
     def command(self, theta1: float, theta2: float) -> None:
         msg = self._cmd_type()
@@ -193,7 +194,7 @@ def observe_ros(config: Path, out: Path, nominal: System, targets, plan, errors:
     """Run the sim node (no tracker) once per target and observe the plan."""
     from risley_core.imaging.detect import MarkerDetector
     from risley_ros.images import to_gray
-    from risley_tools.launcher import executable, ros_env
+    from risley_tools.launcher import Graph
 
     detector = MarkerDetector()
     observations: list[cal.Observation] = []
@@ -208,16 +209,13 @@ def observe_ros(config: Path, out: Path, nominal: System, targets, plan, errors:
                            "motor.initial_angles_deg": [math.degrees(steps[0].theta1),
                                                         math.degrees(steps[0].theta2)]})
         driver = _Driver()
-        cmd = [executable("risley_sim_node", "sim_node"), "--ros-args", "--params-file", str(config),
-               "--params-file", str(overlay)]
-        log = open(out / f"sim_target{index}.log", "w")
-        sim = subprocess.Popen(cmd, env=ros_env(), stdout=log, stderr=subprocess.STDOUT,
-                               start_new_session=True)
+        graph = Graph("sim-alone", [str(config), str(overlay)], echo=False,
+                      log_dir=str(out / f"sim_target{index}"))
         try:
             start = time.monotonic()
             while not driver.joints and time.monotonic() - start < 20.0:
-                if sim.poll() is not None:
-                    raise RuntimeError(f"the sim node exited; see {log.name}")
+                if graph.failed():
+                    raise RuntimeError(f"the sim node exited; see {out / f'sim_target{index}'}")
                 time.sleep(0.05)
             if not driver.joints:
                 raise RuntimeError("no joint states from the sim node within 20 s")
@@ -235,19 +233,13 @@ def observe_ros(config: Path, out: Path, nominal: System, targets, plan, errors:
             print(f"  target {index} at ({xy[0] * 1e3:.0f}, {xy[1] * 1e3:.0f}) mm: "
                   f"{sum(o.target == index for o in observations)}/{len(steps)} observations", flush=True)
         finally:
-            sim.send_signal(signal.SIGINT)
-            try:
-                sim.wait(8.0)
-            except subprocess.TimeoutExpired:
-                sim.kill()
-                sim.wait()
-            log.close()
+            graph.stop()
             driver.close()
     return observations
 
 
 def main(args) -> int:
-    from risley_tools.experiment import REALISTIC_ERRORS
+    from risley_core.calibration.errors import REALISTIC_ERRORS
 
     config = Path(args.config) if args.config else default_config_path()
     params = load_parameters(config)

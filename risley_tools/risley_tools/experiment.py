@@ -12,9 +12,10 @@ and /prisms/joint_states, records them to a rosbag2 MCAP bag, then scores it
   continuous mode; RMSE over the frames beside the paper's 8.49 px.
 
 Each once with the perfect model and once with the calibration errors of
-`REALISTIC_ERRORS` injected into the simulated bench.  With `--calibration FILE` (the
-parameter file `risley calibrate --sim` wrote for the tracker) the realistic static
-and 50 mm/s runs are repeated with the tracker loading it.
+`risley_core.calibration.errors.REALISTIC_ERRORS` injected into the simulated bench.
+With `--calibration FILE` (the parameter file `risley calibrate --sim` wrote for the
+tracker) the realistic static and 50 mm/s runs are repeated with the tracker loading
+it.
 """
 
 from __future__ import annotations
@@ -36,6 +37,7 @@ from risley_core.apps.evaluation import (
     rmse,
     static_point_errors,
 )
+from risley_core.calibration.errors import REALISTIC_ERRORS
 from risley_core.config.files import (
     default_config_path,
     load_parameters,
@@ -46,21 +48,8 @@ from risley_core.control.targets import PAPER_PATH_OFFSET, TargetPath, paper_dyn
 from risley_core.optics.geometry import perturbed_from_parameters
 from risley_core.optics.solve import Solver
 from risley_core.optics.trace import project
+from risley_ros.topics import stamp_nanoseconds
 from risley_tools.launcher import Graph
-
-# Calibration errors a real bench of the paper's kind has after a careful but ordinary
-# calibration (values in the units of the sim's errors.* parameters).
-REALISTIC_ERRORS = {
-    "errors.focal_length": 0.048e-3,  # +0.3 % of f = 16 mm (intrinsic calibration)
-    "errors.principal_point": [2.0, -1.5],  # px (intrinsic calibration)
-    "errors.wedge_angle_deg": 0.03,  # about 2 arcmin, within a +-3' wedge tolerance
-    "errors.refractive_index": 0.001,  # glass melt tolerance
-    "errors.plane_separation": 0.3e-3,  # D1 assembly
-    "errors.sensor_to_prism": 0.5e-3,  # dt, camera-to-prism mounting
-    "errors.target_distance": 2.0e-3,  # D2 of the manipulator's plane
-    "errors.encoder_offset_deg": [0.05, -0.04],  # encoder zero of each stage
-    "errors.detection_noise": 0.1,  # px per frame
-}
 
 # A run whose sim publishes no /sim/target for this long has hung: it is stopped.
 STALL_TIMEOUT = 10.0  # [s]
@@ -128,15 +117,11 @@ class Listener:
         while not self._stop.is_set():
             self.executor.spin_once(timeout_sec=0.05)
 
-    @staticmethod
-    def _ns(stamp) -> int:
-        return stamp.sec * 1_000_000_000 + stamp.nanosec
-
     def _obs(self, m) -> None:
         self.observations.append(m)
 
     def _target(self, m) -> None:
-        ns = self._ns(m.header.stamp)
+        ns = stamp_nanoseconds(m.header.stamp)
         if self.first_target_stamp is None:
             self.first_target_stamp = ns * 1e-9
         self.targets[ns] = (m.point.x, m.point.y, m.point.z)
@@ -144,7 +129,7 @@ class Listener:
 
     def _joints(self, m) -> None:
         if len(m.position) >= 2:
-            self.joints[self._ns(m.header.stamp)] = (m.position[0], m.position[1])
+            self.joints[stamp_nanoseconds(m.header.stamp)] = (m.position[0], m.position[1])
 
     def close(self) -> None:
         self._stop.set()
@@ -163,7 +148,7 @@ def _rows(listener: Listener, true_system, offsets) -> list[Row]:
     axis = true_system.camera.principal_point
     rows = []
     for m in listener.observations:
-        ns = Listener._ns(m.header.stamp)
+        ns = stamp_nanoseconds(m.header.stamp)
         truth = (math.nan, math.nan)
         target, enc = listener.targets.get(ns), listener.joints.get(ns)
         if target is not None and enc is not None:

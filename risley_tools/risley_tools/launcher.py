@@ -6,6 +6,7 @@ LOCALHOST, the parameter files in order, and its output prefixed with its name.
 
 Graphs:
   sim        sim (camera + motors simulated) + tracker
+  sim-alone  the sim alone, for a tool that commands the prisms itself (calibrate)
   sim-motor  motor emulator on a pty + motor node + sim (rendering only) + tracker
   hardware   camera + motor + tracker
 """
@@ -23,6 +24,7 @@ from pathlib import Path
 
 GRAPHS = {
     "sim": [("risley_sim_node", "sim_node", []), ("risley_tracker_node", "tracker_node", [])],
+    "sim-alone": [("risley_sim_node", "sim_node", [])],
     "sim-motor": [("risley_motor_node", "motor_node", ["-p", "serial.port:={port}"]),
                   ("risley_sim_node", "sim_node", ["-p", "sim.simulate_motors:=false"]),
                   ("risley_tracker_node", "tracker_node", [])],

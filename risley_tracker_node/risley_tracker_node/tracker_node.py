@@ -28,7 +28,7 @@ from rclpy.node import Node
 from rclpy.qos import QoSProfile
 from sensor_msgs.msg import Image, JointState
 
-from risley_core.config.specs import ParamSpec
+from risley_core.config.specs import MAX_VELOCITY_SPEC, ParamSpec
 from risley_core.control.tracking import AngleHistory, Tracker, TrackerSettings
 from risley_core.imaging.detect import DetectorSettings, MarkerDetector
 from risley_core.optics.solve import METHODS, Solver
@@ -40,6 +40,7 @@ from risley_ros.params import declare, declare_system
 from risley_ros.topics import (
     COMMAND_PUB_QOS,
     JOINT_STATE_SUB_QOS,
+    clock_seconds,
     fresh_stamp,
     read_joint_state,
     stamp_seconds,
@@ -66,7 +67,7 @@ SPECS = (
     ParamSpec("tracker.ranging", False, "estimate D2 by triangulation over prism orientations (the "
               "configured target.distance is then only the prior); switches solution sets once per "
               "static target"),
-    ParamSpec("motor.max_velocity_deg", 150.0, "prism speed limit", "deg/s", 1e-3, 1e5),
+    MAX_VELOCITY_SPEC,
     ParamSpec("motor.encoder_offset_deg", [0.0, 0.0], "encoder zero offsets from a calibration: true "
               "prism angle = encoder reading + offset (commands are sent in encoder angles)", "deg",
               -180.0, 180.0),
@@ -131,7 +132,7 @@ class TrackerNode(Node):
         self.get_logger().info(f"tracking in {p['tracker.mode']} mode with the {p['tracker.method']} solver")
 
     def _now(self) -> float:
-        return self.get_clock().now().nanoseconds * 1e-9
+        return clock_seconds(self)
 
     @property
     def skipped(self) -> int:

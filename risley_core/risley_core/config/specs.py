@@ -12,7 +12,8 @@ import math
 from dataclasses import dataclass
 from typing import Any
 
-__all__ = ["ParameterError", "ParamSpec", "GEOMETRY_SPECS", "COMMAND_TIMEOUT_SPEC", "check_all", "INF"]
+__all__ = ["ParameterError", "ParamSpec", "GEOMETRY_SPECS", "COMMAND_TIMEOUT_SPEC", "MAX_VELOCITY_SPEC",
+           "MAX_ACCELERATION_SPEC", "check_all", "INF"]
 
 INF = math.inf
 
@@ -134,6 +135,13 @@ GEOMETRY_SPECS = (
     ParamSpec("target.distance", 1.0, "distance D2 from surface 4 to the target plane", "m", 0.0, 1e6),
 )
 
+
+# The rotation stages, as the sim simulates them, the motor node drives them and the
+# tracker plans for them: one spec each, declared by every node that needs it.
+MAX_VELOCITY_SPEC = ParamSpec("motor.max_velocity_deg", 150.0, "velocity limit of each stage", "deg/s",
+                              0.001, 36000.0)
+MAX_ACCELERATION_SPEC = ParamSpec("motor.max_acceleration_deg", 3000.0, "acceleration limit of each stage",
+                                  "deg/s^2", 0.001, 1e7)
 
 # The receiving end of /prisms/command (sim and motor node; risley_core.control.motion.CommandInput).
 COMMAND_TIMEOUT_SPEC = ParamSpec(

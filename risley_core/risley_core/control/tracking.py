@@ -40,12 +40,19 @@ from dataclasses import dataclass, field
 from risley_core.control.motion import MAX_EXTRAPOLATION
 from risley_core.control.ranging import RangeAccumulator
 from risley_core.optics.geometry import System
-from risley_core.optics.solve import STATUS_OK, Solver
+from risley_core.optics.solve import STATUS_BLIND_ZONE, STATUS_OK, STATUS_OUT_OF_RANGE, Solver
 from risley_core.optics.trace import locate
 
-__all__ = ["TrackerSettings", "Command", "Observation", "Tracker", "AngleHistory"]
+__all__ = ["TrackerSettings", "Command", "Observation", "Tracker", "AngleHistory", "STATUS_CODES",
+           "STATUS_LOST", "STATUS_SEARCHING"]
 
-STATUS_CODES = {"ok": 0, "blind_zone": 1, "out_of_range": 2, "lost": 3, "searching": 4}
+# What an observation says about the target: the solver's reachability statuses and the
+# tracker's own.  The one table of their codes on the wire; test_tracking.py checks it
+# against the STATUS_* constants of risley_msgs/msg/TrackerObservation.msg.
+STATUS_LOST = "lost"  # no marker; holding or the search ended
+STATUS_SEARCHING = "searching"  # a search pattern runs
+STATUS_CODES = {STATUS_OK: 0, STATUS_BLIND_ZONE: 1, STATUS_OUT_OF_RANGE: 2, STATUS_LOST: 3,
+                STATUS_SEARCHING: 4}
 
 
 @dataclass(frozen=True)
@@ -93,7 +100,7 @@ class Observation:
     error_v: float = math.nan
     error: float = math.nan
     target_point: tuple[float, float, float] = (math.nan, math.nan, math.nan)
-    status: str = "ok"
+    status: str = STATUS_OK  # a key of STATUS_CODES
     status_text: str = ""
     theta1: float = math.nan
     theta2: float = math.nan
@@ -460,7 +467,8 @@ class Tracker:
         a = cfg.search_angular_rate * tau
         sol = self.solver.solve((r * math.cos(a), r * math.sin(a), self._z), current=current,
                                 method=cfg.method)
-        obs.status, obs.status_text = "searching", f"no marker seen yet; spiral sweep at {r * 1e3:.0f} mm"
+        obs.status = STATUS_SEARCHING
+        obs.status_text = f"no marker seen yet; spiral sweep at {r * 1e3:.0f} mm"
         st.last_command = Command(sol.theta1, sol.theta2, 0.0, 0.0, stamp)
         obs.command_theta1, obs.command_theta2 = sol.theta1, sol.theta2
         return st.last_command, obs
@@ -475,7 +483,7 @@ class Tracker:
         since = stamp - st.last_seen
         _, x0, y0 = st.history[-1]
         if since <= cfg.lost_hold_time:
-            obs.status, obs.status_text = "lost", f"marker not seen for {since:.2f} s; holding"
+            obs.status, obs.status_text = STATUS_LOST, f"marker not seen for {since:.2f} s; holding"
             if st.last_command is None or st.last_command.omega1 or st.last_command.omega2:
                 sol = self.solver.solve((x0, y0, self._z), current=current, method=cfg.method)
                 st.last_command = Command(sol.theta1, sol.theta2, 0.0, 0.0, stamp)
@@ -487,9 +495,9 @@ class Tracker:
             a = cfg.search_angular_rate * tau
             sol = self.solver.solve((x0 + r * math.cos(a), y0 + r * math.sin(a), self._z),
                                     current=current, method=cfg.method)
-            obs.status, obs.status_text = "searching", f"spiral search, radius {r * 1e3:.0f} mm"
+            obs.status, obs.status_text = STATUS_SEARCHING, f"spiral search, radius {r * 1e3:.0f} mm"
             st.last_command = Command(sol.theta1, sol.theta2, 0.0, 0.0, stamp)
             obs.command_theta1, obs.command_theta2 = sol.theta1, sol.theta2
             return st.last_command, obs
-        obs.status, obs.status_text = "lost", f"marker lost for {since:.1f} s; search ended"
+        obs.status, obs.status_text = STATUS_LOST, f"marker lost for {since:.1f} s; search ended"
         return None, obs
