@@ -19,10 +19,13 @@ the measured ones, so a command 2 pi k away never spins a full turn; each cycle 
 command's reference (extrapolated along its feed-forward velocity) is followed by a
 `SetpointShaper` inside the velocity and acceleration limits, and only that is
 streamed.  A STATUS with values outside the documented ranges is never published.
-One error path: a port that fails (SerialException / OSError, or
-serial.max_missing_replies replies in a row missing or invalid, or another device)
-is closed, reported ERROR on /diagnostics with its name, and reopened every
-motor.reconnect_period s until it answers again, without restarting the node.
+The lifecycle is the state machine's own: a transition that cannot do its part fails
+(configure without a valid device, activate without ENABLE).  One error path: a port
+that fails while active (SerialException / OSError, or serial.max_missing_replies
+replies in a row missing or invalid) is closed and reported ERROR on /diagnostics
+with its name; deactivate then returns ERROR, on_error leaves the node unconfigured,
+and every motor.reconnect_period s the node configures and activates again until the
+device answers (visible as transitions on ~/transition_event), without a restart.
 """
 
 from __future__ import annotations
@@ -52,7 +55,8 @@ from risley_ros.node_main import run
 from risley_ros.params import declare
 from risley_ros.topics import COMMAND_SUB_QOS, JOINT_STATE_PUB_QOS, clock_seconds, joint_state, stamp_seconds
 
-SUCCESS, FAILURE = TransitionCallbackReturn.SUCCESS, TransitionCallbackReturn.FAILURE
+SUCCESS, FAILURE, ERROR_RETURN = (TransitionCallbackReturn.SUCCESS, TransitionCallbackReturn.FAILURE,
+                                  TransitionCallbackReturn.ERROR)
 DEVICE_FAULTS = p.ERR_BAD_CRC | p.ERR_UNKNOWN_TYPE | p.ERR_BAD_LENGTH | p.ERR_BAD_VALUE
 
 SPECS = (
@@ -107,8 +111,8 @@ class MotorNode(LifecycleNode):
                                                    self._config.max_acceleration))
         self._link = HostLink(self._timeout)
         self._serial: serial.Serial | None = None
-        self._lc = "unconfigured"
         self._autostart = bool(v["autostart"])
+        self._want_active = False  # activated and not deactivated by the user: reconnect to active
         self._fault: str | None = None
         self._status: p.Status | None = None
         self._identity: p.Identity | None = None
@@ -134,36 +138,48 @@ class MotorNode(LifecycleNode):
         self._supervise()
 
     # -- lifecycle (ros2_control hardware semantics) -------------------------------------
+    # configure opens the port and checks the device, activate enables it; a transition
+    # that cannot do its part fails.  A port lost while active goes through the error
+    # transition (deactivate returns ERROR, on_error closes the port) to unconfigured,
+    # and reconnecting is configure + activate again, each a visible transition.
+    def _state(self) -> str:
+        """The lifecycle state's label ("unconfigured", "inactive", "active", ...), read
+        from the state machine itself, as rclpy's own trigger_shutdown does."""
+        return self._state_machine.current_state[1]
+
     def on_configure(self, state: LifecycleState) -> TransitionCallbackReturn:
         try:
-            self._connect(enable=False)
+            self._connect()
         except (serial.SerialException, OSError, LinkError) as exc:
             if isinstance(exc, WrongDeviceError):
                 self.counters["wrong_device"] += 1
             self._fail(f"configure failed: {exc}")
             return FAILURE
-        self._lc = "inactive"
         return SUCCESS
 
     def on_activate(self, state: LifecycleState) -> TransitionCallbackReturn:
-        self._lc = "active"
         self._commands.clear()  # start by holding the present position
         try:
             self._enable()
-            self.get_logger().info(f"active: streaming setpoints to {self._port}")
         except (serial.SerialException, OSError, LinkError) as exc:
-            self._fail(f"enable failed: {exc}")  # the error path re-enables once it answers
+            self._fail(f"activate failed: {exc}")
+            return FAILURE
+        self._want_active = True
+        self.get_logger().info(f"active: streaming setpoints to {self._port}")
         return super().on_activate(state)
 
     def on_deactivate(self, state: LifecycleState) -> TransitionCallbackReturn:
-        self._lc = "inactive"
+        result = super().on_deactivate(state)
+        if self._serial is None:  # the port was lost while active: the error path
+            return ERROR_RETURN
+        self._want_active = False  # the user's deactivate: stay inactive
         self._disable()
-        return super().on_deactivate(state)
+        return result
 
     def on_cleanup(self, state: LifecycleState) -> TransitionCallbackReturn:
-        self._lc = "unconfigured"
         self._close_port()
         self._fault = None
+        self._want_active = False
         # A configure after cleanup may meet another unit on purpose (a swapped device).
         self._identity, self._device_id = None, self._required_device_id
         return SUCCESS
@@ -173,8 +189,9 @@ class MotorNode(LifecycleNode):
         return SUCCESS
 
     def on_error(self, state: LifecycleState) -> TransitionCallbackReturn:
-        self._lc = "unconfigured"
+        """After a lost port: closed, reported; _supervise configures and activates again."""
         self._close_port()
+        self._status = None
         return SUCCESS
 
     def close(self) -> None:
@@ -184,10 +201,10 @@ class MotorNode(LifecycleNode):
         self._closed = True
         self._disable()
         self._close_port()
-        self._lc = "finalized"
 
     # -- serial link --------------------------------------------------------------------
-    def _connect(self, enable: bool) -> None:
+    def _connect(self) -> None:
+        """Open the port, check the device (IDENTIFY) and configure it."""
         self._close_port()
         # 8N1, no flow control (the protocol docstring); the lock keeps a second host off.
         self._serial = serial.Serial(self._port, self._baudrate, timeout=0, write_timeout=self._timeout,
@@ -202,8 +219,6 @@ class MotorNode(LifecycleNode):
                 raise LinkError("the device rejected CONFIGURE")
             if status.error & p.ERR_CLAMPED:
                 self.get_logger().warning("the device clamped the configured limits to its maxima")
-            if enable:
-                self._enable()
         except BaseException:
             self._close_port()
             raise
@@ -241,10 +256,8 @@ class MotorNode(LifecycleNode):
         self._device_id = reply.device_id  # a reconnect must find the same unit
 
     def _enable(self) -> None:
-        status = self._transact(p.ENABLE)  # _on_status resets the shaper to the reply
+        self._transact(p.ENABLE)  # _on_status resets the shaper to the reply
         self._last_cycle = None
-        # After a reconnect: resume the last command (if fresh), unwrapped anew.
-        self._commands.rewrap(status.positions)
 
     def _disable(self) -> None:
         if self._serial is None:
@@ -304,10 +317,11 @@ class MotorNode(LifecycleNode):
         raise LinkError(problem + (f" ({attempts} attempts)" if attempts > 1 else ""))
 
     def _fail(self, reason: str) -> None:
-        """The one error path: close, report, and let _supervise reopen."""
+        """Close the port and report the reason (ERROR on /diagnostics, logged once per
+        fault); _supervise retries while the node should run."""
         self._close_port()
         self._status = None
-        retry = self._autostart or self._lc in ("inactive", "active")
+        retry = self._autostart or self._want_active
         message = f"serial port {self._port}: {reason}; " + (
             f"reopening every {self._reconnect_period:g} s" if retry else "configure again to retry")
         if self._fault is None:
@@ -320,20 +334,12 @@ class MotorNode(LifecycleNode):
         self._diag.publish()
 
     def _supervise(self) -> None:
-        if self._closed:
+        """Every motor.reconnect_period: configure and activate when the node should run
+        (autostart, or active before a lost port) and is unconfigured."""
+        if self._closed or self._state() != "unconfigured" or not (self._autostart or self._want_active):
             return
-        if self._autostart and self._lc == "unconfigured":
-            if self.trigger_configure() == SUCCESS:
-                self._autostart = False
-                self.trigger_activate()
-        elif self._lc in ("inactive", "active") and self._serial is None:
-            try:
-                self._connect(enable=self._lc == "active")
-            except WrongDeviceError as exc:
-                self.counters["wrong_device"] += 1
-                self._fail(f"refusing the device: {exc}")
-            except (serial.SerialException, OSError, LinkError) as exc:
-                self._fail(f"reopen failed: {exc}")
+        if self.trigger_configure() == SUCCESS and self.trigger_activate() == SUCCESS:
+            self._autostart = False
 
     # -- data path ----------------------------------------------------------------------
     def _on_command(self, msg: PrismCommand) -> None:
@@ -364,7 +370,7 @@ class MotorNode(LifecycleNode):
             self._last_device_error = p.describe_errors(status.error & DEVICE_FAULTS)
             self.get_logger().warning(f"device reports {p.describe_errors(status.error)}",
                                       throttle_duration_sec=2.0)
-        if self._lc == "active" and not status.state & p.STATE_ENABLED \
+        if self._state() == "active" and not status.state & p.STATE_ENABLED \
                 and status.request == p.SETPOINT and self._serial is not None:
             now = time.monotonic()  # the device lost power or was reset: enable it again
             if now - self._last_reenable > self._reconnect_period:
@@ -377,7 +383,7 @@ class MotorNode(LifecycleNode):
         return clock_seconds(self)
 
     def _cycle(self) -> None:
-        if self._lc != "active" or self._serial is None:
+        if self._serial is None or self._state() != "active":
             return
         try:
             statuses = [r for r in self._read() if isinstance(r, p.Status)]  # read ...
@@ -398,6 +404,7 @@ class MotorNode(LifecycleNode):
             self.get_logger().warning(f"write to {self._port} timed out: {exc}", throttle_duration_sec=2.0)
         except (serial.SerialException, OSError, LinkError) as exc:
             self._fail(str(exc))
+            self.trigger_deactivate()  # ERROR: on_error, then unconfigured until _supervise
 
     def _next_setpoint(self, now: float, mono: float) -> p.Setpoint:
         dt = 0.0 if self._last_cycle is None else mono - self._last_cycle
@@ -419,7 +426,8 @@ class MotorNode(LifecycleNode):
 
     def _report(self) -> None:
         link = self._link
-        values = dict(port=self._port, device_id=self._device_id, lifecycle_state=self._lc,
+        state = self._state()
+        values = dict(port=self._port, device_id=self._device_id, lifecycle_state=state,
                       replies=link.replies, missing_replies=link.missing, invalid_replies=link.invalid,
                       commands=self._commands.accepted, command_timeouts=self._commands.timeouts,
                       **self.counters, **self._rejected.as_values())
@@ -428,19 +436,19 @@ class MotorNode(LifecycleNode):
         new_errors, self._device_errors_reported = errors - self._device_errors_reported, errors
         if self._fault is not None:
             self._diag.set(ERROR, self._diag.message, **values)
-        elif new_missing and self._lc == "active":
+        elif new_missing and state == "active":
             self._diag.set(WARN, f"{self._port}: {new_missing} STATUS replies missing", **values)
         elif new_errors:
             self._diag.set(WARN, f"{self._port}: the device reported {new_errors} faults "
                            f"({self._last_device_error})", **values)
         elif self._status is not None and self._status.error & p.ERR_WATCHDOG:
             self._diag.set(WARN, f"{self._port}: device watchdog tripped, stages stopped", **values)
-        elif self._lc == "active" and self._commands.stale and self._commands.accepted:
+        elif state == "active" and self._commands.stale and self._commands.accepted:
             self._diag.set(WARN, f"{self._port}: no fresh /prisms/command, stages stopped", **values)
-        elif self._lc == "active":
+        elif state == "active":
             self._diag.set(OK, f"streaming setpoints to {self._port}", **values)
         else:
-            self._diag.set(OK, f"{self._lc} ({self._port})", **values)
+            self._diag.set(OK, f"{state} ({self._port})", **values)
 
 
 def main(argv=None) -> int:

@@ -51,6 +51,7 @@ class Faults:
     positions: tuple[float, float] | None = None  # reported instead of the true positions
     velocities: tuple[float, float] | None = None
     identify: str = "ok"  # "ok", "silent" (no answer), "status" (a STATUS), "version"
+    damaged: frozenset = frozenset()  # request types answered as if they arrived damaged
 
 
 class FakeDevice:
@@ -97,6 +98,8 @@ class FakeDevice:
             ident = self.device._identity(event.seq)
             return p.encode_identity(p.Identity(ident.seq, 1, ident.counts_per_turn, ident.max_velocity,
                                                 ident.max_acceleration, ident.device_id))
+        if isinstance(event, p.Frame) and event.type in f.damaged:
+            return p.encode_status(self.device.status(event.seq, 0, p.ERR_BAD_CRC))
         data = self.device._answer(event, now)
         frame = p.decode_frame(data)
         if frame.type != p.STATUS:

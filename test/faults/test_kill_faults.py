@@ -77,8 +77,22 @@ class Probe:
         self.context.try_shutdown()
 
 
+_DOMAINS = iter(range(1, 100))
+
+
 @pytest.fixture
-def probe():
+def own_domain(monkeypatch):
+    """A ROS domain of this test's own: a node killed with -9 leaves its DDS participant
+    (and shared-memory ports) behind until its lease ends, which the rest of the run
+    must not meet."""
+    base = int(os.environ["ROS_DOMAIN_ID"])
+    domain = (base + 100 - next(_DOMAINS)) % 101  # another domain than the run's
+    monkeypatch.setenv("ROS_DOMAIN_ID", str(domain))
+    return domain
+
+
+@pytest.fixture
+def probe(own_domain):
     p = Probe()
     yield p
     p.close()

@@ -196,17 +196,25 @@ def image_folder(tmp_path_factory):
 
 @pytest.fixture(scope="module")
 def context():
-    """One rclpy Context per node class, for the whole module (get it by node name)."""
+    """One rclpy Context per node class, for the whole module (get it by node name).
+
+    Each holds a keeper node for its lifetime: rmw_fastrtps destroys the context's DDS
+    participant with its last node and makes a new one with the next, and of the
+    thousand or so participants the cases below would so make and destroy, one
+    deadlocked inside Fast DDS now and then (destroy_participant waiting on a listener
+    busy in another of its threads; seen in 2 of 6 runs of the fault suite)."""
     made = {}
 
     def get(name):
         if name not in made:
-            made[name] = rclpy.Context()
-            rclpy.init(context=made[name])
-        return made[name]
+            ctx = rclpy.Context()
+            rclpy.init(context=ctx)
+            made[name] = (ctx, rclpy.create_node(f"keeper_{name}", context=ctx))
+        return made[name][0]
 
     yield get
-    for ctx in made.values():
+    for ctx, keeper in made.values():
+        keeper.destroy_node()
         ctx.try_shutdown()
 
 
@@ -232,7 +240,10 @@ def build(cls, ctx, values):
     publisher would otherwise stay in the context until garbage collection)."""
     node = cls.__new__(cls)
     try:
-        node.__init__(context=ctx, parameter_overrides=[Parameter(k, value=v) for k, v in values.items()])
+        # Without parameter services and rosout: some thousand nodes are made here, each
+        # with some 15 DDS endpoints otherwise.  Parameter handling is the same.
+        node.__init__(context=ctx, parameter_overrides=[Parameter(k, value=v) for k, v in values.items()],
+                      start_parameter_services=False, enable_rosout=False)
     except ParameterError as exc:
         message = str(exc)  # (the traceback, which holds the node, goes with `exc`)
     else:

@@ -276,3 +276,48 @@ def test_a_second_motor_node_cannot_open_a_port_in_use(devices, harness):
     assert "exclusively lock" in second.statuses(DiagnosticStatus.ERROR)[-1].message
     assert second.node._identity is None
     record_figure("port_exclusive_lock", second_host_refused=True)
+
+
+def transitions(h):
+    """(start, goal) labels of every lifecycle transition of the motor node, from now on."""
+    from lifecycle_msgs.msg import TransitionEvent
+
+    seen = []
+    h.probe.create_subscription(TransitionEvent, "/motor_node/transition_event",
+                                lambda m: seen.append((m.start_state.label, m.goal_state.label)), 100)
+    return seen
+
+
+def test_activate_fails_when_the_device_does_not_enable(devices, harness):
+    from rclpy.lifecycle import TransitionCallbackReturn as R
+
+    device = devices()
+    device.faults.damaged = frozenset({p.ENABLE})
+    h = harness(device.link, **PARAMS, autostart=False)
+    assert h.node.trigger_configure() == R.SUCCESS
+    assert h.node.trigger_activate() == R.FAILURE
+    assert h.node._state() == "inactive" and not device.device.enabled
+    h.spin_for(0.5)
+    assert not h.states and not device.executed  # nothing streamed, nothing published
+    assert "activate failed: ENABLE arrived damaged" in h.statuses(DiagnosticStatus.ERROR)[-1].message
+
+
+def test_a_lost_port_goes_through_the_error_transition_and_back(tmp_path, devices, harness):
+    device = devices("port", device_id="stage A")
+    h = harness(device.link, **PARAMS)
+    seen = transitions(h)
+    assert h.spin_until(lambda: len(h.states) >= 20, 10.0)
+    device.close()  # unplugged
+    assert h.spin_until(lambda: ("errorprocessing", "unconfigured") in seen, 3.0), seen
+    assert h.node._state() == "unconfigured"
+    lost_at = len(seen)
+    devices("port", device_id="stage A")  # plugged in again
+    assert h.spin_until(lambda: h.node._state() == "active", 5.0), seen
+    assert h.spin_until(lambda: ("activating", "active") in seen[lost_at:], 2.0), seen  # events arrive
+    assert ("active", "deactivating") in seen[:lost_at] and ("deactivating", "errorprocessing") in seen
+    assert ("unconfigured", "configuring") in seen[lost_at:] and ("inactive", "activating") in seen[lost_at:]
+    assert h.node.counters["reconnects"] == 1
+    t = time.monotonic()
+    assert h.spin_until(lambda: len(h.states_after(t)) >= 10, 5.0)
+    record_figure("motor_node_lifecycle_on_lost_port", transitions=len(seen),
+                  path="active -> errorprocessing -> unconfigured -> configuring -> activating -> active")
