@@ -105,11 +105,13 @@ def speed_ratios(system: System, distance: float, deltas, far_field: bool = Fals
 
 @dataclass(frozen=True)
 class Region:
+    """The tracking regions of Fig. 12 on the plane at D2 = `distance` [m] (Sec. 3.2)."""
+
     distance: float
     blind_radius: float  # R2 [m]
     rho_inner: float  # rho_i [rad]: below it the tangential speed limit is exceeded (R3)
     rho_outer: float  # rho_o [rad]: above it the radial speed limit is exceeded (R4)
-    rho_max: float
+    rho_max: float  # [rad]
 
 
 def tracking_region(system: System, distance: float, omega_max: float, v_max: float,
@@ -185,6 +187,7 @@ def _csv(path: Path, header, rows) -> None:
 
 
 def main(args) -> int:
+    """`risley analyze`: write the report into `args.output`; return the exit status."""
     from risley_core.config.files import load_config
 
     system, _ = load_config(args.config)
@@ -194,6 +197,7 @@ def main(args) -> int:
 
 
 def register(sub, add_common) -> None:
+    """Add the `analyze` subcommand to the subparsers `sub` (`add_common`: --config, --json)."""
     p = sub.add_parser("analyze", help="the paper's analyses (Fig. 4-7, 9, 11, 12, Sec. 3.2) as a report",
                        description=__doc__)
     add_common(p)

@@ -24,6 +24,20 @@ def _median_time(fn, targets, repeats: int) -> float:
 
 
 def run(system, solver, count: int = 50, repeats: int = 20, seed: int = 1) -> dict:
+    """Time `solver` on `count` random reachable targets at the system's D2.
+
+    Args:
+        system: the system (its D2 and prisms).
+        solver: the solver timed; its "exact" and "irm" methods.
+        count: random targets, uniform in radius over the annulus (edges kept clear).
+        repeats: solves per target for the timing (IRM a quarter, least_squares a tenth).
+        seed: of the random targets.
+
+    Returns:
+        {"exact_s", "irm_s", "least_squares_s": median time of one solve [s],
+        "..._max_residual_m": largest miss [m], "speedup_vs_least_squares",
+        "targets"}.
+    """
     from scipy.optimize import least_squares
 
     from risley_core.optics.snell import SCALAR
@@ -62,6 +76,7 @@ def run(system, solver, count: int = 50, repeats: int = 20, seed: int = 1) -> di
 
 
 def main(args) -> int:
+    """`risley bench`: run and print the timings; return the exit status."""
     from risley_core.config.files import load_config
 
     system, solver = load_config(args.config)
@@ -83,6 +98,7 @@ def main(args) -> int:
 
 
 def register(sub, add_common) -> None:
+    """Add the `bench` subcommand to the subparsers `sub` (`add_common`: --config, --json)."""
     p = sub.add_parser("bench", help="benchmark of the inverse solvers", description=__doc__)
     add_common(p)
     p.add_argument("--targets", type=int, default=50)

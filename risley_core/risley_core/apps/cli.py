@@ -1,4 +1,5 @@
-"""The `risley` command: trace, locate, solve, demo and bench on the command line.
+"""The `risley` command: trace, locate, solve, demo, bench, analyze and ranging on the
+command line.
 
 Subcommands that need ROS (launching and recording the graph) are not defined here:
 node packages add them through the entry-point group `risley.commands`, each entry a
@@ -111,6 +112,8 @@ def _trace_result(result) -> dict:
 
 
 def do_trace(request: dict, system: System, solver: Solver) -> dict:
+    """`risley trace`: the boresight traced at `theta1`, `theta2` [rad] to D2 = `distance`
+    [m] (default: the system's); raises RequestError for a malformed request."""
     _check_keys(request, {"theta1", "theta2", "distance"})
     distance = _distance(request, system)
     result = trace(system.prisms, _scalar(request, "theta1", MAX_ANGLE, "rad"),
@@ -119,6 +122,8 @@ def do_trace(request: dict, system: System, solver: Solver) -> dict:
 
 
 def do_locate(request: dict, system: System, solver: Solver) -> dict:
+    """`risley locate`: the target seen at `pixel` [u, v] [px] at `theta1`, `theta2`
+    [rad] on the plane at `distance` [m]; raises RequestError for a malformed request."""
     _check_keys(request, {"pixel", "theta1", "theta2", "distance"})
     distance = _distance(request, system)
     pixel = _vector(request, "pixel", 2, math.inf, "px")
@@ -136,6 +141,8 @@ def do_locate(request: dict, system: System, solver: Solver) -> dict:
 
 
 def do_solve(request: dict, system: System, solver: Solver) -> dict:
+    """`risley solve`: prism angles for `target` [x, y, z] [m], with optional `current`
+    [rad] and `method`; raises RequestError for a malformed request or target."""
     _check_keys(request, {"target", "current", "method"})
     target = _vector(request, "target", 3, MAX_LENGTH, "m")
     current = (_vector(request, "current", 2, MAX_ANGLE, "rad")
@@ -326,6 +333,7 @@ def _add_common(parser: argparse.ArgumentParser) -> None:
 
 
 def build_parser() -> argparse.ArgumentParser:
+    """The argument parser of `risley`, with every subcommand and the plugins'."""
     parser = argparse.ArgumentParser(
         prog="risley", description="Risley-prism imaging tracker (Li et al., Opt. Express 2020).")
     parser.add_argument("--version", action="version", version=f"risley {__version__}")
@@ -385,6 +393,7 @@ def _register_plugins(sub) -> None:
 
 
 def main(argv: list[str] | None = None) -> int:
+    """Run `risley` with `argv` (default: sys.argv[1:]); return the exit status."""
     parser = build_parser()
     args = parser.parse_args(argv)
     try:

@@ -44,6 +44,7 @@ def run_spiral(system, solver, targets) -> list[dict]:
 
 
 def main(args) -> int:
+    """`risley demo`: run the spiral and print (or write) the comparison; return the exit status."""
     from risley_core.config.files import load_config
 
     system, solver = load_config(args.config)
@@ -108,6 +109,7 @@ def main(args) -> int:
 
 
 def register(sub, add_common) -> None:
+    """Add the `demo` subcommand to the subparsers `sub` (`add_common`: --config, --json)."""
     p = sub.add_parser("demo", help="the paper's Fig. 9 spiral: two-step vs IRM",
                        description=__doc__)
     add_common(p)

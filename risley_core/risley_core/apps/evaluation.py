@@ -23,6 +23,9 @@ __all__ = ["Row", "rmse", "static_point_errors", "dynamic_errors", "least_square
 
 @dataclass(frozen=True)
 class Row:
+    """One tracker observation as scored: stamp [s], detected, pixel error [px] (and the
+    true pointing error [px] when known), status text."""
+
     stamp: float
     detected: bool
     error_u: float
@@ -33,6 +36,7 @@ class Row:
 
 
 def rmse(values) -> float:
+    """Root mean square of the finite values; NaN if there are none."""
     v = np.asarray(list(values), float)
     v = v[np.isfinite(v)]
     return float(np.sqrt(np.mean(v * v))) if v.size else math.nan

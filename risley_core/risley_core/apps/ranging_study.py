@@ -173,6 +173,7 @@ def _print_tables(geometry_rows, loop_rows, sigma_px) -> None:
 
 
 def main(args) -> int:
+    """`risley ranging`: run `ranging_study` and print it; return the exit status."""
     system, _ = load_config(args.config)
     result = ranging_study(system, sigma_px=args.sigma_px, quick=args.quick, print_table=not args.json)
     if args.json:
@@ -183,6 +184,7 @@ def main(args) -> int:
 
 
 def register(sub, add_common) -> None:
+    """Add the `ranging` subcommand to the subparsers `sub` (`add_common`: --config, --json)."""
     p = sub.add_parser("ranging", help="ranging without D2: baseline, sigma(D2) and tracking against "
                        "distance (0.5-5 m)", description=ranging_study.__doc__)
     add_common(p)

@@ -21,38 +21,36 @@ Plan (`orientations`): for each known target, both solution sets of the boresigh
 solve (`solve.Solver`), then, from each, prism angles that put the target at pixels
 spread over the image (a ring of points well inside the frame), found by Newton on
 the prism angles with `project` and kept only if the marker is in view with a margin
-and the ray is neither vignetted nor totally reflected.
+and the ray is neither vignetted nor totally reflected.  A far-out pixel of the ring
+that needs more pitch than the prisms give for a target is skipped for one further in.
 
-Identifiability, measured on the paper's bench (config/risley.yaml) with the
-simulator's REALISTIC_ERRORS, 3 known targets at (60, 0), (-55, 95), (-75, -130) mm,
-`orientations(n=13)`: 70 orientations (the far-out pixels of the ring are beyond the
-prisms' 10.5 deg reach for some targets and are skipped), 0.1 px noise.  Jacobian
-columns scaled by the prior sigmas below (offsets by 0.1 deg, c_x, c_y by 10 px), so a
-singular value is the RSS pixel change per sigma; data only, no priors:
+Identifiability: `identifiability` gives the singular values of the pixel Jacobian
+with its columns scaled by the prior sigmas below (the encoder offsets by 0.1 deg,
+c_x and c_y by 10 px: `_SCALES`), so a singular value is the RSS pixel change per
+sigma, with the weakest direction and the data-only correlations; `report` prints
+them.  What the images can and cannot separate, and why:
 
-    singular values: 84 84 28 14 3.3 3.0 1.2 0.22 0.057 0.044
+* The deviation of a prism is (n - 1) alpha to first order, so n trades against
+  alpha; only the exact trace at a 10 deg wedge and pixels spread over the field
+  separate them, and only partly.  This is the weakest direction, with dt and D2.
+* D1 and D2 enter the target's depth D1 + D2 together; f trades against D2 (the
+  far-field image scale is f / (D1 + D2)), dt against D2 and D1 (dt moves the pinhole
+  along the axis by mm at a metre), f against n.
+* The encoder offsets and the principal point are well determined and nearly
+  uncorrelated with the rest.  A common encoder offset would be degenerate with the
+  targets' azimuth; here the target positions are known.
+* With only boresight observations (marker at the image centre) f and dt do not
+  enter at all (a null direction; test_calibration.py).
 
-* The weakest direction (0.044) is n -0.80, dt -0.36, D2 +0.35, alpha +0.27, D1 +0.12,
-  f +0.10: mostly n against alpha (the deviation is (n - 1) alpha to first order,
-  correlation(alpha, n) = -0.74: the exact trace at a 10 deg wedge and the pixels
-  spread over the field separate them only partly), with dt and D2.
-* D1 and D2 enter the target's depth D1 + D2 together: correlation 0.92; f against
-  D2 (the far-field image scale is f / (D1 + D2)): 0.83; dt against D2: -0.83,
-  against D1: -0.75 (dt moves the pinhole along the axis by mm at a metre); f
-  against n: -0.78.
-* Data-only standard errors: dt 3.3 mm, D2 5.3 mm, alpha 0.059 deg, n 0.004 - no
-  better than the tolerances below; f 0.049 mm, D1 0.32 mm.  The encoder offsets
-  (0.0033 deg) and the principal point (0.013 px) are well determined and
-  uncorrelated with the rest (|r| < 0.25).  A common encoder offset would be
-  degenerate with the targets' azimuth; here the target positions are known.
-
-Hence priors (`DEFAULT_PRIORS`, mean = nominal): f 0.16 mm (1 %), alpha 0.05 deg,
-n 0.002, D1 1 mm, dt 2 mm, D2 5 mm; the encoder offsets and the principal point are
-free.  With them (same data): SE f 0.030 mm, alpha 0.028 deg, n 0.0016, D1 0.15 mm,
-dt 1.5 mm, D2 2.5 mm.  What the tracker needs is well determined: after the
-calibration the static one-shot RMSE (35 points, in-process loop) is 0.05 px against
-2.7 px uncalibrated.  With only boresight observations (marker at the image centre)
-f and dt do not enter at all (a null direction; test_calibration.py).
+From the images alone alpha, n, dt and D2 come out no better than their
+manufacturing tolerances.  Hence priors (`DEFAULT_PRIORS`, mean = nominal): f
+0.16 mm (1 %), alpha 0.05 deg, n 0.002, D1 1 mm, dt 2 mm, D2 5 mm; the encoder
+offsets and the principal point are free.  What the tracker needs is then well
+determined.  The measured figures (singular values, correlations, standard errors
+with and without the priors, the tracking error before and after the calibration)
+are in the README, "Calibration: `risley calibrate`"; `risley calibrate` prints
+those of its own run (`report`: the standard errors with the priors, both
+correlation matrices, the data-only singular values and the weakest direction).
 """
 
 from __future__ import annotations
@@ -124,6 +122,7 @@ class Planned:
 
 
 def parameter_vector(system: System, offsets: Sequence[float] = (0.0, 0.0)) -> np.ndarray:
+    """The (10,) vector of `PARAMETERS` [SI/rad] of `system` with encoder `offsets` [rad]."""
     cam, pr = system.camera, system.prisms
     return np.array([offsets[0], offsets[1], cam.focal_length, cam.principal_point[0],
                      cam.principal_point[1], pr.wedge_angle, pr.refractive_index, pr.plane_separation,
@@ -140,6 +139,7 @@ def system_from_vector(nominal: System, p) -> System:
 
 
 def offsets_from_vector(p) -> tuple[float, float]:
+    """The encoder offsets [rad] of parameter vector `p`."""
     return float(p[0]), float(p[1])
 
 
@@ -339,6 +339,9 @@ def observe_rendered(true: System, offsets: Sequence[float], targets, plan: Sequ
 # --- the fit ----------------------------------------------------------------------------
 @dataclass
 class CalibrationResult:
+    """What `fit` found: the estimate [SI/rad, `PARAMETERS` order] with standard errors
+    and correlations, the residuals [px], and the data-only identifiability."""
+
     nominal: System
     names: tuple[str, ...]
     estimate: np.ndarray  # (10,) SI/rad
@@ -356,13 +359,16 @@ class CalibrationResult:
 
     @property
     def system(self) -> System:
+        """The calibrated `System`."""
         return system_from_vector(self.nominal, self.estimate)
 
     @property
     def encoder_offsets(self) -> tuple[float, float]:
+        """The calibrated encoder offsets [rad] (true angle = encoder + offset)."""
         return offsets_from_vector(self.estimate)
 
     def z_scores(self, truth: np.ndarray) -> np.ndarray:
+        """(estimate - truth) / standard error per parameter; NaN for fixed ones."""
         se = np.where(self.standard_error > 0, self.standard_error, np.nan)
         return (self.estimate - truth) / se
 
@@ -421,7 +427,24 @@ def fit(observations: Sequence[Observation], targets, nominal: System,
     """Least-squares calibration.  `priors` {name: sigma} (default `DEFAULT_PRIORS`;
     the prior mean is the nominal value), `fixed` names held at nominal.  The pixel
     residuals are weighted by `pixel_sigma` during the fit; the covariance uses the
-    residual standard deviation estimated from the fit instead."""
+    residual standard deviation estimated from the fit instead.
+
+    Args:
+        observations: frames at rest (at least 6).
+        targets: the known positions (x, y) [m] on the plane, indexed by
+            `Observation.target`.
+        nominal: the model the fit starts from and the priors are centred on.
+        priors: prior sigmas [SI/rad] by parameter name; None: `DEFAULT_PRIORS`.
+        fixed: names of `PARAMETERS` held at their nominal values.
+        start_offsets: encoder offsets [rad] to start from (and hold, if fixed).
+        pixel_sigma: pixel noise [px] the residuals are weighted by in the fit.
+
+    Returns:
+        The `CalibrationResult`.
+
+    Raises:
+        ValueError: an unknown parameter name, or fewer than 6 observations.
+    """
     from scipy.optimize import least_squares
 
     priors = dict(DEFAULT_PRIORS if priors is None else priors)
@@ -516,6 +539,8 @@ def parameter_file(result: CalibrationResult) -> dict:
 
 
 def write_parameter_file(result: CalibrationResult, path: str | Path) -> Path:
+    """Write `parameter_file(result)` to `path` (folders created), headed by comments
+    with the estimates and standard errors; return the path."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     lines = [f"# risley calibration: {result.observations} observations, reprojection RMS "

@@ -67,6 +67,10 @@ def _flatten(prefix: str, value: Any, out: dict[str, Any]) -> None:
 def load_parameters(path: str | os.PathLike, node_name: str | None = None) -> dict[str, Any]:
     """Flat {dotted name: value} of the file's `/**` section, overlaid by the section
     of `node_name` when given, as ROS applies them.
+
+    Raises:
+        ConfigError: the file cannot be read or is not UTF-8 or YAML, neither section
+            is there, or one is without `ros__parameters`.
     """
     path = Path(path)
     try:
@@ -112,7 +116,12 @@ def _integer(params: dict[str, Any], key: str) -> int:
 
 
 def system_from_parameters(params: dict[str, Any]) -> System:
-    """Build and validate the `System` from flat parameters (see GEOMETRY_KEYS)."""
+    """Build and validate the `System` from flat parameters (see GEOMETRY_KEYS).
+
+    Raises:
+        ConfigError: a key missing, of the wrong type, or a geometry that is not allowed
+            (the `GeometryError` message).
+    """
     pp = params.get("camera.principal_point")
     if not (isinstance(pp, (list, tuple)) and len(pp) == 2):
         raise ConfigError(f"parameter 'camera.principal_point' = {pp!r} must be two numbers [c_x, c_y] in px")

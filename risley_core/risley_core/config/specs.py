@@ -48,10 +48,13 @@ class ParamSpec:
 
     @property
     def is_list(self) -> bool:
+        """The parameter is a list (its default is one)."""
         return isinstance(self.default, (list, tuple))
 
     @property
     def allowed(self) -> str:
+        """What is allowed, as the error messages and descriptors say it, e.g. "a number
+        in [0.1, 500] Hz"."""
         if self.choices is not None:
             return "one of " + ", ".join(repr(c) for c in self.choices)
         scalar = self._element
@@ -150,7 +153,11 @@ COMMAND_TIMEOUT_SPEC = ParamSpec(
 
 
 def check_all(specs, values: dict[str, Any]) -> dict[str, Any]:
-    """Check every spec's value (default where missing); return name -> value."""
+    """Check every spec's value (default where missing); return name -> value.
+
+    Raises:
+        ParameterError: the first value that is not allowed.
+    """
     out = {}
     for spec in specs:
         out[spec.name] = spec.check(values.get(spec.name, spec.default))

@@ -39,6 +39,7 @@ MAX_FUTURE_STAMP = 0.05  # [s]
 
 
 def clamp(x: float, lo: float, hi: float) -> float:
+    """`x` limited to [lo, hi]."""
     return lo if x < lo else hi if x > hi else x
 
 
@@ -51,7 +52,11 @@ def unwrap_near(angle: float, reference: float) -> float:
 
 @dataclass(frozen=True)
 class AxisLimits:
-    """Velocity [rad/s] and acceleration [rad/s^2] limits of one rotation stage."""
+    """Velocity [rad/s] and acceleration [rad/s^2] limits of one rotation stage.
+
+    Raises:
+        ValueError: a limit not > 0 and finite.
+    """
 
     max_velocity: float
     max_acceleration: float
@@ -83,7 +88,13 @@ class Reference:
 
 
 class Axis:
-    """One rotation stage: position and velocity driven towards a reference."""
+    """One rotation stage: position and velocity driven towards a reference.
+
+    Args:
+        limits: velocity and acceleration limits.
+        position: starting angle [rad] (at rest).
+        gain: position-loop gain [1/s] near the setpoint.
+    """
 
     def __init__(self, limits: AxisLimits, position: float = 0.0, gain: float = 40.0):
         self.limits = limits
@@ -145,7 +156,17 @@ class CommandInput:
     and raises CommandRejectedError saying why when it is not allowed; `references(now)`
     gives the two references to follow, or None when the stages must stop: no
     command yet, or none fresh for `command_timeout` s.  Times are seconds of one
-    clock (the node's)."""
+    clock (the node's).
+
+    Args:
+        max_velocity: feed-forward clamp [rad/s] (the stages' velocity limit).
+        command_timeout: age [s] beyond which a command is rejected, and without a
+            fresh one the stages stop.
+        max_future: how far [s] a stamp may lie ahead of `now`.
+
+    Raises:
+        ValueError: max_velocity or command_timeout not > 0 and finite.
+    """
 
     def __init__(self, max_velocity: float, command_timeout: float,
                  max_future: float = MAX_FUTURE_STAMP):
@@ -165,7 +186,21 @@ class CommandInput:
     def accept(self, angles: tuple[float, float], velocities: tuple[float, float], stamp: float,
                now: float, measured: tuple[float, float] | None = None) -> bool:
         """Take a command; True if its feed-forward had to be clamped.  `stamp` 0 means
-        "now" (an unstamped command); `measured` angles, when given, unwrap it."""
+        "now" (an unstamped command); `measured` angles, when given, unwrap it.
+
+        Args:
+            angles: setpoints (theta1, theta2) [rad], continuous.
+            velocities: feed-forward (omega1, omega2) [rad/s].
+            stamp: time [s] the setpoint holds for.
+            now: the receiver's time [s].
+            measured: present angles [rad] to unwrap the setpoints against
+                (`unwrap_near`); None: taken as they are.
+
+        Raises:
+            CommandRejectedError: a non-finite value, an angle beyond
+                `MAX_COMMAND_ANGLE`, a stamp more than `max_future` ahead or older
+                than `command_timeout`.
+        """
         values = (*angles, *velocities, stamp)
         if not all(math.isfinite(v) for v in values):
             raise CommandRejectedError(f"values must be finite, got angles {angles}, velocities "
@@ -205,14 +240,6 @@ class CommandInput:
     def stale(self) -> bool:
         """The last `references` call found no fresh command."""
         return self._timed_out
-
-    def rewrap(self, measured: tuple[float, float]) -> None:
-        """Unwrap the present command anew against `measured` (after a reconnect, the
-        device may count from another turn)."""
-        if self._refs is not None:
-            r1, r2 = self._refs
-            self._refs = (Reference(unwrap_near(r1.angle, measured[0]), r1.velocity, r1.stamp),
-                          Reference(unwrap_near(r2.angle, measured[1]), r2.velocity, r2.stamp))
 
     def clear(self) -> None:
         """Forget the command: stop until the next one."""

@@ -63,6 +63,9 @@ class RangeObservation:
 
 @dataclass(frozen=True)
 class RangeEstimate:
+    """A triangulated target (`triangulate`): the point, D2 and their uncertainty, and
+    the geometry that fixed them."""
+
     point: np.ndarray  # (3,) target in the prism frame [m]
     distance: float  # D2 = z - D1 [m]
     sigma_distance: float  # standard uncertainty of D2 for `sigma_px` [m]
@@ -86,7 +89,12 @@ def _as_arrays(observations):
 
 
 def observation_rays(system: System, u, v, theta1, theta2):
-    """Rays (M4, A4) leaving surface 4 for pixels (u, v) at prism angles: arrays (..., 3)."""
+    """Rays (M4, A4) leaving surface 4 for pixels (u, v) [px] at prism angles theta1,
+    theta2 [rad]: arrays (..., 3), M4 in [m], A4 unit vectors.
+
+    Raises:
+        RangingError: a ray does not pass the prisms (TIR or vignetted).
+    """
     a0, m1 = pixel_ray(system.camera, u, v)
     t = trace_batch(system.prisms, theta1, theta2, None, directions=a0, starts=m1[..., :2])
     if np.any(t.status != 0):
@@ -151,7 +159,25 @@ def triangulate(system: System, observations, sigma_px: float = 0.1, refine: boo
                 max_iterations: int = 10, tolerance: float = 1e-10) -> RangeEstimate:
     """The static target seen in `observations` (RangeObservation or (u, v, theta1,
     theta2) tuples): closest point of the rays, then (`refine`) least reprojection
-    error in pixels; D2 and its standard uncertainty for pixel noise `sigma_px`."""
+    error in pixels; D2 and its standard uncertainty for pixel noise `sigma_px`.
+
+    Args:
+        system: camera and prisms (its D2 is not used).
+        observations: at least two, at different prism orientations.
+        sigma_px: pixel noise [px] the covariance is scaled by.
+        refine: run Gauss-Newton on the reprojection error after the linear estimate.
+        max_iterations: Gauss-Newton passes at most.
+        tolerance: step [m] below which Gauss-Newton stops.
+
+    Returns:
+        The `RangeEstimate`.
+
+    Raises:
+        ValueError: sigma_px < 0.
+        RangingError: too few or non-finite observations, rays that do not pass the
+            prisms, are parallel or converge at or before surface 4, or a point the
+            refinement cannot project at some observation's angles.
+    """
     if not sigma_px >= 0.0:
         raise ValueError(f"sigma_px = {sigma_px!r} must be >= 0 px")
     a = _as_arrays(observations)
@@ -224,6 +250,16 @@ class RangeAccumulator:
     `max_rows` observations are kept per segment (the newest are dropped beyond it:
     one orientation only adds noise averaging, not baseline); closed segments keep only
     their information on z.
+
+    Args:
+        system: camera and prisms (its D2 is not used).
+        prior_distance: prior mean of D2 [m] (the configured distance).
+        prior_sigma: prior standard deviation [m].
+        sigma_px: detection noise [px] the observations are weighted by.
+        max_rows: observations kept per segment.
+
+    Raises:
+        ValueError: prior_sigma or sigma_px not > 0.
     """
 
     def __init__(self, system: System, prior_distance: float, prior_sigma: float,
@@ -242,13 +278,17 @@ class RangeAccumulator:
 
     @property
     def distance(self) -> float:
+        """The running estimate of D2 [m]."""
         return self._estimate[0]
 
     @property
     def sigma(self) -> float:
+        """Its standard deviation [m]."""
         return self._estimate[1]
 
     def add(self, u: float, v: float, theta1: float, theta2: float) -> None:
+        """Add the marker seen at pixel (u, v) [px] at prism angles theta1, theta2 [rad]
+        to the open segment and update the estimate."""
         if len(self._open.rows) < self.max_rows:
             self._open.rows.append((float(u), float(v), float(theta1), float(theta2)))
             self.count += 1

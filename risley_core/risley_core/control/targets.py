@@ -20,6 +20,13 @@ MODES = ("static", "waypoints", "circle", "figure_eight")
 
 @dataclass(frozen=True)
 class TargetPath:
+    """How the target moves on the plane (see the module docstring for the modes).
+
+    Raises:
+        ValueError: an unknown mode, no waypoints for static or waypoints, speed not
+            > 0 (except static) or dwell not > 0.
+    """
+
     mode: str
     waypoints: tuple[tuple[float, float], ...] = ((0.05, 0.05),)
     speed: float = 0.05  # [m/s]
@@ -117,14 +124,16 @@ def _lemniscate_length(radius: float, n: int = 2000) -> float:
 
 
 # Sec. 4.2's path, manipulator frame [m], and where risley puts it in the prism frame:
-# shifted by +270 mm in x, the whole path stays 66 .. 164 mm off axis at D2 = 1 m,
+# shifted by (+270, -60) mm, the whole path stays 95 .. 152 mm off axis at D2 = 1 m,
 # inside the tracking region (blind zone 4 mm, outer edge 190 mm) and clear of the
-# centre, where the prisms would need unbounded speed.
+# centre, where the prisms would need unbounded speed (README, "The experiments").
 PAPER_Q = ((-0.230, -0.070), (-0.200, -0.020), (-0.140, 0.100), (-0.244, -0.090))
 PAPER_PATH_OFFSET = (0.270, -0.060)
 
 
 def paper_dynamic_path() -> tuple[tuple[float, float], ...]:
+    """The waypoints Q1..Q4 of the paper's dynamic test (Sec. 4.2) in the prism frame
+    [m]: `PAPER_Q` shifted by `PAPER_PATH_OFFSET`."""
     ox, oy = PAPER_PATH_OFFSET
     return tuple((x + ox, y + oy) for x, y in PAPER_Q)
 

@@ -57,6 +57,13 @@ STATUS_CODES = {STATUS_OK: 0, STATUS_BLIND_ZONE: 1, STATUS_OUT_OF_RANGE: 2, STAT
 
 @dataclass(frozen=True)
 class TrackerSettings:
+    """The tracking law's settings; the tracker node fills most from its `tracker.*`
+    parameters.
+
+    Raises:
+        ValueError: a mode other than "continuous" or "one_shot".
+    """
+
     mode: str = "continuous"  # or "one_shot"
     method: str = "exact"  # inverse solver
     max_velocity: float = math.radians(150.0)  # [rad/s] motor limit
@@ -83,6 +90,9 @@ class TrackerSettings:
 
 @dataclass
 class Command:
+    """A prism command: setpoints theta1, theta2 [rad, continuous] and feed-forward
+    omega1, omega2 [rad/s], as in risley_msgs/PrismCommand."""
+
     theta1: float
     theta2: float
     omega1: float
@@ -92,6 +102,10 @@ class Command:
 
 @dataclass
 class Observation:
+    """What the tracker made of one frame, as in risley_msgs/TrackerObservation: the
+    detection and pixel error [px], the target point [m], the status, the prism angles
+    at exposure and commanded [rad], the solver's iterations and residual [m]."""
+
     stamp: float
     detected: bool
     u: float = math.nan
@@ -115,11 +129,16 @@ class Observation:
 
     @property
     def status_code(self) -> int:
+        """The status as its code on the wire (`STATUS_CODES`)."""
         return STATUS_CODES[self.status]
 
 
 class AngleHistory:
-    """Prism angles over time, to read them at a frame's exposure time."""
+    """Prism angles over time, to read them at a frame's exposure time.
+
+    Args:
+        horizon: how far back [s] samples are kept (at least).
+    """
 
     def __init__(self, horizon: float = 2.0):
         self.horizon = horizon
@@ -127,6 +146,11 @@ class AngleHistory:
         self._samples: list[tuple[float, float, float, float]] = []
 
     def add(self, t: float, theta1: float, theta2: float, omega1: float = 0.0, omega2: float = 0.0) -> None:
+        """Add the angles [rad] and velocities [rad/s] measured at time t [s].
+
+        A sample not newer than the newest is ignored, unless it lies more than
+        `horizon` before it (a restarted clock): then the history starts over.
+        """
         if self._t and t <= self._t[-1]:
             if t < self._t[-1] - self.horizon:
                 self._t.clear()  # time jumped back (a restarted clock): start over
@@ -185,7 +209,13 @@ class _State:
 
 
 class Tracker:
-    """Turns observations into commands; holds no ROS state."""
+    """Turns observations into commands; holds no ROS state.
+
+    Args:
+        system: the model the tracker believes (nominal or calibrated).
+        solver: the inverse solver; None: `Solver(system.prisms)`.
+        settings: the tracking law; None: `TrackerSettings()`.
+    """
 
     def __init__(self, system: System, solver: Solver | None = None,
                  settings: TrackerSettings | None = None):
@@ -217,7 +247,18 @@ class Tracker:
 
     def step(self, stamp: float, detection, angles) -> tuple[Command | None, Observation]:
         """One frame: `detection` (u, v) or None, `angles` = (theta1, theta2, omega1,
-        omega2) at the exposure time `stamp` [s]."""
+        omega2) at the exposure time `stamp` [s].
+
+        Args:
+            stamp: exposure time of the frame [s].
+            detection: the marker's pixel (u, v) [px], or None if not detected.
+            angles: prism angles [rad] (the encoder readings plus any calibrated
+                offsets) and velocities [rad/s] at `stamp` (`AngleHistory.at`).
+
+        Returns:
+            (command, observation): the command to send, or None when the tracking
+            law needs no new one (send `hold` then); the observation of the frame.
+        """
         command, obs = self._step(stamp, detection, angles)
         obs.distance = self.distance
         if self.ranger is not None:

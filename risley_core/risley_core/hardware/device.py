@@ -36,7 +36,23 @@ DEFAULT_COUNTS_PER_TURN = 65536
 
 
 class Device:
-    """Two stages, their controller and its end of the serial protocol."""
+    """Two stages, their controller and its end of the serial protocol.
+
+    Args:
+        max_velocity: hardware maximum [rad/s], the limit until a CONFIGURE.
+        max_acceleration: hardware maximum [rad/s^2].
+        counts_per_turn: encoder resolution.
+        watchdog_timeout: the power-up watchdog timeout [s].
+        now: the device's power-up time [s] on the caller's clock.
+        positions: starting angles of both stages [rad].
+        max_substep: longest integration step [s] of the servo law.
+        device_id: what IDENTITY reports (printable ASCII, at most 32 bytes).
+
+    Raises:
+        ValueError: counts_per_turn outside [1, 2^32), or watchdog_timeout or a limit
+            not > 0 and finite.
+        ProtocolError: a device_id the protocol cannot carry.
+    """
 
     def __init__(self, max_velocity: float = math.radians(150.0),
                  max_acceleration: float = math.radians(3000.0),
@@ -68,6 +84,7 @@ class Device:
     # -- dynamics ---------------------------------------------------------------------
     @property
     def tracking(self) -> bool:
+        """Enabled and following setpoints (the watchdog has not stopped it)."""
         return self.enabled and not self.watchdog_tripped
 
     def step(self, now: float) -> None:
@@ -92,12 +109,14 @@ class Device:
 
     # -- protocol ---------------------------------------------------------------------
     def receive(self, data: bytes, now: float) -> bytes:
-        """Bytes from the line (any chunking) -> the STATUS replies to the frames in it."""
+        """Bytes from the line (any chunking) -> the replies (STATUS, or IDENTITY to an
+        IDENTIFY) to the frames completed by them."""
         return b"".join(self._answer(event, now) for event in self.parser.feed(data))
 
     def handle(self, frame_bytes: bytes, now: float) -> bytes:
-        """One frame as written by the host -> its STATUS reply.  Bytes that do not
-        hold a complete frame are answered with BAD_LENGTH (SEQ 0, request 0x00)."""
+        """One frame as written by the host -> its reply (STATUS, or IDENTITY to an
+        IDENTIFY).  Bytes that do not hold a complete frame are answered with BAD_LENGTH
+        (SEQ 0, request 0x00)."""
         parser = p.StreamParser()
         events = parser.feed(frame_bytes)
         if not events:

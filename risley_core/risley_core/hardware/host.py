@@ -41,7 +41,12 @@ class HostLink:
     A request without a reply after `reply_timeout` s counts as missing (`missing`,
     `consecutive_missing`); so does a reply whose values are outside the documented
     ranges (`check_status`), which is counted in `invalid` and never returned, its
-    reason kept in `last_invalid`."""
+    reason kept in `last_invalid`.
+
+    Args:
+        reply_timeout: time [s] after which a request without a reply is missing
+            (`serial.timeout`).
+    """
 
     def __init__(self, reply_timeout: float):
         self.reply_timeout = reply_timeout
@@ -64,9 +69,12 @@ class HostLink:
 
     @property
     def pending(self) -> int:
+        """Requests sent and neither answered nor expired."""
         return len(self._pending)
 
     def request(self, type_: int, payload: bytes, now: float) -> bytes:
+        """The frame to write for a request of `type_` with `payload`, sent at `now` [s];
+        it takes the next SEQ (0 .. 255, wrapping) and awaits its reply."""
         seq = self._seq
         self._seq = (self._seq + 1) & 0xFF
         frame = encode_frame(type_, seq, payload)
@@ -75,6 +83,8 @@ class HostLink:
         return frame
 
     def receive(self, data: bytes, now: float) -> list[Status | Identity]:
+        """Take the bytes read at `now` [s]; return the valid replies that answer a
+        pending request, in order, then expire the requests past the timeout."""
         out = []
         for event in self.parser.feed(data):
             reply = self._match(event)
@@ -122,7 +132,12 @@ class SetpointShaper:
     """What the host streams, kept inside the limits: one `Axis` per stage (the
     device's own servo law) follows the reference; its position and velocity are the
     SETPOINT.  So a command far away is streamed as a ramp at most at max velocity,
-    never as a jump."""
+    never as a jump.
+
+    Args:
+        limits: the limits the device was configured with.
+        max_substep: longest integration step [s] of the servo law.
+    """
 
     def __init__(self, limits: AxisLimits, max_substep: float = 0.002):
         self.limits = limits

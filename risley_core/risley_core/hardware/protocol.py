@@ -315,10 +315,12 @@ class Status:
 
     @property
     def positions(self) -> tuple[float, float]:
+        """(position1, position2) [rad]."""
         return self.position1, self.position2
 
     @property
     def velocities(self) -> tuple[float, float]:
+        """(velocity1, velocity2) [rad/s]."""
         return self.velocity1, self.velocity2
 
 
@@ -346,7 +348,11 @@ def _byte(name: str, value: int) -> int:
 
 
 def encode_frame(type_: int, seq: int, payload: bytes = b"") -> bytes:
-    """SYNC, LEN, TYPE, SEQ, PAYLOAD, CRC as bytes."""
+    """SYNC, LEN, TYPE, SEQ, PAYLOAD, CRC as bytes.
+
+    Raises:
+        ProtocolError: type_ or seq not a byte, or a payload over `MAX_PAYLOAD` bytes.
+    """
     _byte("type", type_)
     _byte("seq", seq)
     if len(payload) > MAX_PAYLOAD:
@@ -382,22 +388,27 @@ def _finite(name: str, value: float) -> float:
 
 
 def encode_ping(seq: int) -> bytes:
+    """The PING frame with sequence number `seq`."""
     return encode_frame(PING, seq)
 
 
 def encode_enable(seq: int) -> bytes:
+    """The ENABLE frame with sequence number `seq`."""
     return encode_frame(ENABLE, seq)
 
 
 def encode_disable(seq: int) -> bytes:
+    """The DISABLE frame with sequence number `seq`."""
     return encode_frame(DISABLE, seq)
 
 
 def encode_read_status(seq: int) -> bytes:
+    """The READ_STATUS frame with sequence number `seq`."""
     return encode_frame(READ_STATUS, seq)
 
 
 def encode_identify(seq: int) -> bytes:
+    """The IDENTIFY frame with sequence number `seq`."""
     return encode_frame(IDENTIFY, seq)
 
 
@@ -435,6 +446,7 @@ def decode_identity(frame: Frame) -> Identity:
 
 
 def configure_payload(cfg: Configure) -> bytes:
+    """The 24-byte CONFIGURE payload; raises ProtocolError for a value not finite and > 0."""
     values = [_finite(name, getattr(cfg, name)) for name in
               ("max_velocity", "max_acceleration", "watchdog_timeout")]
     for name, value in zip(("max_velocity", "max_acceleration", "watchdog_timeout"), values):
@@ -444,19 +456,24 @@ def configure_payload(cfg: Configure) -> bytes:
 
 
 def setpoint_payload(sp: Setpoint) -> bytes:
+    """The 32-byte SETPOINT payload; raises ProtocolError for a value that is not finite."""
     names = ("position1", "velocity1", "position2", "velocity2")
     return _SETPOINT.pack(*(_finite(name, getattr(sp, name)) for name in names))
 
 
 def encode_configure(seq: int, cfg: Configure) -> bytes:
+    """The CONFIGURE frame (`configure_payload`) with sequence number `seq`."""
     return encode_frame(CONFIGURE, seq, configure_payload(cfg))
 
 
 def encode_setpoint(seq: int, sp: Setpoint) -> bytes:
+    """The SETPOINT frame (`setpoint_payload`) with sequence number `seq`."""
     return encode_frame(SETPOINT, seq, setpoint_payload(sp))
 
 
 def encode_status(status: Status) -> bytes:
+    """The device's STATUS frame answering SEQ `status.seq`; the time is sent in whole
+    microseconds (clamped to the u64 range); the values are not checked."""
     time_us = max(0, min(2**64 - 1, int(round(status.time * 1e6))))
     payload = _STATUS.pack(status.error & 0xFF, status.state & 0xFF, status.request & 0xFF, 0,
                            status.counts_per_turn, time_us, status.position1, status.velocity1,
@@ -471,16 +488,20 @@ def _check_size(type_: int, payload: bytes) -> None:
 
 
 def decode_configure(payload: bytes) -> Configure:
+    """A CONFIGURE payload; ProtocolError if it is not 24 bytes (values not checked)."""
     _check_size(CONFIGURE, payload)
     return Configure(*_CONFIGURE.unpack(payload))
 
 
 def decode_setpoint(payload: bytes) -> Setpoint:
+    """A SETPOINT payload; ProtocolError if it is not 32 bytes (values not checked)."""
     _check_size(SETPOINT, payload)
     return Setpoint(*_SETPOINT.unpack(payload))
 
 
 def decode_status(frame: Frame) -> Status:
+    """A STATUS frame; ProtocolError if it is another type or its payload is not 48
+    bytes.  The values are checked by `check_status`."""
     if frame.type != STATUS:
         raise ProtocolError(f"frame of type 0x{frame.type:02X} is not a STATUS (0x{STATUS:02X})")
     _check_size(STATUS, frame.payload)
@@ -508,7 +529,11 @@ class StreamParser:
     A frame that is not complete yet is kept until more bytes come, unless a
     complete valid frame already starts inside it (a frame cut short, or a LEN
     corrupted upwards): then it is dropped at once rather than delaying that frame.
-    The buffer never holds more than one frame's worth of bytes."""
+    The buffer never holds more than one frame's worth of bytes.
+
+    Args:
+        max_payload: largest LEN taken for a frame; a larger one is a "length" BadFrame.
+    """
 
     def __init__(self, max_payload: int = MAX_PAYLOAD):
         self.max_payload = max_payload
@@ -546,6 +571,8 @@ class StreamParser:
         return None
 
     def feed(self, data: bytes | bytearray | memoryview) -> list[Frame | BadFrame]:
+        """Take the next bytes of the stream; return the frames and rejected frame
+        starts completed by them, in order (incomplete ones wait for more bytes)."""
         buf = self._buf
         buf += data
         events: list[Frame | BadFrame] = []

@@ -7,8 +7,9 @@ the brightest pixel form blobs; a blob is the marker only if its area, fill rati
 the frame border (its centroid would be biased).  The centroid is weighted by the
 intensity above that threshold over the blob grown by two pixels: a textured
 background then adds nothing (subtracting the median instead let the texture around
-the marker pull the centroid by 0.05 px, a bias the calibration could not explain),
-and anti-aliased edges still count by their coverage.
+the marker pull the centroid, a bias the calibration could not explain; README,
+"Calibration: `risley calibrate`"), and anti-aliased edges still count by their
+coverage.
 """
 
 from __future__ import annotations
@@ -24,6 +25,8 @@ __all__ = ["Detection", "DetectorSettings", "MarkerDetector"]
 
 @dataclass(frozen=True)
 class Detection:
+    """The marker found in a frame: sub-pixel centroid and the blob's measures."""
+
     u: float  # column [px]
     v: float  # row [px]
     area: float  # [px]
@@ -33,6 +36,8 @@ class Detection:
 
 @dataclass(frozen=True)
 class DetectorSettings:
+    """Which blobs `MarkerDetector` takes for the marker, and its search window."""
+
     min_area: float = 30.0  # [px]
     max_area: float = 60000.0  # [px]
     min_fill_ratio: float = 0.6
@@ -42,12 +47,31 @@ class DetectorSettings:
 
 
 class MarkerDetector:
+    """Finds the marker in mono8 (or any 2-D intensity) frames; see the module docstring.
+
+    Args:
+        settings: blob limits and window; None: `DetectorSettings()`.
+    """
+
     def __init__(self, settings: DetectorSettings | None = None):
         self.settings = settings or DetectorSettings()
         self._kernel = np.ones((5, 5), np.uint8)
 
     def detect(self, image: np.ndarray, near=None) -> Detection | None:
-        """The marker in a 2-D intensity image, searched near (u, v) first."""
+        """The marker in a 2-D intensity image, searched near (u, v) first.
+
+        Args:
+            image: the frame, (rows, columns).
+            near: (u, v) [px] to search a window of `roi_half_size` around first (the
+                whole frame if not found there); among several blobs the nearest wins.
+                None: the whole frame, the largest blob.
+
+        Returns:
+            The `Detection`, or None if no blob passes the checks.
+
+        Raises:
+            ValueError: `image` is not 2-D.
+        """
         if image.ndim != 2:
             raise ValueError(f"image must be 2-D (intensity), got shape {image.shape}")
         if near is not None:

@@ -33,6 +33,8 @@ BACKGROUND_SCALE = 4  # the background is drawn at 1/4 resolution
 
 @dataclass(frozen=True)
 class RenderSettings:
+    """What `Renderer` draws: the marker, the background texture, the sensor noise."""
+
     marker_diameter: float = 0.02  # [m]
     marker_level: float = 230.0  # [DN]
     background_level: float = 35.0  # mean [DN]
@@ -44,7 +46,15 @@ class RenderSettings:
 
 
 class Renderer:
-    """Renders mono8 frames of `system` (the true one: model errors go in here)."""
+    """Renders mono8 frames of `system` (the true one: model errors go in here).
+
+    Args:
+        system: the true bench the frames are seen through.
+        settings: what to draw; None: `RenderSettings()`.
+
+    Raises:
+        ValueError: `settings.grid_step` < 1 px.
+    """
 
     def __init__(self, system: System, settings: RenderSettings | None = None):
         self.system = system
@@ -93,7 +103,7 @@ class Renderer:
         return hits[..., 0].astype(np.float32), hits[..., 1].astype(np.float32)
 
     def background_coordinates(self, theta1: float, theta2: float):
-        """Plane (x, y) [m] at the half-resolution background pixels, interpolated
+        """Plane (x, y) [m] at the quarter-resolution background pixels, interpolated
         from the coarse exact trace: two float32 arrays."""
         gx, gy = self._coarse(theta1, theta2)
         x = cv2.remap(gx, self._maps[0], self._maps[1], cv2.INTER_LINEAR)
@@ -116,7 +126,11 @@ class Renderer:
     def render(self, theta1: float, theta2: float, marker_xy, marker_shift_px=(0.0, 0.0)) -> np.ndarray:
         """A mono8 frame with prism angles theta1, theta2 [rad] and the marker centred
         at `marker_xy` [m] on the plane (None: no marker).  `marker_shift_px` moves
-        the marker by that many pixels' footprint (detection-noise injection)."""
+        the marker by that many pixels' footprint (detection-noise injection).
+
+        Returns:
+            A (height, width) uint8 array.
+        """
         s = self.settings
         x, y = self.background_coordinates(theta1, theta2)
         x += self._tex_half

@@ -63,6 +63,10 @@ class PrismPair:
 
     refractive_index n, wedge_angle alpha [rad], thin_end_thickness d0 [m],
     clear_aperture Dp [m] (diameter), plane_separation D1 [m] between surfaces 1 and 4.
+
+    Raises:
+        GeometryError: n <= 1, d0 or Dp <= 0, alpha outside (0, `max_wedge_angle(n)`),
+            or D1 <= 2 (d0 + Dp tan(alpha)) (the thick ends would overlap).
     """
 
     refractive_index: float
@@ -102,10 +106,12 @@ class PrismPair:
     # at the rim in the direction theta_r, so the axis sits (Dp / 2) tan(alpha) deeper.
     @property
     def surface2_axial_z(self) -> float:
+        """Z of surface 2 on the rotation axis [m]: d0 + (Dp / 2) tan(alpha)."""
         return self.thin_end_thickness + 0.5 * self.clear_aperture * math.tan(self.wedge_angle)
 
     @property
     def surface3_axial_z(self) -> float:
+        """Z of surface 3 on the rotation axis [m]: D1 - d0 - (Dp / 2) tan(alpha)."""
         return (
             self.plane_separation
             - self.thin_end_thickness
@@ -146,6 +152,10 @@ class Camera:
 
     focal_length f [m], pixel_size [m], width and height [px], principal_point
     (c_x, c_y) [px], sensor_to_prism dt [m] from the image sensor to surface 1.
+
+    Raises:
+        GeometryError: a value out of range, a principal point off the sensor, or
+            dt <= f (the optical centre must lie behind surface 1).
     """
 
     focal_length: float
@@ -190,7 +200,12 @@ class Camera:
 
 @dataclass(frozen=True)
 class System:
-    """Camera + prism pair + target plane at distance D2 beyond surface 4."""
+    """Camera + prism pair + target plane at distance D2 = `target_distance` [m] beyond
+    surface 4.
+
+    Raises:
+        GeometryError: D2 not finite and > 0.
+    """
 
     prisms: PrismPair
     camera: Camera
@@ -210,7 +225,21 @@ def perturbed(system: System, *, focal_length: float = 0.0, principal_point=(0.0
               wedge_angle: float = 0.0, refractive_index: float = 0.0, plane_separation: float = 0.0,
               sensor_to_prism: float = 0.0, target_distance: float = 0.0) -> System:
     """`system` with each named quantity changed by the given amount (SI, rad): the
-    true bench of a simulation whose nominal model is `system`."""
+    true bench of a simulation whose nominal model is `system`.
+
+    Args:
+        system: the nominal system.
+        focal_length: change of f [m].
+        principal_point: change of (c_x, c_y) [px].
+        wedge_angle: change of alpha [rad].
+        refractive_index: change of n.
+        plane_separation: change of D1 [m].
+        sensor_to_prism: change of dt [m].
+        target_distance: change of D2 [m].
+
+    Returns:
+        A new, validated `System` (GeometryError if the changed one is not allowed).
+    """
     pr, cam = system.prisms, system.camera
     prisms = PrismPair(pr.refractive_index + refractive_index, pr.wedge_angle + wedge_angle,
                        pr.thin_end_thickness, pr.clear_aperture, pr.plane_separation + plane_separation)

@@ -130,7 +130,8 @@ class Solution:
 
 @dataclass(frozen=True)
 class BatchSolution:
-    """`Solver.solve_batch` result: arrays of shape (N,), sets 1 and 2."""
+    """`Solver.solve_batch` result for N targets: angles [rad] of sets 1 and 2 (N, 2),
+    iterations, residual [m] and status (N,)."""
 
     theta1: np.ndarray  # (N, 2): column 0 solution set 1, column 1 set 2
     theta2: np.ndarray
@@ -140,7 +141,16 @@ class BatchSolution:
 
 
 class Solver:
-    """Inverse solutions for one prism pair; see the module docstring for methods."""
+    """Inverse solutions for one prism pair; see the module docstring for methods.
+
+    Args:
+        prisms: the prism pair.
+        tolerance: miss on the target plane [m] at which IRM and the exact solver stop.
+        max_iterations: IRM passes, or trace evaluations of the exact solver, at most.
+
+    Raises:
+        ValueError: tolerance not > 0 or max_iterations < 1.
+    """
 
     def __init__(self, prisms: PrismPair, tolerance: float = 1e-7, max_iterations: int = 50):
         if not (tolerance > 0.0 and math.isfinite(tolerance)):
@@ -168,7 +178,12 @@ class Solver:
         return ops.atan2(ops.hypot(out[_A4X], out[_A4Y]), out[_A4Z]), out
 
     def annulus(self, distance: float) -> Annulus:
-        """Reachable annulus on the plane at D2 = `distance` [m] (cached)."""
+        """Reachable annulus on the plane at D2 = `distance` [m] (cached).
+
+        Raises:
+            ValueError: distance not > 0, or a geometry whose boresight radius is not
+                monotone in Delta (not supported).
+        """
         distance = float(distance)
         found = self._annuli.get(distance)
         if found is None:
@@ -224,6 +239,21 @@ class Solver:
 
         `current` (theta1, theta2) picks the solution set needing least motion and
         unwraps it against the current angles.
+
+        Args:
+            target: (x, y, z) [m], z beyond surface 4 (z > D1).
+            current: present prism angles (theta1, theta2) [rad]; None: solution set 1,
+                wrapped to [-pi, pi) (`choose_solution`).
+            method: one of `METHODS` (Sec. 3.1; see the module docstring).
+
+        Returns:
+            The `Solution`.  Outside the reachable annulus (status "blind_zone" or
+            "out_of_range") the angles of the closest reachable pointing, with
+            `residual` the miss [m].
+
+        Raises:
+            ValueError: a target that is not three finite numbers beyond surface 4, or
+                an unknown method.
         """
         x, y, z = self._check_target(target)
         candidates: tuple[tuple, tuple]
@@ -337,7 +367,14 @@ class Solver:
         return sets[0], iteration, residual, status
 
     def solve_batch(self, targets, method: str = "exact") -> BatchSolution:
-        """Solve N targets (N, 3); `method` "exact" is vectorised, others loop."""
+        """Solve N targets (N, 3) [m]; `method` "exact" is vectorised, others loop.
+
+        Returns:
+            A `BatchSolution`: sets 1 and 2 wrapped to [-pi, pi), no `current`.
+
+        Raises:
+            ValueError: targets not of shape (N, 3), or as `solve`.
+        """
         targets = np.atleast_2d(np.asarray(targets, float))
         if targets.ndim != 2 or targets.shape[1] != 3:
             raise ValueError(f"targets must have shape (N, 3), not {targets.shape}")

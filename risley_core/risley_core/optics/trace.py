@@ -114,8 +114,8 @@ class RayTrace:
 
 @dataclass(frozen=True)
 class BatchTrace:
-    """Traced rays of any batch shape S: `points`, `directions` are S + (5, 3),
-    `status` S codes."""
+    """Traced rays of any batch shape S: `points` [m], `directions` are S + (5, 3),
+    `status` S codes (`STATUS_OK`, `STATUS_TIR`, `STATUS_VIGNETTED`)."""
 
     points: np.ndarray
     directions: np.ndarray
@@ -123,14 +123,17 @@ class BatchTrace:
 
     @property
     def exit_point(self) -> np.ndarray:
+        """M4 of every ray, S + (3,) [m]."""
         return self.points[..., 3, :]
 
     @property
     def direction(self) -> np.ndarray:
+        """A4 of every ray, S + (3,) unit vectors."""
         return self.directions[..., 4, :]
 
     @property
     def target_point(self) -> np.ndarray:
+        """M5 of every ray, S + (3,) [m]; NaN where no target plane was given."""
         return self.points[..., 4, :]
 
 
@@ -150,6 +153,23 @@ def trace(prisms: PrismPair, theta1: float, theta2: float, distance: float | Non
           direction=(0.0, 0.0, 1.0), start=(0.0, 0.0)) -> RayTrace:
     """Trace the ray leaving the camera along `direction` from `start` (x, y on
     surface 1) with prism angles theta1, theta2 [rad]; M5 at D2 = `distance` [m].
+
+    Implements eq. (3): Snell refraction (eq. 2) at surfaces 1-4, then the target plane.
+
+    Args:
+        prisms: the prism pair.
+        theta1: rotation angle theta_r1 of prism 1 [rad].
+        theta2: rotation angle theta_r2 of prism 2 [rad].
+        distance: D2 [m] of the target plane beyond surface 4; None: M5 is NaN.
+        direction: A0 in the prism frame, normalised here; needs z > 0.
+        start: (x, y) of M1 on surface 1 [m].
+
+    Returns:
+        The `RayTrace`; its status says whether the ray was totally internally
+        reflected or vignetted (then the points after that surface are not meaningful).
+
+    Raises:
+        ValueError: `direction` is not finite or has no positive z component.
     """
     ax, ay, az = _unit(direction)
     z5 = math.nan if distance is None else prisms.plane_separation + float(distance)
@@ -171,7 +191,20 @@ def trace(prisms: PrismPair, theta1: float, theta2: float, distance: float | Non
 
 def trace_batch(prisms: PrismPair, theta1, theta2, distance=None,
                 directions=None, starts=None) -> BatchTrace:
-    """Vectorised `trace`: theta1, theta2 (N,), directions (N, 3), starts (N, 2)."""
+    """Vectorised `trace`: theta1, theta2 (N,), directions (N, 3), starts (N, 2).
+
+    Args:
+        prisms: the prism pair.
+        theta1: theta_r1 [rad], any shape broadcast with the others.
+        theta2: theta_r2 [rad].
+        distance: D2 [m] (scalar or broadcast); None: M5 is NaN.
+        directions: A0 (..., 3), normalised here; None: the boresight [0, 0, 1].
+        starts: M1 (..., 2) [m] on surface 1; None: the origin.
+
+    Returns:
+        A `BatchTrace` of the broadcast shape; never raises for a failed ray (its
+        status code says so).
+    """
     theta1, theta2 = np.asarray(theta1, float), np.asarray(theta2, float)
     directions = np.asarray([0.0, 0.0, 1.0] if directions is None else directions, float)
     starts = np.asarray([0.0, 0.0] if starts is None else starts, float)
@@ -216,6 +249,12 @@ def locate(system: System, pixel, theta1: float, theta2: float,
            distance: float | None = None) -> RayTrace:
     """Image-based inverse ray trace: the target M5 seen at `pixel` (u, v) [px],
     on the plane at D2 = `distance` (default: the system's).
+
+    The camera ray of the pixel (eqs. 4-6, `pixel_ray`) traced through the prisms at
+    theta1, theta2 [rad] (eq. 3, `trace`).
+
+    Raises:
+        ValueError: the pixel is not finite.
     """
     u, v = (float(c) for c in pixel)
     if not (math.isfinite(u) and math.isfinite(v)):
@@ -226,7 +265,8 @@ def locate(system: System, pixel, theta1: float, theta2: float,
 
 
 def locate_batch(system: System, u, v, theta1, theta2, distance=None) -> BatchTrace:
-    """Vectorised `locate` over arrays of pixels and prism angles."""
+    """Vectorised `locate` over arrays of pixels u, v [px] and prism angles theta1,
+    theta2 [rad] (broadcast together); D2 = `distance` [m] (default: the system's)."""
     a0, m1 = pixel_ray(system.camera, u, v)
     d2 = system.target_distance if distance is None else distance
     return trace_batch(system.prisms, theta1, theta2, d2, directions=a0, starts=m1[..., :2])
@@ -237,8 +277,18 @@ def project(system: System, point, theta1: float, theta2: float, guess=None,
     """Pixel (u, v) at which the camera sees `point` [m, prism frame]: the inverse of
     `locate`, by Newton's method on the pixel (finite-difference Jacobian of 0.5 px).
 
-    Returns None where it does not converge (the point cannot be seen).  `tolerance`
-    is in pixels.
+    Args:
+        system: camera and prisms (its D2 is not used: the plane is z = point's z).
+        point: (x, y, z) [m] in the prism frame.
+        theta1: theta_r1 [rad].
+        theta2: theta_r2 [rad].
+        guess: starting pixel (u, v) [px]; None: the principal point.
+        tolerance: Newton step [px] below which it has converged.
+        max_iterations: Newton passes at most.
+
+    Returns:
+        (u, v) [px] (may lie off the sensor), or None where it does not converge (the
+        point cannot be seen).
     """
     x, y, z = (float(c) for c in point)
     cam = system.camera

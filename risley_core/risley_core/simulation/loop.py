@@ -25,6 +25,8 @@ __all__ = ["LoopSettings", "FrameRecord", "simulate"]
 
 @dataclass(frozen=True)
 class LoopSettings:
+    """Rates, latency and stage limits of the simulated loop."""
+
     camera_rate: float = 30.0  # [Hz]
     motor_rate: float = 1000.0  # [Hz] of the motor simulation
     latency: float = 0.02  # [s] exposure -> command at the motors
@@ -37,6 +39,9 @@ class LoopSettings:
 
 @dataclass
 class FrameRecord:
+    """One simulated frame: the true target [m], where it is imaged and was detected
+    [px], the true pointing error [px], the tracker's status."""
+
     stamp: float
     target: tuple[float, float]
     true_pixel: tuple[float, float] | None  # where the true target is imaged
@@ -55,7 +60,22 @@ def simulate(nominal: System, true: System, path: TargetPath, settings: LoopSett
     `encoder_offsets` are the bench's (true angle = encoder + offset, unknown to the
     tracker); `model_offsets` those the tracker was told (a calibration's estimate),
     applied as the tracker node does: added to the encoder readings, subtracted from
-    the commands, which are in encoder angles."""
+    the commands, which are in encoder angles.
+
+    Args:
+        nominal: the model the tracker uses.
+        true: the bench the frames are rendered from.
+        path: how the target moves.
+        settings: rates, latency, stage limits, duration, starting angles.
+        tracker_settings: the tracking law (unused when `tracker` is given).
+        encoder_offsets: the bench's encoder zero offsets [rad].
+        renderer: None: `Renderer(true)`.
+        model_offsets: the offsets [rad] the tracker applies.
+        tracker: a tracker to run; None: a new one on `nominal`.
+
+    Returns:
+        One `FrameRecord` per camera frame.
+    """
     limits = AxisLimits(settings.max_velocity, settings.max_acceleration)
     axes = [Axis(limits, a) for a in settings.start_angles]
     refs = [Reference(a, 0.0, 0.0) for a in settings.start_angles]
