@@ -35,7 +35,7 @@ from risley_core.config.specs import (
     ParameterError,
     ParamSpec,
 )
-from risley_core.control.motion import Axis, AxisLimits, CommandInput, quantize
+from risley_core.control.motion import Axis, AxisLimits, CommandInput, advance, quantize
 from risley_core.control.targets import MODES, TargetPath
 from risley_core.control.tracking import AngleHistory
 from risley_core.imaging.render import Renderer, RenderSettings
@@ -200,6 +200,13 @@ class SimNode(Node):
         with self._lock:
             self.measured.add(stamp, *angles)
 
+    def _servo_targets(self, t: float):
+        """The true stages' targets at t (commanded + encoder offset), or None: stop."""
+        refs = self.commands.references(t)
+        if refs is None:  # no fresh command: decelerate to rest
+            return None
+        return [(ref.at(t)[0] + offset, ref.at(t)[1]) for ref, offset in zip(refs, self.offsets)]
+
     def tick(self) -> None:
         if self.sim_time is not None:
             self.sim_time += self.dt
@@ -212,17 +219,7 @@ class SimNode(Node):
         dt, self.t_prev = t - self.t_prev, t
         with self._lock:
             if self.p["sim.simulate_motors"] and dt > 0.0:
-                # Integrate the servo in steps of 1 ms at most, whatever the tick rate.
-                n = max(1, math.ceil(dt / 1e-3))
-                for i in range(1, n + 1):
-                    ti = t - dt + dt * i / n
-                    refs = self.commands.references(ti)
-                    for axis, ref, offset in zip(self.axes, refs or (None, None), self.offsets):
-                        if ref is None:  # no fresh command: decelerate to rest
-                            axis.stop(dt / n)
-                        else:
-                            target, ff = ref.at(ti)
-                            axis.step(dt / n, target + offset, ff)
+                advance(self.axes, t - dt, dt, 1e-3, self._servo_targets)
             angles = [a.position for a in self.axes]
             velocities = [a.velocity for a in self.axes]
         if self.p["sim.simulate_motors"]:

@@ -23,7 +23,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-__all__ = ["AxisLimits", "Axis", "Reference", "clamp", "unwrap_near", "quantize", "CommandInput",
+__all__ = ["AxisLimits", "Axis", "Reference", "advance", "clamp", "unwrap_near", "quantize", "CommandInput",
            "CommandRejectedError", "check_stage_state", "MAX_COMMAND_ANGLE", "MAX_STAGE_VELOCITY",
            "MAX_EXTRAPOLATION", "MAX_FUTURE_STAMP"]
 
@@ -125,6 +125,29 @@ class Axis:
         new_velocity = self.velocity + dv
         self.position += 0.5 * (self.velocity + new_velocity) * dt
         self.velocity = new_velocity
+
+
+def advance(axes, t_start: float, dt: float, max_substep: float, targets) -> None:
+    """Integrate the servo law of `axes` from t_start over dt [s], in equal substeps of
+    at most max_substep s whatever the caller's cycle.
+
+    The one servo integration of the simulator, the device emulator and the motor
+    node's setpoint shaper.  `targets(t)` gives, at the end of each substep, one
+    (target [rad], feed-forward [rad/s]) per axis, or None: then every axis
+    decelerates to rest at its acceleration limit.
+    """
+    if dt <= 0.0:
+        return
+    n = max(1, math.ceil(dt / max_substep))
+    h = dt / n
+    for i in range(1, n + 1):
+        refs = targets(t_start + h * i)
+        if refs is None:
+            for axis in axes:
+                axis.stop(h)
+        else:
+            for axis, (target, feed_forward) in zip(axes, refs):
+                axis.step(h, target, feed_forward)
 
 
 def quantize(angle: float, counts_per_turn: int) -> float:

@@ -27,7 +27,7 @@ from __future__ import annotations
 
 import math
 
-from risley_core.control.motion import Axis, AxisLimits, Reference, quantize
+from risley_core.control.motion import Axis, AxisLimits, Reference, advance, quantize
 from risley_core.hardware import protocol as p
 
 __all__ = ["Device", "DEFAULT_COUNTS_PER_TURN"]
@@ -92,20 +92,17 @@ class Device:
         dt = now - self._last_step
         if dt <= 0.0:
             return
-        n = max(1, math.ceil(dt / self.max_substep))
-        h = dt / n
-        t = self._last_step
-        for _ in range(n):
-            t += h
-            if self.tracking and t - self._last_setpoint > self.watchdog_timeout:
-                self.watchdog_tripped = True
-            for axis, ref in zip(self.axes, self.references):
-                if self.tracking:
-                    target, ff = ref.at(t)
-                    axis.step(h, target, ff)
-                elif axis.velocity != 0.0:
-                    axis.stop(h)
+        advance(self.axes, self._last_step, dt, self.max_substep, self._targets_at)
         self._last_step = now
+
+    def _targets_at(self, t: float):
+        """The servo's targets at t, or None (stop): disabled, or the watchdog tripped
+        (no setpoint for watchdog_timeout s)."""
+        if self.tracking and t - self._last_setpoint > self.watchdog_timeout:
+            self.watchdog_tripped = True
+        if not self.tracking:
+            return None
+        return [ref.at(t) for ref in self.references]
 
     # -- protocol ---------------------------------------------------------------------
     def receive(self, data: bytes, now: float) -> bytes:

@@ -9,9 +9,7 @@ line are `risley_core.hardware.protocol`.
 
 from __future__ import annotations
 
-import math
-
-from risley_core.control.motion import Axis, AxisLimits
+from risley_core.control.motion import Axis, AxisLimits, advance
 from risley_core.hardware.protocol import (
     IDENTIFY,
     IDENTITY,
@@ -155,14 +153,7 @@ class SetpointShaper:
              feed_forward: tuple[float, float] = (0.0, 0.0)) -> Setpoint:
         """Advance by dt [s] towards `targets` moving at `feed_forward`; with targets
         None, decelerate to rest at the acceleration limit (a stale command stream)."""
-        if dt > 0.0:
-            n = max(1, math.ceil(dt / self.max_substep))
-            h = dt / n
-            for i, axis in enumerate(self.axes):
-                for _ in range(n):
-                    if targets is None:
-                        axis.stop(h)
-                    else:
-                        axis.step(h, targets[i], feed_forward[i])
+        refs = None if targets is None else tuple(zip(targets, feed_forward))
+        advance(self.axes, 0.0, dt, self.max_substep, lambda t: refs)
         a1, a2 = self.axes
         return Setpoint(a1.position, a1.velocity, a2.position, a2.velocity)
