@@ -2,22 +2,22 @@ from glob import glob
 
 from setuptools import setup
 
-package_name = "risley_bringup"
+package_name = 'risley_bringup'
 
 setup(
     name=package_name,
-    version="0.1.0",
+    version='0.1.0',
     packages=[],
     data_files=[
-        ("share/ament_index/resource_index/packages", ["resource/" + package_name]),
-        ("share/" + package_name, ["package.xml"]),
-        ("share/" + package_name + "/launch", glob("launch/*.launch.py")),
-        ("share/" + package_name + "/config", glob("config/*.yaml") + glob("config/*.xml")),
+        ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
+        ('share/' + package_name, ['package.xml']),
+        ('share/' + package_name + '/launch', glob('launch/*.launch.py')),
+        ('share/' + package_name + '/config', glob('config/*.yaml') + glob('config/*.xml')),
     ],
-    install_requires=["setuptools"],
+    install_requires=['setuptools'],
     zip_safe=True,
-    maintainer="risley developers",
-    maintainer_email="risley@example.org",
+    maintainer='risley developers',
+    maintainer_email='risley@example.org',
     description="The risley graphs: launch files and the parameter files of the paper's system.",
-    license="Apache-2.0",
+    license='Apache-2.0',
 )

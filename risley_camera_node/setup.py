@@ -1,22 +1,22 @@
 from setuptools import find_packages, setup
 
-package_name = "risley_camera_node"
+package_name = 'risley_camera_node'
 
 setup(
     name=package_name,
-    version="0.1.0",
-    packages=find_packages(exclude=["test"]),
+    version='0.1.0',
+    packages=find_packages(exclude=['test']),
     data_files=[
-        ("share/ament_index/resource_index/packages", ["resource/" + package_name]),
-        ("share/" + package_name, ["package.xml"]),
+        ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
+        ('share/' + package_name, ['package.xml']),
     ],
-    install_requires=["setuptools"],
+    install_requires=['setuptools'],
     zip_safe=True,
-    maintainer="risley developers",
-    maintainer_email="risley@example.org",
-    description="risley camera node.",
-    license="Apache-2.0",
+    maintainer='risley developers',
+    maintainer_email='risley@example.org',
+    description='risley camera node.',
+    license='Apache-2.0',
     entry_points={
-        "console_scripts": ["camera_node = risley_camera_node.camera_node:main"],
+        'console_scripts': ['camera_node = risley_camera_node.camera_node:main'],
     },
 )

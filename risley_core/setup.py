@@ -1,22 +1,22 @@
 from setuptools import find_packages, setup
 
-package_name = "risley_core"
+package_name = 'risley_core'
 
 setup(
     name=package_name,
-    version="0.1.0",
-    packages=find_packages(exclude=["test"]),
+    version='0.1.0',
+    packages=find_packages(exclude=['test']),
     data_files=[
-        ("share/ament_index/resource_index/packages", ["resource/" + package_name]),
-        ("share/" + package_name, ["package.xml"]),
+        ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
+        ('share/' + package_name, ['package.xml']),
     ],
-    install_requires=["setuptools"],
+    install_requires=['setuptools'],
     zip_safe=True,
-    maintainer="risley developers",
-    maintainer_email="risley@example.org",
-    description="ROS-free optics, solvers and tools of the risley Risley-prism tracker.",
-    license="Apache-2.0",
+    maintainer='risley developers',
+    maintainer_email='risley@example.org',
+    description='ROS-free optics, solvers and tools of the risley Risley-prism tracker.',
+    license='Apache-2.0',
     entry_points={
-        "console_scripts": ["risley = risley_core.apps.cli:main"],
+        'console_scripts': ['risley = risley_core.apps.cli:main'],
     },
 )

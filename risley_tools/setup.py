@@ -1,27 +1,27 @@
 from setuptools import find_packages, setup
 
-package_name = "risley_tools"
+package_name = 'risley_tools'
 
 setup(
     name=package_name,
-    version="0.1.0",
-    packages=find_packages(exclude=["test"]),
+    version='0.1.0',
+    packages=find_packages(exclude=['test']),
     data_files=[
-        ("share/ament_index/resource_index/packages", ["resource/" + package_name]),
-        ("share/" + package_name, ["package.xml"]),
+        ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
+        ('share/' + package_name, ['package.xml']),
     ],
-    install_requires=["setuptools"],
+    install_requires=['setuptools'],
     zip_safe=True,
-    maintainer="risley developers",
-    maintainer_email="risley@example.org",
-    description="The risley subcommands that need ROS: launch, record, experiment, calibrate.",
-    license="Apache-2.0",
+    maintainer='risley developers',
+    maintainer_email='risley@example.org',
+    description='The risley subcommands that need ROS: launch, record, experiment, calibrate.',
+    license='Apache-2.0',
     entry_points={
-        "risley.commands": [
-            "launch = risley_tools.launcher:register",
-            "record = risley_tools.recorder:register",
-            "experiment = risley_tools.experiment:register",
-            "calibrate = risley_tools.calibrate:register",
+        'risley.commands': [
+            'launch = risley_tools.launcher:register',
+            'record = risley_tools.recorder:register',
+            'experiment = risley_tools.experiment:register',
+            'calibrate = risley_tools.calibrate:register',
         ],
     },
 )

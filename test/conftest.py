@@ -2,8 +2,8 @@
 
 import math
 import os
-import sys
 from pathlib import Path
+import sys
 
 import pytest
 
@@ -11,16 +11,16 @@ ROOT = Path(__file__).resolve().parents[1]
 try:
     import risley_core  # noqa: F401  (installed by colcon, on PYTHONPATH via env.sh)
 except ImportError:  # plain `pytest` without env.sh: use the source tree
-    sys.path.insert(0, str(ROOT / "risley_core"))
+    sys.path.insert(0, str(ROOT / 'risley_core'))
 
 from risley_core.config.files import load_system  # noqa: E402
 from risley_core.optics.solve import Solver  # noqa: E402
 
-CONFIG = ROOT / "config" / "risley.yaml"
-os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+CONFIG = ROOT / 'config' / 'risley.yaml'
+os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
 # scripts/test.sh gives each run a domain; a bare `pytest` gets one too, so the nodes
 # it starts and the probes that listen to them meet (and no other run's).
-os.environ.setdefault("ROS_DOMAIN_ID", str(os.getpid() % 100 + 1))
+os.environ.setdefault('ROS_DOMAIN_ID', str(os.getpid() % 100 + 1))
 
 
 TEST_TIME_LIMIT = 480  # [s]; the slowest test takes about 30 s
@@ -32,7 +32,7 @@ def time_limit():
     import signal
 
     def expired(signum, frame):
-        raise TimeoutError(f"the test ran for more than {TEST_TIME_LIMIT} s")
+        raise TimeoutError(f'the test ran for more than {TEST_TIME_LIMIT} s')
 
     previous = signal.signal(signal.SIGALRM, expired)
     signal.alarm(TEST_TIME_LIMIT)
@@ -41,17 +41,17 @@ def time_limit():
     signal.signal(signal.SIGALRM, previous)
 
 
-@pytest.fixture(scope="session")
+@pytest.fixture(scope='session')
 def system():
     return load_system(CONFIG)
 
 
-@pytest.fixture(scope="session")
+@pytest.fixture(scope='session')
 def prisms(system):
     return system.prisms
 
 
-@pytest.fixture(scope="session")
+@pytest.fixture(scope='session')
 def solver(system):
     return Solver(system.prisms)
 
@@ -73,7 +73,7 @@ def record_figure(case: str, **figures) -> None:
 
 def _format(value) -> str:
     if isinstance(value, float):
-        return f"{value:.3g}"
+        return f'{value:.3g}'
     return str(value)
 
 
@@ -82,32 +82,35 @@ def pytest_terminal_summary(terminalreporter):
         return
     import json
 
-    terminalreporter.section("fault-injection figures")
+    terminalreporter.section('fault-injection figures')
     for case in sorted(FIGURES):
         terminalreporter.write_line(
-            f"{case}: " + ", ".join(f"{k}={_format(v)}" for k, v in FIGURES[case].items()))
-    out = ROOT / "output" / "faults"
+            f'{case}: ' + ', '.join(f'{k}={_format(v)}' for k, v in FIGURES[case].items())
+        )
+    out = ROOT / 'output' / 'faults'
     out.mkdir(parents=True, exist_ok=True)
-    (out / "figures.json").write_text(json.dumps(FIGURES, indent=1, sort_keys=True))
-    terminalreporter.write_line(f"written to {out / 'figures.json'}")
+    (out / 'figures.json').write_text(json.dumps(FIGURES, indent=1, sort_keys=True))
+    terminalreporter.write_line(f'written to {out / "figures.json"}')
 
 
 # -- the motor node beside its emulator (test_motor_node.py, test/faults) -------------------
 @pytest.fixture
 def emulator(tmp_path):
-    """start(*args, link=None) -> (process, device path); all stopped at teardown, each
-    of them expected to exit cleanly."""
+    """
+    start(*args, link=None) -> (process, device path); all stopped at teardown, each
+    of them expected to exit cleanly.
+    """
     from motor_harness import start_emulator, stop
 
     procs: list = []
 
     def start(*args, link=None):
-        link = link or tmp_path / f"motor{len(procs)}"
-        return start_emulator(link, tmp_path / f"emulator{len(procs)}.log", *args, procs=procs)
+        link = link or tmp_path / f'motor{len(procs)}'
+        return start_emulator(link, tmp_path / f'emulator{len(procs)}.log', *args, procs=procs)
 
     yield start
     for proc, log in procs:
-        assert stop(proc) == 0, "the emulator did not exit cleanly"
+        assert stop(proc) == 0, 'the emulator did not exit cleanly'
         log.close()
 
 

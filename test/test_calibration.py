@@ -1,34 +1,35 @@
-"""Calibration (risley_core.calibration.fit): recovery of injected errors, standard errors,
-identifiability, the parameter file, and the tracking improvement it buys."""
+"""
+Calibration (risley_core.calibration.fit): recovery of injected errors, standard errors,
+identifiability, the parameter file, and the tracking improvement it buys.
+"""
 
 import math
 
 import numpy as np
 import pytest
-
 from risley_core.calibration import fit as cal
 from risley_core.calibration.errors import REALISTIC_ERRORS
 from risley_core.config.files import ConfigError, load_parameters, system_from_parameters
-from risley_core.control.targets import TargetPath, paper_static_points
+from risley_core.control.targets import paper_static_points, TargetPath
 from risley_core.control.tracking import TrackerSettings
 from risley_core.optics.geometry import perturbed_from_parameters
 from risley_core.optics.solve import Solver
 from risley_core.simulation.loop import LoopSettings, simulate
 
 TARGETS = ((0.06, 0.0), (-0.055, 0.095), (-0.075, -0.13))
-OFFSETS = tuple(math.radians(a) for a in REALISTIC_ERRORS["errors.encoder_offset_deg"])
+OFFSETS = tuple(math.radians(a) for a in REALISTIC_ERRORS['errors.encoder_offset_deg'])
 
 
 def true_bench(system):
     return perturbed_from_parameters(system, REALISTIC_ERRORS)
 
 
-@pytest.fixture(scope="module")
+@pytest.fixture(scope='module')
 def plan(system):
     return cal.orientations(system, TARGETS, 13)
 
 
-@pytest.fixture(scope="module")
+@pytest.fixture(scope='module')
 def fitted(system, plan):
     true = true_bench(system)
     obs = cal.synthesize(true, OFFSETS, TARGETS, plan, noise=0.1, rng=np.random.default_rng(11))
@@ -57,8 +58,10 @@ def test_recovers_injected_parameters_within_three_standard_errors(fitted):
     assert result.residual_sigma == pytest.approx(0.1, rel=0.25)
     # The parameters the images determine, much better than their injected errors.
     se = dict(zip(result.names, result.standard_error))
-    assert se["encoder_offset1"] < math.radians(0.01) and se["encoder_offset2"] < math.radians(0.01)
-    assert se["principal_point_x"] < 0.05 and se["principal_point_y"] < 0.05
+    assert se['encoder_offset1'] < math.radians(0.01) and se['encoder_offset2'] < math.radians(
+        0.01
+    )
+    assert se['principal_point_x'] < 0.05 and se['principal_point_y'] < 0.05
 
 
 def test_standard_errors_shrink_with_more_observations(system, plan):
@@ -66,11 +69,18 @@ def test_standard_errors_shrink_with_more_observations(system, plan):
     obs = cal.synthesize(true, OFFSETS, TARGETS, plan, noise=0.1, rng=np.random.default_rng(5))
     few = cal.fit(obs[::4], TARGETS, system)
     # The same plan observed four times (independent noise): four times the data.
-    more = [o for k in range(4) for o in cal.synthesize(true, OFFSETS, TARGETS, plan, noise=0.1,
-                                                         rng=np.random.default_rng(20 + k))]
+    more = [
+        o
+        for k in range(4)
+        for o in cal.synthesize(
+            true, OFFSETS, TARGETS, plan, noise=0.1, rng=np.random.default_rng(20 + k)
+        )
+    ]
     many = cal.fit(more, TARGETS, system)
-    data_driven = [cal.PARAMETERS.index(n) for n in ("encoder_offset1", "encoder_offset2",
-                                                     "principal_point_x", "principal_point_y")]
+    data_driven = [
+        cal.PARAMETERS.index(n)
+        for n in ('encoder_offset1', 'encoder_offset2', 'principal_point_x', 'principal_point_y')
+    ]
     ratio = many.standard_error[data_driven] / few.standard_error[data_driven]
     # 16x the observations: about 1/4 of the standard error.
     assert np.all(ratio < 0.4), ratio
@@ -85,12 +95,15 @@ def test_degenerate_directions_are_detected_and_held_by_the_priors(system, plan,
     # the noise per prior sigma, i.e. the data alone cannot fix it.
     assert sv[0] / sv[-1] > 1e3 and sv[-1] < 0.1
     weak = dict(zip(result.names, np.abs(result.weakest_direction)))
-    assert weak["refractive_index"] > 0.3  # the (n - 1) alpha direction
-    assert weak["encoder_offset1"] < 0.05 and weak["principal_point_x"] < 0.05
-    c = dict(((a, b), result.data_correlation[i, j]) for i, a in enumerate(result.names)
-             for j, b in enumerate(result.names))
-    assert c["wedge_angle", "refractive_index"] < -0.5
-    assert c["plane_separation", "target_distance"] > 0.85
+    assert weak['refractive_index'] > 0.3  # the (n - 1) alpha direction
+    assert weak['encoder_offset1'] < 0.05 and weak['principal_point_x'] < 0.05
+    c = dict(
+        ((a, b), result.data_correlation[i, j])
+        for i, a in enumerate(result.names)
+        for j, b in enumerate(result.names)
+    )
+    assert c['wedge_angle', 'refractive_index'] < -0.5
+    assert c['plane_separation', 'target_distance'] > 0.85
     # With the priors every parameter is bounded by its prior sigma (or better).
     for name, sigma in cal.DEFAULT_PRIORS.items():
         assert result.standard_error[cal.PARAMETERS.index(name)] <= sigma
@@ -99,20 +112,29 @@ def test_degenerate_directions_are_detected_and_held_by_the_priors(system, plan,
     true = true_bench(system)
     centre = [q for q in plan if math.hypot(q.pixel[0] - 679.5, q.pixel[1] - 511.5) < 1.0]
     obs = cal.synthesize(true, OFFSETS, TARGETS, centre, noise=0.1, rng=np.random.default_rng(2))
-    boresight = cal.fit(obs, TARGETS, system, priors={k: v for k, v in cal.DEFAULT_PRIORS.items()
-                                                       if k not in ("focal_length", "sensor_to_prism")})
+    boresight = cal.fit(
+        obs,
+        TARGETS,
+        system,
+        priors={
+            k: v
+            for k, v in cal.DEFAULT_PRIORS.items()
+            if k not in ('focal_length', 'sensor_to_prism')
+        },
+    )
     null = dict(zip(boresight.names, np.abs(boresight.weakest_direction)))
     assert boresight.data_singular_values[-1] < 1e-3 * boresight.data_singular_values[0]
-    assert null["focal_length"] ** 2 + null["sensor_to_prism"] ** 2 > 0.9
+    assert null['focal_length'] ** 2 + null['sensor_to_prism'] ** 2 > 0.9
 
 
 def test_parameter_file_round_trips(tmp_path, system, fitted):
     result, _ = fitted
-    path = cal.write_parameter_file(result, tmp_path / "calibrated.yaml")
-    params = load_parameters(path, "tracker")
+    path = cal.write_parameter_file(result, tmp_path / 'calibrated.yaml')
+    params = load_parameters(path, 'tracker')
     back = system_from_parameters(params)
-    assert cal.parameter_vector(back, [math.radians(a) for a in params["motor.encoder_offset_deg"]]) \
-        == pytest.approx(result.estimate, rel=1e-12, abs=1e-15)
+    assert cal.parameter_vector(
+        back, [math.radians(a) for a in params['motor.encoder_offset_deg']]
+    ) == pytest.approx(result.estimate, rel=1e-12, abs=1e-15)
     # Overlaid on config/risley.yaml (as a second --params-file) it replaces the geometry.
     from conftest import CONFIG
 
@@ -122,38 +144,57 @@ def test_parameter_file_round_trips(tmp_path, system, fitted):
     assert set(params) - set(base) == set()  # only keys config/risley.yaml has (and nodes declare)
     # For the tracker and the camera's CameraInfo: the simulator builds its true bench
     # from config/risley.yaml.
-    camera = load_parameters(path, "camera")
-    assert set(camera) == {k for k in params if k.startswith("camera.")}
-    assert camera["camera.principal_point"] == params["camera.principal_point"]
+    camera = load_parameters(path, 'camera')
+    assert set(camera) == {k for k in params if k.startswith('camera.')}
+    assert camera['camera.principal_point'] == params['camera.principal_point']
     with pytest.raises(ConfigError):
-        load_parameters(path, "sim")
+        load_parameters(path, 'sim')
     # rcl itself parses it (it refuses YAML aliases, which PyYAML writes for a shared list).
-    assert "&" not in path.read_text() and "*id" not in path.read_text()
-    rclpy = pytest.importorskip("rclpy")
+    assert '&' not in path.read_text() and '*id' not in path.read_text()
+    rclpy = pytest.importorskip('rclpy')
     context = rclpy.Context()
-    rclpy.init(context=context, args=["--ros-args", "--params-file", str(path)])
+    rclpy.init(context=context, args=['--ros-args', '--params-file', str(path)])
     context.try_shutdown()
 
 
-def test_from_rendered_frames_the_estimates_hold_and_one_shot_rmse_falls_below_half_a_pixel(system, plan):
-    """The whole chain as the simulator runs it: rendered frames on the textured
-    background, the tracker's detector, the fit, then the static test."""
+def test_from_rendered_frames_the_estimates_hold_and_one_shot_rmse_falls_below_half_a_pixel(
+    system, plan
+):
+    """
+    The whole chain as the simulator runs it: rendered frames on the textured
+    background, the tracker's detector, the fit, then the static test.
+    """
     true = true_bench(system)
     obs = cal.observe_rendered(true, OFFSETS, TARGETS, plan, detection_noise=0.1)
     result = cal.fit(obs, TARGETS, system)
     z = result.z_scores(cal.parameter_vector(true, OFFSETS))
     assert np.all(np.abs(z) < 3.0), dict(zip(result.names, np.round(z, 2)))
     points = sorted(paper_static_points(5), key=lambda p: math.atan2(p[1], p[0]))
-    path = TargetPath("static", tuple(points), dwell=1.2, loop=False)
+    path = TargetPath('static', tuple(points), dwell=1.2, loop=False)
     x, y, _ = path.at(0.0)
     start = Solver(system.prisms).solve((x, y, system.target_plane_z))
     rmse = {}
-    for label, model, offsets in (("nominal", system, (0.0, 0.0)),
-                                  ("calibrated", result.system, result.encoder_offsets)):
-        records = simulate(model, true, path, LoopSettings(duration=path.duration - 0.01, motor_rate=500,
-                                                           start_angles=(start.theta1, start.theta2)),
-                           TrackerSettings(mode="one_shot"), encoder_offsets=OFFSETS, model_offsets=offsets)
-        last = [[r for r in records if path.at(r.stamp)[2] == i][-1].error_px for i in range(len(points))]
+    for label, model, offsets in (
+        ('nominal', system, (0.0, 0.0)),
+        ('calibrated', result.system, result.encoder_offsets),
+    ):
+        records = simulate(
+            model,
+            true,
+            path,
+            LoopSettings(
+                duration=path.duration - 0.01,
+                motor_rate=500,
+                start_angles=(start.theta1, start.theta2),
+            ),
+            TrackerSettings(mode='one_shot'),
+            encoder_offsets=OFFSETS,
+            model_offsets=offsets,
+        )
+        last = [
+            [r for r in records if path.at(r.stamp)[2] == i][-1].error_px
+            for i in range(len(points))
+        ]
         rmse[label] = float(np.sqrt(np.mean(np.square(last))))
-    assert rmse["nominal"] > 1.0
-    assert rmse["calibrated"] < 0.5
+    assert rmse['nominal'] > 1.0
+    assert rmse['calibrated'] < 0.5

@@ -1,4 +1,5 @@
-"""The camera node: image folders and video files in, Image + CameraInfo out; clean errors.
+"""
+The camera node: image folders and video files in, Image + CameraInfo out; clean errors.
 
 In-process tests follow rclpy's own (a fresh Context, a SingleThreadedExecutor on it,
 spin with a deadline, tear down executor, nodes, context).  Start-up errors and the
@@ -12,25 +13,23 @@ import sys
 import threading
 import time
 
+from conftest import CONFIG, ROOT
 import cv2
 import numpy as np
 import pytest
 
-from conftest import CONFIG, ROOT
-
-rclpy = pytest.importorskip("rclpy")
+rclpy = pytest.importorskip('rclpy')
 from rclpy.context import Context  # noqa: E402
 from rclpy.executors import SingleThreadedExecutor  # noqa: E402
 from rclpy.parameter import Parameter  # noqa: E402
 from rclpy.qos import QoSProfile, ReliabilityPolicy  # noqa: E402
-from sensor_msgs.msg import CameraInfo, Image  # noqa: E402
-
 from risley_camera_node.camera_node import CameraNode  # noqa: E402
-from risley_camera_node.sources import FolderSource, SourceError, VideoSource, convert, open_source  # noqa: E402
+from risley_camera_node.sources import convert, FolderSource, open_source, SourceError, VideoSource  # noqa: E402
 from risley_core.config.files import load_parameters  # noqa: E402
 from risley_ros.images import image_to_numpy  # noqa: E402
+from sensor_msgs.msg import CameraInfo, Image  # noqa: E402
 
-EXECUTABLE = ROOT / "install" / "risley_camera_node" / "lib" / "risley_camera_node" / "camera_node"
+EXECUTABLE = ROOT / 'install' / 'risley_camera_node' / 'lib' / 'risley_camera_node' / 'camera_node'
 W, H = 64, 48
 RATE = 40.0
 
@@ -41,17 +40,20 @@ def _gray_frames(n):
     return [((base + 37 * i) % 256).astype(np.uint8) for i in range(n)]
 
 
-def _write_folder(folder, frames, stem="frame"):
+def _write_folder(folder, frames, stem='frame'):
     folder.mkdir(exist_ok=True)
     for i, frame in enumerate(frames):
-        assert cv2.imwrite(str(folder / f"{stem}{i}.png"), frame)
+        assert cv2.imwrite(str(folder / f'{stem}{i}.png'), frame)
     return folder
 
 
 def _match(array, frames):
-    hits = [i for i, frame in enumerate(frames)
-            if frame.shape == array.shape and np.array_equal(frame, array)]
-    assert len(hits) == 1, "received frame is none (or several) of the frames written"
+    hits = [
+        i
+        for i, frame in enumerate(frames)
+        if frame.shape == array.shape and np.array_equal(frame, array)
+    ]
+    assert len(hits) == 1, 'received frame is none (or several) of the frames written'
     return hits[0]
 
 
@@ -63,10 +65,10 @@ def _stamp_ns(stamp):
 def test_folder_source_reads_in_natural_order_and_ends_without_loop(tmp_path):
     frames = _gray_frames(12)
     _write_folder(tmp_path, frames)
-    (tmp_path / "notes.txt").write_text("not an image")
-    source = FolderSource(tmp_path, "mono8", loop=False)
-    assert [p.name for p in source.files][:3] == ["frame0.png", "frame1.png", "frame2.png"]
-    assert source.files[-1].name == "frame11.png"  # natural order: 11 after 2
+    (tmp_path / 'notes.txt').write_text('not an image')
+    source = FolderSource(tmp_path, 'mono8', loop=False)
+    assert [p.name for p in source.files][:3] == ['frame0.png', 'frame1.png', 'frame2.png']
+    assert source.files[-1].name == 'frame11.png'  # natural order: 11 after 2
     stamps = iter(range(100))
     read = [source.read(lambda: next(stamps)) for _ in range(12)]
     assert source.read(lambda: 0) is None
@@ -77,24 +79,27 @@ def test_folder_source_reads_in_natural_order_and_ends_without_loop(tmp_path):
 
 def test_folder_source_loops_when_asked(tmp_path):
     frames = _gray_frames(3)
-    source = FolderSource(_write_folder(tmp_path, frames), "mono8", loop=True)
+    source = FolderSource(_write_folder(tmp_path, frames), 'mono8', loop=True)
     seen = [_match(source.read(lambda: 0)[0], frames) for _ in range(7)]
     assert seen == [0, 1, 2, 0, 1, 2, 0]
 
 
 def test_convert_between_gray_and_bgr():
     gray = _gray_frames(1)[0]
-    bgr = convert(gray, "bgr8")
+    bgr = convert(gray, 'bgr8')
     assert bgr.shape == (H, W, 3) and all(np.array_equal(bgr[:, :, c], gray) for c in range(3))
-    assert np.array_equal(convert(bgr, "mono8"), gray)
-    assert np.array_equal(convert((gray.astype(np.uint16) << 8) | 0xFF, "mono8"), gray)
+    assert np.array_equal(convert(bgr, 'mono8'), gray)
+    assert np.array_equal(convert((gray.astype(np.uint16) << 8) | 0xFF, 'mono8'), gray)
 
 
-@pytest.mark.parametrize("spec, words", [
-    ("/no/such/place", ["/no/such/place", "not found"]),
-    ("/dev/video97", ["/dev/video97", "does not exist"]),
-    ("97", ["/dev/video97", "does not exist"]),
-])
+@pytest.mark.parametrize(
+    'spec, words',
+    [
+        ('/no/such/place', ['/no/such/place', 'not found']),
+        ('/dev/video97', ['/dev/video97', 'does not exist']),
+        ('97', ['/dev/video97', 'does not exist']),
+    ],
+)
 def test_missing_source_is_a_clear_error(spec, words):
     with pytest.raises(SourceError) as info:
         open_source(spec)
@@ -102,17 +107,19 @@ def test_missing_source_is_a_clear_error(spec, words):
 
 
 def test_empty_folder_and_non_video_file_are_errors(tmp_path):
-    with pytest.raises(SourceError, match="holds no images"):
+    with pytest.raises(SourceError, match='holds no images'):
         open_source(str(tmp_path))
-    junk = tmp_path / "junk.avi"
-    junk.write_bytes(b"this is not a video" * 10)
-    with pytest.raises(SourceError, match="junk.avi"):
+    junk = tmp_path / 'junk.avi'
+    junk.write_bytes(b'this is not a video' * 10)
+    with pytest.raises(SourceError, match='junk.avi'):
         open_source(str(junk))
 
 
 class FakeCapture:
-    """Stands in for cv2.VideoCapture on a V4L2 device: BGR frames at 100 Hz; the first
-    instance stops delivering after `fail_after` frames (an unplugged camera)."""
+    """
+    Stands in for cv2.VideoCapture on a V4L2 device: BGR frames at 100 Hz; the first
+    instance stops delivering after `fail_after` frames (an unplugged camera).
+    """
 
     instances = []
     fail_after = None
@@ -131,7 +138,7 @@ class FakeCapture:
         return True
 
     def grab(self):
-        self.calls.append("grab")
+        self.calls.append('grab')
         time.sleep(0.01)
         if self.first and self.fail_after is not None and self.count >= self.fail_after:
             return False
@@ -139,7 +146,7 @@ class FakeCapture:
         return self.opened
 
     def retrieve(self):
-        self.calls.append("retrieve")
+        self.calls.append('retrieve')
         return True, np.full((H, W, 3), self.count % 256, np.uint8)
 
     def release(self):
@@ -151,19 +158,19 @@ def fake_device(monkeypatch):
     from risley_camera_node import sources
 
     FakeCapture.instances, FakeCapture.fail_after = [], None
-    monkeypatch.setattr(sources.cv2, "VideoCapture", FakeCapture)
-    monkeypatch.setattr(sources.os.path, "exists", lambda path: path == "/dev/video5")
+    monkeypatch.setattr(sources.cv2, 'VideoCapture', FakeCapture)
+    monkeypatch.setattr(sources.os.path, 'exists', lambda path: path == '/dev/video5')
     return FakeCapture
 
 
 def test_device_source_stamps_between_grab_and_decode(fake_device):
-    source = open_source("5", "mono8", size=(W, H))
+    source = open_source('5', 'mono8', size=(W, H))
     cap = fake_device.instances[0]
     assert (cap.device, cap.api) == (5, cv2.CAP_V4L2) and source.live
     assert cap.props[cv2.CAP_PROP_FRAME_WIDTH] == W and cap.props[cv2.CAP_PROP_FRAME_HEIGHT] == H
     assert cap.props[cv2.CAP_PROP_BUFFERSIZE] == 1
-    image, stamp = source.read(lambda: cap.calls.append("stamp") or "t")
-    assert cap.calls == ["grab", "stamp", "retrieve"] and stamp == "t"
+    image, stamp = source.read(lambda: cap.calls.append('stamp') or 't')
+    assert cap.calls == ['grab', 'stamp', 'retrieve'] and stamp == 't'
     assert image.shape == (H, W) and image.dtype == np.uint8 and (image == 1).all()
     source.close()
     assert not cap.opened
@@ -171,9 +178,9 @@ def test_device_source_stamps_between_grab_and_decode(fake_device):
 
 def test_device_that_stops_delivering_raises_and_reopens(fake_device):
     fake_device.fail_after = 1
-    source = open_source("5")
+    source = open_source('5')
     source.read(lambda: 0)
-    with pytest.raises(SourceError, match="/dev/video5 delivered no frame"):
+    with pytest.raises(SourceError, match='/dev/video5 delivered no frame'):
         source.read(lambda: 0)
     source.reopen()
     assert len(fake_device.instances) == 2 and not fake_device.instances[0].opened
@@ -184,7 +191,7 @@ def test_device_that_stops_delivering_raises_and_reopens(fake_device):
 @pytest.fixture
 def context():
     ctx = Context()
-    rclpy.init(context=ctx, args=["--ros-args", "--params-file", str(CONFIG)])
+    rclpy.init(context=ctx, args=['--ros-args', '--params-file', str(CONFIG)])
     yield ctx
     rclpy.try_shutdown(context=ctx)
 
@@ -193,11 +200,11 @@ class Listener:
     """Collects images and camera_info on a node of `context`."""
 
     def __init__(self, context):
-        self.node = rclpy.create_node("camera_test_listener", context=context)
+        self.node = rclpy.create_node('camera_test_listener', context=context)
         qos = QoSProfile(depth=50, reliability=ReliabilityPolicy.RELIABLE)
         self.images, self.infos = [], []
-        self.node.create_subscription(Image, "/camera/image_raw", self.images.append, qos)
-        self.node.create_subscription(CameraInfo, "/camera/camera_info", self.infos.append, qos)
+        self.node.create_subscription(Image, '/camera/image_raw', self.images.append, qos)
+        self.node.create_subscription(CameraInfo, '/camera/camera_info', self.infos.append, qos)
 
 
 def _spin_until(executor, predicate, timeout):
@@ -208,19 +215,32 @@ def _spin_until(executor, predicate, timeout):
 
 
 def _run_camera(context, overrides, count, timeout=10.0):
-    """Start a CameraNode with `overrides`, collect `count` images; return (images, infos, node)."""
+    """
+    Start a CameraNode with `overrides`, collect `count` images; return (images, infos, node).
+    """
     listener = Listener(context)
     executor = SingleThreadedExecutor(context=context)
     executor.add_node(listener.node)
-    camera = CameraNode(context=context, parameter_overrides=[
-        Parameter("camera.width", value=W), Parameter("camera.height", value=H),
-        Parameter("camera.principal_point", value=[31.5, 23.5]), Parameter("camera.rate", value=RATE),
-        *[Parameter(k, value=v) for k, v in overrides.items()]])
+    camera = CameraNode(
+        context=context,
+        parameter_overrides=[
+            Parameter('camera.width', value=W),
+            Parameter('camera.height', value=H),
+            Parameter('camera.principal_point', value=[31.5, 23.5]),
+            Parameter('camera.rate', value=RATE),
+            *[Parameter(k, value=v) for k, v in overrides.items()],
+        ],
+    )
     executor.add_node(camera)
     try:
-        ok = _spin_until(executor, lambda: len(listener.images) >= count and len(listener.infos) >= count,
-                         timeout)
-        assert ok, f"received {len(listener.images)} images, {len(listener.infos)} camera_info in {timeout} s"
+        ok = _spin_until(
+            executor,
+            lambda: len(listener.images) >= count and len(listener.infos) >= count,
+            timeout,
+        )
+        assert ok, (
+            f'received {len(listener.images)} images, {len(listener.infos)} camera_info in {timeout} s'
+        )
         return list(listener.images), list(listener.infos), camera
     finally:
         executor.shutdown()
@@ -230,62 +250,79 @@ def _run_camera(context, overrides, count, timeout=10.0):
 
 def test_folder_images_are_published_in_order_with_increasing_stamps(context, tmp_path):
     frames = _gray_frames(4)
-    folder = _write_folder(tmp_path / "frames", frames)
-    images, infos, camera = _run_camera(context, {"camera.source": str(folder), "camera.loop": True,
-                                                  "camera.frame_id": "cam_test"}, count=10)
+    folder = _write_folder(tmp_path / 'frames', frames)
+    images, infos, camera = _run_camera(
+        context,
+        {'camera.source': str(folder), 'camera.loop': True, 'camera.frame_id': 'cam_test'},
+        count=10,
+    )
     indices = [_match(image_to_numpy(msg), frames) for msg in images]
-    assert all((b - a) % 4 == 1 for a, b in zip(indices, indices[1:])), indices  # no gap, no repeat
+    assert all((b - a) % 4 == 1 for a, b in zip(indices, indices[1:])), (
+        indices
+    )  # no gap, no repeat
     for msg in images:
-        assert (msg.encoding, msg.width, msg.height, msg.step) == ("mono8", W, H, W)
-        assert msg.header.frame_id == "cam_test"
+        assert (msg.encoding, msg.width, msg.height, msg.step) == ('mono8', W, H, W)
+        assert msg.header.frame_id == 'cam_test'
     stamps = [_stamp_ns(m.header.stamp) for m in images]
     assert all(b > a for a, b in zip(stamps, stamps[1:]))
     mean_period = (stamps[-1] - stamps[0]) / (len(stamps) - 1) * 1e-9
-    assert 0.8 / RATE < mean_period < 4.0 / RATE, mean_period  # paced at camera.rate (loaded CI: slower)
+    assert 0.8 / RATE < mean_period < 4.0 / RATE, (
+        mean_period
+    )  # paced at camera.rate (loaded CI: slower)
     now = camera.get_clock().now().nanoseconds
     assert 0 < now - stamps[-1] < 5e9  # capture time on the node clock, not a file time
     # camera_info carries the image stamps and the pinhole of the configuration
     assert {_stamp_ns(i.header.stamp) for i in infos} & set(stamps)
     geometry = load_parameters(CONFIG)
-    fx = geometry["camera.focal_length"] / geometry["camera.pixel_size"]
+    fx = geometry['camera.focal_length'] / geometry['camera.pixel_size']
     info = infos[-1]
     assert fx == pytest.approx(2480.62, abs=0.01)
     assert list(info.k) == pytest.approx([fx, 0, 31.5, 0, fx, 23.5, 0, 0, 1], rel=1e-12)
     assert list(info.p) == pytest.approx([fx, 0, 31.5, 0, 0, fx, 23.5, 0, 0, 0, 1, 0], rel=1e-12)
-    assert (info.width, info.height, info.distortion_model) == (W, H, "plumb_bob")
+    assert (info.width, info.height, info.distortion_model) == (W, H, 'plumb_bob')
     assert list(info.d) == [0.0] * 5 and list(info.r) == [1, 0, 0, 0, 1, 0, 0, 0, 1]
-    assert info.header.frame_id == "cam_test"
+    assert info.header.frame_id == 'cam_test'
 
 
 def test_integer_rate_is_accepted(context, tmp_path):
     frames = _gray_frames(2)
-    images, _, camera = _run_camera(context, {"camera.source": str(_write_folder(tmp_path, frames)),
-                                              "camera.loop": True, "camera.rate": 50}, count=2)
-    assert camera.get_parameter("camera.rate").value == 50
+    images, _, camera = _run_camera(
+        context,
+        {
+            'camera.source': str(_write_folder(tmp_path, frames)),
+            'camera.loop': True,
+            'camera.rate': 50,
+        },
+        count=2,
+    )
+    assert camera.get_parameter('camera.rate').value == 50
 
 
 def test_bgr8_from_colour_images(context, tmp_path):
     rng = np.random.default_rng(3)
     frames = [rng.integers(0, 256, (H, W, 3), dtype=np.uint8) for _ in range(3)]
-    folder = _write_folder(tmp_path / "colour", frames)
-    images, _, _ = _run_camera(context, {"camera.source": str(folder), "camera.loop": True,
-                                         "camera.encoding": "bgr8"}, count=4)
+    folder = _write_folder(tmp_path / 'colour', frames)
+    images, _, _ = _run_camera(
+        context,
+        {'camera.source': str(folder), 'camera.loop': True, 'camera.encoding': 'bgr8'},
+        count=4,
+    )
     for msg in images:
-        assert (msg.encoding, msg.step) == ("bgr8", 3 * W)
+        assert (msg.encoding, msg.step) == ('bgr8', 3 * W)
         _match(image_to_numpy(msg), frames)
 
 
 def test_video_file_frames(context, tmp_path):
     rng = np.random.default_rng(4)
     frames = [rng.integers(0, 256, (H, W), dtype=np.uint8) for _ in range(5)]
-    path = tmp_path / "clip.avi"
-    writer = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"FFV1"), 10, (W, H))  # lossless
+    path = tmp_path / 'clip.avi'
+    writer = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*'FFV1'), 10, (W, H))  # lossless
     assert writer.isOpened()
     for frame in frames:
         writer.write(cv2.cvtColor(frame, cv2.COLOR_GRAY2BGR))
     writer.release()
     assert isinstance(open_source(str(path)), VideoSource)
-    images, _, _ = _run_camera(context, {"camera.source": str(path), "camera.loop": True}, count=8)
+    images, _, _ = _run_camera(context, {'camera.source': str(path), 'camera.loop': True}, count=8)
     indices = [_match(image_to_numpy(msg), frames) for msg in images]
     assert all((b - a) % 5 == 1 for a, b in zip(indices, indices[1:])), indices
 
@@ -293,9 +330,9 @@ def test_video_file_frames(context, tmp_path):
 def test_node_reopens_a_device_that_stopped_delivering(context, fake_device, monkeypatch):
     from risley_camera_node import camera_node
 
-    monkeypatch.setattr(camera_node, "RECONNECT_PERIOD", 0.05)
+    monkeypatch.setattr(camera_node, 'RECONNECT_PERIOD', 0.05)
     fake_device.fail_after = 5
-    images, _, _ = _run_camera(context, {"camera.source": "5"}, count=15)
+    images, _, _ = _run_camera(context, {'camera.source': '5'}, count=15)
     first, *reopened = fake_device.instances
     assert reopened and not first.opened  # released, then opened again
     # The first capture gave 5 frames, so at least 10 of the 15 came from a reopened one.
@@ -304,8 +341,13 @@ def test_node_reopens_a_device_that_stopped_delivering(context, fake_device, mon
 
 # --- the installed executable ------------------------------------------------------
 def _start(*ros_args):
-    return subprocess.Popen([str(EXECUTABLE), "--ros-args", "--params-file", str(CONFIG), *ros_args],
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=os.environ.copy())
+    return subprocess.Popen(
+        [str(EXECUTABLE), '--ros-args', '--params-file', str(CONFIG), *ros_args],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        env=os.environ.copy(),
+    )
 
 
 def _finish(proc, timeout=15.0):
@@ -314,30 +356,35 @@ def _finish(proc, timeout=15.0):
     except subprocess.TimeoutExpired:
         proc.kill()
         out, err = proc.communicate()
-        pytest.fail(f"camera_node did not exit within {timeout} s:\n{err}")
+        pytest.fail(f'camera_node did not exit within {timeout} s:\n{err}')
     return proc.returncode, out + err
 
 
-@pytest.mark.parametrize("source, named", [("/no/such/folder", "/no/such/folder"),
-                                           ("/dev/video97", "/dev/video97"),
-                                           ("97", "/dev/video97")])  # parsed as an integer by ROS
+@pytest.mark.parametrize(
+    'source, named',
+    [
+        ('/no/such/folder', '/no/such/folder'),
+        ('/dev/video97', '/dev/video97'),
+        ('97', '/dev/video97'),
+    ],
+)  # parsed as an integer by ROS
 def test_missing_source_exits_2_naming_it(source, named):
-    code, text = _finish(_start("-p", f"camera.source:={source}"))
+    code, text = _finish(_start('-p', f'camera.source:={source}'))
     assert code == 2, text
-    assert named in text and "camera.source" in text
-    assert len(text.strip().splitlines()) == 1 and "Traceback" not in text
+    assert named in text and 'camera.source' in text
+    assert len(text.strip().splitlines()) == 1 and 'Traceback' not in text
 
 
 def test_empty_folder_exits_2(tmp_path):
-    code, text = _finish(_start("-p", f"camera.source:={tmp_path}"))
-    assert code == 2 and "holds no images" in text and str(tmp_path) in text, text
+    code, text = _finish(_start('-p', f'camera.source:={tmp_path}'))
+    assert code == 2 and 'holds no images' in text and str(tmp_path) in text, text
 
 
 def test_bad_rate_exits_at_start_naming_parameter_and_range(tmp_path):
     _write_folder(tmp_path, _gray_frames(1))
-    code, text = _finish(_start("-p", f"camera.source:={tmp_path}", "-p", "camera.rate:=-1.0"))
+    code, text = _finish(_start('-p', f'camera.source:={tmp_path}', '-p', 'camera.rate:=-1.0'))
     assert code == 2, text
-    assert "camera.rate" in text and "[0.01, 1000] Hz" in text and "Traceback" not in text
+    assert 'camera.rate' in text and '[0.01, 1000] Hz' in text and 'Traceback' not in text
 
 
 def test_executable_publishes_warns_on_size_mismatch_and_stops_on_sigint(tmp_path):
@@ -348,10 +395,12 @@ def test_executable_publishes_warns_on_size_mismatch_and_stops_on_sigint(tmp_pat
     listener = Listener(ctx)
     executor = SingleThreadedExecutor(context=ctx)
     executor.add_node(listener.node)
-    proc = _start("-p", f"camera.source:={tmp_path}", "-p", "camera.loop:=true", "-p", "camera.rate:=30.0")
+    proc = _start(
+        '-p', f'camera.source:={tmp_path}', '-p', 'camera.loop:=true', '-p', 'camera.rate:=30.0'
+    )
     try:
         ok = _spin_until(executor, lambda: len(listener.images) >= 5, 20.0)
-        assert ok, f"no images from the executable: {proc.poll()}"
+        assert ok, f'no images from the executable: {proc.poll()}'
         for msg in listener.images:
             _match(image_to_numpy(msg), frames)
         info = listener.infos[-1]
@@ -359,9 +408,9 @@ def test_executable_publishes_warns_on_size_mismatch_and_stops_on_sigint(tmp_pat
         proc.send_signal(signal.SIGINT)
         code, text = _finish(proc)
         assert code == 0, text
-        assert "frame size 64x48" in text and "1360x1024" in text
-        assert text.count("frame size 64x48") == 1  # warned once
-        assert "Traceback" not in text
+        assert 'frame size 64x48' in text and '1360x1024' in text
+        assert text.count('frame size 64x48') == 1  # warned once
+        assert 'Traceback' not in text
     finally:
         if proc.poll() is None:
             proc.kill()
@@ -374,13 +423,16 @@ def test_executable_publishes_warns_on_size_mismatch_and_stops_on_sigint(tmp_pat
 def test_no_capture_thread_outlives_the_node(context, tmp_path):
     _write_folder(tmp_path, _gray_frames(2))
     before = {t.name for t in threading.enumerate()}
-    camera = CameraNode(context=context,
-                        parameter_overrides=[Parameter("camera.source", value=str(tmp_path))])
-    assert any(t.name == "camera_capture" for t in threading.enumerate())
+    camera = CameraNode(
+        context=context, parameter_overrides=[Parameter('camera.source', value=str(tmp_path))]
+    )
+    assert any(t.name == 'camera_capture' for t in threading.enumerate())
     camera.destroy_node()
-    alive = [t for t in threading.enumerate() if t.name == "camera_capture" and t.name not in before]
+    alive = [
+        t for t in threading.enumerate() if t.name == 'camera_capture' and t.name not in before
+    ]
     assert not alive
 
 
-if __name__ == "__main__":
-    sys.exit(pytest.main([__file__, "-q"]))
+if __name__ == '__main__':
+    sys.exit(pytest.main([__file__, '-q']))

@@ -7,101 +7,112 @@ import shutil
 import subprocess
 import sys
 
-import pytest
-
 from conftest import CONFIG, ROOT
+import pytest
 
 
 def risley(*args, stdin=None):
-    exe = shutil.which("risley")
-    cmd = [exe] if exe else [sys.executable, "-m", "risley_core.apps.cli"]
+    exe = shutil.which('risley')
+    cmd = [exe] if exe else [sys.executable, '-m', 'risley_core.apps.cli']
     env = dict(os.environ, PYTHONPATH=os.pathsep.join(sys.path))
-    return subprocess.run(cmd + list(args), input=stdin, capture_output=True, text=True,
-                          env=env, cwd=ROOT, timeout=120)
+    return subprocess.run(
+        cmd + list(args),
+        input=stdin,
+        capture_output=True,
+        text=True,
+        env=env,
+        cwd=ROOT,
+        timeout=120,
+    )
 
 
 def test_trace_json_has_the_documented_fields():
-    p = risley("trace", "--theta1", "0", "--theta2", "0", "--json", "--config", str(CONFIG))
+    p = risley('trace', '--theta1', '0', '--theta2', '0', '--json', '--config', str(CONFIG))
     assert p.returncode == 0, p.stderr
     out = json.loads(p.stdout)
-    assert set(out) >= {"direction", "exit_point", "target_point"}
-    a4 = out["direction"]
-    assert math.degrees(math.atan2(math.hypot(a4[0], a4[1]), a4[2])) == pytest.approx(10.48, abs=0.005)
-    assert out["target_point"][2] == pytest.approx(1.067)
+    assert set(out) >= {'direction', 'exit_point', 'target_point'}
+    a4 = out['direction']
+    assert math.degrees(math.atan2(math.hypot(a4[0], a4[1]), a4[2])) == pytest.approx(
+        10.48, abs=0.005
+    )
+    assert out['target_point'][2] == pytest.approx(1.067)
 
 
 def test_human_output_names_units():
-    p = risley("solve", "--target", "0.1", "0.05", "1.067")
+    p = risley('solve', '--target', '0.1', '0.05', '1.067')
     assert p.returncode == 0, p.stderr
-    assert "theta1:" in p.stdout and "rad (" in p.stdout and "status: ok" in p.stdout
+    assert 'theta1:' in p.stdout and 'rad (' in p.stdout and 'status: ok' in p.stdout
 
 
 def test_batch_solve_keeps_order_and_reports_bad_lines():
     lines = [
-        {"target": [0.1, 0.05, 1.067]},
-        "this is not json",
-        {"target": [0.1, 0.05]},
-        {"target": [0.0, 0.0, 1.067], "method": "irm"},
-        {"target": [0.1, 0.0, 1.067], "method": "bogus"},
-        {"target": [0.1, 0.0, 1.067], "current": [3.0, -3.0], "method": "two-step"},
-        {"target": [0.1, 0.0, 1.067], "speed": 3},
-        {"target": [0.1, 0.0, 0.01]},
-        {"target": [0.6, 0.0, 1.067]},
+        {'target': [0.1, 0.05, 1.067]},
+        'this is not json',
+        {'target': [0.1, 0.05]},
+        {'target': [0.0, 0.0, 1.067], 'method': 'irm'},
+        {'target': [0.1, 0.0, 1.067], 'method': 'bogus'},
+        {'target': [0.1, 0.0, 1.067], 'current': [3.0, -3.0], 'method': 'two-step'},
+        {'target': [0.1, 0.0, 1.067], 'speed': 3},
+        {'target': [0.1, 0.0, 0.01]},
+        {'target': [0.6, 0.0, 1.067]},
     ]
-    text = "\n".join(line if isinstance(line, str) else json.dumps(line) for line in lines) + "\n"
-    p = risley("solve", "--batch", stdin=text)
+    text = '\n'.join(line if isinstance(line, str) else json.dumps(line) for line in lines) + '\n'
+    p = risley('solve', '--batch', stdin=text)
     out = [json.loads(line) for line in p.stdout.splitlines()]
     assert len(out) == len(lines)
-    assert out[0]["status"] == "ok" and out[0]["residual"] < 1e-7
-    assert set(out[0]) >= {"theta1", "theta2", "iterations", "residual", "status"}
-    assert "line 2" in out[1]["error"] and "JSON" in out[1]["error"]
-    assert "'target'" in out[2]["error"] and "3 numbers" in out[2]["error"]
-    assert out[3]["status"] == "blind_zone"
-    assert "'method'" in out[4]["error"]
-    assert out[5]["method"] == "two-step" and abs(out[5]["theta1"] - 3.0) <= math.pi
-    assert "unknown key" in out[6]["error"] and "speed" in out[6]["error"]
-    assert "beyond surface 4" in out[7]["error"]
-    assert out[8]["status"] == "out_of_range"
+    assert out[0]['status'] == 'ok' and out[0]['residual'] < 1e-7
+    assert set(out[0]) >= {'theta1', 'theta2', 'iterations', 'residual', 'status'}
+    assert 'line 2' in out[1]['error'] and 'JSON' in out[1]['error']
+    assert "'target'" in out[2]['error'] and '3 numbers' in out[2]['error']
+    assert out[3]['status'] == 'blind_zone'
+    assert "'method'" in out[4]['error']
+    assert out[5]['method'] == 'two-step' and abs(out[5]['theta1'] - 3.0) <= math.pi
+    assert 'unknown key' in out[6]['error'] and 'speed' in out[6]['error']
+    assert 'beyond surface 4' in out[7]['error']
+    assert out[8]['status'] == 'out_of_range'
     assert p.returncode == 1  # some lines failed; every line still answered
 
 
 def test_batch_locate_and_trace_agree():
-    trace_in = json.dumps({"theta1": 0.4, "theta2": -1.0, "distance": 2.0})
-    locate_in = json.dumps({"pixel": [679.5, 511.5], "theta1": 0.4, "theta2": -1.0, "distance": 2.0})
-    t = json.loads(risley("trace", "--batch", stdin=trace_in + "\n").stdout)
-    loc = json.loads(risley("locate", "--batch", stdin=locate_in + "\n").stdout)
-    assert loc["target_point"] == pytest.approx(t["target_point"], abs=1e-15)
-    bad = risley("locate", "--batch", stdin='{"pixel": [NaN, 1], "theta1": 0, "theta2": 0}\n')
-    assert "finite" in json.loads(bad.stdout)["error"]
+    trace_in = json.dumps({'theta1': 0.4, 'theta2': -1.0, 'distance': 2.0})
+    locate_in = json.dumps(
+        {'pixel': [679.5, 511.5], 'theta1': 0.4, 'theta2': -1.0, 'distance': 2.0}
+    )
+    t = json.loads(risley('trace', '--batch', stdin=trace_in + '\n').stdout)
+    loc = json.loads(risley('locate', '--batch', stdin=locate_in + '\n').stdout)
+    assert loc['target_point'] == pytest.approx(t['target_point'], abs=1e-15)
+    bad = risley('locate', '--batch', stdin='{"pixel": [NaN, 1], "theta1": 0, "theta2": 0}\n')
+    assert 'finite' in json.loads(bad.stdout)['error']
 
 
 def test_thousands_of_cases_in_one_process():
-    text = "".join(json.dumps({"target": [0.001 * (i % 150) + 0.01, 0.02, 1.067]}) + "\n"
-                   for i in range(3000))
-    p = risley("solve", "--batch", stdin=text)
+    text = ''.join(
+        json.dumps({'target': [0.001 * (i % 150) + 0.01, 0.02, 1.067]}) + '\n' for i in range(3000)
+    )
+    p = risley('solve', '--batch', stdin=text)
     out = p.stdout.splitlines()
     assert p.returncode == 0 and len(out) == 3000
-    assert all(json.loads(line)["residual"] < 1e-7 for line in out[::97])
+    assert all(json.loads(line)['residual'] < 1e-7 for line in out[::97])
 
 
 def test_missing_argument_and_bad_config_are_clear(tmp_path):
-    p = risley("trace", "--theta1", "0")
+    p = risley('trace', '--theta1', '0')
     assert p.returncode == 2 and "missing key 'theta2'" in p.stderr
-    bad = tmp_path / "bad.yaml"
-    bad.write_text(CONFIG.read_text().replace("refractive_index: 1.517", "refractive_index: 0.8"))
-    p = risley("trace", "--theta1", "0", "--theta2", "0", "--config", str(bad))
-    assert p.returncode == 2 and "prism.refractive_index" in p.stderr and "> 1" in p.stderr
+    bad = tmp_path / 'bad.yaml'
+    bad.write_text(CONFIG.read_text().replace('refractive_index: 1.517', 'refractive_index: 0.8'))
+    p = risley('trace', '--theta1', '0', '--theta2', '0', '--config', str(bad))
+    assert p.returncode == 2 and 'prism.refractive_index' in p.stderr and '> 1' in p.stderr
 
 
 def test_demo_prints_the_fig9_comparison():
-    p = risley("demo", "--points", "40", "--json")
+    p = risley('demo', '--points', '40', '--json')
     assert p.returncode == 0, p.stderr
     s = json.loads(p.stdout)
-    assert 3e-3 < s["two_step_error_max"] < 6e-3
-    assert s["irm_error_max"] <= 1e-7 and s["exact_error_max"] <= 1e-7
-    assert s["irm_iterations_max"] < 9
+    assert 3e-3 < s['two_step_error_max'] < 6e-3
+    assert s['irm_error_max'] <= 1e-7 and s['exact_error_max'] <= 1e-7
+    assert s['irm_iterations_max'] < 9
 
 
 def test_ranging_command_is_there():
-    p = risley("ranging", "--help")
-    assert p.returncode == 0 and "--sigma-px" in p.stdout
+    p = risley('ranging', '--help')
+    assert p.returncode == 0 and '--sigma-px' in p.stdout

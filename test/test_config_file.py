@@ -1,9 +1,10 @@
-"""config/risley.yaml: every key is one a node declares, with an allowed value, and
-its defaults are the nodes' defaults (so the file documents what runs)."""
-
-import pytest
+"""
+config/risley.yaml: every key is one a node declares, with an allowed value, and
+its defaults are the nodes' defaults (so the file documents what runs).
+"""
 
 from conftest import CONFIG, ROOT
+import pytest
 from risley_camera_node.camera_node import CAMERA_SPECS
 from risley_core.config.files import load_parameters
 from risley_core.config.specs import GEOMETRY_SPECS
@@ -11,15 +12,18 @@ from risley_motor_node.motor_node import SPECS as MOTOR_SPECS
 from risley_sim_node.sim_node import SPECS as SIM_SPECS
 from risley_tracker_node.tracker_node import SPECS as TRACKER_SPECS
 
-ALL = {s.name: s for specs in (GEOMETRY_SPECS, SIM_SPECS, TRACKER_SPECS, MOTOR_SPECS, CAMERA_SPECS)
-       for s in specs}
-SHARED_KEYS = ("motor.max_velocity_deg", "motor.max_acceleration_deg")
+ALL = {
+    s.name: s
+    for specs in (GEOMETRY_SPECS, SIM_SPECS, TRACKER_SPECS, MOTOR_SPECS, CAMERA_SPECS)
+    for s in specs
+}
+SHARED_KEYS = ('motor.max_velocity_deg', 'motor.max_acceleration_deg')
 
 
 def test_every_key_of_the_file_is_declared_by_a_node_and_allowed():
     params = load_parameters(CONFIG)
     unknown = sorted(k for k in params if k not in ALL)
-    assert not unknown, f"keys no node declares (typos?): {unknown}"
+    assert not unknown, f'keys no node declares (typos?): {unknown}'
     for key, value in params.items():
         ALL[key].check(value)
 
@@ -28,49 +32,61 @@ def test_file_values_are_the_node_defaults():
     params = load_parameters(CONFIG)
     for key, value in params.items():
         default = ALL[key].default
-        assert value == pytest.approx(default) if isinstance(default, (int, float, list)) \
-            and not isinstance(default, bool) else value == default, key
+        assert (
+            value == pytest.approx(default)
+            if isinstance(default, (int, float, list)) and not isinstance(default, bool)
+            else value == default
+        ), key
 
 
 def test_shared_keys_mean_the_same_in_every_node():
     for key in SHARED_KEYS:
-        found = [specs for specs in (SIM_SPECS, TRACKER_SPECS, MOTOR_SPECS)
-                 if any(s.name == key for s in specs)]
+        found = [
+            specs
+            for specs in (SIM_SPECS, TRACKER_SPECS, MOTOR_SPECS)
+            if any(s.name == key for s in specs)
+        ]
         defaults = {next(s for s in specs if s.name == key).default for specs in found}
         assert len(found) >= 2 and len(defaults) == 1, key
 
 
 def test_parameter_files_are_typed_as_rcl_types_them(tmp_path):
-    """The `risley` command reads a parameter file as the nodes get it (rcl's typing,
+    """
+    The `risley` command reads a parameter file as the nodes get it (rcl's typing,
     not PyYAML's YAML 1.1): 1e-9 is a double, y a boolean, 0x10 an integer, quoted
-    text a string, and a malformed date no error."""
+    text a string, and a malformed date no error.
+    """
     from risley_core.config.files import load_parameters
     from risley_core.config.rcl_yaml import rcl_scalar
 
-    assert rcl_scalar("1e-9") == 1e-9 and rcl_scalar("y") is True and rcl_scalar("0x10") == 16
-    assert rcl_scalar("2024-13-01") == "2024-13-01" and rcl_scalar("1e999") == "1e999"
-    assert rcl_scalar("010") == 8 and rcl_scalar("-.inf") == float("-inf")
-    f = tmp_path / "p.yaml"
-    f.write_text('/**:\n  ros__parameters:\n    solver:\n      tolerance: 1e-9\n'
-                 '    a: "1e-9"\n    b: [1, 2.5e3]\n    c: off\n')
+    assert rcl_scalar('1e-9') == 1e-9 and rcl_scalar('y') is True and rcl_scalar('0x10') == 16
+    assert rcl_scalar('2024-13-01') == '2024-13-01' and rcl_scalar('1e999') == '1e999'
+    assert rcl_scalar('010') == 8 and rcl_scalar('-.inf') == float('-inf')
+    f = tmp_path / 'p.yaml'
+    f.write_text(
+        '/**:\n  ros__parameters:\n    solver:\n      tolerance: 1e-9\n'
+        '    a: "1e-9"\n    b: [1, 2.5e3]\n    c: off\n'
+    )
     params = load_parameters(f)
-    assert params["solver.tolerance"] == 1e-9 and params["a"] == "1e-9"
-    assert params["b"] == [1, 2500.0] and params["c"] is False
+    assert params['solver.tolerance'] == 1e-9 and params['a'] == '1e-9'
+    assert params['b'] == [1, 2500.0] and params['c'] is False
 
 
 def test_the_default_config_is_found_one_way(tmp_path, monkeypatch):
-    """Source tree ($RISLEY_ROOT, then the working directory), then the copy
-    risley_bringup installs under an $AMENT_PREFIX_PATH prefix."""
+    """
+    Source tree ($RISLEY_ROOT, then the working directory), then the copy
+    risley_bringup installs under an $AMENT_PREFIX_PATH prefix.
+    """
     from risley_core.config.files import default_config_path
 
-    installed = tmp_path / "prefix" / "share" / "risley_bringup" / "config" / "risley.yaml"
+    installed = tmp_path / 'prefix' / 'share' / 'risley_bringup' / 'config' / 'risley.yaml'
     installed.parent.mkdir(parents=True)
-    installed.write_text("/**:\n  ros__parameters: {}\n")
-    elsewhere = tmp_path / "elsewhere"
+    installed.write_text('/**:\n  ros__parameters: {}\n')
+    elsewhere = tmp_path / 'elsewhere'
     elsewhere.mkdir()
     monkeypatch.chdir(elsewhere)
-    monkeypatch.delenv("RISLEY_ROOT", raising=False)
-    monkeypatch.setenv("AMENT_PREFIX_PATH", f"{tmp_path / 'nothing'}:{tmp_path / 'prefix'}")
+    monkeypatch.delenv('RISLEY_ROOT', raising=False)
+    monkeypatch.setenv('AMENT_PREFIX_PATH', f'{tmp_path / "nothing"}:{tmp_path / "prefix"}')
     assert default_config_path() == installed
-    monkeypatch.setenv("RISLEY_ROOT", str(ROOT))
-    assert default_config_path() == ROOT / "config" / "risley.yaml"
+    monkeypatch.setenv('RISLEY_ROOT', str(ROOT))
+    assert default_config_path() == ROOT / 'config' / 'risley.yaml'

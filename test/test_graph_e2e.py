@@ -1,4 +1,5 @@
-"""End to end: the node graph as separate processes over DDS on loopback.
+"""
+End to end: the node graph as separate processes over DDS on loopback.
 
 The target moves at 50 mm/s along the paper's path; the tracking error is computed
 from the truth the sim publishes (/sim/target) and the prism angles
@@ -10,34 +11,42 @@ import os
 import subprocess
 import time
 
+from conftest import CONFIG
 import numpy as np
 import pytest
-import yaml
-
-from conftest import CONFIG
 from risley_core.apps.evaluation import path_start_time
-from risley_core.control.targets import TargetPath, paper_dynamic_path
+from risley_core.control.targets import paper_dynamic_path, TargetPath
 from risley_core.control.tracking import AngleHistory
 from risley_core.optics.trace import locate, project
 from risley_tools.experiment import Listener
-from risley_tools.launcher import Graph, executable
+from risley_tools.launcher import executable, Graph
+import yaml
 
-pytestmark = pytest.mark.skipif(os.environ.get("ROS_AUTOMATIC_DISCOVERY_RANGE") != "LOCALHOST",
-                                reason="ROS tests need ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST")
+pytestmark = pytest.mark.skipif(
+    os.environ.get('ROS_AUTOMATIC_DISCOVERY_RANGE') != 'LOCALHOST',
+    reason='ROS tests need ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST',
+)
 
 
 def overlay(tmp_path, system, solver, speed=0.05, extra=None):
-    path = TargetPath("waypoints", paper_dynamic_path(), speed=speed, acceleration=0.5, loop=False)
+    path = TargetPath('waypoints', paper_dynamic_path(), speed=speed, acceleration=0.5, loop=False)
     x, y, _ = path.at(0.0)
     start = solver.solve((x, y, system.target_plane_z))
-    params = {"target": {"mode": "waypoints", "waypoints": [c for p in paper_dynamic_path() for c in p],
-                         "speed": speed, "acceleration": 0.5, "loop": False},
-              "sim": {"start_delay": 2.0},
-              "motor": {"initial_angles_deg": [math.degrees(start.theta1), math.degrees(start.theta2)]}}
+    params = {
+        'target': {
+            'mode': 'waypoints',
+            'waypoints': [c for p in paper_dynamic_path() for c in p],
+            'speed': speed,
+            'acceleration': 0.5,
+            'loop': False,
+        },
+        'sim': {'start_delay': 2.0},
+        'motor': {'initial_angles_deg': [math.degrees(start.theta1), math.degrees(start.theta2)]},
+    }
     for key, value in (extra or {}).items():
         params.setdefault(key, {}).update(value)
-    f = tmp_path / "overlay.yaml"
-    f.write_text(yaml.safe_dump({"/**": {"ros__parameters": params}}))
+    f = tmp_path / 'overlay.yaml'
+    f.write_text(yaml.safe_dump({'/**': {'ros__parameters': params}}))
     return f, path
 
 
@@ -59,16 +68,21 @@ def truth_errors(listener, system, t_from, t_to):
 
 
 def listen(graph, listener, span, slack):
-    """Wait for the sim's first /sim/target, then until the truth covers `span` s after
-    it (at most `span` + `slack` s of wall time); fail if a node dies."""
+    """
+    Wait for the sim's first /sim/target, then until the truth covers `span` s after
+    it (at most `span` + `slack` s of wall time); fail if a node dies.
+    """
+
     def alive():
-        assert not graph.failed(), f"{graph.failed()[0].name} died: {''.join(graph.failed()[0].lines)}"
+        assert not graph.failed(), (
+            f'{graph.failed()[0].name} died: {"".join(graph.failed()[0].lines)}'
+        )
 
     deadline = time.monotonic() + 30
     while listener.first_target_stamp is None and time.monotonic() < deadline:
         alive()
         time.sleep(0.05)
-    assert listener.first_target_stamp is not None, "no /sim/target within 30 s"
+    assert listener.first_target_stamp is not None, 'no /sim/target within 30 s'
     end = listener.first_target_stamp + span
     deadline = time.monotonic() + span + slack
     while max(listener.targets) * 1e-9 < end and time.monotonic() < deadline:
@@ -79,111 +93,150 @@ def listen(graph, listener, span, slack):
 def run_graph(graph_name, tmp_path, system, solver, speed=0.05, extra=None, parameters=None):
     f, path = overlay(tmp_path, system, solver, speed, extra)
     listener = Listener(None)
-    graph = Graph(graph_name, [str(CONFIG), str(f)], parameters=parameters, echo=False,
-                  log_dir=str(tmp_path / "logs"))
+    graph = Graph(
+        graph_name,
+        [str(CONFIG), str(f)],
+        parameters=parameters,
+        echo=False,
+        log_dir=str(tmp_path / 'logs'),
+    )
     try:
         listen(graph, listener, 2.0 + path.duration, 18.0)
     finally:
         codes = graph.stop()
         listener.close()
     # The window is where the target really moved (the listener may have joined late).
-    t0 = path_start_time([(ns * 1e-9, x, y) for ns, (x, y, _) in sorted(listener.targets.items())], path)
+    t0 = path_start_time(
+        [(ns * 1e-9, x, y) for ns, (x, y, _) in sorted(listener.targets.items())], path
+    )
     end = t0 + path.duration
-    assert max(listener.targets) * 1e-9 >= end, "the run ended before the path did"
+    assert max(listener.targets) * 1e-9 >= end, 'the run ended before the path did'
     return listener, t0, end, codes
 
 
 def test_sim_graph_tracks_a_target_at_50_mm_per_s(tmp_path, system, solver):
-    listener, t0, end, codes = run_graph("sim", tmp_path, system, solver)
+    listener, t0, end, codes = run_graph('sim', tmp_path, system, solver)
     errors = truth_errors(listener, system, t0, end)
-    assert len(errors) > 0.7 * 30 * (end - t0), "too few frames reached the tracker"
+    assert len(errors) > 0.7 * 30 * (end - t0), 'too few frames reached the tracker'
     rmse = float(np.sqrt(np.mean(errors**2)))
     # The simulated bench reaches about 1 px; the bound leaves room for a loaded CI machine.
-    assert rmse < 4.0, f"RMSE {rmse:.2f} px"
+    assert rmse < 4.0, f'RMSE {rmse:.2f} px'
     assert np.percentile(errors, 50) < 1.0
-    assert len(listener.observations) > 0 and all(o.status == 0 for o in listener.observations[-20:])
+    assert len(listener.observations) > 0 and all(
+        o.status == 0 for o in listener.observations[-20:]
+    )
     assert all(c in (0, -2, 130) for c in codes.values()), codes  # clean exits on SIGINT
 
 
 def test_sim_motor_graph_tracks_through_the_serial_emulator(tmp_path, system, solver):
-    """The same loop with the motors behind the serial protocol: emulator on a pty,
-    motor node, sim rendering from the motor node's joint states, tracker."""
-    listener, t0, end, codes = run_graph("sim-motor", tmp_path, system, solver)
+    """
+    The same loop with the motors behind the serial protocol: emulator on a pty,
+    motor node, sim rendering from the motor node's joint states, tracker.
+    """
+    listener, t0, end, codes = run_graph('sim-motor', tmp_path, system, solver)
     errors = truth_errors(listener, system, t0, end)
-    assert len(errors) > 0.6 * 30 * (end - t0), "too few frames"
+    assert len(errors) > 0.6 * 30 * (end - t0), 'too few frames'
     rmse = float(np.sqrt(np.mean(errors**2)))
-    assert rmse < 4.0, f"RMSE {rmse:.2f} px"
+    assert rmse < 4.0, f'RMSE {rmse:.2f} px'
     assert np.percentile(errors, 50) < 1.0
-    log = (tmp_path / "logs" / "motor_node.log").read_text()
-    assert "Traceback" not in log
+    log = (tmp_path / 'logs' / 'motor_node.log').read_text()
+    assert 'Traceback' not in log
 
 
 def test_launch_command_starts_and_stops_the_graph(tmp_path):
-    p = subprocess.run(["risley", "launch", "sim", "--params-file", str(CONFIG), "--duration", "4"],
-                       capture_output=True, text=True, timeout=60)
+    p = subprocess.run(
+        ['risley', 'launch', 'sim', '--params-file', str(CONFIG), '--duration', '4'],
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
     assert p.returncode == 0, p.stdout[-2000:] + p.stderr[-2000:]
-    assert "[sim_node]" in p.stdout and "[tracker_node]" in p.stdout
-    left = subprocess.run(["pgrep", "-f", "lib/risley_sim_node/sim_node"], capture_output=True, text=True)
-    assert left.stdout.strip() == ""
+    assert '[sim_node]' in p.stdout and '[tracker_node]' in p.stdout
+    left = subprocess.run(
+        ['pgrep', '-f', 'lib/risley_sim_node/sim_node'], capture_output=True, text=True
+    )
+    assert left.stdout.strip() == ''
 
 
 def test_launch_rejects_unknown_graph_and_missing_file(tmp_path):
-    p = subprocess.run(["risley", "launch", "moon", "--params-file", str(CONFIG)], capture_output=True,
-                       text=True, timeout=30)
-    assert p.returncode == 2 and "invalid choice" in p.stderr
-    p = subprocess.run(["risley", "launch", "sim", "--params-file", str(tmp_path / "none.yaml")],
-                       capture_output=True, text=True, timeout=30)
-    assert p.returncode == 2 and "does not exist" in p.stderr
+    p = subprocess.run(
+        ['risley', 'launch', 'moon', '--params-file', str(CONFIG)],
+        capture_output=True,
+        text=True,
+        timeout=30,
+    )
+    assert p.returncode == 2 and 'invalid choice' in p.stderr
+    p = subprocess.run(
+        ['risley', 'launch', 'sim', '--params-file', str(tmp_path / 'none.yaml')],
+        capture_output=True,
+        text=True,
+        timeout=30,
+    )
+    assert p.returncode == 2 and 'does not exist' in p.stderr
 
 
-@pytest.mark.parametrize("package, node, param, name", [
-    ("risley_sim_node", "sim_node", "sim.camera_rate:=-5.0", "sim.camera_rate"),
-    ("risley_sim_node", "sim_node", "target.mode:=zigzag", "target.mode"),
-    ("risley_sim_node", "sim_node", "prism.refractive_index:=0.9", "prism.refractive_index"),
-    ("risley_tracker_node", "tracker_node", "tracker.mode:=bogus", "tracker.mode"),
-    ("risley_tracker_node", "tracker_node", "solver.tolerance:=0.5", "solver.tolerance"),
-])
+@pytest.mark.parametrize(
+    'package, node, param, name',
+    [
+        ('risley_sim_node', 'sim_node', 'sim.camera_rate:=-5.0', 'sim.camera_rate'),
+        ('risley_sim_node', 'sim_node', 'target.mode:=zigzag', 'target.mode'),
+        ('risley_sim_node', 'sim_node', 'prism.refractive_index:=0.9', 'prism.refractive_index'),
+        ('risley_tracker_node', 'tracker_node', 'tracker.mode:=bogus', 'tracker.mode'),
+        ('risley_tracker_node', 'tracker_node', 'solver.tolerance:=0.5', 'solver.tolerance'),
+    ],
+)
 def test_bad_parameter_stops_the_node_at_start_naming_it(package, node, param, name):
-    p = subprocess.run([executable(package, node), "--ros-args", "--params-file", str(CONFIG), "-p", param],
-                       capture_output=True, text=True, timeout=30)
+    p = subprocess.run(
+        [executable(package, node), '--ros-args', '--params-file', str(CONFIG), '-p', param],
+        capture_output=True,
+        text=True,
+        timeout=30,
+    )
     assert p.returncode == 2, p.stdout + p.stderr
     text = p.stdout + p.stderr
-    assert name in text and ("must be" in text or "allowed" in text), text
-    assert "Traceback" not in text
+    assert name in text and ('must be' in text or 'allowed' in text), text
+    assert 'Traceback' not in text
 
 
 def test_sim_time_graph_runs_on_the_sims_clock(tmp_path, system, solver):
-    """With sim.publish_clock and use_sim_time every node stamps with /clock, which
+    """
+    With sim.publish_clock and use_sim_time every node stamps with /clock, which
     runs at sim.time_scale simulated seconds per wall second.  A scale below 1 is
-    used here because a busy CI machine cannot promise one above."""
+    used here because a busy CI machine cannot promise one above.
+    """
     import rclpy
     from rclpy.executors import SingleThreadedExecutor
+    from risley_msgs.msg import TrackerObservation
     from rosgraph_msgs.msg import Clock
 
-    from risley_msgs.msg import TrackerObservation
-
-    f, _ = overlay(tmp_path, system, solver, extra={"sim": {"publish_clock": True, "time_scale": 0.5}})
+    f, _ = overlay(
+        tmp_path, system, solver, extra={'sim': {'publish_clock': True, 'time_scale': 0.5}}
+    )
     context = rclpy.Context()
     rclpy.init(context=context)
-    node = rclpy.create_node("clock_probe", context=context)
+    node = rclpy.create_node('clock_probe', context=context)
     ticks, seen = [], []
-    node.create_subscription(Clock, "/clock", lambda m: ticks.append(
-        (time.monotonic(), m.clock.sec + m.clock.nanosec * 1e-9)), 10)
-    node.create_subscription(TrackerObservation, "/tracker/observation", seen.append, 10)
+    node.create_subscription(
+        Clock,
+        '/clock',
+        lambda m: ticks.append((time.monotonic(), m.clock.sec + m.clock.nanosec * 1e-9)),
+        10,
+    )
+    node.create_subscription(TrackerObservation, '/tracker/observation', seen.append, 10)
     executor = SingleThreadedExecutor(context=context)
     executor.add_node(node)
-    graph = Graph("sim", [str(CONFIG), str(f)], parameters=["use_sim_time:=true"], echo=False)
+    graph = Graph('sim', [str(CONFIG), str(f)], parameters=['use_sim_time:=true'], echo=False)
     try:
         deadline = time.monotonic() + 30
         while time.monotonic() < deadline and len(seen) < 60:
             executor.spin_once(timeout_sec=0.05)
-            assert not graph.failed(), "".join(graph.failed()[0].lines)
+            assert not graph.failed(), ''.join(graph.failed()[0].lines)
     finally:
         graph.stop()
         executor.shutdown()
         node.destroy_node()
         context.try_shutdown()
-    assert len(seen) >= 60, f"{len(seen)} observations"
+    assert len(seen) >= 60, f'{len(seen)} observations'
     (w0, s0), (w1, s1) = ticks[0], ticks[-1]
     assert 0.3 < (s1 - s0) / (w1 - w0) < 0.6  # half speed, not the wall clock
     # Observations carry simulated stamps (the sim's clock starts at 1 s).
@@ -193,32 +246,45 @@ def test_sim_time_graph_runs_on_the_sims_clock(tmp_path, system, solver):
 
 
 def test_hardware_graph_runs_with_a_folder_camera_and_the_emulated_motors(tmp_path, system):
-    """The bench graph (camera + motor + tracker) with stand-ins for the hardware: an
-    image folder of rendered frames as the camera and the pty emulator as the stages."""
+    """
+    The bench graph (camera + motor + tracker) with stand-ins for the hardware: an
+    image folder of rendered frames as the camera and the pty emulator as the stages.
+    """
     import cv2
-
     from risley_core.imaging.render import Renderer
 
-    frames = tmp_path / "frames"
+    frames = tmp_path / 'frames'
     frames.mkdir()
     renderer = Renderer(system)
     target = locate(system, (800.0, 430.0), 0.0, 0.0).target_point[:2]  # in view at angles 0, 0
     for i in range(5):
-        cv2.imwrite(str(frames / f"{i:03d}.png"), renderer.render(0.0, 0.0, target))
-    link = str(tmp_path / "motor")
-    emulator = subprocess.Popen([executable("risley_motor_node", "motor_emulator"), "--link", link],
-                                stdout=subprocess.PIPE, text=True)
+        cv2.imwrite(str(frames / f'{i:03d}.png'), renderer.render(0.0, 0.0, target))
+    link = str(tmp_path / 'motor')
+    emulator = subprocess.Popen(
+        [executable('risley_motor_node', 'motor_emulator'), '--link', link],
+        stdout=subprocess.PIPE,
+        text=True,
+    )
     try:
         assert emulator.stdout.readline().strip() == link
         listener = Listener(None)
-        graph = Graph("hardware", [str(CONFIG)], parameters=[f"camera.source:={frames}", "camera.loop:=true",
-                                                             "camera.rate:=10.0", f"serial.port:={link}"],
-                      echo=False)
+        graph = Graph(
+            'hardware',
+            [str(CONFIG)],
+            parameters=[
+                f'camera.source:={frames}',
+                'camera.loop:=true',
+                'camera.rate:=10.0',
+                f'serial.port:={link}',
+            ],
+            echo=False,
+        )
         try:
             deadline = time.monotonic() + 25
-            while time.monotonic() < deadline and (len(listener.observations) < 10
-                                                   or len(listener.joints) < 50):
-                assert not graph.failed(), "".join(graph.failed()[0].lines)
+            while time.monotonic() < deadline and (
+                len(listener.observations) < 10 or len(listener.joints) < 50
+            ):
+                assert not graph.failed(), ''.join(graph.failed()[0].lines)
                 time.sleep(0.1)
         finally:
             codes = graph.stop()
@@ -227,31 +293,41 @@ def test_hardware_graph_runs_with_a_folder_camera_and_the_emulated_motors(tmp_pa
         emulator.send_signal(2)
         emulator.wait(10)
     obs = listener.observations
-    assert len(obs) >= 10, f"{len(obs)} observations"
+    assert len(obs) >= 10, f'{len(obs)} observations'
     # Frames show the marker off centre; the tracker sees it and commands the motors.
-    assert all(o.detected for o in obs) and obs[0].error > 20, [(o.detected, o.status_text) for o in obs]
+    assert all(o.detected for o in obs) and obs[0].error > 20, [
+        (o.detected, o.status_text) for o in obs
+    ]
     assert len(listener.joints) > 50  # the motor node published the emulator's encoders
     assert all(c in (0, -2, 130) for c in codes.values()), codes
 
 
 def test_ranging_through_the_graph_finds_an_unknown_distance(tmp_path, system, solver):
-    """tracker.ranging with the target 1.5 m away while the YAML says 1 m: the
+    """
+    tracker.ranging with the target 1.5 m away while the YAML says 1 m: the
     estimate on /tracker/observation converges to the truth within its stated
-    uncertainty and the one-shot adjustments end on the target."""
+    uncertainty and the one-shot adjustments end on the target.
+    """
     true_d2 = 1.5
     points = [(0.06 * true_d2, 0.02 * true_d2), (-0.03 * true_d2, 0.07 * true_d2)]
     true_z = system.prisms.plane_separation + true_d2
     start = solver.solve((points[0][0], points[0][1], true_z))
-    params = {"target": {"mode": "static", "waypoints": [c for p in points for c in p], "dwell": 5.0,
-                         "loop": False},
-              "errors": {"target_distance": true_d2 - system.target_distance},
-              "tracker": {"mode": "one_shot", "ranging": True},
-              "sim": {"start_delay": 0.5},
-              "motor": {"initial_angles_deg": [math.degrees(start.theta1), math.degrees(start.theta2)]}}
-    f = tmp_path / "ranging.yaml"
-    f.write_text(yaml.safe_dump({"/**": {"ros__parameters": params}}))
+    params = {
+        'target': {
+            'mode': 'static',
+            'waypoints': [c for p in points for c in p],
+            'dwell': 5.0,
+            'loop': False,
+        },
+        'errors': {'target_distance': true_d2 - system.target_distance},
+        'tracker': {'mode': 'one_shot', 'ranging': True},
+        'sim': {'start_delay': 0.5},
+        'motor': {'initial_angles_deg': [math.degrees(start.theta1), math.degrees(start.theta2)]},
+    }
+    f = tmp_path / 'ranging.yaml'
+    f.write_text(yaml.safe_dump({'/**': {'ros__parameters': params}}))
     listener = Listener(None)
-    graph = Graph("sim", [str(CONFIG), str(f)], echo=False, log_dir=str(tmp_path / "logs"))
+    graph = Graph('sim', [str(CONFIG), str(f)], echo=False, log_dir=str(tmp_path / 'logs'))
     try:
         listen(graph, listener, 0.5 + 2 * 5.0, 29.5)
     finally:

@@ -5,13 +5,12 @@ import math
 import cv2
 import numpy as np
 import pytest
-
 from risley_core.imaging.detect import MarkerDetector
 from risley_core.imaging.render import Renderer
 from risley_core.optics.trace import locate, project
 
 
-@pytest.fixture(scope="module")
+@pytest.fixture(scope='module')
 def renderer(system):
     return Renderer(system)
 
@@ -83,7 +82,5 @@ def test_marker_cut_by_the_search_window_is_found_in_the_whole_frame():
 
 
 def test_detector_needs_a_2d_image():
-    with pytest.raises(ValueError, match="2-D"):
+    with pytest.raises(ValueError, match='2-D'):
         MarkerDetector().detect(np.zeros((10, 10, 3), np.uint8))
-
-

@@ -1,4 +1,5 @@
-"""The motor node against the pty device emulator (both as they ship).
+"""
+The motor node against the pty device emulator (both as they ship).
 
 The emulator runs as a subprocess (its console script); the node runs in-process
 with a fresh rclpy Context, or as a subprocess where exit behaviour is tested.
@@ -12,24 +13,27 @@ import subprocess
 import sys
 import time
 
+from diagnostic_msgs.msg import DiagnosticStatus
+from motor_harness import BIN, DOMAIN, ros_env, stop, VLIMIT, VLIMIT_DEG
 import pytest
 import rclpy
-import serial
-from diagnostic_msgs.msg import DiagnosticStatus
-from motor_harness import BIN, DOMAIN, VLIMIT, VLIMIT_DEG, ros_env, stop
 from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.parameter import Parameter
-from sensor_msgs.msg import JointState
-
 from risley_core.hardware import protocol as p
 from risley_core.hardware.host import HostLink
 from risley_motor_node.motor_node import MotorNode
+from sensor_msgs.msg import JointState
+import serial
 
 
 def node_params(**extra):
-    return {"motor.max_velocity_deg": VLIMIT_DEG, "motor.max_acceleration_deg": 2000.0,
-            "motor.reconnect_period": 0.2, **extra}
+    return {
+        'motor.max_velocity_deg': VLIMIT_DEG,
+        'motor.max_acceleration_deg': 2000.0,
+        'motor.reconnect_period': 0.2,
+        **extra,
+    }
 
 
 def test_joint_states_follow_commands_inside_the_velocity_limit(emulator, harness):
@@ -44,19 +48,21 @@ def test_joint_states_follow_commands_inside_the_velocity_limit(emulator, harnes
         return request(kind, payload, now)
 
     h.node._link.request = spy
-    assert h.spin_until(lambda: len(h.states) >= 20, 10.0), "no /prisms/joint_states"
+    assert h.spin_until(lambda: len(h.states) >= 20, 10.0), 'no /prisms/joint_states'
     first = h.last()
-    assert list(first.name) == ["prism1", "prism2"]
+    assert list(first.name) == ['prism1', 'prism2']
     assert list(first.position) == pytest.approx([0.0, 0.0], abs=1e-9)
 
     # a step of 1 rad: streamed as a ramp, reached no sooner than 1 rad / 100 deg/s
     t0 = time.monotonic()
     h.command(1.0, -0.5)
     n0 = len(h.states)
-    assert h.spin_until(lambda: abs(h.last().position[0] - 1.0) < 1e-3
-                        and abs(h.last().position[1] + 0.5) < 1e-3, 5.0)
+    assert h.spin_until(
+        lambda: abs(h.last().position[0] - 1.0) < 1e-3 and abs(h.last().position[1] + 0.5) < 1e-3,
+        5.0,
+    )
     elapsed = time.monotonic() - t0
-    assert elapsed > 1.0 / VLIMIT * 0.95, f"reached in {elapsed:.3f} s: faster than the limit"
+    assert elapsed > 1.0 / VLIMIT * 0.95, f'reached in {elapsed:.3f} s: faster than the limit'
     move = [m for _, m in h.states[n0:]]
     speeds = [abs(v) for m in move for v in m.velocity]
     assert max(speeds) <= VLIMIT * (1 + 1e-9)
@@ -103,7 +109,7 @@ def test_joint_states_follow_commands_inside_the_velocity_limit(emulator, harnes
             errors.append(abs(m.position[0] - (base + v * t_m)))
     assert len(errors) > 20
     errors.sort()
-    info = f"errors {errors[::10]}, counters {h.node.counters}, missing {h.node._link.missing}"
+    info = f'errors {errors[::10]}, counters {h.node.counters}, missing {h.node._link.missing}'
     # about 0.004 rad seen at most (the servo's lag behind the reference).  With both
     # cores saturated by other processes, runs were seen where a stretch of samples lagged
     # by up to 0.5 rad (no watchdog trip, no missing reply; cause not pinned down), so the
@@ -130,7 +136,7 @@ def test_nan_command_is_rejected(emulator, harness):
 
 
 def test_unplug_and_replug_without_restart(emulator, harness):
-    proc, port = emulator("--unplug-seconds", "1.0")
+    proc, port = emulator('--unplug-seconds', '1.0')
     h = harness(port, **node_params())
     assert h.spin_until(lambda: len(h.states) >= 20, 10.0)
     node = h.node
@@ -140,58 +146,63 @@ def test_unplug_and_replug_without_restart(emulator, harness):
     assert 0.1 < moving.position[0] < 1.5
     t_unplug = time.monotonic()
     proc.send_signal(signal.SIGUSR1)
-    assert h.spin_until(lambda: h.statuses(DiagnosticStatus.ERROR, t_unplug), 3.0), \
-        "no ERROR on /diagnostics after the unplug"
+    assert h.spin_until(lambda: h.statuses(DiagnosticStatus.ERROR, t_unplug), 3.0), (
+        'no ERROR on /diagnostics after the unplug'
+    )
     error = h.statuses(DiagnosticStatus.ERROR, t_unplug)[0]
     assert port in error.message
-    assert {kv.key: kv.value for kv in error.values}["port"] == port
+    assert {kv.key: kv.value for kv in error.values}['port'] == port
     t_error = time.monotonic()
-    assert h.spin_until(lambda: len(h.states_after(t_error + 0.3)) >= 20, 6.0), \
-        "joint_states did not resume after the replug"
-    assert h.node is node and node.counters["reconnects"] == 1
-    assert node.counters["port_failures"] == 1
+    assert h.spin_until(lambda: len(h.states_after(t_error + 0.3)) >= 20, 6.0), (
+        'joint_states did not resume after the replug'
+    )
+    assert h.node is node and node.counters['reconnects'] == 1
+    assert node.counters['port_failures'] == 1
     assert h.spin_until(lambda: h.statuses(DiagnosticStatus.OK, time.monotonic() - 0.1), 2.0)
     resumed = h.states_after(t_error)[0]
     # the device's watchdog stopped the stages while unplugged: no jump, no full turn
     assert abs(resumed.position[0] - moving.position[0]) < 0.5
     # the last command is resumed ...
-    assert h.spin_until(lambda: list(h.last().position) == pytest.approx([2.0, -2.0], abs=1e-3), 5.0)
+    assert h.spin_until(
+        lambda: list(h.last().position) == pytest.approx([2.0, -2.0], abs=1e-3), 5.0
+    )
     h.command(0.4, -0.4)  # ... and new ones obeyed
     assert h.spin_until(lambda: abs(h.last().position[0] - 0.4) < 1e-3, 5.0)
 
 
 def test_silent_device_counts_missing_replies_then_reconnects(emulator, harness):
     proc, port = emulator()
-    h = harness(port, **node_params(**{"serial.max_missing_replies": 10}))
+    h = harness(port, **node_params(**{'serial.max_missing_replies': 10}))
     assert h.spin_until(lambda: len(h.states) >= 20, 10.0)
     t_stop = time.monotonic()
     proc.send_signal(signal.SIGSTOP)  # the port stays, the device stops answering
     try:
         assert h.spin_until(lambda: h.statuses(DiagnosticStatus.ERROR, t_stop), 3.0)
         error = h.statuses(DiagnosticStatus.ERROR, t_stop)[0]
-        assert "replies missing in a row" in error.message and port in error.message
+        assert 'replies missing in a row' in error.message and port in error.message
         assert h.node._link.missing >= 10
         h.spin_for(0.5)  # reopen attempts fail: IDENTIFY is not answered
-        assert "no reply to IDENTIFY" in h.statuses(DiagnosticStatus.ERROR)[-1].message
+        assert 'no reply to IDENTIFY' in h.statuses(DiagnosticStatus.ERROR)[-1].message
     finally:
         proc.send_signal(signal.SIGCONT)
     t_cont = time.monotonic()
     assert h.spin_until(lambda: len(h.states_after(t_cont)) >= 20, 5.0)
-    assert h.node.counters["reconnects"] == 1
+    assert h.node.counters['reconnects'] == 1
 
 
 def test_missing_port_at_start_is_reported_then_picked_up(tmp_path, emulator, harness):
-    link = tmp_path / "later"
+    link = tmp_path / 'later'
     h = harness(str(link), **node_params())
     assert h.spin_until(lambda: h.statuses(DiagnosticStatus.ERROR), 3.0)
     assert str(link) in h.statuses(DiagnosticStatus.ERROR)[0].message
     assert not h.states
     emulator(link=link)
-    assert h.spin_until(lambda: len(h.states) >= 10, 5.0), "the node did not pick up the port"
+    assert h.spin_until(lambda: len(h.states) >= 10, 5.0), 'the node did not pick up the port'
 
 
 def test_lifecycle_transitions_without_autostart(emulator, harness):
     from rclpy.lifecycle import TransitionCallbackReturn as R
+
     _, port = emulator()
     h = harness(port, **node_params(autostart=False))
     h.spin_for(0.5)
@@ -212,21 +223,36 @@ def test_lifecycle_transitions_without_autostart(emulator, harness):
 
 
 def test_emulator_speaks_the_protocol_and_exits_cleanly(tmp_path):
-    link = tmp_path / "emu"
-    proc = subprocess.Popen([str(BIN / "motor_emulator"), "--link", str(link), "--counts-per-turn", "1000",
-                             "--duration", "30"], stdout=subprocess.PIPE, stderr=subprocess.DEVNULL,
-                            text=True, env=ros_env())
+    link = tmp_path / 'emu'
+    proc = subprocess.Popen(
+        [
+            str(BIN / 'motor_emulator'),
+            '--link',
+            str(link),
+            '--counts-per-turn',
+            '1000',
+            '--duration',
+            '30',
+        ],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.DEVNULL,
+        text=True,
+        env=ros_env(),
+    )
     try:
         ready, _, _ = select.select([proc.stdout], [], [], 20.0)
         assert ready and proc.stdout.readline().strip() == str(link)
         with serial.Serial(str(link), 1000000, timeout=0) as ser:
             link_ = HostLink(1.0)
-            ser.write(b"\x00\xa5garbage" + link_.request(p.PING, b"", time.monotonic()))
+            ser.write(b'\x00\xa5garbage' + link_.request(p.PING, b'', time.monotonic()))
             ser.write(p.encode_frame(0x33, 200))  # unknown type
             got, deadline = [], time.monotonic() + 3.0
             while len(got) < 2 and time.monotonic() < deadline:
-                got += [p.decode_status(f) for f in link_.parser.feed(ser.read(4096))
-                        if isinstance(f, p.Frame)]
+                got += [
+                    p.decode_status(f)
+                    for f in link_.parser.feed(ser.read(4096))
+                    if isinstance(f, p.Frame)
+                ]
                 time.sleep(0.005)
         assert [(s.seq, s.request) for s in got] == [(0, p.PING), (200, 0x33)]
         assert got[0].error == p.ERR_RESYNC and got[0].counts_per_turn == 1000
@@ -240,33 +266,37 @@ def test_emulator_speaks_the_protocol_and_exits_cleanly(tmp_path):
 def read_status(port):
     with serial.Serial(port, 1000000, timeout=0) as ser:
         link = HostLink(0.5)
-        ser.write(link.request(p.READ_STATUS, b"", time.monotonic()))
+        ser.write(link.request(p.READ_STATUS, b'', time.monotonic()))
         deadline = time.monotonic() + 2.0
         while time.monotonic() < deadline:
             got = link.receive(ser.read(4096), time.monotonic())
             if got:
                 return got[0]
             time.sleep(0.005)
-    raise AssertionError("no STATUS from the emulator")
+    raise AssertionError('no STATUS from the emulator')
 
 
 def test_console_script_streams_then_disables_on_sigint(emulator, tmp_path):
     _, port = emulator()
-    log = open(tmp_path / "node.log", "w")
-    node = subprocess.Popen([str(BIN / "motor_node"), "--ros-args", "-p", f"serial.port:={port}"],
-                            stdout=log, stderr=subprocess.STDOUT, env=ros_env())
+    log = open(tmp_path / 'node.log', 'w')
+    node = subprocess.Popen(
+        [str(BIN / 'motor_node'), '--ros-args', '-p', f'serial.port:={port}'],
+        stdout=log,
+        stderr=subprocess.STDOUT,
+        env=ros_env(),
+    )
     context = Context()
     rclpy.init(context=context, domain_id=DOMAIN)
-    probe = rclpy.create_node("motor_probe", context=context)
+    probe = rclpy.create_node('motor_probe', context=context)
     states = []
-    probe.create_subscription(JointState, "/prisms/joint_states", states.append, 100)
+    probe.create_subscription(JointState, '/prisms/joint_states', states.append, 100)
     executor = SingleThreadedExecutor(context=context)
     executor.add_node(probe)
     try:
         deadline = time.monotonic() + 20.0
         while len(states) < 20 and time.monotonic() < deadline and node.poll() is None:
             executor.spin_once(timeout_sec=0.05)
-        assert len(states) >= 20, "no joint_states from the motor_node executable"
+        assert len(states) >= 20, 'no joint_states from the motor_node executable'
         assert read_status_while_busy_fails(port)
         assert stop(node, signal.SIGINT) == 0
     finally:
@@ -276,7 +306,7 @@ def test_console_script_streams_then_disables_on_sigint(emulator, tmp_path):
         rclpy.shutdown(context=context)
         log.close()
     status = read_status(port)
-    assert not status.state & p.STATE_ENABLED, "the node did not DISABLE the stages at exit"
+    assert not status.state & p.STATE_ENABLED, 'the node did not DISABLE the stages at exit'
 
 
 def read_status_while_busy_fails(port):
@@ -290,12 +320,22 @@ def read_status_while_busy_fails(port):
 
 def test_bad_parameter_stops_the_node_at_start_naming_it():
     proc = subprocess.run(
-        [str(BIN / "motor_node"), "--ros-args", "-p", "serial.port:=/nonexistent",
-         "-p", "motor.max_velocity_deg:=-5.0"],
-        capture_output=True, text=True, timeout=60, env=ros_env())
+        [
+            str(BIN / 'motor_node'),
+            '--ros-args',
+            '-p',
+            'serial.port:=/nonexistent',
+            '-p',
+            'motor.max_velocity_deg:=-5.0',
+        ],
+        capture_output=True,
+        text=True,
+        timeout=60,
+        env=ros_env(),
+    )
     assert proc.returncode == 2, proc.stdout + proc.stderr
-    assert "motor.max_velocity_deg" in proc.stderr
-    assert "[0.001, 36000] deg/s" in proc.stderr
+    assert 'motor.max_velocity_deg' in proc.stderr
+    assert '[0.001, 36000] deg/s' in proc.stderr
 
 
 def test_watchdog_shorter_than_two_cycles_is_refused():
@@ -303,13 +343,20 @@ def test_watchdog_shorter_than_two_cycles_is_refused():
     rclpy.init(context=context, domain_id=DOMAIN)
     try:
         from risley_core.config.specs import ParameterError
-        with pytest.raises(ParameterError, match="motor.watchdog_timeout.*2 / motor.rate"):
-            MotorNode(context=context, parameter_overrides=[
-                Parameter("serial.port", value="/nonexistent"), Parameter("motor.rate", value=100.0),
-                Parameter("motor.watchdog_timeout", value=0.015), Parameter("autostart", value=False)])
+
+        with pytest.raises(ParameterError, match='motor.watchdog_timeout.*2 / motor.rate'):
+            MotorNode(
+                context=context,
+                parameter_overrides=[
+                    Parameter('serial.port', value='/nonexistent'),
+                    Parameter('motor.rate', value=100.0),
+                    Parameter('motor.watchdog_timeout', value=0.015),
+                    Parameter('autostart', value=False),
+                ],
+            )
     finally:
         rclpy.shutdown(context=context)
 
 
-if __name__ == "__main__":
-    sys.exit(pytest.main([__file__, "-v"]))
+if __name__ == '__main__':
+    sys.exit(pytest.main([__file__, '-v']))

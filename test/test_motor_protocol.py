@@ -4,7 +4,6 @@ import math
 import struct
 
 import pytest
-
 from risley_core.control.motion import AxisLimits
 from risley_core.hardware import protocol as p
 from risley_core.hardware.device import Device
@@ -38,24 +37,33 @@ def run(dev, t0, t1, dt=0.001):
 
 # -- CRC and frames ----------------------------------------------------------------------
 
+
 def test_crc16_ccitt_false_check_value():
-    assert p.crc16(b"123456789") == 0x29B1
-    assert p.crc16(b"") == 0xFFFF
+    assert p.crc16(b'123456789') == 0x29B1
+    assert p.crc16(b'') == 0xFFFF
 
 
 def test_frame_layout_is_sync_len_type_seq_payload_crc_little_endian():
-    frame = p.encode_frame(0x05, 7, b"\x01\x02\x03")
+    frame = p.encode_frame(0x05, 7, b'\x01\x02\x03')
     assert frame[:5] == bytes([0xA5, 0x5A, 3, 0x05, 7])
-    assert frame[5:8] == b"\x01\x02\x03"
-    assert struct.unpack("<H", frame[8:])[0] == p.crc16(frame[2:8])
+    assert frame[5:8] == b'\x01\x02\x03'
+    assert struct.unpack('<H', frame[8:])[0] == p.crc16(frame[2:8])
     assert len(frame) == p.OVERHEAD + 3
-    assert p.encode_ping(0).hex() == "a55a000100adff"  # the example in the docstring
+    assert p.encode_ping(0).hex() == 'a55a000100adff'  # the example in the docstring
 
 
 def test_payload_sizes_match_the_documented_layout():
-    assert p.PAYLOAD_SIZE == {p.PING: 0, p.ENABLE: 0, p.DISABLE: 0, p.CONFIGURE: 24,
-                              p.SETPOINT: 32, p.READ_STATUS: 0, p.IDENTIFY: 0, p.STATUS: 48,
-                              p.IDENTITY: 56}
+    assert p.PAYLOAD_SIZE == {
+        p.PING: 0,
+        p.ENABLE: 0,
+        p.DISABLE: 0,
+        p.CONFIGURE: 24,
+        p.SETPOINT: 32,
+        p.READ_STATUS: 0,
+        p.IDENTIFY: 0,
+        p.STATUS: 48,
+        p.IDENTITY: 56,
+    }
     assert max(p.PAYLOAD_SIZE.values()) <= p.MAX_PAYLOAD
 
 
@@ -70,50 +78,70 @@ def test_round_trips():
     assert (frame.type, frame.seq) == (p.SETPOINT, 255)
     assert p.decode_setpoint(frame.payload) == sp  # float64: exact
 
-    st = p.Status(seq=3, error=p.ERR_WATCHDOG | p.ERR_RESYNC, state=p.STATE_ENABLED,
-                  request=p.SETPOINT, counts_per_turn=65536, time=12.345678,
-                  position1=1.0, velocity1=-2.0, position2=3.0, velocity2=-4.0)
+    st = p.Status(
+        seq=3,
+        error=p.ERR_WATCHDOG | p.ERR_RESYNC,
+        state=p.STATE_ENABLED,
+        request=p.SETPOINT,
+        counts_per_turn=65536,
+        time=12.345678,
+        position1=1.0,
+        velocity1=-2.0,
+        position2=3.0,
+        velocity2=-4.0,
+    )
     back = reply(p.encode_status(st))
     assert back.time == pytest.approx(st.time, abs=1e-6)  # microseconds on the wire
-    assert back == p.Status(**{**st.__dict__, "time": back.time})
-    assert p.describe_errors(back.error) == "watchdog|resync"
+    assert back == p.Status(**{**st.__dict__, 'time': back.time})
+    assert p.describe_errors(back.error) == 'watchdog|resync'
 
-    for encode, kind in ((p.encode_ping, p.PING), (p.encode_enable, p.ENABLE),
-                         (p.encode_disable, p.DISABLE), (p.encode_read_status, p.READ_STATUS)):
-        assert p.decode_frame(encode(1)) == p.Frame(kind, 1, b"")
+    for encode, kind in (
+        (p.encode_ping, p.PING),
+        (p.encode_enable, p.ENABLE),
+        (p.encode_disable, p.DISABLE),
+        (p.encode_read_status, p.READ_STATUS),
+    ):
+        assert p.decode_frame(encode(1)) == p.Frame(kind, 1, b'')
 
 
-@pytest.mark.parametrize("data, match", [
-    (b"\xa5\x5a\x00", "shorter"),
-    (b"\x00\x5a\x00\x01\x00\xad\xff", "sync"),
-    (p.encode_ping(0) + b"\x00", "LEN = 0 makes it 7"),
-    (p.encode_ping(0)[:-1] + b"\x00", "CRC mismatch"),
-    (b"\xa5\x5a\xff\x01\x00" + bytes(257), "above the maximum"),
-])
+@pytest.mark.parametrize(
+    'data, match',
+    [
+        (b'\xa5\x5a\x00', 'shorter'),
+        (b'\x00\x5a\x00\x01\x00\xad\xff', 'sync'),
+        (p.encode_ping(0) + b'\x00', 'LEN = 0 makes it 7'),
+        (p.encode_ping(0)[:-1] + b'\x00', 'CRC mismatch'),
+        (b'\xa5\x5a\xff\x01\x00' + bytes(257), 'above the maximum'),
+    ],
+)
 def test_decode_frame_says_what_is_wrong(data, match):
     with pytest.raises(p.ProtocolError, match=match):
         p.decode_frame(data)
 
 
 def test_encoders_refuse_bad_values():
-    with pytest.raises(p.ProtocolError, match="velocity2 = nan must be finite"):
+    with pytest.raises(p.ProtocolError, match='velocity2 = nan must be finite'):
         p.encode_setpoint(0, p.Setpoint(0.0, 0.0, 0.0, math.nan))
-    with pytest.raises(p.ProtocolError, match="watchdog_timeout = 0.0 must be > 0"):
+    with pytest.raises(p.ProtocolError, match='watchdog_timeout = 0.0 must be > 0'):
         p.encode_configure(0, p.Configure(1.0, 1.0, 0.0))
-    with pytest.raises(p.ProtocolError, match="seq = 256"):
+    with pytest.raises(p.ProtocolError, match='seq = 256'):
         p.encode_ping(256)
-    with pytest.raises(p.ProtocolError, match="longer than 64"):
+    with pytest.raises(p.ProtocolError, match='longer than 64'):
         p.encode_frame(p.PING, 0, bytes(65))
-    with pytest.raises(p.ProtocolError, match="payload of 3 bytes, expected 32"):
-        p.decode_setpoint(b"abc")
-    with pytest.raises(p.ProtocolError, match="not a STATUS"):
+    with pytest.raises(p.ProtocolError, match='payload of 3 bytes, expected 32'):
+        p.decode_setpoint(b'abc')
+    with pytest.raises(p.ProtocolError, match='not a STATUS'):
         p.decode_status(p.decode_frame(p.encode_ping(0)))
 
 
 # -- stream parser ------------------------------------------------------------------------
 
-FRAMES = [p.encode_ping(1), p.encode_setpoint(2, p.Setpoint(1.0, 2.0, 3.0, 4.0)),
-          p.encode_configure(3, p.Configure(1.0, 2.0, 0.5)), p.encode_read_status(4)]
+FRAMES = [
+    p.encode_ping(1),
+    p.encode_setpoint(2, p.Setpoint(1.0, 2.0, 3.0, 4.0)),
+    p.encode_configure(3, p.Configure(1.0, 2.0, 0.5)),
+    p.encode_read_status(4),
+]
 
 
 def frames_of(events):
@@ -121,21 +149,21 @@ def frames_of(events):
 
 
 def test_parser_finds_frames_in_any_chunking():
-    stream = b"".join(FRAMES)
+    stream = b''.join(FRAMES)
     want = [(p.PING, 1), (p.SETPOINT, 2), (p.CONFIGURE, 3), (p.READ_STATUS, 4)]
     for chunk in (1, 2, 5, 7, 64, len(stream)):
         parser = p.StreamParser()
         events = []
         for i in range(0, len(stream), chunk):
-            events += parser.feed(stream[i:i + chunk])
+            events += parser.feed(stream[i : i + chunk])
         assert frames_of(events) == want and len(events) == 4, chunk
         assert parser.discarded == 0
 
 
 def test_parser_resyncs_after_garbage():
-    garbage = bytes([0x00, 0xA5, 0x11, 0x5A, 0xA5, 0xA5, 0xFF, 0x42]) + b"\xa5"
+    garbage = bytes([0x00, 0xA5, 0x11, 0x5A, 0xA5, 0xA5, 0xFF, 0x42]) + b'\xa5'
     parser = p.StreamParser()
-    events = parser.feed(garbage + FRAMES[0] + garbage + b"\xa5\x5a" + FRAMES[1])
+    events = parser.feed(garbage + FRAMES[0] + garbage + b'\xa5\x5a' + FRAMES[1])
     assert frames_of(events) == [(p.PING, 1), (p.SETPOINT, 2)]
     assert parser.discarded >= 2 * len(garbage)
     assert parser.take_discarded() == parser.discarded and parser.take_discarded() == 0
@@ -146,7 +174,7 @@ def test_parser_rejects_a_corrupted_frame_and_keeps_the_next():
     bad[10] ^= 0x04  # one bit flipped in the payload
     parser = p.StreamParser()
     events = parser.feed(bytes(bad) + FRAMES[2])
-    assert events[0] == p.BadFrame("crc", p.SETPOINT, 2)
+    assert events[0] == p.BadFrame('crc', p.SETPOINT, 2)
     assert frames_of(events) == [(p.CONFIGURE, 3)]
     assert parser.bad_crc == 1
 
@@ -156,7 +184,7 @@ def test_parser_finds_frames_behind_a_corrupted_length():
     bad[2] = 60  # LEN corrupted upwards: the "frame" would swallow the next two
     parser = p.StreamParser()
     events = parser.feed(bytes(bad) + FRAMES[1] + FRAMES[3])
-    assert isinstance(events[0], p.BadFrame) and events[0].reason == "truncated"
+    assert isinstance(events[0], p.BadFrame) and events[0].reason == 'truncated'
     assert frames_of(events) == [(p.SETPOINT, 2), (p.READ_STATUS, 4)]
 
 
@@ -171,30 +199,35 @@ def test_truncated_frame_waits_for_the_rest():
 
 def test_length_above_maximum_is_rejected_at_once():
     parser = p.StreamParser()
-    events = parser.feed(b"\xa5\x5a\xc8\x05\x09" + FRAMES[0])
-    assert events[0] == p.BadFrame("length", p.SETPOINT, 9)
+    events = parser.feed(b'\xa5\x5a\xc8\x05\x09' + FRAMES[0])
+    assert events[0] == p.BadFrame('length', p.SETPOINT, 9)
     assert frames_of(events) == [(p.PING, 1)]
     assert parser.bad_length == 1
 
 
 def test_parser_never_raises_and_stays_bounded_on_random_bytes():
     import random
+
     rng = random.Random(1)
     parser = p.StreamParser()
     found = 0
     for _ in range(300):
-        junk = bytes(rng.choice((0xA5, 0x5A, rng.randrange(256))) for _ in range(rng.randrange(80)))
-        found += len(frames_of(parser.feed(junk + (FRAMES[0] if rng.random() < 0.3 else b""))))
+        junk = bytes(
+            rng.choice((0xA5, 0x5A, rng.randrange(256))) for _ in range(rng.randrange(80))
+        )
+        found += len(frames_of(parser.feed(junk + (FRAMES[0] if rng.random() < 0.3 else b''))))
         assert len(parser._buf) <= p.OVERHEAD + p.MAX_PAYLOAD
     assert found > 50  # the frames sprinkled in are still found
 
 
 # -- device ------------------------------------------------------------------------------
 
+
 def test_device_answers_every_request_with_its_seq_and_type():
     dev = Device()
-    for seq, frame in enumerate([p.encode_ping(10), p.encode_read_status(11), p.encode_enable(12),
-                                 p.encode_disable(13)]):
+    for seq, frame in enumerate(
+        [p.encode_ping(10), p.encode_read_status(11), p.encode_enable(12), p.encode_disable(13)]
+    ):
         st = reply(dev.handle(frame, 0.001 * seq))
         assert (st.seq, st.request, st.error) == (10 + seq, frame[3], 0)
         assert st.counts_per_turn == 65536
@@ -221,7 +254,7 @@ def test_device_flags_unknown_type_and_bad_length():
 
 def test_device_over_a_stream_reports_resync_after_garbage():
     dev = Device()
-    out = dev.receive(b"\x13\x37" + p.encode_ping(1) + p.encode_ping(2), 0.0)
+    out = dev.receive(b'\x13\x37' + p.encode_ping(1) + p.encode_ping(2), 0.0)
     parser = p.StreamParser()
     statuses = [p.decode_status(f) for f in parser.feed(out)]
     assert [s.seq for s in statuses] == [1, 2]
@@ -233,12 +266,12 @@ def test_setpoint_rejections():
     st = reply(dev.handle(p.encode_setpoint(1, p.Setpoint(1.0, 0.0, 1.0, 0.0)), 0.0))
     assert st.error == p.ERR_NOT_ENABLED
     dev.handle(p.encode_enable(2), 0.0)
-    nan = p.encode_frame(p.SETPOINT, 3, struct.pack("<dddd", math.nan, 0.0, 0.0, 0.0))
+    nan = p.encode_frame(p.SETPOINT, 3, struct.pack('<dddd', math.nan, 0.0, 0.0, 0.0))
     st = reply(dev.handle(nan, 0.01))
     assert st.error == p.ERR_BAD_VALUE
     run(dev, 0.01, 0.1)
     assert dev.axes[0].position == 0.0  # nothing executed
-    negative = p.encode_frame(p.CONFIGURE, 4, struct.pack("<ddd", 1.0, -1.0, 0.2))
+    negative = p.encode_frame(p.CONFIGURE, 4, struct.pack('<ddd', 1.0, -1.0, 0.2))
     st = reply(dev.handle(negative, 0.1))
     assert st.error == p.ERR_BAD_VALUE and dev.limits.max_acceleration == AMAX
 
@@ -301,7 +334,9 @@ def test_watchdog_stops_the_motors_and_flags_until_next_setpoint():
     assert stopped and stopped[0] == pytest.approx(0.2 + 0.001 + stop_time, abs=0.003)
     assert st.velocity1 == 0.0 and st.velocity2 == 0.0 and not st.state & p.STATE_MOVING
     assert reply(dev.handle(p.encode_read_status(4), 0.7)).error & p.ERR_WATCHDOG  # latched
-    st = reply(dev.handle(p.encode_setpoint(5, p.Setpoint(st.position1, 0.0, st.position2, 0.0)), 0.7))
+    st = reply(
+        dev.handle(p.encode_setpoint(5, p.Setpoint(st.position1, 0.0, st.position2, 0.0)), 0.7)
+    )
     assert st.error == 0 and st.state & p.STATE_TRACKING
 
 
@@ -337,21 +372,22 @@ def test_device_time_is_microseconds_since_power_up():
 
 # -- host side -------------------------------------------------------------------------
 
+
 def test_host_link_matches_replies_and_counts_missing_ones():
     dev = Device()
     link = HostLink(reply_timeout=0.05)
-    first = link.request(p.PING, b"", 0.0)
-    lost = link.request(p.READ_STATUS, b"", 0.0)  # never delivered
-    third = link.request(p.ENABLE, b"", 0.0)
+    first = link.request(p.PING, b'', 0.0)
+    lost = link.request(p.READ_STATUS, b'', 0.0)  # never delivered
+    third = link.request(p.ENABLE, b'', 0.0)
     assert [first[4], lost[4], third[4]] == [0, 1, 2]
     replies = link.receive(dev.handle(first, 0.0) + dev.handle(third, 0.0), 0.01)
     assert [(r.seq, r.request) for r in replies] == [(0, p.PING), (2, p.ENABLE)]
     assert link.missing == 0 and link.pending == 1
-    link.receive(b"", 0.1)
+    link.receive(b'', 0.1)
     assert link.missing == 1 and link.consecutive_missing == 1 and link.pending == 0
     stray = p.encode_status(dev.status(seq=77, request=p.PING))
     assert link.receive(stray, 0.1) == [] and link.unmatched == 1
-    link.receive(dev.handle(link.request(p.PING, b"", 0.2), 0.2), 0.2)
+    link.receive(dev.handle(link.request(p.PING, b'', 0.2), 0.2), 0.2)
     assert link.consecutive_missing == 0 and link.replies == 3
 
 
@@ -372,55 +408,68 @@ def test_setpoint_shaper_streams_inside_the_limits():
 
 # -- the docstring is the firmware writer's spec: its examples and tables must hold --------
 
+
 def test_docstring_example_frames_are_what_the_encoders_write():
     import re
 
     doc = p.__doc__
-    examples = doc[doc.index("Examples (checked"):doc.index("Exchange:")]
-    found = {name: re.search(rf"{name}\s+with SEQ (\d+)[^`]*``([0-9a-f ]+)``", examples)
-             for name in ("PING", "ENABLE", "IDENTIFY")}
-    encoders = {"PING": p.encode_ping, "ENABLE": p.encode_enable, "IDENTIFY": p.encode_identify}
+    examples = doc[doc.index('Examples (checked') : doc.index('Exchange:')]
+    found = {
+        name: re.search(rf'{name}\s+with SEQ (\d+)[^`]*``([0-9a-f ]+)``', examples)
+        for name in ('PING', 'ENABLE', 'IDENTIFY')
+    }
+    encoders = {'PING': p.encode_ping, 'ENABLE': p.encode_enable, 'IDENTIFY': p.encode_identify}
     for name, m in found.items():
-        assert m, f"no {name} example in the docstring"
-        assert encoders[name](int(m.group(1))).hex(" ") == m.group(2).strip()
-    setpoint = re.search(r"SETPOINT with SEQ 2.*?``([0-9a-f ]+)``, then the\s+four doubles"
-                         r"\s+``([0-9a-f ]+)``,\s+then ``([0-9a-f ]+)``", examples, re.S)
-    assert setpoint, "no SETPOINT example"
+        assert m, f'no {name} example in the docstring'
+        assert encoders[name](int(m.group(1))).hex(' ') == m.group(2).strip()
+    setpoint = re.search(
+        r'SETPOINT with SEQ 2.*?``([0-9a-f ]+)``, then the\s+four doubles'
+        r'\s+``([0-9a-f ]+)``,\s+then ``([0-9a-f ]+)``',
+        examples,
+        re.S,
+    )
+    assert setpoint, 'no SETPOINT example'
     written = p.encode_setpoint(2, p.Setpoint(1.0, 0.5, -1.0, 0.0)).hex()
-    assert written == "".join(g.replace(" ", "") for g in setpoint.groups())
+    assert written == ''.join(g.replace(' ', '') for g in setpoint.groups())
 
 
 def test_docstring_tables_give_the_payload_sizes_and_the_protocol_version():
     import re
 
     doc = p.__doc__
-    for name, kind in (("STATUS", p.STATUS), ("IDENTITY", p.IDENTITY)):
-        assert re.search(rf"{name} payload \({p.PAYLOAD_SIZE[kind]} bytes\)", doc)
+    for name, kind in (('STATUS', p.STATUS), ('IDENTITY', p.IDENTITY)):
+        assert re.search(rf'{name} payload \({p.PAYLOAD_SIZE[kind]} bytes\)', doc)
     for name, kind in p.TYPE_NAMES.items():
-        row = re.search(rf"^0x{name:02X}\s+{kind}\s+(\d+)\s", doc, re.M)
+        row = re.search(rf'^0x{name:02X}\s+{kind}\s+(\d+)\s', doc, re.M)
         assert row and int(row.group(1)) == p.PAYLOAD_SIZE[name], kind
-    assert f"protocol version {p.PROTOCOL_VERSION}" in doc and "8N1" in doc and "within 5 ms" in doc
+    assert (
+        f'protocol version {p.PROTOCOL_VERSION}' in doc and '8N1' in doc and 'within 5 ms' in doc
+    )
 
 
 def test_identity_round_trip_and_refusals():
-    ident = p.Identity(9, p.PROTOCOL_VERSION, 4096, 2.5, 50.0, "acme RS-2 SN00417")
+    ident = p.Identity(9, p.PROTOCOL_VERSION, 4096, 2.5, 50.0, 'acme RS-2 SN00417')
     back = p.decode_identity(p.decode_frame(p.encode_identity(ident)))
     assert back == ident
-    with pytest.raises(p.ProtocolError, match="printable ASCII"):
-        p.encode_identity(p.Identity(0, 2, 1, 1.0, 1.0, "x" * 33))
-    with pytest.raises(p.ProtocolError, match="must be > 0"):
-        p.encode_identity(p.Identity(0, 2, 1, 0.0, 1.0, "ok"))
+    with pytest.raises(p.ProtocolError, match='printable ASCII'):
+        p.encode_identity(p.Identity(0, 2, 1, 1.0, 1.0, 'x' * 33))
+    with pytest.raises(p.ProtocolError, match='must be > 0'):
+        p.encode_identity(p.Identity(0, 2, 1, 0.0, 1.0, 'ok'))
     raw = p.decode_frame(p.encode_identity(ident))
-    bad = p.Frame(p.IDENTITY, 9, raw.payload[:24] + b"\xff" + raw.payload[25:])
-    with pytest.raises(p.ProtocolError, match="not ASCII"):
+    bad = p.Frame(p.IDENTITY, 9, raw.payload[:24] + b'\xff' + raw.payload[25:])
+    with pytest.raises(p.ProtocolError, match='not ASCII'):
         p.decode_identity(bad)
 
 
 def test_device_answers_identify_with_its_identity():
-    dev = Device(VMAX, AMAX, counts_per_turn=1000, device_id="emulated unit 7")
+    dev = Device(VMAX, AMAX, counts_per_turn=1000, device_id='emulated unit 7')
     ident = p.decode_identity(p.decode_frame(dev.handle(p.encode_identify(5), 0.0)))
-    assert (ident.seq, ident.protocol_version, ident.counts_per_turn, ident.device_id) == \
-        (5, p.PROTOCOL_VERSION, 1000, "emulated unit 7")
+    assert (ident.seq, ident.protocol_version, ident.counts_per_turn, ident.device_id) == (
+        5,
+        p.PROTOCOL_VERSION,
+        1000,
+        'emulated unit 7',
+    )
     assert ident.max_velocity == VMAX and ident.max_acceleration == AMAX
     assert not dev.enabled and not dev.configured  # nothing else changes
 
@@ -428,19 +477,19 @@ def test_device_answers_identify_with_its_identity():
 def test_host_link_takes_no_implausible_status_and_counts_it_missing():
     dev = Device()
     link = HostLink(reply_timeout=0.05)
-    req = link.request(p.READ_STATUS, b"", 0.0)
+    req = link.request(p.READ_STATUS, b'', 0.0)
     good = dev.status(seq=req[4], request=p.READ_STATUS)
     for bad in (math.nan, math.inf, 1e300):
-        st = p.Status(**{**good.__dict__, "position1": bad})
+        st = p.Status(**{**good.__dict__, 'position1': bad})
         assert link.receive(p.encode_status(st), 0.0) == []
-        req = link.request(p.READ_STATUS, b"", 0.0)
+        req = link.request(p.READ_STATUS, b'', 0.0)
         good = dev.status(seq=req[4], request=p.READ_STATUS)
-    assert link.invalid == 3 and link.consecutive_missing == 3 and "position1" in link.last_invalid
+    assert link.invalid == 3 and link.consecutive_missing == 3 and 'position1' in link.last_invalid
     assert link.receive(p.encode_status(good), 0.0) == [good]
     assert link.consecutive_missing == 0
     # An IDENTITY answers an IDENTIFY only; a STATUS may answer one (protocol 1 devices).
-    ping = link.request(p.PING, b"", 0.0)
+    ping = link.request(p.PING, b'', 0.0)
     assert link.receive(dev.handle(p.encode_identify(ping[4]), 0.0), 0.0) == []
-    ident = link.request(p.IDENTIFY, b"", 0.0)
+    ident = link.request(p.IDENTIFY, b'', 0.0)
     old = p.encode_status(dev.status(seq=ident[4], request=p.IDENTIFY, error=p.ERR_UNKNOWN_TYPE))
     assert [r.error for r in link.receive(old, 0.0)] == [p.ERR_UNKNOWN_TYPE]

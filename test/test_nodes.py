@@ -8,14 +8,13 @@ import pytest
 import rclpy
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.parameter import Parameter
-from sensor_msgs.msg import Image, JointState
-
 from risley_core.config.specs import ParameterError
 from risley_msgs.msg import PrismCommand, TrackerObservation
 from risley_ros.images import image_to_numpy, numpy_to_image
 from risley_ros.topics import joint_state
 from risley_sim_node.sim_node import SimNode
 from risley_tracker_node.tracker_node import TrackerNode
+from sensor_msgs.msg import Image, JointState
 
 
 @pytest.fixture
@@ -42,26 +41,28 @@ def make(context, cls, **overrides):
 
 def test_tracker_skips_bad_images_and_rejects_nan_joint_states(context, system):
     tracker = make(context, TrackerNode)
-    helper = rclpy.create_node("helper", context=context)
+    helper = rclpy.create_node('helper', context=context)
     executor = SingleThreadedExecutor(context=context)
     for n in (tracker, helper):
         executor.add_node(n)
     try:
-        images = helper.create_publisher(Image, "/camera/image_raw", 2)
-        joints = helper.create_publisher(JointState, "/prisms/joint_states", 10)
-        spin_until(executor, lambda: min(images.get_subscription_count(),
-                                         joints.get_subscription_count()) > 0)
+        images = helper.create_publisher(Image, '/camera/image_raw', 2)
+        joints = helper.create_publisher(JointState, '/prisms/joint_states', 10)
+        spin_until(
+            executor,
+            lambda: min(images.get_subscription_count(), joints.get_subscription_count()) > 0,
+        )
         now = tracker.get_clock().now()
         # NaN in a joint state: logged and skipped, never stored.
         joints.publish(joint_state(now.to_msg(), [math.nan, 0.0], [0.0, 0.0]))
         spin_until(executor, lambda: False, timeout=0.3)
         assert tracker.angles.at(now.nanoseconds * 1e-9) is None
         # Wrong size, then wrong encoding: each skipped with a warning.
-        small = numpy_to_image(np.zeros((10, 10), np.uint8), "mono8", now.to_msg())
+        small = numpy_to_image(np.zeros((10, 10), np.uint8), 'mono8', now.to_msg())
         images.publish(small)
         assert spin_until(executor, lambda: tracker.skipped >= 1)
-        odd = numpy_to_image(np.zeros((1024, 1360), np.uint8), "mono8", now.to_msg())
-        odd.encoding = "yuv422"
+        odd = numpy_to_image(np.zeros((1024, 1360), np.uint8), 'mono8', now.to_msg())
+        odd.encoding = 'yuv422'
         images.publish(odd)
         assert spin_until(executor, lambda: tracker.skipped >= 2)
         assert tracker.frames == 0
@@ -74,19 +75,27 @@ def test_tracker_skips_bad_images_and_rejects_nan_joint_states(context, system):
 
 def test_sim_and_tracker_in_one_process_close_the_loop(context, system, solver):
     s = solver.solve((0.1, 0.03, system.target_plane_z))
-    sim = make(context, SimNode, **{"target.mode": "static", "target.waypoints": [0.11, 0.04],
-                                     "motor.initial_angles_deg": [math.degrees(s.theta1),
-                                                                  math.degrees(s.theta2)]})
-    tracker = make(context, TrackerNode, **{"tracker.mode": "one_shot"})
-    helper = rclpy.create_node("helper", context=context)
+    sim = make(
+        context,
+        SimNode,
+        **{
+            'target.mode': 'static',
+            'target.waypoints': [0.11, 0.04],
+            'motor.initial_angles_deg': [math.degrees(s.theta1), math.degrees(s.theta2)],
+        },
+    )
+    tracker = make(context, TrackerNode, **{'tracker.mode': 'one_shot'})
+    helper = rclpy.create_node('helper', context=context)
     seen = []
-    helper.create_subscription(TrackerObservation, "/tracker/observation", seen.append, 10)
+    helper.create_subscription(TrackerObservation, '/tracker/observation', seen.append, 10)
     executor = SingleThreadedExecutor(context=context)
     for n in (sim, tracker, helper):
         executor.add_node(n)
     try:
-        assert spin_until(executor, lambda: any(o.status_text.startswith("holding") for o in seen), 15.0)
-        held = [o for o in seen if o.status_text.startswith("holding")]
+        assert spin_until(
+            executor, lambda: any(o.status_text.startswith('holding') for o in seen), 15.0
+        )
+        held = [o for o in seen if o.status_text.startswith('holding')]
         assert held[-1].error < 0.5  # one adjustment, perfect model
     finally:
         tracker.close()
@@ -97,17 +106,17 @@ def test_sim_and_tracker_in_one_process_close_the_loop(context, system, solver):
 
 def test_sim_rejects_a_nan_command(context):
     sim = make(context, SimNode)
-    helper = rclpy.create_node("helper", context=context)
+    helper = rclpy.create_node('helper', context=context)
     executor = SingleThreadedExecutor(context=context)
     for n in (sim, helper):
         executor.add_node(n)
     try:
-        pub = helper.create_publisher(PrismCommand, "/prisms/command", 1)
+        pub = helper.create_publisher(PrismCommand, '/prisms/command', 1)
         spin_until(executor, lambda: pub.get_subscription_count() > 0)
         cmd = PrismCommand()
         cmd.prism1_angle = math.nan
         pub.publish(cmd)
-        assert spin_until(executor, lambda: sim.rejected.counts.get("rejected_command") == 1)
+        assert spin_until(executor, lambda: sim.rejected.counts.get('rejected_command') == 1)
         assert sim.commands.accepted == 0 and sim.commands.references(sim.now()) is None
         cmd.prism1_angle = 0.5  # unstamped: valid from its arrival
         pub.publish(cmd)
@@ -120,16 +129,16 @@ def test_sim_rejects_a_nan_command(context):
 
 
 def test_bad_override_raises_parameter_error_naming_the_range(context):
-    with pytest.raises(ParameterError, match=r"sim.motor_rate.*\[10, 5000\] Hz"):
-        make(context, SimNode, **{"sim.motor_rate": 1.0})
+    with pytest.raises(ParameterError, match=r'sim.motor_rate.*\[10, 5000\] Hz'):
+        make(context, SimNode, **{'sim.motor_rate': 1.0})
 
 
 def test_image_conversion_round_trip_honours_step():
     a = (np.arange(12 * 7 * 3) % 251).astype(np.uint8).reshape(7, 12, 3)
-    msg = numpy_to_image(a, "rgb8")
+    msg = numpy_to_image(a, 'rgb8')
     assert np.array_equal(image_to_numpy(msg), a)
-    padded = Image(height=7, width=12, encoding="rgb8", step=40)
+    padded = Image(height=7, width=12, encoding='rgb8', step=40)
     padded.data = np.pad(a.reshape(7, 36), ((0, 0), (0, 4))).tobytes()
     assert np.array_equal(image_to_numpy(padded), a)
-    wide = numpy_to_image(np.arange(20, dtype=np.uint16).reshape(4, 5) * 1000, "mono16")
+    wide = numpy_to_image(np.arange(20, dtype=np.uint16).reshape(4, 5) * 1000, 'mono16')
     assert image_to_numpy(wide)[3, 4] == 19000

@@ -4,12 +4,16 @@ import math
 
 import numpy as np
 import pytest
-
 from risley_core.apps.ranging_study import pair_for_target
-from risley_core.control.ranging import RangeAccumulator, RangingError, distance_jacobian, triangulate
+from risley_core.control.ranging import (
+    distance_jacobian,
+    RangeAccumulator,
+    RangingError,
+    triangulate,
+)
 from risley_core.control.targets import TargetPath
 from risley_core.control.tracking import Tracker, TrackerSettings
-from risley_core.optics.geometry import System, perturbed
+from risley_core.optics.geometry import perturbed, System
 from risley_core.optics.solve import Solver
 from risley_core.optics.trace import project
 from risley_core.simulation.loop import LoopSettings, simulate
@@ -83,11 +87,11 @@ def test_bad_input_is_a_clear_error(system):
     point = (0.1, 0.05, d1 + 1.0)
     a, _ = both_sets(system, point)
     one = observations(system, point, [a])
-    with pytest.raises(RangingError, match="at least two"):
+    with pytest.raises(RangingError, match='at least two'):
         triangulate(system, one)
-    with pytest.raises(RangingError, match="parallel"):
+    with pytest.raises(RangingError, match='parallel'):
         triangulate(system, one + one)  # the same ray twice
-    with pytest.raises(RangingError, match="finite"):
+    with pytest.raises(RangingError, match='finite'):
         triangulate(system, [(math.nan, 1.0, 0.0, 0.0), one[0]])
 
 
@@ -108,17 +112,25 @@ def test_accumulator_agrees_with_triangulation_and_pools_targets(system):
     assert acc.sigma == pytest.approx(info**-0.5, rel=0.02)
 
 
-@pytest.mark.parametrize("mode", ["one_shot", "continuous"])
+@pytest.mark.parametrize('mode', ['one_shot', 'continuous'])
 def test_tracker_in_ranging_mode_finds_the_true_distance(system, mode):
-    """Configured D2 = 1 m, true 2 m: render + detect in the loop, the tracker switches
-    solution sets once and converges to the true D2 within its stated uncertainty."""
+    """
+    Configure D2 = 1 m, true 2 m: render + detect in the loop, the tracker switches
+    solution sets once and converges to the true D2 within its stated uncertainty.
+    """
     true = perturbed(system, target_distance=1.0)
     target = (0.2, 0.1)
-    path = TargetPath("static", (target,), dwell=3.0, loop=False)
+    path = TargetPath('static', (target,), dwell=3.0, loop=False)
     s = Solver(true.prisms).solve((*target, true.target_plane_z))
     tracker = Tracker(system, settings=TrackerSettings(mode=mode, ranging=True))
-    records = simulate(system, true, path, LoopSettings(duration=2.5, start_angles=(s.theta1, s.theta2)),
-                       tracker.settings, tracker=tracker)
+    records = simulate(
+        system,
+        true,
+        path,
+        LoopSettings(duration=2.5, start_angles=(s.theta1, s.theta2)),
+        tracker.settings,
+        tracker=tracker,
+    )
     est, sigma = tracker.ranger.distance, tracker.ranger.sigma
     assert abs(tracker.distance - est) < sigma  # the tracker uses the (committed) estimate
     assert sigma < 0.05  # from the prior's 1 m to centimetres
@@ -126,30 +138,45 @@ def test_tracker_in_ranging_mode_finds_the_true_distance(system, mode):
     assert abs(est - 2.0) < 3 * sigma + 0.01
     assert records[-1].error_px < 0.5
     # Without ranging the one-shot adjustment misses by many pixels at the wrong D2.
-    if mode == "one_shot":
+    if mode == 'one_shot':
         s2 = Solver(true.prisms).solve((0.15, -0.12, true.target_plane_z))
-        wrong = simulate(system, true, TargetPath("static", ((0.15, -0.12), target), dwell=1.5, loop=False),
-                         LoopSettings(duration=2.99, start_angles=(s2.theta1, s2.theta2)),
-                         TrackerSettings(mode="one_shot"))
+        wrong = simulate(
+            system,
+            true,
+            TargetPath('static', ((0.15, -0.12), target), dwell=1.5, loop=False),
+            LoopSettings(duration=2.99, start_angles=(s2.theta1, s2.theta2)),
+            TrackerSettings(mode='one_shot'),
+        )
         assert wrong[-1].error_px > 3.0
 
 
 def test_continuous_ranging_keeps_its_estimate_when_a_static_target_starts_moving(system):
-    """At 5 m (configured 1 m) the target rests, then accelerates away.  The frames
-    from the other solution set are taken only if the marker stayed on its pixel, so a
-    target that starts moving during a switch does not pass for parallax (it used to
-    pull the estimate to 3.1 m)."""
+    """
+    At 5 m (configured 1 m) the target rests, then accelerates away.
+
+    The frames from the other solution set are taken only if the marker stayed on its pixel, so a
+    target that starts moving during a switch does not pass for parallax (it used to pull the
+    estimate to 3.1 m).
+    """
     from risley_core.apps.ranging_study import _HoldThenPath
     from risley_core.control.targets import paper_dynamic_path
 
     true = perturbed(system, target_distance=4.0)
     points = tuple((5 * x, 5 * y) for x, y in paper_dynamic_path())
-    path = _HoldThenPath(TargetPath("waypoints", points, speed=0.25, acceleration=2.5, loop=False), hold=3.0)
+    path = _HoldThenPath(
+        TargetPath('waypoints', points, speed=0.25, acceleration=2.5, loop=False), hold=3.0
+    )
     x, y, _ = path.at(0.0)
     s = Solver(true.prisms).solve((x, y, true.target_plane_z))
     tracker = Tracker(system, settings=TrackerSettings(ranging=True))
-    records = simulate(system, true, path, LoopSettings(duration=4.5, start_angles=(s.theta1, s.theta2)),
-                       tracker.settings, tracker=tracker)
+    records = simulate(
+        system,
+        true,
+        path,
+        LoopSettings(duration=4.5, start_angles=(s.theta1, s.theta2)),
+        tracker.settings,
+        tracker=tracker,
+    )
     est, sigma = tracker.ranger.distance, tracker.ranger.sigma
     assert sigma < 0.15
     assert abs(est - 5.0) < 3 * sigma + 0.05, (est, sigma)

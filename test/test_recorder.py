@@ -1,4 +1,5 @@
-"""`risley record` and BagRecorder: rosbag2 MCAP bags written with rosbags, read back.
+"""
+`risley record` and BagRecorder: rosbag2 MCAP bags written with rosbags, read back.
 
 The bag is checked three ways: read back with rosbags (counts, order, field values),
 its metadata.yaml (rosbag2 version 9, storage mcap, type hashes equal to the ones the
@@ -7,118 +8,128 @@ publishers announce in the graph), and the MCAP file itself walked record by rec
 is what a reader that stops at a truncated file would trip over.
 """
 
+from collections import Counter
 import os
 import shutil
 import signal
 import struct
 import subprocess
 import time
-from collections import Counter
 
+from conftest import CONFIG, ROOT
 import cv2
 import numpy as np
 import pytest
 import yaml
 
-from conftest import CONFIG, ROOT
-
-rclpy = pytest.importorskip("rclpy")
+rclpy = pytest.importorskip('rclpy')
 from rclpy.context import Context  # noqa: E402
 from rclpy.executors import SingleThreadedExecutor  # noqa: E402
 from rclpy.parameter import Parameter  # noqa: E402
 from rclpy.qos import QoSProfile  # noqa: E402
+from risley_camera_node.camera_node import CameraNode  # noqa: E402
+from risley_msgs.msg import PrismCommand, TrackerObservation  # noqa: E402
+from risley_tools.recorder import BagRecorder, make_typestore, read_bag, RecorderError  # noqa: E402
 from sensor_msgs.msg import JointState  # noqa: E402
 from std_msgs.msg import String  # noqa: E402
 
-from risley_camera_node.camera_node import CameraNode  # noqa: E402
-from risley_msgs.msg import PrismCommand, TrackerObservation  # noqa: E402
-from risley_tools.recorder import BagRecorder, RecorderError, make_typestore, read_bag  # noqa: E402
-
 N = 20
-PREFIX = f"/rec_test_{os.getpid()}"
-TOPICS = {"string": f"{PREFIX}/chatter", "joints": f"{PREFIX}/joint_states",
-          "command": f"{PREFIX}/prism_command", "observation": f"{PREFIX}/observation"}
-TYPES = {"string": "std_msgs/msg/String", "joints": "sensor_msgs/msg/JointState",
-         "command": "risley_msgs/msg/PrismCommand", "observation": "risley_msgs/msg/TrackerObservation"}
-MAGIC = b"\x89MCAP0\r\n"
+PREFIX = f'/rec_test_{os.getpid()}'
+TOPICS = {
+    'string': f'{PREFIX}/chatter',
+    'joints': f'{PREFIX}/joint_states',
+    'command': f'{PREFIX}/prism_command',
+    'observation': f'{PREFIX}/observation',
+}
+TYPES = {
+    'string': 'std_msgs/msg/String',
+    'joints': 'sensor_msgs/msg/JointState',
+    'command': 'risley_msgs/msg/PrismCommand',
+    'observation': 'risley_msgs/msg/TrackerObservation',
+}
+MAGIC = b'\x89MCAP0\r\n'
 
 
 def _risley():
-    exe = shutil.which("risley") or str(ROOT / "install" / "risley_core" / "bin" / "risley")
-    assert os.path.exists(exe), "the risley command is not installed; source env.sh"
+    exe = shutil.which('risley') or str(ROOT / 'install' / 'risley_core' / 'bin' / 'risley')
+    assert os.path.exists(exe), 'the risley command is not installed; source env.sh'
     return exe
 
 
 # --- an independent walk through the MCAP file -----------------------------------------
 def _string(buf, pos):
-    (n,) = struct.unpack_from("<I", buf, pos)
-    return buf[pos + 4:pos + 4 + n].decode(), pos + 4 + n
+    (n,) = struct.unpack_from('<I', buf, pos)
+    return buf[pos + 4 : pos + 4 + n].decode(), pos + 4 + n
 
 
 def _records(buf, pos=0, end=None):
     end = len(buf) if end is None else end
     while pos < end:
         op = buf[pos]
-        (length,) = struct.unpack_from("<Q", buf, pos + 1)
-        assert pos + 9 + length <= end, "record runs past the end of the file"
-        yield op, buf[pos + 9:pos + 9 + length]
+        (length,) = struct.unpack_from('<Q', buf, pos + 1)
+        assert pos + 9 + length <= end, 'record runs past the end of the file'
+        yield op, buf[pos + 9 : pos + 9 + length]
         pos += 9 + length
 
 
 def walk_mcap(path):
-    """Top-level opcodes, schemas {id: (name, encoding)}, channels {id: (topic, encoding)},
-    messages per topic counted inside the chunks, and the footer's summary start."""
+    """
+    Top-level opcodes, schemas {id: (name, encoding)}, channels {id: (topic, encoding)},
+    messages per topic counted inside the chunks, and the footer's summary start.
+    """
     data = path.read_bytes()
-    assert data[:8] == MAGIC and data[-8:] == MAGIC, "MCAP magic missing at the start or end"
+    assert data[:8] == MAGIC and data[-8:] == MAGIC, 'MCAP magic missing at the start or end'
     ops, schemas, channels, per_channel = [], {}, {}, Counter()
     summary_start = None
     for op, body in _records(data, 8, len(data) - 8):
         ops.append(op)
         if op == 0x03:  # Schema
-            (sid,) = struct.unpack_from("<H", body)
+            (sid,) = struct.unpack_from('<H', body)
             name, p = _string(body, 2)
             schemas[sid] = (name, _string(body, p)[0])
         elif op == 0x04:  # Channel
-            cid, _sid = struct.unpack_from("<HH", body)
+            cid, _sid = struct.unpack_from('<HH', body)
             topic, p = _string(body, 4)
             channels[cid] = (topic, _string(body, p)[0])
         elif op == 0x06:  # Chunk
             compression, p = _string(body, 28)
-            assert compression == "", "chunks are expected uncompressed"
-            (size,) = struct.unpack_from("<Q", body, p)
-            inner = body[p + 8:p + 8 + size]
+            assert compression == '', 'chunks are expected uncompressed'
+            (size,) = struct.unpack_from('<Q', body, p)
+            inner = body[p + 8 : p + 8 + size]
             for iop, ibody in _records(inner):
                 if iop == 0x03:
-                    (sid,) = struct.unpack_from("<H", ibody)
+                    (sid,) = struct.unpack_from('<H', ibody)
                     name, q = _string(ibody, 2)
                     schemas[sid] = (name, _string(ibody, q)[0])
                 elif iop == 0x04:
-                    cid, _sid = struct.unpack_from("<HH", ibody)
+                    cid, _sid = struct.unpack_from('<HH', ibody)
                     topic, q = _string(ibody, 4)
                     channels[cid] = (topic, _string(ibody, q)[0])
                 elif iop == 0x05:
-                    per_channel[struct.unpack_from("<H", ibody)[0]] += 1
+                    per_channel[struct.unpack_from('<H', ibody)[0]] += 1
         elif op == 0x02:  # Footer
-            summary_start = struct.unpack_from("<Q", body)[0]
+            summary_start = struct.unpack_from('<Q', body)[0]
     messages = Counter({channels[cid][0]: n for cid, n in per_channel.items()})
     return ops, schemas, channels, messages, summary_start
 
 
 def check_bag(path, expected_counts):
     """metadata.yaml and the MCAP file agree with `expected_counts` {topic: n}; return metadata."""
-    meta = yaml.safe_load((path / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
-    assert meta["storage_identifier"] == "mcap" and meta["version"] == 9
-    files = meta["relative_file_paths"]
-    assert files == [f"{path.name}.mcap"] and (path / files[0]).is_file()
-    counts = {t["topic_metadata"]["name"]: t["message_count"] for t in meta["topics_with_message_count"]}
+    meta = yaml.safe_load((path / 'metadata.yaml').read_text())['rosbag2_bagfile_information']
+    assert meta['storage_identifier'] == 'mcap' and meta['version'] == 9
+    files = meta['relative_file_paths']
+    assert files == [f'{path.name}.mcap'] and (path / files[0]).is_file()
+    counts = {
+        t['topic_metadata']['name']: t['message_count'] for t in meta['topics_with_message_count']
+    }
     for topic, n in expected_counts.items():
         assert counts.get(topic) == n, (topic, counts)
-    assert meta["message_count"] == sum(counts.values())
+    assert meta['message_count'] == sum(counts.values())
     ops, schemas, channels, messages, summary_start = walk_mcap(path / files[0])
     assert ops[0] == 0x01 and ops[-1] == 0x02 and 0x0F in ops  # header ... data end ... footer
     assert summary_start > 0  # summary (statistics, indexes) present: the bag was closed
-    assert {enc for _, enc in schemas.values()} <= {"ros2msg"}
-    assert {enc for _, enc in channels.values()} <= {"cdr"}
+    assert {enc for _, enc in schemas.values()} <= {'ros2msg'}
+    assert {enc for _, enc in channels.values()} <= {'cdr'}
     for topic, n in counts.items():
         assert messages[topic] == n, (topic, messages)
     return meta
@@ -137,22 +148,36 @@ class Talker:
     """Publishers of the four test topics on a node of `context`."""
 
     def __init__(self, context):
-        self.node = rclpy.create_node("recorder_test_talker", context=context)
+        self.node = rclpy.create_node('recorder_test_talker', context=context)
         qos = QoSProfile(depth=100)
-        self.pubs = {key: self.node.create_publisher(cls, TOPICS[key], qos) for key, cls in (
-            ("string", String), ("joints", JointState), ("command", PrismCommand),
-            ("observation", TrackerObservation))}
+        self.pubs = {
+            key: self.node.create_publisher(cls, TOPICS[key], qos)
+            for key, cls in (
+                ('string', String),
+                ('joints', JointState),
+                ('command', PrismCommand),
+                ('observation', TrackerObservation),
+            )
+        }
 
-    def matched(self, keys=("string", "joints", "command")):
+    def matched(self, keys=('string', 'joints', 'command')):
         return all(self.pubs[k].get_subscription_count() > 0 for k in keys)
 
     def publish(self, i, text=None):
-        self.pubs["string"].publish(String(data=text or f"message {i}"))
-        joints = JointState(name=["prism1", "prism2"], position=[0.1 * i, -0.2 * i], velocity=[1.0, 2.0])
-        joints.header.stamp.sec, joints.header.frame_id = 1000 + i, "prisms"
-        self.pubs["joints"].publish(joints)
-        self.pubs["command"].publish(PrismCommand(prism1_angle=0.5 * i, prism2_angle=7.0 + i,
-                                                  prism1_velocity=-1.0, prism2_velocity=float(i)))
+        self.pubs['string'].publish(String(data=text or f'message {i}'))
+        joints = JointState(
+            name=['prism1', 'prism2'], position=[0.1 * i, -0.2 * i], velocity=[1.0, 2.0]
+        )
+        joints.header.stamp.sec, joints.header.frame_id = 1000 + i, 'prisms'
+        self.pubs['joints'].publish(joints)
+        self.pubs['command'].publish(
+            PrismCommand(
+                prism1_angle=0.5 * i,
+                prism2_angle=7.0 + i,
+                prism1_velocity=-1.0,
+                prism2_velocity=float(i),
+            )
+        )
 
 
 def _spin_until(executor, predicate, timeout):
@@ -164,25 +189,27 @@ def _spin_until(executor, predicate, timeout):
 
 def _check_values(bag, n, numbered_only=False):
     """The String, JointState and PrismCommand messages 0..n-1 are in the bag, in order."""
-    by_topic = {key: [] for key in ("string", "joints", "command")}
+    by_topic = {key: [] for key in ('string', 'joints', 'command')}
     stamps = []
     names = {v: k for k, v in TOPICS.items()}
     for topic, stamp, msg in read_bag(bag, [TOPICS[k] for k in by_topic]):
         by_topic[names[topic]].append(msg)
         stamps.append(stamp)
     assert stamps == sorted(stamps)
-    strings = [m.data for m in by_topic["string"]]
+    strings = [m.data for m in by_topic['string']]
     if numbered_only:  # before the numbered ones: "warm-up" messages (values of message 0)
-        assert all(s == "warm-up" for s in strings[:-n])
+        assert all(s == 'warm-up' for s in strings[:-n])
         by_topic = {key: msgs[-n:] for key, msgs in by_topic.items()}
         strings = strings[-n:]
-    assert strings == [f"message {i}" for i in range(n)]
-    assert len(by_topic["joints"]) == len(by_topic["command"]) == n
-    for i, (joints, command) in enumerate(zip(by_topic["joints"], by_topic["command"], strict=True)):
-        assert list(joints.name) == ["prism1", "prism2"]
+    assert strings == [f'message {i}' for i in range(n)]
+    assert len(by_topic['joints']) == len(by_topic['command']) == n
+    for i, (joints, command) in enumerate(
+        zip(by_topic['joints'], by_topic['command'], strict=True)
+    ):
+        assert list(joints.name) == ['prism1', 'prism2']
         assert list(joints.position) == pytest.approx([0.1 * i, -0.2 * i], abs=1e-15)
         assert list(joints.velocity) == [1.0, 2.0] and len(joints.effort) == 0
-        assert (joints.header.stamp.sec, joints.header.frame_id) == (1000 + i, "prisms")
+        assert (joints.header.stamp.sec, joints.header.frame_id) == (1000 + i, 'prisms')
         assert (command.prism1_angle, command.prism2_angle) == (0.5 * i, 7.0 + i)
         assert (command.prism1_velocity, command.prism2_velocity) == (-1.0, float(i))
 
@@ -190,28 +217,41 @@ def _check_values(bag, n, numbered_only=False):
 # --- in process -------------------------------------------------------------------------
 def test_bag_recorder_in_process_records_all_messages_in_order(context, tmp_path):
     talker = Talker(context)
-    recorder_node = rclpy.create_node("recorder_test_recorder", context=context)
+    recorder_node = rclpy.create_node('recorder_test_recorder', context=context)
     executor = SingleThreadedExecutor(context=context)
     executor.add_node(talker.node)
     executor.add_node(recorder_node)
-    bag = tmp_path / "inproc"
+    bag = tmp_path / 'inproc'
     before = time.time_ns()
     recorder = BagRecorder(recorder_node, bag, list(TOPICS.values()), depth=100)
     try:
-        assert _spin_until(executor, lambda: not recorder.missing and talker.matched(TOPICS), 10.0), \
-            f"not subscribed: {recorder.missing}"
+        assert _spin_until(
+            executor, lambda: not recorder.missing and talker.matched(TOPICS), 10.0
+        ), f'not subscribed: {recorder.missing}'
         assert recorder.types == {TOPICS[k]: TYPES[k] for k in TOPICS}
-        graph_hashes = {t: str(recorder_node.get_publishers_info_by_topic(t)[0].topic_type_hash)
-                        for t in TOPICS.values()}
+        graph_hashes = {
+            t: str(recorder_node.get_publishers_info_by_topic(t)[0].topic_type_hash)
+            for t in TOPICS.values()
+        }
         for i in range(N):
             talker.publish(i)
             executor.spin_once(timeout_sec=0.0)
-        observation = TrackerObservation(detected=True, u=700.25, v=-3.5,
-                                         status=TrackerObservation.STATUS_LOST,
-                                         status_text="lost it", solver_iterations=7)
+        observation = TrackerObservation(
+            detected=True,
+            u=700.25,
+            v=-3.5,
+            status=TrackerObservation.STATUS_LOST,
+            status_text='lost it',
+            solver_iterations=7,
+        )
         observation.target_point.x = 0.125
-        talker.pubs["observation"].publish(observation)
-        expected = {TOPICS["string"]: N, TOPICS["joints"]: N, TOPICS["command"]: N, TOPICS["observation"]: 1}
+        talker.pubs['observation'].publish(observation)
+        expected = {
+            TOPICS['string']: N,
+            TOPICS['joints']: N,
+            TOPICS['command']: N,
+            TOPICS['observation']: 1,
+        }
         assert _spin_until(executor, lambda: recorder.counts == expected, 10.0), recorder.counts
     finally:
         recorder.close()
@@ -221,40 +261,57 @@ def test_bag_recorder_in_process_records_all_messages_in_order(context, tmp_path
         talker.node.destroy_node()
     after = time.time_ns()
     meta = check_bag(bag, expected)
-    hashes = {t["topic_metadata"]["name"]: t["topic_metadata"]["type_description_hash"]
-              for t in meta["topics_with_message_count"]}
+    hashes = {
+        t['topic_metadata']['name']: t['topic_metadata']['type_description_hash']
+        for t in meta['topics_with_message_count']
+    }
     assert hashes == graph_hashes  # the definitions found here are the publishers' types
-    qos = meta["topics_with_message_count"][0]["topic_metadata"]["offered_qos_profiles"]
-    assert qos and qos[0]["reliability"] == "reliable"
+    qos = meta['topics_with_message_count'][0]['topic_metadata']['offered_qos_profiles']
+    assert qos and qos[0]['reliability'] == 'reliable'
     _check_values(bag, N)
     stamps = [stamp for _, stamp, _ in read_bag(bag)]
     assert before <= min(stamps) <= max(stamps) <= after  # receive times
-    ((topic, _, obs),) = list(read_bag(bag, [TOPICS["observation"]]))
-    assert (obs.detected, obs.u, obs.v, obs.status, obs.status_text, obs.solver_iterations) == \
-        (True, 700.25, -3.5, 3, "lost it", 7)
+    ((topic, _, obs),) = list(read_bag(bag, [TOPICS['observation']]))
+    assert (obs.detected, obs.u, obs.v, obs.status, obs.status_text, obs.solver_iterations) == (
+        True,
+        700.25,
+        -3.5,
+        3,
+        'lost it',
+        7,
+    )
     assert obs.target_point.x == 0.125
-    assert list(read_bag(bag, ["/not/in/the/bag"])) == []
+    assert list(read_bag(bag, ['/not/in/the/bag'])) == []
 
 
 def test_camera_images_recorded_and_read_back(tmp_path):
-    frames = [np.random.default_rng(i).integers(0, 256, (48, 64), dtype=np.uint8) for i in range(3)]
+    frames = [
+        np.random.default_rng(i).integers(0, 256, (48, 64), dtype=np.uint8) for i in range(3)
+    ]
     for i, frame in enumerate(frames):
-        cv2.imwrite(str(tmp_path / f"f{i}.png"), frame)
+        cv2.imwrite(str(tmp_path / f'f{i}.png'), frame)
     ctx = Context()
-    rclpy.init(context=ctx, args=["--ros-args", "--params-file", str(CONFIG)])
+    rclpy.init(context=ctx, args=['--ros-args', '--params-file', str(CONFIG)])
     executor = SingleThreadedExecutor(context=ctx)
-    node = rclpy.create_node("recorder_test_camera_recorder", context=ctx)
-    camera = CameraNode(context=ctx, parameter_overrides=[
-        Parameter("camera.source", value=str(tmp_path)), Parameter("camera.loop", value=True),
-        Parameter("camera.width", value=64), Parameter("camera.height", value=48),
-        Parameter("camera.principal_point", value=[31.5, 23.5])])
+    node = rclpy.create_node('recorder_test_camera_recorder', context=ctx)
+    camera = CameraNode(
+        context=ctx,
+        parameter_overrides=[
+            Parameter('camera.source', value=str(tmp_path)),
+            Parameter('camera.loop', value=True),
+            Parameter('camera.width', value=64),
+            Parameter('camera.height', value=48),
+            Parameter('camera.principal_point', value=[31.5, 23.5]),
+        ],
+    )
     executor.add_node(camera)
     executor.add_node(node)
-    bag = tmp_path / "camera_bag"
-    recorder = BagRecorder(node, bag, ["/camera/image_raw", "/camera/camera_info"])
+    bag = tmp_path / 'camera_bag'
+    recorder = BagRecorder(node, bag, ['/camera/image_raw', '/camera/camera_info'])
     try:
-        assert _spin_until(executor, lambda: min(recorder.counts.values(), default=0) >= 6, 10.0), \
-            recorder.counts
+        assert _spin_until(
+            executor, lambda: min(recorder.counts.values(), default=0) >= 6, 10.0
+        ), recorder.counts
     finally:
         recorder.close()
         executor.shutdown()
@@ -262,41 +319,56 @@ def test_camera_images_recorded_and_read_back(tmp_path):
         node.destroy_node()
         rclpy.try_shutdown(context=ctx)
     meta = check_bag(bag, dict(recorder.counts))
-    types = {t["topic_metadata"]["name"]: t["topic_metadata"]["type"]
-             for t in meta["topics_with_message_count"]}
-    assert types == {"/camera/image_raw": "sensor_msgs/msg/Image",
-                     "/camera/camera_info": "sensor_msgs/msg/CameraInfo"}
-    images = [m for _, _, m in read_bag(bag, ["/camera/image_raw"])]
-    assert len(images) == recorder.counts["/camera/image_raw"]
+    types = {
+        t['topic_metadata']['name']: t['topic_metadata']['type']
+        for t in meta['topics_with_message_count']
+    }
+    assert types == {
+        '/camera/image_raw': 'sensor_msgs/msg/Image',
+        '/camera/camera_info': 'sensor_msgs/msg/CameraInfo',
+    }
+    images = [m for _, _, m in read_bag(bag, ['/camera/image_raw'])]
+    assert len(images) == recorder.counts['/camera/image_raw']
     for msg in images:
-        assert (msg.width, msg.height, msg.encoding, msg.step) == (64, 48, "mono8", 64)
+        assert (msg.width, msg.height, msg.encoding, msg.step) == (64, 48, 'mono8', 64)
         pixels = np.asarray(msg.data).reshape(48, 64)
         assert sum(np.array_equal(pixels, f) for f in frames) == 1
-    (_, _, info), *_ = read_bag(bag, ["/camera/camera_info"])
-    assert info.k[0] == pytest.approx(0.016 / 6.45e-6) and info.distortion_model == "plumb_bob"
+    (_, _, info), *_ = read_bag(bag, ['/camera/camera_info'])
+    assert info.k[0] == pytest.approx(0.016 / 6.45e-6) and info.distortion_model == 'plumb_bob'
 
 
 def test_typestore_holds_the_risley_messages():
     store = make_typestore()
-    for name in ("risley_msgs/msg/PrismCommand", "risley_msgs/msg/TrackerObservation"):
+    for name in ('risley_msgs/msg/PrismCommand', 'risley_msgs/msg/TrackerObservation'):
         assert name in store.fielddefs
-    fields = [f for f, _ in store.fielddefs["risley_msgs/msg/PrismCommand"][1]]
-    assert fields == ["header", "prism1_angle", "prism2_angle", "prism1_velocity", "prism2_velocity"]
+    fields = [f for f, _ in store.fielddefs['risley_msgs/msg/PrismCommand'][1]]
+    assert fields == [
+        'header',
+        'prism1_angle',
+        'prism2_angle',
+        'prism1_velocity',
+        'prism2_velocity',
+    ]
 
 
 def test_bag_recorder_refuses_an_existing_directory(context, tmp_path):
-    node = rclpy.create_node("recorder_test_exists", context=context)
+    node = rclpy.create_node('recorder_test_exists', context=context)
     try:
-        with pytest.raises(RecorderError, match="exists"):
-            BagRecorder(node, tmp_path, ["/x"])
+        with pytest.raises(RecorderError, match='exists'):
+            BagRecorder(node, tmp_path, ['/x'])
     finally:
         node.destroy_node()
 
 
 # --- the risley record command ----------------------------------------------------------
 def _record(*args):
-    return subprocess.Popen([_risley(), "record", *args], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                            text=True, env=os.environ.copy())
+    return subprocess.Popen(
+        [_risley(), 'record', *args],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        env=os.environ.copy(),
+    )
 
 
 def _finish(proc, timeout=20.0):
@@ -305,7 +377,7 @@ def _finish(proc, timeout=20.0):
     except subprocess.TimeoutExpired:
         proc.kill()
         out, err = proc.communicate()
-        pytest.fail(f"risley record did not exit within {timeout} s:\n{out}{err}")
+        pytest.fail(f'risley record did not exit within {timeout} s:\n{out}{err}')
     return proc.returncode, out + err
 
 
@@ -323,16 +395,19 @@ def _warm_up(talker, proc, timeout=15.0):
     """Publish warm-up messages until the recorder process has subscribed to all topics."""
     deadline = time.monotonic() + timeout
     while not talker.matched() and time.monotonic() < deadline and proc.poll() is None:
-        talker.publish(0, text="warm-up")
+        talker.publish(0, text='warm-up')
         time.sleep(0.05)
-    assert talker.matched(), \
-        f"risley record never subscribed: {_finish(proc) if proc.poll() is not None else 'still running'}"
+    assert talker.matched(), (
+        f'risley record never subscribed: {_finish(proc) if proc.poll() is not None else "still running"}'
+    )
 
 
-@pytest.mark.parametrize("stop", [signal.SIGINT, signal.SIGTERM])
+@pytest.mark.parametrize('stop', [signal.SIGINT, signal.SIGTERM])
 def test_risley_record_stops_on_a_signal_and_closes_the_bag(talker, tmp_path, stop):
-    bag = tmp_path / "sig"
-    proc = _record("-o", str(bag), "--topics", TOPICS["string"], TOPICS["joints"], TOPICS["command"])
+    bag = tmp_path / 'sig'
+    proc = _record(
+        '-o', str(bag), '--topics', TOPICS['string'], TOPICS['joints'], TOPICS['command']
+    )
     try:
         _warm_up(talker, proc)
         for i in range(N):
@@ -346,21 +421,23 @@ def test_risley_record_stops_on_a_signal_and_closes_the_bag(talker, tmp_path, st
             proc.kill()
             proc.wait()
     assert code == 0, text
-    assert "Traceback" not in text
-    meta = yaml.safe_load((bag / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
-    counts = {t["topic_metadata"]["name"]: t["message_count"] for t in meta["topics_with_message_count"]}
+    assert 'Traceback' not in text
+    meta = yaml.safe_load((bag / 'metadata.yaml').read_text())['rosbag2_bagfile_information']
+    counts = {
+        t['topic_metadata']['name']: t['message_count'] for t in meta['topics_with_message_count']
+    }
     check_bag(bag, counts)
     _check_values(bag, N, numbered_only=True)
-    assert f"{bag}: {meta['message_count']} messages" in text
+    assert f'{bag}: {meta["message_count"]} messages' in text
 
 
 def test_risley_record_all_for_a_duration(talker, tmp_path):
-    bag = tmp_path / "all"
+    bag = tmp_path / 'all'
     start = time.monotonic()
-    proc = _record("-o", str(bag), "--all", "--duration", "3")
+    proc = _record('-o', str(bag), '--all', '--duration', '3')
     try:
         while proc.poll() is None and time.monotonic() - start < 20.0:
-            talker.publish(0, text="warm-up")
+            talker.publish(0, text='warm-up')
             time.sleep(0.05)
         code, text = _finish(proc)
     finally:
@@ -369,60 +446,67 @@ def test_risley_record_all_for_a_duration(talker, tmp_path):
             proc.wait()
     assert code == 0, text
     assert time.monotonic() - start < 15.0
-    meta = yaml.safe_load((bag / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
-    counts = {t["topic_metadata"]["name"]: t["message_count"] for t in meta["topics_with_message_count"]}
-    assert {TOPICS["string"], TOPICS["joints"], TOPICS["command"]} <= set(counts)
-    assert counts[TOPICS["string"]] > 5
-    assert not any("/_" in t for t in counts)  # hidden topics are left out
-    assert meta["duration"]["nanoseconds"] <= 3.0e9
+    meta = yaml.safe_load((bag / 'metadata.yaml').read_text())['rosbag2_bagfile_information']
+    counts = {
+        t['topic_metadata']['name']: t['message_count'] for t in meta['topics_with_message_count']
+    }
+    assert {TOPICS['string'], TOPICS['joints'], TOPICS['command']} <= set(counts)
+    assert counts[TOPICS['string']] > 5
+    assert not any('/_' in t for t in counts)  # hidden topics are left out
+    assert meta['duration']['nanoseconds'] <= 3.0e9
     check_bag(bag, counts)
-    assert {m.data for _, _, m in read_bag(bag, [TOPICS["string"]])} == {"warm-up"}
+    assert {m.data for _, _, m in read_bag(bag, [TOPICS['string']])} == {'warm-up'}
 
 
 def test_risley_record_names_a_topic_that_never_appears(tmp_path):
-    bag = tmp_path / "missing"
+    bag = tmp_path / 'missing'
     start = time.monotonic()
-    code, text = _finish(_record("-o", str(bag), "--topics", f"{PREFIX}/nobody", "--wait", "1"))
+    code, text = _finish(_record('-o', str(bag), '--topics', f'{PREFIX}/nobody', '--wait', '1'))
     assert code == 1, text
-    assert f"{PREFIX}/nobody" in text and "within 1 s" in text
+    assert f'{PREFIX}/nobody' in text and 'within 1 s' in text
     assert time.monotonic() - start < 10.0
     check_bag(bag, {})  # still a valid, empty bag
 
 
 def test_risley_record_refuses_an_existing_output(tmp_path):
-    code, text = _finish(_record("-o", str(tmp_path), "--all", "--duration", "1"))
-    assert code == 2 and "exists already" in text and str(tmp_path) in text, text
+    code, text = _finish(_record('-o', str(tmp_path), '--all', '--duration', '1'))
+    assert code == 2 and 'exists already' in text and str(tmp_path) in text, text
 
 
 def test_risley_record_needs_topics_or_all():
-    code, text = _finish(_record("-o", "/tmp/never_written_by_this_test"))
-    assert code == 2 and "--topics" in text and "--all" in text, text
-    assert not os.path.exists("/tmp/never_written_by_this_test")
+    code, text = _finish(_record('-o', '/tmp/never_written_by_this_test'))
+    assert code == 2 and '--topics' in text and '--all' in text, text
+    assert not os.path.exists('/tmp/never_written_by_this_test')
 
 
 def test_calibration_offline_from_a_recorded_bag(context, tmp_path):
-    """`risley calibrate --bag`: observations recorded as the tracker publishes them
+    """
+    `risley calibrate --bag`: observations recorded as the tracker publishes them
     (/tracker/observation, with /sim/target for the known positions) through the
-    recorder, read back, the at-rest frames selected, the fit recovering the bench."""
+    recorder, read back, the at-rest frames selected, the fit recovering the bench.
+    """
     from geometry_msgs.msg import PointStamped
-
     from risley_core.calibration import fit as cal
     from risley_core.config.files import load_system
     from risley_core.optics.geometry import perturbed
     from risley_tools.calibrate import observations_from_bag
 
     nominal = load_system(CONFIG)
-    true = perturbed(nominal, focal_length=0.048e-3, principal_point=(2.0, -1.5), target_distance=2e-3)
+    true = perturbed(
+        nominal, focal_length=0.048e-3, principal_point=(2.0, -1.5), target_distance=2e-3
+    )
     offsets = (np.radians(0.05), np.radians(-0.04))
     targets = ((0.06, 0.0), (-0.055, 0.095), (-0.075, -0.13))
     plan = cal.orientations(nominal, targets, 9)
-    node = rclpy.create_node("calibration_bag_writer", context=context)
-    pub_obs = node.create_publisher(TrackerObservation, "/tracker/observation", QoSProfile(depth=1000))
-    pub_target = node.create_publisher(PointStamped, "/sim/target", QoSProfile(depth=1000))
+    node = rclpy.create_node('calibration_bag_writer', context=context)
+    pub_obs = node.create_publisher(
+        TrackerObservation, '/tracker/observation', QoSProfile(depth=1000)
+    )
+    pub_target = node.create_publisher(PointStamped, '/sim/target', QoSProfile(depth=1000))
     executor = SingleThreadedExecutor(context=context)
     executor.add_node(node)
-    bag = tmp_path / "calibration_bag"
-    recorder = BagRecorder(node, bag, ["/tracker/observation", "/sim/target"], depth=1000)
+    bag = tmp_path / 'calibration_bag'
+    recorder = BagRecorder(node, bag, ['/tracker/observation', '/sim/target'], depth=1000)
     rng = np.random.default_rng(5)
     frames = at_rest = 0
     try:
@@ -434,8 +518,13 @@ def test_calibration_offline_from_a_recorded_bag(context, tmp_path):
             for obs in seen:
                 frames += 1
                 stamp = rclpy.time.Time(nanoseconds=frames * 33_000_000).to_msg()
-                m = TrackerObservation(detected=True, u=obs.u, v=obs.v, prism1_angle=obs.theta1,
-                                       prism2_angle=obs.theta2)
+                m = TrackerObservation(
+                    detected=True,
+                    u=obs.u,
+                    v=obs.v,
+                    prism1_angle=obs.theta1,
+                    prism2_angle=obs.theta2,
+                )
                 m.header.stamp = stamp
                 t = PointStamped()
                 t.header.stamp = stamp
@@ -443,7 +532,7 @@ def test_calibration_offline_from_a_recorded_bag(context, tmp_path):
                 pub_obs.publish(m)
                 pub_target.publish(t)
                 executor.spin_once(timeout_sec=0.0)
-        expected = {"/tracker/observation": frames, "/sim/target": frames}
+        expected = {'/tracker/observation': frames, '/sim/target': frames}
         assert _spin_until(executor, lambda: recorder.counts == expected, 10.0), recorder.counts
     finally:
         recorder.close()
@@ -456,4 +545,4 @@ def test_calibration_offline_from_a_recorded_bag(context, tmp_path):
     z = result.z_scores(cal.parameter_vector(true, offsets))
     assert np.all(np.abs(z) < 3.0), dict(zip(result.names, np.round(z, 2)))
     se = dict(zip(result.names, result.standard_error))
-    assert se["principal_point_x"] < 0.05 and se["encoder_offset1"] < np.radians(0.01)
+    assert se['principal_point_x'] < 0.05 and se['encoder_offset1'] < np.radians(0.01)

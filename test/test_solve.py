@@ -1,4 +1,5 @@
-"""Inverse solutions, exit-point analysis and reachability (Sec. 3.1).
+"""
+Inverse solutions, exit-point analysis and reachability (Sec. 3.1).
 
 Every solution is scored by an independent forward trace of the returned angles.
 """
@@ -7,9 +8,8 @@ import math
 
 import numpy as np
 import pytest
-
 from risley_core.optics.geometry import PrismPair
-from risley_core.optics.solve import Solver, choose_solution, nearest_equivalent, wrap_to_pi
+from risley_core.optics.solve import choose_solution, nearest_equivalent, Solver, wrap_to_pi
 from risley_core.optics.trace import trace
 
 TOL = 1e-7  # the paper's IRM threshold, 0.1 um
@@ -30,30 +30,33 @@ def miss(prisms, t1, t2, target):
     return math.hypot(hit[0] - target[0], hit[1] - target[1])
 
 
-@pytest.mark.parametrize("distance", [0.3, 1.0, 4.0])
-@pytest.mark.parametrize("method", ["exact", "irm"])
+@pytest.mark.parametrize('distance', [0.3, 1.0, 4.0])
+@pytest.mark.parametrize('method', ['exact', 'irm'])
 def test_both_solution_sets_hit_the_target(prisms, solver, distance, method):
     for target in targets_in_annulus(solver, distance):
         s = solver.solve(target, method=method)
-        assert s.status == "ok"
+        assert s.status == 'ok'
         assert s.residual <= TOL
         assert miss(prisms, s.theta1, s.theta2, target) <= TOL
         assert miss(prisms, *s.alternative, target) <= TOL
 
 
 def test_irm_needs_fewer_than_nine_iterations_over_the_reachable_region(solver):
-    """The paper's claim at D2 = 1 m, checked on a dense polar grid of the annulus.
+    """
+    The paper's claim at D2 = 1 m, checked on a dense polar grid of the annulus.
 
     It holds from 0.1 mm outside the blind-zone edge to the outer edge; closer to
     the blind zone the exit point turns fast with the aim and IRM needs more passes
     (the README states how many), but still converges.
     """
     a = solver.annulus(1.0)
-    counts = [solver.solve(t, method="irm").iterations
-              for t in targets_in_annulus(solver, 1.0, radii=60, azimuths=12, margin=1e-4)]
+    counts = [
+        solver.solve(t, method='irm').iterations
+        for t in targets_in_annulus(solver, 1.0, radii=60, azimuths=12, margin=1e-4)
+    ]
     assert max(counts) < 9
-    near_edge = [solver.solve((a.inner_radius + 1e-9, 0.0, 1.067), method="irm")]
-    assert near_edge[0].status == "ok" and near_edge[0].residual <= TOL
+    near_edge = [solver.solve((a.inner_radius + 1e-9, 0.0, 1.067), method='irm')]
+    assert near_edge[0].status == 'ok' and near_edge[0].residual <= TOL
     assert near_edge[0].iterations <= 20
 
 
@@ -63,21 +66,21 @@ def test_two_step_misses_by_the_exit_point_offset_and_irm_removes_it(prisms, sol
     errors = []
     # 10 mm inside the outer edge: nearer, the two-step aim exceeds the maximum pitch.
     for target in targets_in_annulus(solver, 1.0, radii=8, azimuths=6, margin=0.01):
-        two = solver.solve(target, method="two-step")
+        two = solver.solve(target, method='two-step')
         exit_point = trace(prisms, two.theta1, two.theta2, 1.0).exit_point
         # Direction exact from (0, 0, D1): the hit is the target shifted by M4's offset.
         assert exit_point[2] == pytest.approx(d1)
         m = miss(prisms, two.theta1, two.theta2, target)
         assert m == pytest.approx(math.hypot(exit_point[0], exit_point[1]), abs=1e-10)
         errors.append(m)
-        irm = solver.solve(target, method="irm")
+        irm = solver.solve(target, method='irm')
         assert miss(prisms, irm.theta1, irm.theta2, target) <= TOL
     assert 3.5e-3 < min(errors) and max(errors) < 5.5e-3  # millimetres, as in Fig. 9
 
 
 def test_first_order_two_step_is_close_but_not_exact(prisms, solver):
     for target in targets_in_annulus(solver, 1.0, radii=5, azimuths=4, margin=0.02):
-        s = solver.solve(target, method="first-order")
+        s = solver.solve(target, method='first-order')
         assert 1e-3 < miss(prisms, s.theta1, s.theta2, target) < 0.02
 
 
@@ -105,15 +108,27 @@ def test_exit_point_offset_depends_on_pitch_only_and_grows_with_it(prisms):
 
 def test_exit_point_offset_trends_with_d1_alpha_and_d0():
     """Fig. 7(b)-(d): d_m grows with D1 and alpha and shrinks as d0 grows."""
+
     def extremes(**kw):
-        p = PrismPair(**{**dict(refractive_index=1.517, wedge_angle=math.radians(10),
-                                thin_end_thickness=0.005, clear_aperture=0.08,
-                                plane_separation=0.067), **kw})
+        p = PrismPair(
+            **{
+                **dict(
+                    refractive_index=1.517,
+                    wedge_angle=math.radians(10),
+                    thin_end_thickness=0.005,
+                    clear_aperture=0.08,
+                    plane_separation=0.067,
+                ),
+                **kw,
+            }
+        )
         return exit_offset(p, 0.0), exit_offset(p, math.pi)  # d_m,max, d_m,min
 
-    for key, values, sign in [("plane_separation", [0.06, 0.067, 0.09], 1),
-                              ("wedge_angle", [math.radians(a) for a in (6, 8, 10)], 1),
-                              ("thin_end_thickness", [0.003, 0.005, 0.008], -1)]:
+    for key, values, sign in [
+        ('plane_separation', [0.06, 0.067, 0.09], 1),
+        ('wedge_angle', [math.radians(a) for a in (6, 8, 10)], 1),
+        ('thin_end_thickness', [0.003, 0.005, 0.008], -1),
+    ]:
         hi = [extremes(**{key: v})[0] for v in values]
         lo = [extremes(**{key: v})[1] for v in values]
         assert np.all(sign * np.diff(hi) > 0), key
@@ -121,7 +136,8 @@ def test_exit_point_offset_trends_with_d1_alpha_and_d0():
 
 
 def test_blind_zone_is_the_parallel_plate_shift(prisms, solver):
-    """At Delta = pi surfaces 2 and 3 are parallel: the on-axis ray is displaced by
+    """
+    At Delta = pi surfaces 2 and 3 are parallel: the on-axis ray is displaced by
     h sin(theta_out - alpha) / cos(theta_out), h the gap normal to the faces.
     """
     n, alpha = prisms.refractive_index, prisms.wedge_angle
@@ -142,38 +158,45 @@ def test_outer_edge_is_the_aligned_boresight(prisms, solver):
     assert math.degrees(a.max_pitch) == pytest.approx(10.48, abs=0.005)
 
 
-@pytest.mark.parametrize("method", ["exact", "irm", "two-step", "first-order"])
+@pytest.mark.parametrize('method', ['exact', 'irm', 'two-step', 'first-order'])
 def test_unreachable_targets_get_the_closest_pointing_and_a_status(prisms, solver, method):
     a = solver.annulus(1.0)
-    cases = [((0.0, 0.0, 1.067), "blind_zone"), ((0.002, -0.001, 1.067), "blind_zone"),
-             ((0.25, 0.1, 1.067), "out_of_range"), ((-3.0, 4.0, 1.067), "out_of_range")]
+    cases = [
+        ((0.0, 0.0, 1.067), 'blind_zone'),
+        ((0.002, -0.001, 1.067), 'blind_zone'),
+        ((0.25, 0.1, 1.067), 'out_of_range'),
+        ((-3.0, 4.0, 1.067), 'out_of_range'),
+    ]
     for target, status in cases:
         s = solver.solve(target, method=method)
         assert s.status == status
         assert all(math.isfinite(v) for v in (s.theta1, s.theta2, s.residual))
-        if method in ("exact", "irm"):
+        if method in ('exact', 'irm'):
             r = math.hypot(target[0], target[1])
-            edge = a.inner_radius if status == "blind_zone" else a.outer_radius
+            edge = a.inner_radius if status == 'blind_zone' else a.outer_radius
             assert s.residual == pytest.approx(abs(edge - r), abs=1e-12)
             assert miss(prisms, s.theta1, s.theta2, target) == pytest.approx(s.residual, abs=1e-9)
 
 
 def test_bad_targets_raise_clear_errors(solver):
-    with pytest.raises(ValueError, match="beyond surface 4"):
+    with pytest.raises(ValueError, match='beyond surface 4'):
         solver.solve((0.1, 0.0, 0.05))
-    with pytest.raises(ValueError, match="finite"):
-        solver.solve((float("nan"), 0.0, 1.0))
-    with pytest.raises(ValueError, match="three numbers"):
+    with pytest.raises(ValueError, match='finite'):
+        solver.solve((float('nan'), 0.0, 1.0))
+    with pytest.raises(ValueError, match='three numbers'):
         solver.solve((0.1, 0.0))
-    with pytest.raises(ValueError, match="method"):
-        solver.solve((0.1, 0.0, 1.0), method="newton")
+    with pytest.raises(ValueError, match='method'):
+        solver.solve((0.1, 0.0, 1.0), method='newton')
 
 
 def test_tiny_pitch_is_solved_without_nan(prisms, solver):
     a = solver.annulus(1.0)
-    for target in [(a.inner_radius * (1 + 1e-12), 0.0, 1.067), (0.0, a.outer_radius * (1 - 1e-12), 1.067)]:
+    for target in [
+        (a.inner_radius * (1 + 1e-12), 0.0, 1.067),
+        (0.0, a.outer_radius * (1 - 1e-12), 1.067),
+    ]:
         s = solver.solve(target)
-        assert s.status == "ok" and math.isfinite(s.theta1) and s.residual <= TOL
+        assert s.status == 'ok' and math.isfinite(s.theta1) and s.residual <= TOL
 
 
 def test_wrap_breaks_the_180_degree_tie_one_way():
@@ -214,12 +237,12 @@ def test_batch_solve_equals_single_solves(solver):
         assert b.theta2[i, 0] == pytest.approx(s.theta2, abs=1e-9)
         assert b.theta1[i, 1] == pytest.approx(s.alternative[0], abs=1e-9)
         assert b.residual[i] == pytest.approx(s.residual, abs=1e-9)
-    irm = solver.solve_batch(targets[:20], method="irm")
+    irm = solver.solve_batch(targets[:20], method='irm')
     assert irm.theta1.shape == (20, 2)
 
 
 def test_solver_rejects_bad_settings(prisms):
-    with pytest.raises(ValueError, match="tolerance"):
+    with pytest.raises(ValueError, match='tolerance'):
         Solver(prisms, tolerance=0.0)
-    with pytest.raises(ValueError, match="max_iterations"):
+    with pytest.raises(ValueError, match='max_iterations'):
         Solver(prisms, max_iterations=0)

@@ -1,4 +1,5 @@
-"""Forward trace (Sec. 2.1) and inverse trace from a pixel (Sec. 2.2).
+"""
+Forward trace (Sec. 2.1) and inverse trace from a pixel (Sec. 2.2).
 
 Physics checks that do not reuse the code under test: Snell's law in its scalar
 form at every surface, Fermat's principle solved by a general optimiser, a 2-D
@@ -9,11 +10,17 @@ import math
 
 import numpy as np
 import pytest
-from scipy.optimize import minimize
-
 from risley_core.optics.geometry import PrismPair
 from risley_core.optics.snell import refract
-from risley_core.optics.trace import STATUS_NAMES, locate, locate_batch, pixel_ray, trace, trace_batch
+from risley_core.optics.trace import (
+    locate,
+    locate_batch,
+    pixel_ray,
+    STATUS_NAMES,
+    trace,
+    trace_batch,
+)
+from scipy.optimize import minimize
 
 ANGLES = [(0.0, 0.0), (0.3, -1.2), (2.0, 2.5), (-2.8, 1.1), (math.pi, 0.0), (1.0, 1.0 + math.pi)]
 RAYS = [((0, 0, 1), (0, 0)), ((0.05, -0.08, 1), (0.003, -0.002)), ((-0.1, 0.1, 1), (-0.01, 0.006))]
@@ -21,15 +28,19 @@ RAYS = [((0, 0, 1), (0, 0)), ((0.05, -0.08, 1), (0.003, -0.002)), ((-0.1, 0.1, 1
 
 def normals(prisms, t1, t2):
     sa, ca = math.sin(prisms.wedge_angle), math.cos(prisms.wedge_angle)
-    return [np.array([0, 0, 1.0]), np.array([math.cos(t1) * sa, math.sin(t1) * sa, ca]),
-            np.array([-math.cos(t2) * sa, -math.sin(t2) * sa, ca]), np.array([0, 0, 1.0])]
+    return [
+        np.array([0, 0, 1.0]),
+        np.array([math.cos(t1) * sa, math.sin(t1) * sa, ca]),
+        np.array([-math.cos(t2) * sa, -math.sin(t2) * sa, ca]),
+        np.array([0, 0, 1.0]),
+    ]
 
 
-@pytest.mark.parametrize("t1, t2", ANGLES)
-@pytest.mark.parametrize("direction, start", RAYS)
+@pytest.mark.parametrize('t1, t2', ANGLES)
+@pytest.mark.parametrize('direction, start', RAYS)
 def test_directions_are_unit_and_snell_holds_at_each_surface(prisms, t1, t2, direction, start):
     r = trace(prisms, t1, t2, 1.0, direction=direction, start=start)
-    assert r.status == "ok"
+    assert r.status == 'ok'
     n = prisms.refractive_index
     index = [1.0, n, 1.0, n, 1.0]  # medium before surface i+1 (camera side first)
     for a in r.directions:
@@ -44,7 +55,7 @@ def test_directions_are_unit_and_snell_holds_at_each_surface(prisms, t1, t2, dir
         assert np.dot(a_out, normal) > 0  # transmitted, not reflected
 
 
-@pytest.mark.parametrize("t1, t2", ANGLES)
+@pytest.mark.parametrize('t1, t2', ANGLES)
 def test_points_lie_on_their_surfaces(prisms, t1, t2):
     r = trace(prisms, t1, t2, 0.8, direction=(0.02, 0.03, 1), start=(0.002, 0.001))
     m1, m2, m3, m4, m5 = r.points
@@ -73,8 +84,10 @@ def test_fermat_path_matches_the_trace(prisms):
     index = [n, 1.0, n, 1.0]  # medium of each segment M1-M2, M2-M3, M3-M4, M4-M5
 
     def points(p):  # the three free points from their (x, y) on planes 2, 3, 4
-        return [np.array([x, y, z0 - (nv[0] * x + nv[1] * y) / nv[2]])
-                for (x, y), (nv, z0) in zip(p.reshape(3, 2), surfaces)]
+        return [
+            np.array([x, y, z0 - (nv[0] * x + nv[1] * y) / nv[2]])
+            for (x, y), (nv, z0) in zip(p.reshape(3, 2), surfaces)
+        ]
 
     def path_and_gradient(p_mm):  # millimetres, for a well-scaled optimisation
         chain = [m1] + points(1e-3 * p_mm) + [m5]
@@ -93,8 +106,13 @@ def test_fermat_path_matches_the_trace(prisms):
                     grad[2 * j + 1] += sign * unit @ dy
         return 1e3 * length, grad
 
-    res = minimize(path_and_gradient, np.zeros(6), jac=True, method="BFGS",
-                   options={"gtol": 1e-14, "maxiter": 5000})
+    res = minimize(
+        path_and_gradient,
+        np.zeros(6),
+        jac=True,
+        method='BFGS',
+        options={'gtol': 1e-14, 'maxiter': 5000},
+    )
     p = 1e-3 * res.x
     assert p[0:2] == pytest.approx(r.points[1][:2], abs=2e-8)
     assert p[2:4] == pytest.approx(r.points[2][:2], abs=2e-8)
@@ -109,10 +127,12 @@ def test_reversibility_back_trace_returns_to_the_camera_ray(prisms):
     # Back from M5 along -A4; reversed normals keep A . N > 0; eta swaps.
     a = -r.directions[4]
     p = r.points[4]
-    planes = [(nrm[3], np.array([0, 0, prisms.plane_separation]), n),
-              (nrm[2], np.array([0, 0, prisms.surface3_axial_z]), 1.0 / n),
-              (nrm[1], np.array([0, 0, prisms.surface2_axial_z]), n),
-              (nrm[0], np.array([0, 0, 0.0]), 1.0 / n)]
+    planes = [
+        (nrm[3], np.array([0, 0, prisms.plane_separation]), n),
+        (nrm[2], np.array([0, 0, prisms.surface3_axial_z]), 1.0 / n),
+        (nrm[1], np.array([0, 0, prisms.surface2_axial_z]), n),
+        (nrm[0], np.array([0, 0, 0.0]), 1.0 / n),
+    ]
     back_points = []
     for normal, origin, eta in planes:
         t = np.dot(normal, origin - p) / np.dot(normal, a)
@@ -145,21 +165,22 @@ def test_deviation_is_towards_the_thick_end_and_rotates_with_the_prisms(prisms):
     for theta in (0.3, 1.9, -2.5):
         a4 = trace(prisms, theta, theta).direction
         assert math.atan2(a4[1], a4[0]) == pytest.approx(
-            math.atan2(math.sin(theta + math.pi), math.cos(theta + math.pi)), abs=1e-12)
+            math.atan2(math.sin(theta + math.pi), math.cos(theta + math.pi)), abs=1e-12
+        )
 
 
 def test_total_internal_reflection_is_reported_not_raised():
     steep = PrismPair(1.517, math.radians(38.0), 0.002, 0.03, 0.2)
     # Tilted towards the thick end: 49 deg inside the glass at surface 2 (critical 41).
     r = trace(steep, 0.0, 0.0, 1.0, direction=(-0.3, 0.0, 1.0))
-    assert r.status == "tir"
+    assert r.status == 'tir'
     b = trace_batch(steep, [0.0, 0.0], [0.0, 0.0], 1.0, directions=[[-0.3, 0, 1], [0, 0, 1]])
-    assert [STATUS_NAMES[c] for c in b.status] == ["tir", trace(steep, 0.0, 0.0, 1.0).status]
+    assert [STATUS_NAMES[c] for c in b.status] == ['tir', trace(steep, 0.0, 0.0, 1.0).status]
 
 
 def test_ray_outside_clear_aperture_is_reported(prisms):
-    assert trace(prisms, 0.0, 0.0, 1.0, start=(0.041, 0.0)).status == "vignetted"
-    assert trace(prisms, 0.0, 0.0, 1.0, start=(0.039, 0.0)).status == "ok"
+    assert trace(prisms, 0.0, 0.0, 1.0, start=(0.041, 0.0)).status == 'vignetted'
+    assert trace(prisms, 0.0, 0.0, 1.0, start=(0.039, 0.0)).status == 'ok'
 
 
 def test_batch_trace_equals_single_traces(prisms):
@@ -200,5 +221,5 @@ def test_locate_of_the_image_centre_is_the_boresight(system):
 
 
 def test_locate_rejects_non_finite_pixels(system):
-    with pytest.raises(ValueError, match="finite"):
-        locate(system, (float("nan"), 3.0), 0.0, 0.0)
+    with pytest.raises(ValueError, match='finite'):
+        locate(system, (float('nan'), 3.0), 0.0, 0.0)

@@ -4,9 +4,8 @@ import math
 
 import numpy as np
 import pytest
-
 from risley_core.control.motion import Axis, AxisLimits, Reference, unwrap_near
-from risley_core.control.targets import TargetPath, paper_dynamic_path, paper_static_points
+from risley_core.control.targets import paper_dynamic_path, paper_static_points, TargetPath
 from risley_core.control.tracking import AngleHistory, Tracker, TrackerSettings
 from risley_core.optics.solve import Solver
 from risley_core.simulation.loop import LoopSettings, simulate
@@ -24,11 +23,14 @@ def rmse(values):
 
 
 def test_dynamic_tracking_at_50_mm_per_s_perfect_model(system):
-    path = TargetPath("waypoints", paper_dynamic_path(), speed=0.05, loop=False, acceleration=0.5)
-    records = simulate(system, system, path,
-                       LoopSettings(duration=path.duration, motor_rate=1000,
-                                    start_angles=start_at(system, path)),
-                       TrackerSettings())
+    path = TargetPath('waypoints', paper_dynamic_path(), speed=0.05, loop=False, acceleration=0.5)
+    records = simulate(
+        system,
+        system,
+        path,
+        LoopSettings(duration=path.duration, motor_rate=1000, start_angles=start_at(system, path)),
+        TrackerSettings(),
+    )
     errors = [r.error_px for r in records]
     assert all(r.detected is not None for r in records)
     assert rmse(errors) < 1.5
@@ -37,11 +39,16 @@ def test_dynamic_tracking_at_50_mm_per_s_perfect_model(system):
 
 def test_static_one_shot_makes_one_adjustment_per_target(system):
     points = paper_static_points(4)
-    path = TargetPath("static", points, dwell=1.5, loop=False)
-    records = simulate(system, system, path,
-                       LoopSettings(duration=path.duration - 0.01, motor_rate=1000,
-                                    start_angles=start_at(system, path)),
-                       TrackerSettings(mode="one_shot"))
+    path = TargetPath('static', points, dwell=1.5, loop=False)
+    records = simulate(
+        system,
+        system,
+        path,
+        LoopSettings(
+            duration=path.duration - 0.01, motor_rate=1000, start_angles=start_at(system, path)
+        ),
+        TrackerSettings(mode='one_shot'),
+    )
     commands = [(r.stamp, path.at(r.stamp)[2]) for r in records if r.commanded]
     # One command per target point, and after it the target sits at the centre.
     assert sorted(i for _, i in commands) == [0, 1, 2, 3]
@@ -52,11 +59,16 @@ def test_static_one_shot_makes_one_adjustment_per_target(system):
 
 def test_one_shot_notices_a_new_target_close_to_the_last(system):
     """A target moved by 4 mm (about 10 px) still gets its own adjustment."""
-    path = TargetPath("static", ((0.10, 0.05), (0.104, 0.05)), dwell=1.5, loop=False)
-    records = simulate(system, system, path,
-                       LoopSettings(duration=path.duration - 0.01, motor_rate=1000,
-                                    start_angles=start_at(system, path)),
-                       TrackerSettings(mode="one_shot"))
+    path = TargetPath('static', ((0.10, 0.05), (0.104, 0.05)), dwell=1.5, loop=False)
+    records = simulate(
+        system,
+        system,
+        path,
+        LoopSettings(
+            duration=path.duration - 0.01, motor_rate=1000, start_angles=start_at(system, path)
+        ),
+        TrackerSettings(mode='one_shot'),
+    )
     assert sorted({path.at(r.stamp)[2] for r in records if r.commanded}) == [0, 1]
     assert records[-1].error_px < 0.5
 
@@ -65,13 +77,13 @@ def test_tracker_holds_then_searches_then_reports_lost(system):
     tracker = Tracker(system, settings=TrackerSettings(lost_hold_time=0.5, search_time=1.0))
     cx, cy = system.camera.principal_point
     cmd, obs = tracker.step(0.0, (cx + 20, cy), (0.3, -0.4, 0.0, 0.0))
-    assert cmd is not None and obs.status == "ok"
+    assert cmd is not None and obs.status == 'ok'
     _, obs = tracker.step(0.3, None, (0.3, -0.4, 0.0, 0.0))
-    assert obs.status == "lost" and "holding" in obs.status_text
+    assert obs.status == 'lost' and 'holding' in obs.status_text
     cmd, obs = tracker.step(1.0, None, (0.3, -0.4, 0.0, 0.0))
-    assert obs.status == "searching" and cmd is not None
+    assert obs.status == 'searching' and cmd is not None
     cmd, obs = tracker.step(2.0, None, (0.3, -0.4, 0.0, 0.0))
-    assert obs.status == "lost" and "search ended" in obs.status_text and cmd is None
+    assert obs.status == 'lost' and 'search ended' in obs.status_text and cmd is None
 
 
 def test_unreachable_target_gets_closest_pointing_and_status(system):
@@ -82,12 +94,12 @@ def test_unreachable_target_gets_closest_pointing_and_status(system):
     # The marker seen at the image centre with the prisms at that pointing lies on the
     # blind-zone edge; one seen a little towards the axis is inside the blind zone.
     _, obs = tracker.step(0.0, (cx, cy), (s.theta1, s.theta2, 0.0, 0.0))
-    assert obs.status in ("ok", "blind_zone")
+    assert obs.status in ('ok', 'blind_zone')
     inside = [obs]
     for du in (-40, 40):
         for dv in (-40, 40):
             inside.append(tracker.step(0.1, (cx + du, cy + dv), (s.theta1, s.theta2, 0.0, 0.0))[1])
-    assert any(o.status == "blind_zone" for o in inside)
+    assert any(o.status == 'blind_zone' for o in inside)
     assert all(math.isfinite(o.command_theta1) for o in inside)
 
 
@@ -129,16 +141,22 @@ def test_command_input_checks_clamps_and_times_out():
     assert ci.references(10.2) is not None
     assert ci.references(10.26) is None and ci.stale and ci.timeouts == 1
     assert ci.references(10.3) is None and ci.timeouts == 1  # counted once
-    for angles, velocities, stamp, why in (((math.nan, 0.0), (0.0, 0.0), 20.0, "finite"),
-                                           ((2e6, 0.0), (0.0, 0.0), 20.0, "beyond"),
-                                           ((0.0, 0.0), (0.0, 0.0), 20.5, "future"),
-                                           ((0.0, 0.0), (0.0, 0.0), 19.0, "stale")):
+    for angles, velocities, stamp, why in (
+        ((math.nan, 0.0), (0.0, 0.0), 20.0, 'finite'),
+        ((2e6, 0.0), (0.0, 0.0), 20.0, 'beyond'),
+        ((0.0, 0.0), (0.0, 0.0), 20.5, 'future'),
+        ((0.0, 0.0), (0.0, 0.0), 19.0, 'stale'),
+    ):
         with pytest.raises(CommandRejectedError, match=why):
             ci.accept(angles, velocities, stamp, 20.0)
     assert ci.accepted == 1
-    ci.accept((7.0, -7.0), (0.0, 0.0), 0.0, 30.0, measured=(0.5, -0.5))  # unstamped: now; unwrapped
+    ci.accept(
+        (7.0, -7.0), (0.0, 0.0), 0.0, 30.0, measured=(0.5, -0.5)
+    )  # unstamped: now; unwrapped
     r1, r2 = ci.references(30.1)
-    assert (r1.stamp, r1.angle, r2.angle) == pytest.approx((30.0, 7.0 - 2 * math.pi, -7.0 + 2 * math.pi))
+    assert (r1.stamp, r1.angle, r2.angle) == pytest.approx(
+        (30.0, 7.0 - 2 * math.pi, -7.0 + 2 * math.pi)
+    )
 
 
 def test_tracker_hold_repeats_the_last_command_at_rest(system):
@@ -160,45 +178,49 @@ def test_unwrap_never_turns_a_full_circle():
 
 
 def test_target_paths_are_continuous_and_documented_modes():
-    path = TargetPath("waypoints", paper_dynamic_path(), speed=0.05, acceleration=0.5, loop=False)
+    path = TargetPath('waypoints', paper_dynamic_path(), speed=0.05, acceleration=0.5, loop=False)
     ts = np.linspace(0, path.duration, 4000)
     xy = np.array([path.at(t)[:2] for t in ts])
     step = np.hypot(*np.diff(xy, axis=0).T)
     assert step.max() <= 0.05 * (ts[1] - ts[0]) * 1.001  # never faster than `speed`
     assert path.at(0)[:2] == pytest.approx(paper_dynamic_path()[0])
     assert path.at(path.duration)[:2] == pytest.approx(paper_dynamic_path()[-1])
-    circle = TargetPath("circle", center=(0.1, 0.0), radius=0.03, speed=0.05)
+    circle = TargetPath('circle', center=(0.1, 0.0), radius=0.03, speed=0.05)
     assert math.dist(circle.at(1.234)[:2], (0.1, 0.0)) == pytest.approx(0.03)
-    eight = TargetPath("figure_eight", center=(0.1, 0.0), radius=0.03, speed=0.05)
+    eight = TargetPath('figure_eight', center=(0.1, 0.0), radius=0.03, speed=0.05)
     assert eight.at(0.0)[:2] == pytest.approx((0.1, 0.0))
-    with pytest.raises(ValueError, match="target.mode"):
-        TargetPath("zigzag")
+    with pytest.raises(ValueError, match='target.mode'):
+        TargetPath('zigzag')
 
 
 def test_path_start_is_found_from_late_samples():
     from risley_core.apps.evaluation import path_start_time
 
-    path = TargetPath("waypoints", paper_dynamic_path(), speed=0.05, acceleration=0.5, loop=False)
+    path = TargetPath('waypoints', paper_dynamic_path(), speed=0.05, acceleration=0.5, loop=False)
     start = 12.345
     # Samples at 30 Hz, the first 1.3 s after the path began (a late listener).
     samples = [(t, *path.at(t - start)[:2]) for t in np.arange(start + 1.3, start + 5.0, 1 / 30)]
     assert path_start_time(samples, path) == pytest.approx(start, abs=1e-6)
-    static = TargetPath("static", ((0.1, 0.0), (0.0, 0.1), (0.05, 0.05)), dwell=1.5, loop=False)
+    static = TargetPath('static', ((0.1, 0.0), (0.0, 0.1), (0.05, 0.05)), dwell=1.5, loop=False)
     samples = [(t, *static.at(t - start)[:2]) for t in np.arange(start + 0.4, start + 4.0, 1 / 30)]
     assert path_start_time(samples, static) == pytest.approx(start, abs=1 / 30)
-    with pytest.raises(ValueError, match="never moved"):
+    with pytest.raises(ValueError, match='never moved'):
         path_start_time([(1.0, *path.at(0.0)[:2])], path)
 
 
 def test_status_codes_are_those_of_the_observation_message():
-    """One table of the status codes (risley_core.control.tracking.STATUS_CODES); the
-    message's STATUS_* constants must say the same."""
+    """
+    One table of the status codes (risley_core.control.tracking.STATUS_CODES); the
+    message's STATUS_* constants must say the same.
+    """
     import re
 
     from conftest import ROOT
     from risley_core.control.tracking import STATUS_CODES
 
-    text = (ROOT / "risley_msgs" / "msg" / "TrackerObservation.msg").read_text()
-    constants = {m.group(1).lower(): int(m.group(2))
-                 for m in re.finditer(r"^uint8 STATUS_([A-Z_]+) = (\d+)", text, re.M)}
+    text = (ROOT / 'risley_msgs' / 'msg' / 'TrackerObservation.msg').read_text()
+    constants = {
+        m.group(1).lower(): int(m.group(2))
+        for m in re.finditer(r'^uint8 STATUS_([A-Z_]+) = (\d+)', text, re.M)
+    }
     assert constants == STATUS_CODES

@@ -1,6 +1,8 @@
-"""ros2 launch risley_bringup hardware.launch.py params_file:=FILE: camera + motors + tracker.
+"""
+ros2 launch risley_bringup hardware.launch.py params_file:=FILE: camera + motors + tracker.
 
-Set camera.source and serial.port in the parameter file."""
+Set camera.source and serial.port in the parameter file.
+"""
 
 import os
 
@@ -12,15 +14,34 @@ from launch_ros.actions import Node
 
 
 def generate_launch_description():
-    default = os.path.join(get_package_share_directory("risley_bringup"), "config", "risley.yaml")
-    params = LaunchConfiguration("params_file")
-    return LaunchDescription([
-        DeclareLaunchArgument("params_file", default_value=default, description="ROS 2 parameter file"),
-        SetEnvironmentVariable("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST"),
-        Node(package="risley_camera_node", executable="camera_node", name="camera",
-             parameters=[params], output="screen"),
-        Node(package="risley_motor_node", executable="motor_node", name="motor",
-             parameters=[params], output="screen"),
-        Node(package="risley_tracker_node", executable="tracker_node", name="tracker",
-             parameters=[params], output="screen"),
-    ])
+    default = os.path.join(get_package_share_directory('risley_bringup'), 'config', 'risley.yaml')
+    params = LaunchConfiguration('params_file')
+    return LaunchDescription(
+        [
+            DeclareLaunchArgument(
+                'params_file', default_value=default, description='ROS 2 parameter file'
+            ),
+            SetEnvironmentVariable('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST'),
+            Node(
+                package='risley_camera_node',
+                executable='camera_node',
+                name='camera',
+                parameters=[params],
+                output='screen',
+            ),
+            Node(
+                package='risley_motor_node',
+                executable='motor_node',
+                name='motor',
+                parameters=[params],
+                output='screen',
+            ),
+            Node(
+                package='risley_tracker_node',
+                executable='tracker_node',
+                name='tracker',
+                parameters=[params],
+                output='screen',
+            ),
+        ]
+    )

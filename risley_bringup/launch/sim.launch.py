@@ -10,14 +10,28 @@ from launch_ros.actions import Node
 
 
 def generate_launch_description():
-    default = os.path.join(get_package_share_directory("risley_bringup"), "config", "risley.yaml")
-    params = LaunchConfiguration("params_file")
-    return LaunchDescription([
-        DeclareLaunchArgument("params_file", default_value=default, description="ROS 2 parameter file"),
-        # The whole graph runs on this machine: keep DDS discovery on loopback.
-        SetEnvironmentVariable("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST"),
-        Node(package="risley_sim_node", executable="sim_node", name="sim",
-             parameters=[params], output="screen"),
-        Node(package="risley_tracker_node", executable="tracker_node", name="tracker",
-             parameters=[params], output="screen"),
-    ])
+    default = os.path.join(get_package_share_directory('risley_bringup'), 'config', 'risley.yaml')
+    params = LaunchConfiguration('params_file')
+    return LaunchDescription(
+        [
+            DeclareLaunchArgument(
+                'params_file', default_value=default, description='ROS 2 parameter file'
+            ),
+            # The whole graph runs on this machine: keep DDS discovery on loopback.
+            SetEnvironmentVariable('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST'),
+            Node(
+                package='risley_sim_node',
+                executable='sim_node',
+                name='sim',
+                parameters=[params],
+                output='screen',
+            ),
+            Node(
+                package='risley_tracker_node',
+                executable='tracker_node',
+                name='tracker',
+                parameters=[params],
+                output='screen',
+            ),
+        ]
+    )

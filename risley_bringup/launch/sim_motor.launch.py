@@ -1,32 +1,63 @@
-"""ros2 launch risley_bringup sim_motor.launch.py: motor emulator on a pty + motor node +
-sim (rendering only) + tracker, the serial path closed in simulation."""
+"""
+ros2 launch risley_bringup sim_motor.launch.py: motor emulator on a pty + motor node +
+sim (rendering only) + tracker, the serial path closed in simulation.
+"""
 
 import os
 
 from ament_index_python.packages import get_package_prefix, get_package_share_directory
 from launch import LaunchDescription
-from launch.actions import DeclareLaunchArgument, ExecuteProcess, SetEnvironmentVariable, TimerAction
+from launch.actions import (
+    DeclareLaunchArgument,
+    ExecuteProcess,
+    SetEnvironmentVariable,
+    TimerAction,
+)
 from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import Node
 
-LINK = "/tmp/risley-motor-emulator"
+LINK = '/tmp/risley-motor-emulator'
 
 
 def generate_launch_description():
-    default = os.path.join(get_package_share_directory("risley_bringup"), "config", "risley.yaml")
-    params = LaunchConfiguration("params_file")
-    emulator = os.path.join(get_package_prefix("risley_motor_node"), "lib", "risley_motor_node",
-                            "motor_emulator")
-    return LaunchDescription([
-        DeclareLaunchArgument("params_file", default_value=default, description="ROS 2 parameter file"),
-        SetEnvironmentVariable("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST"),
-        ExecuteProcess(cmd=[emulator, "--link", LINK], output="screen"),
-        # Give the emulator a moment to create its pty before the motor node opens it.
-        TimerAction(period=1.0, actions=[
-            Node(package="risley_motor_node", executable="motor_node", name="motor",
-                 parameters=[params, {"serial.port": LINK}], output="screen")]),
-        Node(package="risley_sim_node", executable="sim_node", name="sim",
-             parameters=[params, {"sim.simulate_motors": False}], output="screen"),
-        Node(package="risley_tracker_node", executable="tracker_node", name="tracker",
-             parameters=[params], output="screen"),
-    ])
+    default = os.path.join(get_package_share_directory('risley_bringup'), 'config', 'risley.yaml')
+    params = LaunchConfiguration('params_file')
+    emulator = os.path.join(
+        get_package_prefix('risley_motor_node'), 'lib', 'risley_motor_node', 'motor_emulator'
+    )
+    return LaunchDescription(
+        [
+            DeclareLaunchArgument(
+                'params_file', default_value=default, description='ROS 2 parameter file'
+            ),
+            SetEnvironmentVariable('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST'),
+            ExecuteProcess(cmd=[emulator, '--link', LINK], output='screen'),
+            # Give the emulator a moment to create its pty before the motor node opens it.
+            TimerAction(
+                period=1.0,
+                actions=[
+                    Node(
+                        package='risley_motor_node',
+                        executable='motor_node',
+                        name='motor',
+                        parameters=[params, {'serial.port': LINK}],
+                        output='screen',
+                    )
+                ],
+            ),
+            Node(
+                package='risley_sim_node',
+                executable='sim_node',
+                name='sim',
+                parameters=[params, {'sim.simulate_motors': False}],
+                output='screen',
+            ),
+            Node(
+                package='risley_tracker_node',
+                executable='tracker_node',
+                name='tracker',
+                parameters=[params],
+                output='screen',
+            ),
+        ]
+    )

@@ -1,4 +1,5 @@
-"""The camera node: frames from a V4L2 camera, a video file or an image folder.
+"""
+The camera node: frames from a V4L2 camera, a video file or an image folder.
 
 Publishes (relative names, so a namespace or remap moves them):
 
@@ -29,33 +30,53 @@ import time
 
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
-from sensor_msgs.msg import CameraInfo, Image
-
 from risley_core.config.specs import ParameterError, ParamSpec
-from risley_ros.diagnostics import ERROR, OK, WARN, Diagnostics, Rejections
+from risley_ros.diagnostics import Diagnostics, ERROR, OK, Rejections, WARN
 from risley_ros.images import numpy_to_image
 from risley_ros.node_main import run
 from risley_ros.params import declare, declare_system
 from risley_ros.topics import camera_info_from
+from sensor_msgs.msg import CameraInfo, Image
 
-from .sources import ENCODINGS, FrameError, SourceError, open_source
+from .sources import ENCODINGS, FrameError, open_source, SourceError
 
 CAMERA_SPECS = (
     # `-p camera.source:=0` reaches the node as an integer: taken as its text.
-    ParamSpec("camera.source", "0", "frame source: V4L2 device number ('0') or path ('/dev/video0'), "
-              "a video file, or a folder of png/jpg/bmp/tif images", coerce_str=True),
-    ParamSpec("camera.rate", 30.0, "frame rate of video files and image folders (devices run at "
-              "their own rate)", "Hz", 0.01, 1000.0),
-    ParamSpec("camera.loop", False, "replay a video file or image folder from the start at its end"),
-    ParamSpec("camera.encoding", "mono8", "encoding of the published images", choices=ENCODINGS),
-    ParamSpec("camera.frame_id", "camera", "frame_id of the images and camera_info (as the sim node)",
-              coerce_str=True),
+    ParamSpec(
+        'camera.source',
+        '0',
+        "frame source: V4L2 device number ('0') or path ('/dev/video0'), "
+        'a video file, or a folder of png/jpg/bmp/tif images',
+        coerce_str=True,
+    ),
+    ParamSpec(
+        'camera.rate',
+        30.0,
+        'frame rate of video files and image folders (devices run at their own rate)',
+        'Hz',
+        0.01,
+        1000.0,
+    ),
+    ParamSpec(
+        'camera.loop', False, 'replay a video file or image folder from the start at its end'
+    ),
+    ParamSpec('camera.encoding', 'mono8', 'encoding of the published images', choices=ENCODINGS),
+    ParamSpec(
+        'camera.frame_id',
+        'camera',
+        'frame_id of the images and camera_info (as the sim node)',
+        coerce_str=True,
+    ),
 )
 
 
 # REP 2003: sensor drivers publish reliable.
-DRIVER_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10, reliability=ReliabilityPolicy.RELIABLE,
-                        durability=DurabilityPolicy.VOLATILE)
+DRIVER_QOS = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST,
+    depth=10,
+    reliability=ReliabilityPolicy.RELIABLE,
+    durability=DurabilityPolicy.VOLATILE,
+)
 
 RECONNECT_PERIOD = 1.0  # [s] between attempts to reopen a device that stopped delivering
 
@@ -64,35 +85,50 @@ class CameraNode(Node):
     """Publishes the frames of `camera.source`; see the module doc."""
 
     def __init__(self, **kwargs):
-        super().__init__("camera", **kwargs)
+        super().__init__('camera', **kwargs)
         self._camera = declare_system(self).camera
         params = declare(self, CAMERA_SPECS)
-        self._rate = params["camera.rate"]
-        self._encoding = params["camera.encoding"]
-        self._frame_id = params["camera.frame_id"]
-        spec = params["camera.source"]
+        self._rate = params['camera.rate']
+        self._encoding = params['camera.encoding']
+        self._frame_id = params['camera.frame_id']
+        spec = params['camera.source']
         try:
-            self._source = open_source(spec, self._encoding, params["camera.loop"],
-                                       size=(self._camera.width, self._camera.height))
+            self._source = open_source(
+                spec,
+                self._encoding,
+                params['camera.loop'],
+                size=(self._camera.width, self._camera.height),
+            )
         except SourceError as exc:
             raise ParameterError(f"parameter 'camera.source' = {spec!r}: {exc}") from None
 
         self._info = camera_info_from(self._camera, self._frame_id)
-        self._image_pub = self.create_publisher(Image, "camera/image_raw", DRIVER_QOS)
-        self._info_pub = self.create_publisher(CameraInfo, "camera/camera_info", DRIVER_QOS)
+        self._image_pub = self.create_publisher(Image, 'camera/image_raw', DRIVER_QOS)
+        self._info_pub = self.create_publisher(CameraInfo, 'camera/camera_info', DRIVER_QOS)
         self._diag = Diagnostics(self, hardware_id=self._source.description)
         self._rejected = Rejections(self)
         # Every key up front: the capture thread only changes values, never the dict's size.
-        self._diag.set(OK, "capturing", source=self._source.description, frames=0, rate=0.0, size="",
-                       encoding=self._encoding)
+        self._diag.set(
+            OK,
+            'capturing',
+            source=self._source.description,
+            frames=0,
+            rate=0.0,
+            size='',
+            encoding=self._encoding,
+        )
         self._frames = 0
         self._sizes_warned: set[tuple[int, int]] = set()
         self._rate_window: list[float] = []
 
         self._stop = threading.Event()
-        self._thread = threading.Thread(target=self._capture_loop, name="camera_capture", daemon=True)
-        self.get_logger().info(f"publishing {self._source.description} as {self._encoding}"
-                               + ("" if self._source.live else f" at {self._rate:g} Hz"))
+        self._thread = threading.Thread(
+            target=self._capture_loop, name='camera_capture', daemon=True
+        )
+        self.get_logger().info(
+            f'publishing {self._source.description} as {self._encoding}'
+            + ('' if self._source.live else f' at {self._rate:g} Hz')
+        )
         self._thread.start()
 
     @property
@@ -114,46 +150,54 @@ class CameraNode(Node):
                 try:
                     frame = self._source.read(self.get_clock().now)
                 except FrameError as exc:
-                    self._rejected("frame", str(exc))
+                    self._rejected('frame', str(exc))
                     self._diag.update(**self._rejected.as_values())
                     continue
                 except SourceError as exc:
                     self._reconnect(exc)
                     continue
                 if frame is None:
-                    self.get_logger().info(f"end of {self._source.description} after {self._frames} "
-                                           "frames (camera.loop is false); no more frames")
-                    self._diag.set(WARN, "end of source")
+                    self.get_logger().info(
+                        f'end of {self._source.description} after {self._frames} '
+                        'frames (camera.loop is false); no more frames'
+                    )
+                    self._diag.set(WARN, 'end of source')
                     break
                 self._publish(*frame)
         except Exception as exc:  # noqa: BLE001 - report, never die silently
             if self.context.ok() and not self._stop.is_set():
-                self.get_logger().error(f"capture stopped: {type(exc).__name__}: {exc}")
-                self._diag.set(ERROR, f"capture stopped: {exc}")
+                self.get_logger().error(f'capture stopped: {type(exc).__name__}: {exc}')
+                self._diag.set(ERROR, f'capture stopped: {exc}')
 
     def _reconnect(self, exc: SourceError) -> None:
-        self.get_logger().error(f"{exc}; reopening every {RECONNECT_PERIOD:g} s")
+        self.get_logger().error(f'{exc}; reopening every {RECONNECT_PERIOD:g} s')
         self._diag.set(ERROR, str(exc))
         while not self._stop.wait(RECONNECT_PERIOD):
             try:
                 self._source.reopen()
             except SourceError:
                 continue
-            self.get_logger().info(f"{self._source.description} reopened")
-            self._diag.set(OK, "capturing")
+            self.get_logger().info(f'{self._source.description} reopened')
+            self._diag.set(OK, 'capturing')
             return
 
     def _publish(self, image, stamp) -> None:
         height, width = image.shape[:2]
-        if (width, height) != (self._camera.width, self._camera.height) \
-                and (width, height) not in self._sizes_warned:
+        if (width, height) != (self._camera.width, self._camera.height) and (
+            width,
+            height,
+        ) not in self._sizes_warned:
             self._sizes_warned.add((width, height))
             self.get_logger().warning(
-                f"frame size {width}x{height} of {self._source.description} differs from "
-                f"camera.width x camera.height = {self._camera.width}x{self._camera.height} of the "
-                "configuration; publishing as is, but the tracker rejects frames of another size")
-            self._diag.set(WARN, f"frame size {width}x{height} is not the configured "
-                                 f"{self._camera.width}x{self._camera.height}")
+                f'frame size {width}x{height} of {self._source.description} differs from '
+                f'camera.width x camera.height = {self._camera.width}x{self._camera.height} of the '
+                'configuration; publishing as is, but the tracker rejects frames of another size'
+            )
+            self._diag.set(
+                WARN,
+                f'frame size {width}x{height} is not the configured '
+                f'{self._camera.width}x{self._camera.height}',
+            )
         stamp_msg = stamp.to_msg()
         self._image_pub.publish(numpy_to_image(image, self._encoding, stamp_msg, self._frame_id))
         self._info.header.stamp = stamp_msg
@@ -161,20 +205,25 @@ class CameraNode(Node):
         self._frames += 1
         now = time.monotonic()
         self._rate_window = [t for t in self._rate_window if now - t < 1.0] + [now]
-        rate = (len(self._rate_window) - 1) / max(now - self._rate_window[0], 1e-9) \
-            if len(self._rate_window) > 1 else 0.0
-        self._diag.update(frames=self._frames, rate=f"{rate:.1f}", size=f"{width}x{height}")
+        rate = (
+            (len(self._rate_window) - 1) / max(now - self._rate_window[0], 1e-9)
+            if len(self._rate_window) > 1
+            else 0.0
+        )
+        self._diag.update(frames=self._frames, rate=f'{rate:.1f}', size=f'{width}x{height}')
 
     # --- shutdown -------------------------------------------------------------------
     def close(self) -> None:
         """Stop the capture thread and release the source (called by node_main.run)."""
-        if not hasattr(self, "_thread"):  # the constructor failed before the thread existed
+        if not hasattr(self, '_thread'):  # the constructor failed before the thread existed
             return
         self._stop.set()
         if self._thread.is_alive() and self._thread is not threading.current_thread():
             self._thread.join(timeout=3.0)
         if self._thread.is_alive():
-            self.get_logger().warning("capture thread still blocked in a read; not releasing the source")
+            self.get_logger().warning(
+                'capture thread still blocked in a read; not releasing the source'
+            )
             return
         self._source.close()
 
@@ -187,5 +236,5 @@ def main(argv=None) -> int:
     return run(CameraNode, argv)
 
 
-if __name__ == "__main__":
+if __name__ == '__main__':
     sys.exit(main())

@@ -1,4 +1,5 @@
-"""Frame sources of the camera node, free of ROS: V4L2 devices, video files, image folders.
+"""
+Frame sources of the camera node, free of ROS: V4L2 devices, video files, image folders.
 
 `open_source(spec, encoding, loop)` parses the `camera.source` string:
 
@@ -19,20 +20,30 @@ loop. Errors are `SourceError` (cannot open; a device that stopped delivering) o
 
 from __future__ import annotations
 
-import os
-import re
 from collections.abc import Callable
+import os
 from pathlib import Path
+import re
 from typing import Any
 
 import cv2
 import numpy as np
 
-__all__ = ["ENCODINGS", "IMAGE_SUFFIXES", "SourceError", "FrameError", "Source", "FolderSource",
-           "VideoSource", "DeviceSource", "open_source", "convert"]
+__all__ = [
+    'ENCODINGS',
+    'IMAGE_SUFFIXES',
+    'SourceError',
+    'FrameError',
+    'Source',
+    'FolderSource',
+    'VideoSource',
+    'DeviceSource',
+    'open_source',
+    'convert',
+]
 
-ENCODINGS = ("mono8", "bgr8")
-IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff")
+ENCODINGS = ('mono8', 'bgr8')
+IMAGE_SUFFIXES = ('.png', '.jpg', '.jpeg', '.bmp', '.tif', '.tiff')
 
 
 class SourceError(RuntimeError):
@@ -46,13 +57,13 @@ class FrameError(RuntimeError):
 def convert(image: np.ndarray, encoding: str) -> np.ndarray:
     """An OpenCV image (gray, BGR or BGRA; 8 or 16 bit) in `encoding` (mono8 or bgr8)."""
     if encoding not in ENCODINGS:
-        raise ValueError(f"unsupported encoding {encoding!r} (supported: {', '.join(ENCODINGS)})")
+        raise ValueError(f'unsupported encoding {encoding!r} (supported: {", ".join(ENCODINGS)})')
     if image.dtype == np.uint16:
         image = (image >> 8).astype(np.uint8)
     elif image.dtype != np.uint8:
-        raise FrameError(f"unsupported pixel type {image.dtype}")
+        raise FrameError(f'unsupported pixel type {image.dtype}')
     channels = 1 if image.ndim == 2 else image.shape[2]
-    if encoding == "mono8":
+    if encoding == 'mono8':
         if channels == 1:
             return image.reshape(image.shape[:2])
         return cv2.cvtColor(image, cv2.COLOR_BGRA2GRAY if channels == 4 else cv2.COLOR_BGR2GRAY)
@@ -62,22 +73,27 @@ def convert(image: np.ndarray, encoding: str) -> np.ndarray:
 
 
 def _natural_key(path: Path) -> list[Any]:
-    return [int(part) if part.isdigit() else part.lower() for part in re.split(r"(\d+)", path.name)]
+    return [
+        int(part) if part.isdigit() else part.lower() for part in re.split(r'(\d+)', path.name)
+    ]
 
 
 class Source:
-    """Base of the frame sources.  `live` sources (devices) pace themselves; the others
-    are paced by the caller at `camera.rate`."""
+    """
+    Base of the frame sources.
+
+    `live` sources (devices) pace themselves; the others are paced by the caller at `camera.rate`.
+    """
 
     live = False
-    description = ""
+    description = ''
 
     def read(self, now: Callable[[], Any]) -> tuple[np.ndarray, Any] | None:
         raise NotImplementedError
 
     def reopen(self) -> None:
         """Try to open the source again after a SourceError (raises SourceError)."""
-        raise SourceError(f"{self.description}: cannot be reopened")
+        raise SourceError(f'{self.description}: cannot be reopened')
 
     def close(self) -> None:
         """Release the source; safe to call more than once."""
@@ -86,20 +102,28 @@ class Source:
 class FolderSource(Source):
     """The images of a directory, read in natural order of their names."""
 
-    def __init__(self, folder: str | os.PathLike, encoding: str = "mono8", loop: bool = False):
+    def __init__(self, folder: str | os.PathLike, encoding: str = 'mono8', loop: bool = False):
         self.folder = Path(folder)
         self.encoding = encoding
         self.loop = loop
-        self.description = f"folder {self.folder}"
+        self.description = f'folder {self.folder}'
         try:
-            self.files = sorted((p for p in self.folder.iterdir()
-                                 if p.is_file() and p.suffix.lower() in IMAGE_SUFFIXES), key=_natural_key)
+            self.files = sorted(
+                (
+                    p
+                    for p in self.folder.iterdir()
+                    if p.is_file() and p.suffix.lower() in IMAGE_SUFFIXES
+                ),
+                key=_natural_key,
+            )
         except OSError as exc:
-            raise SourceError(f"cannot list folder {self.folder}: {exc.strerror}") from None
+            raise SourceError(f'cannot list folder {self.folder}: {exc.strerror}') from None
         if not self.files:
-            raise SourceError(f"folder {self.folder} holds no images ({', '.join(IMAGE_SUFFIXES)})")
+            raise SourceError(
+                f'folder {self.folder} holds no images ({", ".join(IMAGE_SUFFIXES)})'
+            )
         self._next = 0
-        self._flag = cv2.IMREAD_GRAYSCALE if encoding == "mono8" else cv2.IMREAD_COLOR
+        self._flag = cv2.IMREAD_GRAYSCALE if encoding == 'mono8' else cv2.IMREAD_COLOR
 
     def read(self, now):
         if self._next >= len(self.files):
@@ -111,7 +135,7 @@ class FolderSource(Source):
         image = cv2.imread(str(path), self._flag)
         stamp = now()
         if image is None:
-            raise FrameError(f"cannot read image {path}")
+            raise FrameError(f'cannot read image {path}')
         return convert(image, self.encoding), stamp
 
 
@@ -138,24 +162,26 @@ class _CaptureSource(Source):
 class VideoSource(_CaptureSource):
     """A video file decoded by OpenCV; replays from the start when `loop`."""
 
-    def __init__(self, path: str | os.PathLike, encoding: str = "mono8", loop: bool = False):
+    def __init__(self, path: str | os.PathLike, encoding: str = 'mono8', loop: bool = False):
         super().__init__(encoding)
         self.path = Path(path)
         self.loop = loop
-        self.description = f"video file {self.path}"
+        self.description = f'video file {self.path}'
         self._cap = self._open()
         # A file that opens but yields no frame is not a video (or an empty one).
         ok = self._cap.grab()
         if not ok:
             self.close()
-            raise SourceError(f"video file {self.path} holds no decodable frame")
+            raise SourceError(f'video file {self.path} holds no decodable frame')
         self._pending = True  # the grabbed first frame has not been returned yet
 
     def _open(self) -> cv2.VideoCapture:
         cap = cv2.VideoCapture(str(self.path))
         if not cap.isOpened():
             cap.release()
-            raise SourceError(f"cannot open video file {self.path} (not a video OpenCV can decode)")
+            raise SourceError(
+                f'cannot open video file {self.path} (not a video OpenCV can decode)'
+            )
         return cap
 
     def read(self, now):
@@ -174,32 +200,39 @@ class VideoSource(_CaptureSource):
         stamp = now()
         ok, image = self._cap.retrieve()
         if not ok or image is None:
-            raise FrameError(f"{self.description}: cannot decode a frame")
+            raise FrameError(f'{self.description}: cannot decode a frame')
         return convert(image, self.encoding), stamp
 
 
 class DeviceSource(_CaptureSource):
-    """A V4L2 camera (device number or /dev path).  Requests `size` (width, height) and a
-    one-frame driver queue, so the frame grabbed is the newest one."""
+    """
+    A V4L2 camera (device number or /dev path).
+
+    Requests `size` (width, height) and a one-frame driver queue, so the frame grabbed is the
+    newest one.
+    """
 
     live = True
 
-    def __init__(self, device: int | str, encoding: str = "mono8", size: tuple[int, int] | None = None):
+    def __init__(
+        self, device: int | str, encoding: str = 'mono8', size: tuple[int, int] | None = None
+    ):
         super().__init__(encoding)
         self.device = device
         self.size = size
-        path = f"/dev/video{device}" if isinstance(device, int) else str(device)
-        self.description = f"V4L2 device {path}"
+        path = f'/dev/video{device}' if isinstance(device, int) else str(device)
+        self.description = f'V4L2 device {path}'
         if not os.path.exists(path):
-            raise SourceError(f"V4L2 device {path} does not exist")
+            raise SourceError(f'V4L2 device {path} does not exist')
         self._cap = self._open()
 
     def _open(self) -> cv2.VideoCapture:
         cap = cv2.VideoCapture(self.device, cv2.CAP_V4L2)
         if not cap.isOpened():
             cap.release()
-            raise SourceError(f"cannot open {self.description} "
-                              "(busy, no permission, or not a capture device)")
+            raise SourceError(
+                f'cannot open {self.description} (busy, no permission, or not a capture device)'
+            )
         if self.size is not None:
             cap.set(cv2.CAP_PROP_FRAME_WIDTH, self.size[0])
             cap.set(cv2.CAP_PROP_FRAME_HEIGHT, self.size[1])
@@ -208,32 +241,35 @@ class DeviceSource(_CaptureSource):
 
     def read(self, now):
         if self._cap is None:
-            raise SourceError(f"{self.description} is closed")
+            raise SourceError(f'{self.description} is closed')
         if not self._cap.grab():
-            raise SourceError(f"{self.description} delivered no frame (unplugged?)")
+            raise SourceError(f'{self.description} delivered no frame (unplugged?)')
         stamp = now()
         ok, image = self._cap.retrieve()
         if not ok or image is None:
-            raise FrameError(f"{self.description}: cannot decode a frame")
+            raise FrameError(f'{self.description}: cannot decode a frame')
         return convert(image, self.encoding), stamp
 
 
-def open_source(spec: str, encoding: str = "mono8", loop: bool = False,
-                size: tuple[int, int] | None = None) -> Source:
-    """The source named by a `camera.source` string (see the module doc); SourceError when
-    it does not exist or cannot be opened.  `size` is requested from devices only."""
+def open_source(
+    spec: str, encoding: str = 'mono8', loop: bool = False, size: tuple[int, int] | None = None
+) -> Source:
+    """
+    The source named by a `camera.source` string (see the module doc); SourceError when
+    it does not exist or cannot be opened.  `size` is requested from devices only.
+    """
     if encoding not in ENCODINGS:
-        raise SourceError(f"unsupported encoding {encoding!r} (supported: {', '.join(ENCODINGS)})")
+        raise SourceError(f'unsupported encoding {encoding!r} (supported: {", ".join(ENCODINGS)})')
     spec = spec.strip()
     if not spec:
-        raise SourceError("empty source")
+        raise SourceError('empty source')
     if spec.isdigit():
         return DeviceSource(int(spec), encoding, size)
-    if spec.startswith("/dev/"):
+    if spec.startswith('/dev/'):
         return DeviceSource(spec, encoding, size)
     path = Path(spec).expanduser()
     if path.is_dir():
         return FolderSource(path, encoding, loop)
     if path.is_file():
         return VideoSource(path, encoding, loop)
-    raise SourceError(f"{spec} is no device number, device, file or folder (not found)")
+    raise SourceError(f'{spec} is no device number, device, file or folder (not found)')

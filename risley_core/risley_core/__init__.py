@@ -1,4 +1,5 @@
-"""risley_core: the ROS-free optics of a Risley-prism imaging tracker.
+"""
+risley_core: the ROS-free optics of a Risley-prism imaging tracker.
 
 Implements Li et al., "Risley-prism-based tracking model for fast locating a target
 using imaging feedback", Opt. Express 28 (2020): the forward trace by vector Snell
@@ -9,8 +10,18 @@ conventions are defined once, in `risley_core.optics.geometry`.
 
 from risley_core.optics.geometry import Camera, GeometryError, PrismPair, System
 from risley_core.optics.solve import Annulus, Solution, Solver
-from risley_core.optics.trace import RayTrace, locate, trace
+from risley_core.optics.trace import locate, RayTrace, trace
 
-__all__ = ["Camera", "GeometryError", "PrismPair", "System", "Annulus", "Solution",
-           "Solver", "RayTrace", "locate", "trace"]
-__version__ = "0.1.0"
+__all__ = [
+    'Camera',
+    'GeometryError',
+    'PrismPair',
+    'System',
+    'Annulus',
+    'Solution',
+    'Solver',
+    'RayTrace',
+    'locate',
+    'trace',
+]
+__version__ = '0.1.0'

@@ -1,4 +1,5 @@
-"""motor_emulator: the prism-stage controller on a pseudo-terminal, for tests and demos.
+"""
+motor_emulator: the prism-stage controller on a pseudo-terminal, for tests and demos.
 
 Runs `risley_core.hardware.device.Device` (the firmware model, the same `Axis` law as the
 simulator) at about 1 kHz behind a pty in raw mode.  The first line on stdout is the
@@ -42,7 +43,7 @@ class PtyPort:
         self.link = link
         self.master: int | None = None
         self.slave: int | None = None
-        self.name = ""
+        self.name = ''
 
     def open(self) -> None:
         master, slave = os.openpty()
@@ -50,7 +51,7 @@ class PtyPort:
         os.set_blocking(master, False)
         self.master, self.slave = master, slave  # keep the slave open: no EIO on master reads
         self.name = os.ttyname(slave)
-        tmp = f"{self.link}.{os.getpid()}.tmp"
+        tmp = f'{self.link}.{os.getpid()}.tmp'
         if os.path.lexists(tmp):
             os.unlink(tmp)
         os.symlink(self.name, tmp)
@@ -69,10 +70,10 @@ class PtyPort:
         try:
             return os.read(self.master, 4096)
         except BlockingIOError:
-            return b""
+            return b''
         except OSError as exc:
             if exc.errno == errno.EIO:
-                return b""
+                return b''
             raise
 
     def write(self, data: bytes) -> int:
@@ -89,7 +90,7 @@ class PtyPort:
 
 
 def log(message: str) -> None:
-    print(f"[motor_emulator] [{time.monotonic():.4f}] {message}", file=sys.stderr, flush=True)
+    print(f'[motor_emulator] [{time.monotonic():.4f}] {message}', file=sys.stderr, flush=True)
 
 
 class EventLog:
@@ -103,61 +104,101 @@ class EventLog:
     def check(self) -> None:
         d = self.device
         if d.watchdog_tripped and not self.tripped:
-            log("watchdog tripped: no setpoint for "
-                f"{d.watchdog_timeout:g} s, decelerating the stages")
+            log(
+                'watchdog tripped: no setpoint for '
+                f'{d.watchdog_timeout:g} s, decelerating the stages'
+            )
             self.resting = False
         self.tripped = d.watchdog_tripped
         at_rest = all(a.velocity == 0.0 for a in d.axes)
         if at_rest and not self.resting and not d.tracking:
-            log("stages at rest")
+            log('stages at rest')
         self.resting = at_rest
 
 
 def parse_args(argv: list[str] | None) -> argparse.Namespace:
-    ap = argparse.ArgumentParser(prog="motor_emulator", description=__doc__.split("\n\n")[0])
-    ap.add_argument("--link", default=f"/tmp/risley-motor-{os.getpid()}",
-                    help="symlink to create, pointing at the pty slave (default %(default)s)")
-    ap.add_argument("--counts-per-turn", type=int, default=DEFAULT_COUNTS_PER_TURN,
-                    help="encoder counts per turn (default %(default)s)")
-    ap.add_argument("--max-velocity-deg", type=float, default=150.0,
-                    help="hardware velocity limit [deg/s] (default %(default)s)")
-    ap.add_argument("--max-acceleration-deg", type=float, default=3000.0,
-                    help="hardware acceleration limit [deg/s^2] (default %(default)s)")
-    ap.add_argument("--watchdog-timeout", type=float, default=0.2,
-                    help="watchdog timeout until CONFIGURE sets one [s] (default %(default)s)")
-    ap.add_argument("--unplug-seconds", type=float, default=1.0,
-                    help="how long SIGUSR1 keeps the device unplugged [s] (default %(default)s)")
-    ap.add_argument("--initial-angles-deg", type=float, nargs=2, default=(0.0, 0.0), metavar=("A1", "A2"),
-                    help="prism angles at power-on [deg] (default 0 0)")
-    ap.add_argument("--device-id", default=None,
-                    help="device_id of the IDENTITY reply (default: 'risley-emulator' and a hash of --link)")
-    ap.add_argument("--duration", type=float, default=0.0,
-                    help="exit after this many seconds; 0 runs until SIGINT/SIGTERM")
+    ap = argparse.ArgumentParser(prog='motor_emulator', description=__doc__.split('\n\n')[0])
+    ap.add_argument(
+        '--link',
+        default=f'/tmp/risley-motor-{os.getpid()}',
+        help='symlink to create, pointing at the pty slave (default %(default)s)',
+    )
+    ap.add_argument(
+        '--counts-per-turn',
+        type=int,
+        default=DEFAULT_COUNTS_PER_TURN,
+        help='encoder counts per turn (default %(default)s)',
+    )
+    ap.add_argument(
+        '--max-velocity-deg',
+        type=float,
+        default=150.0,
+        help='hardware velocity limit [deg/s] (default %(default)s)',
+    )
+    ap.add_argument(
+        '--max-acceleration-deg',
+        type=float,
+        default=3000.0,
+        help='hardware acceleration limit [deg/s^2] (default %(default)s)',
+    )
+    ap.add_argument(
+        '--watchdog-timeout',
+        type=float,
+        default=0.2,
+        help='watchdog timeout until CONFIGURE sets one [s] (default %(default)s)',
+    )
+    ap.add_argument(
+        '--unplug-seconds',
+        type=float,
+        default=1.0,
+        help='how long SIGUSR1 keeps the device unplugged [s] (default %(default)s)',
+    )
+    ap.add_argument(
+        '--initial-angles-deg',
+        type=float,
+        nargs=2,
+        default=(0.0, 0.0),
+        metavar=('A1', 'A2'),
+        help='prism angles at power-on [deg] (default 0 0)',
+    )
+    ap.add_argument(
+        '--device-id',
+        default=None,
+        help="device_id of the IDENTITY reply (default: 'risley-emulator' and a hash of --link)",
+    )
+    ap.add_argument(
+        '--duration',
+        type=float,
+        default=0.0,
+        help='exit after this many seconds; 0 runs until SIGINT/SIGTERM',
+    )
     args = ap.parse_args(argv)
-    checks = [("--counts-per-turn", args.counts_per_turn, 1 <= args.counts_per_turn < 2**32),
-              ("--max-velocity-deg", args.max_velocity_deg, args.max_velocity_deg > 0),
-              ("--max-acceleration-deg", args.max_acceleration_deg, args.max_acceleration_deg > 0),
-              ("--watchdog-timeout", args.watchdog_timeout, args.watchdog_timeout > 0),
-              ("--unplug-seconds", args.unplug_seconds, args.unplug_seconds >= 0),
-              ("--duration", args.duration, args.duration >= 0)]
+    checks = [
+        ('--counts-per-turn', args.counts_per_turn, 1 <= args.counts_per_turn < 2**32),
+        ('--max-velocity-deg', args.max_velocity_deg, args.max_velocity_deg > 0),
+        ('--max-acceleration-deg', args.max_acceleration_deg, args.max_acceleration_deg > 0),
+        ('--watchdog-timeout', args.watchdog_timeout, args.watchdog_timeout > 0),
+        ('--unplug-seconds', args.unplug_seconds, args.unplug_seconds >= 0),
+        ('--duration', args.duration, args.duration >= 0),
+    ]
     for name, value, ok in checks:
         if not (ok and math.isfinite(value)):
-            ap.error(f"{name} = {value} is out of range")
+            ap.error(f'{name} = {value} is out of range')
     if args.device_id is None:
         digest = hashlib.sha256(os.path.abspath(args.link).encode()).hexdigest()[:8]
-        args.device_id = f"risley-emulator {digest}"
+        args.device_id = f'risley-emulator {digest}'
     return args
 
 
 def main(argv: list[str] | None = None) -> int:
     args = parse_args(argv)
-    flags = {"stop": False, "unplug": False}
+    flags = {'stop': False, 'unplug': False}
 
     def on_stop(signum, frame):
-        flags["stop"] = True
+        flags['stop'] = True
 
     def on_unplug(signum, frame):
-        flags["unplug"] = True
+        flags['unplug'] = True
 
     signal.signal(signal.SIGINT, on_stop)
     signal.signal(signal.SIGTERM, on_stop)
@@ -165,37 +206,42 @@ def main(argv: list[str] | None = None) -> int:
 
     start = time.monotonic()
     try:
-        device = Device(math.radians(args.max_velocity_deg), math.radians(args.max_acceleration_deg),
-                        args.counts_per_turn, args.watchdog_timeout, now=start,
-                        positions=tuple(math.radians(a) for a in args.initial_angles_deg),
-                        device_id=args.device_id)
+        device = Device(
+            math.radians(args.max_velocity_deg),
+            math.radians(args.max_acceleration_deg),
+            args.counts_per_turn,
+            args.watchdog_timeout,
+            now=start,
+            positions=tuple(math.radians(a) for a in args.initial_angles_deg),
+            device_id=args.device_id,
+        )
     except ValueError as exc:
-        print(f"motor_emulator: {exc}", file=sys.stderr)
+        print(f'motor_emulator: {exc}', file=sys.stderr)
         return 2
     events = EventLog(device)
     port = PtyPort(args.link)
     port.open()
     print(args.link, flush=True)
-    log(f"{args.link} -> {port.name}, device_id {args.device_id!r}")
+    log(f'{args.link} -> {port.name}, device_id {args.device_id!r}')
     next_tick = start + TICK
     try:
-        while not flags["stop"]:
+        while not flags['stop']:
             now = time.monotonic()
             if args.duration and now - start >= args.duration:
                 break
-            if flags["unplug"]:
-                flags["unplug"] = False
+            if flags['unplug']:
+                flags['unplug'] = False
                 port.close()
-                log(f"unplugged for {args.unplug_seconds:g} s")
+                log(f'unplugged for {args.unplug_seconds:g} s')
                 until = now + args.unplug_seconds
-                while not flags["stop"] and time.monotonic() < until:
+                while not flags['stop'] and time.monotonic() < until:
                     time.sleep(min(0.01, max(0.0, until - time.monotonic())))
                     device.step(time.monotonic())
-                if flags["stop"]:
+                if flags['stop']:
                     break
                 port.open()
                 device.parser.reset()
-                log(f"replugged: {args.link} -> {port.name}")
+                log(f'replugged: {args.link} -> {port.name}')
                 continue
             assert port.master is not None
             ready, _, _ = select.select([port.master], [], [], max(0.0, next_tick - now))
@@ -214,9 +260,9 @@ def main(argv: list[str] | None = None) -> int:
                     next_tick = now + TICK
     finally:
         port.close()
-    log("stopped")
+    log('stopped')
     return 0
 
 
-if __name__ == "__main__":
+if __name__ == '__main__':
     sys.exit(main())

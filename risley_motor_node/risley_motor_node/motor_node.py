@@ -1,4 +1,5 @@
-"""motor_node: drives the two prism rotation stages over serial (risley_core.hardware.protocol).
+"""
+motor_node: drives the two prism rotation stages over serial (risley_core.hardware.protocol).
 
 A lifecycle node with ros2_control hardware semantics: configure opens the port
 (with an exclusive lock), checks the device's IDENTITY (protocol version; the
@@ -34,11 +35,8 @@ import math
 import sys
 import time
 
-import serial
 from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
 from rclpy.time import Time
-from sensor_msgs.msg import JointState
-
 from risley_core.config.specs import (
     COMMAND_TIMEOUT_SPEC,
     MAX_ACCELERATION_SPEC,
@@ -50,33 +48,77 @@ from risley_core.control.motion import AxisLimits, CommandInput
 from risley_core.hardware import protocol as p
 from risley_core.hardware.host import HostLink, SetpointShaper
 from risley_msgs.msg import PrismCommand
-from risley_ros.diagnostics import ERROR, OK, WARN, Diagnostics, Rejections
+from risley_ros.diagnostics import Diagnostics, ERROR, OK, Rejections, WARN
 from risley_ros.node_main import run
 from risley_ros.params import declare
-from risley_ros.topics import COMMAND_SUB_QOS, JOINT_STATE_PUB_QOS, clock_seconds, joint_state, stamp_seconds
+from risley_ros.topics import (
+    clock_seconds,
+    COMMAND_SUB_QOS,
+    joint_state,
+    JOINT_STATE_PUB_QOS,
+    stamp_seconds,
+)
+from sensor_msgs.msg import JointState
+import serial
 
-SUCCESS, FAILURE, ERROR_RETURN = (TransitionCallbackReturn.SUCCESS, TransitionCallbackReturn.FAILURE,
-                                  TransitionCallbackReturn.ERROR)
+SUCCESS, FAILURE, ERROR_RETURN = (
+    TransitionCallbackReturn.SUCCESS,
+    TransitionCallbackReturn.FAILURE,
+    TransitionCallbackReturn.ERROR,
+)
 DEVICE_FAULTS = p.ERR_BAD_CRC | p.ERR_UNKNOWN_TYPE | p.ERR_BAD_LENGTH | p.ERR_BAD_VALUE
 
 SPECS = (
-    ParamSpec("serial.port", "/dev/ttyUSB0", "serial device of the stage controller (prefer a "
-              "stable path such as /dev/serial/by-id/...)"),
-    ParamSpec("serial.device_id", "", "device_id the controller must report in its IDENTITY (empty: "
-              "any, but after a reconnect always the unit seen first)"),
-    ParamSpec("serial.baudrate", 1000000, "serial baud rate", "baud", 1200, 12000000),
-    ParamSpec("serial.timeout", 0.05, "time a STATUS reply may take before it counts as missing",
-              "s", 0.001, 1.0),
-    ParamSpec("serial.max_missing_replies", 20, "replies missing in a row after which the port "
-              "counts as lost and is reopened", "", 1, 100000),
-    ParamSpec("motor.rate", 200.0, "control cycle and /prisms/joint_states rate", "Hz", 1.0, 1000.0),
+    ParamSpec(
+        'serial.port',
+        '/dev/ttyUSB0',
+        'serial device of the stage controller (prefer a '
+        'stable path such as /dev/serial/by-id/...)',
+    ),
+    ParamSpec(
+        'serial.device_id',
+        '',
+        'device_id the controller must report in its IDENTITY (empty: '
+        'any, but after a reconnect always the unit seen first)',
+    ),
+    ParamSpec('serial.baudrate', 1000000, 'serial baud rate', 'baud', 1200, 12000000),
+    ParamSpec(
+        'serial.timeout',
+        0.05,
+        'time a STATUS reply may take before it counts as missing',
+        's',
+        0.001,
+        1.0,
+    ),
+    ParamSpec(
+        'serial.max_missing_replies',
+        20,
+        'replies missing in a row after which the port counts as lost and is reopened',
+        '',
+        1,
+        100000,
+    ),
+    ParamSpec(
+        'motor.rate', 200.0, 'control cycle and /prisms/joint_states rate', 'Hz', 1.0, 1000.0
+    ),
     MAX_VELOCITY_SPEC,
     MAX_ACCELERATION_SPEC,
-    ParamSpec("motor.watchdog_timeout", 0.2, "the device stops the stages when no setpoint came for "
-              "this long (must be > 2 / motor.rate)", "s", 0.002, 10.0),
+    ParamSpec(
+        'motor.watchdog_timeout',
+        0.2,
+        'the device stops the stages when no setpoint came for '
+        'this long (must be > 2 / motor.rate)',
+        's',
+        0.002,
+        10.0,
+    ),
     COMMAND_TIMEOUT_SPEC,
-    ParamSpec("motor.reconnect_period", 1.0, "period of attempts to reopen a lost port", "s", 0.05, 60.0),
-    ParamSpec("autostart", True, "walk configure -> activate at start, so that `ros2 run` just works"),
+    ParamSpec(
+        'motor.reconnect_period', 1.0, 'period of attempts to reopen a lost port', 's', 0.05, 60.0
+    ),
+    ParamSpec(
+        'autostart', True, 'walk configure -> activate at start, so that `ros2 run` just works'
+    ),
 )
 
 
@@ -90,49 +132,63 @@ class WrongDeviceError(LinkError):
 
 class MotorNode(LifecycleNode):
     def __init__(self, **kwargs):
-        super().__init__("motor_node", **kwargs)
+        super().__init__('motor_node', **kwargs)
         v = declare(self, SPECS)
-        if v["motor.watchdog_timeout"] <= 2.0 / v["motor.rate"]:
+        if v['motor.watchdog_timeout'] <= 2.0 / v['motor.rate']:
             raise ParameterError(
                 f"parameter 'motor.watchdog_timeout' = {v['motor.watchdog_timeout']!r} is not allowed: "
-                f"must be > 2 / motor.rate = {2.0 / v['motor.rate']:g} s, or the watchdog trips "
-                "between two setpoints")
-        self._port = v["serial.port"]
-        self._required_device_id = v["serial.device_id"]
+                f'must be > 2 / motor.rate = {2.0 / v["motor.rate"]:g} s, or the watchdog trips '
+                'between two setpoints'
+            )
+        self._port = v['serial.port']
+        self._required_device_id = v['serial.device_id']
         self._device_id = self._required_device_id  # required, or the first one seen
-        self._baudrate = v["serial.baudrate"]
-        self._timeout = v["serial.timeout"]
-        self._max_missing = v["serial.max_missing_replies"]
-        self._reconnect_period = v["motor.reconnect_period"]
-        self._config = p.Configure(math.radians(v["motor.max_velocity_deg"]),
-                                   math.radians(v["motor.max_acceleration_deg"]),
-                                   v["motor.watchdog_timeout"])
-        self._shaper = SetpointShaper(AxisLimits(self._config.max_velocity,
-                                                   self._config.max_acceleration))
+        self._baudrate = v['serial.baudrate']
+        self._timeout = v['serial.timeout']
+        self._max_missing = v['serial.max_missing_replies']
+        self._reconnect_period = v['motor.reconnect_period']
+        self._config = p.Configure(
+            math.radians(v['motor.max_velocity_deg']),
+            math.radians(v['motor.max_acceleration_deg']),
+            v['motor.watchdog_timeout'],
+        )
+        self._shaper = SetpointShaper(
+            AxisLimits(self._config.max_velocity, self._config.max_acceleration)
+        )
         self._link = HostLink(self._timeout)
         self._serial: serial.Serial | None = None
-        self._autostart = bool(v["autostart"])
+        self._autostart = bool(v['autostart'])
         self._want_active = False  # activated and not deactivated by the user: reconnect to active
         self._fault: str | None = None
         self._status: p.Status | None = None
         self._identity: p.Identity | None = None
-        self._commands = CommandInput(self._config.max_velocity, v["motor.command_timeout"])
+        self._commands = CommandInput(self._config.max_velocity, v['motor.command_timeout'])
         self._stopping_reported = True  # no command yet: nothing to report
         self._last_cycle: float | None = None
         self._last_reenable = -math.inf
         self._missing_reported = 0
         self._device_errors_reported = 0
-        self._last_device_error = ""
+        self._last_device_error = ''
         self._sent_at: dict[int, Time] = {}  # SEQ -> when the request was written (256 at most)
         self._closed = False
-        self.counters = dict(published=0, port_failures=0, reconnects=0, device_errors=0,
-                             watchdog_replies=0, wrong_device=0)
+        self.counters = dict(
+            published=0,
+            port_failures=0,
+            reconnects=0,
+            device_errors=0,
+            watchdog_replies=0,
+            wrong_device=0,
+        )
         self._rejected = Rejections(self)
 
         self._diag = Diagnostics(self, hardware_id=self._port, period=0.5)
-        self._pub = self.create_lifecycle_publisher(JointState, "/prisms/joint_states", JOINT_STATE_PUB_QOS)
-        self.create_subscription(PrismCommand, "/prisms/command", self._on_command, COMMAND_SUB_QOS)
-        self.create_timer(1.0 / v["motor.rate"], self._cycle)
+        self._pub = self.create_lifecycle_publisher(
+            JointState, '/prisms/joint_states', JOINT_STATE_PUB_QOS
+        )
+        self.create_subscription(
+            PrismCommand, '/prisms/command', self._on_command, COMMAND_SUB_QOS
+        )
+        self.create_timer(1.0 / v['motor.rate'], self._cycle)
         self.create_timer(self._reconnect_period, self._supervise)
         self.create_timer(0.5, self._report)
         self._supervise()
@@ -143,8 +199,10 @@ class MotorNode(LifecycleNode):
     # transition (deactivate returns ERROR, on_error closes the port) to unconfigured,
     # and reconnecting is configure + activate again, each a visible transition.
     def _state(self) -> str:
-        """The lifecycle state's label ("unconfigured", "inactive", "active", ...), read
-        from the state machine itself, as rclpy's own trigger_shutdown does."""
+        """
+        The lifecycle state's label ("unconfigured", "inactive", "active", ...), read
+        from the state machine itself, as rclpy's own trigger_shutdown does.
+        """
         return self._state_machine.current_state[1]
 
     def on_configure(self, state: LifecycleState) -> TransitionCallbackReturn:
@@ -152,8 +210,8 @@ class MotorNode(LifecycleNode):
             self._connect()
         except (serial.SerialException, OSError, LinkError) as exc:
             if isinstance(exc, WrongDeviceError):
-                self.counters["wrong_device"] += 1
-            self._fail(f"configure failed: {exc}")
+                self.counters['wrong_device'] += 1
+            self._fail(f'configure failed: {exc}')
             return FAILURE
         return SUCCESS
 
@@ -162,10 +220,10 @@ class MotorNode(LifecycleNode):
         try:
             self._enable()
         except (serial.SerialException, OSError, LinkError) as exc:
-            self._fail(f"activate failed: {exc}")
+            self._fail(f'activate failed: {exc}')
             return FAILURE
         self._want_active = True
-        self.get_logger().info(f"active: streaming setpoints to {self._port}")
+        self.get_logger().info(f'active: streaming setpoints to {self._port}')
         return super().on_activate(state)
 
     def on_deactivate(self, state: LifecycleState) -> TransitionCallbackReturn:
@@ -207,51 +265,70 @@ class MotorNode(LifecycleNode):
         """Open the port, check the device (IDENTIFY) and configure it."""
         self._close_port()
         # 8N1, no flow control (the protocol docstring); the lock keeps a second host off.
-        self._serial = serial.Serial(self._port, self._baudrate, timeout=0, write_timeout=self._timeout,
-                                     exclusive=True, bytesize=serial.EIGHTBITS, parity=serial.PARITY_NONE,
-                                     stopbits=serial.STOPBITS_ONE, xonxoff=False, rtscts=False)
+        self._serial = serial.Serial(
+            self._port,
+            self._baudrate,
+            timeout=0,
+            write_timeout=self._timeout,
+            exclusive=True,
+            bytesize=serial.EIGHTBITS,
+            parity=serial.PARITY_NONE,
+            stopbits=serial.STOPBITS_ONE,
+            xonxoff=False,
+            rtscts=False,
+        )
         self._link.reset()
         try:
             self._serial.reset_input_buffer()  # what an earlier session left on the line
             self._identify()
             status = self._transact(p.CONFIGURE, p.configure_payload(self._config))
             if status.error & p.ERR_BAD_VALUE:
-                raise LinkError("the device rejected CONFIGURE")
+                raise LinkError('the device rejected CONFIGURE')
             if status.error & p.ERR_CLAMPED:
-                self.get_logger().warning("the device clamped the configured limits to its maxima")
+                self.get_logger().warning('the device clamped the configured limits to its maxima')
         except BaseException:
             self._close_port()
             raise
         if self._fault is not None:
-            self.counters["reconnects"] += 1
-            self.get_logger().info(f"serial port {self._port} is back")
+            self.counters['reconnects'] += 1
+            self.get_logger().info(f'serial port {self._port} is back')
         self._fault = None
-        self._diag.set(OK, f"connected to {self._port}", port=self._port)
+        self._diag.set(OK, f'connected to {self._port}', port=self._port)
         self._diag.publish()
 
     def _identify(self) -> None:
         """IDENTIFY: the right protocol, and the right unit (see `serial.device_id`)."""
-        version = f"not a stage controller of protocol version {p.PROTOCOL_VERSION}"
+        version = f'not a stage controller of protocol version {p.PROTOCOL_VERSION}'
         try:
             reply = self._transact(p.IDENTIFY)
         except LinkError as exc:
-            raise WrongDeviceError(f"no IDENTITY ({exc}): {version}") from None
+            raise WrongDeviceError(f'no IDENTITY ({exc}): {version}') from None
         if not isinstance(reply, p.Identity):
-            raise WrongDeviceError(f"IDENTIFY was answered by a STATUS ({p.describe_errors(reply.error)}): "
-                                   f"{version}")
+            raise WrongDeviceError(
+                f'IDENTIFY was answered by a STATUS ({p.describe_errors(reply.error)}): {version}'
+            )
         if reply.protocol_version != p.PROTOCOL_VERSION:
-            raise WrongDeviceError(f"the device speaks protocol version {reply.protocol_version}, this node "
-                                   f"{p.PROTOCOL_VERSION}")
+            raise WrongDeviceError(
+                f'the device speaks protocol version {reply.protocol_version}, this node '
+                f'{p.PROTOCOL_VERSION}'
+            )
         if self._device_id and reply.device_id != self._device_id:
-            which = "(serial.device_id)" if self._identity is None else \
-                "(the unit this node drove before the port was lost)"
-            raise WrongDeviceError(f"device_id {reply.device_id!r} answers, not {self._device_id!r} {which}")
+            which = (
+                '(serial.device_id)'
+                if self._identity is None
+                else '(the unit this node drove before the port was lost)'
+            )
+            raise WrongDeviceError(
+                f'device_id {reply.device_id!r} answers, not {self._device_id!r} {which}'
+            )
         if self._identity is None:
             hw = reply
-            self.get_logger().info(f"{self._port}: {hw.device_id!r}, protocol {hw.protocol_version}, "
-                                   f"{hw.counts_per_turn} counts/turn, hardware maxima "
-                                   f"{math.degrees(hw.max_velocity):g} deg/s, "
-                                   f"{math.degrees(hw.max_acceleration):g} deg/s^2")
+            self.get_logger().info(
+                f'{self._port}: {hw.device_id!r}, protocol {hw.protocol_version}, '
+                f'{hw.counts_per_turn} counts/turn, hardware maxima '
+                f'{math.degrees(hw.max_velocity):g} deg/s, '
+                f'{math.degrees(hw.max_acceleration):g} deg/s^2'
+            )
         self._identity = reply
         self._device_id = reply.device_id  # a reconnect must find the same unit
 
@@ -265,7 +342,7 @@ class MotorNode(LifecycleNode):
         try:
             self._transact(p.DISABLE)
         except (serial.SerialException, OSError, LinkError) as exc:
-            self.get_logger().warning(f"DISABLE not confirmed on {self._port}: {exc}")
+            self.get_logger().warning(f'DISABLE not confirmed on {self._port}: {exc}')
 
     def _close_port(self) -> None:
         if self._serial is not None:
@@ -275,7 +352,7 @@ class MotorNode(LifecycleNode):
                 pass
             self._serial = None
 
-    def _write(self, kind: int, payload: bytes = b"", at: float | None = None) -> int:
+    def _write(self, kind: int, payload: bytes = b'', at: float | None = None) -> int:
         """Send a request, sent at monotonic time `at` (default: now); return its SEQ."""
         assert self._serial is not None
         frame = self._link.request(kind, payload, time.monotonic() if at is None else at)
@@ -291,41 +368,59 @@ class MotorNode(LifecycleNode):
             if isinstance(reply, p.Status):
                 self._on_status(reply)
         if self._link.missing > missing:
-            self.get_logger().warning(f"{self._link.missing} STATUS replies missing so far on {self._port}",
-                                      throttle_duration_sec=2.0)
+            self.get_logger().warning(
+                f'{self._link.missing} STATUS replies missing so far on {self._port}',
+                throttle_duration_sec=2.0,
+            )
         for _ in range(self._link.invalid - invalid):
-            self._rejected("device_reply", f"{self._link.last_invalid} (device fault; not published)")
+            self._rejected(
+                'device_reply', f'{self._link.last_invalid} (device fault; not published)'
+            )
         return replies
 
-    def _transact(self, kind: int, payload: bytes = b"", attempts: int = 3) -> p.Status | p.Identity:
-        """Write a request and wait (at most serial.timeout) for its reply; a request
+    def _transact(
+        self, kind: int, payload: bytes = b'', attempts: int = 3
+    ) -> p.Status | p.Identity:
+        """
+        Write a request and wait (at most serial.timeout) for its reply; a request
         lost or damaged on the line is sent again (these requests are idempotent), up
-        to `attempts` times in all, before the link counts as failed."""
+        to `attempts` times in all, before the link counts as failed.
+        """
         for _ in range(attempts):
             seq = self._write(kind, payload)
             deadline = time.monotonic() + self._timeout
-            problem = f"no reply to {p.TYPE_NAMES[kind]} within {self._timeout:g} s"
+            problem = f'no reply to {p.TYPE_NAMES[kind]} within {self._timeout:g} s'
             reply = None
             while reply is None and time.monotonic() <= deadline:
                 reply = next((r for r in self._read() if r.seq == seq), None)
                 if reply is None:
                     time.sleep(0.0005)
             if reply is not None:
-                if not (isinstance(reply, p.Status) and reply.error & (p.ERR_BAD_CRC | p.ERR_BAD_LENGTH)):
+                if not (
+                    isinstance(reply, p.Status)
+                    and reply.error & (p.ERR_BAD_CRC | p.ERR_BAD_LENGTH)
+                ):
                     return reply
-                problem = f"{p.TYPE_NAMES[kind]} arrived damaged ({p.describe_errors(reply.error)})"
-        raise LinkError(problem + (f" ({attempts} attempts)" if attempts > 1 else ""))
+                problem = (
+                    f'{p.TYPE_NAMES[kind]} arrived damaged ({p.describe_errors(reply.error)})'
+                )
+        raise LinkError(problem + (f' ({attempts} attempts)' if attempts > 1 else ''))
 
     def _fail(self, reason: str) -> None:
-        """Close the port and report the reason (ERROR on /diagnostics, logged once per
-        fault); _supervise retries while the node should run."""
+        """
+        Close the port and report the reason (ERROR on /diagnostics, logged once per
+        fault); _supervise retries while the node should run.
+        """
         self._close_port()
         self._status = None
         retry = self._autostart or self._want_active
-        message = f"serial port {self._port}: {reason}; " + (
-            f"reopening every {self._reconnect_period:g} s" if retry else "configure again to retry")
+        message = f'serial port {self._port}: {reason}; ' + (
+            f'reopening every {self._reconnect_period:g} s'
+            if retry
+            else 'configure again to retry'
+        )
         if self._fault is None:
-            self.counters["port_failures"] += 1
+            self.counters['port_failures'] += 1
             self.get_logger().error(message)
         else:
             self.get_logger().warning(message, throttle_duration_sec=10.0)
@@ -334,48 +429,71 @@ class MotorNode(LifecycleNode):
         self._diag.publish()
 
     def _supervise(self) -> None:
-        """Every motor.reconnect_period: configure and activate when the node should run
-        (autostart, or active before a lost port) and is unconfigured."""
-        if self._closed or self._state() != "unconfigured" or not (self._autostart or self._want_active):
+        """
+        Every motor.reconnect_period: configure and activate when the node should run
+        (autostart, or active before a lost port) and is unconfigured.
+        """
+        if (
+            self._closed
+            or self._state() != 'unconfigured'
+            or not (self._autostart or self._want_active)
+        ):
             return
         if self.trigger_configure() == SUCCESS and self.trigger_activate() == SUCCESS:
             self._autostart = False
 
     # -- data path ----------------------------------------------------------------------
     def _on_command(self, msg: PrismCommand) -> None:
-        measured = self._status.positions if self._status is not None else (
-            self._shaper.axes[0].position, self._shaper.axes[1].position)
+        measured = (
+            self._status.positions
+            if self._status is not None
+            else (self._shaper.axes[0].position, self._shaper.axes[1].position)
+        )
         try:
-            clamped = self._commands.accept((msg.prism1_angle, msg.prism2_angle),
-                                            (msg.prism1_velocity, msg.prism2_velocity),
-                                            stamp_seconds(msg.header.stamp), self._now(), measured)
+            clamped = self._commands.accept(
+                (msg.prism1_angle, msg.prism2_angle),
+                (msg.prism1_velocity, msg.prism2_velocity),
+                stamp_seconds(msg.header.stamp),
+                self._now(),
+                measured,
+            )
         except ValueError as exc:
-            self._rejected("command", str(exc))
+            self._rejected('command', str(exc))
             return
         self._stopping_reported = False
         if clamped:
-            self._rejected.note("clamped_commands", f"feed-forward ({msg.prism1_velocity:g}, "
-                                f"{msg.prism2_velocity:g}) rad/s clamped to motor.max_velocity_deg")
+            self._rejected.note(
+                'clamped_commands',
+                f'feed-forward ({msg.prism1_velocity:g}, '
+                f'{msg.prism2_velocity:g}) rad/s clamped to motor.max_velocity_deg',
+            )
 
     def _on_status(self, status: p.Status) -> None:
         self._status = status
         if status.request == p.ENABLE:  # the device now holds where it is: stream from there
             self._shaper.reset(status.positions, status.velocities)
         if status.error & p.ERR_WATCHDOG:
-            self.counters["watchdog_replies"] += 1
+            self.counters['watchdog_replies'] += 1
             self._shaper.reset(status.positions, status.velocities)
-            self.get_logger().warning("device watchdog tripped: stages stopped", throttle_duration_sec=2.0)
+            self.get_logger().warning(
+                'device watchdog tripped: stages stopped', throttle_duration_sec=2.0
+            )
         if status.error & DEVICE_FAULTS:
-            self.counters["device_errors"] += 1
+            self.counters['device_errors'] += 1
             self._last_device_error = p.describe_errors(status.error & DEVICE_FAULTS)
-            self.get_logger().warning(f"device reports {p.describe_errors(status.error)}",
-                                      throttle_duration_sec=2.0)
-        if self._state() == "active" and not status.state & p.STATE_ENABLED \
-                and status.request == p.SETPOINT and self._serial is not None:
+            self.get_logger().warning(
+                f'device reports {p.describe_errors(status.error)}', throttle_duration_sec=2.0
+            )
+        if (
+            self._state() == 'active'
+            and not status.state & p.STATE_ENABLED
+            and status.request == p.SETPOINT
+            and self._serial is not None
+        ):
             now = time.monotonic()  # the device lost power or was reset: enable it again
             if now - self._last_reenable > self._reconnect_period:
                 self._last_reenable = now
-                self.get_logger().warning("device is not enabled: sending CONFIGURE and ENABLE")
+                self.get_logger().warning('device is not enabled: sending CONFIGURE and ENABLE')
                 self._write(p.CONFIGURE, p.configure_payload(self._config))
                 self._write(p.ENABLE)
 
@@ -383,14 +501,17 @@ class MotorNode(LifecycleNode):
         return clock_seconds(self)
 
     def _cycle(self) -> None:
-        if self._serial is None or self._state() != "active":
+        if self._serial is None or self._state() != 'active':
             return
         try:
             statuses = [r for r in self._read() if isinstance(r, p.Status)]  # read ...
             if self._link.consecutive_missing >= self._max_missing:
-                what = f"missing or invalid (last: {self._link.last_invalid})" if self._link.invalid \
-                    else "missing"
-                raise LinkError(f"{self._link.consecutive_missing} STATUS replies {what} in a row")
+                what = (
+                    f'missing or invalid (last: {self._link.last_invalid})'
+                    if self._link.invalid
+                    else 'missing'
+                )
+                raise LinkError(f'{self._link.consecutive_missing} STATUS replies {what} in a row')
             stamp = self.get_clock().now()
             if statuses:  # stamped when its request was written: the device samples on receipt
                 self._publish(statuses[-1], self._sent_at.get(statuses[-1].seq, stamp).to_msg())
@@ -401,7 +522,9 @@ class MotorNode(LifecycleNode):
             setpoint = self._next_setpoint(now, mono)
             self._write(p.SETPOINT, p.setpoint_payload(setpoint), at=mono)  # ... then write
         except serial.SerialTimeoutException as exc:
-            self.get_logger().warning(f"write to {self._port} timed out: {exc}", throttle_duration_sec=2.0)
+            self.get_logger().warning(
+                f'write to {self._port} timed out: {exc}', throttle_duration_sec=2.0
+            )
         except (serial.SerialException, OSError, LinkError) as exc:
             self._fail(str(exc))
             self.trigger_deactivate()  # ERROR: on_error, then unconfigured until _supervise
@@ -414,46 +537,63 @@ class MotorNode(LifecycleNode):
             if not self._stopping_reported:
                 self._stopping_reported = True
                 self.get_logger().warning(
-                    f"no fresh /prisms/command for motor.command_timeout = "
-                    f"{self._commands.command_timeout:g} s: decelerating the stages to rest")
+                    f'no fresh /prisms/command for motor.command_timeout = '
+                    f'{self._commands.command_timeout:g} s: decelerating the stages to rest'
+                )
             return self._shaper.step(dt, None)
         (t1, f1), (t2, f2) = refs[0].at(now), refs[1].at(now)
         return self._shaper.step(dt, (t1, t2), (f1, f2))
 
     def _publish(self, status: p.Status, stamp) -> None:
         self._pub.publish(joint_state(stamp, status.positions, status.velocities))
-        self.counters["published"] += 1
+        self.counters['published'] += 1
 
     def _report(self) -> None:
         link = self._link
         state = self._state()
-        values = dict(port=self._port, device_id=self._device_id, lifecycle_state=state,
-                      replies=link.replies, missing_replies=link.missing, invalid_replies=link.invalid,
-                      commands=self._commands.accepted, command_timeouts=self._commands.timeouts,
-                      **self.counters, **self._rejected.as_values())
+        values = dict(
+            port=self._port,
+            device_id=self._device_id,
+            lifecycle_state=state,
+            replies=link.replies,
+            missing_replies=link.missing,
+            invalid_replies=link.invalid,
+            commands=self._commands.accepted,
+            command_timeouts=self._commands.timeouts,
+            **self.counters,
+            **self._rejected.as_values(),
+        )
         new_missing, self._missing_reported = link.missing - self._missing_reported, link.missing
-        errors = self.counters["device_errors"]
+        errors = self.counters['device_errors']
         new_errors, self._device_errors_reported = errors - self._device_errors_reported, errors
         if self._fault is not None:
             self._diag.set(ERROR, self._diag.message, **values)
-        elif new_missing and state == "active":
-            self._diag.set(WARN, f"{self._port}: {new_missing} STATUS replies missing", **values)
+        elif new_missing and state == 'active':
+            self._diag.set(WARN, f'{self._port}: {new_missing} STATUS replies missing', **values)
         elif new_errors:
-            self._diag.set(WARN, f"{self._port}: the device reported {new_errors} faults "
-                           f"({self._last_device_error})", **values)
+            self._diag.set(
+                WARN,
+                f'{self._port}: the device reported {new_errors} faults '
+                f'({self._last_device_error})',
+                **values,
+            )
         elif self._status is not None and self._status.error & p.ERR_WATCHDOG:
-            self._diag.set(WARN, f"{self._port}: device watchdog tripped, stages stopped", **values)
-        elif state == "active" and self._commands.stale and self._commands.accepted:
-            self._diag.set(WARN, f"{self._port}: no fresh /prisms/command, stages stopped", **values)
-        elif state == "active":
-            self._diag.set(OK, f"streaming setpoints to {self._port}", **values)
+            self._diag.set(
+                WARN, f'{self._port}: device watchdog tripped, stages stopped', **values
+            )
+        elif state == 'active' and self._commands.stale and self._commands.accepted:
+            self._diag.set(
+                WARN, f'{self._port}: no fresh /prisms/command, stages stopped', **values
+            )
+        elif state == 'active':
+            self._diag.set(OK, f'streaming setpoints to {self._port}', **values)
         else:
-            self._diag.set(OK, f"{state} ({self._port})", **values)
+            self._diag.set(OK, f'{state} ({self._port})', **values)
 
 
 def main(argv=None) -> int:
     return run(MotorNode, argv)
 
 
-if __name__ == "__main__":
+if __name__ == '__main__':
     sys.exit(main())

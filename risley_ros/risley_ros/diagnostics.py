@@ -1,5 +1,6 @@
-"""Publishing /diagnostics without diagnostic_updater (not on PyPI), and counting
-what a node skips."""
+"""
+Publishing /diagnostics without diagnostic_updater (not on PyPI), and counting what a node skips.
+"""
 
 from __future__ import annotations
 
@@ -9,23 +10,29 @@ import time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rclpy.node import Node
 
-OK, WARN, ERROR, STALE = (DiagnosticStatus.OK, DiagnosticStatus.WARN, DiagnosticStatus.ERROR,
-                          DiagnosticStatus.STALE)
+OK, WARN, ERROR, STALE = (
+    DiagnosticStatus.OK,
+    DiagnosticStatus.WARN,
+    DiagnosticStatus.ERROR,
+    DiagnosticStatus.STALE,
+)
 
 
 class Diagnostics:
-    """One DiagnosticStatus per node, published on /diagnostics at `period` s.
+    """
+    One DiagnosticStatus per node, published on /diagnostics at `period` s.
 
     `set` may be called from any thread (the tracker's worker, the camera's capture
-    thread) while the timer publishes: a lock keeps the values consistent."""
+    thread) while the timer publishes: a lock keeps the values consistent.
+    """
 
-    def __init__(self, node: Node, hardware_id: str = "", period: float = 1.0):
+    def __init__(self, node: Node, hardware_id: str = '', period: float = 1.0):
         self._node = node
-        self._pub = node.create_publisher(DiagnosticArray, "/diagnostics", 10)
-        self._name = f"{node.get_name()}"
+        self._pub = node.create_publisher(DiagnosticArray, '/diagnostics', 10)
+        self._name = f'{node.get_name()}'
         self._hardware_id = hardware_id
         self._lock = threading.Lock()
-        self.level, self.message = OK, "starting"
+        self.level, self.message = OK, 'starting'
         self._values: dict[str, str] = {}
         self._timer = node.create_timer(period, self.publish)
 
@@ -48,8 +55,9 @@ class Diagnostics:
 
     def publish(self) -> None:
         with self._lock:
-            status = DiagnosticStatus(name=self._name, hardware_id=self._hardware_id,
-                                      message=self.message)
+            status = DiagnosticStatus(
+                name=self._name, hardware_id=self._hardware_id, message=self.message
+            )
             status.level = self.level if isinstance(self.level, bytes) else bytes([self.level])
             status.values = [KeyValue(key=k, value=v) for k, v in self._values.items()]
         msg = DiagnosticArray()
@@ -59,10 +67,12 @@ class Diagnostics:
 
 
 class Rejections:
-    """Counts the inputs a node skips (or changes), per kind, and logs them rate-limited
+    """
+    Counts the inputs a node skips (or changes), per kind, and logs them rate-limited
     per kind: the first at once, then at most one line per `period` s saying how many
     more came.  `counts` maps "rejected_<kind>" (or a key given to `note`) to totals,
-    which the node puts on /diagnostics."""
+    which the node puts on /diagnostics.
+    """
 
     def __init__(self, node: Node, period: float = 2.0):
         self._logger = node.get_logger()
@@ -75,11 +85,13 @@ class Rejections:
 
     def __call__(self, kind: str, reason: str) -> None:
         """A message of `kind` ("command", "joint_state", "frame", ...) was skipped."""
-        self.note(f"rejected_{kind}", f"skipped a {kind.replace('_', ' ')}: {reason}")
+        self.note(f'rejected_{kind}', f'skipped a {kind.replace("_", " ")}: {reason}')
 
     def note(self, key: str, message: str) -> None:
-        """Count one event under `key` and log `message` unless one of its kind was
-        logged less than `period` s ago."""
+        """
+        Count one event under `key` and log `message` unless one of its kind was
+        logged less than `period` s ago.
+        """
         now = time.monotonic()
         with self._lock:
             self.counts[key] = self.counts.get(key, 0) + 1
@@ -90,7 +102,11 @@ class Rejections:
             more = self._unlogged.pop(key, 0)
             self._last_log[key] = now
             total = self.counts[key]
-        suffix = f" ({more} more since the last report, {total} in all)" if more else f" ({total} in all)"
+        suffix = (
+            f' ({more} more since the last report, {total} in all)'
+            if more
+            else f' ({total} in all)'
+        )
         self._logger.warning(message + suffix)
 
     def as_values(self) -> dict[str, int]:

@@ -1,4 +1,5 @@
-"""Start-up and clean shutdown shared by the node executables (after demo_nodes_py).
+"""
+Start-up and clean shutdown shared by the node executables (after demo_nodes_py).
 
 SIGINT and SIGTERM only set a flag: the executor stops between callbacks, the node's
 `close()` runs (the motor node stops its motors there) while the context is still
@@ -8,28 +9,26 @@ invalidate the context under a running callback instead.
 
 from __future__ import annotations
 
+from collections.abc import Callable
+from pathlib import Path
 import signal
 import sys
 import threading
-from collections.abc import Callable
-from pathlib import Path
 
 import rclpy
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.signals import SignalHandlerOptions
-
 from risley_core.config.rcl_yaml import load_rcl_yaml
 from risley_core.config.specs import ParameterError
 from risley_ros.params import set_startup_arguments
 
 
 def _unreadable_parameter_file(args: list[str]) -> str | None:
-    """Why a --params-file of `args` cannot be used (rcl would say it less clearly),
-    or None."""
+    """Why a --params-file of `args` cannot be used (rcl would say it less clearly), or None."""
     import yaml
 
     for i, arg in enumerate(args[:-1]):
-        if arg != "--params-file":
+        if arg != '--params-file':
             continue
         path = args[i + 1]
         try:
@@ -37,31 +36,33 @@ def _unreadable_parameter_file(args: list[str]) -> str | None:
             # as strings (2024-13-01 is an impossible date to PyYAML).
             doc = load_rcl_yaml(Path(path).read_text())
         except OSError as exc:
-            return f"parameter file {path}: {exc.strerror}"
+            return f'parameter file {path}: {exc.strerror}'
         except UnicodeDecodeError as exc:
-            return f"parameter file {path} is not UTF-8 text: {exc}"
+            return f'parameter file {path} is not UTF-8 text: {exc}'
         except yaml.YAMLError as exc:
-            return f"parameter file {path} is not valid YAML: {exc}".replace("\n", " ")
+            return f'parameter file {path} is not valid YAML: {exc}'.replace('\n', ' ')
         if not isinstance(doc, dict):
-            return f"parameter file {path} must map node names to {{ros__parameters: ...}}"
+            return f'parameter file {path} must map node names to {{ros__parameters: ...}}'
     return None
 
 
 def run(make_node: Callable[[], object], args=None) -> int:
-    """rclpy.init, build the node, spin until Ctrl-C or SIGTERM, tear down.
+    """
+    rclpy.init, build the node, spin until Ctrl-C or SIGTERM, tear down.
 
     A ParameterError at construction, a parameter file that cannot be read and
     arguments rcl refuses are fatal start-up errors: one [FATAL] line saying what is
-    wrong (for a parameter its name and what is allowed) and exit status 2."""
+    wrong (for a parameter its name and what is allowed) and exit status 2.
+    """
     args = sys.argv if args is None else args
     problem = _unreadable_parameter_file(args)
     if problem:
-        print(f"[FATAL] {problem}", file=sys.stderr)
+        print(f'[FATAL] {problem}', file=sys.stderr)
         return 2
     try:
         rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     except Exception as exc:  # noqa: BLE001 - rcl's own reason, without a traceback
-        print(f"[FATAL] cannot start: {exc}", file=sys.stderr)
+        print(f'[FATAL] cannot start: {exc}', file=sys.stderr)
         return 2
     set_startup_arguments(args)
     stop = threading.Event()
@@ -72,7 +73,7 @@ def run(make_node: Callable[[], object], args=None) -> int:
         try:
             node = make_node()
         except ParameterError as exc:
-            print(f"[FATAL] {exc}", file=sys.stderr)
+            print(f'[FATAL] {exc}', file=sys.stderr)
             return 2
         # One thread: rclpy's MultiThreadedExecutor spun at more than a core in the
         # tracker; the nodes keep callbacks short and do heavy work in their own threads.
@@ -84,7 +85,7 @@ def run(make_node: Callable[[], object], args=None) -> int:
         except (KeyboardInterrupt, ExternalShutdownException):
             pass
         finally:
-            close = getattr(node, "close", None)
+            close = getattr(node, 'close', None)
             if close is not None:
                 close()
             executor.shutdown()

@@ -1,4 +1,5 @@
-"""Declare node parameters from risley_core ParamSpecs, with ROS descriptors.
+"""
+Declare node parameters from risley_core ParamSpecs, with ROS descriptors.
 
 Every value a node starts with is checked by its spec before it is declared: type
 (an integer is taken for a float parameter, as YAML and `-p` write 15 for 15.0),
@@ -16,19 +17,18 @@ as rcl types it (`load_rcl_yaml`).
 from __future__ import annotations
 
 import math
-import re
 from pathlib import Path
+import re
 from typing import Any
 
-import yaml
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 from rclpy.exceptions import InvalidParameterValueException
 from rclpy.node import Node
-
 from risley_core.config.files import ConfigError, system_from_parameters
 from risley_core.config.rcl_yaml import load_rcl_yaml
 from risley_core.config.specs import GEOMETRY_SPECS, ParameterError, ParamSpec
 from risley_core.optics.geometry import System
+import yaml
 
 _BIG = 1e300  # FloatingPointRange needs finite bounds
 _startup_arguments: list[str] = []
@@ -40,34 +40,52 @@ def set_startup_arguments(args: list[str]) -> None:
 
 
 def descriptor(spec: ParamSpec) -> ParameterDescriptor:
-    text = spec.description + (f" [{spec.unit}]" if spec.unit else "") + f"; allowed {spec.allowed}"
+    text = (
+        spec.description + (f' [{spec.unit}]' if spec.unit else '') + f'; allowed {spec.allowed}'
+    )
     d = ParameterDescriptor(description=text, read_only=spec.read_only)
-    scalar = spec.default[0] if isinstance(spec.default, (list, tuple)) and spec.default else spec.default
+    scalar = (
+        spec.default[0]
+        if isinstance(spec.default, (list, tuple)) and spec.default
+        else spec.default
+    )
     if spec.choices is not None:
         d.additional_constraints = spec.allowed
     elif isinstance(scalar, bool) or isinstance(scalar, str):
         pass
     elif isinstance(scalar, int) and not isinstance(spec.default, (list, tuple)):
-        d.integer_range = [IntegerRange(
-            from_value=int(spec.low) if spec.low is not None else -(2**62),
-            to_value=int(spec.high) if spec.high is not None and math.isfinite(spec.high) else 2**62,
-            step=0)]
+        d.integer_range = [
+            IntegerRange(
+                from_value=int(spec.low) if spec.low is not None else -(2**62),
+                to_value=int(spec.high)
+                if spec.high is not None and math.isfinite(spec.high)
+                else 2**62,
+                step=0,
+            )
+        ]
     elif isinstance(scalar, float) and not isinstance(spec.default, (list, tuple)):
-        d.floating_point_range = [FloatingPointRange(
-            from_value=spec.low if spec.low is not None and math.isfinite(spec.low) else -_BIG,
-            to_value=spec.high if spec.high is not None and math.isfinite(spec.high) else _BIG,
-            step=0.0)]
+        d.floating_point_range = [
+            FloatingPointRange(
+                from_value=spec.low if spec.low is not None and math.isfinite(spec.low) else -_BIG,
+                to_value=spec.high if spec.high is not None and math.isfinite(spec.high) else _BIG,
+                step=0.0,
+            )
+        ]
     return d
 
 
 def declare(node: Node, specs) -> dict[str, Any]:
-    """Declare each spec; return name -> value.  Raises ParameterError naming the
-    parameter and what is allowed when a value given at start is not allowed."""
+    """
+    Declare each spec; return name -> value.
+
+    Raises ParameterError naming the parameter and what is allowed when a value given at start is
+    not allowed.
+    """
     specs = list(specs)
     check_startup_arguments(node, specs, _startup_arguments)
     # rclpy's table of the values given at start (parameter files, -p, and the
     # parameter_overrides of the constructor), merged by name.
-    overrides = getattr(node, "_parameter_overrides", {})
+    overrides = getattr(node, '_parameter_overrides', {})
     values = {}
     for spec in specs:
         given = overrides.get(spec.name)
@@ -75,26 +93,31 @@ def declare(node: Node, specs) -> dict[str, Any]:
         try:
             # The checked value, of the declared type: an integer given for a float is
             # declared as that float instead of failing rclpy's strict type check.
-            param = node.declare_parameter(spec.name, value, descriptor(spec), ignore_override=True)
+            param = node.declare_parameter(
+                spec.name, value, descriptor(spec), ignore_override=True
+            )
         except InvalidParameterValueException as exc:
             raise ParameterError(
-                f"parameter '{spec.name}' is not allowed: must be {spec.allowed} ({exc})") from None
+                f"parameter '{spec.name}' is not allowed: must be {spec.allowed} ({exc})"
+            ) from None
         values[spec.name] = spec.check(_plain(param.value))
     return values
 
 
 def _plain(value: Any) -> Any:
     """Array values as rclpy gives them (array.array, numpy) as lists."""
-    if isinstance(value, (list, tuple)) or type(value).__name__ in ("array", "ndarray"):
+    if isinstance(value, (list, tuple)) or type(value).__name__ in ('array', 'ndarray'):
         return list(value)
     return value
 
 
 def check_startup_arguments(node: Node, specs, args: list[str]) -> None:
-    """Check every value the ROS arguments in `args` give this node for one of `specs`,
+    """
+    Check every value the ROS arguments in `args` give this node for one of `specs`,
     as written: `-p NAME:=VALUE` / `--param` (optionally `NODE:NAME:=VALUE`) and the
     sections of each `--params-file` that apply to the node.  Raises ParameterError
-    naming the parameter, the value, where it came from and what is allowed."""
+    naming the parameter, the value, where it came from and what is allowed.
+    """
     by_name = {s.name: s for s in specs}
     fqn = node.get_fully_qualified_name()
     for source, name, value in startup_values(args, fqn):
@@ -104,30 +127,33 @@ def check_startup_arguments(node: Node, specs, args: list[str]) -> None:
         try:
             spec.check(value)
         except ParameterError as exc:
-            raise ParameterError(f"{exc} (given by {source})") from None
+            raise ParameterError(f'{exc} (given by {source})') from None
 
 
 def startup_values(args: list[str], fqn: str) -> list[tuple[str, str, Any]]:
-    """(source, name, value) for every parameter value `args` give the node named
-    `fqn` (e.g. "/tracker"), in order."""
+    """
+    (source, name, value) for every parameter value `args` give the node named `fqn` (e.g.
+
+    "/tracker"), in order.
+    """
     out: list[tuple[str, str, Any]] = []
     inside = False
     i = 0
     while i < len(args):
         arg = args[i]
-        if arg == "--ros-args":
+        if arg == '--ros-args':
             inside = True
-        elif arg == "--":
+        elif arg == '--':
             inside = False
-        elif inside and arg in ("-p", "--param") and i + 1 < len(args):
+        elif inside and arg in ('-p', '--param') and i + 1 < len(args):
             i += 1
             text = args[i]
-            name, sep, raw = text.partition(":=")
+            name, sep, raw = text.partition(':=')
             if sep:
-                node_part, colon, param = name.rpartition(":")
+                node_part, colon, param = name.rpartition(':')
                 if not colon or _node_matches(node_part, fqn):
-                    out.append((f"{arg} {text}", param if colon else name, _yaml_value(raw)))
-        elif inside and arg == "--params-file" and i + 1 < len(args):
+                    out.append((f'{arg} {text}', param if colon else name, _yaml_value(raw)))
+        elif inside and arg == '--params-file' and i + 1 < len(args):
             i += 1
             out += _file_values(args[i], fqn)
         i += 1
@@ -149,32 +175,36 @@ def _file_values(path: str, fqn: str) -> list[tuple[str, str, Any]]:
         return []  # rcl reports an unreadable file itself, at rclpy.init
     out = []
     for pattern, section in (doc or {}).items() if isinstance(doc, dict) else ():
-        params = section.get("ros__parameters") if isinstance(section, dict) else None
+        params = section.get('ros__parameters') if isinstance(section, dict) else None
         if isinstance(pattern, str) and isinstance(params, dict) and _node_matches(pattern, fqn):
             for name, value in _flatten(params).items():
-                out.append((f"--params-file {path} ({pattern})", name, value))
+                out.append((f'--params-file {path} ({pattern})', name, value))
     return out
 
 
-def _flatten(tree: dict, prefix: str = "") -> dict[str, Any]:
+def _flatten(tree: dict, prefix: str = '') -> dict[str, Any]:
     flat: dict[str, Any] = {}
     for key, value in tree.items():
-        name = f"{prefix}{key}"
+        name = f'{prefix}{key}'
         if isinstance(value, dict):
-            flat.update(_flatten(value, name + "."))
+            flat.update(_flatten(value, name + '.'))
         else:
             flat[name] = value
     return flat
 
 
 def _node_matches(pattern: str, fqn: str) -> bool:
-    """Whether a parameter-file section or a `-p NODE:` prefix applies to `fqn`, by
+    """
+    Whether a parameter-file section or a `-p NODE:` prefix applies to `fqn`, by
     rcl's rule: a node name or a fully qualified one, `*` for one name token and `**`
-    for any number."""
-    if not pattern.startswith("/"):  # rcl reads "sim" as "/sim"
-        pattern = "/" + pattern
-    regex = "".join(".*" if tok == "**" else "[^/]*" if tok == "*" else re.escape(tok)
-                    for tok in re.split(r"(\*\*|\*)", pattern))
+    for any number.
+    """
+    if not pattern.startswith('/'):  # rcl reads "sim" as "/sim"
+        pattern = '/' + pattern
+    regex = ''.join(
+        '.*' if tok == '**' else '[^/]*' if tok == '*' else re.escape(tok)
+        for tok in re.split(r'(\*\*|\*)', pattern)
+    )
     return re.fullmatch(regex, fqn) is not None
 
 

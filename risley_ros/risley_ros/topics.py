@@ -4,12 +4,11 @@ from __future__ import annotations
 
 from builtin_interfaces.msg import Time as TimeMsg
 from rclpy.qos import QoSProfile, ReliabilityPolicy
+from risley_core.control.motion import check_stage_state, MAX_FUTURE_STAMP
+from risley_core.optics.geometry import Camera
 from sensor_msgs.msg import CameraInfo, JointState
 
-from risley_core.control.motion import MAX_FUTURE_STAMP, check_stage_state
-from risley_core.optics.geometry import Camera
-
-JOINTS = ("prism1", "prism2")
+JOINTS = ('prism1', 'prism2')
 
 # The control streams, /prisms/joint_states (200 Hz) and /prisms/command (camera
 # rate), are published reliable, so that any subscriber matches (a reliable one such
@@ -24,19 +23,23 @@ COMMAND_SUB_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT)
 
 
 def stamp_seconds(stamp: TimeMsg) -> float:
-    """A header stamp in seconds; raises ValueError for one that is no time: negative
+    """
+    A header stamp in seconds; raises ValueError for one that is no time: negative
     seconds (rclpy's Time.from_msg raises on them too, from inside a callback) or
-    nanoseconds of 1e9 or more."""
+    nanoseconds of 1e9 or more.
+    """
     if stamp.sec < 0:
-        raise ValueError(f"stamp {stamp.sec} s {stamp.nanosec} ns is negative")
+        raise ValueError(f'stamp {stamp.sec} s {stamp.nanosec} ns is negative')
     if stamp.nanosec >= 1_000_000_000:
-        raise ValueError(f"stamp nanosec = {stamp.nanosec} is not below 1e9")
+        raise ValueError(f'stamp nanosec = {stamp.nanosec} is not below 1e9')
     return stamp.sec + stamp.nanosec * 1e-9
 
 
 def stamp_nanoseconds(stamp) -> int:
-    """A stamp (builtin_interfaces/Time, or a bag's deserialised one) as integer
-    nanoseconds: an exact key to join messages of one frame by."""
+    """
+    A stamp (builtin_interfaces/Time, or a bag's deserialised one) as integer
+    nanoseconds: an exact key to join messages of one frame by.
+    """
     return stamp.sec * 1_000_000_000 + stamp.nanosec
 
 
@@ -52,12 +55,16 @@ def to_stamp(seconds: float) -> TimeMsg:
 
 
 def fresh_stamp(stamp: TimeMsg, now: float, max_future: float = MAX_FUTURE_STAMP) -> float:
-    """`stamp_seconds`, and not later than `now` + `max_future`: a sample from the future
-    would hide the real ones that follow it (they arrive "out of order")."""
+    """
+    `stamp_seconds`, and not later than `now` + `max_future`: a sample from the future
+    would hide the real ones that follow it (they arrive "out of order").
+    """
     t = stamp_seconds(stamp)
     if t > now + max_future:
-        raise ValueError(f"stamped {t - now:.3f} s in the future (more than {max_future:g} s ahead of "
-                         "this node's clock)")
+        raise ValueError(
+            f'stamped {t - now:.3f} s in the future (more than {max_future:g} s ahead of '
+            "this node's clock)"
+        )
     return t
 
 
@@ -72,28 +79,36 @@ def joint_state(stamp, positions, velocities) -> JointState:
 
 
 def read_joint_state(msg: JointState):
-    """(theta1, theta2, omega1, omega2) from a JointState, or raise ValueError saying
-    what is wrong (missing joints, NaN, implausible values; `check_stage_state`)."""
+    """
+    (theta1, theta2, omega1, omega2) from a JointState, or raise ValueError saying
+    what is wrong (missing joints, NaN, implausible values; `check_stage_state`).
+    """
     try:
         i, j = msg.name.index(JOINTS[0]), msg.name.index(JOINTS[1])
         positions = (msg.position[i], msg.position[j])
     except (ValueError, IndexError):
-        raise ValueError(f"joint_states must name {JOINTS[0]} and {JOINTS[1]} with positions, "
-                         f"got names {list(msg.name)}") from None
-    velocities = (msg.velocity[i], msg.velocity[j]) if len(msg.velocity) > max(i, j) else (0.0, 0.0)
+        raise ValueError(
+            f'joint_states must name {JOINTS[0]} and {JOINTS[1]} with positions, '
+            f'got names {list(msg.name)}'
+        ) from None
+    velocities = (
+        (msg.velocity[i], msg.velocity[j]) if len(msg.velocity) > max(i, j) else (0.0, 0.0)
+    )
     check_stage_state(positions, velocities)
     return positions + velocities
 
 
-def camera_info_from(camera: Camera, frame_id: str = "camera") -> CameraInfo:
-    """CameraInfo of the pinhole camera: K from f / pixel size and the principal point,
-    no distortion (the paper's model)."""
+def camera_info_from(camera: Camera, frame_id: str = 'camera') -> CameraInfo:
+    """
+    CameraInfo of the pinhole camera: K from f / pixel size and the principal point,
+    no distortion (the paper's model).
+    """
     fx = camera.focal_length / camera.pixel_size
     cx, cy = camera.principal_point
     info = CameraInfo()
     info.header.frame_id = frame_id
     info.width, info.height = camera.width, camera.height
-    info.distortion_model = "plumb_bob"
+    info.distortion_model = 'plumb_bob'
     info.d = [0.0] * 5
     info.k = [fx, 0.0, cx, 0.0, fx, cy, 0.0, 0.0, 1.0]
     info.r = [1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0]

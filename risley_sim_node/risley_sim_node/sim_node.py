@@ -1,4 +1,5 @@
-"""risley sim node: the camera and the prism motors, simulated.
+"""
+risley sim node: the camera and the prism motors, simulated.
 
 Renders the target plane through the prism pair at the current prism angles
 (`risley_core.imaging.render`), moves the target (`risley_core.control.targets`), simulates both
@@ -19,15 +20,12 @@ import math
 import threading
 import time
 
-import numpy as np
 from geometry_msgs.msg import PointStamped
+import numpy as np
 from rclpy.clock import Clock as RosClock
 from rclpy.clock import ClockType
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
-from rosgraph_msgs.msg import Clock
-from sensor_msgs.msg import CameraInfo, Image, JointState
-
 from risley_core.config.specs import (
     COMMAND_TIMEOUT_SPEC,
     MAX_ACCELERATION_SPEC,
@@ -35,7 +33,7 @@ from risley_core.config.specs import (
     ParameterError,
     ParamSpec,
 )
-from risley_core.control.motion import Axis, AxisLimits, CommandInput, advance, quantize
+from risley_core.control.motion import advance, Axis, AxisLimits, CommandInput, quantize
 from risley_core.control.targets import MODES, TargetPath
 from risley_core.control.tracking import AngleHistory
 from risley_core.imaging.render import Renderer, RenderSettings
@@ -46,114 +44,200 @@ from risley_ros.images import numpy_to_image
 from risley_ros.node_main import run
 from risley_ros.params import declare, declare_system
 from risley_ros.topics import (
-    COMMAND_SUB_QOS,
-    JOINT_STATE_PUB_QOS,
-    JOINT_STATE_SUB_QOS,
     camera_info_from,
     clock_seconds,
+    COMMAND_SUB_QOS,
     fresh_stamp,
     joint_state,
+    JOINT_STATE_PUB_QOS,
+    JOINT_STATE_SUB_QOS,
     read_joint_state,
     stamp_seconds,
     to_stamp,
 )
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import CameraInfo, Image, JointState
 
 SPECS = (
-    ParamSpec("sim.camera_rate", 30.0, "camera frame rate", "Hz", 0.1, 500.0),
-    ParamSpec("sim.motor_rate", 200.0, "motor simulation and /prisms/joint_states rate", "Hz", 10.0, 5000.0),
-    ParamSpec("sim.simulate_motors", True, "simulate the motors (false: the motor node drives them)"),
-    ParamSpec("sim.publish_clock", False, "publish /clock and run on simulated time"),
-    ParamSpec("sim.time_scale", 1.0, "simulated seconds per wall second with sim.publish_clock", "",
-              0.01, 100.0),
-    ParamSpec("sim.noise_sigma", 2.0, "sensor noise, standard deviation", "DN", 0.0, 100.0),
-    ParamSpec("sim.seed", 0, "random seed of texture and noise", "", 0, 2**31 - 1),
-    ParamSpec("sim.start_delay", 0.0, "time before the target starts moving", "s", 0.0, 3600.0),
-    ParamSpec("sim.exposure_delay", 0.02, "with the motor node: frames show the joint states of this "
-              "long ago", "s", 0.0, 1.0),
-    ParamSpec("marker.diameter", 0.02, "diameter of the white marker on the target plane", "m", 1e-4, 1.0),
+    ParamSpec('sim.camera_rate', 30.0, 'camera frame rate', 'Hz', 0.1, 500.0),
+    ParamSpec(
+        'sim.motor_rate',
+        200.0,
+        'motor simulation and /prisms/joint_states rate',
+        'Hz',
+        10.0,
+        5000.0,
+    ),
+    ParamSpec(
+        'sim.simulate_motors', True, 'simulate the motors (false: the motor node drives them)'
+    ),
+    ParamSpec('sim.publish_clock', False, 'publish /clock and run on simulated time'),
+    ParamSpec(
+        'sim.time_scale',
+        1.0,
+        'simulated seconds per wall second with sim.publish_clock',
+        '',
+        0.01,
+        100.0,
+    ),
+    ParamSpec('sim.noise_sigma', 2.0, 'sensor noise, standard deviation', 'DN', 0.0, 100.0),
+    ParamSpec('sim.seed', 0, 'random seed of texture and noise', '', 0, 2**31 - 1),
+    ParamSpec('sim.start_delay', 0.0, 'time before the target starts moving', 's', 0.0, 3600.0),
+    ParamSpec(
+        'sim.exposure_delay',
+        0.02,
+        'with the motor node: frames show the joint states of this long ago',
+        's',
+        0.0,
+        1.0,
+    ),
+    ParamSpec(
+        'marker.diameter', 0.02, 'diameter of the white marker on the target plane', 'm', 1e-4, 1.0
+    ),
     MAX_VELOCITY_SPEC,
     MAX_ACCELERATION_SPEC,
     COMMAND_TIMEOUT_SPEC,
-    ParamSpec("motor.encoder_counts", 65536, "encoder counts per turn", "", 16, 2**31 - 1),
-    ParamSpec("motor.initial_angles_deg", [0.0, 0.0], "prism angles at start", "deg", -1e6, 1e6),
-    ParamSpec("target.mode", "waypoints", "target motion", choices=MODES),
-    ParamSpec("target.waypoints", [0.08, -0.05, 0.11, 0.0, 0.08, 0.05],
-              "flat list x1, y1, x2, y2, ... in the prism frame", "m", -100.0, 100.0, fixed_length=False),
-    ParamSpec("target.speed", 0.05, "target speed along the path", "m/s", 1e-6, 100.0),
-    ParamSpec("target.acceleration", 0.0, "acceleration of waypoint moves (0: instant corners)",
-              "m/s^2", 0.0, 1e4),
-    ParamSpec("target.dwell", 2.0, "time at each point in static mode", "s", 1e-3, 1e6),
-    ParamSpec("target.center", [0.1, 0.0], "centre (x, y) of circle and figure_eight", "m", -100.0, 100.0),
-    ParamSpec("target.radius", 0.03, "radius of circle and figure_eight", "m", 1e-6, 100.0),
-    ParamSpec("target.loop", True, "start the waypoints over after the last one"),
+    ParamSpec('motor.encoder_counts', 65536, 'encoder counts per turn', '', 16, 2**31 - 1),
+    ParamSpec('motor.initial_angles_deg', [0.0, 0.0], 'prism angles at start', 'deg', -1e6, 1e6),
+    ParamSpec('target.mode', 'waypoints', 'target motion', choices=MODES),
+    ParamSpec(
+        'target.waypoints',
+        [0.08, -0.05, 0.11, 0.0, 0.08, 0.05],
+        'flat list x1, y1, x2, y2, ... in the prism frame',
+        'm',
+        -100.0,
+        100.0,
+        fixed_length=False,
+    ),
+    ParamSpec('target.speed', 0.05, 'target speed along the path', 'm/s', 1e-6, 100.0),
+    ParamSpec(
+        'target.acceleration',
+        0.0,
+        'acceleration of waypoint moves (0: instant corners)',
+        'm/s^2',
+        0.0,
+        1e4,
+    ),
+    ParamSpec('target.dwell', 2.0, 'time at each point in static mode', 's', 1e-3, 1e6),
+    ParamSpec(
+        'target.center', [0.1, 0.0], 'centre (x, y) of circle and figure_eight', 'm', -100.0, 100.0
+    ),
+    ParamSpec('target.radius', 0.03, 'radius of circle and figure_eight', 'm', 1e-6, 100.0),
+    ParamSpec('target.loop', True, 'start the waypoints over after the last one'),
     # Model errors of the simulated bench, unknown to the tracker (all zero by default).
-    ParamSpec("errors.focal_length", 0.0, "true minus nominal focal length", "m", -0.01, 0.01),
-    ParamSpec("errors.principal_point", [0.0, 0.0], "true minus nominal principal point", "px",
-              -500.0, 500.0),
-    ParamSpec("errors.wedge_angle_deg", 0.0, "true minus nominal wedge angle", "deg", -5.0, 5.0),
-    ParamSpec("errors.refractive_index", 0.0, "true minus nominal refractive index", "", -0.2, 0.2),
-    ParamSpec("errors.plane_separation", 0.0, "true minus nominal D1", "m", -0.05, 0.05),
-    ParamSpec("errors.sensor_to_prism", 0.0, "true minus nominal dt", "m", -0.05, 0.05),
-    ParamSpec("errors.target_distance", 0.0, "true minus nominal D2", "m", -10.0, 10.0),
-    ParamSpec("errors.encoder_offset_deg", [0.0, 0.0], "true prism angle minus encoder reading", "deg",
-              -180.0, 180.0),
-    ParamSpec("errors.detection_noise", 0.0, "random shift of the rendered marker per frame, std",
-              "px", 0.0, 100.0),
+    ParamSpec('errors.focal_length', 0.0, 'true minus nominal focal length', 'm', -0.01, 0.01),
+    ParamSpec(
+        'errors.principal_point',
+        [0.0, 0.0],
+        'true minus nominal principal point',
+        'px',
+        -500.0,
+        500.0,
+    ),
+    ParamSpec('errors.wedge_angle_deg', 0.0, 'true minus nominal wedge angle', 'deg', -5.0, 5.0),
+    ParamSpec(
+        'errors.refractive_index', 0.0, 'true minus nominal refractive index', '', -0.2, 0.2
+    ),
+    ParamSpec('errors.plane_separation', 0.0, 'true minus nominal D1', 'm', -0.05, 0.05),
+    ParamSpec('errors.sensor_to_prism', 0.0, 'true minus nominal dt', 'm', -0.05, 0.05),
+    ParamSpec('errors.target_distance', 0.0, 'true minus nominal D2', 'm', -10.0, 10.0),
+    ParamSpec(
+        'errors.encoder_offset_deg',
+        [0.0, 0.0],
+        'true prism angle minus encoder reading',
+        'deg',
+        -180.0,
+        180.0,
+    ),
+    ParamSpec(
+        'errors.detection_noise',
+        0.0,
+        'random shift of the rendered marker per frame, std',
+        'px',
+        0.0,
+        100.0,
+    ),
 )
 
 
 def target_path(p: dict) -> TargetPath:
-    flat = p["target.waypoints"]
+    flat = p['target.waypoints']
     if len(flat) % 2 or not flat:
-        raise ParameterError(f"parameter 'target.waypoints' = {flat!r} is not allowed: must be a "
-                             "flat list x1, y1, x2, y2, ... with an even number of values")
+        raise ParameterError(
+            f"parameter 'target.waypoints' = {flat!r} is not allowed: must be a "
+            'flat list x1, y1, x2, y2, ... with an even number of values'
+        )
     points = tuple((flat[i], flat[i + 1]) for i in range(0, len(flat), 2))
     try:
-        return TargetPath(p["target.mode"], points, speed=p["target.speed"], dwell=p["target.dwell"],
-                          center=tuple(p["target.center"]), radius=p["target.radius"],
-                          loop=p["target.loop"], acceleration=p["target.acceleration"])
+        return TargetPath(
+            p['target.mode'],
+            points,
+            speed=p['target.speed'],
+            dwell=p['target.dwell'],
+            center=tuple(p['target.center']),
+            radius=p['target.radius'],
+            loop=p['target.loop'],
+            acceleration=p['target.acceleration'],
+        )
     except ValueError as exc:
         raise ParameterError(str(exc)) from None
 
 
 class SimNode(Node):
     def __init__(self, **kwargs):
-        super().__init__("sim", **kwargs)
+        super().__init__('sim', **kwargs)
         nominal = declare_system(self)
         p = self.p = declare(self, SPECS)
         try:
             self.true = perturbed_from_parameters(nominal, p)
         except ValueError as exc:  # the errors make an impossible geometry
-            raise ParameterError(f"errors.*: {exc}") from None
+            raise ParameterError(f'errors.*: {exc}') from None
         self.path = target_path(p)
-        self.renderer = Renderer(self.true, RenderSettings(
-            marker_diameter=p["marker.diameter"], noise_sigma=p["sim.noise_sigma"], seed=p["sim.seed"]))
-        self._rng = np.random.default_rng(p["sim.seed"] + 7)
-        limits = AxisLimits(math.radians(p["motor.max_velocity_deg"]),
-                            math.radians(p["motor.max_acceleration_deg"]))
-        start = [math.radians(a) for a in p["motor.initial_angles_deg"]]
-        self.offsets = [math.radians(a) for a in p["errors.encoder_offset_deg"]]
+        self.renderer = Renderer(
+            self.true,
+            RenderSettings(
+                marker_diameter=p['marker.diameter'],
+                noise_sigma=p['sim.noise_sigma'],
+                seed=p['sim.seed'],
+            ),
+        )
+        self._rng = np.random.default_rng(p['sim.seed'] + 7)
+        limits = AxisLimits(
+            math.radians(p['motor.max_velocity_deg']),
+            math.radians(p['motor.max_acceleration_deg']),
+        )
+        start = [math.radians(a) for a in p['motor.initial_angles_deg']]
+        self.offsets = [math.radians(a) for a in p['errors.encoder_offset_deg']]
         self.axes = [Axis(limits, a) for a in start]  # true prism angles
-        self.commands = CommandInput(limits.max_velocity, p["motor.command_timeout"])
+        self.commands = CommandInput(limits.max_velocity, p['motor.command_timeout'])
         self._lock = threading.Lock()
         self.measured = AngleHistory()  # encoder angles from the motor node, when it drives them
 
         reliable = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
-        self.pub_image = self.create_publisher(Image, "/camera/image_raw", QoSProfile(depth=2))
-        self.pub_info = self.create_publisher(CameraInfo, "/camera/camera_info", reliable)
-        self.pub_target = self.create_publisher(PointStamped, "/sim/target", reliable)
-        self.pub_clock = (self.create_publisher(Clock, "/clock", QoSProfile(depth=10))
-                          if p["sim.publish_clock"] else None)
-        if p["sim.simulate_motors"]:
-            self.pub_joints = self.create_publisher(JointState, "/prisms/joint_states", JOINT_STATE_PUB_QOS)
-            self.create_subscription(PrismCommand, "/prisms/command", self.on_command, COMMAND_SUB_QOS)
+        self.pub_image = self.create_publisher(Image, '/camera/image_raw', QoSProfile(depth=2))
+        self.pub_info = self.create_publisher(CameraInfo, '/camera/camera_info', reliable)
+        self.pub_target = self.create_publisher(PointStamped, '/sim/target', reliable)
+        self.pub_clock = (
+            self.create_publisher(Clock, '/clock', QoSProfile(depth=10))
+            if p['sim.publish_clock']
+            else None
+        )
+        if p['sim.simulate_motors']:
+            self.pub_joints = self.create_publisher(
+                JointState, '/prisms/joint_states', JOINT_STATE_PUB_QOS
+            )
+            self.create_subscription(
+                PrismCommand, '/prisms/command', self.on_command, COMMAND_SUB_QOS
+            )
         else:
-            self.create_subscription(JointState, "/prisms/joint_states", self.on_joints, JOINT_STATE_SUB_QOS)
-        self.diag = diagnostics.Diagnostics(self, hardware_id="risley simulator")
+            self.create_subscription(
+                JointState, '/prisms/joint_states', self.on_joints, JOINT_STATE_SUB_QOS
+            )
+        self.diag = diagnostics.Diagnostics(self, hardware_id='risley simulator')
         self.rejected = diagnostics.Rejections(self)
         self.info = camera_info_from(nominal.camera)  # what a calibrated camera would publish
-        self.dt = 1.0 / p["sim.motor_rate"]
-        self.frame_period = 1.0 / p["sim.camera_rate"]
+        self.dt = 1.0 / p['sim.motor_rate']
+        self.frame_period = 1.0 / p['sim.camera_rate']
         self.sim_time = 1.0 if self.pub_clock else None  # simulated clock [s]
         self.t_prev = None
         self.t_start = None
@@ -162,14 +246,18 @@ class SimNode(Node):
         if self.pub_clock:
             # The sim is the clock: its own ticks run on the steady wall clock, even when
             # use_sim_time is set for every node of the graph.
-            self.timer = self.create_timer(self.dt / p["sim.time_scale"], self.tick,
-                                           clock=RosClock(clock_type=ClockType.STEADY_TIME))
+            self.timer = self.create_timer(
+                self.dt / p['sim.time_scale'],
+                self.tick,
+                clock=RosClock(clock_type=ClockType.STEADY_TIME),
+            )
         else:
             self.timer = self.create_timer(self.dt, self.tick)
         self.get_logger().info(
-            f"simulating {nominal.camera.width}x{nominal.camera.height} px at {p['sim.camera_rate']:g} Hz, "
-            f"motors {'simulated' if p['sim.simulate_motors'] else 'from the motor node'}, "
-            f"target {p['target.mode']}")
+            f'simulating {nominal.camera.width}x{nominal.camera.height} px at {p["sim.camera_rate"]:g} Hz, '
+            f'motors {"simulated" if p["sim.simulate_motors"] else "from the motor node"}, '
+            f'target {p["target.mode"]}'
+        )
 
     def now(self) -> float:
         if self.sim_time is not None:
@@ -181,21 +269,28 @@ class SimNode(Node):
             stamp = stamp_seconds(msg.header.stamp)
             with self._lock:
                 # Commands are in encoder angles (the stages turn the true ones).
-                clamped = self.commands.accept((msg.prism1_angle, msg.prism2_angle),
-                                               (msg.prism1_velocity, msg.prism2_velocity), stamp, self.now())
+                clamped = self.commands.accept(
+                    (msg.prism1_angle, msg.prism2_angle),
+                    (msg.prism1_velocity, msg.prism2_velocity),
+                    stamp,
+                    self.now(),
+                )
         except ValueError as exc:  # a malformed stamp, or motion.CommandRejectedError
-            self.rejected("command", str(exc))
+            self.rejected('command', str(exc))
             return
         if clamped:
-            self.rejected.note("clamped_commands", f"feed-forward ({msg.prism1_velocity:g}, "
-                               f"{msg.prism2_velocity:g}) rad/s clamped to motor.max_velocity_deg")
+            self.rejected.note(
+                'clamped_commands',
+                f'feed-forward ({msg.prism1_velocity:g}, '
+                f'{msg.prism2_velocity:g}) rad/s clamped to motor.max_velocity_deg',
+            )
 
     def on_joints(self, msg: JointState) -> None:
         try:
             stamp = fresh_stamp(msg.header.stamp, self.now())
             angles = read_joint_state(msg)[:2]
         except ValueError as exc:
-            self.rejected("joint_state", str(exc))
+            self.rejected('joint_state', str(exc))
             return
         with self._lock:
             self.measured.add(stamp, *angles)
@@ -218,12 +313,12 @@ class SimNode(Node):
             self.t_prev, self.t_start, self.next_frame = t, t, t
         dt, self.t_prev = t - self.t_prev, t
         with self._lock:
-            if self.p["sim.simulate_motors"] and dt > 0.0:
+            if self.p['sim.simulate_motors'] and dt > 0.0:
                 advance(self.axes, t - dt, dt, 1e-3, self._servo_targets)
             angles = [a.position for a in self.axes]
             velocities = [a.velocity for a in self.axes]
-        if self.p["sim.simulate_motors"]:
-            counts = self.p["motor.encoder_counts"]
+        if self.p['sim.simulate_motors']:
+            counts = self.p['motor.encoder_counts']
             enc = [quantize(a - off, counts) for a, off in zip(angles, self.offsets)]
             self.pub_joints.publish(joint_state(to_stamp(t), enc, velocities))
         if t + 1e-9 < self.next_frame:
@@ -231,53 +326,59 @@ class SimNode(Node):
         late = math.ceil((t - self.next_frame) / self.frame_period)
         self.next_frame += self.frame_period * max(1, late)
         exposure = t
-        if not self.p["sim.simulate_motors"]:
+        if not self.p['sim.simulate_motors']:
             # Expose a little in the past, where the motor node's joint states bracket
             # the exposure time, so the frame shows the angles they report for it.
-            exposure = t - self.p["sim.exposure_delay"]
+            exposure = t - self.p['sim.exposure_delay']
             with self._lock:
                 measured = self.measured.at(exposure, max_extrapolation=0.01)
             if measured is None:
-                self.get_logger().warning("no joint states from the motor node: frame not rendered",
-                                          throttle_duration_sec=2.0)
+                self.get_logger().warning(
+                    'no joint states from the motor node: frame not rendered',
+                    throttle_duration_sec=2.0,
+                )
                 return
             angles = [a + off for a, off in zip(measured[:2], self.offsets)]
         stamp = to_stamp(exposure)
         # The truth goes out with each frame, under the frame's stamp.
-        x, y, _ = self.path.at(max(0.0, exposure - self.t_start - self.p["sim.start_delay"]))
+        x, y, _ = self.path.at(max(0.0, exposure - self.t_start - self.p['sim.start_delay']))
         point = PointStamped()
-        point.header.stamp, point.header.frame_id = stamp, "prism"
+        point.header.stamp, point.header.frame_id = stamp, 'prism'
         point.point.x, point.point.y, point.point.z = x, y, self.true.target_plane_z
         self.pub_target.publish(point)
         self.render(stamp, angles, (x, y))
 
     def render(self, stamp, angles, xy) -> None:
         start = time.perf_counter()
-        noise = self.p["errors.detection_noise"]
+        noise = self.p['errors.detection_noise']
         shift = tuple(self._rng.normal(0.0, noise, 2)) if noise > 0 else (0.0, 0.0)
         frame = self.renderer.render(angles[0], angles[1], xy, marker_shift_px=shift)
-        msg = numpy_to_image(frame, "mono8", stamp, "camera")
+        msg = numpy_to_image(frame, 'mono8', stamp, 'camera')
         self.info.header.stamp = stamp
         self.pub_image.publish(msg)
         self.pub_info.publish(self.info)
         self.frames += 1
         elapsed = time.perf_counter() - start
-        values = dict(frames=self.frames, render_ms=f"{elapsed * 1e3:.1f}",
-                      commands=self.commands.accepted, command_timeouts=self.commands.timeouts,
-                      **self.rejected.as_values())
+        values = dict(
+            frames=self.frames,
+            render_ms=f'{elapsed * 1e3:.1f}',
+            commands=self.commands.accepted,
+            command_timeouts=self.commands.timeouts,
+            **self.rejected.as_values(),
+        )
         if elapsed >= self.frame_period:
-            self.diag.set(diagnostics.WARN, "rendering slower than the camera rate", **values)
+            self.diag.set(diagnostics.WARN, 'rendering slower than the camera rate', **values)
         elif self.commands.stale and self.commands.accepted:
-            self.diag.set(diagnostics.WARN, "no fresh /prisms/command: stages stopped", **values)
+            self.diag.set(diagnostics.WARN, 'no fresh /prisms/command: stages stopped', **values)
         else:
-            self.diag.set(diagnostics.OK, "rendering", **values)
+            self.diag.set(diagnostics.OK, 'rendering', **values)
 
 
 def main(args=None) -> int:
     return run(SimNode, args)
 
 
-if __name__ == "__main__":
+if __name__ == '__main__':
     import sys
 
     sys.exit(main())

@@ -1,4 +1,5 @@
-"""`risley calibrate`: calibrate the bench from images of a marker at known positions.
+"""
+`risley calibrate`: calibrate the bench from images of a marker at known positions.
 
 The procedure and the model are `risley_core.calibration.fit` (ROS-free); this module
 gets the observations and writes the calibrated parameter file:
@@ -25,13 +26,12 @@ to load after config/risley.yaml with a second --params-file.
 from __future__ import annotations
 
 import math
+from pathlib import Path
 import sys
 import threading
 import time
-from pathlib import Path
 
 import numpy as np
-
 from risley_core.calibration import fit as cal
 from risley_core.config.files import (
     default_config_path,
@@ -39,7 +39,7 @@ from risley_core.config.files import (
     system_from_parameters,
     write_parameters,
 )
-from risley_core.optics.geometry import System, perturbed_from_parameters
+from risley_core.optics.geometry import perturbed_from_parameters, System
 from risley_core.optics.trace import locate_batch
 
 DEFAULT_TARGETS = ((0.06, 0.0), (-0.055, 0.095), (-0.075, -0.13))  # [m] on the plane at D2
@@ -47,49 +47,78 @@ DEFAULT_TARGETS = ((0.06, 0.0), (-0.055, 0.095), (-0.075, -0.13))  # [m] on the 
 
 def assign_targets(nominal: System, u, v, theta1, theta2, targets) -> np.ndarray:
     """Index of the known target nearest to where the nominal model locates each pixel."""
-    hits = locate_batch(nominal, np.asarray(u, float), np.asarray(v, float), np.asarray(theta1, float),
-                        np.asarray(theta2, float)).target_point
+    hits = locate_batch(
+        nominal,
+        np.asarray(u, float),
+        np.asarray(v, float),
+        np.asarray(theta1, float),
+        np.asarray(theta2, float),
+    ).target_point
     t = np.asarray(targets, float)
     d = np.hypot(hits[:, None, 0] - t[None, :, 0], hits[:, None, 1] - t[None, :, 1])
     return np.argmin(d, axis=1)
 
 
-def observations_from_bag(path, nominal: System, targets=None, applied_offsets=(0.0, 0.0),
-                          sim_targets: bool = False, rest_tolerance: float = 1e-7):
-    """(observations, targets) from a bag's /tracker/observation (and /sim/target with
-    `sim_targets`).  Only detected frames taken at rest (angles within
-    `rest_tolerance` rad of the previous frame's) count."""
+def observations_from_bag(
+    path,
+    nominal: System,
+    targets=None,
+    applied_offsets=(0.0, 0.0),
+    sim_targets: bool = False,
+    rest_tolerance: float = 1e-7,
+):
+    """
+    (observations, targets) from a bag's /tracker/observation (and /sim/target with `sim_targets`).
+
+    Only detected frames taken at rest (angles within `rest_tolerance` rad of the previous frame's)
+    count.
+    """
     from risley_ros.topics import stamp_nanoseconds
     from risley_tools.recorder import read_bag
 
-    topics = ["/tracker/observation"] + (["/sim/target"] if sim_targets else [])
+    topics = ['/tracker/observation'] + (['/sim/target'] if sim_targets else [])
     rows, truth = [], {}
     for topic, _, msg in read_bag(path, topics):
         stamp = stamp_nanoseconds(msg.header.stamp)
-        if topic == "/sim/target":
+        if topic == '/sim/target':
             truth[stamp] = (float(msg.point.x), float(msg.point.y))
         else:
-            rows.append((stamp, bool(msg.detected), float(msg.u), float(msg.v),
-                         float(msg.prism1_angle) - applied_offsets[0],
-                         float(msg.prism2_angle) - applied_offsets[1]))
+            rows.append(
+                (
+                    stamp,
+                    bool(msg.detected),
+                    float(msg.u),
+                    float(msg.v),
+                    float(msg.prism1_angle) - applied_offsets[0],
+                    float(msg.prism2_angle) - applied_offsets[1],
+                )
+            )
     rows.sort()
     kept = []
     for prev, row in zip(rows, rows[1:]):
-        at_rest = abs(row[4] - prev[4]) <= rest_tolerance and abs(row[5] - prev[5]) <= rest_tolerance
+        at_rest = (
+            abs(row[4] - prev[4]) <= rest_tolerance and abs(row[5] - prev[5]) <= rest_tolerance
+        )
         if row[1] and at_rest and all(map(math.isfinite, row[2:])):
             kept.append(row)
     if sim_targets:
         positions = sorted({truth[r[0]] for r in kept if r[0] in truth})
         index = {p: i for i, p in enumerate(positions)}
-        obs = [cal.Observation(r[4], r[5], r[2], r[3], index[truth[r[0]]]) for r in kept if r[0] in truth]
+        obs = [
+            cal.Observation(r[4], r[5], r[2], r[3], index[truth[r[0]]])
+            for r in kept
+            if r[0] in truth
+        ]
         return obs, positions
     if not targets:
-        raise ValueError("give the known target positions (--target X Y) or --sim-targets")
+        raise ValueError('give the known target positions (--target X Y) or --sim-targets')
     if not kept:
         return [], list(targets)
     k = np.array(kept)
     which = assign_targets(nominal, k[:, 2], k[:, 3], k[:, 4], k[:, 5], targets)
-    return [cal.Observation(r[4], r[5], r[2], r[3], int(i)) for r, i in zip(kept, which)], list(targets)
+    return [cal.Observation(r[4], r[5], r[2], r[3], int(i)) for r, i in zip(kept, which)], list(
+        targets
+    )
 
 
 # --- the ROS simulation -------------------------------------------------------------------
@@ -100,21 +129,22 @@ class _Driver:
         import rclpy
         from rclpy.executors import SingleThreadedExecutor
         from rclpy.qos import QoSProfile
-        from sensor_msgs.msg import Image, JointState
-
         from risley_msgs.msg import PrismCommand
         from risley_ros.topics import COMMAND_PUB_QOS, JOINT_STATE_SUB_QOS
+        from sensor_msgs.msg import Image, JointState
 
         self.context = rclpy.Context()
         rclpy.init(context=self.context)
-        self.node = rclpy.create_node("risley_calibrate", context=self.context)
+        self.node = rclpy.create_node('risley_calibrate', context=self.context)
         self.lock = threading.Lock()
         self.joints: list[tuple[float, float, float, float, float]] = []  # t, th1, th2, w1, w2
         self.frame = None  # (stamp [s], msg)
         self._cmd_type = PrismCommand
-        self.pub = self.node.create_publisher(PrismCommand, "/prisms/command", COMMAND_PUB_QOS)
-        self.node.create_subscription(JointState, "/prisms/joint_states", self._joint, JOINT_STATE_SUB_QOS)
-        self.node.create_subscription(Image, "/camera/image_raw", self._image, QoSProfile(depth=2))
+        self.pub = self.node.create_publisher(PrismCommand, '/prisms/command', COMMAND_PUB_QOS)
+        self.node.create_subscription(
+            JointState, '/prisms/joint_states', self._joint, JOINT_STATE_SUB_QOS
+        )
+        self.node.create_subscription(Image, '/camera/image_raw', self._image, QoSProfile(depth=2))
         self.executor = SingleThreadedExecutor(context=self.context)
         self.executor.add_node(self.node)
         self._stop = threading.Event()
@@ -149,14 +179,16 @@ class _Driver:
     def command(self, theta1: float, theta2: float) -> None:
         msg = self._cmd_type()
         msg.header.stamp = self.node.get_clock().now().to_msg()
-        msg.header.frame_id = "prism"
+        msg.header.frame_id = 'prism'
         msg.prism1_angle, msg.prism2_angle = float(theta1), float(theta2)
         msg.prism1_velocity = msg.prism2_velocity = 0.0
         self.pub.publish(msg)
 
     def settled_frame(self, theta1, theta2, timeout: float, tolerance: float = 3e-4):
-        """Wait for the stages to rest at the command, then for a frame exposed after
-        that; return (frame msg, encoder angles at its stamp) or None."""
+        """
+        Wait for the stages to rest at the command, then for a frame exposed after
+        that; return (frame msg, encoder angles at its stamp) or None.
+        """
         deadline = time.monotonic() + timeout
         rest_since = None
         last_cmd = 0.0
@@ -167,8 +199,13 @@ class _Driver:
             with self.lock:
                 j = self.joints[-1] if self.joints else None
                 frame = self.frame
-            if j is not None and abs(j[1] - theta1) < tolerance and abs(j[2] - theta2) < tolerance \
-                    and abs(j[3]) < 1e-3 and abs(j[4]) < 1e-3:
+            if (
+                j is not None
+                and abs(j[1] - theta1) < tolerance
+                and abs(j[2] - theta2) < tolerance
+                and abs(j[3]) < 1e-3
+                and abs(j[4]) < 1e-3
+            ):
                 if rest_since is None:
                     rest_since = j[0] + 0.15  # and a little more for the servo to stop
                 elif frame is not None and frame[0] > rest_since:
@@ -189,8 +226,16 @@ class _Driver:
         self.context.try_shutdown()
 
 
-def observe_ros(config: Path, out: Path, nominal: System, targets, plan, errors: dict,
-                echo: bool = False, timeout: float = 10.0) -> list[cal.Observation]:
+def observe_ros(
+    config: Path,
+    out: Path,
+    nominal: System,
+    targets,
+    plan,
+    errors: dict,
+    echo: bool = False,
+    timeout: float = 10.0,
+) -> list[cal.Observation]:
     """Run the sim node (no tracker) once per target and observe the plan."""
     from risley_core.imaging.detect import MarkerDetector
     from risley_ros.images import to_gray
@@ -202,36 +247,54 @@ def observe_ros(config: Path, out: Path, nominal: System, targets, plan, errors:
         steps = [q for q in plan if q.target == index]
         if not steps:
             continue
-        overlay = out / f"sim_target{index}.yaml"
-        write_parameters(overlay, {**errors, "target.mode": "static",
-                           "target.waypoints": [float(xy[0]), float(xy[1])], "target.loop": True,
-                           "target.dwell": 1000.0,
-                           "motor.initial_angles_deg": [math.degrees(steps[0].theta1),
-                                                        math.degrees(steps[0].theta2)]})
+        overlay = out / f'sim_target{index}.yaml'
+        write_parameters(
+            overlay,
+            {
+                **errors,
+                'target.mode': 'static',
+                'target.waypoints': [float(xy[0]), float(xy[1])],
+                'target.loop': True,
+                'target.dwell': 1000.0,
+                'motor.initial_angles_deg': [
+                    math.degrees(steps[0].theta1),
+                    math.degrees(steps[0].theta2),
+                ],
+            },
+        )
         driver = _Driver()
-        graph = Graph("sim-alone", [str(config), str(overlay)], echo=False,
-                      log_dir=str(out / f"sim_target{index}"))
+        graph = Graph(
+            'sim-alone',
+            [str(config), str(overlay)],
+            echo=False,
+            log_dir=str(out / f'sim_target{index}'),
+        )
         try:
             start = time.monotonic()
             while not driver.joints and time.monotonic() - start < 20.0:
                 if graph.failed():
-                    raise RuntimeError(f"the sim node exited; see {out / f'sim_target{index}'}")
+                    raise RuntimeError(f'the sim node exited; see {out / f"sim_target{index}"}')
                 time.sleep(0.05)
             if not driver.joints:
-                raise RuntimeError("no joint states from the sim node within 20 s")
+                raise RuntimeError('no joint states from the sim node within 20 s')
             for i, q in enumerate(steps):
                 got = driver.settled_frame(q.theta1, q.theta2, timeout)
                 if got is None:
-                    print(f"  target {index} orientation {i}: stages did not settle", file=sys.stderr)
+                    print(
+                        f'  target {index} orientation {i}: stages did not settle', file=sys.stderr
+                    )
                     continue
                 msg, enc = got
                 found = detector.detect(to_gray(msg), near=q.pixel)
                 if found is None:
-                    print(f"  target {index} orientation {i}: no marker", file=sys.stderr)
+                    print(f'  target {index} orientation {i}: no marker', file=sys.stderr)
                     continue
                 observations.append(cal.Observation(enc[0], enc[1], found.u, found.v, index))
-            print(f"  target {index} at ({xy[0] * 1e3:.0f}, {xy[1] * 1e3:.0f}) mm: "
-                  f"{sum(o.target == index for o in observations)}/{len(steps)} observations", flush=True)
+            print(
+                f'  target {index} at ({xy[0] * 1e3:.0f}, {xy[1] * 1e3:.0f}) mm: '
+                f'{sum(o.target == index for o in observations)}/{len(steps)} observations',
+                flush=True,
+            )
         finally:
             graph.stop()
             driver.close()
@@ -250,49 +313,86 @@ def main(args) -> int:
     if args.bag:
         offsets = [math.radians(a) for a in args.applied_offset_deg]
         targets = [tuple(t) for t in args.target] if args.target else None
-        observations, targets = observations_from_bag(args.bag, nominal, targets, offsets, args.sim_targets)
-        print(f"{len(observations)} observations at rest from {args.bag}")
+        observations, targets = observations_from_bag(
+            args.bag, nominal, targets, offsets, args.sim_targets
+        )
+        print(f'{len(observations)} observations at rest from {args.bag}')
     else:
         targets = [tuple(t) for t in args.target] if args.target else list(DEFAULT_TARGETS)
         errors = {} if args.no_errors else REALISTIC_ERRORS
         true = perturbed_from_parameters(nominal, errors)
-        true_offsets = [math.radians(a) for a in errors.get("errors.encoder_offset_deg", (0.0, 0.0))]
+        true_offsets = [
+            math.radians(a) for a in errors.get('errors.encoder_offset_deg', (0.0, 0.0))
+        ]
         truth = cal.parameter_vector(true, true_offsets)
         plan = cal.orientations(nominal, targets, args.orientations)
-        print(f"plan: {len(plan)} orientations for {len(targets)} targets; errors injected: "
-              f"{'none' if not errors else 'REALISTIC_ERRORS'}", flush=True)
+        print(
+            f'plan: {len(plan)} orientations for {len(targets)} targets; errors injected: '
+            f'{"none" if not errors else "REALISTIC_ERRORS"}',
+            flush=True,
+        )
         if args.inprocess:
-            observations = cal.observe_rendered(true, true_offsets, targets, plan,
-                                                errors.get("errors.detection_noise", 0.0))
+            observations = cal.observe_rendered(
+                true, true_offsets, targets, plan, errors.get('errors.detection_noise', 0.0)
+            )
         else:
-            observations = observe_ros(config, out.parent, nominal, targets, plan, errors, args.verbose)
+            observations = observe_ros(
+                config, out.parent, nominal, targets, plan, errors, args.verbose
+            )
     if len(observations) < 6:
-        print(f"risley calibrate: only {len(observations)} observations; nothing fitted", file=sys.stderr)
+        print(
+            f'risley calibrate: only {len(observations)} observations; nothing fitted',
+            file=sys.stderr,
+        )
         return 1
     result = cal.fit(observations, targets, nominal)
     print(cal.report(result, truth))
     cal.write_parameter_file(result, out)
-    print(f"calibrated parameters: {out} (load after {config} with a second --params-file)")
+    print(f'calibrated parameters: {out} (load after {config} with a second --params-file)')
     return 0
 
 
 def register(sub) -> None:
-    p = sub.add_parser("calibrate", help="calibrate the bench from a marker at known positions",
-                       description=__doc__, formatter_class=_raw())
+    p = sub.add_parser(
+        'calibrate',
+        help='calibrate the bench from a marker at known positions',
+        description=__doc__,
+        formatter_class=_raw(),
+    )
     mode = p.add_mutually_exclusive_group(required=True)
-    mode.add_argument("--sim", action="store_true", help="observe in the simulator with REALISTIC_ERRORS")
-    mode.add_argument("--bag", metavar="PATH", help="observations from a recorded bag")
-    p.add_argument("--inprocess", action="store_true", help="with --sim: render and detect in this process")
-    p.add_argument("--no-errors", action="store_true", help="with --sim: a perfect bench")
-    p.add_argument("--config", default=None, help="parameter file (default config/risley.yaml)")
-    p.add_argument("--target", nargs=2, type=float, action="append", metavar=("X", "Y"),
-                   help="known target position on the plane at D2 [m]; repeat")
-    p.add_argument("--sim-targets", action="store_true", help="with --bag: targets from /sim/target")
-    p.add_argument("--applied-offset-deg", nargs=2, type=float, default=[0.0, 0.0], metavar=("O1", "O2"),
-                   help="with --bag: encoder offsets the recording tracker applied [deg]")
-    p.add_argument("--orientations", type=int, default=13, help="orientations per solution set and target")
-    p.add_argument("--output", default="output/calibration/calibrated.yaml", help="YAML to write")
-    p.add_argument("--verbose", action="store_true", help="show the sim node's output")
+    mode.add_argument(
+        '--sim', action='store_true', help='observe in the simulator with REALISTIC_ERRORS'
+    )
+    mode.add_argument('--bag', metavar='PATH', help='observations from a recorded bag')
+    p.add_argument(
+        '--inprocess', action='store_true', help='with --sim: render and detect in this process'
+    )
+    p.add_argument('--no-errors', action='store_true', help='with --sim: a perfect bench')
+    p.add_argument('--config', default=None, help='parameter file (default config/risley.yaml)')
+    p.add_argument(
+        '--target',
+        nargs=2,
+        type=float,
+        action='append',
+        metavar=('X', 'Y'),
+        help='known target position on the plane at D2 [m]; repeat',
+    )
+    p.add_argument(
+        '--sim-targets', action='store_true', help='with --bag: targets from /sim/target'
+    )
+    p.add_argument(
+        '--applied-offset-deg',
+        nargs=2,
+        type=float,
+        default=[0.0, 0.0],
+        metavar=('O1', 'O2'),
+        help='with --bag: encoder offsets the recording tracker applied [deg]',
+    )
+    p.add_argument(
+        '--orientations', type=int, default=13, help='orientations per solution set and target'
+    )
+    p.add_argument('--output', default='output/calibration/calibrated.yaml', help='YAML to write')
+    p.add_argument('--verbose', action='store_true', help="show the sim node's output")
     p.set_defaults(func=main)
 
 

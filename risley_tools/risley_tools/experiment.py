@@ -1,4 +1,5 @@
-"""`risley experiment`: the paper's Sec. 4 experiments through the node graph.
+"""
+`risley experiment`: the paper's Sec. 4 experiments through the node graph.
 
 Each run starts the `sim` graph (sim node + tracker node, separate processes over DDS
 on loopback) with a parameter overlay, listens to /tracker/observation, /sim/target
@@ -20,21 +21,21 @@ it.
 
 from __future__ import annotations
 
+from dataclasses import dataclass, replace
 import json
 import math
+from pathlib import Path
 import shutil
 import threading
 import time
-from dataclasses import dataclass, replace
-from pathlib import Path
 
 from risley_core.apps.evaluation import (
-    Row,
     dynamic_errors,
     path_start_time,
     plot_dynamic,
     plot_static,
     rmse,
+    Row,
     static_point_errors,
 )
 from risley_core.calibration.errors import REALISTIC_ERRORS
@@ -44,7 +45,12 @@ from risley_core.config.files import (
     system_from_parameters,
     write_parameters,
 )
-from risley_core.control.targets import PAPER_PATH_OFFSET, TargetPath, paper_dynamic_path, paper_static_points
+from risley_core.control.targets import (
+    paper_dynamic_path,
+    PAPER_PATH_OFFSET,
+    paper_static_points,
+    TargetPath,
+)
 from risley_core.optics.geometry import perturbed_from_parameters
 from risley_core.optics.solve import Solver
 from risley_core.optics.trace import project
@@ -73,17 +79,16 @@ class Listener:
     """Collects what the experiment scores, in the experiment's own process."""
 
     def __init__(self, bag_path: Path | None):
-        import rclpy
         from geometry_msgs.msg import PointStamped
+        import rclpy
         from rclpy.executors import SingleThreadedExecutor
         from rclpy.qos import QoSProfile
-        from sensor_msgs.msg import JointState
-
         from risley_msgs.msg import TrackerObservation
+        from sensor_msgs.msg import JointState
 
         self.context = rclpy.Context()
         rclpy.init(context=self.context)
-        self.node = rclpy.create_node("risley_experiment", context=self.context)
+        self.node = rclpy.create_node('risley_experiment', context=self.context)
         from rclpy.logging import LoggingSeverity
 
         self.node.get_logger().set_level(LoggingSeverity.WARN)  # the recorder's per-topic notes
@@ -93,20 +98,28 @@ class Listener:
         self.first_target_stamp: float | None = None
         self.newest_target_stamp = -math.inf
         q = QoSProfile(depth=200)
-        self.node.create_subscription(TrackerObservation, "/tracker/observation", self._obs, q)
-        self.node.create_subscription(PointStamped, "/sim/target", self._target, q)
+        self.node.create_subscription(TrackerObservation, '/tracker/observation', self._obs, q)
+        self.node.create_subscription(PointStamped, '/sim/target', self._target, q)
         # Reliable: scoring wants every sample, late or not.
-        self.node.create_subscription(JointState, "/prisms/joint_states", self._joints, q)
+        self.node.create_subscription(JointState, '/prisms/joint_states', self._joints, q)
         self.recorder = None
         if bag_path is not None:
             try:
                 from risley_tools.recorder import BagRecorder
 
-                self.recorder = BagRecorder(self.node, bag_path, ["/tracker/observation", "/sim/target",
-                                                                  "/prisms/joint_states", "/prisms/command",
-                                                                  "/diagnostics"])
+                self.recorder = BagRecorder(
+                    self.node,
+                    bag_path,
+                    [
+                        '/tracker/observation',
+                        '/sim/target',
+                        '/prisms/joint_states',
+                        '/prisms/command',
+                        '/diagnostics',
+                    ],
+                )
             except ImportError as exc:
-                self.node.get_logger().warning(f"no bag: {exc}")
+                self.node.get_logger().warning(f'no bag: {exc}')
         self.executor = SingleThreadedExecutor(context=self.context)
         self.executor.add_node(self.node)
         self._thread = threading.Thread(target=self._spin, daemon=True)
@@ -142,9 +155,11 @@ class Listener:
 
 
 def _rows(listener: Listener, true_system, offsets) -> list[Row]:
-    """Observation rows with the pointing error: the true target imaged through the
+    """
+    Observation rows with the pointing error: the true target imaged through the
     true bench at the true prism angles, against the true optical axis (principal
-    point), which is where the boresight is."""
+    point), which is where the boresight is.
+    """
     axis = true_system.camera.principal_point
     rows = []
     for m in listener.observations:
@@ -166,33 +181,64 @@ def build_runs(config: Path, quick: bool, calibration: Path | None = None) -> li
     count = 8 if quick else 35
     points = sorted(paper_static_points(count), key=lambda p: math.atan2(p[1], p[0]))
     dwell = 1.5
-    static_path = TargetPath("static", tuple(points), dwell=dwell, loop=False)
+    static_path = TargetPath('static', tuple(points), dwell=dwell, loop=False)
     runs = []
-    for label, errors in (("perfect", {}), ("realistic", REALISTIC_ERRORS)):
-        runs.append(Run(f"static-{label}", "static", {
-            "tracker.mode": "one_shot", "target.mode": "static",
-            "target.waypoints": [c for p in points for c in p], "target.dwell": dwell,
-            "target.loop": False, "sim.start_delay": 2.0,
-            "motor.initial_angles_deg": [0.0, 180.0]}, static_path, 2.0, errors))
+    for label, errors in (('perfect', {}), ('realistic', REALISTIC_ERRORS)):
+        runs.append(
+            Run(
+                f'static-{label}',
+                'static',
+                {
+                    'tracker.mode': 'one_shot',
+                    'target.mode': 'static',
+                    'target.waypoints': [c for p in points for c in p],
+                    'target.dwell': dwell,
+                    'target.loop': False,
+                    'sim.start_delay': 2.0,
+                    'motor.initial_angles_deg': [0.0, 180.0],
+                },
+                static_path,
+                2.0,
+                errors,
+            )
+        )
         speeds = (0.05,) if quick else (0.05, 0.2)
-        corners = ((0.5,) if label == "realistic" or quick else (0.5, 0.0))
+        corners = (0.5,) if label == 'realistic' or quick else (0.5, 0.0)
         for speed in speeds:
             for accel in corners:
-                path = TargetPath("waypoints", paper_dynamic_path(), speed=speed, loop=False,
-                                  acceleration=accel)
+                path = TargetPath(
+                    'waypoints', paper_dynamic_path(), speed=speed, loop=False, acceleration=accel
+                )
                 x, y, _ = path.at(0.0)
                 start = solver.solve((x, y, z))
-                suffix = "" if accel else "-instant-corners"
-                runs.append(Run(f"dynamic-{int(speed * 1000)}mm-{label}{suffix}", "dynamic", {
-                    "tracker.mode": "continuous", "target.mode": "waypoints",
-                    "target.waypoints": [c for p in paper_dynamic_path() for c in p],
-                    "target.speed": speed, "target.acceleration": accel, "target.loop": False,
-                    "sim.start_delay": 2.0,
-                    "motor.initial_angles_deg": [math.degrees(start.theta1), math.degrees(start.theta2)]},
-                    path, 2.0, errors))
+                suffix = '' if accel else '-instant-corners'
+                runs.append(
+                    Run(
+                        f'dynamic-{int(speed * 1000)}mm-{label}{suffix}',
+                        'dynamic',
+                        {
+                            'tracker.mode': 'continuous',
+                            'target.mode': 'waypoints',
+                            'target.waypoints': [c for p in paper_dynamic_path() for c in p],
+                            'target.speed': speed,
+                            'target.acceleration': accel,
+                            'target.loop': False,
+                            'sim.start_delay': 2.0,
+                            'motor.initial_angles_deg': [
+                                math.degrees(start.theta1),
+                                math.degrees(start.theta2),
+                            ],
+                        },
+                        path,
+                        2.0,
+                        errors,
+                    )
+                )
     if calibration is not None:
-        for run in [r for r in runs if r.name in ("static-realistic", "dynamic-50mm-realistic")]:
-            runs.append(replace(run, name=f"{run.name}-calibrated", extra_files=(str(calibration),)))
+        for run in [r for r in runs if r.name in ('static-realistic', 'dynamic-50mm-realistic')]:
+            runs.append(
+                replace(run, name=f'{run.name}-calibrated', extra_files=(str(calibration),))
+            )
     return runs
 
 
@@ -202,23 +248,27 @@ def execute(run: Run, config: Path, out: Path, echo: bool) -> dict:
         # The run's folder is the experiment's own: a rerun replaces it.
         shutil.rmtree(run_dir)
     run_dir.mkdir(parents=True)
-    overlay = run_dir / "params.yaml"
+    overlay = run_dir / 'params.yaml'
     write_parameters(overlay, {**run.overlay, **run.errors})
     params = load_parameters(config)
     nominal = system_from_parameters(params)
     truth = perturbed_from_parameters(nominal, run.errors)  # the sim's own error model
-    offsets = [math.radians(a) for a in run.errors.get("errors.encoder_offset_deg", (0.0, 0.0))]
-    listener = Listener(run_dir / "bag")
-    graph = Graph("sim", [str(config), str(overlay), *run.extra_files], echo=echo,
-                  log_dir=str(run_dir / "logs"))
+    offsets = [math.radians(a) for a in run.errors.get('errors.encoder_offset_deg', (0.0, 0.0))]
+    listener = Listener(run_dir / 'bag')
+    graph = Graph(
+        'sim',
+        [str(config), str(overlay), *run.extra_files],
+        echo=echo,
+        log_dir=str(run_dir / 'logs'),
+    )
     try:
         deadline = time.monotonic() + 30.0
         while listener.first_target_stamp is None and time.monotonic() < deadline:
             if graph.failed():
-                raise RuntimeError(f"{graph.failed()[0].name} exited; see {run_dir / 'logs'}")
+                raise RuntimeError(f'{graph.failed()[0].name} exited; see {run_dir / "logs"}')
             time.sleep(0.05)
         if listener.first_target_stamp is None:
-            raise RuntimeError("the sim did not start within 30 s")
+            raise RuntimeError('the sim did not start within 30 s')
         # A first guess to know how long to listen; the start is measured afterwards.
         end = listener.first_target_stamp + run.start_delay + run.path.duration + 0.5
         # Wall-clock bounds too: a sim that hangs without exiting must not block this.
@@ -227,43 +277,60 @@ def execute(run: Run, config: Path, out: Path, echo: bool) -> dict:
         count, progress = len(listener.targets), time.monotonic()
         while listener.newest_target_stamp < end + 0.3:
             if graph.failed():
-                raise RuntimeError(f"{graph.failed()[0].name} exited; see {run_dir / 'logs'}")
+                raise RuntimeError(f'{graph.failed()[0].name} exited; see {run_dir / "logs"}')
             now = time.monotonic()
             if len(listener.targets) != count:
                 count, progress = len(listener.targets), now
             elif now - progress > STALL_TIMEOUT:
-                raise RuntimeError(f"no /sim/target for {now - progress:.0f} s: the sim hangs; see "
-                                   f"{run_dir / 'logs'}")
+                raise RuntimeError(
+                    f'no /sim/target for {now - progress:.0f} s: the sim hangs; see '
+                    f'{run_dir / "logs"}'
+                )
             if now > deadline:
-                raise RuntimeError(f"the run did not end within {limit:.0f} s; see {run_dir / 'logs'}")
+                raise RuntimeError(
+                    f'the run did not end within {limit:.0f} s; see {run_dir / "logs"}'
+                )
             time.sleep(0.1)
     finally:
         graph.stop()
         listener.close()
     samples = [(ns * 1e-9, x, y) for ns, (x, y, _) in sorted(listener.targets.items())]
     t0 = path_start_time(samples, run.path)
-    end = t0 + run.path.duration + (0.0 if run.kind == "static" else 0.5)
+    end = t0 + run.path.duration + (0.0 if run.kind == 'static' else 0.5)
     rows = _rows(listener, truth, offsets)
-    result: dict = {"name": run.name, "kind": run.kind, "frames": len(rows)}
-    if run.kind == "static":
+    result: dict = {'name': run.name, 'kind': run.kind, 'frames': len(rows)}
+    if run.kind == 'static':
         count = len(run.path.waypoints)
         points = static_point_errors(rows, t0, run.path.dwell, count)
         good = [p for p in points if p is not None]
-        pointing = [p for p in static_point_errors(rows, t0, run.path.dwell, count, truth=True) if p]
-        result.update(points=points, reached=len(good), count=count,
-                      rmse=rmse(math.hypot(*p) for p in good),
-                      pointing_rmse=rmse(math.hypot(*p) for p in pointing))
+        pointing = [
+            p for p in static_point_errors(rows, t0, run.path.dwell, count, truth=True) if p
+        ]
+        result.update(
+            points=points,
+            reached=len(good),
+            count=count,
+            rmse=rmse(math.hypot(*p) for p in good),
+            pointing_rmse=rmse(math.hypot(*p) for p in pointing),
+        )
     else:
         errors = dynamic_errors(rows, t0, end)
         window = [r for r in rows if t0 <= r.stamp <= end]
         stamps = [r.stamp - t0 for r in window]
         truth_e = [math.hypot(r.truth_u, r.truth_v) for r in window]
-        result.update(rmse=rmse(errors), pointing_rmse=rmse(truth_e),
-                      missed=int(sum(map(math.isnan, errors))),
-                      max=float(max((e for e in errors if e == e), default=math.nan)),
-                      series=[stamps, [float(e) for e in errors], [r.error_u for r in window],
-                              [r.error_v for r in window]])
-    (run_dir / "result.json").write_text(json.dumps(result, indent=1))
+        result.update(
+            rmse=rmse(errors),
+            pointing_rmse=rmse(truth_e),
+            missed=int(sum(map(math.isnan, errors))),
+            max=float(max((e for e in errors if e == e), default=math.nan)),
+            series=[
+                stamps,
+                [float(e) for e in errors],
+                [r.error_u for r in window],
+                [r.error_v for r in window],
+            ],
+        )
+    (run_dir / 'result.json').write_text(json.dumps(result, indent=1))
     return result
 
 
@@ -273,64 +340,99 @@ def main(args) -> int:
     out.mkdir(parents=True, exist_ok=True)
     calibration = Path(args.calibration) if args.calibration else None
     if calibration is not None and not calibration.is_file():
-        print(f"risley experiment: --calibration {calibration}: no such file (write it with "
-              "`risley calibrate --sim`)")
+        print(
+            f'risley experiment: --calibration {calibration}: no such file (write it with '
+            '`risley calibrate --sim`)'
+        )
         return 2
     runs = build_runs(config, args.quick, calibration)
     if args.only:
         runs = [r for r in runs if any(key in r.name for key in args.only)]
-    print(f"risley experiment: {len(runs)} runs through the sim graph; output in {out.resolve()}")
+    print(f'risley experiment: {len(runs)} runs through the sim graph; output in {out.resolve()}')
     ox, oy = PAPER_PATH_OFFSET
-    print(f"dynamic path: the paper's Q1..Q4 shifted by ({ox * 1e3:+.0f}, {oy * 1e3:+.0f}) mm into the "
-          "tracking region")
+    print(
+        f"dynamic path: the paper's Q1..Q4 shifted by ({ox * 1e3:+.0f}, {oy * 1e3:+.0f}) mm into the "
+        'tracking region'
+    )
     results = []
     for i, run in enumerate(runs, 1):
-        print(f"[{i}/{len(runs)}] {run.name} ({run.path.duration + run.start_delay:.0f} s) ...", flush=True)
+        print(
+            f'[{i}/{len(runs)}] {run.name} ({run.path.duration + run.start_delay:.0f} s) ...',
+            flush=True,
+        )
         result = execute(run, config, out, args.verbose)
         results.append(result)
-        extra = (f"{result['reached']}/{result['count']} points" if run.kind == "static"
-                 else f"max {result['max']:.2f} px, {result['missed']} frames without detection")
-        print(f"      RMSE {result['rmse']:.3f} px in the image, pointing {result['pointing_rmse']:.3f} px "
-              f"({extra})", flush=True)
+        extra = (
+            f'{result["reached"]}/{result["count"]} points'
+            if run.kind == 'static'
+            else f'max {result["max"]:.2f} px, {result["missed"]} frames without detection'
+        )
+        print(
+            f'      RMSE {result["rmse"]:.3f} px in the image, pointing {result["pointing_rmse"]:.3f} px '
+            f'({extra})',
+            flush=True,
+        )
     _report(results, out)
     return 0
 
 
 def _report(results: list[dict], out: Path) -> None:
-    static = {r["name"].removeprefix("static-"): r["points"] for r in results if r["kind"] == "static"}
+    static = {
+        r['name'].removeprefix('static-'): r['points'] for r in results if r['kind'] == 'static'
+    }
     if static:
-        plot_static(static, out / "fig15_static_errors.png", PAPER_STATIC_RMSE)
-    dynamic = {r["name"].removeprefix("dynamic-"): r["series"] for r in results if r["kind"] == "dynamic"}
+        plot_static(static, out / 'fig15_static_errors.png', PAPER_STATIC_RMSE)
+    dynamic = {
+        r['name'].removeprefix('dynamic-'): r['series'] for r in results if r['kind'] == 'dynamic'
+    }
     if dynamic:
         import numpy as np
 
-        plot_dynamic({k: tuple(np.asarray(v, float) for v in series) for k, series in dynamic.items()},
-                     out / "fig18_dynamic_errors.png", PAPER_DYNAMIC_RMSE, detail="50mm-realistic")
-    lines = ["", "RMSE: image = marker's detected pixel minus the tracker's image centre (the "
-             "paper's measure);", "pointing = the true target's image minus the true optical axis.",
-             "", f"{'run':<40} {'image [px]':>11} {'pointing [px]':>14} {'paper [px]':>11}"]
+        plot_dynamic(
+            {k: tuple(np.asarray(v, float) for v in series) for k, series in dynamic.items()},
+            out / 'fig18_dynamic_errors.png',
+            PAPER_DYNAMIC_RMSE,
+            detail='50mm-realistic',
+        )
+    lines = [
+        '',
+        "RMSE: image = marker's detected pixel minus the tracker's image centre (the "
+        "paper's measure);",
+        "pointing = the true target's image minus the true optical axis.",
+        '',
+        f'{"run":<40} {"image [px]":>11} {"pointing [px]":>14} {"paper [px]":>11}',
+    ]
     for r in results:
-        paper = PAPER_STATIC_RMSE if r["kind"] == "static" else PAPER_DYNAMIC_RMSE
-        lines.append(f"{r['name']:<40} {r['rmse']:>11.3f} {r['pointing_rmse']:>14.3f} {paper:>11.2f}")
-    lines.append("")
-    lines.append(f"figures: {out / 'fig15_static_errors.png'}, {out / 'fig18_dynamic_errors.png'}")
-    lines.append(f"bags and logs: {out}/<run>/bag, {out}/<run>/logs")
-    text = "\n".join(lines)
+        paper = PAPER_STATIC_RMSE if r['kind'] == 'static' else PAPER_DYNAMIC_RMSE
+        lines.append(
+            f'{r["name"]:<40} {r["rmse"]:>11.3f} {r["pointing_rmse"]:>14.3f} {paper:>11.2f}'
+        )
+    lines.append('')
+    lines.append(f'figures: {out / "fig15_static_errors.png"}, {out / "fig18_dynamic_errors.png"}')
+    lines.append(f'bags and logs: {out}/<run>/bag, {out}/<run>/logs')
+    text = '\n'.join(lines)
     print(text)
-    (out / "summary.txt").write_text(text + "\n")
-    summary = [{k: v for k, v in r.items() if k not in ("series", "points")} for r in results]
-    (out / "summary.json").write_text(json.dumps(summary, indent=1))
+    (out / 'summary.txt').write_text(text + '\n')
+    summary = [{k: v for k, v in r.items() if k not in ('series', 'points')} for r in results]
+    (out / 'summary.json').write_text(json.dumps(summary, indent=1))
 
 
 def register(sub) -> None:
-    p = sub.add_parser("experiment", help="the paper's static and dynamic tests through the sim graph",
-                       description=__doc__)
-    p.add_argument("--config", default=None, help="parameter file (default config/risley.yaml)")
-    p.add_argument("--output", default="output/experiment", help="output folder")
-    p.add_argument("--quick", action="store_true", help="8 static points and 50 mm/s only")
-    p.add_argument("--only", nargs="*", help="run only the runs whose name contains one of these")
-    p.add_argument("--verbose", action="store_true", help="show the nodes' output")
-    p.add_argument("--calibration", default=None, metavar="FILE",
-                   help="the tracker's calibrated parameter file (risley calibrate --sim): repeat the "
-                        "realistic static and 50 mm/s runs with it")
+    p = sub.add_parser(
+        'experiment',
+        help="the paper's static and dynamic tests through the sim graph",
+        description=__doc__,
+    )
+    p.add_argument('--config', default=None, help='parameter file (default config/risley.yaml)')
+    p.add_argument('--output', default='output/experiment', help='output folder')
+    p.add_argument('--quick', action='store_true', help='8 static points and 50 mm/s only')
+    p.add_argument('--only', nargs='*', help='run only the runs whose name contains one of these')
+    p.add_argument('--verbose', action='store_true', help="show the nodes' output")
+    p.add_argument(
+        '--calibration',
+        default=None,
+        metavar='FILE',
+        help="the tracker's calibrated parameter file (risley calibrate --sim): repeat the "
+        'realistic static and 50 mm/s runs with it',
+    )
     p.set_defaults(func=main)

@@ -1,4 +1,5 @@
-"""`risley launch GRAPH`: start a node graph as separate processes and stop it cleanly.
+"""
+`risley launch GRAPH`: start a node graph as separate processes and stop it cleanly.
 
 This machine's ROS has no `ros2 launch`; on a real Jazzy install the launch files in
 risley_ros/launch do the same.  Every child gets ROS_AUTOMATIC_DISCOVERY_RANGE=
@@ -13,44 +14,51 @@ Graphs:
 
 from __future__ import annotations
 
+from dataclasses import dataclass, field
 import os
+from pathlib import Path
 import signal
 import subprocess
 import sys
 import threading
 import time
-from dataclasses import dataclass, field
-from pathlib import Path
 
 GRAPHS = {
-    "sim": [("risley_sim_node", "sim_node", []), ("risley_tracker_node", "tracker_node", [])],
-    "sim-alone": [("risley_sim_node", "sim_node", [])],
-    "sim-motor": [("risley_motor_node", "motor_node", ["-p", "serial.port:={port}"]),
-                  ("risley_sim_node", "sim_node", ["-p", "sim.simulate_motors:=false"]),
-                  ("risley_tracker_node", "tracker_node", [])],
-    "hardware": [("risley_camera_node", "camera_node", []), ("risley_motor_node", "motor_node", []),
-                 ("risley_tracker_node", "tracker_node", [])],
+    'sim': [('risley_sim_node', 'sim_node', []), ('risley_tracker_node', 'tracker_node', [])],
+    'sim-alone': [('risley_sim_node', 'sim_node', [])],
+    'sim-motor': [
+        ('risley_motor_node', 'motor_node', ['-p', 'serial.port:={port}']),
+        ('risley_sim_node', 'sim_node', ['-p', 'sim.simulate_motors:=false']),
+        ('risley_tracker_node', 'tracker_node', []),
+    ],
+    'hardware': [
+        ('risley_camera_node', 'camera_node', []),
+        ('risley_motor_node', 'motor_node', []),
+        ('risley_tracker_node', 'tracker_node', []),
+    ],
 }
 
 
 def executable(package: str, name: str) -> str:
     """Path of a node executable, as `ros2 run` finds it: <prefix>/lib/<package>/<name>."""
-    from ament_index_python.packages import PackageNotFoundError, get_package_prefix
+    from ament_index_python.packages import get_package_prefix, PackageNotFoundError
 
     try:
         prefix = get_package_prefix(package)
     except PackageNotFoundError:
-        raise FileNotFoundError(f"package {package} is not built or not sourced (. ./env.sh)") from None
-    path = Path(prefix) / "lib" / package / name
+        raise FileNotFoundError(
+            f'package {package} is not built or not sourced (. ./env.sh)'
+        ) from None
+    path = Path(prefix) / 'lib' / package / name
     if not path.is_file():
-        raise FileNotFoundError(f"{path} does not exist: rebuild with scripts/setup.sh")
+        raise FileNotFoundError(f'{path} does not exist: rebuild with scripts/setup.sh')
     return str(path)
 
 
 def ros_env(extra: dict | None = None) -> dict:
     env = dict(os.environ)
-    env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"  # never leave loopback
-    env.setdefault("PYTHONUNBUFFERED", "1")
+    env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'  # never leave loopback
+    env.setdefault('PYTHONUNBUFFERED', '1')
     env.update(extra or {})
     return env
 
@@ -65,13 +73,19 @@ class Child:
 class Graph:
     """A running graph; use as a context manager or call `stop()`."""
 
-    def __init__(self, graph: str, params_files: list[str], parameters: list[str] | None = None,
-                 echo: bool = True, log_dir: str | None = None):
+    def __init__(
+        self,
+        graph: str,
+        params_files: list[str],
+        parameters: list[str] | None = None,
+        echo: bool = True,
+        log_dir: str | None = None,
+    ):
         if graph not in GRAPHS:
-            raise ValueError(f"unknown graph {graph!r}; choose one of {', '.join(GRAPHS)}")
+            raise ValueError(f'unknown graph {graph!r}; choose one of {", ".join(GRAPHS)}')
         for f in params_files:
             if not Path(f).is_file():
-                raise FileNotFoundError(f"parameter file {f} does not exist")
+                raise FileNotFoundError(f'parameter file {f} does not exist')
         self.children: list[Child] = []
         self.echo = echo
         self.log_dir = Path(log_dir) if log_dir else None
@@ -79,18 +93,18 @@ class Graph:
         env = ros_env()
         port = None
         try:
-            if graph == "sim-motor":
+            if graph == 'sim-motor':
                 # The emulated stages power on where the parameter files put the sim's.
                 angles = None
                 for f in params_files:
-                    angles = _first_section(f).get("motor", {}).get("initial_angles_deg", angles)
+                    angles = _first_section(f).get('motor', {}).get('initial_angles_deg', angles)
                 port = self._start_emulator(env, angles)
             for package, name, args in GRAPHS[graph]:
-                cmd = [executable(package, name), "--ros-args"]
+                cmd = [executable(package, name), '--ros-args']
                 for f in params_files:
-                    cmd += ["--params-file", str(f)]
+                    cmd += ['--params-file', str(f)]
                 for p in parameters or []:
-                    cmd += ["-p", p]
+                    cmd += ['-p', p]
                 cmd += [a.format(port=port) for a in args]
                 self._spawn(name, cmd, env)
         except BaseException:
@@ -98,18 +112,25 @@ class Graph:
             raise
 
     def _spawn(self, name: str, cmd: list[str], env: dict) -> Child:
-        process = subprocess.Popen(cmd, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
-                                   text=True, bufsize=1, start_new_session=True)
+        process = subprocess.Popen(
+            cmd,
+            env=env,
+            stdout=subprocess.PIPE,
+            stderr=subprocess.STDOUT,
+            text=True,
+            bufsize=1,
+            start_new_session=True,
+        )
         child = Child(name, process)
         self.children.append(child)
         threading.Thread(target=self._pump, args=(child,), daemon=True).start()
         return child
 
     def _start_emulator(self, env: dict, initial_angles_deg) -> str:
-        cmd = [executable("risley_motor_node", "motor_emulator")]
+        cmd = [executable('risley_motor_node', 'motor_emulator')]
         if initial_angles_deg is not None:
-            cmd += ["--initial-angles-deg", *(str(float(a)) for a in initial_angles_deg)]
-        child = self._spawn("motor_emulator", cmd, env)
+            cmd += ['--initial-angles-deg', *(str(float(a)) for a in initial_angles_deg)]
+        child = self._spawn('motor_emulator', cmd, env)
         deadline = time.monotonic() + 10.0
         while time.monotonic() < deadline:
             if child.lines:
@@ -117,13 +138,13 @@ class Graph:
             if child.process.poll() is not None:
                 break
             time.sleep(0.02)
-        raise RuntimeError("the motor emulator did not print its device path")
+        raise RuntimeError('the motor emulator did not print its device path')
 
     def _pump(self, child: Child) -> None:
         log = None
         if self.log_dir is not None:
             self.log_dir.mkdir(parents=True, exist_ok=True)
-            log = open(self.log_dir / f"{child.name}.log", "w")
+            log = open(self.log_dir / f'{child.name}.log', 'w')
         assert child.process.stdout is not None
         for line in child.process.stdout:
             child.lines.append(line)
@@ -131,7 +152,7 @@ class Graph:
                 log.write(line)
                 log.flush()
             if self.echo:
-                sys.stdout.write(f"[{child.name}] {line}")
+                sys.stdout.write(f'[{child.name}] {line}')
                 sys.stdout.flush()
         if log:
             log.close()
@@ -141,11 +162,17 @@ class Graph:
         return [c for c in self.children if c.process.poll() is not None]
 
     def stop(self, timeout: float = 8.0) -> dict[str, int]:
-        """Stop the children, last started first, each before the next (the motor node
-        disables the motors before its emulator goes): SIGINT, then SIGTERM, SIGKILL."""
+        """
+        Stop the children, last started first, each before the next (the motor node
+        disables the motors before its emulator goes): SIGINT, then SIGTERM, SIGKILL.
+        """
         self._stopping = True
         for c in reversed(self.children):
-            for sig, wait in ((signal.SIGINT, timeout), (signal.SIGTERM, 2.0), (signal.SIGKILL, 2.0)):
+            for sig, wait in (
+                (signal.SIGINT, timeout),
+                (signal.SIGTERM, 2.0),
+                (signal.SIGKILL, 2.0),
+            ):
                 if c.process.poll() is not None:
                     break
                 _signal(c.process, sig)
@@ -164,13 +191,12 @@ class Graph:
 
 def _first_section(path: str) -> dict:
     """The nested ros__parameters of a file's `/**` section ({} if none)."""
-    import yaml
-
     from risley_core.config.rcl_yaml import load_rcl_yaml
+    import yaml
 
     try:
         doc = load_rcl_yaml(Path(path).read_text()) or {}
-        return doc.get("/**", {}).get("ros__parameters", {}) or {}
+        return doc.get('/**', {}).get('ros__parameters', {}) or {}
     except (OSError, ValueError, yaml.YAMLError, AttributeError):
         return {}
 
@@ -186,7 +212,7 @@ def main(args) -> int:
     try:
         graph = Graph(args.graph, args.params_file, args.param)
     except (ValueError, FileNotFoundError, RuntimeError) as exc:
-        print(f"risley launch: {exc}", file=sys.stderr)
+        print(f'risley launch: {exc}', file=sys.stderr)
         return 2
     stop = threading.Event()
     previous = signal.signal(signal.SIGINT, lambda *_: stop.set())
@@ -198,8 +224,11 @@ def main(args) -> int:
                 break
             dead = graph.failed()
             if dead:
-                print(f"risley launch: {dead[0].name} exited with status {dead[0].process.returncode}; "
-                      "stopping the graph", file=sys.stderr)
+                print(
+                    f'risley launch: {dead[0].name} exited with status {dead[0].process.returncode}; '
+                    'stopping the graph',
+                    file=sys.stderr,
+                )
                 graph.stop()
                 return 1
             stop.wait(0.1)
@@ -208,20 +237,40 @@ def main(args) -> int:
         codes = graph.stop()
     bad = {n: c for n, c in codes.items() if c not in (0, -signal.SIGINT, 130)}
     if bad:
-        print(f"risley launch: unclean exits: {bad}", file=sys.stderr)
+        print(f'risley launch: unclean exits: {bad}', file=sys.stderr)
     return 0
 
 
 def register(sub) -> None:
-    p = sub.add_parser("launch", help="start a node graph (sim, sim-motor, hardware)",
-                       description=__doc__, formatter_class=_raw())
-    p.add_argument("graph", choices=sorted(GRAPHS))
-    p.add_argument("--params-file", action="append", required=True, metavar="FILE",
-                   help="ROS 2 parameter file; repeat to overlay")
-    p.add_argument("-p", "--param", action="append", default=[], metavar="NAME:=VALUE",
-                   help="parameter for every node, as with --ros-args -p")
-    p.add_argument("--duration", type=float, default=None, metavar="SECONDS",
-                   help="stop after this long (default: until Ctrl-C)")
+    p = sub.add_parser(
+        'launch',
+        help='start a node graph (sim, sim-motor, hardware)',
+        description=__doc__,
+        formatter_class=_raw(),
+    )
+    p.add_argument('graph', choices=sorted(GRAPHS))
+    p.add_argument(
+        '--params-file',
+        action='append',
+        required=True,
+        metavar='FILE',
+        help='ROS 2 parameter file; repeat to overlay',
+    )
+    p.add_argument(
+        '-p',
+        '--param',
+        action='append',
+        default=[],
+        metavar='NAME:=VALUE',
+        help='parameter for every node, as with --ros-args -p',
+    )
+    p.add_argument(
+        '--duration',
+        type=float,
+        default=None,
+        metavar='SECONDS',
+        help='stop after this long (default: until Ctrl-C)',
+    )
     p.set_defaults(func=main)
 
 

@@ -1,4 +1,5 @@
-"""`risley record`: record topics into a rosbag2 bag with MCAP storage, without rosbag2.
+"""
+`risley record`: record topics into a rosbag2 bag with MCAP storage, without rosbag2.
 
     risley record -o OUTPUT_DIR [--duration S] (--topics T [T ...] | --all) [--wait S]
 
@@ -40,23 +41,23 @@ module to list its subcommands, and `risley solve` should not pay for importing 
 from __future__ import annotations
 
 import argparse
+from collections.abc import Iterable, Iterator
 import importlib
 import math
 import os
+from pathlib import Path
 import sys
 import threading
 import time
-from collections.abc import Iterable, Iterator
-from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import Any, TYPE_CHECKING
 
 if TYPE_CHECKING:
     from rclpy.node import Node
 
-__all__ = ["BagRecorder", "RecorderError", "make_typestore", "ensure_type", "read_bag", "register"]
+__all__ = ['BagRecorder', 'RecorderError', 'make_typestore', 'ensure_type', 'read_bag', 'register']
 
 # Packages whose .msg definitions are registered up front (others on demand).
-RISLEY_PACKAGES = ("risley_msgs",)
+RISLEY_PACKAGES = ('risley_msgs',)
 BAG_VERSION = 9  # rosbag2 metadata version of Jazzy
 DEFAULT_DEPTH = 10
 
@@ -82,25 +83,29 @@ def _referenced_types(fields) -> Iterator[str]:
 
 
 def _msg_file(msgtype: str) -> Path:
-    from ament_index_python.packages import PackageNotFoundError, get_package_share_directory
+    from ament_index_python.packages import get_package_share_directory, PackageNotFoundError
 
     try:
-        package, kind, name = msgtype.split("/")
+        package, kind, name = msgtype.split('/')
     except ValueError:
-        raise RecorderError(f"type name {msgtype!r} is not of the form package/msg/Name") from None
+        raise RecorderError(f'type name {msgtype!r} is not of the form package/msg/Name') from None
     try:
         share = Path(get_package_share_directory(package))
     except PackageNotFoundError:
-        raise RecorderError(f"no definition of {msgtype}: package {package} is not installed") from None
-    path = share / kind / f"{name}.msg"
+        raise RecorderError(
+            f'no definition of {msgtype}: package {package} is not installed'
+        ) from None
+    path = share / kind / f'{name}.msg'
     if not path.is_file():
-        raise RecorderError(f"no definition of {msgtype}: {path} does not exist")
+        raise RecorderError(f'no definition of {msgtype}: {path} does not exist')
     return path
 
 
 def ensure_type(typestore, msgtype: str) -> None:
-    """Register `msgtype` and the types it uses in `typestore`, from the installed .msg
-    files, unless the store knows them already."""
+    """
+    Register `msgtype` and the types it uses in `typestore`, from the installed .msg
+    files, unless the store knows them already.
+    """
     from rosbags.typesys import get_types_from_msg
 
     pending, found = [msgtype], {}
@@ -119,27 +124,34 @@ def ensure_type(typestore, msgtype: str) -> None:
 def make_typestore(packages: Iterable[str] = RISLEY_PACKAGES):
     """The rosbags Jazzy typestore plus every .msg of `packages` (installed share dirs)."""
     from ament_index_python.packages import get_package_share_directory
-    from rosbags.typesys import Stores, get_typestore
+    from rosbags.typesys import get_typestore, Stores
 
     typestore = get_typestore(Stores.ROS2_JAZZY)
     for package in packages:
-        for path in sorted((Path(get_package_share_directory(package)) / "msg").glob("*.msg")):
-            ensure_type(typestore, f"{package}/msg/{path.stem}")
+        for path in sorted((Path(get_package_share_directory(package)) / 'msg').glob('*.msg')):
+            ensure_type(typestore, f'{package}/msg/{path.stem}')
     return typestore
 
 
 def _message_class(msgtype: str):
-    package, kind, name = msgtype.split("/")
+    package, kind, name = msgtype.split('/')
     try:
-        return getattr(importlib.import_module(f"{package}.{kind}"), name)
+        return getattr(importlib.import_module(f'{package}.{kind}'), name)
     except (ImportError, AttributeError) as exc:
-        raise RecorderError(f"cannot import the Python type of {msgtype}: {exc}") from None
+        raise RecorderError(f'cannot import the Python type of {msgtype}: {exc}') from None
 
 
 # --- QoS -------------------------------------------------------------------------------
 def _bag_qos(profile):
     """The rosbags Qos (bag metadata) of an rclpy QoSProfile from the graph."""
-    from rosbags.interfaces import Qos, QosDurability, QosHistory, QosLiveliness, QosReliability, QosTime
+    from rosbags.interfaces import (
+        Qos,
+        QosDurability,
+        QosHistory,
+        QosLiveliness,
+        QosReliability,
+        QosTime,
+    )
 
     def enum(cls, value):
         return cls[value.name] if value.name in cls.__members__ else cls.UNKNOWN
@@ -147,11 +159,17 @@ def _bag_qos(profile):
     def duration(d):
         return QosTime(d.nanoseconds // 1_000_000_000, d.nanoseconds % 1_000_000_000)
 
-    return Qos(enum(QosHistory, profile.history), profile.depth,
-               enum(QosReliability, profile.reliability), enum(QosDurability, profile.durability),
-               duration(profile.deadline), duration(profile.lifespan),
-               enum(QosLiveliness, profile.liveliness), duration(profile.liveliness_lease_duration),
-               profile.avoid_ros_namespace_conventions)
+    return Qos(
+        enum(QosHistory, profile.history),
+        profile.depth,
+        enum(QosReliability, profile.reliability),
+        enum(QosDurability, profile.durability),
+        duration(profile.deadline),
+        duration(profile.lifespan),
+        enum(QosLiveliness, profile.liveliness),
+        duration(profile.liveliness_lease_duration),
+        profile.avoid_ros_namespace_conventions,
+    )
 
 
 def _subscription_qos(profiles, depth: int):
@@ -160,18 +178,22 @@ def _subscription_qos(profiles, depth: int):
 
     reliable = all(p.reliability == ReliabilityPolicy.RELIABLE for p in profiles)
     latched = all(p.durability == DurabilityPolicy.TRANSIENT_LOCAL for p in profiles)
-    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=depth,
-                      reliability=ReliabilityPolicy.RELIABLE if reliable else ReliabilityPolicy.BEST_EFFORT,
-                      durability=DurabilityPolicy.TRANSIENT_LOCAL if latched else DurabilityPolicy.VOLATILE)
+    return QoSProfile(
+        history=HistoryPolicy.KEEP_LAST,
+        depth=depth,
+        reliability=ReliabilityPolicy.RELIABLE if reliable else ReliabilityPolicy.BEST_EFFORT,
+        durability=DurabilityPolicy.TRANSIENT_LOCAL if latched else DurabilityPolicy.VOLATILE,
+    )
 
 
 def _hidden(topic: str) -> bool:
-    return any(part.startswith("_") for part in topic.split("/"))
+    return any(part.startswith('_') for part in topic.split('/'))
 
 
 # --- the recorder ----------------------------------------------------------------------
 class BagRecorder:
-    """Record topics of the running graph into a new rosbag2 MCAP bag at `path`.
+    """
+    Record topics of the running graph into a new rosbag2 MCAP bag at `path`.
 
     `node` is any rclpy node; the caller spins it (any executor; callbacks may run on
     several threads).  `topics` lists the topics to record (names are resolved against
@@ -187,9 +209,17 @@ class BagRecorder:
     Raises RecorderError if the bag cannot be created (e.g. `path` exists).
     """
 
-    def __init__(self, node: Node, path: str | os.PathLike, topics: Iterable[str] | None = None, *,
-                 typestore=None, depth: int = DEFAULT_DEPTH, poll_period: float = 0.1,
-                 end_ns: int | None = None):
+    def __init__(
+        self,
+        node: Node,
+        path: str | os.PathLike,
+        topics: Iterable[str] | None = None,
+        *,
+        typestore=None,
+        depth: int = DEFAULT_DEPTH,
+        poll_period: float = 0.1,
+        end_ns: int | None = None,
+    ):
         from rosbags.rosbag2 import StoragePlugin, Writer, WriterError
 
         self.node = node
@@ -207,12 +237,15 @@ class BagRecorder:
         self._connections: dict[str, Any] = {}
         self._subscriptions: list[Any] = []
         try:
-            self._writer = Writer(self.path, version=BAG_VERSION, storage_plugin=StoragePlugin.MCAP)
+            self._writer = Writer(
+                self.path, version=BAG_VERSION, storage_plugin=StoragePlugin.MCAP
+            )
             self._writer.open()
         except (WriterError, OSError) as exc:
-            raise RecorderError(f"cannot create bag {self.path}: {exc}") from None
-        self._use_sim_time = bool(node.has_parameter("use_sim_time")
-                                  and node.get_parameter("use_sim_time").value)
+            raise RecorderError(f'cannot create bag {self.path}: {exc}') from None
+        self._use_sim_time = bool(
+            node.has_parameter('use_sim_time') and node.get_parameter('use_sim_time').value
+        )
         self._timer = node.create_timer(poll_period, self.discover)
         self.discover()
 
@@ -233,7 +266,11 @@ class BagRecorder:
 
     def _discover(self) -> None:
         graph = dict(self.node.get_topic_names_and_types())
-        wanted = self._requested if self._requested is not None else [t for t in graph if not _hidden(t)]
+        wanted = (
+            self._requested
+            if self._requested is not None
+            else [t for t in graph if not _hidden(t)]
+        )
         for topic in wanted:
             if topic in self.types or topic in self.failed or topic not in graph:
                 continue
@@ -244,13 +281,15 @@ class BagRecorder:
                 self._add(topic, graph[topic], publishers)
             except RecorderError as exc:
                 self.failed[topic] = str(exc)
-                self.node.get_logger().error(f"not recording {topic}: {exc}")
+                self.node.get_logger().error(f'not recording {topic}: {exc}')
         if self._requested is not None and not self.missing:
             self._timer.cancel()
 
     def _add(self, topic: str, msgtypes: list[str], publishers) -> None:
         if len(set(msgtypes)) != 1:
-            raise RecorderError(f"published with several types ({', '.join(sorted(set(msgtypes)))})")
+            raise RecorderError(
+                f'published with several types ({", ".join(sorted(set(msgtypes)))})'
+            )
         msgtype = msgtypes[0]
         msg_class = _message_class(msgtype)
         try:
@@ -259,19 +298,23 @@ class BagRecorder:
         except RecorderError:
             raise
         except Exception as exc:  # noqa: BLE001 - a .msg rosbags cannot parse
-            raise RecorderError(f"cannot use the definition of {msgtype}: {exc}") from None
-        graph_digests = {str(p.topic_type_hash) for p in publishers} - {"", "INVALID"}
-        graph_digests = {d for d in graph_digests if d.startswith("RIHS01_")}
+            raise RecorderError(f'cannot use the definition of {msgtype}: {exc}') from None
+        graph_digests = {str(p.topic_type_hash) for p in publishers} - {'', 'INVALID'}
+        graph_digests = {d for d in graph_digests if d.startswith('RIHS01_')}
         if graph_digests and graph_digests != {digest}:
             self.node.get_logger().warning(
                 f"{topic}: the publishers' type hash {', '.join(sorted(graph_digests))} differs from "
-                f"{digest} of the {msgtype} definition found here; the bag may not decode")
+                f'{digest} of the {msgtype} definition found here; the bag may not decode'
+            )
         with self._lock:
             if self._closed:
                 return
             self._connections[topic] = self._writer.add_connection(
-                topic, msgtype, typestore=self._typestore,
-                offered_qos_profiles=[_bag_qos(p.qos_profile) for p in publishers])
+                topic,
+                msgtype,
+                typestore=self._typestore,
+                offered_qos_profiles=[_bag_qos(p.qos_profile) for p in publishers],
+            )
             self.counts[topic] = 0
             self.types[topic] = msgtype
 
@@ -280,11 +323,12 @@ class BagRecorder:
 
         qos = _subscription_qos([p.qos_profile for p in publishers], self._depth)
         self._subscriptions.append(
-            self.node.create_subscription(msg_class, topic, on_message, qos, raw=True))
-        self.node.get_logger().info(f"recording {topic} [{msgtype}]")
+            self.node.create_subscription(msg_class, topic, on_message, qos, raw=True)
+        )
+        self.node.get_logger().info(f'recording {topic} [{msgtype}]')
 
     def _write(self, topic: str, data: bytes, info: dict) -> None:
-        stamp = info.get("received_timestamp") or 0
+        stamp = info.get('received_timestamp') or 0
         if self._use_sim_time or stamp <= 0:
             stamp = self.node.get_clock().now().nanoseconds
         with self._lock:
@@ -318,13 +362,16 @@ class BagRecorder:
 
 
 # --- reading -----------------------------------------------------------------------------
-def read_bag(path: str | os.PathLike, topics: Iterable[str] | None = None, typestore=None
-             ) -> Iterator[tuple[str, int, Any]]:
-    """Yield (topic, timestamp [ns], message) of a rosbag2 bag (MCAP or sqlite3) in time
+def read_bag(
+    path: str | os.PathLike, topics: Iterable[str] | None = None, typestore=None
+) -> Iterator[tuple[str, int, Any]]:
+    """
+    Yield (topic, timestamp [ns], message) of a rosbag2 bag (MCAP or sqlite3) in time
     order; messages are rosbags objects (fields as in the .msg, arrays as numpy).
     `topics` restricts to those names (unknown names yield nothing).  The bag's own
     type definitions are used; `typestore` (default: Jazzy + risley_msgs) only for bags
-    without them."""
+    without them.
+    """
     from rosbags.highlevel import AnyReader
 
     wanted = None if topics is None else set(topics)
@@ -341,78 +388,107 @@ def _positive(text: str) -> float:
     try:
         value = float(text)
     except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
+        raise argparse.ArgumentTypeError(f'{text!r} is not a number') from None
     if not (value > 0.0 and math.isfinite(value)):
-        raise argparse.ArgumentTypeError(f"{text!r} must be > 0 s")
+        raise argparse.ArgumentTypeError(f'{text!r} must be > 0 s')
     return value
 
 
 def register(subparsers) -> None:
     """Add the `record` subcommand to the `risley` command (entry-point group risley.commands)."""
-    text = "record topics into a rosbag2 bag (MCAP storage) that ros2 bag and Foxglove open"
-    p = subparsers.add_parser("record", help=text, description=text + ". Stop with Ctrl-C or --duration.")
-    p.add_argument("-o", "--output", metavar="OUTPUT_DIR",
-                   help="bag directory to create; must not exist (default: rosbag2_YYYY_MM_DD-HH_MM_SS)")
-    p.add_argument("--duration", type=_positive, metavar="S", help="stop after S seconds")
+    text = 'record topics into a rosbag2 bag (MCAP storage) that ros2 bag and Foxglove open'
+    p = subparsers.add_parser(
+        'record', help=text, description=text + '. Stop with Ctrl-C or --duration.'
+    )
+    p.add_argument(
+        '-o',
+        '--output',
+        metavar='OUTPUT_DIR',
+        help='bag directory to create; must not exist (default: rosbag2_YYYY_MM_DD-HH_MM_SS)',
+    )
+    p.add_argument('--duration', type=_positive, metavar='S', help='stop after S seconds')
     which = p.add_mutually_exclusive_group(required=True)
-    which.add_argument("--topics", nargs="+", metavar="T", help="topics to record")
-    which.add_argument("--all", action="store_true",
-                       help="record every topic except hidden ones, also those that appear later")
-    p.add_argument("--wait", type=_positive, default=10.0, metavar="S",
-                   help="stop with an error if a --topics topic has no publisher after S seconds "
-                        "(default 10)")
+    which.add_argument('--topics', nargs='+', metavar='T', help='topics to record')
+    which.add_argument(
+        '--all',
+        action='store_true',
+        help='record every topic except hidden ones, also those that appear later',
+    )
+    p.add_argument(
+        '--wait',
+        type=_positive,
+        default=10.0,
+        metavar='S',
+        help='stop with an error if a --topics topic has no publisher after S seconds '
+        '(default 10)',
+    )
     p.set_defaults(func=main)
 
 
 def main(args: argparse.Namespace) -> int:
-    """Run `risley record`; 0 on a clean stop, 1 if topics could not be recorded, 2 on bad input."""
-    output = Path(args.output or time.strftime("rosbag2_%Y_%m_%d-%H_%M_%S"))
+    """
+    Run `risley record`; 0 on a clean stop, 1 if topics could not be recorded, 2 on bad input.
+    """
+    output = Path(args.output or time.strftime('rosbag2_%Y_%m_%d-%H_%M_%S'))
     if output.exists():
-        print(f"risley record: {output} exists already; give a new OUTPUT_DIR", file=sys.stderr)
+        print(f'risley record: {output} exists already; give a new OUTPUT_DIR', file=sys.stderr)
         return 2
     # Loopback only unless the environment says otherwise (the project's network rule).
-    os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
     import rclpy
     from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 
     rclpy.init(args=[])
-    node = rclpy.create_node("risley_recorder")
+    node = rclpy.create_node('risley_recorder')
     executor = SingleThreadedExecutor()
     executor.add_node(node)
     recorder = None
     status = 0
     try:
-        recorder = BagRecorder(node, output, None if args.all else args.topics,
-                               end_ns=time.time_ns() + int(args.duration * 1e9) if args.duration else None)
+        recorder = BagRecorder(
+            node,
+            output,
+            None if args.all else args.topics,
+            end_ns=time.time_ns() + int(args.duration * 1e9) if args.duration else None,
+        )
         start = time.monotonic()
         end = start + args.duration if args.duration else math.inf
-        print(f"risley record: recording to {output}"
-              + (f" for {args.duration:g} s" if args.duration else " until Ctrl-C"), file=sys.stderr)
+        print(
+            f'risley record: recording to {output}'
+            + (f' for {args.duration:g} s' if args.duration else ' until Ctrl-C'),
+            file=sys.stderr,
+        )
         while rclpy.ok():
             now = time.monotonic()
             if now >= end:
                 break
             executor.spin_once(timeout_sec=min(0.1, end - now))
             if args.topics and recorder.failed:
-                print("risley record: cannot record " + "; ".join(
-                    f"{t}: {why}" for t, why in recorder.failed.items()), file=sys.stderr)
+                print(
+                    'risley record: cannot record '
+                    + '; '.join(f'{t}: {why}' for t, why in recorder.failed.items()),
+                    file=sys.stderr,
+                )
                 status = 1
                 break
             if args.topics and recorder.missing and time.monotonic() - start > args.wait:
-                print(f"risley record: no publisher of {', '.join(recorder.missing)} within "
-                      f"{args.wait:g} s; stopping", file=sys.stderr)
+                print(
+                    f'risley record: no publisher of {", ".join(recorder.missing)} within '
+                    f'{args.wait:g} s; stopping',
+                    file=sys.stderr,
+                )
                 status = 1
                 break
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except RecorderError as exc:
-        print(f"risley record: {exc}", file=sys.stderr)
+        print(f'risley record: {exc}', file=sys.stderr)
         status = 2
     finally:
         if recorder is not None:
             recorder.close()
-            counts = ", ".join(f"{t}: {n}" for t, n in recorder.counts.items()) or "no topics"
-            print(f"{output}: {recorder.message_count} messages ({counts})")
+            counts = ', '.join(f'{t}: {n}' for t, n in recorder.counts.items()) or 'no topics'
+            print(f'{output}: {recorder.message_count} messages ({counts})')
         executor.shutdown()
         node.destroy_node()
         rclpy.try_shutdown()

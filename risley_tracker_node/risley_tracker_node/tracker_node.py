@@ -1,4 +1,5 @@
-"""risley tracker node: marker detection, inverse trace, inverse solve, prism commands.
+"""
+risley tracker node: marker detection, inverse trace, inverse solve, prism commands.
 
 Per frame (paper Fig. 8): detect the marker (`risley_core.imaging.detect`), read the prism
 angles at the frame's exposure time from /prisms/joint_states, locate the target on
@@ -19,15 +20,13 @@ tracker.warn_error_px, and when frames or joint states stop coming.
 
 from __future__ import annotations
 
+from collections import deque
 import math
 import threading
 import time
-from collections import deque
 
 from rclpy.node import Node
 from rclpy.qos import QoSProfile
-from sensor_msgs.msg import Image, JointState
-
 from risley_core.config.specs import MAX_VELOCITY_SPEC, ParamSpec
 from risley_core.control.tracking import AngleHistory, Tracker, TrackerSettings
 from risley_core.imaging.detect import DetectorSettings, MarkerDetector
@@ -38,98 +37,176 @@ from risley_ros.images import ImageError, to_gray
 from risley_ros.node_main import run
 from risley_ros.params import declare, declare_system
 from risley_ros.topics import (
-    COMMAND_PUB_QOS,
-    JOINT_STATE_SUB_QOS,
     clock_seconds,
+    COMMAND_PUB_QOS,
     fresh_stamp,
+    JOINT_STATE_SUB_QOS,
     read_joint_state,
     stamp_seconds,
 )
+from sensor_msgs.msg import Image, JointState
 
 SPECS = (
-    ParamSpec("tracker.mode", "continuous", "one_shot: one adjustment per new target (static test); "
-              "continuous: track a moving target", choices=("continuous", "one_shot")),
-    ParamSpec("tracker.method", "exact", "inverse solver", choices=METHODS),
-    ParamSpec("tracker.velocity_window", 0.2, "observations used for the target velocity", "s", 0.0, 10.0),
-    ParamSpec("tracker.maneuver_threshold", 0.5e-3, "prediction miss that restarts the velocity estimate",
-              "m", 1e-6, 1.0),
-    ParamSpec("tracker.feed_forward", True, "send the target's velocity as feed-forward"),
-    ParamSpec("tracker.new_target_px", 3.0, "one_shot: marker motion with the prisms at rest that means "
-              "a new target", "px", 0.0, 1e5),
-    ParamSpec("tracker.settle_velocity_deg", 0.5, "one_shot: prisms count as at rest below", "deg/s",
-              0.0, 1e4),
-    ParamSpec("tracker.settle_time", 0.2, "one_shot: wait at least this after a command", "s", 0.0, 60.0),
-    ParamSpec("tracker.lost_hold_time", 0.5, "hold after the marker is lost", "s", 0.0, 3600.0),
-    ParamSpec("tracker.search_time", 5.0, "spiral search after holding", "s", 0.0, 3600.0),
-    ParamSpec("tracker.search_radius_rate", 0.02, "growth of the search spiral", "m/s", 0.0, 10.0),
-    ParamSpec("tracker.warn_error_px", 10.0, "/diagnostics warns when the 95th percentile of the "
-              "pointing error over the last 2 s exceeds this", "px", 0.01, 1e5),
-    ParamSpec("tracker.ranging", False, "estimate D2 by triangulation over prism orientations (the "
-              "configured target.distance is then only the prior); switches solution sets once per "
-              "static target"),
+    ParamSpec(
+        'tracker.mode',
+        'continuous',
+        'one_shot: one adjustment per new target (static test); continuous: track a moving target',
+        choices=('continuous', 'one_shot'),
+    ),
+    ParamSpec('tracker.method', 'exact', 'inverse solver', choices=METHODS),
+    ParamSpec(
+        'tracker.velocity_window', 0.2, 'observations used for the target velocity', 's', 0.0, 10.0
+    ),
+    ParamSpec(
+        'tracker.maneuver_threshold',
+        0.5e-3,
+        'prediction miss that restarts the velocity estimate',
+        'm',
+        1e-6,
+        1.0,
+    ),
+    ParamSpec('tracker.feed_forward', True, "send the target's velocity as feed-forward"),
+    ParamSpec(
+        'tracker.new_target_px',
+        3.0,
+        'one_shot: marker motion with the prisms at rest that means a new target',
+        'px',
+        0.0,
+        1e5,
+    ),
+    ParamSpec(
+        'tracker.settle_velocity_deg',
+        0.5,
+        'one_shot: prisms count as at rest below',
+        'deg/s',
+        0.0,
+        1e4,
+    ),
+    ParamSpec(
+        'tracker.settle_time', 0.2, 'one_shot: wait at least this after a command', 's', 0.0, 60.0
+    ),
+    ParamSpec('tracker.lost_hold_time', 0.5, 'hold after the marker is lost', 's', 0.0, 3600.0),
+    ParamSpec('tracker.search_time', 5.0, 'spiral search after holding', 's', 0.0, 3600.0),
+    ParamSpec('tracker.search_radius_rate', 0.02, 'growth of the search spiral', 'm/s', 0.0, 10.0),
+    ParamSpec(
+        'tracker.warn_error_px',
+        10.0,
+        '/diagnostics warns when the 95th percentile of the '
+        'pointing error over the last 2 s exceeds this',
+        'px',
+        0.01,
+        1e5,
+    ),
+    ParamSpec(
+        'tracker.ranging',
+        False,
+        'estimate D2 by triangulation over prism orientations (the '
+        'configured target.distance is then only the prior); switches solution sets once per '
+        'static target',
+    ),
     MAX_VELOCITY_SPEC,
-    ParamSpec("motor.encoder_offset_deg", [0.0, 0.0], "encoder zero offsets from a calibration: true "
-              "prism angle = encoder reading + offset (commands are sent in encoder angles)", "deg",
-              -180.0, 180.0),
-    ParamSpec("solver.tolerance", 1e-7, "boresight miss allowed on the target plane", "m", 1e-12, 1e-2),
-    ParamSpec("solver.max_iterations", 50, "iterations of the inverse solver", "", 1, 10000),
-    ParamSpec("detector.min_area", 30.0, "smallest marker blob", "px", 1.0, 1e7),
-    ParamSpec("detector.max_area", 60000.0, "largest marker blob", "px", 1.0, 1e8),
-    ParamSpec("detector.min_contrast", 60.0, "marker above background", "DN", 1.0, 65535.0),
-    ParamSpec("detector.min_fill_ratio", 0.6, "blob area / box area (a disc: 0.785)", "", 0.0, 1.0),
-    ParamSpec("detector.roi_half_size", 160, "half size of the search window at the last position",
-              "px", 8, 100000),
+    ParamSpec(
+        'motor.encoder_offset_deg',
+        [0.0, 0.0],
+        'encoder zero offsets from a calibration: true '
+        'prism angle = encoder reading + offset (commands are sent in encoder angles)',
+        'deg',
+        -180.0,
+        180.0,
+    ),
+    ParamSpec(
+        'solver.tolerance', 1e-7, 'boresight miss allowed on the target plane', 'm', 1e-12, 1e-2
+    ),
+    ParamSpec('solver.max_iterations', 50, 'iterations of the inverse solver', '', 1, 10000),
+    ParamSpec('detector.min_area', 30.0, 'smallest marker blob', 'px', 1.0, 1e7),
+    ParamSpec('detector.max_area', 60000.0, 'largest marker blob', 'px', 1.0, 1e8),
+    ParamSpec('detector.min_contrast', 60.0, 'marker above background', 'DN', 1.0, 65535.0),
+    ParamSpec(
+        'detector.min_fill_ratio', 0.6, 'blob area / box area (a disc: 0.785)', '', 0.0, 1.0
+    ),
+    ParamSpec(
+        'detector.roi_half_size',
+        160,
+        'half size of the search window at the last position',
+        'px',
+        8,
+        100000,
+    ),
 )
 
 
 class TrackerNode(Node):
     def __init__(self, **kwargs):
-        super().__init__("tracker", **kwargs)
+        super().__init__('tracker', **kwargs)
         self.system = declare_system(self)
         p = declare(self, SPECS)
-        solver = Solver(self.system.prisms, tolerance=p["solver.tolerance"],
-                        max_iterations=p["solver.max_iterations"])
-        self.tracker = Tracker(self.system, solver, TrackerSettings(
-            mode=p["tracker.mode"], method=p["tracker.method"],
-            max_velocity=math.radians(p["motor.max_velocity_deg"]),
-            velocity_window=p["tracker.velocity_window"],
-            maneuver_threshold=p["tracker.maneuver_threshold"],
-            feed_forward=p["tracker.feed_forward"], new_target_px=p["tracker.new_target_px"],
-            settle_velocity=math.radians(p["tracker.settle_velocity_deg"]),
-            settle_time=p["tracker.settle_time"], lost_hold_time=p["tracker.lost_hold_time"],
-            search_time=p["tracker.search_time"], search_radius_rate=p["tracker.search_radius_rate"],
-            ranging=p["tracker.ranging"]))
-        self.detector = MarkerDetector(DetectorSettings(
-            min_area=p["detector.min_area"], max_area=p["detector.max_area"],
-            min_contrast=p["detector.min_contrast"], min_fill_ratio=p["detector.min_fill_ratio"],
-            roi_half_size=p["detector.roi_half_size"]))
-        self.offsets = [math.radians(a) for a in p["motor.encoder_offset_deg"]]
-        self.max_velocity = math.radians(p["motor.max_velocity_deg"])
-        self.warn_error_px = p["tracker.warn_error_px"]
+        solver = Solver(
+            self.system.prisms,
+            tolerance=p['solver.tolerance'],
+            max_iterations=p['solver.max_iterations'],
+        )
+        self.tracker = Tracker(
+            self.system,
+            solver,
+            TrackerSettings(
+                mode=p['tracker.mode'],
+                method=p['tracker.method'],
+                max_velocity=math.radians(p['motor.max_velocity_deg']),
+                velocity_window=p['tracker.velocity_window'],
+                maneuver_threshold=p['tracker.maneuver_threshold'],
+                feed_forward=p['tracker.feed_forward'],
+                new_target_px=p['tracker.new_target_px'],
+                settle_velocity=math.radians(p['tracker.settle_velocity_deg']),
+                settle_time=p['tracker.settle_time'],
+                lost_hold_time=p['tracker.lost_hold_time'],
+                search_time=p['tracker.search_time'],
+                search_radius_rate=p['tracker.search_radius_rate'],
+                ranging=p['tracker.ranging'],
+            ),
+        )
+        self.detector = MarkerDetector(
+            DetectorSettings(
+                min_area=p['detector.min_area'],
+                max_area=p['detector.max_area'],
+                min_contrast=p['detector.min_contrast'],
+                min_fill_ratio=p['detector.min_fill_ratio'],
+                roi_half_size=p['detector.roi_half_size'],
+            )
+        )
+        self.offsets = [math.radians(a) for a in p['motor.encoder_offset_deg']]
+        self.max_velocity = math.radians(p['motor.max_velocity_deg'])
+        self.warn_error_px = p['tracker.warn_error_px']
         self.angles = AngleHistory()
         self._angles_lock = threading.Lock()
-        self.pub_command = self.create_publisher(
-            PrismCommand, "/prisms/command", COMMAND_PUB_QOS)
-        self.pub_obs = self.create_publisher(TrackerObservation, "/tracker/observation", QoSProfile(depth=10))
+        self.pub_command = self.create_publisher(PrismCommand, '/prisms/command', COMMAND_PUB_QOS)
+        self.pub_obs = self.create_publisher(
+            TrackerObservation, '/tracker/observation', QoSProfile(depth=10)
+        )
         # Reliable, keep-last 2: best-effort loses most 1.4 MB frames between processes
         # (fragmented samples); the worker still drops old frames rather than queueing.
-        self.create_subscription(Image, "/camera/image_raw", self.on_image, QoSProfile(depth=2))
+        self.create_subscription(Image, '/camera/image_raw', self.on_image, QoSProfile(depth=2))
         # Both callbacks only store their message, so one executor thread serves them;
         # rclpy's MultiThreadedExecutor spun at more than a core here and starved the worker.
-        self.create_subscription(JointState, "/prisms/joint_states", self.on_joints, JOINT_STATE_SUB_QOS)
-        self.diag = diagnostics.Diagnostics(self, hardware_id="risley tracker")
+        self.create_subscription(
+            JointState, '/prisms/joint_states', self.on_joints, JOINT_STATE_SUB_QOS
+        )
+        self.diag = diagnostics.Diagnostics(self, hardware_id='risley tracker')
         self.rejected = diagnostics.Rejections(self)
         self.frames = self.dropped = 0
-        self._recent: deque[tuple[float, float, float]] = deque()  # (stamp, error px, needed rad/s)
+        self._recent: deque[tuple[float, float, float]] = (
+            deque()
+        )  # (stamp, error px, needed rad/s)
         self._last_frame_at = self._last_joints_at = self._last_processed_at = time.monotonic()
         self._skipped_seen = 0  # frames skipped before the last processed one
         self._frame = None
         self._wake = threading.Condition()
         self._stop = threading.Event()
-        self._worker = threading.Thread(target=self._work, name="tracker_worker", daemon=True)
+        self._worker = threading.Thread(target=self._work, name='tracker_worker', daemon=True)
         self._worker.start()
         self.create_timer(1.0, self._watch_inputs)
-        self.get_logger().info(f"tracking in {p['tracker.mode']} mode with the {p['tracker.method']} solver")
+        self.get_logger().info(
+            f'tracking in {p["tracker.mode"]} mode with the {p["tracker.method"]} solver'
+        )
 
     def _now(self) -> float:
         return clock_seconds(self)
@@ -137,7 +214,7 @@ class TrackerNode(Node):
     @property
     def skipped(self) -> int:
         """Frames skipped (rejected on arrival or by the worker)."""
-        return self.rejected.counts.get("rejected_frame", 0)
+        return self.rejected.counts.get('rejected_frame', 0)
 
     # -- callbacks: never block ----------------------------------------------------
     def on_joints(self, msg: JointState) -> None:
@@ -145,7 +222,7 @@ class TrackerNode(Node):
             stamp = fresh_stamp(msg.header.stamp, self._now())
             t1, t2, w1, w2 = read_joint_state(msg)
         except ValueError as exc:
-            self.rejected("joint_state", str(exc))
+            self.rejected('joint_state', str(exc))
             return
         self._last_joints_at = time.monotonic()
         with self._angles_lock:  # true angles: encoder + calibrated zero offset
@@ -156,11 +233,14 @@ class TrackerNode(Node):
         try:
             fresh_stamp(msg.header.stamp, self._now())
         except ValueError as exc:
-            self.rejected("frame", str(exc))
+            self.rejected('frame', str(exc))
             return
         if (msg.width, msg.height) != (cam.width, cam.height):
-            self.rejected("frame", f"image of {msg.width}x{msg.height} px, camera.width/height say "
-                          f"{cam.width}x{cam.height}")
+            self.rejected(
+                'frame',
+                f'image of {msg.width}x{msg.height} px, camera.width/height say '
+                f'{cam.width}x{cam.height}',
+            )
             return
         self._last_frame_at = time.monotonic()
         with self._wake:
@@ -172,17 +252,27 @@ class TrackerNode(Node):
     def _watch_inputs(self) -> None:
         """Say on /diagnostics when an input stream has stopped, or every frame is skipped."""
         now = time.monotonic()
-        stale = [f"no {name} for {now - since:.0f} s" for name, since in (
-            ("frames on /camera/image_raw", self._last_frame_at),
-            ("joint states on /prisms/joint_states", self._last_joints_at)) if now - since > 2.0]
+        stale = [
+            f'no {name} for {now - since:.0f} s'
+            for name, since in (
+                ('frames on /camera/image_raw', self._last_frame_at),
+                ('joint states on /prisms/joint_states', self._last_joints_at),
+            )
+            if now - since > 2.0
+        ]
         skipped = self.skipped
         if now - self._last_processed_at > 2.0 and skipped > self._skipped_seen:
-            last = self.rejected.last["rejected_frame"]
-            stale.append(f"no frame processed for {now - self._last_processed_at:.0f} s, "
-                         f"{skipped - self._skipped_seen} skipped; last: {last}")
+            last = self.rejected.last['rejected_frame']
+            stale.append(
+                f'no frame processed for {now - self._last_processed_at:.0f} s, '
+                f'{skipped - self._skipped_seen} skipped; last: {last}'
+            )
         if stale:
-            self.diag.set(diagnostics.WARN, " and ".join(stale) + ": not tracking, the stages stop "
-                          "(motor.command_timeout)", **self._counts())
+            self.diag.set(
+                diagnostics.WARN,
+                ' and '.join(stale) + ': not tracking, the stages stop (motor.command_timeout)',
+                **self._counts(),
+            )
 
     def _counts(self) -> dict:
         return dict(frames=self.frames, dropped=self.dropped, **self.rejected.as_values())
@@ -198,28 +288,33 @@ class TrackerNode(Node):
                 try:
                     self.process(msg)
                 except Exception as exc:  # noqa: BLE001 - one bad frame must not stop tracking
-                    self.rejected("frame", f"processing failed: {type(exc).__name__}: {exc}")
+                    self.rejected('frame', f'processing failed: {type(exc).__name__}: {exc}')
 
     def process(self, msg: Image) -> None:
         try:
             gray = to_gray(msg)
         except ImageError as exc:
-            self.rejected("frame", str(exc))
+            self.rejected('frame', str(exc))
             return
         stamp = stamp_seconds(msg.header.stamp)  # checked on arrival
         angles = self._angles_at(stamp)
         if angles is None:
-            self.rejected("frame", "no prism angles at the frame's exposure time (is /prisms/joint_states "
-                          "published?)")
+            self.rejected(
+                'frame',
+                "no prism angles at the frame's exposure time (is /prisms/joint_states "
+                'published?)',
+            )
             return
         found = self.detector.detect(gray, near=self.tracker.predicted_pixel)
-        command, obs = self.tracker.step(stamp, None if found is None else (found.u, found.v), angles)
+        command, obs = self.tracker.step(
+            stamp, None if found is None else (found.u, found.v), angles
+        )
         if command is None:
             command = self.tracker.hold(stamp)  # keeps the stages' command stream fresh
         if command is not None:
             out = PrismCommand()
             out.header.stamp = msg.header.stamp
-            out.header.frame_id = "prism"
+            out.header.frame_id = 'prism'
             # Commands are in encoder angles.
             out.prism1_angle = command.theta1 - self.offsets[0]
             out.prism2_angle = command.theta2 - self.offsets[1]
@@ -240,27 +335,42 @@ class TrackerNode(Node):
         errors = sorted(e for _, e, _ in recent)
         p95 = errors[min(len(errors) - 1, int(0.95 * len(errors)))]
         needed = max(w for _, _, w in recent)
-        values = dict(self._counts(), latency_ms=f"{latency * 1e3:.1f}", error_px=f"{obs.error:.2f}",
-                      error_p95_px=f"{p95:.2f}", needed_velocity_deg=f"{math.degrees(needed):.0f}")
-        if obs.status != "ok":
+        values = dict(
+            self._counts(),
+            latency_ms=f'{latency * 1e3:.1f}',
+            error_px=f'{obs.error:.2f}',
+            error_p95_px=f'{p95:.2f}',
+            needed_velocity_deg=f'{math.degrees(needed):.0f}',
+        )
+        if obs.status != 'ok':
             self.diag.set(diagnostics.WARN, obs.status_text or obs.status, **values)
         elif needed > self.max_velocity:
-            self.diag.set(diagnostics.WARN, f"the target needs up to {math.degrees(needed):.0f} deg/s of the "
-                          f"prisms, motor.max_velocity_deg is {math.degrees(self.max_velocity):g}: it cannot "
-                          "be followed closely here", **values)
+            self.diag.set(
+                diagnostics.WARN,
+                f'the target needs up to {math.degrees(needed):.0f} deg/s of the '
+                f'prisms, motor.max_velocity_deg is {math.degrees(self.max_velocity):g}: it cannot '
+                'be followed closely here',
+                **values,
+            )
         elif p95 > self.warn_error_px:
-            self.diag.set(diagnostics.WARN, f"error p95 {p95:.1f} px over the last 2 s is above "
-                          f"tracker.warn_error_px = {self.warn_error_px:g}", **values)
+            self.diag.set(
+                diagnostics.WARN,
+                f'error p95 {p95:.1f} px over the last 2 s is above '
+                f'tracker.warn_error_px = {self.warn_error_px:g}',
+                **values,
+            )
         else:
             self.diag.set(diagnostics.OK, obs.status_text or obs.status, **values)
 
     def _angles_at(self, stamp: float, wait: float = 0.05):
-        """Prism angles at `stamp`; a frame may arrive before the joint states of its
+        """
+        Prism angles at `stamp`; a frame may arrive before the joint states of its
         exposure time, so wait for them briefly (50 ms: longer would stall the worker
         when joint states are missing), then extrapolate by two joint-state periods at
         most.  Angles extrapolated further are guesses (the stages accelerate at the
         corners of a path); a target located with them corrupts the velocity estimate,
-        so such a frame is skipped."""
+        so such a frame is skipped.
+        """
         deadline = time.monotonic() + wait
         while True:
             with self._angles_lock:
@@ -283,7 +393,7 @@ class TrackerNode(Node):
 def observation_message(obs, stamp, latency: float) -> TrackerObservation:
     msg = TrackerObservation()
     msg.header.stamp = stamp
-    msg.header.frame_id = "camera"
+    msg.header.frame_id = 'camera'
     msg.detected = obs.detected
     msg.u, msg.v = obs.u, obs.v
     msg.error_u, msg.error_v, msg.error = obs.error_u, obs.error_v, obs.error
@@ -305,7 +415,7 @@ def main(args=None) -> int:
     return run(TrackerNode, args)
 
 
-if __name__ == "__main__":
+if __name__ == '__main__':
     import sys
 
     sys.exit(main())

@@ -1,8 +1,11 @@
-"""Fault injectors for the fault-injection suite: a stage controller on a pty whose
+"""
+Fault injectors for the fault-injection suite: a stage controller on a pty whose
 replies can be made hostile, a man-in-the-middle serial relay that damages bytes in
 either direction, and small process helpers.  Test code only; nothing here is used
-by the product."""
+by the product.
+"""
 
+from dataclasses import dataclass, field
 import errno
 import math
 import os
@@ -13,7 +16,6 @@ import termios
 import threading
 import time
 import tty
-from dataclasses import dataclass, field
 
 from risley_core.hardware import protocol as p
 from risley_core.hardware.device import Device
@@ -50,17 +52,20 @@ class Faults:
     seq_offset: int = 0  # added to every reply's SEQ
     positions: tuple[float, float] | None = None  # reported instead of the true positions
     velocities: tuple[float, float] | None = None
-    identify: str = "ok"  # "ok", "silent" (no answer), "status" (a STATUS), "version"
+    identify: str = 'ok'  # "ok", "silent" (no answer), "status" (a STATUS), "version"
     damaged: frozenset = frozenset()  # request types answered as if they arrived damaged
 
 
 class FakeDevice:
-    """risley_core.hardware.device.Device on a pty, in a thread, with `faults` applied to its
-    replies.  `executed` lists the SETPOINTs the device took (to check that nothing
-    damaged was executed); `requests` counts the frames of each type it answered;
-    `trace` samples the stages (time, positions, velocities) about every millisecond."""
+    """
+    risley_core.hardware.device.Device on a pty, in a thread, with `faults` applied to its replies.
 
-    def __init__(self, link: str, device_id: str = "fake stage 0001", **device_args):
+    `executed` lists the SETPOINTs the device took (to check that nothing damaged was executed);
+    `requests` counts the frames of each type it answered; `trace` samples the stages (time,
+    positions, velocities) about every millisecond.
+    """
+
+    def __init__(self, link: str, device_id: str = 'fake stage 0001', **device_args):
         self.link = link
         self.faults = Faults()
         self.device = Device(now=time.monotonic(), device_id=device_id, **device_args)
@@ -90,14 +95,24 @@ class FakeDevice:
         f = self.faults
         if isinstance(event, p.Frame):
             self.requests[event.type] = self.requests.get(event.type, 0) + 1
-        if isinstance(event, p.Frame) and event.type == p.IDENTIFY and f.identify != "ok":
-            if f.identify == "silent":
-                return b""
-            if f.identify == "status":
-                return p.encode_status(self.device.status(event.seq, event.type, p.ERR_UNKNOWN_TYPE))
+        if isinstance(event, p.Frame) and event.type == p.IDENTIFY and f.identify != 'ok':
+            if f.identify == 'silent':
+                return b''
+            if f.identify == 'status':
+                return p.encode_status(
+                    self.device.status(event.seq, event.type, p.ERR_UNKNOWN_TYPE)
+                )
             ident = self.device._identity(event.seq)
-            return p.encode_identity(p.Identity(ident.seq, 1, ident.counts_per_turn, ident.max_velocity,
-                                                ident.max_acceleration, ident.device_id))
+            return p.encode_identity(
+                p.Identity(
+                    ident.seq,
+                    1,
+                    ident.counts_per_turn,
+                    ident.max_velocity,
+                    ident.max_acceleration,
+                    ident.device_id,
+                )
+            )
         if isinstance(event, p.Frame) and event.type in f.damaged:
             return p.encode_status(self.device.status(event.seq, 0, p.ERR_BAD_CRC))
         data = self.device._answer(event, now)
@@ -107,8 +122,18 @@ class FakeDevice:
         st = p.decode_status(frame)
         pos = f.positions if f.positions is not None else st.positions
         vel = f.velocities if f.velocities is not None else st.velocities
-        st = p.Status((st.seq + f.seq_offset) & 0xFF, st.error | f.error_flags, st.state, st.request,
-                      st.counts_per_turn, st.time, pos[0], vel[0], pos[1], vel[1])
+        st = p.Status(
+            (st.seq + f.seq_offset) & 0xFF,
+            st.error | f.error_flags,
+            st.state,
+            st.request,
+            st.counts_per_turn,
+            st.time,
+            pos[0],
+            vel[0],
+            pos[1],
+            vel[1],
+        )
         return p.encode_status(st)
 
     def _run(self) -> None:
@@ -121,7 +146,7 @@ class FakeDevice:
                     try:
                         data = os.read(self._master, 4096)
                     except (BlockingIOError, OSError):
-                        data = b""
+                        data = b''
                     for event in parser.feed(data):
                         if self.faults.silent:
                             continue
@@ -163,7 +188,7 @@ class Damage:
     def apply(self, data: bytes) -> bytes:
         rng = self.rng
         if self.silent or (self.drop_rate and rng.random() < self.drop_rate):
-            return b""
+            return b''
         out = bytearray(data)
         if self.bit_error_rate:
             bits = len(out) * 8
@@ -172,21 +197,30 @@ class Damage:
             while i < bits:
                 out[i // 8] ^= 1 << (i % 8)
                 i += 1 + int(math.log(1.0 - rng.random()) / math.log(1.0 - self.bit_error_rate))
-        prefix = b""
+        prefix = b''
         if self.garbage_rate and rng.random() < self.garbage_rate:
             prefix += bytes(rng.randrange(256) for _ in range(rng.randrange(1, 40)))
         if self.fake_header_rate and rng.random() < self.fake_header_rate:
-            header = [rng.randrange(0, 80), rng.choice((0x81, 0x82, 0x05, rng.randrange(256))),
-                      rng.randrange(256)]
-            prefix += p.SYNC + bytes(header) + bytes(rng.randrange(256) for _ in range(rng.randrange(0, 60)))
+            header = [
+                rng.randrange(0, 80),
+                rng.choice((0x81, 0x82, 0x05, rng.randrange(256))),
+                rng.randrange(256),
+            ]
+            prefix += (
+                p.SYNC
+                + bytes(header)
+                + bytes(rng.randrange(256) for _ in range(rng.randrange(0, 60)))
+            )
         return prefix + bytes(out)
 
 
 class Relay:
-    """A man-in-the-middle on a serial line: the host opens `link` (a pty), the relay
+    """
+    A man-in-the-middle on a serial line: the host opens `link` (a pty), the relay
     opens `device_path` and passes bytes both ways, damaged by `to_device` and
     `to_host`.  `from_device` and `from_host` keep the undamaged bytes, to tell what
-    the far end really sent."""
+    the far end really sent.
+    """
 
     def __init__(self, link: str, device_path: str):
         self.link = link
@@ -228,15 +262,17 @@ class Relay:
 
 def frames_in(data: bytes, kind: int) -> list[p.Frame]:
     """The valid frames of type `kind` in a byte stream."""
-    return [e for e in p.StreamParser().feed(bytes(data)) if isinstance(e, p.Frame) and e.type == kind]
+    return [
+        e for e in p.StreamParser().feed(bytes(data)) if isinstance(e, p.Frame) and e.type == kind
+    ]
 
 
 def rss_mb(pid: int) -> float:
-    with open(f"/proc/{pid}/status") as f:
+    with open(f'/proc/{pid}/status') as f:
         for line in f:
-            if line.startswith("VmRSS:"):
+            if line.startswith('VmRSS:'):
                 return int(line.split()[1]) / 1024.0
-    raise ValueError(f"no VmRSS for {pid}")
+    raise ValueError(f'no VmRSS for {pid}')
 
 
 class Output:
@@ -252,7 +288,7 @@ class Output:
             self.lines.append((time.monotonic(), line))
 
     def text(self) -> str:
-        return "".join(line for _, line in self.lines)
+        return ''.join(line for _, line in self.lines)
 
     def count(self, needle: str, since: float = 0.0) -> int:
         return sum(1 for t, line in self.lines if t >= since and needle in line)
@@ -276,8 +312,8 @@ class InProcess:
         from rclpy.executors import SingleThreadedExecutor
 
         self.context = rclpy.Context()
-        rclpy.init(context=self.context, domain_id=int(os.environ.get("ROS_DOMAIN_ID", "41")))
-        self.probe = rclpy.create_node("fault_probe", context=self.context)
+        rclpy.init(context=self.context, domain_id=int(os.environ.get('ROS_DOMAIN_ID', '41')))
+        self.probe = rclpy.create_node('fault_probe', context=self.context)
         self.executor = SingleThreadedExecutor(context=self.context)
         self.executor.add_node(self.probe)
         self.nodes: list = []
@@ -304,13 +340,17 @@ class InProcess:
 
     def publisher(self, msg_type, topic: str, depth: int = 10):
         pub = self.probe.create_publisher(msg_type, topic, depth)
-        assert self.spin_until(lambda: pub.get_subscription_count() > 0, 5.0), f"no subscriber on {topic}"
+        assert self.spin_until(lambda: pub.get_subscription_count() > 0, 5.0), (
+            f'no subscriber on {topic}'
+        )
         return pub
 
     def collect(self, msg_type, topic: str, depth: int = 200) -> list:
         """(monotonic time, message) of every message on `topic` from now on."""
         got: list = []
-        self.probe.create_subscription(msg_type, topic, lambda m: got.append((time.monotonic(), m)), depth)
+        self.probe.create_subscription(
+            msg_type, topic, lambda m: got.append((time.monotonic(), m)), depth
+        )
         return got
 
     def now(self):
@@ -318,7 +358,7 @@ class InProcess:
 
     def close(self) -> None:
         for node in self.nodes:
-            close = getattr(node, "close", None)
+            close = getattr(node, 'close', None)
             if close is not None:
                 close()
         self.executor.shutdown()

@@ -1,8 +1,10 @@
-"""kill -9 of each node of a running graph (separate processes over DDS, as
+"""
+kill -9 of each node of a running graph (separate processes over DDS, as
 `risley launch` starts them): the stages stop, the other nodes live on and say what
 is missing.
 
-Each case records its figures (conftest.record_figure)."""
+Each case records its figures (conftest.record_figure).
+"""
 
 import math
 import os
@@ -11,19 +13,18 @@ import signal
 import threading
 import time
 
+from conftest import CONFIG, record_figure
 import cv2
-import pytest
-import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from motor_harness import start_emulator, stop
+import pytest
+import rclpy
 from rclpy.executors import SingleThreadedExecutor
-from sensor_msgs.msg import JointState
-
-from conftest import CONFIG, record_figure
 from risley_core.config.files import write_parameters
 from risley_core.imaging.render import Renderer
 from risley_core.optics.geometry import System
 from risley_tools.launcher import Graph
+from sensor_msgs.msg import JointState
 
 VMAX = math.radians(150.0)  # config/risley.yaml
 AMAX = math.radians(3000.0)
@@ -36,14 +37,22 @@ class Probe:
 
     def __init__(self):
         self.context = rclpy.Context()
-        rclpy.init(context=self.context, domain_id=int(os.environ.get("ROS_DOMAIN_ID", "41")))
-        self.node = rclpy.create_node("kill_probe", context=self.context)
+        rclpy.init(context=self.context, domain_id=int(os.environ.get('ROS_DOMAIN_ID', '41')))
+        self.node = rclpy.create_node('kill_probe', context=self.context)
         self.states: list = []
         self.diagnostics: list = []
-        self.node.create_subscription(JointState, "/prisms/joint_states",
-                                      lambda m: self.states.append((time.monotonic(), m)), 500)
-        self.node.create_subscription(DiagnosticArray, "/diagnostics",
-                                      lambda m: self.diagnostics.append((time.monotonic(), m)), 100)
+        self.node.create_subscription(
+            JointState,
+            '/prisms/joint_states',
+            lambda m: self.states.append((time.monotonic(), m)),
+            500,
+        )
+        self.node.create_subscription(
+            DiagnosticArray,
+            '/diagnostics',
+            lambda m: self.diagnostics.append((time.monotonic(), m)),
+            100,
+        )
         self.executor = SingleThreadedExecutor(context=self.context)
         self.executor.add_node(self.node)
         self._stop = threading.Event()
@@ -66,8 +75,13 @@ class Probe:
         return max(abs(v) for v in self.states[-1][1].velocity) if self.states else 0.0
 
     def status(self, name, level, since):
-        return [s for t, a in list(self.diagnostics) if t > since for s in a.status
-                if s.name == name and s.level == level]
+        return [
+            s
+            for t, a in list(self.diagnostics)
+            if t > since
+            for s in a.status
+            if s.name == name and s.level == level
+        ]
 
     def close(self):
         self._stop.set()
@@ -82,12 +96,14 @@ _DOMAINS = iter(range(1, 100))
 
 @pytest.fixture
 def own_domain(monkeypatch):
-    """A ROS domain of this test's own: a node killed with -9 leaves its DDS participant
+    """
+    A ROS domain of this test's own: a node killed with -9 leaves its DDS participant
     (and shared-memory ports) behind until its lease ends, which the rest of the run
-    must not meet."""
-    base = int(os.environ["ROS_DOMAIN_ID"])
+    must not meet.
+    """
+    base = int(os.environ['ROS_DOMAIN_ID'])
     domain = (base + 100 - next(_DOMAINS)) % 101  # another domain than the run's
-    monkeypatch.setenv("ROS_DOMAIN_ID", str(domain))
+    monkeypatch.setenv('ROS_DOMAIN_ID', str(domain))
     return domain
 
 
@@ -100,8 +116,11 @@ def probe(own_domain):
 
 def tracking(probe):
     """The tracker reports processed frames."""
-    return any(s.name == "tracker" and any(kv.key == "frames" and kv.value != "0" for kv in s.values)
-               for _, a in list(probe.diagnostics) for s in a.status)
+    return any(
+        s.name == 'tracker' and any(kv.key == 'frames' and kv.value != '0' for kv in s.values)
+        for _, a in list(probe.diagnostics)
+        for s in a.status
+    )
 
 
 def child(graph, name):
@@ -109,9 +128,12 @@ def child(graph, name):
 
 
 def rest_after(probe, killed_at):
-    """(time after `killed_at` [s, wall clock = ROS time] at which the stages came to
+    """
+    (time after `killed_at` [s, wall clock = ROS time] at which the stages came to
     rest for good, travel after it [rad], speed at it [rad/s]), from the joint states'
-    own stamps: the probe may receive them late on a busy machine."""
+    own stamps: the probe may receive them late on a busy machine.
+    """
+
     def stamp(m):
         return m.header.stamp.sec + m.header.stamp.nanosec * 1e-9
 
@@ -119,117 +141,200 @@ def rest_after(probe, killed_at):
     moving = [stamp(m) for m in after if max(abs(v) for v in m.velocity) > 1e-3]
     start = after[0].position
     travel = max(max(abs(m.position[i] - start[i]) for i in range(2)) for m in after)
-    return (moving[-1] - killed_at if moving else 0.0), travel, max(abs(v) for v in after[0].velocity)
+    return (
+        (moving[-1] - killed_at if moving else 0.0),
+        travel,
+        max(abs(v) for v in after[0].velocity),
+    )
 
 
 def jump_overlay(tmp_path, system: System, solver, extra=None):
-    """one_shot tracking of a target that jumps after 3 s: the adjustment turns a prism
-    by 140 deg at full speed (the pair of points that needs the longest move)."""
+    """
+    one_shot tracking of a target that jumps after 3 s: the adjustment turns a prism
+    by 140 deg at full speed (the pair of points that needs the longest move).
+    """
     a, b = (0.03, 0.0), (0.0, 0.15)
     s = solver.solve((a[0], a[1], system.target_plane_z))
-    overlay = tmp_path / "overlay.yaml"
-    write_parameters(overlay, {"tracker.mode": "one_shot", "target.mode": "static",
-                               "target.waypoints": [*a, *b], "target.dwell": 3.0, "target.loop": False,
-                               "motor.initial_angles_deg": [math.degrees(s.theta1), math.degrees(s.theta2)],
-                               **(extra or {})})
+    overlay = tmp_path / 'overlay.yaml'
+    write_parameters(
+        overlay,
+        {
+            'tracker.mode': 'one_shot',
+            'target.mode': 'static',
+            'target.waypoints': [*a, *b],
+            'target.dwell': 3.0,
+            'target.loop': False,
+            'motor.initial_angles_deg': [math.degrees(s.theta1), math.degrees(s.theta2)],
+            **(extra or {}),
+        },
+    )
     return overlay
 
 
 def test_kill_tracker_mid_move_the_motor_node_stops_the_stages(tmp_path, probe, system, solver):
     overlay = jump_overlay(tmp_path, system, solver)
-    with Graph("sim-motor", [str(CONFIG), str(overlay)], echo=False, log_dir=str(tmp_path / "logs")) as graph:
-        assert probe.wait(lambda: probe.speed() > 0.8 * VMAX, 30.0), "the stages never moved fast"
+    with Graph(
+        'sim-motor', [str(CONFIG), str(overlay)], echo=False, log_dir=str(tmp_path / 'logs')
+    ) as graph:
+        assert probe.wait(lambda: probe.speed() > 0.8 * VMAX, 30.0), 'the stages never moved fast'
         t_kill, killed_at = time.monotonic(), time.time()
-        os.kill(child(graph, "tracker_node").process.pid, signal.SIGKILL)
+        os.kill(child(graph, 'tracker_node').process.pid, signal.SIGKILL)
         assert probe.wait(lambda: time.monotonic() - t_kill > 2.0 and probe.speed() < 1e-3, 5.0)
         rest, travel, speed = rest_after(probe, killed_at)
-        warned = probe.wait(lambda: any("no fresh /prisms/command" in s.message for s in
-                                        probe.status("motor_node", DiagnosticStatus.WARN, t_kill)), 3.0)
+        warned = probe.wait(
+            lambda: any(
+                'no fresh /prisms/command' in s.message
+                for s in probe.status('motor_node', DiagnosticStatus.WARN, t_kill)
+            ),
+            3.0,
+        )
         alive = [c.name for c in graph.children if c.process.poll() is None]
-    record_figure("kill_tracker_mid_move", speed_at_kill=speed, time_to_rest_s=rest,
-                  travel_after_kill_rad=travel, survivors=len(alive))
+    record_figure(
+        'kill_tracker_mid_move',
+        speed_at_kill=speed,
+        time_to_rest_s=rest,
+        travel_after_kill_rad=travel,
+        survivors=len(alive),
+    )
     assert speed > 0.5 * VMAX  # it was killed mid-move
     # The last command came at most a frame (and its latency) before the kill; then the
     # command timeout, braking, and a joint-state period.
     assert rest < COMMAND_TIMEOUT + 0.1 + VMAX / AMAX + 0.1
     assert travel < VMAX * (COMMAND_TIMEOUT + 0.2)  # not the rest of the 140 deg move
-    assert warned and set(alive) == {"motor_emulator", "motor_node", "sim_node"}
+    assert warned and set(alive) == {'motor_emulator', 'motor_node', 'sim_node'}
 
 
 def emulator_time(line):
-    return float(re.search(r"\[motor_emulator\] \[([0-9.]+)\]", line).group(1))
+    return float(re.search(r'\[motor_emulator\] \[([0-9.]+)\]', line).group(1))
 
 
-def test_kill_motor_node_mid_move_the_device_watchdog_stops_the_stages(tmp_path, probe, system, solver):
+def test_kill_motor_node_mid_move_the_device_watchdog_stops_the_stages(
+    tmp_path, probe, system, solver
+):
     overlay = jump_overlay(tmp_path, system, solver)
-    with Graph("sim-motor", [str(CONFIG), str(overlay)], echo=False, log_dir=str(tmp_path / "logs")) as graph:
-        assert probe.wait(lambda: probe.speed() > 0.8 * VMAX, 30.0), "the stages never moved fast"
+    with Graph(
+        'sim-motor', [str(CONFIG), str(overlay)], echo=False, log_dir=str(tmp_path / 'logs')
+    ) as graph:
+        assert probe.wait(lambda: probe.speed() > 0.8 * VMAX, 30.0), 'the stages never moved fast'
         t_kill = time.monotonic()
-        os.kill(child(graph, "motor_node").process.pid, signal.SIGKILL)
-        emulator = child(graph, "motor_emulator")
-        def event(text):
-            return next((emulator_time(line) for line in list(emulator.lines)
-                         if text in line and emulator_time(line) > t_kill), None)
+        os.kill(child(graph, 'motor_node').process.pid, signal.SIGKILL)
+        emulator = child(graph, 'motor_emulator')
 
-        assert probe.wait(lambda: event("stages at rest"), 3.0), "".join(emulator.lines[-5:])
-        tripped, rest = event("watchdog tripped"), event("stages at rest")
+        def event(text):
+            return next(
+                (
+                    emulator_time(line)
+                    for line in list(emulator.lines)
+                    if text in line and emulator_time(line) > t_kill
+                ),
+                None,
+            )
+
+        assert probe.wait(lambda: event('stages at rest'), 3.0), ''.join(emulator.lines[-5:])
+        tripped, rest = event('watchdog tripped'), event('stages at rest')
         # The tracker notices the joint states are gone (after 2 s, checked every second).
-        assert probe.wait(lambda: any("no joint states" in s.message for s in
-                                      probe.status("tracker", DiagnosticStatus.WARN, t_kill)), 5.0)
+        assert probe.wait(
+            lambda: any(
+                'no joint states' in s.message
+                for s in probe.status('tracker', DiagnosticStatus.WARN, t_kill)
+            ),
+            5.0,
+        )
         alive = [c.name for c in graph.children if c.process.poll() is None]
-    record_figure("kill_motor_node_mid_move", watchdog_trip_after_kill_s=tripped - t_kill,
-                  at_rest_after_kill_s=rest - t_kill, survivors=len(alive))
+    record_figure(
+        'kill_motor_node_mid_move',
+        watchdog_trip_after_kill_s=tripped - t_kill,
+        at_rest_after_kill_s=rest - t_kill,
+        survivors=len(alive),
+    )
     assert tripped - t_kill < WATCHDOG + 0.1 and rest - t_kill < WATCHDOG + VMAX / AMAX + 0.15
-    assert set(alive) == {"motor_emulator", "sim_node", "tracker_node"}
+    assert set(alive) == {'motor_emulator', 'sim_node', 'tracker_node'}
 
 
 def test_kill_sim_the_tracker_lives_and_says_so(tmp_path, probe):
-    with Graph("sim", [str(CONFIG)], echo=False, log_dir=str(tmp_path / "logs")) as graph:
-        assert probe.wait(lambda: tracking(probe), 30.0), "the tracker processed no frames"
+    with Graph('sim', [str(CONFIG)], echo=False, log_dir=str(tmp_path / 'logs')) as graph:
+        assert probe.wait(lambda: tracking(probe), 30.0), 'the tracker processed no frames'
         t_kill = time.monotonic()
-        os.kill(child(graph, "sim_node").process.pid, signal.SIGKILL)
-        assert probe.wait(lambda: any("no frames" in s.message for s in
-                                      probe.status("tracker", DiagnosticStatus.WARN, t_kill)), 5.0)
-        said = min(t for t, a in probe.diagnostics if t > t_kill for s in a.status
-                   if s.name == "tracker" and "no frames" in s.message) - t_kill
+        os.kill(child(graph, 'sim_node').process.pid, signal.SIGKILL)
+        assert probe.wait(
+            lambda: any(
+                'no frames' in s.message
+                for s in probe.status('tracker', DiagnosticStatus.WARN, t_kill)
+            ),
+            5.0,
+        )
+        said = (
+            min(
+                t
+                for t, a in probe.diagnostics
+                if t > t_kill
+                for s in a.status
+                if s.name == 'tracker' and 'no frames' in s.message
+            )
+            - t_kill
+        )
         alive = [c.name for c in graph.children if c.process.poll() is None]
-    record_figure("kill_sim", tracker_reports_no_frames_after_s=said, survivors=len(alive))
-    assert alive == ["tracker_node"]
+    record_figure('kill_sim', tracker_reports_no_frames_after_s=said, survivors=len(alive))
+    assert alive == ['tracker_node']
 
 
 def test_kill_camera_in_the_hardware_graph_stops_the_stages(tmp_path, probe, system):
-    frames = tmp_path / "frames"
+    frames = tmp_path / 'frames'
     frames.mkdir()
     renderer = Renderer(system)
     for i in range(3):  # a marker off centre: the tracker keeps commanding towards it
-        cv2.imwrite(str(frames / f"{i:03d}.png"), renderer.render(0.3, 2.0, (0.05 + 0.002 * i, 0.04)))
-    link = tmp_path / "stage"
-    emu, _ = start_emulator(link, tmp_path / "emulator.log")
-    overlay = tmp_path / "overlay.yaml"
-    write_parameters(overlay, {"camera.source": str(frames), "camera.loop": True, "camera.rate": 30.0,
-                               "serial.port": str(link)})
+        cv2.imwrite(
+            str(frames / f'{i:03d}.png'), renderer.render(0.3, 2.0, (0.05 + 0.002 * i, 0.04))
+        )
+    link = tmp_path / 'stage'
+    emu, _ = start_emulator(link, tmp_path / 'emulator.log')
+    overlay = tmp_path / 'overlay.yaml'
+    write_parameters(
+        overlay,
+        {
+            'camera.source': str(frames),
+            'camera.loop': True,
+            'camera.rate': 30.0,
+            'serial.port': str(link),
+        },
+    )
     try:
-        with Graph("hardware", [str(CONFIG), str(overlay)], echo=False,
-                   log_dir=str(tmp_path / "logs")) as graph:
-            assert probe.wait(lambda: probe.speed() > 0.1, 30.0), "the stages never moved"
+        with Graph(
+            'hardware', [str(CONFIG), str(overlay)], echo=False, log_dir=str(tmp_path / 'logs')
+        ) as graph:
+            assert probe.wait(lambda: probe.speed() > 0.1, 30.0), 'the stages never moved'
             t_kill, killed_at = time.monotonic(), time.time()
-            os.kill(child(graph, "camera_node").process.pid, signal.SIGKILL)
-            assert probe.wait(lambda: time.monotonic() - t_kill > 1.5 and probe.speed() < 1e-3, 5.0)
+            os.kill(child(graph, 'camera_node').process.pid, signal.SIGKILL)
+            assert probe.wait(
+                lambda: time.monotonic() - t_kill > 1.5 and probe.speed() < 1e-3, 5.0
+            )
             rest, travel, speed = rest_after(probe, killed_at)
-            with open(tmp_path / "joint_states_after_kill.txt", "w") as f:  # for a failing run
+            with open(tmp_path / 'joint_states_after_kill.txt', 'w') as f:  # for a failing run
                 for t, m in list(probe.states):
                     stamp = m.header.stamp.sec + m.header.stamp.nanosec * 1e-9 - killed_at
                     if stamp > -0.5:
-                        f.write(f"{stamp:.4f} {t - t_kill:.4f} {list(m.position)} {list(m.velocity)}\n")
-            assert probe.wait(lambda: any("no frames" in s.message for s in
-                                          probe.status("tracker", DiagnosticStatus.WARN, t_kill)), 5.0)
+                        f.write(
+                            f'{stamp:.4f} {t - t_kill:.4f} {list(m.position)} {list(m.velocity)}\n'
+                        )
+            assert probe.wait(
+                lambda: any(
+                    'no frames' in s.message
+                    for s in probe.status('tracker', DiagnosticStatus.WARN, t_kill)
+                ),
+                5.0,
+            )
             alive = [c.name for c in graph.children if c.process.poll() is None]
     finally:
         stop(emu)
-    record_figure("kill_camera", speed_at_kill=speed, time_to_rest_s=rest, travel_after_kill_rad=travel,
-                  survivors=len(alive))
+    record_figure(
+        'kill_camera',
+        speed_at_kill=speed,
+        time_to_rest_s=rest,
+        travel_after_kill_rad=travel,
+        survivors=len(alive),
+    )
     # Usually 0.1-0.5 s; once, in a full-suite run, 1.17 s, not explained (the joint
     # states are dumped to joint_states_after_kill.txt for such a run).  The exact bound
     # of the command timeout is asserted with the tracker killed, above.
     assert rest < 1.5
-    assert set(alive) == {"motor_node", "tracker_node"}
+    assert set(alive) == {'motor_node', 'tracker_node'}

@@ -1,7 +1,9 @@
-"""Floods and oversized input at node processes: memory stays bounded, frames are
+"""
+Floods and oversized input at node processes: memory stays bounded, frames are
 dropped (not queued), and a stream of bad input is logged at a bounded rate.
 
-Each case records its figures (conftest.record_figure)."""
+Each case records its figures (conftest.record_figure).
+"""
 
 import math
 import os
@@ -11,27 +13,36 @@ import subprocess
 import threading
 import time
 
-import numpy as np
-import pytest
+from conftest import CONFIG, record_figure, ROOT
 from diagnostic_msgs.msg import DiagnosticArray
 from faultlib import FakeDevice, InProcess, Output, rss_mb
 from motor_harness import stop
-from sensor_msgs.msg import Image, JointState
-
-from conftest import CONFIG, ROOT, record_figure
+import numpy as np
+import pytest
 from risley_core.imaging.render import Renderer
 from risley_msgs.msg import PrismCommand, TrackerObservation
 from risley_ros.images import numpy_to_image
 from risley_ros.topics import joint_state
+from sensor_msgs.msg import Image, JointState
 
-INSTALL = ROOT / "install"
+INSTALL = ROOT / 'install'
 
 
 def start(package, executable, *args, env=None):
-    env = dict(os.environ, PYTHONUNBUFFERED="1", **(env or {}))
-    proc = subprocess.Popen([str(INSTALL / package / "lib" / package / executable), "--ros-args",
-                             "--params-file", str(CONFIG), *args],
-                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, env=env)
+    env = dict(os.environ, PYTHONUNBUFFERED='1', **(env or {}))
+    proc = subprocess.Popen(
+        [
+            str(INSTALL / package / 'lib' / package / executable),
+            '--ros-args',
+            '--params-file',
+            str(CONFIG),
+            *args,
+        ],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        text=True,
+        env=env,
+    )
     return proc, Output(proc)
 
 
@@ -56,62 +67,94 @@ def diagnostic_values(graph, name):
                 latest.clear()
                 latest.update({kv.key: kv.value for kv in status.values}, message=status.message)
 
-    graph.probe.create_subscription(DiagnosticArray, "/diagnostics", take, 50)
+    graph.probe.create_subscription(DiagnosticArray, '/diagnostics', take, 50)
     return latest
 
 
-FREE_BUFFERS = {"FASTRTPS_DEFAULT_PROFILES_FILE": str(ROOT / "config" / "fastdds_free_buffers.xml"),
-                "RMW_FASTRTPS_USE_QOS_FROM_XML": "1"}
+FREE_BUFFERS = {
+    'FASTRTPS_DEFAULT_PROFILES_FILE': str(ROOT / 'config' / 'fastdds_free_buffers.xml'),
+    'RMW_FASTRTPS_USE_QOS_FROM_XML': '1',
+}
 
 
-@pytest.mark.parametrize("profile", ["rmw_default", "free_buffers"])
+@pytest.mark.parametrize('profile', ['rmw_default', 'free_buffers'])
 def test_huge_images_are_rejected_and_memory_stays_bounded(graph, profile):
-    """Three 10000 x 10000 images: rejected, the tracker lives.  With rmw's memory
-    policy DDS keeps a buffer of the largest sample (one, not one per image); with
-    config/fastdds_free_buffers.xml it keeps none."""
-    env = FREE_BUFFERS if profile == "free_buffers" else {}
-    proc, out = start("risley_tracker_node", "tracker_node", env=env)
+    """
+    Three 10000 x 10000 images: rejected, the tracker lives.
+
+    With rmw's memory policy DDS keeps a buffer of the largest sample (one, not one per image);
+    with config/fastdds_free_buffers.xml it keeps none.
+    """
+    env = FREE_BUFFERS if profile == 'free_buffers' else {}
+    proc, out = start('risley_tracker_node', 'tracker_node', env=env)
     try:
-        values = diagnostic_values(graph, "tracker")
-        pub = graph.publisher(Image, "/camera/image_raw", 2)
+        values = diagnostic_values(graph, 'tracker')
+        pub = graph.publisher(Image, '/camera/image_raw', 2)
         graph.spin_for(1.0)
         rss = [rss_mb(proc.pid)]
-        big = Image(height=10000, width=10000, encoding="mono8", step=10000, data=bytes(100_000_000))
+        big = Image(
+            height=10000, width=10000, encoding='mono8', step=10000, data=bytes(100_000_000)
+        )
         for i in range(3):
             big.header.stamp = graph.now().to_msg()
             pub.publish(big)
-            assert graph.spin_until(lambda n=i + 1: values.get("rejected_frame") == str(n), 5.0), values
+            assert graph.spin_until(lambda n=i + 1: values.get('rejected_frame') == str(n), 5.0), (
+                values
+            )
             graph.spin_for(0.5)
             rss.append(rss_mb(proc.pid))
         alive = proc.poll() is None
     finally:
         code = finish(proc)
-    record_figure(f"tracker_huge_images_{profile}", images=3, rejected=3, rss_before_mb=rss[0],
-                  growth_after_first_mb=rss[1] - rss[0], growth_after_third_mb=rss[3] - rss[0])
+    record_figure(
+        f'tracker_huge_images_{profile}',
+        images=3,
+        rejected=3,
+        rss_before_mb=rss[0],
+        growth_after_first_mb=rss[1] - rss[0],
+        growth_after_third_mb=rss[3] - rss[0],
+    )
     assert alive and code == 0, out.text()
     assert rss[3] - rss[1] < 10.0  # nothing accumulates
-    assert rss[3] - rss[0] < (30.0 if profile == "free_buffers" else 110.0)  # at most one 100 MB buffer
+    assert rss[3] - rss[0] < (
+        30.0 if profile == 'free_buffers' else 110.0
+    )  # at most one 100 MB buffer
 
 
 def test_bad_input_streams_are_logged_at_a_bounded_rate(graph, tmp_path):
-    """Before: the sim logged every rejected command (49 lines/s at 50 Hz), the tracker
-    every failing frame, the camera node every corrupt file (28 lines/s)."""
-    corrupt = tmp_path / "corrupt"
+    """
+    Before: the sim logged every rejected command (49 lines/s at 50 Hz), the tracker
+    every failing frame, the camera node every corrupt file (28 lines/s).
+    """
+    corrupt = tmp_path / 'corrupt'
     corrupt.mkdir()
     for i in range(5):
-        (corrupt / f"{i:03d}.png").write_bytes(b"not a png" * (i + 1))
-    procs = {"sim": start("risley_sim_node", "sim_node"),
-             "tracker": start("risley_tracker_node", "tracker_node"),
-             "camera": start("risley_camera_node", "camera_node", "-p", f"camera.source:={corrupt}",
-                             "-p", "camera.loop:=true", "-p", "camera.rate:=30.0",
-                             "-r", "__node:=camera_corrupt", "-r", "camera/image_raw:=/corrupt/image_raw")}
+        (corrupt / f'{i:03d}.png').write_bytes(b'not a png' * (i + 1))
+    procs = {
+        'sim': start('risley_sim_node', 'sim_node'),
+        'tracker': start('risley_tracker_node', 'tracker_node'),
+        'camera': start(
+            'risley_camera_node',
+            'camera_node',
+            '-p',
+            f'camera.source:={corrupt}',
+            '-p',
+            'camera.loop:=true',
+            '-p',
+            'camera.rate:=30.0',
+            '-r',
+            '__node:=camera_corrupt',
+            '-r',
+            'camera/image_raw:=/corrupt/image_raw',
+        ),
+    }
     try:
-        commands = graph.publisher(PrismCommand, "/prisms/command")
-        images = graph.publisher(Image, "/camera/image_raw", 2)
+        commands = graph.publisher(PrismCommand, '/prisms/command')
+        images = graph.publisher(Image, '/camera/image_raw', 2)
         graph.spin_for(1.0)
         seconds = 4.0
         t0 = time.monotonic()
-        small = numpy_to_image(np.zeros((10, 10), np.uint8), "mono8")
+        small = numpy_to_image(np.zeros((10, 10), np.uint8), 'mono8')
         bad = PrismCommand()
         bad.prism1_angle = math.nan
         sent = 0
@@ -122,27 +165,35 @@ def test_bad_input_streams_are_logged_at_a_bounded_rate(graph, tmp_path):
             sent += 1
             graph.spin_for(0.02)  # 50 Hz
         graph.spin_for(0.3)
-        lines = {name: out.count("skipped a", since=t0) for name, (_, out) in procs.items()}
+        lines = {name: out.count('skipped a', since=t0) for name, (_, out) in procs.items()}
         alive = all(proc.poll() is None for proc, _ in procs.values())
     finally:
         for proc, _ in procs.values():
             finish(proc)
-    record_figure("log_rate_under_bad_input", seconds=seconds, messages_per_node=sent,
-                  sim_lines=lines["sim"], tracker_lines=lines["tracker"], camera_lines=lines["camera"])
+    record_figure(
+        'log_rate_under_bad_input',
+        seconds=seconds,
+        messages_per_node=sent,
+        sim_lines=lines['sim'],
+        tracker_lines=lines['tracker'],
+        camera_lines=lines['camera'],
+    )
     assert alive
     # One line at the first, then at most one per 2 s per kind.
     assert all(1 <= n <= seconds / 2.0 + 2 for n in lines.values()), lines
 
 
 def test_image_flood_is_dropped_not_queued(graph, system, solver):
-    """200 Hz of full frames (with joint states) at a tracker built for 30 Hz: it takes
-    the newest frame, drops the rest, and stays on time and in memory."""
-    proc, out = start("risley_tracker_node", "tracker_node")
+    """
+    200 Hz of full frames (with joint states) at a tracker built for 30 Hz: it takes
+    the newest frame, drops the rest, and stays on time and in memory.
+    """
+    proc, out = start('risley_tracker_node', 'tracker_node')
     try:
-        values = diagnostic_values(graph, "tracker")
-        obs = graph.collect(TrackerObservation, "/tracker/observation")
-        images = graph.publisher(Image, "/camera/image_raw", 2)
-        joints = graph.publisher(JointState, "/prisms/joint_states")
+        values = diagnostic_values(graph, 'tracker')
+        obs = graph.collect(TrackerObservation, '/tracker/observation')
+        images = graph.publisher(Image, '/camera/image_raw', 2)
+        joints = graph.publisher(JointState, '/prisms/joint_states')
         s = solver.solve((0.1, 0.02, system.target_plane_z))
         frame = Renderer(system).render(s.theta1, s.theta2, (0.1, 0.02))
         graph.spin_for(1.0)
@@ -152,7 +203,7 @@ def test_image_flood_is_dropped_not_queued(graph, system, solver):
         while time.monotonic() - t0 < seconds:
             stamp = graph.now().to_msg()
             joints.publish(joint_state(stamp, [s.theta1, s.theta2], [0.0, 0.0]))
-            images.publish(numpy_to_image(frame, "mono8", stamp, "camera"))
+            images.publish(numpy_to_image(frame, 'mono8', stamp, 'camera'))
             sent += 1
             graph.spin_for(max(0.0, t0 + sent / 200.0 - time.monotonic()))
         graph.spin_for(1.5)
@@ -163,23 +214,31 @@ def test_image_flood_is_dropped_not_queued(graph, system, solver):
     latencies = sorted(m.latency for _, m in obs)
     processed = len(latencies)
     p95 = latencies[int(0.95 * (processed - 1))] if latencies else math.nan
-    record_figure("tracker_image_flood_200hz", sent=sent, processed=processed,
-                  dropped=values.get("dropped"), latency_p50_ms=1e3 * statistics.median(latencies),
-                  latency_p95_ms=1e3 * p95, rss_growth_mb=after - before)
+    record_figure(
+        'tracker_image_flood_200hz',
+        sent=sent,
+        processed=processed,
+        dropped=values.get('dropped'),
+        latency_p50_ms=1e3 * statistics.median(latencies),
+        latency_p95_ms=1e3 * p95,
+        rss_growth_mb=after - before,
+    )
     assert alive and code == 0, out.text()
-    assert processed > 50 and int(values["dropped"]) > 0
+    assert processed > 50 and int(values['dropped']) > 0
     assert p95 < 0.25 and after - before < 50.0
 
 
 def test_command_flood_leaves_the_control_cycle_on_time(tmp_path, graph):
-    """Commands at about 2 kHz into a motor node process (commands keep-last 1, taken
-    best effort): its 200 Hz cycle keeps its rate and the device watchdog never trips."""
-    device = FakeDevice(str(tmp_path / "stage"))
-    proc, out = start("risley_motor_node", "motor_node", "-p", f"serial.port:={device.link}")
+    """
+    Commands at about 2 kHz into a motor node process (commands keep-last 1, taken
+    best effort): its 200 Hz cycle keeps its rate and the device watchdog never trips.
+    """
+    device = FakeDevice(str(tmp_path / 'stage'))
+    proc, out = start('risley_motor_node', 'motor_node', '-p', f'serial.port:={device.link}')
     try:
-        values = diagnostic_values(graph, "motor_node")
-        states = graph.collect(JointState, "/prisms/joint_states", 1000)
-        pub = graph.publisher(PrismCommand, "/prisms/command", 1)
+        values = diagnostic_values(graph, 'motor_node')
+        states = graph.collect(JointState, '/prisms/joint_states', 1000)
+        pub = graph.publisher(PrismCommand, '/prisms/command', 1)
         assert graph.spin_until(lambda: len(states) > 50, 15.0), out.text()
         flood = PrismCommand()
         flood.prism1_angle, flood.prism2_angle = 0.2, -0.2
@@ -200,9 +259,14 @@ def test_command_flood_leaves_the_control_cycle_on_time(tmp_path, graph):
     finally:
         code = finish(proc)
         device.close()
-    watchdog = int(values.get("watchdog_replies", "-1"))
-    record_figure("motor_node_command_flood", commands_per_s=sent / seconds, joint_state_rate_hz=rate,
-                  watchdog_trips=watchdog, commands_taken=values.get("commands"))
+    watchdog = int(values.get('watchdog_replies', '-1'))
+    record_figure(
+        'motor_node_command_flood',
+        commands_per_s=sent / seconds,
+        joint_state_rate_hz=rate,
+        watchdog_trips=watchdog,
+        commands_taken=values.get('commands'),
+    )
     assert alive and code == 0, out.text()
     assert sent / seconds > 500 and rate > 150 and watchdog == 0
     assert states[-1][1].position == pytest.approx([0.2, -0.2], abs=1e-3)

@@ -1,22 +1,22 @@
-"""Hostile and stale messages at the nodes, in process: commands at the sim and the
+"""
+Hostile and stale messages at the nodes, in process: commands at the sim and the
 motor node, joint states and images at the tracker.  Nothing from outside may crash a
 node (an exception in a callback would end the test's spin), move the stages beyond
 their limits, or move them without a fresh command; each rejection is counted.
 
-Each case records its figures (conftest.record_figure)."""
+Each case records its figures (conftest.record_figure).
+"""
 
 import math
 import statistics
 import time
 
-import numpy as np
-import pytest
 from builtin_interfaces.msg import Time as TimeMsg
+from conftest import record_figure
 from diagnostic_msgs.msg import DiagnosticStatus
 from faultlib import FakeDevice, InProcess
-from sensor_msgs.msg import Image, JointState
-
-from conftest import record_figure
+import numpy as np
+import pytest
 from risley_core.control.motion import MAX_EXTRAPOLATION
 from risley_core.control.tracking import Observation
 from risley_msgs.msg import PrismCommand, TrackerObservation
@@ -24,6 +24,7 @@ from risley_ros.images import numpy_to_image
 from risley_ros.topics import joint_state, to_stamp
 from risley_sim_node.sim_node import SimNode
 from risley_tracker_node.tracker_node import TrackerNode
+from sensor_msgs.msg import Image, JointState
 
 VMAX = math.radians(150.0)  # the sim's default limits
 AMAX = math.radians(3000.0)
@@ -49,8 +50,10 @@ def seconds(stamp):
 
 
 def motion_after(states, t0):
-    """(travel [rad], time the stages came to rest after t0 [s], largest |acceleration|)
-    from joint-state messages received after monotonic t0."""
+    """
+    (travel [rad], time the stages came to rest after t0 [s], largest |acceleration|)
+    from joint-state messages received after monotonic t0.
+    """
     after = [m for t, m in states if t >= t0]
     start = after[0].position
     travel = max(max(abs(m.position[i] - start[i]) for i in range(2)) for m in after)
@@ -69,33 +72,40 @@ def device_motion_after(device, t0):
     after = [x for x in device.trace if x[0] >= t0]
     travel = max(max(abs(x[1] - after[0][1]), abs(x[2] - after[0][2])) for x in after)
     moving = [x[0] for x in after if max(abs(x[3]), abs(x[4])) > 1e-6]
-    accel = max(max(abs(b[3] - a[3]), abs(b[4] - a[4])) / (b[0] - a[0]) for a, b in zip(after, after[1:])
-                if b[0] > a[0])
+    accel = max(
+        max(abs(b[3] - a[3]), abs(b[4] - a[4])) / (b[0] - a[0])
+        for a, b in zip(after, after[1:])
+        if b[0] > a[0]
+    )
     return travel, (moving[-1] - t0 if moving else 0.0), accel, after[-1]
 
 
 def runaway_bound(vmax, amax):
-    """How far a stage may go on one command whose feed-forward is clamped to vmax: the
+    """
+    How far a stage may go on one command whose feed-forward is clamped to vmax: the
     reference runs on for MAX_EXTRAPOLATION at vmax, the stage may need its braking
-    distance beyond it."""
+    distance beyond it.
+    """
     return vmax * MAX_EXTRAPOLATION + vmax**2 / (2 * amax)
 
 
 BAD_COMMANDS = {
-    "nan_angle": lambda now: command(now, math.nan, 0.0),
-    "inf_velocity": lambda now: command(now, 0.0, 0.0, math.inf, 0.0),
-    "huge_angle": lambda now: command(now, 1e7, 0.0),
-    "negative_stamp": lambda now: command(TimeMsg(sec=-5, nanosec=0), 0.5, 0.5),
-    "nanosec_overflow": lambda now: command(TimeMsg(sec=now.to_msg().sec, nanosec=2_000_000_000), 0.5, 0.5),
-    "future_stamp": lambda now: command(to_stamp(now.nanoseconds * 1e-9 + 1.0), 0.5, 0.5),
-    "stale_stamp": lambda now: command(to_stamp(now.nanoseconds * 1e-9 - 10.0), 0.5, 0.5),
+    'nan_angle': lambda now: command(now, math.nan, 0.0),
+    'inf_velocity': lambda now: command(now, 0.0, 0.0, math.inf, 0.0),
+    'huge_angle': lambda now: command(now, 1e7, 0.0),
+    'negative_stamp': lambda now: command(TimeMsg(sec=-5, nanosec=0), 0.5, 0.5),
+    'nanosec_overflow': lambda now: command(
+        TimeMsg(sec=now.to_msg().sec, nanosec=2_000_000_000), 0.5, 0.5
+    ),
+    'future_stamp': lambda now: command(to_stamp(now.nanoseconds * 1e-9 + 1.0), 0.5, 0.5),
+    'stale_stamp': lambda now: command(to_stamp(now.nanoseconds * 1e-9 - 10.0), 0.5, 0.5),
 }
 
 
 def test_sim_rejects_every_bad_command_and_the_stages_stay(graph):
-    sim = graph.add(SimNode, **{"target.mode": "static", "target.waypoints": [0.1, 0.0]})
-    pub = graph.publisher(PrismCommand, "/prisms/command")
-    states = graph.collect(JointState, "/prisms/joint_states")
+    sim = graph.add(SimNode, **{'target.mode': 'static', 'target.waypoints': [0.1, 0.0]})
+    pub = graph.publisher(PrismCommand, '/prisms/command')
+    states = graph.collect(JointState, '/prisms/joint_states')
     assert graph.spin_until(lambda: len(states) > 10, 5.0)
     t0 = time.monotonic()
     for make in BAD_COMMANDS.values():
@@ -103,27 +113,38 @@ def test_sim_rejects_every_bad_command_and_the_stages_stay(graph):
         graph.spin_for(0.05)
     graph.spin_for(0.5)
     travel, _, _, _ = motion_after(states, t0)
-    rejected = sim.rejected.counts.get("rejected_command", 0)
-    record_figure("sim_bad_commands", sent=len(BAD_COMMANDS), rejected=rejected,
-                  accepted=sim.commands.accepted, travel_rad=travel)
+    rejected = sim.rejected.counts.get('rejected_command', 0)
+    record_figure(
+        'sim_bad_commands',
+        sent=len(BAD_COMMANDS),
+        rejected=rejected,
+        accepted=sim.commands.accepted,
+        travel_rad=travel,
+    )
     assert rejected == len(BAD_COMMANDS) and sim.commands.accepted == 0
     assert travel == 0.0
 
 
 def test_sim_huge_feed_forward_is_clamped_and_the_stages_stop(graph):
-    """One command with 1e9 rad/s feed-forward and nothing after it: before, the
-    setpoint ran away 1e8 rad and the stages turned at full speed for ever."""
-    sim = graph.add(SimNode, **{"target.mode": "static", "target.waypoints": [0.1, 0.0]})
-    pub = graph.publisher(PrismCommand, "/prisms/command")
-    states = graph.collect(JointState, "/prisms/joint_states")
+    """
+    One command with 1e9 rad/s feed-forward and nothing after it: before, the
+    setpoint ran away 1e8 rad and the stages turned at full speed for ever.
+    """
+    sim = graph.add(SimNode, **{'target.mode': 'static', 'target.waypoints': [0.1, 0.0]})
+    pub = graph.publisher(PrismCommand, '/prisms/command')
+    states = graph.collect(JointState, '/prisms/joint_states')
     assert graph.spin_until(lambda: len(states) > 10, 5.0)
     here = states[-1][1].position
     t0 = time.monotonic()
     pub.publish(command(graph.now(), here[0], here[1], 1e9, -1e9))
     graph.spin_for(2.0)
     travel, rest, accel, last = motion_after(states, t0)
-    record_figure("sim_huge_feed_forward", travel_rad=travel, time_to_rest_s=rest,
-                  clamped=sim.commands.clamped)
+    record_figure(
+        'sim_huge_feed_forward',
+        travel_rad=travel,
+        time_to_rest_s=rest,
+        clamped=sim.commands.clamped,
+    )
     assert sim.commands.clamped == 1
     assert travel <= runaway_bound(VMAX, AMAX)
     assert max(abs(v) for v in last.velocity) == 0.0 and rest < TIMEOUT + VMAX / AMAX + 0.1
@@ -131,9 +152,9 @@ def test_sim_huge_feed_forward_is_clamped_and_the_stages_stop(graph):
 
 
 def test_sim_stages_decelerate_to_rest_when_commands_stop(graph):
-    sim = graph.add(SimNode, **{"target.mode": "static", "target.waypoints": [0.1, 0.0]})
-    pub = graph.publisher(PrismCommand, "/prisms/command")
-    states = graph.collect(JointState, "/prisms/joint_states")
+    sim = graph.add(SimNode, **{'target.mode': 'static', 'target.waypoints': [0.1, 0.0]})
+    pub = graph.publisher(PrismCommand, '/prisms/command')
+    states = graph.collect(JointState, '/prisms/joint_states')
     assert graph.spin_until(lambda: len(states) > 10, 5.0)
     base = states[-1][1].position
     v = 2.0  # rad/s, near the limit
@@ -146,8 +167,13 @@ def test_sim_stages_decelerate_to_rest_when_commands_stop(graph):
     assert max(abs(x) for x in states[-1][1].velocity) > 1.5  # it was moving
     graph.spin_for(TIMEOUT + 1.0)
     travel, rest, accel, last = motion_after(states, t_last)
-    record_figure("sim_command_timeout", time_to_rest_s=rest, travel_after_last_command_rad=travel,
-                  max_deceleration=accel, timeouts=sim.commands.timeouts)
+    record_figure(
+        'sim_command_timeout',
+        time_to_rest_s=rest,
+        travel_after_last_command_rad=travel,
+        max_deceleration=accel,
+        timeouts=sim.commands.timeouts,
+    )
     assert sim.commands.timeouts == 1 and max(abs(x) for x in last.velocity) == 0.0
     # The reference runs on for MAX_EXTRAPOLATION, then holds; the stream is stale at
     # TIMEOUT; braking from v at the acceleration limit.
@@ -157,14 +183,19 @@ def test_sim_stages_decelerate_to_rest_when_commands_stop(graph):
 
 @pytest.fixture
 def device(tmp_path):
-    d = FakeDevice(str(tmp_path / "stage"), max_velocity=math.radians(400.0),
-                   max_acceleration=math.radians(20000.0))
+    d = FakeDevice(
+        str(tmp_path / 'stage'),
+        max_velocity=math.radians(400.0),
+        max_acceleration=math.radians(20000.0),
+    )
     yield d
     d.close()
 
 
 def test_motor_node_rejects_bad_commands_and_clamps_and_times_out(device, harness):
-    h = harness(device.link, **{"motor.max_velocity_deg": 100.0, "motor.max_acceleration_deg": 2000.0})
+    h = harness(
+        device.link, **{'motor.max_velocity_deg': 100.0, 'motor.max_acceleration_deg': 2000.0}
+    )
     vmax, amax = math.radians(100.0), math.radians(2000.0)
     assert h.spin_until(lambda: len(h.states) >= 20, 10.0)
     t0 = time.monotonic()
@@ -181,15 +212,23 @@ def test_motor_node_rejects_bad_commands_and_clamps_and_times_out(device, harnes
     h.spin_for(TIMEOUT + 1.0)
     travel, rest, accel, last = device_motion_after(device, t1)
     streamed = max(max(abs(sp.velocity1), abs(sp.velocity2)) for sp in device.executed)
-    record_figure("motor_node_bad_commands", sent=len(BAD_COMMANDS), rejected=len(BAD_COMMANDS),
-                  huge_ff_travel_rad=travel, huge_ff_time_to_rest_s=rest, max_streamed_velocity=streamed,
-                  command_timeouts=h.node._commands.timeouts)
+    record_figure(
+        'motor_node_bad_commands',
+        sent=len(BAD_COMMANDS),
+        rejected=len(BAD_COMMANDS),
+        huge_ff_travel_rad=travel,
+        huge_ff_time_to_rest_s=rest,
+        max_streamed_velocity=streamed,
+        command_timeouts=h.node._commands.timeouts,
+    )
     assert travel <= runaway_bound(vmax, amax) and streamed <= vmax * (1 + 1e-9)
     assert max(abs(last[3]), abs(last[4])) < 1e-9 and accel <= amax * (1 + 1e-9)
 
 
 def test_motor_node_stops_the_stages_when_commands_stop(device, harness):
-    h = harness(device.link, **{"motor.max_velocity_deg": 100.0, "motor.max_acceleration_deg": 2000.0})
+    h = harness(
+        device.link, **{'motor.max_velocity_deg': 100.0, 'motor.max_acceleration_deg': 2000.0}
+    )
     amax = math.radians(2000.0)
     assert h.spin_until(lambda: len(h.states) >= 20, 10.0)
     base = h.last().position
@@ -202,12 +241,20 @@ def test_motor_node_stops_the_stages_when_commands_stop(device, harness):
     t_last = time.monotonic()
     h.spin_for(TIMEOUT + 1.0)
     travel, rest, accel, last = device_motion_after(device, t_last)
-    record_figure("motor_node_command_timeout", time_to_rest_s=rest, travel_after_last_command_rad=travel,
-                  max_deceleration=accel)
+    record_figure(
+        'motor_node_command_timeout',
+        time_to_rest_s=rest,
+        travel_after_last_command_rad=travel,
+        max_deceleration=accel,
+    )
     assert h.node._commands.timeouts == 1 and max(abs(last[3]), abs(last[4])) < 1e-9
     assert rest < TIMEOUT + v / amax + 0.15 and accel <= amax * (1 + 1e-9)
-    assert h.spin_until(lambda: any("no fresh /prisms/command" in s.message
-                                    for s in h.statuses(DiagnosticStatus.WARN)), 2.0)
+    assert h.spin_until(
+        lambda: any(
+            'no fresh /prisms/command' in s.message for s in h.statuses(DiagnosticStatus.WARN)
+        ),
+        2.0,
+    )
 
 
 def observations_between(obs, t0, t1):
@@ -215,15 +262,22 @@ def observations_between(obs, t0, t1):
 
 
 def test_tracker_ignores_a_joint_state_from_the_future(graph, solver, system):
-    """One joint state stamped 1 s ahead used to hide the real ones for a second (median
-    error 29.9 px instead of 0.15 px)."""
+    """
+    One joint state stamped 1 s ahead used to hide the real ones for a second (median
+    error 29.9 px instead of 0.15 px).
+    """
     s = solver.solve((0.08, -0.05, system.target_plane_z))
-    sim = graph.add(SimNode, **{"target.speed": 0.05, "motor.initial_angles_deg":
-                                [math.degrees(s.theta1), math.degrees(s.theta2)]})
+    sim = graph.add(
+        SimNode,
+        **{
+            'target.speed': 0.05,
+            'motor.initial_angles_deg': [math.degrees(s.theta1), math.degrees(s.theta2)],
+        },
+    )
     tracker = graph.add(TrackerNode)
-    obs = graph.collect(TrackerObservation, "/tracker/observation")
-    pub = graph.publisher(JointState, "/prisms/joint_states")
-    assert graph.spin_until(lambda: len(obs) > 60, 20.0), "the loop does not track"
+    obs = graph.collect(TrackerObservation, '/tracker/observation')
+    pub = graph.publisher(JointState, '/prisms/joint_states')
+    assert graph.spin_until(lambda: len(obs) > 60, 20.0), 'the loop does not track'
     graph.spin_for(0.5)
     t0 = time.monotonic()
     graph.spin_for(1.0)
@@ -233,95 +287,135 @@ def test_tracker_ignores_a_joint_state_from_the_future(graph, solver, system):
     graph.spin_for(1.0)
     t2 = time.monotonic()
     before, after = observations_between(obs, t0, t1), observations_between(obs, t1, t2)
-    rejected = tracker.rejected.counts.get("rejected_joint_state", 0)
-    record_figure("tracker_future_joint_state", median_error_before_px=statistics.median(before),
-                  median_error_after_px=statistics.median(after), rejected=rejected, frames_after=len(after))
+    rejected = tracker.rejected.counts.get('rejected_joint_state', 0)
+    record_figure(
+        'tracker_future_joint_state',
+        median_error_before_px=statistics.median(before),
+        median_error_after_px=statistics.median(after),
+        rejected=rejected,
+        frames_after=len(after),
+    )
     assert rejected == 1
     assert len(after) > 15 and statistics.median(after) < max(1.0, 3 * statistics.median(before))
 
 
 BAD_JOINT_STATES = {
-    "negative_stamp": lambda now: joint_state(TimeMsg(sec=-1, nanosec=0), [0.1, 0.2], [0.0, 0.0]),
-    "nan": lambda now: joint_state(now.to_msg(), [math.nan, 0.0], [0.0, 0.0]),
-    "huge": lambda now: joint_state(now.to_msg(), [1e300, 0.0], [0.0, 0.0]),
-    "huge_velocity": lambda now: joint_state(now.to_msg(), [0.0, 0.0], [1e9, 0.0]),
-    "no_names": lambda now: JointState(header=joint_state(now.to_msg(), [0, 0], [0, 0]).header,
-                                       position=[0.1, 0.2]),
-    "short": lambda now: JointState(header=joint_state(now.to_msg(), [0, 0], [0, 0]).header,
-                                    name=["prism1", "prism2"], position=[0.1]),
+    'negative_stamp': lambda now: joint_state(TimeMsg(sec=-1, nanosec=0), [0.1, 0.2], [0.0, 0.0]),
+    'nan': lambda now: joint_state(now.to_msg(), [math.nan, 0.0], [0.0, 0.0]),
+    'huge': lambda now: joint_state(now.to_msg(), [1e300, 0.0], [0.0, 0.0]),
+    'huge_velocity': lambda now: joint_state(now.to_msg(), [0.0, 0.0], [1e9, 0.0]),
+    'no_names': lambda now: JointState(
+        header=joint_state(now.to_msg(), [0, 0], [0, 0]).header, position=[0.1, 0.2]
+    ),
+    'short': lambda now: JointState(
+        header=joint_state(now.to_msg(), [0, 0], [0, 0]).header,
+        name=['prism1', 'prism2'],
+        position=[0.1],
+    ),
 }
 
 
 def bad_images(now, cam):
-    good = numpy_to_image(np.zeros((cam.height, cam.width), np.uint8), "mono8", now.to_msg())
+    good = numpy_to_image(np.zeros((cam.height, cam.width), np.uint8), 'mono8', now.to_msg())
     out = {}
-    for name in ("negative_stamp", "future_stamp", "wrong_size", "encoding", "short_data", "zero_size"):
-        m = numpy_to_image(np.zeros((cam.height, cam.width), np.uint8), "mono8", now.to_msg())
+    for name in (
+        'negative_stamp',
+        'future_stamp',
+        'wrong_size',
+        'encoding',
+        'short_data',
+        'zero_size',
+    ):
+        m = numpy_to_image(np.zeros((cam.height, cam.width), np.uint8), 'mono8', now.to_msg())
         out[name] = m
-    out["negative_stamp"].header.stamp = TimeMsg(sec=-3, nanosec=0)
-    out["future_stamp"].header.stamp = to_stamp(now.nanoseconds * 1e-9 + 5.0)
-    out["wrong_size"] = numpy_to_image(np.zeros((10, 10), np.uint8), "mono8", now.to_msg())
-    out["encoding"].encoding = "yuv422"
-    out["short_data"].data = bytes(good.data[:1000])
-    out["zero_size"] = Image(header=good.header, height=cam.height, width=cam.width, encoding="mono8",
-                             step=0, data=b"")
+    out['negative_stamp'].header.stamp = TimeMsg(sec=-3, nanosec=0)
+    out['future_stamp'].header.stamp = to_stamp(now.nanoseconds * 1e-9 + 5.0)
+    out['wrong_size'] = numpy_to_image(np.zeros((10, 10), np.uint8), 'mono8', now.to_msg())
+    out['encoding'].encoding = 'yuv422'
+    out['short_data'].data = bytes(good.data[:1000])
+    out['zero_size'] = Image(
+        header=good.header, height=cam.height, width=cam.width, encoding='mono8', step=0, data=b''
+    )
     return out
 
 
 def test_tracker_skips_every_bad_joint_state_and_image(graph, system):
     tracker = graph.add(TrackerNode)
-    joints = graph.publisher(JointState, "/prisms/joint_states")
-    images = graph.publisher(Image, "/camera/image_raw", 2)
+    joints = graph.publisher(JointState, '/prisms/joint_states')
+    images = graph.publisher(Image, '/camera/image_raw', 2)
     for make in BAD_JOINT_STATES.values():
         joints.publish(make(graph.now()))
         graph.spin_for(0.02)
     # A valid joint state, so that the frames below fail for their own reasons only.
     joints.publish(joint_state(graph.now().to_msg(), [0.1, 0.2], [0.0, 0.0]))
-    assert graph.spin_until(lambda: tracker.rejected.counts.get("rejected_joint_state", 0)
-                            == len(BAD_JOINT_STATES), 3.0)
+    assert graph.spin_until(
+        lambda: tracker.rejected.counts.get('rejected_joint_state', 0) == len(BAD_JOINT_STATES),
+        3.0,
+    )
     frames = bad_images(graph.now(), system.camera)
     for msg in frames.values():
         images.publish(msg)
         graph.spin_for(0.1)  # one at a time: the worker takes the newest frame only
     assert graph.spin_until(lambda: tracker.skipped == len(frames), 3.0), tracker.rejected.counts
     # Frames that all fail are not silence: /diagnostics says why they are skipped.
-    assert graph.spin_until(lambda: "skipped; last: skipped a frame" in tracker.diag.message, 4.0), \
-        tracker.diag.message
-    record_figure("tracker_bad_inputs", joint_states_sent=len(BAD_JOINT_STATES),
-                  joint_states_rejected=tracker.rejected.counts["rejected_joint_state"],
-                  frames_sent=len(frames), frames_rejected=tracker.skipped, frames_processed=tracker.frames)
+    assert graph.spin_until(
+        lambda: 'skipped; last: skipped a frame' in tracker.diag.message, 4.0
+    ), tracker.diag.message
+    record_figure(
+        'tracker_bad_inputs',
+        joint_states_sent=len(BAD_JOINT_STATES),
+        joint_states_rejected=tracker.rejected.counts['rejected_joint_state'],
+        frames_sent=len(frames),
+        frames_rejected=tracker.skipped,
+        frames_processed=tracker.frames,
+    )
     assert tracker.frames == 0
 
 
 def test_sim_driven_by_the_motor_node_skips_bad_joint_states(graph):
-    sim = graph.add(SimNode, **{"sim.simulate_motors": False})
-    joints = graph.publisher(JointState, "/prisms/joint_states")
+    sim = graph.add(SimNode, **{'sim.simulate_motors': False})
+    joints = graph.publisher(JointState, '/prisms/joint_states')
     for make in BAD_JOINT_STATES.values():
         joints.publish(make(graph.now()))
         graph.spin_for(0.02)
-    joints.publish(joint_state(to_stamp(graph.now().nanoseconds * 1e-9 + 2.0), [0.1, 0.2], [0.0, 0.0]))
-    assert graph.spin_until(lambda: sim.rejected.counts.get("rejected_joint_state", 0)
-                            == len(BAD_JOINT_STATES) + 1, 3.0), sim.rejected.counts
+    joints.publish(
+        joint_state(to_stamp(graph.now().nanoseconds * 1e-9 + 2.0), [0.1, 0.2], [0.0, 0.0])
+    )
+    assert graph.spin_until(
+        lambda: sim.rejected.counts.get('rejected_joint_state', 0) == len(BAD_JOINT_STATES) + 1,
+        3.0,
+    ), sim.rejected.counts
     assert sim.measured.newest is None
 
 
 def test_tracker_diagnostics_warn_when_the_target_outruns_the_prisms(graph):
-    """The default config's instantaneous corners need 1904 deg/s: the tracker used to
-    report OK while its error p99 was 227 px."""
+    """
+    The default config's instantaneous corners need 1904 deg/s: the tracker used to
+    report OK while its error p99 was 227 px.
+    """
     tracker = graph.add(TrackerNode)
     levels = []
     for i in range(10):
-        obs = Observation(stamp=100.0 + i / 30, detected=True, error=0.8,
-                          required_velocity=math.radians(1904.0 if i == 5 else 40.0))
+        obs = Observation(
+            stamp=100.0 + i / 30,
+            detected=True,
+            error=0.8,
+            required_velocity=math.radians(1904.0 if i == 5 else 40.0),
+        )
         tracker._report(obs, obs.stamp, 0.02)
         levels.append((tracker.diag.level, tracker.diag.message))
     assert levels[4][0] == DiagnosticStatus.OK
-    assert levels[5][0] == DiagnosticStatus.WARN and "1904 deg/s" in levels[5][1]
+    assert levels[5][0] == DiagnosticStatus.WARN and '1904 deg/s' in levels[5][1]
     assert levels[9][0] == DiagnosticStatus.WARN  # for the 2 s window
     later = Observation(stamp=103.0, detected=True, error=227.0)
     for i in range(30):
-        later = Observation(stamp=103.0 + i / 30, detected=True, error=227.0 if i % 3 == 0 else 0.5)
+        later = Observation(
+            stamp=103.0 + i / 30, detected=True, error=227.0 if i % 3 == 0 else 0.5
+        )
         tracker._report(later, later.stamp, 0.02)
-    assert tracker.diag.level == DiagnosticStatus.WARN and "error p95" in tracker.diag.message
-    record_figure("tracker_diagnostics_saturation", level_at_1904_deg_s="WARN",
-                  level_at_error_p95_227px="WARN")
+    assert tracker.diag.level == DiagnosticStatus.WARN and 'error p95' in tracker.diag.message
+    record_figure(
+        'tracker_diagnostics_saturation',
+        level_at_1904_deg_s='WARN',
+        level_at_error_p95_227px='WARN',
+    )

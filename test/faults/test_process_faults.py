@@ -1,5 +1,7 @@
-"""Faults of the tools around the nodes: an experiment whose sim hangs, diagnostics
-written from two threads at once."""
+"""
+Faults of the tools around the nodes: an experiment whose sim hangs, diagnostics
+written from two threads at once.
+"""
 
 import os
 import signal
@@ -7,18 +9,19 @@ import sys
 import threading
 import time
 
+from conftest import CONFIG, record_figure
 import pytest
 import rclpy
-
-from conftest import CONFIG, record_figure
 from risley_ros.diagnostics import Diagnostics
 from risley_tools import experiment
 from risley_tools.launcher import Graph
 
 
 def test_experiment_stops_a_run_whose_sim_hangs(tmp_path, monkeypatch):
-    """The sim stops (SIGSTOP) without exiting: the run ends with a clear error instead
-    of waiting for ever."""
+    """
+    The sim stops (SIGSTOP) without exiting: the run ends with a clear error instead
+    of waiting for ever.
+    """
     graphs = []
 
     class Watched(Graph):
@@ -32,34 +35,36 @@ def test_experiment_stops_a_run_whose_sim_hangs(tmp_path, monkeypatch):
                     os.kill(c.process.pid, signal.SIGCONT)
             return super().stop(timeout)
 
-    monkeypatch.setattr(experiment, "Graph", Watched)
-    monkeypatch.setattr(experiment, "STALL_TIMEOUT", 2.0)
-    run = next(r for r in experiment.build_runs(CONFIG, quick=True) if r.kind == "dynamic")
+    monkeypatch.setattr(experiment, 'Graph', Watched)
+    monkeypatch.setattr(experiment, 'STALL_TIMEOUT', 2.0)
+    run = next(r for r in experiment.build_runs(CONFIG, quick=True) if r.kind == 'dynamic')
 
     def hang_the_sim():
         deadline = time.monotonic() + 60
         while time.monotonic() < deadline and not graphs:
             time.sleep(0.1)
         time.sleep(5.0)  # the run is under way
-        sim = next(c for c in graphs[0].children if c.name == "sim_node")
+        sim = next(c for c in graphs[0].children if c.name == 'sim_node')
         os.kill(sim.process.pid, signal.SIGSTOP)
         hung.append(time.monotonic())
 
     hung: list = []
     threading.Thread(target=hang_the_sim, daemon=True).start()
-    with pytest.raises(RuntimeError, match="no /sim/target for 2 s: the sim hangs"):
+    with pytest.raises(RuntimeError, match='no /sim/target for 2 s: the sim hangs'):
         experiment.execute(run, CONFIG, tmp_path, echo=False)
     ended = time.monotonic()
-    record_figure("experiment_sim_hangs", stopped_after_s=ended - hung[0], stall_timeout_s=2.0)
+    record_figure('experiment_sim_hangs', stopped_after_s=ended - hung[0], stall_timeout_s=2.0)
     assert ended - hung[0] < 2.0 + 10.0  # the stall limit, then stopping the graph
 
 
 def test_diagnostics_take_new_values_from_another_thread_while_publishing():
-    """The tracker's worker adds keys while the timer publishes: iterating a dict that
-    grows raised "dictionary changed size during iteration" before the lock."""
+    """
+    The tracker's worker adds keys while the timer publishes: iterating a dict that
+    grows raised "dictionary changed size during iteration" before the lock.
+    """
     context = rclpy.Context()
     rclpy.init(context=context)
-    node = rclpy.create_node("diag_race", context=context)
+    node = rclpy.create_node('diag_race', context=context)
     errors: list = []
     published = 0
     # Switch threads every microsecond, so that the race shows if it is there: without
@@ -72,7 +77,7 @@ def test_diagnostics_take_new_values_from_another_thread_while_publishing():
 
             def writer(diag=diag):
                 for i in range(2000):
-                    diag.set(0, "busy", **{f"key{i}": i})
+                    diag.set(0, 'busy', **{f'key{i}': i})
 
             thread = threading.Thread(target=writer)
             thread.start()
@@ -87,5 +92,5 @@ def test_diagnostics_take_new_values_from_another_thread_while_publishing():
         sys.setswitchinterval(interval)
         node.destroy_node()
         context.try_shutdown()
-    record_figure("diagnostics_two_threads", publishes=published, errors=len(errors))
+    record_figure('diagnostics_two_threads', publishes=published, errors=len(errors))
     assert not errors and published > 20

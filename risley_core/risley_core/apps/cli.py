@@ -1,5 +1,5 @@
-"""The `risley` command: trace, locate, solve, demo, bench, analyze and ranging on the
-command line.
+"""
+The `risley` command: trace, locate, solve, demo, bench, analyze and ranging on the command line.
 
 Subcommands that need ROS (launching and recording the graph) are not defined here:
 node packages add them through the entry-point group `risley.commands`, each entry a
@@ -9,12 +9,12 @@ callable `register(subparsers)`, so this core stays free of ROS.
 from __future__ import annotations
 
 import argparse
+from collections.abc import Callable, Iterator
+from importlib.metadata import entry_points
 import io
 import json
 import math
 import sys
-from collections.abc import Callable, Iterator
-from importlib.metadata import entry_points
 from typing import Any
 
 from risley_core import __version__
@@ -23,7 +23,7 @@ from risley_core.optics.geometry import System
 from risley_core.optics.solve import METHODS, Solver
 from risley_core.optics.trace import locate, trace
 
-PLUGIN_GROUP = "risley.commands"
+PLUGIN_GROUP = 'risley.commands'
 
 
 class RequestError(ValueError):
@@ -40,7 +40,7 @@ PIXEL_MARGIN = 1.0  # [image sizes]
 
 
 def _cut(text: str, limit: int) -> str:
-    return text if len(text) <= limit else f"{text[:limit]}... ({len(text)} characters)"
+    return text if len(text) <= limit else f'{text[:limit]}... ({len(text)} characters)'
 
 
 def _show(value: Any, limit: int = 60) -> str:
@@ -48,7 +48,7 @@ def _show(value: Any, limit: int = 60) -> str:
     try:
         text = repr(value)
     except (ValueError, RecursionError):  # an int past the digit limit, deep nesting
-        text = f"<{type(value).__name__}>"
+        text = f'<{type(value).__name__}>'
     return _cut(text, limit)
 
 
@@ -65,19 +65,25 @@ def _finite(key: str, value: Any, limit: float, unit: str) -> float:
     try:
         number = float(value)
     except OverflowError:  # an int of hundreds of digits
-        raise RequestError(f"'{key}' = {_show(value)} is too large: it overflows a float") from None
+        raise RequestError(
+            f"'{key}' = {_show(value)} is too large: it overflows a float"
+        ) from None
     if math.isnan(number):
         raise RequestError(f"'{key}' must be finite, got {number!r}")
     if math.isinf(number):
-        raise RequestError(f"'{key}' must be finite, got {number!r} "
-                           f"(a number beyond +-1.8e308 overflows to inf)")
+        raise RequestError(
+            f"'{key}' must be finite, got {number!r} (a number beyond +-1.8e308 overflows to inf)"
+        )
     if abs(number) > limit:
-        raise RequestError(f"'{key}' = {number:g} {unit} is out of range: "
-                           f"|{key}| must be <= {limit:g} {unit}")
+        raise RequestError(
+            f"'{key}' = {number:g} {unit} is out of range: |{key}| must be <= {limit:g} {unit}"
+        )
     return number
 
 
-def _scalar(request: dict, key: str, limit: float, unit: str, default: float | None = None) -> float:
+def _scalar(
+    request: dict, key: str, limit: float, unit: str, default: float | None = None
+) -> float:
     if key not in request or request[key] is None:
         if default is None:
             raise RequestError(f"missing key '{key}'")
@@ -86,7 +92,7 @@ def _scalar(request: dict, key: str, limit: float, unit: str, default: float | N
 
 
 def _distance(request: dict, system: System) -> float:
-    distance = _scalar(request, "distance", MAX_LENGTH, "m", system.target_distance)
+    distance = _scalar(request, 'distance', MAX_LENGTH, 'm', system.target_distance)
     if distance <= 0.0:
         raise RequestError(f"'distance' = {distance!r} must be > 0 m (and <= {MAX_LENGTH:g} m)")
     return distance
@@ -94,60 +100,82 @@ def _distance(request: dict, system: System) -> float:
 
 def _check_keys(request: Any, allowed: set[str]) -> dict:
     if not isinstance(request, dict):
-        raise RequestError(f"a request must be a JSON object, got {type(request).__name__}")
+        raise RequestError(f'a request must be a JSON object, got {type(request).__name__}')
     unknown = sorted(set(request) - allowed)
     if unknown:
-        shown = ", ".join(_show(k) for k in unknown[:5]) + (", ..." if len(unknown) > 5 else "")
-        raise RequestError(f"unknown key(s) {shown}; allowed: {', '.join(sorted(allowed))}")
+        shown = ', '.join(_show(k) for k in unknown[:5]) + (', ...' if len(unknown) > 5 else '')
+        raise RequestError(f'unknown key(s) {shown}; allowed: {", ".join(sorted(allowed))}')
     return request
 
 
 def _trace_result(result) -> dict:
     return {
-        "direction": result.direction.tolist(),
-        "exit_point": result.exit_point.tolist(),
-        "target_point": result.target_point.tolist(),
-        "status": result.status,
+        'direction': result.direction.tolist(),
+        'exit_point': result.exit_point.tolist(),
+        'target_point': result.target_point.tolist(),
+        'status': result.status,
     }
 
 
 def do_trace(request: dict, system: System, solver: Solver) -> dict:
-    """`risley trace`: the boresight traced at `theta1`, `theta2` [rad] to D2 = `distance`
-    [m] (default: the system's); raises RequestError for a malformed request."""
-    _check_keys(request, {"theta1", "theta2", "distance"})
+    """
+    `risley trace`: the boresight traced at `theta1`, `theta2` [rad] to D2 = `distance`
+    [m] (default: the system's); raises RequestError for a malformed request.
+    """
+    _check_keys(request, {'theta1', 'theta2', 'distance'})
     distance = _distance(request, system)
-    result = trace(system.prisms, _scalar(request, "theta1", MAX_ANGLE, "rad"),
-                   _scalar(request, "theta2", MAX_ANGLE, "rad"), distance)
+    result = trace(
+        system.prisms,
+        _scalar(request, 'theta1', MAX_ANGLE, 'rad'),
+        _scalar(request, 'theta2', MAX_ANGLE, 'rad'),
+        distance,
+    )
     return _trace_result(result)
 
 
 def do_locate(request: dict, system: System, solver: Solver) -> dict:
-    """`risley locate`: the target seen at `pixel` [u, v] [px] at `theta1`, `theta2`
-    [rad] on the plane at `distance` [m]; raises RequestError for a malformed request."""
-    _check_keys(request, {"pixel", "theta1", "theta2", "distance"})
+    """
+    `risley locate`: the target seen at `pixel` [u, v] [px] at `theta1`, `theta2`
+    [rad] on the plane at `distance` [m]; raises RequestError for a malformed request.
+    """
+    _check_keys(request, {'pixel', 'theta1', 'theta2', 'distance'})
     distance = _distance(request, system)
-    pixel = _vector(request, "pixel", 2, math.inf, "px")
+    pixel = _vector(request, 'pixel', 2, math.inf, 'px')
     camera = system.camera
-    for name, value, size, side in (("u", pixel[0], camera.width, "wide"),
-                                    ("v", pixel[1], camera.height, "high")):
+    for name, value, size, side in (
+        ('u', pixel[0], camera.width, 'wide'),
+        ('v', pixel[1], camera.height, 'high'),
+    ):
         lo, hi = -PIXEL_MARGIN * size, (1.0 + PIXEL_MARGIN) * size
         if not lo <= value <= hi:
-            raise RequestError(f"'pixel' {name} = {value:g} px is out of range: it must be in "
-                               f"[{lo:g}, {hi:g}] px (the image is {size} px {side}, and a pixel "
-                               f"may lie at most that far beyond an edge)")
-    result = locate(system, pixel, _scalar(request, "theta1", MAX_ANGLE, "rad"),
-                    _scalar(request, "theta2", MAX_ANGLE, "rad"), distance)
+            raise RequestError(
+                f"'pixel' {name} = {value:g} px is out of range: it must be in "
+                f'[{lo:g}, {hi:g}] px (the image is {size} px {side}, and a pixel '
+                f'may lie at most that far beyond an edge)'
+            )
+    result = locate(
+        system,
+        pixel,
+        _scalar(request, 'theta1', MAX_ANGLE, 'rad'),
+        _scalar(request, 'theta2', MAX_ANGLE, 'rad'),
+        distance,
+    )
     return _trace_result(result)
 
 
 def do_solve(request: dict, system: System, solver: Solver) -> dict:
-    """`risley solve`: prism angles for `target` [x, y, z] [m], with optional `current`
-    [rad] and `method`; raises RequestError for a malformed request or target."""
-    _check_keys(request, {"target", "current", "method"})
-    target = _vector(request, "target", 3, MAX_LENGTH, "m")
-    current = (_vector(request, "current", 2, MAX_ANGLE, "rad")
-               if request.get("current") is not None else None)
-    method = request.get("method", "exact")
+    """
+    `risley solve`: prism angles for `target` [x, y, z] [m], with optional `current`
+    [rad] and `method`; raises RequestError for a malformed request or target.
+    """
+    _check_keys(request, {'target', 'current', 'method'})
+    target = _vector(request, 'target', 3, MAX_LENGTH, 'm')
+    current = (
+        _vector(request, 'current', 2, MAX_ANGLE, 'rad')
+        if request.get('current') is not None
+        else None
+    )
+    method = request.get('method', 'exact')
     if method not in METHODS:
         raise RequestError(f"'method' must be one of {', '.join(METHODS)}, got {_show(method)}")
     try:
@@ -155,20 +183,20 @@ def do_solve(request: dict, system: System, solver: Solver) -> dict:
     except ValueError as exc:
         raise RequestError(str(exc)) from exc
     return {
-        "theta1": solution.theta1,
-        "theta2": solution.theta2,
-        "iterations": solution.iterations,
-        "residual": solution.residual,
-        "status": solution.status,
-        "alternative": list(solution.alternative),
-        "method": solution.method,
+        'theta1': solution.theta1,
+        'theta2': solution.theta2,
+        'iterations': solution.iterations,
+        'residual': solution.residual,
+        'status': solution.status,
+        'alternative': list(solution.alternative),
+        'method': solution.method,
     }
 
 
 COMMANDS: dict[str, Callable[[dict, System, Solver], dict]] = {
-    "trace": do_trace,
-    "locate": do_locate,
-    "solve": do_solve,
+    'trace': do_trace,
+    'locate': do_locate,
+    'solve': do_solve,
 }
 
 
@@ -176,25 +204,27 @@ def _format_human(name: str, result: dict) -> str:
     lines = []
     for key, value in result.items():
         if isinstance(value, list):
-            text = "[" + ", ".join(f"{v: .9g}" for v in value) + "]"
+            text = '[' + ', '.join(f'{v: .9g}' for v in value) + ']'
         elif isinstance(value, float):
-            text = f"{value:.9g}"
-            if key.startswith("theta"):
-                text += f" rad ({math.degrees(value):.6f} deg)"
+            text = f'{value:.9g}'
+            if key.startswith('theta'):
+                text += f' rad ({math.degrees(value):.6f} deg)'
         else:
             text = str(value)
-        lines.append(f"{key:>13}: {text}")
-    return "\n".join(lines)
+        lines.append(f'{key:>13}: {text}')
+    return '\n'.join(lines)
 
 
 # Exit statuses of a batch: every line answered; some lines malformed; an internal error.
 EXIT_OK, EXIT_MALFORMED, EXIT_INTERNAL = 0, 1, 3
-_JSON_SPACE = b" \t\r\n"
+_JSON_SPACE = b' \t\r\n'
 
 
 def _strict_json(value: Any) -> Any:
-    """`value` with non-finite floats (a TIR trace's target point) as None: strict JSON
-    has no NaN or Infinity."""
+    """
+    `value` with non-finite floats (a TIR trace's target point) as None: strict JSON
+    has no NaN or Infinity.
+    """
     if isinstance(value, float):
         return value if math.isfinite(value) else None
     if isinstance(value, dict):
@@ -213,15 +243,17 @@ def _as_bytes(chunk: bytes | str) -> bytes:
         return chunk
     # A text stream: undo surrogateescape so a bad byte is reported, not re-encoded.
     try:
-        return chunk.encode("utf-8", "surrogateescape")
+        return chunk.encode('utf-8', 'surrogateescape')
     except UnicodeEncodeError:
-        return chunk.encode("utf-8", "surrogatepass")
+        return chunk.encode('utf-8', 'surrogatepass')
 
 
 def _read_lines(stream) -> Iterator[tuple[bytes, int]]:
-    """Lines of `stream` (binary or text) without their line end, split at LF only (a
+    """
+    Lines of `stream` (binary or text) without their line end, split at LF only (a
     CR before it is dropped), each with its length in bytes.  A line longer than
-    MAX_LINE_BYTES is cut there and the rest is skipped, so memory stays bounded."""
+    MAX_LINE_BYTES is cut there and the rest is skipped, so memory stays bounded.
+    """
     while True:
         chunk = stream.readline(MAX_LINE_BYTES + 2)
         if not chunk:
@@ -230,17 +262,17 @@ def _read_lines(stream) -> Iterator[tuple[bytes, int]]:
         line = _as_bytes(chunk)
         end = line
         size = len(line)
-        if full and not line.endswith(b"\n"):
+        if full and not line.endswith(b'\n'):
             while True:  # skip the rest of an over-long line
                 rest = stream.readline(1 << 16)
                 if not rest:
                     break
                 end = _as_bytes(rest)
                 size += len(end)
-                if end.endswith(b"\n"):
+                if end.endswith(b'\n'):
                     break
-        if end.endswith(b"\n"):
-            size -= 2 if end.endswith(b"\r\n") else 1
+        if end.endswith(b'\n'):
+            size -= 2 if end.endswith(b'\r\n') else 1
             if line is end:
                 line = line[:size]
         yield line, size
@@ -249,30 +281,35 @@ def _read_lines(stream) -> Iterator[tuple[bytes, int]]:
 def _parse_line(raw: bytes, size: int, first: bool) -> Any:
     """The JSON value of one batch line; RequestError says why there is none."""
     if size > MAX_LINE_BYTES:
-        raise RequestError(f"line too long: {size} bytes, the limit is {MAX_LINE_BYTES}")
+        raise RequestError(f'line too long: {size} bytes, the limit is {MAX_LINE_BYTES}')
     if not raw.strip(_JSON_SPACE):
-        raise RequestError("empty line")
+        raise RequestError('empty line')
     try:
-        text = raw.decode("utf-8-sig" if first else "utf-8")  # a BOM may open the input
+        text = raw.decode('utf-8-sig' if first else 'utf-8')  # a BOM may open the input
     except UnicodeDecodeError as exc:
-        raise RequestError(f"not valid UTF-8: byte 0x{raw[exc.start]:02x} at byte offset {exc.start} "
-                           f"(counting from 0)") from None
+        raise RequestError(
+            f'not valid UTF-8: byte 0x{raw[exc.start]:02x} at byte offset {exc.start} '
+            f'(counting from 0)'
+        ) from None
     try:
         return json.loads(text)
     except json.JSONDecodeError as exc:
-        raise RequestError(f"not valid JSON: {exc.msg} at column {exc.colno}") from None
+        raise RequestError(f'not valid JSON: {exc.msg} at column {exc.colno}') from None
     except RecursionError:
-        raise RequestError("not valid JSON: nesting too deep") from None
+        raise RequestError('not valid JSON: nesting too deep') from None
     except ValueError as exc:  # an int past sys.get_int_max_str_digits()
-        raise RequestError(f"not valid JSON: a number is too long ({_cut(str(exc), 80)})") from None
+        raise RequestError(
+            f'not valid JSON: a number is too long ({_cut(str(exc), 80)})'
+        ) from None
 
 
 def _internal(exc: BaseException) -> str:
-    return f"internal error: {type(exc).__name__}: {_cut(str(exc), 200)}"
+    return f'internal error: {type(exc).__name__}: {_cut(str(exc), 200)}'
 
 
 def _run_batch(name: str, system: System, solver: Solver, stdin, stdout) -> int:
-    """Answer the JSON lines of `stdin` (a binary or text stream) on `stdout`.
+    """
+    Answer the JSON lines of `stdin` (a binary or text stream) on `stdout`.
 
     Each input line, blank ones included, gets exactly one strict-JSON line, in order,
     flushed at once so a caller driving the batch through a pipe can wait for it.  A
@@ -289,12 +326,14 @@ def _run_batch(name: str, system: System, solver: Solver, stdin, stdout) -> int:
         try:
             text = _dumps(handler(_parse_line(raw, size, number == 1), system, solver))
         except RequestError as exc:
-            text = _dumps({"error": f"line {number}: {exc}", "line": number})
+            text = _dumps({'error': f'line {number}: {exc}', 'line': number})
             malformed += 1
         except Exception as exc:  # noqa: BLE001 - one line must not abort the batch
-            text = _dumps({"error": f"line {number}: {_internal(exc)}", "line": number, "internal": True})
+            text = _dumps(
+                {'error': f'line {number}: {_internal(exc)}', 'line': number, 'internal': True}
+            )
             internal += 1
-        stdout.write(text + "\n")
+        stdout.write(text + '\n')
         stdout.flush()
     return EXIT_INTERNAL if internal else EXIT_MALFORMED if malformed else EXIT_OK
 
@@ -302,11 +341,12 @@ def _run_batch(name: str, system: System, solver: Solver, stdin, stdout) -> int:
 def _command_main(args: argparse.Namespace) -> int:
     system, solver = load_config(args.config)
     if args.batch:
-        stdin = getattr(sys.stdin, "buffer", sys.stdin)  # bytes: a bad byte costs one line only
-        return _run_batch(args.command, system, solver, stdin if stdin is not None else io.BytesIO(),
-                          sys.stdout)
+        stdin = getattr(sys.stdin, 'buffer', sys.stdin)  # bytes: a bad byte costs one line only
+        return _run_batch(
+            args.command, system, solver, stdin if stdin is not None else io.BytesIO(), sys.stdout
+        )
     request: dict[str, Any] = {}
-    for key in ("theta1", "theta2", "distance", "pixel", "target", "current", "method"):
+    for key in ('theta1', 'theta2', 'distance', 'pixel', 'target', 'current', 'method'):
         value = getattr(args, key, None)
         if value is not None:
             request[key] = value
@@ -320,51 +360,69 @@ def _command_main(args: argparse.Namespace) -> int:
         print(_dumps(result) if args.json else _format_human(args.command, result))
         return 0
     if args.json:
-        print(_dumps({"error": message}))
+        print(_dumps({'error': message}))
     else:
-        print(f"risley {args.command}: {message}", file=sys.stderr)
+        print(f'risley {args.command}: {message}', file=sys.stderr)
     return status
 
 
 def _add_common(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--config", metavar="FILE", default=None,
-                        help="ROS 2 parameter file (default: config/risley.yaml)")
-    parser.add_argument("--json", action="store_true", help="print JSON instead of text")
+    parser.add_argument(
+        '--config',
+        metavar='FILE',
+        default=None,
+        help='ROS 2 parameter file (default: config/risley.yaml)',
+    )
+    parser.add_argument('--json', action='store_true', help='print JSON instead of text')
 
 
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of `risley`, with every subcommand and the plugins'."""
     parser = argparse.ArgumentParser(
-        prog="risley", description="Risley-prism imaging tracker (Li et al., Opt. Express 2020).")
-    parser.add_argument("--version", action="version", version=f"risley {__version__}")
-    sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
+        prog='risley', description='Risley-prism imaging tracker (Li et al., Opt. Express 2020).'
+    )
+    parser.add_argument('--version', action='version', version=f'risley {__version__}')
+    sub = parser.add_subparsers(dest='command', metavar='COMMAND', required=True)
 
     def command(name: str, help_text: str) -> argparse.ArgumentParser:
         p = sub.add_parser(name, help=help_text, description=help_text)
         _add_common(p)
-        p.add_argument("--batch", action="store_true",
-                       help="read JSON lines on stdin, write one JSON line per input line "
-                            "(an error object for a bad one); exit status 0 if every line "
-                            "was answered without error, 1 if some were malformed, 3 if "
-                            "some hit an internal error")
+        p.add_argument(
+            '--batch',
+            action='store_true',
+            help='read JSON lines on stdin, write one JSON line per input line '
+            '(an error object for a bad one); exit status 0 if every line '
+            'was answered without error, 1 if some were malformed, 3 if '
+            'some hit an internal error',
+        )
         p.set_defaults(func=_command_main)
         return p
 
-    p = command("trace", "forward trace of the boresight for prism angles theta1, theta2")
-    p.add_argument("--theta1", type=float, help="theta_r1 [rad]")
-    p.add_argument("--theta2", type=float, help="theta_r2 [rad]")
-    p.add_argument("--distance", type=float, help="D2 [m] (default: target.distance)")
-    p = command("locate", "image-based inverse trace: where the target seen at a pixel is")
-    p.add_argument("--pixel", type=float, nargs=2, metavar=("U", "V"), help="pixel [px]")
-    p.add_argument("--theta1", type=float, help="theta_r1 [rad]")
-    p.add_argument("--theta2", type=float, help="theta_r2 [rad]")
-    p.add_argument("--distance", type=float, help="D2 [m] (default: target.distance)")
-    p = command("solve", "prism angles that point the boresight at a target point")
-    p.add_argument("--target", type=float, nargs=3, metavar=("X", "Y", "Z"),
-                   help="target in the prism frame [m]")
-    p.add_argument("--current", type=float, nargs=2, metavar=("THETA1", "THETA2"),
-                   help="current prism angles [rad], to choose and unwrap the solution")
-    p.add_argument("--method", choices=METHODS, help="inverse method (default: exact)")
+    p = command('trace', 'forward trace of the boresight for prism angles theta1, theta2')
+    p.add_argument('--theta1', type=float, help='theta_r1 [rad]')
+    p.add_argument('--theta2', type=float, help='theta_r2 [rad]')
+    p.add_argument('--distance', type=float, help='D2 [m] (default: target.distance)')
+    p = command('locate', 'image-based inverse trace: where the target seen at a pixel is')
+    p.add_argument('--pixel', type=float, nargs=2, metavar=('U', 'V'), help='pixel [px]')
+    p.add_argument('--theta1', type=float, help='theta_r1 [rad]')
+    p.add_argument('--theta2', type=float, help='theta_r2 [rad]')
+    p.add_argument('--distance', type=float, help='D2 [m] (default: target.distance)')
+    p = command('solve', 'prism angles that point the boresight at a target point')
+    p.add_argument(
+        '--target',
+        type=float,
+        nargs=3,
+        metavar=('X', 'Y', 'Z'),
+        help='target in the prism frame [m]',
+    )
+    p.add_argument(
+        '--current',
+        type=float,
+        nargs=2,
+        metavar=('THETA1', 'THETA2'),
+        help='current prism angles [rad], to choose and unwrap the solution',
+    )
+    p.add_argument('--method', choices=METHODS, help='inverse method (default: exact)')
 
     from risley_core.apps import analysis, bench, demo, ranging_study
 
@@ -385,10 +443,10 @@ def _register_plugins(sub) -> None:
             message = f"command '{entry.name}' is unavailable: {type(exc).__name__}: {exc}"
 
             def unavailable(args, message=message) -> int:
-                print(f"risley: {message}", file=sys.stderr)
+                print(f'risley: {message}', file=sys.stderr)
                 return 2
 
-            p = sub.add_parser(entry.name, help=f"(unavailable: {exc})")
+            p = sub.add_parser(entry.name, help=f'(unavailable: {exc})')
             p.set_defaults(func=unavailable)
 
 
@@ -399,11 +457,11 @@ def main(argv: list[str] | None = None) -> int:
     try:
         return int(args.func(args) or 0)
     except ConfigError as exc:
-        print(f"risley: {exc}", file=sys.stderr)
+        print(f'risley: {exc}', file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         return 130
 
 
-if __name__ == "__main__":
+if __name__ == '__main__':
     sys.exit(main())

@@ -1,4 +1,5 @@
-"""Calibration of the bench from images of a marker at known positions (ROS-free).
+"""
+Calibration of the bench from images of a marker at known positions (ROS-free).
 
 The paper says the system must be calibrated but gives no procedure; this is one.
 
@@ -55,13 +56,12 @@ correlation matrices, the data-only singular values and the weakest direction).
 
 from __future__ import annotations
 
-import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
+import math
 from pathlib import Path
 
 import numpy as np
-
 from risley_core.config.files import dump_parameter_document
 from risley_core.optics.geometry import Camera, PrismPair, System
 from risley_core.optics.snell import ARRAY
@@ -69,33 +69,79 @@ from risley_core.optics.solve import Solver
 from risley_core.optics.trace import project, trace_components
 
 __all__ = [
-    "PARAMETERS", "UNITS", "DISPLAY", "DEFAULT_PRIORS", "Observation", "Planned", "CalibrationResult",
-    "parameter_vector", "system_from_vector", "offsets_from_vector", "predict", "orientations",
-    "synthesize", "observe_rendered", "fit", "identifiability", "parameter_file", "write_parameter_file",
-    "report",
+    'PARAMETERS',
+    'UNITS',
+    'DISPLAY',
+    'DEFAULT_PRIORS',
+    'Observation',
+    'Planned',
+    'CalibrationResult',
+    'parameter_vector',
+    'system_from_vector',
+    'offsets_from_vector',
+    'predict',
+    'orientations',
+    'synthesize',
+    'observe_rendered',
+    'fit',
+    'identifiability',
+    'parameter_file',
+    'write_parameter_file',
+    'report',
 ]
 
-PARAMETERS = ("encoder_offset1", "encoder_offset2", "focal_length", "principal_point_x",
-              "principal_point_y", "wedge_angle", "refractive_index", "plane_separation",
-              "sensor_to_prism", "target_distance")
-UNITS = ("rad", "rad", "m", "px", "px", "rad", "", "m", "m", "m")
+PARAMETERS = (
+    'encoder_offset1',
+    'encoder_offset2',
+    'focal_length',
+    'principal_point_x',
+    'principal_point_y',
+    'wedge_angle',
+    'refractive_index',
+    'plane_separation',
+    'sensor_to_prism',
+    'target_distance',
+)
+UNITS = ('rad', 'rad', 'm', 'px', 'px', 'rad', '', 'm', 'm', 'm')
 # For printing: (factor, unit) from SI.
-DISPLAY = ((180 / math.pi, "deg"), (180 / math.pi, "deg"), (1e3, "mm"), (1.0, "px"), (1.0, "px"),
-           (180 / math.pi, "deg"), (1.0, ""), (1e3, "mm"), (1e3, "mm"), (1e3, "mm"))
+DISPLAY = (
+    (180 / math.pi, 'deg'),
+    (180 / math.pi, 'deg'),
+    (1e3, 'mm'),
+    (1.0, 'px'),
+    (1.0, 'px'),
+    (180 / math.pi, 'deg'),
+    (1.0, ''),
+    (1e3, 'mm'),
+    (1e3, 'mm'),
+    (1e3, 'mm'),
+)
 
 # Prior sigmas (SI/rad) of the parameters the images cannot separate (see the module
 # docstring): mechanical and catalogue tolerances of a bench of the paper's kind.
 DEFAULT_PRIORS = {
-    "focal_length": 0.16e-3,  # 1 % of 16 mm (lens tolerance)
-    "wedge_angle": math.radians(0.05),  # 3 arcmin wedge tolerance
-    "refractive_index": 0.002,  # glass melt tolerance
-    "plane_separation": 1.0e-3,  # D1, assembly
-    "sensor_to_prism": 2.0e-3,  # dt, camera mount
-    "target_distance": 5.0e-3,  # D2, measured with a rule
+    'focal_length': 0.16e-3,  # 1 % of 16 mm (lens tolerance)
+    'wedge_angle': math.radians(0.05),  # 3 arcmin wedge tolerance
+    'refractive_index': 0.002,  # glass melt tolerance
+    'plane_separation': 1.0e-3,  # D1, assembly
+    'sensor_to_prism': 2.0e-3,  # dt, camera mount
+    'target_distance': 5.0e-3,  # D2, measured with a rule
 }
 # Typical sizes, to scale the Jacobian's columns when no prior is given.
-_SCALES = np.array([math.radians(0.1), math.radians(0.1), 0.16e-3, 10.0, 10.0, math.radians(0.05),
-                    0.002, 1.0e-3, 2.0e-3, 5.0e-3])
+_SCALES = np.array(
+    [
+        math.radians(0.1),
+        math.radians(0.1),
+        0.16e-3,
+        10.0,
+        10.0,
+        math.radians(0.05),
+        0.002,
+        1.0e-3,
+        2.0e-3,
+        5.0e-3,
+    ]
+)
 # Finite-difference steps of the fit's Jacobian (central differences).
 _STEPS = np.array([1e-6, 1e-6, 1e-7, 1e-3, 1e-3, 1e-6, 1e-6, 1e-6, 1e-6, 1e-5])
 
@@ -124,17 +170,32 @@ class Planned:
 def parameter_vector(system: System, offsets: Sequence[float] = (0.0, 0.0)) -> np.ndarray:
     """The (10,) vector of `PARAMETERS` [SI/rad] of `system` with encoder `offsets` [rad]."""
     cam, pr = system.camera, system.prisms
-    return np.array([offsets[0], offsets[1], cam.focal_length, cam.principal_point[0],
-                     cam.principal_point[1], pr.wedge_angle, pr.refractive_index, pr.plane_separation,
-                     cam.sensor_to_prism, system.target_distance], float)
+    return np.array(
+        [
+            offsets[0],
+            offsets[1],
+            cam.focal_length,
+            cam.principal_point[0],
+            cam.principal_point[1],
+            pr.wedge_angle,
+            pr.refractive_index,
+            pr.plane_separation,
+            cam.sensor_to_prism,
+            system.target_distance,
+        ],
+        float,
+    )
 
 
 def system_from_vector(nominal: System, p) -> System:
     """The System of parameter vector `p` (fixed parts: d0, Dp, pixel size, image size)."""
     pr, cam = nominal.prisms, nominal.camera
-    prisms = PrismPair(float(p[6]), float(p[5]), pr.thin_end_thickness, pr.clear_aperture, float(p[7]))
-    camera = Camera(float(p[2]), cam.pixel_size, cam.width, cam.height, (float(p[3]), float(p[4])),
-                    float(p[8]))
+    prisms = PrismPair(
+        float(p[6]), float(p[5]), pr.thin_end_thickness, pr.clear_aperture, float(p[7])
+    )
+    camera = Camera(
+        float(p[2]), cam.pixel_size, cam.width, cam.height, (float(p[3]), float(p[4])), float(p[8])
+    )
     return System(prisms, camera, float(p[9]))
 
 
@@ -143,13 +204,24 @@ def offsets_from_vector(p) -> tuple[float, float]:
     return float(p[0]), float(p[1])
 
 
-def predict(nominal: System, params: np.ndarray, x, y, theta1, theta2, guess=None,
-            iterations: int = 30, tolerance: float = 1e-10):
-    """Vectorised `trace.project`: pixels (u, v) [px] at which target (x, y) on the plane
+def predict(
+    nominal: System,
+    params: np.ndarray,
+    x,
+    y,
+    theta1,
+    theta2,
+    guess=None,
+    iterations: int = 30,
+    tolerance: float = 1e-10,
+):
+    """
+    Vectorised `trace.project`: pixels (u, v) [px] at which target (x, y) on the plane
     at D2 is seen at encoder angles theta1, theta2, for parameter rows `params` (M, 10)
     (or one row for all).  Newton on the pixel, from `guess` (u, v) or the principal
     point.  Returns u, v and a mask of rays that converged, are not vignetted or
-    totally reflected, and land on the sensor."""
+    totally reflected, and land on the sensor.
+    """
     params = np.atleast_2d(np.asarray(params, float))
     x, y, theta1, theta2 = (np.asarray(a, float) for a in (x, y, theta1, theta2))
     m = np.broadcast_shapes(params.shape[:1], x.shape, theta1.shape)[0]
@@ -159,8 +231,15 @@ def predict(nominal: System, params: np.ndarray, x, y, theta1, theta2, guess=Non
     pix = cam.pixel_size
     sa, ca = np.sin(alpha), np.cos(alpha)
     half_tan = 0.5 * pr.clear_aperture * np.tan(alpha)
-    k = (n, sa, ca, pr.thin_end_thickness + half_tan, d1 - pr.thin_end_thickness - half_tan, d1,
-         (0.5 * pr.clear_aperture) ** 2)
+    k = (
+        n,
+        sa,
+        ca,
+        pr.thin_end_thickness + half_tan,
+        d1 - pr.thin_end_thickness - half_tan,
+        d1,
+        (0.5 * pr.clear_aperture) ** 2,
+    )
     t1, t2 = np.broadcast_to(theta1, (m,)) + off1, np.broadcast_to(theta2, (m,)) + off2
     c1, s1, c2, s2 = np.cos(t1), np.sin(t1), np.cos(t2), np.sin(t2)
     z5 = d1 + d2
@@ -170,8 +249,9 @@ def predict(nominal: System, params: np.ndarray, x, y, theta1, theta2, guess=Non
     def hit(u, v):
         xm, ym = (u - cx) * pix, (v - cy) * pix
         norm = np.sqrt(xm * xm + ym * ym + f * f)
-        out = trace_components(k, c1, s1, c2, s2, -ym / norm, xm / norm, f / norm, -ym * scale,
-                               xm * scale, z5, ARRAY)
+        out = trace_components(
+            k, c1, s1, c2, s2, -ym / norm, xm / norm, f / norm, -ym * scale, xm * scale, z5, ARRAY
+        )
         return out[12] - tx, out[13] - ty, out[30] | out[31]
 
     if guess is None:
@@ -181,7 +261,7 @@ def predict(nominal: System, params: np.ndarray, x, y, theta1, theta2, guess=Non
         v = np.broadcast_to(np.asarray(guess[1], float), (m,)).copy()
     h = 0.5
     done = np.zeros(m, bool)
-    with np.errstate(invalid="ignore", divide="ignore"):
+    with np.errstate(invalid='ignore', divide='ignore'):
         for _ in range(iterations):
             fx, fy, _ = hit(u, v)
             ax, ay, _ = hit(u + h, v)
@@ -203,9 +283,11 @@ def predict(nominal: System, params: np.ndarray, x, y, theta1, theta2, guess=Non
 
 # --- the plan --------------------------------------------------------------------------
 def _pixel_pattern(camera: Camera, count: int, margin: float) -> list[list[tuple[float, float]]]:
-    """`count` places spread over the image inside `margin`: the centre, then
+    """
+    `count` places spread over the image inside `margin`: the centre, then
     directions around it, each a list of candidate pixels from far out (0.9 of the
-    usable half size; 0.5 for every other direction) inwards, tried in order."""
+    usable half size; 0.5 for every other direction) inwards, tried in order.
+    """
     cx, cy = 0.5 * (camera.width - 1), 0.5 * (camera.height - 1)
     ax, ay = 0.5 * camera.width - margin, 0.5 * camera.height - margin
     places = [[(cx, cy)]]
@@ -218,8 +300,10 @@ def _pixel_pattern(camera: Camera, count: int, margin: float) -> list[list[tuple
 
 
 def _aim_pixel(system: System, point, start, pixel, iterations: int = 25):
-    """Prism angles near `start` at which `point` is seen at `pixel` (Newton on the
-    angles with a finite-difference Jacobian and step halving); None if not found."""
+    """
+    Prism angles near `start` at which `point` is seen at `pixel` (Newton on the
+    angles with a finite-difference Jacobian and step halving); None if not found.
+    """
     t = np.array(start, float)
     goal = np.array(pixel, float)
     guess = None
@@ -256,12 +340,19 @@ def _aim_pixel(system: System, point, start, pixel, iterations: int = 25):
     return None
 
 
-def orientations(system: System, targets: Sequence[Sequence[float]], n: int = 13,
-                 margin: float = 80.0, solver: Solver | None = None) -> list[Planned]:
-    """Prism orientations to visit (encoder = model angles, offsets taken as 0): for
+def orientations(
+    system: System,
+    targets: Sequence[Sequence[float]],
+    n: int = 13,
+    margin: float = 80.0,
+    solver: Solver | None = None,
+) -> list[Planned]:
+    """
+    Prism orientations to visit (encoder = model angles, offsets taken as 0): for
     each target (x, y) on the plane at D2, from each of the two boresight solution
     sets, up to `n` orientations that put the marker at spread-out pixels at least
-    `margin` px inside the frame (the marker must stay in view and whole)."""
+    `margin` px inside the frame (the marker must stay in view and whole).
+    """
     solver = solver or Solver(system.prisms)
     z = system.target_plane_z
     cam = system.camera
@@ -282,8 +373,10 @@ def orientations(system: System, targets: Sequence[Sequence[float]], n: int = 13
                 if angles is None:
                     continue
                 u, v, ok = predict(system, base, x, y, angles[0], angles[1])
-                inside = (margin <= u[0] <= cam.width - 1 - margin
-                          and margin <= v[0] <= cam.height - 1 - margin)
+                inside = (
+                    margin <= u[0] <= cam.width - 1 - margin
+                    and margin <= v[0] <= cam.height - 1 - margin
+                )
                 if ok[0] and inside:
                     plan.append(Planned(angles[0], angles[1], index, (float(u[0]), float(v[0]))))
                     current = angles
@@ -291,10 +384,18 @@ def orientations(system: System, targets: Sequence[Sequence[float]], n: int = 13
 
 
 # --- observations -----------------------------------------------------------------------
-def synthesize(true: System, offsets: Sequence[float], targets, plan: Sequence[Planned],
-               noise: float = 0.1, rng: np.random.Generator | None = None) -> list[Observation]:
-    """Observations of the plan on a true bench with encoder `offsets` (true angle =
-    encoder + offset): exact projections plus Gaussian pixel noise [px]."""
+def synthesize(
+    true: System,
+    offsets: Sequence[float],
+    targets,
+    plan: Sequence[Planned],
+    noise: float = 0.1,
+    rng: np.random.Generator | None = None,
+) -> list[Observation]:
+    """
+    Observations of the plan on a true bench with encoder `offsets` (true angle =
+    encoder + offset): exact projections plus Gaussian pixel noise [px].
+    """
     rng = rng or np.random.default_rng(0)
     p = parameter_vector(true, offsets)
     th1 = np.array([q.theta1 for q in plan])
@@ -305,18 +406,29 @@ def synthesize(true: System, offsets: Sequence[float], targets, plan: Sequence[P
     for i, q in enumerate(plan):
         if ok[i]:
             du, dv = rng.normal(0.0, noise, 2) if noise > 0 else (0.0, 0.0)
-            out.append(Observation(q.theta1, q.theta2, float(u[i] + du), float(v[i] + dv), q.target))
+            out.append(
+                Observation(q.theta1, q.theta2, float(u[i] + du), float(v[i] + dv), q.target)
+            )
     return out
 
 
-def observe_rendered(true: System, offsets: Sequence[float], targets, plan: Sequence[Planned],
-                     detection_noise: float = 0.1, encoder_counts: int = 2**16,
-                     rng: np.random.Generator | None = None, renderer=None, detector=None
-                     ) -> list[Observation]:
-    """Observations as the simulator makes them: the prisms at rest at the planned
+def observe_rendered(
+    true: System,
+    offsets: Sequence[float],
+    targets,
+    plan: Sequence[Planned],
+    detection_noise: float = 0.1,
+    encoder_counts: int = 2**16,
+    rng: np.random.Generator | None = None,
+    renderer=None,
+    detector=None,
+) -> list[Observation]:
+    """
+    Observations as the simulator makes them: the prisms at rest at the planned
     encoder angles (quantised; true = encoder + offset), a rendered frame
     (`render.Renderer`, marker shifted by `detection_noise` px as the sim node does),
-    the marker found by `detect.MarkerDetector`."""
+    the marker found by `detect.MarkerDetector`.
+    """
     from risley_core.control.motion import quantize
     from risley_core.imaging.detect import MarkerDetector
     from risley_core.imaging.render import Renderer
@@ -328,8 +440,9 @@ def observe_rendered(true: System, offsets: Sequence[float], targets, plan: Sequ
     for q in plan:
         enc = (quantize(q.theta1, encoder_counts), quantize(q.theta2, encoder_counts))
         shift = tuple(rng.normal(0.0, detection_noise, 2)) if detection_noise > 0 else (0.0, 0.0)
-        image = renderer.render(enc[0] + offsets[0], enc[1] + offsets[1], targets[q.target],
-                                marker_shift_px=shift)
+        image = renderer.render(
+            enc[0] + offsets[0], enc[1] + offsets[1], targets[q.target], marker_shift_px=shift
+        )
         found = detector.detect(image, near=q.pixel)
         if found is not None:
             out.append(Observation(enc[0], enc[1], found.u, found.v, q.target))
@@ -339,8 +452,10 @@ def observe_rendered(true: System, offsets: Sequence[float], targets, plan: Sequ
 # --- the fit ----------------------------------------------------------------------------
 @dataclass
 class CalibrationResult:
-    """What `fit` found: the estimate [SI/rad, `PARAMETERS` order] with standard errors
-    and correlations, the residuals [px], and the data-only identifiability."""
+    """
+    What `fit` found: the estimate [SI/rad, `PARAMETERS` order] with standard errors
+    and correlations, the residuals [px], and the data-only identifiability.
+    """
 
     nominal: System
     names: tuple[str, ...]
@@ -381,8 +496,10 @@ def _arrays(observations: Sequence[Observation], targets):
 
 
 def _residuals_and_jacobian(nominal, p, xy, th, uv, free_idx):
-    """Pixel residuals (2N,) and their Jacobian (2N, len(free_idx)), central differences
-    over the free parameters, all in one vectorised projection."""
+    """
+    Pixel residuals (2N,) and their Jacobian (2N, len(free_idx)), central differences
+    over the free parameters, all in one vectorised projection.
+    """
     nobs = len(xy)
     rows = [p]
     for j in free_idx:
@@ -393,8 +510,15 @@ def _residuals_and_jacobian(nominal, p, xy, th, uv, free_idx):
     r = len(rows)
     params = np.repeat(np.array(rows), nobs, axis=0)
     tile = lambda a: np.tile(a, r)  # noqa: E731
-    u, v, ok = predict(nominal, params, tile(xy[:, 0]), tile(xy[:, 1]), tile(th[:, 0]), tile(th[:, 1]),
-                       guess=(tile(uv[:, 0]), tile(uv[:, 1])))
+    u, v, ok = predict(
+        nominal,
+        params,
+        tile(xy[:, 0]),
+        tile(xy[:, 1]),
+        tile(th[:, 0]),
+        tile(th[:, 1]),
+        guess=(tile(uv[:, 0]), tile(uv[:, 1])),
+    )
     u, v = u.reshape(r, nobs), v.reshape(r, nobs)
     ok = ok.reshape(r, nobs)
     res = np.concatenate([u[0] - uv[:, 0], v[0] - uv[:, 1]])
@@ -412,47 +536,69 @@ def _correlation(cov: np.ndarray) -> np.ndarray:
 
 
 def identifiability(jacobian: np.ndarray, scales: np.ndarray, sigma: float = 1.0):
-    """Of a pixel Jacobian (2N, p): singular values of J diag(scales) [px per scale],
+    """
+    Of a pixel Jacobian (2N, p): singular values of J diag(scales) [px per scale],
     the right singular vector of the smallest, and the data-only correlation matrix
-    (from (J^T J)^-1)."""
+    (from (J^T J)^-1).
+    """
     js = jacobian * scales
     _, s, vt = np.linalg.svd(js, full_matrices=False)
     cov = np.linalg.pinv(js.T @ js) * sigma**2
     return s, vt[-1], _correlation(cov)
 
 
-def fit(observations: Sequence[Observation], targets, nominal: System,
-        priors: dict[str, float] | None = None, fixed: Sequence[str] = (),
-        start_offsets: Sequence[float] = (0.0, 0.0), pixel_sigma: float = 0.1) -> CalibrationResult:
-    """Least-squares calibration.  `priors` {name: sigma} (default `DEFAULT_PRIORS`;
-    the prior mean is the nominal value), `fixed` names held at nominal.  The pixel
-    residuals are weighted by `pixel_sigma` during the fit; the covariance uses the
-    residual standard deviation estimated from the fit instead.
+def fit(
+    observations: Sequence[Observation],
+    targets,
+    nominal: System,
+    priors: dict[str, float] | None = None,
+    fixed: Sequence[str] = (),
+    start_offsets: Sequence[float] = (0.0, 0.0),
+    pixel_sigma: float = 0.1,
+) -> CalibrationResult:
+    """
+    Least-squares calibration.
 
-    Args:
-        observations: frames at rest (at least 6).
-        targets: the known positions (x, y) [m] on the plane, indexed by
-            `Observation.target`.
-        nominal: the model the fit starts from and the priors are centred on.
-        priors: prior sigmas [SI/rad] by parameter name; None: `DEFAULT_PRIORS`.
-        fixed: names of `PARAMETERS` held at their nominal values.
-        start_offsets: encoder offsets [rad] to start from (and hold, if fixed).
-        pixel_sigma: pixel noise [px] the residuals are weighted by in the fit.
+    `priors` {name: sigma} (default `DEFAULT_PRIORS`; the prior mean is the nominal value), `fixed`
+    names held at nominal.  The pixel residuals are weighted by `pixel_sigma` during the fit; the
+    covariance uses the residual standard deviation estimated from the fit instead.
 
-    Returns:
+    Parameters
+    ----------
+    observations : Sequence[Observation]
+        frames at rest (at least 6).
+    targets
+        the known positions (x, y) [m] on the plane, indexed by `Observation.target`.
+    nominal : System
+        the model the fit starts from and the priors are centred on.
+    priors : dict[str, float] | None
+        prior sigmas [SI/rad] by parameter name; None: `DEFAULT_PRIORS`.
+    fixed : Sequence[str]
+        names of `PARAMETERS` held at their nominal values.
+    start_offsets : Sequence[float]
+        encoder offsets [rad] to start from (and hold, if fixed).
+    pixel_sigma : float
+        pixel noise [px] the residuals are weighted by in the fit.
+
+    Returns
+    -------
+    CalibrationResult
         The `CalibrationResult`.
 
-    Raises:
-        ValueError: an unknown parameter name, or fewer than 6 observations.
+    Raises
+    ------
+    ValueError
+        an unknown parameter name, or fewer than 6 observations.
+
     """
     from scipy.optimize import least_squares
 
     priors = dict(DEFAULT_PRIORS if priors is None else priors)
     unknown = sorted((set(priors) | set(fixed)) - set(PARAMETERS))
     if unknown:
-        raise ValueError(f"unknown parameter(s) {unknown}; known: {', '.join(PARAMETERS)}")
+        raise ValueError(f'unknown parameter(s) {unknown}; known: {", ".join(PARAMETERS)}')
     if len(observations) < 6:
-        raise ValueError(f"{len(observations)} observations are too few for a calibration")
+        raise ValueError(f'{len(observations)} observations are too few for a calibration')
     start = parameter_vector(nominal, start_offsets)
     free_idx = [j for j, name in enumerate(PARAMETERS) if name not in fixed]
     prior_idx = [k for k, j in enumerate(free_idx) if PARAMETERS[j] in priors]
@@ -474,12 +620,23 @@ def fit(observations: Sequence[Observation], targets, nominal: System,
             pr = (z[prior_idx] * scales[prior_idx]) / prior_sig
             jp = np.zeros((len(prior_idx), len(free_idx)))
             jp[np.arange(len(prior_idx)), prior_idx] = scales[prior_idx] / prior_sig
-            cache[key] = (np.concatenate([res / pixel_sigma, pr]),
-                          np.vstack([jac * scales / pixel_sigma, jp]))
+            cache[key] = (
+                np.concatenate([res / pixel_sigma, pr]),
+                np.vstack([jac * scales / pixel_sigma, jp]),
+            )
         return cache[key]
 
-    sol = least_squares(lambda z: evaluate(z)[0], np.zeros(len(free_idx)), jac=lambda z: evaluate(z)[1],
-                        method="trf", x_scale=1.0, xtol=1e-12, ftol=1e-12, gtol=1e-12, max_nfev=200)
+    sol = least_squares(
+        lambda z: evaluate(z)[0],
+        np.zeros(len(free_idx)),
+        jac=lambda z: evaluate(z)[1],
+        method='trf',
+        x_scale=1.0,
+        xtol=1e-12,
+        ftol=1e-12,
+        gtol=1e-12,
+        max_nfev=200,
+    )
     p = full(sol.x)
     res, jac = _residuals_and_jacobian(nominal, p, xy, th, uv, free_idx)
     nres = res.size
@@ -500,89 +657,125 @@ def fit(observations: Sequence[Observation], targets, nominal: System,
     dcorr = np.eye(10)
     dcorr[np.ix_(free_idx, free_idx)] = dcorr_free
     return CalibrationResult(
-        nominal=nominal, names=PARAMETERS, estimate=p, start=start, standard_error=se, correlation=corr,
-        free=tuple(name not in fixed for name in PARAMETERS), residual_rms=float(np.sqrt(np.mean(res**2))),
-        residual_sigma=s, observations=len(observations),
+        nominal=nominal,
+        names=PARAMETERS,
+        estimate=p,
+        start=start,
+        standard_error=se,
+        correlation=corr,
+        free=tuple(name not in fixed for name in PARAMETERS),
+        residual_rms=float(np.sqrt(np.mean(res**2))),
+        residual_sigma=s,
+        observations=len(observations),
         priors={PARAMETERS[free_idx[k]]: float(sig) for k, sig in zip(prior_idx, prior_sig)},
-        data_singular_values=sv, data_correlation=dcorr, weakest_direction=weakest)
+        data_singular_values=sv,
+        data_correlation=dcorr,
+        weakest_direction=weakest,
+    )
 
 
 # --- output -----------------------------------------------------------------------------
-TRACKER_NODE = "tracker"  # the node that uses the calibration (risley_tracker_node)
-CAMERA_NODE = "camera"  # publishes CameraInfo from camera.* (risley_camera_node)
+TRACKER_NODE = 'tracker'  # the node that uses the calibration (risley_tracker_node)
+CAMERA_NODE = 'camera'  # publishes CameraInfo from camera.* (risley_camera_node)
 
 
 def parameter_file(result: CalibrationResult) -> dict:
-    """The calibrated geometry as a ROS 2 parameter file document: for the tracker node
+    """
+    The calibrated geometry as a ROS 2 parameter file document: for the tracker node
     (`/tracker` / `ros__parameters`) the keys of config/risley.yaml plus
     motor.encoder_offset_deg, for the camera node the camera.* keys (its CameraInfo).
     Not for every node (`/**`): a simulator given the same file would build its true
-    bench from the calibrated one."""
+    bench from the calibrated one.
+    """
     s, (o1, o2) = result.system, result.encoder_offsets
     pr, cam = s.prisms, s.camera
-    camera = {"focal_length": float(cam.focal_length), "pixel_size": float(cam.pixel_size),
-              "width": int(cam.width), "height": int(cam.height),
-              "principal_point": [float(c) for c in cam.principal_point],
-              "sensor_to_prism": float(cam.sensor_to_prism)}
-    tree = {
-        "prism": {"refractive_index": float(pr.refractive_index),
-                  "wedge_angle_deg": math.degrees(pr.wedge_angle),
-                  "thin_end_thickness": float(pr.thin_end_thickness),
-                  "clear_aperture": float(pr.clear_aperture),
-                  "plane_separation": float(pr.plane_separation)},
-        "camera": camera,
-        "target": {"distance": float(s.target_distance)},
-        "motor": {"encoder_offset_deg": [math.degrees(o1), math.degrees(o2)]},
+    camera = {
+        'focal_length': float(cam.focal_length),
+        'pixel_size': float(cam.pixel_size),
+        'width': int(cam.width),
+        'height': int(cam.height),
+        'principal_point': [float(c) for c in cam.principal_point],
+        'sensor_to_prism': float(cam.sensor_to_prism),
     }
-    return {f"/{TRACKER_NODE}": {"ros__parameters": tree},
-            f"/{CAMERA_NODE}": {"ros__parameters": {"camera": camera}}}
+    tree = {
+        'prism': {
+            'refractive_index': float(pr.refractive_index),
+            'wedge_angle_deg': math.degrees(pr.wedge_angle),
+            'thin_end_thickness': float(pr.thin_end_thickness),
+            'clear_aperture': float(pr.clear_aperture),
+            'plane_separation': float(pr.plane_separation),
+        },
+        'camera': camera,
+        'target': {'distance': float(s.target_distance)},
+        'motor': {'encoder_offset_deg': [math.degrees(o1), math.degrees(o2)]},
+    }
+    return {
+        f'/{TRACKER_NODE}': {'ros__parameters': tree},
+        f'/{CAMERA_NODE}': {'ros__parameters': {'camera': camera}},
+    }
 
 
 def write_parameter_file(result: CalibrationResult, path: str | Path) -> Path:
-    """Write `parameter_file(result)` to `path` (folders created), headed by comments
-    with the estimates and standard errors; return the path."""
+    """
+    Write `parameter_file(result)` to `path` (folders created), headed by comments
+    with the estimates and standard errors; return the path.
+    """
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    lines = [f"# risley calibration: {result.observations} observations, reprojection RMS "
-             f"{result.residual_rms:.3f} px.  Load after config/risley.yaml:",
-             "#   --params-file config/risley.yaml --params-file THIS_FILE",
-             "# estimate +- standard error:"]
+    lines = [
+        f'# risley calibration: {result.observations} observations, reprojection RMS '
+        f'{result.residual_rms:.3f} px.  Load after config/risley.yaml:',
+        '#   --params-file config/risley.yaml --params-file THIS_FILE',
+        '# estimate +- standard error:',
+    ]
     for j, name in enumerate(result.names):
         factor, unit = DISPLAY[j]
         se = result.standard_error[j] * factor
-        lines.append(f"#   {name:<18} {result.estimate[j] * factor:.8g} +- {se:.3g} {unit}")
-    text = "\n".join(lines) + "\n" + dump_parameter_document(parameter_file(result))
+        lines.append(f'#   {name:<18} {result.estimate[j] * factor:.8g} +- {se:.3g} {unit}')
+    text = '\n'.join(lines) + '\n' + dump_parameter_document(parameter_file(result))
     path.write_text(text)
     return path
 
 
 def report(result: CalibrationResult, truth: np.ndarray | None = None) -> str:
-    """Estimates with standard errors (and z-scores against `truth`), correlations and
-    the data-only singular values, as text."""
-    out = [f"{result.observations} observations, reprojection RMS {result.residual_rms:.3f} px, "
-           f"residual sigma {result.residual_sigma:.3f} px"]
+    """
+    Estimates with standard errors (and z-scores against `truth`), correlations and
+    the data-only singular values, as text.
+    """
+    out = [
+        f'{result.observations} observations, reprojection RMS {result.residual_rms:.3f} px, '
+        f'residual sigma {result.residual_sigma:.3f} px'
+    ]
     z = None if truth is None else result.z_scores(truth)
-    head = f"{'parameter':<18} {'nominal':>12} {'estimate':>12} {'SE':>9} {'unit':<4} {'prior':>8}"
-    out.append(head + ("" if truth is None else f" {'true':>12} {'z':>6}"))
+    head = f'{"parameter":<18} {"nominal":>12} {"estimate":>12} {"SE":>9} {"unit":<4} {"prior":>8}'
+    out.append(head + ('' if truth is None else f' {"true":>12} {"z":>6}'))
     for j, name in enumerate(result.names):
         factor, unit = DISPLAY[j]
         prior = result.priors.get(name)
-        line = (f"{name:<18} {result.start[j] * factor:>12.6f} {result.estimate[j] * factor:>12.6f} "
-                f"{result.standard_error[j] * factor:>9.2g} {unit:<4} "
-                f"{'-' if prior is None else f'{prior * factor:.2g}':>8}")
+        line = (
+            f'{name:<18} {result.start[j] * factor:>12.6f} {result.estimate[j] * factor:>12.6f} '
+            f'{result.standard_error[j] * factor:>9.2g} {unit:<4} '
+            f'{"-" if prior is None else f"{prior * factor:.2g}":>8}'
+        )
         if truth is not None and z is not None:
-            line += f" {truth[j] * factor:>12.6f} {z[j]:>6.2f}"
+            line += f' {truth[j] * factor:>12.6f} {z[j]:>6.2f}'
         out.append(line)
-    short = ("off1", "off2", "f", "cx", "cy", "alpha", "n", "D1", "dt", "D2")
-    out.append("posterior correlation:")
-    out.append("       " + " ".join(f"{s:>6}" for s in short))
+    short = ('off1', 'off2', 'f', 'cx', 'cy', 'alpha', 'n', 'D1', 'dt', 'D2')
+    out.append('posterior correlation:')
+    out.append('       ' + ' '.join(f'{s:>6}' for s in short))
     for i, s in enumerate(short):
-        out.append(f"{s:>6} " + " ".join(f"{c:>6.2f}" for c in result.correlation[i]))
-    out.append("data-only (no priors) correlation:")
+        out.append(f'{s:>6} ' + ' '.join(f'{c:>6.2f}' for c in result.correlation[i]))
+    out.append('data-only (no priors) correlation:')
     for i, s in enumerate(short):
-        out.append(f"{s:>6} " + " ".join(f"{c:>6.2f}" for c in result.data_correlation[i]))
-    out.append("data-only singular values [px per prior sigma / typical size]: "
-               + " ".join(f"{v:.2g}" for v in result.data_singular_values))
-    out.append("weakest direction: " + ", ".join(
-        f"{short[j]} {c:+.2f}" for j, c in enumerate(result.weakest_direction) if abs(c) > 0.05))
-    return "\n".join(out)
+        out.append(f'{s:>6} ' + ' '.join(f'{c:>6.2f}' for c in result.data_correlation[i]))
+    out.append(
+        'data-only singular values [px per prior sigma / typical size]: '
+        + ' '.join(f'{v:.2g}' for v in result.data_singular_values)
+    )
+    out.append(
+        'weakest direction: '
+        + ', '.join(
+            f'{short[j]} {c:+.2f}' for j, c in enumerate(result.weakest_direction) if abs(c) > 0.05
+        )
+    )
+    return '\n'.join(out)

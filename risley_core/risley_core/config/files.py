@@ -1,4 +1,5 @@
-"""Read the system geometry from a ROS 2 parameter file (config/risley.yaml).
+"""
+Read the system geometry from a ROS 2 parameter file (config/risley.yaml).
 
 The file is an ordinary ROS 2 parameter file (`/**:` or a node name, then
 `ros__parameters:`); nested mappings become dotted parameter names, as ROS does.
@@ -12,22 +13,38 @@ import os
 from pathlib import Path
 from typing import Any
 
-import yaml
-
 from risley_core.config.rcl_yaml import load_rcl_yaml
 from risley_core.optics.geometry import Camera, GeometryError, PrismPair, System
 from risley_core.optics.solve import Solver
+import yaml
 
-__all__ = ["ConfigError", "default_config_path", "load_parameters", "system_from_parameters",
-           "load_system", "load_config", "GEOMETRY_KEYS", "parameter_document", "dump_parameter_document",
-           "write_parameters"]
+__all__ = [
+    'ConfigError',
+    'default_config_path',
+    'load_parameters',
+    'system_from_parameters',
+    'load_system',
+    'load_config',
+    'GEOMETRY_KEYS',
+    'parameter_document',
+    'dump_parameter_document',
+    'write_parameters',
+]
 
 # The fixed keys scripts and tools depend on (lengths in metres).
 GEOMETRY_KEYS = (
-    "prism.refractive_index", "prism.wedge_angle_deg", "prism.thin_end_thickness",
-    "prism.clear_aperture", "prism.plane_separation",
-    "camera.focal_length", "camera.pixel_size", "camera.width", "camera.height",
-    "camera.principal_point", "camera.sensor_to_prism", "target.distance",
+    'prism.refractive_index',
+    'prism.wedge_angle_deg',
+    'prism.thin_end_thickness',
+    'prism.clear_aperture',
+    'prism.plane_separation',
+    'camera.focal_length',
+    'camera.pixel_size',
+    'camera.width',
+    'camera.height',
+    'camera.principal_point',
+    'camera.sensor_to_prism',
+    'target.distance',
 )
 
 
@@ -36,20 +53,23 @@ class ConfigError(ValueError):
 
 
 def default_config_path() -> Path:
-    """The parameter file of the paper's system: config/risley.yaml of the source tree
+    """
+    The parameter file of the paper's system: config/risley.yaml of the source tree
     ($RISLEY_ROOT, else the working directory), else the copy the risley_bringup
     package installs, share/risley_bringup/config/risley.yaml under a prefix of
     $AMENT_PREFIX_PATH (set by sourcing a ROS workspace; read here as ament_index does,
     without importing ROS) or beside this module.  The one way everything here finds
     the default file.
     """
-    root = os.environ.get("RISLEY_ROOT")
-    candidates = [Path(root) / "config" / "risley.yaml"] if root else []
-    candidates.append(Path.cwd() / "config" / "risley.yaml")
-    prefixes = [Path(p) for p in os.environ.get("AMENT_PREFIX_PATH", "").split(os.pathsep) if p]
+    root = os.environ.get('RISLEY_ROOT')
+    candidates = [Path(root) / 'config' / 'risley.yaml'] if root else []
+    candidates.append(Path.cwd() / 'config' / 'risley.yaml')
+    prefixes = [Path(p) for p in os.environ.get('AMENT_PREFIX_PATH', '').split(os.pathsep) if p]
     # <prefix>/lib/python3.X/site-packages/risley_core/config/files.py in a plain install.
     prefixes += list(Path(__file__).parents)
-    candidates += [prefix / "share" / "risley_bringup" / "config" / "risley.yaml" for prefix in prefixes]
+    candidates += [
+        prefix / 'share' / 'risley_bringup' / 'config' / 'risley.yaml' for prefix in prefixes
+    ]
     for path in candidates:
         if path.is_file():
             return path
@@ -59,41 +79,45 @@ def default_config_path() -> Path:
 def _flatten(prefix: str, value: Any, out: dict[str, Any]) -> None:
     if isinstance(value, dict):
         for key, item in value.items():
-            _flatten(f"{prefix}.{key}" if prefix else str(key), item, out)
+            _flatten(f'{prefix}.{key}' if prefix else str(key), item, out)
     else:
         out[prefix] = value
 
 
 def load_parameters(path: str | os.PathLike, node_name: str | None = None) -> dict[str, Any]:
-    """Flat {dotted name: value} of the file's `/**` section, overlaid by the section
+    """
+    Flat {dotted name: value} of the file's `/**` section, overlaid by the section
     of `node_name` when given, as ROS applies them.
 
-    Raises:
-        ConfigError: the file cannot be read or is not UTF-8 or YAML, neither section
-            is there, or one is without `ros__parameters`.
+    Raises
+    ------
+    ConfigError
+        the file cannot be read or is not UTF-8 or YAML, neither section is there, or one is
+        without `ros__parameters`.
+
     """
     path = Path(path)
     try:
         document = load_rcl_yaml(path.read_text())  # values typed as the nodes get them
     except OSError as exc:
-        raise ConfigError(f"cannot read parameter file {path}: {exc.strerror}") from exc
+        raise ConfigError(f'cannot read parameter file {path}: {exc.strerror}') from exc
     except UnicodeDecodeError as exc:
-        raise ConfigError(f"parameter file {path} is not UTF-8 text: {exc}") from exc
+        raise ConfigError(f'parameter file {path} is not UTF-8 text: {exc}') from exc
     except yaml.YAMLError as exc:
-        raise ConfigError(f"parameter file {path} is not valid YAML: {exc}") from exc
+        raise ConfigError(f'parameter file {path} is not valid YAML: {exc}') from exc
     if not isinstance(document, dict):
         raise ConfigError(f"parameter file {path} must map node names to 'ros__parameters'")
     params: dict[str, Any] = {}
-    sections = ["/**"] + ([node_name, "/" + node_name] if node_name else [])
+    sections = ['/**'] + ([node_name, '/' + node_name] if node_name else [])
     found = False
     for section in sections:
         body = document.get(section)
         if body is None:
             continue
-        if not isinstance(body, dict) or "ros__parameters" not in body:
+        if not isinstance(body, dict) or 'ros__parameters' not in body:
             raise ConfigError(f"{path}: section '{section}' has no 'ros__parameters'")
         found = True
-        _flatten("", body["ros__parameters"], params)
+        _flatten('', body['ros__parameters'], params)
     if not found:
         raise ConfigError(f"{path}: no '/**' section with 'ros__parameters'")
     return params
@@ -116,32 +140,38 @@ def _integer(params: dict[str, Any], key: str) -> int:
 
 
 def system_from_parameters(params: dict[str, Any]) -> System:
-    """Build and validate the `System` from flat parameters (see GEOMETRY_KEYS).
-
-    Raises:
-        ConfigError: a key missing, of the wrong type, or a geometry that is not allowed
-            (the `GeometryError` message).
     """
-    pp = params.get("camera.principal_point")
+    Build and validate the `System` from flat parameters (see GEOMETRY_KEYS).
+
+    Raises
+    ------
+    ConfigError
+        a key missing, of the wrong type, or a geometry that is not allowed (the
+        `GeometryError` message).
+
+    """
+    pp = params.get('camera.principal_point')
     if not (isinstance(pp, (list, tuple)) and len(pp) == 2):
-        raise ConfigError(f"parameter 'camera.principal_point' = {pp!r} must be two numbers [c_x, c_y] in px")
+        raise ConfigError(
+            f"parameter 'camera.principal_point' = {pp!r} must be two numbers [c_x, c_y] in px"
+        )
     try:
         prisms = PrismPair(
-            refractive_index=_number(params, "prism.refractive_index"),
-            wedge_angle=math.radians(_number(params, "prism.wedge_angle_deg")),
-            thin_end_thickness=_number(params, "prism.thin_end_thickness"),
-            clear_aperture=_number(params, "prism.clear_aperture"),
-            plane_separation=_number(params, "prism.plane_separation"),
+            refractive_index=_number(params, 'prism.refractive_index'),
+            wedge_angle=math.radians(_number(params, 'prism.wedge_angle_deg')),
+            thin_end_thickness=_number(params, 'prism.thin_end_thickness'),
+            clear_aperture=_number(params, 'prism.clear_aperture'),
+            plane_separation=_number(params, 'prism.plane_separation'),
         )
         camera = Camera(
-            focal_length=_number(params, "camera.focal_length"),
-            pixel_size=_number(params, "camera.pixel_size"),
-            width=_integer(params, "camera.width"),
-            height=_integer(params, "camera.height"),
+            focal_length=_number(params, 'camera.focal_length'),
+            pixel_size=_number(params, 'camera.pixel_size'),
+            width=_integer(params, 'camera.width'),
+            height=_integer(params, 'camera.height'),
             principal_point=(float(pp[0]), float(pp[1])),
-            sensor_to_prism=_number(params, "camera.sensor_to_prism"),
+            sensor_to_prism=_number(params, 'camera.sensor_to_prism'),
         )
-        return System(prisms, camera, _number(params, "target.distance"))
+        return System(prisms, camera, _number(params, 'target.distance'))
     except GeometryError as exc:
         raise ConfigError(str(exc)) from exc
     except (TypeError, ValueError) as exc:
@@ -156,27 +186,33 @@ def load_system(path: str | os.PathLike | None = None) -> System:
 
 
 def load_config(path: str | os.PathLike | None) -> tuple[System, Solver]:
-    """The `System` and a `Solver` with the file's `solver.*` settings (default file:
-    config/risley.yaml)."""
+    """
+    The `System` and a `Solver` with the file's `solver.*` settings (default file:
+    config/risley.yaml).
+    """
     params = load_parameters(path or default_config_path())
     system = system_from_parameters(params)
-    solver = Solver(system.prisms,
-                    tolerance=float(params.get("solver.tolerance", 1e-7)),
-                    max_iterations=int(params.get("solver.max_iterations", 50)))
+    solver = Solver(
+        system.prisms,
+        tolerance=float(params.get('solver.tolerance', 1e-7)),
+        max_iterations=int(params.get('solver.max_iterations', 50)),
+    )
     return system, solver
 
 
 def parameter_document(params: dict[str, Any]) -> dict:
-    """A ROS 2 parameter file document (`/**` / `ros__parameters`) from flat dotted
-    names, nested as ROS writes them: the inverse of `load_parameters`."""
+    """
+    A ROS 2 parameter file document (`/**` / `ros__parameters`) from flat dotted
+    names, nested as ROS writes them: the inverse of `load_parameters`.
+    """
     tree: dict = {}
     for key, value in params.items():
         node = tree
-        *parents, leaf = key.split(".")
+        *parents, leaf = key.split('.')
         for part in parents:
             node = node.setdefault(part, {})
         node[leaf] = value
-    return {"/**": {"ros__parameters": tree}}
+    return {'/**': {'ros__parameters': tree}}
 
 
 class _NoAliasDumper(yaml.SafeDumper):
@@ -185,9 +221,12 @@ class _NoAliasDumper(yaml.SafeDumper):
 
 
 def dump_parameter_document(document: dict) -> str:
-    """YAML text of a parameter file document.  Never with anchors and aliases (PyYAML
-    writes them for a list used twice): rcl's parser refuses them ("Will not support
-    aliasing") and the node does not start."""
+    """
+    YAML text of a parameter file document.
+
+    Never with anchors and aliases (PyYAML writes them for a list used twice): rcl's parser refuses
+    them ("Will not support aliasing") and the node does not start.
+    """
     return yaml.dump(document, Dumper=_NoAliasDumper, sort_keys=False)
 
 

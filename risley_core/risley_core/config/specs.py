@@ -1,4 +1,5 @@
-"""Parameter specifications shared by the nodes, free of ROS.
+"""
+Parameter specifications shared by the nodes, free of ROS.
 
 Each node declares its parameters from a list of `ParamSpec` (name, default,
 description, unit, allowed range); `risley_ros.params` turns them into ROS parameter
@@ -8,12 +9,20 @@ The same specs validate values outside ROS (`check`).
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
+import math
 from typing import Any
 
-__all__ = ["ParameterError", "ParamSpec", "GEOMETRY_SPECS", "COMMAND_TIMEOUT_SPEC", "MAX_VELOCITY_SPEC",
-           "MAX_ACCELERATION_SPEC", "check_all", "INF"]
+__all__ = [
+    'ParameterError',
+    'ParamSpec',
+    'GEOMETRY_SPECS',
+    'COMMAND_TIMEOUT_SPEC',
+    'MAX_VELOCITY_SPEC',
+    'MAX_ACCELERATION_SPEC',
+    'check_all',
+    'INF',
+]
 
 INF = math.inf
 
@@ -24,16 +33,18 @@ class ParameterError(ValueError):
 
 @dataclass(frozen=True)
 class ParamSpec:
-    """One parameter: `low`/`high` bound numbers (inclusive), `choices` strings.
+    """
+    One parameter: `low`/`high` bound numbers (inclusive), `choices` strings.
 
     The type is the default's: bool, int, float (an int is taken as that float), str
     (with `coerce_str` a number is taken as its text, e.g. a device number), or a list
-    of numbers or strings, of the default's length unless `fixed_length` is false."""
+    of numbers or strings, of the default's length unless `fixed_length` is false.
+    """
 
     name: str
     default: Any
     description: str
-    unit: str = ""
+    unit: str = ''
     low: float | None = None
     high: float | None = None
     choices: tuple[str, ...] | None = None
@@ -53,35 +64,47 @@ class ParamSpec:
 
     @property
     def allowed(self) -> str:
-        """What is allowed, as the error messages and descriptors say it, e.g. "a number
-        in [0.1, 500] Hz"."""
+        """
+        What is allowed, as the error messages and descriptors say it, e.g.
+
+        "a number in [0.1, 500] Hz".
+        """
         if self.choices is not None:
-            return "one of " + ", ".join(repr(c) for c in self.choices)
+            return 'one of ' + ', '.join(repr(c) for c in self.choices)
         scalar = self._element
         if isinstance(scalar, bool):
-            one, many = "true or false", "booleans"
+            one, many = 'true or false', 'booleans'
         elif isinstance(scalar, str):
-            one, many = "a string", "strings"
+            one, many = 'a string', 'strings'
         else:
             integer = isinstance(scalar, int)
 
             def bound(x: float | None, inf: str) -> str:
-                return inf if x is None else f"{int(x)}" if integer and math.isfinite(x) else f"{x:g}"
+                return (
+                    inf if x is None else f'{int(x)}' if integer and math.isfinite(x) else f'{x:g}'
+                )
 
-            bounds = f" in [{bound(self.low, '-inf')}, {bound(self.high, 'inf')}]" + (
-                f" {self.unit}" if self.unit else "")
-            one = ("an integer" if integer else "a number") + bounds
-            many = ("integers" if integer else "numbers") + bounds
+            bounds = f' in [{bound(self.low, "-inf")}, {bound(self.high, "inf")}]' + (
+                f' {self.unit}' if self.unit else ''
+            )
+            one = ('an integer' if integer else 'a number') + bounds
+            many = ('integers' if integer else 'numbers') + bounds
         if not self.is_list:
             return one
-        return f"a list of {len(self.default)} {many}" if self.fixed_length else f"a list of {many}"
+        return (
+            f'a list of {len(self.default)} {many}' if self.fixed_length else f'a list of {many}'
+        )
 
     def check(self, value: Any) -> Any:
-        """`value` converted to the parameter's type if allowed, else ParameterError
-        naming the parameter, the value and what is allowed."""
-        def fail(why: str = "") -> ParameterError:
-            return ParameterError(f"parameter '{self.name}' = {value!r} is not allowed: must be "
-                                  f"{self.allowed}{why}")
+        """
+        `value` converted to the parameter's type if allowed, else ParameterError
+        naming the parameter, the value and what is allowed.
+        """
+
+        def fail(why: str = '') -> ParameterError:
+            return ParameterError(
+                f"parameter '{self.name}' = {value!r} is not allowed: must be {self.allowed}{why}"
+            )
 
         if self.choices is not None:
             if not isinstance(value, str) or value not in self.choices:
@@ -89,11 +112,11 @@ class ParamSpec:
             return value
         if not self.is_list:
             return self._check_one(value, fail)
-        if isinstance(value, (str, bytes)) or not hasattr(value, "__iter__"):
+        if isinstance(value, (str, bytes)) or not hasattr(value, '__iter__'):
             raise fail()
         items = list(value)
         if self.fixed_length and len(items) != len(self.default):
-            raise fail(f" (got {len(items)} values)")
+            raise fail(f' (got {len(items)} values)')
         return [self._check_one(item, fail) for item in items]
 
     def _check_one(self, item: Any, fail) -> Any:
@@ -114,8 +137,11 @@ class ParamSpec:
             raise fail()
         if isinstance(kind, float):
             item = float(item)
-        if math.isnan(item) or (self.low is not None and item < self.low) or \
-                (self.high is not None and item > self.high):
+        if (
+            math.isnan(item)
+            or (self.low is not None and item < self.low)
+            or (self.high is not None and item > self.high)
+        ):
             raise fail()
         return item
 
@@ -123,40 +149,69 @@ class ParamSpec:
 # The geometry keys of config/risley.yaml.  The ranges are the single-value limits;
 # cross-parameter limits (prisms overlapping, TIR) are checked by risley_core.optics.geometry.
 GEOMETRY_SPECS = (
-    ParamSpec("prism.refractive_index", 1.517, "refractive index n of both prisms", "", 1.0, 4.0),
-    ParamSpec("prism.wedge_angle_deg", 10.0, "wedge angle alpha of both prisms", "deg", 0.0, 45.0),
-    ParamSpec("prism.thin_end_thickness", 0.005, "thin-end thickness d0", "m", 0.0, 1.0),
-    ParamSpec("prism.clear_aperture", 0.08, "clear aperture Dp (diameter)", "m", 0.0, 2.0),
-    ParamSpec("prism.plane_separation", 0.067, "distance D1 between surfaces 1 and 4", "m", 0.0, 10.0),
-    ParamSpec("camera.focal_length", 0.016, "focal length f", "m", 0.0, 10.0),
-    ParamSpec("camera.pixel_size", 6.45e-6, "pixel pitch", "m", 0.0, 1e-3),
-    ParamSpec("camera.width", 1360, "image width", "px", 1, 100000),
-    ParamSpec("camera.height", 1024, "image height", "px", 1, 100000),
-    ParamSpec("camera.principal_point", [679.5, 511.5], "principal point (c_x, c_y)", "px",
-              -1.0, 100000.0),
-    ParamSpec("camera.sensor_to_prism", 0.06, "distance dt from image sensor to surface 1", "m", 0.0, 10.0),
-    ParamSpec("target.distance", 1.0, "distance D2 from surface 4 to the target plane", "m", 0.0, 1e6),
+    ParamSpec('prism.refractive_index', 1.517, 'refractive index n of both prisms', '', 1.0, 4.0),
+    ParamSpec('prism.wedge_angle_deg', 10.0, 'wedge angle alpha of both prisms', 'deg', 0.0, 45.0),
+    ParamSpec('prism.thin_end_thickness', 0.005, 'thin-end thickness d0', 'm', 0.0, 1.0),
+    ParamSpec('prism.clear_aperture', 0.08, 'clear aperture Dp (diameter)', 'm', 0.0, 2.0),
+    ParamSpec(
+        'prism.plane_separation', 0.067, 'distance D1 between surfaces 1 and 4', 'm', 0.0, 10.0
+    ),
+    ParamSpec('camera.focal_length', 0.016, 'focal length f', 'm', 0.0, 10.0),
+    ParamSpec('camera.pixel_size', 6.45e-6, 'pixel pitch', 'm', 0.0, 1e-3),
+    ParamSpec('camera.width', 1360, 'image width', 'px', 1, 100000),
+    ParamSpec('camera.height', 1024, 'image height', 'px', 1, 100000),
+    ParamSpec(
+        'camera.principal_point',
+        [679.5, 511.5],
+        'principal point (c_x, c_y)',
+        'px',
+        -1.0,
+        100000.0,
+    ),
+    ParamSpec(
+        'camera.sensor_to_prism',
+        0.06,
+        'distance dt from image sensor to surface 1',
+        'm',
+        0.0,
+        10.0,
+    ),
+    ParamSpec(
+        'target.distance', 1.0, 'distance D2 from surface 4 to the target plane', 'm', 0.0, 1e6
+    ),
 )
 
 
 # The rotation stages, as the sim simulates them, the motor node drives them and the
 # tracker plans for them: one spec each, declared by every node that needs it.
-MAX_VELOCITY_SPEC = ParamSpec("motor.max_velocity_deg", 150.0, "velocity limit of each stage", "deg/s",
-                              0.001, 36000.0)
-MAX_ACCELERATION_SPEC = ParamSpec("motor.max_acceleration_deg", 3000.0, "acceleration limit of each stage",
-                                  "deg/s^2", 0.001, 1e7)
+MAX_VELOCITY_SPEC = ParamSpec(
+    'motor.max_velocity_deg', 150.0, 'velocity limit of each stage', 'deg/s', 0.001, 36000.0
+)
+MAX_ACCELERATION_SPEC = ParamSpec(
+    'motor.max_acceleration_deg', 3000.0, 'acceleration limit of each stage', 'deg/s^2', 0.001, 1e7
+)
 
 # The receiving end of /prisms/command (sim and motor node; risley_core.control.motion.CommandInput).
 COMMAND_TIMEOUT_SPEC = ParamSpec(
-    "motor.command_timeout", 0.25, "with no fresh /prisms/command for this long the stages decelerate "
-    "to rest; a command stamped longer ago is rejected (the tracker sends one per frame)", "s", 0.01, 60.0)
+    'motor.command_timeout',
+    0.25,
+    'with no fresh /prisms/command for this long the stages decelerate '
+    'to rest; a command stamped longer ago is rejected (the tracker sends one per frame)',
+    's',
+    0.01,
+    60.0,
+)
 
 
 def check_all(specs, values: dict[str, Any]) -> dict[str, Any]:
-    """Check every spec's value (default where missing); return name -> value.
+    """
+    Check every spec's value (default where missing); return name -> value.
 
-    Raises:
-        ParameterError: the first value that is not allowed.
+    Raises
+    ------
+    ParameterError
+        the first value that is not allowed.
+
     """
     out = {}
     for spec in specs:

@@ -1,4 +1,5 @@
-"""The tracking law and the stages: the tracker (`tracking`), the command semantics and
+"""
+The tracking law and the stages: the tracker (`tracking`), the command semantics and
 servo law of the rotation stages (`motion`), target paths (`targets`), and the
 range estimate by triangulation over prism orientations (`ranging`).
 

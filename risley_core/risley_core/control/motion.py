@@ -1,4 +1,5 @@
-"""Prism rotation stages: limits, the servo law, and command semantics.
+"""
+Prism rotation stages: limits, the servo law, and command semantics.
 
 Shared by the simulator's motors, the serial device emulator and the motor node, so
 all three move the prisms the same way.
@@ -20,12 +21,25 @@ command timeout), whatever the last command was.
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
+import math
 
-__all__ = ["AxisLimits", "Axis", "Reference", "advance", "clamp", "unwrap_near", "quantize", "CommandInput",
-           "CommandRejectedError", "check_stage_state", "MAX_COMMAND_ANGLE", "MAX_STAGE_VELOCITY",
-           "MAX_EXTRAPOLATION", "MAX_FUTURE_STAMP"]
+__all__ = [
+    'AxisLimits',
+    'Axis',
+    'Reference',
+    'advance',
+    'clamp',
+    'unwrap_near',
+    'quantize',
+    'CommandInput',
+    'CommandRejectedError',
+    'check_stage_state',
+    'MAX_COMMAND_ANGLE',
+    'MAX_STAGE_VELOCITY',
+    'MAX_EXTRAPOLATION',
+    'MAX_FUTURE_STAMP',
+]
 
 TWO_PI = 2.0 * math.pi
 # Three camera frames at 30 Hz: bridges a late command, but a stalled tracker does not
@@ -44,28 +58,36 @@ def clamp(x: float, lo: float, hi: float) -> float:
 
 
 def unwrap_near(angle: float, reference: float) -> float:
-    """`angle` plus a multiple of 2 pi, nearest `reference`; the tie at exactly pi
-    goes to the negative side (same rule as risley_core.optics.solve.wrap_to_pi)."""
+    """
+    `angle` plus a multiple of 2 pi, nearest `reference`; the tie at exactly pi
+    goes to the negative side (same rule as risley_core.optics.solve.wrap_to_pi).
+    """
     d = angle - reference
     return reference + d - TWO_PI * math.floor((d + math.pi) / TWO_PI)
 
 
 @dataclass(frozen=True)
 class AxisLimits:
-    """Velocity [rad/s] and acceleration [rad/s^2] limits of one rotation stage.
+    """
+    Velocity [rad/s] and acceleration [rad/s^2] limits of one rotation stage.
 
-    Raises:
-        ValueError: a limit not > 0 and finite.
+    Raises
+    ------
+    ValueError
+        a limit not > 0 and finite.
+
     """
 
     max_velocity: float
     max_acceleration: float
 
     def __post_init__(self) -> None:
-        for name, value in (("max_velocity", self.max_velocity),
-                            ("max_acceleration", self.max_acceleration)):
+        for name, value in (
+            ('max_velocity', self.max_velocity),
+            ('max_acceleration', self.max_acceleration),
+        ):
             if not (value > 0.0 and math.isfinite(value)):
-                raise ValueError(f"{name} = {value!r} must be > 0 and finite")
+                raise ValueError(f'{name} = {value!r} must be > 0 and finite')
 
 
 @dataclass
@@ -88,12 +110,18 @@ class Reference:
 
 
 class Axis:
-    """One rotation stage: position and velocity driven towards a reference.
+    """
+    One rotation stage: position and velocity driven towards a reference.
 
-    Args:
-        limits: velocity and acceleration limits.
-        position: starting angle [rad] (at rest).
-        gain: position-loop gain [1/s] near the setpoint.
+    Parameters
+    ----------
+    limits : AxisLimits
+        velocity and acceleration limits.
+    position : float
+        starting angle [rad] (at rest).
+    gain : float
+        position-loop gain [1/s] near the setpoint.
+
     """
 
     def __init__(self, limits: AxisLimits, position: float = 0.0, gain: float = 40.0):
@@ -128,7 +156,8 @@ class Axis:
 
 
 def advance(axes, t_start: float, dt: float, max_substep: float, targets) -> None:
-    """Integrate the servo law of `axes` from t_start over dt [s], in equal substeps of
+    """
+    Integrate the servo law of `axes` from t_start over dt [s], in equal substeps of
     at most max_substep s whatever the caller's cycle.
 
     The one servo integration of the simulator, the device emulator and the motor
@@ -151,21 +180,25 @@ def advance(axes, t_start: float, dt: float, max_substep: float, targets) -> Non
 
 
 def quantize(angle: float, counts_per_turn: int) -> float:
-    """Encoder reading of `angle` for an encoder of `counts_per_turn` counts."""
+    """Encode reading of `angle` for an encoder of `counts_per_turn` counts."""
     step = TWO_PI / counts_per_turn
     return math.floor(angle / step + 0.5) * step
 
 
 def check_stage_state(positions, velocities) -> None:
-    """Raise ValueError unless the measured state of both stages is plausible: finite,
-    angles within MAX_COMMAND_ANGLE, speeds within MAX_STAGE_VELOCITY."""
-    for name, values, bound in (("position", positions, MAX_COMMAND_ANGLE),
-                                ("velocity", velocities, MAX_STAGE_VELOCITY)):
+    """
+    Raise ValueError unless the measured state of both stages is plausible: finite,
+    angles within MAX_COMMAND_ANGLE, speeds within MAX_STAGE_VELOCITY.
+    """
+    for name, values, bound in (
+        ('position', positions, MAX_COMMAND_ANGLE),
+        ('velocity', velocities, MAX_STAGE_VELOCITY),
+    ):
         for i, value in enumerate(values, 1):
             if not math.isfinite(value):
-                raise ValueError(f"{name}{i} = {value!r} is not finite")
+                raise ValueError(f'{name}{i} = {value!r} is not finite')
             if abs(value) > bound:
-                raise ValueError(f"{name}{i} = {value!r} is beyond +-{bound:g}")
+                raise ValueError(f'{name}{i} = {value!r} is beyond +-{bound:g}')
 
 
 class CommandRejectedError(ValueError):
@@ -173,7 +206,8 @@ class CommandRejectedError(ValueError):
 
 
 class CommandInput:
-    """The receiving end of /prisms/command for both stages (see the module doc).
+    """
+    The receiving end of /prisms/command for both stages (see the module doc).
 
     `accept` takes a command (encoder angles, feed-forward, stamp) at time `now`
     and raises CommandRejectedError saying why when it is not allowed; `references(now)`
@@ -181,22 +215,29 @@ class CommandInput:
     command yet, or none fresh for `command_timeout` s.  Times are seconds of one
     clock (the node's).
 
-    Args:
-        max_velocity: feed-forward clamp [rad/s] (the stages' velocity limit).
-        command_timeout: age [s] beyond which a command is rejected, and without a
-            fresh one the stages stop.
-        max_future: how far [s] a stamp may lie ahead of `now`.
+    Parameters
+    ----------
+    max_velocity : float
+        feed-forward clamp [rad/s] (the stages' velocity limit).
+    command_timeout : float
+        age [s] beyond which a command is rejected, and without a fresh one the stages stop.
+    max_future : float
+        how far [s] a stamp may lie ahead of `now`.
 
-    Raises:
-        ValueError: max_velocity or command_timeout not > 0 and finite.
+    Raises
+    ------
+    ValueError
+        max_velocity or command_timeout not > 0 and finite.
+
     """
 
-    def __init__(self, max_velocity: float, command_timeout: float,
-                 max_future: float = MAX_FUTURE_STAMP):
+    def __init__(
+        self, max_velocity: float, command_timeout: float, max_future: float = MAX_FUTURE_STAMP
+    ):
         if not (max_velocity > 0.0 and math.isfinite(max_velocity)):
-            raise ValueError(f"max_velocity = {max_velocity!r} must be > 0 and finite")
+            raise ValueError(f'max_velocity = {max_velocity!r} must be > 0 and finite')
         if not (command_timeout > 0.0 and math.isfinite(command_timeout)):
-            raise ValueError(f"command_timeout = {command_timeout!r} must be > 0 and finite")
+            raise ValueError(f'command_timeout = {command_timeout!r} must be > 0 and finite')
         self.max_velocity = max_velocity
         self.command_timeout = command_timeout
         self.max_future = max_future
@@ -206,37 +247,59 @@ class CommandInput:
         self.timeouts = 0  # times the stream went stale while the stages followed it
         self._timed_out = True
 
-    def accept(self, angles: tuple[float, float], velocities: tuple[float, float], stamp: float,
-               now: float, measured: tuple[float, float] | None = None) -> bool:
-        """Take a command; True if its feed-forward had to be clamped.  `stamp` 0 means
-        "now" (an unstamped command); `measured` angles, when given, unwrap it.
+    def accept(
+        self,
+        angles: tuple[float, float],
+        velocities: tuple[float, float],
+        stamp: float,
+        now: float,
+        measured: tuple[float, float] | None = None,
+    ) -> bool:
+        """
+        Take a command; True if its feed-forward had to be clamped.
 
-        Args:
-            angles: setpoints (theta1, theta2) [rad], continuous.
-            velocities: feed-forward (omega1, omega2) [rad/s].
-            stamp: time [s] the setpoint holds for.
-            now: the receiver's time [s].
-            measured: present angles [rad] to unwrap the setpoints against
-                (`unwrap_near`); None: taken as they are.
+        `stamp` 0 means "now" (an unstamped command); `measured` angles, when given, unwrap it.
 
-        Raises:
-            CommandRejectedError: a non-finite value, an angle beyond
-                `MAX_COMMAND_ANGLE`, a stamp more than `max_future` ahead or older
-                than `command_timeout`.
+        Parameters
+        ----------
+        angles : tuple[float, float]
+            setpoints (theta1, theta2) [rad], continuous.
+        velocities : tuple[float, float]
+            feed-forward (omega1, omega2) [rad/s].
+        stamp : float
+            time [s] the setpoint holds for.
+        now : float
+            the receiver's time [s].
+        measured : tuple[float, float] | None
+            present angles [rad] to unwrap the setpoints against (`unwrap_near`); None: taken
+            as they are.
+
+        Raises
+        ------
+        CommandRejectedError
+            a non-finite value, an angle beyond `MAX_COMMAND_ANGLE`, a stamp more than
+            `max_future` ahead or older than `command_timeout`.
+
         """
         values = (*angles, *velocities, stamp)
         if not all(math.isfinite(v) for v in values):
-            raise CommandRejectedError(f"values must be finite, got angles {angles}, velocities "
-                                       f"{velocities}, stamp {stamp}")
+            raise CommandRejectedError(
+                f'values must be finite, got angles {angles}, velocities '
+                f'{velocities}, stamp {stamp}'
+            )
         if max(abs(angles[0]), abs(angles[1])) > MAX_COMMAND_ANGLE:
-            raise CommandRejectedError(f"angles {angles} rad are beyond +-{MAX_COMMAND_ANGLE:g} rad")
+            raise CommandRejectedError(
+                f'angles {angles} rad are beyond +-{MAX_COMMAND_ANGLE:g} rad'
+            )
         if stamp == 0.0:
             stamp = now
         if stamp > now + self.max_future:
-            raise CommandRejectedError(f"stamped {stamp - now:.3f} s in the future")
+            raise CommandRejectedError(f'stamped {stamp - now:.3f} s in the future')
         if now - stamp > self.command_timeout:
-            raise CommandRejectedError(f"stale: stamped {now - stamp:.3f} s ago, more than "
-                                       f"motor.command_timeout = {self.command_timeout:g} s")
+            raise CommandRejectedError(
+                f'stale: stamped {now - stamp:.3f} s ago, more than '
+                f'motor.command_timeout = {self.command_timeout:g} s'
+            )
         vmax = self.max_velocity
         v1, v2 = (clamp(v, -vmax, vmax) for v in velocities)
         a1, a2 = angles

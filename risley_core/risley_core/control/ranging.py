@@ -1,4 +1,5 @@
-"""Ranging: the target distance D2 from the prisms' own baseline (no D2 given).
+"""
+Ranging: the target distance D2 from the prisms' own baseline (no D2 given).
 
 Each observation, a marker pixel (u, v) at prism angles (theta1, theta2), is one ray
 in the prism frame: the camera ray of the pixel (`trace.pixel_ray`, eqs. 4-6) traced
@@ -31,17 +32,23 @@ sigma_angle D2^2 / baseline (sigma_angle = sigma_px * pixel / f).
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, field
+import math
 
 import numpy as np
-
 from risley_core.optics.geometry import System
 from risley_core.optics.trace import pixel_ray, project, trace_batch
 
 __all__ = [
-    "RangingError", "RangeObservation", "RangeEstimate", "observation_rays", "closest_point",
-    "baseline", "triangulate", "distance_jacobian", "RangeAccumulator",
+    'RangingError',
+    'RangeObservation',
+    'RangeEstimate',
+    'observation_rays',
+    'closest_point',
+    'baseline',
+    'triangulate',
+    'distance_jacobian',
+    'RangeAccumulator',
 ]
 
 _JACOBIAN_STEP = 0.25  # [px] central differences of the (locally linear) inverse trace
@@ -63,8 +70,10 @@ class RangeObservation:
 
 @dataclass(frozen=True)
 class RangeEstimate:
-    """A triangulated target (`triangulate`): the point, D2 and their uncertainty, and
-    the geometry that fixed them."""
+    """
+    A triangulated target (`triangulate`): the point, D2 and their uncertainty, and
+    the geometry that fixed them.
+    """
 
     point: np.ndarray  # (3,) target in the prism frame [m]
     distance: float  # D2 = z - D1 [m]
@@ -80,20 +89,26 @@ class RangeEstimate:
 def _as_arrays(observations):
     obs = [o if isinstance(o, RangeObservation) else RangeObservation(*o) for o in observations]
     if len(obs) < 2:
-        raise RangingError(f"ranging needs at least two observations at different prism "
-                           f"orientations, got {len(obs)}")
+        raise RangingError(
+            f'ranging needs at least two observations at different prism '
+            f'orientations, got {len(obs)}'
+        )
     a = np.array([[o.u, o.v, o.theta1, o.theta2] for o in obs], dtype=float)
     if not np.all(np.isfinite(a)):
-        raise RangingError("observations must be finite (pixel and prism angles)")
+        raise RangingError('observations must be finite (pixel and prism angles)')
     return a
 
 
 def observation_rays(system: System, u, v, theta1, theta2):
-    """Rays (M4, A4) leaving surface 4 for pixels (u, v) [px] at prism angles theta1,
+    """
+    Rays (M4, A4) leaving surface 4 for pixels (u, v) [px] at prism angles theta1,
     theta2 [rad]: arrays (..., 3), M4 in [m], A4 unit vectors.
 
-    Raises:
-        RangingError: a ray does not pass the prisms (TIR or vignetted).
+    Raises
+    ------
+    RangingError
+        a ray does not pass the prisms (TIR or vignetted).
+
     """
     a0, m1 = pixel_ray(system.camera, u, v)
     t = trace_batch(system.prisms, theta1, theta2, None, directions=a0, starts=m1[..., :2])
@@ -119,74 +134,107 @@ def baseline(origins, directions) -> float:
 
 
 def closest_point(origins, directions, min_parallax: float = 1e-7) -> np.ndarray:
-    """Point with the least sum of squared perpendicular distances to the rays [m].
+    """
+    Point with the least sum of squared perpendicular distances to the rays [m].
 
     Raises RangingError for fewer than two rays or rays within `min_parallax` rad of
-    parallel (no triangulation possible)."""
+    parallel (no triangulation possible).
+    """
     o, d = np.asarray(origins, float), np.asarray(directions, float)
     if len(o) < 2:
-        raise RangingError(f"ranging needs at least two rays, got {len(o)}")
+        raise RangingError(f'ranging needs at least two rays, got {len(o)}')
     d = d / np.linalg.norm(d, axis=1, keepdims=True)
     spread = _parallax(d)
     if not spread > min_parallax:
-        raise RangingError(f"the rays are parallel (largest angle between them {spread:.3g} rad "
-                           f"<= {min_parallax:g} rad): observe at other prism orientations")
+        raise RangingError(
+            f'the rays are parallel (largest angle between them {spread:.3g} rad '
+            f'<= {min_parallax:g} rad): observe at other prism orientations'
+        )
     proj = np.eye(3)[None, :, :] - d[:, :, None] * d[:, None, :]
     a = proj.sum(axis=0)
-    b = np.einsum("nij,nj->i", proj, o)
+    b = np.einsum('nij,nj->i', proj, o)
     return np.linalg.solve(a, b)
 
 
 def _hit_jacobians(system: System, pixels, angles, z):
-    """Per observation: J = d(hit on plane z)/d(pixel) (2 x 2, m/px) and t = A4_xy / A4_z,
-    central differences of `_JACOBIAN_STEP` px."""
+    """
+    Per observation: J = d(hit on plane z)/d(pixel) (2 x 2, m/px) and t = A4_xy / A4_z,
+    central differences of `_JACOBIAN_STEP` px.
+    """
     pixels, angles = np.asarray(pixels, float), np.asarray(angles, float)
     h = _JACOBIAN_STEP
     offsets = np.array([[0, 0], [h, 0], [-h, 0], [0, h], [0, -h]], float)
     p = pixels[:, None, :] + offsets[None, :, :]  # (N, 5, 2)
     a0, m1 = pixel_ray(system.camera, p[..., 0], p[..., 1])
     z = np.broadcast_to(np.asarray(z, float), (len(pixels),))[:, None]
-    tr = trace_batch(system.prisms, angles[:, None, 0], angles[:, None, 1],
-                     z - system.prisms.plane_separation + 0.0 * p[..., 0], directions=a0,
-                     starts=m1[..., :2])
+    tr = trace_batch(
+        system.prisms,
+        angles[:, None, 0],
+        angles[:, None, 1],
+        z - system.prisms.plane_separation + 0.0 * p[..., 0],
+        directions=a0,
+        starts=m1[..., :2],
+    )
     hit = tr.target_point[..., :2]  # (N, 5, 2)
     jac = np.stack([(hit[:, 1] - hit[:, 2]) / (2 * h), (hit[:, 3] - hit[:, 4]) / (2 * h)], axis=-1)
     a4 = tr.direction[:, 0]
     return jac, a4[:, :2] / a4[:, 2:3], tr.exit_point[:, 0], hit[:, 0]
 
 
-def triangulate(system: System, observations, sigma_px: float = 0.1, refine: bool = True,
-                max_iterations: int = 10, tolerance: float = 1e-10) -> RangeEstimate:
-    """The static target seen in `observations` (RangeObservation or (u, v, theta1,
+def triangulate(
+    system: System,
+    observations,
+    sigma_px: float = 0.1,
+    refine: bool = True,
+    max_iterations: int = 10,
+    tolerance: float = 1e-10,
+) -> RangeEstimate:
+    """
+    The static target seen in `observations` (RangeObservation or (u, v, theta1,
     theta2) tuples): closest point of the rays, then (`refine`) least reprojection
     error in pixels; D2 and its standard uncertainty for pixel noise `sigma_px`.
 
-    Args:
-        system: camera and prisms (its D2 is not used).
-        observations: at least two, at different prism orientations.
-        sigma_px: pixel noise [px] the covariance is scaled by.
-        refine: run Gauss-Newton on the reprojection error after the linear estimate.
-        max_iterations: Gauss-Newton passes at most.
-        tolerance: step [m] below which Gauss-Newton stops.
+    Parameters
+    ----------
+    system : System
+        camera and prisms (its D2 is not used).
+    observations
+        at least two, at different prism orientations.
+    sigma_px : float
+        pixel noise [px] the covariance is scaled by.
+    refine : bool
+        run Gauss-Newton on the reprojection error after the linear estimate.
+    max_iterations : int
+        Gauss-Newton passes at most.
+    tolerance : float
+        step [m] below which Gauss-Newton stops.
 
-    Returns:
+    Returns
+    -------
+    RangeEstimate
         The `RangeEstimate`.
 
-    Raises:
-        ValueError: sigma_px < 0.
-        RangingError: too few or non-finite observations, rays that do not pass the
-            prisms, are parallel or converge at or before surface 4, or a point the
-            refinement cannot project at some observation's angles.
+    Raises
+    ------
+    ValueError
+        sigma_px < 0.
+    RangingError
+        too few or non-finite observations, rays that do not pass the prisms, are parallel or
+        converge at or before surface 4, or a point the refinement cannot project at some
+        observation's angles.
+
     """
     if not sigma_px >= 0.0:
-        raise ValueError(f"sigma_px = {sigma_px!r} must be >= 0 px")
+        raise ValueError(f'sigma_px = {sigma_px!r} must be >= 0 px')
     a = _as_arrays(observations)
     origins, directions = observation_rays(system, a[:, 0], a[:, 1], a[:, 2], a[:, 3])
     point = closest_point(origins, directions)
     d1 = system.prisms.plane_separation
     if point[2] <= d1:
-        raise RangingError(f"the rays converge at z = {point[2]:.4g} m, not beyond surface 4 "
-                           f"(z > {d1:g} m): the target moved, or the pixels are wrong")
+        raise RangingError(
+            f'the rays converge at z = {point[2]:.4g} m, not beyond surface 4 '
+            f'(z > {d1:g} m): the target moved, or the pixels are wrong'
+        )
     iterations = 0
     pixels, angles = a[:, :2], a[:, 2:]
     while refine and iterations < max_iterations:
@@ -198,21 +246,32 @@ def triangulate(system: System, observations, sigma_px: float = 0.1, refine: boo
             break
     res, h = _residuals(system, point, pixels, angles)
     cov = sigma_px**2 * np.linalg.inv(h.T @ h)
-    return RangeEstimate(point, float(point[2] - d1), float(math.sqrt(cov[2, 2])), cov,
-                         float(sigma_px), float(np.sqrt(np.mean(res**2) * 2.0)),
-                         baseline(origins, directions), _parallax(directions),
-                         iterations if refine else 0)
+    return RangeEstimate(
+        point,
+        float(point[2] - d1),
+        float(math.sqrt(cov[2, 2])),
+        cov,
+        float(sigma_px),
+        float(np.sqrt(np.mean(res**2) * 2.0)),
+        baseline(origins, directions),
+        _parallax(directions),
+        iterations if refine else 0,
+    )
 
 
 def _residuals(system: System, point, pixels, angles):
-    """Reprojection residuals (observed - projected) [px], (2N,), and H = d(projected
-    pixel)/d(point), (2N, 3), by the implicit function theorem on the inverse trace."""
+    """
+    Reprojection residuals (observed - projected) [px], (2N,), and H = d(projected
+    pixel)/d(point), (2N, 3), by the implicit function theorem on the inverse trace.
+    """
     seen = []
     for (u, v), (t1, t2) in zip(pixels, angles):
         p = project(system, point, float(t1), float(t2), guess=(u, v), tolerance=1e-9)
         if p is None:
-            raise RangingError(f"the point {np.round(point, 4).tolist()} cannot be seen at prism "
-                               f"angles ({t1:.4f}, {t2:.4f}) rad")
+            raise RangingError(
+                f'the point {np.round(point, 4).tolist()} cannot be seen at prism '
+                f'angles ({t1:.4f}, {t2:.4f}) rad'
+            )
         seen.append(p)
     projected = np.asarray(seen, float)
     jac, t, _, _ = _hit_jacobians(system, projected, angles, point[2])
@@ -223,8 +282,10 @@ def _residuals(system: System, point, pixels, angles):
 
 
 def distance_jacobian(system: System, observations, refine: bool = True, step: float = 1e-3):
-    """Derivative d D2 / d(u_i, v_i) [m/px], (N, 2), by central differences of `step` px of the whole
-    estimator `triangulate` (the check of its first-order uncertainty)."""
+    """
+    Derive d D2 / d(u_i, v_i) [m/px], (N, 2), by central differences of `step` px of the whole
+    estimator `triangulate` (the check of its first-order uncertainty).
+    """
     a = _as_arrays(observations)
     out = np.zeros((len(a), 2))
     for i in range(len(a)):
@@ -244,28 +305,44 @@ class _Segment:
 
 
 class RangeAccumulator:
-    """Running estimate of D2 from observations in segments (one per static target,
+    """
+    Running estimate of D2 from observations in segments (one per static target,
     all on one plane), with the Gaussian prior `prior_distance` +- `prior_sigma` [m].
 
     `max_rows` observations are kept per segment (the newest are dropped beyond it:
     one orientation only adds noise averaging, not baseline); closed segments keep only
     their information on z.
 
-    Args:
-        system: camera and prisms (its D2 is not used).
-        prior_distance: prior mean of D2 [m] (the configured distance).
-        prior_sigma: prior standard deviation [m].
-        sigma_px: detection noise [px] the observations are weighted by.
-        max_rows: observations kept per segment.
+    Parameters
+    ----------
+    system : System
+        camera and prisms (its D2 is not used).
+    prior_distance : float
+        prior mean of D2 [m] (the configured distance).
+    prior_sigma : float
+        prior standard deviation [m].
+    sigma_px : float
+        detection noise [px] the observations are weighted by.
+    max_rows : int
+        observations kept per segment.
 
-    Raises:
-        ValueError: prior_sigma or sigma_px not > 0.
+    Raises
+    ------
+    ValueError
+        prior_sigma or sigma_px not > 0.
+
     """
 
-    def __init__(self, system: System, prior_distance: float, prior_sigma: float,
-                 sigma_px: float = 0.1, max_rows: int = 200):
+    def __init__(
+        self,
+        system: System,
+        prior_distance: float,
+        prior_sigma: float,
+        sigma_px: float = 0.1,
+        max_rows: int = 200,
+    ):
         if not (prior_sigma > 0.0 and sigma_px > 0.0):
-            raise ValueError("prior_sigma and sigma_px must be > 0")
+            raise ValueError('prior_sigma and sigma_px must be > 0')
         self.system = system
         self.prior = (float(prior_distance), float(prior_sigma))
         self.sigma_px = float(sigma_px)
@@ -287,8 +364,10 @@ class RangeAccumulator:
         return self._estimate[1]
 
     def add(self, u: float, v: float, theta1: float, theta2: float) -> None:
-        """Add the marker seen at pixel (u, v) [px] at prism angles theta1, theta2 [rad]
-        to the open segment and update the estimate."""
+        """
+        Add the marker seen at pixel (u, v) [px] at prism angles theta1, theta2 [rad]
+        to the open segment and update the estimate.
+        """
         if len(self._open.rows) < self.max_rows:
             self._open.rows.append((float(u), float(v), float(theta1), float(theta2)))
             self.count += 1
@@ -321,9 +400,9 @@ class RangeAccumulator:
         c = np.concatenate([np.broadcast_to(np.eye(2), (len(t), 2, 2)), -t[:, :, None]], axis=2)
         m = m4[:, :2] - d1 * t  # hit(z) = m + z t
         gc = g @ c  # (N, 2, 3)
-        gm = np.einsum("nij,nj->ni", g, m)
-        n = np.einsum("nki,nkj->ij", gc, gc) / self.sigma_px**2
-        b = np.einsum("nki,nk->i", gc, gm) / self.sigma_px**2
+        gm = np.einsum('nij,nj->ni', g, m)
+        n = np.einsum('nki,nkj->ij', gc, gc) / self.sigma_px**2
+        b = np.einsum('nki,nk->i', gc, gm) / self.sigma_px**2
         axy, c_z, d_z = n[:2, :2], n[:2, 2], n[2, 2]
         try:
             w = np.linalg.solve(axy, np.stack([c_z, b[:2]], axis=1))

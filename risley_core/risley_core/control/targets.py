@@ -1,4 +1,5 @@
-"""Target motion on the plane at D2 for the simulator (x, y in the prism frame, m).
+"""
+Target motion on the plane at D2 for the simulator (x, y in the prism frame, m).
 
 Modes: ``static`` (jump from waypoint to waypoint, `dwell` s at each; the paper's
 static test), ``waypoints`` (straight lines through the waypoints at `speed`, the
@@ -10,21 +11,25 @@ direction changes instantly), ``circle`` and ``figure_eight`` (about `center` wi
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
+import math
 
-__all__ = ["TargetPath", "MODES", "paper_static_points", "paper_dynamic_path"]
+__all__ = ['TargetPath', 'MODES', 'paper_static_points', 'paper_dynamic_path']
 
-MODES = ("static", "waypoints", "circle", "figure_eight")
+MODES = ('static', 'waypoints', 'circle', 'figure_eight')
 
 
 @dataclass(frozen=True)
 class TargetPath:
-    """How the target moves on the plane (see the module docstring for the modes).
+    """
+    How the target moves on the plane (see the module docstring for the modes).
 
-    Raises:
-        ValueError: an unknown mode, no waypoints for static or waypoints, speed not
-            > 0 (except static) or dwell not > 0.
+    Raises
+    ------
+    ValueError
+        an unknown mode, no waypoints for static or waypoints, speed not > 0 (except static) or
+        dwell not > 0.
+
     """
 
     mode: str
@@ -38,22 +43,24 @@ class TargetPath:
 
     def __post_init__(self) -> None:
         if self.mode not in MODES:
-            raise ValueError(f"target.mode {self.mode!r} must be one of {', '.join(MODES)}")
-        if self.mode in ("static", "waypoints") and not self.waypoints:
-            raise ValueError("target.waypoints must hold at least one point (x, y)")
-        if self.speed <= 0.0 and self.mode != "static":
-            raise ValueError(f"target.speed = {self.speed!r} must be > 0 m/s")
+            raise ValueError(f'target.mode {self.mode!r} must be one of {", ".join(MODES)}')
+        if self.mode in ('static', 'waypoints') and not self.waypoints:
+            raise ValueError('target.waypoints must hold at least one point (x, y)')
+        if self.speed <= 0.0 and self.mode != 'static':
+            raise ValueError(f'target.speed = {self.speed!r} must be > 0 m/s')
         if self.dwell <= 0.0:
-            raise ValueError(f"target.dwell = {self.dwell!r} must be > 0 s")
+            raise ValueError(f'target.dwell = {self.dwell!r} must be > 0 s')
 
     @property
     def duration(self) -> float:
         """Time for one pass [s]."""
-        if self.mode == "static":
+        if self.mode == 'static':
             return self.dwell * len(self.waypoints)
-        if self.mode == "waypoints":
+        if self.mode == 'waypoints':
             return sum(self._segment_time(seg) for seg in self._segments())
-        perimeter = 2 * math.pi * self.radius if self.mode == "circle" else _lemniscate_length(self.radius)
+        perimeter = (
+            2 * math.pi * self.radius if self.mode == 'circle' else _lemniscate_length(self.radius)
+        )
         return perimeter / self.speed
 
     def _segments(self) -> list[float]:
@@ -87,11 +94,11 @@ class TargetPath:
     def at(self, t: float) -> tuple[float, float, int]:
         """(x, y, index) at time t >= 0; index is the waypoint (static) or segment."""
         t = max(0.0, t)
-        if self.mode == "static":
+        if self.mode == 'static':
             i = int(t // self.dwell)
             i = i % len(self.waypoints) if self.loop else min(i, len(self.waypoints) - 1)
             return self.waypoints[i][0], self.waypoints[i][1], i
-        if self.mode == "waypoints":
+        if self.mode == 'waypoints':
             segments = self._segments()
             total = self.duration
             if total == 0.0:
@@ -106,7 +113,7 @@ class TargetPath:
                 t -= span
         phase = 2 * math.pi * t / self.duration
         cx, cy = self.center
-        if self.mode == "circle":
+        if self.mode == 'circle':
             return cx + self.radius * math.cos(phase), cy + self.radius * math.sin(phase), 0
         # Gerono lemniscate: a figure eight of half-width `radius`.
         return cx + self.radius * math.sin(phase), cy + 0.5 * self.radius * math.sin(2 * phase), 0
@@ -132,15 +139,19 @@ PAPER_PATH_OFFSET = (0.270, -0.060)
 
 
 def paper_dynamic_path() -> tuple[tuple[float, float], ...]:
-    """The waypoints Q1..Q4 of the paper's dynamic test (Sec. 4.2) in the prism frame
-    [m]: `PAPER_Q` shifted by `PAPER_PATH_OFFSET`."""
+    """
+    The waypoints Q1..Q4 of the paper's dynamic test (Sec. 4.2) in the prism frame
+    [m]: `PAPER_Q` shifted by `PAPER_PATH_OFFSET`.
+    """
     ox, oy = PAPER_PATH_OFFSET
     return tuple((x + ox, y + oy) for x, y in PAPER_Q)
 
 
 def paper_static_points(count: int = 35, inner: float = 0.03, outer: float = 0.16) -> tuple:
-    """`count` target points spread over the tracking region (the paper's 35 points
-    are not listed; these fill the annulus from `inner` to `outer` m evenly)."""
+    """
+    `count` target points spread over the tracking region (the paper's 35 points
+    are not listed; these fill the annulus from `inner` to `outer` m evenly).
+    """
     golden = math.pi * (3.0 - math.sqrt(5.0))
     points = []
     for i in range(count):

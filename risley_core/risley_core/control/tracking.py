@@ -1,4 +1,5 @@
-"""The tracking law: from a marker detection to a prism command (paper Fig. 8, 16).
+"""
+The tracking law: from a marker detection to a prism command (paper Fig. 8, 16).
 
 Per frame: the marker's pixel and the prism angles at the frame's exposure time give
 the target point on the plane at D2 (`trace.locate`); the solver turns a target
@@ -34,38 +35,54 @@ marker never seen is looked for by a spiral sweep over the whole reachable annul
 from __future__ import annotations
 
 import bisect
-import math
 from dataclasses import dataclass, field
+import math
 
 from risley_core.control.motion import MAX_EXTRAPOLATION
 from risley_core.control.ranging import RangeAccumulator
 from risley_core.optics.geometry import System
-from risley_core.optics.solve import STATUS_BLIND_ZONE, STATUS_OK, STATUS_OUT_OF_RANGE, Solver
+from risley_core.optics.solve import Solver, STATUS_BLIND_ZONE, STATUS_OK, STATUS_OUT_OF_RANGE
 from risley_core.optics.trace import locate
 
-__all__ = ["TrackerSettings", "Command", "Observation", "Tracker", "AngleHistory", "STATUS_CODES",
-           "STATUS_LOST", "STATUS_SEARCHING"]
+__all__ = [
+    'TrackerSettings',
+    'Command',
+    'Observation',
+    'Tracker',
+    'AngleHistory',
+    'STATUS_CODES',
+    'STATUS_LOST',
+    'STATUS_SEARCHING',
+]
 
 # What an observation says about the target: the solver's reachability statuses and the
 # tracker's own.  The one table of their codes on the wire; test_tracking.py checks it
 # against the STATUS_* constants of risley_msgs/msg/TrackerObservation.msg.
-STATUS_LOST = "lost"  # no marker; holding or the search ended
-STATUS_SEARCHING = "searching"  # a search pattern runs
-STATUS_CODES = {STATUS_OK: 0, STATUS_BLIND_ZONE: 1, STATUS_OUT_OF_RANGE: 2, STATUS_LOST: 3,
-                STATUS_SEARCHING: 4}
+STATUS_LOST = 'lost'  # no marker; holding or the search ended
+STATUS_SEARCHING = 'searching'  # a search pattern runs
+STATUS_CODES = {
+    STATUS_OK: 0,
+    STATUS_BLIND_ZONE: 1,
+    STATUS_OUT_OF_RANGE: 2,
+    STATUS_LOST: 3,
+    STATUS_SEARCHING: 4,
+}
 
 
 @dataclass(frozen=True)
 class TrackerSettings:
-    """The tracking law's settings; the tracker node fills most from its `tracker.*`
-    parameters.
+    """
+    The tracking law's settings; the tracker node fills most from its `tracker.*` parameters.
 
-    Raises:
-        ValueError: a mode other than "continuous" or "one_shot".
+    Raises
+    ------
+    ValueError
+        a mode other than "continuous" or "one_shot".
+
     """
 
-    mode: str = "continuous"  # or "one_shot"
-    method: str = "exact"  # inverse solver
+    mode: str = 'continuous'  # or "one_shot"
+    method: str = 'exact'  # inverse solver
     max_velocity: float = math.radians(150.0)  # [rad/s] motor limit
     velocity_window: float = 0.2  # [s] of observations for the velocity estimate
     maneuver_threshold: float = 0.5e-3  # [m] prediction miss that restarts the estimate
@@ -84,14 +101,16 @@ class TrackerSettings:
     ranging_static_rate: float = 2e-3  # ranging: a target slower than this [rad/s] is static
 
     def __post_init__(self) -> None:
-        if self.mode not in ("continuous", "one_shot"):
+        if self.mode not in ('continuous', 'one_shot'):
             raise ValueError(f"tracker mode {self.mode!r} must be 'continuous' or 'one_shot'")
 
 
 @dataclass
 class Command:
-    """A prism command: setpoints theta1, theta2 [rad, continuous] and feed-forward
-    omega1, omega2 [rad/s], as in risley_msgs/PrismCommand."""
+    """
+    A prism command: setpoints theta1, theta2 [rad, continuous] and feed-forward
+    omega1, omega2 [rad/s], as in risley_msgs/PrismCommand.
+    """
 
     theta1: float
     theta2: float
@@ -102,9 +121,11 @@ class Command:
 
 @dataclass
 class Observation:
-    """What the tracker made of one frame, as in risley_msgs/TrackerObservation: the
+    """
+    What the tracker made of one frame, as in risley_msgs/TrackerObservation: the
     detection and pixel error [px], the target point [m], the status, the prism angles
-    at exposure and commanded [rad], the solver's iterations and residual [m]."""
+    at exposure and commanded [rad], the solver's iterations and residual [m].
+    """
 
     stamp: float
     detected: bool
@@ -115,7 +136,7 @@ class Observation:
     error: float = math.nan
     target_point: tuple[float, float, float] = (math.nan, math.nan, math.nan)
     status: str = STATUS_OK  # a key of STATUS_CODES
-    status_text: str = ""
+    status_text: str = ''
     theta1: float = math.nan
     theta2: float = math.nan
     command_theta1: float = math.nan
@@ -134,10 +155,14 @@ class Observation:
 
 
 class AngleHistory:
-    """Prism angles over time, to read them at a frame's exposure time.
+    """
+    Prism angles over time, to read them at a frame's exposure time.
 
-    Args:
-        horizon: how far back [s] samples are kept (at least).
+    Parameters
+    ----------
+    horizon : float
+        how far back [s] samples are kept (at least).
+
     """
 
     def __init__(self, horizon: float = 2.0):
@@ -145,8 +170,11 @@ class AngleHistory:
         self._t: list[float] = []
         self._samples: list[tuple[float, float, float, float]] = []
 
-    def add(self, t: float, theta1: float, theta2: float, omega1: float = 0.0, omega2: float = 0.0) -> None:
-        """Add the angles [rad] and velocities [rad/s] measured at time t [s].
+    def add(
+        self, t: float, theta1: float, theta2: float, omega1: float = 0.0, omega2: float = 0.0
+    ) -> None:
+        """
+        Add the angles [rad] and velocities [rad/s] measured at time t [s].
 
         A sample not newer than the newest is ignored, unless it lies more than
         `horizon` before it (a restarted clock): then the history starts over.
@@ -169,9 +197,11 @@ class AngleHistory:
         return self._t[-1] if self._t else None
 
     def at(self, t: float, max_extrapolation: float = 0.05):
-        """(theta1, theta2, omega1, omega2) at time t, linearly interpolated, or
+        """
+        (theta1, theta2, omega1, omega2) at time t, linearly interpolated, or
         extrapolated along the velocity by at most `max_extrapolation` s; None if
-        there is no sample close enough."""
+        there is no sample close enough.
+        """
         if not self._t:
             return None
         i = bisect.bisect_left(self._t, t)
@@ -209,29 +239,44 @@ class _State:
 
 
 class Tracker:
-    """Turns observations into commands; holds no ROS state.
+    """
+    Turns observations into commands; holds no ROS state.
 
-    Args:
-        system: the model the tracker believes (nominal or calibrated).
-        solver: the inverse solver; None: `Solver(system.prisms)`.
-        settings: the tracking law; None: `TrackerSettings()`.
+    Parameters
+    ----------
+    system : System
+        the model the tracker believes (nominal or calibrated).
+    solver : Solver | None
+        the inverse solver; None: `Solver(system.prisms)`.
+    settings : TrackerSettings | None
+        the tracking law; None: `TrackerSettings()`.
+
     """
 
-    def __init__(self, system: System, solver: Solver | None = None,
-                 settings: TrackerSettings | None = None):
+    def __init__(
+        self, system: System, solver: Solver | None = None, settings: TrackerSettings | None = None
+    ):
         self.system = system
         self.solver = solver or Solver(system.prisms)
         self.settings = settings or TrackerSettings()
         self.state = _State()
         cfg = self.settings
-        self.ranger = (RangeAccumulator(system, system.target_distance, system.target_distance,
-                                        cfg.ranging_sigma_px) if cfg.ranging else None)
+        self.ranger = (
+            RangeAccumulator(
+                system, system.target_distance, system.target_distance, cfg.ranging_sigma_px
+            )
+            if cfg.ranging
+            else None
+        )
 
         self.distance = system.target_distance  # D2 in use [m]; ranging: the committed estimate
 
     def _commit(self) -> None:
-        """Ranging: use the running estimate from now on.  Points on the plane scale
-        with D2, so the velocity history restarts."""
+        """
+        Ranging: use the running estimate from now on.
+
+        Points on the plane scale with D2, so the velocity history restarts.
+        """
         assert self.ranger is not None
         self.distance = self.ranger.distance
         del self.state.history[:-1]
@@ -246,18 +291,26 @@ class Tracker:
         return self.state.last_pixel
 
     def step(self, stamp: float, detection, angles) -> tuple[Command | None, Observation]:
-        """One frame: `detection` (u, v) or None, `angles` = (theta1, theta2, omega1,
+        """
+        One frame: `detection` (u, v) or None, `angles` = (theta1, theta2, omega1,
         omega2) at the exposure time `stamp` [s].
 
-        Args:
-            stamp: exposure time of the frame [s].
-            detection: the marker's pixel (u, v) [px], or None if not detected.
-            angles: prism angles [rad] (the encoder readings plus any calibrated
-                offsets) and velocities [rad/s] at `stamp` (`AngleHistory.at`).
+        Parameters
+        ----------
+        stamp : float
+            exposure time of the frame [s].
+        detection
+            the marker's pixel (u, v) [px], or None if not detected.
+        angles
+            prism angles [rad] (the encoder readings plus any calibrated offsets) and
+            velocities [rad/s] at `stamp` (`AngleHistory.at`).
 
-        Returns:
-            (command, observation): the command to send, or None when the tracking
-            law needs no new one (send `hold` then); the observation of the frame.
+        Returns
+        -------
+        tuple[Command | None, Observation]
+            (command, observation): the command to send, or None when the tracking law needs no new
+            one (send `hold` then); the observation of the frame.
+
         """
         command, obs = self._step(stamp, detection, angles)
         obs.distance = self.distance
@@ -292,7 +345,7 @@ class Tracker:
         st.history.append((stamp, obs.target_point[0], obs.target_point[1]))
         while st.history and st.history[0][0] < stamp - cfg.velocity_window:
             st.history.pop(0)
-        if cfg.mode == "one_shot":
+        if cfg.mode == 'one_shot':
             return self._one_shot(stamp, obs, current, (w1, w2))
         if self.ranger is not None and self._range_continuous(stamp, obs, current, (w1, w2)):
             return (None if st.switch_since != stamp else st.last_command), obs
@@ -323,8 +376,9 @@ class Tracker:
         w1 = w2 = 0.0
         if sol.status == STATUS_OK and (vx or vy):
             dt = 0.01
-            ahead = self.solver.solve((x + vx * dt, y + vy * dt, z), current=(sol.theta1, sol.theta2),
-                                      method=cfg.method)
+            ahead = self.solver.solve(
+                (x + vx * dt, y + vy * dt, z), current=(sol.theta1, sol.theta2), method=cfg.method
+            )
             if ahead.status == STATUS_OK:
                 w1, w2 = (ahead.theta1 - sol.theta1) / dt, (ahead.theta2 - sol.theta2) / dt
         obs.status, obs.iterations, obs.residual = sol.status, sol.iterations, sol.residual
@@ -332,24 +386,32 @@ class Tracker:
         if fastest > cfg.max_velocity:
             scale = cfg.max_velocity / fastest
             w1, w2 = w1 * scale, w2 * scale
-            obs.status_text = (f"target needs {math.degrees(fastest):.0f} deg/s, motors give "
-                               f"{math.degrees(cfg.max_velocity):.0f} deg/s (restricted region)")
+            obs.status_text = (
+                f'target needs {math.degrees(fastest):.0f} deg/s, motors give '
+                f'{math.degrees(cfg.max_velocity):.0f} deg/s (restricted region)'
+            )
         if sol.status != STATUS_OK:
-            obs.status_text = f"target unreachable ({sol.status}); pointing at the closest reachable point"
+            obs.status_text = (
+                f'target unreachable ({sol.status}); pointing at the closest reachable point'
+            )
         command = Command(sol.theta1, sol.theta2, w1, w2, stamp)
         obs.command_theta1, obs.command_theta2 = command.theta1, command.theta2
         self.state.last_command = command
         return command
 
     def hold(self, stamp: float) -> Command | None:
-        """The last command once more, stamped `stamp`, for a frame that needs no new one:
+        """
+        The last command once more, stamped `stamp`, for a frame that needs no new one:
         the stages stop when commands stop coming (`motion.CommandInput`), so a command
-        goes out with every frame.  It holds where the last one's reference ends."""
+        goes out with every frame.  It holds where the last one's reference ends.
+        """
         last = self.state.last_command
         if last is None:
             return None
         dt = min(max(stamp - last.stamp, 0.0), MAX_EXTRAPOLATION)
-        return Command(last.theta1 + last.omega1 * dt, last.theta2 + last.omega2 * dt, 0.0, 0.0, stamp)
+        return Command(
+            last.theta1 + last.omega1 * dt, last.theta2 + last.omega2 * dt, 0.0, 0.0, stamp
+        )
 
     def _one_shot(self, stamp, obs, current, omegas):
         st, cfg = self.state, self.settings
@@ -357,11 +419,11 @@ class Tracker:
         if st.waiting_since is not None:
             # A command was sent: give the motors time to start, then wait for rest.
             if moving or stamp - st.waiting_since < cfg.settle_time:
-                obs.status_text = "adjusting"
+                obs.status_text = 'adjusting'
                 return None, obs
             st.waiting_since = None
         if moving:
-            obs.status_text = "prisms moving"
+            obs.status_text = 'prisms moving'
             return None, obs
         pixel = (obs.u, obs.v)
         if st.adjusted and st.held_pixel is None:
@@ -369,25 +431,27 @@ class Tracker:
         if st.adjusted and math.dist(pixel, st.held_pixel) <= cfg.new_target_px:
             if self.ranger is not None:
                 return self._range_static(stamp, obs, current), obs
-            obs.status_text = "holding after one adjustment"
+            obs.status_text = 'holding after one adjustment'
             return None, obs
         # First target, or the marker moved while the prisms stood still: a new target.
         if self.ranger is not None:
             self.ranger.new_segment()
             self.ranger.add(obs.u, obs.v, obs.theta1, obs.theta2)
-            st.range_phase, st.range_frames = "aimed", 0
+            st.range_phase, st.range_frames = 'aimed', 0
             self._relocate(obs)
         command = self._aim(stamp, obs, current, 0.0, 0.0)
         st.adjusted = True
         st.held_pixel = None
         st.waiting_since = stamp
-        obs.status_text = obs.status_text or "one adjustment"
+        obs.status_text = obs.status_text or 'one adjustment'
         return command, obs
 
     def _relocate(self, obs) -> None:
         """Commit the newest distance estimate and locate obs.target_point with it."""
         self._commit()
-        p = locate(self.system, (obs.u, obs.v), obs.theta1, obs.theta2, distance=self.distance).target_point
+        p = locate(
+            self.system, (obs.u, obs.v), obs.theta1, obs.theta2, distance=self.distance
+        ).target_point
         obs.target_point = (float(p[0]), float(p[1]), float(p[2]))
 
     def _ranging_wanted(self) -> bool:
@@ -396,33 +460,39 @@ class Tracker:
 
     def _switch(self, stamp, obs, current) -> Command:
         """Command the other solution set of the present pointing (the baseline)."""
-        sol = self.solver.solve((obs.target_point[0], obs.target_point[1], self._z), current=current,
-                                method=self.settings.method)
+        sol = self.solver.solve(
+            (obs.target_point[0], obs.target_point[1], self._z),
+            current=current,
+            method=self.settings.method,
+        )
         command = Command(sol.alternative[0], sol.alternative[1], 0.0, 0.0, stamp)
         obs.command_theta1, obs.command_theta2 = command.theta1, command.theta2
-        obs.status_text = "ranging: switching to the other solution set"
+        obs.status_text = 'ranging: switching to the other solution set'
         self.state.last_command = command
         return command
 
     def _range_static(self, stamp, obs, current):
-        """one_shot with ranging, the target at rest after a command: observe, switch the
-        solution set once if the distance is not known well enough, re-aim."""
+        """
+        one_shot with ranging, the target at rest after a command: observe, switch the
+        solution set once if the distance is not known well enough, re-aim.
+        """
         st, cfg = self.state, self.settings
         assert self.ranger is not None
         self.ranger.add(obs.u, obs.v, obs.theta1, obs.theta2)
         st.range_frames += 1
-        obs.status_text = (f"ranging: D2 = {self.ranger.distance:.4f} +- {self.ranger.sigma:.4f} m; "
-                           "holding")
+        obs.status_text = (
+            f'ranging: D2 = {self.ranger.distance:.4f} +- {self.ranger.sigma:.4f} m; holding'
+        )
         if st.range_phase is None or st.range_frames < cfg.ranging_frames:
             return None
         self._relocate(obs)
-        if st.range_phase == "aimed" and self._ranging_wanted():
+        if st.range_phase == 'aimed' and self._ranging_wanted():
             command = self._switch(stamp, obs, current)
-            st.range_phase = "switched"
-        elif st.range_phase == "switched":
+            st.range_phase = 'switched'
+        elif st.range_phase == 'switched':
             command = self._aim(stamp, obs, current, 0.0, 0.0)  # with the new estimate
-            obs.status_text = f"ranging: re-aimed at D2 = {self.ranger.distance:.4f} m"
-            st.range_phase = "final"
+            obs.status_text = f'ranging: re-aimed at D2 = {self.ranger.distance:.4f} m'
+            st.range_phase = 'final'
         else:
             st.range_phase = None
             return None
@@ -430,15 +500,17 @@ class Tracker:
         return command
 
     def _range_continuous(self, stamp, obs, current, omegas) -> bool:
-        """Continuous mode with ranging: collect at-rest frames of a static target, switch the
+        """
+        Continuous mode with ranging: collect at-rest frames of a static target, switch the
         solution set once per static target.  True: send no tracking command (switching;
-        the switch command itself is st.last_command stamped `stamp`)."""
+        the switch command itself is st.last_command stamped `stamp`).
+        """
         st, cfg = self.state, self.settings
         assert self.ranger is not None
         at_rest = max(abs(omegas[0]), abs(omegas[1])) <= cfg.settle_velocity
         if st.switch_since is not None:
             if not at_rest or stamp - st.switch_since < cfg.settle_time:
-                obs.status_text = "ranging: switching to the other solution set"
+                obs.status_text = 'ranging: switching to the other solution set'
                 return True
             # Hold the other set for ranging_frames frames; they enter the estimate only
             # if the marker stayed on its pixel.  A target that started moving during
@@ -446,13 +518,16 @@ class Tracker:
             # the estimate from 4.9 m to 3.1 m).
             frame = (obs.u, obs.v, obs.theta1, obs.theta2)
             tolerance = 4.0 * math.sqrt(2.0) * cfg.ranging_sigma_px
-            if st.pending and math.hypot(obs.u - st.pending[0][0], obs.v - st.pending[0][1]) > tolerance:
+            if (
+                st.pending
+                and math.hypot(obs.u - st.pending[0][0], obs.v - st.pending[0][1]) > tolerance
+            ):
                 self._restart_segment()
                 del st.history[:-1]
                 return False
             st.pending.append(frame)
             if len(st.pending) < cfg.ranging_frames:
-                obs.status_text = "ranging: observing from the other solution set"
+                obs.status_text = 'ranging: observing from the other solution set'
                 return True
             for f in st.pending:
                 self.ranger.add(*f)
@@ -480,8 +555,10 @@ class Tracker:
         return False
 
     def _restart_segment(self) -> None:
-        """Continuous ranging: the target moves (or may have): close its segment and
-        forget the switch made for it, with any frames not yet confirmed."""
+        """
+        Continuous ranging: the target moves (or may have): close its segment and
+        forget the switch made for it, with any frames not yet confirmed.
+        """
         assert self.ranger is not None
         st = self.state
         self.ranger.new_segment()
@@ -489,8 +566,10 @@ class Tracker:
         st.switched, st.switch_since, st.range_frames = False, None, 0
 
     def _adopt_moved_estimate(self, stamp, obs) -> None:
-        """Continuous ranging: once the estimate has moved by more than its sigma, use it
-        from now on (obs and the newest velocity sample are located anew)."""
+        """
+        Continuous ranging: once the estimate has moved by more than its sigma, use it
+        from now on (obs and the newest velocity sample are located anew).
+        """
         assert self.ranger is not None
         if abs(self.ranger.distance - self.distance) > self.ranger.sigma:
             self._relocate(obs)
@@ -506,10 +585,11 @@ class Tracker:
         tau = stamp - st.acquire_start
         r = annulus.inner_radius + (cfg.search_radius_rate * tau) % span
         a = cfg.search_angular_rate * tau
-        sol = self.solver.solve((r * math.cos(a), r * math.sin(a), self._z), current=current,
-                                method=cfg.method)
+        sol = self.solver.solve(
+            (r * math.cos(a), r * math.sin(a), self._z), current=current, method=cfg.method
+        )
         obs.status = STATUS_SEARCHING
-        obs.status_text = f"no marker seen yet; spiral sweep at {r * 1e3:.0f} mm"
+        obs.status_text = f'no marker seen yet; spiral sweep at {r * 1e3:.0f} mm'
         st.last_command = Command(sol.theta1, sol.theta2, 0.0, 0.0, stamp)
         obs.command_theta1, obs.command_theta2 = sol.theta1, sol.theta2
         return st.last_command, obs
@@ -524,7 +604,10 @@ class Tracker:
         since = stamp - st.last_seen
         _, x0, y0 = st.history[-1]
         if since <= cfg.lost_hold_time:
-            obs.status, obs.status_text = STATUS_LOST, f"marker not seen for {since:.2f} s; holding"
+            obs.status, obs.status_text = (
+                STATUS_LOST,
+                f'marker not seen for {since:.2f} s; holding',
+            )
             if st.last_command is None or st.last_command.omega1 or st.last_command.omega2:
                 sol = self.solver.solve((x0, y0, self._z), current=current, method=cfg.method)
                 st.last_command = Command(sol.theta1, sol.theta2, 0.0, 0.0, stamp)
@@ -534,11 +617,17 @@ class Tracker:
         if tau <= cfg.search_time:
             r = cfg.search_radius_rate * tau
             a = cfg.search_angular_rate * tau
-            sol = self.solver.solve((x0 + r * math.cos(a), y0 + r * math.sin(a), self._z),
-                                    current=current, method=cfg.method)
-            obs.status, obs.status_text = STATUS_SEARCHING, f"spiral search, radius {r * 1e3:.0f} mm"
+            sol = self.solver.solve(
+                (x0 + r * math.cos(a), y0 + r * math.sin(a), self._z),
+                current=current,
+                method=cfg.method,
+            )
+            obs.status, obs.status_text = (
+                STATUS_SEARCHING,
+                f'spiral search, radius {r * 1e3:.0f} mm',
+            )
             st.last_command = Command(sol.theta1, sol.theta2, 0.0, 0.0, stamp)
             obs.command_theta1, obs.command_theta2 = sol.theta1, sol.theta2
             return st.last_command, obs
-        obs.status, obs.status_text = STATUS_LOST, f"marker lost for {since:.1f} s; search ended"
+        obs.status, obs.status_text = STATUS_LOST, f'marker lost for {since:.1f} s; search ended'
         return None, obs

@@ -1,4 +1,5 @@
-"""The prism-stage controller: the serial protocol's bytes (`protocol`, the firmware
+"""
+The prism-stage controller: the serial protocol's bytes (`protocol`, the firmware
 writer's specification), the host's session and setpoint shaping (`host`), and the
 controller's firmware model behind the emulator (`device`).
 

@@ -1,4 +1,5 @@
-"""The prism-stage controller (firmware model) behind the serial protocol.
+"""
+The prism-stage controller (firmware model) behind the serial protocol.
 
 ROS-free.  A `Device` answers protocol frames (`risley_core.hardware.protocol`) and moves two
 rotation stages with the servo law of `risley_core.control.motion.Axis`, so the emulator and
@@ -27,42 +28,63 @@ from __future__ import annotations
 
 import math
 
-from risley_core.control.motion import Axis, AxisLimits, Reference, advance, quantize
+from risley_core.control.motion import advance, Axis, AxisLimits, quantize, Reference
 from risley_core.hardware import protocol as p
 
-__all__ = ["Device", "DEFAULT_COUNTS_PER_TURN"]
+__all__ = ['Device', 'DEFAULT_COUNTS_PER_TURN']
 
 DEFAULT_COUNTS_PER_TURN = 65536
 
 
 class Device:
-    """Two stages, their controller and its end of the serial protocol.
+    """
+    Two stages, their controller and its end of the serial protocol.
 
-    Args:
-        max_velocity: hardware maximum [rad/s], the limit until a CONFIGURE.
-        max_acceleration: hardware maximum [rad/s^2].
-        counts_per_turn: encoder resolution.
-        watchdog_timeout: the power-up watchdog timeout [s].
-        now: the device's power-up time [s] on the caller's clock.
-        positions: starting angles of both stages [rad].
-        max_substep: longest integration step [s] of the servo law.
-        device_id: what IDENTITY reports (printable ASCII, at most 32 bytes).
+    Parameters
+    ----------
+    max_velocity : float
+        hardware maximum [rad/s], the limit until a CONFIGURE.
+    max_acceleration : float
+        hardware maximum [rad/s^2].
+    counts_per_turn : int
+        encoder resolution.
+    watchdog_timeout : float
+        the power-up watchdog timeout [s].
+    now : float
+        the device's power-up time [s] on the caller's clock.
+    positions : tuple[float, float]
+        starting angles of both stages [rad].
+    max_substep : float
+        longest integration step [s] of the servo law.
+    device_id : str
+        what IDENTITY reports (printable ASCII, at most 32 bytes).
 
-    Raises:
-        ValueError: counts_per_turn outside [1, 2^32), or watchdog_timeout or a limit
-            not > 0 and finite.
-        ProtocolError: a device_id the protocol cannot carry.
+    Raises
+    ------
+    ValueError
+        counts_per_turn outside [1, 2^32), or watchdog_timeout or a limit not > 0 and finite.
+    ProtocolError
+        a device_id the protocol cannot carry.
+
     """
 
-    def __init__(self, max_velocity: float = math.radians(150.0),
-                 max_acceleration: float = math.radians(3000.0),
-                 counts_per_turn: int = DEFAULT_COUNTS_PER_TURN, watchdog_timeout: float = 0.2,
-                 now: float = 0.0, positions: tuple[float, float] = (0.0, 0.0),
-                 max_substep: float = 0.001, device_id: str = "risley emulator"):
+    def __init__(
+        self,
+        max_velocity: float = math.radians(150.0),
+        max_acceleration: float = math.radians(3000.0),
+        counts_per_turn: int = DEFAULT_COUNTS_PER_TURN,
+        watchdog_timeout: float = 0.2,
+        now: float = 0.0,
+        positions: tuple[float, float] = (0.0, 0.0),
+        max_substep: float = 0.001,
+        device_id: str = 'risley emulator',
+    ):
         if not (isinstance(counts_per_turn, int) and 1 <= counts_per_turn < 2**32):
-            raise ValueError(f"counts_per_turn = {counts_per_turn!r} must be an integer in [1, 2^32)")
+            raise ValueError(
+                f'counts_per_turn = {counts_per_turn!r} must be an integer in [1, 2^32)'
+            )
         if not (watchdog_timeout > 0.0 and math.isfinite(watchdog_timeout)):
-            raise ValueError(f"watchdog_timeout = {watchdog_timeout!r} must be > 0 and finite")
+            raise ValueError(f'watchdog_timeout = {watchdog_timeout!r} must be > 0 and finite')
         self.hardware_limits = AxisLimits(max_velocity, max_acceleration)
         self.limits = self.hardware_limits
         self.counts_per_turn = counts_per_turn
@@ -96,8 +118,10 @@ class Device:
         self._last_step = now
 
     def _targets_at(self, t: float):
-        """The servo's targets at t, or None (stop): disabled, or the watchdog tripped
-        (no setpoint for watchdog_timeout s)."""
+        """
+        The servo's targets at t, or None (stop): disabled, or the watchdog tripped
+        (no setpoint for watchdog_timeout s).
+        """
         if self.tracking and t - self._last_setpoint > self.watchdog_timeout:
             self.watchdog_tripped = True
         if not self.tracking:
@@ -106,36 +130,51 @@ class Device:
 
     # -- protocol ---------------------------------------------------------------------
     def receive(self, data: bytes, now: float) -> bytes:
-        """Bytes from the line (any chunking) -> the replies (STATUS, or IDENTITY to an
-        IDENTIFY) to the frames completed by them."""
-        return b"".join(self._answer(event, now) for event in self.parser.feed(data))
+        """
+        Bytes from the line (any chunking) -> the replies (STATUS, or IDENTITY to an
+        IDENTIFY) to the frames completed by them.
+        """
+        return b''.join(self._answer(event, now) for event in self.parser.feed(data))
 
     def handle(self, frame_bytes: bytes, now: float) -> bytes:
-        """One frame as written by the host -> its reply (STATUS, or IDENTITY to an
-        IDENTIFY).  Bytes that do not hold a complete frame are answered with BAD_LENGTH
-        (SEQ 0, request 0x00)."""
+        """
+        One frame as written by the host -> its reply (STATUS, or IDENTITY to an IDENTIFY).
+
+        Bytes that do not hold a complete frame are answered with BAD_LENGTH (SEQ 0, request 0x00).
+        """
         parser = p.StreamParser()
         events = parser.feed(frame_bytes)
         if not events:
             self.step(now)
             return self._reply(0, 0, p.ERR_BAD_LENGTH | p.ERR_RESYNC)
         extra = p.ERR_RESYNC if parser.take_discarded() else 0
-        return b"".join(self._answer(event, now, extra) for event in events)
+        return b''.join(self._answer(event, now, extra) for event in events)
 
     def status(self, seq: int = 0, request: int = 0, error: int = 0) -> p.Status:
         """The STATUS the device would send now."""
         cpt = self.counts_per_turn
         a1, a2 = self.axes
         moving = max(abs(a1.velocity), abs(a2.velocity)) > 2.0 * math.pi / cpt
-        state = ((p.STATE_ENABLED if self.enabled else 0)
-                 | (p.STATE_CONFIGURED if self.configured else 0)
-                 | (p.STATE_MOVING if moving else 0)
-                 | (p.STATE_TRACKING if self.tracking else 0))
+        state = (
+            (p.STATE_ENABLED if self.enabled else 0)
+            | (p.STATE_CONFIGURED if self.configured else 0)
+            | (p.STATE_MOVING if moving else 0)
+            | (p.STATE_TRACKING if self.tracking else 0)
+        )
         if self.watchdog_tripped:
             error |= p.ERR_WATCHDOG
-        return p.Status(seq, error, state, request, cpt, self._last_step - self.t0,
-                        quantize(a1.position, cpt), a1.velocity,
-                        quantize(a2.position, cpt), a2.velocity)
+        return p.Status(
+            seq,
+            error,
+            state,
+            request,
+            cpt,
+            self._last_step - self.t0,
+            quantize(a1.position, cpt),
+            a1.velocity,
+            quantize(a2.position, cpt),
+            a2.velocity,
+        )
 
     def _reply(self, seq: int, request: int, error: int) -> bytes:
         self.requests += 1
@@ -145,7 +184,7 @@ class Device:
         self.step(now)
         error = extra | (p.ERR_RESYNC if self.parser.take_discarded() else 0)
         if isinstance(event, p.BadFrame):
-            error |= p.ERR_BAD_CRC if event.reason == "crc" else p.ERR_BAD_LENGTH
+            error |= p.ERR_BAD_CRC if event.reason == 'crc' else p.ERR_BAD_LENGTH
             return self._reply(event.seq, 0, error)
         kind = event.type
         if kind not in p.REQUEST_TYPES:
@@ -168,11 +207,19 @@ class Device:
 
     def _identity(self, seq: int) -> p.Identity:
         hw = self.hardware_limits
-        return p.Identity(seq, p.PROTOCOL_VERSION, self.counts_per_turn, hw.max_velocity,
-                          hw.max_acceleration, self.device_id)
+        return p.Identity(
+            seq,
+            p.PROTOCOL_VERSION,
+            self.counts_per_turn,
+            hw.max_velocity,
+            hw.max_acceleration,
+            self.device_id,
+        )
 
     def _hold(self, now: float) -> None:
-        self.references = [Reference(a.position, 0.0, now, self.watchdog_timeout) for a in self.axes]
+        self.references = [
+            Reference(a.position, 0.0, now, self.watchdog_timeout) for a in self.axes
+        ]
 
     def _enable(self, now: float) -> None:
         if not self.enabled:
@@ -207,8 +254,10 @@ class Device:
         vmax = self.limits.max_velocity
         v1 = min(vmax, max(-vmax, sp.velocity1))
         v2 = min(vmax, max(-vmax, sp.velocity2))
-        self.references = [Reference(sp.position1, v1, now, self.watchdog_timeout),
-                           Reference(sp.position2, v2, now, self.watchdog_timeout)]
+        self.references = [
+            Reference(sp.position1, v1, now, self.watchdog_timeout),
+            Reference(sp.position2, v2, now, self.watchdog_timeout),
+        ]
         self._last_setpoint = now
         self.watchdog_tripped = False
         return p.ERR_CLAMPED if (v1 != sp.velocity1 or v2 != sp.velocity2) else 0

@@ -1,4 +1,5 @@
-"""The host's end of the serial link, free of any serial library.
+"""
+The host's end of the serial link, free of any serial library.
 
 `HostLink` keeps the session: sequence numbers, the stream parser, replies matched to
 their requests by SEQ, missing and invalid replies.  `SetpointShaper` is what the host
@@ -9,29 +10,30 @@ line are `risley_core.hardware.protocol`.
 
 from __future__ import annotations
 
-from risley_core.control.motion import Axis, AxisLimits, advance
+from risley_core.control.motion import advance, Axis, AxisLimits
 from risley_core.hardware.protocol import (
-    IDENTIFY,
-    IDENTITY,
-    STATUS,
     BadFrame,
-    Frame,
-    Identity,
-    ProtocolError,
-    Setpoint,
-    Status,
-    StreamParser,
     check_status,
     decode_identity,
     decode_status,
     encode_frame,
+    Frame,
+    IDENTIFY,
+    IDENTITY,
+    Identity,
+    ProtocolError,
+    Setpoint,
+    STATUS,
+    Status,
+    StreamParser,
 )
 
-__all__ = ["HostLink", "SetpointShaper"]
+__all__ = ['HostLink', 'SetpointShaper']
 
 
 class HostLink:
-    """Host-side bookkeeping, free of any serial library: sequence numbers, the
+    """
+    Host-side bookkeeping, free of any serial library: sequence numbers, the
     parser, replies matched to requests by SEQ, and missing replies.
 
     `request` returns the bytes to write; `receive` takes the bytes read and returns
@@ -41,9 +43,11 @@ class HostLink:
     ranges (`check_status`), which is counted in `invalid` and never returned, its
     reason kept in `last_invalid`.
 
-    Args:
-        reply_timeout: time [s] after which a request without a reply is missing
-            (`serial.timeout`).
+    Parameters
+    ----------
+    reply_timeout : float
+        time [s] after which a request without a reply is missing (`serial.timeout`).
+
     """
 
     def __init__(self, reply_timeout: float):
@@ -56,7 +60,7 @@ class HostLink:
         self.missing = 0
         self.consecutive_missing = 0
         self.invalid = 0
-        self.last_invalid = ""
+        self.last_invalid = ''
         self.unmatched = 0  # frames that answer no pending request, or are no reply
 
     def reset(self) -> None:
@@ -71,8 +75,10 @@ class HostLink:
         return len(self._pending)
 
     def request(self, type_: int, payload: bytes, now: float) -> bytes:
-        """The frame to write for a request of `type_` with `payload`, sent at `now` [s];
-        it takes the next SEQ (0 .. 255, wrapping) and awaits its reply."""
+        """
+        The frame to write for a request of `type_` with `payload`, sent at `now` [s];
+        it takes the next SEQ (0 .. 255, wrapping) and awaits its reply.
+        """
         seq = self._seq
         self._seq = (self._seq + 1) & 0xFF
         frame = encode_frame(type_, seq, payload)
@@ -81,8 +87,10 @@ class HostLink:
         return frame
 
     def receive(self, data: bytes, now: float) -> list[Status | Identity]:
-        """Take the bytes read at `now` [s]; return the valid replies that answer a
-        pending request, in order, then expire the requests past the timeout."""
+        """
+        Take the bytes read at `now` [s]; return the valid replies that answer a
+        pending request, in order, then expire the requests past the timeout.
+        """
         out = []
         for event in self.parser.feed(data):
             reply = self._match(event)
@@ -99,14 +107,24 @@ class HostLink:
         # An IDENTITY answers only an IDENTIFY; a STATUS names the request it answers
         # (0x00: rejected before its TYPE could be trusted; an IDENTIFY that a device of
         # protocol version 1 does not know is answered by a STATUS too).
-        if pending is None or (event.type == IDENTITY and pending[0] != IDENTIFY) or (
-                event.type == STATUS and len(event.payload) > 2 and event.payload[2] not in (0, pending[0])):
+        if (
+            pending is None
+            or (event.type == IDENTITY and pending[0] != IDENTIFY)
+            or (
+                event.type == STATUS
+                and len(event.payload) > 2
+                and event.payload[2] not in (0, pending[0])
+            )
+        ):
             self.unmatched += 1
             return None
         del self._pending[event.seq]
         try:
-            reply: Status | Identity = (check_status(decode_status(event)) if event.type == STATUS
-                                        else decode_identity(event))
+            reply: Status | Identity = (
+                check_status(decode_status(event))
+                if event.type == STATUS
+                else decode_identity(event)
+            )
         except ProtocolError as exc:
             self.invalid += 1
             self.consecutive_missing += 1
@@ -127,14 +145,19 @@ class HostLink:
 
 
 class SetpointShaper:
-    """What the host streams, kept inside the limits: one `Axis` per stage (the
+    """
+    What the host streams, kept inside the limits: one `Axis` per stage (the
     device's own servo law) follows the reference; its position and velocity are the
     SETPOINT.  So a command far away is streamed as a ramp at most at max velocity,
     never as a jump.
 
-    Args:
-        limits: the limits the device was configured with.
-        max_substep: longest integration step [s] of the servo law.
+    Parameters
+    ----------
+    limits : AxisLimits
+        the limits the device was configured with.
+    max_substep : float
+        longest integration step [s] of the servo law.
+
     """
 
     def __init__(self, limits: AxisLimits, max_substep: float = 0.002):
@@ -149,10 +172,16 @@ class SetpointShaper:
             axis.position = float(p)
             axis.velocity = max(-vmax, min(vmax, float(v)))
 
-    def step(self, dt: float, targets: tuple[float, float] | None,
-             feed_forward: tuple[float, float] = (0.0, 0.0)) -> Setpoint:
-        """Advance by dt [s] towards `targets` moving at `feed_forward`; with targets
-        None, decelerate to rest at the acceleration limit (a stale command stream)."""
+    def step(
+        self,
+        dt: float,
+        targets: tuple[float, float] | None,
+        feed_forward: tuple[float, float] = (0.0, 0.0),
+    ) -> Setpoint:
+        """
+        Advance by dt [s] towards `targets` moving at `feed_forward`; with targets
+        None, decelerate to rest at the acceleration limit (a stale command stream).
+        """
         refs = None if targets is None else tuple(zip(targets, feed_forward))
         advance(self.axes, 0.0, dt, self.max_substep, lambda t: refs)
         a1, a2 = self.axes

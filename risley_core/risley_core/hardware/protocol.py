@@ -1,4 +1,5 @@
-"""Serial protocol between the host (motor node) and the prism-stage controller.
+"""
+Serial protocol between the host (motor node) and the prism-stage controller.
 
 ROS-free; used by the motor node (host side), the device model `risley_core.hardware.device`
 and the pty emulator.  Firmware writers: everything needed is in this docstring.
@@ -172,50 +173,119 @@ faster than the watchdog timeout.
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 import math
 import struct
-from dataclasses import dataclass
 
 from risley_core.control.motion import check_stage_state
 
 __all__ = [
-    "SYNC", "MAX_PAYLOAD", "HEADER_SIZE", "OVERHEAD",
-    "PROTOCOL_VERSION", "DEVICE_ID_SIZE",
-    "PING", "ENABLE", "DISABLE", "CONFIGURE", "SETPOINT", "READ_STATUS", "IDENTIFY", "STATUS", "IDENTITY",
-    "REQUEST_TYPES", "PAYLOAD_SIZE", "TYPE_NAMES",
-    "ERR_BAD_CRC", "ERR_UNKNOWN_TYPE", "ERR_BAD_LENGTH", "ERR_WATCHDOG", "ERR_CLAMPED",
-    "ERR_NOT_ENABLED", "ERR_BAD_VALUE", "ERR_RESYNC", "ERROR_NAMES",
-    "STATE_ENABLED", "STATE_CONFIGURED", "STATE_MOVING", "STATE_TRACKING",
-    "ProtocolError", "Frame", "BadFrame", "Configure", "Setpoint", "Status", "Identity",
-    "crc16", "encode_frame", "decode_frame", "encode_ping", "encode_enable",
-    "encode_disable", "encode_read_status", "encode_configure", "encode_setpoint",
-    "configure_payload", "setpoint_payload",
-    "encode_status", "decode_configure", "decode_setpoint", "decode_status", "check_status",
-    "encode_identify", "encode_identity", "decode_identity",
-    "describe_errors", "StreamParser",
+    'SYNC',
+    'MAX_PAYLOAD',
+    'HEADER_SIZE',
+    'OVERHEAD',
+    'PROTOCOL_VERSION',
+    'DEVICE_ID_SIZE',
+    'PING',
+    'ENABLE',
+    'DISABLE',
+    'CONFIGURE',
+    'SETPOINT',
+    'READ_STATUS',
+    'IDENTIFY',
+    'STATUS',
+    'IDENTITY',
+    'REQUEST_TYPES',
+    'PAYLOAD_SIZE',
+    'TYPE_NAMES',
+    'ERR_BAD_CRC',
+    'ERR_UNKNOWN_TYPE',
+    'ERR_BAD_LENGTH',
+    'ERR_WATCHDOG',
+    'ERR_CLAMPED',
+    'ERR_NOT_ENABLED',
+    'ERR_BAD_VALUE',
+    'ERR_RESYNC',
+    'ERROR_NAMES',
+    'STATE_ENABLED',
+    'STATE_CONFIGURED',
+    'STATE_MOVING',
+    'STATE_TRACKING',
+    'ProtocolError',
+    'Frame',
+    'BadFrame',
+    'Configure',
+    'Setpoint',
+    'Status',
+    'Identity',
+    'crc16',
+    'encode_frame',
+    'decode_frame',
+    'encode_ping',
+    'encode_enable',
+    'encode_disable',
+    'encode_read_status',
+    'encode_configure',
+    'encode_setpoint',
+    'configure_payload',
+    'setpoint_payload',
+    'encode_status',
+    'decode_configure',
+    'decode_setpoint',
+    'decode_status',
+    'check_status',
+    'encode_identify',
+    'encode_identity',
+    'decode_identity',
+    'describe_errors',
+    'StreamParser',
 ]
 
-SYNC = b"\xa5\x5a"
+SYNC = b'\xa5\x5a'
 MAX_PAYLOAD = 64
 HEADER_SIZE = 5  # SYNC0 SYNC1 LEN TYPE SEQ
 OVERHEAD = HEADER_SIZE + 2  # header + CRC
 
 PROTOCOL_VERSION = 2
-PING, ENABLE, DISABLE, CONFIGURE, SETPOINT, READ_STATUS, IDENTIFY = 0x01, 0x02, 0x03, 0x04, 0x05, 0x06, 0x07
+PING, ENABLE, DISABLE, CONFIGURE, SETPOINT, READ_STATUS, IDENTIFY = (
+    0x01,
+    0x02,
+    0x03,
+    0x04,
+    0x05,
+    0x06,
+    0x07,
+)
 STATUS, IDENTITY = 0x81, 0x82
 REQUEST_TYPES = (PING, ENABLE, DISABLE, CONFIGURE, SETPOINT, READ_STATUS, IDENTIFY)
-TYPE_NAMES = {PING: "PING", ENABLE: "ENABLE", DISABLE: "DISABLE", CONFIGURE: "CONFIGURE",
-              SETPOINT: "SETPOINT", READ_STATUS: "READ_STATUS", IDENTIFY: "IDENTIFY", STATUS: "STATUS",
-              IDENTITY: "IDENTITY"}
+TYPE_NAMES = {
+    PING: 'PING',
+    ENABLE: 'ENABLE',
+    DISABLE: 'DISABLE',
+    CONFIGURE: 'CONFIGURE',
+    SETPOINT: 'SETPOINT',
+    READ_STATUS: 'READ_STATUS',
+    IDENTIFY: 'IDENTIFY',
+    STATUS: 'STATUS',
+    IDENTITY: 'IDENTITY',
+}
 DEVICE_ID_SIZE = 32
 
-_CONFIGURE = struct.Struct("<ddd")
-_SETPOINT = struct.Struct("<dddd")
-_STATUS = struct.Struct("<BBBBIQdddd")
-_IDENTITY = struct.Struct(f"<HHIdd{DEVICE_ID_SIZE}s")
-PAYLOAD_SIZE = {PING: 0, ENABLE: 0, DISABLE: 0, CONFIGURE: _CONFIGURE.size,
-                SETPOINT: _SETPOINT.size, READ_STATUS: 0, IDENTIFY: 0, STATUS: _STATUS.size,
-                IDENTITY: _IDENTITY.size}
+_CONFIGURE = struct.Struct('<ddd')
+_SETPOINT = struct.Struct('<dddd')
+_STATUS = struct.Struct('<BBBBIQdddd')
+_IDENTITY = struct.Struct(f'<HHIdd{DEVICE_ID_SIZE}s')
+PAYLOAD_SIZE = {
+    PING: 0,
+    ENABLE: 0,
+    DISABLE: 0,
+    CONFIGURE: _CONFIGURE.size,
+    SETPOINT: _SETPOINT.size,
+    READ_STATUS: 0,
+    IDENTIFY: 0,
+    STATUS: _STATUS.size,
+    IDENTITY: _IDENTITY.size,
+}
 
 ERR_BAD_CRC = 0x01
 ERR_UNKNOWN_TYPE = 0x02
@@ -225,9 +295,16 @@ ERR_CLAMPED = 0x10
 ERR_NOT_ENABLED = 0x20
 ERR_BAD_VALUE = 0x40
 ERR_RESYNC = 0x80
-ERROR_NAMES = {ERR_BAD_CRC: "bad_crc", ERR_UNKNOWN_TYPE: "unknown_type",
-               ERR_BAD_LENGTH: "bad_length", ERR_WATCHDOG: "watchdog", ERR_CLAMPED: "clamped",
-               ERR_NOT_ENABLED: "not_enabled", ERR_BAD_VALUE: "bad_value", ERR_RESYNC: "resync"}
+ERROR_NAMES = {
+    ERR_BAD_CRC: 'bad_crc',
+    ERR_UNKNOWN_TYPE: 'unknown_type',
+    ERR_BAD_LENGTH: 'bad_length',
+    ERR_WATCHDOG: 'watchdog',
+    ERR_CLAMPED: 'clamped',
+    ERR_NOT_ENABLED: 'not_enabled',
+    ERR_BAD_VALUE: 'bad_value',
+    ERR_RESYNC: 'resync',
+}
 
 STATE_ENABLED = 0x01
 STATE_CONFIGURED = 0x02
@@ -271,8 +348,10 @@ class Frame:
 
 @dataclass(frozen=True)
 class BadFrame:
-    """A frame start whose frame was rejected: `reason` is "crc", "length" (LEN above
-    the maximum) or "truncated" (a complete valid frame began inside its LEN)."""
+    """
+    A frame start whose frame was rejected: `reason` is "crc", "length" (LEN above
+    the maximum) or "truncated" (a complete valid frame began inside its LEN).
+    """
 
     reason: str
     type: int
@@ -338,52 +417,60 @@ class Identity:
 
 def describe_errors(error: int) -> str:
     """The names of the set error flags, e.g. "bad_crc|resync"; "" when none."""
-    return "|".join(name for bit, name in ERROR_NAMES.items() if error & bit)
+    return '|'.join(name for bit, name in ERROR_NAMES.items() if error & bit)
 
 
 def _byte(name: str, value: int) -> int:
     if not isinstance(value, int) or not 0 <= value <= 255:
-        raise ProtocolError(f"{name} = {value!r} must be an integer in [0, 255]")
+        raise ProtocolError(f'{name} = {value!r} must be an integer in [0, 255]')
     return value
 
 
-def encode_frame(type_: int, seq: int, payload: bytes = b"") -> bytes:
-    """SYNC, LEN, TYPE, SEQ, PAYLOAD, CRC as bytes.
-
-    Raises:
-        ProtocolError: type_ or seq not a byte, or a payload over `MAX_PAYLOAD` bytes.
+def encode_frame(type_: int, seq: int, payload: bytes = b'') -> bytes:
     """
-    _byte("type", type_)
-    _byte("seq", seq)
+    SYNC, LEN, TYPE, SEQ, PAYLOAD, CRC as bytes.
+
+    Raises
+    ------
+    ProtocolError
+        type_ or seq not a byte, or a payload over `MAX_PAYLOAD` bytes.
+
+    """
+    _byte('type', type_)
+    _byte('seq', seq)
     if len(payload) > MAX_PAYLOAD:
-        raise ProtocolError(f"payload of {len(payload)} bytes is longer than {MAX_PAYLOAD}")
+        raise ProtocolError(f'payload of {len(payload)} bytes is longer than {MAX_PAYLOAD}')
     body = bytes((len(payload), type_, seq)) + bytes(payload)
-    return SYNC + body + struct.pack("<H", crc16(body))
+    return SYNC + body + struct.pack('<H', crc16(body))
 
 
 def decode_frame(data: bytes) -> Frame:
     """Exactly one frame; raises ProtocolError saying what is wrong with it."""
     data = bytes(data)
     if len(data) < OVERHEAD:
-        raise ProtocolError(f"frame of {len(data)} bytes is shorter than the {OVERHEAD}-byte minimum")
+        raise ProtocolError(
+            f'frame of {len(data)} bytes is shorter than the {OVERHEAD}-byte minimum'
+        )
     if data[:2] != SYNC:
-        raise ProtocolError(f"frame starts with {data[:2].hex()}, not the sync bytes {SYNC.hex()}")
+        raise ProtocolError(f'frame starts with {data[:2].hex()}, not the sync bytes {SYNC.hex()}')
     n = data[2]
     if n > MAX_PAYLOAD:
-        raise ProtocolError(f"LEN = {n} is above the maximum payload of {MAX_PAYLOAD} bytes")
+        raise ProtocolError(f'LEN = {n} is above the maximum payload of {MAX_PAYLOAD} bytes')
     if len(data) != OVERHEAD + n:
-        raise ProtocolError(f"frame of {len(data)} bytes, but LEN = {n} makes it {OVERHEAD + n}")
-    (received,) = struct.unpack_from("<H", data, HEADER_SIZE + n)
-    computed = crc16(data[2:HEADER_SIZE + n])
+        raise ProtocolError(f'frame of {len(data)} bytes, but LEN = {n} makes it {OVERHEAD + n}')
+    (received,) = struct.unpack_from('<H', data, HEADER_SIZE + n)
+    computed = crc16(data[2 : HEADER_SIZE + n])
     if received != computed:
-        raise ProtocolError(f"CRC mismatch: frame carries 0x{received:04X}, content gives 0x{computed:04X}")
-    return Frame(type=data[3], seq=data[4], payload=data[HEADER_SIZE:HEADER_SIZE + n])
+        raise ProtocolError(
+            f'CRC mismatch: frame carries 0x{received:04X}, content gives 0x{computed:04X}'
+        )
+    return Frame(type=data[3], seq=data[4], payload=data[HEADER_SIZE : HEADER_SIZE + n])
 
 
 def _finite(name: str, value: float) -> float:
     value = float(value)
     if not math.isfinite(value):
-        raise ProtocolError(f"{name} = {value!r} must be finite")
+        raise ProtocolError(f'{name} = {value!r} must be finite')
     return value
 
 
@@ -413,51 +500,67 @@ def encode_identify(seq: int) -> bytes:
 
 
 def encode_identity(identity: Identity) -> bytes:
-    """The device's IDENTITY frame; raises ProtocolError for a device_id that is not
-    printable ASCII of at most DEVICE_ID_SIZE bytes, or limits that are not > 0."""
+    """
+    The device's IDENTITY frame; raises ProtocolError for a device_id that is not
+    printable ASCII of at most DEVICE_ID_SIZE bytes, or limits that are not > 0.
+    """
     text = identity.device_id
     if not (text.isascii() and text.isprintable() and 0 < len(text) <= DEVICE_ID_SIZE):
-        raise ProtocolError(f"device_id {text!r} must be 1 to {DEVICE_ID_SIZE} printable ASCII characters")
-    for name in ("max_velocity", "max_acceleration"):
+        raise ProtocolError(
+            f'device_id {text!r} must be 1 to {DEVICE_ID_SIZE} printable ASCII characters'
+        )
+    for name in ('max_velocity', 'max_acceleration'):
         if not _finite(name, getattr(identity, name)) > 0.0:
-            raise ProtocolError(f"{name} = {getattr(identity, name)!r} must be > 0")
-    payload = _IDENTITY.pack(identity.protocol_version & 0xFFFF, 0, identity.counts_per_turn,
-                             identity.max_velocity, identity.max_acceleration, text.encode("ascii"))
+            raise ProtocolError(f'{name} = {getattr(identity, name)!r} must be > 0')
+    payload = _IDENTITY.pack(
+        identity.protocol_version & 0xFFFF,
+        0,
+        identity.counts_per_turn,
+        identity.max_velocity,
+        identity.max_acceleration,
+        text.encode('ascii'),
+    )
     return encode_frame(IDENTITY, identity.seq, payload)
 
 
 def decode_identity(frame: Frame) -> Identity:
     """An IDENTITY frame; raises ProtocolError saying what is wrong with it."""
     if frame.type != IDENTITY:
-        raise ProtocolError(f"frame of type 0x{frame.type:02X} is not an IDENTITY (0x{IDENTITY:02X})")
+        raise ProtocolError(
+            f'frame of type 0x{frame.type:02X} is not an IDENTITY (0x{IDENTITY:02X})'
+        )
     _check_size(IDENTITY, frame.payload)
     version, _, cpt, vmax, amax, raw = _IDENTITY.unpack(frame.payload)
-    text = raw.rstrip(b"\0")
+    text = raw.rstrip(b'\0')
     try:
-        device_id = text.decode("ascii")
+        device_id = text.decode('ascii')
     except UnicodeDecodeError:
-        raise ProtocolError(f"device_id {text!r} is not ASCII") from None
+        raise ProtocolError(f'device_id {text!r} is not ASCII') from None
     if not device_id.isprintable() or not device_id:
-        raise ProtocolError(f"device_id {text!r} is empty or not printable")
+        raise ProtocolError(f'device_id {text!r} is empty or not printable')
     if not (math.isfinite(vmax) and vmax > 0.0 and math.isfinite(amax) and amax > 0.0) or cpt < 1:
-        raise ProtocolError(f"IDENTITY limits are not plausible: max_velocity {vmax!r}, "
-                            f"max_acceleration {amax!r}, counts_per_turn {cpt}")
+        raise ProtocolError(
+            f'IDENTITY limits are not plausible: max_velocity {vmax!r}, '
+            f'max_acceleration {amax!r}, counts_per_turn {cpt}'
+        )
     return Identity(frame.seq, version, cpt, vmax, amax, device_id)
 
 
 def configure_payload(cfg: Configure) -> bytes:
     """The 24-byte CONFIGURE payload; raises ProtocolError for a value not finite and > 0."""
-    values = [_finite(name, getattr(cfg, name)) for name in
-              ("max_velocity", "max_acceleration", "watchdog_timeout")]
-    for name, value in zip(("max_velocity", "max_acceleration", "watchdog_timeout"), values):
+    values = [
+        _finite(name, getattr(cfg, name))
+        for name in ('max_velocity', 'max_acceleration', 'watchdog_timeout')
+    ]
+    for name, value in zip(('max_velocity', 'max_acceleration', 'watchdog_timeout'), values):
         if value <= 0.0:
-            raise ProtocolError(f"{name} = {value!r} must be > 0")
+            raise ProtocolError(f'{name} = {value!r} must be > 0')
     return _CONFIGURE.pack(*values)
 
 
 def setpoint_payload(sp: Setpoint) -> bytes:
     """The 32-byte SETPOINT payload; raises ProtocolError for a value that is not finite."""
-    names = ("position1", "velocity1", "position2", "velocity2")
+    names = ('position1', 'velocity1', 'position2', 'velocity2')
     return _SETPOINT.pack(*(_finite(name, getattr(sp, name)) for name in names))
 
 
@@ -472,19 +575,32 @@ def encode_setpoint(seq: int, sp: Setpoint) -> bytes:
 
 
 def encode_status(status: Status) -> bytes:
-    """The device's STATUS frame answering SEQ `status.seq`; the time is sent in whole
-    microseconds (clamped to the u64 range); the values are not checked."""
+    """
+    The device's STATUS frame answering SEQ `status.seq`; the time is sent in whole
+    microseconds (clamped to the u64 range); the values are not checked.
+    """
     time_us = max(0, min(2**64 - 1, int(round(status.time * 1e6))))
-    payload = _STATUS.pack(status.error & 0xFF, status.state & 0xFF, status.request & 0xFF, 0,
-                           status.counts_per_turn, time_us, status.position1, status.velocity1,
-                           status.position2, status.velocity2)
+    payload = _STATUS.pack(
+        status.error & 0xFF,
+        status.state & 0xFF,
+        status.request & 0xFF,
+        0,
+        status.counts_per_turn,
+        time_us,
+        status.position1,
+        status.velocity1,
+        status.position2,
+        status.velocity2,
+    )
     return encode_frame(STATUS, status.seq, payload)
 
 
 def _check_size(type_: int, payload: bytes) -> None:
     want = PAYLOAD_SIZE[type_]
     if len(payload) != want:
-        raise ProtocolError(f"{TYPE_NAMES[type_]} payload of {len(payload)} bytes, expected {want}")
+        raise ProtocolError(
+            f'{TYPE_NAMES[type_]} payload of {len(payload)} bytes, expected {want}'
+        )
 
 
 def decode_configure(payload: bytes) -> Configure:
@@ -500,10 +616,13 @@ def decode_setpoint(payload: bytes) -> Setpoint:
 
 
 def decode_status(frame: Frame) -> Status:
-    """A STATUS frame; ProtocolError if it is another type or its payload is not 48
-    bytes.  The values are checked by `check_status`."""
+    """
+    A STATUS frame; ProtocolError if it is another type or its payload is not 48 bytes.
+
+    The values are checked by `check_status`.
+    """
     if frame.type != STATUS:
-        raise ProtocolError(f"frame of type 0x{frame.type:02X} is not a STATUS (0x{STATUS:02X})")
+        raise ProtocolError(f'frame of type 0x{frame.type:02X} is not a STATUS (0x{STATUS:02X})')
     _check_size(STATUS, frame.payload)
     error, state, request, _, cpt, time_us, p1, v1, p2, v2 = _STATUS.unpack(frame.payload)
     return Status(frame.seq, error, state, request, cpt, time_us * 1e-6, p1, v1, p2, v2)
@@ -514,14 +633,15 @@ def check_status(status: Status) -> Status:
     try:
         check_stage_state(status.positions, status.velocities)
     except ValueError as exc:
-        raise ProtocolError(f"STATUS {exc}") from None
+        raise ProtocolError(f'STATUS {exc}') from None
     if status.counts_per_turn < 1:
-        raise ProtocolError(f"STATUS counts_per_turn = {status.counts_per_turn} is not >= 1")
+        raise ProtocolError(f'STATUS counts_per_turn = {status.counts_per_turn} is not >= 1')
     return status
 
 
 class StreamParser:
-    """Frames out of a byte stream in any chunking; never raises on bad input.
+    """
+    Frames out of a byte stream in any chunking; never raises on bad input.
 
     `feed` returns, in order, a `Frame` for every valid frame and a `BadFrame` for
     every frame start that was rejected (LEN above `max_payload`, bad CRC, or cut
@@ -531,8 +651,11 @@ class StreamParser:
     corrupted upwards): then it is dropped at once rather than delaying that frame.
     The buffer never holds more than one frame's worth of bytes.
 
-    Args:
-        max_payload: largest LEN taken for a frame; a larger one is a "length" BadFrame.
+    Parameters
+    ----------
+    max_payload : int
+        largest LEN taken for a frame; a larger one is a "length" BadFrame.
+
     """
 
     def __init__(self, max_payload: int = MAX_PAYLOAD):
@@ -564,15 +687,20 @@ class StreamParser:
         while 0 <= k <= len(buf) - OVERHEAD:
             n = buf[k + 2]
             end = k + OVERHEAD + n
-            if n <= self.max_payload and end <= len(buf) and \
-                    crc16(memoryview(buf)[k + 2:end - 2]) == buf[end - 2] | (buf[end - 1] << 8):
+            if (
+                n <= self.max_payload
+                and end <= len(buf)
+                and crc16(memoryview(buf)[k + 2 : end - 2]) == buf[end - 2] | (buf[end - 1] << 8)
+            ):
                 return k
             k = buf.find(SYNC, k + 1)
         return None
 
     def feed(self, data: bytes | bytearray | memoryview) -> list[Frame | BadFrame]:
-        """Take the next bytes of the stream; return the frames and rejected frame
-        starts completed by them, in order (incomplete ones wait for more bytes)."""
+        """
+        Take the next bytes of the stream; return the frames and rejected frame
+        starts completed by them, in order (incomplete ones wait for more bytes).
+        """
         buf = self._buf
         buf += data
         events: list[Frame | BadFrame] = []
@@ -591,7 +719,7 @@ class StreamParser:
             n, type_, seq = buf[i + 2], buf[i + 3], buf[i + 4]
             if n > self.max_payload:
                 self.bad_length += 1
-                events.append(BadFrame("length", type_, seq))
+                events.append(BadFrame('length', type_, seq))
                 self._discard(1)
                 i += 1
                 continue
@@ -601,19 +729,19 @@ class StreamParser:
                 if k is None:
                     break  # wait for the rest
                 self.bad_length += 1  # cut short: a whole frame already follows
-                events.append(BadFrame("truncated", type_, seq))
+                events.append(BadFrame('truncated', type_, seq))
                 self._discard(k - i)
                 i = k
                 continue
             received = buf[end - 2] | (buf[end - 1] << 8)
-            if crc16(memoryview(buf)[i + 2:end - 2]) != received:
+            if crc16(memoryview(buf)[i + 2 : end - 2]) != received:
                 self.bad_crc += 1
-                events.append(BadFrame("crc", type_, seq))
+                events.append(BadFrame('crc', type_, seq))
                 self._discard(1)
                 i += 1
                 continue
             self.frames += 1
-            events.append(Frame(type_, seq, bytes(buf[i + HEADER_SIZE:end - 2])))
+            events.append(Frame(type_, seq, bytes(buf[i + HEADER_SIZE : end - 2])))
             i = end
         del buf[:i]
         return events

@@ -1,4 +1,5 @@
-"""Detection of the white circular marker with a sub-pixel centroid (OpenCV).
+"""
+Detection of the white circular marker with a sub-pixel centroid (OpenCV).
 
 Search a region of interest around the last position first, then the whole frame.
 Inside it, pixels brighter than halfway between the local background (median) and
@@ -14,13 +15,13 @@ coverage.
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
+import math
 
 import cv2
 import numpy as np
 
-__all__ = ["Detection", "DetectorSettings", "MarkerDetector"]
+__all__ = ['Detection', 'DetectorSettings', 'MarkerDetector']
 
 
 @dataclass(frozen=True)
@@ -47,10 +48,14 @@ class DetectorSettings:
 
 
 class MarkerDetector:
-    """Finds the marker in mono8 (or any 2-D intensity) frames; see the module docstring.
+    """
+    Finds the marker in mono8 (or any 2-D intensity) frames; see the module docstring.
 
-    Args:
-        settings: blob limits and window; None: `DetectorSettings()`.
+    Parameters
+    ----------
+    settings : DetectorSettings | None
+        blob limits and window; None: `DetectorSettings()`.
+
     """
 
     def __init__(self, settings: DetectorSettings | None = None):
@@ -58,22 +63,31 @@ class MarkerDetector:
         self._kernel = np.ones((5, 5), np.uint8)
 
     def detect(self, image: np.ndarray, near=None) -> Detection | None:
-        """The marker in a 2-D intensity image, searched near (u, v) first.
+        """
+        The marker in a 2-D intensity image, searched near (u, v) first.
 
-        Args:
-            image: the frame, (rows, columns).
-            near: (u, v) [px] to search a window of `roi_half_size` around first (the
-                whole frame if not found there); among several blobs the nearest wins.
-                None: the whole frame, the largest blob.
+        Parameters
+        ----------
+        image : np.ndarray
+            the frame, (rows, columns).
+        near
+            (u, v) [px] to search a window of `roi_half_size` around first (the whole frame if
+            not found there); among several blobs the nearest wins. None: the whole frame, the
+            largest blob.
 
-        Returns:
+        Returns
+        -------
+        Detection | None
             The `Detection`, or None if no blob passes the checks.
 
-        Raises:
-            ValueError: `image` is not 2-D.
+        Raises
+        ------
+        ValueError
+            `image` is not 2-D.
+
         """
         if image.ndim != 2:
-            raise ValueError(f"image must be 2-D (intensity), got shape {image.shape}")
+            raise ValueError(f'image must be 2-D (intensity), got shape {image.shape}')
         if near is not None:
             h = self.settings.roi_half_size
             u0, v0 = int(round(near[0])), int(round(near[1]))
@@ -124,12 +138,12 @@ class MarkerDetector:
         ya, yb = max(0, ys.min() - 3), min(mask.shape[0], ys.max() + 4)
         xa, xb = max(0, xs.min() - 3), min(mask.shape[1], xs.max() + 4)
         grown = cv2.dilate(mask[ya:yb, xa:xb].astype(np.uint8), self._kernel) > 0
-        patch = image[va + ya:va + yb, ua + xa:ua + xb].astype(np.float64)
+        patch = image[va + ya : va + yb, ua + xa : ua + xb].astype(np.float64)
         weight = np.where(grown, np.clip(patch - level, 0.0, None), 0.0)
         total = weight.sum()
         if total <= 0.0:
             return None
-        rows, cols = np.mgrid[0:patch.shape[0], 0:patch.shape[1]]
+        rows, cols = np.mgrid[0 : patch.shape[0], 0 : patch.shape[1]]
         u = ua + xa + float((weight * cols).sum() / total)
         v = va + ya + float((weight * rows).sum() / total)
         contrast = float(patch[grown].max() - background)

@@ -1,4 +1,5 @@
-"""Camera images of the target plane seen through the prism pair (the simulator).
+"""
+Camera images of the target plane seen through the prism pair (the simulator).
 
 Each pixel looks along its inverse-traced ray (`trace.locate_batch`) to the plane at
 D2.  Two levels of exactness:
@@ -17,16 +18,15 @@ distortion (the paper's pinhole model).
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
+import math
 
 import cv2
 import numpy as np
-
 from risley_core.optics.geometry import System
 from risley_core.optics.trace import locate_batch, project
 
-__all__ = ["RenderSettings", "Renderer"]
+__all__ = ['RenderSettings', 'Renderer']
 
 BACKGROUND_SCALE = 4  # the background is drawn at 1/4 resolution
 
@@ -46,14 +46,21 @@ class RenderSettings:
 
 
 class Renderer:
-    """Renders mono8 frames of `system` (the true one: model errors go in here).
+    """
+    Renders mono8 frames of `system` (the true one: model errors go in here).
 
-    Args:
-        system: the true bench the frames are seen through.
-        settings: what to draw; None: `RenderSettings()`.
+    Parameters
+    ----------
+    system : System
+        the true bench the frames are seen through.
+    settings : RenderSettings | None
+        what to draw; None: `RenderSettings()`.
 
-    Raises:
-        ValueError: `settings.grid_step` < 1 px.
+    Raises
+    ------
+    ValueError
+        `settings.grid_step` < 1 px.
+
     """
 
     def __init__(self, system: System, settings: RenderSettings | None = None):
@@ -62,7 +69,7 @@ class Renderer:
         cam = system.camera
         s = self.settings
         if s.grid_step < 1:
-            raise ValueError(f"grid_step = {s.grid_step} must be >= 1 px")
+            raise ValueError(f'grid_step = {s.grid_step} must be >= 1 px')
         self.width, self.height = cam.width, cam.height
         # Coarse grid reaching past the last pixel, so pixel u sits at index u / step.
         self._gu = np.arange(0, cam.width + s.grid_step, s.grid_step, dtype=float)
@@ -71,13 +78,16 @@ class Renderer:
         # has to look like a textured scene.  Pixel u of the small image is at 4u + 1.5.
         b = BACKGROUND_SCALE
         self._bg_size = (-(-cam.width // b), -(-cam.height // b))
-        uu, vv = np.meshgrid(b * np.arange(self._bg_size[0], dtype=np.float32) + 0.5 * (b - 1),
-                             b * np.arange(self._bg_size[1], dtype=np.float32) + 0.5 * (b - 1))
+        uu, vv = np.meshgrid(
+            b * np.arange(self._bg_size[0], dtype=np.float32) + 0.5 * (b - 1),
+            b * np.arange(self._bg_size[1], dtype=np.float32) + 0.5 * (b - 1),
+        )
         self._maps = cv2.convertMaps(uu / s.grid_step, vv / s.grid_step, cv2.CV_16SC2)
         self._rng = np.random.default_rng(s.seed)
         # A bank of noise larger than the frame; each frame takes a random window.
-        self._noise_bank = self._rng.normal(0.0, s.noise_sigma, (cam.height + 97, cam.width + 89)
-                                            ).astype(np.float32)
+        self._noise_bank = self._rng.normal(
+            0.0, s.noise_sigma, (cam.height + 97, cam.width + 89)
+        ).astype(np.float32)
         self._make_texture()
         # Footprint of one pixel on the plane, for the marker's edge coverage.
         self._footprint = system.target_distance * cam.pixel_size / cam.focal_length
@@ -85,8 +95,12 @@ class Renderer:
     def _make_texture(self) -> None:
         s, d2 = self.settings, self.system.target_distance
         cam = self.system.camera
-        half_fov = math.atan(0.5 * math.hypot(cam.width, cam.height) * cam.pixel_size / cam.focal_length)
-        self._tex_half = (d2 + self.system.prisms.plane_separation) * math.tan(half_fov + 0.25) + 0.05
+        half_fov = math.atan(
+            0.5 * math.hypot(cam.width, cam.height) * cam.pixel_size / cam.focal_length
+        )
+        self._tex_half = (d2 + self.system.prisms.plane_separation) * math.tan(
+            half_fov + 0.25
+        ) + 0.05
         texel = s.texture_scale / 4.0
         n = int(min(4096, math.ceil(2 * self._tex_half / texel)))
         self._texel = 2 * self._tex_half / n
@@ -103,33 +117,45 @@ class Renderer:
         return hits[..., 0].astype(np.float32), hits[..., 1].astype(np.float32)
 
     def background_coordinates(self, theta1: float, theta2: float):
-        """Plane (x, y) [m] at the quarter-resolution background pixels, interpolated
-        from the coarse exact trace: two float32 arrays."""
+        """
+        Plane (x, y) [m] at the quarter-resolution background pixels, interpolated
+        from the coarse exact trace: two float32 arrays.
+        """
         gx, gy = self._coarse(theta1, theta2)
         x = cv2.remap(gx, self._maps[0], self._maps[1], cv2.INTER_LINEAR)
         y = cv2.remap(gy, self._maps[0], self._maps[1], cv2.INTER_LINEAR)
         return x, y
 
     def interpolation_error(self, theta1: float, theta2: float, samples: int = 2000) -> float:
-        """Largest error of the interpolated background coordinates at random pixels
-        against the exact trace, in pixel footprints (i.e. in pixels)."""
+        """
+        Largest error of the interpolated background coordinates at random pixels
+        against the exact trace, in pixel footprints (i.e. in pixels).
+        """
         gx, gy = self._coarse(theta1, theta2)
         u = self._rng.uniform(0, self.width - 1, samples).astype(np.float32)
         v = self._rng.uniform(0, self.height - 1, samples).astype(np.float32)
         mu, mv = (u / self.settings.grid_step)[None, :], (v / self.settings.grid_step)[None, :]
         x = cv2.remap(gx, mu, mv, cv2.INTER_LINEAR)[0]
         y = cv2.remap(gy, mu, mv, cv2.INTER_LINEAR)[0]
-        exact = locate_batch(self.system, u.astype(float), v.astype(float), theta1, theta2).target_point
+        exact = locate_batch(
+            self.system, u.astype(float), v.astype(float), theta1, theta2
+        ).target_point
         err = np.hypot(x - exact[:, 0], y - exact[:, 1])
         return float(err.max() / self._footprint)
 
-    def render(self, theta1: float, theta2: float, marker_xy, marker_shift_px=(0.0, 0.0)) -> np.ndarray:
-        """A mono8 frame with prism angles theta1, theta2 [rad] and the marker centred
+    def render(
+        self, theta1: float, theta2: float, marker_xy, marker_shift_px=(0.0, 0.0)
+    ) -> np.ndarray:
+        """
+        A mono8 frame with prism angles theta1, theta2 [rad] and the marker centred
         at `marker_xy` [m] on the plane (None: no marker).  `marker_shift_px` moves
         the marker by that many pixels' footprint (detection-noise injection).
 
-        Returns:
+        Returns
+        -------
+        np.ndarray
             A (height, width) uint8 array.
+
         """
         s = self.settings
         x, y = self.background_coordinates(theta1, theta2)
@@ -139,9 +165,13 @@ class Renderer:
         y /= self._texel
         half = cv2.remap(self._texture, x, y, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REFLECT)
         b = BACKGROUND_SCALE
-        frame = np.asarray(cv2.resize(half, (b * self._bg_size[0], b * self._bg_size[1]),
-                                      interpolation=cv2.INTER_LINEAR), dtype=np.float32)
-        frame = frame[:self.height, :self.width]
+        frame = np.asarray(
+            cv2.resize(
+                half, (b * self._bg_size[0], b * self._bg_size[1]), interpolation=cv2.INTER_LINEAR
+            ),
+            dtype=np.float32,
+        )
+        frame = frame[: self.height, : self.width]
         if marker_xy is not None:
             mx = float(marker_xy[0]) + marker_shift_px[0] * self._footprint
             my = float(marker_xy[1]) + marker_shift_px[1] * self._footprint
@@ -149,7 +179,7 @@ class Renderer:
         if s.noise_sigma > 0:
             i = int(self._rng.integers(0, self._noise_bank.shape[0] - self.height + 1))
             j = int(self._rng.integers(0, self._noise_bank.shape[1] - self.width + 1))
-            frame += self._noise_bank[i:i + self.height, j:j + self.width]
+            frame += self._noise_bank[i : i + self.height, j : j + self.width]
         np.clip(frame, 0, 255, out=frame)
         return frame.astype(np.uint8)
 

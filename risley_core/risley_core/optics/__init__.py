@@ -1,4 +1,5 @@
-"""The optics of the paper, Sec. 2-3: frames and geometry (`geometry`), vector Snell
+"""
+The optics of the paper, Sec. 2-3: frames and geometry (`geometry`), vector Snell
 refraction (`snell`), the forward trace and the image-based inverse trace (`trace`),
 the inverse solutions and reachability (`solve`).
 

@@ -1,4 +1,5 @@
-"""Geometry of the camera and the Risley prism pair, in the paper's frames.
+"""
+Geometry of the camera and the Risley prism pair, in the paper's frames.
 
 Frames and conventions (Li et al., Opt. Express 2020, Sec. 2 and Fig. 1-3); every
 other module follows these, and this is the one place that defines them:
@@ -32,14 +33,13 @@ other module follows these, and this is the one place that defines them:
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
+import math
 
 import numpy as np
-
 from risley_core.optics.snell import refract
 
-__all__ = ["GeometryError", "PrismPair", "Camera", "System"]
+__all__ = ['GeometryError', 'PrismPair', 'Camera', 'System']
 
 
 class GeometryError(ValueError):
@@ -48,25 +48,29 @@ class GeometryError(ValueError):
 
 def _require(ok: bool, name: str, value: object, allowed: str) -> None:
     if not ok:
-        raise GeometryError(f"{name} = {value!r} is not allowed: must be {allowed}")
+        raise GeometryError(f'{name} = {value!r} is not allowed: must be {allowed}')
 
 
 def _finite(name: str, value: float) -> float:
     value = float(value)
-    _require(math.isfinite(value), name, value, "a finite number")
+    _require(math.isfinite(value), name, value, 'a finite number')
     return value
 
 
 @dataclass(frozen=True)
 class PrismPair:
-    """Two identical wedge prisms in the plane-wedge / wedge-plane arrangement.
+    """
+    Two identical wedge prisms in the plane-wedge / wedge-plane arrangement.
 
     refractive_index n, wedge_angle alpha [rad], thin_end_thickness d0 [m],
     clear_aperture Dp [m] (diameter), plane_separation D1 [m] between surfaces 1 and 4.
 
-    Raises:
-        GeometryError: n <= 1, d0 or Dp <= 0, alpha outside (0, `max_wedge_angle(n)`),
-            or D1 <= 2 (d0 + Dp tan(alpha)) (the thick ends would overlap).
+    Raises
+    ------
+    GeometryError
+        n <= 1, d0 or Dp <= 0, alpha outside (0, `max_wedge_angle(n)`), or D1 <= 2 (d0 + Dp
+        tan(alpha)) (the thick ends would overlap).
+
     """
 
     refractive_index: float
@@ -76,30 +80,30 @@ class PrismPair:
     plane_separation: float
 
     def __post_init__(self) -> None:
-        n = _finite("prism.refractive_index", self.refractive_index)
-        alpha = _finite("prism.wedge_angle", self.wedge_angle)
-        d0 = _finite("prism.thin_end_thickness", self.thin_end_thickness)
-        dp = _finite("prism.clear_aperture", self.clear_aperture)
-        d1 = _finite("prism.plane_separation", self.plane_separation)
-        _require(n > 1.0, "prism.refractive_index", n, "> 1")
-        _require(d0 > 0.0, "prism.thin_end_thickness", d0, "> 0 m")
-        _require(dp > 0.0, "prism.clear_aperture", dp, "> 0 m")
+        n = _finite('prism.refractive_index', self.refractive_index)
+        alpha = _finite('prism.wedge_angle', self.wedge_angle)
+        d0 = _finite('prism.thin_end_thickness', self.thin_end_thickness)
+        dp = _finite('prism.clear_aperture', self.clear_aperture)
+        d1 = _finite('prism.plane_separation', self.plane_separation)
+        _require(n > 1.0, 'prism.refractive_index', n, '> 1')
+        _require(d0 > 0.0, 'prism.thin_end_thickness', d0, '> 0 m')
+        _require(dp > 0.0, 'prism.clear_aperture', dp, '> 0 m')
         alpha_max = max_wedge_angle(n)
         _require(
             0.0 < alpha < alpha_max,
-            "prism.wedge_angle",
-            f"{math.degrees(alpha):.6g} deg",
-            f"in (0, {math.degrees(alpha_max):.6g}) deg for n = {n:g}: at larger wedge "
-            "angles the on-axis ray is totally internally reflected at surface 4 when "
-            "the prisms are aligned",
+            'prism.wedge_angle',
+            f'{math.degrees(alpha):.6g} deg',
+            f'in (0, {math.degrees(alpha_max):.6g}) deg for n = {n:g}: at larger wedge '
+            'angles the on-axis ray is totally internally reflected at surface 4 when '
+            'the prisms are aligned',
         )
         d1_min = 2.0 * (d0 + dp * math.tan(alpha))
         _require(
             d1 > d1_min,
-            "prism.plane_separation",
+            'prism.plane_separation',
             d1,
-            f"> 2 (d0 + Dp tan(alpha)) = {d1_min:.6g} m, or the thick ends of the "
-            "prisms overlap when they face each other",
+            f'> 2 (d0 + Dp tan(alpha)) = {d1_min:.6g} m, or the thick ends of the '
+            'prisms overlap when they face each other',
         )
 
     # Axial positions of the wedge faces at the rotation axis: the thin end (d0) is
@@ -148,14 +152,18 @@ def max_wedge_angle(n: float) -> float:
 
 @dataclass(frozen=True)
 class Camera:
-    """Pinhole camera behind the prism pair.
+    """
+    Pinhole camera behind the prism pair.
 
     focal_length f [m], pixel_size [m], width and height [px], principal_point
     (c_x, c_y) [px], sensor_to_prism dt [m] from the image sensor to surface 1.
 
-    Raises:
-        GeometryError: a value out of range, a principal point off the sensor, or
-            dt <= f (the optical centre must lie behind surface 1).
+    Raises
+    ------
+    GeometryError
+        a value out of range, a principal point off the sensor, or dt <= f (the optical centre
+        must lie behind surface 1).
+
     """
 
     focal_length: float
@@ -166,26 +174,42 @@ class Camera:
     sensor_to_prism: float
 
     def __post_init__(self) -> None:
-        f = _finite("camera.focal_length", self.focal_length)
-        p = _finite("camera.pixel_size", self.pixel_size)
-        _require(f > 0.0, "camera.focal_length", f, "> 0 m")
-        _require(p > 0.0, "camera.pixel_size", p, "> 0 m")
-        for name, value in (("camera.width", self.width), ("camera.height", self.height)):
+        f = _finite('camera.focal_length', self.focal_length)
+        p = _finite('camera.pixel_size', self.pixel_size)
+        _require(f > 0.0, 'camera.focal_length', f, '> 0 m')
+        _require(p > 0.0, 'camera.pixel_size', p, '> 0 m')
+        for name, value in (('camera.width', self.width), ('camera.height', self.height)):
             _require(
-                isinstance(value, (int, np.integer)) and not isinstance(value, bool) and value >= 1,
-                name, value, "an integer >= 1 px",
+                isinstance(value, (int, np.integer))
+                and not isinstance(value, bool)
+                and value >= 1,
+                name,
+                value,
+                'an integer >= 1 px',
             )
         pp = tuple(self.principal_point)
-        _require(len(pp) == 2, "camera.principal_point", pp, "two numbers (c_x, c_y) in px")
-        cx, cy = (_finite("camera.principal_point", c) for c in pp)
-        _require(-0.5 <= cx <= self.width - 0.5, "camera.principal_point[0]", cx,
-                 f"within the sensor, [-0.5, {self.width - 0.5}] px")
-        _require(-0.5 <= cy <= self.height - 0.5, "camera.principal_point[1]", cy,
-                 f"within the sensor, [-0.5, {self.height - 0.5}] px")
-        object.__setattr__(self, "principal_point", (cx, cy))
-        dt = _finite("camera.sensor_to_prism", self.sensor_to_prism)
-        _require(dt > f, "camera.sensor_to_prism", dt,
-                 f"> camera.focal_length = {f:g} m (the optical centre must lie behind surface 1)")
+        _require(len(pp) == 2, 'camera.principal_point', pp, 'two numbers (c_x, c_y) in px')
+        cx, cy = (_finite('camera.principal_point', c) for c in pp)
+        _require(
+            -0.5 <= cx <= self.width - 0.5,
+            'camera.principal_point[0]',
+            cx,
+            f'within the sensor, [-0.5, {self.width - 0.5}] px',
+        )
+        _require(
+            -0.5 <= cy <= self.height - 0.5,
+            'camera.principal_point[1]',
+            cy,
+            f'within the sensor, [-0.5, {self.height - 0.5}] px',
+        )
+        object.__setattr__(self, 'principal_point', (cx, cy))
+        dt = _finite('camera.sensor_to_prism', self.sensor_to_prism)
+        _require(
+            dt > f,
+            'camera.sensor_to_prism',
+            dt,
+            f'> camera.focal_length = {f:g} m (the optical centre must lie behind surface 1)',
+        )
 
     @property
     def field_angle_vertical(self) -> float:
@@ -195,16 +219,21 @@ class Camera:
     def image_coordinates(self, u, v):
         """Pixel (u, v) -> image coordinates (x_m, y_m) [m] on the sensor."""
         cx, cy = self.principal_point
-        return (np.asarray(u, float) - cx) * self.pixel_size, (np.asarray(v, float) - cy) * self.pixel_size
+        return (np.asarray(u, float) - cx) * self.pixel_size, (
+            np.asarray(v, float) - cy
+        ) * self.pixel_size
 
 
 @dataclass(frozen=True)
 class System:
-    """Camera + prism pair + target plane at distance D2 = `target_distance` [m] beyond
-    surface 4.
+    """
+    Camera + prism pair + target plane at distance D2 = `target_distance` [m] beyond surface 4.
 
-    Raises:
-        GeometryError: D2 not finite and > 0.
+    Raises
+    ------
+    GeometryError
+        D2 not finite and > 0.
+
     """
 
     prisms: PrismPair
@@ -212,8 +241,8 @@ class System:
     target_distance: float
 
     def __post_init__(self) -> None:
-        d2 = _finite("target.distance", self.target_distance)
-        _require(d2 > 0.0, "target.distance", d2, "> 0 m (the target lies beyond surface 4)")
+        d2 = _finite('target.distance', self.target_distance)
+        _require(d2 > 0.0, 'target.distance', d2, '> 0 m (the target lies beyond surface 4)')
 
     @property
     def target_plane_z(self) -> float:
@@ -221,31 +250,63 @@ class System:
         return self.prisms.plane_separation + self.target_distance
 
 
-def perturbed(system: System, *, focal_length: float = 0.0, principal_point=(0.0, 0.0),
-              wedge_angle: float = 0.0, refractive_index: float = 0.0, plane_separation: float = 0.0,
-              sensor_to_prism: float = 0.0, target_distance: float = 0.0) -> System:
-    """`system` with each named quantity changed by the given amount (SI, rad): the
+def perturbed(
+    system: System,
+    *,
+    focal_length: float = 0.0,
+    principal_point=(0.0, 0.0),
+    wedge_angle: float = 0.0,
+    refractive_index: float = 0.0,
+    plane_separation: float = 0.0,
+    sensor_to_prism: float = 0.0,
+    target_distance: float = 0.0,
+) -> System:
+    """
+    `system` with each named quantity changed by the given amount (SI, rad): the
     true bench of a simulation whose nominal model is `system`.
 
-    Args:
-        system: the nominal system.
-        focal_length: change of f [m].
-        principal_point: change of (c_x, c_y) [px].
-        wedge_angle: change of alpha [rad].
-        refractive_index: change of n.
-        plane_separation: change of D1 [m].
-        sensor_to_prism: change of dt [m].
-        target_distance: change of D2 [m].
+    Parameters
+    ----------
+    system : System
+        the nominal system.
+    focal_length : float
+        change of f [m].
+    principal_point
+        change of (c_x, c_y) [px].
+    wedge_angle : float
+        change of alpha [rad].
+    refractive_index : float
+        change of n.
+    plane_separation : float
+        change of D1 [m].
+    sensor_to_prism : float
+        change of dt [m].
+    target_distance : float
+        change of D2 [m].
 
-    Returns:
+    Returns
+    -------
+    System
         A new, validated `System` (GeometryError if the changed one is not allowed).
+
     """
     pr, cam = system.prisms, system.camera
-    prisms = PrismPair(pr.refractive_index + refractive_index, pr.wedge_angle + wedge_angle,
-                       pr.thin_end_thickness, pr.clear_aperture, pr.plane_separation + plane_separation)
+    prisms = PrismPair(
+        pr.refractive_index + refractive_index,
+        pr.wedge_angle + wedge_angle,
+        pr.thin_end_thickness,
+        pr.clear_aperture,
+        pr.plane_separation + plane_separation,
+    )
     cx, cy = cam.principal_point
-    camera = Camera(cam.focal_length + focal_length, cam.pixel_size, cam.width, cam.height,
-                    (cx + principal_point[0], cy + principal_point[1]), cam.sensor_to_prism + sensor_to_prism)
+    camera = Camera(
+        cam.focal_length + focal_length,
+        cam.pixel_size,
+        cam.width,
+        cam.height,
+        (cx + principal_point[0], cy + principal_point[1]),
+        cam.sensor_to_prism + sensor_to_prism,
+    )
     return System(prisms, camera, system.target_distance + target_distance)
 
 
@@ -253,10 +314,12 @@ def perturbed_from_parameters(system: System, params: dict) -> System:
     """`perturbed` with the simulator's `errors.*` parameters (missing ones are 0)."""
     get = params.get
     return perturbed(
-        system, focal_length=get("errors.focal_length", 0.0),
-        principal_point=tuple(get("errors.principal_point", (0.0, 0.0))),
-        wedge_angle=math.radians(get("errors.wedge_angle_deg", 0.0)),
-        refractive_index=get("errors.refractive_index", 0.0),
-        plane_separation=get("errors.plane_separation", 0.0),
-        sensor_to_prism=get("errors.sensor_to_prism", 0.0),
-        target_distance=get("errors.target_distance", 0.0))
+        system,
+        focal_length=get('errors.focal_length', 0.0),
+        principal_point=tuple(get('errors.principal_point', (0.0, 0.0))),
+        wedge_angle=math.radians(get('errors.wedge_angle_deg', 0.0)),
+        refractive_index=get('errors.refractive_index', 0.0),
+        plane_separation=get('errors.plane_separation', 0.0),
+        sensor_to_prism=get('errors.sensor_to_prism', 0.0),
+        target_distance=get('errors.target_distance', 0.0),
+    )

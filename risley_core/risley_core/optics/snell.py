@@ -1,4 +1,5 @@
-"""Vector Snell refraction (the paper's eq. 2) on scalars or numpy arrays.
+"""
+Vector Snell refraction (the paper's eq. 2) on scalars or numpy arrays.
 
 Functions take vector components separately so that one implementation serves a
 single ray with plain floats (fast in CPython, for the per-frame solve) and a batch
@@ -12,7 +13,7 @@ from types import SimpleNamespace
 
 import numpy as np
 
-__all__ = ["SCALAR", "ARRAY", "refract"]
+__all__ = ['SCALAR', 'ARRAY', 'refract']
 
 
 def _clip_negative_scalar(x: float) -> float:
@@ -20,17 +21,26 @@ def _clip_negative_scalar(x: float) -> float:
 
 
 SCALAR = SimpleNamespace(
-    sqrt=math.sqrt, sin=math.sin, cos=math.cos, atan2=math.atan2, hypot=math.hypot,
+    sqrt=math.sqrt,
+    sin=math.sin,
+    cos=math.cos,
+    atan2=math.atan2,
+    hypot=math.hypot,
     clip_negative=_clip_negative_scalar,
 )
 ARRAY = SimpleNamespace(
-    sqrt=np.sqrt, sin=np.sin, cos=np.cos, atan2=np.arctan2, hypot=np.hypot,
+    sqrt=np.sqrt,
+    sin=np.sin,
+    cos=np.cos,
+    atan2=np.arctan2,
+    hypot=np.hypot,
     clip_negative=lambda x: np.maximum(x, 0.0),
 )
 
 
 def refract(ax, ay, az, nx, ny, nz, eta, ops=SCALAR):
-    """Refract unit direction A at a surface of unit normal N, eta = n_in / n_out.
+    """
+    Refract unit direction A at a surface of unit normal N, eta = n_in / n_out.
 
     N points along the direction of travel (A . N > 0), as the paper's N1..N4 do:
     A' = eta A + (sqrt(1 - eta^2 (1 - (A.N)^2)) - eta A.N) N.

@@ -1,4 +1,5 @@
-"""Inverse solutions: prism angles that point the camera boresight at a target point.
+"""
+Inverse solutions: prism angles that point the camera boresight at a target point.
 
 Methods (Sec. 3.1 of the paper):
 
@@ -29,25 +30,32 @@ cannot be reached: see `Annulus`.
 from __future__ import annotations
 
 import bisect
-import math
 from dataclasses import dataclass, field
+import math
 
 import numpy as np
-
 from risley_core.optics.geometry import PrismPair
 from risley_core.optics.snell import ARRAY, SCALAR
 from risley_core.optics.trace import prism_constants, trace_components
 
 __all__ = [
-    "METHODS", "STATUS_OK", "STATUS_BLIND_ZONE", "STATUS_OUT_OF_RANGE",
-    "Annulus", "Solution", "BatchSolution", "Solver", "wrap_to_pi", "nearest_equivalent",
-    "choose_solution",
+    'METHODS',
+    'STATUS_OK',
+    'STATUS_BLIND_ZONE',
+    'STATUS_OUT_OF_RANGE',
+    'Annulus',
+    'Solution',
+    'BatchSolution',
+    'Solver',
+    'wrap_to_pi',
+    'nearest_equivalent',
+    'choose_solution',
 ]
 
-METHODS = ("exact", "irm", "two-step", "first-order")
-STATUS_OK = "ok"
-STATUS_BLIND_ZONE = "blind_zone"
-STATUS_OUT_OF_RANGE = "out_of_range"
+METHODS = ('exact', 'irm', 'two-step', 'first-order')
+STATUS_OK = 'ok'
+STATUS_BLIND_ZONE = 'blind_zone'
+STATUS_OUT_OF_RANGE = 'out_of_range'
 
 TWO_PI = 2.0 * math.pi
 # Indices into the tuple returned by trace_components.
@@ -70,7 +78,8 @@ def nearest_equivalent(angle, reference):
 
 
 def choose_solution(set1, set2, current=None):
-    """Pick the solution set needing the least motion from `current`.
+    """
+    Pick the solution set needing the least motion from `current`.
 
     Each set is (theta1, theta2).  With `current` both are first unwrapped to the
     nearest equivalent angles (continuous rotation: no full turn at +-pi); the cost is
@@ -95,7 +104,8 @@ def choose_solution(set1, set2, current=None):
 
 @dataclass(frozen=True)
 class Annulus:
-    """Where the boresight can point on the plane at `distance` D2 beyond surface 4.
+    """
+    Where the boresight can point on the plane at `distance` D2 beyond surface 4.
 
     Radii are measured on the target plane from the Z_P axis [m]; the pitch angles are
     those of the boresight's emergent direction at the edges [rad].  The inner disc of
@@ -130,8 +140,10 @@ class Solution:
 
 @dataclass(frozen=True)
 class BatchSolution:
-    """`Solver.solve_batch` result for N targets: angles [rad] of sets 1 and 2 (N, 2),
-    iterations, residual [m] and status (N,)."""
+    """
+    `Solver.solve_batch` result for N targets: angles [rad] of sets 1 and 2 (N, 2),
+    iterations, residual [m] and status (N,).
+    """
 
     theta1: np.ndarray  # (N, 2): column 0 solution set 1, column 1 set 2
     theta2: np.ndarray
@@ -141,22 +153,30 @@ class BatchSolution:
 
 
 class Solver:
-    """Inverse solutions for one prism pair; see the module docstring for methods.
+    """
+    Inverse solutions for one prism pair; see the module docstring for methods.
 
-    Args:
-        prisms: the prism pair.
-        tolerance: miss on the target plane [m] at which IRM and the exact solver stop.
-        max_iterations: IRM passes, or trace evaluations of the exact solver, at most.
+    Parameters
+    ----------
+    prisms : PrismPair
+        the prism pair.
+    tolerance : float
+        miss on the target plane [m] at which IRM and the exact solver stop.
+    max_iterations : int
+        IRM passes, or trace evaluations of the exact solver, at most.
 
-    Raises:
-        ValueError: tolerance not > 0 or max_iterations < 1.
+    Raises
+    ------
+    ValueError
+        tolerance not > 0 or max_iterations < 1.
+
     """
 
     def __init__(self, prisms: PrismPair, tolerance: float = 1e-7, max_iterations: int = 50):
         if not (tolerance > 0.0 and math.isfinite(tolerance)):
-            raise ValueError(f"tolerance = {tolerance!r} must be > 0 m")
+            raise ValueError(f'tolerance = {tolerance!r} must be > 0 m')
         if int(max_iterations) < 1:
-            raise ValueError(f"max_iterations = {max_iterations!r} must be >= 1")
+            raise ValueError(f'max_iterations = {max_iterations!r} must be >= 1')
         self.prisms = prisms
         self.tolerance = float(tolerance)
         self.max_iterations = int(max_iterations)
@@ -166,8 +186,9 @@ class Solver:
     # -- the boresight as a function of u = cos(Delta / 2), common angle 0 ----------
     def _boresight(self, u, z5, ops=SCALAR):
         s = ops.sqrt(1.0 - u * u)
-        return trace_components(self._k, u, s, u, -s, 0.0 * u, 0.0 * u, 1.0 + 0.0 * u,
-                                0.0 * u, 0.0 * u, z5, ops)
+        return trace_components(
+            self._k, u, s, u, -s, 0.0 * u, 0.0 * u, 1.0 + 0.0 * u, 0.0 * u, 0.0 * u, z5, ops
+        )
 
     def _radius(self, u, z5, ops=SCALAR):
         out = self._boresight(u, z5, ops)
@@ -178,11 +199,15 @@ class Solver:
         return ops.atan2(ops.hypot(out[_A4X], out[_A4Y]), out[_A4Z]), out
 
     def annulus(self, distance: float) -> Annulus:
-        """Reachable annulus on the plane at D2 = `distance` [m] (cached).
+        """
+        Reachable annulus on the plane at D2 = `distance` [m] (cached).
 
-        Raises:
-            ValueError: distance not > 0, or a geometry whose boresight radius is not
-                monotone in Delta (not supported).
+        Raises
+        ------
+        ValueError
+            distance not > 0, or a geometry whose boresight radius is not monotone in Delta
+            (not supported).
+
         """
         distance = float(distance)
         found = self._annuli.get(distance)
@@ -195,7 +220,7 @@ class Solver:
 
     def _compute_annulus(self, distance: float) -> Annulus:
         if not (distance > 0.0 and math.isfinite(distance)):
-            raise ValueError(f"target distance {distance!r} must be > 0 m beyond surface 4")
+            raise ValueError(f'target distance {distance!r} must be > 0 m beyond surface 4')
         z5 = self.prisms.plane_separation + distance
         # R(u) rises from the parallel-plate shift at u = 0; find its minimum on a grid
         # and refine by golden section so a non-monotone start cannot fool the solve.
@@ -214,50 +239,70 @@ class Solver:
         grid_u = np.linspace(u_min, 1.0, 129)
         grid_r, out = self._radius(grid_u, z5, ARRAY)
         if np.any(np.diff(grid_r) <= 0.0):
-            raise ValueError(f"boresight radius is not monotone in the relative angle at "
-                             f"D2 = {distance:g} m; this geometry is not supported")
+            raise ValueError(
+                f'boresight radius is not monotone in the relative angle at '
+                f'D2 = {distance:g} m; this geometry is not supported'
+            )
         pitch = float(np.arctan2(np.hypot(out[_A4X][-1], out[_A4Y][-1]), out[_A4Z][-1]))
-        return Annulus(distance, float(grid_r[0]), float(grid_r[-1]), u_min, pitch,
-                       tuple(grid_u.tolist()), tuple(grid_r.tolist()))
+        return Annulus(
+            distance,
+            float(grid_r[0]),
+            float(grid_r[-1]),
+            u_min,
+            pitch,
+            tuple(grid_u.tolist()),
+            tuple(grid_r.tolist()),
+        )
 
     # -- solving ---------------------------------------------------------------------
     def _check_target(self, target) -> tuple[float, float, float]:
         try:
             x, y, z = (float(c) for c in target)
         except (TypeError, ValueError):
-            raise ValueError(f"target {target!r} must be three numbers [x, y, z] in metres") from None
+            raise ValueError(
+                f'target {target!r} must be three numbers [x, y, z] in metres'
+            ) from None
         if not all(math.isfinite(c) for c in (x, y, z)):
-            raise ValueError(f"target {target!r} must be finite")
+            raise ValueError(f'target {target!r} must be finite')
         if z <= self.prisms.plane_separation:
             raise ValueError(
-                f"target z = {z:g} m must lie beyond surface 4 "
-                f"(z > D1 = {self.prisms.plane_separation:g} m)")
+                f'target z = {z:g} m must lie beyond surface 4 '
+                f'(z > D1 = {self.prisms.plane_separation:g} m)'
+            )
         return x, y, z
 
-    def solve(self, target, current=None, method: str = "exact") -> Solution:
-        """Prism angles for the boresight to hit `target` [x, y, z] (prism frame, m).
+    def solve(self, target, current=None, method: str = 'exact') -> Solution:
+        """
+        Prism angles for the boresight to hit `target` [x, y, z] (prism frame, m).
 
         `current` (theta1, theta2) picks the solution set needing least motion and
         unwraps it against the current angles.
 
-        Args:
-            target: (x, y, z) [m], z beyond surface 4 (z > D1).
-            current: present prism angles (theta1, theta2) [rad]; None: solution set 1,
-                wrapped to [-pi, pi) (`choose_solution`).
-            method: one of `METHODS` (Sec. 3.1; see the module docstring).
+        Parameters
+        ----------
+        target
+            (x, y, z) [m], z beyond surface 4 (z > D1).
+        current
+            present prism angles (theta1, theta2) [rad]; None: solution set 1, wrapped to [-pi,
+            pi) (`choose_solution`).
+        method : str
+            one of `METHODS` (Sec. 3.1; see the module docstring).
 
-        Returns:
-            The `Solution`.  Outside the reachable annulus (status "blind_zone" or
-            "out_of_range") the angles of the closest reachable pointing, with
-            `residual` the miss [m].
+        Returns
+        -------
+        Solution
+            The `Solution`.  Outside the reachable annulus (status "blind_zone" or "out_of_range")
+            the angles of the closest reachable pointing, with `residual` the miss [m].
 
-        Raises:
-            ValueError: a target that is not three finite numbers beyond surface 4, or
-                an unknown method.
+        Raises
+        ------
+        ValueError
+            a target that is not three finite numbers beyond surface 4, or an unknown method.
+
         """
         x, y, z = self._check_target(target)
         candidates: tuple[tuple, tuple]
-        if method == "irm":
+        if method == 'irm':
             # IRM converges on one exit point, so each set gets its own iteration; set
             # 2 for (x, y) is the mirror image (y -> -y, angles negated) of set 1 for
             # (x, -y), by the mirror symmetry of the pair about the X_P Z_P plane.
@@ -265,15 +310,19 @@ class Solver:
             mirrored = self._solve_irm(x, -y, z)
             second = ((-mirrored[0][0], -mirrored[0][1]),) + mirrored[1:]
             candidates = (first, second)
-        elif method == "exact":
+        elif method == 'exact':
             sets, iterations, residual, status = self._solve_exact(x, y, z)
-            candidates = ((sets[0], iterations, residual, status), (sets[1], iterations, residual, status))
-        elif method in ("two-step", "first-order"):
-            sets, residual, status, _ = self._solve_two_step(x, y, z, (0.0, 0.0),
-                                                             method == "first-order")
+            candidates = (
+                (sets[0], iterations, residual, status),
+                (sets[1], iterations, residual, status),
+            )
+        elif method in ('two-step', 'first-order'):
+            sets, residual, status, _ = self._solve_two_step(
+                x, y, z, (0.0, 0.0), method == 'first-order'
+            )
             candidates = ((sets[0], 1, residual, status), (sets[1], 1, residual, status))
         else:
-            raise ValueError(f"method {method!r} is not one of {', '.join(METHODS)}")
+            raise ValueError(f'method {method!r} is not one of {", ".join(METHODS)}')
         t1, t2, branch = choose_solution(candidates[0][0], candidates[1][0], current)
         other = candidates[2 - branch][0]
         if current is not None:
@@ -305,15 +354,24 @@ class Solver:
             i = min(max(bisect.bisect_right(gr, r_target), 1), len(gr) - 1)
             guess = gu[i - 1] + (gu[i] - gu[i - 1]) * (r_target - gr[i - 1]) / (gr[i] - gr[i - 1])
             u, r, out, iterations = _secant_increasing(
-                lambda w: self._radius(w, z), r_target, gu[i - 1], gu[i], gr[i - 1], gr[i],
-                guess, 1e-2 * self.tolerance, self.max_iterations)
+                lambda w: self._radius(w, z),
+                r_target,
+                gu[i - 1],
+                gu[i],
+                gr[i - 1],
+                gr[i],
+                guess,
+                1e-2 * self.tolerance,
+                self.max_iterations,
+            )
         # The common rotation puts the hit on the target's azimuth, so only the radius
         # can miss (outside the annulus: the closest reachable point).
         psi0 = math.atan2(out[_M5Y], out[_M5X])
         return self._angles(u, psi0, math.atan2(y, x)), iterations, abs(r - r_target), status
 
     def _solve_two_step(self, x, y, z, exit_xy, first_order: bool):
-        """Aim along the direction from exit point (x, y, D1) to the target.
+        """
+        Aim along the direction from exit point (x, y, D1) to the target.
 
         Returns (sets, residual, status, exit point (x, y) of the solution).
         """
@@ -338,8 +396,16 @@ class Solver:
             psi0 = math.atan2(out[_A4Y], out[_A4X])
         else:
             u, _, out, _ = _secant_increasing(
-                lambda w: self._pitch(w, z), pitch, 0.0, 1.0, 0.0, annulus.max_pitch,
-                pitch / annulus.max_pitch, 1e-13, self.max_iterations)
+                lambda w: self._pitch(w, z),
+                pitch,
+                0.0,
+                1.0,
+                0.0,
+                annulus.max_pitch,
+                pitch / annulus.max_pitch,
+                1e-13,
+                self.max_iterations,
+            )
             psi0 = math.atan2(out[_A4Y], out[_A4X])
         sets = self._angles(u, psi0, phi)
         # Where the boresight really lands, the c = 0 hit rotated by phi - psi0.
@@ -359,32 +425,46 @@ class Solver:
         while True:
             iteration += 1
             sets, residual, status, exit_xy = self._solve_two_step(x, y, z, exit_xy, False)
-            if residual <= self.tolerance or status != STATUS_OK or iteration >= self.max_iterations:
+            if (
+                residual <= self.tolerance
+                or status != STATUS_OK
+                or iteration >= self.max_iterations
+            ):
                 break
         if status != STATUS_OK:
             # Outside the annulus the fixed point does not exist: closest pointing.
             sets, _, residual, status = self._solve_exact(x, y, z)
         return sets[0], iteration, residual, status
 
-    def solve_batch(self, targets, method: str = "exact") -> BatchSolution:
-        """Solve N targets (N, 3) [m]; `method` "exact" is vectorised, others loop.
+    def solve_batch(self, targets, method: str = 'exact') -> BatchSolution:
+        """
+        Solve N targets (N, 3) [m]; `method` "exact" is vectorised, others loop.
 
-        Returns:
+        Returns
+        -------
+        BatchSolution
             A `BatchSolution`: sets 1 and 2 wrapped to [-pi, pi), no `current`.
 
-        Raises:
-            ValueError: targets not of shape (N, 3), or as `solve`.
+        Raises
+        ------
+        ValueError
+            targets not of shape (N, 3), or as `solve`.
+
         """
         targets = np.atleast_2d(np.asarray(targets, float))
         if targets.ndim != 2 or targets.shape[1] != 3:
-            raise ValueError(f"targets must have shape (N, 3), not {targets.shape}")
-        if method != "exact":
+            raise ValueError(f'targets must have shape (N, 3), not {targets.shape}')
+        if method != 'exact':
             sols = [self.solve(t, method=method) for t in targets]
             th1 = np.array([[s.theta1, s.alternative[0]] for s in sols]).reshape(-1, 2)
             th2 = np.array([[s.theta2, s.alternative[1]] for s in sols]).reshape(-1, 2)
-            return BatchSolution(th1, th2, np.array([s.iterations for s in sols], int),
-                                 np.array([s.residual for s in sols]),
-                                 np.array([s.status for s in sols], dtype=object))
+            return BatchSolution(
+                th1,
+                th2,
+                np.array([s.iterations for s in sols], int),
+                np.array([s.residual for s in sols]),
+                np.array([s.status for s in sols], dtype=object),
+            )
         return self._solve_exact_batch(targets)
 
     def _solve_exact_batch(self, targets) -> BatchSolution:
@@ -402,7 +482,7 @@ class Solver:
             a = self.annulus(distance)
             sel = distances == distance
             gu, gr = np.asarray(a.grid_u), np.asarray(a.grid_radius)
-            i = np.clip(np.searchsorted(gr, r_target[sel], side="right"), 1, len(gr) - 1)
+            i = np.clip(np.searchsorted(gr, r_target[sel], side='right'), 1, len(gr) - 1)
             lo[sel], hi[sel], r_lo[sel], r_hi[sel] = gu[i - 1], gu[i], gr[i - 1], gr[i]
             guess[sel] = np.interp(r_target[sel], gr, gu)
             r_in[sel], r_out[sel] = a.inner_radius, a.outer_radius
@@ -411,8 +491,16 @@ class Solver:
         status[r_target <= r_in] = STATUS_BLIND_ZONE
         r_goal = np.clip(r_target, r_lo, r_hi)
         u, r, out, iterations = _secant_increasing_array(
-            lambda w: self._radius(w, z, ARRAY), r_goal, lo, hi, r_lo, r_hi, guess,
-            1e-2 * self.tolerance, self.max_iterations)
+            lambda w: self._radius(w, z, ARRAY),
+            r_goal,
+            lo,
+            hi,
+            r_lo,
+            r_hi,
+            guess,
+            1e-2 * self.tolerance,
+            self.max_iterations,
+        )
         psi0 = np.arctan2(out[_M5Y], out[_M5X])
         half = np.arctan2(np.sqrt(np.maximum(0.0, 1.0 - u * u)), u)
         c1, c2 = phi - psi0, phi + psi0
@@ -431,7 +519,8 @@ def _miss(r_hit: float, psi_hit: float, r_target: float, phi_target: float) -> f
 
 
 def _secant_increasing(f, goal, lo, hi, f_lo, f_hi, guess, tol, max_iterations):
-    """Root of f(u) = goal for f increasing on [lo, hi], f(lo) <= goal <= f(hi).
+    """
+    Root of f(u) = goal for f increasing on [lo, hi], f(lo) <= goal <= f(hi).
 
     Secant steps from `guess`, falling back to bisection whenever a step would leave
     the bracket.  f returns (value, aux).  Returns (u, f(u), aux, evaluations).
@@ -481,7 +570,7 @@ def _secant_increasing_array(f, goal, lo, hi, f_lo, f_hi, guess, tol, max_iterat
         g_lo = np.where(below & ~done, g, g_lo)
         hi = np.where(~below & ~done, u, hi)
         g_hi = np.where(~below & ~done, g, g_hi)
-        with np.errstate(invalid="ignore", divide="ignore"):
+        with np.errstate(invalid='ignore', divide='ignore'):
             secant = u - g * (u - u_prev) / (g - g_prev)
             falsi = lo - g_lo * (hi - lo) / (g_hi - g_lo)
         step = np.where(np.isfinite(secant), secant, falsi)

@@ -1,4 +1,5 @@
-"""Forward ray trace through the prism pair (Sec. 2.1) and the image-based inverse
+"""
+Forward ray trace through the prism pair (Sec. 2.1) and the image-based inverse
 ray trace from a pixel to the target (Sec. 2.2).
 
 Frames, normals and angles are those of `risley_core.optics.geometry`.  The trace runs
@@ -9,41 +10,59 @@ on surface 1, A_i the direction after surface i and M_{i+1} the next intersectio
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
+import math
 
 import numpy as np
-
 from risley_core.optics.geometry import Camera, PrismPair, System
-from risley_core.optics.snell import ARRAY, SCALAR, refract
+from risley_core.optics.snell import ARRAY, refract, SCALAR
 
 __all__ = [
-    "STATUS_OK", "STATUS_TIR", "STATUS_VIGNETTED", "STATUS_NAMES",
-    "RayTrace", "BatchTrace", "trace", "trace_batch", "pixel_ray", "image_ray", "locate", "locate_batch",
-    "project", "pair_constants",
+    'STATUS_OK',
+    'STATUS_TIR',
+    'STATUS_VIGNETTED',
+    'STATUS_NAMES',
+    'RayTrace',
+    'BatchTrace',
+    'trace',
+    'trace_batch',
+    'pixel_ray',
+    'image_ray',
+    'locate',
+    'locate_batch',
+    'project',
+    'pair_constants',
 ]
 
 STATUS_OK = 0
 STATUS_TIR = 1  # totally internally reflected at a glass -> air surface
 STATUS_VIGNETTED = 2  # crosses a prism face outside the clear aperture
-STATUS_NAMES = {STATUS_OK: "ok", STATUS_TIR: "tir", STATUS_VIGNETTED: "vignetted"}
+STATUS_NAMES = {STATUS_OK: 'ok', STATUS_TIR: 'tir', STATUS_VIGNETTED: 'vignetted'}
 
 
 def pair_constants(n, alpha, d0, dp, d1, sin=math.sin, cos=math.cos, tan=math.tan) -> tuple:
-    """What the inner loop needs from (n, alpha, d0, Dp, D1); with numpy's sin, cos
-    and tan it also takes complex values (complex-step derivatives, `analysis`)."""
+    """
+    What the inner loop needs from (n, alpha, d0, Dp, D1); with numpy's sin, cos
+    and tan it also takes complex values (complex-step derivatives, `analysis`).
+    """
     lift = 0.5 * dp * tan(alpha)  # the axis sits this much deeper than the thin end
     return (n, sin(alpha), cos(alpha), d0 + lift, d1 - d0 - lift, d1, (0.5 * dp) ** 2)
 
 
 def prism_constants(prisms: PrismPair) -> tuple[float, ...]:
     """`pair_constants` of a prism pair, computed once per pair."""
-    return pair_constants(prisms.refractive_index, prisms.wedge_angle, prisms.thin_end_thickness,
-                          prisms.clear_aperture, prisms.plane_separation)
+    return pair_constants(
+        prisms.refractive_index,
+        prisms.wedge_angle,
+        prisms.thin_end_thickness,
+        prisms.clear_aperture,
+        prisms.plane_separation,
+    )
 
 
 def trace_components(k, c1, s1, c2, s2, ax, ay, az, mx, my, z5, ops=SCALAR):
-    """Trace ray (A0, M1) through surfaces 1-4 to the plane z = z5.
+    """
+    Trace ray (A0, M1) through surfaces 1-4 to the plane z = z5.
 
     k: `prism_constants`; (c1, s1), (c2, s2): cos and sin of theta_r1, theta_r2.
     Works on floats or on numpy arrays (with ops=ARRAY).  Returns the components of
@@ -114,8 +133,10 @@ class RayTrace:
 
 @dataclass(frozen=True)
 class BatchTrace:
-    """Traced rays of any batch shape S: `points` [m], `directions` are S + (5, 3),
-    `status` S codes (`STATUS_OK`, `STATUS_TIR`, `STATUS_VIGNETTED`)."""
+    """
+    Traced rays of any batch shape S: `points` [m], `directions` are S + (5, 3),
+    `status` S codes (`STATUS_OK`, `STATUS_TIR`, `STATUS_VIGNETTED`).
+    """
 
     points: np.ndarray
     directions: np.ndarray
@@ -145,31 +166,50 @@ def _unit(v) -> tuple[float, float, float]:
     x, y, z = (float(c) for c in v)
     norm = math.sqrt(x * x + y * y + z * z)
     if not (norm > 0.0 and math.isfinite(norm)) or z <= 0.0:
-        raise ValueError(f"direction {v!r} must be finite with a positive z component")
+        raise ValueError(f'direction {v!r} must be finite with a positive z component')
     return x / norm, y / norm, z / norm
 
 
-def trace(prisms: PrismPair, theta1: float, theta2: float, distance: float | None = None,
-          direction=(0.0, 0.0, 1.0), start=(0.0, 0.0)) -> RayTrace:
-    """Trace the ray leaving the camera along `direction` from `start` (x, y on
+def trace(
+    prisms: PrismPair,
+    theta1: float,
+    theta2: float,
+    distance: float | None = None,
+    direction=(0.0, 0.0, 1.0),
+    start=(0.0, 0.0),
+) -> RayTrace:
+    """
+    Trace the ray leaving the camera along `direction` from `start` (x, y on
     surface 1) with prism angles theta1, theta2 [rad]; M5 at D2 = `distance` [m].
 
     Implements eq. (3): Snell refraction (eq. 2) at surfaces 1-4, then the target plane.
 
-    Args:
-        prisms: the prism pair.
-        theta1: rotation angle theta_r1 of prism 1 [rad].
-        theta2: rotation angle theta_r2 of prism 2 [rad].
-        distance: D2 [m] of the target plane beyond surface 4; None: M5 is NaN.
-        direction: A0 in the prism frame, normalised here; needs z > 0.
-        start: (x, y) of M1 on surface 1 [m].
+    Parameters
+    ----------
+    prisms : PrismPair
+        the prism pair.
+    theta1 : float
+        rotation angle theta_r1 of prism 1 [rad].
+    theta2 : float
+        rotation angle theta_r2 of prism 2 [rad].
+    distance : float | None
+        D2 [m] of the target plane beyond surface 4; None: M5 is NaN.
+    direction
+        A0 in the prism frame, normalised here; needs z > 0.
+    start
+        (x, y) of M1 on surface 1 [m].
 
-    Returns:
-        The `RayTrace`; its status says whether the ray was totally internally
-        reflected or vignetted (then the points after that surface are not meaningful).
+    Returns
+    -------
+    RayTrace
+        The `RayTrace`; its status says whether the ray was totally internally reflected or
+        vignetted (then the points after that surface are not meaningful).
 
-    Raises:
-        ValueError: `direction` is not finite or has no positive z component.
+    Raises
+    ------
+    ValueError
+        `direction` is not finite or has no positive z component.
+
     """
     ax, ay, az = _unit(direction)
     z5 = math.nan if distance is None else prisms.plane_separation + float(distance)
@@ -181,62 +221,93 @@ def trace(prisms: PrismPair, theta1: float, theta2: float, distance: float | Non
     except (ZeroDivisionError, ValueError):
         # A ray that failed (TIR) can divide by zero further on; numpy gives inf/NaN.
         f = np.float64
-        with np.errstate(invalid="ignore", divide="ignore"):
-            out = trace_components(k, f(c1), f(s1), f(c2), f(s2), f(ax), f(ay), f(az), f(mx),
-                                   f(my), f(z5), ops=ARRAY)
+        with np.errstate(invalid='ignore', divide='ignore'):
+            out = trace_components(
+                k, f(c1), f(s1), f(c2), f(s2), f(ax), f(ay), f(az), f(mx), f(my), f(z5), ops=ARRAY
+            )
     values = np.array(out[:30], dtype=float)
     status = STATUS_NAMES[int(_status_code(out[30], out[31]))]
     return RayTrace(values[:15].reshape(5, 3), values[15:].reshape(5, 3), status)
 
 
-def trace_batch(prisms: PrismPair, theta1, theta2, distance=None,
-                directions=None, starts=None) -> BatchTrace:
-    """Vectorised `trace`: theta1, theta2 (N,), directions (N, 3), starts (N, 2).
+def trace_batch(
+    prisms: PrismPair, theta1, theta2, distance=None, directions=None, starts=None
+) -> BatchTrace:
+    """
+    Vectorised `trace`: theta1, theta2 (N,), directions (N, 3), starts (N, 2).
 
-    Args:
-        prisms: the prism pair.
-        theta1: theta_r1 [rad], any shape broadcast with the others.
-        theta2: theta_r2 [rad].
-        distance: D2 [m] (scalar or broadcast); None: M5 is NaN.
-        directions: A0 (..., 3), normalised here; None: the boresight [0, 0, 1].
-        starts: M1 (..., 2) [m] on surface 1; None: the origin.
+    Parameters
+    ----------
+    prisms : PrismPair
+        the prism pair.
+    theta1
+        theta_r1 [rad], any shape broadcast with the others.
+    theta2
+        theta_r2 [rad].
+    distance
+        D2 [m] (scalar or broadcast); None: M5 is NaN.
+    directions
+        A0 (..., 3), normalised here; None: the boresight [0, 0, 1].
+    starts
+        M1 (..., 2) [m] on surface 1; None: the origin.
 
-    Returns:
-        A `BatchTrace` of the broadcast shape; never raises for a failed ray (its
-        status code says so).
+    Returns
+    -------
+    BatchTrace
+        A `BatchTrace` of the broadcast shape; never raises for a failed ray (its status code says
+        so).
+
     """
     theta1, theta2 = np.asarray(theta1, float), np.asarray(theta2, float)
     directions = np.asarray([0.0, 0.0, 1.0] if directions is None else directions, float)
     starts = np.asarray([0.0, 0.0] if starts is None else starts, float)
-    shape = np.broadcast_shapes(theta1.shape, theta2.shape, directions.shape[:-1],
-                                starts.shape[:-1])
+    shape = np.broadcast_shapes(
+        theta1.shape, theta2.shape, directions.shape[:-1], starts.shape[:-1]
+    )
     theta1, theta2 = np.broadcast_to(theta1, shape), np.broadcast_to(theta2, shape)
     directions = np.broadcast_to(directions, shape + (3,))
     directions = directions / np.linalg.norm(directions, axis=-1, keepdims=True)
     starts = np.broadcast_to(starts, shape + (2,))
     z5 = np.nan if distance is None else prisms.plane_separation + np.asarray(distance, float)
-    with np.errstate(invalid="ignore", divide="ignore"):
+    with np.errstate(invalid='ignore', divide='ignore'):
         out = trace_components(
-            prism_constants(prisms), np.cos(theta1), np.sin(theta1), np.cos(theta2),
-            np.sin(theta2), directions[..., 0], directions[..., 1], directions[..., 2],
-            starts[..., 0], starts[..., 1], z5 + 0.0 * theta1, ARRAY)
+            prism_constants(prisms),
+            np.cos(theta1),
+            np.sin(theta1),
+            np.cos(theta2),
+            np.sin(theta2),
+            directions[..., 0],
+            directions[..., 1],
+            directions[..., 2],
+            starts[..., 0],
+            starts[..., 1],
+            z5 + 0.0 * theta1,
+            ARRAY,
+        )
     values = np.stack(np.broadcast_arrays(*out[:30]), axis=-1)
-    return BatchTrace(values[..., :15].reshape(shape + (5, 3)),
-                      values[..., 15:].reshape(shape + (5, 3)),
-                      _status_code(out[30], out[31]))
+    return BatchTrace(
+        values[..., :15].reshape(shape + (5, 3)),
+        values[..., 15:].reshape(shape + (5, 3)),
+        _status_code(out[30], out[31]),
+    )
 
 
 def pixel_ray(camera: Camera, u, v):
-    """Pixel (u, v) -> camera ray in the prism frame: (A0, M1), eqs. (4)-(6).
-    Works on scalars or arrays; returns arrays of shape (..., 3)."""
+    """
+    Pixel (u, v) -> camera ray in the prism frame: (A0, M1), eqs.
+
+    (4)-(6). Works on scalars or arrays; returns arrays of shape (..., 3).
+    """
     xm, ym = camera.image_coordinates(u, v)
     return image_ray(xm, ym, camera.focal_length, camera.sensor_to_prism)
 
 
 def image_ray(xm, ym, f, dt):
-    """Image point (x_m, y_m) [m] -> (A0, M1) in the prism frame:
+    """
+    Image point (x_m, y_m) [m] -> (A0, M1) in the prism frame:
     A0^P = [-y_m, x_m, f] / |.| and M1 = [-y_m, x_m, 0] (dt - f) / f (eqs. 5, 6).
-    Plain arithmetic on numpy values, so complex f or dt pass through."""
+    Plain arithmetic on numpy values, so complex f or dt pass through.
+    """
     xm, ym = np.asarray(xm), np.asarray(ym)
     norm = np.sqrt(xm * xm + ym * ym + f * f)
     a0 = np.stack(np.broadcast_arrays(-ym / norm, xm / norm, f / norm), axis=-1)
@@ -245,50 +316,75 @@ def image_ray(xm, ym, f, dt):
     return a0, m1
 
 
-def locate(system: System, pixel, theta1: float, theta2: float,
-           distance: float | None = None) -> RayTrace:
-    """Image-based inverse ray trace: the target M5 seen at `pixel` (u, v) [px],
+def locate(
+    system: System, pixel, theta1: float, theta2: float, distance: float | None = None
+) -> RayTrace:
+    """
+    Image-based inverse ray trace: the target M5 seen at `pixel` (u, v) [px],
     on the plane at D2 = `distance` (default: the system's).
 
     The camera ray of the pixel (eqs. 4-6, `pixel_ray`) traced through the prisms at
     theta1, theta2 [rad] (eq. 3, `trace`).
 
-    Raises:
-        ValueError: the pixel is not finite.
+    Raises
+    ------
+    ValueError
+        the pixel is not finite.
+
     """
     u, v = (float(c) for c in pixel)
     if not (math.isfinite(u) and math.isfinite(v)):
-        raise ValueError(f"pixel {pixel!r} must be finite")
+        raise ValueError(f'pixel {pixel!r} must be finite')
     a0, m1 = pixel_ray(system.camera, u, v)
     d2 = system.target_distance if distance is None else distance
     return trace(system.prisms, theta1, theta2, d2, direction=a0, start=m1[:2])
 
 
 def locate_batch(system: System, u, v, theta1, theta2, distance=None) -> BatchTrace:
-    """Vectorised `locate` over arrays of pixels u, v [px] and prism angles theta1,
-    theta2 [rad] (broadcast together); D2 = `distance` [m] (default: the system's)."""
+    """
+    Vectorised `locate` over arrays of pixels u, v [px] and prism angles theta1,
+    theta2 [rad] (broadcast together); D2 = `distance` [m] (default: the system's).
+    """
     a0, m1 = pixel_ray(system.camera, u, v)
     d2 = system.target_distance if distance is None else distance
     return trace_batch(system.prisms, theta1, theta2, d2, directions=a0, starts=m1[..., :2])
 
 
-def project(system: System, point, theta1: float, theta2: float, guess=None,
-            tolerance: float = 1e-6, max_iterations: int = 30):
-    """Pixel (u, v) at which the camera sees `point` [m, prism frame]: the inverse of
+def project(
+    system: System,
+    point,
+    theta1: float,
+    theta2: float,
+    guess=None,
+    tolerance: float = 1e-6,
+    max_iterations: int = 30,
+):
+    """
+    Pixel (u, v) at which the camera sees `point` [m, prism frame]: the inverse of
     `locate`, by Newton's method on the pixel (finite-difference Jacobian of 0.5 px).
 
-    Args:
-        system: camera and prisms (its D2 is not used: the plane is z = point's z).
-        point: (x, y, z) [m] in the prism frame.
-        theta1: theta_r1 [rad].
-        theta2: theta_r2 [rad].
-        guess: starting pixel (u, v) [px]; None: the principal point.
-        tolerance: Newton step [px] below which it has converged.
-        max_iterations: Newton passes at most.
+    Parameters
+    ----------
+    system : System
+        camera and prisms (its D2 is not used: the plane is z = point's z).
+    point
+        (x, y, z) [m] in the prism frame.
+    theta1 : float
+        theta_r1 [rad].
+    theta2 : float
+        theta_r2 [rad].
+    guess
+        starting pixel (u, v) [px]; None: the principal point.
+    tolerance : float
+        Newton step [px] below which it has converged.
+    max_iterations : int
+        Newton passes at most.
 
-    Returns:
-        (u, v) [px] (may lie off the sensor), or None where it does not converge (the
-        point cannot be seen).
+    Returns
+    -------
+    (u, v) [px] (may lie off the sensor), or None where it does not converge (the point cannot be
+    seen).
+
     """
     x, y, z = (float(c) for c in point)
     cam = system.camera
@@ -300,8 +396,9 @@ def project(system: System, point, theta1: float, theta2: float, guess=None,
     def hit(u: float, v: float) -> tuple[float, float]:
         xm, ym = (u - cx) * cam.pixel_size, (v - cy) * cam.pixel_size
         norm = math.sqrt(xm * xm + ym * ym + f * f)
-        out = trace_components(k, c1, s1, c2, s2, -ym / norm, xm / norm, f / norm,
-                               -ym * scale, xm * scale, z)
+        out = trace_components(
+            k, c1, s1, c2, s2, -ym / norm, xm / norm, f / norm, -ym * scale, xm * scale, z
+        )
         return out[12] - x, out[13] - y
 
     u, v = (cx, cy) if guess is None else (float(guess[0]), float(guess[1]))

@@ -1,4 +1,5 @@
-"""The tracking loop simulated in one process, without ROS.
+"""
+The tracking loop simulated in one process, without ROS.
 
 Camera frames every 1/camera_rate s rendered by `render.Renderer` from the true
 system, detection, `tracking.Tracker` with the nominal model, a fixed processing
@@ -9,10 +10,10 @@ for trying control settings.
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
+import math
 
-from risley_core.control.motion import Axis, AxisLimits, Reference, quantize
+from risley_core.control.motion import Axis, AxisLimits, quantize, Reference
 from risley_core.control.targets import TargetPath
 from risley_core.control.tracking import Tracker, TrackerSettings
 from risley_core.imaging.detect import MarkerDetector
@@ -20,7 +21,7 @@ from risley_core.imaging.render import Renderer
 from risley_core.optics.geometry import System
 from risley_core.optics.trace import project
 
-__all__ = ["LoopSettings", "FrameRecord", "simulate"]
+__all__ = ['LoopSettings', 'FrameRecord', 'simulate']
 
 
 @dataclass(frozen=True)
@@ -39,8 +40,10 @@ class LoopSettings:
 
 @dataclass
 class FrameRecord:
-    """One simulated frame: the true target [m], where it is imaged and was detected
-    [px], the true pointing error [px], the tracker's status."""
+    """
+    One simulated frame: the true target [m], where it is imaged and was detected
+    [px], the true pointing error [px], the tracker's status.
+    """
 
     stamp: float
     target: tuple[float, float]
@@ -51,30 +54,51 @@ class FrameRecord:
     commanded: bool  # the tracker sent a command for this frame
 
 
-def simulate(nominal: System, true: System, path: TargetPath, settings: LoopSettings,
-             tracker_settings: TrackerSettings, encoder_offsets=(0.0, 0.0),
-             renderer: Renderer | None = None, model_offsets=(0.0, 0.0),
-             tracker: Tracker | None = None) -> list[FrameRecord]:
-    """Run the loop for `settings.duration` s; one record per camera frame.
+def simulate(
+    nominal: System,
+    true: System,
+    path: TargetPath,
+    settings: LoopSettings,
+    tracker_settings: TrackerSettings,
+    encoder_offsets=(0.0, 0.0),
+    renderer: Renderer | None = None,
+    model_offsets=(0.0, 0.0),
+    tracker: Tracker | None = None,
+) -> list[FrameRecord]:
+    """
+    Run the loop for `settings.duration` s; one record per camera frame.
 
     `encoder_offsets` are the bench's (true angle = encoder + offset, unknown to the
     tracker); `model_offsets` those the tracker was told (a calibration's estimate),
     applied as the tracker node does: added to the encoder readings, subtracted from
     the commands, which are in encoder angles.
 
-    Args:
-        nominal: the model the tracker uses.
-        true: the bench the frames are rendered from.
-        path: how the target moves.
-        settings: rates, latency, stage limits, duration, starting angles.
-        tracker_settings: the tracking law (unused when `tracker` is given).
-        encoder_offsets: the bench's encoder zero offsets [rad].
-        renderer: None: `Renderer(true)`.
-        model_offsets: the offsets [rad] the tracker applies.
-        tracker: a tracker to run; None: a new one on `nominal`.
+    Parameters
+    ----------
+    nominal : System
+        the model the tracker uses.
+    true : System
+        the bench the frames are rendered from.
+    path : TargetPath
+        how the target moves.
+    settings : LoopSettings
+        rates, latency, stage limits, duration, starting angles.
+    tracker_settings : TrackerSettings
+        the tracking law (unused when `tracker` is given).
+    encoder_offsets
+        the bench's encoder zero offsets [rad].
+    renderer : Renderer | None
+        None: `Renderer(true)`.
+    model_offsets
+        the offsets [rad] the tracker applies.
+    tracker : Tracker | None
+        a tracker to run; None: a new one on `nominal`.
 
-    Returns:
+    Returns
+    -------
+    list[FrameRecord]
         One `FrameRecord` per camera frame.
+
     """
     limits = AxisLimits(settings.max_velocity, settings.max_acceleration)
     axes = [Axis(limits, a) for a in settings.start_angles]
@@ -94,8 +118,14 @@ def simulate(nominal: System, true: System, path: TargetPath, settings: LoopSett
         while pending and pending[0][0] <= t:  # commands reaching the motors
             _, sent = pending.pop(0)
             # Encoder command -> true angle: minus the model's offset, plus the bench's.
-            refs = [Reference(sent.theta1 - model_offsets[0] + encoder_offsets[0], sent.omega1, sent.stamp),
-                    Reference(sent.theta2 - model_offsets[1] + encoder_offsets[1], sent.omega2, sent.stamp)]
+            refs = [
+                Reference(
+                    sent.theta1 - model_offsets[0] + encoder_offsets[0], sent.omega1, sent.stamp
+                ),
+                Reference(
+                    sent.theta2 - model_offsets[1] + encoder_offsets[1], sent.omega2, sent.stamp
+                ),
+            ]
         if t + 1e-12 >= next_frame:
             next_frame += frame_period
             tx, ty, _ = path.at(t)
@@ -103,16 +133,30 @@ def simulate(nominal: System, true: System, path: TargetPath, settings: LoopSett
             image = renderer.render(*true_angles, (tx, ty))
             found = detector.detect(image, near=tracker.predicted_pixel)
             # The tracker reads encoders: quantised, with the zero offsets it is not told of.
-            enc = [quantize(a.position, settings.encoder_counts) - off + model
-                   for a, off, model in zip(axes, encoder_offsets, model_offsets)]
-            command, obs = tracker.step(t, None if found is None else (found.u, found.v),
-                                        (enc[0], enc[1], axes[0].velocity, axes[1].velocity))
+            enc = [
+                quantize(a.position, settings.encoder_counts) - off + model
+                for a, off, model in zip(axes, encoder_offsets, model_offsets)
+            ]
+            command, obs = tracker.step(
+                t,
+                None if found is None else (found.u, found.v),
+                (enc[0], enc[1], axes[0].velocity, axes[1].velocity),
+            )
             if command is not None:
                 pending.append((t + settings.latency, command))
             pix = project(true, (tx, ty, true.target_plane_z), *true_angles)
             err = math.nan if pix is None else math.hypot(pix[0] - cx, pix[1] - cy)
-            records.append(FrameRecord(t, (tx, ty), pix, None if found is None else (found.u, found.v),
-                                       err, obs.status, command is not None))
+            records.append(
+                FrameRecord(
+                    t,
+                    (tx, ty),
+                    pix,
+                    None if found is None else (found.u, found.v),
+                    err,
+                    obs.status,
+                    command is not None,
+                )
+            )
         for axis, ref in zip(axes, refs):
             target, ff = ref.at(t)
             axis.step(dt, target, ff)
