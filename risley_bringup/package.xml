@@ -17,6 +17,10 @@
   <exec_depend>risley_motor_node</exec_depend>
   <exec_depend>risley_camera_node</exec_depend>
 
+  <test_depend>ament_flake8</test_depend>
+  <test_depend>ament_pep257</test_depend>
+  <test_depend>python3-pytest</test_depend>
+
   <export>
     <build_type>ament_python</build_type>
   </export>

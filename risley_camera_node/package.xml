@@ -14,6 +14,8 @@
   <exec_depend>risley_ros</exec_depend>
   <exec_depend>python3-opencv</exec_depend>
 
+  <test_depend>ament_flake8</test_depend>
+  <test_depend>ament_pep257</test_depend>
   <test_depend>python3-pytest</test_depend>
 
   <export>

@@ -42,12 +42,15 @@ source "$venv/bin/activate"
 export CMAKE_PREFIX_PATH="$venv${CMAKE_PREFIX_PATH:+:$CMAKE_PREFIX_PATH}"
 export AMENT_PREFIX_PATH="$venv${AMENT_PREFIX_PATH:+:$AMENT_PREFIX_PATH}"
 packages=(risley_msgs risley_core risley_ros risley_camera_node risley_tracker_node risley_motor_node risley_sim_node risley_tools risley_bringup)
-src_hash="$(find "${packages[@]}" -type f -not -path '*/__pycache__/*' -not -name '*.pyc' \
-  -not -path '*.egg-info/*' \
+# test/ is the package risley_tests (the suite, for `colcon test`); only its package files
+# matter to the build, so editing a test does not rebuild the workspace.
+test_package=(test/package.xml test/setup.py test/resource)
+src_hash="$(find "${packages[@]}" "${test_package[@]}" -type f -not -path '*/__pycache__/*' \
+  -not -name '*.pyc' -not -path '*.egg-info/*' \
   -print0 | sort -z | xargs -0 sha256sum | sha256sum | cut -d' ' -f1)"
 if [ "$(cat install/.risley-source 2>/dev/null)" != "$src_hash" ] || [ ! -f install/setup.bash ]; then
   say "building the workspace with colcon"
-  colcon --log-base build/log build --symlink-install --base-paths "${packages[@]}" \
+  colcon --log-base build/log build --symlink-install --base-paths "${packages[@]}" test \
     --event-handlers console_cohesion- summary+ \
     --cmake-args -DBUILD_TESTING=OFF -DPython3_EXECUTABLE="$venv/bin/python"
   echo "$src_hash" > install/.risley-source

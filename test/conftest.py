@@ -97,8 +97,9 @@ def pytest_terminal_summary(terminalreporter):
 @pytest.fixture
 def emulator(tmp_path):
     """
-    start(*args, link=None) -> (process, device path); all stopped at teardown, each
-    of them expected to exit cleanly.
+    Yield start(*args, link=None) -> (process, device path), which starts an emulator.
+
+    All of them are stopped at teardown, each of them expected to exit cleanly.
     """
     from motor_harness import start_emulator, stop
 

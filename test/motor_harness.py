@@ -1,6 +1,8 @@
 """
-The motor node in-process beside the pty device emulator: shared by the motor-node
-tests and the fault-injection suite (fixtures `emulator` and `harness` in conftest).
+The motor node in-process beside the pty device emulator.
+
+Shared by the motor-node tests and the fault-injection suite (fixtures `emulator` and `harness`
+in conftest).
 """
 
 import math
@@ -101,8 +103,9 @@ class Harness:
 
     def command(self, a1, a2, v1=0.0, v2=0.0, stamp=None, hold=True):
         """
-        Publish a command; one without velocity or stamp is held (re-sent) until the
-        next, unless hold is false.
+        Publish a command.
+
+        One without velocity or stamp is held (re-sent) until the next, unless hold is false.
         """
         msg = PrismCommand()
         msg.header.stamp = (stamp or self.node.get_clock().now()).to_msg()

@@ -1,20 +1,18 @@
 """
-`risley analyze`: the numbers are checked against independent computations
-(finite differences, closed forms), not against the code's own earlier output.
+`risley analyze`, checked against independent computations.
+
+The numbers are checked against independent computations (finite differences, closed forms), not
+against the code's own earlier output.
 """
 
 import math
 
 import numpy as np
 import pytest
-from risley_core.apps.analysis import (
-    RPM_PAPER,
-    sensitivities,
-    speed_ratios,
-    tracking_region,
-    write_report,
-)
+from risley_core.apps.analysis import write_report
 from risley_core.optics.trace import locate, trace
+from risley_core.studies.regions import RPM_PAPER, speed_ratios, tracking_region
+from risley_core.studies.sensitivity import sensitivities
 
 D135 = math.radians(135.0)
 
@@ -87,8 +85,10 @@ def test_far_field_inner_limit_has_a_closed_form(system, distance):
 
 def test_papers_case_example_is_the_far_field_model(system):
     """
-    The paper's Sec. 3.2 values: D2 = 500 mm reproduced; its '1000' and '1500' mm
-    values are those of 1500 and 2500 mm (see the report).
+    Check that the paper's case example is the far-field model.
+
+    The paper's Sec. 3.2 values: D2 = 500 mm reproduced; its '1000' and '1500' mm values are
+    those of 1500 and 2500 mm (see the report).
     """
     w, v = 50 * RPM_PAPER, 0.2
     r500 = tracking_region(system, 0.5, w, v, far_field=True)

@@ -1,6 +1,8 @@
 """
-Calibration (risley_core.calibration.fit): recovery of injected errors, standard errors,
-identifiability, the parameter file, and the tracking improvement it buys.
+Calibration (risley_core.calibration.fit).
+
+Recovery of injected errors, standard errors, identifiability, the parameter file, and the
+tracking improvement it buys.
 """
 
 import math
@@ -97,11 +99,11 @@ def test_degenerate_directions_are_detected_and_held_by_the_priors(system, plan,
     weak = dict(zip(result.names, np.abs(result.weakest_direction)))
     assert weak['refractive_index'] > 0.3  # the (n - 1) alpha direction
     assert weak['encoder_offset1'] < 0.05 and weak['principal_point_x'] < 0.05
-    c = dict(
-        ((a, b), result.data_correlation[i, j])
+    c = {
+        (a, b): result.data_correlation[i, j]
         for i, a in enumerate(result.names)
         for j, b in enumerate(result.names)
-    )
+    }
     assert c['wedge_angle', 'refractive_index'] < -0.5
     assert c['plane_separation', 'target_distance'] > 0.85
     # With the priors every parameter is bounded by its prior sigma (or better).
@@ -161,8 +163,10 @@ def test_from_rendered_frames_the_estimates_hold_and_one_shot_rmse_falls_below_h
     system, plan
 ):
     """
-    The whole chain as the simulator runs it: rendered frames on the textured
-    background, the tracker's detector, the fit, then the static test.
+    Check the estimates from rendered frames and a one-shot RMSE below half a pixel.
+
+    The whole chain as the simulator runs it: rendered frames on the textured background, the
+    tracker's detector, the fit, then the static test.
     """
     true = true_bench(system)
     obs = cal.observe_rendered(true, OFFSETS, TARGETS, plan, detection_noise=0.1)

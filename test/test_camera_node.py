@@ -24,7 +24,13 @@ from rclpy.executors import SingleThreadedExecutor  # noqa: E402
 from rclpy.parameter import Parameter  # noqa: E402
 from rclpy.qos import QoSProfile, ReliabilityPolicy  # noqa: E402
 from risley_camera_node.camera_node import CameraNode  # noqa: E402
-from risley_camera_node.sources import convert, FolderSource, open_source, SourceError, VideoSource  # noqa: E402
+from risley_camera_node.sources import (  # noqa: E402
+    convert,
+    FolderSource,
+    open_source,
+    SourceError,
+    VideoSource,
+)
 from risley_core.config.files import load_parameters  # noqa: E402
 from risley_ros.images import image_to_numpy  # noqa: E402
 from sensor_msgs.msg import CameraInfo, Image  # noqa: E402
@@ -117,8 +123,10 @@ def test_empty_folder_and_non_video_file_are_errors(tmp_path):
 
 class FakeCapture:
     """
-    Stands in for cv2.VideoCapture on a V4L2 device: BGR frames at 100 Hz; the first
-    instance stops delivering after `fail_after` frames (an unplugged camera).
+    Stands in for cv2.VideoCapture on a V4L2 device.
+
+    BGR frames at 100 Hz; the first instance stops delivering after `fail_after` frames (an
+    unplugged camera).
     """
 
     instances = []
@@ -133,7 +141,7 @@ class FakeCapture:
     def isOpened(self):  # noqa: N802 - OpenCV's name
         return self.opened
 
-    def set(self, prop, value):
+    def set(self, prop, value):  # noqa: A003 - OpenCV's name
         self.props[prop] = value
         return True
 
@@ -216,7 +224,9 @@ def _spin_until(executor, predicate, timeout):
 
 def _run_camera(context, overrides, count, timeout=10.0):
     """
-    Start a CameraNode with `overrides`, collect `count` images; return (images, infos, node).
+    Start a CameraNode with `overrides` and collect `count` images.
+
+    Return (images, infos, node).
     """
     listener = Listener(context)
     executor = SingleThreadedExecutor(context=context)
@@ -239,7 +249,8 @@ def _run_camera(context, overrides, count, timeout=10.0):
             timeout,
         )
         assert ok, (
-            f'received {len(listener.images)} images, {len(listener.infos)} camera_info in {timeout} s'
+            f'received {len(listener.images)} images, '
+            f'{len(listener.infos)} camera_info in {timeout} s'
         )
         return list(listener.images), list(listener.infos), camera
     finally:

@@ -1,4 +1,4 @@
-"""The core stays free of ROS; lint (ruff) and types (mypy) are part of the suite."""
+"""The core stays free of ROS; lint (ruff, ament_flake8, ament_pep257) and types (mypy)."""
 
 import ast
 import shutil
@@ -57,6 +57,45 @@ def test_ruff():
     assert p.returncode == 0, p.stdout + p.stderr
 
 
+# Every colcon package of Python code carries the lint tests `ros2 pkg create` sets up.
+PYTHON_PACKAGES = sorted(
+    p.parent.name for p in ROOT.glob('*/setup.py') if (p.parent / 'package.xml').exists()
+)
+
+
+def test_every_python_package_has_the_ament_lint_tests():
+    """Check that each package's test folder holds test_flake8.py and test_pep257.py."""
+    missing = [
+        f'{package}/test/{name}'
+        for package in PYTHON_PACKAGES
+        if package != 'test'
+        for name in ('test_flake8.py', 'test_pep257.py')
+        if not (ROOT / package / 'test' / name).is_file()
+    ]
+    assert PYTHON_PACKAGES and not missing, missing
+
+
+@pytest.mark.parametrize('package', [p for p in PYTHON_PACKAGES if p != 'test'])
+def test_package_lint_tests_pass_as_colcon_test_runs_them(package):
+    """Run the package's own tests the way `colcon test` does: pytest in its folder."""
+    p = subprocess.run(
+        [sys.executable, '-m', 'pytest', '-q', '-p', 'no:cacheprovider', 'test'],
+        cwd=ROOT / package,
+        capture_output=True,
+        text=True,
+    )
+    assert p.returncode == 0, p.stdout[-4000:] + p.stderr[-2000:]
+
+
+@pytest.mark.parametrize('linter', ['ament_flake8', 'ament_pep257'])
+def test_the_test_suite_passes_the_ament_linters(linter):
+    """Check this folder (the risley_tests package) with the ROS 2 linters too."""
+    p = subprocess.run(
+        [_tool(linter), str(ROOT / 'test')], cwd=ROOT, capture_output=True, text=True
+    )
+    assert p.returncode == 0, p.stdout[-4000:] + p.stderr[-2000:]
+
+
 def test_mypy_on_risley_core():
     p = subprocess.run(
         [sys.executable, '-m', 'mypy', 'risley_core/risley_core'],
@@ -76,15 +115,18 @@ LAYERS = {
     'config': {'optics'},
     'calibration': {'optics', 'imaging', 'control', 'config'},
     'simulation': {'optics', 'imaging', 'control'},
-    'apps': {'optics', 'imaging', 'control', 'hardware', 'config', 'calibration', 'simulation'},
+    'studies': {'optics'},
+    'apps': {'optics', 'imaging', 'control', 'hardware', 'config', 'calibration', 'simulation',
+             'studies'},
 }
 
 
 def core_imports():
     """
-    {module: set of risley_core modules it imports}, module names dotted below risley_core (e.g.
+    Return {module: set of risley_core modules it imports}.
 
-    "optics.trace"), imports inside functions included.
+    Module names dotted below risley_core (e.g. "optics.trace"), imports inside functions
+    included.
     """
     graph = {}
     for path in sorted(CORE.rglob('*.py')):
@@ -114,8 +156,10 @@ def test_core_has_only_absolute_imports():
 
 def layer_violations(graph):
     """
-    "module imports dep" for every import across layers that LAYERS does not allow,
-    and "module is in no layer" for modules outside the sub-packages.
+    Return the imports across layers that LAYERS does not allow, and the modules in no layer.
+
+    "module imports dep" for every import across layers that LAYERS does not allow, and "module
+    is in no layer" for modules outside the sub-packages.
     """
     wrong = []
     for module, deps in graph.items():
@@ -132,14 +176,14 @@ def layer_violations(graph):
 
 
 def find_cycle(graph):
-    """A list of modules forming an import cycle, or []."""
+    """Return a list of modules forming an import cycle, or []."""
     modules = set(graph) - {'__init__'}
     done: set[str] = set()
 
     def visit(m, path):
         for d in sorted(graph[m] & modules):
             if d in path:
-                return path[path.index(d) :] + [d]
+                return path[path.index(d):] + [d]
             if d not in done:
                 found = visit(d, path + [d])
                 if found:

@@ -1,6 +1,8 @@
 """
-config/risley.yaml: every key is one a node declares, with an allowed value, and
-its defaults are the nodes' defaults (so the file documents what runs).
+config/risley.yaml against the parameters the nodes declare.
+
+Every key is one a node declares, with an allowed value, and its defaults are the nodes' defaults
+(so the file documents what runs).
 """
 
 from conftest import CONFIG, ROOT
@@ -52,9 +54,11 @@ def test_shared_keys_mean_the_same_in_every_node():
 
 def test_parameter_files_are_typed_as_rcl_types_them(tmp_path):
     """
-    The `risley` command reads a parameter file as the nodes get it (rcl's typing,
-    not PyYAML's YAML 1.1): 1e-9 is a double, y a boolean, 0x10 an integer, quoted
-    text a string, and a malformed date no error.
+    Check that parameter files are typed as rcl types them.
+
+    The `risley` command reads a parameter file as the nodes get it (rcl's typing, not PyYAML's
+    YAML 1.1): 1e-9 is a double, y a boolean, 0x10 an integer, quoted text a string, and a
+    malformed date no error.
     """
     from risley_core.config.files import load_parameters
     from risley_core.config.rcl_yaml import rcl_scalar
@@ -74,8 +78,10 @@ def test_parameter_files_are_typed_as_rcl_types_them(tmp_path):
 
 def test_the_default_config_is_found_one_way(tmp_path, monkeypatch):
     """
-    Source tree ($RISLEY_ROOT, then the working directory), then the copy
-    risley_bringup installs under an $AMENT_PREFIX_PATH prefix.
+    Check the order in which the default config is looked for.
+
+    Source tree ($RISLEY_ROOT, then the working directory), then the copy risley_bringup installs
+    under an $AMENT_PREFIX_PATH prefix.
     """
     from risley_core.config.files import default_config_path
 

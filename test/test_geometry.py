@@ -22,13 +22,13 @@ def test_camera_field_angle_is_the_papers_23_32_deg(system):
     assert math.degrees(system.camera.field_angle_vertical) == pytest.approx(23.32, abs=0.005)
 
 
-PAIR = dict(
-    refractive_index=1.517,
-    wedge_angle=math.radians(10),
-    thin_end_thickness=0.005,
-    clear_aperture=0.08,
-    plane_separation=0.067,
-)
+PAIR = {
+    'refractive_index': 1.517,
+    'wedge_angle': math.radians(10),
+    'thin_end_thickness': 0.005,
+    'clear_aperture': 0.08,
+    'plane_separation': 0.067,
+}
 
 
 @pytest.mark.parametrize(
@@ -58,14 +58,14 @@ def test_wedge_limit_is_below_single_surface_tir():
         PrismPair(**{**wide, 'wedge_angle': math.radians(40.9)})
 
 
-CAM = dict(
-    focal_length=0.016,
-    pixel_size=6.45e-6,
-    width=1360,
-    height=1024,
-    principal_point=(679.5, 511.5),
-    sensor_to_prism=0.06,
-)
+CAM = {
+    'focal_length': 0.016,
+    'pixel_size': 6.45e-6,
+    'width': 1360,
+    'height': 1024,
+    'principal_point': (679.5, 511.5),
+    'sensor_to_prism': 0.06,
+}
 
 
 @pytest.mark.parametrize(

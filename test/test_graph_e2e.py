@@ -14,10 +14,10 @@ import time
 from conftest import CONFIG
 import numpy as np
 import pytest
-from risley_core.apps.evaluation import path_start_time
 from risley_core.control.targets import paper_dynamic_path, TargetPath
 from risley_core.control.tracking import AngleHistory
 from risley_core.optics.trace import locate, project
+from risley_core.studies.scoring import path_start_time
 from risley_tools.experiment import Listener
 from risley_tools.launcher import executable, Graph
 import yaml
@@ -69,8 +69,9 @@ def truth_errors(listener, system, t_from, t_to):
 
 def listen(graph, listener, span, slack):
     """
-    Wait for the sim's first /sim/target, then until the truth covers `span` s after
-    it (at most `span` + `slack` s of wall time); fail if a node dies.
+    Wait for the sim's first /sim/target, then until the truth covers `span` s after it.
+
+    At most `span` + `slack` s of wall time; fail if a node dies.
     """
 
     def alive():
@@ -130,8 +131,10 @@ def test_sim_graph_tracks_a_target_at_50_mm_per_s(tmp_path, system, solver):
 
 def test_sim_motor_graph_tracks_through_the_serial_emulator(tmp_path, system, solver):
     """
-    The same loop with the motors behind the serial protocol: emulator on a pty,
-    motor node, sim rendering from the motor node's joint states, tracker.
+    Check that the sim-motor graph tracks through the serial emulator.
+
+    The same loop with the motors behind the serial protocol: emulator on a pty, motor node, sim
+    rendering from the motor node's joint states, tracker.
     """
     listener, t0, end, codes = run_graph('sim-motor', tmp_path, system, solver)
     errors = truth_errors(listener, system, t0, end)
@@ -200,9 +203,11 @@ def test_bad_parameter_stops_the_node_at_start_naming_it(package, node, param, n
 
 def test_sim_time_graph_runs_on_the_sims_clock(tmp_path, system, solver):
     """
-    With sim.publish_clock and use_sim_time every node stamps with /clock, which
-    runs at sim.time_scale simulated seconds per wall second.  A scale below 1 is
-    used here because a busy CI machine cannot promise one above.
+    Check that the graph with sim time runs on the sim's clock.
+
+    With sim.publish_clock and use_sim_time every node stamps with /clock, which runs at
+    sim.time_scale simulated seconds per wall second.  A scale below 1 is used here because a
+    busy CI machine cannot promise one above.
     """
     import rclpy
     from rclpy.executors import SingleThreadedExecutor
@@ -247,8 +252,10 @@ def test_sim_time_graph_runs_on_the_sims_clock(tmp_path, system, solver):
 
 def test_hardware_graph_runs_with_a_folder_camera_and_the_emulated_motors(tmp_path, system):
     """
-    The bench graph (camera + motor + tracker) with stand-ins for the hardware: an
-    image folder of rendered frames as the camera and the pty emulator as the stages.
+    Check that the hardware graph runs with a folder camera and the emulated motors.
+
+    The bench graph (camera + motor + tracker) with stand-ins for the hardware: an image folder
+    of rendered frames as the camera and the pty emulator as the stages.
     """
     import cv2
     from risley_core.imaging.render import Renderer
@@ -304,9 +311,11 @@ def test_hardware_graph_runs_with_a_folder_camera_and_the_emulated_motors(tmp_pa
 
 def test_ranging_through_the_graph_finds_an_unknown_distance(tmp_path, system, solver):
     """
-    tracker.ranging with the target 1.5 m away while the YAML says 1 m: the
-    estimate on /tracker/observation converges to the truth within its stated
-    uncertainty and the one-shot adjustments end on the target.
+    Check that ranging through the graph finds an unknown distance.
+
+    tracker.ranging with the target 1.5 m away while the YAML says 1 m: the estimate on
+    /tracker/observation converges to the truth within its stated uncertainty and the one-shot
+    adjustments end on the target.
     """
     true_d2 = 1.5
     points = [(0.06 * true_d2, 0.02 * true_d2), (-0.03 * true_d2, 0.07 * true_d2)]

@@ -1,6 +1,8 @@
 """
-The ros2 launch files (for a real Jazzy install) start the same nodes as
-`risley launch`, which this machine uses instead (no launch_ros on PyPI).
+The ros2 launch files start the same nodes as `risley launch`.
+
+The launch files are for a real Jazzy install; this machine uses `risley launch` instead (no
+launch_ros on PyPI).
 """
 
 import ast

@@ -310,7 +310,7 @@ def test_console_script_streams_then_disables_on_sigint(emulator, tmp_path):
 
 
 def read_status_while_busy_fails(port):
-    """The node holds the port exclusively: a second opener is refused."""
+    """Tell whether a second opener of `port` is refused (the node holds it exclusively)."""
     try:
         serial.Serial(port, 1000000, timeout=0, exclusive=True).close()
     except serial.SerialException:

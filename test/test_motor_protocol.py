@@ -14,7 +14,7 @@ AMAX = math.radians(3000.0)
 
 
 def reply(data):
-    """The one STATUS in `data`."""
+    """Return the one STATUS in `data`."""
     return p.decode_status(p.decode_frame(data))
 
 
@@ -155,7 +155,7 @@ def test_parser_finds_frames_in_any_chunking():
         parser = p.StreamParser()
         events = []
         for i in range(0, len(stream), chunk):
-            events += parser.feed(stream[i : i + chunk])
+            events += parser.feed(stream[i:i + chunk])
         assert frames_of(events) == want and len(events) == 4, chunk
         assert parser.discarded == 0
 
@@ -413,7 +413,7 @@ def test_docstring_example_frames_are_what_the_encoders_write():
     import re
 
     doc = p.__doc__
-    examples = doc[doc.index('Examples (checked') : doc.index('Exchange:')]
+    examples = doc[doc.index('Examples (checked'):doc.index('Exchange:')]
     found = {
         name: re.search(rf'{name}\s+with SEQ (\d+)[^`]*``([0-9a-f ]+)``', examples)
         for name in ('PING', 'ENABLE', 'IDENTIFY')

@@ -115,8 +115,10 @@ def test_accumulator_agrees_with_triangulation_and_pools_targets(system):
 @pytest.mark.parametrize('mode', ['one_shot', 'continuous'])
 def test_tracker_in_ranging_mode_finds_the_true_distance(system, mode):
     """
-    Configure D2 = 1 m, true 2 m: render + detect in the loop, the tracker switches
-    solution sets once and converges to the true D2 within its stated uncertainty.
+    Check that the tracker in ranging mode finds the true distance.
+
+    Configure D2 = 1 m, true 2 m: render + detect in the loop, the tracker switches solution sets
+    once and converges to the true D2 within its stated uncertainty.
     """
     true = perturbed(system, target_distance=1.0)
     target = (0.2, 0.1)

@@ -20,7 +20,6 @@ from conftest import CONFIG, ROOT
 import cv2
 import numpy as np
 import pytest
-import yaml
 
 rclpy = pytest.importorskip('rclpy')
 from rclpy.context import Context  # noqa: E402
@@ -29,9 +28,15 @@ from rclpy.parameter import Parameter  # noqa: E402
 from rclpy.qos import QoSProfile  # noqa: E402
 from risley_camera_node.camera_node import CameraNode  # noqa: E402
 from risley_msgs.msg import PrismCommand, TrackerObservation  # noqa: E402
-from risley_tools.recorder import BagRecorder, make_typestore, read_bag, RecorderError  # noqa: E402
+from risley_tools.recorder import (  # noqa: E402
+    BagRecorder,
+    make_typestore,
+    read_bag,
+    RecorderError,
+)
 from sensor_msgs.msg import JointState  # noqa: E402
 from std_msgs.msg import String  # noqa: E402
+import yaml  # noqa: E402
 
 N = 20
 PREFIX = f'/rec_test_{os.getpid()}'
@@ -59,7 +64,7 @@ def _risley():
 # --- an independent walk through the MCAP file -----------------------------------------
 def _string(buf, pos):
     (n,) = struct.unpack_from('<I', buf, pos)
-    return buf[pos + 4 : pos + 4 + n].decode(), pos + 4 + n
+    return buf[pos + 4:pos + 4 + n].decode(), pos + 4 + n
 
 
 def _records(buf, pos=0, end=None):
@@ -68,14 +73,16 @@ def _records(buf, pos=0, end=None):
         op = buf[pos]
         (length,) = struct.unpack_from('<Q', buf, pos + 1)
         assert pos + 9 + length <= end, 'record runs past the end of the file'
-        yield op, buf[pos + 9 : pos + 9 + length]
+        yield op, buf[pos + 9:pos + 9 + length]
         pos += 9 + length
 
 
 def walk_mcap(path):
     """
-    Top-level opcodes, schemas {id: (name, encoding)}, channels {id: (topic, encoding)},
-    messages per topic counted inside the chunks, and the footer's summary start.
+    Walk the records of the MCAP file at `path` and return what they hold.
+
+    Top-level opcodes, schemas {id: (name, encoding)}, channels {id: (topic, encoding)}, messages
+    per topic counted inside the chunks, and the footer's summary start.
     """
     data = path.read_bytes()
     assert data[:8] == MAGIC and data[-8:] == MAGIC, 'MCAP magic missing at the start or end'
@@ -95,7 +102,7 @@ def walk_mcap(path):
             compression, p = _string(body, 28)
             assert compression == '', 'chunks are expected uncompressed'
             (size,) = struct.unpack_from('<Q', body, p)
-            inner = body[p + 8 : p + 8 + size]
+            inner = body[p + 8:p + 8 + size]
             for iop, ibody in _records(inner):
                 if iop == 0x03:
                     (sid,) = struct.unpack_from('<H', ibody)
@@ -188,7 +195,7 @@ def _spin_until(executor, predicate, timeout):
 
 
 def _check_values(bag, n, numbered_only=False):
-    """The String, JointState and PrismCommand messages 0..n-1 are in the bag, in order."""
+    """Assert the String, JointState and PrismCommand messages 0..n-1 are in the bag, in order."""
     by_topic = {key: [] for key in ('string', 'joints', 'command')}
     stamps = []
     names = {v: k for k, v in TOPICS.items()}
@@ -398,7 +405,8 @@ def _warm_up(talker, proc, timeout=15.0):
         talker.publish(0, text='warm-up')
         time.sleep(0.05)
     assert talker.matched(), (
-        f'risley record never subscribed: {_finish(proc) if proc.poll() is not None else "still running"}'
+        'risley record never subscribed: '
+        f'{_finish(proc) if proc.poll() is not None else "still running"}'
     )
 
 
@@ -481,9 +489,11 @@ def test_risley_record_needs_topics_or_all():
 
 def test_calibration_offline_from_a_recorded_bag(context, tmp_path):
     """
-    `risley calibrate --bag`: observations recorded as the tracker publishes them
-    (/tracker/observation, with /sim/target for the known positions) through the
-    recorder, read back, the at-rest frames selected, the fit recovering the bench.
+    Check `risley calibrate --bag` offline, from a recorded bag.
+
+    Observations recorded as the tracker publishes them (/tracker/observation, with /sim/target
+    for the known positions) through the recorder, read back, the at-rest frames selected, the
+    fit recovering the bench.
     """
     from geometry_msgs.msg import PointStamped
     from risley_core.calibration import fit as cal

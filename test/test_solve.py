@@ -112,13 +112,11 @@ def test_exit_point_offset_trends_with_d1_alpha_and_d0():
     def extremes(**kw):
         p = PrismPair(
             **{
-                **dict(
-                    refractive_index=1.517,
-                    wedge_angle=math.radians(10),
-                    thin_end_thickness=0.005,
-                    clear_aperture=0.08,
-                    plane_separation=0.067,
-                ),
+                'refractive_index': 1.517,
+                'wedge_angle': math.radians(10),
+                'thin_end_thickness': 0.005,
+                'clear_aperture': 0.08,
+                'plane_separation': 0.067,
                 **kw,
             }
         )
@@ -137,6 +135,8 @@ def test_exit_point_offset_trends_with_d1_alpha_and_d0():
 
 def test_blind_zone_is_the_parallel_plate_shift(prisms, solver):
     """
+    Check that the blind zone is the parallel-plate shift.
+
     At Delta = pi surfaces 2 and 3 are parallel: the on-axis ray is displaced by
     h sin(theta_out - alpha) / cos(theta_out), h the gap normal to the faces.
     """

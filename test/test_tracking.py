@@ -194,7 +194,7 @@ def test_target_paths_are_continuous_and_documented_modes():
 
 
 def test_path_start_is_found_from_late_samples():
-    from risley_core.apps.evaluation import path_start_time
+    from risley_core.studies.scoring import path_start_time
 
     path = TargetPath('waypoints', paper_dynamic_path(), speed=0.05, acceleration=0.5, loop=False)
     start = 12.345
@@ -210,8 +210,10 @@ def test_path_start_is_found_from_late_samples():
 
 def test_status_codes_are_those_of_the_observation_message():
     """
-    One table of the status codes (risley_core.control.tracking.STATUS_CODES); the
-    message's STATUS_* constants must say the same.
+    Check that the status codes are those of the observation message.
+
+    One table of the status codes (risley_core.control.tracking.STATUS_CODES); the message's
+    STATUS_* constants must say the same.
     """
     import re
 

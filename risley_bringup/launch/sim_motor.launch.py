@@ -1,6 +1,7 @@
 """
-ros2 launch risley_bringup sim_motor.launch.py: motor emulator on a pty + motor node +
-sim (rendering only) + tracker, the serial path closed in simulation.
+ros2 launch risley_bringup sim_motor.launch.py: the serial path closed in simulation.
+
+Motor emulator on a pty + motor node + sim (rendering only) + tracker.
 """
 
 import os

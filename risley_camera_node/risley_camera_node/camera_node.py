@@ -19,7 +19,8 @@ not camera.width x camera.height is published as it is, with a warning (once per
 the tracker rejects such frames.  The reading itself (no ROS) is `sources.py`.
 
 Run: ``ros2 run risley_camera_node camera_node --ros-args --params-file config/risley.yaml
--p camera.source:=/dev/video0`` (here: ``install/risley_camera_node/lib/risley_camera_node/camera_node``).
+-p camera.source:=/dev/video0``
+(here: ``install/risley_camera_node/lib/risley_camera_node/camera_node``).
 """
 
 from __future__ import annotations
@@ -190,8 +191,9 @@ class CameraNode(Node):
             self._sizes_warned.add((width, height))
             self.get_logger().warning(
                 f'frame size {width}x{height} of {self._source.description} differs from '
-                f'camera.width x camera.height = {self._camera.width}x{self._camera.height} of the '
-                'configuration; publishing as is, but the tracker rejects frames of another size'
+                f'camera.width x camera.height = {self._camera.width}x{self._camera.height} of '
+                'the configuration; publishing as is, but the tracker rejects frames of another '
+                'size'
             )
             self._diag.set(
                 WARN,

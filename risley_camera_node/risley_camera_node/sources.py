@@ -55,7 +55,7 @@ class FrameError(RuntimeError):
 
 
 def convert(image: np.ndarray, encoding: str) -> np.ndarray:
-    """An OpenCV image (gray, BGR or BGRA; 8 or 16 bit) in `encoding` (mono8 or bgr8)."""
+    """Convert an OpenCV image (gray, BGR or BGRA; 8 or 16 bit) to `encoding` (mono8 or bgr8)."""
     if encoding not in ENCODINGS:
         raise ValueError(f'unsupported encoding {encoding!r} (supported: {", ".join(ENCODINGS)})')
     if image.dtype == np.uint16:
@@ -255,8 +255,10 @@ def open_source(
     spec: str, encoding: str = 'mono8', loop: bool = False, size: tuple[int, int] | None = None
 ) -> Source:
     """
-    The source named by a `camera.source` string (see the module doc); SourceError when
-    it does not exist or cannot be opened.  `size` is requested from devices only.
+    Open the source named by a `camera.source` string (see the module doc).
+
+    SourceError when it does not exist or cannot be opened.  `size` is requested from
+    devices only.
     """
     if encoding not in ENCODINGS:
         raise SourceError(f'unsupported encoding {encoding!r} (supported: {", ".join(ENCODINGS)})')

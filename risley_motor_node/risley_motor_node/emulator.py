@@ -45,7 +45,7 @@ class PtyPort:
         self.slave: int | None = None
         self.name = ''
 
-    def open(self) -> None:
+    def open_pty(self) -> None:
         master, slave = os.openpty()
         tty.setraw(slave, termios.TCSANOW)
         os.set_blocking(master, False)
@@ -220,7 +220,7 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     events = EventLog(device)
     port = PtyPort(args.link)
-    port.open()
+    port.open_pty()
     print(args.link, flush=True)
     log(f'{args.link} -> {port.name}, device_id {args.device_id!r}')
     next_tick = start + TICK
@@ -239,7 +239,7 @@ def main(argv: list[str] | None = None) -> int:
                     device.step(time.monotonic())
                 if flags['stop']:
                     break
-                port.open()
+                port.open_pty()
                 device.parser.reset()
                 log(f'replugged: {args.link} -> {port.name}')
                 continue

@@ -131,12 +131,14 @@ class WrongDeviceError(LinkError):
 
 
 class MotorNode(LifecycleNode):
+
     def __init__(self, **kwargs):
         super().__init__('motor_node', **kwargs)
         v = declare(self, SPECS)
         if v['motor.watchdog_timeout'] <= 2.0 / v['motor.rate']:
             raise ParameterError(
-                f"parameter 'motor.watchdog_timeout' = {v['motor.watchdog_timeout']!r} is not allowed: "
+                f"parameter 'motor.watchdog_timeout' = {v['motor.watchdog_timeout']!r} "
+                'is not allowed: '
                 f'must be > 2 / motor.rate = {2.0 / v["motor.rate"]:g} s, or the watchdog trips '
                 'between two setpoints'
             )
@@ -171,14 +173,14 @@ class MotorNode(LifecycleNode):
         self._last_device_error = ''
         self._sent_at: dict[int, Time] = {}  # SEQ -> when the request was written (256 at most)
         self._closed = False
-        self.counters = dict(
-            published=0,
-            port_failures=0,
-            reconnects=0,
-            device_errors=0,
-            watchdog_replies=0,
-            wrong_device=0,
-        )
+        self.counters = {
+            'published': 0,
+            'port_failures': 0,
+            'reconnects': 0,
+            'device_errors': 0,
+            'watchdog_replies': 0,
+            'wrong_device': 0,
+        }
         self._rejected = Rejections(self)
 
         self._diag = Diagnostics(self, hardware_id=self._port, period=0.5)
@@ -200,8 +202,9 @@ class MotorNode(LifecycleNode):
     # and reconnecting is configure + activate again, each a visible transition.
     def _state(self) -> str:
         """
-        The lifecycle state's label ("unconfigured", "inactive", "active", ...), read
-        from the state machine itself, as rclpy's own trigger_shutdown does.
+        Return the lifecycle state's label ("unconfigured", "inactive", "active", ...).
+
+        Read from the state machine itself, as rclpy's own trigger_shutdown does.
         """
         return self._state_machine.current_state[1]
 
@@ -247,7 +250,7 @@ class MotorNode(LifecycleNode):
         return SUCCESS
 
     def on_error(self, state: LifecycleState) -> TransitionCallbackReturn:
-        """After a lost port: closed, reported; _supervise configures and activates again."""
+        """Handle a lost port: closed, reported; _supervise configures and activates again."""
         self._close_port()
         self._status = None
         return SUCCESS
@@ -297,7 +300,7 @@ class MotorNode(LifecycleNode):
         self._diag.publish()
 
     def _identify(self) -> None:
-        """IDENTIFY: the right protocol, and the right unit (see `serial.device_id`)."""
+        """Check with IDENTIFY: the right protocol, and the right unit (see `serial.device_id`)."""
         version = f'not a stage controller of protocol version {p.PROTOCOL_VERSION}'
         try:
             reply = self._transact(p.IDENTIFY)
@@ -382,9 +385,10 @@ class MotorNode(LifecycleNode):
         self, kind: int, payload: bytes = b'', attempts: int = 3
     ) -> p.Status | p.Identity:
         """
-        Write a request and wait (at most serial.timeout) for its reply; a request
-        lost or damaged on the line is sent again (these requests are idempotent), up
-        to `attempts` times in all, before the link counts as failed.
+        Write a request and wait (at most serial.timeout) for its reply.
+
+        A request lost or damaged on the line is sent again (these requests are idempotent),
+        up to `attempts` times in all, before the link counts as failed.
         """
         for _ in range(attempts):
             seq = self._write(kind, payload)
@@ -408,8 +412,9 @@ class MotorNode(LifecycleNode):
 
     def _fail(self, reason: str) -> None:
         """
-        Close the port and report the reason (ERROR on /diagnostics, logged once per
-        fault); _supervise retries while the node should run.
+        Close the port and report the reason (ERROR on /diagnostics, logged once per fault).
+
+        _supervise retries while the node should run.
         """
         self._close_port()
         self._status = None
@@ -430,8 +435,9 @@ class MotorNode(LifecycleNode):
 
     def _supervise(self) -> None:
         """
-        Every motor.reconnect_period: configure and activate when the node should run
-        (autostart, or active before a lost port) and is unconfigured.
+        Configure and activate, every motor.reconnect_period, when the node should run.
+
+        Only from unconfigured; it should run with autostart, or when active before a lost port.
         """
         if (
             self._closed

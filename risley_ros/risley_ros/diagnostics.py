@@ -1,6 +1,4 @@
-"""
-Publishing /diagnostics without diagnostic_updater (not on PyPI), and counting what a node skips.
-"""
+"""Publishing /diagnostics without diagnostic_updater (not on PyPI), counting what a node skips."""
 
 from __future__ import annotations
 
@@ -36,7 +34,7 @@ class Diagnostics:
         self._values: dict[str, str] = {}
         self._timer = node.create_timer(period, self.publish)
 
-    def set(self, level: bytes | int, message: str, **values) -> None:
+    def set(self, level: bytes | int, message: str, **values) -> None:  # noqa: A003 public API
         with self._lock:
             self.level = level
             self.message = message
@@ -49,7 +47,7 @@ class Diagnostics:
 
     @property
     def values(self) -> dict[str, str]:
-        """A copy of the present values."""
+        """Return a copy of the present values."""
         with self._lock:
             return dict(self._values)
 
@@ -68,10 +66,11 @@ class Diagnostics:
 
 class Rejections:
     """
-    Counts the inputs a node skips (or changes), per kind, and logs them rate-limited
-    per kind: the first at once, then at most one line per `period` s saying how many
-    more came.  `counts` maps "rejected_<kind>" (or a key given to `note`) to totals,
-    which the node puts on /diagnostics.
+    Counts the inputs a node skips (or changes), per kind, and logs them rate-limited per kind.
+
+    The log: the first at once, then at most one line per `period` s saying how many more
+    came.  `counts` maps "rejected_<kind>" (or a key given to `note`) to totals, which the
+    node puts on /diagnostics.
     """
 
     def __init__(self, node: Node, period: float = 2.0):
@@ -84,13 +83,14 @@ class Rejections:
         self._unlogged: dict[str, int] = {}
 
     def __call__(self, kind: str, reason: str) -> None:
-        """A message of `kind` ("command", "joint_state", "frame", ...) was skipped."""
+        """Note that a message of `kind` ("command", "joint_state", "frame", ...) was skipped."""
         self.note(f'rejected_{kind}', f'skipped a {kind.replace("_", " ")}: {reason}')
 
     def note(self, key: str, message: str) -> None:
         """
-        Count one event under `key` and log `message` unless one of its kind was
-        logged less than `period` s ago.
+        Count one event under `key` and log `message`, rate-limited per kind.
+
+        `message` is logged unless one of its kind was logged less than `period` s ago.
         """
         now = time.monotonic()
         with self._lock:
@@ -110,6 +110,6 @@ class Rejections:
         self._logger.warning(message + suffix)
 
     def as_values(self) -> dict[str, int]:
-        """A copy of the counts, for /diagnostics."""
+        """Return a copy of the counts, for /diagnostics."""
         with self._lock:
             return dict(self.counts)

@@ -25,7 +25,7 @@ class ImageError(ValueError):
 
 
 def image_to_numpy(msg: Image) -> np.ndarray:
-    """View of the image as (height, width[, channels]), honouring step and endianness."""
+    """Return a view of the image as (height, width[, channels]), honouring step and endianness."""
     if msg.encoding not in ENCODINGS:
         raise ImageError(
             f"unsupported encoding '{msg.encoding}' (supported: {', '.join(ENCODINGS)})"
@@ -49,7 +49,7 @@ def image_to_numpy(msg: Image) -> np.ndarray:
 
 
 def to_gray(msg: Image) -> np.ndarray:
-    """Image message -> 2-D uint8 or uint16 intensity array."""
+    """Convert an Image message to a 2-D uint8 or uint16 intensity array."""
     arr = image_to_numpy(msg)
     if arr.ndim == 2:
         return arr

@@ -24,7 +24,11 @@ from risley_ros.params import set_startup_arguments
 
 
 def _unreadable_parameter_file(args: list[str]) -> str | None:
-    """Why a --params-file of `args` cannot be used (rcl would say it less clearly), or None."""
+    """
+    Return why a --params-file of `args` cannot be used, or None.
+
+    rcl would say it less clearly.
+    """
     import yaml
 
     for i, arg in enumerate(args[:-1]):
@@ -48,7 +52,7 @@ def _unreadable_parameter_file(args: list[str]) -> str | None:
 
 def run(make_node: Callable[[], object], args=None) -> int:
     """
-    rclpy.init, build the node, spin until Ctrl-C or SIGTERM, tear down.
+    Call rclpy.init, build the node, spin until Ctrl-C or SIGTERM, tear down.
 
     A ParameterError at construction, a parameter file that cannot be read and
     arguments rcl refuses are fatal start-up errors: one [FATAL] line saying what is

@@ -35,7 +35,7 @@ _startup_arguments: list[str] = []
 
 
 def set_startup_arguments(args: list[str]) -> None:
-    """The process's command line, as given to rclpy.init (node_main.run)."""
+    """Store the process's command line, as given to rclpy.init (node_main.run)."""
     _startup_arguments[:] = list(args)
 
 
@@ -105,7 +105,7 @@ def declare(node: Node, specs) -> dict[str, Any]:
 
 
 def _plain(value: Any) -> Any:
-    """Array values as rclpy gives them (array.array, numpy) as lists."""
+    """Return array values as rclpy gives them (array.array, numpy) as lists."""
     if isinstance(value, (list, tuple)) or type(value).__name__ in ('array', 'ndarray'):
         return list(value)
     return value
@@ -113,9 +113,10 @@ def _plain(value: Any) -> Any:
 
 def check_startup_arguments(node: Node, specs, args: list[str]) -> None:
     """
-    Check every value the ROS arguments in `args` give this node for one of `specs`,
-    as written: `-p NAME:=VALUE` / `--param` (optionally `NODE:NAME:=VALUE`) and the
-    sections of each `--params-file` that apply to the node.  Raises ParameterError
+    Check every value the ROS arguments in `args` give this node for one of `specs`.
+
+    The values as written: `-p NAME:=VALUE` / `--param` (optionally `NODE:NAME:=VALUE`) and
+    the sections of each `--params-file` that apply to the node.  Raises ParameterError
     naming the parameter, the value, where it came from and what is allowed.
     """
     by_name = {s.name: s for s in specs}
@@ -132,9 +133,9 @@ def check_startup_arguments(node: Node, specs, args: list[str]) -> None:
 
 def startup_values(args: list[str], fqn: str) -> list[tuple[str, str, Any]]:
     """
-    (source, name, value) for every parameter value `args` give the node named `fqn` (e.g.
+    Return (source, name, value) for every parameter value `args` give the node, in order.
 
-    "/tracker"), in order.
+    The node is named by `fqn` (e.g. "/tracker").
     """
     out: list[tuple[str, str, Any]] = []
     inside = False
@@ -161,7 +162,7 @@ def startup_values(args: list[str], fqn: str) -> list[tuple[str, str, Any]]:
 
 
 def _yaml_value(text: str) -> Any:
-    """A `-p` value as rcl reads it: YAML ('15' an integer, 'abc' a string)."""
+    """Parse a `-p` value as rcl reads it: YAML ('15' an integer, 'abc' a string)."""
     try:
         return load_rcl_yaml(text)
     except yaml.YAMLError:
@@ -195,9 +196,10 @@ def _flatten(tree: dict, prefix: str = '') -> dict[str, Any]:
 
 def _node_matches(pattern: str, fqn: str) -> bool:
     """
-    Whether a parameter-file section or a `-p NODE:` prefix applies to `fqn`, by
-    rcl's rule: a node name or a fully qualified one, `*` for one name token and `**`
-    for any number.
+    Tell whether a parameter-file section or a `-p NODE:` prefix applies to `fqn`.
+
+    By rcl's rule: a node name or a fully qualified one, `*` for one name token and `**` for
+    any number.
     """
     if not pattern.startswith('/'):  # rcl reads "sim" as "/sim"
         pattern = '/' + pattern

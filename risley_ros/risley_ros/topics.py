@@ -24,9 +24,10 @@ COMMAND_SUB_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT)
 
 def stamp_seconds(stamp: TimeMsg) -> float:
     """
-    A header stamp in seconds; raises ValueError for one that is no time: negative
-    seconds (rclpy's Time.from_msg raises on them too, from inside a callback) or
-    nanoseconds of 1e9 or more.
+    Return a header stamp in seconds.
+
+    Raises ValueError for one that is no time: negative seconds (rclpy's Time.from_msg
+    raises on them too, from inside a callback) or nanoseconds of 1e9 or more.
     """
     if stamp.sec < 0:
         raise ValueError(f'stamp {stamp.sec} s {stamp.nanosec} ns is negative')
@@ -37,27 +38,30 @@ def stamp_seconds(stamp: TimeMsg) -> float:
 
 def stamp_nanoseconds(stamp) -> int:
     """
-    A stamp (builtin_interfaces/Time, or a bag's deserialised one) as integer
-    nanoseconds: an exact key to join messages of one frame by.
+    Return a stamp (builtin_interfaces/Time, or a bag's deserialised one) as integer nanoseconds.
+
+    An exact key to join messages of one frame by.
     """
     return stamp.sec * 1_000_000_000 + stamp.nanosec
 
 
 def clock_seconds(node) -> float:
-    """The node's clock (ROS time: simulated with use_sim_time) in seconds."""
+    """Return the node's clock (ROS time: simulated with use_sim_time) in seconds."""
     return node.get_clock().now().nanoseconds * 1e-9
 
 
 def to_stamp(seconds: float) -> TimeMsg:
-    """Seconds (>= 0) as a header stamp."""
+    """Convert seconds (>= 0) to a header stamp."""
     ns = int(round(seconds * 1e9))
     return TimeMsg(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
 
 
 def fresh_stamp(stamp: TimeMsg, now: float, max_future: float = MAX_FUTURE_STAMP) -> float:
     """
-    `stamp_seconds`, and not later than `now` + `max_future`: a sample from the future
-    would hide the real ones that follow it (they arrive "out of order").
+    Return `stamp_seconds`, checked to be not later than `now` + `max_future`.
+
+    A sample from the future would hide the real ones that follow it (they arrive "out of
+    order").
     """
     t = stamp_seconds(stamp)
     if t > now + max_future:
@@ -69,7 +73,7 @@ def fresh_stamp(stamp: TimeMsg, now: float, max_future: float = MAX_FUTURE_STAMP
 
 
 def joint_state(stamp, positions, velocities) -> JointState:
-    """/prisms/joint_states message: joints prism1, prism2 [rad, rad/s]."""
+    """Build a /prisms/joint_states message: joints prism1, prism2 [rad, rad/s]."""
     msg = JointState()
     msg.header.stamp = stamp
     msg.name = list(JOINTS)
@@ -80,8 +84,10 @@ def joint_state(stamp, positions, velocities) -> JointState:
 
 def read_joint_state(msg: JointState):
     """
-    (theta1, theta2, omega1, omega2) from a JointState, or raise ValueError saying
-    what is wrong (missing joints, NaN, implausible values; `check_stage_state`).
+    Return (theta1, theta2, omega1, omega2) from a JointState.
+
+    Or raise ValueError saying what is wrong (missing joints, NaN, implausible values;
+    `check_stage_state`).
     """
     try:
         i, j = msg.name.index(JOINTS[0]), msg.name.index(JOINTS[1])
@@ -100,8 +106,9 @@ def read_joint_state(msg: JointState):
 
 def camera_info_from(camera: Camera, frame_id: str = 'camera') -> CameraInfo:
     """
-    CameraInfo of the pinhole camera: K from f / pixel size and the principal point,
-    no distortion (the paper's model).
+    Return the CameraInfo of the pinhole camera.
+
+    K from f / pixel size and the principal point, no distortion (the paper's model).
     """
     fx = camera.focal_length / camera.pixel_size
     cx, cy = camera.principal_point

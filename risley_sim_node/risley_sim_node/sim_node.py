@@ -184,6 +184,7 @@ def target_path(p: dict) -> TargetPath:
 
 
 class SimNode(Node):
+
     def __init__(self, **kwargs):
         super().__init__('sim', **kwargs)
         nominal = declare_system(self)
@@ -254,7 +255,8 @@ class SimNode(Node):
         else:
             self.timer = self.create_timer(self.dt, self.tick)
         self.get_logger().info(
-            f'simulating {nominal.camera.width}x{nominal.camera.height} px at {p["sim.camera_rate"]:g} Hz, '
+            f'simulating {nominal.camera.width}x{nominal.camera.height} px '
+            f'at {p["sim.camera_rate"]:g} Hz, '
             f'motors {"simulated" if p["sim.simulate_motors"] else "from the motor node"}, '
             f'target {p["target.mode"]}'
         )
@@ -296,7 +298,7 @@ class SimNode(Node):
             self.measured.add(stamp, *angles)
 
     def _servo_targets(self, t: float):
-        """The true stages' targets at t (commanded + encoder offset), or None: stop."""
+        """Return the true stages' targets at t (commanded + encoder offset), or None: stop."""
         refs = self.commands.references(t)
         if refs is None:  # no fresh command: decelerate to rest
             return None

@@ -46,7 +46,7 @@ DEFAULT_TARGETS = ((0.06, 0.0), (-0.055, 0.095), (-0.075, -0.13))  # [m] on the 
 
 
 def assign_targets(nominal: System, u, v, theta1, theta2, targets) -> np.ndarray:
-    """Index of the known target nearest to where the nominal model locates each pixel."""
+    """Return the index of the known target nearest where the nominal model locates each pixel."""
     hits = locate_batch(
         nominal,
         np.asarray(u, float),
@@ -68,10 +68,10 @@ def observations_from_bag(
     rest_tolerance: float = 1e-7,
 ):
     """
-    (observations, targets) from a bag's /tracker/observation (and /sim/target with `sim_targets`).
+    Read (observations, targets) from a bag.
 
-    Only detected frames taken at rest (angles within `rest_tolerance` rad of the previous frame's)
-    count.
+    From its /tracker/observation (and /sim/target with `sim_targets`).  Only detected frames
+    taken at rest (angles within `rest_tolerance` rad of the previous frame's) count.
     """
     from risley_ros.topics import stamp_nanoseconds
     from risley_tools.recorder import read_bag
@@ -186,8 +186,9 @@ class _Driver:
 
     def settled_frame(self, theta1, theta2, timeout: float, tolerance: float = 3e-4):
         """
-        Wait for the stages to rest at the command, then for a frame exposed after
-        that; return (frame msg, encoder angles at its stamp) or None.
+        Wait for the stages to rest at the command, then for a frame exposed after that.
+
+        Return (frame msg, encoder angles at its stamp) or None.
         """
         deadline = time.monotonic() + timeout
         rest_since = None

@@ -4,7 +4,7 @@
 Each run starts the `sim` graph (sim node + tracker node, separate processes over DDS
 on loopback) with a parameter overlay, listens to /tracker/observation, /sim/target
 and /prisms/joint_states, records them to a rosbag2 MCAP bag, then scores it
-(`risley_core.apps.evaluation`):
+(`risley_core.studies.scoring`; figures `risley_tools.figures`):
 
 * static (Sec. 4.1): 35 target points, the tracker in one_shot mode (one adjustment
   per new target); the deviation after the adjustment, RMSE beside the paper's 4.01 px;
@@ -29,15 +29,6 @@ import shutil
 import threading
 import time
 
-from risley_core.apps.evaluation import (
-    dynamic_errors,
-    path_start_time,
-    plot_dynamic,
-    plot_static,
-    rmse,
-    Row,
-    static_point_errors,
-)
 from risley_core.calibration.errors import REALISTIC_ERRORS
 from risley_core.config.files import (
     default_config_path,
@@ -54,7 +45,15 @@ from risley_core.control.targets import (
 from risley_core.optics.geometry import perturbed_from_parameters
 from risley_core.optics.solve import Solver
 from risley_core.optics.trace import project
+from risley_core.studies.scoring import (
+    dynamic_errors,
+    path_start_time,
+    rmse,
+    Row,
+    static_point_errors,
+)
 from risley_ros.topics import stamp_nanoseconds
+from risley_tools.figures import plot_dynamic, plot_static
 from risley_tools.launcher import Graph
 
 # A run whose sim publishes no /sim/target for this long has hung: it is stopped.
@@ -156,9 +155,11 @@ class Listener:
 
 def _rows(listener: Listener, true_system, offsets) -> list[Row]:
     """
-    Observation rows with the pointing error: the true target imaged through the
-    true bench at the true prism angles, against the true optical axis (principal
-    point), which is where the boresight is.
+    Return the observation rows with the pointing error.
+
+    The pointing error: the true target imaged through the true bench at the true prism
+    angles, against the true optical axis (principal point), which is where the boresight
+    is.
     """
     axis = true_system.camera.principal_point
     rows = []
@@ -351,8 +352,8 @@ def main(args) -> int:
     print(f'risley experiment: {len(runs)} runs through the sim graph; output in {out.resolve()}')
     ox, oy = PAPER_PATH_OFFSET
     print(
-        f"dynamic path: the paper's Q1..Q4 shifted by ({ox * 1e3:+.0f}, {oy * 1e3:+.0f}) mm into the "
-        'tracking region'
+        f"dynamic path: the paper's Q1..Q4 shifted by ({ox * 1e3:+.0f}, {oy * 1e3:+.0f}) mm "
+        'into the tracking region'
     )
     results = []
     for i, run in enumerate(runs, 1):
@@ -368,8 +369,8 @@ def main(args) -> int:
             else f'max {result["max"]:.2f} px, {result["missed"]} frames without detection'
         )
         print(
-            f'      RMSE {result["rmse"]:.3f} px in the image, pointing {result["pointing_rmse"]:.3f} px '
-            f'({extra})',
+            f'      RMSE {result["rmse"]:.3f} px in the image, '
+            f'pointing {result["pointing_rmse"]:.3f} px ({extra})',
             flush=True,
         )
     _report(results, out)

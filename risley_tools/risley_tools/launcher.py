@@ -40,7 +40,7 @@ GRAPHS = {
 
 
 def executable(package: str, name: str) -> str:
-    """Path of a node executable, as `ros2 run` finds it: <prefix>/lib/<package>/<name>."""
+    """Find a node executable as `ros2 run` does: <prefix>/lib/<package>/<name>."""
     from ament_index_python.packages import get_package_prefix, PackageNotFoundError
 
     try:
@@ -158,13 +158,14 @@ class Graph:
             log.close()
 
     def failed(self) -> list[Child]:
-        """Children that exited on their own (before stop)."""
+        """Return the children that exited on their own (before stop)."""
         return [c for c in self.children if c.process.poll() is not None]
 
     def stop(self, timeout: float = 8.0) -> dict[str, int]:
         """
-        Stop the children, last started first, each before the next (the motor node
-        disables the motors before its emulator goes): SIGINT, then SIGTERM, SIGKILL.
+        Stop the children, last started first, each before the next: SIGINT, then SIGTERM, SIGKILL.
+
+        Each before the next, so that the motor node disables the motors before its emulator goes.
         """
         self._stopping = True
         for c in reversed(self.children):
@@ -190,7 +191,7 @@ class Graph:
 
 
 def _first_section(path: str) -> dict:
-    """The nested ros__parameters of a file's `/**` section ({} if none)."""
+    """Return the nested ros__parameters of a file's `/**` section ({} if none)."""
     from risley_core.config.rcl_yaml import load_rcl_yaml
     import yaml
 
@@ -225,8 +226,8 @@ def main(args) -> int:
             dead = graph.failed()
             if dead:
                 print(
-                    f'risley launch: {dead[0].name} exited with status {dead[0].process.returncode}; '
-                    'stopping the graph',
+                    f'risley launch: {dead[0].name} exited with status '
+                    f'{dead[0].process.returncode}; stopping the graph',
                     file=sys.stderr,
                 )
                 graph.stop()

@@ -68,7 +68,7 @@ class RecorderError(RuntimeError):
 
 # --- types ---------------------------------------------------------------------------
 def _referenced_types(fields) -> Iterator[str]:
-    """Names of the message types used by a rosbags field list."""
+    """Yield the names of the message types used by a rosbags field list."""
     from rosbags.typesys.base import Nodetype
 
     def walk(desc):
@@ -103,8 +103,9 @@ def _msg_file(msgtype: str) -> Path:
 
 def ensure_type(typestore, msgtype: str) -> None:
     """
-    Register `msgtype` and the types it uses in `typestore`, from the installed .msg
-    files, unless the store knows them already.
+    Register `msgtype` and the types it uses in `typestore`, from the installed .msg files.
+
+    Types the store knows already are left as they are.
     """
     from rosbags.typesys import get_types_from_msg
 
@@ -122,7 +123,7 @@ def ensure_type(typestore, msgtype: str) -> None:
 
 
 def make_typestore(packages: Iterable[str] = RISLEY_PACKAGES):
-    """The rosbags Jazzy typestore plus every .msg of `packages` (installed share dirs)."""
+    """Return the rosbags Jazzy typestore plus every .msg of `packages` (installed share dirs)."""
     from ament_index_python.packages import get_package_share_directory
     from rosbags.typesys import get_typestore, Stores
 
@@ -143,7 +144,7 @@ def _message_class(msgtype: str):
 
 # --- QoS -------------------------------------------------------------------------------
 def _bag_qos(profile):
-    """The rosbags Qos (bag metadata) of an rclpy QoSProfile from the graph."""
+    """Return the rosbags Qos (bag metadata) of an rclpy QoSProfile from the graph."""
     from rosbags.interfaces import (
         Qos,
         QosDurability,
@@ -173,7 +174,7 @@ def _bag_qos(profile):
 
 
 def _subscription_qos(profiles, depth: int):
-    """A profile that matches every publisher: reliable / transient-local only if all are."""
+    """Return a profile matching every publisher: reliable / transient-local only if all are."""
     from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
     reliable = all(p.reliability == ReliabilityPolicy.RELIABLE for p in profiles)
@@ -251,7 +252,7 @@ class BagRecorder:
 
     @property
     def missing(self) -> list[str]:
-        """Requested topics neither recorded nor failed yet (empty with topics=None)."""
+        """Return the requested topics neither recorded nor failed yet (empty with topics=None)."""
         return [t for t in self._requested or () if t not in self.types and t not in self.failed]
 
     @property
@@ -303,8 +304,8 @@ class BagRecorder:
         graph_digests = {d for d in graph_digests if d.startswith('RIHS01_')}
         if graph_digests and graph_digests != {digest}:
             self.node.get_logger().warning(
-                f"{topic}: the publishers' type hash {', '.join(sorted(graph_digests))} differs from "
-                f'{digest} of the {msgtype} definition found here; the bag may not decode'
+                f"{topic}: the publishers' type hash {', '.join(sorted(graph_digests))} differs "
+                f'from {digest} of the {msgtype} definition found here; the bag may not decode'
             )
         with self._lock:
             if self._closed:
@@ -366,11 +367,11 @@ def read_bag(
     path: str | os.PathLike, topics: Iterable[str] | None = None, typestore=None
 ) -> Iterator[tuple[str, int, Any]]:
     """
-    Yield (topic, timestamp [ns], message) of a rosbag2 bag (MCAP or sqlite3) in time
-    order; messages are rosbags objects (fields as in the .msg, arrays as numpy).
-    `topics` restricts to those names (unknown names yield nothing).  The bag's own
-    type definitions are used; `typestore` (default: Jazzy + risley_msgs) only for bags
-    without them.
+    Yield (topic, timestamp [ns], message) of a rosbag2 bag (MCAP or sqlite3) in time order.
+
+    Messages are rosbags objects (fields as in the .msg, arrays as numpy).  `topics`
+    restricts to those names (unknown names yield nothing).  The bag's own type definitions
+    are used; `typestore` (default: Jazzy + risley_msgs) only for bags without them.
     """
     from rosbags.highlevel import AnyReader
 
@@ -427,7 +428,9 @@ def register(subparsers) -> None:
 
 def main(args: argparse.Namespace) -> int:
     """
-    Run `risley record`; 0 on a clean stop, 1 if topics could not be recorded, 2 on bad input.
+    Run `risley record`; return the exit status.
+
+    0 on a clean stop, 1 if topics could not be recorded, 2 on bad input.
     """
     output = Path(args.output or time.strftime('rosbag2_%Y_%m_%d-%H_%M_%S'))
     if output.exists():

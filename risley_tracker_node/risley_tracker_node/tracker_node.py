@@ -136,6 +136,7 @@ SPECS = (
 
 
 class TrackerNode(Node):
+
     def __init__(self, **kwargs):
         super().__init__('tracker', **kwargs)
         self.system = declare_system(self)
@@ -213,7 +214,7 @@ class TrackerNode(Node):
 
     @property
     def skipped(self) -> int:
-        """Frames skipped (rejected on arrival or by the worker)."""
+        """Return the number of frames skipped: rejected on arrival or by the worker."""
         return self.rejected.counts.get('rejected_frame', 0)
 
     # -- callbacks: never block ----------------------------------------------------
@@ -327,7 +328,7 @@ class TrackerNode(Node):
         self._report(obs, stamp, latency)
 
     def _report(self, obs, stamp: float, latency: float) -> None:
-        """/diagnostics from the last 2 s of frames: OK only if the target is followed."""
+        """Report the last 2 s of frames on /diagnostics: OK only if the target is followed."""
         recent = self._recent
         recent.append((stamp, obs.error if obs.detected else math.inf, obs.required_velocity))
         while recent and (recent[0][0] < stamp - 2.0 or recent[0][0] > stamp):
@@ -348,8 +349,8 @@ class TrackerNode(Node):
             self.diag.set(
                 diagnostics.WARN,
                 f'the target needs up to {math.degrees(needed):.0f} deg/s of the '
-                f'prisms, motor.max_velocity_deg is {math.degrees(self.max_velocity):g}: it cannot '
-                'be followed closely here',
+                f'prisms, motor.max_velocity_deg is {math.degrees(self.max_velocity):g}: it '
+                'cannot be followed closely here',
                 **values,
             )
         elif p95 > self.warn_error_px:
@@ -364,12 +365,13 @@ class TrackerNode(Node):
 
     def _angles_at(self, stamp: float, wait: float = 0.05):
         """
-        Prism angles at `stamp`; a frame may arrive before the joint states of its
-        exposure time, so wait for them briefly (50 ms: longer would stall the worker
-        when joint states are missing), then extrapolate by two joint-state periods at
-        most.  Angles extrapolated further are guesses (the stages accelerate at the
-        corners of a path); a target located with them corrupts the velocity estimate,
-        so such a frame is skipped.
+        Return the prism angles at `stamp`, waiting briefly for late joint states.
+
+        A frame may arrive before the joint states of its exposure time, so wait for them
+        briefly (50 ms: longer would stall the worker when joint states are missing), then
+        extrapolate by two joint-state periods at most.  Angles extrapolated further are
+        guesses (the stages accelerate at the corners of a path); a target located with them
+        corrupts the velocity estimate, so such a frame is skipped.
         """
         deadline = time.monotonic() + wait
         while True:

@@ -1,8 +1,9 @@
 """
-Fault injectors for the fault-injection suite: a stage controller on a pty whose
-replies can be made hostile, a man-in-the-middle serial relay that damages bytes in
-either direction, and small process helpers.  Test code only; nothing here is used
-by the product.
+Fault injectors for the fault-injection suite.
+
+A stage controller on a pty whose replies can be made hostile, a man-in-the-middle serial relay
+that damages bytes in either direction, and small process helpers.  Test code only; nothing here
+is used by the product.
 """
 
 from dataclasses import dataclass, field
@@ -216,10 +217,11 @@ class Damage:
 
 class Relay:
     """
-    A man-in-the-middle on a serial line: the host opens `link` (a pty), the relay
-    opens `device_path` and passes bytes both ways, damaged by `to_device` and
-    `to_host`.  `from_device` and `from_host` keep the undamaged bytes, to tell what
-    the far end really sent.
+    A man-in-the-middle on a serial line.
+
+    The host opens `link` (a pty), the relay opens `device_path` and passes bytes both ways,
+    damaged by `to_device` and `to_host`.  `from_device` and `from_host` keep the undamaged
+    bytes, to tell what the far end really sent.
     """
 
     def __init__(self, link: str, device_path: str):
@@ -261,7 +263,7 @@ class Relay:
 
 
 def frames_in(data: bytes, kind: int) -> list[p.Frame]:
-    """The valid frames of type `kind` in a byte stream."""
+    """Return the valid frames of type `kind` in a byte stream."""
     return [
         e for e in p.StreamParser().feed(bytes(data)) if isinstance(e, p.Frame) and e.type == kind
     ]

@@ -1,6 +1,8 @@
 """
-`risley trace/locate/solve --batch` under fuzzed input: every line gets exactly one
-strict JSON answer, in order, and no input can make the batch crash or abort.
+`risley trace/locate/solve --batch` under fuzzed input.
+
+Every line gets exactly one strict JSON answer, in order, and no input can make the batch crash
+or abort.
 """
 
 import io
@@ -75,7 +77,7 @@ DEEP = Raw('[' * 100_000 + ']' * 100_000)
 
 
 def bad_value(rng):
-    """A value no request should hold."""
+    """Return a value no request should hold."""
     digits = ''.join(rng.choice('0123456789') for _ in range(rng.randint(100, 600)))
     return rng.choice(
         [
@@ -115,7 +117,7 @@ def bad_value(rng):
 
 
 def valid(name, rng, system):
-    """A request that must be answered without error."""
+    """Return a request that must be answered without error."""
     angles = {'theta1': rng.uniform(-10, 10), 'theta2': rng.uniform(-10, 10)}
     if name == 'trace':
         request = angles
@@ -139,7 +141,7 @@ def valid(name, rng, system):
 
 
 def extreme(rng, limit):
-    """A number within [-limit, limit], often right at it or tiny."""
+    """Return a number within [-limit, limit], often right at it or tiny."""
     return rng.choice(
         [
             limit,
@@ -154,8 +156,9 @@ def extreme(rng, limit):
 
 def edge(name, rng, system):
     """
-    A request with every value inside the allowed range but at its extremes: it may
-    be refused (a target behind the prisms) but never crash.
+    Return a request with every value inside the allowed range but at its extremes.
+
+    It may be refused (a target behind the prisms) but never crash.
     """
     request = valid(name, rng, system)
     for key in ('theta1', 'theta2'):
@@ -184,7 +187,7 @@ def edge(name, rng, system):
 
 
 def mutated(name, rng, system):
-    """A valid request with keys or values broken."""
+    """Return a valid request with keys or values broken."""
     request = valid(name, rng, system)
     for _ in range(rng.randint(1, 3)):
         key = rng.choice(list(request))

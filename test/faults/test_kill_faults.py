@@ -1,7 +1,8 @@
 """
-kill -9 of each node of a running graph (separate processes over DDS, as
-`risley launch` starts them): the stages stop, the other nodes live on and say what
-is missing.
+kill -9 of each node of a running graph.
+
+The nodes run as separate processes over DDS, as `risley launch` starts them: the stages stop,
+the other nodes live on and say what is missing.
 
 Each case records its figures (conftest.record_figure).
 """
@@ -97,9 +98,10 @@ _DOMAINS = iter(range(1, 100))
 @pytest.fixture
 def own_domain(monkeypatch):
     """
-    A ROS domain of this test's own: a node killed with -9 leaves its DDS participant
-    (and shared-memory ports) behind until its lease ends, which the rest of the run
-    must not meet.
+    Set ROS_DOMAIN_ID to a ROS domain of this test's own and return it.
+
+    A node killed with -9 leaves its DDS participant (and shared-memory ports) behind until its
+    lease ends, which the rest of the run must not meet.
     """
     base = int(os.environ['ROS_DOMAIN_ID'])
     domain = (base + 100 - next(_DOMAINS)) % 101  # another domain than the run's
@@ -115,7 +117,7 @@ def probe(own_domain):
 
 
 def tracking(probe):
-    """The tracker reports processed frames."""
+    """Tell whether the tracker reports processed frames."""
     return any(
         s.name == 'tracker' and any(kv.key == 'frames' and kv.value != '0' for kv in s.values)
         for _, a in list(probe.diagnostics)
@@ -129,9 +131,11 @@ def child(graph, name):
 
 def rest_after(probe, killed_at):
     """
-    (time after `killed_at` [s, wall clock = ROS time] at which the stages came to
-    rest for good, travel after it [rad], speed at it [rad/s]), from the joint states'
-    own stamps: the probe may receive them late on a busy machine.
+    Return when the stages came to rest after `killed_at`, their travel and their speed.
+
+    (time after `killed_at` [s, wall clock = ROS time] at which the stages came to rest for good,
+    travel after it [rad], speed at it [rad/s]), from the joint states' own stamps: the probe may
+    receive them late on a busy machine.
     """
 
     def stamp(m):
@@ -150,8 +154,10 @@ def rest_after(probe, killed_at):
 
 def jump_overlay(tmp_path, system: System, solver, extra=None):
     """
-    one_shot tracking of a target that jumps after 3 s: the adjustment turns a prism
-    by 140 deg at full speed (the pair of points that needs the longest move).
+    Write the overlay for one_shot tracking of a target that jumps after 3 s; return its path.
+
+    The adjustment turns a prism by 140 deg at full speed (the pair of points that needs the
+    longest move).
     """
     a, b = (0.03, 0.0), (0.0, 0.15)
     s = solver.solve((a[0], a[1], system.target_plane_z))

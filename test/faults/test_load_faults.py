@@ -1,6 +1,8 @@
 """
-Floods and oversized input at node processes: memory stays bounded, frames are
-dropped (not queued), and a stream of bad input is logged at a bounded rate.
+Floods and oversized input at node processes.
+
+Memory stays bounded, frames are dropped (not queued), and a stream of bad input is logged at a
+bounded rate.
 
 Each case records its figures (conftest.record_figure).
 """
@@ -123,8 +125,10 @@ def test_huge_images_are_rejected_and_memory_stays_bounded(graph, profile):
 
 def test_bad_input_streams_are_logged_at_a_bounded_rate(graph, tmp_path):
     """
-    Before: the sim logged every rejected command (49 lines/s at 50 Hz), the tracker
-    every failing frame, the camera node every corrupt file (28 lines/s).
+    Check that streams of bad input are logged at a bounded rate.
+
+    Before: the sim logged every rejected command (49 lines/s at 50 Hz), the tracker every
+    failing frame, the camera node every corrupt file (28 lines/s).
     """
     corrupt = tmp_path / 'corrupt'
     corrupt.mkdir()
@@ -185,8 +189,10 @@ def test_bad_input_streams_are_logged_at_a_bounded_rate(graph, tmp_path):
 
 def test_image_flood_is_dropped_not_queued(graph, system, solver):
     """
-    200 Hz of full frames (with joint states) at a tracker built for 30 Hz: it takes
-    the newest frame, drops the rest, and stays on time and in memory.
+    Check that an image flood at the tracker is dropped, not queued.
+
+    200 Hz of full frames (with joint states) at a tracker built for 30 Hz: it takes the newest
+    frame, drops the rest, and stays on time and in memory.
     """
     proc, out = start('risley_tracker_node', 'tracker_node')
     try:
@@ -230,8 +236,10 @@ def test_image_flood_is_dropped_not_queued(graph, system, solver):
 
 def test_command_flood_leaves_the_control_cycle_on_time(tmp_path, graph):
     """
-    Commands at about 2 kHz into a motor node process (commands keep-last 1, taken
-    best effort): its 200 Hz cycle keeps its rate and the device watchdog never trips.
+    Check that a command flood leaves the motor node's control cycle on time.
+
+    Commands at about 2 kHz into a motor node process (commands keep-last 1, taken best effort):
+    its 200 Hz cycle keeps its rate and the device watchdog never trips.
     """
     device = FakeDevice(str(tmp_path / 'stage'))
     proc, out = start('risley_motor_node', 'motor_node', '-p', f'serial.port:={device.link}')

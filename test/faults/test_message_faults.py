@@ -1,8 +1,9 @@
 """
-Hostile and stale messages at the nodes, in process: commands at the sim and the
-motor node, joint states and images at the tracker.  Nothing from outside may crash a
-node (an exception in a callback would end the test's spin), move the stages beyond
-their limits, or move them without a fresh command; each rejection is counted.
+Hostile and stale messages at the nodes, in process.
+
+Commands at the sim and the motor node, joint states and images at the tracker.  Nothing from
+outside may crash a node (an exception in a callback would end the test's spin), move the stages
+beyond their limits, or move them without a fresh command; each rejection is counted.
 
 Each case records its figures (conftest.record_figure).
 """
@@ -51,8 +52,10 @@ def seconds(stamp):
 
 def motion_after(states, t0):
     """
-    (travel [rad], time the stages came to rest after t0 [s], largest |acceleration|)
-    from joint-state messages received after monotonic t0.
+    Return the motion in the joint-state messages received after monotonic t0.
+
+    (travel [rad], time the stages came to rest after t0 [s], largest |acceleration|, the last
+    message) from joint-state messages received after monotonic t0.
     """
     after = [m for t, m in states if t >= t0]
     start = after[0].position
@@ -82,9 +85,10 @@ def device_motion_after(device, t0):
 
 def runaway_bound(vmax, amax):
     """
-    How far a stage may go on one command whose feed-forward is clamped to vmax: the
-    reference runs on for MAX_EXTRAPOLATION at vmax, the stage may need its braking
-    distance beyond it.
+    Return how far a stage may go on one command whose feed-forward is clamped to vmax.
+
+    The reference runs on for MAX_EXTRAPOLATION at vmax, the stage may need its braking distance
+    beyond it.
     """
     return vmax * MAX_EXTRAPOLATION + vmax**2 / (2 * amax)
 
@@ -127,8 +131,10 @@ def test_sim_rejects_every_bad_command_and_the_stages_stay(graph):
 
 def test_sim_huge_feed_forward_is_clamped_and_the_stages_stop(graph):
     """
-    One command with 1e9 rad/s feed-forward and nothing after it: before, the
-    setpoint ran away 1e8 rad and the stages turned at full speed for ever.
+    Check that a huge feed-forward at the sim is clamped and the stages stop.
+
+    One command with 1e9 rad/s feed-forward and nothing after it: before, the setpoint ran away
+    1e8 rad and the stages turned at full speed for ever.
     """
     sim = graph.add(SimNode, **{'target.mode': 'static', 'target.waypoints': [0.1, 0.0]})
     pub = graph.publisher(PrismCommand, '/prisms/command')
@@ -263,8 +269,10 @@ def observations_between(obs, t0, t1):
 
 def test_tracker_ignores_a_joint_state_from_the_future(graph, solver, system):
     """
-    One joint state stamped 1 s ahead used to hide the real ones for a second (median
-    error 29.9 px instead of 0.15 px).
+    Check that the tracker ignores a joint state from the future.
+
+    One joint state stamped 1 s ahead used to hide the real ones for a second (median error
+    29.9 px instead of 0.15 px).
     """
     s = solver.solve((0.08, -0.05, system.target_plane_z))
     sim = graph.add(
@@ -390,8 +398,10 @@ def test_sim_driven_by_the_motor_node_skips_bad_joint_states(graph):
 
 def test_tracker_diagnostics_warn_when_the_target_outruns_the_prisms(graph):
     """
-    The default config's instantaneous corners need 1904 deg/s: the tracker used to
-    report OK while its error p99 was 227 px.
+    Check that the tracker's diagnostics warn when the target outruns the prisms.
+
+    The default config's instantaneous corners need 1904 deg/s: the tracker used to report OK
+    while its error p99 was 227 px.
     """
     tracker = graph.add(TrackerNode)
     levels = []

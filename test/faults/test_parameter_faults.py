@@ -71,7 +71,7 @@ def tally(case, **counts):
 
 # -- bad values, derived from the spec -----------------------------------------------------
 def element(spec):
-    """The spec's scalar kind: its default, or for a list its first element."""
+    """Return the spec's scalar kind: its default, or for a list its first element."""
     if spec.is_list:
         return spec.default[0] if spec.default else 0.0
     return spec.default
@@ -158,9 +158,10 @@ def bad_values(spec):
 
 def int_candidates(spec, reference):
     """
-    Integer values inside a float spec's range, nearest `reference` (the value the
-    node is otherwise built with) first: at most 3; for a list, `reference` rounded
-    element-wise.
+    Return integer values inside a float spec's range, nearest `reference` first.
+
+    `reference` is the value the node is otherwise built with; at most 3 values; for a list,
+    `reference` rounded element-wise.
     """
     lo = math.ceil(spec.low) if spec.low is not None and math.isfinite(spec.low) else -(10**6)
     hi = math.floor(spec.high) if spec.high is not None and math.isfinite(spec.high) else 10**6
@@ -187,8 +188,9 @@ def rcl_text(value):
 
 def alternative_text(value):
     """
-    Other spellings of a valid value that rcl reads as the same value: exponent
-    notation without a sign or a dot, hexadecimal integers, y / n / on / off.
+    Return another spelling of a valid value that rcl reads as the same value.
+
+    Exponent notation without a sign or a dot, hexadecimal integers, y / n / on / off.
     """
     if isinstance(value, bool):
         return 'Y' if value else 'off'
@@ -262,7 +264,7 @@ def base_values(name, folder):
 
 def build(cls, ctx, values):
     """
-    The node, or the ParameterError message of its constructor.
+    Return the node, or the ParameterError message of its constructor.
 
     A node whose constructor raised is destroyed all the same (its rcl node, services and rosout
     publisher would otherwise stay in the context until garbage collection).
@@ -292,8 +294,10 @@ def build(cls, ctx, values):
 
 def collect(cls):
     """
-    Free LifecycleNodes: rclpy's lifecycle state machine holds one in a reference
-    cycle, so its rcl node (and its name) is freed only by the garbage collector.
+    Free the LifecycleNodes no longer used (a garbage collection, for LifecycleNode classes).
+
+    rclpy's lifecycle state machine holds one in a reference cycle, so its rcl node (and its
+    name) is freed only by the garbage collector.
     """
     if issubclass(cls, LifecycleNode):
         gc.collect()
@@ -305,7 +309,7 @@ def close(node):
 
 
 def refusal(cls, ctx, values):
-    """The ParameterError message of constructing with `values`, None if it constructs."""
+    """Return the ParameterError message of constructing with `values`, None if it constructs."""
     result = build(cls, ctx, values)
     if isinstance(result, str):
         return result
@@ -316,7 +320,7 @@ def refusal(cls, ctx, values):
 
 
 def problems_of_refusal(spec, value, message, source=None):
-    """What is wrong with `message` as the refusal of `value` for `spec` ([] if fine)."""
+    """Return what is wrong with `message` as the refusal of `value` for `spec` ([] if fine)."""
     if message is None:
         return [f'{spec.name} = {value!r} was accepted']
     wanted = [f"parameter '{spec.name}'", 'is not allowed', spec.allowed]
@@ -400,7 +404,8 @@ def test_an_integer_is_taken_for_every_float_spec(name, context, image_folder):
         float_specs_without_int_in_range=len(no_int),
     )
     print(
-        f'{name}: ints refused by a cross check exactly as floats: {like_float}; no int in range: {no_int}'
+        f'{name}: ints refused by a cross check exactly as floats: {like_float}; '
+        f'no int in range: {no_int}'
     )
 
 
@@ -410,8 +415,10 @@ def test_every_bad_value_written_with_p_is_refused_naming_its_source(
     name, context, image_folder, startup_arguments
 ):
     """
-    The values of -p are checked as written, typed as rcl types them (rclpy may read
-    another value of the same name, from a file, when the types differ).
+    Check that every bad value written with -p is refused, naming its source.
+
+    The values of -p are checked as written, typed as rcl types them (rclpy may read another
+    value of the same name, from a file, when the types differ).
     """
     cls, specs, node_name = NODES[name]
     ctx, base = context(name), base_values(name, image_folder)
@@ -449,9 +456,11 @@ def test_valid_values_in_every_spelling_rcl_reads_pass_the_startup_check(
     name, context, image_folder, startup_arguments
 ):
     """
-    Spellings rcl reads as valid values pass: 1e-9 and 3.000000e01 are doubles to
-    rcl, 0x550 an integer, Y and off booleans (PyYAML alone took the first two for
-    strings, and the check refused them).
+    Check that valid values pass the startup check in every spelling rcl reads.
+
+    Spellings rcl reads as valid values pass: 1e-9 and 3.000000e01 are doubles to rcl, 0x550 an
+    integer, Y and off booleans (PyYAML alone took the first two for strings, and the check
+    refused them).
     """
     cls, specs, node_name = NODES[name]
     ctx, base = context(name), base_values(name, image_folder)
@@ -536,8 +545,9 @@ def run_to_exit(node, *ros_args, timeout=30.0):
 
 def start_and_interrupt(node, *ros_args, wanted, timeout=20.0):
     """
-    Start the executable, wait for a line containing every string of `wanted`, then
-    SIGINT: (exit status, output).  Killed if it does not get there.
+    Start the executable, wait for a line containing every string of `wanted`, then SIGINT.
+
+    Return (exit status, output).  Killed if it does not get there.
     """
     proc = subprocess.Popen(
         [str(executable(node)), '--ros-args', *ros_args],

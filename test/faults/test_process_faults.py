@@ -1,6 +1,7 @@
 """
-Faults of the tools around the nodes: an experiment whose sim hangs, diagnostics
-written from two threads at once.
+Faults of the tools around the nodes.
+
+An experiment whose sim hangs, diagnostics written from two threads at once.
 """
 
 import os
@@ -19,12 +20,15 @@ from risley_tools.launcher import Graph
 
 def test_experiment_stops_a_run_whose_sim_hangs(tmp_path, monkeypatch):
     """
-    The sim stops (SIGSTOP) without exiting: the run ends with a clear error instead
-    of waiting for ever.
+    Check that the experiment stops a run whose sim hangs.
+
+    The sim stops (SIGSTOP) without exiting: the run ends with a clear error instead of waiting
+    for ever.
     """
     graphs = []
 
     class Watched(Graph):
+
         def __init__(self, *args, **kwargs):
             super().__init__(*args, **kwargs)
             graphs.append(self)
@@ -59,8 +63,10 @@ def test_experiment_stops_a_run_whose_sim_hangs(tmp_path, monkeypatch):
 
 def test_diagnostics_take_new_values_from_another_thread_while_publishing():
     """
-    The tracker's worker adds keys while the timer publishes: iterating a dict that
-    grows raised "dictionary changed size during iteration" before the lock.
+    Check that diagnostics take new values from another thread while publishing.
+
+    The tracker's worker adds keys while the timer publishes: iterating a dict that grows raised
+    "dictionary changed size during iteration" before the lock.
     """
     context = rclpy.Context()
     rclpy.init(context=context)

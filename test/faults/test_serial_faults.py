@@ -85,8 +85,11 @@ def stream_sine(h, seconds, amplitude=0.6, omega=2.0):
 
 def check_no_damage_accepted(relay, device, accepted):
     """
-    Every STATUS the host accepted is one the device sent; every SETPOINT the device
-    executed is one the host sent.  Returns (damaged statuses, damaged setpoints).
+    Find the STATUS frames the host accepted and SETPOINTs the device executed that were damaged.
+
+    Every STATUS the host accepted should be one the device sent; every SETPOINT the device
+    executed one the host sent.  Returns (accepted statuses, damaged statuses, damaged
+    setpoints).
     """
     sent_status = {(f.seq, f.payload) for f in frames_in(relay.from_device, p.STATUS)}
     statuses = [r for r in accepted if isinstance(r, p.Status)]
@@ -112,11 +115,11 @@ def _status_payload(s):
 @pytest.mark.parametrize(
     'case, to_device, to_host',
     [
-        ('bit_errors_1e-3', dict(bit_error_rate=1e-3), dict(bit_error_rate=1e-3)),
+        ('bit_errors_1e-3', {'bit_error_rate': 1e-3}, {'bit_error_rate': 1e-3}),
         (
             'garbage_fake_headers_drops',
-            dict(garbage_rate=0.2, fake_header_rate=0.2, drop_rate=0.05),
-            dict(garbage_rate=0.2, fake_header_rate=0.2, drop_rate=0.05),
+            {'garbage_rate': 0.2, 'fake_header_rate': 0.2, 'drop_rate': 0.05},
+            {'garbage_rate': 0.2, 'fake_header_rate': 0.2, 'drop_rate': 0.05},
         ),
     ],
 )
@@ -299,8 +302,10 @@ def test_configured_device_id_must_answer(devices, harness):
 
 def test_another_device_behind_the_same_path_is_never_driven(tmp_path, devices, harness):
     """
-    The device goes; another program's device appears at the same path: the node
-    refuses it (it drove another unit before), and takes the first one back.
+    Check that another device behind the same path is never driven.
+
+    The device goes; another program's device appears at the same path: the node refuses it (it
+    drove another unit before), and takes the first one back.
     """
     first = devices('port', device_id='stage A')
     h = harness(first.link, **PARAMS)

@@ -1,6 +1,7 @@
 """
-`risley bench`: time one inverse solve, default and IRM, beside scipy's
-least_squares on the same problem, all measured in this run.
+`risley bench`: time one inverse solve, default and IRM, beside scipy's least_squares.
+
+All three on the same problem, all measured in this run.
 """
 
 from __future__ import annotations

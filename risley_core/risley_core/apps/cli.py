@@ -44,7 +44,7 @@ def _cut(text: str, limit: int) -> str:
 
 
 def _show(value: Any, limit: int = 60) -> str:
-    """The repr of a request value, cut short: an answer must not echo a 1 MB input."""
+    """Return the repr of a request value, cut short: an answer must not echo a 1 MB input."""
     try:
         text = repr(value)
     except (ValueError, RecursionError):  # an int past the digit limit, deep nesting
@@ -119,8 +119,9 @@ def _trace_result(result) -> dict:
 
 def do_trace(request: dict, system: System, solver: Solver) -> dict:
     """
-    `risley trace`: the boresight traced at `theta1`, `theta2` [rad] to D2 = `distance`
-    [m] (default: the system's); raises RequestError for a malformed request.
+    `risley trace`: trace the boresight at `theta1`, `theta2` [rad] to D2 = `distance` [m].
+
+    `distance` defaults to the system's; raises RequestError for a malformed request.
     """
     _check_keys(request, {'theta1', 'theta2', 'distance'})
     distance = _distance(request, system)
@@ -135,8 +136,9 @@ def do_trace(request: dict, system: System, solver: Solver) -> dict:
 
 def do_locate(request: dict, system: System, solver: Solver) -> dict:
     """
-    `risley locate`: the target seen at `pixel` [u, v] [px] at `theta1`, `theta2`
-    [rad] on the plane at `distance` [m]; raises RequestError for a malformed request.
+    `risley locate`: locate the target seen at `pixel` [u, v] [px] at `theta1`, `theta2` [rad].
+
+    The target is on the plane at `distance` [m]; raises RequestError for a malformed request.
     """
     _check_keys(request, {'pixel', 'theta1', 'theta2', 'distance'})
     distance = _distance(request, system)
@@ -165,8 +167,10 @@ def do_locate(request: dict, system: System, solver: Solver) -> dict:
 
 def do_solve(request: dict, system: System, solver: Solver) -> dict:
     """
-    `risley solve`: prism angles for `target` [x, y, z] [m], with optional `current`
-    [rad] and `method`; raises RequestError for a malformed request or target.
+    `risley solve`: solve for the prism angles that point at `target` [x, y, z] [m].
+
+    Optional `current` [rad] and `method`; raises RequestError for a malformed request or
+    target.
     """
     _check_keys(request, {'target', 'current', 'method'})
     target = _vector(request, 'target', 3, MAX_LENGTH, 'm')
@@ -222,8 +226,9 @@ _JSON_SPACE = b' \t\r\n'
 
 def _strict_json(value: Any) -> Any:
     """
-    `value` with non-finite floats (a TIR trace's target point) as None: strict JSON
-    has no NaN or Infinity.
+    Return `value` with non-finite floats (a TIR trace's target point) as None.
+
+    Strict JSON has no NaN or Infinity.
     """
     if isinstance(value, float):
         return value if math.isfinite(value) else None
@@ -250,9 +255,11 @@ def _as_bytes(chunk: bytes | str) -> bytes:
 
 def _read_lines(stream) -> Iterator[tuple[bytes, int]]:
     """
-    Lines of `stream` (binary or text) without their line end, split at LF only (a
-    CR before it is dropped), each with its length in bytes.  A line longer than
-    MAX_LINE_BYTES is cut there and the rest is skipped, so memory stays bounded.
+    Yield the lines of `stream` (binary or text) without their line end, with their length.
+
+    Lines are split at LF only (a CR before it is dropped), each with its length in bytes.  A
+    line longer than MAX_LINE_BYTES is cut there and the rest is skipped, so memory stays
+    bounded.
     """
     while True:
         chunk = stream.readline(MAX_LINE_BYTES + 2)
@@ -279,7 +286,7 @@ def _read_lines(stream) -> Iterator[tuple[bytes, int]]:
 
 
 def _parse_line(raw: bytes, size: int, first: bool) -> Any:
-    """The JSON value of one batch line; RequestError says why there is none."""
+    """Return the JSON value of one batch line; RequestError says why there is none."""
     if size > MAX_LINE_BYTES:
         raise RequestError(f'line too long: {size} bytes, the limit is {MAX_LINE_BYTES}')
     if not raw.strip(_JSON_SPACE):
@@ -377,7 +384,7 @@ def _add_common(parser: argparse.ArgumentParser) -> None:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    """The argument parser of `risley`, with every subcommand and the plugins'."""
+    """Build the argument parser of `risley`, with every subcommand and the plugins'."""
     parser = argparse.ArgumentParser(
         prog='risley', description='Risley-prism imaging tracker (Li et al., Opt. Express 2020).'
     )

@@ -43,9 +43,7 @@ def run_spiral(system, solver, targets) -> list[dict]:
 
 
 def main(args) -> int:
-    """
-    `risley demo`: run the spiral and print (or write) the comparison; return the exit status.
-    """
+    """`risley demo`: run the spiral, print (or write) the comparison; return the exit status."""
     from risley_core.config.files import load_config
 
     system, solver = load_config(args.config)

@@ -26,15 +26,17 @@ __all__ = ['ranging_study', 'pair_for_target', 'register']
 
 
 def pair_for_target(system: System, solver, point, current=None):
-    """The two solution sets of pointing at `point`: ((theta1, theta2), (theta1', theta2'))."""
+    """Return both solution sets of pointing at `point`: ((theta1, theta2), (theta1', theta2'))."""
     sol = solver.solve(point, current=current)
     return (sol.theta1, sol.theta2), tuple(sol.alternative)
 
 
 def _best_pair_search(system: System, point, steps: int = 48):
     """
-    Over a grid of prism orientations where `point` is imaged, the pair of rays with
-    the largest exit-point baseline: (baseline [m], parallax [rad], observations).
+    Find the pair of rays with the largest exit-point baseline that image `point`.
+
+    Searched over a grid of prism orientations where `point` is imaged; returns (baseline [m],
+    parallax [rad], observations).
     """
     cam = system.camera
     grid = np.linspace(-math.pi, math.pi, steps, endpoint=False)
@@ -125,7 +127,7 @@ class _HoldThenPath:
 
 
 def _loop_run(system: System, true_d2: float, quick: bool) -> dict:
-    """Static one-shot and slow dynamic runs at true D2 = `true_d2`, configured 1 m."""
+    """Run static one-shot and slow dynamic runs at true D2 = `true_d2`, configured 1 m."""
     true = perturbed(system, target_distance=true_d2 - system.target_distance)
     scale = true_d2 / 1.0  # keep the paper's angular layout at every distance
     npts = 4 if quick else 8
@@ -203,7 +205,8 @@ def _print_tables(geometry_rows, loop_rows, sigma_px) -> None:
             else '       -          -'
         )
         print(
-            f' {r["distance"]:6.2f} | {r["alt_baseline"] * 1e3:8.2f} {r["alt_parallax"] * 1e3:10.3f}'
+            f' {r["distance"]:6.2f} | {r["alt_baseline"] * 1e3:8.2f}'
+            f' {r["alt_parallax"] * 1e3:10.3f}'
             f' {r["alt_sigma"] * 1e3:12.1f} {r["alt_error"] * 1e6:14.3f}       | {best}'
         )
     print(
@@ -219,7 +222,8 @@ def _print_tables(geometry_rows, loop_rows, sigma_px) -> None:
             f' {r["true_distance"]:11.2f} | {r["static_estimate"]:8.4f} +- {r["static_sigma"]:.4f}'
             f' | {r["static_known"]:6.2f} {r["static_wrong"]:6.2f} {r["static_ranging"]:6.2f}'
             f' | {r["dynamic_known"]:6.2f} {r["dynamic_wrong"]:6.2f} {r["dynamic_ranging"]:6.2f}'
-            f' | {r["dynamic_estimate"]:.4f} +- {r["dynamic_sigma"]:.4f} (used {r["dynamic_used"]:.4f})'
+            f' | {r["dynamic_estimate"]:.4f} +- {r["dynamic_sigma"]:.4f}'
+            f' (used {r["dynamic_used"]:.4f})'
         )
 
 

@@ -1,9 +1,10 @@
 """
-The model errors of a real bench of the paper's kind after a careful but ordinary
-calibration: what the experiments and `risley calibrate --sim` inject into the
-simulated bench (keys and units of the sim node's `errors.*` parameters).  The
-pointing error they cause is measured by `risley experiment` (README, "The experiments
-(Sec. 4) through the node graph"); the paper's 4.01 px speaks of larger ones.
+The model errors of a real bench of the paper's kind after a careful but ordinary calibration.
+
+What the experiments and `risley calibrate --sim` inject into the simulated bench
+(keys and units of the sim node's `errors.*` parameters).  The pointing error they
+cause is measured by `risley experiment` (README, "The experiments (Sec. 4) through
+the node graph"); the paper's 4.01 px speaks of larger ones.
 """
 
 __all__ = ['REALISTIC_ERRORS']

@@ -168,7 +168,7 @@ class Planned:
 
 
 def parameter_vector(system: System, offsets: Sequence[float] = (0.0, 0.0)) -> np.ndarray:
-    """The (10,) vector of `PARAMETERS` [SI/rad] of `system` with encoder `offsets` [rad]."""
+    """Return the (10,) `PARAMETERS` vector [SI/rad] of `system` with encoder `offsets` [rad]."""
     cam, pr = system.camera, system.prisms
     return np.array(
         [
@@ -188,7 +188,7 @@ def parameter_vector(system: System, offsets: Sequence[float] = (0.0, 0.0)) -> n
 
 
 def system_from_vector(nominal: System, p) -> System:
-    """The System of parameter vector `p` (fixed parts: d0, Dp, pixel size, image size)."""
+    """Return the System of parameter vector `p` (fixed parts: d0, Dp, pixel size, image size)."""
     pr, cam = nominal.prisms, nominal.camera
     prisms = PrismPair(
         float(p[6]), float(p[5]), pr.thin_end_thickness, pr.clear_aperture, float(p[7])
@@ -200,7 +200,7 @@ def system_from_vector(nominal: System, p) -> System:
 
 
 def offsets_from_vector(p) -> tuple[float, float]:
-    """The encoder offsets [rad] of parameter vector `p`."""
+    """Return the encoder offsets [rad] of parameter vector `p`."""
     return float(p[0]), float(p[1])
 
 
@@ -216,11 +216,13 @@ def predict(
     tolerance: float = 1e-10,
 ):
     """
-    Vectorised `trace.project`: pixels (u, v) [px] at which target (x, y) on the plane
-    at D2 is seen at encoder angles theta1, theta2, for parameter rows `params` (M, 10)
-    (or one row for all).  Newton on the pixel, from `guess` (u, v) or the principal
-    point.  Returns u, v and a mask of rays that converged, are not vignetted or
-    totally reflected, and land on the sensor.
+    Predict the pixels at which the targets are seen: a vectorised `trace.project`.
+
+    Pixels (u, v) [px] at which target (x, y) on the plane at D2 is seen at encoder
+    angles theta1, theta2, for parameter rows `params` (M, 10) (or one row for all).
+    Newton on the pixel, from `guess` (u, v) or the principal point.  Returns u, v and
+    a mask of rays that converged, are not vignetted or totally reflected, and land on
+    the sensor.
     """
     params = np.atleast_2d(np.asarray(params, float))
     x, y, theta1, theta2 = (np.asarray(a, float) for a in (x, y, theta1, theta2))
@@ -284,9 +286,11 @@ def predict(
 # --- the plan --------------------------------------------------------------------------
 def _pixel_pattern(camera: Camera, count: int, margin: float) -> list[list[tuple[float, float]]]:
     """
-    `count` places spread over the image inside `margin`: the centre, then
-    directions around it, each a list of candidate pixels from far out (0.9 of the
-    usable half size; 0.5 for every other direction) inwards, tried in order.
+    Return `count` places spread over the image inside `margin`.
+
+    The centre, then directions around it, each a list of candidate pixels from far
+    out (0.9 of the usable half size; 0.5 for every other direction) inwards, tried in
+    order.
     """
     cx, cy = 0.5 * (camera.width - 1), 0.5 * (camera.height - 1)
     ax, ay = 0.5 * camera.width - margin, 0.5 * camera.height - margin
@@ -301,8 +305,9 @@ def _pixel_pattern(camera: Camera, count: int, margin: float) -> list[list[tuple
 
 def _aim_pixel(system: System, point, start, pixel, iterations: int = 25):
     """
-    Prism angles near `start` at which `point` is seen at `pixel` (Newton on the
-    angles with a finite-difference Jacobian and step halving); None if not found.
+    Find prism angles near `start` at which `point` is seen at `pixel`; None if not found.
+
+    Newton on the angles with a finite-difference Jacobian and step halving.
     """
     t = np.array(start, float)
     goal = np.array(pixel, float)
@@ -348,8 +353,9 @@ def orientations(
     solver: Solver | None = None,
 ) -> list[Planned]:
     """
-    Prism orientations to visit (encoder = model angles, offsets taken as 0): for
-    each target (x, y) on the plane at D2, from each of the two boresight solution
+    Plan the prism orientations to visit (encoder = model angles, offsets taken as 0).
+
+    For each target (x, y) on the plane at D2, from each of the two boresight solution
     sets, up to `n` orientations that put the marker at spread-out pixels at least
     `margin` px inside the frame (the marker must stay in view and whole).
     """
@@ -393,8 +399,10 @@ def synthesize(
     rng: np.random.Generator | None = None,
 ) -> list[Observation]:
     """
-    Observations of the plan on a true bench with encoder `offsets` (true angle =
-    encoder + offset): exact projections plus Gaussian pixel noise [px].
+    Synthesize observations of the plan on a true bench with encoder `offsets`.
+
+    True angle = encoder + offset; the pixels are exact projections plus Gaussian
+    pixel noise [px].
     """
     rng = rng or np.random.default_rng(0)
     p = parameter_vector(true, offsets)
@@ -424,10 +432,11 @@ def observe_rendered(
     detector=None,
 ) -> list[Observation]:
     """
-    Observations as the simulator makes them: the prisms at rest at the planned
-    encoder angles (quantised; true = encoder + offset), a rendered frame
-    (`render.Renderer`, marker shifted by `detection_noise` px as the sim node does),
-    the marker found by `detect.MarkerDetector`.
+    Make observations of the plan as the simulator makes them.
+
+    The prisms at rest at the planned encoder angles (quantised; true = encoder +
+    offset), a rendered frame (`render.Renderer`, marker shifted by `detection_noise`
+    px as the sim node does), the marker found by `detect.MarkerDetector`.
     """
     from risley_core.control.motion import quantize
     from risley_core.imaging.detect import MarkerDetector
@@ -453,8 +462,10 @@ def observe_rendered(
 @dataclass
 class CalibrationResult:
     """
-    What `fit` found: the estimate [SI/rad, `PARAMETERS` order] with standard errors
-    and correlations, the residuals [px], and the data-only identifiability.
+    What `fit` found.
+
+    The estimate [SI/rad, `PARAMETERS` order] with standard errors and correlations,
+    the residuals [px], and the data-only identifiability.
     """
 
     nominal: System
@@ -474,16 +485,16 @@ class CalibrationResult:
 
     @property
     def system(self) -> System:
-        """The calibrated `System`."""
+        """Return the calibrated `System`."""
         return system_from_vector(self.nominal, self.estimate)
 
     @property
     def encoder_offsets(self) -> tuple[float, float]:
-        """The calibrated encoder offsets [rad] (true angle = encoder + offset)."""
+        """Return the calibrated encoder offsets [rad] (true angle = encoder + offset)."""
         return offsets_from_vector(self.estimate)
 
     def z_scores(self, truth: np.ndarray) -> np.ndarray:
-        """(estimate - truth) / standard error per parameter; NaN for fixed ones."""
+        """Return (estimate - truth) / standard error per parameter; NaN for fixed ones."""
         se = np.where(self.standard_error > 0, self.standard_error, np.nan)
         return (self.estimate - truth) / se
 
@@ -497,8 +508,9 @@ def _arrays(observations: Sequence[Observation], targets):
 
 def _residuals_and_jacobian(nominal, p, xy, th, uv, free_idx):
     """
-    Pixel residuals (2N,) and their Jacobian (2N, len(free_idx)), central differences
-    over the free parameters, all in one vectorised projection.
+    Compute the pixel residuals (2N,) and their Jacobian (2N, len(free_idx)).
+
+    Central differences over the free parameters, all in one vectorised projection.
     """
     nobs = len(xy)
     rows = [p]
@@ -537,9 +549,11 @@ def _correlation(cov: np.ndarray) -> np.ndarray:
 
 def identifiability(jacobian: np.ndarray, scales: np.ndarray, sigma: float = 1.0):
     """
-    Of a pixel Jacobian (2N, p): singular values of J diag(scales) [px per scale],
-    the right singular vector of the smallest, and the data-only correlation matrix
-    (from (J^T J)^-1).
+    Return the singular values, weakest direction and data-only correlations of a Jacobian.
+
+    Of a pixel Jacobian (2N, p): singular values of J diag(scales) [px per scale], the
+    right singular vector of the smallest, and the data-only correlation matrix (from
+    (J^T J)^-1).
     """
     js = jacobian * scales
     _, s, vt = np.linalg.svd(js, full_matrices=False)
@@ -557,7 +571,7 @@ def fit(
     pixel_sigma: float = 0.1,
 ) -> CalibrationResult:
     """
-    Least-squares calibration.
+    Run the least-squares calibration.
 
     `priors` {name: sigma} (default `DEFAULT_PRIORS`; the prior mean is the nominal value), `fixed`
     names held at nominal.  The pixel residuals are weighted by `pixel_sigma` during the fit; the
@@ -681,11 +695,12 @@ CAMERA_NODE = 'camera'  # publishes CameraInfo from camera.* (risley_camera_node
 
 def parameter_file(result: CalibrationResult) -> dict:
     """
-    The calibrated geometry as a ROS 2 parameter file document: for the tracker node
-    (`/tracker` / `ros__parameters`) the keys of config/risley.yaml plus
-    motor.encoder_offset_deg, for the camera node the camera.* keys (its CameraInfo).
-    Not for every node (`/**`): a simulator given the same file would build its true
-    bench from the calibrated one.
+    Return the calibrated geometry as a ROS 2 parameter file document.
+
+    For the tracker node (`/tracker` / `ros__parameters`) the keys of
+    config/risley.yaml plus motor.encoder_offset_deg, for the camera node the camera.*
+    keys (its CameraInfo).  Not for every node (`/**`): a simulator given the same file
+    would build its true bench from the calibrated one.
     """
     s, (o1, o2) = result.system, result.encoder_offsets
     pr, cam = s.prisms, s.camera
@@ -717,8 +732,9 @@ def parameter_file(result: CalibrationResult) -> dict:
 
 def write_parameter_file(result: CalibrationResult, path: str | Path) -> Path:
     """
-    Write `parameter_file(result)` to `path` (folders created), headed by comments
-    with the estimates and standard errors; return the path.
+    Write `parameter_file(result)` to `path` (folders created); return the path.
+
+    The file is headed by comments with the estimates and standard errors.
     """
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -739,8 +755,10 @@ def write_parameter_file(result: CalibrationResult, path: str | Path) -> Path:
 
 def report(result: CalibrationResult, truth: np.ndarray | None = None) -> str:
     """
+    Report the calibration `result` as text.
+
     Estimates with standard errors (and z-scores against `truth`), correlations and
-    the data-only singular values, as text.
+    the data-only singular values.
     """
     out = [
         f'{result.observations} observations, reprojection RMS {result.residual_rms:.3f} px, '

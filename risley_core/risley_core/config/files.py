@@ -54,12 +54,13 @@ class ConfigError(ValueError):
 
 def default_config_path() -> Path:
     """
-    The parameter file of the paper's system: config/risley.yaml of the source tree
-    ($RISLEY_ROOT, else the working directory), else the copy the risley_bringup
-    package installs, share/risley_bringup/config/risley.yaml under a prefix of
-    $AMENT_PREFIX_PATH (set by sourcing a ROS workspace; read here as ament_index does,
-    without importing ROS) or beside this module.  The one way everything here finds
-    the default file.
+    Return the parameter file of the paper's system.
+
+    That is config/risley.yaml of the source tree ($RISLEY_ROOT, else the working
+    directory), else the copy the risley_bringup package installs,
+    share/risley_bringup/config/risley.yaml under a prefix of $AMENT_PREFIX_PATH (set
+    by sourcing a ROS workspace; read here as ament_index does, without importing ROS)
+    or beside this module.  The one way everything here finds the default file.
     """
     root = os.environ.get('RISLEY_ROOT')
     candidates = [Path(root) / 'config' / 'risley.yaml'] if root else []
@@ -86,8 +87,10 @@ def _flatten(prefix: str, value: Any, out: dict[str, Any]) -> None:
 
 def load_parameters(path: str | os.PathLike, node_name: str | None = None) -> dict[str, Any]:
     """
-    Flat {dotted name: value} of the file's `/**` section, overlaid by the section
-    of `node_name` when given, as ROS applies them.
+    Return the flat {dotted name: value} parameters of the file at `path`.
+
+    The file's `/**` section, overlaid by the section of `node_name` when given, as ROS
+    applies them.
 
     Raises
     ------
@@ -181,14 +184,15 @@ def system_from_parameters(params: dict[str, Any]) -> System:
 
 
 def load_system(path: str | os.PathLike | None = None) -> System:
-    """The `System` described by a parameter file (default: config/risley.yaml)."""
+    """Load the `System` described by a parameter file (default: config/risley.yaml)."""
     return system_from_parameters(load_parameters(path or default_config_path()))
 
 
 def load_config(path: str | os.PathLike | None) -> tuple[System, Solver]:
     """
-    The `System` and a `Solver` with the file's `solver.*` settings (default file:
-    config/risley.yaml).
+    Load the `System` and a `Solver` with the file's `solver.*` settings.
+
+    The default file is config/risley.yaml.
     """
     params = load_parameters(path or default_config_path())
     system = system_from_parameters(params)
@@ -202,8 +206,9 @@ def load_config(path: str | os.PathLike | None) -> tuple[System, Solver]:
 
 def parameter_document(params: dict[str, Any]) -> dict:
     """
-    A ROS 2 parameter file document (`/**` / `ros__parameters`) from flat dotted
-    names, nested as ROS writes them: the inverse of `load_parameters`.
+    Build a ROS 2 parameter file document (`/**` / `ros__parameters`) from flat dotted names.
+
+    The names are nested as ROS writes them: the inverse of `load_parameters`.
     """
     tree: dict = {}
     for key, value in params.items():
@@ -216,13 +221,14 @@ def parameter_document(params: dict[str, Any]) -> dict:
 
 
 class _NoAliasDumper(yaml.SafeDumper):
+
     def ignore_aliases(self, data) -> bool:
         return True
 
 
 def dump_parameter_document(document: dict) -> str:
     """
-    YAML text of a parameter file document.
+    Return the YAML text of a parameter file document.
 
     Never with anchors and aliases (PyYAML writes them for a list used twice): rcl's parser refuses
     them ("Will not support aliasing") and the node does not start.

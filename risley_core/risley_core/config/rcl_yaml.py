@@ -48,7 +48,7 @@ _STR = 'tag:yaml.org,2002:str'
 
 
 def rcl_scalar(text: str) -> bool | int | float | str:
-    """A plain (unquoted, untagged) YAML scalar as rcl reads a parameter value."""
+    """Read a plain (unquoted, untagged) YAML scalar as rcl reads a parameter value."""
     if text in _RCL_TRUE or text in _RCL_FALSE:
         return text in _RCL_TRUE
     if _RCL_INT.fullmatch(text):
@@ -75,7 +75,7 @@ def rcl_scalar(text: str) -> bool | int | float | str:
     except OverflowError:
         return text
     mantissa = re.split(
-        '[pP]' if hexadecimal else '[eE]', text.lstrip('+-')[2 if hexadecimal else 0 :]
+        '[pP]' if hexadecimal else '[eE]', text.lstrip('+-')[2 if hexadecimal else 0:]
     )[0]
     if math.isinf(value) or (abs(value) < sys.float_info.min and mantissa.strip('0.')):
         return text  # strtod's ERANGE: rcl reads a string
@@ -93,9 +93,10 @@ class _RclComposer(yaml.SafeLoader):
 
 def load_rcl_yaml(text: str) -> Any:
     """
-    The YAML document `text` with its values typed as rcl types parameter values
-    (`rcl_scalar`; quoted and !!str scalars are strings, mapping keys their text).
-    Raises yaml.YAMLError for text that is not YAML.
+    Load the YAML document `text` with its values typed as rcl types parameter values.
+
+    Plain scalars are typed by `rcl_scalar`; quoted and !!str scalars are strings,
+    mapping keys their text.  Raises yaml.YAMLError for text that is not YAML.
     """
     loader = _RclComposer(text)
     try:

@@ -59,15 +59,15 @@ class ParamSpec:
 
     @property
     def is_list(self) -> bool:
-        """The parameter is a list (its default is one)."""
+        """Return True when the parameter is a list (its default is one)."""
         return isinstance(self.default, (list, tuple))
 
     @property
     def allowed(self) -> str:
         """
-        What is allowed, as the error messages and descriptors say it, e.g.
+        Return what is allowed, as the error messages and descriptors say it.
 
-        "a number in [0.1, 500] Hz".
+        E.g. "a number in [0.1, 500] Hz".
         """
         if self.choices is not None:
             return 'one of ' + ', '.join(repr(c) for c in self.choices)
@@ -97,8 +97,9 @@ class ParamSpec:
 
     def check(self, value: Any) -> Any:
         """
-        `value` converted to the parameter's type if allowed, else ParameterError
-        naming the parameter, the value and what is allowed.
+        Return `value` converted to the parameter's type if allowed.
+
+        Else raise ParameterError naming the parameter, the value and what is allowed.
         """
 
         def fail(why: str = '') -> ParameterError:
@@ -191,7 +192,8 @@ MAX_ACCELERATION_SPEC = ParamSpec(
     'motor.max_acceleration_deg', 3000.0, 'acceleration limit of each stage', 'deg/s^2', 0.001, 1e7
 )
 
-# The receiving end of /prisms/command (sim and motor node; risley_core.control.motion.CommandInput).
+# The receiving end of /prisms/command (sim and motor node;
+# risley_core.control.motion.CommandInput).
 COMMAND_TIMEOUT_SPEC = ParamSpec(
     'motor.command_timeout',
     0.25,

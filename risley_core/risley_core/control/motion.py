@@ -59,8 +59,10 @@ def clamp(x: float, lo: float, hi: float) -> float:
 
 def unwrap_near(angle: float, reference: float) -> float:
     """
-    `angle` plus a multiple of 2 pi, nearest `reference`; the tie at exactly pi
-    goes to the negative side (same rule as risley_core.optics.solve.wrap_to_pi).
+    Return `angle` plus a multiple of 2 pi, nearest `reference`.
+
+    The tie at exactly pi goes to the negative side (same rule as
+    risley_core.optics.solve.wrap_to_pi).
     """
     d = angle - reference
     return reference + d - TWO_PI * math.floor((d + math.pi) / TWO_PI)
@@ -157,8 +159,9 @@ class Axis:
 
 def advance(axes, t_start: float, dt: float, max_substep: float, targets) -> None:
     """
-    Integrate the servo law of `axes` from t_start over dt [s], in equal substeps of
-    at most max_substep s whatever the caller's cycle.
+    Integrate the servo law of `axes` from t_start over dt [s], in equal substeps.
+
+    The substeps are at most max_substep s whatever the caller's cycle.
 
     The one servo integration of the simulator, the device emulator and the motor
     node's setpoint shaper.  `targets(t)` gives, at the end of each substep, one
@@ -187,8 +190,9 @@ def quantize(angle: float, counts_per_turn: int) -> float:
 
 def check_stage_state(positions, velocities) -> None:
     """
-    Raise ValueError unless the measured state of both stages is plausible: finite,
-    angles within MAX_COMMAND_ANGLE, speeds within MAX_STAGE_VELOCITY.
+    Raise ValueError unless the measured state of both stages is plausible.
+
+    Plausible: finite, angles within MAX_COMMAND_ANGLE, speeds within MAX_STAGE_VELOCITY.
     """
     for name, values, bound in (
         ('position', positions, MAX_COMMAND_ANGLE),
@@ -313,7 +317,7 @@ class CommandInput:
         return clamped
 
     def references(self, now: float) -> tuple[Reference, Reference] | None:
-        """What to follow at `now`, or None: stop (decelerate to rest)."""
+        """Return what to follow at `now`, or None: stop (decelerate to rest)."""
         if self._refs is None or self._timed_out:
             return None
         if now - self._refs[0].stamp > self.command_timeout:
@@ -324,7 +328,7 @@ class CommandInput:
 
     @property
     def stale(self) -> bool:
-        """The last `references` call found no fresh command."""
+        """Tell whether the last `references` call found no fresh command."""
         return self._timed_out
 
     def clear(self) -> None:

@@ -71,8 +71,9 @@ class RangeObservation:
 @dataclass(frozen=True)
 class RangeEstimate:
     """
-    A triangulated target (`triangulate`): the point, D2 and their uncertainty, and
-    the geometry that fixed them.
+    A triangulated target (`triangulate`).
+
+    The point, D2 and their uncertainty, and the geometry that fixed them.
     """
 
     point: np.ndarray  # (3,) target in the prism frame [m]
@@ -101,8 +102,9 @@ def _as_arrays(observations):
 
 def observation_rays(system: System, u, v, theta1, theta2):
     """
-    Rays (M4, A4) leaving surface 4 for pixels (u, v) [px] at prism angles theta1,
-    theta2 [rad]: arrays (..., 3), M4 in [m], A4 unit vectors.
+    Return the rays (M4, A4) leaving surface 4 for pixels (u, v) [px].
+
+    At prism angles theta1, theta2 [rad]: arrays (..., 3), M4 in [m], A4 unit vectors.
 
     Raises
     ------
@@ -158,8 +160,9 @@ def closest_point(origins, directions, min_parallax: float = 1e-7) -> np.ndarray
 
 def _hit_jacobians(system: System, pixels, angles, z):
     """
-    Per observation: J = d(hit on plane z)/d(pixel) (2 x 2, m/px) and t = A4_xy / A4_z,
-    central differences of `_JACOBIAN_STEP` px.
+    Return per observation J = d(hit on plane z)/d(pixel) (2 x 2, m/px) and t = A4_xy / A4_z.
+
+    Central differences of `_JACOBIAN_STEP` px.
     """
     pixels, angles = np.asarray(pixels, float), np.asarray(angles, float)
     h = _JACOBIAN_STEP
@@ -190,9 +193,11 @@ def triangulate(
     tolerance: float = 1e-10,
 ) -> RangeEstimate:
     """
-    The static target seen in `observations` (RangeObservation or (u, v, theta1,
-    theta2) tuples): closest point of the rays, then (`refine`) least reprojection
-    error in pixels; D2 and its standard uncertainty for pixel noise `sigma_px`.
+    Triangulate the static target seen in `observations`.
+
+    `observations` are RangeObservation or (u, v, theta1, theta2) tuples: closest point of the
+    rays, then (`refine`) least reprojection error in pixels; D2 and its standard uncertainty
+    for pixel noise `sigma_px`.
 
     Parameters
     ----------
@@ -261,8 +266,10 @@ def triangulate(
 
 def _residuals(system: System, point, pixels, angles):
     """
-    Reprojection residuals (observed - projected) [px], (2N,), and H = d(projected
-    pixel)/d(point), (2N, 3), by the implicit function theorem on the inverse trace.
+    Return the reprojection residuals (observed - projected) [px], (2N,), and their Jacobian.
+
+    H = d(projected pixel)/d(point), (2N, 3), by the implicit function theorem on the inverse
+    trace.
     """
     seen = []
     for (u, v), (t1, t2) in zip(pixels, angles):
@@ -283,8 +290,10 @@ def _residuals(system: System, point, pixels, angles):
 
 def distance_jacobian(system: System, observations, refine: bool = True, step: float = 1e-3):
     """
-    Derive d D2 / d(u_i, v_i) [m/px], (N, 2), by central differences of `step` px of the whole
-    estimator `triangulate` (the check of its first-order uncertainty).
+    Derive d D2 / d(u_i, v_i) [m/px], (N, 2), by central differences of `step` px.
+
+    The differences are of the whole estimator `triangulate` (the check of its first-order
+    uncertainty).
     """
     a = _as_arrays(observations)
     out = np.zeros((len(a), 2))
@@ -306,8 +315,10 @@ class _Segment:
 
 class RangeAccumulator:
     """
-    Running estimate of D2 from observations in segments (one per static target,
-    all on one plane), with the Gaussian prior `prior_distance` +- `prior_sigma` [m].
+    Running estimate of D2 from observations in segments, with a Gaussian prior.
+
+    One segment per static target, all on one plane; the prior is `prior_distance` +-
+    `prior_sigma` [m].
 
     `max_rows` observations are kept per segment (the newest are dropped beyond it:
     one orientation only adds noise averaging, not baseline); closed segments keep only
@@ -355,7 +366,7 @@ class RangeAccumulator:
 
     @property
     def distance(self) -> float:
-        """The running estimate of D2 [m]."""
+        """Return the running estimate of D2 [m]."""
         return self._estimate[0]
 
     @property
@@ -365,8 +376,9 @@ class RangeAccumulator:
 
     def add(self, u: float, v: float, theta1: float, theta2: float) -> None:
         """
-        Add the marker seen at pixel (u, v) [px] at prism angles theta1, theta2 [rad]
-        to the open segment and update the estimate.
+        Add the marker seen at pixel (u, v) [px] to the open segment and update the estimate.
+
+        The marker was seen at prism angles theta1, theta2 [rad].
         """
         if len(self._open.rows) < self.max_rows:
             self._open.rows.append((float(u), float(v), float(theta1), float(theta2)))
@@ -374,7 +386,11 @@ class RangeAccumulator:
             self._update()
 
     def new_segment(self) -> None:
-        """The target moved: later observations see another point (same plane)."""
+        """
+        Start a new segment: the target moved.
+
+        Later observations see another point (same plane).
+        """
         if self._open.rows:
             info, rhs = self._segment_information(self._open, self._z())
             self._closed_info += info

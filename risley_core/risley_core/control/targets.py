@@ -140,8 +140,9 @@ PAPER_PATH_OFFSET = (0.270, -0.060)
 
 def paper_dynamic_path() -> tuple[tuple[float, float], ...]:
     """
-    The waypoints Q1..Q4 of the paper's dynamic test (Sec. 4.2) in the prism frame
-    [m]: `PAPER_Q` shifted by `PAPER_PATH_OFFSET`.
+    Return the waypoints Q1..Q4 of the paper's dynamic test (Sec. 4.2) in the prism frame [m].
+
+    `PAPER_Q` shifted by `PAPER_PATH_OFFSET`.
     """
     ox, oy = PAPER_PATH_OFFSET
     return tuple((x + ox, y + oy) for x, y in PAPER_Q)
@@ -149,8 +150,10 @@ def paper_dynamic_path() -> tuple[tuple[float, float], ...]:
 
 def paper_static_points(count: int = 35, inner: float = 0.03, outer: float = 0.16) -> tuple:
     """
-    `count` target points spread over the tracking region (the paper's 35 points
-    are not listed; these fill the annulus from `inner` to `outer` m evenly).
+    Return `count` target points spread over the tracking region.
+
+    The paper's 35 points are not listed; these fill the annulus from `inner` to `outer` m
+    evenly.
     """
     golden = math.pi * (3.0 - math.sqrt(5.0))
     points = []

@@ -108,8 +108,9 @@ class TrackerSettings:
 @dataclass
 class Command:
     """
-    A prism command: setpoints theta1, theta2 [rad, continuous] and feed-forward
-    omega1, omega2 [rad/s], as in risley_msgs/PrismCommand.
+    A prism command, as in risley_msgs/PrismCommand.
+
+    Setpoints theta1, theta2 [rad, continuous] and feed-forward omega1, omega2 [rad/s].
     """
 
     theta1: float
@@ -122,9 +123,10 @@ class Command:
 @dataclass
 class Observation:
     """
-    What the tracker made of one frame, as in risley_msgs/TrackerObservation: the
-    detection and pixel error [px], the target point [m], the status, the prism angles
-    at exposure and commanded [rad], the solver's iterations and residual [m].
+    What the tracker made of one frame, as in risley_msgs/TrackerObservation.
+
+    The detection and pixel error [px], the target point [m], the status, the prism angles at
+    exposure and commanded [rad], the solver's iterations and residual [m].
     """
 
     stamp: float
@@ -150,7 +152,7 @@ class Observation:
 
     @property
     def status_code(self) -> int:
-        """The status as its code on the wire (`STATUS_CODES`)."""
+        """Return the status as its code on the wire (`STATUS_CODES`)."""
         return STATUS_CODES[self.status]
 
 
@@ -198,9 +200,10 @@ class AngleHistory:
 
     def at(self, t: float, max_extrapolation: float = 0.05):
         """
-        (theta1, theta2, omega1, omega2) at time t, linearly interpolated, or
-        extrapolated along the velocity by at most `max_extrapolation` s; None if
-        there is no sample close enough.
+        Return (theta1, theta2, omega1, omega2) at time t.
+
+        Linearly interpolated, or extrapolated along the velocity by at most
+        `max_extrapolation` s; None if there is no sample close enough.
         """
         if not self._t:
             return None
@@ -292,8 +295,10 @@ class Tracker:
 
     def step(self, stamp: float, detection, angles) -> tuple[Command | None, Observation]:
         """
-        One frame: `detection` (u, v) or None, `angles` = (theta1, theta2, omega1,
-        omega2) at the exposure time `stamp` [s].
+        Process one frame.
+
+        `detection` (u, v) or None, `angles` = (theta1, theta2, omega1, omega2) at the exposure
+        time `stamp` [s].
 
         Parameters
         ----------
@@ -401,9 +406,10 @@ class Tracker:
 
     def hold(self, stamp: float) -> Command | None:
         """
-        The last command once more, stamped `stamp`, for a frame that needs no new one:
-        the stages stop when commands stop coming (`motion.CommandInput`), so a command
-        goes out with every frame.  It holds where the last one's reference ends.
+        Return the last command once more, stamped `stamp`, for a frame that needs no new one.
+
+        The stages stop when commands stop coming (`motion.CommandInput`), so a command goes out
+        with every frame.  It holds where the last one's reference ends.
         """
         last = self.state.last_command
         if last is None:
@@ -473,8 +479,9 @@ class Tracker:
 
     def _range_static(self, stamp, obs, current):
         """
-        one_shot with ranging, the target at rest after a command: observe, switch the
-        solution set once if the distance is not known well enough, re-aim.
+        Range in one_shot mode, the target at rest after a command.
+
+        Observe, switch the solution set once if the distance is not known well enough, re-aim.
         """
         st, cfg = self.state, self.settings
         assert self.ranger is not None
@@ -501,9 +508,10 @@ class Tracker:
 
     def _range_continuous(self, stamp, obs, current, omegas) -> bool:
         """
-        Continuous mode with ranging: collect at-rest frames of a static target, switch the
-        solution set once per static target.  True: send no tracking command (switching;
-        the switch command itself is st.last_command stamped `stamp`).
+        Range in continuous mode: collect at-rest frames of a static target.
+
+        Switch the solution set once per static target.  True: send no tracking command
+        (switching; the switch command itself is st.last_command stamped `stamp`).
         """
         st, cfg = self.state, self.settings
         assert self.ranger is not None
@@ -556,8 +564,9 @@ class Tracker:
 
     def _restart_segment(self) -> None:
         """
-        Continuous ranging: the target moves (or may have): close its segment and
-        forget the switch made for it, with any frames not yet confirmed.
+        Restart the ranging segment in continuous ranging: the target moves (or may have).
+
+        Close its segment and forget the switch made for it, with any frames not yet confirmed.
         """
         assert self.ranger is not None
         st = self.state
@@ -567,8 +576,9 @@ class Tracker:
 
     def _adopt_moved_estimate(self, stamp, obs) -> None:
         """
-        Continuous ranging: once the estimate has moved by more than its sigma, use it
-        from now on (obs and the newest velocity sample are located anew).
+        Adopt the moved estimate in continuous ranging once it has moved by more than its sigma.
+
+        Use it from now on (obs and the newest velocity sample are located anew).
         """
         assert self.ranger is not None
         if abs(self.ranger.distance - self.distance) > self.ranger.sigma:

@@ -106,7 +106,7 @@ class Device:
     # -- dynamics ---------------------------------------------------------------------
     @property
     def tracking(self) -> bool:
-        """Enabled and following setpoints (the watchdog has not stopped it)."""
+        """Return True when enabled and following setpoints (the watchdog has not stopped it)."""
         return self.enabled and not self.watchdog_tripped
 
     def step(self, now: float) -> None:
@@ -119,8 +119,10 @@ class Device:
 
     def _targets_at(self, t: float):
         """
-        The servo's targets at t, or None (stop): disabled, or the watchdog tripped
-        (no setpoint for watchdog_timeout s).
+        Return the servo's targets at t, or None (stop).
+
+        None when disabled, or when the watchdog tripped (no setpoint for
+        watchdog_timeout s).
         """
         if self.tracking and t - self._last_setpoint > self.watchdog_timeout:
             self.watchdog_tripped = True
@@ -131,14 +133,15 @@ class Device:
     # -- protocol ---------------------------------------------------------------------
     def receive(self, data: bytes, now: float) -> bytes:
         """
-        Bytes from the line (any chunking) -> the replies (STATUS, or IDENTITY to an
-        IDENTIFY) to the frames completed by them.
+        Take bytes from the line (any chunking); return the replies to the frames they complete.
+
+        Each reply is a STATUS, or an IDENTITY to an IDENTIFY.
         """
         return b''.join(self._answer(event, now) for event in self.parser.feed(data))
 
     def handle(self, frame_bytes: bytes, now: float) -> bytes:
         """
-        One frame as written by the host -> its reply (STATUS, or IDENTITY to an IDENTIFY).
+        Return the reply to one frame as written by the host (STATUS, or IDENTITY to an IDENTIFY).
 
         Bytes that do not hold a complete frame are answered with BAD_LENGTH (SEQ 0, request 0x00).
         """
@@ -151,7 +154,7 @@ class Device:
         return b''.join(self._answer(event, now, extra) for event in events)
 
     def status(self, seq: int = 0, request: int = 0, error: int = 0) -> p.Status:
-        """The STATUS the device would send now."""
+        """Return the STATUS the device would send now."""
         cpt = self.counts_per_turn
         a1, a2 = self.axes
         moving = max(abs(a1.velocity), abs(a2.velocity)) > 2.0 * math.pi / cpt

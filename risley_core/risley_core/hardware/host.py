@@ -33,8 +33,10 @@ __all__ = ['HostLink', 'SetpointShaper']
 
 class HostLink:
     """
-    Host-side bookkeeping, free of any serial library: sequence numbers, the
-    parser, replies matched to requests by SEQ, and missing replies.
+    Host-side bookkeeping of the serial link, free of any serial library.
+
+    Sequence numbers, the parser, replies matched to requests by SEQ, and missing
+    replies.
 
     `request` returns the bytes to write; `receive` takes the bytes read and returns
     the replies (STATUS, or IDENTITY to an IDENTIFY) that answer a pending request.
@@ -71,13 +73,14 @@ class HostLink:
 
     @property
     def pending(self) -> int:
-        """Requests sent and neither answered nor expired."""
+        """Return the number of requests sent and neither answered nor expired."""
         return len(self._pending)
 
     def request(self, type_: int, payload: bytes, now: float) -> bytes:
         """
-        The frame to write for a request of `type_` with `payload`, sent at `now` [s];
-        it takes the next SEQ (0 .. 255, wrapping) and awaits its reply.
+        Return the frame to write for a request of `type_` with `payload`, sent at `now` [s].
+
+        The request takes the next SEQ (0 .. 255, wrapping) and awaits its reply.
         """
         seq = self._seq
         self._seq = (self._seq + 1) & 0xFF
@@ -88,8 +91,10 @@ class HostLink:
 
     def receive(self, data: bytes, now: float) -> list[Status | Identity]:
         """
-        Take the bytes read at `now` [s]; return the valid replies that answer a
-        pending request, in order, then expire the requests past the timeout.
+        Take the bytes read at `now` [s]; return the valid replies to pending requests.
+
+        The replies that answer a pending request are returned in order; then the
+        requests past the timeout are expired.
         """
         out = []
         for event in self.parser.feed(data):
@@ -146,10 +151,11 @@ class HostLink:
 
 class SetpointShaper:
     """
-    What the host streams, kept inside the limits: one `Axis` per stage (the
-    device's own servo law) follows the reference; its position and velocity are the
-    SETPOINT.  So a command far away is streamed as a ramp at most at max velocity,
-    never as a jump.
+    What the host streams, kept inside the limits.
+
+    One `Axis` per stage (the device's own servo law) follows the reference; its
+    position and velocity are the SETPOINT.  So a command far away is streamed as a
+    ramp at most at max velocity, never as a jump.
 
     Parameters
     ----------
@@ -179,8 +185,10 @@ class SetpointShaper:
         feed_forward: tuple[float, float] = (0.0, 0.0),
     ) -> Setpoint:
         """
-        Advance by dt [s] towards `targets` moving at `feed_forward`; with targets
-        None, decelerate to rest at the acceleration limit (a stale command stream).
+        Advance by dt [s] towards `targets` moving at `feed_forward`; return the SETPOINT.
+
+        With targets None, decelerate to rest at the acceleration limit (a stale command
+        stream).
         """
         refs = None if targets is None else tuple(zip(targets, feed_forward))
         advance(self.axes, 0.0, dt, self.max_substep, lambda t: refs)

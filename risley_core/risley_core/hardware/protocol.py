@@ -330,7 +330,7 @@ _TABLE = _crc_table()
 
 
 def crc16(data: bytes | bytearray | memoryview, crc: int = 0xFFFF) -> int:
-    """CRC-16/CCITT-FALSE (poly 0x1021, init 0xFFFF, no reflection, xorout 0)."""
+    """Compute the CRC-16/CCITT-FALSE (poly 0x1021, init 0xFFFF, no reflection, xorout 0)."""
     table = _TABLE
     for byte in bytes(data):
         crc = ((crc << 8) & 0xFFFF) ^ table[((crc >> 8) ^ byte) & 0xFF]
@@ -341,7 +341,7 @@ def crc16(data: bytes | bytearray | memoryview, crc: int = 0xFFFF) -> int:
 class Frame:
     """A frame that passed the length and CRC checks."""
 
-    type: int
+    type: int  # noqa: A003 (the frame's TYPE field, public API across the project)
     seq: int
     payload: bytes
 
@@ -349,12 +349,14 @@ class Frame:
 @dataclass(frozen=True)
 class BadFrame:
     """
-    A frame start whose frame was rejected: `reason` is "crc", "length" (LEN above
-    the maximum) or "truncated" (a complete valid frame began inside its LEN).
+    A frame start whose frame was rejected.
+
+    `reason` is "crc", "length" (LEN above the maximum) or "truncated" (a complete
+    valid frame began inside its LEN).
     """
 
     reason: str
-    type: int
+    type: int  # noqa: A003 (the frame's TYPE field, as in Frame.type)
     seq: int
 
 
@@ -416,7 +418,7 @@ class Identity:
 
 
 def describe_errors(error: int) -> str:
-    """The names of the set error flags, e.g. "bad_crc|resync"; "" when none."""
+    """Return the names of the set error flags, e.g. "bad_crc|resync"; "" when none."""
     return '|'.join(name for bit, name in ERROR_NAMES.items() if error & bit)
 
 
@@ -428,7 +430,7 @@ def _byte(name: str, value: int) -> int:
 
 def encode_frame(type_: int, seq: int, payload: bytes = b'') -> bytes:
     """
-    SYNC, LEN, TYPE, SEQ, PAYLOAD, CRC as bytes.
+    Return the frame SYNC, LEN, TYPE, SEQ, PAYLOAD, CRC as bytes.
 
     Raises
     ------
@@ -445,7 +447,7 @@ def encode_frame(type_: int, seq: int, payload: bytes = b'') -> bytes:
 
 
 def decode_frame(data: bytes) -> Frame:
-    """Exactly one frame; raises ProtocolError saying what is wrong with it."""
+    """Decode exactly one frame; raise ProtocolError saying what is wrong with it."""
     data = bytes(data)
     if len(data) < OVERHEAD:
         raise ProtocolError(
@@ -459,12 +461,12 @@ def decode_frame(data: bytes) -> Frame:
     if len(data) != OVERHEAD + n:
         raise ProtocolError(f'frame of {len(data)} bytes, but LEN = {n} makes it {OVERHEAD + n}')
     (received,) = struct.unpack_from('<H', data, HEADER_SIZE + n)
-    computed = crc16(data[2 : HEADER_SIZE + n])
+    computed = crc16(data[2:HEADER_SIZE + n])
     if received != computed:
         raise ProtocolError(
             f'CRC mismatch: frame carries 0x{received:04X}, content gives 0x{computed:04X}'
         )
-    return Frame(type=data[3], seq=data[4], payload=data[HEADER_SIZE : HEADER_SIZE + n])
+    return Frame(type=data[3], seq=data[4], payload=data[HEADER_SIZE:HEADER_SIZE + n])
 
 
 def _finite(name: str, value: float) -> float:
@@ -475,34 +477,36 @@ def _finite(name: str, value: float) -> float:
 
 
 def encode_ping(seq: int) -> bytes:
-    """The PING frame with sequence number `seq`."""
+    """Return the PING frame with sequence number `seq`."""
     return encode_frame(PING, seq)
 
 
 def encode_enable(seq: int) -> bytes:
-    """The ENABLE frame with sequence number `seq`."""
+    """Return the ENABLE frame with sequence number `seq`."""
     return encode_frame(ENABLE, seq)
 
 
 def encode_disable(seq: int) -> bytes:
-    """The DISABLE frame with sequence number `seq`."""
+    """Return the DISABLE frame with sequence number `seq`."""
     return encode_frame(DISABLE, seq)
 
 
 def encode_read_status(seq: int) -> bytes:
-    """The READ_STATUS frame with sequence number `seq`."""
+    """Return the READ_STATUS frame with sequence number `seq`."""
     return encode_frame(READ_STATUS, seq)
 
 
 def encode_identify(seq: int) -> bytes:
-    """The IDENTIFY frame with sequence number `seq`."""
+    """Return the IDENTIFY frame with sequence number `seq`."""
     return encode_frame(IDENTIFY, seq)
 
 
 def encode_identity(identity: Identity) -> bytes:
     """
-    The device's IDENTITY frame; raises ProtocolError for a device_id that is not
-    printable ASCII of at most DEVICE_ID_SIZE bytes, or limits that are not > 0.
+    Return the device's IDENTITY frame.
+
+    Raises ProtocolError for a device_id that is not printable ASCII of at most
+    DEVICE_ID_SIZE bytes, or limits that are not > 0.
     """
     text = identity.device_id
     if not (text.isascii() and text.isprintable() and 0 < len(text) <= DEVICE_ID_SIZE):
@@ -524,7 +528,7 @@ def encode_identity(identity: Identity) -> bytes:
 
 
 def decode_identity(frame: Frame) -> Identity:
-    """An IDENTITY frame; raises ProtocolError saying what is wrong with it."""
+    """Decode an IDENTITY frame; raise ProtocolError saying what is wrong with it."""
     if frame.type != IDENTITY:
         raise ProtocolError(
             f'frame of type 0x{frame.type:02X} is not an IDENTITY (0x{IDENTITY:02X})'
@@ -547,7 +551,7 @@ def decode_identity(frame: Frame) -> Identity:
 
 
 def configure_payload(cfg: Configure) -> bytes:
-    """The 24-byte CONFIGURE payload; raises ProtocolError for a value not finite and > 0."""
+    """Return the 24-byte CONFIGURE payload; raise ProtocolError for a value not finite and > 0."""
     values = [
         _finite(name, getattr(cfg, name))
         for name in ('max_velocity', 'max_acceleration', 'watchdog_timeout')
@@ -559,25 +563,27 @@ def configure_payload(cfg: Configure) -> bytes:
 
 
 def setpoint_payload(sp: Setpoint) -> bytes:
-    """The 32-byte SETPOINT payload; raises ProtocolError for a value that is not finite."""
+    """Return the 32-byte SETPOINT payload; raise ProtocolError for a value that is not finite."""
     names = ('position1', 'velocity1', 'position2', 'velocity2')
     return _SETPOINT.pack(*(_finite(name, getattr(sp, name)) for name in names))
 
 
 def encode_configure(seq: int, cfg: Configure) -> bytes:
-    """The CONFIGURE frame (`configure_payload`) with sequence number `seq`."""
+    """Return the CONFIGURE frame (`configure_payload`) with sequence number `seq`."""
     return encode_frame(CONFIGURE, seq, configure_payload(cfg))
 
 
 def encode_setpoint(seq: int, sp: Setpoint) -> bytes:
-    """The SETPOINT frame (`setpoint_payload`) with sequence number `seq`."""
+    """Return the SETPOINT frame (`setpoint_payload`) with sequence number `seq`."""
     return encode_frame(SETPOINT, seq, setpoint_payload(sp))
 
 
 def encode_status(status: Status) -> bytes:
     """
-    The device's STATUS frame answering SEQ `status.seq`; the time is sent in whole
-    microseconds (clamped to the u64 range); the values are not checked.
+    Return the device's STATUS frame answering SEQ `status.seq`.
+
+    The time is sent in whole microseconds (clamped to the u64 range); the values are
+    not checked.
     """
     time_us = max(0, min(2**64 - 1, int(round(status.time * 1e6))))
     payload = _STATUS.pack(
@@ -604,20 +610,20 @@ def _check_size(type_: int, payload: bytes) -> None:
 
 
 def decode_configure(payload: bytes) -> Configure:
-    """A CONFIGURE payload; ProtocolError if it is not 24 bytes (values not checked)."""
+    """Decode a CONFIGURE payload (values not checked); raise ProtocolError if not 24 bytes."""
     _check_size(CONFIGURE, payload)
     return Configure(*_CONFIGURE.unpack(payload))
 
 
 def decode_setpoint(payload: bytes) -> Setpoint:
-    """A SETPOINT payload; ProtocolError if it is not 32 bytes (values not checked)."""
+    """Decode a SETPOINT payload (values not checked); raise ProtocolError if not 32 bytes."""
     _check_size(SETPOINT, payload)
     return Setpoint(*_SETPOINT.unpack(payload))
 
 
 def decode_status(frame: Frame) -> Status:
     """
-    A STATUS frame; ProtocolError if it is another type or its payload is not 48 bytes.
+    Decode a STATUS frame; raise ProtocolError for another type or a payload not of 48 bytes.
 
     The values are checked by `check_status`.
     """
@@ -629,7 +635,7 @@ def decode_status(frame: Frame) -> Status:
 
 
 def check_status(status: Status) -> Status:
-    """`status` if its values are in the documented ranges, else ProtocolError."""
+    """Return `status` if its values are in the documented ranges, else raise ProtocolError."""
     try:
         check_stage_state(status.positions, status.velocities)
     except ValueError as exc:
@@ -672,7 +678,7 @@ class StreamParser:
         self._buf.clear()
 
     def take_discarded(self) -> int:
-        """Bytes discarded since the previous call."""
+        """Return how many bytes were discarded since the previous call."""
         n, self._discarded_unreported = self._discarded_unreported, 0
         return n
 
@@ -681,7 +687,7 @@ class StreamParser:
         self._discarded_unreported += n
 
     def _complete_frame_after(self, start: int) -> int | None:
-        """Start of the first complete, valid frame at or after `start`, or None."""
+        """Return the start of the first complete, valid frame at or after `start`, or None."""
         buf = self._buf
         k = buf.find(SYNC, start)
         while 0 <= k <= len(buf) - OVERHEAD:
@@ -690,7 +696,7 @@ class StreamParser:
             if (
                 n <= self.max_payload
                 and end <= len(buf)
-                and crc16(memoryview(buf)[k + 2 : end - 2]) == buf[end - 2] | (buf[end - 1] << 8)
+                and crc16(memoryview(buf)[k + 2:end - 2]) == buf[end - 2] | (buf[end - 1] << 8)
             ):
                 return k
             k = buf.find(SYNC, k + 1)
@@ -698,8 +704,10 @@ class StreamParser:
 
     def feed(self, data: bytes | bytearray | memoryview) -> list[Frame | BadFrame]:
         """
-        Take the next bytes of the stream; return the frames and rejected frame
-        starts completed by them, in order (incomplete ones wait for more bytes).
+        Take the next bytes of the stream; return the events they complete.
+
+        The events are the frames and rejected frame starts completed by the bytes, in
+        order (incomplete ones wait for more bytes).
         """
         buf = self._buf
         buf += data
@@ -734,14 +742,14 @@ class StreamParser:
                 i = k
                 continue
             received = buf[end - 2] | (buf[end - 1] << 8)
-            if crc16(memoryview(buf)[i + 2 : end - 2]) != received:
+            if crc16(memoryview(buf)[i + 2:end - 2]) != received:
                 self.bad_crc += 1
                 events.append(BadFrame('crc', type_, seq))
                 self._discard(1)
                 i += 1
                 continue
             self.frames += 1
-            events.append(Frame(type_, seq, bytes(buf[i + HEADER_SIZE : end - 2])))
+            events.append(Frame(type_, seq, bytes(buf[i + HEADER_SIZE:end - 2])))
             i = end
         del buf[:i]
         return events

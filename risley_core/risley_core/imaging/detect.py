@@ -64,7 +64,7 @@ class MarkerDetector:
 
     def detect(self, image: np.ndarray, near=None) -> Detection | None:
         """
-        The marker in a 2-D intensity image, searched near (u, v) first.
+        Detect the marker in a 2-D intensity image, searched near (u, v) first.
 
         Parameters
         ----------
@@ -138,12 +138,12 @@ class MarkerDetector:
         ya, yb = max(0, ys.min() - 3), min(mask.shape[0], ys.max() + 4)
         xa, xb = max(0, xs.min() - 3), min(mask.shape[1], xs.max() + 4)
         grown = cv2.dilate(mask[ya:yb, xa:xb].astype(np.uint8), self._kernel) > 0
-        patch = image[va + ya : va + yb, ua + xa : ua + xb].astype(np.float64)
+        patch = image[va + ya:va + yb, ua + xa:ua + xb].astype(np.float64)
         weight = np.where(grown, np.clip(patch - level, 0.0, None), 0.0)
         total = weight.sum()
         if total <= 0.0:
             return None
-        rows, cols = np.mgrid[0 : patch.shape[0], 0 : patch.shape[1]]
+        rows, cols = np.mgrid[0:patch.shape[0], 0:patch.shape[1]]
         u = ua + xa + float((weight * cols).sum() / total)
         v = va + ya + float((weight * rows).sum() / total)
         contrast = float(patch[grown].max() - background)

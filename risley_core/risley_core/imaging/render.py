@@ -118,8 +118,9 @@ class Renderer:
 
     def background_coordinates(self, theta1: float, theta2: float):
         """
-        Plane (x, y) [m] at the quarter-resolution background pixels, interpolated
-        from the coarse exact trace: two float32 arrays.
+        Return plane (x, y) [m] at the quarter-resolution background pixels.
+
+        Interpolated from the coarse exact trace: two float32 arrays.
         """
         gx, gy = self._coarse(theta1, theta2)
         x = cv2.remap(gx, self._maps[0], self._maps[1], cv2.INTER_LINEAR)
@@ -128,8 +129,9 @@ class Renderer:
 
     def interpolation_error(self, theta1: float, theta2: float, samples: int = 2000) -> float:
         """
-        Largest error of the interpolated background coordinates at random pixels
-        against the exact trace, in pixel footprints (i.e. in pixels).
+        Return the largest error of the interpolated background coordinates at random pixels.
+
+        Against the exact trace, in pixel footprints (i.e. in pixels).
         """
         gx, gy = self._coarse(theta1, theta2)
         u = self._rng.uniform(0, self.width - 1, samples).astype(np.float32)
@@ -147,9 +149,11 @@ class Renderer:
         self, theta1: float, theta2: float, marker_xy, marker_shift_px=(0.0, 0.0)
     ) -> np.ndarray:
         """
-        A mono8 frame with prism angles theta1, theta2 [rad] and the marker centred
-        at `marker_xy` [m] on the plane (None: no marker).  `marker_shift_px` moves
-        the marker by that many pixels' footprint (detection-noise injection).
+        Render a mono8 frame with prism angles theta1, theta2 [rad].
+
+        The marker is centred at `marker_xy` [m] on the plane (None: no marker).
+        `marker_shift_px` moves the marker by that many pixels' footprint (detection-noise
+        injection).
 
         Returns
         -------
@@ -179,7 +183,7 @@ class Renderer:
         if s.noise_sigma > 0:
             i = int(self._rng.integers(0, self._noise_bank.shape[0] - self.height + 1))
             j = int(self._rng.integers(0, self._noise_bank.shape[1] - self.width + 1))
-            frame += self._noise_bank[i : i + self.height, j : j + self.width]
+            frame += self._noise_bank[i:i + self.height, j:j + self.width]
         np.clip(frame, 0, 255, out=frame)
         return frame.astype(np.uint8)
 

@@ -129,7 +129,7 @@ class PrismPair:
 
 
 def _aligned_axis_ray_ok(n: float, alpha: float) -> bool:
-    """True if the on-axis ray passes both prisms aligned (theta_r1 = theta_r2 = 0)."""
+    """Return True if the on-axis ray passes both prisms aligned (theta_r1 = theta_r2 = 0)."""
     sa, ca = math.sin(alpha), math.cos(alpha)
     ax, ay, az = 0.0, 0.0, 1.0  # unchanged by surface 1 (normal incidence)
     ax, ay, az, tir2 = refract(ax, ay, az, sa, 0.0, ca, n)
@@ -262,8 +262,9 @@ def perturbed(
     target_distance: float = 0.0,
 ) -> System:
     """
-    `system` with each named quantity changed by the given amount (SI, rad): the
-    true bench of a simulation whose nominal model is `system`.
+    Return `system` with each named quantity changed by the given amount (SI, rad).
+
+    The true bench of a simulation whose nominal model is `system`.
 
     Parameters
     ----------

@@ -73,7 +73,7 @@ def _wrap_scalar(angle: float) -> float:
 
 
 def nearest_equivalent(angle, reference):
-    """The angle equal to `angle` modulo 2 pi that is nearest `reference`."""
+    """Return the angle equal to `angle` modulo 2 pi that is nearest `reference`."""
     return reference + wrap_to_pi(np.asarray(angle) - reference)
 
 
@@ -141,8 +141,9 @@ class Solution:
 @dataclass(frozen=True)
 class BatchSolution:
     """
-    `Solver.solve_batch` result for N targets: angles [rad] of sets 1 and 2 (N, 2),
-    iterations, residual [m] and status (N,).
+    `Solver.solve_batch` result for N targets.
+
+    Angles [rad] of sets 1 and 2 (N, 2), iterations, residual [m] and status (N,).
     """
 
     theta1: np.ndarray  # (N, 2): column 0 solution set 1, column 1 set 2

@@ -1,6 +1,8 @@
 """
-Forward ray trace through the prism pair (Sec. 2.1) and the image-based inverse
-ray trace from a pixel to the target (Sec. 2.2).
+Forward ray trace through the prism pair (Sec. 2.1) and image-based inverse trace (Sec. 2.2).
+
+The forward ray trace runs through the prism pair (Sec. 2.1); the image-based inverse ray
+trace goes from a pixel to the target (Sec. 2.2).
 
 Frames, normals and angles are those of `risley_core.optics.geometry`.  The trace runs
 from the camera towards the target: A0 is the ray leaving the camera, M1 its point
@@ -42,8 +44,10 @@ STATUS_NAMES = {STATUS_OK: 'ok', STATUS_TIR: 'tir', STATUS_VIGNETTED: 'vignetted
 
 def pair_constants(n, alpha, d0, dp, d1, sin=math.sin, cos=math.cos, tan=math.tan) -> tuple:
     """
-    What the inner loop needs from (n, alpha, d0, Dp, D1); with numpy's sin, cos
-    and tan it also takes complex values (complex-step derivatives, `analysis`).
+    Return what the inner loop needs from (n, alpha, d0, Dp, D1).
+
+    With numpy's sin, cos and tan it also takes complex values (complex-step derivatives,
+    `analysis`).
     """
     lift = 0.5 * dp * tan(alpha)  # the axis sits this much deeper than the thin end
     return (n, sin(alpha), cos(alpha), d0 + lift, d1 - d0 - lift, d1, (0.5 * dp) ** 2)
@@ -134,8 +138,10 @@ class RayTrace:
 @dataclass(frozen=True)
 class BatchTrace:
     """
-    Traced rays of any batch shape S: `points` [m], `directions` are S + (5, 3),
-    `status` S codes (`STATUS_OK`, `STATUS_TIR`, `STATUS_VIGNETTED`).
+    Traced rays of any batch shape S.
+
+    `points` [m], `directions` are S + (5, 3), `status` S codes (`STATUS_OK`, `STATUS_TIR`,
+    `STATUS_VIGNETTED`).
     """
 
     points: np.ndarray
@@ -179,8 +185,9 @@ def trace(
     start=(0.0, 0.0),
 ) -> RayTrace:
     """
-    Trace the ray leaving the camera along `direction` from `start` (x, y on
-    surface 1) with prism angles theta1, theta2 [rad]; M5 at D2 = `distance` [m].
+    Trace the ray leaving the camera along `direction` from `start` (x, y on surface 1).
+
+    With prism angles theta1, theta2 [rad]; M5 at D2 = `distance` [m].
 
     Implements eq. (3): Snell refraction (eq. 2) at surfaces 1-4, then the target plane.
 
@@ -304,7 +311,8 @@ def pixel_ray(camera: Camera, u, v):
 
 def image_ray(xm, ym, f, dt):
     """
-    Image point (x_m, y_m) [m] -> (A0, M1) in the prism frame:
+    Map image point (x_m, y_m) [m] -> (A0, M1) in the prism frame.
+
     A0^P = [-y_m, x_m, f] / |.| and M1 = [-y_m, x_m, 0] (dt - f) / f (eqs. 5, 6).
     Plain arithmetic on numpy values, so complex f or dt pass through.
     """
@@ -320,8 +328,9 @@ def locate(
     system: System, pixel, theta1: float, theta2: float, distance: float | None = None
 ) -> RayTrace:
     """
-    Image-based inverse ray trace: the target M5 seen at `pixel` (u, v) [px],
-    on the plane at D2 = `distance` (default: the system's).
+    Image-based inverse ray trace: locate the target M5 seen at `pixel` (u, v) [px].
+
+    M5 is on the plane at D2 = `distance` (default: the system's).
 
     The camera ray of the pixel (eqs. 4-6, `pixel_ray`) traced through the prisms at
     theta1, theta2 [rad] (eq. 3, `trace`).
@@ -342,8 +351,9 @@ def locate(
 
 def locate_batch(system: System, u, v, theta1, theta2, distance=None) -> BatchTrace:
     """
-    Vectorised `locate` over arrays of pixels u, v [px] and prism angles theta1,
-    theta2 [rad] (broadcast together); D2 = `distance` [m] (default: the system's).
+    Vectorise `locate` over arrays of pixels u, v [px] and prism angles theta1, theta2 [rad].
+
+    The arrays are broadcast together; D2 = `distance` [m] (default: the system's).
     """
     a0, m1 = pixel_ray(system.camera, u, v)
     d2 = system.target_distance if distance is None else distance
@@ -360,8 +370,10 @@ def project(
     max_iterations: int = 30,
 ):
     """
-    Pixel (u, v) at which the camera sees `point` [m, prism frame]: the inverse of
-    `locate`, by Newton's method on the pixel (finite-difference Jacobian of 0.5 px).
+    Project `point` [m, prism frame]: the pixel (u, v) at which the camera sees it.
+
+    The inverse of `locate`, by Newton's method on the pixel (finite-difference Jacobian of
+    0.5 px).
 
     Parameters
     ----------

@@ -41,8 +41,10 @@ class LoopSettings:
 @dataclass
 class FrameRecord:
     """
-    One simulated frame: the true target [m], where it is imaged and was detected
-    [px], the true pointing error [px], the tracker's status.
+    One simulated frame.
+
+    The true target [m], where it is imaged and was detected [px], the true pointing error
+    [px], the tracker's status.
     """
 
     stamp: float

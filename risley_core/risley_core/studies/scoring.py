@@ -1,5 +1,5 @@
 """
-Scoring the paper's experiments (Sec. 4) from tracker observations; plots.
+Scoring the paper's experiments (Sec. 4) from tracker observations.
 
 Observations are rows (stamp [s], detected, error_u [px], error_v [px], status text).
 The paper's figures of merit:
@@ -9,6 +9,8 @@ The paper's figures of merit:
   points of sqrt(du^2 + dv^2); the least-squares circle of the scatter.
 * dynamic (Sec. 4.2, Fig. 18): the pixel deviation of every frame while the target
   moves; RMSE over the frames.
+
+The figures of the experiments are `risley_tools.figures`.
 """
 
 from __future__ import annotations
@@ -24,16 +26,17 @@ __all__ = [
     'static_point_errors',
     'dynamic_errors',
     'least_squares_circle',
-    'plot_static',
-    'plot_dynamic',
+    'path_start_time',
 ]
 
 
 @dataclass(frozen=True)
 class Row:
     """
-    One tracker observation as scored: stamp [s], detected, pixel error [px] (and the
-    true pointing error [px] when known), status text.
+    One tracker observation as scored.
+
+    Stamp [s], detected, pixel error [px] (and the true pointing error [px] when known), status
+    text.
     """
 
     stamp: float
@@ -56,10 +59,11 @@ def static_point_errors(
     rows: list[Row], start: float, dwell: float, count: int, tail: float = 0.3, truth: bool = False
 ) -> list[tuple[float, float] | None]:
     """
-    Per target point i (shown from start + i dwell for dwell s): the mean (du, dv)
-    over the last `tail` s of its dwell, from frames taken after the adjustment
-    ("holding after one adjustment"); the detected error, or with `truth` the true
-    pointing error.  None where the tracker never got there.
+    Return per target point the mean (du, dv) over the last `tail` s of its dwell.
+
+    Target point i is shown from start + i dwell for dwell s; the mean is over frames taken
+    after the adjustment ("holding after one adjustment"); the detected error, or with `truth`
+    the true pointing error.  None where the tracker never got there.
     """
     out: list[tuple[float, float] | None] = []
     for i in range(count):
@@ -80,8 +84,9 @@ def static_point_errors(
 
 def dynamic_errors(rows: list[Row], start: float, end: float) -> np.ndarray:
     """
-    Total pixel deviation of each frame with start <= stamp <= end (NaN when the
-    marker was not detected, counted as a miss by the caller).
+    Return the total pixel deviation of each frame with start <= stamp <= end.
+
+    NaN when the marker was not detected, counted as a miss by the caller.
     """
     return np.array(
         [
@@ -102,78 +107,6 @@ def least_squares_circle(points) -> tuple[float, float, float]:
     sol, *_ = np.linalg.lstsq(a, b, rcond=None)
     cx, cy = sol[0] / 2, sol[1] / 2
     return float(cx), float(cy), float(math.sqrt(max(0.0, sol[2] + cx * cx + cy * cy)))
-
-
-def plot_static(errors: dict[str, list], path, paper_rmse: float = 4.0058) -> None:
-    """Fig. 15-like: scatter of (du, dv) per point, RMSE circle, per-point totals."""
-    import matplotlib
-
-    matplotlib.use('Agg')
-    import matplotlib.pyplot as plt
-
-    fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(11, 4.6))
-    for (label, pts), marker in zip(errors.items(), 'os^v'):
-        good = np.array([p for p in pts if p is not None])
-        if not len(good):
-            continue
-        r = rmse(np.hypot(good[:, 0], good[:, 1]))
-        ax1.scatter(good[:, 0], good[:, 1], marker=marker, label=f'{label}: RMSE {r:.2f} px')
-        ax1.add_patch(plt.Circle((0, 0), r, fill=False, ls='--'))
-        ax2.plot(
-            np.arange(1, len(pts) + 1),
-            [math.hypot(*p) if p else np.nan for p in pts],
-            marker=marker,
-            label=label,
-        )
-    ax1.set_xlabel('Δu [px]')
-    ax1.set_ylabel('Δv [px]')
-    ax1.set_aspect('equal', adjustable='datalim')
-    ax1.set_title('Static test: deviation after one adjustment')
-    ax1.legend(fontsize=8)
-    ax2.axhline(paper_rmse, color='g', ls=':', label=f'paper RMSE {paper_rmse:.2f} px')
-    ax2.set_xlabel('test point')
-    ax2.set_ylabel('Δe [px]')
-    ax2.set_title('Total deviation per point')
-    ax2.legend(fontsize=8)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-
-
-def plot_dynamic(
-    series: dict[str, tuple], path, paper_rmse: float = 8.487, detail: str | None = None
-) -> None:
-    """
-    Fig. 18-like.
-
-    (a) the image-point deviations du, dv of the run `detail` against time; (b) the total deviation
-    of every run.  `series` maps a label to (t, total) or (t, total, du, dv).
-    """
-    import matplotlib
-
-    matplotlib.use('Agg')
-    import matplotlib.pyplot as plt
-
-    fig, (ax1, ax2) = plt.subplots(2, 1, figsize=(10, 7), sharex=True)
-    if detail in series and len(series[detail]) == 4:
-        t, _, du, dv = series[detail]
-        ax1.plot(t, du, lw=1.0, label='u − u0')
-        ax1.plot(t, dv, lw=1.0, label='v − v0')
-        ax1.axhline(0.0, color='k', ls=':', lw=0.8)
-        ax1.set_title(f'(a) image point of the target against the image centre, {detail}')
-        ax1.set_ylabel('deviation [px]')
-        ax1.legend(fontsize=8)
-    for label, values in series.items():
-        t, e = values[0], values[1]
-        ax2.plot(t, e, lw=1.0, label=f'{label}: RMSE {rmse(e):.2f} px')
-    ax2.axhline(paper_rmse, color='g', ls=':', label=f'paper RMSE {paper_rmse:.3f} px')
-    ax2.set_xlabel('time since the target started [s]')
-    ax2.set_ylabel('Δe [px]')
-    ax2.set_title('(b) total pixel deviation of the target from the image centre')
-    ax2.legend(fontsize=8)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
 
 
 def path_start_time(samples, path) -> float:
