@@ -15,7 +15,7 @@ setup(
     zip_safe=True,
     maintainer='risley developers',
     maintainer_email='risley@example.org',
-    description='The risley subcommands that need ROS: launch, record, experiment, calibrate.',
+    description='ROS-side risley commands: launch, record, experiment, calibrate, score.',
     license='Apache-2.0',
     entry_points={
         'risley.commands': [
@@ -23,6 +23,7 @@ setup(
             'record = risley_tools.recorder:register',
             'experiment = risley_tools.experiment:register',
             'calibrate = risley_tools.calibrate:register',
+            'score = risley_tools.score:register',
         ],
     },
 )

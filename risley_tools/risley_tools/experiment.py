@@ -3,8 +3,9 @@
 
 Each run starts the `sim` graph (sim node + tracker node, separate processes over DDS
 on loopback) with a parameter overlay, listens to /tracker/observation, /sim/target
-and /prisms/joint_states, records them to a rosbag2 MCAP bag, then scores it
-(`risley_core.studies.scoring`; figures `risley_tools.figures`):
+and /prisms/joint_states, records them to a rosbag2 MCAP bag, then scores the bag, every
+frame the camera produced (`risley_tools.score`; `risley score` scores it again later;
+figures `risley_tools.figures`):
 
 * static (Sec. 4.1): 35 target points, the tracker in one_shot mode (one adjustment
   per new target); the deviation after the adjustment, RMSE beside the paper's 4.01 px;
@@ -42,19 +43,11 @@ from risley_core.control.targets import (
     paper_static_points,
     TargetPath,
 )
-from risley_core.optics.geometry import perturbed_from_parameters
 from risley_core.optics.solve import Solver
-from risley_core.optics.trace import project
-from risley_core.studies.scoring import (
-    dynamic_errors,
-    path_start_time,
-    rmse,
-    Row,
-    static_point_errors,
-)
 from risley_ros.topics import stamp_nanoseconds
 from risley_tools.figures import plot_dynamic, plot_static
 from risley_tools.launcher import Graph
+from risley_tools.score import describe, jsonable, score_run, write_run_files
 
 # A run whose sim publishes no /sim/target for this long has hung: it is stopped.
 STALL_TIMEOUT = 10.0  # [s]
@@ -153,28 +146,6 @@ class Listener:
         self.context.try_shutdown()
 
 
-def _rows(listener: Listener, true_system, offsets) -> list[Row]:
-    """
-    Return the observation rows with the pointing error.
-
-    The pointing error: the true target imaged through the true bench at the true prism
-    angles, against the true optical axis (principal point), which is where the boresight
-    is.
-    """
-    axis = true_system.camera.principal_point
-    rows = []
-    for m in listener.observations:
-        ns = stamp_nanoseconds(m.header.stamp)
-        truth = (math.nan, math.nan)
-        target, enc = listener.targets.get(ns), listener.joints.get(ns)
-        if target is not None and enc is not None:
-            pix = project(true_system, target, enc[0] + offsets[0], enc[1] + offsets[1])
-            if pix is not None:
-                truth = (pix[0] - axis[0], pix[1] - axis[1])
-        rows.append(Row(ns * 1e-9, m.detected, m.error_u, m.error_v, m.status_text, *truth))
-    return rows
-
-
 def build_runs(config: Path, quick: bool, calibration: Path | None = None) -> list[Run]:
     system = system_from_parameters(load_parameters(config))
     solver = Solver(system.prisms)
@@ -251,10 +222,7 @@ def execute(run: Run, config: Path, out: Path, echo: bool) -> dict:
     run_dir.mkdir(parents=True)
     overlay = run_dir / 'params.yaml'
     write_parameters(overlay, {**run.overlay, **run.errors})
-    params = load_parameters(config)
-    nominal = system_from_parameters(params)
-    truth = perturbed_from_parameters(nominal, run.errors)  # the sim's own error model
-    offsets = [math.radians(a) for a in run.errors.get('errors.encoder_offset_deg', (0.0, 0.0))]
+    write_run_files(run_dir, run, config)  # what `risley score` needs besides the bag
     listener = Listener(run_dir / 'bag')
     graph = Graph(
         'sim',
@@ -295,43 +263,9 @@ def execute(run: Run, config: Path, out: Path, echo: bool) -> dict:
     finally:
         graph.stop()
         listener.close()
-    samples = [(ns * 1e-9, x, y) for ns, (x, y, _) in sorted(listener.targets.items())]
-    t0 = path_start_time(samples, run.path)
-    end = t0 + run.path.duration + (0.0 if run.kind == 'static' else 0.5)
-    rows = _rows(listener, truth, offsets)
-    result: dict = {'name': run.name, 'kind': run.kind, 'frames': len(rows)}
-    if run.kind == 'static':
-        count = len(run.path.waypoints)
-        points = static_point_errors(rows, t0, run.path.dwell, count)
-        good = [p for p in points if p is not None]
-        pointing = [
-            p for p in static_point_errors(rows, t0, run.path.dwell, count, truth=True) if p
-        ]
-        result.update(
-            points=points,
-            reached=len(good),
-            count=count,
-            rmse=rmse(math.hypot(*p) for p in good),
-            pointing_rmse=rmse(math.hypot(*p) for p in pointing),
-        )
-    else:
-        errors = dynamic_errors(rows, t0, end)
-        window = [r for r in rows if t0 <= r.stamp <= end]
-        stamps = [r.stamp - t0 for r in window]
-        truth_e = [math.hypot(r.truth_u, r.truth_v) for r in window]
-        result.update(
-            rmse=rmse(errors),
-            pointing_rmse=rmse(truth_e),
-            missed=int(sum(map(math.isnan, errors))),
-            max=float(max((e for e in errors if e == e), default=math.nan)),
-            series=[
-                stamps,
-                [float(e) for e in errors],
-                [r.error_u for r in window],
-                [r.error_v for r in window],
-            ],
-        )
-    (run_dir / 'result.json').write_text(json.dumps(result, indent=1))
+    # Scored from the bag, as `risley score` scores it again: every frame the camera produced.
+    result = score_run(run_dir)
+    (run_dir / 'result.json').write_text(json.dumps(jsonable(result), indent=1))
     return result
 
 
@@ -363,16 +297,7 @@ def main(args) -> int:
         )
         result = execute(run, config, out, args.verbose)
         results.append(result)
-        extra = (
-            f'{result["reached"]}/{result["count"]} points'
-            if run.kind == 'static'
-            else f'max {result["max"]:.2f} px, {result["missed"]} frames without detection'
-        )
-        print(
-            f'      RMSE {result["rmse"]:.3f} px in the image, '
-            f'pointing {result["pointing_rmse"]:.3f} px ({extra})',
-            flush=True,
-        )
+        print(describe(result), flush=True)
     _report(results, out)
     return 0
 
@@ -399,14 +324,18 @@ def _report(results: list[dict], out: Path) -> None:
         '',
         "RMSE: image = marker's detected pixel minus the tracker's image centre (the "
         "paper's measure);",
-        "pointing = the true target's image minus the true optical axis.",
+        "pointing = the true target's image minus the true optical axis, over every frame the",
+        'camera produced (static: the last 0.3 s of each dwell); image over the processed ones.',
         '',
-        f'{"run":<40} {"image [px]":>11} {"pointing [px]":>14} {"paper [px]":>11}',
+        f'{"run":<40} {"image [px]":>11} {"pointing [px]":>14} {"paper [px]":>11} '
+        f'{"frames":>7} {"processed":>10} {"latency p95 [ms]":>17}',
     ]
     for r in results:
         paper = PAPER_STATIC_RMSE if r['kind'] == 'static' else PAPER_DYNAMIC_RMSE
         lines.append(
-            f'{r["name"]:<40} {r["rmse"]:>11.3f} {r["pointing_rmse"]:>14.3f} {paper:>11.2f}'
+            f'{r["name"]:<40} {r["rmse"]:>11.3f} {r["pointing_rmse"]:>14.3f} {paper:>11.2f} '
+            f'{r["frames_produced"]:>7} {r["frames_processed"]:>10} '
+            f'{r["latency_p95_s"] * 1e3:>17.0f}'
         )
     lines.append('')
     lines.append(f'figures: {out / "fig15_static_errors.png"}, {out / "fig18_dynamic_errors.png"}')
@@ -414,8 +343,11 @@ def _report(results: list[dict], out: Path) -> None:
     text = '\n'.join(lines)
     print(text)
     (out / 'summary.txt').write_text(text + '\n')
-    summary = [{k: v for k, v in r.items() if k not in ('series', 'points')} for r in results]
-    (out / 'summary.json').write_text(json.dumps(summary, indent=1))
+    summary = [
+        {k: v for k, v in r.items() if k not in ('series', 'points', 'pointing_points')}
+        for r in results
+    ]
+    (out / 'summary.json').write_text(json.dumps(jsonable(summary), indent=1))
 
 
 def register(sub) -> None:

@@ -22,8 +22,12 @@ import numpy as np
 
 __all__ = [
     'Row',
+    'frame_rows',
+    'interpolate_angles',
+    'frame_counts',
     'rmse',
     'static_point_errors',
+    'static_point_pointing',
     'dynamic_errors',
     'least_squares_circle',
     'path_start_time',
@@ -33,10 +37,11 @@ __all__ = [
 @dataclass(frozen=True)
 class Row:
     """
-    One tracker observation as scored.
+    One camera frame as scored.
 
-    Stamp [s], detected, pixel error [px] (and the true pointing error [px] when known), status
-    text.
+    Stamp [s] (the exposure), detected, the tracker's pixel error [px] and status text (for a
+    frame the tracker processed), the true pointing error [px] when known, whether the tracker
+    processed the frame, and the latency [s] from exposure to its observation's arrival.
     """
 
     stamp: float
@@ -46,6 +51,85 @@ class Row:
     status_text: str
     truth_u: float = math.nan  # true target image minus the true optical axis, when known
     truth_v: float = math.nan
+    processed: bool = True  # the tracker published an observation of this frame
+    latency: float = math.nan  # [s]
+    target: tuple[float, float, float] | None = None  # where the target was [m], when known
+
+
+def frame_rows(frames, observations: dict, pointing) -> list[Row]:
+    """
+    Return one row per frame the camera produced, processed by the tracker or not.
+
+    Parameters
+    ----------
+    frames
+        (stamp [ns], target (x, y, z) [m]) of every frame, as the simulator published its truth.
+    observations : dict
+        stamp [ns] -> (detected, error_u, error_v, status_text, arrival [s]) of the frames the
+        tracker processed.
+    pointing
+        (stamp [s], target) -> the true pointing error (du, dv) [px], or None if unknown.
+
+    """
+    rows = []
+    for ns, target in sorted(frames):
+        t = ns * 1e-9
+        du, dv = pointing(t, target) or (math.nan, math.nan)
+        where = (float(target[0]), float(target[1]), float(target[2]))
+        seen = observations.get(ns)
+        if seen is None:
+            rows.append(Row(t, False, math.nan, math.nan, '', truth_u=du, truth_v=dv,
+                            processed=False, target=where))
+        else:
+            detected, eu, ev, status, arrival = seen
+            rows.append(Row(t, bool(detected), eu, ev, status, truth_u=du, truth_v=dv,
+                            latency=arrival - t, target=where))
+    return rows
+
+
+def interpolate_angles(stamps, angles, t: float, max_gap: float = 0.05):
+    """
+    Return the two angles at time t [s], linear between the samples that bracket it.
+
+    `stamps` [s] ascending, `angles` of shape (n, 2) [rad]; None where no two samples at most
+    `max_gap` s apart bracket t (an exact sample counts).
+    """
+    i = int(np.searchsorted(stamps, t))
+    if i < len(stamps) and stamps[i] == t:
+        return float(angles[i][0]), float(angles[i][1])
+    if i == 0 or i == len(stamps) or stamps[i] - stamps[i - 1] > max_gap:
+        return None
+    w = (t - stamps[i - 1]) / (stamps[i] - stamps[i - 1])
+    a = (1.0 - w) * np.asarray(angles[i - 1], float) + w * np.asarray(angles[i], float)
+    return float(a[0]), float(a[1])
+
+
+def _percentiles(values) -> dict:
+    v = np.asarray([x for x in values if math.isfinite(x)], float)
+    if not v.size:
+        return {'p50': math.nan, 'p95': math.nan, 'max': math.nan}
+    return {'p50': float(np.percentile(v, 50)), 'p95': float(np.percentile(v, 95)),
+            'max': float(v.max())}
+
+
+def frame_counts(rows: list[Row]) -> dict:
+    """
+    Return what happened to the frames of `rows`: produced, processed, not processed.
+
+    With the latency [s] from exposure to the observation's arrival (p50, p95, max) and the
+    frames whose true pointing error is unknown (no joint states bracketing the exposure).
+    """
+    processed = [r for r in rows if r.processed]
+    latency = _percentiles(r.latency for r in processed)
+    return {
+        'frames_produced': len(rows),
+        'frames_processed': len(processed),
+        'frames_not_processed': len(rows) - len(processed),
+        'latency_p50_s': latency['p50'],
+        'latency_p95_s': latency['p95'],
+        'latency_max_s': latency['max'],
+        'truth_unknown': sum(1 for r in rows if not math.isfinite(r.truth_u)),
+    }
 
 
 def rmse(values) -> float:
@@ -79,6 +163,36 @@ def static_point_errors(
         du = [r.truth_u if truth else r.error_u for r in held]
         dv = [r.truth_v if truth else r.error_v for r in held]
         out.append((float(np.mean(du)), float(np.mean(dv))))
+    return out
+
+
+def static_point_pointing(
+    rows: list[Row], count: int, tail: float = 0.3
+) -> list[tuple[float, float] | None]:
+    """
+    Return per target point the mean true pointing error (du, dv) [px] over its dwell's tail.
+
+    The dwells are found from the truth itself: each run of consecutive frames showing the
+    target at one place is the dwell on one point, the k-th run the k-th point (so a frame
+    exposed just after a jump never counts for the point before).  Every frame of the last
+    `tail` s of a dwell counts, processed by the tracker or not (`static_point_errors` takes
+    the tracker's own held frames); None for a point never shown or without a known truth.
+    """
+    dwells: list[list[Row]] = []
+    for r in sorted((r for r in rows if r.target is not None), key=lambda r: r.stamp):
+        if dwells and dwells[-1][-1].target == r.target:
+            dwells[-1].append(r)
+        else:
+            dwells.append([r])
+    out: list[tuple[float, float] | None] = []
+    for i in range(count):
+        if i >= len(dwells):
+            out.append(None)
+            continue
+        end = dwells[i][-1].stamp
+        held = [r for r in dwells[i] if r.stamp > end - tail and math.isfinite(r.truth_u)]
+        out.append((float(np.mean([r.truth_u for r in held])),
+                    float(np.mean([r.truth_v for r in held]))) if held else None)
     return out
 
 

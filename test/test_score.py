@@ -1,0 +1,158 @@
+"""
+Every frame scored: the scoring of `risley experiment` and `risley score`.
+
+The end-to-end test runs one short experiment through the graph and checks what it printed
+and wrote against a re-scoring of its bag written here, apart from risley's scoring code: its
+own bag reading, frame matching, interpolation and RMSE (the optics' `project` is shared; it
+is checked against independent ray tracers elsewhere).
+"""
+
+import json
+import math
+import subprocess
+
+from conftest import CONFIG
+import numpy as np
+import pytest
+from risley_core.studies.scoring import (
+    frame_counts,
+    frame_rows,
+    interpolate_angles,
+    rmse,
+    static_point_pointing,
+)
+
+NS = 1_000_000_000
+
+
+def test_a_frame_the_tracker_never_answered_still_counts():
+    """Score every frame: one with no observation is counted, with its truth."""
+    frames = [(1 * NS, (0.0, 0.0, 1.0)), (2 * NS, (0.0, 0.0, 1.0)), (3 * NS, (0.0, 0.0, 1.0))]
+    observations = {1 * NS: (True, 1.0, 0.0, 'tracking', 1.02),
+                    3 * NS: (False, math.nan, math.nan, 'lost', 3.05)}
+    truths = {1.0: (3.0, 4.0), 2.0: (6.0, 8.0), 3.0: None}
+    rows = frame_rows(frames, observations, lambda t, target: truths[t])
+    assert [r.processed for r in rows] == [True, False, True]
+    assert (rows[1].truth_u, rows[1].truth_v) == (6.0, 8.0) and not rows[1].detected
+    assert math.isnan(rows[2].truth_u)  # no joint states: unknown, not zero
+    counts = frame_counts(rows)
+    assert counts['frames_produced'] == 3 and counts['frames_processed'] == 2
+    assert counts['frames_not_processed'] == 1 and counts['truth_unknown'] == 1
+    assert counts['latency_max_s'] == pytest.approx(0.05)
+    # The pointing RMSE over every frame with a known truth: sqrt((25 + 100) / 2).
+    assert rmse(math.hypot(r.truth_u, r.truth_v) for r in rows) == pytest.approx(
+        math.sqrt(62.5)
+    )
+
+
+def test_a_static_dwell_is_where_the_truth_shows_the_target_at_one_place():
+    """Score each static point over its own frames: the frame after a jump is the next one's."""
+    a, b = (0.01, 0.0, 1.0), (0.02, 0.0, 1.0)
+    frames = [(k * NS // 10, a if k < 5 else b) for k in range(10)]
+    errors = {k * NS // 10: ((1.0, 0.0) if k < 5 else (200.0, 0.0) if k == 5 else (0.0, 2.0))
+              for k in range(10)}
+    rows = frame_rows(frames, {}, lambda t, target: errors[round(t * NS)])
+    # Tail 0.25 s: frames 2-4 for point a, 7-9 for point b (not the jump frame 5).
+    assert static_point_pointing(rows, 3, tail=0.25) == [(1.0, 0.0), (0.0, 2.0), None]
+
+
+def test_angles_are_interpolated_only_between_close_samples():
+    """Interpolate the joint angles at an exposure only where two close samples bracket it."""
+    stamps = np.array([0.0, 0.005, 0.010, 0.5])
+    angles = np.array([[0.0, 1.0], [0.5, 1.5], [1.0, 2.0], [2.0, 3.0]])
+    assert interpolate_angles(stamps, angles, 0.005) == (0.5, 1.5)
+    assert interpolate_angles(stamps, angles, 0.0025) == pytest.approx((0.25, 1.25))
+    assert interpolate_angles(stamps, angles, 0.2) is None  # the samples are 0.49 s apart
+    assert interpolate_angles(stamps, angles, -0.001) is None
+    assert interpolate_angles(stamps, angles, 0.6) is None
+
+
+def _rescore(run_dir):
+    """Score a dynamic run's bag independently: (frames, processed, pointing RMSE, image RMSE)."""
+    from risley_core.config.files import load_parameters, system_from_parameters
+    from risley_core.control.targets import TargetPath
+    from risley_core.optics.geometry import perturbed_from_parameters
+    from risley_core.optics.trace import project
+    from risley_tools.recorder import make_typestore
+    from rosbags.highlevel import AnyReader
+
+    run = json.loads((run_dir / 'run.json').read_text())
+    truth = perturbed_from_parameters(
+        system_from_parameters(load_parameters(run_dir / 'config.yaml')), run['errors']
+    )
+    spec = dict(run['path'], waypoints=tuple(map(tuple, run['path']['waypoints'])),
+                center=tuple(run['path']['center']))
+    path = TargetPath(**spec)
+    targets, joints, observed = {}, {}, {}
+    with AnyReader([run_dir / 'bag'], default_typestore=make_typestore()) as reader:
+        for connection, _, raw in reader.messages():
+            m = reader.deserialize(raw, connection.msgtype)
+            if connection.topic in ('/sim/target', '/prisms/joint_states',
+                                    '/tracker/observation'):
+                key = m.header.stamp.sec * NS + m.header.stamp.nanosec
+            if connection.topic == '/sim/target':
+                targets[key] = (m.point.x, m.point.y, m.point.z)
+            elif connection.topic == '/prisms/joint_states':
+                joints[key] = (m.position[0], m.position[1])
+            elif connection.topic == '/tracker/observation':
+                observed[key] = (m.detected, m.error_u, m.error_v)
+    # The start: the first frame off the path's start point, less the time the path takes to
+    # get that far along its first segment (found by bisection on the path's own clock).
+    x0, y0, _ = path.at(0.0)
+    first = min(k for k, (x, y, _) in targets.items() if math.hypot(x - x0, y - y0) > 1e-9)
+    x, y, _ = targets[first]
+    gone, lo, hi = math.hypot(x - x0, y - y0), 0.0, 1.0
+    while hi - lo > 1e-12:
+        mid = 0.5 * (lo + hi)
+        px, py, _ = path.at(mid)
+        lo, hi = (mid, hi) if math.hypot(px - x0, py - y0) < gone else (lo, mid)
+    t0 = first / NS - lo
+    window = [k for k in sorted(targets) if t0 <= k / NS <= t0 + path.duration + 0.5]
+    cx, cy = truth.camera.principal_point
+    pointing, image = [], []
+    for k in window:
+        pixel = project(truth, targets[k], *joints[k]) if k in joints else None
+        if pixel is not None:  # the sim publishes the joint state of each frame's instant
+            pointing.append(math.hypot(pixel[0] - cx, pixel[1] - cy))
+        if k in observed and observed[k][0]:
+            image.append(math.hypot(observed[k][1], observed[k][2]))
+    processed = sum(1 for k in window if k in observed)
+    return (len(window), processed, math.sqrt(np.mean(np.square(pointing))),
+            math.sqrt(np.mean(np.square(image))))
+
+
+def test_the_experiment_scores_every_frame_as_an_independent_rescoring_does(tmp_path):
+    """Run one short experiment; compare its summary with an independent scoring of its bag."""
+    out = tmp_path / 'experiment'
+    p = subprocess.run(
+        ['risley', 'experiment', '--quick', '--only', 'dynamic-50mm-perfect', '--config',
+         str(CONFIG), '--output', str(out)],
+        capture_output=True, text=True, timeout=280,
+    )
+    assert p.returncode == 0, p.stdout[-3000:] + p.stderr[-3000:]
+    (summary,) = json.loads((out / 'summary.json').read_text())
+    frames, processed, pointing, image = _rescore(out / 'dynamic-50mm-perfect')
+    assert summary['frames_produced'] == frames > 100
+    assert summary['frames_processed'] == processed
+    assert summary['frames_not_processed'] == frames - processed
+    assert summary['pointing_rmse'] == pytest.approx(pointing, rel=1e-6)
+    assert summary['rmse'] == pytest.approx(image, rel=1e-6)
+    # What it printed says the same.
+    assert f'{frames} produced, {processed} processed' in p.stdout
+    assert f'pointing RMSE {pointing:.3f} px over every frame' in p.stdout
+    # `risley score` scores the recorded run again, the same way.
+    again = subprocess.run(
+        ['risley', 'score', str(out / 'dynamic-50mm-perfect' / 'bag'), '--json',
+         str(tmp_path / 'again.json')],
+        capture_output=True, text=True, timeout=120,
+    )
+    assert again.returncode == 0, again.stdout + again.stderr
+    (rescored,) = json.loads((tmp_path / 'again.json').read_text())
+    assert rescored == summary
+
+
+def test_score_names_a_folder_that_is_no_run(tmp_path):
+    """Refuse a folder without run.json with a clear message, exit status 2."""
+    p = subprocess.run(['risley', 'score', str(tmp_path)], capture_output=True, text=True,
+                       timeout=60)
+    assert p.returncode == 2 and 'no run.json' in p.stdout
