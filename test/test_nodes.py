@@ -13,7 +13,7 @@ from risley_msgs.msg import PrismCommand, TrackerObservation
 from risley_ros.images import image_to_numpy, numpy_to_image
 from risley_ros.topics import joint_state
 from risley_sim_node.sim_node import SimNode
-from risley_tracker_node.tracker_node import TrackerNode
+from risley_tracker_node.tracker_node import STAGES, TrackerNode
 from sensor_msgs.msg import Image, JointState
 
 
@@ -97,6 +97,14 @@ def test_sim_and_tracker_in_one_process_close_the_loop(context, system, solver):
         )
         held = [o for o in seen if o.status_text.startswith('holding')]
         assert held[-1].error < 0.5  # one adjustment, perfect model
+        # Where the time went, stage by stage, on /diagnostics.
+        times = {k: v for k, v in tracker.diag.values.items() if k.startswith('time_')}
+        assert set(times) == {f'time_{s}_ms' for s in STAGES}, times
+        for text in times.values():
+            words = text.split()
+            assert words[0::2] == ['mean', 'p95', 'max'], text
+            mean, p95, largest = map(float, words[1::2])
+            assert 0.0 <= mean <= largest and p95 <= largest, text
     finally:
         tracker.close()
         executor.shutdown()

@@ -148,6 +148,7 @@ def test_the_experiment_scores_every_frame_as_an_independent_rescoring_does(tmp_
     )
     assert again.returncode == 0, again.stdout + again.stderr
     (rescored,) = json.loads((tmp_path / 'again.json').read_text())
+    assert summary.pop('load') == 0  # the experiment adds how many busy processes ran beside
     assert rescored == summary
 
 

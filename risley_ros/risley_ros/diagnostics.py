@@ -113,3 +113,46 @@ class Rejections:
         """Return a copy of the counts, for /diagnostics."""
         with self._lock:
             return dict(self.counts)
+
+
+class StageTimes:
+    """
+    Where the time of each processed frame goes, stage by stage, for /diagnostics.
+
+    Per stage: the mean and the largest time over every frame since the start (what a run
+    is summarised by), and the 95th percentile over the last `recent` frames (the live view).
+    `as_values` gives one key per stage, `time_<stage>_ms`, valued "mean M p95 P max X".
+    """
+
+    def __init__(self, stages, recent: int = 100):
+        self.stages = tuple(stages)
+        self._recent = {s: [] for s in self.stages}
+        self._sum = dict.fromkeys(self.stages, 0.0)
+        self._max = dict.fromkeys(self.stages, 0.0)
+        self._count = dict.fromkeys(self.stages, 0)
+        self._size = recent
+
+    def add(self, stage: str, seconds: float) -> None:
+        """Count `seconds` spent in `stage` by one frame."""
+        window = self._recent[stage]
+        window.append(seconds)
+        if len(window) > self._size:
+            del window[0]
+        self._sum[stage] += seconds
+        self._count[stage] += 1
+        self._max[stage] = max(self._max[stage], seconds)
+
+    def as_values(self) -> dict[str, str]:
+        """Return the `time_<stage>_ms` values of the stages that have run."""
+        values = {}
+        for stage in self.stages:
+            n = self._count[stage]
+            if not n:
+                continue
+            window = sorted(self._recent[stage])
+            p95 = window[min(len(window) - 1, int(0.95 * len(window)))]
+            values[f'time_{stage}_ms'] = (
+                f'mean {self._sum[stage] / n * 1e3:.2f} p95 {p95 * 1e3:.2f} '
+                f'max {self._max[stage] * 1e3:.2f}'
+            )
+        return values

@@ -22,6 +22,7 @@ it.
 
 from __future__ import annotations
 
+import argparse
 from dataclasses import dataclass, replace
 import json
 import math
@@ -47,6 +48,7 @@ from risley_core.optics.solve import Solver
 from risley_ros.topics import stamp_nanoseconds
 from risley_tools.figures import plot_dynamic, plot_static
 from risley_tools.launcher import Graph
+from risley_tools.load import busy_processes
 from risley_tools.score import describe, jsonable, score_run, write_run_files
 
 # A run whose sim publishes no /sim/target for this long has hung: it is stopped.
@@ -283,7 +285,11 @@ def main(args) -> int:
     runs = build_runs(config, args.quick, calibration)
     if args.only:
         runs = [r for r in runs if any(key in r.name for key in args.only)]
-    print(f'risley experiment: {len(runs)} runs through the sim graph; output in {out.resolve()}')
+    load = f', {args.load} busy processes beside each run' if args.load else ''
+    print(
+        f'risley experiment: {len(runs)} runs through the sim graph{load}; output in '
+        f'{out.resolve()}'
+    )
     ox, oy = PAPER_PATH_OFFSET
     print(
         f"dynamic path: the paper's Q1..Q4 shifted by ({ox * 1e3:+.0f}, {oy * 1e3:+.0f}) mm "
@@ -295,7 +301,9 @@ def main(args) -> int:
             f'[{i}/{len(runs)}] {run.name} ({run.path.duration + run.start_delay:.0f} s) ...',
             flush=True,
         )
-        result = execute(run, config, out, args.verbose)
+        with busy_processes(args.load):
+            result = execute(run, config, out, args.verbose)
+        result['load'] = args.load
         results.append(result)
         print(describe(result), flush=True)
     _report(results, out)
@@ -350,6 +358,16 @@ def _report(results: list[dict], out: Path) -> None:
     (out / 'summary.json').write_text(json.dumps(jsonable(summary), indent=1))
 
 
+def _load(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f'{text!r} is not a whole number') from None
+    if not 0 <= value <= 64:
+        raise argparse.ArgumentTypeError(f'{value} must be in [0, 64] busy processes')
+    return value
+
+
 def register(sub) -> None:
     p = sub.add_parser(
         'experiment',
@@ -361,6 +379,8 @@ def register(sub) -> None:
     p.add_argument('--quick', action='store_true', help='8 static points and 50 mm/s only')
     p.add_argument('--only', nargs='*', help='run only the runs whose name contains one of these')
     p.add_argument('--verbose', action='store_true', help="show the nodes' output")
+    p.add_argument('--load', type=_load, default=0, metavar='N',
+                   help='N processes keeping a core busy each, beside every run (default 0)')
     p.add_argument(
         '--calibration',
         default=None,

@@ -118,9 +118,19 @@ def _tracker_counts(values: dict) -> dict:
             return None
 
     if not values:  # no diagnostics from the tracker in the bag
-        return {'tracker_processed': None, 'tracker_dropped': None, 'tracker_skipped': None}
+        return {'tracker_processed': None, 'tracker_dropped': None, 'tracker_skipped': None,
+                'tracker_times_ms': {}}
+    times = {}
+    for key, text in values.items():  # time_<stage>_ms: "mean M p95 P max X"
+        if key.startswith('time_') and key.endswith('_ms'):
+            words = text.split()
+            try:
+                times[key[5:-3]] = {words[i]: float(words[i + 1]) for i in range(0, 6, 2)}
+            except (IndexError, ValueError):
+                continue
     return {'tracker_processed': count('frames'), 'tracker_dropped': count('dropped'),
-            'tracker_skipped': count('rejected_frame') or 0}  # absent: nothing rejected
+            'tracker_skipped': count('rejected_frame') or 0,  # absent: nothing rejected
+            'tracker_times_ms': times}
 
 
 def score_run(path: Path) -> dict:
@@ -203,12 +213,20 @@ def describe(result: dict) -> str:
         extra = (f'max {result["max"]:.2f} px image, {result["pointing_max"]:.2f} px pointing, '
                  f'{result["missed"]} processed frames without detection')
     latency = ', '.join(f'{result[f"latency_{k}_s"] * 1e3:.0f}' for k in ('p50', 'p95', 'max'))
-    return (
+    text = (
         f'      pointing RMSE {result["pointing_rmse"]:.3f} px over every frame, image RMSE '
         f'{result["rmse"]:.3f} px over the processed ones ({extra})\n'
         f'      frames: {result["frames_produced"]} produced, {result["frames_processed"]} '
         f'processed, {result["frames_not_processed"]} not; latency p50/p95/max {latency} ms'
     )
+    times = result.get('tracker_times_ms') or {}
+    if times:
+        text += '\n      tracker per frame, mean/max [ms]: ' + ', '.join(
+            f'{stage} {t["mean"]:.1f}/{t["max"]:.0f}' for stage, t in times.items())
+    if result.get('tracker_dropped') is not None:
+        text += (f'; the tracker dropped {result["tracker_dropped"]} (worker behind), '
+                 f'skipped {result["tracker_skipped"]}')
+    return text
 
 
 def jsonable(value):

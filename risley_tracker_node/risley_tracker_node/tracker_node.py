@@ -194,6 +194,9 @@ class TrackerNode(Node):
         self.diag = diagnostics.Diagnostics(self, hardware_id='risley tracker')
         self.rejected = diagnostics.Rejections(self)
         self.frames = self.dropped = 0
+        # Where each frame's time goes: waiting for the worker, Image -> array, the joint-state
+        # lookup (it may wait for late ones), detection, locate + solve, publishing.
+        self.times = diagnostics.StageTimes(STAGES)
         self._recent: deque[tuple[float, float, float]] = (
             deque()
         )  # (stamp, error px, needed rad/s)
@@ -247,7 +250,7 @@ class TrackerNode(Node):
         with self._wake:
             if self._frame is not None:
                 self.dropped += 1  # the worker is behind: the newest frame wins
-            self._frame = msg
+            self._frame = (msg, self._last_frame_at)
             self._wake.notify()
 
     def _watch_inputs(self) -> None:
@@ -276,7 +279,8 @@ class TrackerNode(Node):
             )
 
     def _counts(self) -> dict:
-        return dict(frames=self.frames, dropped=self.dropped, **self.rejected.as_values())
+        return dict(frames=self.frames, dropped=self.dropped, **self.rejected.as_values(),
+                    **self.times.as_values())
 
     # -- the worker ------------------------------------------------------------------
     def _work(self) -> None:
@@ -284,21 +288,26 @@ class TrackerNode(Node):
             with self._wake:
                 while self._frame is None and not self._stop.is_set():
                     self._wake.wait(0.2)
-                msg, self._frame = self._frame, None
-            if msg is not None:
+                frame, self._frame = self._frame, None
+            if frame is not None:
+                msg, arrived = frame
+                self.times.add('wait', time.monotonic() - arrived)
                 try:
                     self.process(msg)
                 except Exception as exc:  # noqa: BLE001 - one bad frame must not stop tracking
                     self.rejected('frame', f'processing failed: {type(exc).__name__}: {exc}')
 
     def process(self, msg: Image) -> None:
+        clock = _StageClock(self.times)
         try:
             gray = to_gray(msg)
         except ImageError as exc:
             self.rejected('frame', str(exc))
             return
+        clock.lap('to_array')
         stamp = stamp_seconds(msg.header.stamp)  # checked on arrival
         angles = self._angles_at(stamp)
+        clock.lap('joint_states')
         if angles is None:
             self.rejected(
                 'frame',
@@ -307,11 +316,13 @@ class TrackerNode(Node):
             )
             return
         found = self.detector.detect(gray, near=self.tracker.predicted_pixel)
+        clock.lap('detect')
         command, obs = self.tracker.step(
             stamp, None if found is None else (found.u, found.v), angles
         )
         if command is None:
             command = self.tracker.hold(stamp)  # keeps the stages' command stream fresh
+        clock.lap('locate_solve')
         if command is not None:
             out = PrismCommand()
             out.header.stamp = msg.header.stamp
@@ -325,6 +336,7 @@ class TrackerNode(Node):
         self._last_processed_at, self._skipped_seen = time.monotonic(), self.skipped
         latency = self._now() - stamp
         self.pub_obs.publish(observation_message(obs, msg.header.stamp, latency))
+        clock.lap('publish')
         self._report(obs, stamp, latency)
 
     def _report(self, obs, stamp: float, latency: float) -> None:
@@ -390,6 +402,22 @@ class TrackerNode(Node):
         with self._wake:
             self._wake.notify()
         self._worker.join(timeout=2.0)
+
+
+STAGES = ('wait', 'to_array', 'joint_states', 'detect', 'locate_solve', 'publish')
+
+
+class _StageClock:
+    """Time the consecutive stages of one frame into a `StageTimes`."""
+
+    def __init__(self, times):
+        self._times = times
+        self._last = time.perf_counter()
+
+    def lap(self, stage: str) -> None:
+        now = time.perf_counter()
+        self._times.add(stage, now - self._last)
+        self._last = now
 
 
 def observation_message(obs, stamp, latency: float) -> TrackerObservation:

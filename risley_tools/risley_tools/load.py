@@ -1,0 +1,58 @@
+"""
+Busy processes beside a run: the CPU load of a lab PC that runs other things too.
+
+`busy_processes(n)` starts n processes that each spin one core for as long as the block
+runs, and ends them afterwards.  Each also ends by itself when its parent is gone or after
+`max_seconds`, so a crashed experiment leaves no load behind.
+"""
+
+from __future__ import annotations
+
+from contextlib import contextmanager
+import os
+import subprocess
+import sys
+
+__all__ = ['busy_processes']
+
+# Spin; every 0.1 s check that the parent lives and the time limit is not reached.
+_SPIN = """
+import os, sys, time
+parent, end = int(sys.argv[1]), time.monotonic() + float(sys.argv[2])
+while time.monotonic() < end and os.getppid() == parent:
+    stop = time.monotonic() + 0.1
+    while time.monotonic() < stop:
+        pass
+"""
+
+
+@contextmanager
+def busy_processes(n: int, max_seconds: float = 3600.0):
+    """
+    Run the block with `n` processes beside it, each keeping one core busy.
+
+    Raises
+    ------
+    ValueError
+        `n` negative.
+
+    """
+    if n < 0:
+        raise ValueError(f'load = {n} must be >= 0 busy processes')
+    procs = [
+        subprocess.Popen([sys.executable, '-c', _SPIN, str(os.getpid()), str(max_seconds)],
+                         stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
+                         stderr=subprocess.DEVNULL)
+        for _ in range(n)
+    ]
+    try:
+        yield procs
+    finally:
+        for p in procs:
+            p.terminate()
+        for p in procs:
+            try:
+                p.wait(timeout=5.0)
+            except subprocess.TimeoutExpired:
+                p.kill()
+                p.wait()
