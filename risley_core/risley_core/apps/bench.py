@@ -1,14 +1,22 @@
 """
-`risley bench`: time one inverse solve, default and IRM, beside scipy's least_squares.
+`risley bench`: time the inverse solve, the frame pipeline and the image transport.
 
-All three on the same problem, all measured in this run.
+All measured in this run, each beside its baseline or target: one inverse solve, default
+and IRM, beside scipy's least_squares; the tracker's frame pipeline in process (detection,
+locate + solve on a camera-sized frame, the marker's last position known and searching the
+whole frame); image transport between two processes over DDS (`risley_tools.transport_bench`,
+run as a process of its own so this module stays free of ROS; skipped where it is not
+installed).
 """
 
 from __future__ import annotations
 
+import importlib.util
 import json
 import math
 import statistics
+import subprocess
+import sys
 import time
 
 import numpy as np
@@ -101,14 +109,109 @@ def run(system, solver, count: int = 50, repeats: int = 20, seed: int = 1) -> di
     return results
 
 
+PIPELINE_TARGET_NEAR_S = 1e-3  # detect + locate + solve, the marker's last position known
+PIPELINE_TARGET_WHOLE_S = 5e-3  # the same, searching the whole frame
+TRANSPORT_TARGET_S = 3e-3  # a camera frame, publish -> callback in another process
+
+
+def pipeline(system, solver, frames: int = 60) -> dict:
+    """
+    Time the tracker's work on one frame in process: detect, then locate + solve.
+
+    A frame of the camera's size rendered with the marker near the boresight; the tracker
+    steps on it `frames` times (continuous mode).
+
+    Returns
+    -------
+    dict
+        Median times [s]: "detect_near_s", "detect_whole_s", "locate_solve_s",
+        "pipeline_near_s", "pipeline_whole_s" (detect + locate + solve), "render_s" (the
+        simulator's cost of that frame, for comparison); "width", "height", "frames".
+
+    """
+    from risley_core.control.tracking import Tracker
+    from risley_core.imaging.detect import MarkerDetector
+    from risley_core.imaging.render import Renderer
+
+    target = (0.1, 0.03, system.target_plane_z)
+    aim = solver.solve(target)
+    renderer = Renderer(system)
+    detector = MarkerDetector()
+    times: dict[str, list[float]] = {k: [] for k in ('render', 'near', 'whole', 'step')}
+    image = renderer.render(aim.theta1, aim.theta2, target[:2])
+    found = detector.detect(image)
+    if found is None:
+        raise RuntimeError('the benchmark frame shows no marker')
+    tracker = Tracker(system)
+    for k in range(frames):
+        t0 = time.perf_counter()
+        image = renderer.render(aim.theta1, aim.theta2, target[:2])
+        t1 = time.perf_counter()
+        near = detector.detect(image, near=(found.u, found.v))
+        t2 = time.perf_counter()
+        if near is None:
+            raise RuntimeError('the benchmark lost the marker')
+        detector.detect(image)
+        t3 = time.perf_counter()
+        tracker.step(k / 30.0, (near.u, near.v), (aim.theta1, aim.theta2, 0.0, 0.0))
+        t4 = time.perf_counter()
+        for key, dt in (('render', t1 - t0), ('near', t2 - t1), ('whole', t3 - t2),
+                        ('step', t4 - t3)):
+            times[key].append(dt)
+    median = {k: statistics.median(v) for k, v in times.items()}
+    return {
+        'detect_near_s': median['near'],
+        'detect_whole_s': median['whole'],
+        'locate_solve_s': median['step'],
+        'pipeline_near_s': statistics.median(a + b for a, b in zip(times['near'],
+                                                                   times['step'])),
+        'pipeline_whole_s': statistics.median(a + b for a, b in zip(times['whole'],
+                                                                    times['step'])),
+        'render_s': median['render'],
+        'width': system.camera.width,
+        'height': system.camera.height,
+        'frames': frames,
+    }
+
+
+def transport(system, rate: float = 30.0, frames: int = 90) -> dict | None:
+    """
+    Time camera-sized frames between two processes; None where risley_tools is not installed.
+
+    Returns
+    -------
+    dict | None
+        Per reader ("reliable_depth_2": the tracker's QoS, "sensor_data": best effort):
+        received, sent, median_s, p95_s, max_s.
+
+    """
+    if importlib.util.find_spec('risley_tools') is None:
+        return None
+    cam = system.camera
+    p = subprocess.run(
+        [sys.executable, '-m', 'risley_tools.transport_bench', '--width', str(cam.width),
+         '--height', str(cam.height), '--rate', str(rate), '--frames', str(frames)],
+        capture_output=True, text=True, timeout=60.0,
+    )
+    if p.returncode != 0:
+        raise RuntimeError(f'the transport benchmark failed: {p.stderr.strip()[-500:]}')
+    return json.loads(p.stdout.strip().splitlines()[-1])
+
+
+def _ms(seconds: float) -> str:
+    return f'{seconds * 1e3:7.2f} ms'
+
+
 def main(args) -> int:
     """`risley bench`: run and print the timings; return the exit status."""
     from risley_core.config.files import load_config
 
     system, solver = load_config(args.config)
     r = run(system, solver, args.targets, args.repeats)
+    frame = pipeline(system, solver)
+    dds = None if args.no_transport else transport(system)
     if args.json:
-        print(json.dumps(r))
+        print(json.dumps({**r, 'pipeline': frame, 'transport': dds}))
         return 0
     print(
         f'inverse solve at D2 = {system.target_distance:g} m, median over {r["targets"]} '
@@ -130,6 +233,32 @@ def main(args) -> int:
         f'  default is {r["speedup_vs_least_squares"]:.1f}x faster than least_squares '
         '(target: <= 50 us and >= 20x)'
     )
+    print(
+        f'frame pipeline in process, {frame["width"]} x {frame["height"]} mono8, median over '
+        f'{frame["frames"]} frames'
+    )
+    print(f'  detect, last position known:  {_ms(frame["detect_near_s"])}')
+    print(f'  detect, whole frame:          {_ms(frame["detect_whole_s"])}')
+    print(f'  locate + solve (tracker step):{_ms(frame["locate_solve_s"])}')
+    print(f'  pipeline, last position known:{_ms(frame["pipeline_near_s"])}   '
+          f'(target: <= {PIPELINE_TARGET_NEAR_S * 1e3:g} ms)')
+    print(f'  pipeline, whole frame:        {_ms(frame["pipeline_whole_s"])}   '
+          f'(target: <= {PIPELINE_TARGET_WHOLE_S * 1e3:g} ms)')
+    print(f'  (one render by the simulator: {_ms(frame["render_s"])})')
+    if dds is None:
+        print('image transport: not measured (--no-transport, or risley_tools not installed)')
+        return 0
+    print('image transport between two processes (DDS on loopback), publish -> callback, 30 Hz')
+    for reader, label in (('reliable_depth_2', "the tracker's QoS (reliable, keep last 2)"),
+                          ('sensor_data', 'sensor-data QoS (best effort), as ros2 topic hz')):
+        d = dds[reader]
+        if not d['received']:
+            print(f'  {label}: 0 of {d["sent"]} frames received')
+            continue
+        print(f'  {label}: {d["received"]} of {d["sent"]} frames, median {_ms(d["median_s"])}, '
+              f'p95 {_ms(d["p95_s"])}, max {_ms(d["max_s"])}'
+              + (f'   (target: median <= {TRANSPORT_TARGET_S * 1e3:g} ms)'
+                 if reader == 'reliable_depth_2' else ''))
     return 0
 
 
@@ -139,4 +268,6 @@ def register(sub, add_common) -> None:
     add_common(p)
     p.add_argument('--targets', type=int, default=50)
     p.add_argument('--repeats', type=int, default=20)
+    p.add_argument('--no-transport', action='store_true',
+                   help='skip the image transport between two processes (DDS)')
     p.set_defaults(func=main)

@@ -1,0 +1,37 @@
+"""`risley bench`: the solver, frame pipeline and transport figures, measured and printed."""
+
+import json
+import subprocess
+
+from conftest import CONFIG
+
+
+def test_bench_measures_the_solver_the_pipeline_and_the_transport():
+    """Check that one run gives every figure, positive and from frames that really arrived."""
+    p = subprocess.run(
+        ['risley', 'bench', '--config', str(CONFIG), '--targets', '5', '--repeats', '2',
+         '--json'],
+        capture_output=True, text=True, timeout=120,
+    )
+    assert p.returncode == 0, p.stdout + p.stderr
+    r = json.loads(p.stdout)
+    assert 0 < r['exact_s'] < r['least_squares_s']
+    frame = r['pipeline']
+    assert (frame['width'], frame['height']) == (1360, 1024)
+    assert 0 < frame['detect_near_s'] <= frame['detect_whole_s']
+    assert frame['pipeline_near_s'] > frame['locate_solve_s'] > 0
+    reliable = r['transport']['reliable_depth_2']
+    assert reliable['sent'] == 90 and reliable['received'] > 0
+    assert 0 < reliable['median_s'] <= reliable['max_s'] < 5.0
+
+
+def test_bench_prints_each_figure_beside_its_target():
+    """Check the printed report names the targets it is measured against."""
+    p = subprocess.run(
+        ['risley', 'bench', '--config', str(CONFIG), '--targets', '5', '--repeats', '2',
+         '--no-transport'],
+        capture_output=True, text=True, timeout=120,
+    )
+    assert p.returncode == 0, p.stdout + p.stderr
+    assert '(target: <= 1 ms)' in p.stdout and '(target: <= 5 ms)' in p.stdout
+    assert 'image transport: not measured' in p.stdout
