@@ -32,3 +32,4 @@ def test_launch_file_matches_the_launcher_graph(graph):
     path = ROOT / 'risley_bringup' / 'launch' / FILES[graph]
     assert launched_nodes(path) == {(pkg, exe) for pkg, exe, _ in GRAPHS[graph]}
     assert 'ROS_AUTOMATIC_DISCOVERY_RANGE' in path.read_text()
+    assert "'FASTRTPS_DEFAULT_PROFILES_FILE'" in path.read_text()  # the transport profile

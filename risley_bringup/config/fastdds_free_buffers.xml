@@ -12,10 +12,35 @@
   0.5 MB more.  The price, measured with the quick dynamic-50mm-perfect run of
   risley experiment on 2 cores: RMSE 0.91 px (mean of 6 runs, 0.87-1.01) against
   0.76 px (8 runs, 0.66-0.94) with rmw's default, since each 1.4 MB frame is then
-  allocated anew.  So it is not the default.
+  allocated anew.  So it is not the default.  It carries the transports of fastdds.xml (a
+  process reads one profile file).
 -->
 <dds xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles">
   <profiles>
+    <transport_descriptors>
+      <transport_descriptor>
+        <transport_id>risley_shm</transport_id>
+        <type>SHM</type>
+        <segment_size>16777216</segment_size>
+        <maxMessageSize>4194304</maxMessageSize>
+      </transport_descriptor>
+      <transport_descriptor>
+        <transport_id>risley_udp_loopback</transport_id>
+        <type>UDPv4</type>
+        <interfaceWhiteList>
+          <address>127.0.0.1</address>
+        </interfaceWhiteList>
+      </transport_descriptor>
+    </transport_descriptors>
+    <participant profile_name="risley_participant" is_default_profile="true">
+      <rtps>
+        <userTransports>
+          <transport_id>risley_shm</transport_id>
+          <transport_id>risley_udp_loopback</transport_id>
+        </userTransports>
+        <useBuiltinTransports>false</useBuiltinTransports>
+      </rtps>
+    </participant>
     <data_writer profile_name="risley_writer" is_default_profile="true">
       <qos>
         <publishMode>

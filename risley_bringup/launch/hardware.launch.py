@@ -9,12 +9,14 @@ import os
 from ament_index_python.packages import get_package_share_directory
 from launch import LaunchDescription
 from launch.actions import DeclareLaunchArgument, SetEnvironmentVariable
-from launch.substitutions import LaunchConfiguration
+from launch.substitutions import EnvironmentVariable, LaunchConfiguration
 from launch_ros.actions import Node
 
 
 def generate_launch_description():
-    default = os.path.join(get_package_share_directory('risley_bringup'), 'config', 'risley.yaml')
+    config = os.path.join(get_package_share_directory('risley_bringup'), 'config')
+    default = os.path.join(config, 'risley.yaml')
+    transport = os.path.join(config, 'fastdds.xml')
     params = LaunchConfiguration('params_file')
     return LaunchDescription(
         [
@@ -22,6 +24,12 @@ def generate_launch_description():
                 'params_file', default_value=default, description='ROS 2 parameter file'
             ),
             SetEnvironmentVariable('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST'),
+            # Shared memory large enough for camera frames, UDP on loopback; a profile the
+            # user set wins.
+            SetEnvironmentVariable(
+                'FASTRTPS_DEFAULT_PROFILES_FILE',
+                EnvironmentVariable('FASTRTPS_DEFAULT_PROFILES_FILE', default_value=transport),
+            ),
             Node(
                 package='risley_camera_node',
                 executable='camera_node',

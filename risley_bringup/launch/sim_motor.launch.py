@@ -14,14 +14,16 @@ from launch.actions import (
     SetEnvironmentVariable,
     TimerAction,
 )
-from launch.substitutions import LaunchConfiguration
+from launch.substitutions import EnvironmentVariable, LaunchConfiguration
 from launch_ros.actions import Node
 
 LINK = '/tmp/risley-motor-emulator'
 
 
 def generate_launch_description():
-    default = os.path.join(get_package_share_directory('risley_bringup'), 'config', 'risley.yaml')
+    config = os.path.join(get_package_share_directory('risley_bringup'), 'config')
+    default = os.path.join(config, 'risley.yaml')
+    transport = os.path.join(config, 'fastdds.xml')
     params = LaunchConfiguration('params_file')
     emulator = os.path.join(
         get_package_prefix('risley_motor_node'), 'lib', 'risley_motor_node', 'motor_emulator'
@@ -32,6 +34,12 @@ def generate_launch_description():
                 'params_file', default_value=default, description='ROS 2 parameter file'
             ),
             SetEnvironmentVariable('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST'),
+            # Shared memory large enough for camera frames, UDP on loopback; a profile the
+            # user set wins.
+            SetEnvironmentVariable(
+                'FASTRTPS_DEFAULT_PROFILES_FILE',
+                EnvironmentVariable('FASTRTPS_DEFAULT_PROFILES_FILE', default_value=transport),
+            ),
             ExecuteProcess(cmd=[emulator, '--link', LINK], output='screen'),
             # Give the emulator a moment to create its pty before the motor node opens it.
             TimerAction(

@@ -23,6 +23,8 @@ import sys
 import threading
 import time
 
+from risley_core.config.files import default_config_path
+
 GRAPHS = {
     'sim': [('risley_sim_node', 'sim_node', []), ('risley_tracker_node', 'tracker_node', [])],
     'sim-alone': [('risley_sim_node', 'sim_node', [])],
@@ -58,6 +60,10 @@ def executable(package: str, name: str) -> str:
 def ros_env(extra: dict | None = None) -> dict:
     env = dict(os.environ)
     env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'  # never leave loopback
+    if 'FASTRTPS_DEFAULT_PROFILES_FILE' not in env:  # a profile the user set wins
+        transport = default_config_path().parent / 'fastdds.xml'
+        if transport.is_file():  # shared memory for camera frames, UDP on loopback
+            env['FASTRTPS_DEFAULT_PROFILES_FILE'] = str(transport)
     env.setdefault('PYTHONUNBUFFERED', '1')
     env.update(extra or {})
     return env

@@ -85,7 +85,8 @@ def test_huge_images_are_rejected_and_memory_stays_bounded(graph, profile):
     Three 10000 x 10000 images: rejected, the tracker lives.
 
     With rmw's memory policy DDS keeps a buffer of the largest sample (one, not one per image);
-    with config/fastdds_free_buffers.xml it keeps none.
+    with config/fastdds_free_buffers.xml it keeps none.  Both count the shared-memory segment
+    pages the transfer touched.
     """
     env = FREE_BUFFERS if profile == 'free_buffers' else {}
     proc, out = start('risley_tracker_node', 'tracker_node', env=env)
@@ -118,9 +119,9 @@ def test_huge_images_are_rejected_and_memory_stays_bounded(graph, profile):
     )
     assert alive and code == 0, out.text()
     assert rss[3] - rss[1] < 10.0  # nothing accumulates
-    assert rss[3] - rss[0] < (
-        30.0 if profile == 'free_buffers' else 110.0
-    )  # at most one 100 MB buffer
+    # At most one 100 MB buffer, and the pages of the 16 MB shared-memory segment of
+    # config/fastdds.xml that the transfer touched.
+    assert rss[3] - rss[0] < (30.0 if profile == 'free_buffers' else 125.0)
 
 
 def test_bad_input_streams_are_logged_at_a_bounded_rate(graph, tmp_path):
