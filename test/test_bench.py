@@ -6,15 +6,20 @@ import subprocess
 from conftest import CONFIG
 
 
-def test_bench_measures_the_solver_the_pipeline_and_the_transport():
-    """Check that one run gives every figure, positive and from frames that really arrived."""
+def _bench(*options):
+    """Run a short `risley bench` with `options`; return its standard output."""
     p = subprocess.run(
         ['risley', 'bench', '--config', str(CONFIG), '--targets', '5', '--repeats', '2',
-         '--json'],
+         *options],
         capture_output=True, text=True, timeout=120,
     )
     assert p.returncode == 0, p.stdout + p.stderr
-    r = json.loads(p.stdout)
+    return p.stdout
+
+
+def test_bench_measures_the_solver_the_pipeline_and_the_transport():
+    """Check that one run gives every figure, positive and from frames that really arrived."""
+    r = json.loads(_bench('--json'))
     assert 0 < r['exact_s'] < r['least_squares_s']
     frame = r['pipeline']
     assert (frame['width'], frame['height']) == (1360, 1024)
@@ -27,11 +32,6 @@ def test_bench_measures_the_solver_the_pipeline_and_the_transport():
 
 def test_bench_prints_each_figure_beside_its_target():
     """Check the printed report names the targets it is measured against."""
-    p = subprocess.run(
-        ['risley', 'bench', '--config', str(CONFIG), '--targets', '5', '--repeats', '2',
-         '--no-transport'],
-        capture_output=True, text=True, timeout=120,
-    )
-    assert p.returncode == 0, p.stdout + p.stderr
-    assert '(target: <= 1 ms)' in p.stdout and '(target: <= 5 ms)' in p.stdout
-    assert 'image transport: not measured' in p.stdout
+    out = _bench('--no-transport')
+    assert '(target: <= 1 ms)' in out and '(target: <= 5 ms)' in out
+    assert 'image transport: not measured' in out

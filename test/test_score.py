@@ -157,3 +157,20 @@ def test_score_names_a_folder_that_is_no_run(tmp_path):
     p = subprocess.run(['risley', 'score', str(tmp_path)], capture_output=True, text=True,
                        timeout=60)
     assert p.returncode == 2 and 'no run.json' in p.stdout
+
+
+def test_score_names_a_run_whose_bag_is_damaged(tmp_path):
+    """Refuse a run folder whose bag cannot be read: the folder and the reason, no traceback."""
+    (tmp_path / 'run.json').write_text(json.dumps({
+        'name': 'x', 'kind': 'dynamic', 'errors': {}, 'start_delay': 2.0, 'extra_files': [],
+        'path': {'mode': 'waypoints', 'waypoints': [[0.1, 0.0], [0.12, 0.0]], 'speed': 0.05,
+                 'dwell': 2.0, 'center': [0.08, 0.0], 'radius': 0.05, 'loop': False,
+                 'acceleration': 0.5},
+    }))
+    (tmp_path / 'config.yaml').write_text(CONFIG.read_text())
+    (tmp_path / 'bag').mkdir()
+    (tmp_path / 'bag' / 'metadata.yaml').write_text('not: a bag\n')
+    p = subprocess.run(['risley', 'score', str(tmp_path)], capture_output=True, text=True,
+                       timeout=60)
+    assert p.returncode == 2 and str(tmp_path) in p.stdout, p.stdout + p.stderr
+    assert 'Traceback' not in p.stdout + p.stderr

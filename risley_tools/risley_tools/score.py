@@ -246,8 +246,8 @@ def main(args) -> int:
     for path in args.runs:
         try:
             result = score_run(Path(path))
-        except (FileNotFoundError, ValueError) as exc:
-            print(f'risley score: {exc}')
+        except Exception as exc:  # noqa: BLE001 - a run that cannot be scored: say which, why
+            print(f'risley score: {path}: {type(exc).__name__}: {exc}')
             return 2
         print(f'{result["name"]} ({path})')
         print(describe(result))
