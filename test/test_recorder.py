@@ -556,3 +556,31 @@ def test_calibration_offline_from_a_recorded_bag(context, tmp_path):
     assert np.all(np.abs(z) < 3.0), dict(zip(result.names, np.round(z, 2)))
     se = dict(zip(result.names, result.standard_error))
     assert se['principal_point_x'] < 0.05 and se['encoder_offset1'] < np.radians(0.01)
+
+
+def test_topics_given_with_their_types_are_recorded_from_the_first_message(context, tmp_path):
+    """Subscribe to typed topics before any publisher exists; record every message sent."""
+    from std_msgs.msg import String
+
+    node = rclpy.create_node('recorder_test_typed', context=context)
+    talker = rclpy.create_node('recorder_test_typed_talker', context=context)
+    executor = SingleThreadedExecutor(context=context)
+    executor.add_node(node)
+    executor.add_node(talker)
+    bag = tmp_path / 'typed'
+    recorder = BagRecorder(node, bag, ['/typed'], depth=N, types={'/typed': 'std_msgs/msg/String'})
+    try:
+        assert recorder.types == {'/typed': 'std_msgs/msg/String'} and not recorder.missing
+        pub = talker.create_publisher(String, '/typed', N)  # keeps the whole burst
+        assert _spin_until(executor, lambda: pub.get_subscription_count() == 1, 10.0)
+        for i in range(N):
+            pub.publish(String(data=str(i)))
+        assert _spin_until(executor, lambda: recorder.counts == {'/typed': N}, 10.0), (
+            recorder.counts
+        )
+    finally:
+        recorder.close()
+        executor.shutdown()
+        node.destroy_node()
+        talker.destroy_node()
+    assert [m.data for _, _, m in read_bag(bag)] == [str(i) for i in range(N)]

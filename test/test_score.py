@@ -99,9 +99,12 @@ def _rescore(run_dir):
     # The start: the first frame off the path's start point, less the time the path takes to
     # get that far along its first segment (found by bisection on the path's own clock).
     x0, y0, _ = path.at(0.0)
+    # The bag holds the run from before the path started (the recorder subscribes first).
+    x, y, _ = targets[min(targets)]
+    assert math.hypot(x - x0, y - y0) < 1e-9, 'the recording began after the target moved'
     first = min(k for k, (x, y, _) in targets.items() if math.hypot(x - x0, y - y0) > 1e-9)
     x, y, _ = targets[first]
-    gone, lo, hi = math.hypot(x - x0, y - y0), 0.0, 1.0
+    gone, lo, hi = math.hypot(x - x0, y - y0), 0.0, path.duration
     while hi - lo > 1e-12:
         mid = 0.5 * (lo + hi)
         px, py, _ = path.at(mid)

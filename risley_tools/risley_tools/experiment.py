@@ -54,6 +54,15 @@ from risley_tools.score import describe, jsonable, score_run, write_run_files
 # A run whose sim publishes no /sim/target for this long has hung: it is stopped.
 STALL_TIMEOUT = 10.0  # [s]
 
+# What each run records, with the types (so the recorder subscribes before the graph runs).
+RECORDED = {
+    '/tracker/observation': 'risley_msgs/msg/TrackerObservation',
+    '/sim/target': 'geometry_msgs/msg/PointStamped',
+    '/prisms/joint_states': 'sensor_msgs/msg/JointState',
+    '/prisms/command': 'risley_msgs/msg/PrismCommand',
+    '/diagnostics': 'diagnostic_msgs/msg/DiagnosticArray',
+}
+
 PAPER_STATIC_RMSE = 4.0058
 PAPER_DYNAMIC_RMSE = 8.487
 
@@ -101,17 +110,10 @@ class Listener:
             try:
                 from risley_tools.recorder import BagRecorder
 
-                self.recorder = BagRecorder(
-                    self.node,
-                    bag_path,
-                    [
-                        '/tracker/observation',
-                        '/sim/target',
-                        '/prisms/joint_states',
-                        '/prisms/command',
-                        '/diagnostics',
-                    ],
-                )
+                # The scores come from this bag: subscribed before the graph starts, deep
+                # enough (10 s at 30 Hz) that a starved moment loses nothing.
+                self.recorder = BagRecorder(self.node, bag_path, list(RECORDED), depth=300,
+                                            types=RECORDED)
             except ImportError as exc:
                 self.node.get_logger().warning(f'no bag: {exc}')
         self.executor = SingleThreadedExecutor(context=self.context)

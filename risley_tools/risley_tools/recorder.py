@@ -178,7 +178,10 @@ def _subscription_qos(profiles, depth: int):
     from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
     reliable = all(p.reliability == ReliabilityPolicy.RELIABLE for p in profiles)
-    latched = all(p.durability == DurabilityPolicy.TRANSIENT_LOCAL for p in profiles)
+    # No publisher known yet: volatile, which matches volatile and latched publishers alike.
+    latched = bool(profiles) and all(
+        p.durability == DurabilityPolicy.TRANSIENT_LOCAL for p in profiles
+    )
     return QoSProfile(
         history=HistoryPolicy.KEEP_LAST,
         depth=depth,
@@ -220,6 +223,7 @@ class BagRecorder:
         depth: int = DEFAULT_DEPTH,
         poll_period: float = 0.1,
         end_ns: int | None = None,
+        types: dict[str, str] | None = None,
     ):
         from rosbags.rosbag2 import StoragePlugin, Writer, WriterError
 
@@ -247,6 +251,11 @@ class BagRecorder:
         self._use_sim_time = bool(
             node.has_parameter('use_sim_time') and node.get_parameter('use_sim_time').value
         )
+        # Topics whose type the caller knows are subscribed at once (reliable, keep last
+        # `depth`), before any publisher exists: nothing published after this is missed
+        # while discovery catches up (a busy machine can take seconds).
+        for topic, msgtype in (types or {}).items():
+            self._add(node.resolve_topic_name(topic), [msgtype], [])
         self._timer = node.create_timer(poll_period, self.discover)
         self.discover()
 
@@ -307,6 +316,10 @@ class BagRecorder:
                 f"{topic}: the publishers' type hash {', '.join(sorted(graph_digests))} differs "
                 f'from {digest} of the {msgtype} definition found here; the bag may not decode'
             )
+        # Without publishers yet (a topic given with its type): reliable, as every risley
+        # publisher is; the bag then names this subscription's profile as the offered one.
+        qos = _subscription_qos([p.qos_profile for p in publishers], self._depth)
+        offered = [p.qos_profile for p in publishers] or [qos]
         with self._lock:
             if self._closed:
                 return
@@ -314,7 +327,7 @@ class BagRecorder:
                 topic,
                 msgtype,
                 typestore=self._typestore,
-                offered_qos_profiles=[_bag_qos(p.qos_profile) for p in publishers],
+                offered_qos_profiles=[_bag_qos(p) for p in offered],
             )
             self.counts[topic] = 0
             self.types[topic] = msgtype
@@ -322,7 +335,6 @@ class BagRecorder:
         def on_message(data: bytes, info: dict, topic: str = topic) -> None:
             self._write(topic, data, info)
 
-        qos = _subscription_qos([p.qos_profile for p in publishers], self._depth)
         self._subscriptions.append(
             self.node.create_subscription(msg_class, topic, on_message, qos, raw=True)
         )

@@ -99,6 +99,8 @@ def read_recording(bag: Path) -> dict:
             for status in m.status:
                 if status.hardware_id == TRACKER_DIAGNOSTICS:
                     tracker = {kv.key: kv.value for kv in status.values}
+                    # What the bag held when the tracker counted its processed frames.
+                    tracker['observations_in_bag'] = str(len(observations))
     joints.sort()
     return {
         'frames': frames,
@@ -119,7 +121,7 @@ def _tracker_counts(values: dict) -> dict:
 
     if not values:  # no diagnostics from the tracker in the bag
         return {'tracker_processed': None, 'tracker_dropped': None, 'tracker_skipped': None,
-                'tracker_times_ms': {}}
+                'observations_missing_from_bag': None, 'tracker_times_ms': {}}
     times = {}
     for key, text in values.items():  # time_<stage>_ms: "mean M p95 P max X"
         if key.startswith('time_') and key.endswith('_ms'):
@@ -128,8 +130,13 @@ def _tracker_counts(values: dict) -> dict:
                 times[key[5:-3]] = {words[i]: float(words[i + 1]) for i in range(0, 6, 2)}
             except (IndexError, ValueError):
                 continue
-    return {'tracker_processed': count('frames'), 'tracker_dropped': count('dropped'),
+    processed, in_bag = count('frames'), count('observations_in_bag')
+    return {'tracker_processed': processed, 'tracker_dropped': count('dropped'),
             'tracker_skipped': count('rejected_frame') or 0,  # absent: nothing rejected
+            # Observations the tracker published that the bag does not hold (a frame it
+            # processed then counts as not processed): a starved recorder, not the loop.
+            'observations_missing_from_bag': (None if processed is None or in_bag is None
+                                              else max(0, processed - in_bag)),
             'tracker_times_ms': times}
 
 
@@ -226,6 +233,9 @@ def describe(result: dict) -> str:
     if result.get('tracker_dropped') is not None:
         text += (f'; the tracker dropped {result["tracker_dropped"]} (worker behind), '
                  f'skipped {result["tracker_skipped"]}')
+    if result.get('observations_missing_from_bag'):
+        text += (f'\n      {result["observations_missing_from_bag"]} observations the tracker '
+                 'published are not in the bag (the recorder fell behind)')
     return text
 
 

@@ -180,8 +180,11 @@ class TrackerNode(Node):
         self.angles = AngleHistory()
         self._angles_lock = threading.Lock()
         self.pub_command = self.create_publisher(PrismCommand, '/prisms/command', COMMAND_PUB_QOS)
+        # Reliable, keep last 100 (3 s at 30 Hz): a recorder or scorer starved for a moment by a
+        # busy CPU still gets every observation (with 10, under one busy process the bag lost
+        # a quarter of them while the tracker processed every frame).
         self.pub_obs = self.create_publisher(
-            TrackerObservation, '/tracker/observation', QoSProfile(depth=10)
+            TrackerObservation, '/tracker/observation', QoSProfile(depth=100)
         )
         # Reliable, keep-last 2: best-effort loses most 1.4 MB frames between processes
         # (fragmented samples); the worker still drops old frames rather than queueing.

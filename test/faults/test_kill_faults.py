@@ -75,6 +75,14 @@ class Probe:
     def speed(self):
         return max(abs(v) for v in self.states[-1][1].velocity) if self.states else 0.0
 
+    def fast_now(self, threshold, max_age=0.05):
+        """Tell whether the newest joint state is at most `max_age` s old and above `threshold`."""
+        if not self.states:
+            return False
+        stamp = self.states[-1][1].header.stamp
+        age = time.time() - (stamp.sec + stamp.nanosec * 1e-9)  # wall clock = ROS time here
+        return age <= max_age and self.speed() > threshold
+
     def status(self, name, level, since):
         return [
             s
@@ -182,7 +190,8 @@ def test_kill_tracker_mid_move_the_motor_node_stops_the_stages(tmp_path, probe, 
     with Graph(
         'sim-motor', [str(CONFIG), str(overlay)], echo=False, log_dir=str(tmp_path / 'logs')
     ) as graph:
-        assert probe.wait(lambda: probe.speed() > 0.8 * VMAX, 30.0), 'the stages never moved fast'
+        # Killed while the stages are fast now, not on a late-delivered state (busy machine).
+        assert probe.wait(lambda: probe.fast_now(0.8 * VMAX), 30.0), 'the stages never moved fast'
         t_kill, killed_at = time.monotonic(), time.time()
         os.kill(child(graph, 'tracker_node').process.pid, signal.SIGKILL)
         assert probe.wait(lambda: time.monotonic() - t_kill > 2.0 and probe.speed() < 1e-3, 5.0)
@@ -221,7 +230,8 @@ def test_kill_motor_node_mid_move_the_device_watchdog_stops_the_stages(
     with Graph(
         'sim-motor', [str(CONFIG), str(overlay)], echo=False, log_dir=str(tmp_path / 'logs')
     ) as graph:
-        assert probe.wait(lambda: probe.speed() > 0.8 * VMAX, 30.0), 'the stages never moved fast'
+        # Killed while the stages are fast now, not on a late-delivered state (busy machine).
+        assert probe.wait(lambda: probe.fast_now(0.8 * VMAX), 30.0), 'the stages never moved fast'
         t_kill = time.monotonic()
         os.kill(child(graph, 'motor_node').process.pid, signal.SIGKILL)
         emulator = child(graph, 'motor_emulator')
