@@ -177,3 +177,20 @@ def test_score_names_a_run_whose_bag_is_damaged(tmp_path):
                        timeout=60)
     assert p.returncode == 2 and str(tmp_path) in p.stdout, p.stdout + p.stderr
     assert 'Traceback' not in p.stdout + p.stderr
+
+
+def test_observations_the_bag_lacks_are_counted_between_the_trackers_reports():
+    """Count as lost only what the tracker published after its first report in the bag."""
+    from risley_tools.score import tracker_counts
+
+    # First report: 100 processed, 40 in the bag (the recorder matched late: no loss).
+    # Last report: 400 processed, 330 in the bag: 300 published since, 290 recorded.
+    values = {'frames': '400', 'dropped': '2', 'observations_in_bag': '330',
+              'first': {'frames': '100', 'observations_in_bag': '40'},
+              'time_detect_ms': 'mean 2.50 p95 3.00 max 9.00'}
+    counts = tracker_counts(values)
+    assert counts['observations_missing_from_bag'] == 10
+    assert (counts['tracker_processed'], counts['tracker_dropped'], counts['tracker_skipped']) == (
+        400, 2, 0)
+    assert counts['tracker_times_ms'] == {'detect': {'mean': 2.5, 'p95': 3.0, 'max': 9.0}}
+    assert tracker_counts({})['observations_missing_from_bag'] is None

@@ -98,9 +98,16 @@ def read_recording(bag: Path) -> dict:
         elif topic == '/diagnostics':
             for status in m.status:
                 if status.hardware_id == TRACKER_DIAGNOSTICS:
+                    first = tracker.get('first', {'frames': None})
                     tracker = {kv.key: kv.value for kv in status.values}
-                    # What the bag held when the tracker counted its processed frames.
+                    # What the bag held when the tracker counted its processed frames, now
+                    # and at its first report in the bag (before it, the recorder may not yet
+                    # have matched the tracker: those frames are no loss of the bag's).
                     tracker['observations_in_bag'] = str(len(observations))
+                    if first['frames'] is None:
+                        first = {'frames': tracker.get('frames'),
+                                 'observations_in_bag': tracker['observations_in_bag']}
+                    tracker['first'] = first
     joints.sort()
     return {
         'frames': frames,
@@ -111,7 +118,7 @@ def read_recording(bag: Path) -> dict:
     }
 
 
-def _tracker_counts(values: dict) -> dict:
+def tracker_counts(values: dict) -> dict:
     """Return the tracker's own whole-run counters (processed, dropped, skipped) as integers."""
     def count(key):
         try:
@@ -131,12 +138,18 @@ def _tracker_counts(values: dict) -> dict:
             except (IndexError, ValueError):
                 continue
     processed, in_bag = count('frames'), count('observations_in_bag')
+    first = values.get('first', {})
+    try:
+        # Observations the tracker published between its first and last report in the bag
+        # that the bag does not hold (a frame it processed then counts as not processed): a
+        # starved recorder, not the loop.
+        missing = max(0, (processed - int(first['frames']))
+                      - (in_bag - int(first['observations_in_bag'])))
+    except (KeyError, TypeError, ValueError):
+        missing = None
     return {'tracker_processed': processed, 'tracker_dropped': count('dropped'),
             'tracker_skipped': count('rejected_frame') or 0,  # absent: nothing rejected
-            # Observations the tracker published that the bag does not hold (a frame it
-            # processed then counts as not processed): a starved recorder, not the loop.
-            'observations_missing_from_bag': (None if processed is None or in_bag is None
-                                              else max(0, processed - in_bag)),
+            'observations_missing_from_bag': missing,
             'tracker_times_ms': times}
 
 
@@ -178,7 +191,7 @@ def score_run(path: Path) -> dict:
     in_window = [f for f in rec['frames'] if t0 <= f[0] * 1e-9 <= end]
     rows = frame_rows(in_window, rec['observations'], pointing)
     result: dict = {'name': run['name'], 'kind': kind, **frame_counts(rows),
-                    **_tracker_counts(rec['tracker'])}
+                    **tracker_counts(rec['tracker'])}
     if kind == 'static':
         count = len(target_path.waypoints)
         points = static_point_errors(rows, t0, target_path.dwell, count)
