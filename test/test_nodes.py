@@ -3,6 +3,7 @@
 import math
 import time
 
+from builtin_interfaces.msg import Time
 import numpy as np
 import pytest
 import rclpy
@@ -66,6 +67,39 @@ def test_tracker_skips_bad_images_and_rejects_nan_joint_states(context, system):
         images.publish(odd)
         assert spin_until(executor, lambda: tracker.skipped >= 2)
         assert tracker.frames == 0
+    finally:
+        tracker.close()
+        executor.shutdown()
+        tracker.destroy_node()
+        helper.destroy_node()
+
+
+def test_tracker_counts_joint_states_out_of_order_and_holes(context):
+    """Count, not silently ignore, joint states older than the newest and holes in the stream."""
+    tracker = make(context, TrackerNode)
+    helper = rclpy.create_node('helper', context=context)
+    executor = SingleThreadedExecutor(context=context)
+    for n in (tracker, helper):
+        executor.add_node(n)
+    try:
+        joints = helper.create_publisher(JointState, '/prisms/joint_states', 10)
+        spin_until(executor, lambda: joints.get_subscription_count() > 0)
+        now = tracker.get_clock().now().nanoseconds * 1e-9
+
+        def send(t):
+            sec = int(t)
+            stamp = Time(sec=sec, nanosec=int(round((t - sec) * 1e9)))
+            joints.publish(joint_state(stamp, [0.1, 0.2], [0.0, 0.0]))
+            spin_until(executor, lambda: False, timeout=0.05)
+
+        for t in (now - 0.300, now - 0.295, now - 0.290):  # a steady stream
+            send(t)
+        send(now - 0.294)  # older than the newest: ignored, counted
+        send(now - 0.100)  # 0.19 s after the newest: a hole, counted
+        counts = tracker.rejected.counts
+        assert counts.get('joint_states_out_of_order') == 1, counts
+        assert counts.get('joint_state_gaps') == 1, counts
+        assert tracker.angles.newest == pytest.approx(now - 0.100, abs=1e-6)
     finally:
         tracker.close()
         executor.shutdown()

@@ -226,3 +226,12 @@ def test_status_codes_are_those_of_the_observation_message():
         for m in re.finditer(r'^uint8 STATUS_([A-Z_]+) = (\d+)', text, re.M)
     }
     assert constants == STATUS_CODES
+
+
+def test_angle_history_says_what_became_of_each_sample():
+    """Tell the caller whether a sample was added, ignored as out of order, or restarted."""
+    h = AngleHistory(horizon=2.0)
+    assert h.add(10.0, 0.0, 0.0) == 'added'
+    assert h.add(10.01, 0.1, 0.0) == 'added'
+    assert h.add(10.005, 0.2, 0.0) == 'out_of_order' and h.newest == 10.01
+    assert h.add(5.0, 0.3, 0.0) == 'restarted' and h.newest == 5.0

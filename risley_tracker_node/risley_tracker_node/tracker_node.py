@@ -233,7 +233,20 @@ class TrackerNode(Node):
             return
         self._last_joints_at = time.monotonic()
         with self._angles_lock:  # true angles: encoder + calibrated zero offset
-            self.angles.add(stamp, t1 + self.offsets[0], t2 + self.offsets[1], w1, w2)
+            newest = self.angles.newest
+            outcome = self.angles.add(stamp, t1 + self.offsets[0], t2 + self.offsets[1], w1, w2)
+        # Counted on /diagnostics, so a bench whose joint states arrive out of order or with
+        # holes is seen, not silently interpolated over.
+        if outcome == 'out_of_order':
+            self.rejected.note('joint_states_out_of_order',
+                               f'joint state stamped {newest - stamp:.3f} s before the newest: '
+                               'ignored')
+        elif outcome == 'restarted':
+            self.rejected.note('joint_states_restarted',
+                               'joint state stamps jumped back: the angle history starts over')
+        elif newest is not None and stamp - newest > JOINT_STATE_GAP:
+            self.rejected.note('joint_state_gaps',
+                               f'no joint state for {stamp - newest:.3f} s before this one')
 
     def on_image(self, msg: Image) -> None:
         cam = self.system.camera
@@ -396,6 +409,9 @@ class TrackerNode(Node):
             if angles is not None or (newest is not None and newest >= stamp):
                 return angles
             if time.monotonic() > deadline:
+                self.rejected.note('joint_states_late',
+                                   f"no joint state at or after a frame's exposure within "
+                                   f'{wait * 1e3:.0f} ms: extrapolated or skipped')
                 with self._angles_lock:
                     return self.angles.at(stamp, max_extrapolation=0.01)
             time.sleep(0.002)
@@ -408,6 +424,9 @@ class TrackerNode(Node):
 
 
 STAGES = ('wait', 'to_array', 'joint_states', 'detect', 'locate_solve', 'publish')
+# A hole in the joint states longer than this is counted: a frame exposed in it waits for
+# them (`_angles_at`), then extrapolates 0.01 s at most or is skipped.
+JOINT_STATE_GAP = 0.05  # [s]
 
 
 class _StageClock:

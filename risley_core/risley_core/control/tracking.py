@@ -174,24 +174,34 @@ class AngleHistory:
 
     def add(
         self, t: float, theta1: float, theta2: float, omega1: float = 0.0, omega2: float = 0.0
-    ) -> None:
+    ) -> str:
         """
         Add the angles [rad] and velocities [rad/s] measured at time t [s].
 
         A sample not newer than the newest is ignored, unless it lies more than
         `horizon` before it (a restarted clock): then the history starts over.
+
+        Returns
+        -------
+        str
+            What became of the sample, for the caller to count: "added", "out_of_order"
+            (ignored) or "restarted".
+
         """
+        outcome = 'added'
         if self._t and t <= self._t[-1]:
             if t < self._t[-1] - self.horizon:
                 self._t.clear()  # time jumped back (a restarted clock): start over
                 self._samples.clear()
+                outcome = 'restarted'
             else:
-                return
+                return 'out_of_order'
         self._t.append(t)
         self._samples.append((theta1, theta2, omega1, omega2))
         cut = bisect.bisect_left(self._t, t - self.horizon)
         if cut > 64:
             del self._t[:cut], self._samples[:cut]
+        return outcome
 
     @property
     def newest(self) -> float | None:
