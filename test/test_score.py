@@ -136,6 +136,7 @@ def test_the_experiment_scores_every_frame_as_an_independent_rescoring_does(tmp_
     (summary,) = json.loads((out / 'summary.json').read_text())
     frames, processed, pointing, image = _rescore(out / 'dynamic-50mm-perfect')
     assert summary['frames_produced'] == frames > 100
+    assert summary['recording_began_after_start_s'] == 0.0
     assert summary['frames_processed'] == processed
     assert summary['frames_not_processed'] == frames - processed
     assert summary['pointing_rmse'] == pytest.approx(pointing, rel=1e-6)

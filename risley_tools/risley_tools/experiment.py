@@ -51,6 +51,10 @@ from risley_tools.launcher import Graph
 from risley_tools.load import busy_processes
 from risley_tools.score import describe, jsonable, score_run, write_run_files
 
+# The target rests at its first point this long after the sim starts: DDS discovery between
+# a new process and the recorder can take up to its 3 s announcement period here, and the
+# bag must hold the run from before the target moves (with 2 s it once began 1 s too late).
+START_DELAY = 4.0  # [s]
 # A run whose sim publishes no /sim/target for this long has hung: it is stopped.
 STALL_TIMEOUT = 10.0  # [s]
 
@@ -170,11 +174,11 @@ def build_runs(config: Path, quick: bool, calibration: Path | None = None) -> li
                     'target.waypoints': [c for p in points for c in p],
                     'target.dwell': dwell,
                     'target.loop': False,
-                    'sim.start_delay': 2.0,
+                    'sim.start_delay': START_DELAY,
                     'motor.initial_angles_deg': [0.0, 180.0],
                 },
                 static_path,
-                2.0,
+                START_DELAY,
                 errors,
             )
         )
@@ -199,14 +203,14 @@ def build_runs(config: Path, quick: bool, calibration: Path | None = None) -> li
                             'target.speed': speed,
                             'target.acceleration': accel,
                             'target.loop': False,
-                            'sim.start_delay': 2.0,
+                            'sim.start_delay': START_DELAY,
                             'motor.initial_angles_deg': [
                                 math.degrees(start.theta1),
                                 math.degrees(start.theta2),
                             ],
                         },
                         path,
-                        2.0,
+                        START_DELAY,
                         errors,
                     )
                 )

@@ -186,12 +186,14 @@ def score_run(path: Path) -> dict:
 
     samples = [(ns * 1e-9, x, y) for ns, (x, y, _) in sorted(rec['frames'])]
     t0 = path_start_time(samples, target_path)
+    # A bag that begins after the target started moving misses frames no score can count.
+    late = samples[0][0] - t0 if samples and samples[0][0] > t0 else 0.0
     kind = run['kind']
     end = t0 + target_path.duration + (0.0 if kind == 'static' else 0.5)
     in_window = [f for f in rec['frames'] if t0 <= f[0] * 1e-9 <= end]
     rows = frame_rows(in_window, rec['observations'], pointing)
     result: dict = {'name': run['name'], 'kind': kind, **frame_counts(rows),
-                    **tracker_counts(rec['tracker'])}
+                    'recording_began_after_start_s': late, **tracker_counts(rec['tracker'])}
     if kind == 'static':
         count = len(target_path.waypoints)
         points = static_point_errors(rows, t0, target_path.dwell, count)
@@ -246,6 +248,9 @@ def describe(result: dict) -> str:
     if result.get('tracker_dropped') is not None:
         text += (f'; the tracker dropped {result["tracker_dropped"]} (worker behind), '
                  f'skipped {result["tracker_skipped"]}')
+    if result.get('recording_began_after_start_s'):
+        text += (f'\n      the bag began {result["recording_began_after_start_s"]:.2f} s after '
+                 'the target started: the frames before it are not scored')
     if result.get('observations_missing_from_bag'):
         text += (f'\n      {result["observations_missing_from_bag"]} observations the tracker '
                  'published are not in the bag (the recorder fell behind)')
