@@ -35,6 +35,7 @@ from risley_core.calibration.errors import REALISTIC_ERRORS
 from risley_core.config.files import (
     default_config_path,
     load_parameters,
+    strict_json,
     system_from_parameters,
     write_parameters,
 )
@@ -49,7 +50,7 @@ from risley_ros.topics import stamp_nanoseconds
 from risley_tools.figures import plot_dynamic, plot_static
 from risley_tools.launcher import Graph
 from risley_tools.load import busy_processes
-from risley_tools.score import describe, jsonable, score_run, write_run_files
+from risley_tools.score import describe, score_run, write_run_files
 
 # The target rests at its first point this long after the sim starts: DDS discovery between
 # a new process and the recorder can take up to its 3 s announcement period here, and the
@@ -273,7 +274,7 @@ def execute(run: Run, config: Path, out: Path, echo: bool) -> dict:
         listener.close()
     # Scored from the bag, as `risley score` scores it again: every frame the camera produced.
     result = score_run(run_dir)
-    (run_dir / 'result.json').write_text(json.dumps(jsonable(result), indent=1))
+    (run_dir / 'result.json').write_text(json.dumps(strict_json(result), indent=1))
     return result
 
 
@@ -361,7 +362,7 @@ def _report(results: list[dict], out: Path) -> None:
         {k: v for k, v in r.items() if k not in ('series', 'points', 'pointing_points')}
         for r in results
     ]
-    (out / 'summary.json').write_text(json.dumps(jsonable(summary), indent=1))
+    (out / 'summary.json').write_text(json.dumps(strict_json(summary), indent=1))
 
 
 def _load(text: str) -> int:

@@ -24,7 +24,7 @@ from pathlib import Path
 import shutil
 
 import numpy as np
-from risley_core.config.files import load_parameters, system_from_parameters
+from risley_core.config.files import load_parameters, strict_json, system_from_parameters
 from risley_core.control.targets import TargetPath
 from risley_core.optics.geometry import perturbed_from_parameters
 from risley_core.optics.trace import project
@@ -40,7 +40,7 @@ from risley_core.studies.scoring import (
 )
 from risley_ros.topics import stamp_nanoseconds
 
-__all__ = ['RUN_FILE', 'write_run_files', 'score_run', 'describe', 'jsonable', 'register']
+__all__ = ['RUN_FILE', 'write_run_files', 'score_run', 'describe', 'register']
 
 RUN_FILE = 'run.json'
 CONFIG_COPY = 'config.yaml'
@@ -84,6 +84,7 @@ def read_recording(bag: Path) -> dict:
     from risley_tools.recorder import read_bag
 
     frames, joints, observations, tracker = [], [], {}, {}
+    first_report = None  # (tracker's processed count, observations in the bag) at its first
     topics = ['/sim/target', '/prisms/joint_states', '/tracker/observation', '/diagnostics']
     for topic, arrival_ns, m in read_bag(bag, topics):
         if topic == '/sim/target':
@@ -98,16 +99,15 @@ def read_recording(bag: Path) -> dict:
         elif topic == '/diagnostics':
             for status in m.status:
                 if status.hardware_id == TRACKER_DIAGNOSTICS:
-                    first = tracker.get('first', {'frames': None})
                     tracker = {kv.key: kv.value for kv in status.values}
                     # What the bag held when the tracker counted its processed frames, now
                     # and at its first report in the bag (before it, the recorder may not yet
                     # have matched the tracker: those frames are no loss of the bag's).
                     tracker['observations_in_bag'] = str(len(observations))
-                    if first['frames'] is None:
-                        first = {'frames': tracker.get('frames'),
-                                 'observations_in_bag': tracker['observations_in_bag']}
-                    tracker['first'] = first
+                    if first_report is None:
+                        first_report = {'frames': tracker.get('frames'),
+                                        'observations_in_bag': tracker['observations_in_bag']}
+                    tracker['first'] = first_report
     joints.sort()
     return {
         'frames': frames,
@@ -257,17 +257,6 @@ def describe(result: dict) -> str:
     return text
 
 
-def jsonable(value):
-    """Return `value` with NaN as None, for strict JSON."""
-    if isinstance(value, float) and not math.isfinite(value):
-        return None
-    if isinstance(value, dict):
-        return {k: jsonable(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [jsonable(v) for v in value]
-    return value
-
-
 def main(args) -> int:
     """Run `risley score`: print each run's scores; with --json, write them too."""
     results = []
@@ -282,7 +271,7 @@ def main(args) -> int:
         results.append(result)
     if args.json:
         summary = [{k: v for k, v in r.items() if k != 'series'} for r in results]
-        Path(args.json).write_text(json.dumps(jsonable(summary), indent=1))
+        Path(args.json).write_text(json.dumps(strict_json(summary), indent=1))
     return 0
 
 

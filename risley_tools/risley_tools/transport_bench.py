@@ -20,6 +20,7 @@ import sys
 import time
 
 import numpy as np
+from risley_core.studies.scoring import spread
 
 __all__ = ['measure', 'main']
 
@@ -63,11 +64,11 @@ def _subscribe(count: int, timeout: float) -> dict:
 
 
 def _figures(latencies: list[float], sent: int) -> dict:
-    v = np.asarray(latencies, float)
-    if not v.size:
+    if not latencies:
         return {'received': 0, 'sent': sent}
-    return {'received': int(v.size), 'sent': sent, 'median_s': float(np.median(v)),
-            'p95_s': float(np.percentile(v, 95)), 'max_s': float(v.max())}
+    s = spread(latencies)
+    return {'received': len(latencies), 'sent': sent, 'median_s': s['p50'], 'p95_s': s['p95'],
+            'max_s': s['max']}
 
 
 def measure(width: int = 1360, height: int = 1024, rate: float = 30.0,

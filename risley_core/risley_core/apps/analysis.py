@@ -20,6 +20,7 @@ from risley_core.studies.exit_point import (
     exit_offset_curve,
     exit_offset_extremes,
     exit_offset_map,
+    with_prisms,
 )
 from risley_core.studies.regions import (
     paper_comparison,
@@ -161,7 +162,7 @@ def _exit_offset(system: System, out: _Output) -> dict:
     axes[0].set_aspect('equal')
     # (b) over the pitch, for several plane separations D1.
     for d1 in (0.045, 0.067, 0.1, 0.15):
-        largest_pitch, curve = exit_offset_curve(_with_prisms(system, plane_separation=d1),
+        largest_pitch, curve = exit_offset_curve(with_prisms(system, plane_separation=d1),
                                                  deltas)
         axes[1].plot(np.degrees(largest_pitch), curve * 1e3, label=f'D1 = {d1 * 1e3:.0f} mm')
     axes[1].set_xlabel('pitch ρ [deg]')
@@ -198,13 +199,6 @@ def _exit_offset(system: System, out: _Output) -> dict:
         '',
     )
     return {'dm_min_mm': float(dm.min()) * 1e3, 'dm_max_mm': float(dm.max()) * 1e3}
-
-
-def _with_prisms(system: System, **changes) -> System:
-    """Return `system` with some prism parameters changed."""
-    from dataclasses import replace
-
-    return replace(system, prisms=replace(system.prisms, **changes))
 
 
 def _spiral(system: System, out: _Output) -> dict:
@@ -280,9 +274,9 @@ def _tracking_region(system: System, out: _Output) -> dict:
     plt = out.plt
     d2 = system.target_distance
     bench = tracking_region(system, d2, BENCH_MOTOR_SPEED, BENCH_TARGET_SPEED)
-    inner = radius_at_pitch(system, d2, bench.rho_inner)
-    outer = radius_at_pitch(system, d2, bench.rho_outer)
-    largest = radius_at_pitch(system, d2, bench.rho_max)
+    inner, outer, largest = radius_at_pitch(
+        system, d2, [bench.rho_inner, bench.rho_outer, bench.rho_max]
+    )
     fig, ax = plt.subplots(figsize=(5.5, 5.5))
     for radius, color, label in (
         (largest, '#f4b6b6', 'R4: radial speed limit'),

@@ -18,7 +18,7 @@ import sys
 from typing import Any
 
 from risley_core import __version__
-from risley_core.config.files import ConfigError, load_config
+from risley_core.config.files import ConfigError, load_config, strict_json
 from risley_core.optics.geometry import System
 from risley_core.optics.solve import METHODS, Solver
 from risley_core.optics.trace import locate, trace
@@ -224,23 +224,8 @@ EXIT_OK, EXIT_MALFORMED, EXIT_INTERNAL = 0, 1, 3
 _JSON_SPACE = b' \t\r\n'
 
 
-def _strict_json(value: Any) -> Any:
-    """
-    Return `value` with non-finite floats (a TIR trace's target point) as None.
-
-    Strict JSON has no NaN or Infinity.
-    """
-    if isinstance(value, float):
-        return value if math.isfinite(value) else None
-    if isinstance(value, dict):
-        return {k: _strict_json(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [_strict_json(v) for v in value]
-    return value
-
-
 def _dumps(value: Any) -> str:
-    return json.dumps(_strict_json(value), allow_nan=False)
+    return json.dumps(strict_json(value), allow_nan=False)
 
 
 def _as_bytes(chunk: bytes | str) -> bytes:

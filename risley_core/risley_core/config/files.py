@@ -19,6 +19,7 @@ from risley_core.optics.solve import Solver
 import yaml
 
 __all__ = [
+    'strict_json',
     'ConfigError',
     'default_config_path',
     'load_parameters',
@@ -241,3 +242,19 @@ def write_parameters(path: str | os.PathLike, params: dict[str, Any]) -> Path:
     path = Path(path)
     path.write_text(dump_parameter_document(parameter_document(params)))
     return path
+
+
+def strict_json(value: Any) -> Any:
+    """
+    Return `value` with non-finite floats as None, for strict JSON (no NaN or Infinity).
+
+    Dicts, lists and tuples are converted through; a TIR trace's target point, an RMSE over no
+    frames and the like become null.
+    """
+    if isinstance(value, float):
+        return value if math.isfinite(value) else None
+    if isinstance(value, dict):
+        return {k: strict_json(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [strict_json(v) for v in value]
+    return value

@@ -13,7 +13,12 @@ import numpy as np
 from risley_core.optics.geometry import System
 from risley_core.optics.trace import trace_batch
 
-__all__ = ['exit_offset_curve', 'exit_offset_map', 'exit_offset_extremes']
+__all__ = ['with_prisms', 'exit_offset_curve', 'exit_offset_map', 'exit_offset_extremes']
+
+
+def with_prisms(system: System, **changes) -> System:
+    """Return `system` with some fields of its `PrismPair` changed (e.g. plane_separation)."""
+    return replace(system, prisms=replace(system.prisms, **changes))
 
 
 def _pitch(a4) -> np.ndarray:
@@ -50,7 +55,7 @@ def exit_offset_extremes(system: System, parameter: str, values) -> tuple[np.nda
     """
     largest, smallest = [], []
     for value in values:
-        moved = replace(system, prisms=replace(system.prisms, **{parameter: float(value)}))
+        moved = with_prisms(system, **{parameter: float(value)})
         largest.append(exit_offset_curve(moved, [0.0])[1][0])
         smallest.append(exit_offset_curve(moved, [np.pi])[1][0])
     return np.array(largest), np.array(smallest)

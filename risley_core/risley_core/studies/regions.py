@@ -113,11 +113,12 @@ def tracking_region(
     return Region(distance, float(r.min()), rho_inner, rho_outer, float(rho.max()))
 
 
-def radius_at_pitch(system: System, distance: float, pitch: float, samples: int = 4000) -> float:
-    """Return R [m], the boresight's radius on the plane at D2 = `distance`, at `pitch` [rad]."""
+def radius_at_pitch(system: System, distance: float, pitches, samples: int = 4000) -> list:
+    """Return R [m], the boresight's radius on the plane at D2 = `distance`, at each pitch."""
     deltas = np.linspace(1e-4, math.pi - 1e-4, samples)
     rho, r, _, _ = speed_ratios(system, distance, deltas)
-    return float(np.interp(pitch, rho[::-1], r[::-1]))  # rho falls as Delta grows
+    # One sweep for all pitches; rho falls as Delta grows.
+    return [float(v) for v in np.interp(np.asarray(pitches, float), rho[::-1], r[::-1])]
 
 
 def paper_comparison(system: System) -> list[dict]:

@@ -25,6 +25,7 @@ __all__ = [
     'frame_rows',
     'interpolate_angles',
     'frame_counts',
+    'spread',
     'rmse',
     'static_point_errors',
     'static_point_pointing',
@@ -104,7 +105,8 @@ def interpolate_angles(stamps, angles, t: float, max_gap: float = 0.05):
     return float(a[0]), float(a[1])
 
 
-def _percentiles(values) -> dict:
+def spread(values) -> dict:
+    """Return the median, 95th percentile and largest of the finite `values` (NaN if none)."""
     v = np.asarray([x for x in values if math.isfinite(x)], float)
     if not v.size:
         return {'p50': math.nan, 'p95': math.nan, 'max': math.nan}
@@ -120,7 +122,7 @@ def frame_counts(rows: list[Row]) -> dict:
     frames whose true pointing error is unknown (no joint states bracketing the exposure).
     """
     processed = [r for r in rows if r.processed]
-    latency = _percentiles(r.latency for r in processed)
+    latency = spread(r.latency for r in processed)
     return {
         'frames_produced': len(rows),
         'frames_processed': len(processed),
