@@ -28,6 +28,12 @@ pytestmark = pytest.mark.skipif(
 )
 
 
+# The target starts moving this long after the sim (as in risley experiment): in 3 of 3
+# failing runs the graph stalled for 0.34 s about 3.1 s after its start (DDS discovery's 3 s
+# announcement period is the suspect); with 2 s that fell on the path.
+START_DELAY = 4.0  # [s]
+
+
 def overlay(tmp_path, system, solver, speed=0.05, extra=None):
     path = TargetPath('waypoints', paper_dynamic_path(), speed=speed, acceleration=0.5, loop=False)
     x, y, _ = path.at(0.0)
@@ -40,7 +46,7 @@ def overlay(tmp_path, system, solver, speed=0.05, extra=None):
             'acceleration': 0.5,
             'loop': False,
         },
-        'sim': {'start_delay': 2.0},
+        'sim': {'start_delay': START_DELAY},
         'motor': {'initial_angles_deg': [math.degrees(start.theta1), math.degrees(start.theta2)]},
     }
     for key, value in (extra or {}).items():
@@ -102,7 +108,7 @@ def run_graph(graph_name, tmp_path, system, solver, speed=0.05, extra=None, para
         log_dir=str(tmp_path / 'logs'),
     )
     try:
-        listen(graph, listener, 2.0 + path.duration, 18.0)
+        listen(graph, listener, START_DELAY + path.duration, 18.0)
     finally:
         codes = graph.stop()
         listener.close()
