@@ -127,9 +127,9 @@ def test_sim_graph_tracks_a_target_at_50_mm_per_s(tmp_path, system, solver):
     assert len(errors) > 0.7 * 30 * (end - t0), 'too few frames reached the tracker'
     rmse = float(np.sqrt(np.mean(errors**2)))
     record_figure('e2e_sim_50mm', rmse_px=rmse, frames=len(errors))
-    # Idle 0.67-0.72 px here; with the feed-forward velocity halved 3.5 px: the bound tells a
+    # Idle 0.43 px here; with the feed-forward velocity halved 1.9 px: the bound tells a
     # broken loop from a busy machine.
-    assert rmse < 2.0, f'RMSE {rmse:.2f} px'
+    assert rmse < 1.0, f'RMSE {rmse:.2f} px'
     assert np.percentile(errors, 50) < 1.0
     assert len(listener.observations) > 0 and all(
         o.status == 0 for o in listener.observations[-20:]
@@ -149,8 +149,8 @@ def test_sim_motor_graph_tracks_through_the_serial_emulator(tmp_path, system, so
     assert len(errors) > 0.6 * 30 * (end - t0), 'too few frames'
     rmse = float(np.sqrt(np.mean(errors**2)))
     record_figure('e2e_sim_motor_50mm', rmse_px=rmse, frames=len(errors))
-    # Idle 1.24-1.32 px here; with the feed-forward velocity halved 4.4-4.6 px.
-    assert rmse < 2.5, f'RMSE {rmse:.2f} px'
+    # Idle 1.05 px here; with the feed-forward velocity halved 2.1 px.
+    assert rmse < 1.6, f'RMSE {rmse:.2f} px'
     assert np.percentile(errors, 50) < 1.0
     log = (tmp_path / 'logs' / 'motor_node.log').read_text()
     assert 'Traceback' not in log

@@ -127,6 +127,9 @@ def test_reference_extrapolates_then_holds():
     ref = Reference(1.0, 0.5, 10.0, max_extrapolation=0.2)
     assert ref.at(10.1) == pytest.approx((1.05, 0.5))
     assert ref.at(11.0) == pytest.approx((1.1, 0.0))
+    # A command stamped for when it takes effect may arrive early: followed along its velocity.
+    assert ref.at(9.9) == pytest.approx((0.95, 0.5))
+    assert ref.at(9.0) == pytest.approx((0.9, 0.5))  # by max_extrapolation at most
 
 
 def test_command_input_checks_clamps_and_times_out():

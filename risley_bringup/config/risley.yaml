@@ -62,15 +62,22 @@
     tracker:
       mode: continuous               # continuous (dynamic test) | one_shot (static test)
       method: exact                  # exact | irm | two-step | first-order
-      velocity_window: 0.2           # [s]
-      maneuver_threshold: 0.0005     # [m]
-      feed_forward: true
+      estimator: kalman              # kalman (position, velocity, acceleration) | line_fit
+      estimator_noise_px: 0.2        # kalman: noise of a located point [px]
+      jerk_density: 2.0              # kalman: white-noise jerk [m^2/s^5]
+      estimator_gate: 5.0            # kalman: [sigma] miss that restarts the motion estimate
+      velocity_window: 0.2           # line_fit [s]
+      maneuver_threshold: 0.0005     # line_fit [m]
+      feed_forward: true             # command the target predicted for when it takes effect
+      command_latency: 0.005         # [s] command published -> effect at the motors
+      max_prediction: 0.25           # [s] a frame processed later sends no new command
       new_target_px: 3.0             # one_shot: marker moved at rest = new target [px]
       settle_velocity_deg: 0.5       # one_shot [deg/s]
       settle_time: 0.2               # one_shot [s]
-      lost_hold_time: 0.5            # [s]
-      search_time: 5.0               # [s]
-      search_radius_rate: 0.02       # [m/s]
+      lost_hold_time: 0.1            # [s] hold where the marker was, then search
+      search_time: 5.0               # [s] of searching for a lost marker
+      search_dwell_frames: 2         # frames at rest at each look of the search
+      search_margin_px: 48.0         # [px] >= the marker's radius in the image
       ranging: false                 # estimate D2 from the prisms' baseline (target.distance = prior)
     detector:
       min_area: 30.0                 # [px]

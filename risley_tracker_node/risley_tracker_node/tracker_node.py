@@ -27,7 +27,8 @@ import time
 
 from rclpy.node import Node
 from rclpy.qos import QoSProfile
-from risley_core.config.specs import MAX_VELOCITY_SPEC, ParamSpec
+from risley_core.config.specs import MAX_ACCELERATION_SPEC, MAX_VELOCITY_SPEC, ParamSpec
+from risley_core.control.estimator import ESTIMATORS
 from risley_core.control.tracking import AngleHistory, Tracker, TrackerSettings
 from risley_core.imaging.detect import DetectorSettings, MarkerDetector
 from risley_core.optics.solve import METHODS, Solver
@@ -43,6 +44,7 @@ from risley_ros.topics import (
     JOINT_STATE_SUB_QOS,
     read_joint_state,
     stamp_seconds,
+    to_stamp,
 )
 from sensor_msgs.msg import Image, JointState
 
@@ -55,17 +57,72 @@ SPECS = (
     ),
     ParamSpec('tracker.method', 'exact', 'inverse solver', choices=METHODS),
     ParamSpec(
-        'tracker.velocity_window', 0.2, 'observations used for the target velocity', 's', 0.0, 10.0
+        'tracker.estimator',
+        'kalman',
+        "the target's motion on the plane: kalman (position, velocity, acceleration) or "
+        'line_fit (constant velocity over velocity_window)',
+        choices=ESTIMATORS,
+    ),
+    ParamSpec(
+        'tracker.estimator_noise_px',
+        0.2,
+        'kalman: noise of a located target point, in image pixels',
+        'px',
+        1e-4,
+        100.0,
+    ),
+    ParamSpec(
+        'tracker.jerk_density',
+        2.0,
+        "kalman: white-noise jerk, how fast the target's acceleration may change",
+        'm^2/s^5',
+        1e-6,
+        1e6,
+    ),
+    ParamSpec(
+        'tracker.estimator_gate',
+        5.0,
+        'kalman: a target point this many standard deviations off the prediction restarts '
+        'the motion estimate (a start, stop or corner)',
+        '',
+        1.0,
+        1e6,
+    ),
+    ParamSpec(
+        'tracker.velocity_window', 0.2, 'line_fit: observations used for the velocity', 's',
+        0.0, 10.0,
     ),
     ParamSpec(
         'tracker.maneuver_threshold',
         0.5e-3,
-        'prediction miss that restarts the velocity estimate',
+        'line_fit: prediction miss that restarts the velocity estimate',
         'm',
         1e-6,
         1.0,
     ),
-    ParamSpec('tracker.feed_forward', True, "send the target's velocity as feed-forward"),
+    ParamSpec(
+        'tracker.feed_forward',
+        True,
+        'continuous: command the target predicted for when the command takes effect, with '
+        'prism velocities (false: the located target, no velocity)',
+    ),
+    ParamSpec(
+        'tracker.command_latency',
+        0.005,
+        'from publishing a command to its effect at the motors (transport and the motor '
+        'cycle); commands are computed and stamped for then',
+        's',
+        0.0,
+        1.0,
+    ),
+    ParamSpec(
+        'tracker.max_prediction',
+        0.25,
+        'a frame processed later than this after its exposure sends no new command',
+        's',
+        0.0,
+        10.0,
+    ),
     ParamSpec(
         'tracker.new_target_px',
         3.0,
@@ -85,9 +142,32 @@ SPECS = (
     ParamSpec(
         'tracker.settle_time', 0.2, 'one_shot: wait at least this after a command', 's', 0.0, 60.0
     ),
-    ParamSpec('tracker.lost_hold_time', 0.5, 'hold after the marker is lost', 's', 0.0, 3600.0),
-    ParamSpec('tracker.search_time', 5.0, 'spiral search after holding', 's', 0.0, 3600.0),
-    ParamSpec('tracker.search_radius_rate', 0.02, 'growth of the search spiral', 'm/s', 0.0, 10.0),
+    ParamSpec(
+        'tracker.lost_hold_time', 0.1, 'hold where the marker was before searching', 's', 0.0,
+        3600.0,
+    ),
+    ParamSpec(
+        'tracker.search_time',
+        5.0,
+        'search the field of regard this long for a lost marker, then hold (a marker never '
+        'seen is searched for until it is)',
+        's',
+        0.0,
+        3600.0,
+    ),
+    ParamSpec(
+        'tracker.search_dwell_frames', 2, 'frames looked at rest at each look of the search', '',
+        1, 1000,
+    ),
+    ParamSpec(
+        'tracker.search_margin_px',
+        48.0,
+        "the search counts a point as seen if it is imaged this far inside the image border "
+        "(at least the marker's radius in the image)",
+        'px',
+        0.0,
+        10000.0,
+    ),
     ParamSpec(
         'tracker.warn_error_px',
         10.0,
@@ -105,6 +185,7 @@ SPECS = (
         'static target',
     ),
     MAX_VELOCITY_SPEC,
+    MAX_ACCELERATION_SPEC,
     ParamSpec(
         'motor.encoder_offset_deg',
         [0.0, 0.0],
@@ -153,15 +234,23 @@ class TrackerNode(Node):
                 mode=p['tracker.mode'],
                 method=p['tracker.method'],
                 max_velocity=math.radians(p['motor.max_velocity_deg']),
+                estimator=p['tracker.estimator'],
+                estimator_noise_px=p['tracker.estimator_noise_px'],
+                jerk_density=p['tracker.jerk_density'],
+                estimator_gate=p['tracker.estimator_gate'],
                 velocity_window=p['tracker.velocity_window'],
                 maneuver_threshold=p['tracker.maneuver_threshold'],
                 feed_forward=p['tracker.feed_forward'],
+                command_latency=p['tracker.command_latency'],
+                max_prediction=p['tracker.max_prediction'],
                 new_target_px=p['tracker.new_target_px'],
                 settle_velocity=math.radians(p['tracker.settle_velocity_deg']),
                 settle_time=p['tracker.settle_time'],
                 lost_hold_time=p['tracker.lost_hold_time'],
                 search_time=p['tracker.search_time'],
-                search_radius_rate=p['tracker.search_radius_rate'],
+                search_dwell_frames=p['tracker.search_dwell_frames'],
+                search_margin_px=p['tracker.search_margin_px'],
+                max_acceleration=math.radians(p['motor.max_acceleration_deg']),
                 ranging=p['tracker.ranging'],
             ),
         )
@@ -334,14 +423,15 @@ class TrackerNode(Node):
         found = self.detector.detect(gray, near=self.tracker.predicted_pixel)
         clock.lap('detect')
         command, obs = self.tracker.step(
-            stamp, None if found is None else (found.u, found.v), angles
+            stamp, None if found is None else (found.u, found.v), angles, now=self._now()
         )
         if command is None:
-            command = self.tracker.hold(stamp)  # keeps the stages' command stream fresh
+            # Keeps the stages' command stream fresh.
+            command = self.tracker.hold(self.tracker.effect_time)
         clock.lap('locate_solve')
         if command is not None:
             out = PrismCommand()
-            out.header.stamp = msg.header.stamp
+            out.header.stamp = to_stamp(command.stamp)  # when it takes effect
             out.header.frame_id = 'prism'
             # Commands are in encoder angles.
             out.prism1_angle = command.theta1 - self.offsets[0]

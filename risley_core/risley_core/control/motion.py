@@ -102,10 +102,16 @@ class Reference:
     max_extrapolation: float = MAX_EXTRAPOLATION
 
     def at(self, t: float) -> tuple[float, float]:
-        """(angle, velocity) of the reference at time t [s]."""
+        """
+        (angle, velocity) of the reference at time t [s].
+
+        Before its stamp too: a command is stamped for when it takes effect, which the
+        tracker estimates (`tracking.TrackerSettings.command_latency`); one that arrives
+        early is followed along its velocity, not held at its future angle.
+        """
         dt = t - self.stamp
         if dt <= 0.0:
-            return self.angle, self.velocity
+            return self.angle + self.velocity * max(dt, -self.max_extrapolation), self.velocity
         if dt > self.max_extrapolation:
             return self.angle + self.velocity * self.max_extrapolation, 0.0
         return self.angle + self.velocity * dt, self.velocity

@@ -2,20 +2,21 @@
 The tracking law: from a marker detection to a prism command (paper Fig. 8, 16).
 
 Per frame: the marker's pixel and the prism angles at the frame's exposure time give
-the target point on the plane at D2 (`trace.locate`); the solver turns a target
-point into prism angles.  Two modes:
+the target point on the plane at D2 (`trace.locate`), which feeds the target
+estimator (`control.estimator`); the solver turns a target point into prism angles.
+Commands are stamped with the time they take effect at the motors, the frame's
+processing time plus `command_latency`.  Two modes:
 
 * ``one_shot`` (the static experiment, Sec. 4.1): once the prisms stand still, one
   adjustment per new target; a target counts as new when, with the prisms at rest,
   its image moves more than `new_target_px` from where it rested after the last
   adjustment.
-* ``continuous`` (the dynamic experiment, Sec. 4.2): every frame, the target's
-  velocity on the plane is estimated from the last observations (least-squares line,
-  constant velocity) and sent as feed-forward: the command is the solution for the
-  target at the exposure time, stamped with that time, plus the prism velocities that
-  keep up with the target.  Motors extrapolate the setpoint along the feed-forward
-  (`motion.Reference`), which covers the loop latency.  Velocities beyond the motor
-  limit are clipped and flagged.
+* ``continuous`` (the dynamic experiment, Sec. 4.2): every frame, the command is the
+  target as the estimator predicts it for when the command takes effect, with the
+  prism velocities that reach its prediction one frame later (feed-forward); the
+  motors follow that line between commands (`motion.Reference`).  A frame processed
+  more than `max_prediction` after its exposure sends no new command.  Velocities
+  beyond the motor limit are clipped and flagged.
 
 Ranging (`ranging`, `risley_core.control.ranging`): D2 is estimated instead of trusted.
 At-rest frames of a static target are rays (M4, A4) from different exit points when
@@ -27,9 +28,11 @@ the tracker moves the prisms to the other solution set of the same pointing, obs
 again and re-aims with the new estimate (one_shot: up to three commands for that
 target instead of one; later targets on the plane need no switch).
 
-Lost target: hold for `lost_hold_time`, then a widening spiral search on the plane
-around the last position for `search_time`, then hold with status ``lost``.  A
-marker never seen is looked for by a spiral sweep over the whole reachable annulus.
+No marker: hold where it was for `lost_hold_time`, then search the field of regard
+(`control.search`: looks planned from the camera's footprint and the stage limits)
+for `search_time`, then hold with status ``lost``; a marker never seen is searched
+for until it is.  Found by the search in one_shot mode, the prisms aim at it at once
+and make the one adjustment at rest.
 """
 
 from __future__ import annotations
@@ -38,8 +41,10 @@ import bisect
 from dataclasses import dataclass, field
 import math
 
+from risley_core.control.estimator import ESTIMATORS, make_estimator
 from risley_core.control.motion import MAX_EXTRAPOLATION
 from risley_core.control.ranging import RangeAccumulator
+from risley_core.control.search import FieldOfRegard, Search
 from risley_core.optics.geometry import System
 from risley_core.optics.solve import Solver, STATUS_BLIND_ZONE, STATUS_OK, STATUS_OUT_OF_RANGE
 from risley_core.optics.trace import locate
@@ -84,16 +89,23 @@ class TrackerSettings:
     mode: str = 'continuous'  # or "one_shot"
     method: str = 'exact'  # inverse solver
     max_velocity: float = math.radians(150.0)  # [rad/s] motor limit
-    velocity_window: float = 0.2  # [s] of observations for the velocity estimate
-    maneuver_threshold: float = 0.5e-3  # [m] prediction miss that restarts the estimate
-    feed_forward: bool = True
+    estimator: str = 'kalman'  # target estimator, one of estimator.ESTIMATORS
+    estimator_noise_px: float = 0.2  # kalman: noise of a located point, in image pixels [px]
+    jerk_density: float = 2.0  # kalman: white-noise jerk [m^2/s^5]
+    estimator_gate: float = 5.0  # kalman: innovation [sigma] that restarts the motion
+    velocity_window: float = 0.2  # line_fit: [s] of observations for the velocity
+    maneuver_threshold: float = 0.5e-3  # line_fit: [m] prediction miss that restarts it
+    feed_forward: bool = True  # continuous: predict the target and send prism velocities
+    command_latency: float = 0.005  # [s] from computing a command to its effect at the motors
+    max_prediction: float = 0.25  # [s] a frame older than this when processed only holds
     new_target_px: float = 3.0  # one_shot: marker motion at rest that means a new target [px]
     settle_velocity: float = math.radians(0.5)  # one_shot: prisms at rest below [rad/s]
     settle_time: float = 0.2  # one_shot: wait at least this after a command [s]
-    lost_hold_time: float = 0.5  # [s]
-    search_time: float = 5.0  # [s]
-    search_radius_rate: float = 0.02  # [m/s] growth of the search spiral
-    search_angular_rate: float = 2.0  # [rad/s] of the search spiral
+    max_acceleration: float = math.radians(3000.0)  # [rad/s^2] motor limit (search moves)
+    lost_hold_time: float = 0.1  # [s] holding where the marker was before searching
+    search_time: float = 5.0  # [s] of searching, then hold with status lost
+    search_dwell_frames: int = 2  # frames looked at rest at each look of the search
+    search_margin_px: float = 48.0  # a marker this far inside the image border is found [px]
     ranging: bool = False  # estimate D2 from the prisms' baseline (see the module docstring)
     ranging_sigma_px: float = 0.1  # ranging: detection noise assumed [px]
     ranging_goal: float = 0.02  # ranging: switch solution sets while sigma(D2) / D2 exceeds this
@@ -103,6 +115,10 @@ class TrackerSettings:
     def __post_init__(self) -> None:
         if self.mode not in ('continuous', 'one_shot'):
             raise ValueError(f"tracker mode {self.mode!r} must be 'continuous' or 'one_shot'")
+        if self.estimator not in ESTIMATORS:
+            raise ValueError(
+                f"tracker estimator {self.estimator!r} must be one of {', '.join(ESTIMATORS)}"
+            )
 
 
 @dataclass
@@ -235,14 +251,17 @@ class AngleHistory:
 
 @dataclass
 class _State:
-    history: list[tuple[float, float, float]] = field(default_factory=list)  # (t, x, y)
     last_seen: float | None = None
     last_pixel: tuple[float, float] | None = None
+    last_point: tuple[float, float] | None = None  # where the marker was last located [m]
+    last_stamp: float | None = None  # exposure of the previous frame [s]
+    frame_interval: float = 1.0 / 30.0  # between exposures, as measured [s]
     last_command: Command | None = None
     adjusted: bool = False  # one_shot: an adjustment for the current target was made
     waiting_since: float | None = None  # one_shot: exposure stamp of the last command
-    acquire_start: float | None = None  # when the sweep for a never-seen marker began
+    search_since: float | None = None  # exposure of the first frame searched for the marker
     held_pixel: tuple[float, float] | None = None  # one_shot: marker pixel after adjusting
+    rest_pixel: tuple[float, float] | None = None  # one_shot: last frame's, prisms at rest
     range_phase: str | None = None  # ranging: None, "aimed", "switched" or "final"
     range_frames: int = 0  # ranging: at-rest frames at the present orientation
     switch_since: float | None = None  # ranging (continuous): stamp of the set switch
@@ -283,16 +302,24 @@ class Tracker:
         )
 
         self.distance = system.target_distance  # D2 in use [m]; ranging: the committed estimate
+        cam = system.camera
+        pixel_on_plane = self._z * cam.pixel_size / cam.focal_length  # [m] near the axis
+        self.estimator = make_estimator(
+            cfg.estimator,
+            cfg.estimator_noise_px * pixel_on_plane,
+            cfg.velocity_window,
+            cfg.maneuver_threshold,
+            cfg.jerk_density,
+            cfg.estimator_gate,
+        )
+        self.late_frames = 0  # frames older than max_prediction when processed
+        self._searcher: Search | None = None
+        self._effect = 0.0
 
-    def _commit(self) -> None:
-        """
-        Ranging: use the running estimate from now on.
-
-        Points on the plane scale with D2, so the velocity history restarts.
-        """
-        assert self.ranger is not None
-        self.distance = self.ranger.distance
-        del self.state.history[:-1]
+    def _restart_motion(self, stamp: float, point) -> None:
+        """Restart the target estimate from `point` located at `stamp`."""
+        self.estimator.reset()
+        self.estimator.update(stamp, point[0], point[1])
 
     @property
     def _z(self) -> float:
@@ -303,7 +330,9 @@ class Tracker:
         """Where to look for the marker first."""
         return self.state.last_pixel
 
-    def step(self, stamp: float, detection, angles) -> tuple[Command | None, Observation]:
+    def step(
+        self, stamp: float, detection, angles, now: float | None = None
+    ) -> tuple[Command | None, Observation]:
         """
         Process one frame.
 
@@ -319,6 +348,9 @@ class Tracker:
         angles
             prism angles [rad] (the encoder readings plus any calibrated offsets) and
             velocities [rad/s] at `stamp` (`AngleHistory.at`).
+        now : float | None
+            the time [s] of this call, on the clock of `stamp`; the command is for
+            `now + command_latency`, when it takes effect.  None: `stamp`.
 
         Returns
         -------
@@ -327,6 +359,13 @@ class Tracker:
             one (send `hold` then); the observation of the frame.
 
         """
+        st = self.state
+        if st.last_stamp is not None and 0.0 < stamp - st.last_stamp:
+            # Smoothed, so that one dropped frame does not double the feed-forward horizon.
+            interval = min(max(stamp - st.last_stamp, 0.005), 0.1)
+            st.frame_interval += 0.2 * (interval - st.frame_interval)
+        st.last_stamp = stamp
+        self._effect = max(stamp, stamp if now is None else now) + self.settings.command_latency
         command, obs = self._step(stamp, detection, angles)
         obs.distance = self.distance
         if self.ranger is not None:
@@ -339,7 +378,9 @@ class Tracker:
         obs = Observation(stamp=stamp, detected=detection is not None, theta1=t1, theta2=t2)
         current = (st.last_command.theta1, st.last_command.theta2) if st.last_command else (t1, t2)
         if detection is None:
-            return self._lost(stamp, obs, current)
+            return self._lost(stamp, obs, current, angles)
+        found_by_search = st.search_since is not None
+        st.search_since = None
         cx, cy = self.system.camera.principal_point
         u, v = float(detection[0]), float(detection[1])
         obs.u, obs.v = u, v
@@ -349,53 +390,54 @@ class Tracker:
         st.last_seen = stamp
         point = locate(self.system, (u, v), t1, t2, distance=self.distance).target_point
         obs.target_point = (float(point[0]), float(point[1]), float(point[2]))
-        if len(st.history) >= 2:
-            # A target that turns or starts misses the constant-velocity prediction:
-            # keep only the newest point, so the estimate follows within two frames.
-            vx, vy = self._velocity()
-            t0, x0, y0 = st.history[-1]
-            miss = math.hypot(x0 + vx * (stamp - t0) - point[0], y0 + vy * (stamp - t0) - point[1])
-            if miss > cfg.maneuver_threshold:
-                del st.history[:-1]
-        st.history.append((stamp, obs.target_point[0], obs.target_point[1]))
-        while st.history and st.history[0][0] < stamp - cfg.velocity_window:
-            st.history.pop(0)
+        st.last_point = (obs.target_point[0], obs.target_point[1])
+        self.estimator.update(stamp, obs.target_point[0], obs.target_point[1])
         if cfg.mode == 'one_shot':
+            if found_by_search:
+                return self._acquired(stamp, obs, current), obs
             return self._one_shot(stamp, obs, current, (w1, w2))
         if self.ranger is not None and self._range_continuous(stamp, obs, current, (w1, w2)):
             return (None if st.switch_since != stamp else st.last_command), obs
-        vx, vy = self._velocity() if cfg.feed_forward else (0.0, 0.0)
-        return self._aim(stamp, obs, current, vx, vy), obs
-
-    def _velocity(self) -> tuple[float, float]:
-        h = self.state.history
-        if len(h) < 2:
-            return 0.0, 0.0
-        t0 = h[-1][0]
-        ts = [t - t0 for t, _, _ in h]
-        mt = sum(ts) / len(ts)
-        den = sum((t - mt) ** 2 for t in ts)
-        if den <= 0.0:
-            return 0.0, 0.0
-        mx = sum(x for _, x, _ in h) / len(h)
-        my = sum(y for _, _, y in h) / len(h)
-        vx = sum((t - mt) * (x - mx) for t, (_, x, _) in zip(ts, h)) / den
-        vy = sum((t - mt) * (y - my) for t, (_, _, y) in zip(ts, h)) / den
-        return vx, vy
-
-    def _aim(self, stamp, obs, current, vx, vy) -> Command:
-        """Command pointing at obs.target_point moving at (vx, vy) on the plane."""
-        cfg = self.settings
-        x, y, z = obs.target_point
-        sol = self.solver.solve((x, y, z), current=current, method=cfg.method)
-        w1 = w2 = 0.0
-        if sol.status == STATUS_OK and (vx or vy):
-            dt = 0.01
-            ahead = self.solver.solve(
-                (x + vx * dt, y + vy * dt, z), current=(sol.theta1, sol.theta2), method=cfg.method
+        if not cfg.feed_forward:
+            return self._aim(stamp, obs, current, obs.target_point[:2]), obs
+        effect = self._effect
+        if effect - stamp > cfg.max_prediction:
+            # Processed too late to predict from: the last command's reference goes on.
+            self.late_frames += 1
+            obs.status_text = (
+                f'frame processed {effect - stamp:.3f} s after its exposure, more than '
+                f'tracker.max_prediction = {cfg.max_prediction:g} s: no new command'
             )
-            if ahead.status == STATUS_OK:
-                w1, w2 = (ahead.theta1 - sol.theta1) / dt, (ahead.theta2 - sol.theta2) / dt
+            return None, obs
+        # The command is the target predicted for when it takes effect, with the prism
+        # velocities that reach the prediction one frame later: the motors interpolate
+        # the predicted path between frames (`motion.Reference`).
+        horizon = st.frame_interval
+        now_state, next_state = self.estimator.at(effect), self.estimator.at(effect + horizon)
+        command = self._aim(
+            effect, obs, current, (now_state.x, now_state.y), (next_state.x, next_state.y),
+            horizon,
+        )
+        return command, obs
+
+    def _aim(self, stamp, obs, current, point, ahead=None, horizon: float = 0.0) -> Command:
+        """
+        Command pointing at `point` (x, y) on the plane at `stamp`.
+
+        With `ahead`, the point `horizon` s later, the feed-forward velocities reach it.
+        """
+        cfg = self.settings
+        x, y = point
+        sol = self.solver.solve((x, y, self._z), current=current, method=cfg.method)
+        w1 = w2 = 0.0
+        if sol.status == STATUS_OK and ahead is not None and horizon > 0.0:
+            later = self.solver.solve(
+                (ahead[0], ahead[1], self._z), current=(sol.theta1, sol.theta2),
+                method=cfg.method,
+            )
+            if later.status == STATUS_OK:
+                w1 = (later.theta1 - sol.theta1) / horizon
+                w2 = (later.theta2 - sol.theta2) / horizon
         obs.status, obs.iterations, obs.residual = sol.status, sol.iterations, sol.residual
         fastest = obs.required_velocity = max(abs(w1), abs(w2))
         if fastest > cfg.max_velocity:
@@ -409,14 +451,21 @@ class Tracker:
             obs.status_text = (
                 f'target unreachable ({sol.status}); pointing at the closest reachable point'
             )
-        command = Command(sol.theta1, sol.theta2, w1, w2, stamp)
+        command = Command(sol.theta1, sol.theta2, w1, w2, stamp)  # stamp: when it takes effect
         obs.command_theta1, obs.command_theta2 = command.theta1, command.theta2
         self.state.last_command = command
         return command
 
+    @property
+    def effect_time(self) -> float:
+        """When the commands of the last `step` take effect [s]: its `now` + command_latency."""
+        return self._effect
+
     def hold(self, stamp: float) -> Command | None:
         """
         Return the last command once more, stamped `stamp`, for a frame that needs no new one.
+
+        `stamp` is when it takes effect (`effect_time`).
 
         The stages stop when commands stop coming (`motion.CommandInput`), so a command goes out
         with every frame.  It holds where the last one's reference ends.
@@ -432,7 +481,17 @@ class Tracker:
     def _one_shot(self, stamp, obs, current, omegas):
         st, cfg = self.state, self.settings
         moving = max(abs(omegas[0]), abs(omegas[1])) > cfg.settle_velocity
-        if st.waiting_since is not None:
+        pixel = (obs.u, obs.v)
+        # The marker moved between two frames with the prisms at rest: a new target, also
+        # while waiting for an adjustment to start or settle (it would otherwise be taken
+        # for where the old one rests).
+        jumped = (
+            not moving
+            and st.rest_pixel is not None
+            and math.dist(pixel, st.rest_pixel) > cfg.new_target_px
+        )
+        st.rest_pixel = None if moving else pixel
+        if st.waiting_since is not None and not jumped:
             # A command was sent: give the motors time to start, then wait for rest.
             if moving or stamp - st.waiting_since < cfg.settle_time:
                 obs.status_text = 'adjusting'
@@ -441,10 +500,13 @@ class Tracker:
         if moving:
             obs.status_text = 'prisms moving'
             return None, obs
-        pixel = (obs.u, obs.v)
-        if st.adjusted and st.held_pixel is None:
+        if st.adjusted and st.held_pixel is None and not jumped:
             st.held_pixel = pixel  # where the marker rests after the adjustment
-        if st.adjusted and math.dist(pixel, st.held_pixel) <= cfg.new_target_px:
+        if (
+            st.adjusted
+            and not jumped
+            and math.dist(pixel, st.held_pixel) <= cfg.new_target_px
+        ):
             if self.ranger is not None:
                 return self._range_static(stamp, obs, current), obs
             obs.status_text = 'holding after one adjustment'
@@ -455,20 +517,40 @@ class Tracker:
             self.ranger.add(obs.u, obs.v, obs.theta1, obs.theta2)
             st.range_phase, st.range_frames = 'aimed', 0
             self._relocate(obs)
-        command = self._aim(stamp, obs, current, 0.0, 0.0)
+        command = self._aim(self._effect, obs, current, obs.target_point[:2])
         st.adjusted = True
         st.held_pixel = None
         st.waiting_since = stamp
         obs.status_text = obs.status_text or 'one adjustment'
         return command, obs
 
+    def _acquired(self, stamp, obs, current) -> Command:
+        """
+        One-shot: the search found the marker; aim at it at once, the prisms maybe moving.
+
+        The adjustment proper follows at rest (`_one_shot`), as for any new target: the angles
+        of a moving stage are interpolated, and a real camera blurs.
+        """
+        st = self.state
+        command = self._aim(self._effect, obs, current, obs.target_point[:2])
+        st.adjusted, st.held_pixel, st.waiting_since = False, None, stamp
+        obs.status_text = 'found by the search; aiming at it'
+        return command
+
     def _relocate(self, obs) -> None:
-        """Commit the newest distance estimate and locate obs.target_point with it."""
-        self._commit()
+        """
+        Commit the newest distance estimate and locate obs.target_point with it.
+
+        Points on the plane scale with D2, so the target's motion restarts from this one.
+        """
+        assert self.ranger is not None
+        self.distance = self.ranger.distance
         p = locate(
             self.system, (obs.u, obs.v), obs.theta1, obs.theta2, distance=self.distance
         ).target_point
         obs.target_point = (float(p[0]), float(p[1]), float(p[2]))
+        self.state.last_point = (obs.target_point[0], obs.target_point[1])
+        self._restart_motion(obs.stamp, obs.target_point)
 
     def _ranging_wanted(self) -> bool:
         assert self.ranger is not None
@@ -481,7 +563,7 @@ class Tracker:
             current=current,
             method=self.settings.method,
         )
-        command = Command(sol.alternative[0], sol.alternative[1], 0.0, 0.0, stamp)
+        command = Command(sol.alternative[0], sol.alternative[1], 0.0, 0.0, self._effect)
         obs.command_theta1, obs.command_theta2 = command.theta1, command.theta2
         obs.status_text = 'ranging: switching to the other solution set'
         self.state.last_command = command
@@ -507,7 +589,7 @@ class Tracker:
             command = self._switch(stamp, obs, current)
             st.range_phase = 'switched'
         elif st.range_phase == 'switched':
-            command = self._aim(stamp, obs, current, 0.0, 0.0)  # with the new estimate
+            command = self._aim(self._effect, obs, current, obs.target_point[:2])  # new D2
             obs.status_text = f'ranging: re-aimed at D2 = {self.ranger.distance:.4f} m'
             st.range_phase = 'final'
         else:
@@ -541,7 +623,7 @@ class Tracker:
                 and math.hypot(obs.u - st.pending[0][0], obs.v - st.pending[0][1]) > tolerance
             ):
                 self._restart_segment()
-                del st.history[:-1]
+                self._restart_motion(stamp, obs.target_point)
                 return False
             st.pending.append(frame)
             if len(st.pending) < cfg.ranging_frames:
@@ -551,11 +633,11 @@ class Tracker:
                 self.ranger.add(*f)
             st.pending.clear()
             st.switch_since = None
-            del st.history[:-1]  # the points seen while switching are no velocity
+            self._restart_motion(stamp, obs.target_point)  # the switch's points are no motion
             self._adopt_moved_estimate(stamp, obs)
             return False
-        vx, vy = self._velocity()
-        static = math.hypot(vx, vy) <= cfg.ranging_static_rate * self.distance
+        motion = self.estimator.at(stamp)
+        static = math.hypot(motion.vx, motion.vy) <= cfg.ranging_static_rate * self.distance
         if not static:
             self._restart_segment()
             return False
@@ -593,61 +675,58 @@ class Tracker:
         assert self.ranger is not None
         if abs(self.ranger.distance - self.distance) > self.ranger.sigma:
             self._relocate(obs)
-            self.state.history[-1] = (stamp, obs.target_point[0], obs.target_point[1])
 
-    def _acquire(self, stamp, obs, current):
-        """Never seen: sweep a spiral over the whole reachable annulus, repeatedly."""
-        st, cfg = self.state, self.settings
-        if st.acquire_start is None:
-            st.acquire_start = stamp
-        annulus = self.solver.annulus(self.distance)
-        span = annulus.outer_radius - annulus.inner_radius
-        tau = stamp - st.acquire_start
-        r = annulus.inner_radius + (cfg.search_radius_rate * tau) % span
-        a = cfg.search_angular_rate * tau
-        sol = self.solver.solve(
-            (r * math.cos(a), r * math.sin(a), self._z), current=current, method=cfg.method
-        )
+    def _search(self, stamp, obs, angles, since):
+        """No marker in view: point where the search policy says (`control.search`)."""
+        st, search = self.state, self._search_policy()
+        if st.search_since is None:
+            st.search_since = stamp
+            search.restart()
+            self.estimator.reset()  # the motion when it is found again is unknown
+        t1, t2 = search.step(angles)
         obs.status = STATUS_SEARCHING
-        obs.status_text = f'no marker seen yet; spiral sweep at {r * 1e3:.0f} mm'
-        st.last_command = Command(sol.theta1, sol.theta2, 0.0, 0.0, stamp)
-        obs.command_theta1, obs.command_theta2 = sol.theta1, sol.theta2
+        seen = 'no marker seen yet' if since is None else f'marker not seen for {since:.1f} s'
+        obs.status_text = (
+            f'{seen}; searching: look {search.looks_made}, {search.coverage:.0%} of the '
+            'field of regard seen'
+        )
+        st.last_command = Command(t1, t2, 0.0, 0.0, self._effect)
+        obs.command_theta1, obs.command_theta2 = t1, t2
         return st.last_command, obs
 
-    def _lost(self, stamp, obs, current):
+    def _search_policy(self) -> Search:
+        """The search for the plane in use (made when first needed: it traces the looks)."""
+        if self._searcher is None or self._searcher.field.distance != self.distance:
+            cfg = self.settings
+            self._searcher = Search(
+                FieldOfRegard(self.system, self.solver, self.distance, cfg.search_margin_px),
+                cfg.max_velocity,
+                cfg.max_acceleration,
+                cfg.search_dwell_frames,
+            )
+        return self._searcher
+
+    def _lost(self, stamp, obs, current, angles):
         st, cfg = self.state, self.settings
-        if st.last_seen is None or not st.history:
-            return self._acquire(stamp, obs, current)
         if self.ranger is not None:
             self._restart_segment()  # unseen, the target may move
             st.range_phase = None
+        if st.last_seen is None or st.last_point is None:
+            return self._search(stamp, obs, angles, None)  # never seen: search for ever
         since = stamp - st.last_seen
-        _, x0, y0 = st.history[-1]
         if since <= cfg.lost_hold_time:
+            # A marker missed for a frame or two (occlusion, a bad frame): hold there.
             obs.status, obs.status_text = (
                 STATUS_LOST,
                 f'marker not seen for {since:.2f} s; holding',
             )
             if st.last_command is None or st.last_command.omega1 or st.last_command.omega2:
+                x0, y0 = st.last_point
                 sol = self.solver.solve((x0, y0, self._z), current=current, method=cfg.method)
-                st.last_command = Command(sol.theta1, sol.theta2, 0.0, 0.0, stamp)
+                st.last_command = Command(sol.theta1, sol.theta2, 0.0, 0.0, self._effect)
                 return st.last_command, obs
             return None, obs
-        tau = since - cfg.lost_hold_time
-        if tau <= cfg.search_time:
-            r = cfg.search_radius_rate * tau
-            a = cfg.search_angular_rate * tau
-            sol = self.solver.solve(
-                (x0 + r * math.cos(a), y0 + r * math.sin(a), self._z),
-                current=current,
-                method=cfg.method,
-            )
-            obs.status, obs.status_text = (
-                STATUS_SEARCHING,
-                f'spiral search, radius {r * 1e3:.0f} mm',
-            )
-            st.last_command = Command(sol.theta1, sol.theta2, 0.0, 0.0, stamp)
-            obs.command_theta1, obs.command_theta2 = sol.theta1, sol.theta2
-            return st.last_command, obs
+        if since - cfg.lost_hold_time <= cfg.search_time:
+            return self._search(stamp, obs, angles, since)
         obs.status, obs.status_text = STATUS_LOST, f'marker lost for {since:.1f} s; search ended'
         return None, obs

@@ -13,6 +13,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 import math
 
+import numpy as np
 from risley_core.control.motion import Axis, AxisLimits, quantize, Reference
 from risley_core.control.targets import TargetPath
 from risley_core.control.tracking import Tracker, TrackerSettings
@@ -31,6 +32,9 @@ class LoopSettings:
     camera_rate: float = 30.0  # [Hz]
     motor_rate: float = 1000.0  # [Hz] of the motor simulation
     latency: float = 0.02  # [s] exposure -> command at the motors
+    transport_latency: float = 0.005  # [s] of `latency`: command computed -> at the motors
+    detection_noise: float = 0.0  # [px] marker shift per frame and axis, as errors.detection_noise
+    seed: int = 0  # of the detection noise
     max_velocity: float = math.radians(150.0)  # [rad/s]
     max_acceleration: float = math.radians(3000.0)  # [rad/s^2]
     encoder_counts: int = 2**16  # per turn
@@ -112,6 +116,7 @@ def simulate(
     dt = 1.0 / settings.motor_rate
     frame_period = 1.0 / settings.camera_rate
     next_frame = 0.0
+    rng = np.random.default_rng(settings.seed)
     pending: list = []
     records: list[FrameRecord] = []
     steps = int(round(settings.duration / dt))
@@ -132,7 +137,8 @@ def simulate(
             next_frame += frame_period
             tx, ty, _ = path.at(t)
             true_angles = (axes[0].position, axes[1].position)
-            image = renderer.render(*true_angles, (tx, ty))
+            shift = tuple(rng.normal(0.0, settings.detection_noise, 2))
+            image = renderer.render(*true_angles, (tx, ty), marker_shift_px=shift)
             found = detector.detect(image, near=tracker.predicted_pixel)
             # The tracker reads encoders: quantised, with the zero offsets it is not told of.
             enc = [
@@ -143,6 +149,7 @@ def simulate(
                 t,
                 None if found is None else (found.u, found.v),
                 (enc[0], enc[1], axes[0].velocity, axes[1].velocity),
+                now=t + settings.latency - settings.transport_latency,
             )
             if command is not None:
                 pending.append((t + settings.latency, command))

@@ -1,0 +1,154 @@
+"""The search for a marker out of view, and the target estimators (no ROS)."""
+
+import dataclasses
+import math
+
+import numpy as np
+import pytest
+from risley_core.control.estimator import KalmanEstimator, LineFitEstimator
+from risley_core.control.search import FieldOfRegard, move_time, Search
+from risley_core.control.targets import paper_dynamic_path, TargetPath
+from risley_core.control.tracking import TrackerSettings
+from risley_core.optics.solve import Solver
+from risley_core.simulation.loop import LoopSettings, simulate
+
+VMAX, AMAX = math.radians(150.0), math.radians(3000.0)
+
+
+def test_move_time_is_time_optimal_and_takes_the_shorter_way():
+    # 90 deg at 150 deg/s after 0.05 s of ramp each way: d / v + v / a.
+    assert move_time((0.0, 0.0), (math.pi / 2, 0.0), VMAX, AMAX) == pytest.approx(
+        math.pi / 2 / VMAX + VMAX / AMAX
+    )
+    # Too short to reach full speed: a triangle, 2 sqrt(d / a).
+    assert move_time((0.0, 0.0), (0.0, 0.01), VMAX, AMAX) == pytest.approx(
+        2.0 * math.sqrt(0.01 / AMAX)
+    )
+    # Only the angle modulo 2 pi matters: 350 deg is 10 deg the other way.
+    assert move_time((0.0, 0.0), (math.radians(350.0), 0.0), VMAX, AMAX) == pytest.approx(
+        move_time((0.0, 0.0), (math.radians(10.0), 0.0), VMAX, AMAX)
+    )
+
+
+def test_a_wide_camera_sees_the_whole_field_of_regard_from_one_look(system):
+    """The paper's camera (+-11.7 x +-15.3 deg) against the pair's 10.5 deg deflection."""
+    field = FieldOfRegard(system, Solver(system.prisms), system.target_distance)
+    best = field.covers.mean(axis=1).max()
+    assert best == 1.0
+    # Near zero deflection (theta2 = theta1 + pi) nearly all of it is in view ...
+    assert field.view(0.0, math.pi).mean() > 0.95
+    # ... and at full deflection (prisms aligned) not the opposite rim.
+    assert field.view(0.0, 0.0).mean() < 0.8
+    # A sample the camera sees is imaged inside the margin: check a few by projection.
+    from risley_core.optics.trace import project
+
+    seen = np.flatnonzero(field.view(0.4, 0.4 + 2.0))[::40]
+    for i in seen:
+        x, y = field.samples[i]
+        u, v = project(system, (x, y, field.z), 0.4, 0.4 + 2.0)
+        m = field.margin_px - 8.0  # the hull of a 17 x 13 grid cuts corners a little
+        assert m <= u <= system.camera.width - 1 - m and m <= v <= system.camera.height - 1 - m
+
+
+def test_a_narrow_camera_search_tiles_the_field_of_regard(system):
+    """With a 50 mm lens (+-4 x +-5 deg) no look sees everything: the plan visits several."""
+    narrow = dataclasses.replace(system, camera=dataclasses.replace(system.camera,
+                                                                   focal_length=0.05))
+    field = FieldOfRegard(narrow, Solver(narrow.prisms), narrow.target_distance)
+    assert field.covers.mean(axis=1).max() < 0.5
+    search = Search(field, VMAX, AMAX, dwell_frames=1)
+    angles = (0.0, 0.0)
+    looks = set()
+    for _ in range(200):  # perfect stages: each look is reached at once
+        goal = search.step((*angles, 0.0, 0.0))
+        looks.add((round(goal[0], 6), round(goal[1], 6)))
+        angles = goal
+        if search.passes:
+            break
+    assert search.passes == 1, 'the whole field was seen'
+    assert len(looks) >= 4
+    assert field.covers.any(axis=0).all(), 'every sample lies in some look'
+
+
+def opposite_jumps(system, distance, count=6, radius=0.9):
+    """Static points alternating between (almost) opposite rims: each jump leaves the view."""
+    annulus = Solver(system.prisms).annulus(distance)
+    r = radius * annulus.outer_radius
+    angles = [(math.pi + 0.3) * k for k in range(count + 1)]
+    return tuple((r * math.cos(a), r * math.sin(a)) for a in angles)
+
+
+@pytest.mark.parametrize('distance', [0.8, 2.0])
+def test_one_shot_finds_targets_that_jumped_out_of_view_and_adjusts(system, distance):
+    """
+    Issue 9: every static point found and adjusted soon after its jump, in view or not.
+
+    Distances not configured anywhere; the bound is the stages' own time for the move
+    (`move_time`, both solution sets) plus 0.5 s for noticing, searching and settling.
+    """
+    bench = dataclasses.replace(system, target_distance=distance)
+    solver = Solver(bench.prisms)
+    dwell = 1.8
+    path = TargetPath('static', opposite_jumps(bench, distance), dwell=dwell, loop=False)
+    s0 = solver.solve((*path.waypoints[0], bench.target_plane_z))
+    records = simulate(
+        bench, bench, path,
+        LoopSettings(duration=path.duration - 0.01, start_angles=(s0.theta1, s0.theta2)),
+        TrackerSettings(mode='one_shot'),
+    )
+    out_of_view = 0
+    for i in range(1, len(path.waypoints)):
+        frames = [r for r in records if i * dwell <= r.stamp < (i + 1) * dwell]
+        if frames[0].detected is None:  # the jump took the marker out of view
+            out_of_view += 1
+            assert 'searching' in {r.status for r in frames}
+        settled = next(
+            r.stamp - i * dwell for k, r in enumerate(frames)
+            if all(f.error_px < 1.0 for f in frames[k:])
+        )
+        a = solver.solve((*path.waypoints[i - 1], bench.target_plane_z))
+        b = solver.solve((*path.waypoints[i], bench.target_plane_z))
+        fastest = min(move_time((a.theta1, a.theta2), goal, VMAX, AMAX)
+                      for goal in ((b.theta1, b.theta2), b.alternative))
+        assert settled <= fastest + 0.5, (i, settled, fastest)
+        assert frames[-1].error_px < 0.3
+    assert out_of_view >= 3
+
+
+def test_kalman_estimator_follows_constant_acceleration_and_restarts_on_a_jump():
+    est = KalmanEstimator(measurement_sigma=1e-6)
+    for k in range(30):
+        t = k / 30.0
+        assert est.update(t, 0.01 + 0.05 * t + 0.25 * t * t, -0.02) is False
+    ahead = est.at(1.0 + 1 / 30.0)
+    t = 1.0 + 1 / 30.0
+    assert ahead.x == pytest.approx(0.01 + 0.05 * t + 0.25 * t * t, abs=2e-5)
+    assert ahead.vx == pytest.approx(0.05 + 0.5 * t, abs=2e-3)
+    assert ahead.ax == pytest.approx(0.5, abs=0.05)
+    assert est.update(t, 0.2, 0.1) is True  # 18 cm off: a new motion
+    assert est.at(t).x == pytest.approx(0.2) and est.at(t).vx == 0.0
+    assert est.restarts == 1
+
+
+def test_line_fit_estimator_is_the_old_constant_velocity_law():
+    est = LineFitEstimator(window=0.2)
+    for k in range(10):
+        est.update(k / 30.0, 0.05 * k / 30.0, 0.0)
+    assert est.at(0.5).vx == pytest.approx(0.05)
+    assert est.at(0.5).x == pytest.approx(0.025)
+    assert est.at(0.5).ax == 0.0
+
+
+def test_kalman_predicting_to_the_effect_time_tracks_closer_than_the_line_fit(system):
+    """The choice of default, in the in-process loop at 200 mm/s on the experiment's path."""
+    path = TargetPath('waypoints', paper_dynamic_path(), speed=0.2, loop=False, acceleration=0.5)
+    x, y, _ = path.at(0.0)
+    s = Solver(system.prisms).solve((x, y, system.target_plane_z))
+    loop = LoopSettings(duration=path.duration, start_angles=(s.theta1, s.theta2),
+                        detection_noise=0.1)
+    errors = {}
+    for estimator in ('kalman', 'line_fit'):
+        records = simulate(system, system, path, loop, TrackerSettings(estimator=estimator))
+        errors[estimator] = float(np.sqrt(np.nanmean([r.error_px**2 for r in records])))
+    assert errors['kalman'] < 0.6 * errors['line_fit'], errors
+    assert errors['kalman'] < 1.5, errors
