@@ -52,8 +52,8 @@ def test_a_wide_camera_sees_the_whole_field_of_regard_from_one_look(system):
 
 def test_a_narrow_camera_search_tiles_the_field_of_regard(system):
     """With a 50 mm lens (+-4 x +-5 deg) no look sees everything: the plan visits several."""
-    narrow = dataclasses.replace(system, camera=dataclasses.replace(system.camera,
-                                                                   focal_length=0.05))
+    camera = dataclasses.replace(system.camera, focal_length=0.05)
+    narrow = dataclasses.replace(system, camera=camera)
     field = FieldOfRegard(narrow, Solver(narrow.prisms), narrow.target_distance)
     assert field.covers.mean(axis=1).max() < 0.5
     search = Search(field, VMAX, AMAX, dwell_frames=1)
@@ -71,7 +71,7 @@ def test_a_narrow_camera_search_tiles_the_field_of_regard(system):
 
 
 def opposite_jumps(system, distance, count=6, radius=0.9):
-    """Static points alternating between (almost) opposite rims: each jump leaves the view."""
+    """Return static points alternating between near-opposite rims: jumps leave the view."""
     annulus = Solver(system.prisms).annulus(distance)
     r = radius * annulus.outer_radius
     angles = [(math.pi + 0.3) * k for k in range(count + 1)]

@@ -162,7 +162,7 @@ SPECS = (
     ParamSpec(
         'tracker.search_margin_px',
         48.0,
-        "the search counts a point as seen if it is imaged this far inside the image border "
+        'the search counts a point as seen if it is imaged this far inside the image border '
         "(at least the marker's radius in the image)",
         'px',
         0.0,

@@ -27,10 +27,10 @@ import math
 
 import cv2
 import numpy as np
-
 from risley_core.optics.geometry import System
 from risley_core.optics.solve import Solver, STATUS_OK
-from risley_core.optics.trace import locate_batch, STATUS_OK as RAY_OK
+from risley_core.optics.trace import locate_batch
+from risley_core.optics.trace import STATUS_OK as RAY_OK
 
 __all__ = ['FieldOfRegard', 'Search', 'move_time']
 

@@ -695,7 +695,7 @@ class Tracker:
         return st.last_command, obs
 
     def _search_policy(self) -> Search:
-        """The search for the plane in use (made when first needed: it traces the looks)."""
+        """Return the search for the plane in use (made when first needed: it traces looks)."""
         if self._searcher is None or self._searcher.field.distance != self.distance:
             cfg = self.settings
             self._searcher = Search(
