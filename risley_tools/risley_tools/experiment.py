@@ -341,15 +341,20 @@ def _report(results: list[dict], out: Path) -> None:
         "paper's measure);",
         "pointing = the true target's image minus the true optical axis, over every frame the",
         'camera produced (static: the last 0.3 s of each dwell); image over the processed ones.',
+        'bound = the least pointing RMSE the motor limits allow on the path, knowing it in',
+        'advance / not knowing its instantaneous corners before them (risley_core/studies/',
+        'bounds.py).',
         '',
-        f'{"run":<40} {"image [px]":>11} {"pointing [px]":>14} {"paper [px]":>11} '
-        f'{"frames":>7} {"processed":>10} {"latency p95 [ms]":>17}',
+        f'{"run":<40} {"image [px]":>11} {"pointing [px]":>14} {"bound [px]":>14} '
+        f'{"paper [px]":>11} {"frames":>7} {"processed":>10} {"latency p95 [ms]":>17}',
     ]
     for r in results:
         paper = PAPER_STATIC_RMSE if r['kind'] == 'static' else PAPER_DYNAMIC_RMSE
+        bound = (f'{r["bound_px"]:.2f} / {r["causal_bound_px"]:.2f}' if 'bound_px' in r
+                 else '')
         lines.append(
-            f'{r["name"]:<40} {r["rmse"]:>11.3f} {r["pointing_rmse"]:>14.3f} {paper:>11.2f} '
-            f'{r["frames_produced"]:>7} {r["frames_processed"]:>10} '
+            f'{r["name"]:<40} {r["rmse"]:>11.3f} {r["pointing_rmse"]:>14.3f} {bound:>14} '
+            f'{paper:>11.2f} {r["frames_produced"]:>7} {r["frames_processed"]:>10} '
             f'{r["latency_p95_s"] * 1e3:>17.0f}'
         )
     lines.append('')

@@ -167,7 +167,8 @@ def score_run(path: Path) -> dict:
     """
     run_dir = _run_folder(Path(path))
     run = json.loads((run_dir / RUN_FILE).read_text())
-    nominal = system_from_parameters(load_parameters(run_dir / CONFIG_COPY))
+    parameters = load_parameters(run_dir / CONFIG_COPY)
+    nominal = system_from_parameters(parameters)
     truth = perturbed_from_parameters(nominal, run['errors'])  # the sim's own error model
     offsets = [math.radians(a) for a in run['errors'].get('errors.encoder_offset_deg', (0, 0))]
     spec = dict(run['path'])
@@ -217,6 +218,7 @@ def score_run(path: Path) -> dict:
             max=float(np.nanmax(image)) if np.isfinite(image).any() else math.nan,
             pointing_rmse=rmse(truth_e),
             pointing_max=float(np.nanmax(truth_e)) if np.isfinite(truth_e).any() else math.nan,
+            **corner_bounds(truth, target_path, parameters),
             series=[
                 [r.stamp - t0 for r in processed],
                 [float(e) for e in image],
@@ -227,13 +229,37 @@ def score_run(path: Path) -> dict:
     return result
 
 
+def corner_bounds(system, path: TargetPath, parameters: dict) -> dict:
+    """
+    Return the lower bounds on a dynamic run's pointing RMSE (`studies.bounds`).
+
+    `bound_px`: the least any stage trajectory within the motor limits allows, knowing the
+    path in advance; `causal_bound_px`: the least for a tracker that knows of no
+    instantaneous corner before it happens (`causal_corner_bound`).  The true bench, the
+    config's motor limits, on a 1 ms grid over the path and the run's 0.5 s after.
+    """
+    from risley_core.optics.solve import Solver
+    from risley_core.studies.bounds import causal_corner_bound, pointing_lower_bound
+
+    vmax = math.radians(parameters.get('motor.max_velocity_deg', 150.0))
+    amax = math.radians(parameters.get('motor.max_acceleration_deg', 3000.0))
+    times = np.arange(0.0, path.duration + 0.5, 1e-3)
+    points = np.array([path.at(t)[:2] for t in times])
+    solver = Solver(system.prisms)
+    bound = pointing_lower_bound(system, solver, times, points, vmax, amax)
+    causal = causal_corner_bound(system, solver, times, points, path.corner_times(), vmax, amax)
+    return {'bound_px': bound.rmse_px, 'causal_bound_px': causal.rmse_px}
+
+
 def describe(result: dict) -> str:
     """Return the lines that report one scored run."""
     if result['kind'] == 'static':
         extra = f'{result["reached"]}/{result["count"]} points held'
     else:
         extra = (f'max {result["max"]:.2f} px image, {result["pointing_max"]:.2f} px pointing, '
-                 f'{result["missed"]} processed frames without detection')
+                 f'{result["missed"]} processed frames without detection; lower bound '
+                 f'{result["bound_px"]:.3f} px knowing the path, {result["causal_bound_px"]:.3f}'
+                 ' px not knowing its corners before them')
     latency = ', '.join(f'{result[f"latency_{k}_s"] * 1e3:.0f}' for k in ('p50', 'p95', 'max'))
     text = (
         f'      pointing RMSE {result["pointing_rmse"]:.3f} px over every frame, image RMSE '

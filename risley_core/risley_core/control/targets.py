@@ -63,6 +63,25 @@ class TargetPath:
         )
         return perimeter / self.speed
 
+    def corner_times(self) -> tuple[float, ...]:
+        """
+        Return the times [s] of one pass where the velocity changes at once.
+
+        Waypoints with `acceleration` 0: the start (from rest to `speed`), every waypoint
+        between and, not looping, the stop at the last; circle and figure eight: the start.
+        None for trapezoidal moves and static.
+        """
+        if self.mode == 'static' or (self.mode == 'waypoints' and self.acceleration > 0.0):
+            return ()
+        if self.mode != 'waypoints':
+            return (0.0,)
+        times, t = [0.0], 0.0
+        segments = self._segments()
+        for length in segments if not self.loop else segments[:-1]:
+            t += self._segment_time(length)
+            times.append(t)
+        return tuple(times)
+
     def _segments(self) -> list[float]:
         w = self.waypoints
         return [math.dist(w[i], w[i + 1]) for i in range(len(w) - 1)]
