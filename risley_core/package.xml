@@ -12,6 +12,8 @@
   <exec_depend>python3-matplotlib</exec_depend>
   <exec_depend>python3-scipy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
+  <!-- clarabel (studies/bounds.py: risley loop, and the bound of risley score) has no rosdep
+       key: pip install clarabel. -->
 
   <test_depend>ament_flake8</test_depend>
   <test_depend>ament_pep257</test_depend>

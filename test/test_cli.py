@@ -116,3 +116,17 @@ def test_demo_prints_the_fig9_comparison():
 def test_ranging_command_is_there():
     p = risley('ranging', '--help')
     assert p.returncode == 0 and '--sigma-px' in p.stdout
+
+
+def test_loop_compares_the_estimators_and_refuses_bad_flags():
+    p = risley('loop', '--path', 'circle', '--json')
+    assert p.returncode == 0, p.stderr
+    (row,) = json.loads(p.stdout)
+    assert row['path'].startswith('circle')
+    # The default predicts acceleration too: on a circle it wins by far (0.36 vs 2.3 px).
+    assert row['kalman'] < 0.5 * row['line_fit']
+    assert 0.0 <= row['causal_bound'] < row['kalman']
+    p = risley('loop', '--latency', '0')
+    assert p.returncode == 2 and '--latency' in p.stderr and '0.005' in p.stderr
+    p = risley('loop', '--path', 'no such path')
+    assert p.returncode == 2 and 'Q1-Q4 50 mm/s' in p.stderr

@@ -5,6 +5,7 @@ import math
 
 import numpy as np
 import pytest
+from risley_core.apps.loop_study import jump_study
 from risley_core.control.estimator import KalmanEstimator, LineFitEstimator
 from risley_core.control.search import FieldOfRegard, move_time, Search
 from risley_core.control.targets import paper_dynamic_path, TargetPath
@@ -70,49 +71,20 @@ def test_a_narrow_camera_search_tiles_the_field_of_regard(system):
     assert field.covers.any(axis=0).all(), 'every sample lies in some look'
 
 
-def opposite_jumps(system, distance, count=6, radius=0.9):
-    """Return static points alternating between near-opposite rims: jumps leave the view."""
-    annulus = Solver(system.prisms).annulus(distance)
-    r = radius * annulus.outer_radius
-    angles = [(math.pi + 0.3) * k for k in range(count + 1)]
-    return tuple((r * math.cos(a), r * math.sin(a)) for a in angles)
-
-
 @pytest.mark.parametrize('distance', [0.8, 2.0])
 def test_one_shot_finds_targets_that_jumped_out_of_view_and_adjusts(system, distance):
     """
     Issue 9: every static point found and adjusted soon after its jump, in view or not.
 
-    Distances not configured anywhere; the bound is the stages' own time for the move
-    (`move_time`, both solution sets) plus 0.5 s for noticing, searching and settling.
+    Distances not configured anywhere, points on near-opposite rims (`risley loop --jumps`);
+    the bound is the stages' own time for the move (`move_time`, both solution sets) plus
+    0.5 s for noticing, searching and settling.
     """
-    bench = dataclasses.replace(system, target_distance=distance)
-    solver = Solver(bench.prisms)
-    dwell = 1.8
-    path = TargetPath('static', opposite_jumps(bench, distance), dwell=dwell, loop=False)
-    s0 = solver.solve((*path.waypoints[0], bench.target_plane_z))
-    records = simulate(
-        bench, bench, path,
-        LoopSettings(duration=path.duration - 0.01, start_angles=(s0.theta1, s0.theta2)),
-        TrackerSettings(mode='one_shot'),
-    )
-    out_of_view = 0
-    for i in range(1, len(path.waypoints)):
-        frames = [r for r in records if i * dwell <= r.stamp < (i + 1) * dwell]
-        if frames[0].detected is None:  # the jump took the marker out of view
-            out_of_view += 1
-            assert 'searching' in {r.status for r in frames}
-        settled = next(
-            r.stamp - i * dwell for k, r in enumerate(frames)
-            if all(f.error_px < 1.0 for f in frames[k:])
-        )
-        a = solver.solve((*path.waypoints[i - 1], bench.target_plane_z))
-        b = solver.solve((*path.waypoints[i], bench.target_plane_z))
-        fastest = min(move_time((a.theta1, a.theta2), goal, VMAX, AMAX)
-                      for goal in ((b.theta1, b.theta2), b.alternative))
-        assert settled <= fastest + 0.5, (i, settled, fastest)
-        assert frames[-1].error_px < 0.3
-    assert out_of_view >= 3
+    rows = jump_study(system, distance, (VMAX, AMAX))
+    for row in rows:
+        assert row['settled_s'] <= row['fastest_move_s'] + 0.5, row
+        assert row['final_px'] < 0.3, row
+    assert sum(not r['in_view'] for r in rows) >= 3, 'jumps out of view were tried'
 
 
 def test_kalman_estimator_follows_constant_acceleration_and_restarts_on_a_jump():

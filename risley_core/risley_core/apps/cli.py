@@ -416,12 +416,13 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument('--method', choices=METHODS, help='inverse method (default: exact)')
 
-    from risley_core.apps import analysis, bench, demo, ranging_study
+    from risley_core.apps import analysis, bench, demo, loop_study, ranging_study
 
     demo.register(sub, _add_common)
     bench.register(sub, _add_common)
     analysis.register(sub, _add_common)
     ranging_study.register(sub, _add_common)
+    loop_study.register(sub, _add_common)
     _register_plugins(sub)
     return parser
 

@@ -14,8 +14,8 @@ last position.  Two estimators, each fed the located target points (t, x, y) [s,
   s (constant velocity), restarted when a point misses its prediction by more than
   `maneuver_threshold` m; the law risley had first, kept as the baseline.
 
-`risley_core.apps.estimator_study` compares them in the in-process loop on paths the
-defaults were not chosen on (README, "Target estimator").
+`risley loop` (`risley_core.apps.loop_study`) compares them in the in-process loop
+(README, "Target estimator").
 """
 
 from __future__ import annotations

@@ -102,16 +102,26 @@ class MarkerDetector:
     def _detect_in(self, image, ua, va, ub, vb, near) -> Detection | None:
         s = self.settings
         roi = image[va:vb, ua:ub]
-        background = float(np.median(roi))
-        peak = float(roi.max())
+        background, peak = _median_and_peak(roi)
         if peak - background < s.min_contrast:
             return None
         level = 0.5 * (background + peak)
-        binary = (roi > level).astype(np.uint8)
-        count, labels, stats, _ = cv2.connectedComponentsWithStats(binary, connectivity=8)
+        if roi.dtype == np.uint8:
+            _, binary = cv2.threshold(roi, level, 1, cv2.THRESH_BINARY)  # roi > level
+        else:
+            binary = (roi > level).astype(np.uint8)
+        # Label only the box around every pixel above the level (3 px more for the centroid's
+        # grown blob): the marker's few hundred pixels, not the whole frame.
+        bx, by, bw, bh = cv2.boundingRect(binary)
+        if bw == 0 or bh == 0:
+            return None
+        ox, oy = max(0, bx - 3), max(0, by - 3)
+        crop = binary[oy:min(roi.shape[0], by + bh + 3), ox:min(roi.shape[1], bx + bw + 3)]
+        count, labels, stats, _ = cv2.connectedComponentsWithStats(crop, connectivity=8)
         best = None
         for k in range(1, count):
             x, y, w, h, area = (int(c) for c in stats[k])
+            x, y = x + ox, y + oy  # in the window
             if not (s.min_area <= area <= s.max_area):
                 continue
             fill = area / float(w * h)
@@ -121,7 +131,10 @@ class MarkerDetector:
                 # Cut by the search window (then the whole frame is searched) or by the
                 # frame border: its centroid would be biased.
                 continue
-            found = self._centroid(image, labels == k, ua, va, area, fill, background, level)
+            found = self._centroid(
+                image, labels, k, (x - ox, y - oy, w, h), ua + ox, va + oy, area, fill,
+                background, level,
+            )
             if found is None or found.contrast < s.min_contrast:
                 continue
             score: float
@@ -133,11 +146,15 @@ class MarkerDetector:
                 best = (score, found)
         return None if best is None else best[1]
 
-    def _centroid(self, image, mask, ua, va, area, fill, background, level) -> Detection | None:
-        ys, xs = np.nonzero(mask)
-        ya, yb = max(0, ys.min() - 3), min(mask.shape[0], ys.max() + 4)
-        xa, xb = max(0, xs.min() - 3), min(mask.shape[1], xs.max() + 4)
-        grown = cv2.dilate(mask[ya:yb, xa:xb].astype(np.uint8), self._kernel) > 0
+    def _centroid(
+        self, image, labels, k, box, ua, va, area, fill, background, level
+    ) -> Detection | None:
+        """Centroid of blob k of `labels` (its box x, y, w, h there; labels at ua, va)."""
+        x, y, w, h = box
+        ya, yb = max(0, y - 3), min(labels.shape[0], y + h + 3)
+        xa, xb = max(0, x - 3), min(labels.shape[1], x + w + 3)
+        mask = (labels[ya:yb, xa:xb] == k).astype(np.uint8)
+        grown = cv2.dilate(mask, self._kernel) > 0
         patch = image[va + ya:va + yb, ua + xa:ua + xb].astype(np.float64)
         weight = np.where(grown, np.clip(patch - level, 0.0, None), 0.0)
         total = weight.sum()
@@ -148,3 +165,22 @@ class MarkerDetector:
         v = va + ya + float((weight * rows).sum() / total)
         contrast = float(patch[grown].max() - background)
         return Detection(u, v, float(area), fill, contrast)
+
+
+def _median_and_peak(roi: np.ndarray) -> tuple[float, float]:
+    """
+    Return the median and the maximum of `roi`, as np.median and max give them.
+
+    For mono8 from the histogram (a tenth of the time of a full-frame np.median, which
+    partitions 1.4 million values).
+    """
+    if roi.dtype != np.uint8:
+        return float(np.median(roi)), float(roi.max())
+    histogram = cv2.calcHist([np.ascontiguousarray(roi)], [0], None, [256], [0, 256])
+    counts = np.cumsum(histogram.ravel().astype(np.int64))  # float32 counts: exact below 2^24
+    n = roi.size
+    # The values of ranks (n - 1) // 2 and n // 2 (0-based) of the sorted pixels.
+    low = int(np.searchsorted(counts, (n - 1) // 2 + 1))
+    high = int(np.searchsorted(counts, n // 2 + 1))
+    peak = int(np.flatnonzero(counts == counts[-1])[0])  # the largest value present
+    return 0.5 * (low + high), float(peak)

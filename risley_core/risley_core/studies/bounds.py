@@ -192,10 +192,14 @@ def pointing_lower_bound(
     cones = [clarabel.ZeroConeT(len(eq_b)), clarabel.NonnegativeConeT(len(b) - len(eq_b))]
     settings = clarabel.DefaultSettings()
     settings.verbose = False
-    result = clarabel.DefaultSolver(p, q, a, b, cones, settings).solve()
+    settings.max_iter = 1000
+    # In units of one step's acceleration a_max h^2 the constraints are of order one (in
+    # radians they are 1e-5 and the interior-point iterations crawl).
+    unit = max_acceleration * h * h
+    result = clarabel.DefaultSolver(p * unit**2, q, a, b / unit, cones, settings).solve()
     if str(result.status) not in ('Solved', 'AlmostSolved'):
         raise RuntimeError(f'the lower-bound programme was not solved: {result.status}')
-    d = np.asarray(result.x).reshape(2, n).T
+    d = unit * np.asarray(result.x).reshape(2, n).T
     residual = np.einsum('kij,kj->ki', jac, d)
     errors = np.hypot(residual[:, 0], residual[:, 1])
     velocities = np.diff(ideal + d, axis=0) / h
@@ -227,9 +231,10 @@ def causal_corner_bound(
     The path is straight between its corners (times `corners` [s] on the grid's clock; the
     start of a path that sets off at speed and the stop at its end count as corners).  The
     tracker of this bound knows each segment exactly from its first instant, never before:
-    from corner c to the next, the optimum (`pointing_lower_bound`) for segment c continued
-    straight, from the stages' state at the corner.  No tracker that follows a straight
-    segment exactly until it turns does better.  With `delay` > 0 the tracker learns of
+    from corner c to the next, the optimum (`pointing_lower_bound`) for segment c, from the
+    stages' state at the corner.  No tracker that follows a straight
+    segment exactly until it turns does better.  A path without such corners gets
+    `pointing_lower_bound`.  With `delay` > 0 the tracker learns of
     each corner that late and goes straight on meanwhile (before the first one is known it
     holds still): a model of a slow tracker, pessimistic, no bound (a real one reacts to the
     turn it sees before knowing the new segment).  Each window is evaluated against the true
@@ -243,8 +248,11 @@ def causal_corner_bound(
     """
     times = np.asarray(times, float)
     points = np.asarray(points, float)
-    h = float(np.diff(times).mean())
     corners = sorted(float(c) for c in corners)
+    if not corners:  # nothing to know of in advance
+        return pointing_lower_bound(system, solver, times, points, max_velocity,
+                                    max_acceleration)
+    h = float(np.diff(times).mean())
     ideal = ideal_angles(solver, system.target_plane_z, points)
     trajectory = np.repeat(ideal[:1], len(times), axis=0)  # at rest until the first is known
     known = [int(np.searchsorted(times, c + delay)) for c in corners] + [len(times)]
@@ -254,11 +262,16 @@ def causal_corner_bound(
             if 0 < k0 < len(times) and k1 > k0:
                 trajectory[k0:k1] = trajectory[k0 - 1]
             continue
-        # Segment c continued straight: the target from the corner at its new velocity.
-        kc = int(np.searchsorted(times, t_c))
-        velocity = (points[min(kc + 1, len(times) - 1)] - points[kc]) / h
+        # What the tracker believes in the window: segment c as it is, and past the next
+        # corner (not known yet while delay > 0) continued straight.
         window = times[k0:k1]
-        believed = points[kc] + np.outer(window - times[kc], velocity)
+        believed = points[k0:k1].copy()
+        if c + 1 < len(corners):
+            kn = int(np.searchsorted(times, corners[c + 1]))
+            if k0 < kn < k1:
+                velocity = (points[kn - 1] - points[kn - 2]) / h
+                believed[kn - k0:] = points[kn - 1] + np.outer(times[kn:k1] - times[kn - 1],
+                                                               velocity)
         if k0 < 2:  # known at once: from rest
             start, rate = trajectory[0], np.zeros(2)
         else:
