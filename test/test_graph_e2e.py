@@ -18,8 +18,10 @@ from risley_core.control.targets import paper_dynamic_path, TargetPath
 from risley_core.control.tracking import AngleHistory
 from risley_core.optics.trace import locate, project
 from risley_core.studies.scoring import path_start_time
+from risley_ros.topics import stamp_seconds
 from risley_tools.experiment import Listener
 from risley_tools.launcher import executable, Graph
+from risley_tools.load import busy_processes
 import yaml
 
 pytestmark = pytest.mark.skipif(
@@ -97,21 +99,25 @@ def listen(graph, listener, span, slack):
         time.sleep(0.1)
 
 
-def run_graph(graph_name, tmp_path, system, solver, speed=0.05, extra=None, parameters=None):
+def run_graph(
+    graph_name, tmp_path, system, solver, speed=0.05, extra=None, parameters=None, load=0
+):
+    """Run a graph along the path with `load` busy processes beside it (ended with it)."""
     f, path = overlay(tmp_path, system, solver, speed, extra)
     listener = Listener(None)
-    graph = Graph(
-        graph_name,
-        [str(CONFIG), str(f)],
-        parameters=parameters,
-        echo=False,
-        log_dir=str(tmp_path / 'logs'),
-    )
-    try:
-        listen(graph, listener, START_DELAY + path.duration, 18.0)
-    finally:
-        codes = graph.stop()
-        listener.close()
+    with busy_processes(load):
+        graph = Graph(
+            graph_name,
+            [str(CONFIG), str(f)],
+            parameters=parameters,
+            echo=False,
+            log_dir=str(tmp_path / 'logs'),
+        )
+        try:
+            listen(graph, listener, START_DELAY + path.duration, 18.0)
+        finally:
+            codes = graph.stop()
+            listener.close()
     # The window is where the target really moved (the listener may have joined late).
     t0 = path_start_time(
         [(ns * 1e-9, x, y) for ns, (x, y, _) in sorted(listener.targets.items())], path
@@ -135,6 +141,20 @@ def test_sim_graph_tracks_a_target_at_50_mm_per_s(tmp_path, system, solver):
         o.status == 0 for o in listener.observations[-20:]
     )
     assert all(c in (0, -2, 130) for c in codes.values()), codes  # clean exits on SIGINT
+
+
+def test_sim_graph_tracks_beside_a_busy_process(tmp_path, system, solver):
+    """Issue 9: one process keeping a core busy; every frame is scored, and counted."""
+    listener, t0, end, codes = run_graph('sim', tmp_path, system, solver, load=1)
+    errors = truth_errors(listener, system, t0, end)
+    produced = sum(t0 <= ns * 1e-9 <= end for ns in listener.targets)
+    processed = sum(t0 <= stamp_seconds(o.header.stamp) <= end for o in listener.observations)
+    rmse = float(np.sqrt(np.mean(errors**2)))
+    record_figure('e2e_sim_50mm_load1', rmse_px=rmse, frames=len(errors), produced=produced,
+                  processed=processed)
+    assert processed >= 0.95 * produced, (processed, produced)
+    assert rmse < 1.0, f'RMSE {rmse:.2f} px'  # the idle bound
+    assert all(c in (0, -2, 130) for c in codes.values()), codes
 
 
 def test_sim_motor_graph_tracks_through_the_serial_emulator(tmp_path, system, solver):

@@ -5,7 +5,8 @@ Per frame: the marker's pixel and the prism angles at the frame's exposure time 
 the target point on the plane at D2 (`trace.locate`), which feeds the target
 estimator (`control.estimator`); the solver turns a target point into prism angles.
 Commands are stamped with the time they take effect at the motors, the frame's
-processing time plus `command_latency`.  Two modes:
+processing time plus `command_latency`.  Each concern is a policy of its own
+(`control.policies`); `Tracker` runs them and is their context.  Two modes:
 
 * ``one_shot`` (the static experiment, Sec. 4.1): once the prisms stand still, one
   adjustment per new target; a target counts as new when, with the prisms at rest,
@@ -38,13 +39,20 @@ and make the one adjustment at rest.
 from __future__ import annotations
 
 import bisect
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 import math
 
 from risley_core.control.estimator import ESTIMATORS, make_estimator
 from risley_core.control.motion import MAX_EXTRAPOLATION
+from risley_core.control.policies import (
+    ContinuousPolicy,
+    LostPolicy,
+    OneShotPolicy,
+    RangingPolicy,
+    STATUS_LOST,
+    STATUS_SEARCHING,
+)
 from risley_core.control.ranging import RangeAccumulator
-from risley_core.control.search import FieldOfRegard, Search
 from risley_core.optics.geometry import System
 from risley_core.optics.solve import Solver, STATUS_BLIND_ZONE, STATUS_OK, STATUS_OUT_OF_RANGE
 from risley_core.optics.trace import locate
@@ -63,8 +71,6 @@ __all__ = [
 # What an observation says about the target: the solver's reachability statuses and the
 # tracker's own.  The one table of their codes on the wire; test_tracking.py checks it
 # against the STATUS_* constants of risley_msgs/msg/TrackerObservation.msg.
-STATUS_LOST = 'lost'  # no marker; holding or the search ended
-STATUS_SEARCHING = 'searching'  # a search pattern runs
 STATUS_CODES = {
     STATUS_OK: 0,
     STATUS_BLIND_ZONE: 1,
@@ -251,23 +257,14 @@ class AngleHistory:
 
 @dataclass
 class _State:
-    last_seen: float | None = None
+    """What the policies share (each keeps its own state)."""
+
+    last_seen: float | None = None  # exposure of the last frame with the marker [s]
     last_pixel: tuple[float, float] | None = None
     last_point: tuple[float, float] | None = None  # where the marker was last located [m]
     last_stamp: float | None = None  # exposure of the previous frame [s]
     frame_interval: float = 1.0 / 30.0  # between exposures, as measured [s]
     last_command: Command | None = None
-    adjusted: bool = False  # one_shot: an adjustment for the current target was made
-    waiting_since: float | None = None  # one_shot: exposure stamp of the last command
-    search_since: float | None = None  # exposure of the first frame searched for the marker
-    held_pixel: tuple[float, float] | None = None  # one_shot: marker pixel after adjusting
-    rest_pixel: tuple[float, float] | None = None  # one_shot: last frame's, prisms at rest
-    range_phase: str | None = None  # ranging: None, "aimed", "switched" or "final"
-    range_frames: int = 0  # ranging: at-rest frames at the present orientation
-    switch_since: float | None = None  # ranging (continuous): stamp of the set switch
-    switched: bool = False  # ranging (continuous): this static target had its switch
-    # ranging (continuous): frames (u, v, theta1, theta2) at the other set, until they agree
-    pending: list[tuple[float, float, float, float]] = field(default_factory=list)
 
 
 class Tracker:
@@ -293,17 +290,9 @@ class Tracker:
         self.settings = settings or TrackerSettings()
         self.state = _State()
         cfg = self.settings
-        self.ranger = (
-            RangeAccumulator(
-                system, system.target_distance, system.target_distance, cfg.ranging_sigma_px
-            )
-            if cfg.ranging
-            else None
-        )
-
         self.distance = system.target_distance  # D2 in use [m]; ranging: the committed estimate
         cam = system.camera
-        pixel_on_plane = self._z * cam.pixel_size / cam.focal_length  # [m] near the axis
+        pixel_on_plane = self.z * cam.pixel_size / cam.focal_length  # [m] near the axis
         self.estimator = make_estimator(
             cfg.estimator,
             cfg.estimator_noise_px * pixel_on_plane,
@@ -312,23 +301,45 @@ class Tracker:
             cfg.jerk_density,
             cfg.estimator_gate,
         )
-        self.late_frames = 0  # frames older than max_prediction when processed
-        self._searcher: Search | None = None
+        self.ranging = (
+            RangingPolicy(
+                self,
+                RangeAccumulator(
+                    system, system.target_distance, system.target_distance, cfg.ranging_sigma_px
+                ),
+            )
+            if cfg.ranging
+            else None
+        )
+        self.one_shot = OneShotPolicy(self)
+        self.continuous = ContinuousPolicy(self)
+        self.lost = LostPolicy(self)
         self._effect = 0.0
 
-    def _restart_motion(self, stamp: float, point) -> None:
-        """Restart the target estimate from `point` located at `stamp`."""
-        self.estimator.reset()
-        self.estimator.update(stamp, point[0], point[1])
+    @property
+    def ranger(self):
+        """Return the running D2 estimate (`RangeAccumulator`), None without ranging."""
+        return None if self.ranging is None else self.ranging.ranger
 
     @property
-    def _z(self) -> float:
+    def late_frames(self) -> int:
+        """Frames processed too late to predict from (`ContinuousPolicy`)."""
+        return self.continuous.late_frames
+
+    @property
+    def z(self) -> float:
+        """Z [m] of the target plane in use (the prism frame)."""
         return self.system.prisms.plane_separation + self.distance
 
     @property
     def predicted_pixel(self):
         """Where to look for the marker first."""
         return self.state.last_pixel
+
+    @property
+    def effect_time(self) -> float:
+        """When the commands of the last `step` take effect [s]: its `now` + command_latency."""
+        return self._effect
 
     def step(
         self, stamp: float, detection, angles, now: float | None = None
@@ -366,21 +377,22 @@ class Tracker:
             st.frame_interval += 0.2 * (interval - st.frame_interval)
         st.last_stamp = stamp
         self._effect = max(stamp, stamp if now is None else now) + self.settings.command_latency
-        command, obs = self._step(stamp, detection, angles)
+        t1, t2, w1, w2 = angles
+        obs = Observation(stamp=stamp, detected=detection is not None, theta1=t1, theta2=t2)
+        current = (st.last_command.theta1, st.last_command.theta2) if st.last_command else (t1, t2)
+        if detection is None:
+            command = self.lost.step(stamp, obs, current, angles)
+        else:
+            command = self._seen(stamp, detection, obs, current, (w1, w2))
         obs.distance = self.distance
         if self.ranger is not None:
             obs.distance_estimate, obs.distance_sigma = self.ranger.distance, self.ranger.sigma
         return command, obs
 
-    def _step(self, stamp: float, detection, angles) -> tuple[Command | None, Observation]:
-        st, cfg = self.state, self.settings
-        t1, t2, w1, w2 = angles
-        obs = Observation(stamp=stamp, detected=detection is not None, theta1=t1, theta2=t2)
-        current = (st.last_command.theta1, st.last_command.theta2) if st.last_command else (t1, t2)
-        if detection is None:
-            return self._lost(stamp, obs, current, angles)
-        found_by_search = st.search_since is not None
-        st.search_since = None
+    def _seen(self, stamp, detection, obs, current, omegas) -> Command | None:
+        """Locate the marker, update the estimate, and let the mode's policy command."""
+        st = self.state
+        found_by_search = self.lost.found()
         cx, cy = self.system.camera.principal_point
         u, v = float(detection[0]), float(detection[1])
         obs.u, obs.v = u, v
@@ -388,58 +400,52 @@ class Tracker:
         obs.error = math.hypot(obs.error_u, obs.error_v)
         st.last_pixel = (u, v)
         st.last_seen = stamp
-        point = locate(self.system, (u, v), t1, t2, distance=self.distance).target_point
-        obs.target_point = (float(point[0]), float(point[1]), float(point[2]))
-        st.last_point = (obs.target_point[0], obs.target_point[1])
+        self._locate(obs)
         self.estimator.update(stamp, obs.target_point[0], obs.target_point[1])
-        if cfg.mode == 'one_shot':
+        if self.settings.mode == 'one_shot':
             if found_by_search:
-                return self._acquired(stamp, obs, current), obs
-            return self._one_shot(stamp, obs, current, (w1, w2))
-        if self.ranger is not None and self._range_continuous(stamp, obs, current, (w1, w2)):
-            return (None if st.switch_since != stamp else st.last_command), obs
-        if not cfg.feed_forward:
-            return self._aim(stamp, obs, current, obs.target_point[:2]), obs
-        effect = self._effect
-        if effect - stamp > cfg.max_prediction:
-            # Processed too late to predict from: the last command's reference goes on.
-            self.late_frames += 1
-            obs.status_text = (
-                f'frame processed {effect - stamp:.3f} s after its exposure, more than '
-                f'tracker.max_prediction = {cfg.max_prediction:g} s: no new command'
-            )
-            return None, obs
-        # The command is the target predicted for when it takes effect, with the prism
-        # velocities that reach the prediction one frame later: the motors interpolate
-        # the predicted path between frames (`motion.Reference`).
-        horizon = st.frame_interval
-        now_state, next_state = self.estimator.at(effect), self.estimator.at(effect + horizon)
-        command = self._aim(
-            effect, obs, current, (now_state.x, now_state.y), (next_state.x, next_state.y),
-            horizon,
-        )
-        return command, obs
+                return self.one_shot.acquired(stamp, obs, current)
+            return self.one_shot.step(stamp, obs, current, omegas)
+        if self.ranging is not None:
+            holding, command = self.ranging.continuous_step(stamp, obs, current, omegas)
+            if holding:
+                return command
+        return self.continuous.step(stamp, obs, current)
 
-    def _aim(self, stamp, obs, current, point, ahead=None, horizon: float = 0.0) -> Command:
+    def _locate(self, obs) -> None:
+        """Locate obs.target_point from its pixel and angles at the D2 in use."""
+        p = locate(
+            self.system, (obs.u, obs.v), obs.theta1, obs.theta2, distance=self.distance
+        ).target_point
+        obs.target_point = (float(p[0]), float(p[1]), float(p[2]))
+        self.state.last_point = (obs.target_point[0], obs.target_point[1])
+
+    # -- the context of the policies ---------------------------------------------------
+    def aim(
+        self, stamp, obs, current, point, ahead=None, horizon: float = 0.0, keep_status=False
+    ) -> Command:
         """
-        Command pointing at `point` (x, y) on the plane at `stamp`.
+        Command pointing at `point` (x, y) on the plane, to take effect at `stamp`.
 
-        With `ahead`, the point `horizon` s later, the feed-forward velocities reach it.
+        With `ahead`, the point `horizon` s later, the feed-forward velocities reach it.  The
+        solver's status goes into `obs` unless `keep_status`.
         """
         cfg = self.settings
         x, y = point
-        sol = self.solver.solve((x, y, self._z), current=current, method=cfg.method)
+        sol = self.solver.solve((x, y, self.z), current=current, method=cfg.method)
         w1 = w2 = 0.0
         if sol.status == STATUS_OK and ahead is not None and horizon > 0.0:
             later = self.solver.solve(
-                (ahead[0], ahead[1], self._z), current=(sol.theta1, sol.theta2),
+                (ahead[0], ahead[1], self.z), current=(sol.theta1, sol.theta2),
                 method=cfg.method,
             )
             if later.status == STATUS_OK:
                 w1 = (later.theta1 - sol.theta1) / horizon
                 w2 = (later.theta2 - sol.theta2) / horizon
-        obs.status, obs.iterations, obs.residual = sol.status, sol.iterations, sol.residual
-        fastest = obs.required_velocity = max(abs(w1), abs(w2))
+        fastest = max(abs(w1), abs(w2))
+        if not keep_status:
+            obs.status, obs.iterations, obs.residual = sol.status, sol.iterations, sol.residual
+            obs.required_velocity = fastest
         if fastest > cfg.max_velocity:
             scale = cfg.max_velocity / fastest
             w1, w2 = w1 * scale, w2 * scale
@@ -447,7 +453,7 @@ class Tracker:
                 f'target needs {math.degrees(fastest):.0f} deg/s, motors give '
                 f'{math.degrees(cfg.max_velocity):.0f} deg/s (restricted region)'
             )
-        if sol.status != STATUS_OK:
+        if sol.status != STATUS_OK and not keep_status:
             obs.status_text = (
                 f'target unreachable ({sol.status}); pointing at the closest reachable point'
             )
@@ -456,10 +462,38 @@ class Tracker:
         self.state.last_command = command
         return command
 
-    @property
-    def effect_time(self) -> float:
-        """When the commands of the last `step` take effect [s]: its `now` + command_latency."""
-        return self._effect
+    def switch(self, obs, current) -> Command:
+        """Command the other solution set of the present pointing (the ranging baseline)."""
+        sol = self.solver.solve(
+            (obs.target_point[0], obs.target_point[1], self.z),
+            current=current,
+            method=self.settings.method,
+        )
+        obs.status_text = 'ranging: switching to the other solution set'
+        return self.command_angles(sol.alternative[0], sol.alternative[1], obs)
+
+    def command_angles(self, theta1: float, theta2: float, obs) -> Command:
+        """Command the prisms to theta1, theta2 [rad] at rest, to take effect at `effect_time`."""
+        command = Command(theta1, theta2, 0.0, 0.0, self._effect)
+        obs.command_theta1, obs.command_theta2 = theta1, theta2
+        self.state.last_command = command
+        return command
+
+    def relocate(self, obs) -> None:
+        """
+        Ranging: commit the newest distance estimate and locate obs.target_point with it.
+
+        Points on the plane scale with D2, so the target's motion restarts from this one.
+        """
+        assert self.ranger is not None
+        self.distance = self.ranger.distance
+        self._locate(obs)
+        self.restart_motion(obs.stamp, obs.target_point)
+
+    def restart_motion(self, stamp: float, point) -> None:
+        """Restart the target estimate from `point` located at `stamp`."""
+        self.estimator.reset()
+        self.estimator.update(stamp, point[0], point[1])
 
     def hold(self, stamp: float) -> Command | None:
         """
@@ -477,256 +511,3 @@ class Tracker:
         return Command(
             last.theta1 + last.omega1 * dt, last.theta2 + last.omega2 * dt, 0.0, 0.0, stamp
         )
-
-    def _one_shot(self, stamp, obs, current, omegas):
-        st, cfg = self.state, self.settings
-        moving = max(abs(omegas[0]), abs(omegas[1])) > cfg.settle_velocity
-        pixel = (obs.u, obs.v)
-        # The marker moved between two frames with the prisms at rest: a new target, also
-        # while waiting for an adjustment to start or settle (it would otherwise be taken
-        # for where the old one rests).
-        jumped = (
-            not moving
-            and st.rest_pixel is not None
-            and math.dist(pixel, st.rest_pixel) > cfg.new_target_px
-        )
-        st.rest_pixel = None if moving else pixel
-        if st.waiting_since is not None and not jumped:
-            # A command was sent: give the motors time to start, then wait for rest.
-            if moving or stamp - st.waiting_since < cfg.settle_time:
-                obs.status_text = 'adjusting'
-                return None, obs
-            st.waiting_since = None
-        if moving:
-            obs.status_text = 'prisms moving'
-            return None, obs
-        if st.adjusted and st.held_pixel is None and not jumped:
-            st.held_pixel = pixel  # where the marker rests after the adjustment
-        if (
-            st.adjusted
-            and not jumped
-            and math.dist(pixel, st.held_pixel) <= cfg.new_target_px
-        ):
-            if self.ranger is not None:
-                return self._range_static(stamp, obs, current), obs
-            obs.status_text = 'holding after one adjustment'
-            return None, obs
-        # First target, or the marker moved while the prisms stood still: a new target.
-        if self.ranger is not None:
-            self.ranger.new_segment()
-            self.ranger.add(obs.u, obs.v, obs.theta1, obs.theta2)
-            st.range_phase, st.range_frames = 'aimed', 0
-            self._relocate(obs)
-        command = self._aim(self._effect, obs, current, obs.target_point[:2])
-        st.adjusted = True
-        st.held_pixel = None
-        st.waiting_since = stamp
-        obs.status_text = obs.status_text or 'one adjustment'
-        return command, obs
-
-    def _acquired(self, stamp, obs, current) -> Command:
-        """
-        One-shot: the search found the marker; aim at it at once, the prisms maybe moving.
-
-        The adjustment proper follows at rest (`_one_shot`), as for any new target: the angles
-        of a moving stage are interpolated, and a real camera blurs.
-        """
-        st = self.state
-        command = self._aim(self._effect, obs, current, obs.target_point[:2])
-        st.adjusted, st.held_pixel, st.waiting_since = False, None, stamp
-        obs.status_text = 'found by the search; aiming at it'
-        return command
-
-    def _relocate(self, obs) -> None:
-        """
-        Commit the newest distance estimate and locate obs.target_point with it.
-
-        Points on the plane scale with D2, so the target's motion restarts from this one.
-        """
-        assert self.ranger is not None
-        self.distance = self.ranger.distance
-        p = locate(
-            self.system, (obs.u, obs.v), obs.theta1, obs.theta2, distance=self.distance
-        ).target_point
-        obs.target_point = (float(p[0]), float(p[1]), float(p[2]))
-        self.state.last_point = (obs.target_point[0], obs.target_point[1])
-        self._restart_motion(obs.stamp, obs.target_point)
-
-    def _ranging_wanted(self) -> bool:
-        assert self.ranger is not None
-        return self.ranger.sigma > self.settings.ranging_goal * self.ranger.distance
-
-    def _switch(self, stamp, obs, current) -> Command:
-        """Command the other solution set of the present pointing (the baseline)."""
-        sol = self.solver.solve(
-            (obs.target_point[0], obs.target_point[1], self._z),
-            current=current,
-            method=self.settings.method,
-        )
-        command = Command(sol.alternative[0], sol.alternative[1], 0.0, 0.0, self._effect)
-        obs.command_theta1, obs.command_theta2 = command.theta1, command.theta2
-        obs.status_text = 'ranging: switching to the other solution set'
-        self.state.last_command = command
-        return command
-
-    def _range_static(self, stamp, obs, current):
-        """
-        Range in one_shot mode, the target at rest after a command.
-
-        Observe, switch the solution set once if the distance is not known well enough, re-aim.
-        """
-        st, cfg = self.state, self.settings
-        assert self.ranger is not None
-        self.ranger.add(obs.u, obs.v, obs.theta1, obs.theta2)
-        st.range_frames += 1
-        obs.status_text = (
-            f'ranging: D2 = {self.ranger.distance:.4f} +- {self.ranger.sigma:.4f} m; holding'
-        )
-        if st.range_phase is None or st.range_frames < cfg.ranging_frames:
-            return None
-        self._relocate(obs)
-        if st.range_phase == 'aimed' and self._ranging_wanted():
-            command = self._switch(stamp, obs, current)
-            st.range_phase = 'switched'
-        elif st.range_phase == 'switched':
-            command = self._aim(self._effect, obs, current, obs.target_point[:2])  # new D2
-            obs.status_text = f'ranging: re-aimed at D2 = {self.ranger.distance:.4f} m'
-            st.range_phase = 'final'
-        else:
-            st.range_phase = None
-            return None
-        st.range_frames, st.held_pixel, st.waiting_since = 0, None, stamp
-        return command
-
-    def _range_continuous(self, stamp, obs, current, omegas) -> bool:
-        """
-        Range in continuous mode: collect at-rest frames of a static target.
-
-        Switch the solution set once per static target.  True: send no tracking command
-        (switching; the switch command itself is st.last_command stamped `stamp`).
-        """
-        st, cfg = self.state, self.settings
-        assert self.ranger is not None
-        at_rest = max(abs(omegas[0]), abs(omegas[1])) <= cfg.settle_velocity
-        if st.switch_since is not None:
-            if not at_rest or stamp - st.switch_since < cfg.settle_time:
-                obs.status_text = 'ranging: switching to the other solution set'
-                return True
-            # Hold the other set for ranging_frames frames; they enter the estimate only
-            # if the marker stayed on its pixel.  A target that started moving during
-            # the switch would otherwise pass for parallax (at 5 m one such frame took
-            # the estimate from 4.9 m to 3.1 m).
-            frame = (obs.u, obs.v, obs.theta1, obs.theta2)
-            tolerance = 4.0 * math.sqrt(2.0) * cfg.ranging_sigma_px
-            if (
-                st.pending
-                and math.hypot(obs.u - st.pending[0][0], obs.v - st.pending[0][1]) > tolerance
-            ):
-                self._restart_segment()
-                self._restart_motion(stamp, obs.target_point)
-                return False
-            st.pending.append(frame)
-            if len(st.pending) < cfg.ranging_frames:
-                obs.status_text = 'ranging: observing from the other solution set'
-                return True
-            for f in st.pending:
-                self.ranger.add(*f)
-            st.pending.clear()
-            st.switch_since = None
-            self._restart_motion(stamp, obs.target_point)  # the switch's points are no motion
-            self._adopt_moved_estimate(stamp, obs)
-            return False
-        motion = self.estimator.at(stamp)
-        static = math.hypot(motion.vx, motion.vy) <= cfg.ranging_static_rate * self.distance
-        if not static:
-            self._restart_segment()
-            return False
-        if not at_rest:
-            return False
-        self.ranger.add(obs.u, obs.v, obs.theta1, obs.theta2)
-        st.range_frames += 1
-        if st.range_frames == cfg.ranging_frames:
-            if not st.switched and self._ranging_wanted():
-                self._switch(stamp, obs, current)
-                st.switched, st.switch_since, st.range_frames = True, stamp, 0
-                return True
-            else:
-                self._adopt_moved_estimate(stamp, obs)
-        return False
-
-    def _restart_segment(self) -> None:
-        """
-        Restart the ranging segment in continuous ranging: the target moves (or may have).
-
-        Close its segment and forget the switch made for it, with any frames not yet confirmed.
-        """
-        assert self.ranger is not None
-        st = self.state
-        self.ranger.new_segment()
-        st.pending.clear()
-        st.switched, st.switch_since, st.range_frames = False, None, 0
-
-    def _adopt_moved_estimate(self, stamp, obs) -> None:
-        """
-        Adopt the moved estimate in continuous ranging once it has moved by more than its sigma.
-
-        Use it from now on (obs and the newest velocity sample are located anew).
-        """
-        assert self.ranger is not None
-        if abs(self.ranger.distance - self.distance) > self.ranger.sigma:
-            self._relocate(obs)
-
-    def _search(self, stamp, obs, angles, since):
-        """No marker in view: point where the search policy says (`control.search`)."""
-        st, search = self.state, self._search_policy()
-        if st.search_since is None:
-            st.search_since = stamp
-            search.restart()
-            self.estimator.reset()  # the motion when it is found again is unknown
-        t1, t2 = search.step(angles)
-        obs.status = STATUS_SEARCHING
-        seen = 'no marker seen yet' if since is None else f'marker not seen for {since:.1f} s'
-        obs.status_text = (
-            f'{seen}; searching: look {search.looks_made}, {search.coverage:.0%} of the '
-            'field of regard seen'
-        )
-        st.last_command = Command(t1, t2, 0.0, 0.0, self._effect)
-        obs.command_theta1, obs.command_theta2 = t1, t2
-        return st.last_command, obs
-
-    def _search_policy(self) -> Search:
-        """Return the search for the plane in use (made when first needed: it traces looks)."""
-        if self._searcher is None or self._searcher.field.distance != self.distance:
-            cfg = self.settings
-            self._searcher = Search(
-                FieldOfRegard(self.system, self.solver, self.distance, cfg.search_margin_px),
-                cfg.max_velocity,
-                cfg.max_acceleration,
-                cfg.search_dwell_frames,
-            )
-        return self._searcher
-
-    def _lost(self, stamp, obs, current, angles):
-        st, cfg = self.state, self.settings
-        if self.ranger is not None:
-            self._restart_segment()  # unseen, the target may move
-            st.range_phase = None
-        if st.last_seen is None or st.last_point is None:
-            return self._search(stamp, obs, angles, None)  # never seen: search for ever
-        since = stamp - st.last_seen
-        if since <= cfg.lost_hold_time:
-            # A marker missed for a frame or two (occlusion, a bad frame): hold there.
-            obs.status, obs.status_text = (
-                STATUS_LOST,
-                f'marker not seen for {since:.2f} s; holding',
-            )
-            if st.last_command is None or st.last_command.omega1 or st.last_command.omega2:
-                x0, y0 = st.last_point
-                sol = self.solver.solve((x0, y0, self._z), current=current, method=cfg.method)
-                st.last_command = Command(sol.theta1, sol.theta2, 0.0, 0.0, self._effect)
-                return st.last_command, obs
-            return None, obs
-        if since - cfg.lost_hold_time <= cfg.search_time:
-            return self._search(stamp, obs, angles, since)
-        obs.status, obs.status_text = STATUS_LOST, f'marker lost for {since:.1f} s; search ended'
-        return None, obs

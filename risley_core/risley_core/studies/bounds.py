@@ -256,7 +256,7 @@ def causal_corner_bound(
     ideal = ideal_angles(solver, system.target_plane_z, points)
     trajectory = np.repeat(ideal[:1], len(times), axis=0)  # at rest until the first is known
     known = [int(np.searchsorted(times, c + delay)) for c in corners] + [len(times)]
-    for c, t_c in enumerate(corners):
+    for c in range(len(corners)):
         k0, k1 = known[c], known[c + 1]
         if k1 - k0 < 3:
             if 0 < k0 < len(times) and k1 > k0:
