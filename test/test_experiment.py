@@ -22,7 +22,7 @@ def test_calibration_repeats_the_realistic_runs_with_the_tracker_file(tmp_path):
     calibration = tmp_path / 'calibrated.yaml'
     calibration.write_text('/tracker:\n  ros__parameters: {}\n')
     runs = {r.name: r for r in build_runs(CONFIG, quick=False, calibration=calibration)}
-    for name in ('static-realistic', 'dynamic-50mm-realistic'):
+    for name in ('static-realistic', 'dynamic-50mm-realistic', 'dynamic-200mm-realistic'):
         calibrated = runs[f'{name}-calibrated']
         assert calibrated.extra_files == (str(calibration),)
         assert calibrated.errors == runs[name].errors and calibrated.overlay == runs[name].overlay

@@ -216,7 +216,8 @@ def build_runs(config: Path, quick: bool, calibration: Path | None = None) -> li
                     )
                 )
     if calibration is not None:
-        for run in [r for r in runs if r.name in ('static-realistic', 'dynamic-50mm-realistic')]:
+        calibrated = ('static-realistic', 'dynamic-50mm-realistic', 'dynamic-200mm-realistic')
+        for run in [r for r in runs if r.name in calibrated]:
             runs.append(
                 replace(run, name=f'{run.name}-calibrated', extra_files=(str(calibration),))
             )

@@ -384,7 +384,8 @@ class TrackerNode(Node):
             )
 
     def _counts(self) -> dict:
-        return dict(frames=self.frames, dropped=self.dropped, **self.rejected.as_values(),
+        return dict(frames=self.frames, dropped=self.dropped,
+                    frames_too_late=self.tracker.late_frames, **self.rejected.as_values(),
                     **self.times.as_values())
 
     # -- the worker ------------------------------------------------------------------
