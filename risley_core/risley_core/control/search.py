@@ -92,7 +92,7 @@ class FieldOfRegard:
         system: System,
         solver: Solver,
         distance: float,
-        margin_px: float = 32.0,
+        margin_px: float = 48.0,
         samples: int = 400,
         rings: int = 5,
         azimuths: int = 12,

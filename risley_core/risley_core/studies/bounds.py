@@ -44,6 +44,19 @@ class LowerBound:
     peak_required_velocity: float  # fastest stage speed of theta* itself [rad/s]
 
 
+def _bound(times, errors, trajectory, ideal) -> LowerBound:
+    h = float(times[1] - times[0])
+    return LowerBound(
+        rmse_px=float(math.sqrt(np.mean(errors**2))),
+        max_px=float(errors.max()),
+        times=times,
+        errors_px=errors,
+        angles=trajectory,
+        peak_velocity=float(np.abs(np.diff(trajectory, axis=0) / h).max()),
+        peak_required_velocity=float(np.abs(np.diff(ideal, axis=0) / h).max()),
+    )
+
+
 def ideal_angles(
     solver: Solver, z: float, points: np.ndarray, start=None, strict: bool = True
 ) -> np.ndarray:
@@ -202,17 +215,7 @@ def pointing_lower_bound(
     d = unit * np.asarray(result.x).reshape(2, n).T
     residual = np.einsum('kij,kj->ki', jac, d)
     errors = np.hypot(residual[:, 0], residual[:, 1])
-    velocities = np.diff(ideal + d, axis=0) / h
-    required = np.diff(ideal, axis=0) / h
-    return LowerBound(
-        rmse_px=float(math.sqrt(np.mean(errors**2))),
-        max_px=float(errors.max()),
-        times=times,
-        errors_px=errors,
-        angles=ideal + d,
-        peak_velocity=float(np.abs(velocities).max()),
-        peak_required_velocity=float(np.abs(required).max()),
-    )
+    return _bound(times, errors, ideal + d, ideal)
 
 
 def causal_corner_bound(
@@ -288,14 +291,4 @@ def causal_corner_bound(
     for k, ((x, y), (t1, t2)) in enumerate(zip(points, trajectory)):
         pix = project(system, (x, y, z), t1, t2)
         errors[k] = math.inf if pix is None else math.hypot(pix[0] - cx, pix[1] - cy)
-    velocities = np.diff(trajectory, axis=0) / h
-    required = np.diff(ideal, axis=0) / h
-    return LowerBound(
-        rmse_px=float(math.sqrt(np.mean(errors**2))),
-        max_px=float(errors.max()),
-        times=times,
-        errors_px=errors,
-        angles=trajectory,
-        peak_velocity=float(np.abs(velocities).max()),
-        peak_required_velocity=float(np.abs(required).max()),
-    )
+    return _bound(times, errors, trajectory, ideal)
