@@ -91,11 +91,15 @@ def check_no_damage_accepted(relay, device, accepted):
     executed one the host sent.  Returns (accepted statuses, damaged statuses, damaged
     setpoints).
     """
-    sent_status = {(f.seq, f.payload) for f in frames_in(relay.from_device, p.STATUS)}
+    # Each list is read before the log it is checked against: the link still runs, and a
+    # frame sent after the log was read is no damage (a setpoint executed between the two
+    # reads once failed the check).
     statuses = [r for r in accepted if isinstance(r, p.Status)]
+    sent_status = {(f.seq, f.payload) for f in frames_in(relay.from_device, p.STATUS)}
     bad_status = [s for s in statuses if (s.seq, _status_payload(s)) not in sent_status]
+    executed = list(device.executed)
     sent_setpoints = {p.decode_setpoint(f.payload) for f in frames_in(relay.from_host, p.SETPOINT)}
-    bad_setpoints = [sp for sp in device.executed if sp not in sent_setpoints]
+    bad_setpoints = [sp for sp in executed if sp not in sent_setpoints]
     return statuses, bad_status, bad_setpoints
 
 
