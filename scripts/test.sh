@@ -7,6 +7,18 @@ cd "$root"
 bash scripts/setup.sh
 # shellcheck disable=SC1091
 source ./env.sh
+# The upstream ros2 CLI and launch, where the machine has them (`../shared/ros2-tools`; a
+# user's fresh machine has not): into the venv, never into the project.  Without them the
+# tests that use them skip, saying why.
+tools="$root/../shared/ros2-tools"
+if [ -f "$tools/install.sh" ]; then
+  if bash "$tools/install.sh"; then
+    # shellcheck disable=SC1091
+    source "$VIRTUAL_ENV/opt/ros2-tools/setup.sh"
+  else
+    echo "[test] $tools/install.sh failed: the tests through the ros2 CLI skip"
+  fi
+fi
 export ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST
 # A domain of its own for this run, so parallel runs on one machine do not meet.
 export ROS_DOMAIN_ID="${ROS_DOMAIN_ID:-$(( ($$ % 100) + 1 ))}"

@@ -6,6 +6,7 @@ launch_ros on PyPI).
 """
 
 import ast
+import re
 
 from conftest import ROOT
 import pytest
@@ -19,17 +20,43 @@ FILES = {
 
 
 def launched_nodes(path):
-    nodes = set()
+    """Return {(package, executable): (node name, parameter keys set in the file, remaps)}."""
+    nodes = {}
     for call in ast.walk(ast.parse(path.read_text())):
         if isinstance(call, ast.Call) and getattr(call.func, 'id', None) == 'Node':
-            kw = {k.arg: k.value.value for k in call.keywords if isinstance(k.value, ast.Constant)}
-            nodes.add((kw['package'], kw['executable']))
+            kw = {k.arg: k.value for k in call.keywords}
+            keys = set()
+            for item in getattr(kw.get('parameters'), 'elts', []):
+                if isinstance(item, ast.Dict):
+                    keys |= {k.value for k in item.keys}
+            remaps = ast.literal_eval(kw['remappings']) if 'remappings' in kw else []
+            nodes[(kw['package'].value, kw['executable'].value)] = (
+                kw['name'].value, keys, sorted(remaps))
+    return nodes
+
+
+def node_name(package, executable):
+    """Return the name a node gives itself (`super().__init__('name', ...)` in its code)."""
+    source = (ROOT / package / package / f'{executable}.py').read_text()
+    return re.search(r"super\(\).__init__\('([a-z_]+)'", source).group(1)
+
+
+def launcher_nodes(graph):
+    """Return the same for `risley launch`: default names, -p keys, no remaps."""
+    nodes = {}
+    for package, executable, args in GRAPHS[graph]:
+        keys = {a.split(':=')[0] for a, prev in zip(args, [None, *args]) if prev == '-p'}
+        nodes[(package, executable)] = (node_name(package, executable), keys, [])
     return nodes
 
 
 @pytest.mark.parametrize('graph', sorted(FILES))
 def test_launch_file_matches_the_launcher_graph(graph):
+    """The same nodes, under the same names, with the same parameters set and remaps."""
     path = ROOT / 'risley_bringup' / 'launch' / FILES[graph]
-    assert launched_nodes(path) == {(pkg, exe) for pkg, exe, _ in GRAPHS[graph]}
-    assert 'ROS_AUTOMATIC_DISCOVERY_RANGE' in path.read_text()
-    assert "'FASTRTPS_DEFAULT_PROFILES_FILE'" in path.read_text()  # the transport profile
+    assert launched_nodes(path) == launcher_nodes(graph)
+    text = path.read_text()
+    # The user's discovery range wins; loopback when none is set.
+    assert "EnvironmentVariable('ROS_AUTOMATIC_DISCOVERY_RANGE', default_value='LOCALHOST')" \
+        in text
+    assert "'FASTRTPS_DEFAULT_PROFILES_FILE'" in text  # the transport profile

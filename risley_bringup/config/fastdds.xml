@@ -14,6 +14,14 @@
 
   UDP stays for discovery and for whatever shared memory cannot carry, bound to loopback
   (127.0.0.1) only: nothing leaves this machine.
+
+  Participants announce themselves every 0.2 s instead of Fast DDS's 3 s.  A process that
+  joins a running graph (ros2 topic echo, ros2 lifecycle, the experiment's recorder) often
+  missed the graph's answer to its first announcements and found the nodes only at the
+  next periodic one: a new node saw the sim graph's /tracker/observation publisher after
+  0.0-2.6 s (median 2.6 s, 8 tries) with 3 s, after 0.1-0.7 s (median 0.12 s, 16 tries)
+  with 0.2 s.  The cost is a few hundred bytes per participant and announcement on
+  loopback.
 -->
 <dds xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles">
   <profiles>
@@ -39,6 +47,14 @@
           <transport_id>risley_udp_loopback</transport_id>
         </userTransports>
         <useBuiltinTransports>false</useBuiltinTransports>
+        <builtin>
+          <discovery_config>
+            <leaseAnnouncement>
+              <sec>0</sec>
+              <nanosec>200000000</nanosec>
+            </leaseAnnouncement>
+          </discovery_config>
+        </builtin>
       </rtps>
     </participant>
   </profiles>

@@ -12,8 +12,8 @@
   0.5 MB more.  The price, measured with the quick dynamic-50mm-perfect run of
   risley experiment on 2 cores: RMSE 0.91 px (mean of 6 runs, 0.87-1.01) against
   0.76 px (8 runs, 0.66-0.94) with rmw's default, since each 1.4 MB frame is then
-  allocated anew.  So it is not the default.  It carries the transports of fastdds.xml (a
-  process reads one profile file).
+  allocated anew.  So it is not the default.  It carries the transports and the discovery
+  announcement period of fastdds.xml (a process reads one profile file).
 -->
 <dds xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles">
   <profiles>
@@ -39,6 +39,14 @@
           <transport_id>risley_udp_loopback</transport_id>
         </userTransports>
         <useBuiltinTransports>false</useBuiltinTransports>
+        <builtin>
+          <discovery_config>
+            <leaseAnnouncement>
+              <sec>0</sec>
+              <nanosec>200000000</nanosec>
+            </leaseAnnouncement>
+          </discovery_config>
+        </builtin>
       </rtps>
     </participant>
     <data_writer profile_name="risley_writer" is_default_profile="true">

@@ -23,7 +23,11 @@ def generate_launch_description():
             DeclareLaunchArgument(
                 'params_file', default_value=default, description='ROS 2 parameter file'
             ),
-            SetEnvironmentVariable('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST'),
+            # Loopback only unless the user chose otherwise (a viewer on another machine).
+            SetEnvironmentVariable(
+                'ROS_AUTOMATIC_DISCOVERY_RANGE',
+                EnvironmentVariable('ROS_AUTOMATIC_DISCOVERY_RANGE', default_value='LOCALHOST'),
+            ),
             # Shared memory large enough for camera frames, UDP on loopback; a profile the
             # user set wins.
             SetEnvironmentVariable(
@@ -40,7 +44,7 @@ def generate_launch_description():
             Node(
                 package='risley_motor_node',
                 executable='motor_node',
-                name='motor',
+                name='motor_node',
                 parameters=[params],
                 output='screen',
             ),

@@ -20,7 +20,11 @@ def generate_launch_description():
                 'params_file', default_value=default, description='ROS 2 parameter file'
             ),
             # The whole graph runs on this machine: keep DDS discovery on loopback.
-            SetEnvironmentVariable('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST'),
+            # Loopback only unless the user chose otherwise (a viewer on another machine).
+            SetEnvironmentVariable(
+                'ROS_AUTOMATIC_DISCOVERY_RANGE',
+                EnvironmentVariable('ROS_AUTOMATIC_DISCOVERY_RANGE', default_value='LOCALHOST'),
+            ),
             # Shared memory large enough for camera frames, UDP on loopback; a profile the
             # user set wins.
             SetEnvironmentVariable(

@@ -17,10 +17,10 @@ from launch.actions import (
 from launch.substitutions import EnvironmentVariable, LaunchConfiguration
 from launch_ros.actions import Node
 
-LINK = '/tmp/risley-motor-emulator'
-
 
 def generate_launch_description():
+    # A link of this launch's own: two launches on one machine do not share a device.
+    link = f'/tmp/risley-motor-emulator-{os.getpid()}'
     config = os.path.join(get_package_share_directory('risley_bringup'), 'config')
     default = os.path.join(config, 'risley.yaml')
     transport = os.path.join(config, 'fastdds.xml')
@@ -33,14 +33,18 @@ def generate_launch_description():
             DeclareLaunchArgument(
                 'params_file', default_value=default, description='ROS 2 parameter file'
             ),
-            SetEnvironmentVariable('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST'),
+            # Loopback only unless the user chose otherwise (a viewer on another machine).
+            SetEnvironmentVariable(
+                'ROS_AUTOMATIC_DISCOVERY_RANGE',
+                EnvironmentVariable('ROS_AUTOMATIC_DISCOVERY_RANGE', default_value='LOCALHOST'),
+            ),
             # Shared memory large enough for camera frames, UDP on loopback; a profile the
             # user set wins.
             SetEnvironmentVariable(
                 'FASTRTPS_DEFAULT_PROFILES_FILE',
                 EnvironmentVariable('FASTRTPS_DEFAULT_PROFILES_FILE', default_value=transport),
             ),
-            ExecuteProcess(cmd=[emulator, '--link', LINK], output='screen'),
+            ExecuteProcess(cmd=[emulator, '--link', link], output='screen'),
             # Give the emulator a moment to create its pty before the motor node opens it.
             TimerAction(
                 period=1.0,
@@ -48,8 +52,8 @@ def generate_launch_description():
                     Node(
                         package='risley_motor_node',
                         executable='motor_node',
-                        name='motor',
-                        parameters=[params, {'serial.port': LINK}],
+                        name='motor_node',
+                        parameters=[params, {'serial.port': link}],
                         output='screen',
                     )
                 ],
