@@ -14,6 +14,8 @@
   <exec_depend>rosgraph_msgs</exec_depend>
   <exec_depend>risley_msgs</exec_depend>
   <exec_depend>risley_core</exec_depend>
+  <exec_depend>risley_ros</exec_depend>
+  <exec_depend>python3-numpy</exec_depend>
 
   <test_depend>ament_flake8</test_depend>
   <test_depend>ament_pep257</test_depend>

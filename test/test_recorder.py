@@ -124,6 +124,7 @@ def check_bag(path, expected_counts):
     """metadata.yaml and the MCAP file agree with `expected_counts` {topic: n}; return metadata."""
     meta = yaml.safe_load((path / 'metadata.yaml').read_text())['rosbag2_bagfile_information']
     assert meta['storage_identifier'] == 'mcap' and meta['version'] == 9
+    assert meta['ros_distro'] == 'jazzy'  # the definitions and hashes are Jazzy's
     files = meta['relative_file_paths']
     assert files == [f'{path.name}.mcap'] and (path / files[0]).is_file()
     counts = {

@@ -59,6 +59,7 @@ __all__ = ['BagRecorder', 'RecorderError', 'make_typestore', 'ensure_type', 'rea
 # Packages whose .msg definitions are registered up front (others on demand).
 RISLEY_PACKAGES = ('risley_msgs',)
 BAG_VERSION = 9  # rosbag2 metadata version of Jazzy
+ROS_DISTRO = 'jazzy'  # the distro whose message definitions and type hashes the bag holds
 DEFAULT_DEPTH = 10
 
 
@@ -366,12 +367,22 @@ class BagRecorder:
         finally:
             with self._lock:
                 self._writer.close()
+            _name_the_distro(self.path / 'metadata.yaml')
 
     def __enter__(self) -> BagRecorder:
         return self
 
     def __exit__(self, *exc) -> None:
         self.close()
+
+
+def _name_the_distro(metadata: Path) -> None:
+    """Say `ros_distro: jazzy` in the bag's metadata.yaml (rosbags writes its own name)."""
+    try:
+        text = metadata.read_text()
+    except OSError:
+        return  # no bag was written; the writer said why
+    metadata.write_text(text.replace('ros_distro: rosbags', f'ros_distro: {ROS_DISTRO}', 1))
 
 
 # --- reading -----------------------------------------------------------------------------
