@@ -58,3 +58,45 @@ def test_package_xml_declares_every_import(package):
     assert needed <= declared, f'{package}/package.xml lacks {sorted(needed - declared)}'
     for module in pip_only:  # said where a Jazzy user looks
         assert f'pip install {module}' in manifest, f'{package}/package.xml: say pip {module}'
+
+
+def test_the_tracker_builds_alone_from_a_clean_workspace_and_runs(tmp_path):
+    """
+    `colcon build --packages-up-to risley_tracker_node` builds what it declares, no more.
+
+    Then the tracker node is imported from that install alone (this workspace's overlay
+    off the paths): a dependency it imports but does not declare is not built, and fails.
+    """
+    import os
+    import subprocess
+
+    ours = (str(ROOT / 'install'), str(ROOT / 'build'))
+
+    def clean(name):
+        parts = os.environ.get(name, '').split(os.pathsep)
+        return [p for p in parts if p and not p.startswith(ours)]
+
+    env = dict(os.environ)
+    for name in ('AMENT_PREFIX_PATH', 'CMAKE_PREFIX_PATH', 'PYTHONPATH', 'COLCON_PREFIX_PATH'):
+        env[name] = os.pathsep.join(clean(name))
+    build = subprocess.run(
+        ['colcon', '--log-base', str(tmp_path / 'log'), 'build', '--base-paths', str(ROOT),
+         '--build-base', str(tmp_path / 'build'), '--install-base', str(tmp_path / 'install'),
+         '--packages-up-to', 'risley_tracker_node', '--event-handlers', 'console_cohesion-',
+         '--cmake-args', '-DBUILD_TESTING=OFF'],
+        env=env, capture_output=True, text=True, timeout=600, cwd=tmp_path,
+    )
+    assert build.returncode == 0, build.stdout[-3000:] + build.stderr[-3000:]
+    built = sorted(p.name for p in (tmp_path / 'install').iterdir() if p.is_dir())
+    assert built == ['risley_core', 'risley_msgs', 'risley_ros', 'risley_tracker_node'], built
+    installs = [str(tmp_path / 'install' / p) for p in built]
+    sites = [str(s) for p in built
+             for s in (tmp_path / 'install' / p).glob('lib/python*/site-packages')]
+    env['AMENT_PREFIX_PATH'] = os.pathsep.join([*installs, *clean('AMENT_PREFIX_PATH')])
+    env['PYTHONPATH'] = os.pathsep.join([*sites, *clean('PYTHONPATH')])
+    run = subprocess.run(
+        [sys.executable, '-c', 'import risley_tracker_node.tracker_node as t; print(t.__file__)'],
+        env=env, capture_output=True, text=True, timeout=120, cwd=tmp_path,
+    )
+    assert run.returncode == 0, run.stderr
+    assert run.stdout.startswith(str(tmp_path)), run.stdout
