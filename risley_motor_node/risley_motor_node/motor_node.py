@@ -9,7 +9,8 @@ reads the STATUS replies, publishes /prisms/joint_states (the latest reply, stam
 with the time its request was written, when the device sampled its encoders: at most
 one cycle before now), then writes the next SETPOINT; deactivate sends DISABLE;
 `close()` (at exit) sends DISABLE and closes the port.  With `autostart` (default)
-it walks configure -> activate by itself.
+it walks configure -> activate by itself.  Topic names are node-relative (but
+/diagnostics): a namespace moves them.
 
 Commands (/prisms/command, risley_msgs/PrismCommand) are checked by
 `risley_core.control.motion.CommandInput`: non-finite values, stamps in the future or older
@@ -185,10 +186,10 @@ class MotorNode(LifecycleNode):
 
         self._diag = Diagnostics(self, hardware_id=self._port, period=0.5)
         self._pub = self.create_lifecycle_publisher(
-            JointState, '/prisms/joint_states', JOINT_STATE_PUB_QOS
+            JointState, 'prisms/joint_states', JOINT_STATE_PUB_QOS
         )
         self.create_subscription(
-            PrismCommand, '/prisms/command', self._on_command, COMMAND_SUB_QOS
+            PrismCommand, 'prisms/command', self._on_command, COMMAND_SUB_QOS
         )
         self.create_timer(1.0 / v['motor.rate'], self._cycle)
         self.create_timer(self._reconnect_period, self._supervise)

@@ -12,6 +12,8 @@ under `errors.*`, which the tracker is not told of.
 Topics: /camera/image_raw, /camera/camera_info (out); /prisms/joint_states (out when
 it simulates the motors, in otherwise); /prisms/command (in); /sim/target (out, the
 true target in the prism frame); /clock (out with sim.publish_clock); /diagnostics.
+The names are node-relative (but /clock and /diagnostics): as written without a namespace,
+moved by one (`-r __ns:=/bench2`).
 """
 
 from __future__ import annotations
@@ -215,9 +217,9 @@ class SimNode(Node):
         self.measured = AngleHistory()  # encoder angles from the motor node, when it drives them
 
         reliable = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
-        self.pub_image = self.create_publisher(Image, '/camera/image_raw', QoSProfile(depth=2))
-        self.pub_info = self.create_publisher(CameraInfo, '/camera/camera_info', reliable)
-        self.pub_target = self.create_publisher(PointStamped, '/sim/target', reliable)
+        self.pub_image = self.create_publisher(Image, 'camera/image_raw', QoSProfile(depth=2))
+        self.pub_info = self.create_publisher(CameraInfo, 'camera/camera_info', reliable)
+        self.pub_target = self.create_publisher(PointStamped, 'sim/target', reliable)
         self.pub_clock = (
             self.create_publisher(Clock, '/clock', QoSProfile(depth=10))
             if p['sim.publish_clock']
@@ -225,14 +227,14 @@ class SimNode(Node):
         )
         if p['sim.simulate_motors']:
             self.pub_joints = self.create_publisher(
-                JointState, '/prisms/joint_states', JOINT_STATE_PUB_QOS
+                JointState, 'prisms/joint_states', JOINT_STATE_PUB_QOS
             )
             self.create_subscription(
-                PrismCommand, '/prisms/command', self.on_command, COMMAND_SUB_QOS
+                PrismCommand, 'prisms/command', self.on_command, COMMAND_SUB_QOS
             )
         else:
             self.create_subscription(
-                JointState, '/prisms/joint_states', self.on_joints, JOINT_STATE_SUB_QOS
+                JointState, 'prisms/joint_states', self.on_joints, JOINT_STATE_SUB_QOS
             )
         self.diag = diagnostics.Diagnostics(self, hardware_id='risley simulator')
         self.rejected = diagnostics.Rejections(self)

@@ -86,6 +86,7 @@ class Graph:
         parameters: list[str] | None = None,
         echo: bool = True,
         log_dir: str | None = None,
+        namespace: str | None = None,
     ):
         if graph not in GRAPHS:
             raise ValueError(f'unknown graph {graph!r}; choose one of {", ".join(GRAPHS)}')
@@ -107,6 +108,8 @@ class Graph:
                 port = self._start_emulator(env, angles)
             for package, name, args in GRAPHS[graph]:
                 cmd = [executable(package, name), '--ros-args']
+                if namespace:  # the nodes' topics are relative: the namespace moves them
+                    cmd += ['-r', f'__ns:={namespace}']
                 for f in params_files:
                     cmd += ['--params-file', str(f)]
                 for p in parameters or []:
@@ -217,7 +220,7 @@ def _signal(process: subprocess.Popen, sig: int) -> None:
 
 def main(args) -> int:
     try:
-        graph = Graph(args.graph, args.params_file, args.param)
+        graph = Graph(args.graph, args.params_file, args.param, namespace=args.namespace)
     except (ValueError, FileNotFoundError, RuntimeError) as exc:
         print(f'risley launch: {exc}', file=sys.stderr)
         return 2
@@ -270,6 +273,12 @@ def register(sub) -> None:
         default=[],
         metavar='NAME:=VALUE',
         help='parameter for every node, as with --ros-args -p',
+    )
+    p.add_argument(
+        '--namespace',
+        default=None,
+        metavar='NS',
+        help='run every node in this namespace (their topics move with it), e.g. /bench2',
     )
     p.add_argument(
         '--duration',

@@ -9,6 +9,7 @@ that always takes the newest frame: when processing cannot keep up, older frames
 dropped, never queued.  Every processed frame sends a command (the last one again
 when the tracking law needs no new one), since the stages stop when commands stop
 (motor.command_timeout): a tracker that dies or loses its inputs stops the prisms.
+Topic names are node-relative (but /diagnostics): a namespace moves them.
 
 Inputs are checked before use: a frame or joint state with a stamp that is no time
 or lies in the future, joint states with missing or implausible values, frames of
@@ -268,20 +269,20 @@ class TrackerNode(Node):
         self.warn_error_px = p['tracker.warn_error_px']
         self.angles = AngleHistory()
         self._angles_lock = threading.Lock()
-        self.pub_command = self.create_publisher(PrismCommand, '/prisms/command', COMMAND_PUB_QOS)
+        self.pub_command = self.create_publisher(PrismCommand, 'prisms/command', COMMAND_PUB_QOS)
         # Reliable, keep last 100 (3 s at 30 Hz): a recorder or scorer starved for a moment by a
         # busy CPU still gets every observation (with 10, under one busy process the bag lost
         # a quarter of them while the tracker processed every frame).
         self.pub_obs = self.create_publisher(
-            TrackerObservation, '/tracker/observation', QoSProfile(depth=100)
+            TrackerObservation, 'tracker/observation', QoSProfile(depth=100)
         )
         # Reliable, keep-last 2: best-effort loses most 1.4 MB frames between processes
         # (fragmented samples); the worker still drops old frames rather than queueing.
-        self.create_subscription(Image, '/camera/image_raw', self.on_image, QoSProfile(depth=2))
+        self.create_subscription(Image, 'camera/image_raw', self.on_image, QoSProfile(depth=2))
         # Both callbacks only store their message, so one executor thread serves them;
         # rclpy's MultiThreadedExecutor spun at more than a core here and starved the worker.
         self.create_subscription(
-            JointState, '/prisms/joint_states', self.on_joints, JOINT_STATE_SUB_QOS
+            JointState, 'prisms/joint_states', self.on_joints, JOINT_STATE_SUB_QOS
         )
         self.diag = diagnostics.Diagnostics(self, hardware_id='risley tracker')
         self.rejected = diagnostics.Rejections(self)
