@@ -176,3 +176,32 @@ def test_ros2_lifecycle_drives_the_motor_node_of_the_sim_motor_launch():
         assert launch.interrupt() in (0, -signal.SIGINT, 130), launch.output()
     finally:
         launch.close()
+
+
+def test_ros2_launch_ends_the_graph_when_a_node_it_needs_exits():
+    """The hardware graph here: no camera, so the camera node exits; the launch ends, saying so."""
+    launch = Started('launch', 'risley_bringup', 'hardware.launch.py')
+    try:
+        code = launch.proc.wait(60.0)
+        out = launch.output()
+        assert 'ending the graph' in out, out[-2000:]
+        assert code != 0 or 'camera_node' in out
+        time.sleep(1.0)
+        assert not group_alive(launch.proc.pid), 'a node outlived the launch'
+    finally:
+        launch.close()
+
+
+def test_ros2_launch_namespace_moves_nodes_and_topics():
+    launch = Started('launch', 'risley_bringup', 'sim.launch.py', 'namespace:=/bench7')
+    try:
+        launch.wait_for(lambda: {'/bench7/sim', '/bench7/tracker'} <= nodes(), 30.0,
+                        'both nodes in /bench7')
+        echo = ros2('topic', 'echo', '--once', '/bench7/tracker/observation',
+                    'risley_msgs/msg/TrackerObservation', '--field', 'detected', timeout=30.0)
+        assert echo.returncode == 0, echo.stderr
+        topics = ros2('topic', 'list', *NO_DAEMON).stdout.split()
+        assert '/tracker/observation' not in topics, topics
+        assert launch.interrupt() in (0, -signal.SIGINT, 130), launch.output()
+    finally:
+        launch.close()
