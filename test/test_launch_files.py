@@ -20,18 +20,18 @@ FILES = {
 
 
 def launched_nodes(path):
-    """Return {(package, executable): (node name, parameter keys set in the file, remaps)}."""
+    """
+    Return {(package, executable): (node name, parameter keys set, remaps)} of a launch file.
+
+    Its nodes are `risley_bringup.graph.node(package, executable, name[, overrides])` calls.
+    """
     nodes = {}
     for call in ast.walk(ast.parse(path.read_text())):
-        if isinstance(call, ast.Call) and getattr(call.func, 'id', None) == 'Node':
-            kw = {k.arg: k.value for k in call.keywords}
-            keys = set()
-            for item in getattr(kw.get('parameters'), 'elts', []):
-                if isinstance(item, ast.Dict):
-                    keys |= {k.value for k in item.keys}
-            remaps = ast.literal_eval(kw['remappings']) if 'remappings' in kw else []
-            nodes[(kw['package'].value, kw['executable'].value)] = (
-                kw['name'].value, keys, sorted(remaps))
+        if isinstance(call, ast.Call) and getattr(call.func, 'id', None) == 'node':
+            package, executable, name = (ast.literal_eval(a) for a in call.args[:3])
+            overrides = call.args[3] if len(call.args) > 3 else ast.Dict(keys=[], values=[])
+            keys = {ast.literal_eval(k) for k in overrides.keys}  # values may be variables
+            nodes[(package, executable)] = (name, keys, [])
     return nodes
 
 
@@ -55,7 +55,11 @@ def test_launch_file_matches_the_launcher_graph(graph):
     """The same nodes, under the same names, with the same parameters set and remaps."""
     path = ROOT / 'risley_bringup' / 'launch' / FILES[graph]
     assert launched_nodes(path) == launcher_nodes(graph)
-    text = path.read_text()
+    assert 'from risley_bringup.graph import description, node' in path.read_text()
+
+
+def test_every_graph_keeps_the_users_discovery_range_and_uses_the_profile():
+    text = (ROOT / 'risley_bringup' / 'risley_bringup' / 'graph.py').read_text()
     # The user's discovery range wins; loopback when none is set.
     assert "EnvironmentVariable('ROS_AUTOMATIC_DISCOVERY_RANGE', default_value='LOCALHOST')" \
         in text

@@ -1,0 +1,1 @@
+"""The risley graphs: what the launch files share (`graph`)."""
