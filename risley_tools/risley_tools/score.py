@@ -247,7 +247,10 @@ def corner_bounds(system, path: TargetPath, parameters: dict) -> dict:
     points = np.array([path.at(t)[:2] for t in times])
     solver = Solver(system.prisms)
     bound = pointing_lower_bound(system, solver, times, points, vmax, amax)
-    causal = causal_corner_bound(system, solver, times, points, path.corner_times(), vmax, amax)
+    corners = path.corner_times()
+    # Without corners there is nothing to know in advance: the causal bound is this one.
+    causal = causal_corner_bound(system, solver, times, points, corners, vmax, amax) \
+        if corners else bound
     return {'bound_px': bound.rmse_px, 'causal_bound_px': causal.rmse_px}
 
 

@@ -63,11 +63,6 @@ class LineFitEstimator:
         """Forget every point."""
         self._points.clear()
 
-    @property
-    def empty(self) -> bool:
-        """Tell whether no point was seen since the last reset."""
-        return not self._points
-
     def update(self, t: float, x: float, y: float) -> bool:
         """Add the point (x, y) [m] located at t [s]; True if it restarted the estimate."""
         pts = self._points
@@ -106,10 +101,6 @@ class LineFitEstimator:
         t0, x0, y0 = self._points[-1]
         vx, vy = self._velocity()
         return TargetState(x0 + vx * (t - t0), y0 + vy * (t - t0), vx, vy)
-
-    def rescale(self, factor: float) -> None:
-        """Scale every point by `factor` (the plane moved: points scale with D2)."""
-        self._points = [(t, x * factor, y * factor) for t, x, y in self._points]
 
 
 class KalmanEstimator:
@@ -153,11 +144,6 @@ class KalmanEstimator:
         """Forget every point."""
         self._t: float | None = None
         self._axes: list[tuple[list[float], list[list[float]]]] = []
-
-    @property
-    def empty(self) -> bool:
-        """Tell whether no point was seen since the last reset."""
-        return self._t is None
 
     def _prior(self, position: float) -> tuple[list[float], list[list[float]]]:
         pv, pa = self.velocity_prior**2, self.acceleration_prior**2
@@ -219,13 +205,6 @@ class KalmanEstimator:
         return TargetState(
             px + vx * dt + ax * h2, py + vy * dt + ay * h2, vx + ax * dt, vy + ay * dt, ax, ay
         )
-
-    def rescale(self, factor: float) -> None:
-        """Scale the state by `factor` (the plane moved: points scale with D2)."""
-        self._axes = [
-            ([v * factor for v in s], [[e * factor * factor for e in row] for row in c])
-            for s, c in self._axes
-        ]
 
 
 def make_estimator(

@@ -330,7 +330,7 @@ class LostPolicy:
             self.search_since = stamp
             search.restart()
             self.t.estimator.reset()  # the motion when it is found again is unknown
-        t1, t2 = search.step(angles)
+        t1, t2 = search.step(angles, self.t.state.frame_interval)
         obs.status = STATUS_SEARCHING
         seen = 'no marker seen yet' if since is None else f'marker not seen for {since:.1f} s'
         obs.status_text = (

@@ -207,7 +207,9 @@ class Search:
         """Fraction of the field of regard seen so far in this pass."""
         return float(self.seen.mean())
 
-    def next_look(self, current: tuple[float, float]) -> tuple[float, float] | None:
+    def next_look(
+        self, current: tuple[float, float], frame_period: float = 1.0 / 30.0
+    ) -> tuple[float, float] | None:
         """
         Return the look worth most from `current`: new samples per second of motion.
 
@@ -216,10 +218,9 @@ class Search:
         gain = (self.field.covers & ~self.seen).sum(axis=1)
         if gain.max() == 0:
             return None
-        frame = 1.0 / 30.0
         cost = np.array([
             move_time(current, look, self.max_velocity, self.max_acceleration)
-            + self.dwell_frames * frame
+            + self.dwell_frames * frame_period
             for look in self.field.looks
         ])
         best = int(np.argmax(gain / cost))
@@ -230,12 +231,12 @@ class Search:
             current[1] + math.remainder(theta2 - current[1], 2.0 * math.pi),
         )
 
-    def step(self, angles) -> tuple[float, float]:
+    def step(self, angles, frame_period: float = 1.0 / 30.0) -> tuple[float, float]:
         """
         Return the angles to command for a frame without the marker.
 
         `angles` = (theta1, theta2, omega1, omega2) at the frame's exposure; its footprint
-        counts as seen.
+        counts as seen; `frame_period` [s] prices the dwell at each look.
         """
         t1, t2, w1, w2 = angles
         self.seen |= self.field.view(t1, t2)
@@ -246,12 +247,12 @@ class Search:
                 goal.arrived += 1
             if goal.arrived < self.dwell_frames:
                 return goal.angles
-        look = self.next_look((t1, t2))
+        look = self.next_look((t1, t2), frame_period)
         if look is None:  # all seen: the marker moved meanwhile, or hides; start over
             self.passes += 1
             self.seen[:] = False
             self.seen |= self.field.view(t1, t2)
-            look = self.next_look((t1, t2))
+            look = self.next_look((t1, t2), frame_period)
         if look is None:
             look = (t1, t2)
         self.goal = _Goal(look)
