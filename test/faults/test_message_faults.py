@@ -254,7 +254,10 @@ def test_motor_node_stops_the_stages_when_commands_stop(device, harness):
         max_deceleration=accel,
     )
     assert h.node._commands.timeouts == 1 and max(abs(last[3]), abs(last[4])) < 1e-9
-    assert rest < TIMEOUT + v / amax + 0.15 and accel <= amax * (1 + 1e-9)
+    # Stale at TIMEOUT, braking from v, a scheduling allowance: from then on at most the
+    # device servo's creep onto the held setpoint (its last 1e-6 rad/s took 0.38-0.45 s).
+    creep, _, _, _ = device_motion_after(device, t_last + TIMEOUT + v / amax + 0.15)
+    assert creep < 1e-4 and accel <= amax * (1 + 1e-9)
     assert h.spin_until(
         lambda: any(
             'no fresh /prisms/command' in s.message for s in h.statuses(DiagnosticStatus.WARN)
