@@ -148,6 +148,22 @@ def test_ros2_launch_sim_tracks_and_the_tools_see_it():
         assert 'continuous' in described.stdout and 'one_shot' in described.stdout
         got = ros2('param', 'get', '/tracker', 'tracker.estimator', *NO_DAEMON)
         assert 'kalman' in got.stdout, got.stdout
+        # Tuning a running graph: taken, or refused with the reason (every value of every
+        # parameter: test_live_parameters.py, in process).
+        for node, name, value, wanted in (
+            ('/tracker', 'tracker.mode', 'one_shot', 'Set parameter successful'),
+            ('/tracker', 'tracker.settle_time', '1', 'Set parameter successful'),
+            ('/tracker', 'tracker.settle_time', 'abc',
+             "parameter 'tracker.settle_time' = 'abc' is not allowed: must be a number in "
+             '[0, 60] s'),
+            ('/tracker', 'camera.width', '640', 'read-only'),
+        ):
+            done = ros2('param', 'set', node, name, value, *NO_DAEMON)
+            assert wanted in done.stdout + done.stderr, (name, value, done.stdout, done.stderr)
+        got = ros2('param', 'get', '/tracker', 'tracker.mode', *NO_DAEMON)
+        assert 'one_shot' in got.stdout, got.stdout
+        described = ros2('param', 'describe', '/tracker', 'camera.width', *NO_DAEMON)
+        assert 'read-only while the node runs' in described.stdout, described.stdout
         code = launch.interrupt()
         assert code in (0, -signal.SIGINT, 130), launch.output()
         time.sleep(1.0)

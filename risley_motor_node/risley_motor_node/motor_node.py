@@ -51,7 +51,7 @@ from risley_core.hardware.host import HostLink, SetpointShaper
 from risley_msgs.msg import PrismCommand
 from risley_ros.diagnostics import Diagnostics, ERROR, OK, Rejections, WARN
 from risley_ros.node_main import run
-from risley_ros.params import declare
+from risley_ros.params import declare, serve_changes
 from risley_ros.topics import (
     clock_seconds,
     COMMAND_SUB_QOS,
@@ -166,6 +166,7 @@ class MotorNode(LifecycleNode):
         self._status: p.Status | None = None
         self._identity: p.Identity | None = None
         self._commands = CommandInput(self._config.max_velocity, v['motor.command_timeout'])
+        self._new_config: p.Configure | None = None  # limits set while running, not yet sent
         self._stopping_reported = True  # no command yet: nothing to report
         self._last_cycle: float | None = None
         self._last_reenable = -math.inf
@@ -173,6 +174,8 @@ class MotorNode(LifecycleNode):
         self._device_errors_reported = 0
         self._last_device_error = ''
         self._sent_at: dict[int, Time] = {}  # SEQ -> when the request was written (256 at most)
+        self._values = v
+        serve_changes(self, SPECS, v, self._apply, self._check_limits)
         self._closed = False
         self.counters = {
             'published': 0,
@@ -285,6 +288,11 @@ class MotorNode(LifecycleNode):
         try:
             self._serial.reset_input_buffer()  # what an earlier session left on the line
             self._identify()
+            if self._new_config is not None:  # set while active, not sent before deactivation
+                self._config, self._new_config = self._new_config, None
+                limits = AxisLimits(self._config.max_velocity, self._config.max_acceleration)
+                self._shaper.set_limits(limits)
+                self._commands.max_velocity = limits.max_velocity
             status = self._transact(p.CONFIGURE, p.configure_payload(self._config))
             if status.error & p.ERR_BAD_VALUE:
                 raise LinkError('the device rejected CONFIGURE')
@@ -504,6 +512,70 @@ class MotorNode(LifecycleNode):
                 self._write(p.CONFIGURE, p.configure_payload(self._config))
                 self._write(p.ENABLE)
 
+    def _check_limits(self, values: dict) -> None:
+        """Refuse limits above the hardware maxima the device reported (IDENTITY)."""
+        hw = self._identity
+        if hw is None:  # not connected yet: the device clamps at CONFIGURE, and it is said
+            return
+        for name, limit, unit in (
+            ('motor.max_velocity_deg', hw.max_velocity, 'deg/s'),
+            ('motor.max_acceleration_deg', hw.max_acceleration, 'deg/s^2'),
+        ):
+            if math.radians(values[name]) > limit * (1 + 1e-12):
+                raise ParameterError(
+                    f"parameter '{name}' = {values[name]!r} is not allowed: must be <= "
+                    f'{math.degrees(limit):g} {unit}, the maximum of {hw.device_id!r}'
+                )
+
+    def _apply(self, changes: dict) -> None:
+        """
+        Take limits and the command timeout set while running (`serve_changes`).
+
+        New limits go to the device by CONFIGURE in the control cycle (`_follow_new_limits`);
+        without a connection they are the ones the next configure sends.
+        """
+        v = self._values
+        self._commands.command_timeout = v['motor.command_timeout']
+        config = p.Configure(
+            math.radians(v['motor.max_velocity_deg']),
+            math.radians(v['motor.max_acceleration_deg']),
+            self._config.watchdog_timeout,
+        )
+        if config == self._config:
+            return
+        if self._serial is None or self._state() != 'active':
+            self._config, self._new_config = config, None
+            self._shaper.set_limits(AxisLimits(config.max_velocity, config.max_acceleration))
+            self._commands.max_velocity = config.max_velocity
+        else:
+            self._new_config = config
+
+    def _follow_new_limits(self) -> None:
+        """
+        Move the stream and the device to the limits set while running, inside both.
+
+        The stream keeps to the lower of the old and new limits until its speed is within the
+        new velocity limit; then CONFIGURE goes out ahead of the next SETPOINT (the device
+        takes requests in order), and the stream follows the new limits.
+        """
+        old, new = self._config, self._new_config
+        both = AxisLimits(
+            min(old.max_velocity, new.max_velocity),
+            min(old.max_acceleration, new.max_acceleration),
+        )
+        self._commands.max_velocity = both.max_velocity
+        if self._shaper.speed > new.max_velocity:
+            self._shaper.set_limits(both)  # brake at the acceleration limit first
+            return
+        self._write(p.CONFIGURE, p.configure_payload(new))
+        self._config, self._new_config = new, None
+        self._shaper.set_limits(AxisLimits(new.max_velocity, new.max_acceleration))
+        self._commands.max_velocity = new.max_velocity
+        self.get_logger().info(
+            f'limits {math.degrees(new.max_velocity):g} deg/s, '
+            f'{math.degrees(new.max_acceleration):g} deg/s^2 sent to the device'
+        )
+
     def _now(self) -> float:
         return clock_seconds(self)
 
@@ -525,6 +597,8 @@ class MotorNode(LifecycleNode):
             now = stamp.nanoseconds * 1e-9
             # One monotonic time for the shaper's step and the request, so the streamed
             # steps keep to max velocity over the times the requests carry.
+            if self._new_config is not None:
+                self._follow_new_limits()
             mono = time.monotonic()
             setpoint = self._next_setpoint(now, mono)
             self._write(p.SETPOINT, p.setpoint_payload(setpoint), at=mono)  # ... then write

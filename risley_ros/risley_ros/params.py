@@ -12,18 +12,30 @@ record, and when their types differ rclpy reads only one of them (a `-p
 sim.camera_rate:=abc` after a file holding 30.0 arrives as 30.0).  So the start-up
 arguments are checked too, each value as written (`check_startup_arguments`), typed
 as rcl types it (`load_rcl_yaml`).
+
+While a node runs, `ros2 param set` changes the parameters whose spec is not read-only
+(`serve_changes`): each value is checked by its spec and the node's cross-checks, refused
+with the reason otherwise, and handed to the node to apply.  The others (the geometry,
+ports, rates) are read-only: rclpy refuses them and `ros2 param describe` says so.
 """
 
 from __future__ import annotations
 
+from collections.abc import Callable
 import math
 from pathlib import Path
 import re
 from typing import Any
 
-from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
+from rcl_interfaces.msg import (
+    FloatingPointRange,
+    IntegerRange,
+    ParameterDescriptor,
+    SetParametersResult,
+)
 from rclpy.exceptions import InvalidParameterValueException
 from rclpy.node import Node
+from rclpy.parameter import Parameter
 from risley_core.config.files import ConfigError, system_from_parameters
 from risley_core.config.rcl_yaml import load_rcl_yaml
 from risley_core.config.specs import GEOMETRY_SPECS, ParameterError, ParamSpec
@@ -42,8 +54,14 @@ def set_startup_arguments(args: list[str]) -> None:
 def descriptor(spec: ParamSpec) -> ParameterDescriptor:
     text = (
         spec.description + (f' [{spec.unit}]' if spec.unit else '') + f'; allowed {spec.allowed}'
+        + ('; read-only while the node runs: give it at start (parameter file or -p)'
+           if spec.read_only else '; settable while the node runs (ros2 param set)')
     )
-    d = ParameterDescriptor(description=text, read_only=spec.read_only)
+    # A settable one is typed by its spec in `serve_changes`, so that a value of the wrong
+    # type is refused with the allowed values instead of rclpy's bare type names.
+    d = ParameterDescriptor(
+        description=text, read_only=spec.read_only, dynamic_typing=not spec.read_only
+    )
     scalar = (
         spec.default[0]
         if isinstance(spec.default, (list, tuple)) and spec.default
@@ -208,6 +226,72 @@ def _node_matches(pattern: str, fqn: str) -> bool:
         for tok in re.split(r'(\*\*|\*)', pattern)
     )
     return re.fullmatch(regex, fqn) is not None
+
+
+def serve_changes(
+    node: Node,
+    specs,
+    values: dict[str, Any],
+    apply: Callable[[dict[str, Any]], None],
+    cross_check: Callable[[dict[str, Any]], None] | None = None,
+) -> None:
+    """
+    Let `ros2 param set` change the parameters of `specs` that are not read-only.
+
+    Call after `declare`.  A value is checked by its spec (an integer is taken for a float)
+    and then `cross_check(proposed)` sees every value the node would have, raising
+    ParameterError to refuse; a refusal reaches the caller as the reason, nothing changes.
+    Accepted values update `values` (the dict `declare` returned) and go to `apply(changes)`,
+    name -> checked value, in the thread that serves the parameter services.
+    """
+    settable = {s.name: s for s in specs if not s.read_only}
+    floats = {name for name, s in settable.items() if _is_float(s)}
+
+    def to_float(params: list[Parameter]) -> list[Parameter]:
+        # `ros2 param set NAME 1` sends an integer; a float parameter takes it as 1.0.
+        out = []
+        for param in params:
+            value = param.value
+            if param.name in floats and param.type_ == Parameter.Type.INTEGER:
+                param = Parameter(param.name, Parameter.Type.DOUBLE, float(value))
+            elif param.name in floats and param.type_ == Parameter.Type.INTEGER_ARRAY:
+                param = Parameter(
+                    param.name, Parameter.Type.DOUBLE_ARRAY, [float(v) for v in value]
+                )
+            out.append(param)
+        return out
+
+    def checked(params: list[Parameter]) -> dict[str, Any]:
+        return {
+            p.name: settable[p.name].check(_plain(p.value)) for p in params if p.name in settable
+        }
+
+    def check(params: list[Parameter]) -> SetParametersResult:
+        try:
+            changes = checked(params)
+            if changes and cross_check is not None:
+                cross_check({**values, **changes})
+        except ParameterError as exc:
+            return SetParametersResult(successful=False, reason=str(exc))
+        return SetParametersResult(successful=True)
+
+    def changed(params: list[Parameter]) -> None:
+        changes = checked(params)
+        if changes:
+            values.update(changes)
+            apply(changes)
+            node.get_logger().info(
+                'set ' + ', '.join(f'{name} = {value!r}' for name, value in changes.items())
+            )
+
+    node.add_pre_set_parameters_callback(to_float)
+    node.add_on_set_parameters_callback(check)
+    node.add_post_set_parameters_callback(changed)
+
+
+def _is_float(spec: ParamSpec) -> bool:
+    scalar = spec.default[0] if spec.is_list and spec.default else spec.default
+    return isinstance(scalar, float)
 
 
 def declare_system(node: Node) -> System:

@@ -44,7 +44,7 @@ from risley_msgs.msg import PrismCommand
 from risley_ros import diagnostics
 from risley_ros.images import numpy_to_image
 from risley_ros.node_main import run
-from risley_ros.params import declare, declare_system
+from risley_ros.params import declare, declare_system, serve_changes
 from risley_ros.topics import (
     camera_info_from,
     clock_seconds,
@@ -82,7 +82,8 @@ SPECS = (
         0.01,
         100.0,
     ),
-    ParamSpec('sim.noise_sigma', 2.0, 'sensor noise, standard deviation', 'DN', 0.0, 100.0),
+    ParamSpec('sim.noise_sigma', 2.0, 'sensor noise, standard deviation', 'DN', 0.0, 100.0,
+              read_only=False),
     ParamSpec('sim.seed', 0, 'random seed of texture and noise', '', 0, 2**31 - 1),
     ParamSpec('sim.start_delay', 0.0, 'time before the target starts moving', 's', 0.0, 3600.0),
     ParamSpec(
@@ -101,7 +102,7 @@ SPECS = (
     COMMAND_TIMEOUT_SPEC,
     ParamSpec('motor.encoder_counts', 65536, 'encoder counts per turn', '', 16, 2**31 - 1),
     ParamSpec('motor.initial_angles_deg', [0.0, 0.0], 'prism angles at start', 'deg', -1e6, 1e6),
-    ParamSpec('target.mode', 'waypoints', 'target motion', choices=MODES),
+    ParamSpec('target.mode', 'waypoints', 'target motion', choices=MODES, read_only=False),
     ParamSpec(
         'target.waypoints',
         [0.08, -0.05, 0.11, 0.0, 0.08, 0.05],
@@ -110,8 +111,10 @@ SPECS = (
         -100.0,
         100.0,
         fixed_length=False,
+        read_only=False,
     ),
-    ParamSpec('target.speed', 0.05, 'target speed along the path', 'm/s', 1e-6, 100.0),
+    ParamSpec('target.speed', 0.05, 'target speed along the path', 'm/s', 1e-6, 100.0,
+              read_only=False),
     ParamSpec(
         'target.acceleration',
         0.0,
@@ -119,15 +122,20 @@ SPECS = (
         'm/s^2',
         0.0,
         1e4,
+        read_only=False,
     ),
-    ParamSpec('target.dwell', 2.0, 'time at each point in static mode', 's', 1e-3, 1e6),
+    ParamSpec('target.dwell', 2.0, 'time at each point in static mode', 's', 1e-3, 1e6,
+              read_only=False),
     ParamSpec(
-        'target.center', [0.1, 0.0], 'centre (x, y) of circle and figure_eight', 'm', -100.0, 100.0
+        'target.center', [0.1, 0.0], 'centre (x, y) of circle and figure_eight', 'm', -100.0,
+        100.0, read_only=False,
     ),
-    ParamSpec('target.radius', 0.03, 'radius of circle and figure_eight', 'm', 1e-6, 100.0),
-    ParamSpec('target.loop', True, 'start the waypoints over after the last one'),
+    ParamSpec('target.radius', 0.03, 'radius of circle and figure_eight', 'm', 1e-6, 100.0,
+              read_only=False),
+    ParamSpec('target.loop', True, 'start the waypoints over after the last one', read_only=False),
     # Model errors of the simulated bench, unknown to the tracker (all zero by default).
-    ParamSpec('errors.focal_length', 0.0, 'true minus nominal focal length', 'm', -0.01, 0.01),
+    ParamSpec('errors.focal_length', 0.0, 'true minus nominal focal length', 'm', -0.01, 0.01,
+              read_only=False),
     ParamSpec(
         'errors.principal_point',
         [0.0, 0.0],
@@ -135,14 +143,20 @@ SPECS = (
         'px',
         -500.0,
         500.0,
+        read_only=False,
     ),
-    ParamSpec('errors.wedge_angle_deg', 0.0, 'true minus nominal wedge angle', 'deg', -5.0, 5.0),
+    ParamSpec('errors.wedge_angle_deg', 0.0, 'true minus nominal wedge angle', 'deg', -5.0, 5.0,
+              read_only=False),
     ParamSpec(
-        'errors.refractive_index', 0.0, 'true minus nominal refractive index', '', -0.2, 0.2
+        'errors.refractive_index', 0.0, 'true minus nominal refractive index', '', -0.2, 0.2,
+        read_only=False
     ),
-    ParamSpec('errors.plane_separation', 0.0, 'true minus nominal D1', 'm', -0.05, 0.05),
-    ParamSpec('errors.sensor_to_prism', 0.0, 'true minus nominal dt', 'm', -0.05, 0.05),
-    ParamSpec('errors.target_distance', 0.0, 'true minus nominal D2', 'm', -10.0, 10.0),
+    ParamSpec('errors.plane_separation', 0.0, 'true minus nominal D1', 'm', -0.05, 0.05,
+              read_only=False),
+    ParamSpec('errors.sensor_to_prism', 0.0, 'true minus nominal dt', 'm', -0.05, 0.05,
+              read_only=False),
+    ParamSpec('errors.target_distance', 0.0, 'true minus nominal D2', 'm', -10.0, 10.0,
+              read_only=False),
     ParamSpec(
         'errors.encoder_offset_deg',
         [0.0, 0.0],
@@ -150,6 +164,7 @@ SPECS = (
         'deg',
         -180.0,
         180.0,
+        read_only=False,
     ),
     ParamSpec(
         'errors.detection_noise',
@@ -158,6 +173,7 @@ SPECS = (
         'px',
         0.0,
         100.0,
+        read_only=False,
     ),
 )
 
@@ -189,26 +205,13 @@ class SimNode(Node):
 
     def __init__(self, **kwargs):
         super().__init__('sim', **kwargs)
-        nominal = declare_system(self)
+        self.nominal = nominal = declare_system(self)
         p = self.p = declare(self, SPECS)
-        try:
-            self.true = perturbed_from_parameters(nominal, p)
-        except ValueError as exc:  # the errors make an impossible geometry
-            raise ParameterError(f'errors.*: {exc}') from None
+        self.true = self._true_system(p)
         self.path = target_path(p)
-        self.renderer = Renderer(
-            self.true,
-            RenderSettings(
-                marker_diameter=p['marker.diameter'],
-                noise_sigma=p['sim.noise_sigma'],
-                seed=p['sim.seed'],
-            ),
-        )
+        self.renderer = self._renderer()
         self._rng = np.random.default_rng(p['sim.seed'] + 7)
-        limits = AxisLimits(
-            math.radians(p['motor.max_velocity_deg']),
-            math.radians(p['motor.max_acceleration_deg']),
-        )
+        limits = self._limits()
         start = [math.radians(a) for a in p['motor.initial_angles_deg']]
         self.offsets = [math.radians(a) for a in p['errors.encoder_offset_deg']]
         self.axes = [Axis(limits, a) for a in start]  # true prism angles
@@ -256,12 +259,64 @@ class SimNode(Node):
             )
         else:
             self.timer = self.create_timer(self.dt, self.tick)
+        serve_changes(self, SPECS, p, self._apply, self._check)
         self.get_logger().info(
             f'simulating {nominal.camera.width}x{nominal.camera.height} px '
             f'at {p["sim.camera_rate"]:g} Hz, '
             f'motors {"simulated" if p["sim.simulate_motors"] else "from the motor node"}, '
             f'target {p["target.mode"]}'
         )
+
+    def _true_system(self, p: dict):
+        try:
+            return perturbed_from_parameters(self.nominal, p)
+        except ValueError as exc:  # the errors make an impossible geometry
+            raise ParameterError(f'errors.*: {exc}') from None
+
+    def _renderer(self) -> Renderer:
+        p = self.p
+        return Renderer(
+            self.true,
+            RenderSettings(
+                marker_diameter=p['marker.diameter'],
+                noise_sigma=p['sim.noise_sigma'],
+                seed=p['sim.seed'],
+            ),
+        )
+
+    def _limits(self) -> AxisLimits:
+        return AxisLimits(
+            math.radians(self.p['motor.max_velocity_deg']),
+            math.radians(self.p['motor.max_acceleration_deg']),
+        )
+
+    def _check(self, p: dict) -> None:
+        """Refuse values that make no path or an impossible bench (ParameterError)."""
+        target_path(p)
+        self._true_system(p)
+
+    def _apply(self, changes: dict) -> None:
+        """
+        Take parameter values set while running (`serve_changes`).
+
+        A new target path starts from its beginning now; new errors rebuild the simulated
+        bench and its renderer (some 50 ms at 1360 x 1024: a frame may come late once).
+        """
+        p = self.p
+        with self._lock:
+            if any(name.startswith('target.') for name in changes):
+                self.path = target_path(p)
+                if self.t_start is not None:
+                    self.t_start = self.now() - p['sim.start_delay']
+            if any(name.startswith('errors.') or name == 'sim.noise_sigma' for name in changes):
+                self.true = self._true_system(p)
+                self.renderer = self._renderer()
+                self.offsets = [math.radians(a) for a in p['errors.encoder_offset_deg']]
+            limits = self._limits()
+            for axis in self.axes:
+                axis.limits = limits
+            self.commands.max_velocity = limits.max_velocity
+            self.commands.command_timeout = p['motor.command_timeout']
 
     def now(self) -> float:
         if self.sim_time is not None:

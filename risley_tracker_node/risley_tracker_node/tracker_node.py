@@ -28,7 +28,12 @@ import time
 
 from rclpy.node import Node
 from rclpy.qos import QoSProfile
-from risley_core.config.specs import MAX_ACCELERATION_SPEC, MAX_VELOCITY_SPEC, ParamSpec
+from risley_core.config.specs import (
+    MAX_ACCELERATION_SPEC,
+    MAX_VELOCITY_SPEC,
+    ParameterError,
+    ParamSpec,
+)
 from risley_core.control.estimator import ESTIMATORS
 from risley_core.control.tracking import AngleHistory, Tracker, TrackerSettings
 from risley_core.imaging.detect import DetectorSettings, MarkerDetector
@@ -37,7 +42,7 @@ from risley_msgs.msg import PrismCommand, TrackerObservation
 from risley_ros import diagnostics
 from risley_ros.images import ImageError, to_gray
 from risley_ros.node_main import run
-from risley_ros.params import declare, declare_system
+from risley_ros.params import declare, declare_system, serve_changes
 from risley_ros.topics import (
     clock_seconds,
     COMMAND_PUB_QOS,
@@ -55,14 +60,16 @@ SPECS = (
         'continuous',
         'one_shot: one adjustment per new target (static test); continuous: track a moving target',
         choices=('continuous', 'one_shot'),
+        read_only=False,
     ),
-    ParamSpec('tracker.method', 'exact', 'inverse solver', choices=METHODS),
+    ParamSpec('tracker.method', 'exact', 'inverse solver', choices=METHODS, read_only=False),
     ParamSpec(
         'tracker.estimator',
         'kalman',
         "the target's motion on the plane: kalman (position, velocity, acceleration) or "
         'line_fit (constant velocity over velocity_window)',
         choices=ESTIMATORS,
+        read_only=False,
     ),
     ParamSpec(
         'tracker.estimator_noise_px',
@@ -71,6 +78,7 @@ SPECS = (
         'px',
         1e-4,
         100.0,
+        read_only=False,
     ),
     ParamSpec(
         'tracker.jerk_density',
@@ -79,6 +87,7 @@ SPECS = (
         'm^2/s^5',
         1e-6,
         1e6,
+        read_only=False,
     ),
     ParamSpec(
         'tracker.estimator_gate',
@@ -88,10 +97,12 @@ SPECS = (
         '',
         1.0,
         1e6,
+        read_only=False,
     ),
     ParamSpec(
         'tracker.velocity_window', 0.2, 'line_fit: observations used for the velocity', 's',
         0.0, 10.0,
+        read_only=False,
     ),
     ParamSpec(
         'tracker.maneuver_threshold',
@@ -100,12 +111,14 @@ SPECS = (
         'm',
         1e-6,
         1.0,
+        read_only=False,
     ),
     ParamSpec(
         'tracker.feed_forward',
         True,
         'continuous: command the target predicted for when the command takes effect, with '
         'prism velocities (false: the located target, no velocity)',
+        read_only=False,
     ),
     ParamSpec(
         'tracker.command_latency',
@@ -115,6 +128,7 @@ SPECS = (
         's',
         0.0,
         1.0,
+        read_only=False,
     ),
     ParamSpec(
         'tracker.max_prediction',
@@ -123,6 +137,7 @@ SPECS = (
         's',
         0.0,
         10.0,
+        read_only=False,
     ),
     ParamSpec(
         'tracker.new_target_px',
@@ -131,6 +146,7 @@ SPECS = (
         'px',
         0.0,
         1e5,
+        read_only=False,
     ),
     ParamSpec(
         'tracker.settle_velocity_deg',
@@ -139,13 +155,16 @@ SPECS = (
         'deg/s',
         0.0,
         1e4,
+        read_only=False,
     ),
     ParamSpec(
-        'tracker.settle_time', 0.2, 'one_shot: wait at least this after a command', 's', 0.0, 60.0
+        'tracker.settle_time', 0.2, 'one_shot: wait at least this after a command', 's', 0.0, 60.0,
+        read_only=False
     ),
     ParamSpec(
         'tracker.lost_hold_time', 0.1, 'hold where the marker was before searching', 's', 0.0,
         3600.0,
+        read_only=False,
     ),
     ParamSpec(
         'tracker.search_time',
@@ -155,10 +174,12 @@ SPECS = (
         's',
         0.0,
         3600.0,
+        read_only=False,
     ),
     ParamSpec(
         'tracker.search_dwell_frames', 2, 'frames looked at rest at each look of the search', '',
         1, 1000,
+        read_only=False,
     ),
     ParamSpec(
         'tracker.search_margin_px',
@@ -168,6 +189,7 @@ SPECS = (
         'px',
         0.0,
         10000.0,
+        read_only=False,
     ),
     ParamSpec(
         'tracker.warn_error_px',
@@ -177,6 +199,7 @@ SPECS = (
         'px',
         0.01,
         1e5,
+        read_only=False,
     ),
     ParamSpec(
         'tracker.ranging',
@@ -195,16 +218,22 @@ SPECS = (
         'deg',
         -180.0,
         180.0,
+        read_only=False,
     ),
     ParamSpec(
-        'solver.tolerance', 1e-7, 'boresight miss allowed on the target plane', 'm', 1e-12, 1e-2
+        'solver.tolerance', 1e-7, 'boresight miss allowed on the target plane', 'm', 1e-12, 1e-2,
+        read_only=False
     ),
-    ParamSpec('solver.max_iterations', 50, 'iterations of the inverse solver', '', 1, 10000),
-    ParamSpec('detector.min_area', 30.0, 'smallest marker blob', 'px', 1.0, 1e7),
-    ParamSpec('detector.max_area', 60000.0, 'largest marker blob', 'px', 1.0, 1e8),
-    ParamSpec('detector.min_contrast', 60.0, 'marker above background', 'DN', 1.0, 65535.0),
+    ParamSpec('solver.max_iterations', 50, 'iterations of the inverse solver', '', 1, 10000,
+              read_only=False),
+    ParamSpec('detector.min_area', 30.0, 'smallest marker blob', 'px', 1.0, 1e7, read_only=False),
+    ParamSpec('detector.max_area', 60000.0, 'largest marker blob', 'px', 1.0, 1e8,
+              read_only=False),
+    ParamSpec('detector.min_contrast', 60.0, 'marker above background', 'DN', 1.0, 65535.0,
+              read_only=False),
     ParamSpec(
-        'detector.min_fill_ratio', 0.6, 'blob area / box area (a disc: 0.785)', '', 0.0, 1.0
+        'detector.min_fill_ratio', 0.6, 'blob area / box area (a disc: 0.785)', '', 0.0, 1.0,
+        read_only=False
     ),
     ParamSpec(
         'detector.roi_half_size',
@@ -213,8 +242,56 @@ SPECS = (
         'px',
         8,
         100000,
+        read_only=False,
     ),
 )
+
+
+def tracker_settings(p: dict) -> TrackerSettings:
+    """Return the tracking law's settings from the node's parameter values."""
+    return TrackerSettings(
+        mode=p['tracker.mode'],
+        method=p['tracker.method'],
+        max_velocity=math.radians(p['motor.max_velocity_deg']),
+        estimator=p['tracker.estimator'],
+        estimator_noise_px=p['tracker.estimator_noise_px'],
+        jerk_density=p['tracker.jerk_density'],
+        estimator_gate=p['tracker.estimator_gate'],
+        velocity_window=p['tracker.velocity_window'],
+        maneuver_threshold=p['tracker.maneuver_threshold'],
+        feed_forward=p['tracker.feed_forward'],
+        command_latency=p['tracker.command_latency'],
+        max_prediction=p['tracker.max_prediction'],
+        new_target_px=p['tracker.new_target_px'],
+        settle_velocity=math.radians(p['tracker.settle_velocity_deg']),
+        settle_time=p['tracker.settle_time'],
+        lost_hold_time=p['tracker.lost_hold_time'],
+        search_time=p['tracker.search_time'],
+        search_dwell_frames=p['tracker.search_dwell_frames'],
+        search_margin_px=p['tracker.search_margin_px'],
+        max_acceleration=math.radians(p['motor.max_acceleration_deg']),
+        ranging=p['tracker.ranging'],
+    )
+
+
+def detector_settings(p: dict) -> DetectorSettings:
+    """Return the marker detector's settings from the node's parameter values."""
+    return DetectorSettings(
+        min_area=p['detector.min_area'],
+        max_area=p['detector.max_area'],
+        min_contrast=p['detector.min_contrast'],
+        min_fill_ratio=p['detector.min_fill_ratio'],
+        roi_half_size=p['detector.roi_half_size'],
+    )
+
+
+def check_values(p: dict) -> None:
+    """Raise ParameterError naming the parameters when values do not fit together."""
+    if p['detector.min_area'] > p['detector.max_area']:
+        raise ParameterError(
+            f"parameter 'detector.min_area' = {p['detector.min_area']!r} is not allowed: must be "
+            f"<= detector.max_area = {p['detector.max_area']!r}"
+        )
 
 
 class TrackerNode(Node):
@@ -222,51 +299,15 @@ class TrackerNode(Node):
     def __init__(self, **kwargs):
         super().__init__('tracker', **kwargs)
         self.system = declare_system(self)
-        p = declare(self, SPECS)
-        solver = Solver(
-            self.system.prisms,
-            tolerance=p['solver.tolerance'],
-            max_iterations=p['solver.max_iterations'],
-        )
-        self.tracker = Tracker(
-            self.system,
-            solver,
-            TrackerSettings(
-                mode=p['tracker.mode'],
-                method=p['tracker.method'],
-                max_velocity=math.radians(p['motor.max_velocity_deg']),
-                estimator=p['tracker.estimator'],
-                estimator_noise_px=p['tracker.estimator_noise_px'],
-                jerk_density=p['tracker.jerk_density'],
-                estimator_gate=p['tracker.estimator_gate'],
-                velocity_window=p['tracker.velocity_window'],
-                maneuver_threshold=p['tracker.maneuver_threshold'],
-                feed_forward=p['tracker.feed_forward'],
-                command_latency=p['tracker.command_latency'],
-                max_prediction=p['tracker.max_prediction'],
-                new_target_px=p['tracker.new_target_px'],
-                settle_velocity=math.radians(p['tracker.settle_velocity_deg']),
-                settle_time=p['tracker.settle_time'],
-                lost_hold_time=p['tracker.lost_hold_time'],
-                search_time=p['tracker.search_time'],
-                search_dwell_frames=p['tracker.search_dwell_frames'],
-                search_margin_px=p['tracker.search_margin_px'],
-                max_acceleration=math.radians(p['motor.max_acceleration_deg']),
-                ranging=p['tracker.ranging'],
-            ),
-        )
-        self.detector = MarkerDetector(
-            DetectorSettings(
-                min_area=p['detector.min_area'],
-                max_area=p['detector.max_area'],
-                min_contrast=p['detector.min_contrast'],
-                min_fill_ratio=p['detector.min_fill_ratio'],
-                roi_half_size=p['detector.roi_half_size'],
-            )
-        )
-        self.offsets = [math.radians(a) for a in p['motor.encoder_offset_deg']]
+        p = self.p = declare(self, SPECS)
+        check_values(p)
+        self.tracker = Tracker(self.system, self._solver(), tracker_settings(p))
+        self.detector = MarkerDetector(detector_settings(p))
+        self.offsets = tuple(math.radians(a) for a in p['motor.encoder_offset_deg'])
         self.max_velocity = math.radians(p['motor.max_velocity_deg'])
         self.warn_error_px = p['tracker.warn_error_px']
+        # Held by the worker while it detects and steps a frame, and by a parameter change.
+        self._settings_lock = threading.Lock()
         self.angles = AngleHistory()
         self._angles_lock = threading.Lock()
         self.pub_command = self.create_publisher(PrismCommand, 'prisms/command', COMMAND_PUB_QOS)
@@ -301,9 +342,32 @@ class TrackerNode(Node):
         self._worker = threading.Thread(target=self._work, name='tracker_worker', daemon=True)
         self._worker.start()
         self.create_timer(1.0, self._watch_inputs)
+        serve_changes(self, SPECS, p, self._apply, check_values)
         self.get_logger().info(
             f'tracking in {p["tracker.mode"]} mode with the {p["tracker.method"]} solver'
         )
+
+    def _solver(self) -> Solver:
+        return Solver(
+            self.system.prisms,
+            tolerance=self.p['solver.tolerance'],
+            max_iterations=self.p['solver.max_iterations'],
+        )
+
+    def _apply(self, changes: dict) -> None:
+        """Take parameter values set while running (`serve_changes`), between two frames."""
+        p = self.p
+        with self._settings_lock:
+            self.tracker.reconfigure(tracker_settings(p))
+            if any(name.startswith('solver.') for name in changes):
+                self.tracker.solver = self._solver()
+            self.detector.settings = detector_settings(p)
+            self.max_velocity = math.radians(p['motor.max_velocity_deg'])
+            self.warn_error_px = p['tracker.warn_error_px']
+            offsets = tuple(math.radians(a) for a in p['motor.encoder_offset_deg'])
+            with self._angles_lock:  # the history holds true angles: move it with the offsets
+                self.angles.shift(offsets[0] - self.offsets[0], offsets[1] - self.offsets[1])
+                self.offsets = offsets
 
     def _now(self) -> float:
         return clock_seconds(self)
@@ -413,7 +477,7 @@ class TrackerNode(Node):
             return
         clock.lap('to_array')
         stamp = stamp_seconds(msg.header.stamp)  # checked on arrival
-        angles = self._angles_at(stamp)
+        angles, offsets = self._angles_at(stamp)
         clock.lap('joint_states')
         if angles is None:
             self.rejected(
@@ -422,22 +486,23 @@ class TrackerNode(Node):
                 'published?)',
             )
             return
-        found = self.detector.detect(gray, near=self.tracker.predicted_pixel)
-        clock.lap('detect')
-        command, obs = self.tracker.step(
-            stamp, None if found is None else (found.u, found.v), angles, now=self._now()
-        )
-        if command is None:
-            # Keeps the stages' command stream fresh.
-            command = self.tracker.hold(self.tracker.effect_time)
+        with self._settings_lock:  # one set of settings for the frame
+            found = self.detector.detect(gray, near=self.tracker.predicted_pixel)
+            clock.lap('detect')
+            command, obs = self.tracker.step(
+                stamp, None if found is None else (found.u, found.v), angles, now=self._now()
+            )
+            if command is None:
+                # Keeps the stages' command stream fresh.
+                command = self.tracker.hold(self.tracker.effect_time)
         clock.lap('locate_solve')
         if command is not None:
             out = PrismCommand()
             out.header.stamp = to_stamp(command.stamp)  # when it takes effect
             out.header.frame_id = 'prism'
-            # Commands are in encoder angles.
-            out.prism1_angle = command.theta1 - self.offsets[0]
-            out.prism2_angle = command.theta2 - self.offsets[1]
+            # Commands are in encoder angles, by the offsets the angles were read with.
+            out.prism1_angle = command.theta1 - offsets[0]
+            out.prism2_angle = command.theta2 - offsets[1]
             out.prism1_velocity, out.prism2_velocity = command.omega1, command.omega2
             self.pub_command.publish(out)
         self.frames += 1
@@ -485,7 +550,9 @@ class TrackerNode(Node):
 
     def _angles_at(self, stamp: float, wait: float = 0.05):
         """
-        Return the prism angles at `stamp`, waiting briefly for late joint states.
+        Return the prism angles at `stamp` and the encoder offsets they hold.
+
+        Waits briefly for late joint states.
 
         A frame may arrive before the joint states of its exposure time, so wait for them
         briefly (50 ms: longer would stall the worker when joint states are missing), then
@@ -496,16 +563,16 @@ class TrackerNode(Node):
         deadline = time.monotonic() + wait
         while True:
             with self._angles_lock:
-                angles = self.angles.at(stamp)
+                angles, offsets = self.angles.at(stamp), self.offsets
                 newest = self.angles.newest
             if angles is not None or (newest is not None and newest >= stamp):
-                return angles
+                return angles, offsets
             if time.monotonic() > deadline:
                 self.rejected.note('joint_states_late',
                                    f"no joint state at or after a frame's exposure within "
                                    f'{wait * 1e3:.0f} ms: extrapolated or skipped')
                 with self._angles_lock:
-                    return self.angles.at(stamp, max_extrapolation=0.01)
+                    return self.angles.at(stamp, max_extrapolation=0.01), self.offsets
             time.sleep(0.002)
 
     def close(self) -> None:

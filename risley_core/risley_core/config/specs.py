@@ -48,7 +48,7 @@ class ParamSpec:
     low: float | None = None
     high: float | None = None
     choices: tuple[str, ...] | None = None
-    read_only: bool = True
+    read_only: bool = True  # False: settable while the node runs (`ros2 param set`)
     fixed_length: bool = True
     coerce_str: bool = False
 
@@ -186,10 +186,12 @@ GEOMETRY_SPECS = (
 # The rotation stages, as the sim simulates them, the motor node drives them and the
 # tracker plans for them: one spec each, declared by every node that needs it.
 MAX_VELOCITY_SPEC = ParamSpec(
-    'motor.max_velocity_deg', 150.0, 'velocity limit of each stage', 'deg/s', 0.001, 36000.0
+    'motor.max_velocity_deg', 150.0, 'velocity limit of each stage', 'deg/s', 0.001, 36000.0,
+    read_only=False,
 )
 MAX_ACCELERATION_SPEC = ParamSpec(
-    'motor.max_acceleration_deg', 3000.0, 'acceleration limit of each stage', 'deg/s^2', 0.001, 1e7
+    'motor.max_acceleration_deg', 3000.0, 'acceleration limit of each stage', 'deg/s^2', 0.001,
+    1e7, read_only=False,
 )
 
 # The receiving end of /prisms/command (sim and motor node;
@@ -202,6 +204,7 @@ COMMAND_TIMEOUT_SPEC = ParamSpec(
     's',
     0.01,
     60.0,
+    read_only=False,
 )
 
 

@@ -225,6 +225,10 @@ class AngleHistory:
             del self._t[:cut], self._samples[:cut]
         return outcome
 
+    def shift(self, d1: float, d2: float) -> None:
+        """Add d1, d2 [rad] to every stored angle (the encoder offsets changed)."""
+        self._samples = [(a + d1, b + d2, w1, w2) for a, b, w1, w2 in self._samples]
+
     @property
     def newest(self) -> float | None:
         """Time of the newest sample."""
@@ -291,16 +295,7 @@ class Tracker:
         self.state = _State()
         cfg = self.settings
         self.distance = system.target_distance  # D2 in use [m]; ranging: the committed estimate
-        cam = system.camera
-        pixel_on_plane = self.z * cam.pixel_size / cam.focal_length  # [m] near the axis
-        self.estimator = make_estimator(
-            cfg.estimator,
-            cfg.estimator_noise_px * pixel_on_plane,
-            cfg.velocity_window,
-            cfg.maneuver_threshold,
-            cfg.jerk_density,
-            cfg.estimator_gate,
-        )
+        self.estimator = self._make_estimator()
         self.ranging = (
             RangingPolicy(
                 self,
@@ -315,6 +310,48 @@ class Tracker:
         self.continuous = ContinuousPolicy(self)
         self.lost = LostPolicy(self)
         self._effect = 0.0
+
+    def _make_estimator(self):
+        cfg, cam = self.settings, self.system.camera
+        pixel_on_plane = self.z * cam.pixel_size / cam.focal_length  # [m] near the axis
+        return make_estimator(
+            cfg.estimator,
+            cfg.estimator_noise_px * pixel_on_plane,
+            cfg.velocity_window,
+            cfg.maneuver_threshold,
+            cfg.jerk_density,
+            cfg.estimator_gate,
+        )
+
+    def reconfigure(self, settings: TrackerSettings) -> None:
+        """
+        Take new settings between two frames (a parameter set on the running tracker).
+
+        Settings the policies read at each frame act from the next one.  A new estimator
+        setting restarts the target estimate (from the next located point); a new mode starts
+        its policy afresh, as for a new target.  Ranging cannot be switched on or off here.
+
+        Raises
+        ------
+        ValueError
+            `settings.ranging` differs from the present one.
+
+        """
+        old = self.settings
+        if settings.ranging != old.ranging:
+            raise ValueError('ranging cannot be switched on or off while tracking')
+        self.settings = settings
+        estimator_fields = (
+            'estimator', 'estimator_noise_px', 'jerk_density', 'estimator_gate',
+            'velocity_window', 'maneuver_threshold',
+        )
+        if any(getattr(old, f) != getattr(settings, f) for f in estimator_fields):
+            self.estimator = self._make_estimator()
+        if settings.mode != old.mode:
+            late = self.continuous.late_frames
+            self.one_shot = OneShotPolicy(self)
+            self.continuous = ContinuousPolicy(self)
+            self.continuous.late_frames = late
 
     @property
     def ranger(self):

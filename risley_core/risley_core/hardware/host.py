@@ -171,6 +171,17 @@ class SetpointShaper:
         self.max_substep = max_substep
         self.axes = (Axis(limits), Axis(limits))
 
+    def set_limits(self, limits: AxisLimits) -> None:
+        """Follow new limits from the next step; faster stages brake to the new velocity."""
+        self.limits = limits
+        for axis in self.axes:
+            axis.limits = limits
+
+    @property
+    def speed(self) -> float:
+        """Return the faster stage's streamed speed [rad/s]."""
+        return max(abs(axis.velocity) for axis in self.axes)
+
     def reset(self, positions: tuple[float, float], velocities: tuple[float, float]) -> None:
         """Start from the measured state; velocities are clamped to the limit."""
         vmax = self.limits.max_velocity
