@@ -238,3 +238,33 @@ def test_angle_history_says_what_became_of_each_sample():
     assert h.add(10.01, 0.1, 0.0) == 'added'
     assert h.add(10.005, 0.2, 0.0) == 'out_of_order' and h.newest == 10.01
     assert h.add(5.0, 0.3, 0.0) == 'restarted' and h.newest == 5.0
+
+
+def test_reconfigure_takes_new_settings_between_frames(system):
+    from dataclasses import replace
+
+    tracker = Tracker(system, settings=TrackerSettings())
+    tracker.continuous.late_frames = 3
+    kalman = tracker.estimator
+    one_shot = tracker.one_shot
+    # Settings read at each frame: the same estimator and policies go on.
+    tracker.reconfigure(replace(tracker.settings, search_time=2.0))
+    assert tracker.estimator is kalman and tracker.one_shot is one_shot
+    assert tracker.settings.search_time == 2.0
+    # A new estimator setting restarts the estimate; a new mode starts its policy afresh.
+    tracker.reconfigure(replace(tracker.settings, jerk_density=5.0, mode='one_shot'))
+    assert tracker.estimator is not kalman and tracker.one_shot is not one_shot
+    assert tracker.late_frames == 3  # the count on /diagnostics goes on
+    tracker.reconfigure(replace(tracker.settings, estimator='line_fit'))
+    assert type(tracker.estimator).__name__ == 'LineFitEstimator'
+    with pytest.raises(ValueError, match='ranging'):
+        tracker.reconfigure(replace(tracker.settings, ranging=True))
+    assert not tracker.settings.ranging
+
+
+def test_angle_history_shifts_with_new_offsets():
+    h = AngleHistory()
+    h.add(0.0, 0.1, 0.2, 1.0, 2.0)
+    h.add(0.01, 0.11, 0.22, 1.0, 2.0)
+    h.shift(0.5, -0.5)
+    assert h.at(0.005) == pytest.approx((0.605, -0.29, 1.0, 2.0))

@@ -25,21 +25,24 @@ from risley_ros.topics import joint_state, to_stamp
 from risley_sim_node.sim_node import SimNode
 from risley_tracker_node.tracker_node import TrackerNode
 from sensor_msgs.msg import JointState
-from test_parameter_faults import (  # noqa: F401 - context and image_folder are fixtures
+import test_parameter_faults
+from test_parameter_faults import (
     bad_values,
     base_values,
     build,
     close,
     collect,
-    context,
-    image_folder,
+    element,
     int_candidates,
     is_float,
-    element,
     NODES,
     same,
     SMALL_CAMERA,
 )
+
+# Its fixtures: one Context per node class, a folder of frames for the camera node.
+context = test_parameter_faults.context
+image_folder = test_parameter_faults.image_folder
 
 
 def set_one(node, name, value):
