@@ -96,3 +96,30 @@ def test_the_default_config_is_found_one_way(tmp_path, monkeypatch):
     assert default_config_path() == installed
     monkeypatch.setenv('RISLEY_ROOT', str(ROOT))
     assert default_config_path() == ROOT / 'config' / 'risley.yaml'
+
+
+def test_section_matching_is_that_of_rcl(tmp_path):
+    """node_matches (load_parameters, the start-up checks) against rcl reading the same file."""
+    from risley_core.config.rcl_yaml import node_matches
+
+    rclpy = pytest.importorskip('rclpy')
+    patterns = ['/**', '/**/tracker', 'tracker', '/tracker', '/*/tracker', '/bench2/*',
+                '/bench2/**']
+    doc = '\n'.join(
+        f"'{pattern}':\n  ros__parameters:\n    p{i}: {i}" for i, pattern in enumerate(patterns)
+    )
+    path = tmp_path / 'sections.yaml'
+    path.write_text(doc + '\n')
+    context = rclpy.Context()
+    rclpy.init(context=context, args=['--ros-args', '--params-file', str(path)])
+    try:
+        for namespace, name in (('/', 'tracker'), ('/bench2', 'tracker'), ('/a/b', 'tracker'),
+                                ('/bench2', 'sim'), ('/', 'trackers')):
+            node = rclpy.create_node(name, namespace=namespace, context=context,
+                                     automatically_declare_parameters_from_overrides=True)
+            fqn = node.get_fully_qualified_name()
+            for i, pattern in enumerate(patterns):
+                assert node.has_parameter(f'p{i}') == node_matches(pattern, fqn), (pattern, fqn)
+            node.destroy_node()
+    finally:
+        context.try_shutdown()

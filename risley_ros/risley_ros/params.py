@@ -24,7 +24,6 @@ from __future__ import annotations
 from collections.abc import Callable
 import math
 from pathlib import Path
-import re
 from typing import Any
 
 from rcl_interfaces.msg import (
@@ -37,7 +36,7 @@ from rclpy.exceptions import InvalidParameterValueException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from risley_core.config.files import ConfigError, system_from_parameters
-from risley_core.config.rcl_yaml import load_rcl_yaml
+from risley_core.config.rcl_yaml import load_rcl_yaml, node_matches
 from risley_core.config.specs import GEOMETRY_SPECS, ParameterError, ParamSpec
 from risley_core.optics.geometry import System
 import yaml
@@ -170,7 +169,7 @@ def startup_values(args: list[str], fqn: str) -> list[tuple[str, str, Any]]:
             name, sep, raw = text.partition(':=')
             if sep:
                 node_part, colon, param = name.rpartition(':')
-                if not colon or _node_matches(node_part, fqn):
+                if not colon or node_matches(node_part, fqn):
                     out.append((f'{arg} {text}', param if colon else name, _yaml_value(raw)))
         elif inside and arg == '--params-file' and i + 1 < len(args):
             i += 1
@@ -195,7 +194,7 @@ def _file_values(path: str, fqn: str) -> list[tuple[str, str, Any]]:
     out = []
     for pattern, section in (doc or {}).items() if isinstance(doc, dict) else ():
         params = section.get('ros__parameters') if isinstance(section, dict) else None
-        if isinstance(pattern, str) and isinstance(params, dict) and _node_matches(pattern, fqn):
+        if isinstance(pattern, str) and isinstance(params, dict) and node_matches(pattern, fqn):
             for name, value in _flatten(params).items():
                 out.append((f'--params-file {path} ({pattern})', name, value))
     return out
@@ -210,22 +209,6 @@ def _flatten(tree: dict, prefix: str = '') -> dict[str, Any]:
         else:
             flat[name] = value
     return flat
-
-
-def _node_matches(pattern: str, fqn: str) -> bool:
-    """
-    Tell whether a parameter-file section or a `-p NODE:` prefix applies to `fqn`.
-
-    By rcl's rule: a node name or a fully qualified one, `*` for one name token and `**` for
-    any number.
-    """
-    if not pattern.startswith('/'):  # rcl reads "sim" as "/sim"
-        pattern = '/' + pattern
-    regex = ''.join(
-        '.*' if tok == '**' else '[^/]*' if tok == '*' else re.escape(tok)
-        for tok in re.split(r'(\*\*|\*)', pattern)
-    )
-    return re.fullmatch(regex, fqn) is not None
 
 
 def serve_changes(

@@ -697,7 +697,7 @@ def parameter_file(result: CalibrationResult) -> dict:
     """
     Return the calibrated geometry as a ROS 2 parameter file document.
 
-    For the tracker node (`/tracker` / `ros__parameters`) the keys of
+    For the tracker node (`/**/tracker` / `ros__parameters`) the keys of
     config/risley.yaml plus motor.encoder_offset_deg, for the camera node the camera.*
     keys (its CameraInfo).  Not for every node (`/**`): a simulator given the same file
     would build its true bench from the calibrated one.
@@ -725,8 +725,9 @@ def parameter_file(result: CalibrationResult) -> dict:
         'motor': {'encoder_offset_deg': [math.degrees(o1), math.degrees(o2)]},
     }
     return {
-        f'/{TRACKER_NODE}': {'ros__parameters': tree},
-        f'/{CAMERA_NODE}': {'ros__parameters': {'camera': camera}},
+        # In any namespace (a tracker launched under /bench2 is /bench2/tracker).
+        f'/**/{TRACKER_NODE}': {'ros__parameters': tree},
+        f'/**/{CAMERA_NODE}': {'ros__parameters': {'camera': camera}},
     }
 
 

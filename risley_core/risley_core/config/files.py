@@ -13,7 +13,7 @@ import os
 from pathlib import Path
 from typing import Any
 
-from risley_core.config.rcl_yaml import load_rcl_yaml
+from risley_core.config.rcl_yaml import load_rcl_yaml, node_matches
 from risley_core.optics.geometry import Camera, GeometryError, PrismPair, System
 from risley_core.optics.solve import Solver
 import yaml
@@ -90,8 +90,9 @@ def load_parameters(path: str | os.PathLike, node_name: str | None = None) -> di
     """
     Return the flat {dotted name: value} parameters of the file at `path`.
 
-    The file's `/**` section, overlaid by the section of `node_name` when given, as ROS
-    applies them.
+    The file's `/**` section, overlaid by the sections that apply to node `node_name` when
+    given (by rcl's rule, `node_matches`: `tracker`, `/tracker`, `/**/tracker`, ...), in the
+    file's order.  `node_name` may be fully qualified (`/bench2/tracker`).
 
     Raises
     ------
@@ -112,12 +113,14 @@ def load_parameters(path: str | os.PathLike, node_name: str | None = None) -> di
     if not isinstance(document, dict):
         raise ConfigError(f"parameter file {path} must map node names to 'ros__parameters'")
     params: dict[str, Any] = {}
-    sections = ['/**'] + ([node_name, '/' + node_name] if node_name else [])
+    fqn = None if node_name is None else '/' + node_name.lstrip('/')
+    sections = ['/**'] * ('/**' in document) + [
+        k for k in document
+        if k != '/**' and fqn is not None and isinstance(k, str) and node_matches(k, fqn)
+    ]
     found = False
     for section in sections:
-        body = document.get(section)
-        if body is None:
-            continue
+        body = document[section]
         if not isinstance(body, dict) or 'ros__parameters' not in body:
             raise ConfigError(f"{path}: section '{section}' has no 'ros__parameters'")
         found = True

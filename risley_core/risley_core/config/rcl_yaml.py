@@ -124,3 +124,19 @@ def _rcl_node(node: yaml.Node, parents: tuple) -> Any:
             raise yaml.YAMLError(f'a mapping key must be a name, not {key.id} ({key.start_mark})')
         out[key.value] = _rcl_node(value, parents)
     return out
+
+
+def node_matches(pattern: str, fqn: str) -> bool:
+    """
+    Tell whether a parameter-file section or a `-p NODE:` prefix applies to node `fqn`.
+
+    By rcl's rule: a node name or a fully qualified one, `*` for one name token and `**` for
+    any number (so `/**/tracker` is the tracker in any namespace).
+    """
+    if not pattern.startswith('/'):  # rcl reads "sim" as "/sim"
+        pattern = '/' + pattern
+    regex = ''.join(
+        '(/[^/]+)*' if tok == '**' else '/' + '[^/]*'.join(re.escape(p) for p in tok.split('*'))
+        for tok in pattern.split('/')[1:]
+    )
+    return re.fullmatch(regex, fqn) is not None
