@@ -20,6 +20,7 @@
   <test_depend>ament_pep257</test_depend>
   <test_depend>python3-pytest</test_depend>
   <test_depend>python3-yaml</test_depend>
+  <!-- No rosdep key: pip install mcap mcap-ros2-support (test_bag_independent_reader.py). -->
 
   <export>
     <build_type>ament_python</build_type>

@@ -585,3 +585,27 @@ def test_topics_given_with_their_types_are_recorded_from_the_first_message(conte
         node.destroy_node()
         talker.destroy_node()
     assert [m.data for _, _, m in read_bag(bag)] == [str(i) for i in range(N)]
+    # The channel was added at the first message: the bag names the publisher's QoS as the
+    # graph tells it (discovery carries no depth), not the recorder's subscription.
+    meta = yaml.safe_load((bag / 'metadata.yaml').read_text())['rosbag2_bagfile_information']
+    ((offered,),) = [t['topic_metadata']['offered_qos_profiles']
+                     for t in meta['topics_with_message_count']]
+    assert (offered['reliability'], offered['history'], offered['depth']) == (
+        'reliable', 'unknown', 0)
+
+
+def test_a_typed_topic_without_messages_is_in_the_bag_with_the_recorders_profile(
+    context, tmp_path
+):
+    """Name the subscription's profile for a typed topic that never had a publisher."""
+    node = rclpy.create_node('recorder_test_typed_silent', context=context)
+    bag = tmp_path / 'silent'
+    recorder = BagRecorder(node, bag, ['/silent'], depth=7,
+                           types={'/silent': 'std_msgs/msg/String'})
+    recorder.close()
+    node.destroy_node()
+    meta = check_bag(bag, {'/silent': 0})
+    ((offered,),) = [t['topic_metadata']['offered_qos_profiles']
+                     for t in meta['topics_with_message_count']]
+    assert (offered['reliability'], offered['history'], offered['depth']) == (
+        'reliable', 'keep_last', 7)

@@ -241,6 +241,8 @@ class BagRecorder:
         self.types: dict[str, str] = {}
         self.failed: dict[str, str] = {}
         self._connections: dict[str, Any] = {}
+        self._qos: dict[str, Any] = {}  # topic -> the subscription's profile
+        self._digests: dict[str, str] = {}  # topic -> RIHS01 hash of the definition found here
         self._subscriptions: list[Any] = []
         try:
             self._writer = Writer(
@@ -249,12 +251,14 @@ class BagRecorder:
             self._writer.open()
         except (WriterError, OSError) as exc:
             raise RecorderError(f'cannot create bag {self.path}: {exc}') from None
+        _as_rosbag2_writes(self._writer.storage)
         self._use_sim_time = bool(
             node.has_parameter('use_sim_time') and node.get_parameter('use_sim_time').value
         )
         # Topics whose type the caller knows are subscribed at once (reliable, keep last
         # `depth`), before any publisher exists: nothing published after this is missed
-        # while discovery catches up (a busy machine can take seconds).
+        # while discovery catches up (a busy machine can take seconds).  Their channel is
+        # added at the first message, when the publishers' QoS is known.
         for topic, msgtype in (types or {}).items():
             self._add(node.resolve_topic_name(topic), [msgtype], [])
         self._timer = node.create_timer(poll_period, self.discover)
@@ -310,28 +314,18 @@ class BagRecorder:
             raise
         except Exception as exc:  # noqa: BLE001 - a .msg rosbags cannot parse
             raise RecorderError(f'cannot use the definition of {msgtype}: {exc}') from None
-        graph_digests = {str(p.topic_type_hash) for p in publishers} - {'', 'INVALID'}
-        graph_digests = {d for d in graph_digests if d.startswith('RIHS01_')}
-        if graph_digests and graph_digests != {digest}:
-            self.node.get_logger().warning(
-                f"{topic}: the publishers' type hash {', '.join(sorted(graph_digests))} differs "
-                f'from {digest} of the {msgtype} definition found here; the bag may not decode'
-            )
         # Without publishers yet (a topic given with its type): reliable, as every risley
-        # publisher is; the bag then names this subscription's profile as the offered one.
+        # publisher is.
         qos = _subscription_qos([p.qos_profile for p in publishers], self._depth)
-        offered = [p.qos_profile for p in publishers] or [qos]
         with self._lock:
             if self._closed:
                 return
-            self._connections[topic] = self._writer.add_connection(
-                topic,
-                msgtype,
-                typestore=self._typestore,
-                offered_qos_profiles=[_bag_qos(p) for p in offered],
-            )
             self.counts[topic] = 0
             self.types[topic] = msgtype
+            self._qos[topic] = qos
+            self._digests[topic] = digest
+            if publishers:
+                self._connect(topic, publishers)
 
         def on_message(data: bytes, info: dict, topic: str = topic) -> None:
             self._write(topic, data, info)
@@ -341,6 +335,35 @@ class BagRecorder:
         )
         self.node.get_logger().info(f'recording {topic} [{msgtype}]')
 
+    def _connect(self, topic: str, publishers) -> None:
+        """
+        Add the bag's channel of `topic`, naming the QoS its `publishers` offer.
+
+        Called with the lock held.  With no publisher known (a typed topic that never got a
+        message) the offered profile named is the subscription's.
+        """
+        msgtype, digest = self.types[topic], self._digests[topic]
+        graph_digests = {str(p.topic_type_hash) for p in publishers} - {'', 'INVALID'}
+        graph_digests = {d for d in graph_digests if d.startswith('RIHS01_')}
+        if graph_digests and graph_digests != {digest}:
+            self.node.get_logger().warning(
+                f"{topic}: the publishers' type hash {', '.join(sorted(graph_digests))} differs "
+                f'from {digest} of the {msgtype} definition found here; the bag may not decode'
+            )
+        offered = [p.qos_profile for p in publishers] or [self._qos[topic]]
+        self._connections[topic] = self._writer.add_connection(
+            topic,
+            msgtype,
+            typestore=self._typestore,
+            offered_qos_profiles=[_bag_qos(p) for p in offered],
+        )
+
+    def _publishers(self, topic: str) -> list:
+        try:
+            return list(self.node.get_publishers_info_by_topic(topic))
+        except Exception:  # noqa: BLE001 - the context may be shut down already (SIGINT)
+            return []
+
     def _write(self, topic: str, data: bytes, info: dict) -> None:
         stamp = info.get('received_timestamp') or 0
         if self._use_sim_time or stamp <= 0:
@@ -348,6 +371,8 @@ class BagRecorder:
         with self._lock:
             if self._closed or (self.end_ns is not None and stamp > self.end_ns):
                 return
+            if topic not in self._connections:  # a typed topic's first message
+                self._connect(topic, self._publishers(topic))
             self._writer.write(self._connections[topic], stamp, data)
             self.counts[topic] += 1
 
@@ -366,6 +391,9 @@ class BagRecorder:
             pass
         finally:
             with self._lock:
+                for topic in self.types:  # typed topics without a message: in the bag too
+                    if topic not in self._connections:
+                        self._connect(topic, self._publishers(topic))
                 self._writer.close()
             _name_the_distro(self.path / 'metadata.yaml')
 
@@ -374,6 +402,49 @@ class BagRecorder:
 
     def __exit__(self, *exc) -> None:
         self.close()
+
+
+def _as_rosbag2_writes(storage) -> None:
+    """
+    Make the rosbags MCAP storage write two things as rosbag2 (Jazzy) writes them.
+
+    Each channel's metadata holds ``topic_type_hash`` beside ``offered_qos_profiles``
+    (rosbag2's MCAP plugin writes both and reads the type hash of a topic from there), and the
+    bag's metadata copied into the MCAP file (the ``rosbag2`` metadata record) names the
+    distro, as metadata.yaml does, instead of ``rosbags``.  Both were found by reading the
+    bags with the `mcap` library (test_bag_independent_reader.py).  This uses the internals
+    of rosbags 0.11.9 (pinned), which that test checks.
+    """
+    from io import BytesIO
+
+    from rosbags.rosbag2 import storage_mcap
+
+    close = storage.close
+
+    def add_connection(connection, offered_qos_profiles: str) -> None:
+        metadata = BytesIO()
+        for key, value in (
+            ('offered_qos_profiles', offered_qos_profiles),
+            ('topic_type_hash', connection.digest),
+        ):
+            storage_mcap.write_string(metadata, key)
+            storage_mcap.write_string(metadata, value)
+        channel = storage_mcap.Channel(
+            connection.id,
+            connection.msgtype,
+            connection.topic,
+            connection.ext.serialization_format,
+            metadata.getvalue(),
+        )
+        storage.channels.append(channel)
+        storage.channel_stats[connection.id] = 0
+        storage_mcap.write_channel(storage.chunk.bio, channel, storage.schemas)
+
+    def close_naming_the_distro(version: int, metadata: str) -> None:
+        close(version, metadata.replace('ros_distro: rosbags', f'ros_distro: {ROS_DISTRO}', 1))
+
+    storage.add_connection = add_connection
+    storage.close = close_naming_the_distro
 
 
 def _name_the_distro(metadata: Path) -> None:
