@@ -1,8 +1,8 @@
 """
 Images: rendering the target plane through the prisms and detecting the marker.
 
-Rendering the target plane through the prisms (`render`) and detecting the marker in a frame
-(`detect`).
+Rendering the target plane through the prisms (`render`), detecting the marker in a frame
+(`detect`) and drawing what the tracker made of a frame (`annotate`, the debug image).
 
 May import `risley_core.optics`.
 """
