@@ -79,6 +79,8 @@
       search_dwell_frames: 2         # frames at rest at each look of the search
       search_margin_px: 48.0         # [px] >= the marker's radius in the image
       ranging: false                 # estimate D2 from the prisms' baseline (target.distance = prior)
+      debug_image: false             # publish tracker/debug_image: the frame annotated, bgr8
+      debug_image_rate: 5.0          # [Hz] at most, with debug_image
     detector:
       min_area: 30.0                 # [px]
       max_area: 60000.0              # [px]

@@ -47,6 +47,7 @@ from risley_ros.topics import (
     stamp_seconds,
     to_stamp,
 )
+from risley_tracker_node import debug_image
 from sensor_msgs.msg import Image, JointState
 
 SPECS = (
@@ -214,7 +215,7 @@ SPECS = (
         8,
         100000,
     ),
-)
+) + debug_image.SPECS
 
 
 class TrackerNode(Node):
@@ -267,6 +268,9 @@ class TrackerNode(Node):
         self.offsets = [math.radians(a) for a in p['motor.encoder_offset_deg']]
         self.max_velocity = math.radians(p['motor.max_velocity_deg'])
         self.warn_error_px = p['tracker.warn_error_px']
+        self.debug_image = debug_image.DebugImage(
+            self, p['tracker.debug_image'], p['tracker.debug_image_rate'],
+            self.system.camera.principal_point, p['detector.roi_half_size'])
         self.angles = AngleHistory()
         self._angles_lock = threading.Lock()
         self.pub_command = self.create_publisher(PrismCommand, 'prisms/command', COMMAND_PUB_QOS)
@@ -422,7 +426,8 @@ class TrackerNode(Node):
                 'published?)',
             )
             return
-        found = self.detector.detect(gray, near=self.tracker.predicted_pixel)
+        near = self.tracker.predicted_pixel
+        found = self.detector.detect(gray, near=near)
         clock.lap('detect')
         command, obs = self.tracker.step(
             stamp, None if found is None else (found.u, found.v), angles, now=self._now()
@@ -446,6 +451,7 @@ class TrackerNode(Node):
         self.pub_obs.publish(observation_message(obs, msg.header.stamp, latency))
         clock.lap('publish')
         self._report(obs, stamp, latency)
+        self.debug_image.publish(gray, msg.header, found, near, obs)  # after the command
 
     def _report(self, obs, stamp: float, latency: float) -> None:
         """Report the last 2 s of frames on /diagnostics: OK only if the target is followed."""

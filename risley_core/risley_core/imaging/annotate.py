@@ -121,15 +121,17 @@ def annotate(frame: np.ndarray, marks: Marks) -> np.ndarray:
         cv2.rectangle(out, (cu - h, cv - h), (cu + h, cv + h), COLOURS['window'], thick,
                       cv2.LINE_8, _SHIFT)
     cu, cv = point('centre', marks.centre)
-    if marks.marker is not None:  # the error line under the cross-hair and the marker
+    # Under the cross-hair: the error line and the marker's circle, so the centre stays visible
+    # when the marker sits on it (tracking well); the centroid on top of all.
+    if marks.marker is not None:
         mu, mv = point('marker', marks.marker)
         cv2.line(out, (cu, cv), (mu, mv), COLOURS['error'], thick, cv2.LINE_8, _SHIFT)
+        radius = scaled(max(marks.marker_radius, 1.0))
+        cv2.circle(out, (mu, mv), radius, COLOURS['marker'], thick, cv2.LINE_8, _SHIFT)
     arm = scaled(_CROSS)
     cv2.line(out, (cu - arm, cv), (cu + arm, cv), COLOURS['centre'], thick, cv2.LINE_8, _SHIFT)
     cv2.line(out, (cu, cv - arm), (cu, cv + arm), COLOURS['centre'], thick, cv2.LINE_8, _SHIFT)
     if marks.marker is not None:
-        radius = scaled(max(marks.marker_radius, 1.0))
-        cv2.circle(out, (mu, mv), radius, COLOURS['marker'], thick, cv2.LINE_8, _SHIFT)
         cv2.circle(out, (mu, mv), scaled(thick), COLOURS['marker'], -1, cv2.LINE_8, _SHIFT)
     text = marks.status or 'no status'
     if marks.error_px is not None and math.isfinite(marks.error_px):
