@@ -4,7 +4,8 @@
   <name>risley_tools</name>
   <version>0.1.0</version>
   <description>The risley subcommands that need ROS: `risley launch` (start a node graph),
-    `risley record` (a rosbag2 MCAP bag), `risley experiment` (the paper's Sec. 4 tests
+    `risley record` (a rosbag2 MCAP bag), `risley view` (the live graph in Foxglove),
+    `risley experiment` (the paper's Sec. 4 tests
     through the graph), `risley calibrate` (the bench from frames).</description>
   <maintainer email="risley@example.org">risley developers</maintainer>
   <license>Apache-2.0</license>
@@ -23,6 +24,7 @@
   <exec_depend>python3-yaml</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
   <!-- rosbags (risley record, risley experiment) has no rosdep key: pip install rosbags. -->
+  <!-- foxglove-sdk (risley view) has none either: pip install foxglove-sdk. -->
   <test_depend>ament_flake8</test_depend>
   <test_depend>ament_pep257</test_depend>
   <test_depend>python3-pytest</test_depend>

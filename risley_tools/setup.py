@@ -15,7 +15,7 @@ setup(
     zip_safe=True,
     maintainer='risley developers',
     maintainer_email='risley@example.org',
-    description='ROS-side risley commands: launch, record, experiment, calibrate, score.',
+    description='ROS-side risley commands: launch, record, experiment, calibrate, score, view.',
     license='Apache-2.0',
     entry_points={
         'risley.commands': [
@@ -24,6 +24,7 @@ setup(
             'experiment = risley_tools.experiment:register',
             'calibrate = risley_tools.calibrate:register',
             'score = risley_tools.score:register',
+            'view = risley_tools.view:register',
         ],
     },
 )

@@ -22,7 +22,7 @@ ROS = {
     'launch_ros', 'risley_msgs', 'risley_core', 'risley_ros', 'risley_tools',
 }
 # No rosdep key: pip only; the package.xml says so in a comment naming them.
-PIP_ONLY = {'rosbags', 'clarabel'}
+PIP_ONLY = {'rosbags', 'clarabel', 'foxglove'}
 PACKAGES = sorted(p.parent.name for p in ROOT.glob('risley_*/package.xml')
                   if (p.parent / 'setup.py').is_file())
 
