@@ -52,6 +52,7 @@ from risley_ros.topics import (
     stamp_seconds,
     to_stamp,
 )
+from risley_tracker_node import debug_image
 from sensor_msgs.msg import Image, JointState
 
 SPECS = (
@@ -244,7 +245,7 @@ SPECS = (
         100000,
         read_only=False,
     ),
-)
+) + debug_image.SPECS
 
 
 def tracker_settings(p: dict) -> TrackerSettings:
@@ -308,6 +309,9 @@ class TrackerNode(Node):
         self.warn_error_px = p['tracker.warn_error_px']
         # Held by the worker while it detects and steps a frame, and by a parameter change.
         self._settings_lock = threading.Lock()
+        self.debug_image = debug_image.DebugImage(
+            self, p['tracker.debug_image'], p['tracker.debug_image_rate'],
+            self.system.camera.principal_point, p['detector.roi_half_size'])
         self.angles = AngleHistory()
         self._angles_lock = threading.Lock()
         self.pub_command = self.create_publisher(PrismCommand, 'prisms/command', COMMAND_PUB_QOS)
@@ -362,6 +366,9 @@ class TrackerNode(Node):
             if any(name.startswith('solver.') for name in changes):
                 self.tracker.solver = self._solver()
             self.detector.settings = detector_settings(p)
+            self.debug_image.configure(
+                p['tracker.debug_image'], p['tracker.debug_image_rate'], p['detector.roi_half_size']
+            )
             self.max_velocity = math.radians(p['motor.max_velocity_deg'])
             self.warn_error_px = p['tracker.warn_error_px']
             offsets = tuple(math.radians(a) for a in p['motor.encoder_offset_deg'])
@@ -487,7 +494,8 @@ class TrackerNode(Node):
             )
             return
         with self._settings_lock:  # one set of settings for the frame
-            found = self.detector.detect(gray, near=self.tracker.predicted_pixel)
+            near = self.tracker.predicted_pixel
+            found = self.detector.detect(gray, near=near)
             clock.lap('detect')
             command, obs = self.tracker.step(
                 stamp, None if found is None else (found.u, found.v), angles, now=self._now()
@@ -511,6 +519,7 @@ class TrackerNode(Node):
         self.pub_obs.publish(observation_message(obs, msg.header.stamp, latency))
         clock.lap('publish')
         self._report(obs, stamp, latency)
+        self.debug_image.publish(gray, msg.header, found, near, obs)  # after the command
 
     def _report(self, obs, stamp: float, latency: float) -> None:
         """Report the last 2 s of frames on /diagnostics: OK only if the target is followed."""
