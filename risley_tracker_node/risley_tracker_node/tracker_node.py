@@ -367,7 +367,9 @@ class TrackerNode(Node):
                 self.tracker.solver = self._solver()
             self.detector.settings = detector_settings(p)
             self.debug_image.configure(
-                p['tracker.debug_image'], p['tracker.debug_image_rate'], p['detector.roi_half_size']
+                p['tracker.debug_image'],
+                p['tracker.debug_image_rate'],
+                p['detector.roi_half_size'],
             )
             self.max_velocity = math.radians(p['motor.max_velocity_deg'])
             self.warn_error_px = p['tracker.warn_error_px']
