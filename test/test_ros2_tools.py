@@ -137,6 +137,16 @@ def test_ros2_launch_sim_tracks_and_the_tools_see_it():
         echo = ros2('topic', 'echo', '--once', '/tracker/observation',
                     'risley_msgs/msg/TrackerObservation', '--field', 'status_text', timeout=30.0)
         assert echo.returncode == 0 and echo.stdout.strip(), echo.stderr
+        # Every topic of the graph, once (arrays left out: a frame is 1.4 MB of numbers).
+        for topic, wanted in (('/camera/image_raw', 'encoding: mono8'),
+                              ('/camera/camera_info', 'distortion_model: plumb_bob'),
+                              ('/sim/target', 'frame_id: prism'),
+                              ('/prisms/joint_states', 'position:'),
+                              ('/prisms/command', 'prism1_velocity:'),
+                              ('/diagnostics', 'DiagnosticStatus')):
+            echo = ros2('topic', 'echo', '--once', '--no-arr', topic, timeout=30.0)
+            got = echo.stdout + echo.stderr
+            assert echo.returncode == 0 and wanted in echo.stdout, (topic, got)
         publishers = {'/camera/image_raw': 1, '/camera/camera_info': 1, '/sim/target': 1,
                       '/prisms/joint_states': 1, '/prisms/command': 1,
                       '/tracker/observation': 1, '/diagnostics': 2}  # sim and tracker
