@@ -21,6 +21,10 @@
       height: 1024                   # [px]
       principal_point: [679.5, 511.5]  # (c_x, c_y) [px], the sensor centre
       sensor_to_prism: 0.060         # dt [m], image sensor to surface 1
+      # pose against the prism pair (zero: the paper's): turned about X_P, Y_P, Z_P,
+      # optical centre moved across Z_P
+      pose_rotation_deg: [0.0, 0.0, 0.0]
+      pose_offset: [0.0, 0.0]        # [m]
       # camera node only: what to read and how to publish it
       source: "0"                    # V4L2 device number or path, video file, image folder
       rate: 30.0                     # [Hz] for video files and folders
@@ -109,5 +113,7 @@
       plane_separation: 0.0          # [m]
       sensor_to_prism: 0.0           # [m]
       target_distance: 0.0           # [m]
+      camera_rotation_deg: [0.0, 0.0, 0.0]   # camera pose (camera.pose_rotation_deg)
+      camera_offset: [0.0, 0.0]      # [m] (camera.pose_offset)
       encoder_offset_deg: [0.0, 0.0]
       detection_noise: 0.0           # [px]

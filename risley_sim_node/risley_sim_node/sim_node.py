@@ -155,6 +155,16 @@ SPECS = (
               read_only=False),
     ParamSpec('errors.sensor_to_prism', 0.0, 'true minus nominal dt', 'm', -0.05, 0.05,
               read_only=False),
+    ParamSpec(
+        'errors.camera_rotation_deg', [0.0, 0.0, 0.0],
+        'true minus nominal camera.pose_rotation_deg (tilt of the camera against the prism '
+        'axis, roll)', 'deg', -5.0, 5.0, read_only=False,
+    ),
+    ParamSpec(
+        'errors.camera_offset', [0.0, 0.0],
+        "true minus nominal camera.pose_offset (the camera's optical centre off the prism axis)",
+        'm', -0.01, 0.01, read_only=False,
+    ),
     ParamSpec('errors.target_distance', 0.0, 'true minus nominal D2', 'm', -10.0, 10.0,
               read_only=False),
     ParamSpec(

@@ -352,8 +352,8 @@ class TrackerNode(Node):
         )
 
     def _solver(self) -> Solver:
-        return Solver(
-            self.system.prisms,
+        return Solver.for_system(
+            self.system,
             tolerance=self.p['solver.tolerance'],
             max_iterations=self.p['solver.max_iterations'],
         )

@@ -88,7 +88,7 @@ def ranging_study(
     for d2 in distances:
         r = d2 * math.tan(pitch)
         point = (r * math.cos(0.6), r * math.sin(0.6), d1 + d2)
-        sys_d = System(system.prisms, system.camera, d2)
+        sys_d = System(system.prisms, system.camera, d2, system.camera_pose)
         a, b = pair_for_target(sys_d, solver, point)
         cx, cy = system.camera.principal_point
         obs = [(cx, cy, *a), (cx, cy, *b)]

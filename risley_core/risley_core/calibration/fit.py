@@ -196,7 +196,7 @@ def system_from_vector(nominal: System, p) -> System:
     camera = Camera(
         float(p[2]), cam.pixel_size, cam.width, cam.height, (float(p[3]), float(p[4])), float(p[8])
     )
-    return System(prisms, camera, float(p[9]))
+    return System(prisms, camera, float(p[9]), nominal.camera_pose)
 
 
 def offsets_from_vector(p) -> tuple[float, float]:
@@ -359,7 +359,7 @@ def orientations(
     sets, up to `n` orientations that put the marker at spread-out pixels at least
     `margin` px inside the frame (the marker must stay in view and whole).
     """
-    solver = solver or Solver(system.prisms)
+    solver = solver or Solver.for_system(system)
     z = system.target_plane_z
     cam = system.camera
     plan: list[Planned] = []
@@ -711,6 +711,9 @@ def parameter_file(result: CalibrationResult) -> dict:
         'height': int(cam.height),
         'principal_point': [float(c) for c in cam.principal_point],
         'sensor_to_prism': float(cam.sensor_to_prism),
+        # Carried through as configured (the calibration does not fit the pose).
+        'pose_rotation_deg': [math.degrees(r) for r in s.camera_pose.rotation],
+        'pose_offset': [float(o) for o in s.camera_pose.offset],
     }
     tree = {
         'prism': {

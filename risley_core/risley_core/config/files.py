@@ -14,7 +14,7 @@ from pathlib import Path
 from typing import Any
 
 from risley_core.config.rcl_yaml import load_rcl_yaml, node_matches
-from risley_core.optics.geometry import Camera, GeometryError, PrismPair, System
+from risley_core.optics.geometry import Camera, CameraPose, GeometryError, PrismPair, System
 from risley_core.optics.solve import Solver
 import yaml
 
@@ -146,6 +146,18 @@ def _integer(params: dict[str, Any], key: str) -> int:
     return value
 
 
+def _numbers(params: dict[str, Any], key: str, count: int) -> list[float]:
+    """Return the list of `count` numbers under `key`, zeros when the key is absent."""
+    values = params.get(key, [0.0] * count)
+    if not (
+        isinstance(values, (list, tuple))
+        and len(values) == count
+        and all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in values)
+    ):
+        raise ConfigError(f"parameter '{key}' = {values!r} must be a list of {count} numbers")
+    return [float(v) for v in values]
+
+
 def system_from_parameters(params: dict[str, Any]) -> System:
     """
     Build and validate the `System` from flat parameters (see GEOMETRY_KEYS).
@@ -178,7 +190,11 @@ def system_from_parameters(params: dict[str, Any]) -> System:
             principal_point=(float(pp[0]), float(pp[1])),
             sensor_to_prism=_number(params, 'camera.sensor_to_prism'),
         )
-        return System(prisms, camera, _number(params, 'target.distance'))
+        pose = CameraPose(  # optional keys: a file without them places the camera ideally
+            tuple(math.radians(a) for a in _numbers(params, 'camera.pose_rotation_deg', 3)),
+            tuple(_numbers(params, 'camera.pose_offset', 2)),
+        )
+        return System(prisms, camera, _number(params, 'target.distance'), pose)
     except GeometryError as exc:
         raise ConfigError(str(exc)) from exc
     except (TypeError, ValueError) as exc:
@@ -200,8 +216,8 @@ def load_config(path: str | os.PathLike | None) -> tuple[System, Solver]:
     """
     params = load_parameters(path or default_config_path())
     system = system_from_parameters(params)
-    solver = Solver(
-        system.prisms,
+    solver = Solver.for_system(
+        system,
         tolerance=float(params.get('solver.tolerance', 1e-7)),
         max_iterations=int(params.get('solver.max_iterations', 50)),
     )

@@ -180,6 +180,24 @@ GEOMETRY_SPECS = (
     ParamSpec(
         'target.distance', 1.0, 'distance D2 from surface 4 to the target plane', 'm', 0.0, 1e6
     ),
+    # The camera's pose against the pair (optics.geometry.CameraPose); zero: the paper's.
+    ParamSpec(
+        'camera.pose_rotation_deg',
+        [0.0, 0.0, 0.0],
+        'camera turned about its optical centre about X_P, Y_P, Z_P (R = Rz Ry Rx): '
+        'tilt of its axis against the prism axis, roll of the image',
+        'deg',
+        -30.0,
+        30.0,
+    ),
+    ParamSpec(
+        'camera.pose_offset',
+        [0.0, 0.0],
+        "the camera's optical centre moved across the prism axis (x, y)",
+        'm',
+        -0.1,
+        0.1,
+    ),
 )
 
 

@@ -280,7 +280,7 @@ class Tracker:
     system : System
         the model the tracker believes (nominal or calibrated).
     solver : Solver | None
-        the inverse solver; None: `Solver(system.prisms)`.
+        the inverse solver; None: `Solver.for_system(system)` (its camera's boresight).
     settings : TrackerSettings | None
         the tracking law; None: `TrackerSettings()`.
 
@@ -290,7 +290,7 @@ class Tracker:
         self, system: System, solver: Solver | None = None, settings: TrackerSettings | None = None
     ):
         self.system = system
-        self.solver = solver or Solver(system.prisms)
+        self.solver = solver or Solver.for_system(system)
         self.settings = settings or TrackerSettings()
         self.state = _State()
         cfg = self.settings

@@ -27,6 +27,11 @@ other module follows these, and this is the one place that defines them:
   camera frame maps to the prism frame as [x, y, z]_P = [-y, x, z]_C (the paper's
   eq. 5); the optical centre lies on Z_P at z = -(dt - f), dt being the distance from
   the image sensor to surface 1.
+* Camera pose (`CameraPose`, beyond the paper, zero by default): the camera turned about
+  its optical centre by R = R_z(r_z) R_y(r_y) R_x(r_x) about the prism frame's axes (r_x,
+  r_y tilt its optical axis against Z_P, r_z rolls the image about it) and its optical
+  centre moved across Z_P by (o_x, o_y); a camera ray [x, y, z]_P = R [-y, x, z]_C leaves
+  (o_x, o_y, -(dt - f)).  dt stays the axial distance from the image sensor to surface 1.
 * Pitch rho = angle between a direction and +Z_P (computed with atan2); azimuth
   phi = atan2(y, x) in the prism frame.
 """
@@ -39,7 +44,7 @@ import math
 import numpy as np
 from risley_core.optics.snell import refract
 
-__all__ = ['GeometryError', 'PrismPair', 'Camera', 'System']
+__all__ = ['GeometryError', 'PrismPair', 'Camera', 'CameraPose', 'System']
 
 
 class GeometryError(ValueError):
@@ -225,6 +230,55 @@ class Camera:
 
 
 @dataclass(frozen=True)
+class CameraPose:
+    """
+    Where the camera sits against the prism pair, beyond the paper's placement (see above).
+
+    rotation (r_x, r_y, r_z) [rad] about the prism frame's axes, applied as
+    R = R_z R_y R_x; offset (o_x, o_y) [m] of the optical centre across Z_P.
+
+    Raises
+    ------
+    GeometryError
+        a value not finite, or a rotation of 45 degrees or more.
+
+    """
+
+    rotation: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    offset: tuple[float, float] = (0.0, 0.0)
+
+    def __post_init__(self) -> None:
+        rotation = tuple(_finite('camera.pose_rotation_deg', r) for r in self.rotation)
+        offset = tuple(_finite('camera.pose_offset', o) for o in self.offset)
+        _require(len(rotation) == 3, 'camera.pose_rotation_deg', rotation, 'three angles')
+        _require(len(offset) == 2, 'camera.pose_offset', offset, 'two lengths (o_x, o_y) m')
+        for r in rotation:
+            _require(abs(r) < math.pi / 4, 'camera.pose_rotation_deg', math.degrees(r),
+                     'each within (-45, 45) deg')
+        object.__setattr__(self, 'rotation', rotation)
+        object.__setattr__(self, 'offset', offset)
+
+    @property
+    def is_ideal(self) -> bool:
+        """Tell whether this is the paper's placement (no rotation, no offset)."""
+        return not any(self.rotation) and not any(self.offset)
+
+    @property
+    def matrix(self) -> np.ndarray:
+        """Return R = R_z(r_z) R_y(r_y) R_x(r_x), camera-placed to posed directions."""
+        rx, ry, rz = self.rotation
+        cx, sx, cy, sy, cz, sz = (math.cos(rx), math.sin(rx), math.cos(ry), math.sin(ry),
+                                  math.cos(rz), math.sin(rz))
+        r_x = np.array([[1.0, 0.0, 0.0], [0.0, cx, -sx], [0.0, sx, cx]])
+        r_y = np.array([[cy, 0.0, sy], [0.0, 1.0, 0.0], [-sy, 0.0, cy]])
+        r_z = np.array([[cz, -sz, 0.0], [sz, cz, 0.0], [0.0, 0.0, 1.0]])
+        return r_z @ r_y @ r_x
+
+
+IDEAL_POSE = CameraPose()
+
+
+@dataclass(frozen=True)
 class System:
     """
     Camera + prism pair + target plane at distance D2 = `target_distance` [m] beyond surface 4.
@@ -239,6 +293,7 @@ class System:
     prisms: PrismPair
     camera: Camera
     target_distance: float
+    camera_pose: CameraPose = IDEAL_POSE
 
     def __post_init__(self) -> None:
         d2 = _finite('target.distance', self.target_distance)
@@ -260,6 +315,8 @@ def perturbed(
     plane_separation: float = 0.0,
     sensor_to_prism: float = 0.0,
     target_distance: float = 0.0,
+    camera_rotation=(0.0, 0.0, 0.0),
+    camera_offset=(0.0, 0.0),
 ) -> System:
     """
     Return `system` with each named quantity changed by the given amount (SI, rad).
@@ -284,6 +341,10 @@ def perturbed(
         change of dt [m].
     target_distance : float
         change of D2 [m].
+    camera_rotation
+        change of the camera's rotation (r_x, r_y, r_z) [rad] (`CameraPose`).
+    camera_offset
+        change of its optical centre's offset (o_x, o_y) [m].
 
     Returns
     -------
@@ -308,7 +369,12 @@ def perturbed(
         (cx + principal_point[0], cy + principal_point[1]),
         cam.sensor_to_prism + sensor_to_prism,
     )
-    return System(prisms, camera, system.target_distance + target_distance)
+    pose = system.camera_pose
+    pose = CameraPose(
+        tuple(a + b for a, b in zip(pose.rotation, camera_rotation)),
+        tuple(a + b for a, b in zip(pose.offset, camera_offset)),
+    )
+    return System(prisms, camera, system.target_distance + target_distance, pose)
 
 
 def perturbed_from_parameters(system: System, params: dict) -> System:
@@ -323,4 +389,8 @@ def perturbed_from_parameters(system: System, params: dict) -> System:
         plane_separation=get('errors.plane_separation', 0.0),
         sensor_to_prism=get('errors.sensor_to_prism', 0.0),
         target_distance=get('errors.target_distance', 0.0),
+        camera_rotation=tuple(
+            math.radians(a) for a in get('errors.camera_rotation_deg', (0.0, 0.0, 0.0))
+        ),
+        camera_offset=tuple(get('errors.camera_offset', (0.0, 0.0))),
     )

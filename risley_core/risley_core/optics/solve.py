@@ -19,6 +19,13 @@ Methods (Sec. 3.1 of the paper):
   the common angle is set from the azimuth.  It reaches the same tolerance as IRM in
   a few traces; `iterations` counts trace evaluations.
 
+A camera posed against the pair (`geometry.CameraPose`: tilted, rolled or moved off Z_P)
+has a boresight that is not Z_P from the centre of surface 1, and the pair's symmetry no
+longer holds for it: given `boresight` (`trace.boresight`), each method's solution for the
+paper's boresight is refined by Newton's method on (theta_r1, theta_r2) until the posed
+boresight hits the target within `tolerance` (`iterations` adds its passes).  Outside the
+annulus (computed for the paper's boresight) the unrefined closest pointing is returned.
+
 Parametrisation: theta_r1 = c + Delta / 2, theta_r2 = c - Delta / 2 (solution set 1)
 and theta_r1 = c' - Delta / 2, theta_r2 = c' + Delta / 2 (solution set 2, the mirror
 image), Delta in [0, pi].  Delta = 0 gives the largest pitch; Delta = pi makes the
@@ -36,7 +43,7 @@ import math
 import numpy as np
 from risley_core.optics.geometry import PrismPair
 from risley_core.optics.snell import ARRAY, SCALAR
-from risley_core.optics.trace import prism_constants, trace_components
+from risley_core.optics.trace import boresight, prism_constants, trace_components
 
 __all__ = [
     'METHODS',
@@ -165,6 +172,9 @@ class Solver:
         miss on the target plane [m] at which IRM and the exact solver stop.
     max_iterations : int
         IRM passes, or trace evaluations of the exact solver, at most.
+    boresight
+        the camera's boresight ((A0), (M1 x, y)) when it is posed (`trace.boresight`); None:
+        the paper's, Z_P from the centre of surface 1.
 
     Raises
     ------
@@ -173,7 +183,10 @@ class Solver:
 
     """
 
-    def __init__(self, prisms: PrismPair, tolerance: float = 1e-7, max_iterations: int = 50):
+    def __init__(
+        self, prisms: PrismPair, tolerance: float = 1e-7, max_iterations: int = 50,
+        boresight=None,
+    ):
         if not (tolerance > 0.0 and math.isfinite(tolerance)):
             raise ValueError(f'tolerance = {tolerance!r} must be > 0 m')
         if int(max_iterations) < 1:
@@ -183,6 +196,12 @@ class Solver:
         self.max_iterations = int(max_iterations)
         self._k = prism_constants(prisms)
         self._annuli: dict[float, Annulus] = {}
+        self.boresight = boresight
+
+    @classmethod
+    def for_system(cls, system, tolerance: float = 1e-7, max_iterations: int = 50) -> Solver:
+        """Return the solver of `system`'s prisms for its camera's boresight, as posed."""
+        return cls(system.prisms, tolerance, max_iterations, boresight=boresight(system))
 
     # -- the boresight as a function of u = cos(Delta / 2), common angle 0 ----------
     def _boresight(self, u, z5, ops=SCALAR):
@@ -324,6 +343,8 @@ class Solver:
             candidates = ((sets[0], 1, residual, status), (sets[1], 1, residual, status))
         else:
             raise ValueError(f'method {method!r} is not one of {", ".join(METHODS)}')
+        if self.boresight is not None:
+            candidates = tuple(self._refine(c, x, y, z) for c in candidates)
         t1, t2, branch = choose_solution(candidates[0][0], candidates[1][0], current)
         other = candidates[2 - branch][0]
         if current is not None:
@@ -333,6 +354,36 @@ class Solver:
             other = (_wrap_scalar(other[0]), _wrap_scalar(other[1]))
         _, iterations, residual, status = candidates[branch - 1]
         return Solution(t1, t2, iterations, residual, status, other, branch, method)
+
+    def _refine(self, candidate, x, y, z):
+        """Newton on (theta_r1, theta_r2) for the posed boresight from `candidate`."""
+        (t1, t2), iterations, residual, status = candidate
+        if status != STATUS_OK:
+            return candidate
+        (ax, ay, az), (mx, my) = self.boresight
+        k = self._k
+
+        def miss(a: float, b: float) -> tuple[float, float]:
+            out = trace_components(
+                k, math.cos(a), math.sin(a), math.cos(b), math.sin(b), ax, ay, az, mx, my, z
+            )
+            return out[_M5X] - x, out[_M5Y] - y
+
+        h = 1e-7  # [rad]: the hit moves ~0.1 um, far above rounding, far below curvature
+        for n in range(1, self.max_iterations + 1):
+            fx, fy = miss(t1, t2)
+            residual = math.hypot(fx, fy)
+            if residual <= self.tolerance:
+                return (t1, t2), iterations + n, residual, status
+            ax1, ay1 = miss(t1 + h, t2)
+            ax2, ay2 = miss(t1, t2 + h)
+            j11, j21, j12, j22 = (ax1 - fx) / h, (ay1 - fy) / h, (ax2 - fx) / h, (ay2 - fy) / h
+            det = j11 * j22 - j12 * j21
+            if det == 0.0 or not math.isfinite(det):
+                break
+            t1 -= (j22 * fx - j12 * fy) / det
+            t2 -= (-j21 * fx + j11 * fy) / det
+        return (t1, t2), iterations + n, residual, status
 
     def _angles(self, u: float, psi0: float, phi: float):
         half = math.atan2(math.sqrt(max(0.0, 1.0 - u * u)), u)  # Delta / 2
@@ -455,7 +506,7 @@ class Solver:
         targets = np.atleast_2d(np.asarray(targets, float))
         if targets.ndim != 2 or targets.shape[1] != 3:
             raise ValueError(f'targets must have shape (N, 3), not {targets.shape}')
-        if method != 'exact':
+        if method != 'exact' or self.boresight is not None:
             sols = [self.solve(t, method=method) for t in targets]
             th1 = np.array([[s.theta1, s.alternative[0]] for s in sols]).reshape(-1, 2)
             th2 = np.array([[s.theta2, s.alternative[1]] for s in sols]).reshape(-1, 2)

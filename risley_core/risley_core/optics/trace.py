@@ -16,7 +16,7 @@ from dataclasses import dataclass
 import math
 
 import numpy as np
-from risley_core.optics.geometry import Camera, PrismPair, System
+from risley_core.optics.geometry import Camera, CameraPose, PrismPair, System
 from risley_core.optics.snell import ARRAY, refract, SCALAR
 
 __all__ = [
@@ -30,6 +30,9 @@ __all__ = [
     'trace_batch',
     'pixel_ray',
     'image_ray',
+    'posed_ray',
+    'camera_ray',
+    'boresight',
     'locate',
     'locate_batch',
     'project',
@@ -324,6 +327,43 @@ def image_ray(xm, ym, f, dt):
     return a0, m1
 
 
+def posed_ray(pose: CameraPose, a0, m1, f: float, dt: float):
+    """
+    Move camera rays (A0, M1) of the paper's placement to the camera posed by `pose`.
+
+    The direction turns by R (`CameraPose.matrix`), the ray leaves the moved optical centre
+    (o_x, o_y, -(dt - f)), M1 is its point on surface 1.  The ideal pose returns the rays as
+    they are.
+    """
+    if pose.is_ideal:
+        return a0, m1
+    a = np.asarray(a0) @ pose.matrix.T
+    ox, oy = pose.offset
+    t = (dt - f) / a[..., 2]
+    m1 = np.stack(np.broadcast_arrays(ox + t * a[..., 0], oy + t * a[..., 1], 0.0 * t), axis=-1)
+    return a, m1
+
+
+def camera_ray(system: System, u, v):
+    """Pixel (u, v) -> the ray (A0, M1) of the system's camera as it is posed (arrays)."""
+    cam = system.camera
+    a0, m1 = pixel_ray(cam, u, v)
+    return posed_ray(system.camera_pose, a0, m1, cam.focal_length, cam.sensor_to_prism)
+
+
+def boresight(system: System) -> tuple[tuple[float, float, float], tuple[float, float]] | None:
+    """
+    Return the ray of the principal point: ((A0), (M1 x, y)); None for the paper's placement.
+
+    The inverse solvers point this ray at the target (`Solver(boresight=...)`); the paper's
+    is A0 = Z_P from the centre of surface 1.
+    """
+    if system.camera_pose.is_ideal:
+        return None
+    a0, m1 = camera_ray(system, *system.camera.principal_point)
+    return (float(a0[0]), float(a0[1]), float(a0[2])), (float(m1[0]), float(m1[1]))
+
+
 def locate(
     system: System, pixel, theta1: float, theta2: float, distance: float | None = None
 ) -> RayTrace:
@@ -344,7 +384,7 @@ def locate(
     u, v = (float(c) for c in pixel)
     if not (math.isfinite(u) and math.isfinite(v)):
         raise ValueError(f'pixel {pixel!r} must be finite')
-    a0, m1 = pixel_ray(system.camera, u, v)
+    a0, m1 = camera_ray(system, u, v)
     d2 = system.target_distance if distance is None else distance
     return trace(system.prisms, theta1, theta2, d2, direction=a0, start=m1[:2])
 
@@ -355,7 +395,7 @@ def locate_batch(system: System, u, v, theta1, theta2, distance=None) -> BatchTr
 
     The arrays are broadcast together; D2 = `distance` [m] (default: the system's).
     """
-    a0, m1 = pixel_ray(system.camera, u, v)
+    a0, m1 = camera_ray(system, u, v)
     d2 = system.target_distance if distance is None else distance
     return trace_batch(system.prisms, theta1, theta2, d2, directions=a0, starts=m1[..., :2])
 
@@ -404,13 +444,21 @@ def project(
     c1, s1, c2, s2 = math.cos(theta1), math.sin(theta1), math.cos(theta2), math.sin(theta2)
     f, scale = cam.focal_length, (cam.sensor_to_prism - cam.focal_length) / cam.focal_length
     cx, cy = cam.principal_point
+    pose = system.camera_pose
+    rot = None if pose.is_ideal else pose.matrix.tolist()
+    ox, oy = pose.offset
+    depth = cam.sensor_to_prism - f  # optical centre to surface 1, along Z_P
 
     def hit(u: float, v: float) -> tuple[float, float]:
         xm, ym = (u - cx) * cam.pixel_size, (v - cy) * cam.pixel_size
         norm = math.sqrt(xm * xm + ym * ym + f * f)
-        out = trace_components(
-            k, c1, s1, c2, s2, -ym / norm, xm / norm, f / norm, -ym * scale, xm * scale, z
-        )
+        ax, ay, az = -ym / norm, xm / norm, f / norm
+        if rot is None:
+            mx, my = -ym * scale, xm * scale
+        else:  # the posed camera (`posed_ray`)
+            ax, ay, az = (r[0] * ax + r[1] * ay + r[2] * az for r in rot)
+            mx, my = ox + depth * ax / az, oy + depth * ay / az
+        out = trace_components(k, c1, s1, c2, s2, ax, ay, az, mx, my, z)
         return out[12] - x, out[13] - y
 
     u, v = (cx, cy) if guess is None else (float(guess[0]), float(guess[1]))
