@@ -416,9 +416,10 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument('--method', choices=METHODS, help='inverse method (default: exact)')
 
-    from risley_core.apps import analysis, bench, demo, loop_study, ranging_study
+    from risley_core.apps import analysis, bench, budget, demo, loop_study, ranging_study
 
     demo.register(sub, _add_common)
+    budget.register(sub, _add_common)
     bench.register(sub, _add_common)
     analysis.register(sub, _add_common)
     ranging_study.register(sub, _add_common)

@@ -190,10 +190,10 @@ def system_from_parameters(params: dict[str, Any]) -> System:
             principal_point=(float(pp[0]), float(pp[1])),
             sensor_to_prism=_number(params, 'camera.sensor_to_prism'),
         )
-        pose = CameraPose(  # optional keys: a file without them places the camera ideally
-            tuple(math.radians(a) for a in _numbers(params, 'camera.pose_rotation_deg', 3)),
-            tuple(_numbers(params, 'camera.pose_offset', 2)),
-        )
+        # Optional keys: a file without them places the camera as the paper does.
+        rx, ry, rz = (math.radians(a) for a in _numbers(params, 'camera.pose_rotation_deg', 3))
+        ox, oy = _numbers(params, 'camera.pose_offset', 2)
+        pose = CameraPose((rx, ry, rz), (ox, oy))
         return System(prisms, camera, _number(params, 'target.distance'), pose)
     except GeometryError as exc:
         raise ConfigError(str(exc)) from exc

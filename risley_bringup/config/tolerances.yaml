@@ -1,0 +1,15 @@
+# Tolerances of a bench for `risley budget` (1 sigma, normal), under the simulator's
+# errors.* names (see config/risley.yaml, sim node).  The sizes of the experiments'
+# realistic errors (risley_core/calibration/errors.py) plus the camera's pose.
+tolerances:
+  errors.focal_length: 0.048e-3          # [m], 0.3 % of f (intrinsic calibration)
+  errors.principal_point: [2.0, 1.5]     # [px] (intrinsic calibration)
+  errors.wedge_angle_deg: 0.03           # about 2 arcmin
+  errors.refractive_index: 0.001         # glass melt
+  errors.plane_separation: 0.3e-3        # [m] D1, assembly
+  errors.sensor_to_prism: 0.5e-3         # [m] dt, camera mount
+  errors.target_distance: 2.0e-3         # [m] D2
+  errors.camera_rotation_deg: [0.1, 0.1, 0.1]   # camera tilt against the prism axis, roll
+  errors.camera_offset: [0.5e-3, 0.5e-3]  # [m] optical centre off the prism axis
+  errors.encoder_offset_deg: [0.05, 0.05]  # encoder zeros
+  errors.detection_noise: 0.1            # [px] per detection (not drawn)

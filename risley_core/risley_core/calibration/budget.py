@@ -1,0 +1,325 @@
+"""
+Error budget of a bench: which tolerance costs how much pointing, before and after calibration.
+
+A tolerance analysis as optics engineers make one for an instrument, by Monte Carlo
+through the exact trace and solver.  Each source is one of the simulator's model errors
+(`SOURCES`, the `errors.*` names of the sim node, so a bench's tolerances and its
+simulation share one vocabulary), given a 1-sigma tolerance; a sample draws each
+element from a normal distribution of that sigma and makes the true bench
+(`geometry.perturbed_from_parameters`; encoder zeros as the sim applies them).
+
+Measure: the paper's static test (Sec. 4.1).  For each of the 35 points of
+`targets.paper_static_points`, in azimuth order, the prisms rest where the tracker
+commanded them for the previous point; the tracker sees the target (the true projection,
+plus detection noise), locates it through its model, solves its model and commands once;
+the pointing error is the distance [px] from where the true camera then images the target
+to its true principal point (the experiment's "pointing" measure).  A point not in view
+from the previous one is started from the model's own solution for it (where the search
+would hand over).  One sample's figure is the RMS over the 35 points.
+
+Before calibration the tracker's model is the nominal one.  After, it is what
+`fit.fit` finds from `fit.synthesize`d observations of the same true bench (the
+plan of `fit.orientations` for `CALIBRATION_TARGETS`, noise = the detection noise), so a
+source the calibration models is mostly removed and one it does not model (the camera
+pose) stays.  Each source is run alone (the others zero, the detection noise always in)
+and all together; `Budget.shares` gives each source's part of the mean square after
+calibration, beyond the noise's own.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+import math
+from pathlib import Path
+
+import numpy as np
+from risley_core.calibration import fit as cal
+from risley_core.config.rcl_yaml import load_rcl_yaml
+from risley_core.control.targets import paper_static_points
+from risley_core.optics.geometry import GeometryError, perturbed_from_parameters, System
+from risley_core.optics.solve import Solver
+from risley_core.optics.trace import locate, project
+import yaml
+
+__all__ = [
+    'SOURCES',
+    'CALIBRATION_TARGETS',
+    'BudgetError',
+    'SourceResult',
+    'Budget',
+    'load_tolerances',
+    'static_pointing_errors',
+    'run_budget',
+]
+
+# errors.* name -> (number of elements, unit as the tolerance is written).
+SOURCES = {
+    'errors.focal_length': (1, 'm'),
+    'errors.principal_point': (2, 'px'),
+    'errors.wedge_angle_deg': (1, 'deg'),
+    'errors.refractive_index': (1, ''),
+    'errors.plane_separation': (1, 'm'),
+    'errors.sensor_to_prism': (1, 'm'),
+    'errors.target_distance': (1, 'm'),
+    'errors.camera_rotation_deg': (3, 'deg'),
+    'errors.camera_offset': (2, 'm'),
+    'errors.encoder_offset_deg': (2, 'deg'),
+    'errors.detection_noise': (1, 'px'),  # not drawn: the noise of every detection
+}
+CALIBRATION_TARGETS = ((0.10, 0.0), (-0.05, 0.086))  # those of `risley calibrate --sim`
+NOISE = 'errors.detection_noise'
+
+
+class BudgetError(ValueError):
+    """A tolerance file that cannot be used; the message names the key and what is allowed."""
+
+
+@dataclass
+class SourceResult:
+    """The pointing RMS [px] of every sample of one source (or of all), before and after."""
+
+    name: str
+    tolerance: list[float]
+    before: list[float] = field(default_factory=list)
+    after: list[float] = field(default_factory=list)
+
+    def summary(self) -> dict:
+        """Median and 95th percentile of each, in px."""
+        out: dict[str, object] = {'source': self.name, 'tolerance': self.tolerance}
+        for key in ('before', 'after'):
+            values = getattr(self, key)
+            if values:
+                out[f'{key}_median_px'] = float(np.median(values))
+                out[f'{key}_p95_px'] = float(np.percentile(values, 95))
+                out[f'{key}_rms_px'] = float(math.sqrt(np.mean(np.square(values))))
+        return out
+
+
+@dataclass
+class Budget:
+    """Per-source results, the total, and each source's share of what calibration leaves."""
+
+    sources: list[SourceResult]
+    total: SourceResult
+    samples: int
+    calibrated: bool
+
+    def shares(self) -> dict[str, float]:
+        """
+        Return each source's share of the mean square pointing error (after calibration if run).
+
+        Every run holds the detection noise, so a source's own part is its mean square
+        beyond that of the noise alone (in quadrature, at least 0); the noise keeps its own.
+        """
+        key = 'after' if self.calibrated else 'before'
+        squares = {s.name: float(np.mean(np.square(getattr(s, key)))) for s in self.sources}
+        floor = squares.get(NOISE, 0.0)
+        own = {k: (v if k == NOISE else max(v - floor, 0.0)) for k, v in squares.items()}
+        whole = sum(own.values())
+        return {k: (v / whole if whole > 0 else 0.0) for k, v in own.items()}
+
+
+def load_tolerances(path: str | Path) -> dict[str, list[float]]:
+    """
+    Read a tolerance file: a `tolerances:` mapping of `SOURCES` names to 1-sigma values.
+
+    Raises
+    ------
+    BudgetError
+        unreadable, not a mapping, an unknown name, or a value that is not a list of the
+        source's length (a scalar for one element) of finite numbers >= 0.
+
+    """
+    path = Path(path)
+    try:
+        doc = load_rcl_yaml(path.read_text())
+    except OSError as exc:
+        raise BudgetError(f'cannot read tolerance file {path}: {exc.strerror}') from None
+    except (ValueError, yaml.YAMLError) as exc:  # ValueError: not UTF-8 text
+        raise BudgetError(f'tolerance file {path} is not YAML text: {exc}') from None
+    table = doc.get('tolerances') if isinstance(doc, dict) else None
+    if not isinstance(table, dict) or not table:
+        raise BudgetError(f"{path}: must hold a 'tolerances:' mapping of errors.* names")
+    return check_tolerances(table, str(path))
+
+
+def check_tolerances(table: dict, where: str = 'tolerances') -> dict[str, list[float]]:
+    """Return `table` as name -> list of sigmas, checked (see `load_tolerances`)."""
+    out = {}
+    for name, value in table.items():
+        if name not in SOURCES:
+            raise BudgetError(
+                f"{where}: '{name}' is not a source; allowed: {', '.join(SOURCES)}"
+            )
+        count, unit = SOURCES[name]
+        values = value if isinstance(value, (list, tuple)) else [value]
+        ok = len(values) == count and all(
+            isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
+            and v >= 0.0 for v in values
+        )
+        if not ok:
+            shape = 'a number' if count == 1 else f'a list of {count} numbers'
+            raise BudgetError(
+                f"{where}: '{name}' = {value!r} must be {shape} >= 0"
+                + (f' [{unit}]' if unit else '') + ' (1 sigma)'
+            )
+        out[name] = [float(v) for v in values]
+    return out
+
+
+def _static_points() -> list[tuple[float, float]]:
+    return sorted(paper_static_points(35), key=lambda p: math.atan2(p[1], p[0]))
+
+
+def static_pointing_errors(
+    model: System,
+    model_offsets,
+    true: System,
+    true_offsets,
+    noise: float = 0.0,
+    rng: np.random.Generator | None = None,
+    points=None,
+) -> np.ndarray:
+    """
+    Return the pointing error [px] after one adjustment at each static point (module doc).
+
+    Angles: true = encoder + offset, for the bench (`true_offsets`) and for the model's
+    belief (`model_offsets`), as the tracker node and the simulator define them.
+    """
+    rng = rng or np.random.default_rng(0)
+    points = _static_points() if points is None else list(points)
+    solver = Solver.for_system(model)
+    cam = true.camera
+    z_true, z_model = true.target_plane_z, model.target_plane_z
+    m1, m2 = model_offsets
+    t1, t2 = true_offsets
+
+    def command(point, encoder):
+        """One adjustment from encoder angles, or None if the target is not in view."""
+        x, y = point
+        pixel = project(true, (x, y, z_true), encoder[0] + t1, encoder[1] + t2)
+        if pixel is None or not (
+            0 <= pixel[0] <= cam.width - 1 and 0 <= pixel[1] <= cam.height - 1
+        ):
+            return None
+        seen = pixel
+        if noise > 0:
+            seen = (pixel[0] + rng.normal(0.0, noise), pixel[1] + rng.normal(0.0, noise))
+        located = locate(model, seen, encoder[0] + m1, encoder[1] + m2,
+                         distance=model.target_distance).target_point
+        sol = solver.solve((located[0], located[1], z_model),
+                           current=(encoder[0] + m1, encoder[1] + m2))
+        return sol.theta1 - m1, sol.theta2 - m2
+
+    errors = []
+    belief = solver.solve((points[-1][0], points[-1][1], z_model))
+    encoder = (belief.theta1 - m1, belief.theta2 - m2)
+    for x, y in points:
+        commanded = command((x, y), encoder)
+        if commanded is None:  # out of view: from the model's own solution, as a search ends
+            sol = solver.solve((x, y, z_model), current=(encoder[0] + m1, encoder[1] + m2))
+            commanded = command((x, y), (sol.theta1 - m1, sol.theta2 - m2))
+        if commanded is None:
+            errors.append(math.nan)
+            continue
+        encoder = commanded
+        pixel = project(true, (x, y, z_true), encoder[0] + t1, encoder[1] + t2)
+        errors.append(math.nan if pixel is None else math.dist(pixel, cam.principal_point))
+    return np.array(errors)
+
+
+def _draw(tolerances: dict[str, list[float]], rng: np.random.Generator) -> dict:
+    """One sample of the errors.* values (each element normal with its sigma)."""
+    values = {}
+    for name, sigmas in tolerances.items():
+        if name == NOISE:
+            continue
+        drawn = [float(rng.normal(0.0, s)) if s > 0 else 0.0 for s in sigmas]
+        values[name] = drawn[0] if SOURCES[name][0] == 1 else drawn
+    return values
+
+
+def _one_sample(nominal, errors: dict, noise: float, calibrate: bool, plan, rng):
+    try:
+        true = perturbed_from_parameters(nominal, errors)
+    except (GeometryError, ValueError):
+        return None  # a draw beyond what the geometry allows (a tolerance far too wide)
+    true_offsets = [math.radians(a) for a in errors.get('errors.encoder_offset_deg', (0, 0))]
+    before = static_pointing_errors(nominal, (0.0, 0.0), true, true_offsets, noise, rng)
+    after = None
+    if calibrate:
+        observations = cal.synthesize(
+            true, true_offsets, CALIBRATION_TARGETS, plan, noise=noise, rng=rng
+        )
+        result = cal.fit(observations, CALIBRATION_TARGETS, nominal, pixel_sigma=max(noise, 0.01))
+        after = static_pointing_errors(
+            result.system, result.encoder_offsets, true, true_offsets, noise, rng
+        )
+    return before, after
+
+
+def _rms(errors: np.ndarray) -> float:
+    return float(math.sqrt(np.nanmean(np.square(errors))))
+
+
+def run_budget(
+    nominal: System,
+    tolerances: dict[str, list[float]],
+    samples: int = 20,
+    calibrate: bool = True,
+    seed: int = 0,
+    progress=None,
+) -> Budget:
+    """
+    Monte Carlo of the static pointing error per source and in total (module doc).
+
+    Parameters
+    ----------
+    nominal : System
+        the bench as designed (the tracker's model before calibration).
+    tolerances : dict[str, list[float]]
+        1-sigma per `SOURCES` name (`check_tolerances`).
+    samples : int
+        draws per source and of the total.
+    calibrate : bool
+        also calibrate each sample and measure after.
+    seed : int
+        of every draw: the same seed gives the same budget.
+    progress
+        called with a line of text after each source, if given.
+
+    Raises
+    ------
+    ValueError
+        samples < 1.
+
+    """
+    if samples < 1:
+        raise ValueError(f'samples = {samples!r} must be >= 1')
+    tolerances = check_tolerances(tolerances)
+    noise = tolerances.get(NOISE, [0.0])[0]
+    plan = cal.orientations(nominal, CALIBRATION_TARGETS) if calibrate else None
+    groups = [(name, {name: tolerances[name]}) for name in tolerances if name != NOISE]
+    if noise > 0:
+        groups.append((NOISE, {}))  # detection noise alone: no bench error
+    groups.append(('total', {k: v for k, v in tolerances.items() if k != NOISE}))
+    results = []
+    for index, (name, subset) in enumerate(groups):
+        rng = np.random.default_rng([seed, index])
+        result = SourceResult(name, tolerances.get(name, []))
+        for _ in range(samples):
+            errors = _draw(subset, rng)
+            one = _one_sample(nominal, errors, noise, calibrate, plan, rng)
+            if one is None:
+                continue
+            result.before.append(_rms(one[0]))
+            if one[1] is not None:
+                result.after.append(_rms(one[1]))
+        results.append(result)
+        if progress is not None:
+            s = result.summary()
+            progress(
+                f'{name}: before {s.get("before_median_px", math.nan):.3f} px median'
+                + (f', after {s["after_median_px"]:.3f}' if result.after else '')
+            )
+    return Budget(results[:-1], results[-1], samples, calibrate)
