@@ -22,7 +22,6 @@ it.
 
 from __future__ import annotations
 
-import argparse
 from dataclasses import dataclass, replace
 import json
 import math
@@ -47,6 +46,7 @@ from risley_core.control.targets import (
 )
 from risley_core.optics.solve import Solver
 from risley_ros.topics import stamp_nanoseconds
+from risley_tools.arguments import number
 from risley_tools.figures import plot_dynamic, plot_static
 from risley_tools.launcher import Graph
 from risley_tools.load import busy_processes
@@ -371,16 +371,6 @@ def _report(results: list[dict], out: Path) -> None:
     (out / 'summary.json').write_text(json.dumps(strict_json(summary), indent=1))
 
 
-def _load(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f'{text!r} is not a whole number') from None
-    if not 0 <= value <= 64:
-        raise argparse.ArgumentTypeError(f'{value} must be in [0, 64] busy processes')
-    return value
-
-
 def register(sub) -> None:
     p = sub.add_parser(
         'experiment',
@@ -392,7 +382,8 @@ def register(sub) -> None:
     p.add_argument('--quick', action='store_true', help='8 static points and 50 mm/s only')
     p.add_argument('--only', nargs='*', help='run only the runs whose name contains one of these')
     p.add_argument('--verbose', action='store_true', help="show the nodes' output")
-    p.add_argument('--load', type=_load, default=0, metavar='N',
+    p.add_argument('--load', type=number(0, 64, 'busy processes', integer=True), default=0,
+                   metavar='N',
                    help='N processes keeping a core busy each, beside every run (default 0)')
     p.add_argument(
         '--calibration',

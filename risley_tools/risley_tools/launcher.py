@@ -24,6 +24,7 @@ import threading
 import time
 
 from risley_core.config.files import default_config_path
+from risley_tools.arguments import number, ros_namespace
 
 GRAPHS = {
     'sim': [('risley_sim_node', 'sim_node', []), ('risley_tracker_node', 'tracker_node', [])],
@@ -276,13 +277,14 @@ def register(sub) -> None:
     )
     p.add_argument(
         '--namespace',
+        type=ros_namespace,
         default=None,
         metavar='NS',
         help='run every node in this namespace (their topics move with it), e.g. /bench2',
     )
     p.add_argument(
         '--duration',
-        type=float,
+        type=number(1e-3, 1e9, 's'),
         default=None,
         metavar='SECONDS',
         help='stop after this long (default: until Ctrl-C)',

@@ -51,6 +51,8 @@ import threading
 import time
 from typing import Any, TYPE_CHECKING
 
+from risley_tools.arguments import number
+
 if TYPE_CHECKING:
     from rclpy.node import Node
 
@@ -479,16 +481,6 @@ def read_bag(
 
 
 # --- the `risley record` command ---------------------------------------------------------
-def _positive(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f'{text!r} is not a number') from None
-    if not (value > 0.0 and math.isfinite(value)):
-        raise argparse.ArgumentTypeError(f'{text!r} must be > 0 s')
-    return value
-
-
 def register(subparsers) -> None:
     """Add the `record` subcommand to the `risley` command (entry-point group risley.commands)."""
     text = 'record topics into a rosbag2 bag (MCAP storage) that ros2 bag and Foxglove open'
@@ -501,7 +493,9 @@ def register(subparsers) -> None:
         metavar='OUTPUT_DIR',
         help='bag directory to create; must not exist (default: rosbag2_YYYY_MM_DD-HH_MM_SS)',
     )
-    p.add_argument('--duration', type=_positive, metavar='S', help='stop after S seconds')
+    p.add_argument(
+        '--duration', type=number(1e-3, 1e9, 's'), metavar='S', help='stop after S seconds'
+    )
     which = p.add_mutually_exclusive_group(required=True)
     which.add_argument('--topics', nargs='+', metavar='T', help='topics to record')
     which.add_argument(
@@ -511,7 +505,7 @@ def register(subparsers) -> None:
     )
     p.add_argument(
         '--wait',
-        type=_positive,
+        type=number(1e-3, 1e9, 's'),
         default=10.0,
         metavar='S',
         help='stop with an error if a --topics topic has no publisher after S seconds '

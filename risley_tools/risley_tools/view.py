@@ -36,6 +36,8 @@ import threading
 import time
 from typing import Any
 
+from risley_tools.arguments import number, ros_namespace
+
 __all__ = ['IMAGE_TOPICS', 'JSON_TOPICS', 'json_schema', 'register', 'to_json']
 
 IMAGE_TOPICS = ('camera/image_raw', 'tracker/debug_image')
@@ -208,16 +210,6 @@ class Forwarder:
 
 
 # --- the command ---------------------------------------------------------------------------
-def _port(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f'{text!r} is not an integer') from None
-    if not 1 <= value <= 65535:
-        raise argparse.ArgumentTypeError(f'{value} is not a TCP port (1 to 65535)')
-    return value
-
-
 def _host(text: str) -> str:
     if text == 'localhost':
         return '127.0.0.1'
@@ -229,35 +221,6 @@ def _host(text: str) -> str:
         ) from None
 
 
-def _rate(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f'{text!r} is not a number') from None
-    if not 0.1 <= value <= 60.0:
-        raise argparse.ArgumentTypeError(f'{text!r} must be in [0.1, 60] Hz')
-    return value
-
-
-def _namespace(text: str) -> str:
-    parts = text.strip('/').split('/')
-    if text and not all(p and (p[0].isalpha() or p[0] == '_')
-                        and all(c.isalnum() or c == '_' for c in p) for p in parts):
-        raise argparse.ArgumentTypeError(
-            f'{text!r} is not a ROS namespace (e.g. /bench2: letters, digits, _)')
-    return '/' + text.strip('/') if text.strip('/') else ''
-
-
-def _positive(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f'{text!r} is not a number') from None
-    if not (value > 0.0 and math.isfinite(value)):
-        raise argparse.ArgumentTypeError(f'{text!r} must be > 0 s')
-    return value
-
-
 def register(sub) -> None:
     """Add the `view` subcommand to the `risley` command (entry-point group risley.commands)."""
     text = 'serve the live graph to the Foxglove app (WebSocket, no ROS GUI needed)'
@@ -266,12 +229,13 @@ def register(sub) -> None:
     p.add_argument('--host', type=_host, default='127.0.0.1',
                    help='address to bind the WebSocket server to (default 127.0.0.1: this '
                    'machine only)')
-    p.add_argument('--port', type=_port, default=8765, help='TCP port (default 8765)')
-    p.add_argument('--namespace', type=_namespace, default='', metavar='NS',
+    p.add_argument('--port', type=number(1, 65535, integer=True), default=8765,
+                   help='TCP port (default 8765)')
+    p.add_argument('--namespace', type=ros_namespace, default='', metavar='NS',
                    help='the graph namespace, as given to risley launch --namespace')
-    p.add_argument('--image-rate', type=_rate, default=10.0, metavar='HZ',
+    p.add_argument('--image-rate', type=number(0.1, 60.0, 'Hz'), default=10.0, metavar='HZ',
                    help='images forwarded per image topic and second at most (default 10)')
-    p.add_argument('--duration', type=_positive, default=None, metavar='S',
+    p.add_argument('--duration', type=number(1e-3, 1e9, 's'), default=None, metavar='S',
                    help='stop after S seconds (default: until Ctrl-C)')
     p.set_defaults(func=main)
 

@@ -15,7 +15,7 @@ import math
 import time
 
 from conftest import record_figure
-from faultlib import FakeDevice, InProcess
+from faultlib import InProcess
 from geometry_msgs.msg import PointStamped
 import pytest
 from rclpy.lifecycle import TransitionCallbackReturn
@@ -25,6 +25,7 @@ from risley_ros.topics import joint_state, to_stamp
 from risley_sim_node.sim_node import SimNode
 from risley_tracker_node.tracker_node import TrackerNode
 from sensor_msgs.msg import JointState
+import test_message_faults
 import test_parameter_faults
 from test_parameter_faults import (
     bad_values,
@@ -40,9 +41,11 @@ from test_parameter_faults import (
     SMALL_CAMERA,
 )
 
-# Its fixtures: one Context per node class, a folder of frames for the camera node.
+# Their fixtures: one Context per node class, a folder of frames for the camera node, a fake
+# stage controller on a pty.
 context = test_parameter_faults.context
 image_folder = test_parameter_faults.image_folder
+device = test_message_faults.device
 
 
 def set_one(node, name, value):
@@ -186,17 +189,6 @@ def test_tracker_takes_mode_estimator_and_offsets_set_while_running(context):
         assert not result.successful and 'read-only' in result.reason
     finally:
         close(node)
-
-
-@pytest.fixture
-def device(tmp_path):
-    d = FakeDevice(
-        str(tmp_path / 'stage'),
-        max_velocity=math.radians(400.0),
-        max_acceleration=math.radians(20000.0),
-    )
-    yield d
-    d.close()
 
 
 def test_motor_limits_set_while_moving_reach_the_device_inside_both(device, harness):
