@@ -12,8 +12,10 @@ D2.  Two levels of exactness:
   the resolution and scaled up; its error is irrelevant to tracking and stated by
   `interpolation_error`.
 
-Sensor noise is Gaussian, `noise_sigma` digital numbers.  No motion blur, no lens
-distortion (the paper's pinhole model).
+Sensor noise is Gaussian, `noise_sigma` digital numbers.  No motion blur.  Lens distortion
+is the true camera's (`Camera.distortion_model`): every pixel's ray is that of `pixel_ray`,
+which undistorts the pixel first, and the marker's centre pixel comes from `project`, which
+distorts; the rays of the coarse grid are computed once, not per frame.
 """
 
 from __future__ import annotations
@@ -24,7 +26,7 @@ import math
 import cv2
 import numpy as np
 from risley_core.optics.geometry import System
-from risley_core.optics.trace import locate_batch, project
+from risley_core.optics.trace import locate_batch, pixel_ray, project, trace_batch
 
 __all__ = ['RenderSettings', 'Renderer']
 
@@ -74,6 +76,8 @@ class Renderer:
         # Coarse grid reaching past the last pixel, so pixel u sits at index u / step.
         self._gu = np.arange(0, cam.width + s.grid_step, s.grid_step, dtype=float)
         self._gv = np.arange(0, cam.height + s.grid_step, s.grid_step, dtype=float)
+        # The coarse grid's camera rays (A0, M1) do not change from frame to frame.
+        self._grid_rays = pixel_ray(cam, *np.meshgrid(self._gu, self._gv))
         # The background is drawn at a quarter of the resolution and scaled up: it only
         # has to look like a textured scene.  Pixel u of the small image is at 4u + 1.5.
         b = BACKGROUND_SCALE
@@ -112,8 +116,11 @@ class Renderer:
         self._texture = (tex * gain + s.background_level).astype(np.float32)
 
     def _coarse(self, theta1: float, theta2: float):
-        uu, vv = np.meshgrid(self._gu, self._gv)
-        hits = locate_batch(self.system, uu, vv, theta1, theta2).target_point
+        a0, m1 = self._grid_rays
+        system = self.system
+        hits = trace_batch(
+            system.prisms, theta1, theta2, system.target_distance, a0, m1[..., :2]
+        ).target_point
         return hits[..., 0].astype(np.float32), hits[..., 1].astype(np.float32)
 
     def background_coordinates(self, theta1: float, theta2: float):

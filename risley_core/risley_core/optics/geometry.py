@@ -23,7 +23,10 @@ other module follows these, and this is the one place that defines them:
   largest pitch, towards azimuth theta + pi.  D1 is the distance between the two
   plane faces (surfaces 1 and 4), as in the paper's Fig. 2.
 * Camera: pinhole, image coordinates x_m = (u - c_x) * pixel_size and
-  y_m = (v - c_y) * pixel_size, with u the column and v the row of a pixel.  The
+  y_m = (v - c_y) * pixel_size, with u the column and v the row of a pixel.  With lens
+  distortion (`Camera.distortion_model`, OpenCV's conventions: `optics.distortion`) (u, v)
+  is the ideal pixel, the one the undistorted pixel maps to (`Camera.undistort_pixel`); by
+  default there is none, the paper's model.  The
   camera frame maps to the prism frame as [x, y, z]_P = [-y, x, z]_C (the paper's
   eq. 5); the optical centre lies on Z_P at z = -(dt - f), dt being the distance from
   the image sensor to surface 1.
@@ -37,6 +40,7 @@ from dataclasses import dataclass
 import math
 
 import numpy as np
+from risley_core.optics import distortion as lens
 from risley_core.optics.snell import refract
 
 __all__ = ['GeometryError', 'PrismPair', 'Camera', 'System']
@@ -153,16 +157,21 @@ def max_wedge_angle(n: float) -> float:
 @dataclass(frozen=True)
 class Camera:
     """
-    Pinhole camera behind the prism pair.
+    Pinhole camera behind the prism pair, optionally with lens distortion.
 
     focal_length f [m], pixel_size [m], width and height [px], principal_point
-    (c_x, c_y) [px], sensor_to_prism dt [m] from the image sensor to surface 1.
+    (c_x, c_y) [px], sensor_to_prism dt [m] from the image sensor to surface 1;
+    distortion_model 'none' (default: the paper's pinhole), 'plumb_bob' or
+    'rational_polynomial' with its `distortion` coefficients D (5 or 8, OpenCV's and
+    CameraInfo's order and conventions: `risley_core.optics.distortion`).
 
     Raises
     ------
     GeometryError
-        a value out of range, a principal point off the sensor, or dt <= f (the optical centre
-        must lie behind surface 1).
+        a value out of range, a principal point off the sensor, dt <= f (the optical centre
+        must lie behind surface 1), an unknown distortion model, coefficients of the wrong
+        number for it (with 'none': any not zero), or a distortion that is not one-to-one
+        over the sensor.
 
     """
 
@@ -172,6 +181,8 @@ class Camera:
     height: int
     principal_point: tuple[float, float]
     sensor_to_prism: float
+    distortion_model: str = 'none'
+    distortion: tuple[float, ...] = ()
 
     def __post_init__(self) -> None:
         f = _finite('camera.focal_length', self.focal_length)
@@ -210,18 +221,143 @@ class Camera:
             dt,
             f'> camera.focal_length = {f:g} m (the optical centre must lie behind surface 1)',
         )
+        self._check_distortion()
+
+    def _check_distortion(self) -> None:
+        model = self.distortion_model
+        _require(
+            isinstance(model, str) and model in lens.DISTORTION_MODELS,
+            'camera.distortion_model',
+            model,
+            'one of ' + ', '.join(repr(m) for m in lens.DISTORTION_MODELS),
+        )
+        d = tuple(self.distortion)
+        count = lens.DISTORTION_MODELS[model]
+        if model == 'none':
+            _require(
+                all(c == 0.0 for c in d),
+                'camera.distortion',
+                list(d),
+                "all zero with camera.distortion_model 'none' (set camera.distortion_model to "
+                "'plumb_bob' or 'rational_polynomial' to use them)",
+            )
+            d = ()
+        else:
+            names = 'k1, k2, p1, p2, k3' + (', k4, k5, k6' if count == 8 else '')
+            _require(
+                len(d) == count,
+                'camera.distortion',
+                list(d),
+                f'{count} numbers ({names}) with camera.distortion_model {model!r}',
+            )
+            d = tuple(_finite('camera.distortion', c) for c in d)
+        object.__setattr__(self, 'distortion', d)
+        if self.distorted:
+            self._check_one_to_one()
+
+    def _check_one_to_one(self) -> None:
+        """Raise GeometryError unless the distortion is one-to-one over the sensor."""
+        # Every pixel's ideal position must exist (the corners and edge midpoints undistort)
+        # and the map must not fold over on a disc holding them: its Jacobian determinant is
+        # positive on a polar grid (radius steps of 1 % and 64 directions, to 1.02 times the
+        # farthest ideal position).
+        cx, cy = self.principal_point
+        w, h = self.width - 0.5, self.height - 0.5
+        u = np.array([-0.5, w, -0.5, w, cx, cx, -0.5, w])
+        v = np.array([-0.5, -0.5, h, h, -0.5, h, cy, cy])
+        xd, yd = (u - cx) / self.fx, (v - cy) / self.fx
+        x, y = lens.undistort(xd, yd, self.distortion)
+        r = np.hypot(x, y)
+        problem = None
+        if not np.isfinite(r).all():
+            problem = 'a sensor corner or edge has no undistorted position'
+        else:
+            radius = 1.02 * float(r.max()) * np.linspace(0.0, 1.0, 103)[1:, None]
+            phi = np.linspace(0.0, 2.0 * math.pi, 64, endpoint=False)
+            gx, gy = radius * np.cos(phi), radius * np.sin(phi)
+            with np.errstate(invalid='ignore', divide='ignore'):
+                _, _, jxx, jxy, jyy = lens.distortion_jacobian(gx, gy, self.distortion)
+                det = jxx * jyy - jxy * jxy
+            if not (det > 0.0).all():
+                k = np.unravel_index(np.argmin(np.where(det > 0.0, np.inf, radius)), det.shape)
+                problem = (
+                    f'it folds over at the normalized radius {float(radius[k[0], 0]):.4g} '
+                    f'(ideal position of a sensor corner: {float(r.max()):.4g})'
+                )
+        _require(
+            problem is None,
+            'camera.distortion',
+            list(self.distortion),
+            f'one-to-one over the sensor with camera.distortion_model '
+            f'{self.distortion_model!r}: {problem}',
+        )
+
+    @property
+    def distorted(self) -> bool:
+        """Return True when the lens distorts (a model other than 'none', a coefficient not 0)."""
+        return any(c != 0.0 for c in self.distortion)
+
+    @property
+    def fx(self) -> float:
+        """Focal length in pixels f / pixel_size (f_x = f_y, K[0] and K[4] of CameraInfo)."""
+        return self.focal_length / self.pixel_size
 
     @property
     def field_angle_vertical(self) -> float:
-        """Full vertical field angle [rad] (the paper's theta_c = 23.32 deg)."""
+        """Full vertical field angle [rad] (the paper's theta_c = 23.32 deg, pinhole)."""
         return 2.0 * math.atan(0.5 * self.height * self.pixel_size / self.focal_length)
 
-    def image_coordinates(self, u, v):
-        """Pixel (u, v) -> image coordinates (x_m, y_m) [m] on the sensor."""
+    def pinhole_coordinates(self, u, v):
+        """
+        Ideal pixel (u, v) -> image coordinates (x_m, y_m) [m]: the pinhole, eq. (5).
+
+        x_m = (u - c_x) pixel_size, y_m = (v - c_y) pixel_size; plain arithmetic, so floats stay
+        floats.
+        """
         cx, cy = self.principal_point
-        return (np.asarray(u, float) - cx) * self.pixel_size, (
-            np.asarray(v, float) - cy
-        ) * self.pixel_size
+        return (u - cx) * self.pixel_size, (v - cy) * self.pixel_size
+
+    def image_coordinates(self, u, v):
+        """
+        Pixel (u, v) -> image coordinates (x_m, y_m) [m] of its ray on the ideal sensor.
+
+        The pixel undistorted (`undistort_pixel`), then `pinhole_coordinates`; without
+        distortion exactly the pinhole's.  Floats give floats, anything else arrays.
+        """
+        if not (isinstance(u, float) and isinstance(v, float)):
+            u, v = np.asarray(u, float), np.asarray(v, float)
+        if self.distorted:
+            u, v = self.undistort_pixel(u, v)
+        return self.pinhole_coordinates(u, v)
+
+    def undistort_pixel(self, u, v):
+        """
+        Return the ideal (pinhole) pixel of pixel (u, v), as `cv2.undistortPoints` with P = K.
+
+        Newton's method (`distortion.undistort`) until its step is below 5e-10 px (it
+        converges quadratically: the error left is far below 1e-12 px), 3-4 passes over this
+        sensor for k1 = -0.25; NaN where it does not converge (far off the sensor, where the
+        lens model folds over).  Without distortion (u, v) unchanged.
+        """
+        if not self.distorted:
+            return u, v
+        cx, cy = self.principal_point
+        fx = self.fx
+        x, y = lens.undistort((u - cx) / fx, (v - cy) / fx, self.distortion, 5e-10 / fx)
+        return cx + fx * x, cy + fx * y
+
+    def distort_pixel(self, u, v):
+        """
+        Return the pixel at which ideal pixel (u, v) is imaged (`cv2.projectPoints`' mapping).
+
+        Without distortion (u, v) unchanged.
+        """
+        if not self.distorted:
+            return u, v
+        cx, cy = self.principal_point
+        fx = self.fx
+        x, y = lens.distort((u - cx) / fx, (v - cy) / fx, self.distortion)
+        return cx + fx * x, cy + fx * y
 
 
 @dataclass(frozen=True)
@@ -260,6 +396,7 @@ def perturbed(
     plane_separation: float = 0.0,
     sensor_to_prism: float = 0.0,
     target_distance: float = 0.0,
+    distortion=(),
 ) -> System:
     """
     Return `system` with each named quantity changed by the given amount (SI, rad).
@@ -284,6 +421,9 @@ def perturbed(
         change of dt [m].
     target_distance : float
         change of D2 [m].
+    distortion
+        change of the distortion coefficients D, in the nominal camera's model, or in
+        'plumb_bob' (5 values) when the nominal one has none; all zero or empty: no change.
 
     Returns
     -------
@@ -300,6 +440,18 @@ def perturbed(
         pr.plane_separation + plane_separation,
     )
     cx, cy = cam.principal_point
+    model, d = cam.distortion_model, cam.distortion
+    delta = [float(c) for c in distortion]
+    if any(c != 0.0 for c in delta):
+        if model == 'none':
+            model, d = 'plumb_bob', (0.0,) * 5
+        _require(
+            len(delta) == len(d),
+            'errors.distortion',
+            delta,
+            f'{len(d)} numbers, the coefficients of camera.distortion_model {model!r}',
+        )
+        d = tuple(a + b for a, b in zip(d, delta))
     camera = Camera(
         cam.focal_length + focal_length,
         cam.pixel_size,
@@ -307,6 +459,8 @@ def perturbed(
         cam.height,
         (cx + principal_point[0], cy + principal_point[1]),
         cam.sensor_to_prism + sensor_to_prism,
+        model,
+        d,
     )
     return System(prisms, camera, system.target_distance + target_distance)
 
@@ -323,4 +477,5 @@ def perturbed_from_parameters(system: System, params: dict) -> System:
         plane_separation=get('errors.plane_separation', 0.0),
         sensor_to_prism=get('errors.sensor_to_prism', 0.0),
         target_distance=get('errors.target_distance', 0.0),
+        distortion=tuple(get('errors.distortion', ())),
     )

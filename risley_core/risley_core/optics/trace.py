@@ -301,9 +301,11 @@ def trace_batch(
 
 def pixel_ray(camera: Camera, u, v):
     """
-    Pixel (u, v) -> camera ray in the prism frame: (A0, M1), eqs.
+    Pixel (u, v) -> camera ray in the prism frame: (A0, M1), eqs. (4)-(6).
 
-    (4)-(6). Works on scalars or arrays; returns arrays of shape (..., 3).
+    A distorted camera's pixel is undistorted first (`Camera.image_coordinates`, Newton to
+    well below 1e-9 px, 3-4 passes over the sensor for k1 = -0.25).  Works on scalars or
+    arrays; returns arrays of shape (..., 3).
     """
     xm, ym = camera.image_coordinates(u, v)
     return image_ray(xm, ym, camera.focal_length, camera.sensor_to_prism)
@@ -372,8 +374,9 @@ def project(
     """
     Project `point` [m, prism frame]: the pixel (u, v) at which the camera sees it.
 
-    The inverse of `locate`, by Newton's method on the pixel (finite-difference Jacobian of
-    0.5 px).
+    The inverse of `locate`, by Newton's method on the ideal (pinhole) pixel
+    (finite-difference Jacobian of 0.5 px), then distorted by the camera's lens model
+    (`Camera.distort_pixel`; without distortion the ideal pixel is the pixel).
 
     Parameters
     ----------
@@ -388,7 +391,7 @@ def project(
     guess
         starting pixel (u, v) [px]; None: the principal point.
     tolerance : float
-        Newton step [px] below which it has converged.
+        Newton step [px] of the ideal pixel below which it has converged.
     max_iterations : int
         Newton passes at most.
 
@@ -403,17 +406,22 @@ def project(
     k = prism_constants(system.prisms)
     c1, s1, c2, s2 = math.cos(theta1), math.sin(theta1), math.cos(theta2), math.sin(theta2)
     f, scale = cam.focal_length, (cam.sensor_to_prism - cam.focal_length) / cam.focal_length
-    cx, cy = cam.principal_point
+    pinhole = cam.pinhole_coordinates
 
     def hit(u: float, v: float) -> tuple[float, float]:
-        xm, ym = (u - cx) * cam.pixel_size, (v - cy) * cam.pixel_size
+        xm, ym = pinhole(u, v)
         norm = math.sqrt(xm * xm + ym * ym + f * f)
         out = trace_components(
             k, c1, s1, c2, s2, -ym / norm, xm / norm, f / norm, -ym * scale, xm * scale, z
         )
         return out[12] - x, out[13] - y
 
-    u, v = (cx, cy) if guess is None else (float(guess[0]), float(guess[1]))
+    # A guess that does not undistort (NaN) does not converge: None, as for a NaN guess.
+    u, v = (
+        cam.principal_point
+        if guess is None
+        else cam.undistort_pixel(float(guess[0]), float(guess[1]))
+    )
     h = 0.5
     try:
         for _ in range(max_iterations):
@@ -429,7 +437,7 @@ def project(
             dv = (-j21 * fx + j11 * fy) / det
             u, v = u - du, v - dv
             if abs(du) < tolerance and abs(dv) < tolerance:
-                return u, v
+                return cam.distort_pixel(u, v)
     except (ZeroDivisionError, ValueError):
         return None
     return None
