@@ -153,9 +153,9 @@ def test_project_returns_the_distorted_pixel_locate_inverts(system, model):
     ('model', 'coefficients', 'says'),
     [
         ('fisheye', (0.0,) * 4, "camera.distortion_model = 'fisheye'"),
-        ('plumb_bob', (0.1, 0.0, 0.0, 0.0), "5 numbers (k1, k2, p1, p2, k3) with "
+        ('plumb_bob', (0.1, 0.0, 0.0, 0.0), '5 numbers (k1, k2, p1, p2, k3) with '
          "camera.distortion_model 'plumb_bob'"),
-        ('rational_polynomial', (0.1,) * 5, "8 numbers (k1, k2, p1, p2, k3, k4, k5, k6) with "
+        ('rational_polynomial', (0.1,) * 5, '8 numbers (k1, k2, p1, p2, k3, k4, k5, k6) with '
          "camera.distortion_model 'rational_polynomial'"),
         ('none', (0.1, 0.0, 0.0, 0.0, 0.0), "all zero with camera.distortion_model 'none'"),
         ('plumb_bob', (math.nan, 0.0, 0.0, 0.0, 0.0), 'a finite number'),

@@ -21,6 +21,10 @@
       height: 1024                   # [px]
       principal_point: [679.5, 511.5]  # (c_x, c_y) [px], the sensor centre
       sensor_to_prism: 0.060         # dt [m], image sensor to surface 1
+      # Lens distortion, OpenCV's / CameraInfo's: none | plumb_bob (D = k1, k2, p1, p2, k3)
+      # | rational_polynomial (k1, k2, p1, p2, k3, k4, k5, k6), of normalized coordinates.
+      distortion_model: none
+      distortion: [0.0, 0.0, 0.0, 0.0, 0.0]
       # camera node only: what to read and how to publish it
       source: "0"                    # V4L2 device number or path, video file, image folder
       rate: 30.0                     # [Hz] for video files and folders
@@ -110,4 +114,5 @@
       sensor_to_prism: 0.0           # [m]
       target_distance: 0.0           # [m]
       encoder_offset_deg: [0.0, 0.0]
+      distortion: [0.0, 0.0, 0.0, 0.0, 0.0]  # D, of camera.distortion_model (none: plumb_bob)
       detection_noise: 0.0           # [px]

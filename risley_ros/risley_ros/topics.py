@@ -106,17 +106,23 @@ def read_joint_state(msg: JointState):
 
 def camera_info_from(camera: Camera, frame_id: str = 'camera') -> CameraInfo:
     """
-    Return the CameraInfo of the pinhole camera.
+    Return the CameraInfo of the camera.
 
-    K from f / pixel size and the principal point, no distortion (the paper's model).
+    K from f / pixel size and the principal point; `distortion_model` and D the camera's
+    (`camera.distortion_model`, `camera.distortion`), and with none plumb_bob with five zeros
+    (what camera_calibration writes for an undistorted lens).  R the identity and P = [K | 0]:
+    the image is not rectified.
     """
     fx = camera.focal_length / camera.pixel_size
     cx, cy = camera.principal_point
     info = CameraInfo()
     info.header.frame_id = frame_id
     info.width, info.height = camera.width, camera.height
-    info.distortion_model = 'plumb_bob'
-    info.d = [0.0] * 5
+    if camera.distortion_model == 'none':
+        info.distortion_model, info.d = 'plumb_bob', [0.0] * 5
+    else:
+        info.distortion_model = camera.distortion_model
+        info.d = [float(c) for c in camera.distortion]
     info.k = [fx, 0.0, cx, 0.0, fx, cy, 0.0, 0.0, 1.0]
     info.r = [1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0]
     info.p = [fx, 0.0, cx, 0.0, 0.0, fx, cy, 0.0, 0.0, 0.0, 1.0, 0.0]

@@ -167,6 +167,17 @@ SPECS = (
         read_only=False,
     ),
     ParamSpec(
+        'errors.distortion',
+        [0.0] * 5,
+        'true minus nominal lens distortion coefficients D, in camera.distortion_model '
+        '(plumb_bob, 5, when that is none; rational_polynomial, 8)',
+        '',
+        -10.0,
+        10.0,
+        read_only=False,
+        fixed_length=False,
+    ),
+    ParamSpec(
         'errors.detection_noise',
         0.0,
         'random shift of the rendered marker per frame, std',

@@ -63,6 +63,7 @@ from pathlib import Path
 
 import numpy as np
 from risley_core.config.files import dump_parameter_document
+from risley_core.optics import distortion as lens
 from risley_core.optics.geometry import Camera, PrismPair, System
 from risley_core.optics.snell import ARRAY
 from risley_core.optics.solve import Solver
@@ -188,13 +189,18 @@ def parameter_vector(system: System, offsets: Sequence[float] = (0.0, 0.0)) -> n
 
 
 def system_from_vector(nominal: System, p) -> System:
-    """Return the System of parameter vector `p` (fixed parts: d0, Dp, pixel size, image size)."""
+    """
+    Return the System of parameter vector `p`.
+
+    Fixed parts, the nominal's: d0, Dp, pixel size, image size, lens distortion.
+    """
     pr, cam = nominal.prisms, nominal.camera
     prisms = PrismPair(
         float(p[6]), float(p[5]), pr.thin_end_thickness, pr.clear_aperture, float(p[7])
     )
     camera = Camera(
-        float(p[2]), cam.pixel_size, cam.width, cam.height, (float(p[3]), float(p[4])), float(p[8])
+        float(p[2]), cam.pixel_size, cam.width, cam.height, (float(p[3]), float(p[4])),
+        float(p[8]), cam.distortion_model, cam.distortion,
     )
     return System(prisms, camera, float(p[9]))
 
@@ -220,9 +226,9 @@ def predict(
 
     Pixels (u, v) [px] at which target (x, y) on the plane at D2 is seen at encoder
     angles theta1, theta2, for parameter rows `params` (M, 10) (or one row for all).
-    Newton on the pixel, from `guess` (u, v) or the principal point.  Returns u, v and
-    a mask of rays that converged, are not vignetted or totally reflected, and land on
-    the sensor.
+    Newton on the ideal pixel, from `guess` (u, v) (undistorted) or the principal point,
+    then distorted by the nominal camera's lens (not fitted).  Returns u, v and a mask of
+    rays that converged, are not vignetted or totally reflected, and land on the sensor.
     """
     params = np.atleast_2d(np.asarray(params, float))
     x, y, theta1, theta2 = (np.asarray(a, float) for a in (x, y, theta1, theta2))
@@ -261,6 +267,10 @@ def predict(
     else:
         u = np.broadcast_to(np.asarray(guess[0], float), (m,)).copy()
         v = np.broadcast_to(np.asarray(guess[1], float), (m,)).copy()
+        if cam.distorted:  # the guess is a (distorted) pixel; Newton runs on the ideal one
+            fxp = f / pix
+            xi, yi = lens.undistort((u - cx) / fxp, (v - cy) / fxp, cam.distortion)
+            u, v = cx + fxp * xi, cy + fxp * yi
     h = 0.5
     done = np.zeros(m, bool)
     with np.errstate(invalid='ignore', divide='ignore'):
@@ -278,6 +288,10 @@ def predict(
             if done.all():
                 break
         _, _, bad = hit(u, v)
+        if cam.distorted:  # the ideal pixel -> the pixel, with the nominal's lens
+            fxp = f / pix
+            xd, yd = lens.distort((u - cx) / fxp, (v - cy) / fxp, cam.distortion)
+            u, v = cx + fxp * xd, cy + fxp * yd
     ok = done & ~bad & np.isfinite(u) & np.isfinite(v)
     ok &= (u >= -0.5) & (u <= cam.width - 0.5) & (v >= -0.5) & (v <= cam.height - 0.5)
     return u, v, ok
@@ -711,6 +725,9 @@ def parameter_file(result: CalibrationResult) -> dict:
         'height': int(cam.height),
         'principal_point': [float(c) for c in cam.principal_point],
         'sensor_to_prism': float(cam.sensor_to_prism),
+        # Not fitted: the nominal's, as the intrinsic calibration gave them.
+        'distortion_model': cam.distortion_model,
+        'distortion': [float(c) for c in cam.distortion] or [0.0] * 5,
     }
     tree = {
         'prism': {

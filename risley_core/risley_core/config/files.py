@@ -45,6 +45,8 @@ GEOMETRY_KEYS = (
     'camera.height',
     'camera.principal_point',
     'camera.sensor_to_prism',
+    'camera.distortion_model',  # optional: 'none' when absent
+    'camera.distortion',  # optional: none when absent
     'target.distance',
 )
 
@@ -146,6 +148,15 @@ def _integer(params: dict[str, Any], key: str) -> int:
     return value
 
 
+def _numbers(params: dict[str, Any], key: str) -> tuple[float, ...]:
+    value = params.get(key, ())
+    if not isinstance(value, (list, tuple)) or any(
+        isinstance(v, bool) or not isinstance(v, (int, float)) for v in value
+    ):
+        raise ConfigError(f"parameter '{key}' = {value!r} must be a list of numbers")
+    return tuple(float(v) for v in value)
+
+
 def system_from_parameters(params: dict[str, Any]) -> System:
     """
     Build and validate the `System` from flat parameters (see GEOMETRY_KEYS).
@@ -177,6 +188,8 @@ def system_from_parameters(params: dict[str, Any]) -> System:
             height=_integer(params, 'camera.height'),
             principal_point=(float(pp[0]), float(pp[1])),
             sensor_to_prism=_number(params, 'camera.sensor_to_prism'),
+            distortion_model=params.get('camera.distortion_model', 'none'),
+            distortion=_numbers(params, 'camera.distortion'),
         )
         return System(prisms, camera, _number(params, 'target.distance'))
     except GeometryError as exc:

@@ -170,6 +170,24 @@ GEOMETRY_SPECS = (
         100000.0,
     ),
     ParamSpec(
+        'camera.distortion_model',
+        'none',
+        "lens distortion model of camera.distortion, OpenCV's as in CameraInfo ('none': the "
+        "paper's pinhole)",
+        choices=('none', 'plumb_bob', 'rational_polynomial'),
+    ),
+    ParamSpec(
+        'camera.distortion',
+        [0.0] * 5,
+        'distortion coefficients D of normalized image coordinates: k1, k2, p1, p2, k3 '
+        '(plumb_bob, 5) or k1, k2, p1, p2, k3, k4, k5, k6 (rational_polynomial, 8); all zero '
+        'with none',
+        '',
+        -1e6,
+        1e6,
+        fixed_length=False,
+    ),
+    ParamSpec(
         'camera.sensor_to_prism',
         0.06,
         'distance dt from image sensor to surface 1',
