@@ -142,3 +142,22 @@ def test_tracker_told_of_the_distortion_centres_the_target_as_without_it(system)
     assert untold > 5 * told
     # And the marker centre the renderer draws is the pixel `project` gives.
     assert project(true, (*target, true.target_plane_z), *start) == pytest.approx(pixel)
+
+
+def test_rendered_distorted_frame_shows_the_marker_where_project_puts_it():
+    from risley_core.imaging.detect import MarkerDetector
+    from risley_core.imaging.render import Renderer, RenderSettings
+
+    true = system_from_parameters(with_lens(load_parameters(CONFIG), 'plumb_bob', D))
+    renderer = Renderer(true, RenderSettings(noise_sigma=0.0))
+    assert renderer.interpolation_error(0.3, 1.2) < 0.05
+    aim = Solver(true.prisms).solve((0.10, 0.05, true.target_plane_z))
+    angles = (aim.theta1, aim.theta2)
+    for target in ((0.1, 0.05), (-0.07, 0.06), (0.12, 0.17), (2.0, 2.6)):
+        pixel = project(true, (*target, true.target_plane_z), *angles)
+        found = MarkerDetector().detect(renderer.render(*angles, target))
+        if pixel is None or not (0 < pixel[0] < 1359 and 0 < pixel[1] < 1023):
+            assert found is None
+            continue
+        assert found is not None
+        assert math.dist((found.u, found.v), pixel) < 0.1
