@@ -138,3 +138,18 @@ def test_pose_parameters_are_read_with_zeros_for_older_files(system):
         system_from_parameters({**params, 'camera.pose_offset': [0.0]})
     with pytest.raises(GeometryError, match='camera.pose_rotation_deg'):
         CameraPose((math.radians(50.0), 0.0, 0.0))
+
+
+def test_pose_and_lens_distortion_together_round_trip(posed):
+    cam = replace(posed.camera, distortion_model='plumb_bob',
+                  distortion=(-0.25, 0.1, 1e-3, -5e-4, 0.0))
+    both = replace(posed, camera=cam)
+    theta1, theta2 = -0.4, 2.2
+    for pixel in ((60.0, 70.0), (679.5, 511.5), (1300.0, 1000.0)):
+        point = locate(both, pixel, theta1, theta2).target_point
+        assert project(both, point, theta1, theta2) == pytest.approx(pixel, abs=1e-6)
+    # The posed rays of a distorted camera are those of its undistorted pixels.
+    u, v = cam.undistort_pixel(60.0, 70.0)
+    a0, _ = camera_ray(both, 60.0, 70.0)
+    b0, _ = camera_ray(replace(posed, camera=posed.camera), u, v)
+    assert a0 == pytest.approx(b0, abs=1e-12)

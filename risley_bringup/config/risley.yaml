@@ -25,6 +25,10 @@
       # optical centre moved across Z_P
       pose_rotation_deg: [0.0, 0.0, 0.0]
       pose_offset: [0.0, 0.0]        # [m]
+      # Lens distortion, OpenCV's / CameraInfo's: none | plumb_bob (D = k1, k2, p1, p2, k3)
+      # | rational_polynomial (k1, k2, p1, p2, k3, k4, k5, k6), of normalized coordinates.
+      distortion_model: none
+      distortion: [0.0, 0.0, 0.0, 0.0, 0.0]
       # camera node only: what to read and how to publish it
       source: "0"                    # V4L2 device number or path, video file, image folder
       rate: 30.0                     # [Hz] for video files and folders
@@ -116,4 +120,5 @@
       camera_rotation_deg: [0.0, 0.0, 0.0]   # camera pose (camera.pose_rotation_deg)
       camera_offset: [0.0, 0.0]      # [m] (camera.pose_offset)
       encoder_offset_deg: [0.0, 0.0]
+      distortion: [0.0, 0.0, 0.0, 0.0, 0.0]  # D, of camera.distortion_model (none: plumb_bob)
       detection_noise: 0.0           # [px]

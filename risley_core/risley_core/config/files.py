@@ -45,6 +45,8 @@ GEOMETRY_KEYS = (
     'camera.height',
     'camera.principal_point',
     'camera.sensor_to_prism',
+    'camera.distortion_model',  # optional: 'none' when absent
+    'camera.distortion',  # optional: none when absent
     'target.distance',
 )
 
@@ -146,7 +148,7 @@ def _integer(params: dict[str, Any], key: str) -> int:
     return value
 
 
-def _numbers(params: dict[str, Any], key: str, count: int) -> list[float]:
+def _fixed_numbers(params: dict[str, Any], key: str, count: int) -> list[float]:
     """Return the list of `count` numbers under `key`, zeros when the key is absent."""
     values = params.get(key, [0.0] * count)
     if not (
@@ -156,6 +158,15 @@ def _numbers(params: dict[str, Any], key: str, count: int) -> list[float]:
     ):
         raise ConfigError(f"parameter '{key}' = {values!r} must be a list of {count} numbers")
     return [float(v) for v in values]
+
+
+def _numbers(params: dict[str, Any], key: str) -> tuple[float, ...]:
+    value = params.get(key, ())
+    if not isinstance(value, (list, tuple)) or any(
+        isinstance(v, bool) or not isinstance(v, (int, float)) for v in value
+    ):
+        raise ConfigError(f"parameter '{key}' = {value!r} must be a list of numbers")
+    return tuple(float(v) for v in value)
 
 
 def system_from_parameters(params: dict[str, Any]) -> System:
@@ -189,10 +200,14 @@ def system_from_parameters(params: dict[str, Any]) -> System:
             height=_integer(params, 'camera.height'),
             principal_point=(float(pp[0]), float(pp[1])),
             sensor_to_prism=_number(params, 'camera.sensor_to_prism'),
+            distortion_model=params.get('camera.distortion_model', 'none'),
+            distortion=_numbers(params, 'camera.distortion'),
         )
         # Optional keys: a file without them places the camera as the paper does.
-        rx, ry, rz = (math.radians(a) for a in _numbers(params, 'camera.pose_rotation_deg', 3))
-        ox, oy = _numbers(params, 'camera.pose_offset', 2)
+        rx, ry, rz = (
+            math.radians(a) for a in _fixed_numbers(params, 'camera.pose_rotation_deg', 3)
+        )
+        ox, oy = _fixed_numbers(params, 'camera.pose_offset', 2)
         pose = CameraPose((rx, ry, rz), (ox, oy))
         return System(prisms, camera, _number(params, 'target.distance'), pose)
     except GeometryError as exc:
