@@ -163,7 +163,7 @@ class Axis:
         self.velocity = new_velocity
 
 
-def advance(axes, t_start: float, dt: float, max_substep: float, targets) -> None:
+def advance(axes, t_start: float, dt: float, max_substep: float, targets, after=None) -> None:
     """
     Integrate the servo law of `axes` from t_start over dt [s], in equal substeps.
 
@@ -172,7 +172,9 @@ def advance(axes, t_start: float, dt: float, max_substep: float, targets) -> Non
     The one servo integration of the simulator, the device emulator and the motor
     node's setpoint shaper.  `targets(t)` gives, at the end of each substep, one
     (target [rad], feed-forward [rad/s]) per axis, or None: then every axis
-    decelerates to rest at its acceleration limit.
+    decelerates to rest at its acceleration limit.  `after(t)`, when given, is called
+    at the end of each substep, once the axes are at time t (the simulator moves the
+    prisms behind the motors' backlash there).
     """
     if dt <= 0.0:
         return
@@ -186,6 +188,8 @@ def advance(axes, t_start: float, dt: float, max_substep: float, targets) -> Non
         else:
             for axis, (target, feed_forward) in zip(axes, refs):
                 axis.step(h, target, feed_forward)
+        if after is not None:
+            after(t_start + h * i)
 
 
 def quantize(angle: float, counts_per_turn: int) -> float:
