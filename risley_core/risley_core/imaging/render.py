@@ -12,8 +12,9 @@ D2.  Two levels of exactness:
   the resolution and scaled up; its error is irrelevant to tracking and stated by
   `interpolation_error`.
 
-Sensor noise is Gaussian, `noise_sigma` digital numbers.  No motion blur, no lens
-distortion (the paper's pinhole model).
+Sensor noise is Gaussian, `noise_sigma` digital numbers.  No lens distortion (the paper's
+pinhole model).  `render` is an instantaneous exposure; `render_exposure` integrates the
+marker over an exposure window (motion blur, see `imaging.exposure`).
 """
 
 from __future__ import annotations
@@ -23,12 +24,19 @@ import math
 
 import cv2
 import numpy as np
+from risley_core.imaging.exposure import subframe_times
 from risley_core.optics.geometry import System
 from risley_core.optics.trace import locate_batch, project
 
-__all__ = ['RenderSettings', 'Renderer']
+__all__ = ['RenderSettings', 'Renderer', 'SUBFRAME_STEP_PX', 'MAX_SUBFRAMES']
 
 BACKGROUND_SCALE = 4  # the background is drawn at 1/4 resolution
+# Motion blur: the marker's image moves at most this far between two sub-frames (its edge
+# coverage is anti-aliased over one pixel, so a quarter pixel gives a smooth streak) ...
+SUBFRAME_STEP_PX = 0.25
+MAX_SUBFRAMES = 64  # ... and a frame has at most this many (a 16 px streak at full smoothness)
+# The marker's box is traced exactly once per degree of prism rotation over the exposure.
+KEY_STEP = math.radians(1.0)
 
 
 @dataclass(frozen=True)
@@ -161,7 +169,14 @@ class Renderer:
             A (height, width) uint8 array.
 
         """
-        s = self.settings
+        frame = self._background(theta1, theta2)
+        if marker_xy is not None:
+            mx = float(marker_xy[0]) + marker_shift_px[0] * self._footprint
+            my = float(marker_xy[1]) + marker_shift_px[1] * self._footprint
+            self._draw_marker(frame, theta1, theta2, mx, my)
+        return self._finish(frame)
+
+    def _background(self, theta1: float, theta2: float) -> np.ndarray:
         x, y = self.background_coordinates(theta1, theta2)
         x += self._tex_half
         x /= self._texel
@@ -175,11 +190,11 @@ class Renderer:
             ),
             dtype=np.float32,
         )
-        frame = frame[: self.height, : self.width]
-        if marker_xy is not None:
-            mx = float(marker_xy[0]) + marker_shift_px[0] * self._footprint
-            my = float(marker_xy[1]) + marker_shift_px[1] * self._footprint
-            self._draw_marker(frame, theta1, theta2, mx, my)
+        return frame[: self.height, : self.width]
+
+    def _finish(self, frame: np.ndarray) -> np.ndarray:
+        """Add the sensor noise, clip and convert to mono8."""
+        s = self.settings
         if s.noise_sigma > 0:
             i = int(self._rng.integers(0, self._noise_bank.shape[0] - self.height + 1))
             j = int(self._rng.integers(0, self._noise_bank.shape[1] - self.width + 1))
@@ -188,21 +203,169 @@ class Renderer:
         return frame.astype(np.uint8)
 
     def _draw_marker(self, frame, theta1, theta2, mx, my) -> None:
-        s = self.settings
-        z = self.system.target_plane_z
-        centre = project(self.system, (mx, my, z), theta1, theta2)
-        if centre is None:
+        drawn = self._marker_coverage(theta1, theta2, mx, my)
+        if drawn is None:
             return
+        (va, vb, ua, ub), coverage = drawn
+        box = frame[va:vb, ua:ub]
+        box += (coverage * (self.settings.marker_level - box)).astype(np.float32)
+
+    def _marker_centre(self, theta1, theta2, mx, my):
+        return project(self.system, (mx, my, self.system.target_plane_z), theta1, theta2)
+
+    def _marker_coverage(self, theta1, theta2, mx, my):
+        """Return ((va, vb, ua, ub), coverage) of the marker's box in the frame, or None."""
+        s = self.settings
+        centre = self._marker_centre(theta1, theta2, mx, my)
+        if centre is None:
+            return None
         radius_px = 0.5 * s.marker_diameter / self._footprint
         half = int(math.ceil(1.3 * radius_px + 3))
         u0, v0 = int(round(centre[0])), int(round(centre[1]))
         ua, ub = max(0, u0 - half), min(self.width, u0 + half + 1)
         va, vb = max(0, v0 - half), min(self.height, v0 + half + 1)
         if ua >= ub or va >= vb:
-            return
+            return None
         uu, vv = np.meshgrid(np.arange(ua, ub, dtype=float), np.arange(va, vb, dtype=float))
         hits = locate_batch(self.system, uu, vv, theta1, theta2).target_point
         dist = np.hypot(hits[..., 0] - mx, hits[..., 1] - my)
         coverage = np.clip(0.5 + (0.5 * s.marker_diameter - dist) / self._footprint, 0.0, 1.0)
-        box = frame[va:vb, ua:ub]
-        box += (coverage * (s.marker_level - box)).astype(np.float32)
+        return (va, vb, ua, ub), coverage
+
+    def _streak_box(self, marks):
+        """Return (va, vb, ua, ub) around the marker's images at the first, middle, last mark."""
+        if not marks:
+            return None
+        centres = [self._marker_centre(*m) for m in (marks[0], marks[len(marks) // 2], marks[-1])]
+        centres = [c for c in centres if c is not None]
+        if not centres:
+            return None
+        radius_px = 0.5 * self.settings.marker_diameter / self._footprint
+        half = int(math.ceil(1.3 * radius_px + 3))
+        u0, u1 = (int(round(f([c[0] for c in centres]))) for f in (min, max))
+        v0, v1 = (int(round(f([c[1] for c in centres]))) for f in (min, max))
+        ua, ub = max(0, u0 - half), min(self.width, u1 + half + 1)
+        va, vb = max(0, v0 - half), min(self.height, v1 + half + 1)
+        if ua >= ub or va >= vb:
+            return None
+        return va, vb, ua, ub
+
+    def _key_traces(self, box, times, samples):
+        """
+        Return k -> plane (x, y) [m] of the box's pixels at sub-frame k.
+
+        Traced exactly at key instants (one when the prisms stand still, else one per
+        `KEY_STEP` of prism rotation and at least the first and last sub-frame) and linearly
+        interpolated in time between them: the pixel-to-plane map is smooth in the angles
+        (the interpolation's error is far below a pixel, `test_exposure.py`).
+        """
+        va, vb, ua, ub = box
+        uu, vv = np.meshgrid(np.arange(ua, ub, dtype=float), np.arange(va, vb, dtype=float))
+        turn = max(
+            abs(samples[-1][0] - samples[0][0]), abs(samples[-1][1] - samples[0][1])
+        )
+        m = 1 if turn == 0.0 else min(len(times), max(2, math.ceil(turn / KEY_STEP) + 1))
+        keys = np.linspace(0, len(times) - 1, m).round().astype(int) if m > 1 else [0]
+        traced = {}
+        for k in keys:
+            th1, th2, _ = samples[k]
+            hit = locate_batch(self.system, uu, vv, th1, th2).target_point
+            traced[int(k)] = (hit[..., 0], hit[..., 1])
+        order = sorted(traced)
+
+        def hits(k):
+            if k in traced:
+                return traced[k]
+            j = max(i for i in order if i < k)
+            nxt = min(i for i in order if i > k)
+            w = (times[k] - times[j]) / (times[nxt] - times[j])
+            (x0, y0), (x1, y1) = traced[j], traced[nxt]
+            return x0 + w * (x1 - x0), y0 + w * (y1 - y0)
+
+        if m == 1:
+            return lambda k: traced[0]
+        return hits
+
+    def subframes(self, poses, start: float, end: float) -> int:
+        """
+        Return how many sub-frames integrate the exposure [start, end] [s] smoothly.
+
+        Enough that the marker's image moves at most `SUBFRAME_STEP_PX` between two, from
+        its image at the start, middle and end of the window (`poses(t)` as in
+        `render_exposure`); at most `MAX_SUBFRAMES`; 1 for a window of no length.
+        """
+        if end <= start:
+            return 1
+        centres = []
+        for t in (start, 0.5 * (start + end), end):
+            theta1, theta2, xy = poses(t)
+            if xy is not None:
+                centres.append(self._marker_centre(theta1, theta2, float(xy[0]), float(xy[1])))
+        centres = [c for c in centres if c is not None]
+        path = sum(
+            math.hypot(b[0] - a[0], b[1] - a[1]) for a, b in zip(centres, centres[1:])
+        )
+        return int(min(MAX_SUBFRAMES, max(1, math.ceil(path / SUBFRAME_STEP_PX))))
+
+    def render_exposure(
+        self, poses, start: float, end: float, marker_shift_px=(0.0, 0.0), n: int | None = None
+    ) -> np.ndarray:
+        """
+        Render a mono8 frame exposed over [start, end] [s]: the marker motion-blurred.
+
+        `poses(t)` gives (theta1 [rad], theta2 [rad], marker_xy [m] or None) at time t.
+        The marker's light is averaged over `n` sub-frames at the middles of equal slices
+        of the window (`exposure.subframe_times`), each traced exactly at its own prism
+        angles and marker position, so both the target's and the prisms' motion blur it.
+        The background, which carries nothing the tracker measures, is drawn once at the
+        window's middle, unblurred.  With n = 1 (a window of no length, or a marker whose
+        image stands still) this is `render` at the middle of the window, bit for bit.
+
+        Parameters
+        ----------
+        poses : callable
+            t -> (theta1, theta2, marker_xy).
+        start, end : float
+            the exposure window [s].
+        marker_shift_px : tuple[float, float]
+            as in `render`, the same for every sub-frame.
+        n : int | None
+            sub-frames; None: `subframes(poses, start, end)`.
+
+        Returns
+        -------
+        np.ndarray
+            A (height, width) uint8 array.
+
+        """
+        n = self.subframes(poses, start, end) if n is None else n
+        times = subframe_times(start, end, n)
+        if n == 1:
+            return self.render(*poses(times[0]), marker_shift_px=marker_shift_px)
+        theta1, theta2, _ = poses(0.5 * (start + end))
+        frame = self._background(theta1, theta2)
+        samples = [poses(t) for t in times]
+        shift = (marker_shift_px[0] * self._footprint, marker_shift_px[1] * self._footprint)
+        marks = [
+            (th1, th2, float(xy[0]) + shift[0], float(xy[1]) + shift[1])
+            for th1, th2, xy in samples
+            if xy is not None
+        ]
+        box = self._streak_box(marks)
+        if box is not None:
+            va, vb, ua, ub = box
+            hits = self._key_traces(box, times, samples)
+            total = np.zeros((vb - va, ub - ua))
+            for k, (_, _, xy) in enumerate(samples):
+                if xy is None:
+                    continue
+                x, y = hits(k)
+                mx, my = float(xy[0]) + shift[0], float(xy[1]) + shift[1]
+                dist = np.hypot(x - mx, y - my)
+                total += np.clip(
+                    0.5 + (0.5 * self.settings.marker_diameter - dist) / self._footprint, 0.0, 1.0
+                )
+            total /= n  # the time average: sub-frames where the marker is not seen add 0
+            region = frame[va:vb, ua:ub]
+            region += (total * (self.settings.marker_level - region)).astype(np.float32)
+        return self._finish(frame)
