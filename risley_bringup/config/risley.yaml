@@ -98,6 +98,8 @@
       seed: 0
       start_delay: 0.0               # [s] before the target starts moving
       exposure_delay: 0.02           # [s] with the motor node
+      exposure_time: 0.0             # [s] motion blur over the exposure (0: instantaneous)
+      stamp_at: middle               # image stamp at the exposure's start, middle or end
     marker:
       diameter: 0.02                 # [m]
     # Model errors of the simulated bench, unknown to the tracker (sim node).
@@ -110,4 +112,7 @@
       sensor_to_prism: 0.0           # [m]
       target_distance: 0.0           # [m]
       encoder_offset_deg: [0.0, 0.0]
+      encoder_periodic_deg: [0.0, 0.0]        # once-per-turn encoder error, amplitude
+      encoder_periodic_phase_deg: [0.0, 0.0]  # its phase
+      backlash_deg: [0.0, 0.0]       # gear play between motor (encoder) and prism
       detection_noise: 0.0           # [px]

@@ -35,9 +35,11 @@ from risley_core.config.specs import (
     ParameterError,
     ParamSpec,
 )
-from risley_core.control.motion import advance, Axis, AxisLimits, CommandInput, quantize
+from risley_core.control.drive import Backlash, Encoder
+from risley_core.control.motion import advance, Axis, AxisLimits, CommandInput
 from risley_core.control.targets import MODES, TargetPath
 from risley_core.control.tracking import AngleHistory
+from risley_core.imaging.exposure import exposure_window, STAMP_AT
 from risley_core.imaging.render import Renderer, RenderSettings
 from risley_core.optics.geometry import perturbed_from_parameters
 from risley_msgs.msg import PrismCommand
@@ -93,6 +95,22 @@ SPECS = (
         's',
         0.0,
         1.0,
+    ),
+    ParamSpec(
+        'sim.exposure_time',
+        0.0,
+        'camera exposure: the marker is motion-blurred over it (0: instantaneous)',
+        's',
+        0.0,
+        0.1,
+        read_only=False,
+    ),
+    ParamSpec(
+        'sim.stamp_at',
+        'middle',
+        'where in the exposure the image stamp (and /sim/target) lies',
+        choices=STAMP_AT,
+        read_only=False,
     ),
     ParamSpec(
         'marker.diameter', 0.02, 'diameter of the white marker on the target plane', 'm', 1e-4, 1.0
@@ -167,6 +185,34 @@ SPECS = (
         read_only=False,
     ),
     ParamSpec(
+        'errors.encoder_periodic_deg',
+        [0.0, 0.0],
+        'once-per-turn (eccentricity) error of each encoder: reading = true - offset + '
+        'A sin(motor + phase), amplitude A',
+        'deg',
+        0.0,
+        5.0,
+        read_only=False,
+    ),
+    ParamSpec(
+        'errors.encoder_periodic_phase_deg',
+        [0.0, 0.0],
+        "phase of each encoder's once-per-turn error",
+        'deg',
+        -360.0,
+        360.0,
+        read_only=False,
+    ),
+    ParamSpec(
+        'errors.backlash_deg',
+        [0.0, 0.0],
+        "play of each stage's gear between motor (encoder) and prism",
+        'deg',
+        0.0,
+        5.0,
+        read_only=False,
+    ),
+    ParamSpec(
         'errors.detection_noise',
         0.0,
         'random shift of the rendered marker per frame, std',
@@ -213,8 +259,12 @@ class SimNode(Node):
         self._rng = np.random.default_rng(p['sim.seed'] + 7)
         limits = self._limits()
         start = [math.radians(a) for a in p['motor.initial_angles_deg']]
-        self.offsets = [math.radians(a) for a in p['errors.encoder_offset_deg']]
-        self.axes = [Axis(limits, a) for a in start]  # true prism angles
+        self.encoders = self._encoders(p)
+        # The stages: motors the servo drives on its encoder, prisms behind the gears' play.
+        self.axes = [Axis(limits, a) for a in start]
+        self.prisms = [Backlash(w, a) for w, a in zip(self._backlash(p), start)]
+        self.history = AngleHistory(horizon=0.5)  # the true prism angles, for the exposure
+        self.play = AngleHistory()  # with the motor node: prism minus motor angle
         self.commands = CommandInput(limits.max_velocity, p['motor.command_timeout'])
         self._lock = threading.Lock()
         self.measured = AngleHistory()  # encoder angles from the motor node, when it drives them
@@ -284,6 +334,22 @@ class SimNode(Node):
             ),
         )
 
+    @staticmethod
+    def _encoders(p: dict) -> list[Encoder]:
+        counts = p['motor.encoder_counts']
+        return [
+            Encoder(counts, math.radians(off), math.radians(a), math.radians(ph))
+            for off, a, ph in zip(
+                p['errors.encoder_offset_deg'],
+                p['errors.encoder_periodic_deg'],
+                p['errors.encoder_periodic_phase_deg'],
+            )
+        ]
+
+    @staticmethod
+    def _backlash(p: dict) -> list[float]:
+        return [math.radians(w) for w in p['errors.backlash_deg']]
+
     def _limits(self) -> AxisLimits:
         return AxisLimits(
             math.radians(self.p['motor.max_velocity_deg']),
@@ -294,6 +360,12 @@ class SimNode(Node):
         """Refuse values that make no path or an impossible bench (ParameterError)."""
         target_path(p)
         self._true_system(p)
+        period = 1.0 / p['sim.camera_rate']
+        if p['sim.exposure_time'] > period:
+            raise ParameterError(
+                f"parameter 'sim.exposure_time' = {p['sim.exposure_time']!r} is not allowed: "
+                f'must be <= the frame period 1 / sim.camera_rate = {period:g} s'
+            )
 
     def _apply(self, changes: dict) -> None:
         """
@@ -311,7 +383,9 @@ class SimNode(Node):
             if any(name.startswith('errors.') or name == 'sim.noise_sigma' for name in changes):
                 self.true = self._true_system(p)
                 self.renderer = self._renderer()
-                self.offsets = [math.radians(a) for a in p['errors.encoder_offset_deg']]
+                self.encoders = self._encoders(p)
+                for prism, width in zip(self.prisms, self._backlash(p)):
+                    prism.width = width  # the prism keeps its angle, inside the new play or not
             limits = self._limits()
             for axis in self.axes:
                 axis.limits = limits
@@ -352,14 +426,40 @@ class SimNode(Node):
             self.rejected('joint_state', str(exc))
             return
         with self._lock:
-            self.measured.add(stamp, *angles)
+            if self.measured.add(stamp, *angles) != 'out_of_order':
+                # The readings are the motors'; the prisms lag them by the gears' play.
+                motors = [e.motor_angle(a) for e, a in zip(self.encoders, angles)]
+                play = [b.update(m) - m for b, m in zip(self.prisms, motors)]
+                self.play.add(stamp, *play)
 
     def _servo_targets(self, t: float):
-        """Return the true stages' targets at t (commanded + encoder offset), or None: stop."""
+        """
+        Return the motors' targets at t, or None: stop.
+
+        The servo closes its loop on the encoder: the commanded reading, turned into the motor
+        angle that reads it (`drive.Encoder.servo_target`).
+        """
         refs = self.commands.references(t)
         if refs is None:  # no fresh command: decelerate to rest
             return None
-        return [(ref.at(t)[0] + offset, ref.at(t)[1]) for ref, offset in zip(refs, self.offsets)]
+        targets = []
+        for ref, enc, axis in zip(refs, self.encoders, self.axes):
+            angle, velocity = ref.at(t)
+            targets.append((enc.servo_target(angle, axis.position), velocity))
+        return targets
+
+    def _move_prisms(self, t: float) -> None:
+        """Move the prisms behind the motors (backlash) at the end of a servo substep."""
+        p1, p2 = (b.update(a.position) for b, a in zip(self.prisms, self.axes))
+        self.history.add(t, p1, p2, self.axes[0].velocity, self.axes[1].velocity)
+
+    def _prism_angles_measured(self, t: float):
+        """With the motor node: the true prism angles at t from its readings, or None."""
+        measured = self.measured.at(t, max_extrapolation=0.01)
+        if measured is None:
+            return None
+        play = self.play.at(t, max_extrapolation=0.01) or (0.0, 0.0)
+        return [e.motor_angle(a) + d for e, a, d in zip(self.encoders, measured[:2], play[:2])]
 
     def tick(self) -> None:
         if self.sim_time is not None:
@@ -373,45 +473,69 @@ class SimNode(Node):
         dt, self.t_prev = t - self.t_prev, t
         with self._lock:
             if self.p['sim.simulate_motors'] and dt > 0.0:
-                advance(self.axes, t - dt, dt, 1e-3, self._servo_targets)
-            angles = [a.position for a in self.axes]
+                advance(self.axes, t - dt, dt, 1e-3, self._servo_targets, self._move_prisms)
+            angles = [b.position for b in self.prisms]  # true prism angles
             velocities = [a.velocity for a in self.axes]
+            enc = [e.read(a.position) for e, a in zip(self.encoders, self.axes)]
         if self.p['sim.simulate_motors']:
-            counts = self.p['motor.encoder_counts']
-            enc = [quantize(a - off, counts) for a, off in zip(angles, self.offsets)]
             self.pub_joints.publish(joint_state(to_stamp(t), enc, velocities))
         if t + 1e-9 < self.next_frame:
             return
         late = math.ceil((t - self.next_frame) / self.frame_period)
         self.next_frame += self.frame_period * max(1, late)
-        exposure = t
+        end = t  # the exposure is over: the frame is read out now
         if not self.p['sim.simulate_motors']:
             # Expose a little in the past, where the motor node's joint states bracket
             # the exposure time, so the frame shows the angles they report for it.
-            exposure = t - self.p['sim.exposure_delay']
+            end = t - self.p['sim.exposure_delay']
             with self._lock:
-                measured = self.measured.at(exposure, max_extrapolation=0.01)
-            if measured is None:
+                angles = self._prism_angles_measured(end)
+            if angles is None:
                 self.get_logger().warning(
                     'no joint states from the motor node: frame not rendered',
                     throttle_duration_sec=2.0,
                 )
                 return
-            angles = [a + off for a, off in zip(measured[:2], self.offsets)]
-        stamp = to_stamp(exposure)
-        # The truth goes out with each frame, under the frame's stamp.
-        x, y, _ = self.path.at(max(0.0, exposure - self.t_start - self.p['sim.start_delay']))
+        window = exposure_window(end, self.p['sim.exposure_time'], self.p['sim.stamp_at'])
+        stamp = to_stamp(window[2])
+        # The truth goes out with each frame, under the frame's stamp: the target then.
+        x, y = self._target_at(window[2])
         point = PointStamped()
         point.header.stamp, point.header.frame_id = stamp, 'prism'
         point.point.x, point.point.y, point.point.z = x, y, self.true.target_plane_z
         self.pub_target.publish(point)
-        self.render(stamp, angles, (x, y))
+        if window[0] == window[1]:  # instantaneous
 
-    def render(self, stamp, angles, xy) -> None:
+            def draw(shift):
+                return self.renderer.render(angles[0], angles[1], (x, y), marker_shift_px=shift)
+        else:
+
+            def draw(shift):
+                return self.renderer.render_exposure(
+                    lambda tau: self._pose(tau, angles), window[0], window[1], shift
+                )
+        self.render(stamp, draw)
+
+    def _target_at(self, t: float):
+        x, y, _ = self.path.at(max(0.0, t - self.t_start - self.p['sim.start_delay']))
+        return x, y
+
+    def _pose(self, t: float, fallback):
+        """Return (theta1, theta2, marker xy) at t within the exposure, for the renderer."""
+        with self._lock:
+            if self.p['sim.simulate_motors']:
+                a = self.history.at(t, max_extrapolation=0.01)
+            else:
+                a = self._prism_angles_measured(t)
+        a = fallback if a is None else a
+        return a[0], a[1], self._target_at(t)
+
+    def render(self, stamp, draw) -> None:
+        """Publish the frame `draw(marker_shift_px)` renders, with its camera info."""
         start = time.perf_counter()
         noise = self.p['errors.detection_noise']
         shift = tuple(self._rng.normal(0.0, noise, 2)) if noise > 0 else (0.0, 0.0)
-        frame = self.renderer.render(angles[0], angles[1], xy, marker_shift_px=shift)
+        frame = draw(shift)
         msg = numpy_to_image(frame, 'mono8', stamp, 'camera')
         self.info.header.stamp = stamp
         self.pub_image.publish(msg)

@@ -186,6 +186,19 @@ def rcl_text(value):
     return '[' + ', '.join(rcl_text(v) for v in value) + ']'
 
 
+def as_rcl_reads(value):
+    """
+    Return `value` as rcl reads its `rcl_text`.
+
+    A subnormal (strtod's ERANGE, e.g. just below 0.0) becomes a string, alone or in a list.
+    """
+    if isinstance(value, list):
+        return [as_rcl_reads(v) for v in value]
+    if is_float(value) and 0 < abs(value) < sys.float_info.min:
+        return rcl_text(value)
+    return value
+
+
 def alternative_text(value):
     """
     Return another spelling of a valid value that rcl reads as the same value.
@@ -427,9 +440,7 @@ def test_every_bad_value_written_with_p_is_refused_naming_its_source(
         for i, (label, value) in enumerate(bad_values(spec)):
             text = rcl_text(value)
             read = load_rcl_yaml(text)
-            # rcl reads a subnormal (strtod's ERANGE, e.g. just below 0.0) as a string.
-            subnormal = is_float(value) and 0 < abs(value) < sys.float_info.min
-            assert same(read, text if subnormal else value), f'{text!r} is read as {read!r}'
+            assert same(read, as_rcl_reads(value)), f'{text!r} is read as {read!r}'
             # Every other case with the node's name as prefix: -p NODE:NAME:=VALUE.
             arg = f'{node_name}:{spec.name}:={text}' if i % 2 else f'{spec.name}:={text}'
             startup_arguments([node_name, '--ros-args', '-p', arg])
