@@ -92,3 +92,42 @@ def test_advance_calls_after_at_the_end_of_each_substep():
             after=lambda t: seen.append((t, axes[0].position)))
     assert [t for t, _ in seen] == pytest.approx([1.001, 1.002, 1.003, 1.004, 1.005])
     assert seen[-1][1] == axes[0].position > 0.0
+
+
+# -- the in-process loop (risley_core.simulation.loop) with these errors ---------------------
+def loop_rmse(system, **errors):
+    from dataclasses import replace
+
+    from risley_core.control.targets import paper_dynamic_path, TargetPath
+    from risley_core.control.tracking import TrackerSettings
+    from risley_core.optics.solve import Solver
+    from risley_core.simulation.loop import LoopSettings, simulate
+
+    path = TargetPath('waypoints', paper_dynamic_path(), speed=0.2, loop=False, acceleration=0.5)
+    x, y, _ = path.at(0.0)
+    s = Solver(system.prisms).solve((x, y, system.target_plane_z))
+    settings = replace(LoopSettings(duration=2.0, start_angles=(s.theta1, s.theta2)), **errors)
+    records = simulate(system, system, path, settings, TrackerSettings())
+    err = np.array([r.error_px for r in records if r.stamp > 0.5])
+    return float(np.sqrt(np.nanmean(err**2)))
+
+
+def test_loop_stamp_at_exposure_start_costs_far_more_than_the_blur(system):
+    perfect = loop_rmse(system)
+    middle = loop_rmse(system, exposure_time=0.02, stamp_at='middle')
+    start = loop_rmse(system, exposure_time=0.02, stamp_at='start')
+    # Stamped at the middle the blur costs little; at the start the tracker reads the prism
+    # angles 10 ms before the instant the image shows, and the loop rings.
+    assert middle < perfect + 1.5
+    assert start > 3.0 * middle
+
+
+def test_loop_backlash_reaches_the_pointing_and_image_feedback_cancels_periodic_error(system):
+    perfect = loop_rmse(system)
+    assert loop_rmse(system, backlash=(math.radians(0.3), math.radians(0.3))) > perfect + 0.3
+    # The tracker locates the target with the readings and the servo drives the readings: a
+    # slowly varying encoder error enters both and cancels (as a constant offset does); what
+    # is left comes from its change between exposure and command, A * dtheta.
+    periodic = loop_rmse(system, encoder_periodic=(math.radians(0.2), math.radians(0.2)))
+    assert periodic != perfect
+    assert periodic == pytest.approx(perfect, abs=0.3)

@@ -341,7 +341,8 @@ class Renderer:
         n = self.subframes(poses, start, end) if n is None else n
         times = subframe_times(start, end, n)
         if n == 1:
-            return self.render(*poses(times[0]), marker_shift_px=marker_shift_px)
+            th1, th2, xy = poses(times[0])
+            return self.render(th1, th2, xy, marker_shift_px=marker_shift_px)
         theta1, theta2, _ = poses(0.5 * (start + end))
         frame = self._background(theta1, theta2)
         samples = [poses(t) for t in times]

@@ -14,10 +14,12 @@ from dataclasses import dataclass
 import math
 
 import numpy as np
+from risley_core.control.drive import Backlash
 from risley_core.control.motion import Axis, AxisLimits, quantize, Reference
 from risley_core.control.targets import TargetPath
-from risley_core.control.tracking import Tracker, TrackerSettings
+from risley_core.control.tracking import AngleHistory, Tracker, TrackerSettings
 from risley_core.imaging.detect import MarkerDetector
+from risley_core.imaging.exposure import exposure_window
 from risley_core.imaging.render import Renderer
 from risley_core.optics.geometry import System
 from risley_core.optics.trace import project
@@ -40,6 +42,13 @@ class LoopSettings:
     encoder_counts: int = 2**16  # per turn
     duration: float = 10.0  # [s]
     start_angles: tuple[float, float] = (0.0, 0.0)
+    # The stages' drive trains and the camera's exposure, as the sim node's errors.* and
+    # sim.exposure_time / sim.stamp_at (`control.drive`, `imaging.exposure`); all off.
+    encoder_periodic: tuple[float, float] = (0.0, 0.0)  # [rad] once-per-turn amplitude
+    encoder_periodic_phase: tuple[float, float] = (0.0, 0.0)  # [rad]
+    backlash: tuple[float, float] = (0.0, 0.0)  # [rad] gear play, motor to prism
+    exposure_time: float = 0.0  # [s]
+    stamp_at: str = 'middle'  # 'start', 'middle' or 'end' of the exposure
 
 
 @dataclass
@@ -107,7 +116,21 @@ def simulate(
 
     """
     limits = AxisLimits(settings.max_velocity, settings.max_acceleration)
-    axes = [Axis(limits, a) for a in settings.start_angles]
+    axes = [Axis(limits, a) for a in settings.start_angles]  # the motors
+    prisms = [Backlash(w, a) for w, a in zip(settings.backlash, settings.start_angles)]
+    amplitude, phase = settings.encoder_periodic, settings.encoder_periodic_phase
+    exposing = settings.exposure_time > 0.0
+    motor_history, prism_history = AngleHistory(0.5), AngleHistory(0.5)
+    motor_history.add(0.0, *settings.start_angles)  # at rest before: extrapolated back
+    prism_history.add(0.0, *settings.start_angles)
+
+    def periodic(i: int, motor: float) -> float:
+        return amplitude[i] * math.sin(motor + phase[i])
+
+    def reading(i: int, motor: float) -> float:
+        # The tracker reads encoders: quantised, with the zero offsets it is not told of.
+        value = quantize(motor + periodic(i, motor), settings.encoder_counts)
+        return value - encoder_offsets[i] + model_offsets[i]
     refs = [Reference(a, 0.0, 0.0) for a in settings.start_angles]
     renderer = renderer or Renderer(true)
     detector = MarkerDetector()
@@ -135,20 +158,27 @@ def simulate(
             ]
         if t + 1e-12 >= next_frame:
             next_frame += frame_period
-            tx, ty, _ = path.at(t)
-            true_angles = (axes[0].position, axes[1].position)
+            start, end, stamp = exposure_window(t, settings.exposure_time, settings.stamp_at)
+            tx, ty, _ = path.at(stamp)
             shift = tuple(rng.normal(0.0, settings.detection_noise, 2))
-            image = renderer.render(*true_angles, (tx, ty), marker_shift_px=shift)
+            if exposing:
+
+                def poses(tau):
+                    a = prism_history.at(tau, max_extrapolation=1.0)
+                    return a[0], a[1], path.at(tau)[:2]
+
+                true_angles = poses(stamp)[:2]
+                motors = motor_history.at(stamp, max_extrapolation=1.0)
+                image = renderer.render_exposure(poses, start, end, marker_shift_px=shift)
+            else:
+                true_angles = (prisms[0].position, prisms[1].position)
+                motors = (axes[0].position, axes[1].position, axes[0].velocity, axes[1].velocity)
+                image = renderer.render(*true_angles, (tx, ty), marker_shift_px=shift)
             found = detector.detect(image, near=tracker.predicted_pixel)
-            # The tracker reads encoders: quantised, with the zero offsets it is not told of.
-            enc = [
-                quantize(a.position, settings.encoder_counts) - off + model
-                for a, off, model in zip(axes, encoder_offsets, model_offsets)
-            ]
             command, obs = tracker.step(
-                t,
+                stamp,
                 None if found is None else (found.u, found.v),
-                (enc[0], enc[1], axes[0].velocity, axes[1].velocity),
+                (reading(0, motors[0]), reading(1, motors[1]), motors[2], motors[3]),
                 now=t + settings.latency - settings.transport_latency,
             )
             if command is not None:
@@ -157,7 +187,7 @@ def simulate(
             err = math.nan if pix is None else math.hypot(pix[0] - cx, pix[1] - cy)
             records.append(
                 FrameRecord(
-                    t,
+                    stamp,
                     (tx, ty),
                     pix,
                     None if found is None else (found.u, found.v),
@@ -166,7 +196,14 @@ def simulate(
                     command is not None,
                 )
             )
-        for axis, ref in zip(axes, refs):
+        for i, (axis, ref) in enumerate(zip(axes, refs)):
             target, ff = ref.at(t)
-            axis.step(dt, target, ff)
+            # The servo closes on the encoder: steering its reading to the command.
+            axis.step(dt, target - periodic(i, axis.position), ff)
+            prisms[i].update(axis.position)
+        if exposing:
+            motor_history.add(t + dt, axes[0].position, axes[1].position,
+                              axes[0].velocity, axes[1].velocity)
+            prism_history.add(t + dt, prisms[0].position, prisms[1].position,
+                              axes[0].velocity, axes[1].velocity)
     return records
