@@ -83,17 +83,17 @@ def _rescore(run_dir):
     spec = dict(run['path'], waypoints=tuple(map(tuple, run['path']['waypoints'])),
                 center=tuple(run['path']['center']))
     path = TargetPath(**spec)
-    targets, joints, observed = {}, {}, {}
+    targets, prisms, observed = {}, {}, {}
     with AnyReader([run_dir / 'bag'], default_typestore=make_typestore()) as reader:
         for connection, _, raw in reader.messages():
             m = reader.deserialize(raw, connection.msgtype)
-            if connection.topic in ('/sim/target', '/prisms/joint_states',
+            if connection.topic in ('/sim/target', '/sim/prism_angles',
                                     '/tracker/observation'):
                 key = m.header.stamp.sec * NS + m.header.stamp.nanosec
             if connection.topic == '/sim/target':
                 targets[key] = (m.point.x, m.point.y, m.point.z)
-            elif connection.topic == '/prisms/joint_states':
-                joints[key] = (m.position[0], m.position[1])
+            elif connection.topic == '/sim/prism_angles':
+                prisms[key] = (m.position[0], m.position[1])
             elif connection.topic == '/tracker/observation':
                 observed[key] = (m.detected, m.error_u, m.error_v)
     # The start: the first frame off the path's start point, less the time the path takes to
@@ -114,8 +114,8 @@ def _rescore(run_dir):
     cx, cy = truth.camera.principal_point
     pointing, image = [], []
     for k in window:
-        pixel = project(truth, targets[k], *joints[k]) if k in joints else None
-        if pixel is not None:  # the sim publishes the joint state of each frame's instant
+        pixel = project(truth, targets[k], *prisms[k]) if k in prisms else None
+        if pixel is not None:  # the sim publishes the true prism angles of each frame
             pointing.append(math.hypot(pixel[0] - cx, pixel[1] - cy))
         if k in observed and observed[k][0]:
             image.append(math.hypot(observed[k][1], observed[k][2]))

@@ -294,6 +294,9 @@ class SimNode(Node):
         self.pub_image = self.create_publisher(Image, 'camera/image_raw', QoSProfile(depth=2))
         self.pub_info = self.create_publisher(CameraInfo, 'camera/camera_info', reliable)
         self.pub_target = self.create_publisher(PointStamped, 'sim/target', reliable)
+        # The true prism angles at each frame's stamp: with encoder errors or backlash the
+        # joint states are not the truth, and the scoring must not take them for it.
+        self.pub_prisms = self.create_publisher(JointState, 'sim/prism_angles', reliable)
         self.pub_clock = (
             self.create_publisher(Clock, '/clock', QoSProfile(depth=10))
             if p['sim.publish_clock']
@@ -525,6 +528,8 @@ class SimNode(Node):
         point.header.stamp, point.header.frame_id = stamp, 'prism'
         point.point.x, point.point.y, point.point.z = x, y, self.true.target_plane_z
         self.pub_target.publish(point)
+        truth = angles if window[0] == window[1] else self._pose(window[2], angles)[:2]
+        self.pub_prisms.publish(joint_state(stamp, list(truth), [0.0, 0.0]))
         if window[0] == window[1]:  # instantaneous
 
             def draw(shift):

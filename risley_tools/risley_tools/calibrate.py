@@ -4,7 +4,8 @@
 The procedure and the model are `risley_core.calibration.fit` (ROS-free); this module
 gets the observations and writes the calibrated parameter file:
 
-* ``--sim``: starts the sim node alone (no tracker) with `REALISTIC_ERRORS` injected
+* ``--sim``: starts the sim node alone (no tracker) with an error set injected
+  (`--errors`, default `REALISTIC_ERRORS`)
   by a parameter overlay, one run per known target position (the sim's static
   target), drives the prisms through the planned orientations by publishing
   /prisms/command, waits for the stages to settle, detects the marker in
@@ -303,7 +304,7 @@ def observe_ros(
 
 
 def main(args) -> int:
-    from risley_core.calibration.errors import REALISTIC_ERRORS
+    from risley_core.calibration.errors import ERROR_SETS
 
     config = Path(args.config) if args.config else default_config_path()
     params = load_parameters(config)
@@ -320,7 +321,7 @@ def main(args) -> int:
         print(f'{len(observations)} observations at rest from {args.bag}')
     else:
         targets = [tuple(t) for t in args.target] if args.target else list(DEFAULT_TARGETS)
-        errors = {} if args.no_errors else REALISTIC_ERRORS
+        errors = {} if args.no_errors else ERROR_SETS[args.errors]
         true = perturbed_from_parameters(nominal, errors)
         true_offsets = [
             math.radians(a) for a in errors.get('errors.encoder_offset_deg', (0.0, 0.0))
@@ -329,7 +330,7 @@ def main(args) -> int:
         plan = cal.orientations(nominal, targets, args.orientations)
         print(
             f'plan: {len(plan)} orientations for {len(targets)} targets; errors injected: '
-            f'{"none" if not errors else "REALISTIC_ERRORS"}',
+            f'{"none" if not errors else args.errors}',
             flush=True,
         )
         if args.inprocess:
@@ -362,13 +363,15 @@ def register(sub) -> None:
     )
     mode = p.add_mutually_exclusive_group(required=True)
     mode.add_argument(
-        '--sim', action='store_true', help='observe in the simulator with REALISTIC_ERRORS'
+        '--sim', action='store_true', help='observe in the simulator with an error set injected'
     )
     mode.add_argument('--bag', metavar='PATH', help='observations from a recorded bag')
     p.add_argument(
         '--inprocess', action='store_true', help='with --sim: render and detect in this process'
     )
     p.add_argument('--no-errors', action='store_true', help='with --sim: a perfect bench')
+    p.add_argument('--errors', choices=('realistic', 'bench'), default='realistic',
+                   help='with --sim: the error set injected (risley_core/calibration/errors.py)')
     p.add_argument('--config', default=None, help='parameter file (default config/risley.yaml)')
     p.add_argument(
         '--target',

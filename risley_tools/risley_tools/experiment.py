@@ -13,11 +13,13 @@ figures `risley_tools.figures`):
   see `risley_core.control.targets.PAPER_PATH_OFFSET`) at 50 mm/s and 200 mm/s, the tracker in
   continuous mode; RMSE over the frames beside the paper's 8.49 px.
 
-Each once with the perfect model and once with the calibration errors of
-`risley_core.calibration.errors.REALISTIC_ERRORS` injected into the simulated bench.
-With `--calibration FILE` (the parameter file `risley calibrate --sim` wrote for the
-tracker) the realistic static and 50 mm/s runs are repeated with the tracker loading
-it.
+Each once with the perfect model and once with an error set of
+`risley_core.calibration.errors` injected into the simulated bench (`--errors`:
+`REALISTIC_ERRORS`, what the calibration fits, or `BENCH_ERRORS`, also what it does not
+model).  With `--calibration FILE` (the parameter file `risley calibrate --sim [--errors
+SET]` wrote for the tracker) those static and dynamic runs are repeated with the tracker
+loading it.  The truth of each frame is /sim/target and /sim/prism_angles (the true prism
+angles: with encoder errors the joint states are not).
 """
 
 from __future__ import annotations
@@ -30,7 +32,7 @@ import shutil
 import threading
 import time
 
-from risley_core.calibration.errors import REALISTIC_ERRORS
+from risley_core.calibration.errors import ERROR_SETS
 from risley_core.config.files import (
     default_config_path,
     load_parameters,
@@ -63,6 +65,7 @@ STALL_TIMEOUT = 10.0  # [s]
 RECORDED = {
     '/tracker/observation': 'risley_msgs/msg/TrackerObservation',
     '/sim/target': 'geometry_msgs/msg/PointStamped',
+    '/sim/prism_angles': 'sensor_msgs/msg/JointState',
     '/prisms/joint_states': 'sensor_msgs/msg/JointState',
     '/prisms/command': 'risley_msgs/msg/PrismCommand',
     '/diagnostics': 'diagnostic_msgs/msg/DiagnosticArray',
@@ -155,7 +158,9 @@ class Listener:
         self.context.try_shutdown()
 
 
-def build_runs(config: Path, quick: bool, calibration: Path | None = None) -> list[Run]:
+def build_runs(
+    config: Path, quick: bool, calibration: Path | None = None, error_set: str = 'realistic'
+) -> list[Run]:
     system = system_from_parameters(load_parameters(config))
     solver = Solver(system.prisms)
     z = system.target_plane_z
@@ -164,7 +169,7 @@ def build_runs(config: Path, quick: bool, calibration: Path | None = None) -> li
     dwell = 1.5
     static_path = TargetPath('static', tuple(points), dwell=dwell, loop=False)
     runs = []
-    for label, errors in (('perfect', {}), ('realistic', REALISTIC_ERRORS)):
+    for label, errors in (('perfect', {}), (error_set, ERROR_SETS[error_set])):
         runs.append(
             Run(
                 f'static-{label}',
@@ -184,7 +189,7 @@ def build_runs(config: Path, quick: bool, calibration: Path | None = None) -> li
             )
         )
         speeds = (0.05,) if quick else (0.05, 0.2)
-        corners = (0.5,) if label == 'realistic' or quick else (0.5, 0.0)
+        corners = (0.5,) if label != 'perfect' or quick else (0.5, 0.0)
         for speed in speeds:
             for accel in corners:
                 path = TargetPath(
@@ -216,7 +221,8 @@ def build_runs(config: Path, quick: bool, calibration: Path | None = None) -> li
                     )
                 )
     if calibration is not None:
-        calibrated = ('static-realistic', 'dynamic-50mm-realistic', 'dynamic-200mm-realistic')
+        calibrated = tuple(f'{kind}-{error_set}' for kind in ('static', 'dynamic-50mm',
+                                                              'dynamic-200mm'))
         for run in [r for r in runs if r.name in calibrated]:
             runs.append(
                 replace(run, name=f'{run.name}-calibrated', extra_files=(str(calibration),))
@@ -290,7 +296,7 @@ def main(args) -> int:
             '`risley calibrate --sim`)'
         )
         return 2
-    runs = build_runs(config, args.quick, calibration)
+    runs = build_runs(config, args.quick, calibration, args.errors)
     if args.only:
         runs = [r for r in runs if any(key in r.name for key in args.only)]
     load = f', {args.load} busy processes beside each run' if args.load else ''
@@ -385,6 +391,14 @@ def register(sub) -> None:
     p.add_argument('--load', type=number(0, 64, 'busy processes', integer=True), default=0,
                    metavar='N',
                    help='N processes keeping a core busy each, beside every run (default 0)')
+    p.add_argument(
+        '--errors',
+        choices=sorted(ERROR_SETS),
+        default='realistic',
+        help='the error set of the second row of each test: realistic (what the calibration '
+        'fits) or bench (also the camera pose, lens, encoders, backlash, exposure; '
+        'risley_core/calibration/errors.py)',
+    )
     p.add_argument(
         '--calibration',
         default=None,

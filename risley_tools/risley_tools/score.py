@@ -76,19 +76,23 @@ def read_recording(bag: Path) -> dict:
     """
     Return the streams a run is scored from, read from its bag.
 
-    frames: (stamp [ns], (x, y, z) [m]) of /sim/target; joint_stamps [s] and joint_angles
-    (n, 2) [rad] of /prisms/joint_states; observations: stamp [ns] -> (detected, error_u,
-    error_v, status_text, arrival [s]); tracker: the last counters the tracker put on
-    /diagnostics.
+    frames: (stamp [ns], (x, y, z) [m]) of /sim/target; prism_angles: stamp [ns] -> the true
+    prism angles [rad] of /sim/prism_angles (bags of older runs have none); joint_stamps [s]
+    and joint_angles (n, 2) [rad] of /prisms/joint_states; observations: stamp [ns] ->
+    (detected, error_u, error_v, status_text, arrival [s]); tracker: the last counters the
+    tracker put on /diagnostics.
     """
     from risley_tools.recorder import read_bag
 
-    frames, joints, observations, tracker = [], [], {}, {}
+    frames, joints, observations, tracker, prisms = [], [], {}, {}, {}
     first_report = None  # (tracker's processed count, observations in the bag) at its first
-    topics = ['/sim/target', '/prisms/joint_states', '/tracker/observation', '/diagnostics']
+    topics = ['/sim/target', '/sim/prism_angles', '/prisms/joint_states', '/tracker/observation',
+              '/diagnostics']
     for topic, arrival_ns, m in read_bag(bag, topics):
         if topic == '/sim/target':
             frames.append((stamp_nanoseconds(m.header.stamp), (m.point.x, m.point.y, m.point.z)))
+        elif topic == '/sim/prism_angles' and len(m.position) >= 2:
+            prisms[stamp_nanoseconds(m.header.stamp)] = (m.position[0], m.position[1])
         elif topic == '/prisms/joint_states' and len(m.position) >= 2:
             joints.append((stamp_nanoseconds(m.header.stamp) * 1e-9, m.position[0], m.position[1]))
         elif topic == '/tracker/observation':
@@ -115,6 +119,7 @@ def read_recording(bag: Path) -> dict:
         'joint_angles': np.array([j[1:] for j in joints], float).reshape(-1, 2),
         'observations': observations,
         'tracker': tracker,
+        'prism_angles': prisms,
     }
 
 
@@ -178,11 +183,29 @@ def score_run(path: Path) -> dict:
     rec = read_recording(run_dir / 'bag')
     axis = truth.camera.principal_point
 
-    def pointing(t, target):
-        angles = interpolate_angles(rec['joint_stamps'], rec['joint_angles'], t)
-        if angles is None:
+    truth_ns = np.array(sorted(rec['prism_angles']), dtype=np.int64)
+
+    def true_angles(t):
+        # The sim's true prism angles stamped as the frame (within 1 us: t is a float).
+        i = int(np.searchsorted(truth_ns, t * 1e9))
+        near = [j for j in (i - 1, i) if 0 <= j < len(truth_ns)]
+        if not near:
             return None
-        pix = project(truth, target, angles[0] + offsets[0], angles[1] + offsets[1])
+        j = min(near, key=lambda k: abs(truth_ns[k] - t * 1e9))
+        if abs(truth_ns[j] - t * 1e9) > 1e3:
+            return None
+        return rec['prism_angles'][int(truth_ns[j])]
+
+    def pointing(t, target):
+        # The sim's true prism angles at the frame's stamp; for older bags the joint states
+        # (encoder readings) plus the offsets, which are the truth without encoder errors.
+        angles = true_angles(t)
+        if angles is None:
+            angles = interpolate_angles(rec['joint_stamps'], rec['joint_angles'], t)
+            if angles is None:
+                return None
+            angles = (angles[0] + offsets[0], angles[1] + offsets[1])
+        pix = project(truth, target, angles[0], angles[1])
         return None if pix is None else (pix[0] - axis[0], pix[1] - axis[1])
 
     samples = [(ns * 1e-9, x, y) for ns, (x, y, _) in sorted(rec['frames'])]

@@ -1,13 +1,21 @@
 """
 The model errors of a real bench of the paper's kind after a careful but ordinary calibration.
 
+`REALISTIC_ERRORS` are errors of the quantities the calibration fits.  `BENCH_ERRORS` adds
+the ones a bench has and the calibration does not model (issue 11): the camera's pose
+against the prism pair, the residual of the lens's intrinsic calibration, the encoders'
+once-per-turn error, gear backlash, and the exposure's motion blur.  Sizes are estimates
+for a machined camera mount, a 16 mm machine-vision lens calibrated with
+camera_calibration, and good rotation stages (the README's error budget shows what each
+costs).
+
 What the experiments and `risley calibrate --sim` inject into the simulated bench
 (keys and units of the sim node's `errors.*` parameters).  The pointing error they
 cause is measured by `risley experiment` (README, "The experiments (Sec. 4) through
 the node graph"); the paper's 4.01 px speaks of larger ones.
 """
 
-__all__ = ['REALISTIC_ERRORS']
+__all__ = ['REALISTIC_ERRORS', 'BENCH_ERRORS', 'ERROR_SETS']
 
 REALISTIC_ERRORS = {
     'errors.focal_length': 0.048e-3,  # +0.3 % of f = 16 mm (intrinsic calibration)
@@ -20,3 +28,16 @@ REALISTIC_ERRORS = {
     'errors.encoder_offset_deg': [0.05, -0.04],  # encoder zero of each stage
     'errors.detection_noise': 0.1,  # px per frame
 }
+
+BENCH_ERRORS = {
+    **REALISTIC_ERRORS,
+    'errors.camera_rotation_deg': [0.1, -0.08, 0.05],  # mount: tilt against the prism axis, roll
+    'errors.camera_offset': [0.4e-3, -0.3e-3],  # [m] optical centre off the prism axis
+    'errors.distortion': [0.004, -0.002, 1e-4, -1e-4, 0.0],  # lens calibration residual, D
+    'errors.encoder_periodic_deg': [0.01, 0.01],  # eccentricity of the code discs
+    'errors.encoder_periodic_phase_deg': [30.0, -70.0],
+    'errors.backlash_deg': [0.01, 0.01],  # gear play of each stage
+    'sim.exposure_time': 0.005,  # [s] a lit marker at 30 Hz, stamped at the middle
+}
+
+ERROR_SETS = {'realistic': REALISTIC_ERRORS, 'bench': BENCH_ERRORS}
