@@ -447,3 +447,18 @@ def test_no_capture_thread_outlives_the_node(context, tmp_path):
 
 if __name__ == '__main__':
     sys.exit(pytest.main([__file__, '-q']))
+
+
+def test_stamp_offset_moves_the_stamp_from_the_grab_to_the_exposure(context, tmp_path):
+    frames = _gray_frames(2)
+    folder = _write_folder(tmp_path / 'frames', frames)
+    images, infos, camera = _run_camera(
+        context,
+        {'camera.source': str(folder), 'camera.loop': True, 'camera.stamp_offset': -0.75},
+        count=3,
+    )
+    now = camera.get_clock().now().nanoseconds
+    stamps = [_stamp_ns(m.header.stamp) for m in images]
+    # Grabbed a moment ago (<= 1 s at 30 Hz under load), stamped 0.75 s before the grab.
+    assert all(0.75e9 <= now - s < 5.75e9 for s in stamps), [now - s for s in stamps]
+    assert {_stamp_ns(i.header.stamp) for i in infos} & set(stamps)

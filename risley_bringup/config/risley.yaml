@@ -35,6 +35,7 @@
       loop: false
       encoding: mono8
       frame_id: camera
+      stamp_offset: 0.0              # [s] added to the grab time: -(exposure/2 + readout)
     target:
       distance: 1.0                  # D2 [m], surface 4 to the target plane
       # sim node only: how the target moves on that plane (prism frame, metres)

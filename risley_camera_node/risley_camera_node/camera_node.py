@@ -12,7 +12,11 @@ Publishes (relative names, so a namespace or remap moves them):
 * ``/diagnostics``: source, frames published, measured rate, frame size.
 
 The stamp of a frame is the node clock at the moment it was grabbed (devices: when
-the driver handed the buffer over, before decoding; files: when the file was read).
+the driver handed the buffer over, before decoding; files: when the file was read) plus
+``camera.stamp_offset``.  The tracker reads the prism angles at the stamp, so it must be
+the middle of the exposure: the grab comes half an exposure, the readout and the transfer
+later (with the simulated bench, a 20 ms exposure stamped 10 ms off its middle raised the
+200 mm/s error from 1.7 to 20 px; README "The simulated bench's error modes").
 Frames are read on a capture thread, so a device blocking in its read never blocks the
 executor; files and folders are paced there at ``camera.rate``.  A frame whose size is
 not camera.width x camera.height is published as it is, with a warning (once per size):
@@ -29,13 +33,14 @@ import sys
 import threading
 import time
 
+from rclpy.duration import Duration
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from risley_core.config.specs import ParameterError, ParamSpec
 from risley_ros.diagnostics import Diagnostics, ERROR, OK, Rejections, WARN
 from risley_ros.images import numpy_to_image
 from risley_ros.node_main import run
-from risley_ros.params import declare, declare_system
+from risley_ros.params import declare, declare_system, serve_changes
 from risley_ros.topics import camera_info_from
 from sensor_msgs.msg import CameraInfo, Image
 
@@ -68,6 +73,17 @@ CAMERA_SPECS = (
         'frame_id of the images and camera_info (as the sim node)',
         coerce_str=True,
     ),
+    ParamSpec(
+        'camera.stamp_offset',
+        0.0,
+        'added to the grab time to stamp a frame: minus the time from the middle of the '
+        'exposure to the grab (half the exposure, readout, transfer), so the stamp is the '
+        'instant the tracker reads the prism angles at',
+        's',
+        -1.0,
+        1.0,
+        read_only=False,
+    ),
 )
 
 
@@ -92,6 +108,8 @@ class CameraNode(Node):
         self._rate = params['camera.rate']
         self._encoding = params['camera.encoding']
         self._frame_id = params['camera.frame_id']
+        self._stamp_offset = params['camera.stamp_offset']
+        serve_changes(self, CAMERA_SPECS, params, self._apply)
         spec = params['camera.source']
         try:
             self._source = open_source(
@@ -182,6 +200,10 @@ class CameraNode(Node):
             self._diag.set(OK, 'capturing')
             return
 
+    def _apply(self, changes: dict) -> None:
+        """Take `camera.stamp_offset` set while running, from the next frame."""
+        self._stamp_offset = changes.get('camera.stamp_offset', self._stamp_offset)
+
     def _publish(self, image, stamp) -> None:
         height, width = image.shape[:2]
         if (width, height) != (self._camera.width, self._camera.height) and (
@@ -200,7 +222,7 @@ class CameraNode(Node):
                 f'frame size {width}x{height} is not the configured '
                 f'{self._camera.width}x{self._camera.height}',
             )
-        stamp_msg = stamp.to_msg()
+        stamp_msg = (stamp + Duration(nanoseconds=round(self._stamp_offset * 1e9))).to_msg()
         self._image_pub.publish(numpy_to_image(image, self._encoding, stamp_msg, self._frame_id))
         self._info.header.stamp = stamp_msg
         self._info_pub.publish(self._info)
