@@ -72,6 +72,7 @@
       mode: continuous               # continuous (dynamic test) | one_shot (static test)
       method: exact                  # exact | irm | two-step | first-order
       estimator: kalman              # kalman (position, velocity, acceleration) | line_fit
+      camera_info: check             # camera/camera_info: check (warn if it differs) | use | ignore
       estimator_noise_px: 0.2        # kalman: noise of a located point [px]
       jerk_density: 2.0              # kalman: white-noise jerk [m^2/s^5]
       estimator_gate: 5.0            # kalman: [sigma] miss that restarts the motion estimate

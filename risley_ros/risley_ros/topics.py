@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
+import math
+
 from builtin_interfaces.msg import Time as TimeMsg
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from risley_core.control.motion import check_stage_state, MAX_FUTURE_STAMP
@@ -127,3 +130,44 @@ def camera_info_from(camera: Camera, frame_id: str = 'camera') -> CameraInfo:
     info.r = [1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0]
     info.p = [fx, 0.0, cx, 0.0, 0.0, fx, cy, 0.0, 0.0, 0.0, 1.0, 0.0]
     return info
+
+
+def camera_from_info(info: CameraInfo, camera: Camera) -> Camera:
+    """
+    Return `camera` with the intrinsics of `info`: f, principal point, lens distortion.
+
+    The inverse of `camera_info_from`, as image_geometry reads a CameraInfo (OpenCV's
+    conventions): f = K[0] * the configured pixel size; plumb_bob with every coefficient 0
+    is no distortion.  Raises ValueError saying what does not fit this camera model: another
+    image size, K not finite or not square-pixel (|f_x - f_y| > 1e-3 f_x) or skewed, a lens
+    model other than plumb_bob / rational_polynomial, or D not of its length.
+    """
+    if (info.width, info.height) != (camera.width, camera.height):
+        raise ValueError(
+            f'camera_info is {info.width}x{info.height} px, camera.width/height say '
+            f'{camera.width}x{camera.height}'
+        )
+    k = [float(v) for v in info.k]
+    if len(k) != 9 or not all(math.isfinite(v) for v in k) or k[0] <= 0.0:
+        raise ValueError(f'camera_info K = {k} is not a camera matrix')
+    fx, skew, cx, fy, cy = k[0], k[1], k[2], k[4], k[5]
+    if abs(fx - fy) > 1e-3 * fx or skew != 0.0:
+        raise ValueError(
+            f'camera_info K has f_x = {fx:g}, f_y = {fy:g}, skew {skew:g}: this camera model '
+            'has square pixels and no skew'
+        )
+    d = [float(v) for v in info.d]
+    lengths = {'plumb_bob': 5, 'rational_polynomial': 8}
+    if info.distortion_model not in lengths or len(d) != lengths[info.distortion_model]:
+        raise ValueError(
+            f'camera_info distortion {info.distortion_model!r} with {len(d)} coefficients: '
+            'plumb_bob (5) or rational_polynomial (8) are supported'
+        )
+    model = 'none' if not any(d) else info.distortion_model
+    return replace(
+        camera,
+        focal_length=fx * camera.pixel_size,
+        principal_point=(cx, cy),
+        distortion_model=model,
+        distortion=tuple(d) if model != 'none' else (),
+    )

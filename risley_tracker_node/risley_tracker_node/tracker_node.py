@@ -22,6 +22,7 @@ tracker.warn_error_px, and when frames or joint states stop coming.
 from __future__ import annotations
 
 from collections import deque
+from dataclasses import replace
 import math
 import threading
 import time
@@ -44,6 +45,7 @@ from risley_ros.images import ImageError, to_gray
 from risley_ros.node_main import run
 from risley_ros.params import declare, declare_system, serve_changes
 from risley_ros.topics import (
+    camera_from_info,
     clock_seconds,
     COMMAND_PUB_QOS,
     fresh_stamp,
@@ -53,7 +55,7 @@ from risley_ros.topics import (
     to_stamp,
 )
 from risley_tracker_node import debug_image
-from sensor_msgs.msg import Image, JointState
+from sensor_msgs.msg import CameraInfo, Image, JointState
 
 SPECS = (
     ParamSpec(
@@ -209,6 +211,14 @@ SPECS = (
         'configured target.distance is then only the prior); switches solution sets once per '
         'static target',
     ),
+    ParamSpec(
+        'tracker.camera_info',
+        'check',
+        'what camera/camera_info does: check (warn on /diagnostics when its K or D differ '
+        'from the configured camera), use (take its focal length, principal point and lens '
+        "distortion: the tracker's model is rebuilt, tracking starts over) or ignore",
+        choices=('check', 'use', 'ignore'),
+    ),
     MAX_VELOCITY_SPEC,
     MAX_ACCELERATION_SPEC,
     ParamSpec(
@@ -286,6 +296,17 @@ def detector_settings(p: dict) -> DetectorSettings:
     )
 
 
+def same_camera(a, b) -> bool:
+    """Tell whether two cameras image alike to 1e-6 of f, 1e-3 px and 1e-9 of D."""
+    return (
+        abs(a.focal_length - b.focal_length) <= 1e-6 * b.focal_length
+        and max(abs(p - q) for p, q in zip(a.principal_point, b.principal_point)) <= 1e-3
+        and a.distortion_model == b.distortion_model
+        and len(a.distortion) == len(b.distortion)
+        and all(abs(p - q) <= 1e-9 for p, q in zip(a.distortion, b.distortion))
+    )
+
+
 def check_values(p: dict) -> None:
     """Raise ParameterError naming the parameters when values do not fit together."""
     if p['detector.min_area'] > p['detector.max_area']:
@@ -329,6 +350,11 @@ class TrackerNode(Node):
         self.create_subscription(
             JointState, 'prisms/joint_states', self.on_joints, JOINT_STATE_SUB_QOS
         )
+        self._camera_info = p['tracker.camera_info']
+        if self._camera_info != 'ignore':
+            self.create_subscription(
+                CameraInfo, 'camera/camera_info', self.on_camera_info, QoSProfile(depth=1)
+            )
         self.diag = diagnostics.Diagnostics(self, hardware_id='risley tracker')
         self.rejected = diagnostics.Rejections(self)
         self.frames = self.dropped = 0
@@ -410,6 +436,32 @@ class TrackerNode(Node):
         elif newest is not None and stamp - newest > JOINT_STATE_GAP:
             self.rejected.note('joint_state_gaps',
                                f'no joint state for {stamp - newest:.3f} s before this one')
+
+    def on_camera_info(self, msg: CameraInfo) -> None:
+        """Check the configured camera against camera/camera_info, or take it (see SPECS)."""
+        current = self.system.camera
+        try:
+            camera = camera_from_info(msg, current)
+        except ValueError as exc:
+            self.rejected('camera_info', str(exc))
+            return
+        if same_camera(camera, current):
+            return
+        what = (
+            f'camera_info: f {camera.focal_length * 1e3:.4f} mm, principal point '
+            f'({camera.principal_point[0]:.2f}, {camera.principal_point[1]:.2f}) px, '
+            f'{camera.distortion_model} {list(camera.distortion)}; configured f '
+            f'{current.focal_length * 1e3:.4f} mm, ({current.principal_point[0]:.2f}, '
+            f'{current.principal_point[1]:.2f}) px, {current.distortion_model} '
+            f'{list(current.distortion)}'
+        )
+        if self._camera_info == 'check':
+            self.rejected.note('camera_info_differs', what + ' (tracker.camera_info: check)')
+            return
+        with self._settings_lock:  # between two frames: a new model, tracking starts over
+            self.system = replace(self.system, camera=camera)
+            self.tracker = Tracker(self.system, self._solver(), tracker_settings(self.p))
+        self.get_logger().info(f'the camera model now is that of {what}')
 
     def on_image(self, msg: Image) -> None:
         cam = self.system.camera
