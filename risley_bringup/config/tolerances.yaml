@@ -11,5 +11,6 @@ tolerances:
   errors.target_distance: 2.0e-3         # [m] D2
   errors.camera_rotation_deg: [0.1, 0.1, 0.1]   # camera tilt against the prism axis, roll
   errors.camera_offset: [0.5e-3, 0.5e-3]  # [m] optical centre off the prism axis
+  errors.distortion: [0.004, 0.002, 1.0e-4, 1.0e-4, 0.0]  # residual of the lens calibration
   errors.encoder_offset_deg: [0.05, 0.05]  # encoder zeros
   errors.detection_noise: 0.1            # [px] per detection (not drawn)

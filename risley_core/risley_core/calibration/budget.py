@@ -63,6 +63,7 @@ SOURCES = {
     'errors.target_distance': (1, 'm'),
     'errors.camera_rotation_deg': (3, 'deg'),
     'errors.camera_offset': (2, 'm'),
+    'errors.distortion': (5, ''),  # plumb_bob D (k1, k2, p1, p2, k3) of normalized coordinates
     'errors.encoder_offset_deg': (2, 'deg'),
     'errors.detection_noise': (1, 'px'),  # not drawn: the noise of every detection
 }
