@@ -35,6 +35,28 @@ other module follows these, and this is the one place that defines them:
   r_y tilt its optical axis against Z_P, r_z rolls the image about it) and its optical
   centre moved across Z_P by (o_x, o_y); a camera ray [x, y, z]_P = R [-y, x, z]_C leaves
   (o_x, o_y, -(dt - f)).  dt stays the axial distance from the image sensor to surface 1.
+* Prism tilts (`PrismPair.axis_tilt`, `PrismPair.face_tilt`, beyond the paper, zero by
+  default; four angles each, (x_1, y_1, x_2, y_2) for prisms 1 and 2).  Prism i turns by
+  theta_ri about its own rotation axis; its body frame (origin at its pivot, z along that
+  axis, x towards its thin end) maps to the prism frame as P = pivot_i + A_i R_z(theta_ri) b.
+  The pivot is the centre of the prism's plane face on Z_P, fixed in space: (0, 0, 0) for
+  prism 1 (surface 1), (0, 0, D1) for prism 2 (surface 4).
+  Axis tilt: A_i = R_y(y_i) R_x(x_i) about the prism frame's axes (as the camera pose's
+  R): the rotation axis is A_i Z_P and the whole prism, both faces, is turned by A_i about
+  the pivot; A_i does not turn with theta_ri (a mounting or bearing tilt).
+  Face tilt: the plane face (surface 1 of prism 1, surface 4 of prism 2) is cut tilted by
+  F_i = R_y(y_i) R_x(x_i) about the body frame's x and y axes, through the pivot: its body
+  normal F_i Z = [sin y_i cos x_i, -sin x_i, cos x_i cos y_i] turns with the prism, so in
+  the prism frame it precesses once per turn (a wedge face tilted against the axis is, to
+  first order, a wedge-angle and encoder-zero error, already modelled).  The wedge faces
+  stay as designed in the body frame (body normals [sin alpha, 0, cos alpha] and
+  [-sin alpha, 0, cos alpha] through (0, 0, z_2) and (0, 0, z_3 - D1) from the pivots).
+  So, in the prism frame: N1 = A_1 R_z(theta_r1) F_1 Z through O_P; N2 = A_1 [c1 sin alpha,
+  s1 sin alpha, cos alpha] through A_1 (0, 0, z_2); N3 = A_2 [-c2 sin alpha, -s2 sin alpha,
+  cos alpha] through (0, 0, D1) + A_2 (0, 0, z_3 - D1); N4 = A_2 R_z(theta_r2) F_2 Z through
+  (0, 0, D1).  All zero: exactly the normals above (the trace then runs the paper's
+  planes, bit for bit).  A camera ray is still given by A0 and its point M1 on the plane
+  z = 0; the trace's M1 is then its point on the tilted surface 1.
 * Pitch rho = angle between a direction and +Z_P (computed with atan2); azimuth
   phi = atan2(y, x) in the prism frame.
 """
@@ -49,6 +71,9 @@ from risley_core.optics import distortion as lens
 from risley_core.optics.snell import refract
 
 __all__ = ['GeometryError', 'PrismPair', 'Camera', 'CameraPose', 'System']
+
+
+MAX_TILT = math.radians(5.0)  # [rad] largest prism axis or face tilt accepted
 
 
 class GeometryError(ValueError):
@@ -72,13 +97,16 @@ class PrismPair:
     Two identical wedge prisms in the plane-wedge / wedge-plane arrangement.
 
     refractive_index n, wedge_angle alpha [rad], thin_end_thickness d0 [m],
-    clear_aperture Dp [m] (diameter), plane_separation D1 [m] between surfaces 1 and 4.
+    clear_aperture Dp [m] (diameter), plane_separation D1 [m] between surfaces 1 and 4;
+    axis_tilt and face_tilt (x_1, y_1, x_2, y_2) [rad] of the prisms' rotation axes and
+    plane faces (see the module docstring; zero by default: the paper's pair).
 
     Raises
     ------
     GeometryError
-        n <= 1, d0 or Dp <= 0, alpha outside (0, `max_wedge_angle(n)`), or D1 <= 2 (d0 + Dp
-        tan(alpha)) (the thick ends would overlap).
+        n <= 1, d0 or Dp <= 0, alpha outside (0, `max_wedge_angle(n)`), D1 <= 2 (d0 + Dp
+        tan(alpha)) (the thick ends would overlap), or a tilt that is not four finite angles
+        within (-5, 5) deg.
 
     """
 
@@ -87,6 +115,8 @@ class PrismPair:
     thin_end_thickness: float
     clear_aperture: float
     plane_separation: float
+    axis_tilt: tuple[float, ...] = (0.0, 0.0, 0.0, 0.0)
+    face_tilt: tuple[float, ...] = (0.0, 0.0, 0.0, 0.0)
 
     def __post_init__(self) -> None:
         n = _finite('prism.refractive_index', self.refractive_index)
@@ -114,6 +144,33 @@ class PrismPair:
             f'> 2 (d0 + Dp tan(alpha)) = {d1_min:.6g} m, or the thick ends of the '
             'prisms overlap when they face each other',
         )
+        for name in ('axis_tilt', 'face_tilt'):
+            key = f'prism.{name}_deg'
+            tilt = tuple(getattr(self, name))
+            _require(len(tilt) == 4, key, tilt, 'four angles (x_1, y_1, x_2, y_2)')
+            tilt = tuple(_finite(key, a) for a in tilt)
+            for a in tilt:
+                _require(abs(a) < MAX_TILT, key, [math.degrees(b) for b in tilt],
+                         'each within (-5, 5) deg')
+            object.__setattr__(self, name, tilt)
+
+    @property
+    def tilted(self) -> bool:
+        """Tell whether a rotation axis or a plane face leans: not the paper's pair."""
+        return any(self.axis_tilt) or any(self.face_tilt)
+
+    def axis_rotation(self, prism: int) -> np.ndarray:
+        """Return A_i = R_y(y_i) R_x(x_i) of prism `prism` (1 or 2): its axis tilt."""
+        x, y = self.axis_tilt[2 * prism - 2: 2 * prism]
+        cx, sx, cy, sy = math.cos(x), math.sin(x), math.cos(y), math.sin(y)
+        r_x = np.array([[1.0, 0.0, 0.0], [0.0, cx, -sx], [0.0, sx, cx]])
+        r_y = np.array([[cy, 0.0, sy], [0.0, 1.0, 0.0], [-sy, 0.0, cy]])
+        return r_y @ r_x
+
+    def face_normal(self, prism: int) -> tuple[float, float, float]:
+        """Return F_i Z, the body-frame normal of prism `prism`'s (1 or 2) plane face."""
+        x, y = self.face_tilt[2 * prism - 2: 2 * prism]
+        return (math.sin(y) * math.cos(x), -math.sin(x), math.cos(x) * math.cos(y))
 
     # Axial positions of the wedge faces at the rotation axis: the thin end (d0) is
     # at the rim in the direction theta_r, so the axis sits (Dp / 2) tan(alpha) deeper.
@@ -454,6 +511,8 @@ def perturbed(
     camera_rotation=(0.0, 0.0, 0.0),
     camera_offset=(0.0, 0.0),
     distortion=(),
+    axis_tilt=(0.0, 0.0, 0.0, 0.0),
+    face_tilt=(0.0, 0.0, 0.0, 0.0),
 ) -> System:
     """
     Return `system` with each named quantity changed by the given amount (SI, rad).
@@ -485,6 +544,10 @@ def perturbed(
     distortion
         change of the distortion coefficients D, in the nominal camera's model, or in
         'plumb_bob' (5 values) when the nominal one has none; all zero or empty: no change.
+    axis_tilt
+        change of the prisms' axis tilts (x_1, y_1, x_2, y_2) [rad] (`PrismPair`).
+    face_tilt
+        change of their plane-face tilts (x_1, y_1, x_2, y_2) [rad].
 
     Returns
     -------
@@ -499,6 +562,8 @@ def perturbed(
         pr.thin_end_thickness,
         pr.clear_aperture,
         pr.plane_separation + plane_separation,
+        _added(pr.axis_tilt, axis_tilt, 'errors.axis_tilt_deg'),
+        _added(pr.face_tilt, face_tilt, 'errors.face_tilt_deg'),
     )
     cx, cy = cam.principal_point
     model, d = cam.distortion_model, cam.distortion
@@ -531,6 +596,12 @@ def perturbed(
     return System(prisms, camera, system.target_distance + target_distance, pose)
 
 
+def _added(tilt, change, name: str) -> tuple[float, ...]:
+    change = tuple(float(c) for c in change)
+    _require(len(change) == 4, name, change, 'four angles (x_1, y_1, x_2, y_2)')
+    return tuple(a + b for a, b in zip(tilt, change))
+
+
 def perturbed_from_parameters(system: System, params: dict) -> System:
     """`perturbed` with the simulator's `errors.*` parameters (missing ones are 0)."""
     get = params.get
@@ -548,4 +619,6 @@ def perturbed_from_parameters(system: System, params: dict) -> System:
         ),
         camera_offset=tuple(get('errors.camera_offset', (0.0, 0.0))),
         distortion=tuple(get('errors.distortion', ())),
+        axis_tilt=tuple(math.radians(a) for a in get('errors.axis_tilt_deg', (0.0,) * 4)),
+        face_tilt=tuple(math.radians(a) for a in get('errors.face_tilt_deg', (0.0,) * 4)),
     )

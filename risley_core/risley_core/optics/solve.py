@@ -25,6 +25,9 @@ longer holds for it: given `boresight` (`trace.boresight`), each method's soluti
 paper's boresight is refined by Newton's method on (theta_r1, theta_r2) until the posed
 boresight hits the target within `tolerance` (`iterations` adds its passes).  Outside the
 annulus (computed for the paper's boresight) the unrefined closest pointing is returned.
+A tilted pair (`geometry.PrismPair.tilted`: a rotation axis or a plane face tilted) breaks
+the symmetry too: the methods solve the pair as designed (no tilts) and the same Newton
+refinement then traces the tilted pair, for the posed boresight or else the paper's.
 
 Parametrisation: theta_r1 = c + Delta / 2, theta_r2 = c - Delta / 2 (solution set 1)
 and theta_r1 = c' - Delta / 2, theta_r2 = c' + Delta / 2 (solution set 2, the mirror
@@ -174,7 +177,8 @@ class Solver:
         IRM passes, or trace evaluations of the exact solver, at most.
     boresight
         the camera's boresight ((A0), (M1 x, y)) when it is posed (`trace.boresight`); None:
-        the paper's, Z_P from the centre of surface 1.
+        the paper's, Z_P from the centre of surface 1.  With a posed boresight or a tilted
+        pair the solutions are refined (`refines`).
 
     Raises
     ------
@@ -194,9 +198,14 @@ class Solver:
         self.prisms = prisms
         self.tolerance = float(tolerance)
         self.max_iterations = int(max_iterations)
-        self._k = prism_constants(prisms)
+        # The methods solve the pair as designed (the paper's symmetric planes); a posed
+        # boresight or a tilted pair is then refined through the true trace.
+        self._k_true = prism_constants(prisms)
+        self._k = self._k_true[:7]
         self._annuli: dict[float, Annulus] = {}
         self.boresight = boresight
+        self.refines = boresight is not None or prisms.tilted
+        self._ray = boresight if boresight is not None else ((0.0, 0.0, 1.0), (0.0, 0.0))
 
     @classmethod
     def for_system(cls, system, tolerance: float = 1e-7, max_iterations: int = 50) -> Solver:
@@ -343,7 +352,7 @@ class Solver:
             candidates = ((sets[0], 1, residual, status), (sets[1], 1, residual, status))
         else:
             raise ValueError(f'method {method!r} is not one of {", ".join(METHODS)}')
-        if self.boresight is not None:
+        if self.refines:
             candidates = tuple(self._refine(c, x, y, z) for c in candidates)
         t1, t2, branch = choose_solution(candidates[0][0], candidates[1][0], current)
         other = candidates[2 - branch][0]
@@ -356,12 +365,12 @@ class Solver:
         return Solution(t1, t2, iterations, residual, status, other, branch, method)
 
     def _refine(self, candidate, x, y, z):
-        """Newton on (theta_r1, theta_r2) for the posed boresight from `candidate`."""
+        """Newton on (theta_r1, theta_r2) for the true boresight and pair from `candidate`."""
         (t1, t2), iterations, residual, status = candidate
         if status != STATUS_OK:
             return candidate
-        (ax, ay, az), (mx, my) = self.boresight
-        k = self._k
+        (ax, ay, az), (mx, my) = self._ray
+        k = self._k_true
 
         def miss(a: float, b: float) -> tuple[float, float]:
             out = trace_components(
@@ -506,7 +515,7 @@ class Solver:
         targets = np.atleast_2d(np.asarray(targets, float))
         if targets.ndim != 2 or targets.shape[1] != 3:
             raise ValueError(f'targets must have shape (N, 3), not {targets.shape}')
-        if method != 'exact' or self.boresight is not None:
+        if method != 'exact' or self.refines:
             sols = [self.solve(t, method=method) for t in targets]
             th1 = np.array([[s.theta1, s.alternative[0]] for s in sols]).reshape(-1, 2)
             th2 = np.array([[s.theta2, s.alternative[1]] for s in sols]).reshape(-1, 2)

@@ -37,6 +37,8 @@ __all__ = [
     'locate_batch',
     'project',
     'pair_constants',
+    'prism_constants',
+    'tilt_constants',
 ]
 
 STATUS_OK = 0
@@ -56,15 +58,35 @@ def pair_constants(n, alpha, d0, dp, d1, sin=math.sin, cos=math.cos, tan=math.ta
     return (n, sin(alpha), cos(alpha), d0 + lift, d1 - d0 - lift, d1, (0.5 * dp) ** 2)
 
 
-def prism_constants(prisms: PrismPair) -> tuple[float, ...]:
-    """`pair_constants` of a prism pair, computed once per pair."""
-    return pair_constants(
+def tilt_constants(prisms: PrismPair) -> tuple:
+    """
+    Return what the trace of a tilted pair needs beyond `pair_constants`.
+
+    (A_1, F_1 Z, A_2, F_2 Z): the axis tilts row by row (9 floats each) and the plane
+    faces' body normals (`PrismPair.axis_rotation`, `PrismPair.face_normal`).
+    """
+    return tuple(
+        part
+        for i in (1, 2)
+        for part in (tuple(prisms.axis_rotation(i).ravel().tolist()), prisms.face_normal(i))
+    )
+
+
+def prism_constants(prisms: PrismPair) -> tuple:
+    """
+    Return `pair_constants` of a prism pair, computed once per pair.
+
+    A tilted pair (`PrismPair.tilted`) has its `tilt_constants` appended as an eighth
+    element, which makes `trace_components` trace its general planes.
+    """
+    k = pair_constants(
         prisms.refractive_index,
         prisms.wedge_angle,
         prisms.thin_end_thickness,
         prisms.clear_aperture,
         prisms.plane_separation,
     )
+    return k + (tilt_constants(prisms),) if prisms.tilted else k
 
 
 def trace_components(k, c1, s1, c2, s2, ax, ay, az, mx, my, z5, ops=SCALAR):
@@ -74,7 +96,11 @@ def trace_components(k, c1, s1, c2, s2, ax, ay, az, mx, my, z5, ops=SCALAR):
     k: `prism_constants`; (c1, s1), (c2, s2): cos and sin of theta_r1, theta_r2.
     Works on floats or on numpy arrays (with ops=ARRAY).  Returns the components of
     M1..M5 and A0..A4 as a flat tuple of 30 values, then the tir and vignetted flags.
+    M1 is given on the plane z = 0; with a tilted pair (eight constants) the ray is
+    traced through the general planes (`_trace_tilted`) and M1 returned on surface 1.
     """
+    if len(k) != 7:
+        return _trace_tilted(k, c1, s1, c2, s2, ax, ay, az, mx, my, z5, ops)
     n, sa, ca, z2, z3, z4, r2 = k
     inv_n = 1.0 / n
     a0 = (ax, ay, az)
@@ -112,6 +138,74 @@ def trace_components(k, c1, s1, c2, s2, ax, ay, az, mx, my, z5, ops=SCALAR):
         | (m4[0] * m4[0] + m4[1] * m4[1] > r2)
     )
     return (*m1, *m2, *m3, *m4, *m5, *a0, *a1, *a2, *a3, *a4, tir2 | tir4, vignetted)
+
+
+def _turn(m, x, y, z):
+    """Return the 3x3 matrix `m` (9 floats, row by row) applied to (x, y, z)."""
+    return (
+        m[0] * x + m[1] * y + m[2] * z,
+        m[3] * x + m[4] * y + m[5] * z,
+        m[6] * x + m[7] * y + m[8] * z,
+    )
+
+
+def _trace_tilted(k, c1, s1, c2, s2, ax, ay, az, mx, my, z5, ops):
+    """
+    `trace_components` through a tilted pair: each surface a plane N . P = d.
+
+    The planes of `geometry` (prism tilts): with the pivots on Z_P and A_i orthogonal,
+    d = 0 (surface 1), z_2 cos(alpha) (2), D1 N3_z + (z_3 - D1) cos(alpha) (3) and D1 N4_z
+    (4).  Vignetting is judged by the distance from each prism's own rotation axis.
+    """
+    n, sa, ca, z2, z3, z4, r2, (a1, f1, a2, f2) = k
+    inv_n = 1.0 / n
+    a0 = (ax, ay, az)
+    # Surface 1: N1 = A_1 R_z(theta_r1) F_1 Z through O_P; the ray passes (mx, my, 0).
+    fx, fy, fz = f1
+    nx, ny, nz = _turn(a1, c1 * fx - s1 * fy, s1 * fx + c1 * fy, fz)
+    t = -(nx * mx + ny * my) / (nx * ax + ny * ay + nz * az)
+    px, py, pz = mx + t * ax, my + t * ay, t * az
+    m1 = (px, py, pz)
+    ax, ay, az, _ = refract(ax, ay, az, nx, ny, nz, inv_n, ops)
+    a1d = (ax, ay, az)
+    # Surface 2: N2 = A_1 [c1 sa, s1 sa, ca] through A_1 (0, 0, z2); glass -> air.
+    nx, ny, nz = _turn(a1, c1 * sa, s1 * sa, ca)
+    t = (z2 * ca - nx * px - ny * py - nz * pz) / (nx * ax + ny * ay + nz * az)
+    px, py, pz = px + t * ax, py + t * ay, pz + t * az
+    m2 = (px, py, pz)
+    ax, ay, az, tir2 = refract(ax, ay, az, nx, ny, nz, n, ops)
+    a2d = (ax, ay, az)
+    # Surface 3: N3 = A_2 [-c2 sa, -s2 sa, ca] through (0, 0, D1) + A_2 (0, 0, z3 - D1).
+    nx, ny, nz = _turn(a2, -c2 * sa, -s2 * sa, ca)
+    d = z4 * nz + (z3 - z4) * ca
+    t = (d - nx * px - ny * py - nz * pz) / (nx * ax + ny * ay + nz * az)
+    px, py, pz = px + t * ax, py + t * ay, pz + t * az
+    m3 = (px, py, pz)
+    ax, ay, az, _ = refract(ax, ay, az, nx, ny, nz, inv_n, ops)
+    a3d = (ax, ay, az)
+    # Surface 4: N4 = A_2 R_z(theta_r2) F_2 Z through (0, 0, D1); glass -> air.
+    fx, fy, fz = f2
+    nx, ny, nz = _turn(a2, c2 * fx - s2 * fy, s2 * fx + c2 * fy, fz)
+    t = (nz * z4 - nx * px - ny * py - nz * pz) / (nx * ax + ny * ay + nz * az)
+    px, py, pz = px + t * ax, py + t * ay, pz + t * az
+    m4 = (px, py, pz)
+    ax, ay, az, tir4 = refract(ax, ay, az, nx, ny, nz, n, ops)
+    a4d = (ax, ay, az)
+    # Target plane z = z5.
+    t = (z5 - pz) / az
+    m5 = (px + t * ax, py + t * ay, pz + t * az)
+
+    def outside(m, axis, z0):
+        # Squared distance of m from the axis through (0, 0, z0) along `axis` beyond r2.
+        x, y, z = m[0], m[1], m[2] - z0
+        along = axis[0] * x + axis[1] * y + axis[2] * z
+        return x * x + y * y + z * z - along * along > r2
+
+    e1, e2 = (a1[2], a1[5], a1[8]), (a2[2], a2[5], a2[8])
+    vignetted = (
+        outside(m1, e1, 0.0) | outside(m2, e1, 0.0) | outside(m3, e2, z4) | outside(m4, e2, z4)
+    )
+    return (*m1, *m2, *m3, *m4, *m5, *a0, *a1d, *a2d, *a3d, *a4d, tir2 | tir4, vignetted)
 
 
 @dataclass(frozen=True)
