@@ -12,8 +12,10 @@ import math
 
 import numpy as np
 import pytest
+from risley_core.config.files import ConfigError, system_from_parameters
 from risley_core.control.targets import TargetPath
 from risley_core.control.tracking import TrackerSettings
+from risley_core.optics.geometry import GeometryError, perturbed, perturbed_from_parameters
 from risley_core.optics.snell import ARRAY, SCALAR
 from risley_core.optics.solve import Solver
 from risley_core.optics.trace import (
@@ -268,3 +270,73 @@ def test_a_tracker_told_of_the_tilts_centres_the_target_one_told_nothing_does_no
     # (alone 0.03, 0.02, 0.02 px).
     blind = final_errors(system)
     assert max(blind) > 1.0, (told, blind)
+
+
+# --- parameters ---------------------------------------------------------------------------
+def test_tilt_parameters_are_read_with_zeros_for_older_files(system):
+    from conftest import CONFIG
+    from risley_core.config.files import load_parameters
+
+    params = load_parameters(CONFIG)
+    assert not system_from_parameters(params).prisms.tilted
+    older = {k: v for k, v in params.items() if not k.endswith('_tilt_deg')}
+    assert system_from_parameters(older) == system_from_parameters(params)
+    bench = system_from_parameters({**params, 'prism.axis_tilt_deg': [0.02, -0.015, 0.01, 0.025],
+                                    'prism.face_tilt_deg': [0.02, 0.03, -0.025, 0.015]})
+    assert bench.prisms.axis_tilt == pytest.approx(AXIS, abs=1e-18)
+    assert bench.prisms.face_tilt == pytest.approx(FACE, abs=1e-18)
+    with pytest.raises(ConfigError, match='prism.axis_tilt_deg'):
+        system_from_parameters({**params, 'prism.axis_tilt_deg': [0.0, 0.0]})
+    with pytest.raises(ConfigError, match='prism.face_tilt_deg'):
+        system_from_parameters({**params, 'prism.face_tilt_deg': [6.0, 0.0, 0.0, 0.0]})
+    with pytest.raises(GeometryError, match='prism.axis_tilt_deg'):
+        replace(system.prisms, axis_tilt=(math.nan, 0.0, 0.0, 0.0))
+
+
+def test_the_sims_errors_make_the_true_tilted_bench(system, tilted):
+    errors = {'errors.axis_tilt_deg': [0.02, -0.015, 0.01, 0.025],
+              'errors.face_tilt_deg': [0.02, 0.03, -0.025, 0.015]}
+    true = perturbed_from_parameters(system, errors)
+    assert true.prisms.axis_tilt == pytest.approx(AXIS, abs=1e-18)
+    assert true.prisms.face_tilt == pytest.approx(FACE, abs=1e-18)
+    assert perturbed_from_parameters(system, {}) == system
+    assert perturbed(tilted, axis_tilt=(0.0,) * 4) == tilted
+    with pytest.raises(GeometryError, match='errors.face_tilt_deg'):
+        perturbed(system, face_tilt=(0.0, 0.0))
+
+
+def test_the_sim_declares_the_tilt_errors_settable_and_the_budget_knows_them():
+    from conftest import CONFIG
+    from risley_core.calibration.budget import load_tolerances, SOURCES
+    from risley_sim_node.sim_node import SPECS
+
+    specs = {s.name: s for s in SPECS}
+    for name in ('errors.axis_tilt_deg', 'errors.face_tilt_deg'):
+        assert specs[name].default == [0.0] * 4 and not specs[name].read_only
+        assert SOURCES[name] == (4, 'deg')
+    tolerances = load_tolerances(CONFIG.parent / 'tolerances.yaml')
+    assert tolerances['errors.axis_tilt_deg'] == [0.02] * 4
+
+
+def test_the_calibration_carries_the_tilts_through(tilted, tmp_path):
+    from risley_core.calibration import fit as cal
+    from risley_core.config.files import load_parameters
+
+    p = cal.parameter_vector(tilted, (0.0, 0.0))
+    assert cal.system_from_vector(tilted, p) == tilted
+    # The fit's vectorised projection traces the nominal's tilts, as `project` does.
+    theta1, theta2 = np.array([0.4, -2.0]), np.array([1.1, 0.3])
+    x, y = np.array([0.08, -0.05]), np.array([0.03, 0.1])
+    u, v, ok = cal.predict(tilted, p, x, y, theta1, theta2)
+    assert ok.all()
+    for i in range(2):
+        want = project(tilted, (x[i], y[i], tilted.target_plane_z), theta1[i], theta2[i],
+                       tolerance=1e-10)
+        assert (u[i], v[i]) == pytest.approx(want, abs=1e-6)
+    result = cal.CalibrationResult(
+        tilted, cal.PARAMETERS, p, p, np.zeros(10), np.eye(10), (True,) * 10, 0.0, 0.0, 1
+    )
+    path = cal.write_parameter_file(result, tmp_path / 'calibrated.yaml')
+    back = system_from_parameters(load_parameters(path, 'tracker')).prisms
+    assert back.axis_tilt == pytest.approx(AXIS, rel=1e-15, abs=0)
+    assert back.face_tilt == pytest.approx(FACE, rel=1e-15, abs=0)

@@ -12,6 +12,11 @@
       thin_end_thickness: 0.005      # d0 [m]
       clear_aperture: 0.080          # Dp [m], diameter
       plane_separation: 0.067        # D1 [m], surface 1 to surface 4
+      # tilts (zero: the paper's pair), prisms 1 and 2 as [x1, y1, x2, y2]: each rotation
+      # axis tilted about X_P, Y_P (whole prism, about its plane face's centre), and each
+      # plane face tilted about the prism's own x (thin end), y axes (turns with it)
+      axis_tilt_deg: [0.0, 0.0, 0.0, 0.0]
+      face_tilt_deg: [0.0, 0.0, 0.0, 0.0]
     camera:
       focal_length: 0.016            # f [m]
       # 1360 x 1024 px of 6.45 um: the 6.605 mm sensor height gives the paper's

@@ -183,6 +183,16 @@ SPECS = (
         "true minus nominal camera.pose_offset (the camera's optical centre off the prism axis)",
         'm', -0.01, 0.01, read_only=False,
     ),
+    ParamSpec(
+        'errors.axis_tilt_deg', [0.0] * 4,
+        "true minus nominal prism.axis_tilt_deg (each prism's rotation axis tilted against "
+        'Z_P about X_P, Y_P: x1, y1, x2, y2)', 'deg', -2.0, 2.0, read_only=False,
+    ),
+    ParamSpec(
+        'errors.face_tilt_deg', [0.0] * 4,
+        "true minus nominal prism.face_tilt_deg (each prism's plane face tilted about its "
+        'own x, y axes, turning with it: x1, y1, x2, y2)', 'deg', -2.0, 2.0, read_only=False,
+    ),
     ParamSpec('errors.target_distance', 0.0, 'true minus nominal D2', 'm', -10.0, 10.0,
               read_only=False),
     ParamSpec(

@@ -21,9 +21,9 @@ Before calibration the tracker's model is the nominal one.  After, it is what
 `fit.fit` finds from `fit.synthesize`d observations of the same true bench (the
 plan of `fit.orientations` for `CALIBRATION_TARGETS`, noise = the detection noise), so a
 source the calibration models is mostly removed and one it does not model (the camera
-pose) stays.  Each source is run alone (the others zero, the detection noise always in)
-and all together; `Budget.shares` gives each source's part of the mean square after
-calibration, beyond the noise's own.
+pose, the prism tilts) stays.  Each source is run alone (the others zero, the detection
+noise always in) and all together; `Budget.shares` gives each source's part of the mean
+square after calibration, beyond the noise's own.
 """
 
 from __future__ import annotations
@@ -63,6 +63,8 @@ SOURCES = {
     'errors.target_distance': (1, 'm'),
     'errors.camera_rotation_deg': (3, 'deg'),
     'errors.camera_offset': (2, 'm'),
+    'errors.axis_tilt_deg': (4, 'deg'),
+    'errors.face_tilt_deg': (4, 'deg'),
     'errors.encoder_offset_deg': (2, 'deg'),
     'errors.detection_noise': (1, 'px'),  # not drawn: the noise of every detection
 }

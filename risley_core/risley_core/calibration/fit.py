@@ -67,7 +67,7 @@ from risley_core.optics import distortion as lens
 from risley_core.optics.geometry import Camera, PrismPair, System
 from risley_core.optics.snell import ARRAY
 from risley_core.optics.solve import Solver
-from risley_core.optics.trace import project, trace_components
+from risley_core.optics.trace import project, tilt_constants, trace_components
 
 __all__ = [
     'PARAMETERS',
@@ -192,11 +192,13 @@ def system_from_vector(nominal: System, p) -> System:
     """
     Return the System of parameter vector `p`.
 
-    Fixed parts, the nominal's: d0, Dp, pixel size, image size, lens distortion.
+    Fixed parts, the nominal's: d0, Dp, the prism tilts, pixel size, image size, lens
+    distortion (and the camera pose).
     """
     pr, cam = nominal.prisms, nominal.camera
     prisms = PrismPair(
-        float(p[6]), float(p[5]), pr.thin_end_thickness, pr.clear_aperture, float(p[7])
+        float(p[6]), float(p[5]), pr.thin_end_thickness, pr.clear_aperture, float(p[7]),
+        pr.axis_tilt, pr.face_tilt,
     )
     camera = Camera(
         float(p[2]), cam.pixel_size, cam.width, cam.height, (float(p[3]), float(p[4])),
@@ -239,7 +241,7 @@ def predict(
     pix = cam.pixel_size
     sa, ca = np.sin(alpha), np.cos(alpha)
     half_tan = 0.5 * pr.clear_aperture * np.tan(alpha)
-    k = (
+    k: tuple = (
         n,
         sa,
         ca,
@@ -248,6 +250,8 @@ def predict(
         d1,
         (0.5 * pr.clear_aperture) ** 2,
     )
+    if pr.tilted:  # the nominal's tilts (not fitted): the general planes
+        k = k + (tilt_constants(pr),)
     t1, t2 = np.broadcast_to(theta1, (m,)) + off1, np.broadcast_to(theta2, (m,)) + off2
     c1, s1, c2, s2 = np.cos(t1), np.sin(t1), np.cos(t2), np.sin(t2)
     z5 = d1 + d2
@@ -739,6 +743,9 @@ def parameter_file(result: CalibrationResult) -> dict:
             'thin_end_thickness': float(pr.thin_end_thickness),
             'clear_aperture': float(pr.clear_aperture),
             'plane_separation': float(pr.plane_separation),
+            # Carried through as configured (the calibration does not fit the tilts).
+            'axis_tilt_deg': [math.degrees(a) for a in pr.axis_tilt],
+            'face_tilt_deg': [math.degrees(a) for a in pr.face_tilt],
         },
         'camera': camera,
         'target': {'distance': float(s.target_distance)},

@@ -192,6 +192,13 @@ def system_from_parameters(params: dict[str, Any]) -> System:
             thin_end_thickness=_number(params, 'prism.thin_end_thickness'),
             clear_aperture=_number(params, 'prism.clear_aperture'),
             plane_separation=_number(params, 'prism.plane_separation'),
+            # Optional keys: a file without them has the paper's untilted prisms.
+            axis_tilt=tuple(
+                math.radians(a) for a in _fixed_numbers(params, 'prism.axis_tilt_deg', 4)
+            ),
+            face_tilt=tuple(
+                math.radians(a) for a in _fixed_numbers(params, 'prism.face_tilt_deg', 4)
+            ),
         )
         camera = Camera(
             focal_length=_number(params, 'camera.focal_length'),

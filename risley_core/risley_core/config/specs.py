@@ -198,6 +198,25 @@ GEOMETRY_SPECS = (
     ParamSpec(
         'target.distance', 1.0, 'distance D2 from surface 4 to the target plane', 'm', 0.0, 1e6
     ),
+    # The prisms' tilts (optics.geometry.PrismPair axis_tilt, face_tilt); zero: the paper's.
+    ParamSpec(
+        'prism.axis_tilt_deg',
+        [0.0] * 4,
+        "tilt of each prism's rotation axis against Z_P about X_P, Y_P (x1, y1, x2, y2), "
+        "the whole prism turned about its plane face's centre, fixed in space",
+        'deg',
+        -5.0,
+        5.0,
+    ),
+    ParamSpec(
+        'prism.face_tilt_deg',
+        [0.0] * 4,
+        "tilt of each prism's plane face about the prism's own x (thin end), y axes "
+        '(x1, y1, x2, y2), turning with the prism',
+        'deg',
+        -5.0,
+        5.0,
+    ),
     # The camera's pose against the pair (optics.geometry.CameraPose); zero: the paper's.
     ParamSpec(
         'camera.pose_rotation_deg',
