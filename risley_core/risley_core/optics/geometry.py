@@ -47,9 +47,11 @@ other module follows these, and this is the one place that defines them:
   Face tilt: the plane face (surface 1 of prism 1, surface 4 of prism 2) is cut tilted by
   F_i = R_y(y_i) R_x(x_i) about the body frame's x and y axes, through the pivot: its body
   normal F_i Z = [sin y_i cos x_i, -sin x_i, cos x_i cos y_i] turns with the prism, so in
-  the prism frame it precesses once per turn (a wedge face tilted against the axis is, to
-  first order, a wedge-angle and encoder-zero error, already modelled).  The wedge faces
-  stay as designed in the body frame (body normals [sin alpha, 0, cos alpha] and
+  the prism frame it precesses once per turn.  To first order (thin prism) a face tilt
+  changes that prism's wedge vector: y_i its wedge angle by -y_i, x_i its wedge azimuth by
+  x_i / alpha (an encoder-zero-like error); which face is tilted matters at second order
+  only, and the axis tilt, turning both faces together, also only at second order.  The
+  wedge faces stay as designed in the body frame (body normals [sin alpha, 0, cos alpha] and
   [-sin alpha, 0, cos alpha] through (0, 0, z_2) and (0, 0, z_3 - D1) from the pivots).
   So, in the prism frame: N1 = A_1 R_z(theta_r1) F_1 Z through O_P; N2 = A_1 [c1 sin alpha,
   s1 sin alpha, cos alpha] through A_1 (0, 0, z_2); N3 = A_2 [-c2 sin alpha, -s2 sin alpha,
