@@ -153,3 +153,18 @@ def test_pose_and_lens_distortion_together_round_trip(posed):
     a0, _ = camera_ray(both, 60.0, 70.0)
     b0, _ = camera_ray(replace(posed, camera=posed.camera), u, v)
     assert a0 == pytest.approx(b0, abs=1e-12)
+
+
+def test_the_calibration_predicts_the_pixels_of_a_posed_camera_as_project_does(posed):
+    from risley_core.calibration import fit as cal
+
+    p = cal.parameter_vector(posed)
+    xs, ys = np.array([0.09, -0.05, 0.02]), np.array([0.02, 0.1, -0.12])
+    th1, th2 = np.array([0.3, 2.0, -1.0]), np.array([0.1, 1.5, -2.4])
+    u, v, ok = cal.predict(posed, p, xs, ys, th1, th2)
+    for i in range(3):
+        expected = project(posed, (xs[i], ys[i], posed.target_plane_z), th1[i], th2[i])
+        if expected is None or not ok[i]:
+            continue
+        assert (u[i], v[i]) == pytest.approx(expected, abs=1e-6)
+    assert ok.any()

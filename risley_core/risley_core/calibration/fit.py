@@ -258,12 +258,20 @@ def predict(
     scale = (dt - f) / f
     tx, ty = np.broadcast_to(x, (m,)), np.broadcast_to(y, (m,))
 
+    pose = nominal.camera_pose  # not fitted: the nominal's, as trace.posed_ray places rays
+    rot = None if pose.is_ideal else pose.matrix
+    ox, oy = pose.offset
+
     def hit(u, v):
         xm, ym = (u - cx) * pix, (v - cy) * pix
         norm = np.sqrt(xm * xm + ym * ym + f * f)
-        out = trace_components(
-            k, c1, s1, c2, s2, -ym / norm, xm / norm, f / norm, -ym * scale, xm * scale, z5, ARRAY
-        )
+        ax, ay, az = -ym / norm, xm / norm, f / norm
+        if rot is None:
+            mx, my = -ym * scale, xm * scale
+        else:
+            ax, ay, az = (r[0] * ax + r[1] * ay + r[2] * az for r in rot)
+            mx, my = ox + (dt - f) * ax / az, oy + (dt - f) * ay / az
+        out = trace_components(k, c1, s1, c2, s2, ax, ay, az, mx, my, z5, ARRAY)
         return out[12] - tx, out[13] - ty, out[30] | out[31]
 
     if guess is None:
