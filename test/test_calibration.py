@@ -56,7 +56,7 @@ def test_plan_keeps_the_marker_in_view_spread_over_the_image(system, plan):
 def test_recovers_injected_parameters_within_three_standard_errors(fitted):
     result, truth = fitted
     z = result.z_scores(truth)
-    assert np.all(np.abs(z) < 3.0), dict(zip(result.names, np.round(z, 2)))
+    assert np.all(np.abs(z[list(result.free)]) < 3.0), dict(zip(result.names, np.round(z, 2)))
     assert result.residual_sigma == pytest.approx(0.1, rel=0.25)
     # The parameters the images determine, much better than their injected errors.
     se = dict(zip(result.names, result.standard_error))
@@ -172,7 +172,7 @@ def test_from_rendered_frames_the_estimates_hold_and_one_shot_rmse_falls_below_h
     obs = cal.observe_rendered(true, OFFSETS, TARGETS, plan, detection_noise=0.1)
     result = cal.fit(obs, TARGETS, system)
     z = result.z_scores(cal.parameter_vector(true, OFFSETS))
-    assert np.all(np.abs(z) < 3.0), dict(zip(result.names, np.round(z, 2)))
+    assert np.all(np.abs(z[list(result.free)]) < 3.0), dict(zip(result.names, np.round(z, 2)))
     points = sorted(paper_static_points(5), key=lambda p: math.atan2(p[1], p[0]))
     path = TargetPath('static', tuple(points), dwell=1.2, loop=False)
     x, y, _ = path.at(0.0)

@@ -83,7 +83,7 @@ def test_calibration_fits_a_distorted_bench_and_its_file_carries_the_lens(tmp_pa
     obs = cal.synthesize(true, offsets, targets, plan, noise=0.1, rng=np.random.default_rng(11))
     result = cal.fit(obs, targets, nominal)
     z = result.z_scores(cal.parameter_vector(true, offsets))
-    assert np.all(np.abs(z) < 3.0), dict(zip(result.names, np.round(z, 2)))
+    assert np.all(np.abs(z[list(result.free)]) < 3.0), dict(zip(result.names, np.round(z, 2)))
     assert result.residual_sigma == pytest.approx(0.1, rel=0.25)
     path = cal.write_parameter_file(result, tmp_path / 'calibrated.yaml')
     for node in ('tracker', 'camera'):

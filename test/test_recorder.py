@@ -554,7 +554,7 @@ def test_calibration_offline_from_a_recorded_bag(context, tmp_path):
     assert len(observations) == at_rest > 80  # the first frame at each orientation is not at rest
     result = cal.fit(observations, positions, nominal)
     z = result.z_scores(cal.parameter_vector(true, offsets))
-    assert np.all(np.abs(z) < 3.0), dict(zip(result.names, np.round(z, 2)))
+    assert np.all(np.abs(z[list(result.free)]) < 3.0), dict(zip(result.names, np.round(z, 2)))
     se = dict(zip(result.names, result.standard_error))
     assert se['principal_point_x'] < 0.05 and se['encoder_offset1'] < np.radians(0.01)
 

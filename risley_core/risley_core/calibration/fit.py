@@ -64,7 +64,7 @@ from pathlib import Path
 import numpy as np
 from risley_core.config.files import dump_parameter_document
 from risley_core.optics import distortion as lens
-from risley_core.optics.geometry import Camera, PrismPair, System
+from risley_core.optics.geometry import Camera, CameraPose, PrismPair, System
 from risley_core.optics.snell import ARRAY
 from risley_core.optics.solve import Solver
 from risley_core.optics.trace import project, trace_components
@@ -102,8 +102,22 @@ PARAMETERS = (
     'plane_separation',
     'sensor_to_prism',
     'target_distance',
+    'pose_rotation_x',
+    'pose_rotation_y',
+    'pose_rotation_z',
+    'pose_offset_x',
+    'pose_offset_y',
 )
-UNITS = ('rad', 'rad', 'm', 'px', 'px', 'rad', '', 'm', 'm', 'm')
+# The camera pose (`geometry.CameraPose`).  By default the fit frees its roll only: r_x, r_y
+# are degenerate with the principal point and o_x, o_y with both (data-only correlations
+# 0.9999 and 0.9997, module docstring), r_z is not (0.55 with an encoder zero).  Given the
+# intrinsics (a camera calibration file: f and c held), the tilt and offset separate and all
+# five are freed (`CAMERA_FILE_FREE_POSE`).
+POSE_PARAMETERS = PARAMETERS[10:]
+DEFAULT_FREE_POSE = ('pose_rotation_z',)
+CAMERA_FILE_FREE_POSE = POSE_PARAMETERS
+INTRINSICS = ('focal_length', 'principal_point_x', 'principal_point_y')
+UNITS = ('rad', 'rad', 'm', 'px', 'px', 'rad', '', 'm', 'm', 'm', 'rad', 'rad', 'rad', 'm', 'm')
 # For printing: (factor, unit) from SI.
 DISPLAY = (
     (180 / math.pi, 'deg'),
@@ -116,10 +130,19 @@ DISPLAY = (
     (1e3, 'mm'),
     (1e3, 'mm'),
     (1e3, 'mm'),
+    (180 / math.pi, 'deg'),
+    (180 / math.pi, 'deg'),
+    (180 / math.pi, 'deg'),
+    (1e3, 'mm'),
+    (1e3, 'mm'),
+)
+SHORT = (
+    'off1', 'off2', 'f', 'cx', 'cy', 'alpha', 'n', 'D1', 'dt', 'D2', 'rx', 'ry', 'rz', 'ox', 'oy'
 )
 
 # Prior sigmas (SI/rad) of the parameters the images cannot separate (see the module
-# docstring): mechanical and catalogue tolerances of a bench of the paper's kind.
+# docstring): mechanical and catalogue tolerances of a bench of the paper's kind.  The pose's
+# (config/tolerances.yaml: 0.1 deg, 0.5 mm) count only for a pose that is freed.
 DEFAULT_PRIORS = {
     'focal_length': 0.16e-3,  # 1 % of 16 mm (lens tolerance)
     'wedge_angle': math.radians(0.05),  # 3 arcmin wedge tolerance
@@ -127,6 +150,11 @@ DEFAULT_PRIORS = {
     'plane_separation': 1.0e-3,  # D1, assembly
     'sensor_to_prism': 2.0e-3,  # dt, camera mount
     'target_distance': 5.0e-3,  # D2, measured with a rule
+    'pose_rotation_x': math.radians(0.1),  # camera mount
+    'pose_rotation_y': math.radians(0.1),
+    'pose_rotation_z': math.radians(0.1),
+    'pose_offset_x': 0.5e-3,
+    'pose_offset_y': 0.5e-3,
 }
 # Typical sizes, to scale the Jacobian's columns when no prior is given.
 _SCALES = np.array(
@@ -141,10 +169,23 @@ _SCALES = np.array(
         1.0e-3,
         2.0e-3,
         5.0e-3,
+        math.radians(0.1),
+        math.radians(0.1),
+        math.radians(0.1),
+        0.5e-3,
+        0.5e-3,
     ]
 )
 # Finite-difference steps of the fit's Jacobian (central differences).
-_STEPS = np.array([1e-6, 1e-6, 1e-7, 1e-3, 1e-3, 1e-6, 1e-6, 1e-6, 1e-6, 1e-5])
+_STEPS = np.array(
+    [1e-6, 1e-6, 1e-7, 1e-3, 1e-3, 1e-6, 1e-6, 1e-6, 1e-6, 1e-5, 1e-6, 1e-6, 1e-6, 1e-6, 1e-6]
+)
+# The lens distortion (plumb_bob k1, k2, p1, p2, k3) is never fitted (an intrinsic calibration
+# of a checkerboard over the whole sensor does it far better); `identify` measures what these
+# images could tell of it, per these sizes (a checkerboard calibration's typical uncertainty).
+DISTORTION_NAMES = ('k1', 'k2', 'p1', 'p2', 'k3')
+DISTORTION_SCALES = np.array([0.01, 0.05, 2e-4, 2e-4, 0.1])
+_DISTORTION_STEPS = np.array([1e-4, 1e-4, 1e-6, 1e-6, 1e-4])
 
 
 @dataclass(frozen=True)
@@ -169,8 +210,8 @@ class Planned:
 
 
 def parameter_vector(system: System, offsets: Sequence[float] = (0.0, 0.0)) -> np.ndarray:
-    """Return the (10,) `PARAMETERS` vector [SI/rad] of `system` with encoder `offsets` [rad]."""
-    cam, pr = system.camera, system.prisms
+    """Return the (15,) `PARAMETERS` vector [SI/rad] of `system` with encoder `offsets` [rad]."""
+    cam, pr, pose = system.camera, system.prisms, system.camera_pose
     return np.array(
         [
             offsets[0],
@@ -183,6 +224,8 @@ def parameter_vector(system: System, offsets: Sequence[float] = (0.0, 0.0)) -> n
             pr.plane_separation,
             cam.sensor_to_prism,
             system.target_distance,
+            *pose.rotation,
+            *pose.offset,
         ],
         float,
     )
@@ -192,8 +235,10 @@ def system_from_vector(nominal: System, p) -> System:
     """
     Return the System of parameter vector `p`.
 
-    Fixed parts, the nominal's: d0, Dp, pixel size, image size, lens distortion.
+    Fixed parts, the nominal's: d0, Dp, pixel size, image size, lens distortion.  A vector of
+    the 10 parameters without the pose keeps the nominal's pose.
     """
+    p = _with_pose(nominal, p)
     pr, cam = nominal.prisms, nominal.camera
     prisms = PrismPair(
         float(p[6]), float(p[5]), pr.thin_end_thickness, pr.clear_aperture, float(p[7])
@@ -202,7 +247,17 @@ def system_from_vector(nominal: System, p) -> System:
         float(p[2]), cam.pixel_size, cam.width, cam.height, (float(p[3]), float(p[4])),
         float(p[8]), cam.distortion_model, cam.distortion,
     )
-    return System(prisms, camera, float(p[9]), nominal.camera_pose)
+    pose = CameraPose((float(p[10]), float(p[11]), float(p[12])), (float(p[13]), float(p[14])))
+    return System(prisms, camera, float(p[9]), pose)
+
+
+def _with_pose(nominal: System, p) -> np.ndarray:
+    """Return parameter rows `p` (..., 10 or 15) as (..., 15), the nominal's pose appended."""
+    p = np.asarray(p, float)
+    if p.shape[-1] == len(PARAMETERS):
+        return p
+    pose = np.array([*nominal.camera_pose.rotation, *nominal.camera_pose.offset])
+    return np.concatenate([p, np.broadcast_to(pose, p.shape[:-1] + (5,))], axis=-1)
 
 
 def offsets_from_vector(p) -> tuple[float, float]:
@@ -225,16 +280,25 @@ def predict(
     Predict the pixels at which the targets are seen: a vectorised `trace.project`.
 
     Pixels (u, v) [px] at which target (x, y) on the plane at D2 is seen at encoder
-    angles theta1, theta2, for parameter rows `params` (M, 10) (or one row for all).
-    Newton on the ideal pixel, from `guess` (u, v) (undistorted) or the principal point,
-    then distorted by the nominal camera's lens (not fitted).  Returns u, v and a mask of
+    angles theta1, theta2, for parameter rows `params` (M, 15) (or one row for all; 10 columns:
+    the nominal's pose).  The camera posed as `trace.posed_ray` does it (rotation R_z R_y R_x
+    of the ray, optical centre moved across Z_P).  Newton on the ideal pixel, from `guess`
+    (u, v) (undistorted) or the principal point, then distorted by the nominal camera's lens
+    (not fitted).  Returns u, v and a mask of
     rays that converged, are not vignetted or totally reflected, and land on the sensor.
     """
-    params = np.atleast_2d(np.asarray(params, float))
+    params = _with_pose(nominal, np.atleast_2d(np.asarray(params, float)))
     x, y, theta1, theta2 = (np.asarray(a, float) for a in (x, y, theta1, theta2))
     m = np.broadcast_shapes(params.shape[:1], x.shape, theta1.shape)[0]
     p = np.broadcast_to(params, (m, params.shape[1]))
-    off1, off2, f, cx, cy, alpha, n, d1, dt, d2 = (p[:, j] for j in range(10))
+    off1, off2, f, cx, cy, alpha, n, d1, dt, d2, rx, ry, rz, ox, oy = (
+        p[:, j] for j in range(15)
+    )
+    posed = bool(np.any(p[:, 10:] != 0.0))
+    if posed:  # R = R_z R_y R_x (`CameraPose.matrix`), row by row
+        cxr, sxr, cyr, syr = np.cos(rx), np.sin(rx), np.cos(ry), np.sin(ry)
+        czr, szr = np.cos(rz), np.sin(rz)
+    depth = dt - f
     pr, cam = nominal.prisms, nominal.camera
     pix = cam.pixel_size
     sa, ca = np.sin(alpha), np.cos(alpha)
@@ -257,9 +321,15 @@ def predict(
     def hit(u, v):
         xm, ym = (u - cx) * pix, (v - cy) * pix
         norm = np.sqrt(xm * xm + ym * ym + f * f)
-        out = trace_components(
-            k, c1, s1, c2, s2, -ym / norm, xm / norm, f / norm, -ym * scale, xm * scale, z5, ARRAY
-        )
+        ax, ay, az = -ym / norm, xm / norm, f / norm
+        if posed:
+            ay, az = cxr * ay - sxr * az, sxr * ay + cxr * az
+            ax, az = cyr * ax + syr * az, -syr * ax + cyr * az
+            ax, ay = czr * ax - szr * ay, szr * ax + czr * ay
+            mx, my = ox + depth * ax / az, oy + depth * ay / az
+        else:
+            mx, my = -ym * scale, xm * scale
+        out = trace_components(k, c1, s1, c2, s2, ax, ay, az, mx, my, z5, ARRAY)
         return out[12] - tx, out[13] - ty, out[30] | out[31]
 
     if guess is None:
@@ -484,10 +554,10 @@ class CalibrationResult:
 
     nominal: System
     names: tuple[str, ...]
-    estimate: np.ndarray  # (10,) SI/rad
+    estimate: np.ndarray  # (15,) SI/rad
     start: np.ndarray  # the nominal vector the fit started from (prior means)
-    standard_error: np.ndarray  # (10,), 0 for fixed parameters
-    correlation: np.ndarray  # (10, 10) posterior
+    standard_error: np.ndarray  # (15,), 0 for fixed parameters
+    correlation: np.ndarray  # (15, 15) posterior
     free: tuple[bool, ...]
     residual_rms: float  # [px]
     residual_sigma: float  # s = sqrt(RSS / (2N - p)) [px]
@@ -496,6 +566,8 @@ class CalibrationResult:
     data_singular_values: np.ndarray = field(default_factory=lambda: np.zeros(0))
     data_correlation: np.ndarray = field(default_factory=lambda: np.zeros((0, 0)))
     weakest_direction: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    data_standard_error: np.ndarray = field(default_factory=lambda: np.zeros(0))  # no priors
+    held: list[Held] = field(default_factory=list)  # what the images tell of the held ones
 
     @property
     def system(self) -> System:
@@ -575,6 +647,101 @@ def identifiability(jacobian: np.ndarray, scales: np.ndarray, sigma: float = 1.0
     return s, vt[-1], _correlation(cov)
 
 
+@dataclass
+class Held:
+    """
+    What the images tell of one parameter the fit holds (a pose element, a lens coefficient).
+
+    `scale` is its size (prior sigma, SI/rad); `seen` [px] the RSS pixel change of that much of
+    it alone, `left` [px] what remains of that change when the free parameters take up all
+    they can (the component orthogonal to their columns); `data_se` [SI/rad] the standard
+    error it would have, freed with them, from the images alone (no prior on it); `partner`
+    the free parameter it correlates with most in that case and `correlation` that
+    correlation; `absorbed` [partner's SI unit per `scale`] how much of the partner takes up
+    `scale` of it to first order.
+    """
+
+    name: str
+    scale: float
+    seen: float
+    left: float
+    data_se: float
+    partner: str
+    correlation: float
+    absorbed: float
+
+    @property
+    def identifiable(self) -> bool:
+        """Tell whether the images alone would determine it better than its prior sigma."""
+        return self.data_se < self.scale
+
+
+def _distortion_columns(nominal: System, p, xy, th, uv) -> np.ndarray:
+    """Return d(u, v)/dD [px per unit] (2N, 5) of the plumb_bob coefficients at vector `p`."""
+    from dataclasses import replace
+
+    cam = nominal.camera
+    base = list(cam.distortion) if cam.distortion_model != 'none' else [0.0] * 5
+    model = cam.distortion_model if cam.distortion_model != 'none' else 'plumb_bob'
+    cols = []
+    for j, h in enumerate(_DISTORTION_STEPS):
+        pair = []
+        for sgn in (1.0, -1.0):
+            d = list(base)
+            d[j] += sgn * h
+            lens_j = replace(cam, distortion_model=model, distortion=tuple(d))
+            moved = replace(nominal, camera=lens_j)
+            u, v, _ = predict(moved, p, xy[:, 0], xy[:, 1], th[:, 0], th[:, 1],
+                              guess=(uv[:, 0], uv[:, 1]))
+            pair.append(np.concatenate([u, v]))
+        cols.append((pair[0] - pair[1]) / (2 * h))
+    return np.nan_to_num(np.column_stack(cols))
+
+
+def identify(nominal: System, p, observations, targets, free, sigma: float) -> list[Held]:
+    """
+    Measure what the images tell of each parameter the fit holds, at the estimate `p`.
+
+    `free` (one bool per `PARAMETERS` name) marks the fitted ones; `sigma` [px] is the pixel
+    noise.  Every held parameter of `PARAMETERS` and the lens coefficients (`DISTORTION_NAMES`,
+    plumb_bob's; for a rational_polynomial lens its first five) get a `Held`, their columns
+    scaled by `_SCALES` and `DISTORTION_SCALES`.
+    """
+    xy, th, uv = _arrays(observations, targets)
+    every = list(range(len(PARAMETERS)))
+    _, jac = _residuals_and_jacobian(nominal, np.asarray(p, float), xy, th, uv, every)
+    jac = np.column_stack([jac, _distortion_columns(nominal, p, xy, th, uv)])
+    names = PARAMETERS + DISTORTION_NAMES
+    scales = np.concatenate([_SCALES, DISTORTION_SCALES])
+    js = jac * scales
+    free_idx = [j for j in every if free[j]]
+    a = js[:, free_idx]
+    out = []
+    for j in range(len(names)):
+        if j in free_idx:
+            continue
+        col = js[:, j]
+        coef, *_ = np.linalg.lstsq(a, col, rcond=None)
+        left = float(np.linalg.norm(col - a @ coef))
+        both = np.column_stack([a, col])
+        cov = np.linalg.pinv(both.T @ both)
+        corr = _correlation(cov)[-1, :-1]
+        k = int(np.argmax(np.abs(corr)))
+        out.append(
+            Held(
+                name=names[j],
+                scale=float(scales[j]),
+                seen=float(np.linalg.norm(col)),
+                left=left,
+                data_se=float(sigma * math.sqrt(max(cov[-1, -1], 0.0)) * scales[j]),
+                partner=PARAMETERS[free_idx[k]],
+                correlation=float(corr[k]),
+                absorbed=float(coef[k] * scales[free_idx[k]]),
+            )
+        )
+    return out
+
+
 def fit(
     observations: Sequence[Observation],
     targets,
@@ -583,13 +750,15 @@ def fit(
     fixed: Sequence[str] = (),
     start_offsets: Sequence[float] = (0.0, 0.0),
     pixel_sigma: float = 0.1,
+    free_pose: bool | Sequence[str] = DEFAULT_FREE_POSE,
 ) -> CalibrationResult:
     """
     Run the least-squares calibration.
 
     `priors` {name: sigma} (default `DEFAULT_PRIORS`; the prior mean is the nominal value), `fixed`
-    names held at nominal.  The pixel residuals are weighted by `pixel_sigma` during the fit; the
-    covariance uses the residual standard deviation estimated from the fit instead.
+    names held at nominal; of the camera pose only the names in `free_pose` are fitted.  The
+    pixel residuals are weighted by `pixel_sigma` during the fit; the covariance uses the
+    residual standard deviation estimated from the fit instead.
 
     Parameters
     ----------
@@ -607,6 +776,10 @@ def fit(
         encoder offsets [rad] to start from (and hold, if fixed).
     pixel_sigma : float
         pixel noise [px] the residuals are weighted by in the fit.
+    free_pose : bool | Sequence[str]
+        the `POSE_PARAMETERS` to fit (with their priors): True all, False none; by default
+        `DEFAULT_FREE_POSE`, the roll (the tilt and the offset are degenerate with the
+        principal point unless it is held: `identify`, README "Calibration").
 
     Returns
     -------
@@ -622,11 +795,16 @@ def fit(
     from scipy.optimize import least_squares
 
     priors = dict(DEFAULT_PRIORS if priors is None else priors)
-    unknown = sorted((set(priors) | set(fixed)) - set(PARAMETERS))
+    freed = POSE_PARAMETERS if free_pose is True else tuple(free_pose or ())
+    unknown = sorted((set(priors) | set(fixed) | set(freed)) - set(PARAMETERS))
     if unknown:
         raise ValueError(f'unknown parameter(s) {unknown}; known: {", ".join(PARAMETERS)}')
+    if not set(freed) <= set(POSE_PARAMETERS):
+        raise ValueError(f'free_pose names {sorted(set(freed) - set(POSE_PARAMETERS))}: '
+                         f'only {", ".join(POSE_PARAMETERS)}')
     if len(observations) < 6:
         raise ValueError(f'{len(observations)} observations are too few for a calibration')
+    fixed = tuple(fixed) + tuple(n for n in POSE_PARAMETERS if n not in freed)
     start = parameter_vector(nominal, start_offsets)
     free_idx = [j for j, name in enumerate(PARAMETERS) if name not in fixed]
     prior_idx = [k for k, j in enumerate(free_idx) if PARAMETERS[j] in priors]
@@ -674,16 +852,21 @@ def fit(
     for k, sig in zip(prior_idx, prior_sig):
         info[k, k] += 1.0 / sig**2
     cov_free = np.linalg.inv(info)
-    cov = np.zeros((10, 10))
+    npar = len(PARAMETERS)
+    cov = np.zeros((npar, npar))
     cov[np.ix_(free_idx, free_idx)] = cov_free
     se = np.sqrt(np.diag(cov))
-    corr = np.eye(10)
+    corr = np.eye(npar)
     corr[np.ix_(free_idx, free_idx)] = _correlation(cov_free)
     sv, weak, dcorr_free = identifiability(jac, scales, s)
-    weakest = np.zeros(10)
+    weakest = np.zeros(npar)
     weakest[free_idx] = weak
-    dcorr = np.eye(10)
+    dcorr = np.eye(npar)
     dcorr[np.ix_(free_idx, free_idx)] = dcorr_free
+    free = tuple(name not in fixed for name in PARAMETERS)
+    held = identify(nominal, p, observations, targets, free, s)
+    dse = np.zeros(npar)
+    dse[free_idx] = s * np.sqrt(np.clip(np.diag(np.linalg.pinv(jac.T @ jac)), 0.0, None))
     return CalibrationResult(
         nominal=nominal,
         names=PARAMETERS,
@@ -691,7 +874,7 @@ def fit(
         start=start,
         standard_error=se,
         correlation=corr,
-        free=tuple(name not in fixed for name in PARAMETERS),
+        free=free,
         residual_rms=float(np.sqrt(np.mean(res**2))),
         residual_sigma=s,
         observations=len(observations),
@@ -699,6 +882,8 @@ def fit(
         data_singular_values=sv,
         data_correlation=dcorr,
         weakest_direction=weakest,
+        data_standard_error=dse,
+        held=held,
     )
 
 
@@ -725,7 +910,7 @@ def parameter_file(result: CalibrationResult) -> dict:
         'height': int(cam.height),
         'principal_point': [float(c) for c in cam.principal_point],
         'sensor_to_prism': float(cam.sensor_to_prism),
-        # Carried through as configured (the calibration does not fit the pose).
+        # Fitted where freed (`fit(free_pose=...)`), else carried through as configured.
         'pose_rotation_deg': [math.degrees(r) for r in s.camera_pose.rotation],
         'pose_offset': [float(o) for o in s.camera_pose.offset],
         # Not fitted: the nominal's, as the intrinsic calibration gave them.
@@ -774,6 +959,58 @@ def write_parameter_file(result: CalibrationResult, path: str | Path) -> Path:
     return path
 
 
+def _size(name: str, value: float) -> str:
+    """Format `value` [SI/rad] of parameter or lens coefficient `name` in its display unit."""
+    if name in PARAMETERS:
+        factor, unit = DISPLAY[PARAMETERS.index(name)]
+        return f'{value * factor:.3g} {unit}'.rstrip()
+    return f'{value:.3g}'
+
+
+def unidentifiable_lines(result: CalibrationResult) -> list[str]:
+    """
+    Say which parameters the images leave undetermined and why, from the measured numbers.
+
+    The free ones whose data-only standard error exceeds their prior sigma (held by the prior),
+    then every held one (`CalibrationResult.held`): degenerate (|data-only correlation| >=
+    0.999 with a free parameter, which then takes up a bench error in it), seen less well than
+    its prior sigma, or identifiable but held.
+    """
+    out = ['free, held by their priors (data-only SE > prior sigma):']
+    weak = [
+        f'{name} (data-only SE {_size(name, result.data_standard_error[j])} > prior '
+        f'{_size(name, result.priors[name])})'
+        for j, name in enumerate(result.names)
+        if result.free[j] and name in result.priors
+        and result.data_standard_error[j] > result.priors[name]
+    ]
+    out.append('  ' + (', '.join(weak) if weak else 'none'))
+    out.append('held (not fitted): what the images tell of each, per prior sigma / typical size')
+    for h in result.held:
+        if abs(h.correlation) >= 0.999:
+            verdict = (
+                f'unidentifiable: degenerate with {h.partner} (data-only correlation '
+                f'{h.correlation:+.5f}); a bench error of {_size(h.name, h.scale)} is taken up as '
+                f'{h.partner} {_size(h.partner, h.absorbed)} (freed, its data-only SE would be '
+                f'{_size(h.name, h.data_se)}, and {h.partner} would share it)'
+            )
+        elif not h.identifiable:
+            verdict = (
+                f'unidentifiable: the images tell less than its size (data-only SE '
+                f'{_size(h.name, h.data_se)}; most with {h.partner}, {h.correlation:+.2f})'
+            )
+        else:
+            verdict = (
+                f'identifiable but held: freed its data-only SE would be '
+                f'{_size(h.name, h.data_se)} (most correlated: {h.partner}, {h.correlation:+.2f})'
+            )
+        out.append(
+            f'  {h.name:<18} {_size(h.name, h.scale):>9}: moves the pixels {h.seen:.3g} px RSS, '
+            f'{h.left:.3g} px not taken up by the free parameters; {verdict}'
+        )
+    return out
+
+
 def report(result: CalibrationResult, truth: np.ndarray | None = None) -> str:
     """
     Report the calibration `result` as text.
@@ -799,14 +1036,16 @@ def report(result: CalibrationResult, truth: np.ndarray | None = None) -> str:
         if truth is not None and z is not None:
             line += f' {truth[j] * factor:>12.6f} {z[j]:>6.2f}'
         out.append(line)
-    short = ('off1', 'off2', 'f', 'cx', 'cy', 'alpha', 'n', 'D1', 'dt', 'D2')
-    out.append('posterior correlation:')
-    out.append('       ' + ' '.join(f'{s:>6}' for s in short))
-    for i, s in enumerate(short):
-        out.append(f'{s:>6} ' + ' '.join(f'{c:>6.2f}' for c in result.correlation[i]))
+    free = [j for j, f in enumerate(result.free) if f]
+    out.append('posterior correlation (free parameters):')
+    out.append('       ' + ' '.join(f'{SHORT[j]:>6}' for j in free))
+    for i in free:
+        out.append(f'{SHORT[i]:>6} ' + ' '.join(f'{result.correlation[i, j]:>6.2f}' for j in free))
     out.append('data-only (no priors) correlation:')
-    for i, s in enumerate(short):
-        out.append(f'{s:>6} ' + ' '.join(f'{c:>6.2f}' for c in result.data_correlation[i]))
+    for i in free:
+        out.append(
+            f'{SHORT[i]:>6} ' + ' '.join(f'{result.data_correlation[i, j]:>6.2f}' for j in free)
+        )
     out.append(
         'data-only singular values [px per prior sigma / typical size]: '
         + ' '.join(f'{v:.2g}' for v in result.data_singular_values)
@@ -814,7 +1053,8 @@ def report(result: CalibrationResult, truth: np.ndarray | None = None) -> str:
     out.append(
         'weakest direction: '
         + ', '.join(
-            f'{short[j]} {c:+.2f}' for j, c in enumerate(result.weakest_direction) if abs(c) > 0.05
+            f'{SHORT[j]} {c:+.2f}' for j, c in enumerate(result.weakest_direction) if abs(c) > 0.05
         )
     )
+    out.extend(unidentifiable_lines(result))
     return '\n'.join(out)
