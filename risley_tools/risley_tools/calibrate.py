@@ -18,9 +18,18 @@ gets the observations and writes the calibrated parameter file:
   simulator bag, by /sim/target (``--sim-targets``).  The tracker that recorded the bag
   applied ``--applied-offset-deg`` (default: none) to its angles; it is taken off.
 
+``--camera-file FILE``: the intrinsics and lens distortion of an existing camera calibration
+(ROS camera_calibration ost.yaml or OpenCV FileStorage YAML, `calibration.camera_file`) are the
+nominal camera's: f (f_x times the configured pixel size), c_x, c_y and D are held in the fit
+and written to the output file as the file gave them; with the principal point known, the
+camera's tilt and offset separate from it and the whole pose is freed (``--free-pose``
+overrides: none, roll, rotation, all).  With ``--sim`` the simulated bench then has the file's
+intrinsics (errors.focal_length and errors.principal_point are not injected).
+
 Then `calibration.fit`, the report (estimates, standard errors, correlations,
-identifiability) and the YAML (``--output``, default output/calibration/calibrated.yaml)
-to load after config/risley.yaml with a second --params-file.
+identifiability, which parameters stay unidentifiable and why) and the YAML (``--output``,
+default output/calibration/calibrated.yaml) to load after config/risley.yaml with a second
+--params-file.
 """
 
 from __future__ import annotations
@@ -43,6 +52,12 @@ from risley_core.optics.geometry import perturbed_from_parameters, System
 from risley_core.optics.trace import locate_batch
 
 DEFAULT_TARGETS = ((0.06, 0.0), (-0.055, 0.095), (-0.075, -0.13))  # [m] on the plane at D2
+FREE_POSE = {
+    'none': (),
+    'roll': ('pose_rotation_z',),
+    'rotation': ('pose_rotation_x', 'pose_rotation_y', 'pose_rotation_z'),
+    'all': cal.POSE_PARAMETERS,
+}
 
 
 def assign_targets(nominal: System, u, v, theta1, theta2, targets) -> np.ndarray:
@@ -303,11 +318,38 @@ def observe_ros(
 
 
 def main(args) -> int:
+    from dataclasses import replace
+
+    from risley_core.calibration.camera_file import CameraFileError, load_camera_file
     from risley_core.calibration.errors import REALISTIC_ERRORS
 
     config = Path(args.config) if args.config else default_config_path()
     params = load_parameters(config)
     nominal = system_from_parameters(params)
+    fixed: tuple[str, ...] = ()
+    free_pose = cal.DEFAULT_FREE_POSE
+    camera_params: dict = {}
+    if args.camera_file:
+        try:
+            intrinsics = load_camera_file(args.camera_file)
+            nominal = replace(nominal, camera=intrinsics.camera(nominal.camera))
+            camera_params = intrinsics.parameters(nominal.camera)
+        except CameraFileError as exc:
+            print(f'risley calibrate: --camera-file: {exc}', file=sys.stderr)
+            return 2
+        cam = nominal.camera
+        print(
+            f'camera file {args.camera_file} ({intrinsics.file_format}): f_x {intrinsics.fx:.6g}, '
+            f'f_y {intrinsics.fy:.6g} px (square pixels: their mean, {cam.fx:.6g} px, the '
+            f'aspect {intrinsics.aspect_error:+.2e} left out; f = {cam.focal_length * 1e3:.6g} mm '
+            f'at the configured pixel size {cam.pixel_size * 1e6:g} um), principal point '
+            f'({cam.principal_point[0]:.6g}, {cam.principal_point[1]:.6g}) px, '
+            f'{cam.distortion_model} {list(cam.distortion)}: held in the fit'
+        )
+        fixed = cal.INTRINSICS
+        free_pose = cal.CAMERA_FILE_FREE_POSE
+    if args.free_pose is not None:
+        free_pose = FREE_POSE[args.free_pose]
     out = Path(args.output)
     out.parent.mkdir(parents=True, exist_ok=True)
     truth = None
@@ -320,7 +362,11 @@ def main(args) -> int:
         print(f'{len(observations)} observations at rest from {args.bag}')
     else:
         targets = [tuple(t) for t in args.target] if args.target else list(DEFAULT_TARGETS)
-        errors = {} if args.no_errors else REALISTIC_ERRORS
+        errors = {} if args.no_errors else dict(REALISTIC_ERRORS)
+        if args.camera_file:  # the bench's intrinsics are the file's
+            errors.pop('errors.focal_length', None)
+            errors.pop('errors.principal_point', None)
+            errors.update(camera_params)
         true = perturbed_from_parameters(nominal, errors)
         true_offsets = [
             math.radians(a) for a in errors.get('errors.encoder_offset_deg', (0.0, 0.0))
@@ -346,7 +392,7 @@ def main(args) -> int:
             file=sys.stderr,
         )
         return 1
-    result = cal.fit(observations, targets, nominal)
+    result = cal.fit(observations, targets, nominal, fixed=fixed, free_pose=free_pose)
     print(cal.report(result, truth))
     cal.write_parameter_file(result, out)
     print(f'calibrated parameters: {out} (load after {config} with a second --params-file)')
@@ -391,6 +437,17 @@ def register(sub) -> None:
     )
     p.add_argument(
         '--orientations', type=int, default=13, help='orientations per solution set and target'
+    )
+    p.add_argument(
+        '--camera-file',
+        metavar='FILE',
+        help='intrinsics and distortion from a ROS (ost.yaml) or OpenCV camera calibration file',
+    )
+    p.add_argument(
+        '--free-pose',
+        choices=tuple(FREE_POSE),
+        default=None,
+        help='camera pose elements to fit (default: roll; all with --camera-file)',
     )
     p.add_argument('--output', default='output/calibration/calibrated.yaml', help='YAML to write')
     p.add_argument('--verbose', action='store_true', help="show the sim node's output")

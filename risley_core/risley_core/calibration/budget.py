@@ -239,7 +239,7 @@ def _draw(tolerances: dict[str, list[float]], rng: np.random.Generator) -> dict:
     return values
 
 
-def _one_sample(nominal, errors: dict, noise: float, calibrate: bool, plan, rng):
+def _one_sample(nominal, errors: dict, noise: float, calibrate: bool, plan, rng, free_pose):
     try:
         true = perturbed_from_parameters(nominal, errors)
     except (GeometryError, ValueError):
@@ -251,7 +251,10 @@ def _one_sample(nominal, errors: dict, noise: float, calibrate: bool, plan, rng)
         observations = cal.synthesize(
             true, true_offsets, CALIBRATION_TARGETS, plan, noise=noise, rng=rng
         )
-        result = cal.fit(observations, CALIBRATION_TARGETS, nominal, pixel_sigma=max(noise, 0.01))
+        result = cal.fit(
+            observations, CALIBRATION_TARGETS, nominal, pixel_sigma=max(noise, 0.01),
+            free_pose=free_pose,
+        )
         after = static_pointing_errors(
             result.system, result.encoder_offsets, true, true_offsets, noise, rng
         )
@@ -269,6 +272,7 @@ def run_budget(
     calibrate: bool = True,
     seed: int = 0,
     progress=None,
+    free_pose=cal.DEFAULT_FREE_POSE,
 ) -> Budget:
     """
     Monte Carlo of the static pointing error per source and in total (module doc).
@@ -287,6 +291,8 @@ def run_budget(
         of every draw: the same seed gives the same budget.
     progress
         called with a line of text after each source, if given.
+    free_pose
+        the camera pose elements the calibration fits (`fit.fit`'s `free_pose`).
 
     Raises
     ------
@@ -309,7 +315,7 @@ def run_budget(
         result = SourceResult(name, tolerances.get(name, []))
         for _ in range(samples):
             errors = _draw(subset, rng)
-            one = _one_sample(nominal, errors, noise, calibrate, plan, rng)
+            one = _one_sample(nominal, errors, noise, calibrate, plan, rng, free_pose)
             if one is None:
                 continue
             result.before.append(_rms(one[0]))
