@@ -12,9 +12,11 @@ Model: the pixel at which the camera sees target i is `trace.project` of the
 candidate `System` at angles encoder + zero offset (true angle = encoder + offset, as
 the simulator and the tracker node define it).  Parameters (`PARAMETERS`, SI/rad):
 encoder offsets of both prisms, f, c_x, c_y, wedge angle alpha, refractive index n,
-D1, dt and D2.  The fit is `scipy.optimize.least_squares` of the reprojection error
-[px], plus Gaussian priors (`DEFAULT_PRIORS`, stated sigmas) on the parameters the
-images cannot separate.  Standard errors: the posterior covariance
+D1, dt, D2 and the camera pose r_x, r_y, r_z, o_x, o_y (`geometry.CameraPose`; of it only
+the roll r_z is fitted by default, `fit(free_pose=...)`).  The lens distortion is the
+nominal camera's, never fitted.  The fit is `scipy.optimize.least_squares` of the
+reprojection error [px], plus Gaussian priors (`DEFAULT_PRIORS`, stated sigmas) on the
+parameters the images cannot separate.  Standard errors: the posterior covariance
 (J_w^T J_w)^-1 with the pixel residuals weighted by the residual standard deviation
 s = sqrt(RSS / (2N - p)) estimated from the fit and the priors by their sigmas.
 
@@ -42,6 +44,16 @@ them.  What the images can and cannot separate, and why:
   targets' azimuth; here the target positions are known.
 * With only boresight observations (marker at the image centre) f and dt do not
   enter at all (a null direction; test_calibration.py).
+* The camera's tilt r_x, r_y is, to first order, a principal-point shift of f tan(r) / pixel
+  (r_x moves c_x: X_P is the image's -v); measured data-only correlations -0.99992 and
+  -0.99997, 4.38 px of c per 0.1 deg.  The offset o_x, o_y across the axis is one too
+  (|r| 0.9997, 1.13 px per 0.5 mm).  Held (the default), a tilt moves the fitted c, which is
+  where the tracker then centres the target; freed, c takes its uncertainty (SE 0.8-1.2 px
+  instead of 0.012 px).  Given the intrinsics (`camera_file`, f and c held) they separate
+  and are fitted (`CAMERA_FILE_FREE_POSE`).  The roll r_z is not degenerate with a common
+  encoder offset, the target positions being known (correlation 0.55; SE 0.003 deg).
+* The lens coefficients come out no better than a checkerboard gives them (k1 SE 0.0096,
+  correlation 0.95 with f; k2 0.13, k3 2.1): `identify` measures them, the fit holds them.
 
 From the images alone alpha, n, dt and D2 come out no better than their
 manufacturing tolerances.  Hence priors (`DEFAULT_PRIORS`, mean = nominal): f
@@ -51,7 +63,8 @@ determined.  The measured figures (singular values, correlations, standard error
 with and without the priors, the tracking error before and after the calibration)
 are in the README, "Calibration: `risley calibrate`"; `risley calibrate` prints
 those of its own run (`report`: the standard errors with the priors, both
-correlation matrices, the data-only singular values and the weakest direction).
+correlation matrices, the data-only singular values and the weakest direction, and for
+every held parameter what the images tell of it: `identify`, `unidentifiable_lines`).
 """
 
 from __future__ import annotations
@@ -74,6 +87,12 @@ __all__ = [
     'UNITS',
     'DISPLAY',
     'DEFAULT_PRIORS',
+    'POSE_PARAMETERS',
+    'DEFAULT_FREE_POSE',
+    'CAMERA_FILE_FREE_POSE',
+    'INTRINSICS',
+    'DISTORTION_NAMES',
+    'Held',
     'Observation',
     'Planned',
     'CalibrationResult',
@@ -86,6 +105,8 @@ __all__ = [
     'observe_rendered',
     'fit',
     'identifiability',
+    'identify',
+    'unidentifiable_lines',
     'parameter_file',
     'write_parameter_file',
     'report',
