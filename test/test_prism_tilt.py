@@ -333,8 +333,9 @@ def test_the_calibration_carries_the_tilts_through(tilted, tmp_path):
         want = project(tilted, (x[i], y[i], tilted.target_plane_z), theta1[i], theta2[i],
                        tolerance=1e-10)
         assert (u[i], v[i]) == pytest.approx(want, abs=1e-6)
+    n = len(cal.PARAMETERS)
     result = cal.CalibrationResult(
-        tilted, cal.PARAMETERS, p, p, np.zeros(10), np.eye(10), (True,) * 10, 0.0, 0.0, 1
+        tilted, cal.PARAMETERS, p, p, np.zeros(n), np.eye(n), (True,) * n, 0.0, 0.0, 1
     )
     path = cal.write_parameter_file(result, tmp_path / 'calibrated.yaml')
     back = system_from_parameters(load_parameters(path, 'tracker')).prisms
