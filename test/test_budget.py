@@ -104,3 +104,12 @@ def test_risley_budget_prints_writes_and_refuses(tmp_path):
     assert refused.returncode == 2 and '--samples 0' in refused.stderr
     refused = risley('budget', '--tolerances', str(tmp_path / 'none.yaml'))
     assert refused.returncode == 2 and 'cannot read' in refused.stderr
+
+
+def test_known_intrinsics_let_the_calibration_fit_the_camera_tilt(system):
+    tilt = {'errors.camera_rotation_deg': [0.1, 0.1, 0.1]}
+    free = run_budget(system, tilt, samples=2, seed=2).sources[0]
+    known = run_budget(system, tilt, samples=2, seed=2, known_intrinsics=True).sources[0]
+    # Without them the fit moves the principal point by the tilt's image shift (some 4 px
+    # per 0.1 deg); with them it fits the tilt, and no noise is left to limit it.
+    assert min(free.after) > 1.0 and max(known.after) < 0.1

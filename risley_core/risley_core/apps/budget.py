@@ -108,13 +108,15 @@ def main(args) -> int:
             print(line, flush=True)
 
     budget = run_budget(
-        nominal, tolerances, args.samples, not args.no_calibration, args.seed, progress
+        nominal, tolerances, args.samples, not args.no_calibration, args.seed, progress,
+        known_intrinsics=args.intrinsics_known,
     )
     document = {
         'tolerances': str(path),
         'samples': budget.samples,
         'seed': args.seed,
         'calibrated': budget.calibrated,
+        'intrinsics_known': args.intrinsics_known,
         'sources': [r.summary() for r in budget.sources],
         'total': budget.total.summary(),
         'shares': budget.shares() if budget.calibrated else {},
@@ -147,6 +149,9 @@ def register(sub, add_common) -> None:
     p.add_argument('--seed', type=int, default=0, help='seed of every draw')
     p.add_argument('--no-calibration', action='store_true',
                    help='only before calibration (much faster)')
+    p.add_argument('--intrinsics-known', action='store_true',
+                   help='the tracker knows f and the principal point from a camera calibration '
+                   '(risley calibrate --camera-file): held, the camera pose fitted')
     p.add_argument('--output', default='output/budget',
                    help="folder for budget.json and budget.png ('' for none)")
     p.set_defaults(func=main)

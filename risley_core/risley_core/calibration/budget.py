@@ -20,15 +20,19 @@ would hand over).  One sample's figure is the RMS over the 35 points.
 Before calibration the tracker's model is the nominal one.  After, it is what
 `fit.fit` finds from `fit.synthesize`d observations of the same true bench (the
 plan of `fit.orientations` for `CALIBRATION_TARGETS`, noise = the detection noise), so a
-source the calibration models is mostly removed and one it does not model (the camera
-pose, the prism tilts) stays.  Each source is run alone (the others zero, the detection
-noise always in) and all together; `Budget.shares` gives each source's part of the mean
-square after calibration, beyond the noise's own.
+source the calibration models is mostly removed and one it does not model (the prism
+tilts) stays; the camera's tilt and offset the images cannot tell from a principal-point
+shift, so the fit moves the principal point instead (`fit` module doc).  With
+`known_intrinsics` the tracker has f and the principal point of a camera calibration
+(`risley calibrate --camera-file`): the fit holds them and fits the pose.  Each source is
+run alone (the others zero, the detection noise always in) and all together;
+`Budget.shares` gives each source's part of the mean square after calibration, beyond the
+noise's own.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 import math
 from pathlib import Path
 
@@ -242,11 +246,19 @@ def _draw(tolerances: dict[str, list[float]], rng: np.random.Generator) -> dict:
     return values
 
 
-def _one_sample(nominal, errors: dict, noise: float, calibrate: bool, plan, rng, free_pose):
+def _one_sample(
+    nominal, errors: dict, noise: float, calibrate: bool, plan, rng, free_pose, known: bool
+):
     try:
         true = perturbed_from_parameters(nominal, errors)
     except (GeometryError, ValueError):
         return None  # a draw beyond what the geometry allows (a tolerance far too wide)
+    fixed: tuple[str, ...] = ()
+    if known:  # a camera calibration gave f and the principal point: the tracker has them
+        cam = replace(nominal.camera, focal_length=true.camera.focal_length,
+                      principal_point=true.camera.principal_point)
+        nominal = replace(nominal, camera=cam)
+        fixed, free_pose = cal.INTRINSICS, cal.CAMERA_FILE_FREE_POSE
     true_offsets = [math.radians(a) for a in errors.get('errors.encoder_offset_deg', (0, 0))]
     before = static_pointing_errors(nominal, (0.0, 0.0), true, true_offsets, noise, rng)
     after = None
@@ -256,7 +268,7 @@ def _one_sample(nominal, errors: dict, noise: float, calibrate: bool, plan, rng,
         )
         result = cal.fit(
             observations, CALIBRATION_TARGETS, nominal, pixel_sigma=max(noise, 0.01),
-            free_pose=free_pose,
+            fixed=fixed, free_pose=free_pose,
         )
         after = static_pointing_errors(
             result.system, result.encoder_offsets, true, true_offsets, noise, rng
@@ -276,6 +288,7 @@ def run_budget(
     seed: int = 0,
     progress=None,
     free_pose=cal.DEFAULT_FREE_POSE,
+    known_intrinsics: bool = False,
 ) -> Budget:
     """
     Monte Carlo of the static pointing error per source and in total (module doc).
@@ -296,6 +309,9 @@ def run_budget(
         called with a line of text after each source, if given.
     free_pose
         the camera pose elements the calibration fits (`fit.fit`'s `free_pose`).
+    known_intrinsics : bool
+        the tracker knows the true f and principal point, as from a camera calibration
+        (`risley calibrate --camera-file`): the calibration holds them and fits the pose.
 
     Raises
     ------
@@ -318,7 +334,9 @@ def run_budget(
         result = SourceResult(name, tolerances.get(name, []))
         for _ in range(samples):
             errors = _draw(subset, rng)
-            one = _one_sample(nominal, errors, noise, calibrate, plan, rng, free_pose)
+            one = _one_sample(
+                nominal, errors, noise, calibrate, plan, rng, free_pose, known_intrinsics
+            )
             if one is None:
                 continue
             result.before.append(_rms(one[0]))
