@@ -95,6 +95,17 @@ def pytest_terminal_summary(terminalreporter):
 
 # -- the motor node beside its emulator (test_motor_node.py, test/faults) -------------------
 @pytest.fixture
+def context():
+    """Return a fresh rclpy Context for nodes made in the test, shut down after it."""
+    import rclpy
+
+    ctx = rclpy.Context()
+    rclpy.init(context=ctx)
+    yield ctx
+    ctx.try_shutdown()
+
+
+@pytest.fixture
 def emulator(tmp_path):
     """
     Yield start(*args, link=None) -> (process, device path), which starts an emulator.

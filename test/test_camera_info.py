@@ -3,18 +3,9 @@
 import math
 
 import pytest
-import rclpy
 from rclpy.parameter import Parameter
 from risley_ros.topics import camera_from_info, camera_info_from
 from risley_tracker_node.tracker_node import TrackerNode
-
-
-@pytest.fixture
-def context():
-    ctx = rclpy.Context()
-    rclpy.init(context=ctx)
-    yield ctx
-    ctx.try_shutdown()
 
 
 def tracker(context, mode):

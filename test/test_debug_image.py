@@ -18,14 +18,6 @@ from risley_tracker_node.tracker_node import TrackerNode
 from sensor_msgs.msg import Image
 
 
-@pytest.fixture
-def context():
-    ctx = rclpy.Context()
-    rclpy.init(context=ctx)
-    yield ctx
-    ctx.try_shutdown()
-
-
 def make(context, cls, **overrides):
     params = [Parameter(k, value=v) for k, v in overrides.items()]
     return cls(context=context, parameter_overrides=params)

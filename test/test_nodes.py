@@ -18,14 +18,6 @@ from risley_tracker_node.tracker_node import STAGES, TrackerNode
 from sensor_msgs.msg import Image, JointState
 
 
-@pytest.fixture
-def context():
-    ctx = rclpy.Context()
-    rclpy.init(context=ctx)
-    yield ctx
-    ctx.try_shutdown()
-
-
 def spin_until(executor, condition, timeout=5.0):
     deadline = time.monotonic() + timeout
     while time.monotonic() < deadline:

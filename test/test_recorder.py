@@ -144,14 +144,6 @@ def check_bag(path, expected_counts):
 
 
 # --- fixtures ---------------------------------------------------------------------------
-@pytest.fixture
-def context():
-    ctx = Context()
-    rclpy.init(context=ctx)
-    yield ctx
-    rclpy.try_shutdown(context=ctx)
-
-
 class Talker:
     """Publishers of the four test topics on a node of `context`."""
 

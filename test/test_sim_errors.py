@@ -16,14 +16,6 @@ from sensor_msgs.msg import Image, JointState
 COUNT = 2.0 * math.pi / 65536  # [rad] one encoder count
 
 
-@pytest.fixture
-def context():
-    ctx = rclpy.Context()
-    rclpy.init(context=ctx)
-    yield ctx
-    ctx.try_shutdown()
-
-
 def spin_until(executor, condition, timeout=5.0):
     deadline = time.monotonic() + timeout
     while time.monotonic() < deadline:
