@@ -113,3 +113,22 @@ def test_known_intrinsics_let_the_calibration_fit_the_camera_tilt(system):
     # Without them the fit moves the principal point by the tilt's image shift (some 4 px
     # per 0.1 deg); with them it fits the tilt, and no noise is left to limit it.
     assert min(free.after) > 1.0 and max(known.after) < 0.1
+
+
+def test_the_drive_trains_reach_the_static_test(system):
+    from risley_core.calibration.budget import Drive
+
+    ideal = Drive((0.01, -0.02))
+    assert ideal.rest((0.3, -0.4)) == (0.3 + 0.01, -0.4 - 0.02)  # encoder + offset, exactly
+    play = Drive((0.0, 0.0), backlash=(math.radians(0.02), 0.0))
+    play.rest((0.0, 0.0))
+    after_rise = play.rest((0.1, 0.0))[0]
+    after_fall = play.rest((0.0, 0.0))[0]
+    assert after_rise == pytest.approx(0.1 - math.radians(0.01))  # trails by half the play
+    assert after_fall == pytest.approx(math.radians(0.01))
+    clean = static_pointing_errors(system, (0.0, 0.0), system, (0.0, 0.0))
+    sloppy = static_pointing_errors(
+        system, (0.0, 0.0), system, (0.0, 0.0),
+        drive=Drive((0.0, 0.0), backlash=(math.radians(0.05), math.radians(0.05))),
+    )
+    assert np.max(clean) < 1e-5 and np.sqrt(np.mean(sloppy**2)) > 0.05

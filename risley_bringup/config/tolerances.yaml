@@ -20,3 +20,6 @@ tolerances:
   errors.axis_tilt_deg: [0.02, 0.02, 0.02, 0.02]   # rotation axes against Z_P
   errors.face_tilt_deg: [0.02, 0.02, 0.02, 0.02]   # plane faces against their axes
   errors.detection_noise: 0.1            # [px] per detection (not drawn)
+  # The drive trains (the budget's static test and calibration move through them).
+  errors.encoder_periodic_deg: [0.01, 0.01]  # once-per-turn error (code disc eccentricity)
+  errors.backlash_deg: [0.01, 0.01]          # gear play of each stage

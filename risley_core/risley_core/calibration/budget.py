@@ -39,6 +39,7 @@ from pathlib import Path
 import numpy as np
 from risley_core.calibration import fit as cal
 from risley_core.config.rcl_yaml import load_rcl_yaml
+from risley_core.control.drive import Backlash, Encoder
 from risley_core.control.targets import paper_static_points
 from risley_core.optics.geometry import GeometryError, perturbed_from_parameters, System
 from risley_core.optics.solve import Solver
@@ -51,6 +52,7 @@ __all__ = [
     'BudgetError',
     'SourceResult',
     'Budget',
+    'Drive',
     'load_tolerances',
     'static_pointing_errors',
     'run_budget',
@@ -71,6 +73,8 @@ SOURCES = {
     'errors.axis_tilt_deg': (4, 'deg'),
     'errors.face_tilt_deg': (4, 'deg'),
     'errors.encoder_offset_deg': (2, 'deg'),
+    'errors.encoder_periodic_deg': (2, 'deg'),  # amplitude; each sample's phase is uniform
+    'errors.backlash_deg': (2, 'deg'),  # each sample's play is |normal|
     'errors.detection_noise': (1, 'px'),  # not drawn: the noise of every detection
 }
 CALIBRATION_TARGETS = ((0.10, 0.0), (-0.05, 0.086))  # those of `risley calibrate --sim`
@@ -174,6 +178,44 @@ def check_tolerances(table: dict, where: str = 'tolerances') -> dict[str, list[f
     return out
 
 
+class Drive:
+    """
+    The two stages' drive trains at rest: true prism angles for commanded encoder readings.
+
+    The servo rests where the (unquantised) reading equals the command; the prism then lies
+    behind the motor by the gear's play in the direction it last moved (`control.drive`).
+    With no periodic error and no backlash: prism = command + offset, as the tracker node
+    and the simulator define it.
+    """
+
+    def __init__(self, offsets, amplitudes=(0.0, 0.0), phases=(0.0, 0.0), backlash=(0.0, 0.0)):
+        self.encoders = [
+            Encoder(offset=o, periodic_amplitude=a, periodic_phase=p)
+            for o, a, p in zip(offsets, amplitudes, phases)
+        ]
+        self.gears = [Backlash(b) for b in backlash]
+        self._started = False
+
+    def rest(self, encoder) -> tuple[float, float]:
+        """Move to the commanded readings `encoder` [rad]; return the true prism angles."""
+        motors = [e.motor_angle(c) for e, c in zip(self.encoders, encoder)]
+        if not self._started:  # the first rest: the prisms centred in their play
+            for gear, m in zip(self.gears, motors):
+                gear.position = m
+            self._started = True
+        a, b = (gear.update(m) for gear, m in zip(self.gears, motors))
+        return a, b
+
+    @classmethod
+    def of(cls, errors: dict) -> Drive:
+        """Return the drive of the `errors.*` values (missing ones zero)."""
+        def rad(key):
+            return [math.radians(v) for v in errors.get(key, (0.0, 0.0))]
+
+        return cls(rad('errors.encoder_offset_deg'), rad('errors.encoder_periodic_deg'),
+                   rad('errors.encoder_periodic_phase_deg'), rad('errors.backlash_deg'))
+
+
 def _static_points() -> list[tuple[float, float]]:
     return sorted(paper_static_points(35), key=lambda p: math.atan2(p[1], p[0]))
 
@@ -186,25 +228,28 @@ def static_pointing_errors(
     noise: float = 0.0,
     rng: np.random.Generator | None = None,
     points=None,
+    drive: Drive | None = None,
 ) -> np.ndarray:
     """
     Return the pointing error [px] after one adjustment at each static point (module doc).
 
     Angles: true = encoder + offset, for the bench (`true_offsets`) and for the model's
-    belief (`model_offsets`), as the tracker node and the simulator define them.
+    belief (`model_offsets`), as the tracker node and the simulator define them; with a
+    `drive` the bench's true angles are its (periodic encoder error, backlash; its offsets
+    are then `true_offsets`).
     """
     rng = rng or np.random.default_rng(0)
+    drive = drive or Drive(true_offsets)
     points = _static_points() if points is None else list(points)
     solver = Solver.for_system(model)
     cam = true.camera
     z_true, z_model = true.target_plane_z, model.target_plane_z
     m1, m2 = model_offsets
-    t1, t2 = true_offsets
 
     def command(point, encoder):
         """One adjustment from encoder angles, or None if the target is not in view."""
         x, y = point
-        pixel = project(true, (x, y, z_true), encoder[0] + t1, encoder[1] + t2)
+        pixel = project(true, (x, y, z_true), *drive.rest(encoder))
         if pixel is None or not (
             0 <= pixel[0] <= cam.width - 1 and 0 <= pixel[1] <= cam.height - 1
         ):
@@ -230,20 +275,42 @@ def static_pointing_errors(
             errors.append(math.nan)
             continue
         encoder = commanded
-        pixel = project(true, (x, y, z_true), encoder[0] + t1, encoder[1] + t2)
+        pixel = project(true, (x, y, z_true), *drive.rest(encoder))
         errors.append(math.nan if pixel is None else math.dist(pixel, cam.principal_point))
     return np.array(errors)
 
 
 def _draw(tolerances: dict[str, list[float]], rng: np.random.Generator) -> dict:
-    """One sample of the errors.* values (each element normal with its sigma)."""
-    values = {}
+    """Return one sample of the errors.* values (each element normal with its sigma)."""
+    values: dict[str, float | list[float]] = {}
     for name, sigmas in tolerances.items():
         if name == NOISE:
             continue
         drawn = [float(rng.normal(0.0, s)) if s > 0 else 0.0 for s in sigmas]
+        if name == 'errors.backlash_deg':  # a play is a width
+            drawn = [abs(d) for d in drawn]
+        if name == 'errors.encoder_periodic_deg':  # where on the disc the error peaks
+            values['errors.encoder_periodic_phase_deg'] = [
+                float(rng.uniform(0.0, 360.0)) for _ in sigmas
+            ]
         values[name] = drawn[0] if SOURCES[name][0] == 1 else drawn
     return values
+
+
+def _observe(true: System, drive: Drive, plan, noise: float, rng) -> list:
+    """Return the calibration's observations of `plan` on the bench, through its drives."""
+    cam, z = true.camera, true.target_plane_z
+    out = []
+    for q in plan:
+        x, y = CALIBRATION_TARGETS[q.target]
+        pixel = project(true, (x, y, z), *drive.rest((q.theta1, q.theta2)))
+        if pixel is None or not (
+            0 <= pixel[0] <= cam.width - 1 and 0 <= pixel[1] <= cam.height - 1
+        ):
+            continue
+        du, dv = rng.normal(0.0, noise, 2) if noise > 0 else (0.0, 0.0)
+        out.append(cal.Observation(q.theta1, q.theta2, pixel[0] + du, pixel[1] + dv, q.target))
+    return out
 
 
 def _one_sample(
@@ -260,18 +327,19 @@ def _one_sample(
         nominal = replace(nominal, camera=cam)
         fixed, free_pose = cal.INTRINSICS, cal.CAMERA_FILE_FREE_POSE
     true_offsets = [math.radians(a) for a in errors.get('errors.encoder_offset_deg', (0, 0))]
-    before = static_pointing_errors(nominal, (0.0, 0.0), true, true_offsets, noise, rng)
+    before = static_pointing_errors(
+        nominal, (0.0, 0.0), true, true_offsets, noise, rng, drive=Drive.of(errors)
+    )
     after = None
     if calibrate:
-        observations = cal.synthesize(
-            true, true_offsets, CALIBRATION_TARGETS, plan, noise=noise, rng=rng
-        )
+        observations = _observe(true, Drive.of(errors), plan, noise, rng)
         result = cal.fit(
             observations, CALIBRATION_TARGETS, nominal, pixel_sigma=max(noise, 0.01),
             fixed=fixed, free_pose=free_pose,
         )
         after = static_pointing_errors(
-            result.system, result.encoder_offsets, true, true_offsets, noise, rng
+            result.system, result.encoder_offsets, true, true_offsets, noise, rng,
+            drive=Drive.of(errors),
         )
     return before, after
 
