@@ -141,9 +141,10 @@ def test_blurred_frames_and_truth_share_the_stamp_at_the_exposure_start(context)
             stamp = stamp_seconds(msg.header.stamp)
             assert stamp in stamps  # the truth of the frame's own instant
             assert at - stamp >= exposure - 1e-6  # stamped at the start of a finished exposure
+        # Seconds since the epoch as a float resolve ~0.24 us: at 0.2 m/s that is 5e-8 m.
         for truth in truths[1:]:
             x, y = sim._target_at(stamp_seconds(truth.header.stamp))
-            assert (truth.point.x, truth.point.y) == pytest.approx((x, y), abs=1e-9)
+            assert (truth.point.x, truth.point.y) == pytest.approx((x, y), abs=0.2 * 1e-6)
     finally:
         close(executor, sim, helper)
 
