@@ -260,12 +260,17 @@ def serve_changes(
 
     def changed(params: list[Parameter]) -> None:
         changes = checked(params)
-        if changes:
-            values.update(changes)
+        if not changes:
+            return
+        values.update(changes)
+        said = ', '.join(f'{name} = {value!r}' for name, value in changes.items())
+        try:
             apply(changes)
-            node.get_logger().info(
-                'set ' + ', '.join(f'{name} = {value!r}' for name, value in changes.items())
-            )
+        except Exception as exc:  # noqa: BLE001 - a parameter service must not end the node
+            node.get_logger().error(f'set {said}, but applying it failed: '
+                                    f'{type(exc).__name__}: {exc}')
+            return
+        node.get_logger().info(f'set {said}')
 
     node.add_pre_set_parameters_callback(to_float)
     node.add_on_set_parameters_callback(check)

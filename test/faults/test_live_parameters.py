@@ -251,3 +251,27 @@ def test_motor_limits_set_while_inactive_are_the_ones_configured(device, harness
     assert device.device.limits.max_acceleration == pytest.approx(math.radians(1000.0))
     # Feed-forward of /prisms/command is clamped at the new limit.
     assert h.node._commands.max_velocity == pytest.approx(math.radians(60.0))
+
+
+def test_a_change_the_node_fails_to_apply_is_logged_not_a_crash(context):
+    """A bug in a node's apply must not propagate out of the parameter service."""
+    import rclpy
+    from risley_core.config.specs import ParamSpec
+    from risley_ros.params import declare, serve_changes
+
+    node = rclpy.create_node('apply_fails', context=context('tracker'))
+    try:
+        spec = ParamSpec('x.gain', 1.0, 'a gain', '', 0.0, 10.0, read_only=False)
+        values = declare(node, [spec])
+        failures = []
+
+        def apply(changes):
+            failures.append(changes)
+            raise RuntimeError('broken')
+
+        serve_changes(node, [spec], values, apply)
+        result = set_one(node, 'x.gain', 2)
+        assert result.successful and failures == [{'x.gain': 2.0}]
+        assert values['x.gain'] == 2.0
+    finally:
+        node.destroy_node()
