@@ -73,6 +73,7 @@ def test_use_takes_the_camera_info_and_rebuilds_the_model(context, system):
         assert cam.distortion_model == 'plumb_bob' and cam.distortion[1] == 0.02
         assert cam.principal_point == pytest.approx((682.5, 509.5))
         assert node.tracker is not old and node.tracker.system.camera == cam
+        assert node.debug_image.centre == cam.principal_point
         again = node.tracker
         node.on_camera_info(lens_info(system.camera))  # unchanged now: nothing rebuilt
         assert node.tracker is again

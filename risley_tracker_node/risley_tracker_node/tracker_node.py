@@ -461,6 +461,7 @@ class TrackerNode(Node):
         with self._settings_lock:  # between two frames: a new model, tracking starts over
             self.system = replace(self.system, camera=camera)
             self.tracker = Tracker(self.system, self._solver(), tracker_settings(self.p))
+            self.debug_image.centre = camera.principal_point  # the error is drawn from it
         self.get_logger().info(f'the camera model now is that of {what}')
 
     def on_image(self, msg: Image) -> None:
