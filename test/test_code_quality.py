@@ -113,7 +113,7 @@ LAYERS = {
     'control': {'optics'},
     'hardware': {'control'},
     'config': {'optics'},
-    'calibration': {'optics', 'imaging', 'control', 'config'},
+    'calibration': {'optics', 'imaging', 'control', 'config', 'simulation'},
     'simulation': {'optics', 'imaging', 'control'},
     'studies': {'optics'},
     'apps': {'optics', 'imaging', 'control', 'hardware', 'config', 'calibration', 'simulation',

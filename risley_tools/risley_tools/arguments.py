@@ -1,5 +1,5 @@
 """
-Argument types of the `risley` subcommands of this package: one check, one message each.
+Argument types of the `risley` subcommands of this package (`number` is the core's).
 
 Each raises argparse.ArgumentTypeError saying what was given and what is allowed, so
 argparse exits 2 naming the flag.
@@ -8,32 +8,10 @@ argparse exits 2 naming the flag.
 from __future__ import annotations
 
 import argparse
-from collections.abc import Callable
-import math
+
+from risley_core.apps.arguments import number
 
 __all__ = ['number', 'ros_namespace']
-
-
-def number(low: float, high: float, unit: str = '', integer: bool = False) -> Callable:
-    """
-    Return an argparse type for a number in [low, high] (an integer with `integer`).
-
-    `unit` goes into the message, e.g. "must be in [0.1, 60] Hz".
-    """
-    kind = 'an integer' if integer else 'a number'
-    span = f'[{low:g}, {high:g}]' + (f' {unit}' if unit else '')
-
-    def parse(text: str):
-        try:
-            value = int(text) if integer else float(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f'{text!r} is not {kind}') from None
-        if not (math.isfinite(value) and low <= value <= high):
-            raise argparse.ArgumentTypeError(f'{text!r} must be in {span}')
-        return value
-
-    parse.__name__ = kind.replace(' ', '_')  # argparse names the type in some messages
-    return parse
 
 
 def ros_namespace(text: str) -> str:

@@ -2,7 +2,9 @@
 `risley budget`: the error budget of a bench, per source, before and after calibration.
 
     risley budget [--tolerances FILE] [--samples N] [--seed S] [--no-calibration]
-                  [--output DIR] [--config FILE] [--json]
+                  [--intrinsics-known] [--output DIR] [--config FILE] [--json]
+    risley budget --errors SET [--tests T ...] [--seeds N] [--latency S] [--seed S]
+                  [--no-calibration] [--intrinsics-known] [--output DIR] [--config FILE] [--json]
 
 Reads 1-sigma tolerances of the simulator's error sources (default
 config/tolerances.yaml: the sizes of the experiments' realistic errors plus the camera
@@ -10,6 +12,12 @@ pose), runs the Monte Carlo of `risley_core.calibration.budget` and prints, per 
 and in total, the static pointing RMS after one adjustment (median and 95th percentile
 over the samples) before and after calibration, and each source's share of what remains.
 Writes DIR/budget.json and DIR/budget.png (a bar chart) unless --output is ''.
+
+With --errors (an error set of the experiments: realistic or bench) it measures the shares
+of that one bench instead (`risley_core.calibration.shares`): the static test and the
+experiment's dynamic paths through the in-process loop, with each source alone and all
+together, before and after calibration; each source's part of the mean square pointing
+error, with its standard error over the seeds.  Writes DIR/shares.json and DIR/shares.png.
 Exit status 0, or 2 with the reason for a bad flag or tolerance file.
 """
 
@@ -20,8 +28,17 @@ import math
 from pathlib import Path
 import sys
 
+from risley_core.apps.arguments import number
+from risley_core.calibration import shares as bench_shares
 from risley_core.calibration.budget import Budget, BudgetError, load_tolerances, run_budget
-from risley_core.config.files import ConfigError, default_config_path, load_config
+from risley_core.calibration.errors import ERROR_SETS
+from risley_core.config.files import (
+    ConfigError,
+    default_config_path,
+    load_config,
+    load_parameters,
+    strict_json,
+)
 
 __all__ = ['register', 'main', 'table']
 
@@ -89,8 +106,133 @@ def plot(budget: Budget, path: Path) -> None:
     plt.close(fig)
 
 
+TEST_NAMES = {'static': 'static', '50mm': 'dynamic 50 mm/s', '200mm': 'dynamic 200 mm/s'}
+
+
+def shares_table(shares: bench_shares.Shares, calibrated: bool) -> str:
+    """Return the shares of one bench, before or after calibration, as a text table."""
+    head = f'{"source":30s}' + ''.join(
+        f' | {TEST_NAMES[t]:>16s} {"share":>6s} {"+-":>4s}' for t in shares.tests
+    )
+    lines = [head, '-' * len(head)]
+    names = [r.name for r in shares.rows if r.name != bench_shares.TOTAL]
+    columns = [
+        (t, shares.shares(t, calibrated), shares.part_errors(t, calibrated)) for t in shares.tests
+    ]
+    for name in [*names, 'interaction', bench_shares.TOTAL]:
+        row = f'{name:30s}'
+        for test, share, error in columns:
+            alone = shares.row(name).rms(test, calibrated) if name != 'interaction' else None
+            whole = shares.row(bench_shares.TOTAL).mean_square(test, calibrated)
+            cell = '' if alone is None else f'{alone:.3f} px'
+            if name == bench_shares.TOTAL:
+                row += f' | {cell:>16s} {"100 %":>6s} {"":>4s}'
+            else:
+                se = error[name] / whole if whole > 0 else math.nan
+                se_text = '' if math.isnan(se) else f'{100 * se:3.0f}'
+                row += f' | {cell:>16s} {100 * share[name]:4.0f} % {se_text:>4s}'
+        lines.append(row)
+    when = 'after calibration' if calibrated else 'before calibration'
+    lines.append(
+        f'{when}; px: pointing RMS of the run with that source alone (and the detection '
+        f"noise), every frame; share [%]: its part of the total's mean square, +- the "
+        f'standard error over {shares.seeds} seeds; loop: a perfect bench without noise'
+    )
+    return '\n'.join(lines)
+
+
+def plot_shares(shares: bench_shares.Shares, path: Path) -> None:
+    """Write a bar chart of each part's share of the total, per test, to `path`."""
+    import matplotlib
+
+    matplotlib.use('Agg')
+    import matplotlib.pyplot as plt
+
+    calibrated = shares.calibrated
+    names = [*(r.name for r in shares.rows if r.name != bench_shares.TOTAL), 'interaction']
+    fig, ax = plt.subplots(figsize=(8, 0.3 * len(names) + 1.5))
+    height = 0.8 / len(shares.tests)
+    for k, test in enumerate(shares.tests):
+        share = shares.shares(test, calibrated)
+        ax.barh([i + (k - (len(shares.tests) - 1) / 2) * height for i in range(len(names))],
+                [100 * share[n] for n in names], height=height, label=TEST_NAMES[test])
+    ax.set_yticks(range(len(names)), [n.removeprefix('errors.') for n in names])
+    ax.invert_yaxis()
+    ax.axvline(0.0, color='black', linewidth=0.8)
+    ax.set_xlabel('share of the mean square pointing error '
+                  + ('after' if calibrated else 'before') + ' calibration [%]')
+    ax.legend()
+    ax.grid(True, axis='x', alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+def shares_main(args, nominal, limits, progress) -> int:
+    """Run `risley budget --errors SET`; return the exit status."""
+    if args.seeds < 1:
+        print(f'risley budget: --seeds {args.seeds}: must be >= 1', file=sys.stderr)
+        return 2
+    errors = ERROR_SETS[args.errors]
+    shares = bench_shares.run_shares(
+        nominal, errors, args.tests, args.seeds, args.seed, not args.no_calibration,
+        args.intrinsics_known, limits, args.latency, progress,
+    )
+    states = (False, True) if shares.calibrated else (False,)
+    document = {
+        'error_set': args.errors,
+        'errors': errors,
+        'seeds': shares.seeds,
+        'seed': args.seed,
+        'latency_s': args.latency,
+        'intrinsics_known': args.intrinsics_known,
+        'runs': [{'source': r.name, 'errors': r.errors, 'before_mean_square_px2': r.before,
+                  'after_mean_square_px2': r.after} for r in shares.rows],
+        'parts_px2': {
+            ('after' if c else 'before'): {t: shares.parts(t, c) for t in shares.tests}
+            for c in states
+        },
+        'part_standard_errors_px2': {
+            ('after' if c else 'before'): {t: shares.part_errors(t, c) for t in shares.tests}
+            for c in states
+        },
+    }
+    if args.output:
+        out = Path(args.output)
+        out.mkdir(parents=True, exist_ok=True)
+        (out / 'shares.json').write_text(json.dumps(strict_json(document), indent=1) + '\n')
+        plot_shares(shares, out / 'shares.png')
+    if args.json:
+        print(json.dumps(strict_json(document)))
+        return 0
+    print(f"error set '{args.errors}'"
+          + (", the camera file's f and principal point known" if args.intrinsics_known else '')
+          + f'; latency {args.latency * 1e3:.0f} ms exposure -> motors')
+    for calibrated in states:
+        print()
+        print(shares_table(shares, calibrated))
+    if args.output:
+        print(f'written: {Path(args.output) / "shares.json"}, shares.png')
+    return 0
+
+
 def main(args) -> int:
     """Run `risley budget`; return the exit status."""
+    if args.errors is not None:
+        try:
+            nominal, _ = load_config(args.config)
+            parameters = load_parameters(args.config or default_config_path())
+        except ConfigError as exc:
+            print(f'risley budget: {exc}', file=sys.stderr)
+            return 2
+
+        def report(line: str) -> None:
+            if not args.json:
+                print(line, flush=True)
+
+        limits = (math.radians(parameters.get('motor.max_velocity_deg', 150.0)),
+                  math.radians(parameters.get('motor.max_acceleration_deg', 3000.0)))
+        return shares_main(args, nominal, limits, report)
     if args.samples < 1:
         print(f'risley budget: --samples {args.samples}: must be >= 1', file=sys.stderr)
         return 2
@@ -152,6 +294,16 @@ def register(sub, add_common) -> None:
     p.add_argument('--intrinsics-known', action='store_true',
                    help='the tracker knows f and the principal point from a camera calibration '
                    '(risley calibrate --camera-file): held, the camera pose fitted')
+    p.add_argument('--errors', choices=sorted(ERROR_SETS), default=None,
+                   help="the shares of one bench, this error set of the experiments', "
+                   'measured in process (instead of the Monte Carlo over tolerances)')
+    p.add_argument('--tests', nargs='+', choices=bench_shares.TESTS,
+                   default=list(bench_shares.TESTS), help='with --errors: the tests to run')
+    p.add_argument('--seeds', type=int, default=3,
+                   help='with --errors: runs of each test, each with its own noise draws')
+    p.add_argument('--latency', type=number(0.0, 0.25), default=bench_shares.GRAPH_LATENCY,
+                   help='with --errors: [s] exposure -> command at the motors in the dynamic '
+                   "tests (default: the node graph's measured latency)")
     p.add_argument('--output', default='output/budget',
                    help="folder for budget.json and budget.png ('' for none)")
     p.set_defaults(func=main)

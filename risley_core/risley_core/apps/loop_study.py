@@ -17,13 +17,13 @@ Two studies, each on the perfect model, with the stage limits and the camera of 
 
 from __future__ import annotations
 
-import argparse
 import dataclasses
 import json
 import math
 import sys
 
 import numpy as np
+from risley_core.apps.arguments import number
 from risley_core.config.files import strict_json
 from risley_core.control.estimator import ESTIMATORS
 from risley_core.control.search import move_time
@@ -178,20 +178,6 @@ def main(args) -> int:
     return 0
 
 
-def _number(low: float, high: float):
-    """Return an argparse type: a float in [low, high] (argparse exits 2 naming the flag)."""
-    def parse(text: str) -> float:
-        try:
-            value = float(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f'{text!r} is not a number') from None
-        if not low <= value <= high:
-            raise argparse.ArgumentTypeError(f'{value:g} must be in [{low:g}, {high:g}]')
-        return value
-
-    return parse
-
-
 def register(sub, add_common) -> None:
     """Add the `loop` subcommand to the subparsers `sub` (`add_common`: --config, --json)."""
     p = sub.add_parser('loop', help='the tracking loop in process: estimators, search',
@@ -199,12 +185,12 @@ def register(sub, add_common) -> None:
     add_common(p)
     p.add_argument('--estimator', nargs='+', choices=ESTIMATORS, default=list(ESTIMATORS),
                    help='target estimators to compare')
-    p.add_argument('--latency', type=_number(0.005, 0.5), default=0.02,
+    p.add_argument('--latency', type=number(0.005, 0.5), default=0.02,
                    help='exposure to command at the motors [s], 0.005 .. 0.5')
-    p.add_argument('--noise', type=_number(0.0, 10.0), default=0.1,
+    p.add_argument('--noise', type=number(0.0, 10.0), default=0.1,
                    help='detection noise [px], 0 .. 10')
     p.add_argument('--path', nargs='+', metavar='TEXT', default=None,
                    help='only the dynamic paths whose names contain one of these')
-    p.add_argument('--jumps', type=_number(0.05, 1e3), metavar='D2', default=None,
+    p.add_argument('--jumps', type=number(0.05, 1e3), metavar='D2', default=None,
                    help='instead: the opposite-rim static test at D2 [m]')
     p.set_defaults(func=main)

@@ -55,6 +55,9 @@ __all__ = [
     'Drive',
     'load_tolerances',
     'static_pointing_errors',
+    'tracker_model',
+    'calibrated_model',
+    'true_offsets',
     'run_budget',
 ]
 
@@ -313,6 +316,43 @@ def _observe(true: System, drive: Drive, plan, noise: float, rng) -> list:
     return out
 
 
+def tracker_model(nominal: System, true: System, known_intrinsics: bool) -> System:
+    """Return the tracker's model before calibration: nominal, or with a camera file's f, c."""
+    if not known_intrinsics:
+        return nominal
+    cam = replace(nominal.camera, focal_length=true.camera.focal_length,
+                  principal_point=true.camera.principal_point)
+    return replace(nominal, camera=cam)
+
+
+def calibrated_model(
+    model: System, true: System, errors: dict, noise: float, plan, rng,
+    free_pose=cal.DEFAULT_FREE_POSE, known_intrinsics: bool = False,
+):
+    """
+    Calibrate `model` on the bench `true` as `risley calibrate --sim` would.
+
+    The plan's observations are made through the bench's drive trains with detection noise
+    `noise` [px]; with `known_intrinsics` f and the principal point are held (a camera file)
+    and the whole camera pose is fitted.  Return the fitted system and encoder offsets [rad].
+    """
+    fixed: tuple[str, ...] = ()
+    if known_intrinsics:
+        fixed, free_pose = cal.INTRINSICS, cal.CAMERA_FILE_FREE_POSE
+    observations = _observe(true, Drive.of(errors), plan, noise, rng)
+    result = cal.fit(
+        observations, CALIBRATION_TARGETS, model, pixel_sigma=max(noise, 0.01),
+        fixed=fixed, free_pose=free_pose,
+    )
+    return result.system, result.encoder_offsets
+
+
+def true_offsets(errors: dict) -> tuple[float, float]:
+    """Return the bench's encoder zero offsets [rad] of the `errors.*` values."""
+    a, b = (math.radians(v) for v in errors.get('errors.encoder_offset_deg', (0.0, 0.0)))
+    return a, b
+
+
 def _one_sample(
     nominal, errors: dict, noise: float, calibrate: bool, plan, rng, free_pose, known: bool
 ):
@@ -320,26 +360,18 @@ def _one_sample(
         true = perturbed_from_parameters(nominal, errors)
     except (GeometryError, ValueError):
         return None  # a draw beyond what the geometry allows (a tolerance far too wide)
-    fixed: tuple[str, ...] = ()
-    if known:  # a camera calibration gave f and the principal point: the tracker has them
-        cam = replace(nominal.camera, focal_length=true.camera.focal_length,
-                      principal_point=true.camera.principal_point)
-        nominal = replace(nominal, camera=cam)
-        fixed, free_pose = cal.INTRINSICS, cal.CAMERA_FILE_FREE_POSE
-    true_offsets = [math.radians(a) for a in errors.get('errors.encoder_offset_deg', (0, 0))]
+    model = tracker_model(nominal, true, known)
+    offsets = true_offsets(errors)
     before = static_pointing_errors(
-        nominal, (0.0, 0.0), true, true_offsets, noise, rng, drive=Drive.of(errors)
+        model, (0.0, 0.0), true, offsets, noise, rng, drive=Drive.of(errors)
     )
     after = None
     if calibrate:
-        observations = _observe(true, Drive.of(errors), plan, noise, rng)
-        result = cal.fit(
-            observations, CALIBRATION_TARGETS, nominal, pixel_sigma=max(noise, 0.01),
-            fixed=fixed, free_pose=free_pose,
+        fitted, fitted_offsets = calibrated_model(
+            model, true, errors, noise, plan, rng, free_pose, known
         )
         after = static_pointing_errors(
-            result.system, result.encoder_offsets, true, true_offsets, noise, rng,
-            drive=Drive.of(errors),
+            fitted, fitted_offsets, true, offsets, noise, rng, drive=Drive.of(errors)
         )
     return before, after
 
