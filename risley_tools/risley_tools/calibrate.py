@@ -253,7 +253,11 @@ def observe_ros(
     echo: bool = False,
     timeout: float = 10.0,
 ) -> list[cal.Observation]:
-    """Run the sim node (no tracker) once per target and observe the plan."""
+    """
+    Run the sim node (no tracker) once per target and observe the plan.
+
+    Its output goes to a log per target under `out` and, with `echo` (`--verbose`), to stdout.
+    """
     from risley_core.imaging.detect import MarkerDetector
     from risley_ros.images import to_gray
     from risley_tools.launcher import Graph
@@ -283,7 +287,7 @@ def observe_ros(
         graph = Graph(
             'sim-alone',
             [str(config), str(overlay)],
-            echo=False,
+            echo=echo,
             log_dir=str(out / f'sim_target{index}'),
         )
         try:
