@@ -15,7 +15,11 @@ import pytest
 from risley_camera_node.camera_node import CAMERA_SPECS
 from risley_core.calibration import fit as cal
 from risley_core.calibration.budget import Drive, static_pointing_errors
-from risley_core.calibration.camera_file import load_camera_file, write_ros_camera_file
+from risley_core.calibration.camera_file import (
+    lens_calibration_of,
+    load_camera_file,
+    write_ros_camera_file,
+)
 from risley_core.calibration.errors import BENCH_ERRORS
 from risley_core.config.files import load_parameters, system_from_parameters
 from risley_core.config.specs import GEOMETRY_SPECS
@@ -82,17 +86,18 @@ def test_calibrate_sim_through_ros_with_a_camera_file_finds_the_bench(tmp_path, 
     """
     Run `risley calibrate --sim --errors bench --camera-file` through ROS; check what it writes.
 
-    The camera file is the bench's true camera (README, "The experiments": the bench rows).
-    calibrate then simulates a bench with the file's intrinsics and every other error of
-    BENCH_ERRORS, the lens residual on top of the file's lens.  The fit holds f, c and D at the
-    file's and frees the pose; what it writes must be that, the pose and the encoder zeros of
-    the bench within a few of its standard errors, in names and values the tracker takes, and
-    a model the tracker points with.
+    The camera file is what camera_calibration gives for the bench (README, "The experiments":
+    the bench rows; `scripts/sim_camera_file.py`): its true f and principal point, the lens
+    residual unknown.  calibrate then simulates a bench with the file's intrinsics and every
+    other error of BENCH_ERRORS, the lens residual on top of the file's lens.  The fit holds f,
+    c and D at the file's and frees the pose; what it writes must be that, the pose and the
+    encoder zeros of the bench within a few of its standard errors, in names and values the
+    tracker takes, and a model the tracker points with.
     """
     from test_cli import risley
 
-    good = write_ros_camera_file(
-        perturbed_from_parameters(system, BENCH_ERRORS).camera, tmp_path / 'ost.yaml')
+    bench = perturbed_from_parameters(system, BENCH_ERRORS).camera
+    good = write_ros_camera_file(lens_calibration_of(bench, system.camera), tmp_path / 'ost.yaml')
     held = load_camera_file(good).camera(system.camera)
     errors = {k: v for k, v in BENCH_ERRORS.items()
               if k not in ('errors.focal_length', 'errors.principal_point')}

@@ -52,7 +52,7 @@ from risley_core.config.files import (
 from risley_core.optics.geometry import perturbed_from_parameters, System
 from risley_core.optics.trace import locate_batch
 
-DEFAULT_TARGETS = ((0.06, 0.0), (-0.055, 0.095), (-0.075, -0.13))  # [m] on the plane at D2
+DEFAULT_TARGETS = cal.SIM_TARGETS  # [m] on the plane at D2
 FREE_POSE = {
     'none': (),
     'roll': ('pose_rotation_z',),

@@ -80,7 +80,7 @@ SOURCES = {
     'errors.backlash_deg': (2, 'deg'),  # each sample's play is |normal|
     'errors.detection_noise': (1, 'px'),  # not drawn: the noise of every detection
 }
-CALIBRATION_TARGETS = ((0.10, 0.0), (-0.05, 0.086))  # those of `risley calibrate --sim`
+CALIBRATION_TARGETS = cal.SIM_TARGETS  # those of `risley calibrate --sim`
 NOISE = 'errors.detection_noise'
 
 

@@ -49,6 +49,7 @@ __all__ = [
     'read_camera_file',
     'ros_camera_file_text',
     'write_ros_camera_file',
+    'lens_calibration_of',
 ]
 
 ASPECT_TOLERANCE = 2e-3  # |f_x - f_y| / mean: 0.2 %, about the scatter of a checkerboard fit
@@ -326,3 +327,16 @@ def write_ros_camera_file(camera: Camera, path: str | Path, name: str = 'camera'
     path.parent.mkdir(parents=True, exist_ok=True)
     path.write_text(ros_camera_file_text(camera, name))
     return path
+
+
+def lens_calibration_of(true: Camera, nominal: Camera) -> Camera:
+    """
+    Return what an intrinsic calibration finds of a simulated bench's camera `true`.
+
+    Its true f and principal point, and the lens of `nominal` (the design's): the simulator's
+    `errors.distortion` is the residual such a calibration leaves, added to the file's lens
+    by `risley calibrate --sim --camera-file` and to the nominal's by the experiment, so both
+    simulate the same lens and the tracker does not know the residual.
+    """
+    return replace(true, distortion_model=nominal.distortion_model,
+                   distortion=nominal.distortion)

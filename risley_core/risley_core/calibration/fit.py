@@ -135,6 +135,8 @@ PARAMETERS = (
 # intrinsics (a camera calibration file: f and c held), the tilt and offset separate and all
 # five are freed (`CAMERA_FILE_FREE_POSE`).
 POSE_PARAMETERS = PARAMETERS[10:]
+# [m] on the plane at D2: where `risley calibrate --sim` puts the target, and the budget.
+SIM_TARGETS = ((0.06, 0.0), (-0.055, 0.095), (-0.075, -0.13))
 DEFAULT_FREE_POSE = ('pose_rotation_z',)
 CAMERA_FILE_FREE_POSE = POSE_PARAMETERS
 INTRINSICS = ('focal_length', 'principal_point_x', 'principal_point_y')
