@@ -2,7 +2,9 @@
 Searching for a marker that is not in view, with the geometry of camera and prisms.
 
 The field of regard is the annulus of the target plane the pair can point at
-(`Solver.annulus`); the camera sees a patch of the plane around where it points, its
+(`Solver.annulus`; the design's: a posed camera's or tilted pair's region differs by
+`Solver.margin`, millimetres, far less than a footprint, and the looks are kept by the
+solver's true status); the camera sees a patch of the plane around where it points, its
 footprint: the image border (less `margin_px`, so that a marker found there is whole)
 traced through the prisms onto the plane (`trace.locate_batch`).  `FieldOfRegard`
 samples the annulus and holds candidate looks, prism orientations pointing at rings

@@ -23,11 +23,19 @@ A camera posed against the pair (`geometry.CameraPose`: tilted, rolled or moved 
 has a boresight that is not Z_P from the centre of surface 1, and the pair's symmetry no
 longer holds for it: given `boresight` (`trace.boresight`), each method's solution for the
 paper's boresight is refined by Newton's method on (theta_r1, theta_r2) until the posed
-boresight hits the target within `tolerance` (`iterations` adds its passes).  Outside the
-annulus (computed for the paper's boresight) the unrefined closest pointing is returned.
+boresight hits the target within `tolerance` (`iterations` adds its passes).
 A tilted pair (`geometry.PrismPair.tilted`: a rotation axis or a plane face tilted) breaks
 the symmetry too: the methods solve the pair as designed (no tilts) and the same Newton
 refinement then traces the tilted pair, for the posed boresight or else the paper's.
+Either way the reachable region is the design's annulus (`Solver.annulus`) shifted and
+deformed by up to `Solver.margin` (at D2 = 1 m: 2 mm for a camera tilted 0.1 deg, half
+the blind zone's radius; 0.5 mm for one moved 0.5 mm; 0.6 mm for faces tilted 0.02 deg),
+so the true trace decides the status.  Farther than the margin inside the annulus the
+target is reached (Newton as above); nearer an edge, or outside, the true miss is
+minimised over (theta_r1, theta_r2): the target is "ok" if it comes within `tolerance`,
+else outside, "blind_zone" or "out_of_range" by the nearer edge, with the angles of the
+closest pointing the true trace achieves and `residual` its miss.  That costs a few
+passes more than Newton, near the edges and outside only.
 
 Parametrisation: theta_r1 = c + Delta / 2, theta_r2 = c - Delta / 2 (solution set 1)
 and theta_r1 = c' - Delta / 2, theta_r2 = c' + Delta / 2 (solution set 2, the mirror
@@ -69,7 +77,7 @@ STATUS_OUT_OF_RANGE = 'out_of_range'
 
 TWO_PI = 2.0 * math.pi
 # Indices into the tuple returned by trace_components.
-_M4X, _M4Y, _M5X, _M5Y = 9, 10, 12, 13
+_M4X, _M4Y, _M4Z, _M5X, _M5Y = 9, 10, 11, 12, 13
 _A4X, _A4Y, _A4Z = 27, 28, 29
 
 
@@ -178,7 +186,7 @@ class Solver:
     boresight
         the camera's boresight ((A0), (M1 x, y)) when it is posed (`trace.boresight`); None:
         the paper's, Z_P from the centre of surface 1.  With a posed boresight or a tilted
-        pair the solutions are refined (`refines`).
+        pair the solutions are refined (`refines`) and the status is the true region's.
 
     Raises
     ------
@@ -206,6 +214,8 @@ class Solver:
         self.boresight = boresight
         self.refines = boresight is not None or prisms.tilted
         self._ray = boresight if boresight is not None else ((0.0, 0.0, 1.0), (0.0, 0.0))
+        self._strays: tuple[np.ndarray, np.ndarray] | None = None  # see `_stray_terms`
+        self._margins: dict[float, float] = {}
 
     @classmethod
     def for_system(cls, system, tolerance: float = 1e-7, max_iterations: int = 50) -> Solver:
@@ -230,6 +240,9 @@ class Solver:
     def annulus(self, distance: float) -> Annulus:
         """
         Reachable annulus on the plane at D2 = `distance` [m] (cached).
+
+        For the pair as designed and the paper's boresight; a refining solver's true region
+        lies within `margin` of it.
 
         Raises
         ------
@@ -320,8 +333,9 @@ class Solver:
         Returns
         -------
         Solution
-            The `Solution`.  Outside the reachable annulus (status "blind_zone" or "out_of_range")
-            the angles of the closest reachable pointing, with `residual` the miss [m].
+            The `Solution`.  Outside the reachable region (status "blind_zone" or "out_of_range";
+            the annulus, or for a refining solver the true trace's) the angles of the closest
+            reachable pointing, with `residual` the miss [m].
 
         Raises
         ------
@@ -353,7 +367,7 @@ class Solver:
         else:
             raise ValueError(f'method {method!r} is not one of {", ".join(METHODS)}')
         if self.refines:
-            candidates = tuple(self._refine(c, x, y, z) for c in candidates)
+            candidates = self._refine_all(candidates, x, y, z)
         t1, t2, branch = choose_solution(candidates[0][0], candidates[1][0], current)
         other = candidates[2 - branch][0]
         if current is not None:
@@ -363,6 +377,198 @@ class Solver:
             other = (_wrap_scalar(other[0]), _wrap_scalar(other[1]))
         _, iterations, residual, status = candidates[branch - 1]
         return Solution(t1, t2, iterations, residual, status, other, branch, method)
+
+    def _refine_all(self, candidates, x, y, z):
+        """
+        Refine both solution sets through the true trace and give the true region's status.
+
+        Farther than `margin` inside the design's annulus the target is reachable and Newton
+        from the design's solution is all it takes; nearer an edge, or outside, the true miss
+        is minimised (`_closest`) and decides.
+        """
+        distance = z - self.prisms.plane_separation
+        annulus = self.annulus(distance)
+        margin = self.margin(distance)
+        r_target = math.hypot(x, y)
+        inside = annulus.inner_radius + margin < r_target < annulus.outer_radius - margin
+        if inside and candidates[0][3] == STATUS_OK == candidates[1][3]:
+            refined = tuple(self._refine(c, x, y, z) for c in candidates)
+            if all(c[2] <= self.tolerance for c in refined):
+                return refined
+            # Newton did not converge (not seen): minimise instead, from the design's answer.
+        edge = (
+            STATUS_BLIND_ZONE
+            if r_target - annulus.inner_radius < annulus.outer_radius - r_target
+            else STATUS_OUT_OF_RANGE
+        )
+        found: list[tuple] = []
+        passes = 0
+        for angles, iterations, _, status in candidates:
+            if found and found[0][3] != STATUS_OK and passes < self.max_iterations:
+                # Outside, both sets end at the one closest pointing: where the region has
+                # the target beyond its edge the miss has no other local minimum.
+                found.append(found[0])
+                continue
+            if found and found[0][3] == STATUS_OK and status != STATUS_OK:
+                # Reached, though not by the design: both sets started on the design's fold
+                # and would meet; start this one mirrored across it from the first's solution.
+                (a, b), fold = found[0][0], angles[0] - angles[1]
+                c, delta = 0.5 * (a + b), fold - _wrap_scalar(a - b - fold)
+                angles = (c + 0.5 * delta, c - 0.5 * delta)
+            elif status == STATUS_BLIND_ZONE and edge == STATUS_BLIND_ZONE:
+                angles = self._along_edge(angles, x, y, z)
+            angles, residual, passes = self._closest(angles, x, y, z)
+            status = STATUS_OK if residual <= self.tolerance else edge
+            found.append((angles, iterations + passes, residual, status))
+        first, second = found
+        # A set that stalled (not seen) takes the other's answer: the sets meet at the edges.
+        if first[3] != STATUS_OK or second[3] != STATUS_OK:
+            ok = [c for c in found if c[3] == STATUS_OK]
+            first = second = ok[0] if ok else min(found, key=lambda c: c[2])
+        return first, second
+
+    def margin(self, distance: float) -> float:
+        """
+        Bound [m] on how far the true region's edges lie from the annulus' at D2 = `distance`.
+
+        The largest distance between the hit of the true trace (posed boresight, tilted pair)
+        and the design's at the same prism angles, over all angles; 0 for a solver that does
+        not refine.  The true hit map is the design's moved by less than this everywhere, so a
+        target farther than it inside the annulus is reached (the map's degree about it does
+        not change) and one farther outside is not.
+        """
+        if not self.refines:
+            return 0.0
+        distance = float(distance)
+        found = self._margins.get(distance)
+        if found is None:
+            offset, slope = self._stray_terms()
+            z5 = self.prisms.plane_separation + distance
+            stray = offset + z5 * slope  # (2, n, n): true hit - design hit, over the grid
+            size = np.hypot(stray[0], stray[1])
+            # Between grid nodes the stray moves by at most about one node-to-node change
+            # along each axis (it varies over a radian; nodes 0.1 rad apart).
+            steps = [
+                np.hypot(*(stray - np.roll(stray, 1, axis=axis))).max() for axis in (1, 2)
+            ]
+            found = float(size.max() + steps[0] + steps[1])
+            if len(self._margins) > 4096:
+                self._margins.clear()
+            self._margins[distance] = found
+        return found
+
+    def _stray_terms(self) -> tuple[np.ndarray, np.ndarray]:
+        """
+        Return the true hit minus the design's as offset + z5 * slope over a grid of angles.
+
+        A ray leaving M4 along A4 meets z = z5 at M4 + (z5 - M4_z) A4 / A4_z, linear in z5,
+        so one trace of the grid serves every distance.
+        """
+        if self._strays is None:
+            grid = np.linspace(-math.pi, math.pi, 64, endpoint=False)
+            t1, t2 = np.meshgrid(grid, grid, indexing='ij')
+            c1, s1, c2, s2 = np.cos(t1), np.sin(t1), np.cos(t2), np.sin(t2)
+            zero = 0.0 * t1
+            (ax, ay, az), (mx, my) = self._ray
+            terms = []
+            for k, ray in (
+                (self._k_true, (ax + zero, ay + zero, az + zero, mx + zero, my + zero)),
+                (self._k, (zero, zero, 1.0 + zero, zero, zero)),
+            ):
+                out = trace_components(k, c1, s1, c2, s2, *ray, zero, ARRAY)
+                slope = np.stack([out[_A4X] / out[_A4Z], out[_A4Y] / out[_A4Z]])
+                offset = np.stack([out[_M4X], out[_M4Y]]) - out[_M4Z] * slope
+                terms.append((offset, slope))
+            self._strays = (terms[0][0] - terms[1][0], terms[0][1] - terms[1][1])
+        return self._strays
+
+    def _along_edge(self, start, x, y, z):
+        """
+        Return the start for `_closest` from the design's closest pointing `start`.
+
+        The design's closest pointing lies on its edge at the target's azimuth; the true
+        edge is shifted (by as much as the blind zone's radius, for a camera tilted 0.1 deg),
+        so its closest point can lie at another azimuth: try the edge's relative angle all
+        round (16 traces) and start from the point nearest the target.
+        """
+        (ax, ay, az), (mx, my) = self._ray
+        k = self._k_true
+        best = (math.inf, start)
+        for i in range(16):
+            a, b = start[0] + i * TWO_PI / 16, start[1] + i * TWO_PI / 16
+            out = trace_components(
+                k, math.cos(a), math.sin(a), math.cos(b), math.sin(b), ax, ay, az, mx, my, z
+            )
+            best = min(best, (math.hypot(out[_M5X] - x, out[_M5Y] - y), (a, b)))
+        return best[1]
+
+    def _closest(self, start, x, y, z):
+        """
+        Minimise the true miss f = hit - target over (theta_r1, theta_r2) from `start`.
+
+        Each pass takes the first of three steps that pays: Newton's on the hit (kept if |f|
+        at least halves: a solution ahead); Newton's on |f| where its Hessian is
+        positive definite (outside the region the closest pointing lies on the fold of the
+        map, where |f| is smooth but |f|^2 flat to fourth order); else `_descent` on |f|^2.
+        Derivatives by central differences.  Returns ((theta_r1, theta_r2), |f| [m], passes).
+        """
+        (ax, ay, az), (mx, my) = self._ray
+        k = self._k_true
+
+        def miss(a: float, b: float) -> tuple[float, float]:
+            out = trace_components(
+                k, math.cos(a), math.sin(a), math.cos(b), math.sin(b), ax, ay, az, mx, my, z
+            )
+            return out[_M5X] - x, out[_M5Y] - y
+
+        t1, t2 = start
+        f = miss(t1, t2)
+        f2 = f[0] * f[0] + f[1] * f[1]
+        tol2 = self.tolerance * self.tolerance
+        n = 0
+        outside = False  # the last step was towards the closest pointing: try that first
+        while f2 > tol2 and n < self.max_iterations:
+            n += 1
+            (j11, j21, j12, j22), g, hess = _derivatives(miss, t1, t2, f)
+            trials = []
+            det = j11 * j22 - j12 * j21
+            if det != 0.0 and math.isfinite(det):
+                newton = (-(j22 * f[0] - j12 * f[1]) / det, -(-j21 * f[0] + j11 * f[1]) / det)
+                trials.append((_capped(*newton), 0.25 * f2, False))
+            # The Hessian of |f| is this over |f|.
+            m11 = hess[0] - g[0] * g[0] / f2
+            m12, m22 = hess[1] - g[0] * g[1] / f2, hess[2] - g[1] * g[1] / f2
+            last = False
+            if m11 > 0.0 and m11 * m22 - m12 * m12 > 0.0:
+                det = m11 * m22 - m12 * m12
+                step = _capped(-(m22 * g[0] - m12 * g[1]) / det, -(m11 * g[1] - m12 * g[0]) / det)
+                # The decrease of |f| the step promises: next to nothing at the closest
+                # pointing, which this step then polishes.
+                last = -0.5 * (g[0] * step[0] + g[1] * step[1]) / math.sqrt(f2) <= (
+                    1e-3 * self.tolerance
+                )
+                if last:
+                    trials = []
+                trials.insert(0 if outside or last else len(trials), (step, f2, True))
+            taken = None
+            for step, bound, closest in trials:
+                new = miss(t1 + step[0], t2 + step[1])
+                if new[0] * new[0] + new[1] * new[1] < bound:
+                    taken, outside = step, closest
+                    break
+            convex, decrease = False, math.inf
+            if taken is None and not last:
+                taken, new, convex = _descent(miss, t1, t2, f2, g, hess)
+                outside = False
+                if taken is None:
+                    break  # no descent left: a minimum, to rounding
+            if taken is not None:
+                decrease = math.sqrt(f2) - math.hypot(*new)
+                t1, t2, f = t1 + taken[0], t2 + taken[1], new
+                f2 = f[0] * f[0] + f[1] * f[1]
+            if last or ((outside or convex) and decrease <= 1e-3 * self.tolerance):
+                break  # nothing more to gain where the miss is convex: the closest pointing
+        return (t1, t2), math.sqrt(f2), n
 
     def _refine(self, candidate, x, y, z):
         """Newton on (theta_r1, theta_r2) for the true boresight and pair from `candidate`."""
@@ -570,6 +776,65 @@ class Solver:
         residual = np.abs(r - r_target)
         iterations = np.where(status == STATUS_OK, iterations, 0)
         return BatchSolution(wrap_to_pi(th1), wrap_to_pi(th2), iterations, residual, status)
+
+
+_MAX_STEP = 0.5  # [rad] a step of `_closest` at most: it stays on the sheet it started on
+
+
+def _capped(s1: float, s2: float) -> tuple[float, float]:
+    norm = math.hypot(s1, s2)
+    return (s1, s2) if norm <= _MAX_STEP else (_MAX_STEP * s1 / norm, _MAX_STEP * s2 / norm)
+
+
+def _derivatives(miss, t1: float, t2: float, f):
+    """
+    Return the Jacobian of `miss` at (t1, t2), the gradient and Hessian of |miss|^2 / 2.
+
+    Central differences (5 traces); the Hessian is J^T J plus f . the hit's second
+    derivatives, as (h11, h12, h22).
+    """
+    h = 1e-5  # [rad]: second differences of the hit well above rounding (1e-16 m / h^2)
+    fx, fy = f
+    px1, py1 = miss(t1 + h, t2)
+    qx1, qy1 = miss(t1 - h, t2)
+    px2, py2 = miss(t1, t2 + h)
+    qx2, qy2 = miss(t1, t2 - h)
+    rx, ry = miss(t1 + h, t2 + h)
+    j11, j21 = (px1 - qx1) / (2.0 * h), (py1 - qy1) / (2.0 * h)
+    j12, j22 = (px2 - qx2) / (2.0 * h), (py2 - qy2) / (2.0 * h)
+    hh = h * h
+    h11 = j11 * j11 + j21 * j21 + (fx * (px1 - 2.0 * fx + qx1) + fy * (py1 - 2.0 * fy + qy1)) / hh
+    h22 = j12 * j12 + j22 * j22 + (fx * (px2 - 2.0 * fx + qx2) + fy * (py2 - 2.0 * fy + qy2)) / hh
+    h12 = j11 * j12 + j21 * j22 + (fx * (rx - px1 - px2 + fx) + fy * (ry - py1 - py2 + fy)) / hh
+    return (j11, j21, j12, j22), (j11 * fx + j21 * fy, j12 * fx + j22 * fy), (h11, h12, h22)
+
+
+def _descent(miss, t1: float, t2: float, f2: float, g, hess):
+    """
+    Return a step decreasing |miss|^2 from (t1, t2), the miss there, and whether it is convex.
+
+    Along each eigenvector of the Hessian -g / |lambda|; along negative curvature (a saddle
+    between two solutions) at least as far as the quadratic model takes |f|^2 to zero; halved
+    until |f| decreases.  No step (None) where none does.
+    """
+    h11, h12, h22 = hess
+    mean, half = 0.5 * (h11 + h22), math.hypot(0.5 * (h11 - h22), h12)
+    angle = 0.5 * math.atan2(2.0 * h12, h11 - h22)
+    ca, sa = math.cos(angle), math.sin(angle)
+    floor = 1e-12 * (abs(mean) + half) + 1e-300
+    along = []
+    for lam, grad in ((mean + half, ca * g[0] + sa * g[1]), (mean - half, -sa * g[0] + ca * g[1])):
+        step = -grad / max(abs(lam), floor)
+        if lam < 0.0:
+            step = math.copysign(max(abs(step), math.sqrt(f2 / -lam)), -grad)
+        along.append(step)
+    s1, s2 = _capped(ca * along[0] - sa * along[1], sa * along[0] + ca * along[1])
+    for _ in range(40):
+        new = miss(t1 + s1, t2 + s2)
+        if new[0] * new[0] + new[1] * new[1] < f2:
+            return (s1, s2), new, mean - half > 0.0
+        s1, s2 = 0.5 * s1, 0.5 * s2
+    return None, None, False
 
 
 def _miss(r_hit: float, psi_hit: float, r_target: float, phi_target: float) -> float:
