@@ -491,16 +491,25 @@ class Solver:
         so its closest point can lie at another azimuth: try the edge's relative angle all
         round (16 traces) and start from the point nearest the target.
         """
-        (ax, ay, az), (mx, my) = self._ray
-        k = self._k_true
+        miss = self._miss(x, y, z)
         best = (math.inf, start)
         for i in range(16):
             a, b = start[0] + i * TWO_PI / 16, start[1] + i * TWO_PI / 16
+            best = min(best, (math.hypot(*miss(a, b)), (a, b)))
+        return best[1]
+
+    def _miss(self, x, y, z):
+        """Return f(theta_r1, theta_r2): the true boresight's hit minus (x, y) on z [m]."""
+        (ax, ay, az), (mx, my) = self._ray
+        k = self._k_true
+
+        def miss(a: float, b: float) -> tuple[float, float]:
             out = trace_components(
                 k, math.cos(a), math.sin(a), math.cos(b), math.sin(b), ax, ay, az, mx, my, z
             )
-            best = min(best, (math.hypot(out[_M5X] - x, out[_M5Y] - y), (a, b)))
-        return best[1]
+            return out[_M5X] - x, out[_M5Y] - y
+
+        return miss
 
     def _closest(self, start, x, y, z):
         """
@@ -512,15 +521,7 @@ class Solver:
         map, where |f| is smooth but |f|^2 flat to fourth order); else `_descent` on |f|^2.
         Derivatives by central differences.  Returns ((theta_r1, theta_r2), |f| [m], passes).
         """
-        (ax, ay, az), (mx, my) = self._ray
-        k = self._k_true
-
-        def miss(a: float, b: float) -> tuple[float, float]:
-            out = trace_components(
-                k, math.cos(a), math.sin(a), math.cos(b), math.sin(b), ax, ay, az, mx, my, z
-            )
-            return out[_M5X] - x, out[_M5Y] - y
-
+        miss = self._miss(x, y, z)
         t1, t2 = start
         f = miss(t1, t2)
         f2 = f[0] * f[0] + f[1] * f[1]
@@ -575,15 +576,7 @@ class Solver:
         (t1, t2), iterations, residual, status = candidate
         if status != STATUS_OK:
             return candidate
-        (ax, ay, az), (mx, my) = self._ray
-        k = self._k_true
-
-        def miss(a: float, b: float) -> tuple[float, float]:
-            out = trace_components(
-                k, math.cos(a), math.sin(a), math.cos(b), math.sin(b), ax, ay, az, mx, my, z
-            )
-            return out[_M5X] - x, out[_M5Y] - y
-
+        miss = self._miss(x, y, z)
         h = 1e-7  # [rad]: the hit moves ~0.1 um, far above rounding, far below curvature
         for n in range(1, self.max_iterations + 1):
             fx, fy = miss(t1, t2)
