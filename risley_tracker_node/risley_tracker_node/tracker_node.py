@@ -36,7 +36,7 @@ from risley_core.config.specs import (
     ParamSpec,
 )
 from risley_core.control.estimator import ESTIMATORS
-from risley_core.control.tracking import AngleHistory, Tracker, TrackerSettings
+from risley_core.control.tracking import AngleHistory, settings_from_parameters, Tracker
 from risley_core.imaging.detect import DetectorSettings, MarkerDetector
 from risley_core.optics.solve import METHODS, Solver
 from risley_msgs.msg import PrismCommand, TrackerObservation
@@ -258,33 +258,6 @@ SPECS = (
 ) + debug_image.SPECS
 
 
-def tracker_settings(p: dict) -> TrackerSettings:
-    """Return the tracking law's settings from the node's parameter values."""
-    return TrackerSettings(
-        mode=p['tracker.mode'],
-        method=p['tracker.method'],
-        max_velocity=math.radians(p['motor.max_velocity_deg']),
-        estimator=p['tracker.estimator'],
-        estimator_noise_px=p['tracker.estimator_noise_px'],
-        jerk_density=p['tracker.jerk_density'],
-        estimator_gate=p['tracker.estimator_gate'],
-        velocity_window=p['tracker.velocity_window'],
-        maneuver_threshold=p['tracker.maneuver_threshold'],
-        feed_forward=p['tracker.feed_forward'],
-        command_latency=p['tracker.command_latency'],
-        max_prediction=p['tracker.max_prediction'],
-        new_target_px=p['tracker.new_target_px'],
-        settle_velocity=math.radians(p['tracker.settle_velocity_deg']),
-        settle_time=p['tracker.settle_time'],
-        lost_hold_time=p['tracker.lost_hold_time'],
-        search_time=p['tracker.search_time'],
-        search_dwell_frames=p['tracker.search_dwell_frames'],
-        search_margin_px=p['tracker.search_margin_px'],
-        max_acceleration=math.radians(p['motor.max_acceleration_deg']),
-        ranging=p['tracker.ranging'],
-    )
-
-
 def detector_settings(p: dict) -> DetectorSettings:
     """Return the marker detector's settings from the node's parameter values."""
     return DetectorSettings(
@@ -323,7 +296,7 @@ class TrackerNode(Node):
         self.system = declare_system(self)
         p = self.p = declare(self, SPECS)
         check_values(p)
-        self.tracker = Tracker(self.system, self._solver(), tracker_settings(p))
+        self.tracker = Tracker(self.system, self._solver(), settings_from_parameters(p))
         self.detector = MarkerDetector(detector_settings(p))
         self.offsets = tuple(math.radians(a) for a in p['motor.encoder_offset_deg'])
         self.max_velocity = math.radians(p['motor.max_velocity_deg'])
@@ -388,7 +361,7 @@ class TrackerNode(Node):
         """Take parameter values set while running (`serve_changes`), between two frames."""
         p = self.p
         with self._settings_lock:
-            self.tracker.reconfigure(tracker_settings(p))
+            self.tracker.reconfigure(settings_from_parameters(p))
             if any(name.startswith('solver.') for name in changes):
                 self.tracker.solver = self._solver()
             self.detector.settings = detector_settings(p)
@@ -460,7 +433,7 @@ class TrackerNode(Node):
             return
         with self._settings_lock:  # between two frames: a new model, tracking starts over
             self.system = replace(self.system, camera=camera)
-            self.tracker = Tracker(self.system, self._solver(), tracker_settings(self.p))
+            self.tracker = Tracker(self.system, self._solver(), settings_from_parameters(self.p))
             self.debug_image.centre = camera.principal_point  # the error is drawn from it
         self.get_logger().info(f'the camera model now is that of {what}')
 

@@ -39,6 +39,7 @@ from risley_core.config.files import (
     load_parameters,
     strict_json,
 )
+from risley_core.control.tracking import settings_from_parameters
 
 __all__ = ['register', 'main', 'table']
 
@@ -168,7 +169,7 @@ def plot_shares(shares: bench_shares.Shares, path: Path) -> None:
     plt.close(fig)
 
 
-def shares_main(args, nominal, limits, progress) -> int:
+def shares_main(args, nominal, limits, law, progress) -> int:
     """Run `risley budget --errors SET`; return the exit status."""
     if args.seeds < 1:
         print(f'risley budget: --seeds {args.seeds}: must be >= 1', file=sys.stderr)
@@ -176,7 +177,7 @@ def shares_main(args, nominal, limits, progress) -> int:
     errors = ERROR_SETS[args.errors]
     shares = bench_shares.run_shares(
         nominal, errors, args.tests, args.seeds, args.seed, not args.no_calibration,
-        args.intrinsics_known, limits, args.latency, progress,
+        args.intrinsics_known, limits, args.latency, progress, law,
     )
     states = (False, True) if shares.calibrated else (False,)
     document = {
@@ -221,7 +222,7 @@ def main(args) -> int:
     if args.errors is not None:
         try:
             nominal, _ = load_config(args.config)
-            parameters = load_parameters(args.config or default_config_path())
+            parameters = load_parameters(args.config or default_config_path(), 'tracker')
         except ConfigError as exc:
             print(f'risley budget: {exc}', file=sys.stderr)
             return 2
@@ -232,7 +233,7 @@ def main(args) -> int:
 
         limits = (math.radians(parameters.get('motor.max_velocity_deg', 150.0)),
                   math.radians(parameters.get('motor.max_acceleration_deg', 3000.0)))
-        return shares_main(args, nominal, limits, report)
+        return shares_main(args, nominal, limits, settings_from_parameters(parameters), report)
     if args.samples < 1:
         print(f'risley budget: --samples {args.samples}: must be >= 1', file=sys.stderr)
         return 2

@@ -10,8 +10,8 @@ source alone (the detection noise always in) and with all of them together:
   exact projection, detection noise, the drive trains);
 * ``50mm``, ``200mm``: the experiment's dynamic paths (Q1..Q4, trapezoidal moves at 0.5 m/s^2)
   through the in-process loop (`simulation.loop.simulate`: each frame rendered from the true
-  bench with its pose, lens and exposure blur, the marker detected, the tracker, the stages
-  through their drive trains), every frame of the path scored.
+  bench with its pose, lens and exposure blur, the marker detected, the tracker with the
+  given law, the stages through their drive trains), every frame of the path scored.
 
 Each test runs before calibration (the nominal model, or with `known_intrinsics` the nominal
 with a camera file's f and principal point) and after one (`budget.calibrated_model`, as
@@ -30,7 +30,7 @@ out slightly negative: that source is below what the seeds resolve.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 import math
 
 import numpy as np
@@ -165,7 +165,8 @@ def _loop_settings(errors: dict, noise: float, seed: int, limits, start, duratio
     )
 
 
-def _dynamic_mean_square(model, offsets, true, errors, noise, seed, limits, speed, latency):
+def _dynamic_mean_square(model, offsets, true, errors, noise, seed, limits, speed, latency,
+                         law: TrackerSettings):
     path = TargetPath('waypoints', paper_dynamic_path(), speed=speed, loop=False,
                       acceleration=0.5)
     x, y, _ = path.at(0.0)
@@ -174,16 +175,15 @@ def _dynamic_mean_square(model, offsets, true, errors, noise, seed, limits, spee
              start.theta2 - offsets[1] + bud.true_offsets(errors)[1])
     settings = _loop_settings(errors, noise, seed, limits, begin, path.duration, latency)
     records = simulate(
-        model, true, path, settings,
-        TrackerSettings(max_velocity=limits[0], max_acceleration=limits[1]),
-        encoder_offsets=bud.true_offsets(errors), model_offsets=offsets,
+        model, true, path, settings, law, encoder_offsets=bud.true_offsets(errors),
+        model_offsets=offsets,
     )
     errors_px = np.array([r.error_px for r in records])
     return float(np.nanmean(np.square(errors_px)))
 
 
 def _run(row: Row, nominal: System, noise: float, seeds: int, seed: int, tests, limits,
-         latency: float, known: bool, plan, calibrate: bool) -> None:
+         latency: float, known: bool, plan, calibrate: bool, law: TrackerSettings) -> None:
     true = perturbed_from_parameters(nominal, row.errors)
     true_offsets = bud.true_offsets(row.errors)
     model = bud.tracker_model(nominal, true, known)
@@ -205,7 +205,8 @@ def _run(row: Row, nominal: System, noise: float, seeds: int, seed: int, tests, 
                     value = float(np.nanmean(np.square(px)))
                 else:
                     value = _dynamic_mean_square(m, offsets, true, row.errors, noise,
-                                                 seed * 1000 + s, limits, SPEEDS[test], latency)
+                                                 seed * 1000 + s, limits, SPEEDS[test], latency,
+                                                 law)
                 into.setdefault(test, []).append(value)
 
 
@@ -220,6 +221,7 @@ def run_shares(
     limits=None,
     latency: float = GRAPH_LATENCY,
     progress=None,
+    tracker_settings: TrackerSettings | None = None,
 ) -> Shares:
     """
     Run the loop, the noise, every source of `errors` alone, and all together (module doc).
@@ -249,6 +251,10 @@ def run_shares(
         what the node graph measures, `GRAPH_LATENCY`).
     progress
         called with a line of text after each run, if given.
+    tracker_settings : TrackerSettings | None
+        the tracking law of the dynamic tests (its mode made continuous, as the experiment's
+        dynamic runs have it; `tracking.settings_from_parameters` of a config); None: the
+        defaults with `limits`.
 
     Raises
     ------
@@ -264,6 +270,8 @@ def run_shares(
         raise ValueError(f'tests {list(tests)!r}: each must be one of {", ".join(TESTS)}')
     if limits is None:
         limits = (LoopSettings.max_velocity, LoopSettings.max_acceleration)
+    law = tracker_settings or TrackerSettings(max_velocity=limits[0], max_acceleration=limits[1])
+    law = replace(law, mode='continuous')
     noise = float(errors.get(NOISE, 0.0))
     plan = cal.orientations(nominal, bud.CALIBRATION_TARGETS) if calibrate else None
     rows = [Row(LOOP, {})]
@@ -274,7 +282,7 @@ def run_shares(
     for row in rows:
         row_noise = float(row.errors.get(NOISE, 0.0))
         _run(row, nominal, row_noise, seeds, seed, tests, limits, latency, known_intrinsics,
-             plan, calibrate)
+             plan, calibrate, law)
         if progress is not None:
             progress(f'{row.name}: ' + ', '.join(
                 f'{t} {row.rms(t, False):.3f}'

@@ -41,6 +41,7 @@ from __future__ import annotations
 import bisect
 from dataclasses import dataclass
 import math
+from typing import Any
 
 from risley_core.control.estimator import ESTIMATORS, make_estimator
 from risley_core.control.motion import MAX_EXTRAPOLATION
@@ -59,6 +60,7 @@ from risley_core.optics.trace import locate
 
 __all__ = [
     'TrackerSettings',
+    'settings_from_parameters',
     'Command',
     'Observation',
     'Tracker',
@@ -126,6 +128,47 @@ class TrackerSettings:
                 f"tracker estimator {self.estimator!r} must be one of {', '.join(ESTIMATORS)}"
             )
 
+
+
+# The tracker node's parameters (its specs check them) -> the law's field, in SI units.
+_PARAMETER_FIELDS = {
+    'tracker.mode': ('mode', None),
+    'tracker.method': ('method', None),
+    'motor.max_velocity_deg': ('max_velocity', math.radians),
+    'tracker.estimator': ('estimator', None),
+    'tracker.estimator_noise_px': ('estimator_noise_px', None),
+    'tracker.jerk_density': ('jerk_density', None),
+    'tracker.estimator_gate': ('estimator_gate', None),
+    'tracker.velocity_window': ('velocity_window', None),
+    'tracker.maneuver_threshold': ('maneuver_threshold', None),
+    'tracker.feed_forward': ('feed_forward', None),
+    'tracker.command_latency': ('command_latency', None),
+    'tracker.max_prediction': ('max_prediction', None),
+    'tracker.new_target_px': ('new_target_px', None),
+    'tracker.settle_velocity_deg': ('settle_velocity', math.radians),
+    'tracker.settle_time': ('settle_time', None),
+    'tracker.lost_hold_time': ('lost_hold_time', None),
+    'tracker.search_time': ('search_time', None),
+    'tracker.search_dwell_frames': ('search_dwell_frames', None),
+    'tracker.search_margin_px': ('search_margin_px', None),
+    'motor.max_acceleration_deg': ('max_acceleration', math.radians),
+    'tracker.ranging': ('ranging', None),
+}
+
+
+def settings_from_parameters(p: dict) -> TrackerSettings:
+    """
+    Return the law's settings from tracker.* and motor.* parameter values.
+
+    As the tracker node takes them (`p` holds all of its values there); a name missing from
+    `p` (a parameter file that leaves it at the node's default) keeps the field's default.
+    """
+    values: dict[str, Any] = {
+        field: (convert(p[key]) if convert else p[key])
+        for key, (field, convert) in _PARAMETER_FIELDS.items()
+        if key in p
+    }
+    return TrackerSettings(**values)
 
 @dataclass
 class Command:
