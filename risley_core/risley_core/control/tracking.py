@@ -129,7 +129,6 @@ class TrackerSettings:
             )
 
 
-
 # The tracker node's parameters (its specs check them) -> the law's field, in SI units.
 _PARAMETER_FIELDS = {
     'tracker.mode': ('mode', None),
@@ -169,6 +168,7 @@ def settings_from_parameters(p: dict) -> TrackerSettings:
         if key in p
     }
     return TrackerSettings(**values)
+
 
 @dataclass
 class Command:
