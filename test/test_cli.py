@@ -130,3 +130,19 @@ def test_loop_compares_the_estimators_and_refuses_bad_flags():
     assert p.returncode == 2 and '--latency' in p.stderr and '0.005' in p.stderr
     p = risley('loop', '--path', 'no such path')
     assert p.returncode == 2 and 'Q1-Q4 50 mm/s' in p.stderr
+
+
+def test_a_reader_that_goes_away_ends_the_command_quietly():
+    # `risley solve --batch ... | head -1`: the pipe closes while answers are still coming.
+    exe = shutil.which('risley')
+    cmd = [exe] if exe else [sys.executable, '-m', 'risley_core.apps.cli']
+    line = json.dumps({'target': [0.05, 0.02, 1.067]}) + '\n'
+    p = subprocess.Popen(cmd + ['solve', '--batch'], stdin=subprocess.PIPE,
+                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, cwd=ROOT,
+                         env=dict(os.environ, PYTHONPATH=os.pathsep.join(sys.path)))
+    p.stdin.write((line * 1200).encode())  # 48 kB: within the pipe's buffer, never blocks
+    p.stdin.close()  # 1200 answers, some 300 kB: more than stdout's pipe holds
+    assert json.loads(p.stdout.readline())['status'] == 'ok'
+    p.stdout.close()
+    err = p.stderr.read().decode()
+    assert p.wait(timeout=60) == 141 and 'Traceback' not in err, err

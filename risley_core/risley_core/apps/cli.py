@@ -14,6 +14,7 @@ from importlib.metadata import entry_points
 import io
 import json
 import math
+import os
 import sys
 from typing import Any
 
@@ -455,6 +456,12 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     except KeyboardInterrupt:
         return 130
+    except BrokenPipeError:
+        # The reader went away (`risley analyze | head`): stop quietly as cat does, the
+        # status a SIGPIPE gives; stdout to /dev/null so the interpreter's flush at exit
+        # does not raise again.
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 128 + 13
 
 
 if __name__ == '__main__':
