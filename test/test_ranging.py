@@ -185,3 +185,14 @@ def test_continuous_ranging_keeps_its_estimate_when_a_static_target_starts_movin
     assert abs(tracker.distance - 5.0) < 0.2  # the estimate in use
     moving = [r.error_px for r in records if r.stamp > 3.5]
     assert np.sqrt(np.mean(np.square(moving))) < 2.0
+
+
+def test_the_best_pair_search_says_none_for_a_point_no_orientation_images(system):
+    from risley_core.apps.ranging_study import _best_pair_search
+
+    # 37 deg off axis: beyond the pair's 10.5 deg plus the camera's half field (19 deg corner)
+    far = (0.8, 0.0, system.target_plane_z)
+    assert _best_pair_search(system, far, steps=12) is None
+    near = (0.1, 0.05, system.target_plane_z)
+    baseline, parallax, pair = _best_pair_search(system, near, steps=12)
+    assert baseline > 0.0 and len(pair) == 2

@@ -36,7 +36,7 @@ def _best_pair_search(system: System, point, steps: int = 48):
     Find the pair of rays with the largest exit-point baseline that image `point`.
 
     Searched over a grid of prism orientations where `point` is imaged; returns (baseline [m],
-    parallax [rad], observations).
+    parallax [rad], observations), or None when fewer than two orientations image it.
     """
     cam = system.camera
     grid = np.linspace(-math.pi, math.pi, steps, endpoint=False)
@@ -47,6 +47,8 @@ def _best_pair_search(system: System, point, steps: int = 48):
             if p is None or not (0 <= p[0] <= cam.width - 1 and 0 <= p[1] <= cam.height - 1):
                 continue
             seen.append((p[0], p[1], float(t1), float(t2)))
+    if len(seen) < 2:
+        return None
     a = np.asarray(seen, float)
     o, d = observation_rays(system, a[:, 0], a[:, 1], a[:, 2], a[:, 3])
     mean = d.mean(axis=0)
@@ -72,7 +74,7 @@ def ranging_study(
 
     1. geometry: baseline and first-order sigma(D2) at `sigma_px`, for the two solution
        sets of one pointing and for the best pair found on a grid of orientations, over
-       D2 = 0.5 .. 5 m (the target 8 deg off axis);
+       D2 = 0.5 .. 5 m (the target 8 deg off axis, or 0.8 of the pair's largest pitch);
     2. the in-process loop (render + detect) with the true D2 different from the
        configured 1 m: the tracker's ranging estimate and the static one-shot RMSE and
        a slow dynamic path's RMSE, ranging against the configured (wrong) D2 and the
@@ -84,7 +86,8 @@ def ranging_study(
     d1 = system.prisms.plane_separation
     distances = (0.5, 1.0, 2.0, 5.0) if quick else (0.5, 1.0, 1.5, 2.0, 3.0, 4.0, 5.0)
     geometry_rows = []
-    pitch = math.radians(8.0)
+    # 8 deg off axis, or within the pair's reach for a pair that deflects less.
+    pitch = min(math.radians(8.0), 0.8 * solver.annulus(distances[0]).max_pitch)
     for d2 in distances:
         r = d2 * math.tan(pitch)
         point = (r * math.cos(0.6), r * math.sin(0.6), d1 + d2)
@@ -100,8 +103,11 @@ def ranging_study(
             'alt_sigma': est.sigma_distance,
             'alt_error': est.distance - d2,
         }
+        found = None
         if not quick or d2 in (1.0, 5.0):
-            bl, par, pair = _best_pair_search(sys_d, point, steps=36 if quick else 48)
+            found = _best_pair_search(sys_d, point, steps=36 if quick else 48)
+        if found is not None:
+            bl, par, pair = found
             row.update(
                 best_baseline=bl,
                 best_parallax=par,
@@ -111,7 +117,7 @@ def ranging_study(
     loop_distances = (0.5, 2.0, 4.0) if quick else (0.5, 1.0, 2.0, 3.0, 5.0)
     loop_rows = [_loop_run(system, d2, quick) for d2 in loop_distances]
     if print_table:
-        _print_tables(geometry_rows, loop_rows, sigma_px)
+        _print_tables(geometry_rows, loop_rows, sigma_px, pitch)
     return {'geometry': geometry_rows, 'loop': loop_rows}
 
 
@@ -192,8 +198,9 @@ def _loop_run(system: System, true_d2: float, quick: bool) -> dict:
     return out
 
 
-def _print_tables(geometry_rows, loop_rows, sigma_px) -> None:
-    print(f'Ranging geometry (target 8 deg off axis, sigma = {sigma_px:g} px, first order):')
+def _print_tables(geometry_rows, loop_rows, sigma_px, pitch: float) -> None:
+    print(f'Ranging geometry (target {math.degrees(pitch):.3g} deg off axis, '
+          f'sigma = {sigma_px:g} px, first order):')
     print(
         ' D2 [m] | both sets: baseline [mm] parallax [mrad] sigma(D2) [mm] noiseless err [um]'
         ' | best grid pair: baseline [mm] sigma(D2) [mm]'
