@@ -35,7 +35,12 @@ from risley_core.config.specs import (
     ParameterError,
     ParamSpec,
 )
-from risley_core.control.drive import Backlash, Encoder
+from risley_core.control.drive import (
+    Backlash,
+    backlash_from_parameters,
+    Encoder,
+    encoders_from_parameters,
+)
 from risley_core.control.motion import advance, Axis, AxisLimits, CommandInput
 from risley_core.control.targets import MODES, TargetPath
 from risley_core.control.tracking import AngleHistory
@@ -370,19 +375,11 @@ class SimNode(Node):
 
     @staticmethod
     def _encoders(p: dict) -> list[Encoder]:
-        counts = p['motor.encoder_counts']
-        return [
-            Encoder(counts, math.radians(off), math.radians(a), math.radians(ph))
-            for off, a, ph in zip(
-                p['errors.encoder_offset_deg'],
-                p['errors.encoder_periodic_deg'],
-                p['errors.encoder_periodic_phase_deg'],
-            )
-        ]
+        return encoders_from_parameters(p, p['motor.encoder_counts'])
 
     @staticmethod
     def _backlash(p: dict) -> list[float]:
-        return [math.radians(w) for w in p['errors.backlash_deg']]
+        return backlash_from_parameters(p)
 
     def _limits(self) -> AxisLimits:
         return AxisLimits(

@@ -39,7 +39,12 @@ from pathlib import Path
 import numpy as np
 from risley_core.calibration import fit as cal
 from risley_core.config.rcl_yaml import load_rcl_yaml
-from risley_core.control.drive import Backlash, Encoder
+from risley_core.control.drive import (
+    Backlash,
+    backlash_from_parameters,
+    Encoder,
+    encoders_from_parameters,
+)
 from risley_core.control.targets import paper_static_points
 from risley_core.optics.geometry import GeometryError, perturbed_from_parameters, System
 from risley_core.optics.solve import Solver
@@ -199,6 +204,13 @@ class Drive:
         self.gears = [Backlash(b) for b in backlash]
         self._started = False
 
+    @classmethod
+    def of(cls, errors: dict) -> Drive:
+        """Return the drive of the `errors.*` values (missing ones zero), as the sim has it."""
+        encoders = encoders_from_parameters(errors)
+        return cls([e.offset for e in encoders], [e.periodic_amplitude for e in encoders],
+                   [e.periodic_phase for e in encoders], backlash_from_parameters(errors))
+
     def rest(self, encoder) -> tuple[float, float]:
         """Move to the commanded readings `encoder` [rad]; return the true prism angles."""
         motors = [e.motor_angle(c) for e, c in zip(self.encoders, encoder)]
@@ -208,15 +220,6 @@ class Drive:
             self._started = True
         a, b = (gear.update(m) for gear, m in zip(self.gears, motors))
         return a, b
-
-    @classmethod
-    def of(cls, errors: dict) -> Drive:
-        """Return the drive of the `errors.*` values (missing ones zero)."""
-        def rad(key):
-            return [math.radians(v) for v in errors.get(key, (0.0, 0.0))]
-
-        return cls(rad('errors.encoder_offset_deg'), rad('errors.encoder_periodic_deg'),
-                   rad('errors.encoder_periodic_phase_deg'), rad('errors.backlash_deg'))
 
 
 def _static_points() -> list[tuple[float, float]]:

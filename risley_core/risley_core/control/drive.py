@@ -31,7 +31,7 @@ import math
 
 from risley_core.control.motion import quantize
 
-__all__ = ['Encoder', 'Backlash']
+__all__ = ['Encoder', 'Backlash', 'encoders_from_parameters', 'backlash_from_parameters']
 
 
 @dataclass(frozen=True)
@@ -130,3 +130,29 @@ class Backlash:
         elif self.position - motor > self._half:
             self.position = motor + self._half
         return self.position
+
+
+def _pair_rad(p: dict, key: str) -> list[float]:
+    return [math.radians(v) for v in p.get(key, (0.0, 0.0))]
+
+
+def encoders_from_parameters(p: dict, counts_per_turn: int = 65536) -> list[Encoder]:
+    """
+    Return the two stages' encoders of the sim's `errors.*` values [deg] (missing ones 0).
+
+    `errors.encoder_offset_deg`, `errors.encoder_periodic_deg` and
+    `errors.encoder_periodic_phase_deg`, each [stage 1, stage 2].
+    """
+    return [
+        Encoder(counts_per_turn, offset, amplitude, phase)
+        for offset, amplitude, phase in zip(
+            _pair_rad(p, 'errors.encoder_offset_deg'),
+            _pair_rad(p, 'errors.encoder_periodic_deg'),
+            _pair_rad(p, 'errors.encoder_periodic_phase_deg'),
+        )
+    ]
+
+
+def backlash_from_parameters(p: dict) -> list[float]:
+    """Return the two gears' play [rad] of `errors.backlash_deg` [deg] (missing: none)."""
+    return _pair_rad(p, 'errors.backlash_deg')
