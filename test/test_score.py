@@ -30,8 +30,8 @@ def test_a_frame_the_tracker_never_answered_still_counts():
     frames = [(1 * NS, (0.0, 0.0, 1.0)), (2 * NS, (0.0, 0.0, 1.0)), (3 * NS, (0.0, 0.0, 1.0))]
     observations = {1 * NS: (True, 1.0, 0.0, 'tracking', 1.02),
                     3 * NS: (False, math.nan, math.nan, 'lost', 3.05)}
-    truths = {1.0: (3.0, 4.0), 2.0: (6.0, 8.0), 3.0: None}
-    rows = frame_rows(frames, observations, lambda t, target: truths[t])
+    truths = {1 * NS: (3.0, 4.0), 2 * NS: (6.0, 8.0), 3 * NS: None}
+    rows = frame_rows(frames, observations, lambda ns, target: truths[ns])
     assert [r.processed for r in rows] == [True, False, True]
     assert (rows[1].truth_u, rows[1].truth_v) == (6.0, 8.0) and not rows[1].detected
     assert math.isnan(rows[2].truth_u)  # no joint states: unknown, not zero
@@ -51,7 +51,7 @@ def test_a_static_dwell_is_where_the_truth_shows_the_target_at_one_place():
     frames = [(k * NS // 10, a if k < 5 else b) for k in range(10)]
     errors = {k * NS // 10: ((1.0, 0.0) if k < 5 else (200.0, 0.0) if k == 5 else (0.0, 2.0))
               for k in range(10)}
-    rows = frame_rows(frames, {}, lambda t, target: errors[round(t * NS)])
+    rows = frame_rows(frames, {}, lambda ns, target: errors[ns])
     # Tail 0.25 s: frames 2-4 for point a, 7-9 for point b (not the jump frame 5).
     assert static_point_pointing(rows, 3, tail=0.25) == [(1.0, 0.0), (0.0, 2.0), None]
 

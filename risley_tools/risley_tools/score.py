@@ -183,25 +183,13 @@ def score_run(path: Path) -> dict:
     rec = read_recording(run_dir / 'bag')
     axis = truth.camera.principal_point
 
-    truth_ns = np.array(sorted(rec['prism_angles']), dtype=np.int64)
-
-    def true_angles(t):
-        # The sim's true prism angles stamped as the frame (within 1 us: t is a float).
-        i = int(np.searchsorted(truth_ns, t * 1e9))
-        near = [j for j in (i - 1, i) if 0 <= j < len(truth_ns)]
-        if not near:
-            return None
-        j = min(near, key=lambda k: abs(truth_ns[k] - t * 1e9))
-        if abs(truth_ns[j] - t * 1e9) > 1e3:
-            return None
-        return rec['prism_angles'][int(truth_ns[j])]
-
-    def pointing(t, target):
-        # The sim's true prism angles at the frame's stamp; for older bags the joint states
-        # (encoder readings) plus the offsets, which are the truth without encoder errors.
-        angles = true_angles(t)
+    def pointing(ns, target):
+        # The sim's true prism angles, published with the frame's own stamp; for older bags
+        # the joint states (encoder readings) plus the offsets, which are the truth without
+        # encoder errors.
+        angles = rec['prism_angles'].get(ns)
         if angles is None:
-            angles = interpolate_angles(rec['joint_stamps'], rec['joint_angles'], t)
+            angles = interpolate_angles(rec['joint_stamps'], rec['joint_angles'], ns * 1e-9)
             if angles is None:
                 return None
             angles = (angles[0] + offsets[0], angles[1] + offsets[1])

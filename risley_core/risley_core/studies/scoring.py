@@ -69,13 +69,14 @@ def frame_rows(frames, observations: dict, pointing) -> list[Row]:
         stamp [ns] -> (detected, error_u, error_v, status_text, arrival [s]) of the frames the
         tracker processed.
     pointing
-        (stamp [s], target) -> the true pointing error (du, dv) [px], or None if unknown.
+        (stamp [ns], target) -> the true pointing error (du, dv) [px], or None if unknown
+        (the stamp exact, as the frame's truth is keyed by it).
 
     """
     rows = []
     for ns, target in sorted(frames):
         t = ns * 1e-9
-        du, dv = pointing(t, target) or (math.nan, math.nan)
+        du, dv = pointing(ns, target) or (math.nan, math.nan)
         where = (float(target[0]), float(target[1]), float(target[2]))
         seen = observations.get(ns)
         if seen is None:
