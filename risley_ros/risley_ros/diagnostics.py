@@ -16,6 +16,12 @@ OK, WARN, ERROR, STALE = (
 )
 
 
+def percentile(values, q: float) -> float:
+    """Return the nearest-rank `q` quantile (0 < q < 1) of the non-empty `values`."""
+    ordered = sorted(values)
+    return ordered[min(len(ordered) - 1, int(q * len(ordered)))]
+
+
 class Diagnostics:
     """
     One DiagnosticStatus per node, published on /diagnostics at `period` s.
@@ -149,8 +155,7 @@ class StageTimes:
             n = self._count[stage]
             if not n:
                 continue
-            window = sorted(self._recent[stage])
-            p95 = window[min(len(window) - 1, int(0.95 * len(window)))]
+            p95 = percentile(self._recent[stage], 0.95)
             values[f'time_{stage}_ms'] = (
                 f'mean {self._sum[stage] / n * 1e3:.2f} p95 {p95 * 1e3:.2f} '
                 f'max {self._max[stage] * 1e3:.2f}'

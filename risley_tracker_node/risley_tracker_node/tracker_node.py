@@ -555,8 +555,7 @@ class TrackerNode(Node):
         recent.append((stamp, obs.error if obs.detected else math.inf, obs.required_velocity))
         while recent and (recent[0][0] < stamp - 2.0 or recent[0][0] > stamp):
             recent.popleft()
-        errors = sorted(e for _, e, _ in recent)
-        p95 = errors[min(len(errors) - 1, int(0.95 * len(errors)))]
+        p95 = diagnostics.percentile([e for _, e, _ in recent], 0.95)
         needed = max(w for _, _, w in recent)
         values = dict(
             self._counts(),
