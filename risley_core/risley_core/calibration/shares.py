@@ -264,7 +264,7 @@ def run_shares(
     """
     if seeds < 1:
         raise ValueError(f'seeds = {seeds!r} must be >= 1')
-    tests = tuple(tests)
+    tests = tuple(dict.fromkeys(tests))  # each once, in the order given
     unknown = [t for t in tests if t not in TESTS]
     if unknown or not tests:
         raise ValueError(f'tests {list(tests)!r}: each must be one of {", ".join(TESTS)}')
