@@ -340,6 +340,16 @@ def test_watchdog_stops_the_motors_and_flags_until_next_setpoint():
     assert st.error == 0 and st.state & p.STATE_TRACKING
 
 
+def test_watchdog_flag_ends_with_disable_or_enable_as_the_protocol_says():
+    for request in (p.encode_disable, p.encode_enable):
+        dev = enabled_device(watchdog_timeout=0.2)
+        run(dev, 0.0, 0.5)  # no setpoint: tripped
+        assert reply(dev.handle(p.encode_ping(1), 0.5)).error & p.ERR_WATCHDOG
+        st = reply(dev.handle(request(2), 0.5))  # its own reply no longer carries it
+        assert not st.error & p.ERR_WATCHDOG
+        assert not reply(dev.handle(p.encode_ping(3), 0.55)).error & p.ERR_WATCHDOG
+
+
 def test_disable_stops_and_ignores_setpoints():
     dev = enabled_device()
     dev.handle(p.encode_setpoint(1, p.Setpoint(50.0, 0.0, 0.0, 0.0)), 0.0)

@@ -14,7 +14,7 @@ the simulator move the prisms alike.  What the firmware does:
   (`motion.Reference`, extrapolated for at most the watchdog timeout);
 * watchdog: enabled and no accepted SETPOINT for longer than the watchdog timeout,
   the stages decelerate to standstill (`Axis.stop`) and every reply carries the
-  WATCHDOG flag until the next accepted SETPOINT or ENABLE;
+  WATCHDOG flag until the next accepted SETPOINT, ENABLE or DISABLE;
 * DISABLE decelerates to standstill and leaves the motors unpowered; SETPOINTs are
   then ignored (flag NOT_ENABLED);
 * positions are reported quantised to the encoder (`counts_per_turn`);

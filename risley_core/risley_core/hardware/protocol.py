@@ -150,7 +150,8 @@ bit    name          meaning
                      or the frame was cut short by the next frame; nothing executed
 0x08   WATCHDOG      enabled and no valid SETPOINT for longer than the watchdog
                      timeout: the motors were decelerated to standstill; set in
-                     every reply until the next accepted SETPOINT or ENABLE
+                     every reply until the next accepted SETPOINT, ENABLE or
+                     DISABLE (whose own reply no longer carries it)
 0x10   CLAMPED       a SETPOINT velocity or a CONFIGURE value was above the limit
                      and was clamped to it (the request was executed)
 0x20   NOT_ENABLED   SETPOINT while disabled: ignored
