@@ -71,6 +71,9 @@ def test_risley_budget_errors_prints_json_and_refuses_bad_flags():
     assert sum(parts.values()) == pytest.approx(total, rel=1e-9)
     assert math.isclose(parts[LOOP], 0.0, abs_tol=1e-9)  # the perfect bench points exactly
     for flags, words in ((('--seeds', '0'), '--seeds'), (('--latency', '1'), '--latency'),
-                         (('--tests', 'slow'), '--tests')):
+                         (('--tests', 'slow'), '--tests'),
+                         (('--samples', '5'), '--samples: not an option of the shares')):
         p = risley('budget', '--errors', 'bench', *flags, '--output', '')
         assert p.returncode == 2 and words in p.stderr, p.stderr
+    p = risley('budget', '--seeds', '2', '--output', '')  # the Monte Carlo has no seeds
+    assert p.returncode == 2 and '--seeds: not an option of the Monte Carlo' in p.stderr

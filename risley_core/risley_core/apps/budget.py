@@ -217,8 +217,32 @@ def shares_main(args, nominal, limits, law, progress) -> int:
     return 0
 
 
+# Each mode's own flags (None when not given): given to the other mode they would do nothing.
+MONTE_CARLO_FLAGS = {'tolerances': ('--tolerances', None), 'samples': ('--samples', 20)}
+SHARES_FLAGS = {'tests': ('--tests', list(bench_shares.TESTS)), 'seeds': ('--seeds', 3),
+                'latency': ('--latency', bench_shares.GRAPH_LATENCY)}
+
+
+def _other_mode_flags(args) -> str | None:
+    """Return why the flags given do not go together, or None; fill in the defaults."""
+    mine, other = (SHARES_FLAGS, MONTE_CARLO_FLAGS) if args.errors else (
+        MONTE_CARLO_FLAGS, SHARES_FLAGS)
+    stray = [flag for name, (flag, _) in other.items() if getattr(args, name) is not None]
+    if stray:
+        what = 'the shares of one bench (--errors)' if args.errors else 'the Monte Carlo'
+        return f'{", ".join(stray)}: not an option of {what}'
+    for name, (_, default) in mine.items():
+        if getattr(args, name) is None:
+            setattr(args, name, default)
+    return None
+
+
 def main(args) -> int:
     """Run `risley budget`; return the exit status."""
+    problem = _other_mode_flags(args)
+    if problem:
+        print(f'risley budget: {problem}', file=sys.stderr)
+        return 2
     if args.errors is not None:
         try:
             nominal, _ = load_config(args.config)
@@ -288,7 +312,8 @@ def register(sub, add_common) -> None:
     add_common(p)
     p.add_argument('--tolerances', metavar='FILE', default=None,
                    help='tolerance file (default: config/tolerances.yaml)')
-    p.add_argument('--samples', type=int, default=20, help='Monte Carlo draws per row')
+    p.add_argument('--samples', type=int, default=None,
+                   help='Monte Carlo draws per row (default 20)')
     p.add_argument('--seed', type=int, default=0, help='seed of every draw')
     p.add_argument('--no-calibration', action='store_true',
                    help='only before calibration (much faster)')
@@ -298,13 +323,15 @@ def register(sub, add_common) -> None:
     p.add_argument('--errors', choices=sorted(ERROR_SETS), default=None,
                    help="the shares of one bench, this error set of the experiments', "
                    'measured in process (instead of the Monte Carlo over tolerances)')
-    p.add_argument('--tests', nargs='+', choices=bench_shares.TESTS,
-                   default=list(bench_shares.TESTS), help='with --errors: the tests to run')
-    p.add_argument('--seeds', type=int, default=3,
-                   help='with --errors: runs of each test, each with its own noise draws')
-    p.add_argument('--latency', type=number(0.0, 0.25), default=bench_shares.GRAPH_LATENCY,
+    p.add_argument('--tests', nargs='+', choices=bench_shares.TESTS, default=None,
+                   help='with --errors: the tests to run (default: all)')
+    p.add_argument('--seeds', type=int, default=None,
+                   help='with --errors: runs of each test, each with its own noise draws '
+                   '(default 3)')
+    p.add_argument('--latency', type=number(0.0, 0.25), default=None,
                    help='with --errors: [s] exposure -> command at the motors in the dynamic '
-                   "tests (default: the node graph's measured latency)")
+                   f"tests (default {bench_shares.GRAPH_LATENCY:g}: the node graph's measured "
+                   'latency)')
     p.add_argument('--output', default='output/budget',
                    help="folder for budget.json and budget.png ('' for none)")
     p.set_defaults(func=main)
