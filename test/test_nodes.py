@@ -156,6 +156,14 @@ def test_sim_rejects_a_nan_command(context):
         pub.publish(cmd)
         assert spin_until(executor, lambda: sim.commands.accepted == 1)
         assert sim.commands.references(sim.now())[0].angle == pytest.approx(0.5)
+        # A command whole turns away is the same pointing: unwrapped, as the motor node does.
+        cmd.prism1_angle, cmd.prism2_angle = 0.5 + 4 * math.pi, math.pi - 2 * math.pi
+        pub.publish(cmd)
+        assert spin_until(executor, lambda: sim.commands.accepted == 2)
+        refs = sim.commands.references(sim.now())
+        start = [math.radians(a) for a in sim.p['motor.initial_angles_deg']]
+        assert refs[0].angle == pytest.approx(0.5)
+        assert abs(refs[1].angle - start[1]) <= math.pi + 1e-9
     finally:
         executor.shutdown()
         sim.destroy_node()

@@ -432,12 +432,15 @@ class SimNode(Node):
         try:
             stamp = stamp_seconds(msg.header.stamp)
             with self._lock:
-                # Commands are in encoder angles (the stages turn the true ones).
+                # Commands are in encoder angles (the stages turn the true ones), unwrapped
+                # against the readings as the motor node does: 2 pi k away is no full turn.
+                readings = tuple(e.read(a.position) for e, a in zip(self.encoders, self.axes))
                 clamped = self.commands.accept(
                     (msg.prism1_angle, msg.prism2_angle),
                     (msg.prism1_velocity, msg.prism2_velocity),
                     stamp,
                     self.now(),
+                    readings,
                 )
         except ValueError as exc:  # a malformed stamp, or motion.CommandRejectedError
             self.rejected('command', str(exc))
