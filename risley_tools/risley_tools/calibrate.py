@@ -216,10 +216,12 @@ class _Driver:
             with self.lock:
                 j = self.joints[-1] if self.joints else None
                 frame = self.frame
+            # At the command up to whole turns: the stages go the shorter way (the sim and
+            # the motor node unwrap a command against the readings).
             if (
                 j is not None
-                and abs(j[1] - theta1) < tolerance
-                and abs(j[2] - theta2) < tolerance
+                and abs(math.remainder(j[1] - theta1, 2.0 * math.pi)) < tolerance
+                and abs(math.remainder(j[2] - theta2, 2.0 * math.pi)) < tolerance
                 and abs(j[3]) < 1e-3
                 and abs(j[4]) < 1e-3
             ):
