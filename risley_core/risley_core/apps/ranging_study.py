@@ -44,7 +44,7 @@ def _best_pair_search(system: System, point, steps: int = 48):
     for t1 in grid:
         for t2 in grid:
             p = project(system, point, float(t1), float(t2))
-            if p is None or not (0 <= p[0] <= cam.width - 1 and 0 <= p[1] <= cam.height - 1):
+            if not cam.in_image(p):
                 continue
             seen.append((p[0], p[1], float(t1), float(t2)))
     if len(seen) < 2:

@@ -256,9 +256,7 @@ def static_pointing_errors(
         """One adjustment from encoder angles, or None if the target is not in view."""
         x, y = point
         pixel = project(true, (x, y, z_true), *drive.rest(encoder))
-        if pixel is None or not (
-            0 <= pixel[0] <= cam.width - 1 and 0 <= pixel[1] <= cam.height - 1
-        ):
+        if not cam.in_image(pixel):
             return None
         seen = pixel
         if noise > 0:
@@ -310,9 +308,7 @@ def _observe(true: System, drive: Drive, plan, noise: float, rng) -> list:
     for q in plan:
         x, y = CALIBRATION_TARGETS[q.target]
         pixel = project(true, (x, y, z), *drive.rest((q.theta1, q.theta2)))
-        if pixel is None or not (
-            0 <= pixel[0] <= cam.width - 1 and 0 <= pixel[1] <= cam.height - 1
-        ):
+        if not cam.in_image(pixel):
             continue
         du, dv = rng.normal(0.0, noise, 2) if noise > 0 else (0.0, 0.0)
         out.append(cal.Observation(q.theta1, q.theta2, pixel[0] + du, pixel[1] + dv, q.target))

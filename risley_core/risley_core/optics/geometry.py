@@ -366,6 +366,12 @@ class Camera:
         """Focal length in pixels f / pixel_size (f_x = f_y, K[0] and K[4] of CameraInfo)."""
         return self.focal_length / self.pixel_size
 
+    def in_image(self, pixel) -> bool:
+        """Return True when `pixel` (u, v) [px] is not None and on the sensor's pixel centres."""
+        return pixel is not None and (
+            0 <= pixel[0] <= self.width - 1 and 0 <= pixel[1] <= self.height - 1
+        )
+
     @property
     def field_angle_vertical(self) -> float:
         """Full vertical field angle [rad] (the paper's theta_c = 23.32 deg, pinhole)."""
