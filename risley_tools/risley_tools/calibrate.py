@@ -43,6 +43,7 @@ import time
 
 import numpy as np
 from risley_core.calibration import fit as cal
+from risley_core.calibration.errors import ERROR_SETS
 from risley_core.config.files import (
     default_config_path,
     load_parameters,
@@ -328,7 +329,6 @@ def main(args) -> int:
     from dataclasses import replace
 
     from risley_core.calibration.camera_file import CameraFileError, load_camera_file
-    from risley_core.calibration.errors import ERROR_SETS
 
     config = Path(args.config) if args.config else default_config_path()
     params = load_parameters(config)
@@ -422,7 +422,7 @@ def register(sub) -> None:
         '--inprocess', action='store_true', help='with --sim: render and detect in this process'
     )
     p.add_argument('--no-errors', action='store_true', help='with --sim: a perfect bench')
-    p.add_argument('--errors', choices=('realistic', 'bench'), default='realistic',
+    p.add_argument('--errors', choices=sorted(ERROR_SETS), default='realistic',
                    help='with --sim: the error set injected (risley_core/calibration/errors.py)')
     p.add_argument('--config', default=None, help='parameter file (default config/risley.yaml)')
     p.add_argument(
