@@ -36,6 +36,7 @@ import math
 import numpy as np
 from risley_core.calibration import budget as bud
 from risley_core.calibration import fit as cal
+from risley_core.control.drive import backlash_from_parameters, encoders_from_parameters
 from risley_core.control.targets import paper_dynamic_path, TargetPath
 from risley_core.control.tracking import TrackerSettings
 from risley_core.optics.geometry import perturbed_from_parameters, System
@@ -151,16 +152,14 @@ def sources_of(errors: dict) -> list[tuple[str, dict]]:
 
 def _loop_settings(errors: dict, noise: float, seed: int, limits, start, duration: float,
                    latency: float) -> LoopSettings:
-    def pair(key: str) -> tuple[float, float]:
-        a, b = (math.radians(v) for v in errors.get(key, (0.0, 0.0)))
-        return a, b
-
+    encoders = encoders_from_parameters(errors)
+    a1, a2 = (e.periodic_amplitude for e in encoders)
+    p1, p2 = (e.periodic_phase for e in encoders)
+    b1, b2 = backlash_from_parameters(errors)
     return LoopSettings(
         detection_noise=noise, seed=seed, max_velocity=limits[0], max_acceleration=limits[1],
-        start_angles=start, encoder_periodic=pair('errors.encoder_periodic_deg'),
-        encoder_periodic_phase=pair('errors.encoder_periodic_phase_deg'),
-        backlash=pair('errors.backlash_deg'),
-        exposure_time=float(errors.get('sim.exposure_time', 0.0)),
+        start_angles=start, encoder_periodic=(a1, a2), encoder_periodic_phase=(p1, p2),
+        backlash=(b1, b2), exposure_time=float(errors.get('sim.exposure_time', 0.0)),
         duration=duration, latency=latency,
     )
 
@@ -171,12 +170,12 @@ def _dynamic_mean_square(model, offsets, true, errors, noise, seed, limits, spee
                       acceleration=0.5)
     x, y, _ = path.at(0.0)
     start = Solver.for_system(model).solve((x, y, model.target_plane_z))
-    begin = (start.theta1 - offsets[0] + bud.true_offsets(errors)[0],
-             start.theta2 - offsets[1] + bud.true_offsets(errors)[1])
+    bench = bud.true_offsets(errors)
+    # The stages start where the tracker's command puts them: its encoder angles, turned true.
+    begin = (start.theta1 - offsets[0] + bench[0], start.theta2 - offsets[1] + bench[1])
     settings = _loop_settings(errors, noise, seed, limits, begin, path.duration, latency)
     records = simulate(
-        model, true, path, settings, law, encoder_offsets=bud.true_offsets(errors),
-        model_offsets=offsets,
+        model, true, path, settings, law, encoder_offsets=bench, model_offsets=offsets,
     )
     errors_px = np.array([r.error_px for r in records])
     return float(np.nanmean(np.square(errors_px)))
