@@ -50,6 +50,7 @@ from risley_core.config.files import (
     system_from_parameters,
     write_parameters,
 )
+from risley_core.control.drive import encoder_offsets_from_parameters
 from risley_core.optics.geometry import perturbed_from_parameters, System
 from risley_core.optics.trace import locate_batch
 
@@ -375,9 +376,7 @@ def main(args) -> int:
             errors.pop('errors.principal_point', None)
             errors.update(camera_params)
         true = perturbed_from_parameters(nominal, errors)
-        true_offsets = [
-            math.radians(a) for a in errors.get('errors.encoder_offset_deg', (0.0, 0.0))
-        ]
+        true_offsets = encoder_offsets_from_parameters(errors)
         truth = cal.parameter_vector(true, true_offsets)
         plan = cal.orientations(nominal, targets, args.orientations)
         print(

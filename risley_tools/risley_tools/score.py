@@ -25,6 +25,7 @@ import shutil
 
 import numpy as np
 from risley_core.config.files import load_parameters, strict_json, system_from_parameters
+from risley_core.control.drive import encoder_offsets_from_parameters
 from risley_core.control.targets import TargetPath
 from risley_core.optics.geometry import perturbed_from_parameters
 from risley_core.optics.trace import project
@@ -175,7 +176,7 @@ def score_run(path: Path) -> dict:
     parameters = load_parameters(run_dir / CONFIG_COPY)
     nominal = system_from_parameters(parameters)
     truth = perturbed_from_parameters(nominal, run['errors'])  # the sim's own error model
-    offsets = [math.radians(a) for a in run['errors'].get('errors.encoder_offset_deg', (0, 0))]
+    offsets = encoder_offsets_from_parameters(run['errors'])
     spec = dict(run['path'])
     spec['waypoints'] = tuple(tuple(p) for p in spec['waypoints'])
     spec['center'] = tuple(spec['center'])

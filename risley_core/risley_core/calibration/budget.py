@@ -43,6 +43,7 @@ from risley_core.control.drive import (
     Backlash,
     backlash_from_parameters,
     Encoder,
+    encoder_offsets_from_parameters,
     encoders_from_parameters,
 )
 from risley_core.control.targets import paper_static_points
@@ -62,7 +63,6 @@ __all__ = [
     'static_pointing_errors',
     'tracker_model',
     'calibrated_model',
-    'true_offsets',
     'run_budget',
 ]
 
@@ -346,12 +346,6 @@ def calibrated_model(
     return result.system, result.encoder_offsets
 
 
-def true_offsets(errors: dict) -> tuple[float, float]:
-    """Return the bench's encoder zero offsets [rad] of the `errors.*` values."""
-    a, b = (math.radians(v) for v in errors.get('errors.encoder_offset_deg', (0.0, 0.0)))
-    return a, b
-
-
 def _one_sample(
     nominal, errors: dict, noise: float, calibrate: bool, plan, rng, free_pose, known: bool
 ):
@@ -360,7 +354,7 @@ def _one_sample(
     except (GeometryError, ValueError):
         return None  # a draw beyond what the geometry allows (a tolerance far too wide)
     model = tracker_model(nominal, true, known)
-    offsets = true_offsets(errors)
+    offsets = encoder_offsets_from_parameters(errors)
     before = static_pointing_errors(
         model, (0.0, 0.0), true, offsets, noise, rng, drive=Drive.of(errors)
     )

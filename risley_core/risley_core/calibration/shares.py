@@ -36,7 +36,11 @@ import math
 import numpy as np
 from risley_core.calibration import budget as bud
 from risley_core.calibration import fit as cal
-from risley_core.control.drive import backlash_from_parameters, encoders_from_parameters
+from risley_core.control.drive import (
+    backlash_from_parameters,
+    encoder_offsets_from_parameters,
+    encoders_from_parameters,
+)
 from risley_core.control.targets import paper_dynamic_path, TargetPath
 from risley_core.control.tracking import TrackerSettings
 from risley_core.optics.geometry import perturbed_from_parameters, System
@@ -170,7 +174,7 @@ def _dynamic_mean_square(model, offsets, true, errors, noise, seed, limits, spee
                       acceleration=0.5)
     x, y, _ = path.at(0.0)
     start = Solver.for_system(model).solve((x, y, model.target_plane_z))
-    bench = bud.true_offsets(errors)
+    bench = encoder_offsets_from_parameters(errors)
     # The stages start where the tracker's command puts them: its encoder angles, turned true.
     begin = (start.theta1 - offsets[0] + bench[0], start.theta2 - offsets[1] + bench[1])
     settings = _loop_settings(errors, noise, seed, limits, begin, path.duration, latency)
@@ -184,7 +188,7 @@ def _dynamic_mean_square(model, offsets, true, errors, noise, seed, limits, spee
 def _run(row: Row, nominal: System, noise: float, seeds: int, seed: int, tests, limits,
          latency: float, known: bool, plan, calibrate: bool, law: TrackerSettings) -> None:
     true = perturbed_from_parameters(nominal, row.errors)
-    true_offsets = bud.true_offsets(row.errors)
+    true_offsets = encoder_offsets_from_parameters(row.errors)
     model = bud.tracker_model(nominal, true, known)
     for s in range(seeds if noise > 0 else 1):  # without noise every seed is alike
         models = {False: (model, (0.0, 0.0))}

@@ -31,7 +31,10 @@ import math
 
 from risley_core.control.motion import quantize
 
-__all__ = ['Encoder', 'Backlash', 'encoders_from_parameters', 'backlash_from_parameters']
+__all__ = [
+    'Encoder', 'Backlash', 'encoders_from_parameters', 'encoder_offsets_from_parameters',
+    'backlash_from_parameters',
+]
 
 
 @dataclass(frozen=True)
@@ -146,11 +149,17 @@ def encoders_from_parameters(p: dict, counts_per_turn: int = 65536) -> list[Enco
     return [
         Encoder(counts_per_turn, offset, amplitude, phase)
         for offset, amplitude, phase in zip(
-            _pair_rad(p, 'errors.encoder_offset_deg'),
+            encoder_offsets_from_parameters(p),
             _pair_rad(p, 'errors.encoder_periodic_deg'),
             _pair_rad(p, 'errors.encoder_periodic_phase_deg'),
         )
     ]
+
+
+def encoder_offsets_from_parameters(p: dict) -> tuple[float, float]:
+    """Return the true minus read angle [rad] of `errors.encoder_offset_deg` (missing: 0)."""
+    a, b = _pair_rad(p, 'errors.encoder_offset_deg')
+    return a, b
 
 
 def backlash_from_parameters(p: dict) -> list[float]:
