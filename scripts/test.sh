@@ -9,15 +9,24 @@ bash scripts/setup.sh
 source ./env.sh
 # The upstream ros2 CLI and launch, where the machine has them (`../shared/ros2-tools`; a
 # user's fresh machine has not): into the venv, never into the project.  Without them the
-# tests that use them skip, saying why.
-tools="$root/../shared/ros2-tools"
+# tests that use them skip, saying how to get them; under CI=true their absence fails the run.
+tools="${RISLEY_ROS2_TOOLS:-$root/../shared/ros2-tools}"
+no_tools() {
+  if [ "${CI:-}" = true ]; then
+    echo "[test] $1: CI=true requires the upstream ros2 CLI and launch; failing the run" >&2
+    exit 1
+  fi
+  echo "[test] $1: the tests through the ros2 CLI skip"
+}
 if [ -f "$tools/install.sh" ]; then
   if bash "$tools/install.sh"; then
     # shellcheck disable=SC1091
     source "$VIRTUAL_ENV/opt/ros2-tools/setup.sh"
   else
-    echo "[test] $tools/install.sh failed: the tests through the ros2 CLI skip"
+    no_tools "$tools/install.sh failed (its output is above)"
   fi
+else
+  no_tools "no $tools/install.sh"
 fi
 export ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST
 # A domain of its own for this run, so parallel runs on one machine do not meet.

@@ -23,6 +23,18 @@ os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
 os.environ.setdefault('ROS_DOMAIN_ID', str(os.getpid() % 100 + 1))
 
 
+def missing(what: str, how: str):
+    """
+    Skip the test for want of `what`, saying `how` to get it; fail it instead under CI=true.
+
+    A user's fresh machine may lack an outside tool the suite checks the product against (the
+    upstream ros2 CLI); CI must not pass without it.
+    """
+    if os.environ.get('CI') == 'true':
+        pytest.fail(f'{what} is missing and CI=true requires it: {how}', pytrace=False)
+    pytest.skip(f'{what} is not installed: {how}')
+
+
 TEST_TIME_LIMIT = 480  # [s]; the slowest test takes about 30 s
 
 

@@ -12,19 +12,23 @@ import signal
 import subprocess
 import time
 
-from conftest import CONFIG
+from conftest import CONFIG, missing
 import pytest
 
-pytestmark = [
-    pytest.mark.skipif(
-        shutil.which('ros2') is None,
-        reason='the upstream ros2 CLI is not installed (../shared/ros2-tools/install.sh)',
-    ),
-    pytest.mark.skipif(
-        os.environ.get('ROS_AUTOMATIC_DISCOVERY_RANGE') != 'LOCALHOST',
-        reason='ROS tests need ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST',
-    ),
-]
+pytestmark = pytest.mark.graph
+
+HOW_TO_GET_THEM = (
+    'after `. ./env.sh`, run `../shared/ros2-tools/install.sh` and '
+    '`. "$VIRTUAL_ENV/opt/ros2-tools/setup.sh"` (scripts/test.sh does both when '
+    '../shared/ros2-tools is there)'
+)
+
+
+@pytest.fixture(autouse=True)
+def upstream_ros2_cli():
+    """Skip without the upstream `ros2` command, saying how to get it; under CI=true fail."""
+    if shutil.which('ros2') is None:
+        missing('the upstream ros2 CLI', HOW_TO_GET_THEM)
 
 
 # The graph as a fresh node discovers it: the ros2 daemon would remember nodes a test has
