@@ -11,6 +11,7 @@ installed).
 
 from __future__ import annotations
 
+from dataclasses import asdict, dataclass
 import importlib.util
 import json
 import math
@@ -109,9 +110,59 @@ def run(system, solver, count: int = 50, repeats: int = 20, seed: int = 1) -> di
     return results
 
 
+SOLVE_TARGET_S = 50e-6  # one inverse solve, the default method
+SPEEDUP_TARGET = 20.0  # the default against scipy's least_squares, measured in the same run
 PIPELINE_TARGET_NEAR_S = 1e-3  # detect + locate + solve, the marker's last position known
 PIPELINE_TARGET_WHOLE_S = 5e-3  # the same, searching the whole frame
 TRANSPORT_TARGET_S = 3e-3  # a camera frame, publish -> callback in another process
+
+
+@dataclass(frozen=True)
+class Target:
+    """One performance target: a figure of the run, its bound and which side of it is met."""
+
+    name: str
+    figure: float
+    limit: float
+    at_most: bool  # True: met when figure <= limit; False: when figure >= limit
+    unit: str
+
+    @property
+    def met(self) -> bool:
+        """Tell whether the figure meets the target (NaN never does)."""
+        return self.figure <= self.limit if self.at_most else self.figure >= self.limit
+
+    def line(self) -> str:
+        """Return the figure beside its target and the verdict, for the report."""
+        scale = {'us': 1e6, 'ms': 1e3, 'x': 1.0}[self.unit]
+        side = '<=' if self.at_most else '>='
+        return (
+            f'{self.name}: {self.figure * scale:.3g} {self.unit} (target {side} '
+            f'{self.limit * scale:g} {self.unit}): {"met" if self.met else "MISSED"}'
+        )
+
+
+def targets(solve: dict, frame: dict, dds: dict | None) -> list[Target]:
+    """
+    Return every target of the run beside its figure, in the order they are reported.
+
+    `solve`, `frame`, `dds` are what `run`, `pipeline` and `transport` returned (`dds` None:
+    not measured, its target not reported).
+    """
+    out = [
+        Target('inverse solve (default)', solve['exact_s'], SOLVE_TARGET_S, True, 'us'),
+        Target('speed-up over least_squares', solve['speedup_vs_least_squares'],
+               SPEEDUP_TARGET, False, 'x'),
+        Target('pipeline, last position known', frame['pipeline_near_s'],
+               PIPELINE_TARGET_NEAR_S, True, 'ms'),
+        Target('pipeline, whole frame', frame['pipeline_whole_s'], PIPELINE_TARGET_WHOLE_S,
+               True, 'ms'),
+    ]
+    if dds is not None:
+        reliable = dds['reliable_depth_2']
+        median = reliable['median_s'] if reliable['received'] else math.nan
+        out.append(Target('image transport median', median, TRANSPORT_TARGET_S, True, 'ms'))
+    return out
 
 
 def pipeline(system, solver, frames: int = 60) -> dict:
@@ -210,9 +261,13 @@ def main(args) -> int:
     r = run(system, solver, args.targets, args.repeats)
     frame = pipeline(system, solver)
     dds = None if args.no_transport else transport(system)
+    verdicts = targets(r, frame, dds)
+    # --check: the exit status says whether every target was met (a benchmark, not a test).
+    status = 1 if args.check and not all(t.met for t in verdicts) else 0
     if args.json:
-        print(json.dumps({**r, 'pipeline': frame, 'transport': dds}))
-        return 0
+        print(json.dumps({**r, 'pipeline': frame, 'transport': dds,
+                          'targets': [dict(asdict(t), met=t.met) for t in verdicts]}))
+        return status
     print(
         f'inverse solve at D2 = {system.target_distance:g} m, median over {r["targets"]} '
         f'random reachable targets (tolerance {solver.tolerance * 1e9:.0f} nm)'
@@ -231,7 +286,7 @@ def main(args) -> int:
     )
     print(
         f'  default is {r["speedup_vs_least_squares"]:.1f}x faster than least_squares '
-        '(target: <= 50 us and >= 20x)'
+        f'(target: <= {SOLVE_TARGET_S * 1e6:g} us and >= {SPEEDUP_TARGET:g}x)'
     )
     print(
         f'frame pipeline in process, {frame["width"]} x {frame["height"]} mono8, median over '
@@ -247,19 +302,26 @@ def main(args) -> int:
     print(f'  (one render by the simulator: {_ms(frame["render_s"])})')
     if dds is None:
         print('image transport: not measured (--no-transport, or risley_tools not installed)')
-        return 0
-    print('image transport between two processes (DDS on loopback), publish -> callback, 30 Hz')
-    for reader, label in (('reliable_depth_2', "the tracker's QoS (reliable, keep last 2)"),
-                          ('sensor_data', 'sensor-data QoS (best effort), as ros2 topic hz')):
-        d = dds[reader]
-        if not d['received']:
-            print(f'  {label}: 0 of {d["sent"]} frames received')
-            continue
-        print(f'  {label}: {d["received"]} of {d["sent"]} frames, median {_ms(d["median_s"])}, '
-              f'p95 {_ms(d["p95_s"])}, max {_ms(d["max_s"])}'
-              + (f'   (target: median <= {TRANSPORT_TARGET_S * 1e3:g} ms)'
-                 if reader == 'reliable_depth_2' else ''))
-    return 0
+    else:
+        print('image transport between two processes (DDS on loopback), publish -> callback, '
+              '30 Hz')
+        for reader, label in (
+            ('reliable_depth_2', "the tracker's QoS (reliable, keep last 2)"),
+            ('sensor_data', 'sensor-data QoS (best effort), as ros2 topic hz'),
+        ):
+            d = dds[reader]
+            if not d['received']:
+                print(f'  {label}: 0 of {d["sent"]} frames received')
+                continue
+            print(f'  {label}: {d["received"]} of {d["sent"]} frames, median '
+                  f'{_ms(d["median_s"])}, p95 {_ms(d["p95_s"])}, max {_ms(d["max_s"])}'
+                  + (f'   (target: median <= {TRANSPORT_TARGET_S * 1e3:g} ms)'
+                     if reader == 'reliable_depth_2' else ''))
+    missed = [t for t in verdicts if not t.met]
+    print(f'targets: {len(verdicts) - len(missed)} of {len(verdicts)} met')
+    for t in verdicts:
+        print(f'  {t.line()}')
+    return status
 
 
 def register(sub, add_common) -> None:
@@ -270,4 +332,7 @@ def register(sub, add_common) -> None:
     p.add_argument('--repeats', type=int, default=20)
     p.add_argument('--no-transport', action='store_true',
                    help='skip the image transport between two processes (DDS)')
+    p.add_argument('--check', action='store_true',
+                   help='exit with status 1 when a figure misses its target (every target is '
+                   'printed with its verdict either way)')
     p.set_defaults(func=main)
