@@ -1,12 +1,23 @@
 #!/usr/bin/env bash
 # The README's test command: set up from nothing (or check the set-up is current),
 # then run the whole test suite, lint included.  Extra arguments go to pytest.
+#   --quick (first): the quick loop for developers, the tests marked neither `graph` (ROS 2
+#   nodes over DDS) nor `slow` (long studies), in under 2 minutes; CI runs everything.
 set -euo pipefail
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 cd "$root"
+quick=false
+if [ "${1:-}" = --quick ]; then
+  quick=true
+  shift
+fi
 bash scripts/setup.sh
 # shellcheck disable=SC1091
 source ./env.sh
+if [ "$quick" = true ]; then
+  export ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST  # in case a test starts ROS all the same
+  exec python -m pytest -m 'not graph and not slow' "$@"
+fi
 # The upstream ros2 CLI and launch, where the machine has them (`../shared/ros2-tools`; a
 # user's fresh machine has not): into the venv, never into the project.  Without them the
 # tests that use them skip, saying how to get them; under CI=true their absence fails the run.

@@ -35,6 +35,25 @@ def missing(what: str, how: str):
     pytest.skip(f'{what} is not installed: {how}')
 
 
+# A test not marked `graph` (the quick loop leaves those out) runs with a ROS_DOMAIN_ID that
+# is no number: rcl refuses to initialise, in process and in any node process the test starts.
+# Importing rclpy (the `risley` command's plugins do) still works.
+NOT_A_DOMAIN = 'none_outside_tests_marked_graph'
+
+
+@pytest.fixture(autouse=True)
+def ros_only_in_graph_tests(request, monkeypatch):
+    """Make starting ROS fail, naming the marker, in a test that is not marked `graph`."""
+    if request.node.get_closest_marker('graph') is not None:
+        return
+    monkeypatch.setenv('ROS_DOMAIN_ID', NOT_A_DOMAIN)
+    if 'rclpy' in sys.modules:
+        def init(*args, **kwargs):
+            pytest.fail(f'{request.node.nodeid} starts ROS: mark it pytest.mark.graph')
+
+        monkeypatch.setattr(sys.modules['rclpy'], 'init', init)
+
+
 TEST_TIME_LIMIT = 480  # [s]; the slowest test takes about 30 s
 
 

@@ -105,6 +105,7 @@ def test_papers_case_example_is_the_far_field_model(system):
     assert abs(math.degrees(r1000.rho_inner) - 1.461) > 0.5
 
 
+@pytest.mark.slow
 def test_report_is_written_with_every_figure(system, tmp_path):
     report = write_report(system, tmp_path, progress=lambda m: None)
     text = report.read_text()

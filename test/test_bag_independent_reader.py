@@ -12,7 +12,6 @@ MCAP file.  Nothing of rosbags or of the project reads the bag here.
 import array
 import hashlib
 import math
-import os
 import threading
 import time
 
@@ -31,10 +30,7 @@ from risley_tools.recorder import BagRecorder
 from sensor_msgs.msg import CameraInfo, Image, JointState
 import yaml
 
-pytestmark = pytest.mark.skipif(
-    os.environ.get('ROS_AUTOMATIC_DISCOVERY_RANGE') != 'LOCALHOST',
-    reason='ROS tests need ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST',
-)
+pytestmark = pytest.mark.graph
 
 NS = 1_000_000_000
 # Every topic of the sim graph but /clock (off by default): topic -> (type, rclpy class).

@@ -5,6 +5,7 @@ import math
 import subprocess
 
 from conftest import CONFIG
+import pytest
 
 
 def _bench(*options):
@@ -18,6 +19,7 @@ def _bench(*options):
     return p.stdout
 
 
+@pytest.mark.graph  # the transport between two node processes
 def test_bench_measures_the_solver_the_pipeline_and_the_transport():
     """Check that one run gives every figure, positive and from frames that really arrived."""
     r = json.loads(_bench('--json'))
@@ -44,6 +46,7 @@ def test_a_target_is_met_on_its_side_of_the_bound_and_never_by_nan():
         'pipeline: 5.77 ms (target <= 5 ms): MISSED')
 
 
+@pytest.mark.slow
 def test_bench_check_exits_1_exactly_when_a_figure_misses_its_target():
     """
     Check `--check`: each verdict is its figure against the target, and the status follows.

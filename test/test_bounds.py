@@ -28,6 +28,7 @@ def test_a_path_within_the_limits_costs_nothing(system):
     assert path.corner_times() == ()
 
 
+@pytest.mark.slow
 def test_instant_corners_bound_is_feasible_and_its_error_is_the_true_one(system):
     path = TargetPath('waypoints', paper_dynamic_path(), speed=0.2, loop=False)
     times, points = sampled(path)
@@ -52,6 +53,7 @@ def test_instant_corners_bound_is_feasible_and_its_error_is_the_true_one(system)
     assert bound.rmse_px > 1.0  # the causal one: corners cost pixels at 200 mm/s
 
 
+@pytest.mark.slow
 def test_no_foreknowledge_and_learning_late_cost_more_and_no_loop_beats_the_bounds(system):
     path = TargetPath('waypoints', paper_dynamic_path(), speed=0.2, loop=False)
     times, points = sampled(path)

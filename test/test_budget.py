@@ -32,6 +32,7 @@ def test_the_measure_sees_a_model_error_and_the_truth_offsets(system):
     assert np.max(told) < 1e-5  # encoder zeros the model knows cost nothing
 
 
+@pytest.mark.slow
 def test_calibration_removes_what_it_models_not_the_camera_pose(system):
     modelled = run_budget(system, {'errors.principal_point': [2.0, 2.0]}, samples=2, seed=1)
     pose = run_budget(system, {'errors.camera_rotation_deg': [0.3, 0.3, 0.3]}, samples=2, seed=1)
@@ -42,6 +43,7 @@ def test_calibration_removes_what_it_models_not_the_camera_pose(system):
     assert again.sources[0].before == pp.before  # one seed, one budget
 
 
+@pytest.mark.slow
 def test_shares_count_a_source_beyond_the_detection_noise(system):
     budget = run_budget(
         system,
@@ -83,6 +85,7 @@ def risley(*args):
                           capture_output=True, text=True, timeout=300)
 
 
+@pytest.mark.slow
 def test_risley_budget_prints_writes_and_refuses(tmp_path):
     tolerances = tmp_path / 'tol.yaml'
     tolerances.write_text('tolerances:\n  errors.principal_point: [2.0, 2.0]\n'
@@ -106,6 +109,7 @@ def test_risley_budget_prints_writes_and_refuses(tmp_path):
     assert refused.returncode == 2 and 'cannot read' in refused.stderr
 
 
+@pytest.mark.slow
 def test_known_intrinsics_let_the_calibration_fit_the_camera_tilt(system):
     tilt = {'errors.camera_rotation_deg': [0.1, 0.1, 0.1]}
     free = run_budget(system, tilt, samples=2, seed=2).sources[0]

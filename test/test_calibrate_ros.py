@@ -27,6 +27,8 @@ from risley_core.optics.geometry import perturbed_from_parameters
 from risley_tools.calibrate import DEFAULT_TARGETS
 from risley_tracker_node.tracker_node import SPECS as TRACKER_SPECS
 
+pytestmark = pytest.mark.graph
+
 
 @pytest.mark.parametrize('verbose', [False, True])
 def test_verbose_shows_the_sim_nodes_output(monkeypatch, tmp_path, verbose):

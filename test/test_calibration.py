@@ -129,6 +129,7 @@ def test_degenerate_directions_are_detected_and_held_by_the_priors(system, plan,
     assert null['focal_length'] ** 2 + null['sensor_to_prism'] ** 2 > 0.9
 
 
+@pytest.mark.graph  # rclpy reads the file
 def test_parameter_file_round_trips(tmp_path, system, fitted):
     result, _ = fitted
     path = cal.write_parameter_file(result, tmp_path / 'calibrated.yaml')
@@ -159,6 +160,7 @@ def test_parameter_file_round_trips(tmp_path, system, fitted):
     context.try_shutdown()
 
 
+@pytest.mark.slow
 def test_from_rendered_frames_the_estimates_hold_and_one_shot_rmse_falls_below_half_a_pixel(
     system, plan
 ):

@@ -117,6 +117,7 @@ def test_fit_refuses_an_unknown_pose_name(system, tilted):
         cal.fit(tilted[1], TARGETS, system, free_pose=('focal_length',))
 
 
+@pytest.mark.slow
 def test_risley_calibrate_takes_a_camera_file_and_refuses_a_bad_one(tmp_path, system):
     from test_cli import risley
 

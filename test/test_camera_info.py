@@ -7,6 +7,8 @@ from rclpy.parameter import Parameter
 from risley_ros.topics import camera_from_info, camera_info_from
 from risley_tracker_node.tracker_node import TrackerNode
 
+pytestmark = pytest.mark.graph
+
 
 def tracker(context, mode):
     return TrackerNode(context=context, start_parameter_services=False,

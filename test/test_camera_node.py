@@ -35,6 +35,8 @@ from risley_core.config.files import load_parameters  # noqa: E402
 from risley_ros.images import image_to_numpy  # noqa: E402
 from sensor_msgs.msg import CameraInfo, Image  # noqa: E402
 
+pytestmark = pytest.mark.graph
+
 EXECUTABLE = ROOT / 'install' / 'risley_camera_node' / 'lib' / 'risley_camera_node' / 'camera_node'
 W, H = 64, 48
 RATE = 40.0

@@ -107,6 +107,7 @@ def test_the_solver_points_the_posed_boresight_at_the_target(posed, system):
     assert 0.5 * expected < np.median(misses) < 2.0 * expected, (np.median(misses), expected)
 
 
+@pytest.mark.slow
 def test_a_tracker_told_the_pose_centres_the_target_one_told_nothing_does_not(posed, system):
     path = TargetPath('static', ((0.09, 0.02), (-0.05, 0.1)), dwell=2.0, loop=False)
     settings = LoopSettings(duration=path.duration - 0.01, motor_rate=1000)

@@ -118,6 +118,7 @@ def test_ranging_command_is_there():
     assert p.returncode == 0 and '--sigma-px' in p.stdout
 
 
+@pytest.mark.slow
 def test_loop_compares_the_estimators_and_refuses_bad_flags():
     p = risley('loop', '--path', 'circle', '--json')
     assert p.returncode == 0, p.stderr

@@ -75,6 +75,7 @@ def test_every_python_package_has_the_ament_lint_tests():
     assert PYTHON_PACKAGES and not missing, missing
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize('package', [p for p in PYTHON_PACKAGES if p != 'test'])
 def test_package_lint_tests_pass_as_colcon_test_runs_them(package):
     """Run the package's own tests the way `colcon test` does: pytest in its folder."""
@@ -87,6 +88,7 @@ def test_package_lint_tests_pass_as_colcon_test_runs_them(package):
     assert p.returncode == 0, p.stdout[-4000:] + p.stderr[-2000:]
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize('linter', ['ament_flake8', 'ament_pep257'])
 def test_the_test_suite_passes_the_ament_linters(linter):
     """Check this folder (the risley_tests package) with the ROS 2 linters too."""
@@ -96,6 +98,7 @@ def test_the_test_suite_passes_the_ament_linters(linter):
     assert p.returncode == 0, p.stdout[-4000:] + p.stderr[-2000:]
 
 
+@pytest.mark.slow
 def test_mypy_on_risley_core():
     p = subprocess.run(
         [sys.executable, '-m', 'mypy', 'risley_core/risley_core'],

@@ -98,6 +98,7 @@ def test_the_default_config_is_found_one_way(tmp_path, monkeypatch):
     assert default_config_path() == ROOT / 'config' / 'risley.yaml'
 
 
+@pytest.mark.graph  # rclpy reads the file
 def test_section_matching_is_that_of_rcl(tmp_path):
     """node_matches (load_parameters, the start-up checks) against rcl reading the same file."""
     from risley_core.config.rcl_yaml import node_matches

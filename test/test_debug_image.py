@@ -17,6 +17,8 @@ from risley_sim_node.sim_node import SimNode
 from risley_tracker_node.tracker_node import TrackerNode
 from sensor_msgs.msg import Image
 
+pytestmark = pytest.mark.graph
+
 
 def make(context, cls, **overrides):
     params = [Parameter(k, value=v) for k, v in overrides.items()]

@@ -72,6 +72,7 @@ def test_camera_info_publishes_the_model_and_d():
         assert info.distortion_model == model and list(info.d) == d
 
 
+@pytest.mark.slow
 def test_calibration_fits_a_distorted_bench_and_its_file_carries_the_lens(tmp_path):
     params = with_lens(load_parameters(CONFIG), 'rational_polynomial', RATIONAL)
     nominal = system_from_parameters(params)

@@ -112,6 +112,7 @@ def loop_rmse(system, **errors):
     return float(np.sqrt(np.nanmean(err**2)))
 
 
+@pytest.mark.slow
 def test_loop_stamp_at_exposure_start_costs_far_more_than_the_blur(system):
     perfect = loop_rmse(system)
     middle = loop_rmse(system, exposure_time=0.02, stamp_at='middle')
@@ -122,6 +123,7 @@ def test_loop_stamp_at_exposure_start_costs_far_more_than_the_blur(system):
     assert start > 3.0 * middle
 
 
+@pytest.mark.slow
 def test_loop_backlash_reaches_the_pointing_and_image_feedback_cancels_periodic_error(system):
     perfect = loop_rmse(system)
     assert loop_rmse(system, backlash=(math.radians(0.3), math.radians(0.3))) > perfect + 0.3

@@ -7,7 +7,6 @@ from the truth the sim publishes (/sim/target) and the prism angles
 """
 
 import math
-import os
 import subprocess
 import time
 
@@ -24,10 +23,7 @@ from risley_tools.launcher import executable, Graph
 from risley_tools.load import busy_processes
 import yaml
 
-pytestmark = pytest.mark.skipif(
-    os.environ.get('ROS_AUTOMATIC_DISCOVERY_RANGE') != 'LOCALHOST',
-    reason='ROS tests need ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST',
-)
+pytestmark = pytest.mark.graph
 
 
 # The target starts moving this long after the sim (as in risley experiment): in 3 of 3

@@ -26,6 +26,8 @@ from risley_motor_node.motor_node import MotorNode
 from sensor_msgs.msg import JointState
 import serial
 
+pytestmark = pytest.mark.graph
+
 
 def node_params(**extra):
     return {

@@ -1,6 +1,5 @@
 """Two sim graphs side by side in two namespaces: the node-relative topic names move with them."""
 
-import os
 import threading
 import time
 
@@ -12,10 +11,7 @@ from rclpy.qos import QoSProfile
 from risley_msgs.msg import TrackerObservation
 from risley_tools.launcher import Graph
 
-pytestmark = pytest.mark.skipif(
-    os.environ.get('ROS_AUTOMATIC_DISCOVERY_RANGE') != 'LOCALHOST',
-    reason='ROS tests need ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST',
-)
+pytestmark = pytest.mark.graph
 
 
 def test_two_namespaced_sim_graphs_track_side_by_side(tmp_path):

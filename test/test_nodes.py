@@ -17,6 +17,8 @@ from risley_sim_node.sim_node import SimNode
 from risley_tracker_node.tracker_node import STAGES, TrackerNode
 from sensor_msgs.msg import Image, JointState
 
+pytestmark = pytest.mark.graph
+
 
 def spin_until(executor, condition, timeout=5.0):
     deadline = time.monotonic() + timeout

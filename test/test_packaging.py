@@ -7,6 +7,8 @@ import xml.etree.ElementTree as ET
 from conftest import ROOT
 import pytest
 
+pytestmark = pytest.mark.graph
+
 # Python module -> the package.xml key (rosdep key or workspace package) that provides it.
 KEYS = {
     'numpy': 'python3-numpy',

@@ -249,6 +249,7 @@ def test_project_inverts_locate_through_a_tilted_pair(tilted):
         assert project(tilted, point, theta1, theta2) == pytest.approx(pixel, abs=1e-6)
 
 
+@pytest.mark.slow
 def test_a_tracker_told_of_the_tilts_centres_the_target_one_told_nothing_does_not(
     tilted, system
 ):

@@ -112,6 +112,7 @@ def test_accumulator_agrees_with_triangulation_and_pools_targets(system):
     assert acc.sigma == pytest.approx(info**-0.5, rel=0.02)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize('mode', ['one_shot', 'continuous'])
 def test_tracker_in_ranging_mode_finds_the_true_distance(system, mode):
     """
@@ -152,6 +153,7 @@ def test_tracker_in_ranging_mode_finds_the_true_distance(system, mode):
         assert wrong[-1].error_px > 3.0
 
 
+@pytest.mark.slow
 def test_continuous_ranging_keeps_its_estimate_when_a_static_target_starts_moving(system):
     """
     At 5 m (configured 1 m) the target rests, then accelerates away.

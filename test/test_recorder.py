@@ -21,6 +21,8 @@ import cv2
 import numpy as np
 import pytest
 
+pytestmark = pytest.mark.graph
+
 rclpy = pytest.importorskip('rclpy')
 from rclpy.context import Context  # noqa: E402
 from rclpy.executors import SingleThreadedExecutor  # noqa: E402

@@ -126,6 +126,7 @@ def edge_targets(system, solver):
     return cases, disagree
 
 
+@pytest.mark.slow
 def test_the_status_is_the_true_regions_and_an_outside_miss_the_true_closest(bench):
     solver = Solver.for_system(bench)
     assert solver.refines
@@ -165,6 +166,7 @@ def test_the_status_is_the_true_regions_and_an_outside_miss_the_true_closest(ben
         assert batch.theta1[i, 0] == pytest.approx(sol.theta1, abs=1e-15)
 
 
+@pytest.mark.slow
 def test_the_margin_bounds_the_true_edges(bench):
     solver = Solver.for_system(bench)
     design = solver.annulus(bench.target_distance)

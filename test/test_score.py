@@ -124,6 +124,7 @@ def _rescore(run_dir):
             math.sqrt(np.mean(np.square(image))))
 
 
+@pytest.mark.graph
 def test_the_experiment_scores_every_frame_as_an_independent_rescoring_does(tmp_path):
     """Run one short experiment; compare its summary with an independent scoring of its bag."""
     out = tmp_path / 'experiment'

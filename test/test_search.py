@@ -71,6 +71,7 @@ def test_a_narrow_camera_search_tiles_the_field_of_regard(system):
     assert field.covers.any(axis=0).all(), 'every sample lies in some look'
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize('distance', [0.8, 2.0])
 def test_one_shot_finds_targets_that_jumped_out_of_view_and_adjusts(system, distance):
     """
@@ -111,6 +112,7 @@ def test_line_fit_estimator_is_the_old_constant_velocity_law():
     assert est.at(0.5).ax == 0.0
 
 
+@pytest.mark.slow
 def test_kalman_predicting_to_the_effect_time_tracks_closer_than_the_line_fit(system):
     """The choice of default, in the in-process loop at 200 mm/s on the experiment's path."""
     path = TargetPath('waypoints', paper_dynamic_path(), speed=0.2, loop=False, acceleration=0.5)

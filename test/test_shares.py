@@ -8,6 +8,8 @@ import sys
 import pytest
 from risley_core.calibration.shares import LOOP, NOISE, run_shares, sources_of, TOTAL
 
+pytestmark = pytest.mark.slow  # each runs the in-process loop or calibration several times
+
 
 def test_a_source_is_each_error_with_its_companions_and_no_zero_or_noise():
     errors = {

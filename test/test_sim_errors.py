@@ -13,6 +13,8 @@ from risley_ros.topics import read_joint_state, stamp_seconds, to_stamp
 from risley_sim_node.sim_node import SimNode
 from sensor_msgs.msg import Image, JointState
 
+pytestmark = pytest.mark.graph
+
 COUNT = 2.0 * math.pi / 65536  # [rad] one encoder count
 
 

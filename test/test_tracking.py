@@ -22,6 +22,7 @@ def rmse(values):
     return float(np.sqrt(np.nanmean(v**2)))
 
 
+@pytest.mark.slow
 def test_dynamic_tracking_at_50_mm_per_s_perfect_model(system):
     path = TargetPath('waypoints', paper_dynamic_path(), speed=0.05, loop=False, acceleration=0.5)
     records = simulate(
@@ -37,6 +38,7 @@ def test_dynamic_tracking_at_50_mm_per_s_perfect_model(system):
     assert np.nanmedian(errors) < 0.3
 
 
+@pytest.mark.slow
 def test_static_one_shot_makes_one_adjustment_per_target(system):
     points = paper_static_points(4)
     path = TargetPath('static', points, dwell=1.5, loop=False)

@@ -12,7 +12,6 @@ import asyncio
 import base64
 import json
 import math
-import os
 import socket
 import struct
 import subprocess
@@ -29,10 +28,7 @@ from risley_ros.topics import joint_state
 from sensor_msgs.msg import Image, JointState
 import websockets
 
-pytestmark = pytest.mark.skipif(
-    os.environ.get('ROS_AUTOMATIC_DISCOVERY_RANGE') != 'LOCALHOST',
-    reason='ROS tests need ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST',
-)
+pytestmark = pytest.mark.graph
 SUBPROTOCOLS = ['foxglove.sdk.v1', 'foxglove.websocket.v1']
 
 

@@ -27,6 +27,8 @@ from risley_core.optics.geometry import System
 from risley_tools.launcher import Graph
 from sensor_msgs.msg import JointState
 
+pytestmark = pytest.mark.graph
+
 VMAX = math.radians(150.0)  # config/risley.yaml
 AMAX = math.radians(3000.0)
 COMMAND_TIMEOUT = 0.25

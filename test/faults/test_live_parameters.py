@@ -41,6 +41,8 @@ from test_parameter_faults import (
     SMALL_CAMERA,
 )
 
+pytestmark = pytest.mark.graph
+
 # Their fixtures: one Context per node class, a folder of frames for the camera node, a fake
 # stage controller on a pty.
 context = test_parameter_faults.context

@@ -27,6 +27,8 @@ from risley_ros.images import numpy_to_image
 from risley_ros.topics import joint_state
 from sensor_msgs.msg import Image, JointState
 
+pytestmark = pytest.mark.graph
+
 INSTALL = ROOT / 'install'
 
 

@@ -27,6 +27,8 @@ from risley_sim_node.sim_node import SimNode
 from risley_tracker_node.tracker_node import TrackerNode
 from sensor_msgs.msg import Image, JointState
 
+pytestmark = pytest.mark.graph
+
 VMAX = math.radians(150.0)  # the sim's default limits
 AMAX = math.radians(3000.0)
 TIMEOUT = 0.25  # motor.command_timeout default

@@ -44,6 +44,8 @@ from risley_sim_node.sim_node import SPECS as SIM_SPECS
 from risley_tracker_node.tracker_node import SPECS as TRACKER_SPECS
 from risley_tracker_node.tracker_node import TrackerNode
 
+pytestmark = pytest.mark.graph
+
 # Node class, its specs in declaration order, its node name (for `-p NODE:NAME:=...`).
 NODES = {
     'sim': (SimNode, GEOMETRY_SPECS + SIM_SPECS, 'sim'),

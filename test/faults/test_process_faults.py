@@ -17,6 +17,8 @@ from risley_ros.diagnostics import Diagnostics
 from risley_tools import experiment
 from risley_tools.launcher import Graph
 
+pytestmark = pytest.mark.graph
+
 
 def test_experiment_stops_a_run_whose_sim_hangs(tmp_path, monkeypatch):
     """

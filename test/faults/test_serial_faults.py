@@ -17,6 +17,8 @@ from faultlib import FakeDevice, frames_in, Relay
 import pytest
 from risley_core.hardware import protocol as p
 
+pytestmark = pytest.mark.graph
+
 RATE = 200.0
 PARAMS = {
     'motor.max_velocity_deg': 100.0,
