@@ -142,3 +142,35 @@ def test_a_marker_never_seen_is_searched_for_without_end(system):
         obs = Observation(stamp=t, detected=False)
         assert policy.step(t, obs, None, (0.0, math.pi, 0.0, 0.0)) is not None
         assert obs.status == STATUS_SEARCHING and obs.status_text.startswith('no marker seen')
+
+
+def test_search_settings_set_while_tracking_act_on_the_running_search(system):
+    """
+    Check that the dwell and stage limits set while tracking reach a search made before.
+
+    A new margin makes a new field of regard.  (The search kept the settings it was first
+    made with: `ros2 param set` of tracker.search_dwell_frames, search_margin_px or the stage
+    limits did nothing once the tracker had searched.)
+    """
+    from dataclasses import replace
+
+    ctx = Context(TrackerSettings(search_dwell_frames=2), system=system,
+                  solver=Solver(system.prisms), distance=system.target_distance)
+    policy = LostPolicy(ctx)
+    angles = (0.0, math.pi, 0.0, 0.0)
+    frames_per_look: dict[int, int] = {}
+    for k in range(26):
+        if k == 10:  # looking at look 5 (frames 8, 9)
+            ctx.settings = replace(ctx.settings, search_dwell_frames=4, max_acceleration=1.0)
+        obs = Observation(stamp=k / 30, detected=False)
+        command = policy.step(obs.stamp, obs, None, angles)
+        angles = (command.theta1, command.theta2, 0.0, 0.0)  # an ideal stage, there at once
+        look = int(obs.status_text.split('look ')[1].split(',')[0])
+        frames_per_look[look] = frames_per_look.get(look, 0) + 1
+    # From the present look on (the last one cut by the end of the frames).
+    assert frames_per_look == {1: 2, 2: 2, 3: 2, 4: 2, 5: 4, 6: 4, 7: 4, 8: 4, 9: 2}
+    assert policy._search.max_acceleration == 1.0
+    field = policy._search.field
+    ctx.settings = replace(ctx.settings, search_margin_px=10.0)
+    policy.step(1.0, Observation(stamp=1.0, detected=False), None, angles)
+    assert policy._search.field is not field and policy._search.field.margin_px == 10.0

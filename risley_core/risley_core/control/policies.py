@@ -294,6 +294,7 @@ class LostPolicy:
         self.t = tracker
         self.search_since: float | None = None  # exposure of the first frame searched
         self._search: Search | None = None
+        self._field_of: tuple = ()  # what the search's field of regard was made for
 
     def found(self) -> bool:
         """Tell whether the marker, now in view, was being searched for (and stop)."""
@@ -340,13 +341,25 @@ class LostPolicy:
         return self.t.command_angles(t1, t2, obs)
 
     def _policy(self) -> Search:
-        """Return the search for the plane in use (made when first needed: it traces looks)."""
+        """
+        Return the search for the plane in use, with the present settings.
+
+        Made when first needed (it traces looks), again for another plane, margin or solver;
+        the stage limits and the dwell set while tracking (`Tracker.reconfigure`) act on the
+        running search at once, the dwell from the present look (they were kept as first
+        made: a search setting set after the first search did nothing).
+        """
         t, cfg = self.t, self.t.settings
-        if self._search is None or self._search.field.distance != t.distance:
+        field_of = (t.distance, cfg.search_margin_px, t.solver)
+        if self._search is None or field_of != self._field_of:
             self._search = Search(
                 FieldOfRegard(t.system, t.solver, t.distance, cfg.search_margin_px),
                 cfg.max_velocity,
                 cfg.max_acceleration,
                 cfg.search_dwell_frames,
             )
-        return self._search
+            self._field_of = field_of
+        search = self._search
+        search.max_velocity, search.max_acceleration = cfg.max_velocity, cfg.max_acceleration
+        search.dwell_frames = cfg.search_dwell_frames
+        return search
