@@ -3,28 +3,33 @@ Parameters set while the nodes run (`ros2 param set`), in process.
 
 Every settable spec of every node refuses every bad value of test_parameter_faults'
 `bad_values` with a reason naming the parameter and what is allowed, and keeps its value; it
-takes its default and, for a float, an integer.  Every read-only spec (the geometry, ports,
-rates) refuses any set.  The changes act: the sim's target path and encoder error, the
-tracker's mode, estimator and encoder offsets, and the motor node's limits, which reach the
-device inside both the old and the new limits and never above its hardware maxima.
+takes a new valid value (its entry in EFFECTS, never the value it has) and, for a float, an
+integer, and reads back what was set.  Every read-only spec (the geometry, ports, rates)
+refuses any set.
+
+And every settable spec changes what its node does: EFFECTS holds one entry per node and
+settable parameter, with the new value and the function that sets it on the running node
+and checks what then differs in what the node publishes, commands or drives
+(live_effects_tracker.py, live_effects_sim.py, live_effects_devices.py; each says what it
+observes).  A settable parameter without an entry fails
+`test_every_settable_parameter_has_an_effect_test`.
 
 Each case records its figures (conftest.record_figure).
 """
 
+from collections.abc import Callable
+from dataclasses import dataclass, field
 import math
-import time
+from typing import Any
 
 from conftest import record_figure
 from faultlib import InProcess
-from geometry_msgs.msg import PointStamped
+import live_effects_devices
+import live_effects_sim
+import live_effects_tracker
 import pytest
 from rclpy.lifecycle import TransitionCallbackReturn
 from rclpy.parameter import Parameter
-from risley_core.hardware import protocol as p
-from risley_ros.topics import joint_state, to_stamp
-from risley_sim_node.sim_node import SimNode
-from risley_tracker_node.tracker_node import TrackerNode
-from sensor_msgs.msg import JointState
 import test_message_faults
 import test_parameter_faults
 from test_parameter_faults import (
@@ -38,14 +43,38 @@ from test_parameter_faults import (
     is_float,
     NODES,
     same,
-    SMALL_CAMERA,
 )
+
+pytestmark = pytest.mark.graph
 
 # Their fixtures: one Context per node class, a folder of frames for the camera node, a fake
 # stage controller on a pty.
 context = test_parameter_faults.context
 image_folder = test_parameter_faults.image_folder
 device = test_message_faults.device
+
+
+@dataclass(frozen=True)
+class Effect:
+    """A settable parameter of a node, the new value to set and how its effect is checked."""
+
+    node: str  # a key of test_parameter_faults.NODES
+    name: str
+    value: Any  # valid, not the node's value (its default or `base`'s)
+    observe: Callable  # observe(effect, ...) -> figures; asserts the effect
+    base: dict = field(default_factory=dict)  # overrides both the observation's nodes start with
+    kwargs: dict = field(default_factory=dict)
+
+    def __str__(self):
+        return f'{self.node}:{self.name}'
+
+
+EFFECTS = (
+    [Effect('tracker', n, v, f, b, k) for n, v, b, f, k in live_effects_tracker.TRACKER]
+    + [Effect('sim', n, v, f, b) for n, v, b, f in live_effects_sim.SIM]
+    + [Effect(node, n, v, f, b) for node, n, v, b, f in live_effects_devices.DEVICES]
+)
+NEW_VALUE = {(e.node, e.name): e.value for e in EFFECTS}
 
 
 def set_one(node, name, value):
@@ -66,6 +95,23 @@ def refusal_problems(spec, value, result):
     if spec.name not in reason or not names_the_range:
         return [f'{spec.name} = {value!r}: reason {reason!r} lacks the name or the range']
     return []
+
+
+def test_every_settable_parameter_has_an_effect_test():
+    """Every settable spec of every node has one entry in EFFECTS, and nothing else has."""
+    settable = {
+        (node, spec.name)
+        for node, (_, specs, _) in NODES.items()
+        for spec in specs
+        if not spec.read_only
+    }
+    table = [(e.node, e.name) for e in EFFECTS]
+    twice = sorted({x for x in table if table.count(x) > 1})
+    assert not twice, f'more than one entry: {twice}'
+    missing, extra = sorted(settable - set(table)), sorted(set(table) - settable)
+    assert not missing, f'settable parameters without an effect test: {missing}'
+    assert not extra, f'entries for parameters that are not settable: {extra}'
+    record_figure('parameters_live_effects', settable=len(settable), effect_tests=len(table))
 
 
 @pytest.mark.parametrize('name', list(NODES))
@@ -94,19 +140,28 @@ def test_every_spec_set_while_running_is_checked_or_read_only(name, context, ima
                 now = plain(node.get_parameter(spec.name).value)
                 if not same(now, before):
                     problems.append(f'[{label}] {spec.name} changed to {now!r} though refused')
-            valid = [before]
-            if is_float(element(spec)):  # the nearest: the bounds may break a cross-check
+            new = NEW_VALUE.get((name, spec.name))
+            if new is None:  # (test_every_settable_parameter_has_an_effect_test says so)
+                problems.append(f'{spec.name}: no new value in EFFECTS')
+                continue
+            if same(plain(new), before):
+                problems.append(f'{spec.name}: the new value {new!r} is the one it has')
+            valid = [new]
+            if is_float(element(spec)):  # an int; the nearest: the bounds may break a cross-check
                 valid += int_candidates(spec, before)[:1]
             for value in valid:
                 result = set_one(node, spec.name, value)
                 now = plain(node.get_parameter(spec.name).value)
+                wanted = (
+                    ([float(x) for x in value] if spec.is_list else float(value))
+                    if is_float(element(spec)) else plain(value)
+                )
                 if not result.successful:
                     problems.append(f'{spec.name} = {value!r} refused: {result.reason}')
-                elif is_float(element(spec)) and not all(
-                    isinstance(x, float) for x in (now if spec.is_list else [now])
-                ):
+                elif not same(now, wanted):
                     problems.append(f'{spec.name} = {value!r} reads back as {now!r}')
-            set_one(node, spec.name, before)
+            if not set_one(node, spec.name, before).successful:
+                problems.append(f'{spec.name}: the value it had, {before!r}, refused')
     finally:
         close(node)
         del node
@@ -118,6 +173,29 @@ def test_every_spec_set_while_running_is_checked_or_read_only(name, context, ima
     )
 
 
+def test_values_that_do_not_fit_together_are_refused_while_running(context, image_folder):
+    """Check the cross-checks on a set: refused naming both, nothing changed."""
+    problems = []
+    for name, param, value, words, kept in (
+        ('tracker', 'detector.min_area', 70000.0, ['detector.max_area'], 30.0),
+        ('sim', 'target.waypoints', [0.1, 0.0, 0.2], ["'target.waypoints'", 'even number'],
+         [0.08, -0.05, 0.11, 0.0, 0.08, 0.05]),
+        ('sim', 'sim.exposure_time', 0.05, ['1 / sim.camera_rate'], 0.0),
+    ):
+        cls = NODES[name][0]
+        node = build(cls, context(name), base_values(name, image_folder))
+        try:
+            result = set_one(node, param, value)
+            now = plain(node.get_parameter(param).value)
+        finally:
+            close(node)
+            del node
+            collect(cls)
+        if result.successful or not all(w in result.reason for w in words) or now != kept:
+            problems.append(f'{name} {param} = {value!r}: {result}, now {now!r}')
+    assert not problems, '\n'.join(problems)
+
+
 @pytest.fixture
 def graph():
     g = InProcess()
@@ -125,121 +203,32 @@ def graph():
     g.close()
 
 
-def test_sim_follows_a_new_target_path_and_encoder_error_set_while_running(graph):
-    sim = graph.add(
-        SimNode,
-        **SMALL_CAMERA,
-        **{'target.mode': 'waypoints', 'target.waypoints': [0.0, 0.0, 1.0, 0.0],
-           'target.speed': 0.05, 'target.loop': False},
-    )
-    targets = graph.collect(PointStamped, '/sim/target')
-    states = graph.collect(JointState, '/prisms/joint_states')
-    assert graph.spin_until(lambda: len(targets) >= 15, 5.0)
+def compact(figures: dict) -> str:
+    def text(x):
+        if isinstance(x, float):
+            return f'{x:.3g}'
+        if isinstance(x, (list, tuple)):
+            return '[' + ', '.join(text(v) for v in x) + ']'
+        return str(x)
 
-    def speed(since):
-        points = [(m.header.stamp.sec + m.header.stamp.nanosec * 1e-9, m.point.x)
-                  for t, m in targets if t > since]
-        (t0, x0), (t1, x1) = points[0], points[-1]
-        return (x1 - x0) / (t1 - t0)
-
-    before = speed(0.0)
-    result = set_one(sim, 'target.speed', 0.2)
-    changed = time.monotonic()
-    assert result.successful, result.reason
-    graph.spin_for(0.8)
-    after = speed(changed + 0.1)  # the new path starts from its first point
-    assert abs(before - 0.05) < 0.005 and abs(after - 0.2) < 0.02, (before, after)
-    # A new encoder error: the stages stay where they are, their readings move.
-    reading = states[-1][1].position[0]
-    result = set_one(sim, 'errors.encoder_offset_deg', [10.0, 0.0])
-    changed = time.monotonic()
-    assert result.successful, result.reason
-    graph.spin_for(0.3)
-    moved = states[-1][1].position[0] - reading
-    assert abs(moved + math.radians(10.0)) < 1e-3, moved
-    # An odd waypoint list is refused naming it; the path stays.
-    result = set_one(sim, 'target.waypoints', [0.1, 0.0, 0.2])
-    assert not result.successful and 'even number' in result.reason
-    record_figure('parameters_live_sim_path', speed_before=before, speed_after=after,
-                  encoder_shift_rad=moved)
+    return ' '.join(f'{k}={text(v)}' for k, v in figures.items()) or 'ok'
 
 
-def test_tracker_takes_mode_estimator_and_offsets_set_while_running(context):
-    node = build(TrackerNode, context('tracker'), dict(SMALL_CAMERA))
-    assert not isinstance(node, str), node
-    try:
-        old_estimator = node.tracker.estimator
-        assert set_one(node, 'tracker.mode', 'one_shot').successful
-        assert set_one(node, 'tracker.estimator', 'line_fit').successful
-        assert node.tracker.settings.mode == 'one_shot'
-        assert type(node.tracker.estimator).__name__ == 'LineFitEstimator'
-        assert node.tracker.estimator is not old_estimator
-        # The angle history holds true angles: a new offset moves what it holds.
-        t = node.get_clock().now().nanoseconds * 1e-9
-        node.on_joints(joint_state(to_stamp(t), [0.5, 1.0], [0.0, 0.0]))
-        assert set_one(node, 'motor.encoder_offset_deg', [2.0, -1.0]).successful
-        theta1, theta2, _, _ = node.angles.at(t)
-        assert theta1 == pytest.approx(0.5 + math.radians(2.0), abs=1e-12)
-        assert theta2 == pytest.approx(1.0 - math.radians(1.0), abs=1e-12)
-        # Settings that do not fit together are refused, naming both.
-        result = set_one(node, 'detector.min_area', 70000.0)
-        assert not result.successful and 'detector.max_area' in result.reason
-        assert node.detector.settings.min_area == 30.0
-        result = set_one(node, 'tracker.ranging', True)
-        assert not result.successful and 'read-only' in result.reason
-    finally:
-        close(node)
+@pytest.mark.parametrize('effect', EFFECTS, ids=str)
+def test_a_new_value_set_while_running_changes_what_the_node_does(effect, request):
+    """
+    Check that the new value, set on the running node, changes what it does as its entry says.
 
-
-def test_motor_limits_set_while_moving_reach_the_device_inside_both(device, harness):
-    h = harness(
-        device.link, **{'motor.max_velocity_deg': 100.0, 'motor.max_acceleration_deg': 2000.0}
-    )
-    amax = math.radians(2000.0)
-    assert h.spin_until(lambda: len(h.states) >= 20, 10.0)
-    # Every SETPOINT the device took, with its time and whether the device clamped it.
-    streamed = []
-    taken = device.device._setpoint
-
-    def spy(sp, now):
-        error = taken(sp, now)
-        streamed.append((now, max(abs(sp.velocity1), abs(sp.velocity2)), error & p.ERR_CLAMPED))
-        return error
-
-    device.device._setpoint = spy
-    result = set_one(h.node, 'motor.max_velocity_deg', 500.0)
-    assert not result.successful and "400 deg/s, the maximum of 'fake stage 0001'" in (
-        result.reason
-    ), result.reason
-    base = h.last().position[0]
-    v = 1.5  # [rad/s], within 100 deg/s
-    start = time.monotonic()
-
-    def ramp(seconds):
-        end = time.monotonic() + seconds
-        while time.monotonic() < end:
-            tau = time.monotonic() - start
-            h.command(base + v * tau, 0.0, v, 0.0, stamp=h.node.get_clock().now())
-            h.spin_for(1 / 60)
-
-    ramp(0.6)
-    lowered = time.monotonic()
-    slow = math.radians(20.0)
-    assert set_one(h.node, 'motor.max_velocity_deg', 20.0).successful
-    ramp(0.6)
-    raised = time.monotonic()
-    assert set_one(h.node, 'motor.max_velocity_deg', 100.0).successful
-    ramp(0.6)
-    braking = (v - slow) / amax
-    settled = [s for t, s, _ in streamed if lowered + braking + 0.05 < t < raised]
-    fast_again = [s for t, s, _ in streamed if t > raised + 0.1]
-    clamped = sum(c != 0 for _, _, c in streamed)
-    record_figure('parameters_live_motor_limits', setpoints=len(streamed), clamped=clamped,
-                  speed_while_lowered=max(settled), speed_after_raise=max(fast_again))
-    assert device.device.limits.max_velocity == pytest.approx(math.radians(100.0))
-    assert settled and max(settled) <= slow * (1 + 1e-9)
-    assert max(fast_again) > 1.2 * slow  # the raised limit is followed
-    assert clamped == 0  # never streamed above what the device was configured for
+    See the observe function of the entry (live_effects_*.py) for what is compared with what.
+    """
+    if effect.node == 'motor':
+        args = (request.getfixturevalue('device'), request.getfixturevalue('harness'))
+    elif effect.node == 'camera':
+        args = (request.getfixturevalue('graph'), request.getfixturevalue('image_folder'))
+    else:
+        args = (request.getfixturevalue('graph'),)
+    figures = effect.observe(effect, *args, **effect.kwargs)
+    record_figure(f'parameters_live_effects_{effect.node}', **{effect.name: compact(figures)})
 
 
 def test_motor_limits_set_while_inactive_are_the_ones_configured(device, harness):
