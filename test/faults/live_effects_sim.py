@@ -306,9 +306,10 @@ def dwell(effect, graph):
     rig = SimRig(graph, effect.base)
     _, after, _ = path_after(rig, effect, 0.5)
     brackets = [(a[0], b[0]) for a, b in zip(after, after[1:]) if a[1:] != b[1:]]
+    assert len(brackets) >= 6, f'{len(brackets)} jumps in 0.5 s'
     latest_start = max(a - k * effect.value for k, (a, _) in enumerate(brackets))
     earliest_end = min(b - k * effect.value for k, (_, b) in enumerate(brackets))
-    assert len(brackets) >= 6 and latest_start < earliest_end, brackets
+    assert latest_start < earliest_end, brackets
     return {'jumps': len(brackets)}
 
 

@@ -128,7 +128,9 @@ def method(effect, graph):
     _, _, b = case(effect, graph, moving(0, 12), moving(12, 12))
     live = [r.obs.solver_residual for r in b['live']]
     control = [r.obs.solver_residual for r in b['control']]
-    assert max(control) <= 1e-7 and min(live) > 1e-5, (live, control)
+    assert max(control) <= 1e-7 and min(live) > 1e-5, (
+        f'residuals [m]: live {min(live):.3g} .. {max(live):.3g}, control <= {max(control):.3g}'
+    )
     return {'residual_m': min(live)}
 
 
@@ -243,6 +245,7 @@ def search_time(effect, graph):
     """Check that the search ends (lost, 'search ended') search_time after it started."""
     _, a, b = case(effect, graph, static(8), absent(24))
     ended = [r for r in b['live'] if 'search ended' in r.obs.status_text]
+    assert ended, f'the search never ended: {b["live"][-1].obs.status_text!r}'
     since = ended[0].t - a['live'][-1].t
     assert 0.1 + effect.value - EPS < since <= 0.1 + effect.value + FRAME + EPS, since
     assert not any('search ended' in r.obs.status_text for r in b['control'])
@@ -375,7 +378,8 @@ def solver_max_iterations(effect, graph):
     _, _, b = case(effect, graph, moving(0, 12), moving(12, 12))
     live = [r.obs for r in b['live']]
     control = [r.obs for r in b['control']]
-    assert max(o.solver_iterations for o in live) <= effect.value, live
+    assert max(o.solver_iterations for o in live) <= effect.value, (
+        f'iterations: {[o.solver_iterations for o in live]}')
     assert max(o.solver_iterations for o in control) > effect.value
     return {'residual_live_m': max(o.solver_residual for o in live)}
 

@@ -179,6 +179,7 @@ class TrackerRig:
     def debug_image_matched(self, name: str = 'live') -> bool:
         """Wait until the node's debug image publisher (made when enabled) meets the probe."""
         pub = self.nodes[name].debug_image.pub
+        assert pub is not None, f'{name}: no debug image publisher (tracker.debug_image off)'
         return self.graph.spin_until(lambda: pub.get_subscription_count() > 0, 5.0)
 
     def _set_clock(self, t: float) -> None:

@@ -24,9 +24,6 @@ from typing import Any
 
 from conftest import record_figure
 from faultlib import InProcess
-import live_effects_devices
-import live_effects_sim
-import live_effects_tracker
 import pytest
 from rclpy.lifecycle import TransitionCallbackReturn
 from rclpy.parameter import Parameter
@@ -44,6 +41,14 @@ from test_parameter_faults import (
     NODES,
     same,
 )
+
+# The effects are checked in helper modules: their asserts are rewritten as a test module's
+# (to say what differed when one fails).
+pytest.register_assert_rewrite('live_rigs', 'live_effects_tracker', 'live_effects_sim',
+                               'live_effects_devices')
+import live_effects_devices  # noqa: E402
+import live_effects_sim  # noqa: E402
+import live_effects_tracker  # noqa: E402
 
 pytestmark = pytest.mark.graph
 
