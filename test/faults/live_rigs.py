@@ -335,7 +335,7 @@ class SimRig:
 
 def centroid(frame: np.ndarray, threshold: float = 130.0):
     """
-    Return the intensity-weighted centroid (u, v) [px] of the pixels above `threshold`.
+    Return (u, v) [px], the intensity-weighted mean of the pixels above `threshold`.
 
     Weighted by the intensity above it, so edge pixels count by how much of the marker they
     hold (the background is 35 +- 20 DN, the marker 230 DN); None if no pixel is above.
@@ -346,5 +346,3 @@ def centroid(frame: np.ndarray, threshold: float = 130.0):
         return None
     rows, cols = np.indices(frame.shape)
     return float((weight * cols).sum() / total), float((weight * rows).sum() / total)
-
-

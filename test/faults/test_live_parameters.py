@@ -19,6 +19,7 @@ Each case records its figures (conftest.record_figure).
 
 from collections.abc import Callable
 from dataclasses import dataclass, field
+import importlib
 import math
 from typing import Any
 
@@ -43,12 +44,13 @@ from test_parameter_faults import (
 )
 
 # The effects are checked in helper modules: their asserts are rewritten as a test module's
-# (to say what differed when one fails).
-pytest.register_assert_rewrite('live_rigs', 'live_effects_tracker', 'live_effects_sim',
-                               'live_effects_devices')
-import live_effects_devices  # noqa: E402
-import live_effects_sim  # noqa: E402
-import live_effects_tracker  # noqa: E402
+# (to say what differed when one fails), so they are imported once that is registered.
+pytest.register_assert_rewrite(
+    'live_rigs', 'live_effects_tracker', 'live_effects_sim', 'live_effects_devices'
+)
+live_effects_devices = importlib.import_module('live_effects_devices')
+live_effects_sim = importlib.import_module('live_effects_sim')
+live_effects_tracker = importlib.import_module('live_effects_tracker')
 
 pytestmark = pytest.mark.graph
 
