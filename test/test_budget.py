@@ -23,13 +23,21 @@ def test_a_perfect_model_points_exactly_after_one_adjustment(system):
 
 
 def test_the_measure_sees_a_model_error_and_the_truth_offsets(system):
+    import first_order
+
     true = perturbed_from_parameters(system, {'errors.principal_point': [3.0, 0.0]})
     wrong = static_pointing_errors(system, (0.0, 0.0), true, (0.0, 0.0))
-    # Feedback to the wrong image centre: the target is held about 3 px off the true one.
-    assert 1.5 < np.sqrt(np.mean(wrong**2)) < 4.5
+    # Feedback to the wrong image centre: the target is held 3 px off the true one, up to the
+    # prisms' mapping between the two orientations (measured 2.991 px RMS; bound 2x).
+    assert np.sqrt(np.mean(wrong**2)) == pytest.approx(3.0, rel=0.006)
     offsets = (math.radians(0.1), math.radians(-0.1))
     told = static_pointing_errors(system, offsets, system, offsets)
     assert np.max(told) < 1e-5  # encoder zeros the model knows cost nothing
+    # Zeros it does not know: through the forward model's Jacobian in the angles
+    # (`first_order`; measured within 0.45 % of it at every point; bound 2x).
+    untold = static_pointing_errors(system, (0.0, 0.0), system, offsets)
+    predicted = first_order.static_errors(system, {'errors.encoder_offset_deg': [0.1, -0.1]})
+    assert np.linalg.norm(predicted, axis=1) == pytest.approx(untold, rel=0.01, abs=1e-4)
 
 
 def test_calibration_removes_what_it_models_not_the_camera_pose(system):
@@ -42,17 +50,28 @@ def test_calibration_removes_what_it_models_not_the_camera_pose(system):
     assert again.sources[0].before == pp.before  # one seed, one budget
 
 
-def test_shares_count_a_source_beyond_the_detection_noise(system):
-    budget = run_budget(
-        system,
-        {'errors.camera_rotation_deg': [0.3, 0.3, 0.3], 'errors.detection_noise': [0.1]},
-        samples=2,
-    )
-    names = [s.name for s in budget.sources]
-    assert names == ['errors.camera_rotation_deg', 'errors.detection_noise']
-    shares = budget.shares()
-    assert sum(shares.values()) == pytest.approx(1.0)
-    assert shares['errors.camera_rotation_deg'] > shares['errors.detection_noise']
+def test_a_principal_point_tolerance_takes_the_share_its_variance_predicts(system):
+    """
+    Check that a principal-point tolerance equal to the noise takes half the mean square.
+
+    A principal-point error and a detection error both displace the seen pixel (test above):
+    before calibration each costs its variance, so with equal sigmas the source's share
+    beyond the noise is 1/2.  Its spread comes from the draws: per sample the error's square
+    is chi-squared with 2 degrees of freedom (variance 1 in units of its mean), the noise's
+    mean squares over 35 points each add 4/35; the share moves 1/4 as fast, so its standard
+    deviation is 0.25 sqrt((1 + 4/35) / N) = 0.0295 for N = 80.
+    """
+    samples = 80
+    budget = run_budget(system, {'errors.principal_point': [0.3, 0.3],
+                                 'errors.detection_noise': [0.3]},
+                        samples=samples, calibrate=False)
+    assert [s.name for s in budget.sources] == ['errors.principal_point',
+                                                'errors.detection_noise']
+    share = budget.shares()['errors.principal_point']
+    sd = 0.25 * math.sqrt((1 + 4 / 35) / samples)
+    # Measured 0.495 +- 0.044 over seeds 0..19 at N = 30 (0.048 predicted), 0.440 at N = 80
+    # and seed 0 (-2 sd); bound 4 sd.
+    assert abs(share - 0.5) < 4 * sd, share
 
 
 @pytest.mark.parametrize(
