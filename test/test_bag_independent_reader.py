@@ -23,6 +23,7 @@ from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
 import pytest
 import rclpy
+from rclpy.event_handler import SubscriptionEventCallbacks
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.qos import QoSProfile
 from risley_msgs.msg import PrismCommand, TrackerObservation
@@ -31,10 +32,13 @@ from risley_tools.recorder import BagRecorder
 from sensor_msgs.msg import CameraInfo, Image, JointState
 import yaml
 
-pytestmark = pytest.mark.skipif(
-    os.environ.get('ROS_AUTOMATIC_DISCOVERY_RANGE') != 'LOCALHOST',
-    reason='ROS tests need ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST',
-)
+pytestmark = [
+    pytest.mark.graph,
+    pytest.mark.skipif(
+        os.environ.get('ROS_AUTOMATIC_DISCOVERY_RANGE') != 'LOCALHOST',
+        reason='ROS tests need ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST',
+    ),
+]
 
 NS = 1_000_000_000
 # Every topic of the sim graph but /clock (off by default): topic -> (type, rclpy class).
@@ -111,10 +115,13 @@ class Probe:
             types={t: msgtype for t, (msgtype, _) in TOPICS.items()},
         )
         self.received = {topic: {} for topic in TOPICS}
+        self.lost = {topic: 0 for topic in TOPICS}  # what the middleware reports lost
         self.offered = {}
         for topic, (_, cls) in TOPICS.items():
             self.node.create_subscription(
-                cls, topic, lambda m, topic=topic: self._keep(topic, m), QoSProfile(depth=300)
+                cls, topic, lambda m, topic=topic: self._keep(topic, m), QoSProfile(depth=300),
+                event_callbacks=SubscriptionEventCallbacks(
+                    message_lost=lambda info, topic=topic: self._lose(topic, info)),
             )
         self.executor = SingleThreadedExecutor(context=self.context)
         self.executor.add_node(self.node)
@@ -131,6 +138,25 @@ class Probe:
         if topic == '/camera/image_raw':  # 1.4 MB each: the pixels are compared by digest
             digest, msg.data = _digest(msg.data), []
         self.received[topic].setdefault(_stamp_ns(msg), []).append((msg, digest))
+
+    def _lose(self, topic, info):
+        self.lost[topic] += info.total_count_change
+
+    def count(self):
+        """Return the messages received so far, by the recorder and by rclpy."""
+        return (sum(self.recorder.counts.values()),
+                sum(len(v) for stamps in self.received.values() for v in stamps.values()))
+
+    def drain(self, quiet=0.5, limit=10.0):
+        """Spin on until nothing has arrived for `quiet` s: the last messages in flight."""
+        last, since, deadline = self.count(), time.monotonic(), time.monotonic() + limit
+        while time.monotonic() < deadline:
+            time.sleep(0.05)
+            now = self.count()
+            if now != last:
+                last, since = now, time.monotonic()
+            elif time.monotonic() - since >= quiet:
+                return
 
     def note_publishers(self):
         """Keep the QoS each topic's publishers offer, as the graph says."""
@@ -167,7 +193,9 @@ def run(tmp_path_factory):
             probe.note_publishers()
         finally:
             codes = graph.stop()
-        time.sleep(0.3)  # the last messages in flight
+        # Both subscriptions are spun by one executor: stopping it with messages queued
+        # would leave some taken by one and not the other.
+        probe.drain()
     finally:
         probe.close()
     assert all(c in (0, -2, 130) for c in codes.values()), codes
@@ -270,40 +298,52 @@ def test_metadata_yaml_is_what_a_rosbag2_jazzy_reader_needs_and_agrees_with_the_
             assert (p['history'], p['depth']) != ('keep_last', 300), entry
 
 
-def test_every_message_decodes_to_what_rclpy_received(run):
+def _mismatch(topic, decoded, received, digest):
+    """Return how the bag's message differs from one rclpy received (empty: equal)."""
+    if topic != '/camera/image_raw':
+        return differences(decoded, received)
+    diff = [d for d in differences(decoded, received) if not d.startswith('msg.data')]
+    return diff + (['msg.data differs'] if _digest(decoded.data) != digest else [])
+
+
+def test_every_message_in_the_bag_is_one_rclpy_received_and_none_is_missing(run):
+    """
+    Match the bag's messages one to one with what rclpy received of every topic.
+
+    Both subscriptions are reliable, deep (300) and made before the graph starts, in one
+    node spun until nothing is in flight: they see the same messages, so none is skipped.
+    The middleware reports a message a publisher dropped before either acknowledged it (the
+    sim's image history is 2 deep, its camera info 10, the tracker's command 1: on a starved
+    machine a frame can go before it is received).  Such a loss is the graph's, reported
+    alike to both subscriptions: the recorder must count the same (`BagRecorder.lost`) and
+    lose nothing of its own.
+    """
     bag, probe = run
     _, messages = read(bag)
-    matched = {topic: 0 for topic in TOPICS}
+    pool = {topic: {stamp: list(v) for stamp, v in probe.received[topic].items()}
+            for topic in TOPICS}
     for _, channel, _message, decoded in messages:
-        topic = channel.topic
-        candidates = probe.received[topic].get(_stamp_ns(decoded), [])
-        found = []
-        for received, digest in candidates:
-            if topic == '/camera/image_raw':
-                diff = differences(decoded, received)
-                diff = [d for d in diff if not d.startswith('msg.data')]
-                if _digest(decoded.data) != digest:
-                    diff.append('msg.data differs')
-            else:
-                diff = differences(decoded, received)
-            if not diff:
-                break
-            found.append(diff)
-        else:
-            if candidates:
-                pytest.fail(f'{topic} at {_stamp_ns(decoded)}: {found[0][:5]}')
-            continue
-        matched[topic] += 1
-    for topic in TOPICS:
-        in_bag = probe.recorder.counts[topic]
-        received = sum(len(v) for v in probe.received[topic].values())
-        # Both subscriptions are reliable and deep; a frame one of them lost is rare.
-        assert matched[topic] >= 0.9 * in_bag and in_bag >= 0.9 * received, (
-            topic, matched[topic], in_bag, received)
+        topic, stamp = channel.topic, _stamp_ns(decoded)
+        candidates = pool[topic].get(stamp, [])
+        found = [_mismatch(topic, decoded, r, digest) for r, digest in candidates]
+        if [] not in found:
+            pytest.fail(f'{topic} at {stamp} is in the bag but ' + (
+                f'unlike what rclpy received: {found[0][:5]}' if found
+                else 'rclpy received no message of that stamp'))
+        del candidates[found.index([])]
+    left = {topic: sorted(s for s, v in stamps.items() for _ in v)
+            for topic, stamps in pool.items()}
+    missing = {topic: stamps for topic, stamps in left.items() if stamps}
+    assert not missing, ('received by rclpy, not in the bag', {
+        topic: (len(stamps), stamps[:3], probe.recorder.counts[topic])
+        for topic, stamps in missing.items()})
+    # Measured: none lost in 8 of 9 runs; in one, at a load average of 8 on 2 cores, 9
+    # images, 6 camera infos, 6 targets, 2 commands, the same to both.
+    assert probe.recorder.lost == probe.lost, (probe.recorder.lost, probe.lost)
 
 
 def test_decoded_content_is_the_graphs(run, system):
-    bag, _ = run
+    bag, probe = run
     _, messages = read(bag)
     by_topic = {topic: [] for topic in TOPICS}
     for _, channel, message, decoded in messages:
@@ -319,11 +359,15 @@ def test_decoded_content_is_the_graphs(run, system):
     for _, info in by_topic['/camera/camera_info']:
         assert (info.width, info.height) == (camera.width, camera.height)
         assert info.k[0] == pytest.approx(camera.focal_length / camera.pixel_size)
-    # CameraInfo and the truth carry the stamp of their frame (a frame lost by the recorder
-    # would leave one without its image: rare on loopback).
+    # CameraInfo and the truth carry the stamp of their frame, whose image is in the bag
+    # unless the middleware reported it lost (test above) -- or it is the last: the sim
+    # stopped while its 1.4 MB went out (the truth goes before the frame is rendered, the
+    # camera info after the image, in one datagram).
+    lost = probe.recorder.lost['/camera/image_raw']
     for topic in ('/camera/camera_info', '/sim/target'):
         stamps = [_stamp_ns(m) for _, m in by_topic[topic]]
-        assert sum(s in image_stamps for s in stamps) >= 0.9 * len(stamps), topic
+        alone = [i for i, s in enumerate(stamps[:-1]) if s not in image_stamps]
+        assert len(alone) <= lost, (topic, alone, lost, len(stamps))
     for _, joints in by_topic['/prisms/joint_states']:
         assert list(joints.name) == ['prism1', 'prism2']
         assert len(joints.position) == len(joints.velocity) == 2

@@ -10,6 +10,7 @@ is what a reader that stops at a truncated file would trip over.
 
 from collections import Counter
 import os
+import re
 import shutil
 import signal
 import struct
@@ -34,7 +35,7 @@ from risley_tools.recorder import (  # noqa: E402
     read_bag,
     RecorderError,
 )
-from sensor_msgs.msg import JointState  # noqa: E402
+from sensor_msgs.msg import Image, JointState  # noqa: E402
 from std_msgs.msg import String  # noqa: E402
 import yaml  # noqa: E402
 
@@ -467,6 +468,68 @@ def test_risley_record_names_a_topic_that_never_appears(tmp_path):
     assert f'{PREFIX}/nobody' in text and 'within 1 s' in text
     assert time.monotonic() - start < 10.0
     check_bag(bag, {})  # still a valid, empty bag
+
+
+@pytest.mark.graph
+def test_risley_record_counts_what_a_shallow_publisher_lost_to_it(tmp_path):
+    """
+    Stop the recorder (SIGSTOP) while a reliable publisher of depth 1 sends 1 MB frames.
+
+    The publisher overwrites what the stopped recorder has not acknowledged; resumed, the
+    middleware reports those lost (`BagRecorder.lost`) and `risley record` says how many.
+    """
+    ctx = Context()
+    rclpy.init(context=ctx)
+    node = rclpy.create_node('shallow_publisher', context=ctx)
+    topic = f'{PREFIX}/frames'
+    pub = node.create_publisher(Image, topic, QoSProfile(depth=1))
+    frame = Image(height=1, width=1_000_000, step=1_000_000, encoding='mono8',
+                  data=bytes(1_000_000))
+    sent = 0
+
+    def send(count):
+        nonlocal sent
+        for _ in range(count):
+            sent += 1
+            frame.header.stamp.sec = sent
+            pub.publish(frame)
+            time.sleep(1 / 30)
+
+    bag = tmp_path / 'lost'
+    proc = _record('-o', str(bag), '--topics', topic)
+    try:
+        deadline = time.monotonic() + 15.0
+        while (pub.get_subscription_count() < 1 and time.monotonic() < deadline
+               and proc.poll() is None):
+            time.sleep(0.05)
+        assert pub.get_subscription_count() == 1, 'risley record never subscribed'
+        send(5)
+        proc.send_signal(signal.SIGSTOP)
+        try:
+            send(30)
+        finally:
+            proc.send_signal(signal.SIGCONT)
+        send(5)
+        time.sleep(1.0)  # the last ones arrive, the losses are reported
+        proc.send_signal(signal.SIGINT)
+        code, text = _finish(proc)
+    finally:
+        if proc.poll() is None:
+            proc.send_signal(signal.SIGCONT)
+            proc.kill()
+            proc.wait()
+        node.destroy_node()
+        rclpy.try_shutdown(context=ctx)
+    assert code == 0, text
+    meta = yaml.safe_load((bag / 'metadata.yaml').read_text())['rosbag2_bagfile_information']
+    found = re.search(rf'{re.escape(topic)}: (\d+) \((\d+) lost\)', text)
+    assert found, text
+    written, lost = int(found[1]), int(found[2])
+    assert written == meta['message_count']
+    # Measured over 8 runs (loaded machine): 14-30 lost of the 30 sent while stopped,
+    # written + lost 32-40 of the 40 (the rest were replaced in the recorder's own queue of
+    # 10 as it caught up, which the middleware does not report); bound half the least.
+    assert lost >= 7 and written + lost <= sent, (written, lost, sent)
 
 
 def test_risley_record_refuses_an_existing_output(tmp_path):

@@ -209,9 +209,12 @@ class BagRecorder:
     publisher of it (checked every `poll_period` s).  `close()` stops recording and
     finalises the bag; it is idempotent, and the recorder is also a context manager.
 
-    `counts` (topic -> messages written), `types` (topic -> type), `missing` (requested
-    topics not seen yet) and `failed` (topic -> reason it cannot be recorded) report the
-    state.  Messages stamped after `end_ns` (if given; same clock as the stamps) are not
+    `counts` (topic -> messages written), `lost` (topic -> messages the middleware reports
+    lost to the subscription: a publisher's history overwrote them before this one received
+    them; Fast DDS does not report those its own queue of `depth` replaced when the
+    executor falls that far behind), `types` (topic -> type), `missing` (requested topics
+    not seen yet) and `failed` (topic -> reason it cannot be recorded) report the state.
+    Messages stamped after `end_ns` (if given; same clock as the stamps) are not
     written, so a recording of a fixed length is exact however late the executor runs.
     Raises RecorderError if the bag cannot be created (e.g. `path` exists).
     """
@@ -240,6 +243,7 @@ class BagRecorder:
         self._discover_lock = threading.Lock()  # the timer may run on another thread than __init__
         self._closed = False
         self.counts: dict[str, int] = {}
+        self.lost: dict[str, int] = {}
         self.types: dict[str, str] = {}
         self.failed: dict[str, str] = {}
         self._connections: dict[str, Any] = {}
@@ -323,6 +327,7 @@ class BagRecorder:
             if self._closed:
                 return
             self.counts[topic] = 0
+            self.lost[topic] = 0
             self.types[topic] = msgtype
             self._qos[topic] = qos
             self._digests[topic] = digest
@@ -332,8 +337,17 @@ class BagRecorder:
         def on_message(data: bytes, info: dict, topic: str = topic) -> None:
             self._write(topic, data, info)
 
+        def on_lost(info, topic: str = topic) -> None:
+            with self._lock:
+                self.lost[topic] += info.total_count_change
+
+        from rclpy.event_handler import SubscriptionEventCallbacks
+
         self._subscriptions.append(
-            self.node.create_subscription(msg_class, topic, on_message, qos, raw=True)
+            self.node.create_subscription(
+                msg_class, topic, on_message, qos, raw=True,
+                event_callbacks=SubscriptionEventCallbacks(message_lost=on_lost),
+            )
         )
         self.node.get_logger().info(f'recording {topic} [{msgtype}]')
 
@@ -578,7 +592,10 @@ def main(args: argparse.Namespace) -> int:
     finally:
         if recorder is not None:
             recorder.close()
-            counts = ', '.join(f'{t}: {n}' for t, n in recorder.counts.items()) or 'no topics'
+            counts = ', '.join(
+                f'{t}: {n}' + (f' ({recorder.lost[t]} lost)' if recorder.lost.get(t) else '')
+                for t, n in recorder.counts.items()
+            ) or 'no topics'
             print(f'{output}: {recorder.message_count} messages ({counts})')
         executor.shutdown()
         node.destroy_node()
