@@ -7,6 +7,7 @@ these tests skip, saying so.
 """
 
 import os
+import re
 import shutil
 import signal
 import subprocess
@@ -204,14 +205,25 @@ def test_ros2_lifecycle_drives_the_motor_node_of_the_sim_motor_launch():
         launch.close()
 
 
+@pytest.mark.graph
 def test_ros2_launch_ends_the_graph_when_a_node_it_needs_exits():
-    """The hardware graph here: no camera, so the camera node exits; the launch ends, saying so."""
+    """
+    The hardware graph here: no camera, so the camera node exits; the launch ends, saying so.
+
+    The camera node refuses its camera.source (no /dev/video0) with one [FATAL] line and
+    code 2 (`node_main`); graph.py's handler names it first and shuts the launch down, which
+    stops the motor and tracker nodes with SIGINT (they exit cleanly, 0) and ends
+    `ros2 launch` as a shutdown does (0).
+    """
     launch = Started('launch', 'risley_bringup', 'hardware.launch.py')
     try:
         code = launch.proc.wait(60.0)
         out = launch.output()
-        assert 'ending the graph' in out, out[-2000:]
-        assert code != 0 or 'camera_node' in out
+        ended = re.findall(r'\]: (\w+)-\d+ exited \((-?\d+)\): ending the graph', out)
+        assert ended and ended[0] == ('camera_node', '2'), out[-3000:]
+        assert re.search(r"\[camera_node-\d+\] \[FATAL\] parameter 'camera.source'", out), out
+        assert sorted(ended[1:]) == [('motor_node', '0'), ('tracker_node', '0')], ended
+        assert code == 0, out[-2000:]
         time.sleep(1.0)
         assert not group_alive(launch.proc.pid), 'a node outlived the launch'
     finally:
