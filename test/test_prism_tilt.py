@@ -198,13 +198,26 @@ def test_zero_tilts_trace_as_today_bit_for_bit(system):
         then = frozen_trace_components(k, *args, *ray, ARRAY)
     for a, b in zip(now, then):
         assert np.array_equal(a, b, equal_nan=True)
-    for i in range(0, n, 997):
-        one = [float(c[i]) for c in (*args, *ray)]
+    # The scalar trace of the same rays, a sample and every totally reflected one: where the
+    # reference raises (reflected at surface 4, the ray leaves along the face: a division by
+    # zero) the product must raise the same, else return the same values (NaN as NaN).
+    def outcome(trace_one, one):
         try:
-            then_one = frozen_trace_components(k, *one)
-        except (ValueError, ZeroDivisionError):
-            continue
-        assert trace_components(k, *one) == then_one
+            return np.array(trace_one(k, *one), dtype=float)
+        except (ValueError, ZeroDivisionError) as exc:
+            return type(exc)
+
+    reflected = np.flatnonzero(now[-2])
+    raised = 0
+    for i in sorted({*range(0, n, 997), *reflected}):
+        one = [float(c[i]) for c in (*args, *ray)]
+        expected, got = outcome(frozen_trace_components, one), outcome(trace_components, one)
+        if isinstance(expected, type):
+            assert got is expected, (i, expected, got)
+            raised += 1
+        else:
+            assert isinstance(got, np.ndarray) and np.array_equal(got, expected, equal_nan=True), i
+    assert raised > 0, 'no sample made the reference raise'  # measured: 13 of 17 reflected
     solver = Solver(prisms)
     assert not solver.refines and solver.boresight is None
 
