@@ -198,6 +198,7 @@ def test_zero_tilts_trace_as_today_bit_for_bit(system):
         then = frozen_trace_components(k, *args, *ray, ARRAY)
     for a, b in zip(now, then):
         assert np.array_equal(a, b, equal_nan=True)
+
     # The scalar trace of the same rays, a sample and every totally reflected one: where the
     # reference raises (reflected at surface 4, the ray leaves along the face: a division by
     # zero) the product must raise the same, else return the same values (NaN as NaN).
