@@ -100,7 +100,7 @@ def test_uncorrelated_sources_do_not_interact_and_coherent_ones_do(system, path)
     # Over seeds 0..9, |interaction| / its standard error was at most 3.2 (seed 0: 0.27);
     # 4 is Student's t with 7 degrees of freedom at 99.5 %.
     assert abs(parts['interaction']) < 4 * se['interaction'], (parts, se)
-    assert abs(parts['interaction']) < 1e-3 * parts[PP]
+    assert abs(parts['interaction']) < 1e-3 * parts[PP]  # measured <= 1e-4 of it, seeds 0..4
     # The noise, through the same gain as a principal-point offset: sigma^2 mean |H1 H0^-1|^2
     # (z over seeds 0..9: -0.9..1.5).
     gain = first_order.noise_gain(path)
@@ -112,9 +112,9 @@ def test_uncorrelated_sources_do_not_interact_and_coherent_ones_do(system, path)
     focal = first_order.static_errors(system, {FOCAL: 0.05e-3}, path)
     wedge = first_order.static_errors(system, {WEDGE: 0.02}, path)
     cross = 2 * float(np.mean(np.sum(focal * wedge, axis=1)))  # 0.245 px^2
-    # Measured 0.2501 (+2.2 %, the focal length's second order); bound about 2x.
+    # Measured 0.2502 (+2.2 %, the focal length's second order); bound about 2x.
     assert parts['interaction'] == pytest.approx(cross, rel=0.05)
-    assert parts['interaction'] > 100 * se['interaction']  # measured 0.2501 +- 0.00014
+    assert parts['interaction'] > 100 * se['interaction']  # measured 0.2502 +- 0.00014
 
 
 def risley(*args):
