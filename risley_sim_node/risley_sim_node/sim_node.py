@@ -305,7 +305,10 @@ class SimNode(Node):
         self._lock = threading.Lock()
         self.measured = AngleHistory()  # encoder angles from the motor node, when it drives them
 
-        reliable = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
+        # Reliable, keep last 100 (3 s at 30 Hz), as the tracker's observations: the truth of a
+        # frame is what it is scored by, and a recorder starved for a moment by a busy CPU lost
+        # some with 10 (each message is small; the image keeps 2).
+        reliable = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
         self.pub_image = self.create_publisher(Image, 'camera/image_raw', QoSProfile(depth=2))
         self.pub_info = self.create_publisher(CameraInfo, 'camera/camera_info', reliable)
         self.pub_target = self.create_publisher(PointStamped, 'sim/target', reliable)
