@@ -294,6 +294,9 @@ def test_kill_sim_the_tracker_lives_and_says_so(tmp_path, probe):
         alive = [c.name for c in graph.children if c.process.poll() is None]
     record_figure('kill_sim', tracker_reports_no_frames_after_s=said, survivors=len(alive))
     assert alive == ['tracker_node']
+    # Frames missing for 2 s, checked once a second (tracker_node._watch_inputs): 2-3 s, and
+    # its diagnostics sent at once.  Measured 3.00 s in four runs on a loaded machine.
+    assert 2.0 <= said < 2.0 + 1.0 + 0.5, said
 
 
 def test_kill_camera_in_the_hardware_graph_stops_the_stages(tmp_path, probe, system):
@@ -351,8 +354,9 @@ def test_kill_camera_in_the_hardware_graph_stops_the_stages(tmp_path, probe, sys
         travel_after_kill_rad=travel,
         survivors=len(alive),
     )
-    # Usually 0.1-0.5 s; once, in a full-suite run, 1.17 s, not explained (the joint
-    # states are dumped to joint_states_after_kill.txt for such a run).  The exact bound
-    # of the command timeout is asserted with the tracker killed, above.
-    assert rest < 1.5
+    # Measured 0.45-0.52 s in four runs on a loaded machine; bound twice the slowest.  Once, in
+    # an earlier full-suite run, 1.17 s, not explained (the joint states are dumped to
+    # joint_states_after_kill.txt for such a run).  The exact bound of the command timeout is
+    # asserted with the tracker killed, above.
+    assert rest < 1.05, rest
     assert set(alive) == {'motor_node', 'tracker_node'}

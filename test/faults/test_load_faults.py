@@ -21,6 +21,7 @@ from faultlib import FakeDevice, InProcess, Output, rss_mb
 from motor_harness import stop
 import numpy as np
 import pytest
+from rclpy.qos import QoSProfile
 from risley_core.imaging.render import Renderer
 from risley_msgs.msg import PrismCommand, TrackerObservation
 from risley_ros.images import numpy_to_image
@@ -30,6 +31,7 @@ from sensor_msgs.msg import Image, JointState
 pytestmark = pytest.mark.graph
 
 INSTALL = ROOT / 'install'
+NS = 1_000_000_000
 
 
 def start(package, executable, *args, env=None):
@@ -195,46 +197,90 @@ def test_image_flood_is_dropped_not_queued(graph, system, solver):
     Check that an image flood at the tracker is dropped, not queued.
 
     200 Hz of full frames (with joint states) at a tracker built for 30 Hz: it takes the newest
-    frame, drops the rest, and stays on time and in memory.
+    frame, drops the rest, and stays on time and in memory.  Measured here, apart from what the
+    tracker reports: the round trip of each frame (published -> its observation received),
+    first at 10 Hz, one frame at a time.  The tracker processes at least one flood frame per
+    unhurried round trip (half of that as the bound: the round trip includes the transport,
+    which overlaps the processing of the frame before).  A queue would show as a round trip
+    that grows while the flood lasts (by seconds, at 200 Hz in and ~140 Hz out): the second
+    half's median stays within twice the first half's.
     """
     proc, out = start('risley_tracker_node', 'tracker_node')
     try:
         values = diagnostic_values(graph, 'tracker')
-        obs = graph.collect(TrackerObservation, '/tracker/observation')
+        # When DDS took each observation in (its reception time): a probe that falls behind
+        # its callbacks while it floods does not lengthen the round trip.
+        received: dict[int, int] = {}  # frame stamp [ns] -> observation received [ns]
+        graph.probe.create_subscription(
+            TrackerObservation, '/tracker/observation',
+            lambda m, info: received.setdefault(
+                m.header.stamp.sec * NS + m.header.stamp.nanosec, info['received_timestamp']),
+            QoSProfile(depth=1000),
+        )
         images = graph.publisher(Image, '/camera/image_raw', 2)
         joints = graph.publisher(JointState, '/prisms/joint_states')
         s = solver.solve((0.1, 0.02, system.target_plane_z))
         frame = Renderer(system).render(s.theta1, s.theta2, (0.1, 0.02))
         graph.spin_for(1.0)
+        sent_at: dict[int, float] = {}  # frame stamp [ns] = its publish time on the system clock
+
+        def publish(rate, seconds):
+            start, sent = time.monotonic(), 0
+            while time.monotonic() - start < seconds:
+                now = graph.now()
+                stamp = now.to_msg()
+                joints.publish(joint_state(stamp, [s.theta1, s.theta2], [0.0, 0.0]))
+                images.publish(numpy_to_image(frame, 'mono8', stamp, 'camera'))
+                sent_at[now.nanoseconds] = now.nanoseconds * 1e-9
+                sent += 1
+                graph.spin_for(max(0.0, start + sent / rate - time.monotonic()))
+            return start, sent
+
+        def round_trips(since, until):
+            """Round trips [s] of the frames published between since and until [s]."""
+            return sorted(
+                received[ns] * 1e-9 - t
+                for ns, t in sent_at.items()
+                if since <= t < until and ns in received
+            )
+
+        t_slow = graph.now().nanoseconds * 1e-9
+        publish(10.0, 3.0)
+        graph.spin_for(0.5)
+        unhurried = statistics.median(round_trips(t_slow, math.inf))
         before = rss_mb(proc.pid)
-        seconds, sent = 5.0, 0
-        t0 = time.monotonic()
-        while time.monotonic() - t0 < seconds:
-            stamp = graph.now().to_msg()
-            joints.publish(joint_state(stamp, [s.theta1, s.theta2], [0.0, 0.0]))
-            images.publish(numpy_to_image(frame, 'mono8', stamp, 'camera'))
-            sent += 1
-            graph.spin_for(max(0.0, t0 + sent / 200.0 - time.monotonic()))
+        seconds = 5.0
+        t0 = graph.now().nanoseconds * 1e-9
+        _, sent = publish(200.0, seconds)
+        flooded = graph.now().nanoseconds * 1e-9
         graph.spin_for(1.5)
         after = rss_mb(proc.pid)
         alive = proc.poll() is None
     finally:
         code = finish(proc)
-    latencies = sorted(m.latency for _, m in obs)
-    processed = len(latencies)
-    p95 = latencies[int(0.95 * (processed - 1))] if latencies else math.nan
+    trips = round_trips(t0, flooded)
+    early = statistics.median(round_trips(t0, t0 + seconds / 2))
+    late = statistics.median(round_trips(t0 + seconds / 2, flooded))
+    processed = len(trips)
+    p95 = trips[int(0.95 * (processed - 1))] if trips else math.nan
     record_figure(
         'tracker_image_flood_200hz',
         sent=sent,
         processed=processed,
         dropped=values.get('dropped'),
-        latency_p50_ms=1e3 * statistics.median(latencies),
-        latency_p95_ms=1e3 * p95,
+        round_trip_10hz_ms=1e3 * unhurried,
+        round_trip_p50_ms=1e3 * statistics.median(trips),
+        round_trip_p95_ms=1e3 * p95,
+        round_trip_p50_halves_ms=(round(1e3 * early, 2), round(1e3 * late, 2)),
         rss_growth_mb=after - before,
     )
     assert alive and code == 0, out.text()
-    assert processed > 50 and int(values['dropped']) > 0
-    assert p95 < 0.25 and after - before < 50.0
+    assert int(values['dropped']) > 0
+    assert processed >= 0.5 * min(sent, seconds / unhurried), (processed, sent, unhurried)
+    assert late <= 2 * early, (early, late)
+    # Measured +22 MB idle, +34 MB with three other agents' work on the 2 cores: the shared-
+    # memory pages of the frames in flight, not a queue.
+    assert after - before < 50.0
 
 
 def test_command_flood_leaves_the_control_cycle_on_time(tmp_path, graph):
@@ -279,5 +325,7 @@ def test_command_flood_leaves_the_control_cycle_on_time(tmp_path, graph):
         commands_taken=values.get('commands'),
     )
     assert alive and code == 0, out.text()
+    # The flood was one (measured 1170-2030 commands/s); the 200 Hz cycle kept 178-199 Hz
+    # over four runs on a loaded machine (bound 150 Hz: 1.33x); never a watchdog trip.
     assert sent / seconds > 500 and rate > 150 and watchdog == 0
     assert states[-1][1].position == pytest.approx([0.2, -0.2], abs=1e-3)

@@ -309,7 +309,9 @@ def test_tracker_ignores_a_joint_state_from_the_future(graph, solver, system):
         frames_after=len(after),
     )
     assert rejected == 1
-    assert len(after) > 15 and statistics.median(after) < max(1.0, 3 * statistics.median(before))
+    # Measured after / before 0.12-0.14 / 0.13-0.19 px over four runs (29.9 px after, when the
+    # stamp hid the real joint states); bound twice the error before.
+    assert len(after) > 15 and statistics.median(after) < 2 * statistics.median(before)
 
 
 BAD_JOINT_STATES = {

@@ -60,7 +60,8 @@ def test_experiment_stops_a_run_whose_sim_hangs(tmp_path, monkeypatch):
         experiment.execute(run, CONFIG, tmp_path, echo=False)
     ended = time.monotonic()
     record_figure('experiment_sim_hangs', stopped_after_s=ended - hung[0], stall_timeout_s=2.0)
-    assert ended - hung[0] < 2.0 + 10.0  # the stall limit, then stopping the graph
+    # The stall limit, then stopping the graph: measured 2.83-3.03 s; bound twice the slowest.
+    assert ended - hung[0] < 6.0
 
 
 def test_diagnostics_take_new_values_from_another_thread_while_publishing():

@@ -183,9 +183,13 @@ def test_relay_silence_is_detected_then_recovered(tmp_path, devices, relays, har
         time_to_recover_s=recover,
         reconnects=h.node.counters['reconnects'],
     )
-    # 20 missing replies at 200 Hz, plus the reply timeout and a diagnostics period.
-    assert detect < 0.8 and h.node.counters['reconnects'] == 1
-    assert recover < 2.0  # one reconnect period (0.2 s) and the handshake
+    # 20 missing replies at 200 Hz and the reply timeout: 0.15 s.  Measured 0.152-0.158 s in
+    # four of five runs on a machine loaded by other work (load average 5 on 2 cores), 0.329 s
+    # in one (the control cycle late): bound the mean + 3 sd of the five, 0.42 s.
+    assert detect < 0.42 and h.node.counters['reconnects'] == 1
+    # The next attempt within one reconnect period (0.2 s), then the handshake (measured
+    # 0.01-0.06 s): bound the period and twice the slowest handshake measured.
+    assert recover < PARAMS['motor.reconnect_period'] + 2 * 0.06
 
 
 def test_device_error_flags_refuse_configure_and_never_enable(devices, harness):
@@ -195,6 +199,8 @@ def test_device_error_flags_refuse_configure_and_never_enable(devices, harness):
     h = harness(device.link, **PARAMS)
     assert h.spin_until(lambda: h.statuses(DiagnosticStatus.ERROR), 3.0)
     detect = time.monotonic() - t0
+    # From the node's start: measured 0.25-0.39 s on a loaded machine; bound twice the slowest.
+    assert detect < 0.8, detect
     h.spin_for(0.5)
     assert 'rejected CONFIGURE' in h.statuses(DiagnosticStatus.ERROR)[-1].message
     assert device.requests.get(p.ENABLE, 0) == 0 and not device.executed and not h.states
@@ -229,12 +235,15 @@ def test_late_device_connects_only_with_a_longer_reply_timeout(devices, harness)
     assert h2.spin_until(lambda: len(h2.states) >= 10, 10.0), (
         'no joint states with serial.timeout 0.2 s'
     )
+    connected = time.monotonic() - t0
     record_figure(
         'device_late_80ms',
         connects_with_timeout_0_05=False,
         connects_with_timeout_0_2=True,
-        time_to_connect_s=time.monotonic() - t0,
+        time_to_connect_s=connected,
     )
+    # From the node's start to its tenth joint state: measured 0.45-0.51 s; bound 2x.
+    assert connected < 1.0, connected
 
 
 def test_wrong_seq_replies_are_never_taken(devices, harness):
@@ -259,7 +268,7 @@ def test_implausible_positions_are_never_published(devices, harness, values):
     t0 = time.monotonic()
     device.faults.positions = values
     assert h.spin_until(lambda: h.statuses(DiagnosticStatus.ERROR, t0), 3.0)
-    detect = time.monotonic() - t0
+    detect = first_error_after(h, t0) - t0
     message = h.statuses(DiagnosticStatus.ERROR, t0)[0].message
     assert 'invalid' in message and 'position1' in message, message
     bad = [m for _, m in h.states[n:] if not all(abs(x) < 1e6 for x in [*m.position, *m.velocity])]
@@ -268,14 +277,21 @@ def test_implausible_positions_are_never_published(devices, harness, values):
     assert h.spin_until(lambda: len(h.states_after(t1)) >= 10, 5.0), (
         'no recovery once the values are sane'
     )
+    recover = next(t for t, _ in h.states if t > t1) - t1
     record_figure(
         f'device_positions_{values[0]}',
         published_implausible=len(bad),
         time_to_detect_s=detect,
-        time_to_recover_s=next(t for t, _ in h.states if t > t1) - t1,
+        time_to_recover_s=recover,
         invalid_replies=h.node._link.invalid,
     )
     assert not bad and h.node._link.invalid >= 10
+    # 10 invalid replies at 200 Hz: 0.05 s.  Measured 0.048-0.21 s over five runs of each kind
+    # on a loaded machine (mean + 3 sd 0.32 s); bound twice the slowest.
+    assert detect < 0.42, detect
+    # As after a silence: the next attempt within a reconnect period (measured 0.015-0.208 s),
+    # then the handshake.
+    assert recover < PARAMS['motor.reconnect_period'] + 2 * 0.06, recover
 
 
 @pytest.mark.parametrize(
