@@ -201,9 +201,9 @@ def test_image_flood_is_dropped_not_queued(graph, system, solver):
     tracker reports: the round trip of each frame (published -> its observation received),
     first at 10 Hz, one frame at a time.  The tracker processes at least one flood frame per
     unhurried round trip (half of that as the bound: the round trip includes the transport,
-    which overlaps the processing of the frame before).  A queue would show as a round trip
-    that grows while the flood lasts (by seconds, at 200 Hz in and ~140 Hz out): the second
-    half's median stays within twice the first half's.
+    which overlaps the processing of the frame before), and no frame waits behind others: the
+    round trip's p95 under the flood stays within the spread measured over runs (with the
+    worker queueing every frame instead: 210 ms).
     """
     proc, out = start('risley_tracker_node', 'tracker_node')
     try:
@@ -259,8 +259,6 @@ def test_image_flood_is_dropped_not_queued(graph, system, solver):
     finally:
         code = finish(proc)
     trips = round_trips(t0, flooded)
-    early = statistics.median(round_trips(t0, t0 + seconds / 2))
-    late = statistics.median(round_trips(t0 + seconds / 2, flooded))
     processed = len(trips)
     p95 = trips[int(0.95 * (processed - 1))] if trips else math.nan
     record_figure(
@@ -271,13 +269,14 @@ def test_image_flood_is_dropped_not_queued(graph, system, solver):
         round_trip_10hz_ms=1e3 * unhurried,
         round_trip_p50_ms=1e3 * statistics.median(trips),
         round_trip_p95_ms=1e3 * p95,
-        round_trip_p50_halves_ms=(round(1e3 * early, 2), round(1e3 * late, 2)),
         rss_growth_mb=after - before,
     )
     assert alive and code == 0, out.text()
     assert int(values['dropped']) > 0
     assert processed >= 0.5 * min(sent, seconds / unhurried), (processed, sent, unhurried)
-    assert late <= 2 * early, (early, late)
+    # p95 measured 21-49 ms over five runs with other work loading the 2 cores (load average 5;
+    # the tracker's own latency p95 5.6 ms idle): bound their mean + 3 sd.
+    assert p95 < 0.075, p95
     # Measured +22 MB idle, +34 MB with three other agents' work on the 2 cores: the shared-
     # memory pages of the frames in flight, not a queue.
     assert after - before < 50.0
