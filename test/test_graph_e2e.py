@@ -36,7 +36,7 @@ pytestmark = pytest.mark.skipif(
 START_DELAY = 4.0  # [s]
 
 
-def overlay(tmp_path, system, solver, speed=0.05, extra=None):
+def overlay(tmp_path, system, solver, speed=0.05, extra=None, start_delay=START_DELAY):
     path = TargetPath('waypoints', paper_dynamic_path(), speed=speed, acceleration=0.5, loop=False)
     x, y, _ = path.at(0.0)
     start = solver.solve((x, y, system.target_plane_z))
@@ -48,7 +48,7 @@ def overlay(tmp_path, system, solver, speed=0.05, extra=None):
             'acceleration': 0.5,
             'loop': False,
         },
-        'sim': {'start_delay': START_DELAY},
+        'sim': {'start_delay': start_delay},
         'motor': {'initial_angles_deg': [math.degrees(start.theta1), math.degrees(start.theta2)]},
     }
     for key, value in (extra or {}).items():
@@ -100,10 +100,11 @@ def listen(graph, listener, span, slack):
 
 
 def run_graph(
-    graph_name, tmp_path, system, solver, speed=0.05, extra=None, parameters=None, load=0
+    graph_name, tmp_path, system, solver, speed=0.05, extra=None, parameters=None, load=0,
+    start_delay=START_DELAY,
 ):
     """Run a graph along the path with `load` busy processes beside it (ended with it)."""
-    f, path = overlay(tmp_path, system, solver, speed, extra)
+    f, path = overlay(tmp_path, system, solver, speed, extra, start_delay)
     listener = Listener(None)
     with busy_processes(load):
         graph = Graph(
@@ -114,7 +115,7 @@ def run_graph(
             log_dir=str(tmp_path / 'logs'),
         )
         try:
-            listen(graph, listener, START_DELAY + path.duration, 18.0)
+            listen(graph, listener, start_delay + path.duration, 18.0)
         finally:
             codes = graph.stop()
             listener.close()
@@ -154,6 +155,35 @@ def test_sim_graph_tracks_beside_a_busy_process(tmp_path, system, solver):
                   processed=processed)
     assert processed >= 0.95 * produced, (processed, produced)
     assert rmse < 1.0, f'RMSE {rmse:.2f} px'  # the idle bound
+    assert all(c in (0, -2, 130) for c in codes.values()), codes
+
+
+@pytest.mark.graph
+def test_sim_graph_tracks_a_target_at_200_mm_per_s_on_the_sims_clock(tmp_path, system, solver):
+    """
+    Check the README's 200 mm/s row (perfect model): the pointing RMSE from the truth.
+
+    The 50 mm/s path four times as fast (3.8 s, 0.5 m/s^2 corners).  The graph runs on the
+    sim's clock at half speed (sim.publish_clock, use_sim_time), so that a machine busy with
+    other work decides the figure less: in real time, with other processes keeping the
+    machine's 2 cores busy (load 5-6), three runs gave 1.39, 2.27 and 18.1 px with 10-25 % of
+    the frames dropped.
+    """
+    listener, t0, end, codes = run_graph(
+        'sim', tmp_path, system, solver, speed=0.2,
+        extra={'sim': {'publish_clock': True, 'time_scale': 0.5}},
+        parameters=['use_sim_time:=true'],
+        start_delay=2.0,  # simulated: 4 s of wall time for DDS discovery, as START_DELAY
+    )
+    errors = truth_errors(listener, system, t0, end)
+    assert len(errors) > 0.7 * 30 * (end - t0), 'too few frames reached the tracker'
+    rmse = float(np.sqrt(np.mean(errors**2)))
+    record_figure('e2e_sim_200mm_sim_time', rmse_px=rmse, frames=len(errors))
+    # Measured over 29 runs so, under the same load: 25 within 0.79-1.01 px, one 1.44, three
+    # 3.4-48 px (in the two recorded the tracker published nothing for 0.3-1 s simulated,
+    # 0.6-2 s of wall time).  The README's idle real-time row: 0.83-1.03.  Bound 1.5 px, the
+    # README's target, 1.5x the worst of the 25; with the feed-forward halved 7.2 px.
+    assert rmse < 1.5, f'RMSE {rmse:.2f} px'
     assert all(c in (0, -2, 130) for c in codes.values()), codes
 
 

@@ -11,7 +11,7 @@ import json
 import math
 import subprocess
 
-from conftest import CONFIG
+from conftest import CONFIG, record_figure
 import numpy as np
 import pytest
 from risley_core.studies.scoring import (
@@ -67,12 +67,19 @@ def test_angles_are_interpolated_only_between_close_samples():
     assert interpolate_angles(stamps, angles, 0.6) is None
 
 
-def _rescore(run_dir):
-    """Score a dynamic run's bag independently: (frames, processed, pointing RMSE, image RMSE)."""
-    from risley_core.config.files import load_parameters, system_from_parameters
+def _run_path(run_dir):
+    """Return the target's path of a run (its run.json)."""
     from risley_core.control.targets import TargetPath
+
+    spec = json.loads((run_dir / 'run.json').read_text())['path']
+    return TargetPath(**dict(spec, waypoints=tuple(map(tuple, spec['waypoints'])),
+                             center=tuple(spec['center'])))
+
+
+def _read_run(run_dir):
+    """Read a run's true bench, path and streams from its folder: (truth, path, streams)."""
+    from risley_core.config.files import load_parameters, system_from_parameters
     from risley_core.optics.geometry import perturbed_from_parameters
-    from risley_core.optics.trace import project
     from risley_tools.recorder import make_typestore
     from rosbags.highlevel import AnyReader
 
@@ -80,9 +87,7 @@ def _rescore(run_dir):
     truth = perturbed_from_parameters(
         system_from_parameters(load_parameters(run_dir / 'config.yaml')), run['errors']
     )
-    spec = dict(run['path'], waypoints=tuple(map(tuple, run['path']['waypoints'])),
-                center=tuple(run['path']['center']))
-    path = TargetPath(**spec)
+    path = _run_path(run_dir)
     targets, prisms, observed = {}, {}, {}
     with AnyReader([run_dir / 'bag'], default_typestore=make_typestore()) as reader:
         for connection, _, raw in reader.messages():
@@ -96,12 +101,30 @@ def _rescore(run_dir):
                 prisms[key] = (m.position[0], m.position[1])
             elif connection.topic == '/tracker/observation':
                 observed[key] = (m.detected, m.error_u, m.error_v)
+    # The bag holds the run from before the path started (the recorder subscribes first).
+    x0, y0, _ = path.at(0.0)
+    x, y, _ = targets[min(targets)]
+    assert math.hypot(x - x0, y - y0) < 1e-9, 'the recording began after the target moved'
+    return truth, path, (targets, prisms, observed)
+
+
+def _pointing(truth, target, angles):
+    """Return the true target's image from the true optical axis (du, dv) [px], or None."""
+    from risley_core.optics.trace import project
+
+    pixel = project(truth, target, *angles)
+    if pixel is None:
+        return None
+    cx, cy = truth.camera.principal_point
+    return pixel[0] - cx, pixel[1] - cy
+
+
+def _rescore(run_dir):
+    """Score a dynamic run's bag independently: (frames, processed, pointing RMSE, image RMSE)."""
+    truth, path, (targets, prisms, observed) = _read_run(run_dir)
     # The start: the first frame off the path's start point, less the time the path takes to
     # get that far along its first segment (found by bisection on the path's own clock).
     x0, y0, _ = path.at(0.0)
-    # The bag holds the run from before the path started (the recorder subscribes first).
-    x, y, _ = targets[min(targets)]
-    assert math.hypot(x - x0, y - y0) < 1e-9, 'the recording began after the target moved'
     first = min(k for k, (x, y, _) in targets.items() if math.hypot(x - x0, y - y0) > 1e-9)
     x, y, _ = targets[first]
     gone, lo, hi = math.hypot(x - x0, y - y0), 0.0, path.duration
@@ -111,12 +134,11 @@ def _rescore(run_dir):
         lo, hi = (mid, hi) if math.hypot(px - x0, py - y0) < gone else (lo, mid)
     t0 = first / NS - lo
     window = [k for k in sorted(targets) if t0 <= k / NS <= t0 + path.duration + 0.5]
-    cx, cy = truth.camera.principal_point
     pointing, image = [], []
     for k in window:
-        pixel = project(truth, targets[k], *prisms[k]) if k in prisms else None
-        if pixel is not None:  # the sim publishes the true prism angles of each frame
-            pointing.append(math.hypot(pixel[0] - cx, pixel[1] - cy))
+        error = _pointing(truth, targets[k], prisms[k]) if k in prisms else None
+        if error is not None:  # the sim publishes the true prism angles of each frame
+            pointing.append(math.hypot(*error))
         if k in observed and observed[k][0]:
             image.append(math.hypot(observed[k][1], observed[k][2]))
     processed = sum(1 for k in window if k in observed)
@@ -124,16 +146,72 @@ def _rescore(run_dir):
             math.sqrt(np.mean(np.square(image))))
 
 
-def test_the_experiment_scores_every_frame_as_an_independent_rescoring_does(tmp_path):
-    """Run one short experiment; compare its summary with an independent scoring of its bag."""
-    out = tmp_path / 'experiment'
+def _rescore_static(run_dir, tail=0.3):
+    """
+    Score a static run's bag independently: (points shown, pointing RMSE over the points).
+
+    The run starts one dwell before the first frame at the second point; each point's error is
+    the mean true pointing over the last `tail` s of the frames showing it.
+    """
+    truth, path, (targets, prisms, _) = _read_run(run_dir)
+    x1, y1 = path.waypoints[1]
+    t0 = min(k for k, (x, y, _) in targets.items() if math.hypot(x - x1, y - y1) < 1e-9) / NS
+    t0 -= path.dwell
+    window = [k for k in sorted(targets) if t0 <= k / NS <= t0 + path.duration]
+    dwells = []
+    for k in window:
+        if dwells and targets[dwells[-1][-1]] == targets[k]:
+            dwells[-1].append(k)
+        else:
+            dwells.append([k])
+    errors = []
+    for frames in dwells:
+        held = [_pointing(truth, targets[k], prisms[k]) for k in frames
+                if k in prisms and k / NS > frames[-1] / NS - tail]
+        assert held and None not in held, 'a dwell without the true pointing'
+        errors.append(math.hypot(*np.mean(held, axis=0)))
+    return len(dwells), math.sqrt(np.mean(np.square(errors)))
+
+
+# What the experiment test runs: `--quick` (8 static points, 50 mm/s), the static rows with the
+# realistic errors uncalibrated and calibrated (`risley calibrate --sim --inprocess`: the same
+# bench and procedure, rendered and detected in the test's process, 5 s) and the dynamic row
+# with the perfect model.  The other quick rows (50 mm/s with the errors,
+# calibrated or not) are left out to keep the suite short.
+QUICK_RUNS = ('static-perfect', 'static-realistic', 'static-realistic-calibrated',
+              'dynamic-50mm-perfect')
+
+
+@pytest.fixture(scope='module')
+def quick_experiment(tmp_path_factory):
+    """Run `risley experiment --quick` once for the tests below: (folder, summaries, stdout)."""
+    base = tmp_path_factory.mktemp('quick_experiment')
+    calibration = base / 'calibrated.yaml'
     p = subprocess.run(
-        ['risley', 'experiment', '--quick', '--only', 'dynamic-50mm-perfect', '--config',
-         str(CONFIG), '--output', str(out)],
-        capture_output=True, text=True, timeout=280,
+        ['risley', 'calibrate', '--sim', '--inprocess', '--config', str(CONFIG), '--output',
+         str(calibration)],
+        capture_output=True, text=True, timeout=120,
     )
     assert p.returncode == 0, p.stdout[-3000:] + p.stderr[-3000:]
-    (summary,) = json.loads((out / 'summary.json').read_text())
+    out = base / 'experiment'
+    p = subprocess.run(
+        ['risley', 'experiment', '--quick', '--calibration', str(calibration), '--only',
+         'static', 'dynamic-50mm-perfect', '--config', str(CONFIG), '--output', str(out)],
+        capture_output=True, text=True, timeout=400,
+    )
+    assert p.returncode == 0, p.stdout[-3000:] + p.stderr[-3000:]
+    summary = {row['name']: row for row in json.loads((out / 'summary.json').read_text())}
+    assert sorted(summary) == sorted(QUICK_RUNS), tuple(summary)
+    return out, summary, p.stdout
+
+
+@pytest.mark.graph
+def test_the_experiment_scores_every_frame_as_an_independent_rescoring_does(
+    tmp_path, quick_experiment
+):
+    """Compare the quick experiment's summary with an independent scoring of its bags."""
+    out, summaries, stdout = quick_experiment
+    summary = dict(summaries['dynamic-50mm-perfect'])
     frames, processed, pointing, image = _rescore(out / 'dynamic-50mm-perfect')
     assert summary['frames_produced'] == frames > 100
     assert summary['recording_began_after_start_s'] == 0.0
@@ -142,8 +220,12 @@ def test_the_experiment_scores_every_frame_as_an_independent_rescoring_does(tmp_
     assert summary['pointing_rmse'] == pytest.approx(pointing, rel=1e-6)
     assert summary['rmse'] == pytest.approx(image, rel=1e-6)
     # What it printed says the same.
-    assert f'{frames} produced, {processed} processed' in p.stdout
-    assert f'pointing RMSE {pointing:.3f} px over every frame' in p.stdout
+    assert f'{frames} produced, {processed} processed' in stdout
+    assert f'pointing RMSE {pointing:.3f} px over every frame' in stdout
+    for name in QUICK_RUNS[:3]:
+        shown, pointing = _rescore_static(out / name)
+        assert summaries[name]['count'] == shown == 8
+        assert summaries[name]['pointing_rmse'] == pytest.approx(pointing, rel=1e-6), name
     # `risley score` scores the recorded run again, the same way.
     again = subprocess.run(
         ['risley', 'score', str(out / 'dynamic-50mm-perfect' / 'bag'), '--json',
@@ -154,6 +236,70 @@ def test_the_experiment_scores_every_frame_as_an_independent_rescoring_does(tmp_
     (rescored,) = json.loads((tmp_path / 'again.json').read_text())
     assert summary.pop('load') == 0  # the experiment adds how many busy processes ran beside
     assert rescored == summary
+
+
+# Bounds on the pointing RMSE [px] of the quick rows, on the independent re-scoring of their
+# bags (the true target's image from the true optical axis; static: each point's mean over
+# the last 0.3 s of its dwell, 8 points).  Measured over 9 runs on this machine (2 cores, kept
+# busy by other processes: load 5-6); the README's rows (35 static points, idle) beside.
+QUICK_BOUNDS = {
+    # 0.037-0.042 px (README, 35 points: 0.04-0.05); bound 2.4x the worst.
+    'static-perfect': (0.0, 0.1),
+    # 3.17-3.25 px (35 points: 2.68), set by the injected errors, not by timing; bound
+    # +-15 %: below it the errors did not reach the bench, so the calibration's gain is void.
+    'static-realistic': (2.7, 3.75),
+    # 0.08-0.15 px (35 points: 0.14-0.17); bound 2x the worst, the README's bench target.
+    'static-realistic-calibrated': (0.0, 0.3),
+    # Real time: README idle 0.43, beside one busy process 0.59 (latency p95 16-22 ms); bound
+    # 1.7x that, test_graph_e2e's bound of the same run.  Judged only when the run kept up
+    # (KEPT_UP): here, with other processes keeping both cores busy (load 5-6), 9 runs gave
+    # 0.68-24 px, the worst with 177 of 270 frames processed and p95 latency 191 ms; the
+    # three recorded with their latency were not judged (p95 58-191 ms).
+    'dynamic-50mm-perfect': (0.0, 1.0),
+}
+
+
+# A real-time run kept up when the sim produced and the tracker processed 95 % of its frames
+# (issue 9's target) and the latency p95 stayed below 50 ms (README: 14-22 ms, idle and beside
+# one busy process).
+KEPT_UP = 0.95, 0.05  # [-], [s]
+
+
+@pytest.mark.graph
+def test_the_quick_experiments_rows_point_within_their_bounds(quick_experiment):
+    """
+    Bound each quick row's pointing RMSE, from its bag, and check every point was held.
+
+    The calibrated static row's bound lies below the uncalibrated one's lower bound: the
+    calibration, applied by the tracker node, is what takes the error away.  The real-time
+    dynamic row is judged when the run kept up (`KEPT_UP`), else the test is skipped, saying
+    so with the figures, after the static rows are judged.
+    """
+    out, summaries, _ = quick_experiment
+    figures = {}
+    for name in QUICK_RUNS:
+        if name.startswith('static'):
+            _, figures[name] = _rescore_static(out / name)
+            assert summaries[name]['reached'] == summaries[name]['count'], name
+        else:
+            frames, processed, figures[name], _ = _rescore(out / name)
+    dynamic = summaries['dynamic-50mm-perfect']
+    record_figure('quick_experiment_pointing_rmse', **figures, dynamic_frames=frames,
+                  dynamic_processed=processed,
+                  dynamic_latency_p95_ms=dynamic['latency_p95_s'] * 1e3)
+    outside = {name: f'{figures[name]:.3f} px not in {QUICK_BOUNDS[name]}' for name in QUICK_RUNS
+               if not QUICK_BOUNDS[name][0] <= figures[name] <= QUICK_BOUNDS[name][1]}
+    expected = 30.0 * (_run_path(out / 'dynamic-50mm-perfect').duration + 0.5)  # the window
+    share, p95 = KEPT_UP
+    if not (frames >= share * expected and processed >= share * frames
+            and dynamic['latency_p95_s'] <= p95):
+        starved = (f'{frames} frames of {expected:.0f}, {processed} processed, latency p95 '
+                   f'{dynamic["latency_p95_s"] * 1e3:.0f} ms')
+        outside.pop('dynamic-50mm-perfect', None)
+        assert not outside, outside
+        pytest.skip(f'dynamic-50mm-perfect ({figures["dynamic-50mm-perfect"]:.2f} px) not '
+                    f'judged: the machine starved the graph ({starved})')
+    assert not outside, outside
 
 
 def test_score_names_a_folder_that_is_no_run(tmp_path):
