@@ -294,9 +294,10 @@ def test_kill_sim_the_tracker_lives_and_says_so(tmp_path, probe):
         alive = [c.name for c in graph.children if c.process.poll() is None]
     record_figure('kill_sim', tracker_reports_no_frames_after_s=said, survivors=len(alive))
     assert alive == ['tracker_node']
-    # Frames missing for 2 s, checked once a second (tracker_node._watch_inputs): 2-3 s, and
-    # its diagnostics sent at once.  Measured 3.00 s in four runs on a loaded machine.
-    assert 2.0 <= said < 2.0 + 1.0 + 0.5, said
+    # Frames missing for 2 s, checked once a second (tracker_node._watch_inputs), published
+    # with the next /diagnostics, once a second: 2-4 s.  Measured 3.00 s in four runs on a
+    # loaded machine, 3.99 s in one.
+    assert 2.0 <= said < 2.0 + 1.0 + 1.0 + 0.5, said
 
 
 def test_kill_camera_in_the_hardware_graph_stops_the_stages(tmp_path, probe, system):
