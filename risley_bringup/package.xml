@@ -6,7 +6,7 @@
   <description>The risley node graphs: launch files (sim, sim + motor node, hardware) and the
     parameter file of the paper's system (config/risley.yaml; the repository's top-level
     config/ points here).</description>
-  <maintainer email="risley@example.org">risley developers</maintainer>
+  <maintainer email="maintainers@users.noreply.risley.example">Risley maintainers</maintainer>
   <license>Apache-2.0</license>
 
   <exec_depend>launch</exec_depend>

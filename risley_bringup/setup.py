@@ -18,8 +18,8 @@ setup(
     install_requires=['setuptools'],
     extras_require={'test': ['pytest']},
     zip_safe=True,
-    maintainer='risley developers',
-    maintainer_email='risley@example.org',
+    maintainer='Risley maintainers',
+    maintainer_email='maintainers@users.noreply.risley.example',
     description="The risley graphs: launch files and the parameter files of the paper's system.",
     license='Apache-2.0',
 )

@@ -4,7 +4,7 @@
   <name>risley_camera_node</name>
   <version>0.1.0</version>
   <description>Camera node: publishes frames from a V4L2 camera, a video file or an image folder.</description>
-  <maintainer email="risley@example.org">risley developers</maintainer>
+  <maintainer email="maintainers@users.noreply.risley.example">Risley maintainers</maintainer>
   <license>Apache-2.0</license>
 
   <exec_depend>rclpy</exec_depend>

@@ -13,8 +13,8 @@ setup(
     install_requires=['setuptools'],
     extras_require={'test': ['pytest']},
     zip_safe=True,
-    maintainer='risley developers',
-    maintainer_email='risley@example.org',
+    maintainer='Risley maintainers',
+    maintainer_email='maintainers@users.noreply.risley.example',
     description='risley camera node.',
     license='Apache-2.0',
     entry_points={

@@ -4,7 +4,7 @@
   <name>risley_core</name>
   <version>0.1.0</version>
   <description>ROS-free optics, solvers, detection, rendering, serial protocol and control laws of the risley tracker, and the risley command.</description>
-  <maintainer email="risley@example.org">risley developers</maintainer>
+  <maintainer email="maintainers@users.noreply.risley.example">Risley maintainers</maintainer>
   <license>Apache-2.0</license>
 
   <exec_depend>python3-numpy</exec_depend>

@@ -4,7 +4,7 @@
   <name>risley_motor_node</name>
   <version>0.1.0</version>
   <description>Motor node: drives the two prism rotation stages over serial; ships a device emulator.</description>
-  <maintainer email="risley@example.org">risley developers</maintainer>
+  <maintainer email="maintainers@users.noreply.risley.example">Risley maintainers</maintainer>
   <license>Apache-2.0</license>
 
   <exec_depend>rclpy</exec_depend>

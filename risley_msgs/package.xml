@@ -4,7 +4,7 @@
   <name>risley_msgs</name>
   <version>0.1.0</version>
   <description>Messages of the risley Risley-prism tracker: prism commands and tracker observations.</description>
-  <maintainer email="risley@example.org">risley developers</maintainer>
+  <maintainer email="maintainers@users.noreply.risley.example">Risley maintainers</maintainer>
   <license>Apache-2.0</license>
 
   <buildtool_depend>ament_cmake</buildtool_depend>

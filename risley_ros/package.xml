@@ -6,7 +6,7 @@
   <description>ROS glue shared by the risley nodes: parameters with descriptors, message
     checks and conversions, diagnostics and rate-limited rejections, node start-up and
     shutdown.</description>
-  <maintainer email="risley@example.org">risley developers</maintainer>
+  <maintainer email="maintainers@users.noreply.risley.example">Risley maintainers</maintainer>
   <license>Apache-2.0</license>
 
   <exec_depend>rclpy</exec_depend>

@@ -4,7 +4,7 @@
   <name>risley_sim_node</name>
   <version>0.1.0</version>
   <description>Simulator node: renders the target through the prism model and simulates the prism motors.</description>
-  <maintainer email="risley@example.org">risley developers</maintainer>
+  <maintainer email="maintainers@users.noreply.risley.example">Risley maintainers</maintainer>
   <license>Apache-2.0</license>
 
   <exec_depend>rclpy</exec_depend>

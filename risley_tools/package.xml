@@ -7,7 +7,7 @@
     `risley record` (a rosbag2 MCAP bag), `risley view` (the live graph in Foxglove),
     `risley experiment` (the paper's Sec. 4 tests
     through the graph), `risley calibrate` (the bench from frames).</description>
-  <maintainer email="risley@example.org">risley developers</maintainer>
+  <maintainer email="maintainers@users.noreply.risley.example">Risley maintainers</maintainer>
   <license>Apache-2.0</license>
 
   <exec_depend>rclpy</exec_depend>

@@ -4,7 +4,7 @@
   <name>risley_tracker_node</name>
   <version>0.1.0</version>
   <description>Tracker node: marker detection, inverse ray trace, inverse solve, prism commands.</description>
-  <maintainer email="risley@example.org">risley developers</maintainer>
+  <maintainer email="maintainers@users.noreply.risley.example">Risley maintainers</maintainer>
   <license>Apache-2.0</license>
 
   <exec_depend>rclpy</exec_depend>

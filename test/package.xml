@@ -4,7 +4,7 @@
   <name>risley_tests</name>
   <version>0.1.0</version>
   <description>The risley test suite across packages: physics and paper figures, nodes in process, the graph end to end over DDS, the fault-injection suite, lint. `colcon test` runs it.</description>
-  <maintainer email="risley@example.org">risley developers</maintainer>
+  <maintainer email="maintainers@users.noreply.risley.example">Risley maintainers</maintainer>
   <license>Apache-2.0</license>
 
   <test_depend>risley_msgs</test_depend>
