@@ -3,6 +3,7 @@
 import math
 import struct
 
+from conftest import ROOT
 import pytest
 from risley_core.control.motion import AxisLimits
 from risley_core.hardware import protocol as p
@@ -416,25 +417,26 @@ def test_setpoint_shaper_streams_inside_the_limits():
     assert shaper.axes[0].velocity == VMAX and shaper.axes[1].velocity == -VMAX
 
 
-# -- the docstring is the firmware writer's spec: its examples and tables must hold --------
+# -- docs/protocol.md is the firmware writer's spec: its examples and tables must hold -------
+PROTOCOL_PAGE = ROOT / 'docs' / 'protocol.md'
 
 
-def test_docstring_example_frames_are_what_the_encoders_write():
+def test_protocol_page_example_frames_are_what_the_encoders_write():
     import re
 
-    doc = p.__doc__
-    examples = doc[doc.index('Examples (checked'):doc.index('Exchange:')]
+    doc = PROTOCOL_PAGE.read_text()
+    examples = doc[doc.index('### Examples'):doc.index('## Exchange')]
     found = {
-        name: re.search(rf'{name}\s+with SEQ (\d+)[^`]*``([0-9a-f ]+)``', examples)
+        name: re.search(rf'{name} with SEQ (\d+) is `([0-9a-f ]+)`', examples)
         for name in ('PING', 'ENABLE', 'IDENTIFY')
     }
     encoders = {'PING': p.encode_ping, 'ENABLE': p.encode_enable, 'IDENTIFY': p.encode_identify}
     for name, m in found.items():
-        assert m, f'no {name} example in the docstring'
-        assert encoders[name](int(m.group(1))).hex(' ') == m.group(2).strip()
+        assert m, f'no {name} example in {PROTOCOL_PAGE.name}'
+        assert encoders[name](int(m.group(1))).hex(' ') == m.group(2).strip(), name
     setpoint = re.search(
-        r'SETPOINT with SEQ 2.*?``([0-9a-f ]+)``, then the\s+four doubles'
-        r'\s+``([0-9a-f ]+)``,\s+then ``([0-9a-f ]+)``',
+        r'SETPOINT with SEQ 2.*?`([0-9a-f ]+)`, then the four doubles'
+        r'\s+`([0-9a-f ]+)`, then `([0-9a-f ]+)`',
         examples,
         re.S,
     )
@@ -443,18 +445,38 @@ def test_docstring_example_frames_are_what_the_encoders_write():
     assert written == ''.join(g.replace(' ', '') for g in setpoint.groups())
 
 
-def test_docstring_tables_give_the_payload_sizes_and_the_protocol_version():
+def test_protocol_page_tables_give_the_payload_sizes_flags_and_the_protocol_version():
     import re
 
-    doc = p.__doc__
+    doc = PROTOCOL_PAGE.read_text()
     for name, kind in (('STATUS', p.STATUS), ('IDENTITY', p.IDENTITY)):
-        assert re.search(rf'{name} payload \({p.PAYLOAD_SIZE[kind]} bytes\)', doc)
+        assert re.search(rf'^## {name} payload \({p.PAYLOAD_SIZE[kind]} bytes\)', doc, re.M)
     for name, kind in p.TYPE_NAMES.items():
-        row = re.search(rf'^0x{name:02X}\s+{kind}\s+(\d+)\s', doc, re.M)
+        row = re.search(rf'^\| 0x{name:02X} \| {kind} \| (\d+) \|', doc, re.M)
         assert row and int(row.group(1)) == p.PAYLOAD_SIZE[name], kind
+    errors = doc[doc.index('## Error flags'):doc.index('## State flags')]
+    rows = dict(re.findall(r'^\| (0x[0-9A-F]{2}) \| (\w+) \|', errors, re.M))
+    assert {name: int(bit, 16) for bit, name in rows.items()} == {
+        name.upper(): bit for bit, name in p.ERROR_NAMES.items()
+    }
+    states = doc[doc.index('## State flags'):doc.index('## Dynamics')]
+    rows = dict(re.findall(r'^\| (0x[0-9A-F]{2}) \| (\w+) \|', states, re.M))
+    assert {name: int(bit, 16) for bit, name in rows.items()} == {
+        name: getattr(p, f'STATE_{name}')
+        for name in ('ENABLED', 'CONFIGURED', 'MOVING', 'TRACKING')
+    }
+    check = re.search(r'"123456789"\) is 0x([0-9A-F]{4})', doc)
+    assert check and int(check.group(1), 16) == p.crc16(b'123456789')
+    assert f'0 .. {p.MAX_PAYLOAD} (`MAX_PAYLOAD`)' in doc
     assert (
-        f'protocol version {p.PROTOCOL_VERSION}' in doc and '8N1' in doc and 'within 5 ms' in doc
+        f'**protocol version {p.PROTOCOL_VERSION}**' in doc
+        and '8N1' in doc
+        and 'within 5 ms' in doc
     )
+
+
+def test_the_module_docstring_points_to_the_protocol_page():
+    assert 'docs/protocol.md' in p.__doc__ and PROTOCOL_PAGE.is_file()
 
 
 def test_identity_round_trip_and_refusals():
