@@ -116,7 +116,8 @@ class EventLog:
         self.resting = at_rest
 
 
-def parse_args(argv: list[str] | None) -> argparse.Namespace:
+def build_parser() -> argparse.ArgumentParser:
+    """Return the argument parser of motor_emulator (docs/nodes/motor.md lists its flags)."""
     ap = argparse.ArgumentParser(prog='motor_emulator', description=__doc__.split('\n\n')[0])
     ap.add_argument(
         '--link',
@@ -172,6 +173,11 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
         default=0.0,
         help='exit after this many seconds; 0 runs until SIGINT/SIGTERM',
     )
+    return ap
+
+
+def parse_args(argv: list[str] | None) -> argparse.Namespace:
+    ap = build_parser()
     args = ap.parse_args(argv)
     checks = [
         ('--counts-per-turn', args.counts_per_turn, 1 <= args.counts_per_turn < 2**32),
