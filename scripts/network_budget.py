@@ -1,6 +1,6 @@
 #!/usr/bin/env python3
 """
-Print the figures of README "More than one machine": bandwidth per topic, clock offset error.
+Print the figures of docs/running.md#more-than-one-machine: bandwidth, clock offset error.
 
     . ./env.sh && python scripts/network_budget.py [--config config/risley.yaml]
 

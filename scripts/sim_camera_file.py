@@ -7,7 +7,7 @@ Write the camera file that camera_calibration would give for the simulated bench
 The bench is the config's camera with an error set of the experiments (`ERROR_SETS`); the
 file (ROS ost.yaml) holds its true f and principal point and the design's lens, the set's
 `errors.distortion` being the residual the calibration leaves unknown
-(`camera_file.lens_calibration_of`).  For the bench rows of the README's experiment table:
+(`camera_file.lens_calibration_of`).  For the bench rows of the experiment table (docs/results.md):
 `risley calibrate --sim --errors bench --camera-file OUT.yaml`.
 """
 

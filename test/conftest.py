@@ -94,7 +94,7 @@ def deg(x):
 # -- figures of the fault-injection suite (test/faults) -------------------------------------
 # Each fault case records what it measured (time to detect, to recover, frames accepted,
 # crashes); the run prints them at its end and writes output/faults/figures.json, so
-# the README's reliability figures come from `./scripts/test.sh test/faults`.
+# the reliability figures of docs/results.md come from `./scripts/test.sh test/faults`.
 FIGURES: dict[str, dict] = {}
 
 

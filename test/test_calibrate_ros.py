@@ -88,8 +88,8 @@ def test_calibrate_sim_through_ros_with_a_camera_file_finds_the_bench(tmp_path, 
     """
     Run `risley calibrate --sim --errors bench --camera-file` through ROS; check what it writes.
 
-    The camera file is what camera_calibration gives for the bench (README, "The experiments":
-    the bench rows; `scripts/sim_camera_file.py`): its true f and principal point, the lens
+    The camera file is what camera_calibration gives for the bench (docs/results.md, the bench
+    rows; `scripts/sim_camera_file.py`): its true f and principal point, the lens
     residual unknown.  calibrate then simulates a bench with the file's intrinsics and every
     other error of BENCH_ERRORS, the lens residual on top of the file's lens.  The fit holds f,
     c and D at the file's and frees the pose; what it writes must be that, the pose and the

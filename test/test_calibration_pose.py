@@ -1,5 +1,5 @@
 """
-Calibration and the camera pose, the lens and a camera calibration file (issue 11, item 3).
+Calibration and the camera pose, the lens and a camera calibration file.
 
 The identifiability claims of `fit.identify` / `fit.report` checked by numbers, and what a
 fit recovers on a bench whose camera is tilted, with and without the intrinsics given.

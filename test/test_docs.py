@@ -9,6 +9,7 @@ included.
 """
 
 import importlib.util
+from pathlib import Path
 import re
 import sys
 
@@ -256,3 +257,45 @@ def test_every_package_names_the_license_of_the_license_file_and_a_real_maintain
         maintainer = root.find('maintainer')
         assert maintainer is not None and 'example.org' not in maintainer.get('email', ''), (
             manifest)
+
+
+# -- citations in the code ----------------------------------------------------------------------
+CITATION = re.compile(r'docs/([\w./-]+\.md)(?:#([\w-]+))?')
+STALE_CITATION = re.compile(
+    r'README,? ["\u201c]|README\'s \w+ (table|section|figures)|\b[Ii]ssue \d+'
+)
+
+
+def python_sources():
+    """Return the project's .py files (not the venv, the build, the install)."""
+    tops = [d for d in ROOT.iterdir()
+            if d.is_dir() and not d.is_symlink() and d.name not in ('build', 'install', 'log')
+            and not d.name.startswith('.')]
+    return [p for top in tops for p in top.rglob('*.py')]
+
+
+def test_every_docs_page_the_code_cites_exists_with_its_anchor():
+    """Check the code and tests cite pages that exist, by path (docs/theory.md#calibration)."""
+    cited, broken = 0, []
+    for source in python_sources():
+        for page, anchor in CITATION.findall(source.read_text()):
+            cited += 1
+            path = DOCS / page
+            if not path.is_file():
+                broken.append(f'{source.relative_to(ROOT)}: docs/{page} (no such page)')
+            elif anchor and anchor not in anchors(path):
+                broken.append(
+                    f'{source.relative_to(ROOT)}: docs/{page}#{anchor} (no such heading)')
+    assert cited > 10 and not broken, '\n'.join(broken) or f'only {cited} citations found'
+
+
+def test_the_code_cites_no_readme_passage_and_no_issue_number():
+    """Check no code or test cites a README section or an issue number: cite docs/ pages."""
+    this = Path(__file__).resolve()
+    found = [
+        f'{path.relative_to(ROOT)}:{n}: {line.strip()}'
+        for path in python_sources() if path.resolve() != this
+        for n, line in enumerate(path.read_text().splitlines(), 1)
+        if STALE_CITATION.search(line)
+    ]
+    assert not found, 'cite docs/<page>.md instead:\n' + '\n'.join(found)

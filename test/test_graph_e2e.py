@@ -140,7 +140,7 @@ def test_sim_graph_tracks_a_target_at_50_mm_per_s(tmp_path, system, solver):
 
 
 def test_sim_graph_tracks_beside_a_busy_process(tmp_path, system, solver):
-    """Issue 9: one process keeping a core busy; every frame is scored, and counted."""
+    """Check the graph beside one process keeping a core busy: every frame scored, and counted."""
     listener, t0, end, codes = run_graph('sim', tmp_path, system, solver, load=1)
     errors = truth_errors(listener, system, t0, end)
     produced = sum(t0 <= ns * 1e-9 <= end for ns in listener.targets)

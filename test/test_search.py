@@ -75,7 +75,7 @@ def test_a_narrow_camera_search_tiles_the_field_of_regard(system):
 @pytest.mark.parametrize('distance', [0.8, 2.0])
 def test_one_shot_finds_targets_that_jumped_out_of_view_and_adjusts(system, distance):
     """
-    Issue 9: every static point found and adjusted soon after its jump, in view or not.
+    Check that every static point is found and adjusted soon after its jump, in view or not.
 
     Distances not configured anywhere, points on near-opposite rims (`risley loop --jumps`);
     the bound is the stages' own time for the move (`move_time`, both solution sets) plus

@@ -47,7 +47,7 @@ def test_irm_needs_fewer_than_nine_iterations_over_the_reachable_region(solver):
 
     It holds from 0.1 mm outside the blind-zone edge to the outer edge; closer to
     the blind zone the exit point turns fast with the aim and IRM needs more passes
-    (the README states how many), but still converges.
+    (docs/results.md states how many), but still converges.
     """
     a = solver.annulus(1.0)
     counts = [

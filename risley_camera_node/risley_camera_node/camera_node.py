@@ -16,7 +16,7 @@ the driver handed the buffer over, before decoding; files: when the file was rea
 ``camera.stamp_offset``.  The tracker reads the prism angles at the stamp, so it must be
 the middle of the exposure: the grab comes half an exposure, the readout and the transfer
 later (with the simulated bench, a 20 ms exposure stamped 10 ms off its middle raised the
-200 mm/s error from 1.7 to 20 px; README "The simulated bench's error modes").
+200 mm/s error from 1.7 to 20 px; docs/theory.md#the-simulated-benchs-error-modes).
 Frames are read on a capture thread, so a device blocking in its read never blocks the
 executor; files and folders are paced there at ``camera.rate``.  A frame whose size is
 not camera.width x camera.height is published as it is, with a warning (once per size):
@@ -24,7 +24,7 @@ the tracker rejects such frames.  The reading itself (no ROS) is `sources.py`.
 
 Run: ``ros2 run risley_camera_node camera_node --ros-args --params-file config/risley.yaml
 -p camera.source:=/dev/video0``
-(here: ``install/risley_camera_node/lib/risley_camera_node/camera_node``).
+(in a venv install: ``install/risley_camera_node/lib/risley_camera_node/camera_node``).
 """
 
 from __future__ import annotations

@@ -271,7 +271,7 @@ class MotorNode(LifecycleNode):
     def _connect(self) -> None:
         """Open the port, check the device (IDENTIFY) and configure it."""
         self._close_port()
-        # 8N1, no flow control (the protocol docstring); the lock keeps a second host off.
+        # 8N1, no flow control (docs/protocol.md); the lock keeps a second host off.
         self._serial = serial.Serial(
             self._port,
             self._baudrate,

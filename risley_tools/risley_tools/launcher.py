@@ -1,9 +1,10 @@
 """
 `risley launch GRAPH`: start a node graph as separate processes and stop it cleanly.
 
-This machine's ROS has no `ros2 launch`; on a real Jazzy install the launch files in
-risley_ros/launch do the same.  Every child gets ROS_AUTOMATIC_DISCOVERY_RANGE=
-LOCALHOST, the parameter files in order, and its output prefixed with its name.
+ROS 2 from PyPI wheels has no `ros2 launch`; on a Jazzy install the launch files in
+risley_bringup/launch do the same (docs/running.md).  Every child gets
+ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST, the parameter files in order, and its output prefixed
+with its name.
 
 Graphs:
   sim        sim (camera + motors simulated) + tracker

@@ -1,5 +1,5 @@
 """
-Bad parameters of every type (issue 7, row 6; item 4): every ParamSpec of every node.
+Bad parameters of every type: every ParamSpec of every node.
 
 In process, the bad values are derived from each spec (a wrong type for its kind, just
 outside its range, NaN and infinities, a list of the wrong length, a string that is not

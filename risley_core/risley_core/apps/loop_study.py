@@ -8,7 +8,8 @@ Two studies, each on the perfect model, with the stage limits and the camera of 
   corners) and three more (a circle, a figure eight, a zigzag of faster moves), beside the
   lower bound the stage limits allow without foreknowledge of corners
   (`studies.bounds.causal_corner_bound`).  The Kalman defaults (`tracker.jerk_density`,
-  `tracker.estimator_gate`) were chosen on these seven paths (README, "Target estimator").
+  `tracker.estimator_gate`) were chosen on these seven paths
+  (docs/results.md#the-tracking-loop-in-process).
 * `--jumps D2`: a one-shot static test whose points alternate between near-opposite rims
   of the field of regard at D2, so that jumps leave the view: per jump, whether the marker
   stayed in view, when the error settled below 1 px for good, and the least time the

@@ -2,17 +2,18 @@
 The model errors of a real bench of the paper's kind after a careful but ordinary calibration.
 
 `REALISTIC_ERRORS` are errors of the quantities the calibration fits.  `BENCH_ERRORS` adds
-the ones a bench has and the calibration does not model (issue 11): the camera's pose
+the ones a bench has and the calibration does not model: the camera's pose
 against the prism pair, the residual of the lens's intrinsic calibration, the encoders'
 once-per-turn error, gear backlash, and the exposure's motion blur.  Sizes are estimates
 for a machined camera mount, a 16 mm machine-vision lens calibrated with
-camera_calibration, and good rotation stages (the README's error budget shows what each
-costs).
+camera_calibration, and good rotation stages (the error budget, docs/results.md#error-budget,
+shows what each costs).
 
 What the experiments and `risley calibrate --sim` inject into the simulated bench
 (keys and units of the sim node's `errors.*` parameters).  The pointing error they
-cause is measured by `risley experiment` (README, "The experiments (Sec. 4) through
-the node graph"); the paper's 4.01 px speaks of larger ones.
+cause is measured by `risley experiment`
+(docs/results.md#the-experiments-through-the-node-graph); the paper's 4.01 px speaks of larger
+ones.
 """
 
 __all__ = ['REALISTIC_ERRORS', 'BENCH_ERRORS', 'ERROR_SETS']

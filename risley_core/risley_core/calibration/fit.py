@@ -61,7 +61,7 @@ manufacturing tolerances.  Hence priors (`DEFAULT_PRIORS`, mean = nominal): f
 offsets and the principal point are free.  What the tracker needs is then well
 determined.  The measured figures (singular values, correlations, standard errors
 with and without the priors, the tracking error before and after the calibration)
-are in the README, "Calibration: `risley calibrate`"; `risley calibrate` prints
+are in docs/results.md#calibration; `risley calibrate` prints
 those of its own run (`report`: the standard errors with the priors, both
 correlation matrices, the data-only singular values and the weakest direction, and for
 every held parameter what the images tell of it: `identify`, `unidentifiable_lines`).
@@ -805,7 +805,7 @@ def fit(
     free_pose : bool | Sequence[str]
         the `POSE_PARAMETERS` to fit (with their priors): True all, False none; by default
         `DEFAULT_FREE_POSE`, the roll (the tilt and the offset are degenerate with the
-        principal point unless it is held: `identify`, README "Calibration").
+        principal point unless it is held: `identify`, docs/theory.md#calibration).
 
     Returns
     -------

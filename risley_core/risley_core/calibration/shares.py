@@ -56,7 +56,8 @@ TESTS = ('static', '50mm', '200mm')
 SPEEDS = {'50mm': 0.05, '200mm': 0.2}
 LOOP, NOISE, TOTAL = 'loop', bud.NOISE, 'total'
 # [s] exposure -> command at the motors in the node graph: the experiments' exposure ->
-# observation p50 of 12-16 ms (README) and about 1 ms for the command to the stages.
+# observation p50 of 12-16 ms (docs/results.md#the-experiments-through-the-node-graph) and
+# about 1 ms for the command to the stages.
 GRAPH_LATENCY = 0.015
 # Keys that go with another source: drawn, injected and removed together.
 COMPANIONS = {'errors.encoder_periodic_deg': ('errors.encoder_periodic_phase_deg',)}

@@ -15,7 +15,7 @@ last position.  Two estimators, each fed the located target points (t, x, y) [s,
   `maneuver_threshold` m; the law risley had first, kept as the baseline.
 
 `risley loop` (`risley_core.apps.loop_study`) compares them in the in-process loop
-(README, "Target estimator").
+(docs/results.md#the-tracking-loop-in-process).
 """
 
 from __future__ import annotations

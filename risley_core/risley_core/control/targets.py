@@ -152,7 +152,7 @@ def _lemniscate_length(radius: float, n: int = 2000) -> float:
 # Sec. 4.2's path, manipulator frame [m], and where risley puts it in the prism frame:
 # shifted by (+270, -60) mm, the whole path stays 95 .. 152 mm off axis at D2 = 1 m,
 # inside the tracking region (blind zone 4 mm, outer edge 190 mm) and clear of the
-# centre, where the prisms would need unbounded speed (README, "The experiments").
+# centre, where the prisms would need unbounded speed (docs/results.md#what-the-experiments-run).
 PAPER_Q = ((-0.230, -0.070), (-0.200, -0.020), (-0.140, 0.100), (-0.244, -0.090))
 PAPER_PATH_OFFSET = (0.270, -0.060)
 

@@ -8,8 +8,8 @@ the brightest pixel form blobs; a blob is the marker only if its area, fill rati
 the frame border (its centroid would be biased).  The centroid is weighted by the
 intensity above that threshold over the blob grown by two pixels: a textured
 background then adds nothing (subtracting the median instead let the texture around
-the marker pull the centroid, a bias the calibration could not explain; README,
-"Calibration: `risley calibrate`"), and anti-aliased edges still count by their
+the marker pull the centroid, a bias the calibration could not explain;
+docs/results.md#calibration), and anti-aliased edges still count by their
 coverage.
 """
 

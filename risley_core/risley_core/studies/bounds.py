@@ -15,7 +15,7 @@ on a uniform grid of step h, with the stages starting at theta*(0) at rest, as t
 experiments start them.  J_k is the 2 x 2 Jacobian of the target's image point [px]
 against the prism angles at theta*_k (central differences of `trace.project`): the image
 error is linearised about the ideal pointing.  A convex quadratic programme, sparse,
-solved by Clarabel's interior-point method (README, "Why these dependencies").
+solved by Clarabel's interior-point method (docs/install.md#why-these-dependencies).
 """
 
 from __future__ import annotations
