@@ -82,11 +82,11 @@ SIMULATED, DRIVEN = (('sim.simulate_motors', (True,)),), (('sim.simulate_motors'
 ENDPOINTS = (
     Endpoint('sim', 'out', 'camera/image_raw', IMAGE, 'reliable', 2,
              'the rendered frame, mono8; stamp: the exposure (`sim.stamp_at`)'),
-    Endpoint('sim', 'out', 'camera/camera_info', INFO, 'reliable', 10,
+    Endpoint('sim', 'out', 'camera/camera_info', INFO, 'reliable', 100,
              'the nominal camera, as a calibrated camera driver would publish it'),
-    Endpoint('sim', 'out', 'sim/target', 'geometry_msgs/msg/PointStamped', 'reliable', 10,
+    Endpoint('sim', 'out', 'sim/target', 'geometry_msgs/msg/PointStamped', 'reliable', 100,
              'the true target in the prism frame [m], one per frame with its stamp'),
-    Endpoint('sim', 'out', 'sim/prism_angles', JOINTS, 'reliable', 10,
+    Endpoint('sim', 'out', 'sim/prism_angles', JOINTS, 'reliable', 100,
              "the true prism angles [rad] at each frame's stamp (with encoder errors or "
              'backlash the joint states are not the truth)'),
     Endpoint('sim', 'out', 'prisms/joint_states', JOINTS, 'reliable', 200,

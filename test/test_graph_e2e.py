@@ -157,7 +157,7 @@ def test_sim_graph_tracks_beside_a_busy_process(tmp_path, system, solver):
 @pytest.mark.graph
 def test_sim_graph_tracks_a_target_at_200_mm_per_s_on_the_sims_clock(tmp_path, system, solver):
     """
-    Check the README's 200 mm/s row (perfect model): the pointing RMSE from the truth.
+    Check the 200 mm/s row of docs/results.md (perfect model): the pointing RMSE from the truth.
 
     The 50 mm/s path four times as fast (3.8 s, 0.5 m/s^2 corners).  The graph runs on the
     sim's clock at half speed (sim.publish_clock, use_sim_time), so that a machine busy with
@@ -177,8 +177,8 @@ def test_sim_graph_tracks_a_target_at_200_mm_per_s_on_the_sims_clock(tmp_path, s
     record_figure('e2e_sim_200mm_sim_time', rmse_px=rmse, frames=len(errors))
     # Measured over 29 runs so, under the same load: 25 within 0.79-1.01 px, one 1.44, three
     # 3.4-48 px (in the two recorded the tracker published nothing for 0.3-1 s simulated,
-    # 0.6-2 s of wall time).  The README's idle real-time row: 0.83-1.03.  Bound 1.5 px, the
-    # README's target, 1.5x the worst of the 25; with the feed-forward halved 7.2 px.
+    # 0.6-2 s of wall time).  The idle real-time row of docs/results.md: 0.83-1.03.  Bound
+    # 1.5 px, its target, 1.5x the worst of the 25; with the feed-forward halved 7.2 px.
     assert rmse < 1.5, f'RMSE {rmse:.2f} px'
     assert all(c in (0, -2, 130) for c in codes.values()), codes
 

@@ -242,27 +242,28 @@ def test_the_experiment_scores_every_frame_as_an_independent_rescoring_does(
 # Bounds on the pointing RMSE [px] of the quick rows, on the independent re-scoring of their
 # bags (the true target's image from the true optical axis; static: each point's mean over
 # the last 0.3 s of its dwell, 8 points).  Measured over 9 runs on this machine (2 cores, kept
-# busy by other processes: load 5-6); the README's rows (35 static points, idle) beside.
+# busy by other processes: load 5-6); docs/results.md's rows (35 static points, idle) beside.
 QUICK_BOUNDS = {
-    # 0.037-0.042 px (README, 35 points: 0.04-0.05); bound 2.4x the worst.
+    # 0.037-0.042 px (docs/results.md, 35 points: 0.04-0.05); bound 2.4x the worst.
     'static-perfect': (0.0, 0.1),
     # 3.17-3.25 px (35 points: 2.68), set by the injected errors, not by timing; bound
     # +-15 %: below it the errors did not reach the bench, so the calibration's gain is void.
     'static-realistic': (2.7, 3.75),
-    # 0.08-0.15 px (35 points: 0.14-0.17); bound 2x the worst, the README's bench target.
+    # 0.08-0.15 px (35 points: 0.14-0.17); bound 2x the worst, the bench target of
+    # docs/results.md.
     'static-realistic-calibrated': (0.0, 0.3),
-    # Real time: README idle 0.43, beside one busy process 0.59 (latency p95 16-22 ms); bound
-    # 1.7x that, test_graph_e2e's bound of the same run.  Judged only when the run kept up
-    # (KEPT_UP): here, with other processes keeping both cores busy (load 5-6), 9 runs gave
-    # 0.68-24 px, the worst with 177 of 270 frames processed and p95 latency 191 ms; the
+    # Real time: docs/results.md idle 0.43, beside one busy process 0.59 (latency p95 16-22
+    # ms); bound 1.7x that, test_graph_e2e's bound of the same run.  Judged only when the run
+    # kept up (KEPT_UP): here, with other processes keeping both cores busy (load 5-6), 9 runs
+    # gave 0.68-24 px, the worst with 177 of 270 frames processed and p95 latency 191 ms; the
     # three recorded with their latency were not judged (p95 58-191 ms).
     'dynamic-50mm-perfect': (0.0, 1.0),
 }
 
 
 # A real-time run kept up when the sim produced and the tracker processed 95 % of its frames
-# (issue 9's target) and the latency p95 stayed below 50 ms (README: 14-22 ms, idle and beside
-# one busy process).
+# (the target of docs/results.md) and the latency p95 stayed below 50 ms (14-22 ms there, idle
+# and beside one busy process).
 KEPT_UP = 0.95, 0.05  # [-], [s]
 
 
