@@ -105,6 +105,97 @@ def test_round_trips():
         assert p.decode_frame(encode(1)) == p.Frame(kind, 1, b'')
 
 
+# Recorded from the encoders and the device at protocol version 2 (the commit that made the
+# message types and flags enums); a refactor must leave every byte on the wire as it was.
+GOLDEN_FRAMES = {
+    'PING 0': 'a55a000100adff',
+    'ENABLE 1': 'a55a000201dfba',
+    'DISABLE 254': 'a55a0003fe1e97',
+    'READ_STATUS 17': 'a55a0006112a64',
+    'IDENTIFY 3': 'a55a0007036865',
+    'CONFIGURE 9': 'a55a180409000000000000044000000000000049409a9999999999c93f5b9a',
+    'SETPOINT 2': 'a55a200502000000000000f03f000000000000e03f000000000000f0bf0000000000000000a16d',
+    'STATUS 3': 'a55a308103980d0500000001004e61bc0000000000000000000000f03f00000000000000c0'
+                '000000000000084000000000000010c09e37',
+    'IDENTITY 9': 'a55a38820902000000001000000000000000000440000000000000494061636d652052532d'
+                  '3220534e30303431370000000000000000000000000000001357',
+}
+
+
+def golden_encodings():
+    """Return {name: frame} of one frame of every type, encoded now."""
+    status = p.Status(3, 0x08 | 0x80 | 0x10, 0x01 | 0x08 | 0x04, 0x05, 65536, 12.345678,
+                      1.0, -2.0, 3.0, -4.0)
+    return {
+        'PING 0': p.encode_ping(0),
+        'ENABLE 1': p.encode_enable(1),
+        'DISABLE 254': p.encode_disable(254),
+        'READ_STATUS 17': p.encode_read_status(17),
+        'IDENTIFY 3': p.encode_identify(3),
+        'CONFIGURE 9': p.encode_configure(9, p.Configure(2.5, 50.0, 0.2)),
+        'SETPOINT 2': p.encode_setpoint(2, p.Setpoint(1.0, 0.5, -1.0, 0.0)),
+        'STATUS 3': p.encode_status(status),
+        'IDENTITY 9': p.encode_identity(
+            p.Identity(9, p.PROTOCOL_VERSION, 4096, 2.5, 50.0, 'acme RS-2 SN00417')
+        ),
+    }
+
+
+def test_every_frame_type_encodes_to_the_recorded_bytes():
+    """Each encoder writes, byte for byte, the frame recorded at protocol version 2."""
+    written = {name: frame.hex() for name, frame in golden_encodings().items()}
+    assert written == GOLDEN_FRAMES
+
+
+def test_device_session_replies_are_the_recorded_bytes():
+    """
+    A device session answers, byte for byte, as recorded.
+
+    IDENTIFY, SETPOINT while disabled, a clamped CONFIGURE, ENABLE, a clamped SETPOINT, the
+    watchdog, a bad CRC, an unknown type, garbage and a bad length, a non-finite value, DISABLE:
+    the (seq, error, state, request) of every STATUS and a hash of all reply bytes.
+    """
+    import hashlib
+
+    dev = Device(VMAX, AMAX, counts_per_turn=4096)
+    bad = bytearray(p.encode_enable(5))
+    bad[-1] ^= 0xFF
+    session = [
+        (0.000, p.encode_identify(0)),
+        (0.001, p.encode_setpoint(1, p.Setpoint(0.5, 0.0, 0.0, 0.0))),
+        (0.002, p.encode_configure(2, p.Configure(100.0, 50.0, 0.1))),
+        (0.003, p.encode_enable(3)),
+        (0.004, p.encode_setpoint(4, p.Setpoint(0.5, 90.0, -0.25, 0.1))),
+        (0.050, p.encode_read_status(5)),
+        (0.400, p.encode_ping(6)),
+        (0.401, bytes(bad)),
+        (0.402, p.encode_frame(0x42, 8)),
+        (0.403, b'\x13\x37' + p.encode_frame(0x05, 9, bytes(16))),
+        (0.404, p.encode_frame(0x05, 10, struct.pack('<dddd', math.nan, 0.0, 0.0, 0.0))),
+        (0.500, p.encode_disable(11)),
+    ]
+    replies = b''.join(dev.receive(frame, t) for t, frame in session)
+    events = p.StreamParser().feed(replies)
+    assert [(e.type, e.seq) for e in events[:1]] == [(0x82, 0)]  # the IDENTITY
+    assert [(s.seq, s.error, s.state, s.request) for s in map(p.decode_status, events[1:])] == [
+        (1, 0x20, 0x00, 0x05),  # NOT_ENABLED
+        (2, 0x10, 0x02, 0x04),  # CLAMPED; CONFIGURED
+        (3, 0x00, 0x0B, 0x02),  # ENABLED | CONFIGURED | TRACKING
+        (4, 0x10, 0x0B, 0x05),  # CLAMPED
+        (5, 0x00, 0x0F, 0x06),  # ... | MOVING
+        (6, 0x08, 0x03, 0x01),  # WATCHDOG; no longer TRACKING
+        (5, 0x89, 0x03, 0x00),  # BAD_CRC | WATCHDOG | RESYNC, request unknown
+        (8, 0x0A, 0x03, 0x42),  # UNKNOWN_TYPE | WATCHDOG
+        (9, 0x8C, 0x03, 0x05),  # BAD_LENGTH | WATCHDOG | RESYNC
+        (10, 0x48, 0x03, 0x05),  # BAD_VALUE | WATCHDOG
+        (11, 0x00, 0x02, 0x03),  # disabled
+    ]
+    assert len(replies) == 668
+    assert hashlib.sha256(replies).hexdigest() == (
+        'f8091a88ed569a4439ee3c910fb9f500e0f245e5a64eb5d05377998e4d8819cc'
+    )
+
+
 @pytest.mark.parametrize(
     'data, match',
     [
