@@ -9,9 +9,8 @@ from risley_core.control.policies import (
     ContinuousPolicy,
     LostPolicy,
     OneShotPolicy,
-    STATUS_LOST,
-    STATUS_SEARCHING,
 )
+from risley_core.control.status import TrackStatus
 from risley_core.control.tracking import Command, Observation, TrackerSettings
 from risley_core.optics.solve import Solver
 
@@ -123,10 +122,10 @@ def test_lost_holds_then_searches_the_field_of_regard_then_gives_up(system):
     policy = LostPolicy(ctx)
     angles = (0.3, -0.4, 0.0, 0.0)
     obs = Observation(stamp=0.05, detected=False)
-    assert policy.step(0.05, obs, None, angles) is None and obs.status == STATUS_LOST
+    assert policy.step(0.05, obs, None, angles) is None and obs.status is TrackStatus.LOST
     obs = Observation(stamp=0.2, detected=False)
     command = policy.step(0.2, obs, None, angles)
-    assert obs.status == STATUS_SEARCHING and command is not None
+    assert obs.status is TrackStatus.SEARCHING and command is not None
     assert ctx.calls[-1][0] == 'angles' and ctx.estimator.was_reset
     assert 'field of regard' in obs.status_text
     obs = Observation(stamp=1.5, detected=False)
@@ -141,7 +140,7 @@ def test_a_marker_never_seen_is_searched_for_without_end(system):
     for t in (0.0, 10.0, 100.0):
         obs = Observation(stamp=t, detected=False)
         assert policy.step(t, obs, None, (0.0, math.pi, 0.0, 0.0)) is not None
-        assert obs.status == STATUS_SEARCHING and obs.status_text.startswith('no marker seen')
+        assert obs.status is TrackStatus.SEARCHING and obs.status_text.startswith('no marker seen')
 
 
 def test_search_settings_set_while_tracking_act_on_the_running_search(system):

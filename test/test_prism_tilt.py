@@ -25,6 +25,7 @@ from risley_core.optics.trace import (
     trace,
     trace_batch,
     trace_components,
+    TraceStatus,
 )
 from risley_core.simulation.loop import LoopSettings, simulate
 from scipy.spatial.transform import Rotation
@@ -110,7 +111,7 @@ def test_the_tilted_trace_agrees_with_an_independent_one(system, size_deg):
         m1 = tuple(rng.normal(0.0, 0.005, 2))
         ref_points, ref_dirs = reference_trace(prisms, theta1, theta2, a0, m1, z5)
         got = trace(prisms, theta1, theta2, system.target_distance, a0, m1)
-        assert got.status in ('ok', 'vignetted')
+        assert got.status in (TraceStatus.OK, TraceStatus.VIGNETTED)
         worst = max(worst, float(np.abs(got.points - ref_points).max()),
                     float(np.abs(got.directions - ref_dirs).max()))
         assert got.points == pytest.approx(ref_points, abs=1e-12, rel=0)
@@ -132,7 +133,7 @@ def test_scalar_and_array_tilted_traces_agree(system):
         assert one.directions == pytest.approx(batch.directions[i], abs=1e-15, rel=0)
     # Vignetting is judged from each prism's own axis: a ray at the rim is cut as untilted.
     edge = trace(prisms, 0.0, 0.0, 1.0, (0.0, 0.0, 1.0), (0.0401, 0.0))
-    assert edge.status == 'vignetted'
+    assert edge.status is TraceStatus.VIGNETTED
 
 
 # --- zero tilt: today's trace, bit for bit ------------------------------------------------

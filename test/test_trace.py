@@ -16,9 +16,9 @@ from risley_core.optics.trace import (
     locate,
     locate_batch,
     pixel_ray,
-    STATUS_NAMES,
     trace,
     trace_batch,
+    TraceStatus,
 )
 from scipy.optimize import minimize
 
@@ -40,7 +40,7 @@ def normals(prisms, t1, t2):
 @pytest.mark.parametrize('direction, start', RAYS)
 def test_directions_are_unit_and_snell_holds_at_each_surface(prisms, t1, t2, direction, start):
     r = trace(prisms, t1, t2, 1.0, direction=direction, start=start)
-    assert r.status == 'ok'
+    assert r.status is TraceStatus.OK
     n = prisms.refractive_index
     index = [1.0, n, 1.0, n, 1.0]  # medium before surface i+1 (camera side first)
     for a in r.directions:
@@ -173,14 +173,14 @@ def test_total_internal_reflection_is_reported_not_raised():
     steep = PrismPair(1.517, math.radians(38.0), 0.002, 0.03, 0.2)
     # Tilted towards the thick end: 49 deg inside the glass at surface 2 (critical 41).
     r = trace(steep, 0.0, 0.0, 1.0, direction=(-0.3, 0.0, 1.0))
-    assert r.status == 'tir'
+    assert r.status is TraceStatus.TIR and r.status.label == 'tir'
     b = trace_batch(steep, [0.0, 0.0], [0.0, 0.0], 1.0, directions=[[-0.3, 0, 1], [0, 0, 1]])
-    assert [STATUS_NAMES[c] for c in b.status] == ['tir', trace(steep, 0.0, 0.0, 1.0).status]
+    assert list(b.status) == [TraceStatus.TIR, trace(steep, 0.0, 0.0, 1.0).status]
 
 
 def test_ray_outside_clear_aperture_is_reported(prisms):
-    assert trace(prisms, 0.0, 0.0, 1.0, start=(0.041, 0.0)).status == 'vignetted'
-    assert trace(prisms, 0.0, 0.0, 1.0, start=(0.039, 0.0)).status == 'ok'
+    assert trace(prisms, 0.0, 0.0, 1.0, start=(0.041, 0.0)).status is TraceStatus.VIGNETTED
+    assert trace(prisms, 0.0, 0.0, 1.0, start=(0.039, 0.0)).status is TraceStatus.OK
 
 
 def test_batch_trace_equals_single_traces(prisms):

@@ -217,20 +217,24 @@ def test_status_codes_are_those_of_the_observation_message():
     """
     Check that the status codes are those of the observation message.
 
-    One table of the status codes (risley_core.control.tracking.STATUS_CODES); the message's
-    STATUS_* constants must say the same.
+    One enum of the statuses (risley_core.control.status.TrackStatus): the message's STATUS_*
+    constants must be its members' names and codes, its values their names in lower case
+    (the observation's text), and every solver status one of them.
     """
     import re
 
     from conftest import ROOT
-    from risley_core.control.tracking import STATUS_CODES
+    from risley_core.control.status import TrackStatus
+    from risley_core.optics.solve import Reach
 
     text = (ROOT / 'risley_msgs' / 'msg' / 'TrackerObservation.msg').read_text()
     constants = {
-        m.group(1).lower(): int(m.group(2))
+        m.group(1): int(m.group(2))
         for m in re.finditer(r'^uint8 STATUS_([A-Z_]+) = (\d+)', text, re.M)
     }
-    assert constants == STATUS_CODES
+    assert {s.name: s.code for s in TrackStatus} == constants
+    assert [s.value for s in TrackStatus] == [s.name.lower() for s in TrackStatus]
+    assert {TrackStatus(r).name for r in Reach} == {r.name for r in Reach}
 
 
 def test_angle_history_says_what_became_of_each_sample():

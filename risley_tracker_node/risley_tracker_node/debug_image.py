@@ -105,7 +105,7 @@ class DebugImage:
             marker_radius=10.0 if found is None else math.sqrt(found.area / math.pi) + 4.0,
             window=near,
             window_half_size=self.window_half_size,
-            status=obs.status if obs.status_text in ('', obs.status)
+            status=str(obs.status) if obs.status_text in ('', obs.status)
             else f'{obs.status}: {obs.status_text}',
             error_px=obs.error if obs.detected else None,
         )

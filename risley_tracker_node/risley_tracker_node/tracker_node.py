@@ -36,6 +36,7 @@ from risley_core.config.specs import (
     ParamSpec,
 )
 from risley_core.control.estimator import ESTIMATORS
+from risley_core.control.status import TrackStatus
 from risley_core.control.tracking import AngleHistory, settings_from_parameters, Tracker
 from risley_core.imaging.detect import DetectorSettings, MarkerDetector
 from risley_core.optics.solve import METHODS, Solver
@@ -564,8 +565,8 @@ class TrackerNode(Node):
             error_p95_px=f'{p95:.2f}',
             needed_velocity_deg=f'{math.degrees(needed):.0f}',
         )
-        if obs.status != 'ok':
-            self.diag.set(diagnostics.WARN, obs.status_text or obs.status, **values)
+        if obs.status != TrackStatus.OK:
+            self.diag.set(diagnostics.WARN, obs.status_text or str(obs.status), **values)
         elif needed > self.max_velocity:
             self.diag.set(
                 diagnostics.WARN,
@@ -582,7 +583,7 @@ class TrackerNode(Node):
                 **values,
             )
         else:
-            self.diag.set(diagnostics.OK, obs.status_text or obs.status, **values)
+            self.diag.set(diagnostics.OK, obs.status_text or str(obs.status), **values)
 
     def _angles_at(self, stamp: float, wait: float = 0.05):
         """
@@ -649,7 +650,7 @@ def observation_message(obs, stamp, latency: float) -> TrackerObservation:
     msg.target_distance_estimate = float(obs.distance_estimate)
     msg.target_distance_sigma = float(obs.distance_sigma)
     msg.status = obs.status_code
-    msg.status_text = obs.status_text or obs.status
+    msg.status_text = obs.status_text or str(obs.status)
     msg.prism1_angle, msg.prism2_angle = obs.theta1, obs.theta2
     msg.command_prism1_angle, msg.command_prism2_angle = obs.command_theta1, obs.command_theta2
     msg.solver_iterations = int(obs.iterations)

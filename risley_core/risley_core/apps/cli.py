@@ -114,7 +114,7 @@ def _trace_result(result) -> dict:
         'direction': result.direction.tolist(),
         'exit_point': result.exit_point.tolist(),
         'target_point': result.target_point.tolist(),
-        'status': result.status,
+        'status': result.status.label,
     }
 
 

@@ -21,11 +21,9 @@ from dataclasses import dataclass, field
 import math
 
 from risley_core.control.search import FieldOfRegard, Search
+from risley_core.control.status import TrackStatus
 
 __all__ = ['OneShotPolicy', 'ContinuousPolicy', 'RangingPolicy', 'LostPolicy']
-
-STATUS_LOST = 'lost'  # no marker; holding or the search ended
-STATUS_SEARCHING = 'searching'  # a search pattern runs
 
 
 class OneShotPolicy:
@@ -313,7 +311,7 @@ class LostPolicy:
         if since <= cfg.lost_hold_time:
             # A marker missed for a frame or two (occlusion, a bad frame): hold there.
             obs.status, obs.status_text = (
-                STATUS_LOST,
+                TrackStatus.LOST,
                 f'marker not seen for {since:.2f} s; holding',
             )
             last = st.last_command
@@ -322,7 +320,8 @@ class LostPolicy:
             return None
         if since - cfg.lost_hold_time <= cfg.search_time:
             return self._look(stamp, obs, angles, since)
-        obs.status, obs.status_text = STATUS_LOST, f'marker lost for {since:.1f} s; search ended'
+        obs.status = TrackStatus.LOST
+        obs.status_text = f'marker lost for {since:.1f} s; search ended'
         return None
 
     def _look(self, stamp, obs, angles, since):
@@ -332,7 +331,7 @@ class LostPolicy:
             search.restart()
             self.t.estimator.reset()  # the motion when it is found again is unknown
         t1, t2 = search.step(angles, self.t.state.frame_interval)
-        obs.status = STATUS_SEARCHING
+        obs.status = TrackStatus.SEARCHING
         seen = 'no marker seen yet' if since is None else f'marker not seen for {since:.1f} s'
         obs.status_text = (
             f'{seen}; searching: look {search.looks_made}, {search.coverage:.0%} of the '

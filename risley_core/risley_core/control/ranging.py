@@ -37,7 +37,7 @@ import math
 
 import numpy as np
 from risley_core.optics.geometry import System
-from risley_core.optics.trace import pixel_ray, project, trace_batch
+from risley_core.optics.trace import pixel_ray, project, trace_batch, TraceStatus
 
 __all__ = [
     'RangingError',
@@ -114,7 +114,7 @@ def observation_rays(system: System, u, v, theta1, theta2):
     """
     a0, m1 = pixel_ray(system.camera, u, v)
     t = trace_batch(system.prisms, theta1, theta2, None, directions=a0, starts=m1[..., :2])
-    if np.any(t.status != 0):
+    if np.any(t.status != TraceStatus.OK):
         raise RangingError("an observation's ray does not pass the prisms (TIR or vignetted)")
     return t.exit_point, t.direction
 

@@ -30,9 +30,8 @@ import math
 import cv2
 import numpy as np
 from risley_core.optics.geometry import System
-from risley_core.optics.solve import Solver, STATUS_OK
-from risley_core.optics.trace import locate_batch
-from risley_core.optics.trace import STATUS_OK as RAY_OK
+from risley_core.optics.solve import Reach, Solver
+from risley_core.optics.trace import locate_batch, TraceStatus
 
 __all__ = ['FieldOfRegard', 'Search', 'move_time']
 
@@ -116,7 +115,7 @@ class FieldOfRegard:
             for j in range(1 if i == 0 else azimuths):
                 a = 2.0 * math.pi * j / azimuths
                 sol = solver.solve((radius * math.cos(a), radius * math.sin(a), self.z))
-                if sol.status == STATUS_OK:
+                if sol.status == Reach.OK:
                     looks.append((sol.theta1, sol.theta2))
                     looks.append(sol.alternative)
         self.looks = looks
@@ -139,7 +138,7 @@ class FieldOfRegard:
         u, v = self._grid()
         traced = locate_batch(self.system, u, v, theta1, theta2, distance=self.distance)
         points = traced.target_point[:, :2]
-        keep = (traced.status == RAY_OK) & np.all(np.isfinite(points), axis=1)
+        keep = (traced.status == TraceStatus.OK) & np.all(np.isfinite(points), axis=1)
         if keep.sum() < 3:
             return np.empty((0, 2))
         hull = cv2.convexHull(points[keep].astype(np.float32))

@@ -50,12 +50,11 @@ from risley_core.control.policies import (
     LostPolicy,
     OneShotPolicy,
     RangingPolicy,
-    STATUS_LOST,
-    STATUS_SEARCHING,
 )
 from risley_core.control.ranging import RangeAccumulator
+from risley_core.control.status import TrackStatus
 from risley_core.optics.geometry import System
-from risley_core.optics.solve import Solver, STATUS_BLIND_ZONE, STATUS_OK, STATUS_OUT_OF_RANGE
+from risley_core.optics.solve import Reach, Solver
 from risley_core.optics.trace import locate
 
 __all__ = [
@@ -65,21 +64,7 @@ __all__ = [
     'Observation',
     'Tracker',
     'AngleHistory',
-    'STATUS_CODES',
-    'STATUS_LOST',
-    'STATUS_SEARCHING',
 ]
-
-# What an observation says about the target: the solver's reachability statuses and the
-# tracker's own.  The one table of their codes on the wire; test_tracking.py checks it
-# against the STATUS_* constants of risley_msgs/msg/TrackerObservation.msg.
-STATUS_CODES = {
-    STATUS_OK: 0,
-    STATUS_BLIND_ZONE: 1,
-    STATUS_OUT_OF_RANGE: 2,
-    STATUS_LOST: 3,
-    STATUS_SEARCHING: 4,
-}
 
 
 @dataclass(frozen=True)
@@ -202,7 +187,7 @@ class Observation:
     error_v: float = math.nan
     error: float = math.nan
     target_point: tuple[float, float, float] = (math.nan, math.nan, math.nan)
-    status: str = STATUS_OK  # a key of STATUS_CODES
+    status: TrackStatus = TrackStatus.OK
     status_text: str = ''
     theta1: float = math.nan
     theta2: float = math.nan
@@ -217,8 +202,8 @@ class Observation:
 
     @property
     def status_code(self) -> int:
-        """Return the status as its code on the wire (`STATUS_CODES`)."""
-        return STATUS_CODES[self.status]
+        """Return the status as its code on the wire (`TrackStatus.code`)."""
+        return self.status.code
 
 
 class AngleHistory:
@@ -514,17 +499,18 @@ class Tracker:
         x, y = point
         sol = self.solver.solve((x, y, self.z), current=current, method=cfg.method)
         w1 = w2 = 0.0
-        if sol.status == STATUS_OK and ahead is not None and horizon > 0.0:
+        if sol.status == Reach.OK and ahead is not None and horizon > 0.0:
             later = self.solver.solve(
                 (ahead[0], ahead[1], self.z), current=(sol.theta1, sol.theta2),
                 method=cfg.method,
             )
-            if later.status == STATUS_OK:
+            if later.status == Reach.OK:
                 w1 = (later.theta1 - sol.theta1) / horizon
                 w2 = (later.theta2 - sol.theta2) / horizon
         fastest = max(abs(w1), abs(w2))
         if not keep_status:
-            obs.status, obs.iterations, obs.residual = sol.status, sol.iterations, sol.residual
+            obs.status = TrackStatus(sol.status)
+            obs.iterations, obs.residual = sol.iterations, sol.residual
             obs.required_velocity = fastest
         if fastest > cfg.max_velocity:
             scale = cfg.max_velocity / fastest
@@ -533,7 +519,7 @@ class Tracker:
                 f'target needs {math.degrees(fastest):.0f} deg/s, motors give '
                 f'{math.degrees(cfg.max_velocity):.0f} deg/s (restricted region)'
             )
-        if sol.status != STATUS_OK and not keep_status:
+        if sol.status != Reach.OK and not keep_status:
             obs.status_text = (
                 f'target unreachable ({sol.status}); pointing at the closest reachable point'
             )

@@ -49,6 +49,7 @@ from __future__ import annotations
 
 import bisect
 from dataclasses import dataclass, field
+from enum import StrEnum
 import math
 
 import numpy as np
@@ -58,9 +59,7 @@ from risley_core.optics.trace import boresight, prism_constants, trace_component
 
 __all__ = [
     'METHODS',
-    'STATUS_OK',
-    'STATUS_BLIND_ZONE',
-    'STATUS_OUT_OF_RANGE',
+    'Reach',
     'Annulus',
     'Solution',
     'BatchSolution',
@@ -71,9 +70,20 @@ __all__ = [
 ]
 
 METHODS = ('exact', 'irm', 'two-step', 'first-order')
-STATUS_OK = 'ok'
-STATUS_BLIND_ZONE = 'blind_zone'
-STATUS_OUT_OF_RANGE = 'out_of_range'
+
+
+class Reach(StrEnum):
+    """
+    Whether the boresight reaches a target: a solution's status.
+
+    Its value is the name the command and the tracker print ("ok", ...); outside the region the
+    solution is the closest pointing, and the status names the edge the target lies beyond.
+    """
+
+    OK = 'ok'
+    BLIND_ZONE = 'blind_zone'  # inside the inner edge (region R2, `Annulus`)
+    OUT_OF_RANGE = 'out_of_range'  # beyond the outer edge
+
 
 TWO_PI = 2.0 * math.pi
 # Indices into the tuple returned by trace_components.
@@ -150,7 +160,7 @@ class Solution:
     theta2: float
     iterations: int
     residual: float  # distance on the target plane from boresight hit to target [m]
-    status: str  # "ok", "blind_zone" or "out_of_range"
+    status: Reach
     alternative: tuple[float, float]
     branch: int  # which solution set theta1, theta2 belong to (1 or 2)
     method: str
@@ -168,7 +178,7 @@ class BatchSolution:
     theta2: np.ndarray
     iterations: np.ndarray
     residual: np.ndarray
-    status: np.ndarray  # strings
+    status: np.ndarray  # Reach, dtype object
 
 
 class Solver:
@@ -391,39 +401,39 @@ class Solver:
         margin = self.margin(distance)
         r_target = math.hypot(x, y)
         inside = annulus.inner_radius + margin < r_target < annulus.outer_radius - margin
-        if inside and candidates[0][3] == STATUS_OK == candidates[1][3]:
+        if inside and candidates[0][3] == Reach.OK == candidates[1][3]:
             refined = tuple(self._refine(c, x, y, z) for c in candidates)
             if all(c[2] <= self.tolerance for c in refined):
                 return refined
             # Newton did not converge (not seen): minimise instead, from the design's answer.
         edge = (
-            STATUS_BLIND_ZONE
+            Reach.BLIND_ZONE
             if r_target - annulus.inner_radius < annulus.outer_radius - r_target
-            else STATUS_OUT_OF_RANGE
+            else Reach.OUT_OF_RANGE
         )
         found: list[tuple] = []
         passes = 0
         for angles, iterations, _, status in candidates:
-            if found and found[0][3] != STATUS_OK and passes < self.max_iterations:
+            if found and found[0][3] != Reach.OK and passes < self.max_iterations:
                 # Outside, both sets end at the one closest pointing: where the region has
                 # the target beyond its edge the miss has no other local minimum.
                 found.append(found[0])
                 continue
-            if found and found[0][3] == STATUS_OK and status != STATUS_OK:
+            if found and found[0][3] == Reach.OK and status != Reach.OK:
                 # Reached, though not by the design: both sets started on the design's fold
                 # and would meet; start this one mirrored across it from the first's solution.
                 (a, b), fold = found[0][0], angles[0] - angles[1]
                 c, delta = 0.5 * (a + b), fold - _wrap_scalar(a - b - fold)
                 angles = (c + 0.5 * delta, c - 0.5 * delta)
-            elif status == STATUS_BLIND_ZONE and edge == STATUS_BLIND_ZONE:
+            elif status == Reach.BLIND_ZONE and edge == Reach.BLIND_ZONE:
                 angles = self._along_edge(angles, x, y, z)
             angles, residual, passes = self._closest(angles, x, y, z)
-            status = STATUS_OK if residual <= self.tolerance else edge
+            status = Reach.OK if residual <= self.tolerance else edge
             found.append((angles, iterations + passes, residual, status))
         first, second = found
         # A set that stalled (not seen) takes the other's answer: the sets meet at the edges.
-        if first[3] != STATUS_OK or second[3] != STATUS_OK:
-            ok = [c for c in found if c[3] == STATUS_OK]
+        if first[3] != Reach.OK or second[3] != Reach.OK:
+            ok = [c for c in found if c[3] == Reach.OK]
             first = second = ok[0] if ok else min(found, key=lambda c: c[2])
         return first, second
 
@@ -574,7 +584,7 @@ class Solver:
     def _refine(self, candidate, x, y, z):
         """Newton on (theta_r1, theta_r2) for the true boresight and pair from `candidate`."""
         (t1, t2), iterations, residual, status = candidate
-        if status != STATUS_OK:
+        if status != Reach.OK:
             return candidate
         miss = self._miss(x, y, z)
         h = 1e-7  # [rad]: the hit moves ~0.1 um, far above rounding, far below curvature
@@ -602,13 +612,13 @@ class Solver:
         annulus = self.annulus(z - self.prisms.plane_separation)
         r_target = math.hypot(x, y)
         if r_target >= annulus.outer_radius:
-            u, status, iterations = 1.0, STATUS_OUT_OF_RANGE, 0
+            u, status, iterations = 1.0, Reach.OUT_OF_RANGE, 0
             r, out = self._radius(1.0, z)
         elif r_target <= annulus.inner_radius:
-            u, status, iterations = annulus.inner_u, STATUS_BLIND_ZONE, 0
+            u, status, iterations = annulus.inner_u, Reach.BLIND_ZONE, 0
             r, out = self._radius(u, z)
         else:
-            status = STATUS_OK
+            status = Reach.OK
             # Start from the tabulated R(u): bracket and linear-interpolation guess.
             gu, gr = annulus.grid_u, annulus.grid_radius
             i = min(max(bisect.bisect_right(gr, r_target), 1), len(gr) - 1)
@@ -640,12 +650,12 @@ class Solver:
         pitch = math.atan2(math.hypot(dx, dy), dz)
         phi = math.atan2(dy, dx)
         annulus = self.annulus(z - d1)
-        status = STATUS_OK
+        status = Reach.OK
         r_target = math.hypot(x, y)
         if r_target >= annulus.outer_radius:
-            status = STATUS_OUT_OF_RANGE
+            status = Reach.OUT_OF_RANGE
         elif r_target <= annulus.inner_radius:
-            status = STATUS_BLIND_ZONE
+            status = Reach.BLIND_ZONE
         if first_order:
             u = min(1.0, pitch / (2.0 * self.prisms.first_order_deviation))
             psi0 = -math.pi  # thin-prism azimuth: common angle + pi
@@ -687,11 +697,11 @@ class Solver:
             sets, residual, status, exit_xy = self._solve_two_step(x, y, z, exit_xy, False)
             if (
                 residual <= self.tolerance
-                or status != STATUS_OK
+                or status != Reach.OK
                 or iteration >= self.max_iterations
             ):
                 break
-        if status != STATUS_OK:
+        if status != Reach.OK:
             # Outside the annulus the fixed point does not exist: closest pointing.
             sets, _, residual, status = self._solve_exact(x, y, z)
         return sets[0], iteration, residual, status
@@ -746,9 +756,9 @@ class Solver:
             lo[sel], hi[sel], r_lo[sel], r_hi[sel] = gu[i - 1], gu[i], gr[i - 1], gr[i]
             guess[sel] = np.interp(r_target[sel], gr, gu)
             r_in[sel], r_out[sel] = a.inner_radius, a.outer_radius
-        status = np.full(n, STATUS_OK, dtype=object)
-        status[r_target >= r_out] = STATUS_OUT_OF_RANGE
-        status[r_target <= r_in] = STATUS_BLIND_ZONE
+        status = np.full(n, Reach.OK, dtype=object)
+        status[r_target >= r_out] = Reach.OUT_OF_RANGE
+        status[r_target <= r_in] = Reach.BLIND_ZONE
         r_goal = np.clip(r_target, r_lo, r_hi)
         u, r, out, iterations = _secant_increasing_array(
             lambda w: self._radius(w, z, ARRAY),
@@ -767,7 +777,7 @@ class Solver:
         th1 = np.stack([c1 + half, c2 - half], axis=1)
         th2 = np.stack([c1 - half, c2 + half], axis=1)
         residual = np.abs(r - r_target)
-        iterations = np.where(status == STATUS_OK, iterations, 0)
+        iterations = np.where(status == Reach.OK, iterations, 0)
         return BatchSolution(wrap_to_pi(th1), wrap_to_pi(th2), iterations, residual, status)
 
 

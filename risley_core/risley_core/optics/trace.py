@@ -13,6 +13,7 @@ on surface 1, A_i the direction after surface i and M_{i+1} the next intersectio
 from __future__ import annotations
 
 from dataclasses import dataclass
+from enum import IntEnum
 import math
 
 import numpy as np
@@ -20,10 +21,7 @@ from risley_core.optics.geometry import Camera, CameraPose, PrismPair, System
 from risley_core.optics.snell import ARRAY, refract, SCALAR
 
 __all__ = [
-    'STATUS_OK',
-    'STATUS_TIR',
-    'STATUS_VIGNETTED',
-    'STATUS_NAMES',
+    'TraceStatus',
     'RayTrace',
     'BatchTrace',
     'trace',
@@ -41,10 +39,22 @@ __all__ = [
     'tilt_constants',
 ]
 
-STATUS_OK = 0
-STATUS_TIR = 1  # totally internally reflected at a glass -> air surface
-STATUS_VIGNETTED = 2  # crosses a prism face outside the clear aperture
-STATUS_NAMES = {STATUS_OK: 'ok', STATUS_TIR: 'tir', STATUS_VIGNETTED: 'vignetted'}
+
+class TraceStatus(IntEnum):
+    """
+    How a traced ray ended: `RayTrace.status`, and the codes of `BatchTrace.status`.
+
+    After TIR or vignetting the points beyond that surface are not meaningful.
+    """
+
+    OK = 0
+    TIR = 1  # totally internally reflected at a glass -> air surface
+    VIGNETTED = 2  # crosses a prism face outside the clear aperture
+
+    @property
+    def label(self) -> str:
+        """Return the name the command prints: "ok", "tir" or "vignetted"."""
+        return self.name.lower()
 
 
 def pair_constants(n, alpha, d0, dp, d1, sin=math.sin, cos=math.cos, tan=math.tan) -> tuple:
@@ -214,7 +224,7 @@ class RayTrace:
 
     points: np.ndarray  # (5, 3) [m]; M5 is NaN when no target plane was given
     directions: np.ndarray  # (5, 3) unit vectors
-    status: str  # "ok", "tir" or "vignetted"
+    status: TraceStatus
 
     @property
     def exit_point(self) -> np.ndarray:
@@ -237,8 +247,7 @@ class BatchTrace:
     """
     Traced rays of any batch shape S.
 
-    `points` [m], `directions` are S + (5, 3), `status` S codes (`STATUS_OK`, `STATUS_TIR`,
-    `STATUS_VIGNETTED`).
+    `points` [m], `directions` are S + (5, 3), `status` S codes (`TraceStatus` values, int).
     """
 
     points: np.ndarray
@@ -262,7 +271,9 @@ class BatchTrace:
 
 
 def _status_code(tir, vignetted):
-    return np.where(tir, STATUS_TIR, np.where(vignetted, STATUS_VIGNETTED, STATUS_OK))
+    return np.where(
+        tir, TraceStatus.TIR, np.where(vignetted, TraceStatus.VIGNETTED, TraceStatus.OK)
+    )
 
 
 def _unit(v) -> tuple[float, float, float]:
@@ -330,7 +341,7 @@ def trace(
                 k, f(c1), f(s1), f(c2), f(s2), f(ax), f(ay), f(az), f(mx), f(my), f(z5), ops=ARRAY
             )
     values = np.array(out[:30], dtype=float)
-    status = STATUS_NAMES[int(_status_code(out[30], out[31]))]
+    status = TraceStatus(int(_status_code(out[30], out[31])))
     return RayTrace(values[:15].reshape(5, 3), values[15:].reshape(5, 3), status)
 
 

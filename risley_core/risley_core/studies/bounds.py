@@ -25,7 +25,7 @@ import math
 
 import numpy as np
 from risley_core.optics.geometry import System
-from risley_core.optics.solve import Solver, STATUS_OK
+from risley_core.optics.solve import Reach, Solver
 from risley_core.optics.trace import project
 
 __all__ = ['LowerBound', 'causal_corner_bound', 'ideal_angles', 'pointing_lower_bound']
@@ -76,7 +76,7 @@ def ideal_angles(
     current = None if start is None else (float(start[0]), float(start[1]))
     for k, (x, y) in enumerate(points):
         sol = solver.solve((float(x), float(y), z), current=current)
-        if sol.status != STATUS_OK and (strict or not math.isfinite(sol.theta1 + sol.theta2)):
+        if sol.status != Reach.OK and (strict or not math.isfinite(sol.theta1 + sol.theta2)):
             raise ValueError(f'path point {k} ({x:.4f}, {y:.4f}) m is not reachable: {sol.status}')
         angles[k] = sol.theta1, sol.theta2
         current = (sol.theta1, sol.theta2)
