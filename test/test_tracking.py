@@ -225,7 +225,7 @@ def test_status_codes_are_those_of_the_observation_message():
 
     from conftest import ROOT
     from risley_core.control.status import TrackStatus
-    from risley_core.optics.solve import Reach
+    from risley_core.optics.reach import Reach
 
     text = (ROOT / 'risley_msgs' / 'msg' / 'TrackerObservation.msg').read_text()
     constants = {

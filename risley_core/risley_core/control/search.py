@@ -30,7 +30,8 @@ import math
 import cv2
 import numpy as np
 from risley_core.optics.geometry import System
-from risley_core.optics.solve import Reach, Solver
+from risley_core.optics.reach import Reach
+from risley_core.optics.solve import Solver
 from risley_core.optics.trace import locate_batch, TraceStatus
 
 __all__ = ['FieldOfRegard', 'Search', 'move_time']

@@ -54,7 +54,8 @@ from risley_core.control.policies import (
 from risley_core.control.ranging import RangeAccumulator
 from risley_core.control.status import TrackStatus
 from risley_core.optics.geometry import System
-from risley_core.optics.solve import Reach, Solver
+from risley_core.optics.reach import Reach
+from risley_core.optics.solve import Solver
 from risley_core.optics.trace import locate
 
 __all__ = [

@@ -25,7 +25,8 @@ import math
 
 import numpy as np
 from risley_core.optics.geometry import System
-from risley_core.optics.solve import Reach, Solver
+from risley_core.optics.reach import Reach
+from risley_core.optics.solve import Solver
 from risley_core.optics.trace import project
 
 __all__ = ['LowerBound', 'causal_corner_bound', 'ideal_angles', 'pointing_lower_bound']
