@@ -45,7 +45,7 @@ def test_joint_states_follow_commands_inside_the_velocity_limit(emulator, harnes
     request = h.node._link.request
 
     def spy(kind, payload, now):
-        if kind == p.SETPOINT:
+        if kind == p.MessageType.SETPOINT:
             sent.append((now, p.decode_setpoint(payload)))
         return request(kind, payload, now)
 
@@ -217,7 +217,8 @@ def test_lifecycle_transitions_without_autostart(emulator, harness):
     h.command(0.5, 0.5)
     assert h.spin_until(lambda: abs(h.last().position[0] - 0.5) < 1e-3, 5.0)
     assert h.node.trigger_deactivate() == R.SUCCESS
-    assert h.node._status is not None and not h.node._status.state & p.STATE_ENABLED  # DISABLE'd
+    assert h.node._status is not None
+    assert not h.node._status.state & p.StateFlag.ENABLED  # DISABLE'd
     n = len(h.states)
     h.spin_for(0.3)
     assert len(h.states) <= n + 1
@@ -246,7 +247,8 @@ def test_emulator_speaks_the_protocol_and_exits_cleanly(tmp_path):
         assert ready and proc.stdout.readline().strip() == str(link)
         with serial.Serial(str(link), 1000000, timeout=0) as ser:
             link_ = HostLink(1.0)
-            ser.write(b'\x00\xa5garbage' + link_.request(p.PING, b'', time.monotonic()))
+            ping = link_.request(p.MessageType.PING, b'', time.monotonic())
+            ser.write(b'\x00\xa5garbage' + ping)
             ser.write(p.encode_frame(0x33, 200))  # unknown type
             got, deadline = [], time.monotonic() + 3.0
             while len(got) < 2 and time.monotonic() < deadline:
@@ -256,9 +258,9 @@ def test_emulator_speaks_the_protocol_and_exits_cleanly(tmp_path):
                     if isinstance(f, p.Frame)
                 ]
                 time.sleep(0.005)
-        assert [(s.seq, s.request) for s in got] == [(0, p.PING), (200, 0x33)]
-        assert got[0].error == p.ERR_RESYNC and got[0].counts_per_turn == 1000
-        assert got[1].error == p.ERR_UNKNOWN_TYPE
+        assert [(s.seq, s.request) for s in got] == [(0, p.MessageType.PING), (200, 0x33)]
+        assert got[0].error == p.ErrorFlag.RESYNC and got[0].counts_per_turn == 1000
+        assert got[1].error == p.ErrorFlag.UNKNOWN_TYPE
         assert stop(proc, signal.SIGINT) == 0
         assert not os.path.lexists(link)  # the symlink goes with it
     finally:
@@ -268,7 +270,7 @@ def test_emulator_speaks_the_protocol_and_exits_cleanly(tmp_path):
 def read_status(port):
     with serial.Serial(port, 1000000, timeout=0) as ser:
         link = HostLink(0.5)
-        ser.write(link.request(p.READ_STATUS, b'', time.monotonic()))
+        ser.write(link.request(p.MessageType.READ_STATUS, b'', time.monotonic()))
         deadline = time.monotonic() + 2.0
         while time.monotonic() < deadline:
             got = link.receive(ser.read(4096), time.monotonic())
@@ -308,7 +310,7 @@ def test_console_script_streams_then_disables_on_sigint(emulator, tmp_path):
         rclpy.shutdown(context=context)
         log.close()
     status = read_status(port)
-    assert not status.state & p.STATE_ENABLED, 'the node did not DISABLE the stages at exit'
+    assert not status.state & p.StateFlag.ENABLED, 'the node did not DISABLE the stages at exit'
 
 
 def read_status_while_busy_fails(port):

@@ -55,15 +55,15 @@ def test_frame_layout_is_sync_len_type_seq_payload_crc_little_endian():
 
 def test_payload_sizes_match_the_documented_layout():
     assert p.PAYLOAD_SIZE == {
-        p.PING: 0,
-        p.ENABLE: 0,
-        p.DISABLE: 0,
-        p.CONFIGURE: 24,
-        p.SETPOINT: 32,
-        p.READ_STATUS: 0,
-        p.IDENTIFY: 0,
-        p.STATUS: 48,
-        p.IDENTITY: 56,
+        p.MessageType.PING: 0,
+        p.MessageType.ENABLE: 0,
+        p.MessageType.DISABLE: 0,
+        p.MessageType.CONFIGURE: 24,
+        p.MessageType.SETPOINT: 32,
+        p.MessageType.READ_STATUS: 0,
+        p.MessageType.IDENTIFY: 0,
+        p.MessageType.STATUS: 48,
+        p.MessageType.IDENTITY: 56,
     }
     assert max(p.PAYLOAD_SIZE.values()) <= p.MAX_PAYLOAD
 
@@ -71,19 +71,19 @@ def test_payload_sizes_match_the_documented_layout():
 def test_round_trips():
     cfg = p.Configure(2.5, 50.0, 0.2)
     frame = p.decode_frame(p.encode_configure(9, cfg))
-    assert (frame.type, frame.seq) == (p.CONFIGURE, 9)
+    assert (frame.type, frame.seq) == (p.MessageType.CONFIGURE, 9)
     assert p.decode_configure(frame.payload) == cfg
 
     sp = p.Setpoint(7.123456789012345, -0.5, -1e3, 2.0)
     frame = p.decode_frame(p.encode_setpoint(255, sp))
-    assert (frame.type, frame.seq) == (p.SETPOINT, 255)
+    assert (frame.type, frame.seq) == (p.MessageType.SETPOINT, 255)
     assert p.decode_setpoint(frame.payload) == sp  # float64: exact
 
     st = p.Status(
         seq=3,
-        error=p.ERR_WATCHDOG | p.ERR_RESYNC,
-        state=p.STATE_ENABLED,
-        request=p.SETPOINT,
+        error=p.ErrorFlag.WATCHDOG | p.ErrorFlag.RESYNC,
+        state=p.StateFlag.ENABLED,
+        request=p.MessageType.SETPOINT,
         counts_per_turn=65536,
         time=12.345678,
         position1=1.0,
@@ -97,10 +97,10 @@ def test_round_trips():
     assert p.describe_errors(back.error) == 'watchdog|resync'
 
     for encode, kind in (
-        (p.encode_ping, p.PING),
-        (p.encode_enable, p.ENABLE),
-        (p.encode_disable, p.DISABLE),
-        (p.encode_read_status, p.READ_STATUS),
+        (p.encode_ping, p.MessageType.PING),
+        (p.encode_enable, p.MessageType.ENABLE),
+        (p.encode_disable, p.MessageType.DISABLE),
+        (p.encode_read_status, p.MessageType.READ_STATUS),
     ):
         assert p.decode_frame(encode(1)) == p.Frame(kind, 1, b'')
 
@@ -219,7 +219,7 @@ def test_encoders_refuse_bad_values():
     with pytest.raises(p.ProtocolError, match='seq = 256'):
         p.encode_ping(256)
     with pytest.raises(p.ProtocolError, match='longer than 64'):
-        p.encode_frame(p.PING, 0, bytes(65))
+        p.encode_frame(p.MessageType.PING, 0, bytes(65))
     with pytest.raises(p.ProtocolError, match='payload of 3 bytes, expected 32'):
         p.decode_setpoint(b'abc')
     with pytest.raises(p.ProtocolError, match='not a STATUS'):
@@ -242,7 +242,8 @@ def frames_of(events):
 
 def test_parser_finds_frames_in_any_chunking():
     stream = b''.join(FRAMES)
-    want = [(p.PING, 1), (p.SETPOINT, 2), (p.CONFIGURE, 3), (p.READ_STATUS, 4)]
+    kinds = p.MessageType
+    want = [(kinds.PING, 1), (kinds.SETPOINT, 2), (kinds.CONFIGURE, 3), (kinds.READ_STATUS, 4)]
     for chunk in (1, 2, 5, 7, 64, len(stream)):
         parser = p.StreamParser()
         events = []
@@ -256,7 +257,7 @@ def test_parser_resyncs_after_garbage():
     garbage = bytes([0x00, 0xA5, 0x11, 0x5A, 0xA5, 0xA5, 0xFF, 0x42]) + b'\xa5'
     parser = p.StreamParser()
     events = parser.feed(garbage + FRAMES[0] + garbage + b'\xa5\x5a' + FRAMES[1])
-    assert frames_of(events) == [(p.PING, 1), (p.SETPOINT, 2)]
+    assert frames_of(events) == [(p.MessageType.PING, 1), (p.MessageType.SETPOINT, 2)]
     assert parser.discarded >= 2 * len(garbage)
     assert parser.take_discarded() == parser.discarded and parser.take_discarded() == 0
 
@@ -266,8 +267,8 @@ def test_parser_rejects_a_corrupted_frame_and_keeps_the_next():
     bad[10] ^= 0x04  # one bit flipped in the payload
     parser = p.StreamParser()
     events = parser.feed(bytes(bad) + FRAMES[2])
-    assert events[0] == p.BadFrame('crc', p.SETPOINT, 2)
-    assert frames_of(events) == [(p.CONFIGURE, 3)]
+    assert events[0] == p.BadFrame('crc', p.MessageType.SETPOINT, 2)
+    assert frames_of(events) == [(p.MessageType.CONFIGURE, 3)]
     assert parser.bad_crc == 1
 
 
@@ -277,7 +278,7 @@ def test_parser_finds_frames_behind_a_corrupted_length():
     parser = p.StreamParser()
     events = parser.feed(bytes(bad) + FRAMES[1] + FRAMES[3])
     assert isinstance(events[0], p.BadFrame) and events[0].reason == 'truncated'
-    assert frames_of(events) == [(p.SETPOINT, 2), (p.READ_STATUS, 4)]
+    assert frames_of(events) == [(p.MessageType.SETPOINT, 2), (p.MessageType.READ_STATUS, 4)]
 
 
 def test_truncated_frame_waits_for_the_rest():
@@ -285,15 +286,15 @@ def test_truncated_frame_waits_for_the_rest():
     frame = FRAMES[1]
     assert parser.feed(frame[:3]) == []
     assert parser.feed(frame[3:20]) == []
-    assert frames_of(parser.feed(frame[20:])) == [(p.SETPOINT, 2)]
+    assert frames_of(parser.feed(frame[20:])) == [(p.MessageType.SETPOINT, 2)]
     assert parser.discarded == 0
 
 
 def test_length_above_maximum_is_rejected_at_once():
     parser = p.StreamParser()
     events = parser.feed(b'\xa5\x5a\xc8\x05\x09' + FRAMES[0])
-    assert events[0] == p.BadFrame('length', p.SETPOINT, 9)
-    assert frames_of(events) == [(p.PING, 1)]
+    assert events[0] == p.BadFrame('length', p.MessageType.SETPOINT, 9)
+    assert frames_of(events) == [(p.MessageType.PING, 1)]
     assert parser.bad_length == 1
 
 
@@ -330,18 +331,18 @@ def test_device_flags_bad_crc_and_executes_nothing():
     bad = bytearray(p.encode_enable(5))
     bad[-1] ^= 0xFF
     st = reply(dev.handle(bytes(bad), 0.0))
-    assert st.error & p.ERR_BAD_CRC and st.seq == 5 and st.request == 0
-    assert not st.state & p.STATE_ENABLED and not dev.enabled
+    assert st.error & p.ErrorFlag.BAD_CRC and st.seq == 5 and st.request == 0
+    assert not st.state & p.StateFlag.ENABLED and not dev.enabled
 
 
 def test_device_flags_unknown_type_and_bad_length():
     dev = Device()
     st = reply(dev.handle(p.encode_frame(0x42, 6), 0.0))
-    assert st.error == p.ERR_UNKNOWN_TYPE and st.request == 0x42
-    st = reply(dev.handle(p.encode_frame(p.SETPOINT, 7, bytes(16)), 0.0))
-    assert st.error == p.ERR_BAD_LENGTH and st.request == p.SETPOINT
+    assert st.error == p.ErrorFlag.UNKNOWN_TYPE and st.request == 0x42
+    st = reply(dev.handle(p.encode_frame(p.MessageType.SETPOINT, 7, bytes(16)), 0.0))
+    assert st.error == p.ErrorFlag.BAD_LENGTH and st.request == p.MessageType.SETPOINT
     st = reply(dev.handle(p.encode_ping(8)[:-2], 0.0))  # cut short
-    assert st.error & p.ERR_BAD_LENGTH
+    assert st.error & p.ErrorFlag.BAD_LENGTH
 
 
 def test_device_over_a_stream_reports_resync_after_garbage():
@@ -350,22 +351,22 @@ def test_device_over_a_stream_reports_resync_after_garbage():
     parser = p.StreamParser()
     statuses = [p.decode_status(f) for f in parser.feed(out)]
     assert [s.seq for s in statuses] == [1, 2]
-    assert statuses[0].error == p.ERR_RESYNC and statuses[1].error == 0
+    assert statuses[0].error == p.ErrorFlag.RESYNC and statuses[1].error == 0
 
 
 def test_setpoint_rejections():
     dev = Device()
     st = reply(dev.handle(p.encode_setpoint(1, p.Setpoint(1.0, 0.0, 1.0, 0.0)), 0.0))
-    assert st.error == p.ERR_NOT_ENABLED
+    assert st.error == p.ErrorFlag.NOT_ENABLED
     dev.handle(p.encode_enable(2), 0.0)
-    nan = p.encode_frame(p.SETPOINT, 3, struct.pack('<dddd', math.nan, 0.0, 0.0, 0.0))
+    nan = p.encode_frame(p.MessageType.SETPOINT, 3, struct.pack('<dddd', math.nan, 0.0, 0.0, 0.0))
     st = reply(dev.handle(nan, 0.01))
-    assert st.error == p.ERR_BAD_VALUE
+    assert st.error == p.ErrorFlag.BAD_VALUE
     run(dev, 0.01, 0.1)
     assert dev.axes[0].position == 0.0  # nothing executed
-    negative = p.encode_frame(p.CONFIGURE, 4, struct.pack('<ddd', 1.0, -1.0, 0.2))
+    negative = p.encode_frame(p.MessageType.CONFIGURE, 4, struct.pack('<ddd', 1.0, -1.0, 0.2))
     st = reply(dev.handle(negative, 0.1))
-    assert st.error == p.ERR_BAD_VALUE and dev.limits.max_acceleration == AMAX
+    assert st.error == p.ErrorFlag.BAD_VALUE and dev.limits.max_acceleration == AMAX
 
 
 def test_far_setpoint_is_approached_at_max_velocity_never_faster():
@@ -392,7 +393,7 @@ def test_far_setpoint_is_approached_at_max_velocity_never_faster():
 def test_feed_forward_is_clamped_and_flagged():
     dev = enabled_device()
     st = reply(dev.handle(p.encode_setpoint(1, p.Setpoint(0.0, 10 * VMAX, 0.0, 0.0)), 0.0))
-    assert st.error == p.ERR_CLAMPED
+    assert st.error == p.ErrorFlag.CLAMPED
     trace = run(dev, 0.0, 0.15)
     assert max(abs(v) for _, v, _ in trace) <= VMAX * (1 + 1e-12)
 
@@ -400,7 +401,7 @@ def test_feed_forward_is_clamped_and_flagged():
 def test_configure_limits_are_clamped_to_the_hardware_and_enforced():
     dev = enabled_device()
     st = reply(dev.handle(p.encode_configure(1, p.Configure(2 * VMAX, AMAX / 2, 0.3)), 0.0))
-    assert st.error == p.ERR_CLAMPED and st.state & p.STATE_CONFIGURED
+    assert st.error == p.ErrorFlag.CLAMPED and st.state & p.StateFlag.CONFIGURED
     assert dev.limits == AxisLimits(VMAX, AMAX / 2) and dev.watchdog_timeout == 0.3
     dev.handle(p.encode_setpoint(2, p.Setpoint(5.0, 0.0, 0.0, 0.0)), 0.0)
     trace = run(dev, 0.0, 0.25)
@@ -413,33 +414,33 @@ def test_watchdog_stops_the_motors_and_flags_until_next_setpoint():
     dev.handle(p.encode_setpoint(1, p.Setpoint(100.0, 0.0, 100.0, 0.0)), 0.0)
     run(dev, 0.0, 0.2)
     st = reply(dev.handle(p.encode_read_status(2), 0.2))
-    assert not st.error & p.ERR_WATCHDOG and st.state & p.STATE_TRACKING
+    assert not st.error & p.ErrorFlag.WATCHDOG and st.state & p.StateFlag.TRACKING
     v_at_trip = abs(dev.axes[0].velocity)
     assert v_at_trip > 0.5 * VMAX
     trace = run(dev, 0.2, 0.6)
     st = reply(dev.handle(p.encode_ping(3), 0.6))
-    assert st.error & p.ERR_WATCHDOG and not st.state & p.STATE_TRACKING
-    assert st.state & p.STATE_ENABLED
+    assert st.error & p.ErrorFlag.WATCHDOG and not st.state & p.StateFlag.TRACKING
+    assert st.state & p.StateFlag.ENABLED
     # decelerated at the acceleration limit to standstill, within v / a of the trip
     stop_time = v_at_trip / AMAX
     stopped = [t for t, v, _ in trace if v == 0.0]
     assert stopped and stopped[0] == pytest.approx(0.2 + 0.001 + stop_time, abs=0.003)
-    assert st.velocity1 == 0.0 and st.velocity2 == 0.0 and not st.state & p.STATE_MOVING
-    assert reply(dev.handle(p.encode_read_status(4), 0.7)).error & p.ERR_WATCHDOG  # latched
+    assert st.velocity1 == 0.0 and st.velocity2 == 0.0 and not st.state & p.StateFlag.MOVING
+    assert reply(dev.handle(p.encode_read_status(4), 0.7)).error & p.ErrorFlag.WATCHDOG  # latched
     st = reply(
         dev.handle(p.encode_setpoint(5, p.Setpoint(st.position1, 0.0, st.position2, 0.0)), 0.7)
     )
-    assert st.error == 0 and st.state & p.STATE_TRACKING
+    assert st.error == 0 and st.state & p.StateFlag.TRACKING
 
 
 def test_watchdog_flag_ends_with_disable_or_enable_as_the_protocol_says():
     for request in (p.encode_disable, p.encode_enable):
         dev = enabled_device(watchdog_timeout=0.2)
         run(dev, 0.0, 0.5)  # no setpoint: tripped
-        assert reply(dev.handle(p.encode_ping(1), 0.5)).error & p.ERR_WATCHDOG
+        assert reply(dev.handle(p.encode_ping(1), 0.5)).error & p.ErrorFlag.WATCHDOG
         st = reply(dev.handle(request(2), 0.5))  # its own reply no longer carries it
-        assert not st.error & p.ERR_WATCHDOG
-        assert not reply(dev.handle(p.encode_ping(3), 0.55)).error & p.ERR_WATCHDOG
+        assert not st.error & p.ErrorFlag.WATCHDOG
+        assert not reply(dev.handle(p.encode_ping(3), 0.55)).error & p.ErrorFlag.WATCHDOG
 
 
 def test_disable_stops_and_ignores_setpoints():
@@ -450,7 +451,7 @@ def test_disable_stops_and_ignores_setpoints():
     run(dev, 0.1, 0.3)
     assert dev.axes[0].velocity == 0.0
     st = reply(dev.handle(p.encode_setpoint(3, p.Setpoint(50.0, 0.0, 0.0, 0.0)), 0.3))
-    assert st.error == p.ERR_NOT_ENABLED and not st.state & p.STATE_ENABLED
+    assert st.error == p.ErrorFlag.NOT_ENABLED and not st.state & p.StateFlag.ENABLED
 
 
 def test_encoder_quantization():
@@ -478,18 +479,20 @@ def test_device_time_is_microseconds_since_power_up():
 def test_host_link_matches_replies_and_counts_missing_ones():
     dev = Device()
     link = HostLink(reply_timeout=0.05)
-    first = link.request(p.PING, b'', 0.0)
-    lost = link.request(p.READ_STATUS, b'', 0.0)  # never delivered
-    third = link.request(p.ENABLE, b'', 0.0)
+    first = link.request(p.MessageType.PING, b'', 0.0)
+    lost = link.request(p.MessageType.READ_STATUS, b'', 0.0)  # never delivered
+    third = link.request(p.MessageType.ENABLE, b'', 0.0)
     assert [first[4], lost[4], third[4]] == [0, 1, 2]
     replies = link.receive(dev.handle(first, 0.0) + dev.handle(third, 0.0), 0.01)
-    assert [(r.seq, r.request) for r in replies] == [(0, p.PING), (2, p.ENABLE)]
+    assert [(r.seq, r.request) for r in replies] == [
+        (0, p.MessageType.PING), (2, p.MessageType.ENABLE)
+    ]
     assert link.missing == 0 and link.pending == 1
     link.receive(b'', 0.1)
     assert link.missing == 1 and link.consecutive_missing == 1 and link.pending == 0
-    stray = p.encode_status(dev.status(seq=77, request=p.PING))
+    stray = p.encode_status(dev.status(seq=77, request=p.MessageType.PING))
     assert link.receive(stray, 0.1) == [] and link.unmatched == 1
-    link.receive(dev.handle(link.request(p.PING, b'', 0.2), 0.2), 0.2)
+    link.receive(dev.handle(link.request(p.MessageType.PING, b'', 0.2), 0.2), 0.2)
     assert link.consecutive_missing == 0 and link.replies == 3
 
 
@@ -540,21 +543,22 @@ def test_protocol_page_tables_give_the_payload_sizes_flags_and_the_protocol_vers
     import re
 
     doc = PROTOCOL_PAGE.read_text()
-    for name, kind in (('STATUS', p.STATUS), ('IDENTITY', p.IDENTITY)):
-        assert re.search(rf'^## {name} payload \({p.PAYLOAD_SIZE[kind]} bytes\)', doc, re.M)
-    for name, kind in p.TYPE_NAMES.items():
-        row = re.search(rf'^\| 0x{name:02X} \| {kind} \| (\d+) \|', doc, re.M)
-        assert row and int(row.group(1)) == p.PAYLOAD_SIZE[name], kind
+    for kind in (p.MessageType.STATUS, p.MessageType.IDENTITY):
+        assert re.search(rf'^## {kind.name} payload \({p.PAYLOAD_SIZE[kind]} bytes\)', doc, re.M)
+    types = doc[doc.index('## Message types'):doc.index('## STATUS payload')]
+    rows = re.findall(r'^\| (0x[0-9A-F]{2}) \| (\w+) \| (\d+) \|', types, re.M)
+    assert {name: (int(code, 16), int(size)) for code, name, size in rows} == {
+        kind.name: (kind.value, p.PAYLOAD_SIZE[kind]) for kind in p.MessageType
+    }
     errors = doc[doc.index('## Error flags'):doc.index('## State flags')]
     rows = dict(re.findall(r'^\| (0x[0-9A-F]{2}) \| (\w+) \|', errors, re.M))
     assert {name: int(bit, 16) for bit, name in rows.items()} == {
-        name.upper(): bit for bit, name in p.ERROR_NAMES.items()
+        flag.name: flag.value for flag in p.ErrorFlag
     }
     states = doc[doc.index('## State flags'):doc.index('## Dynamics')]
     rows = dict(re.findall(r'^\| (0x[0-9A-F]{2}) \| (\w+) \|', states, re.M))
     assert {name: int(bit, 16) for bit, name in rows.items()} == {
-        name: getattr(p, f'STATE_{name}')
-        for name in ('ENABLED', 'CONFIGURED', 'MOVING', 'TRACKING')
+        flag.name: flag.value for flag in p.StateFlag
     }
     check = re.search(r'"123456789"\) is 0x([0-9A-F]{4})', doc)
     assert check and int(check.group(1), 16) == p.crc16(b'123456789')
@@ -579,7 +583,7 @@ def test_identity_round_trip_and_refusals():
     with pytest.raises(p.ProtocolError, match='must be > 0'):
         p.encode_identity(p.Identity(0, 2, 1, 0.0, 1.0, 'ok'))
     raw = p.decode_frame(p.encode_identity(ident))
-    bad = p.Frame(p.IDENTITY, 9, raw.payload[:24] + b'\xff' + raw.payload[25:])
+    bad = p.Frame(p.MessageType.IDENTITY, 9, raw.payload[:24] + b'\xff' + raw.payload[25:])
     with pytest.raises(p.ProtocolError, match='not ASCII'):
         p.decode_identity(bad)
 
@@ -600,19 +604,21 @@ def test_device_answers_identify_with_its_identity():
 def test_host_link_takes_no_implausible_status_and_counts_it_missing():
     dev = Device()
     link = HostLink(reply_timeout=0.05)
-    req = link.request(p.READ_STATUS, b'', 0.0)
-    good = dev.status(seq=req[4], request=p.READ_STATUS)
+    req = link.request(p.MessageType.READ_STATUS, b'', 0.0)
+    good = dev.status(seq=req[4], request=p.MessageType.READ_STATUS)
     for bad in (math.nan, math.inf, 1e300):
         st = p.Status(**{**good.__dict__, 'position1': bad})
         assert link.receive(p.encode_status(st), 0.0) == []
-        req = link.request(p.READ_STATUS, b'', 0.0)
-        good = dev.status(seq=req[4], request=p.READ_STATUS)
+        req = link.request(p.MessageType.READ_STATUS, b'', 0.0)
+        good = dev.status(seq=req[4], request=p.MessageType.READ_STATUS)
     assert link.invalid == 3 and link.consecutive_missing == 3 and 'position1' in link.last_invalid
     assert link.receive(p.encode_status(good), 0.0) == [good]
     assert link.consecutive_missing == 0
     # An IDENTITY answers an IDENTIFY only; a STATUS may answer one (protocol 1 devices).
-    ping = link.request(p.PING, b'', 0.0)
+    ping = link.request(p.MessageType.PING, b'', 0.0)
     assert link.receive(dev.handle(p.encode_identify(ping[4]), 0.0), 0.0) == []
-    ident = link.request(p.IDENTIFY, b'', 0.0)
-    old = p.encode_status(dev.status(seq=ident[4], request=p.IDENTIFY, error=p.ERR_UNKNOWN_TYPE))
-    assert [r.error for r in link.receive(old, 0.0)] == [p.ERR_UNKNOWN_TYPE]
+    ident = link.request(p.MessageType.IDENTIFY, b'', 0.0)
+    old = p.encode_status(
+        dev.status(seq=ident[4], request=p.MessageType.IDENTIFY, error=p.ErrorFlag.UNKNOWN_TYPE)
+    )
+    assert [r.error for r in link.receive(old, 0.0)] == [p.ErrorFlag.UNKNOWN_TYPE]

@@ -67,7 +67,9 @@ SUCCESS, FAILURE, ERROR_RETURN = (
     TransitionCallbackReturn.FAILURE,
     TransitionCallbackReturn.ERROR,
 )
-DEVICE_FAULTS = p.ERR_BAD_CRC | p.ERR_UNKNOWN_TYPE | p.ERR_BAD_LENGTH | p.ERR_BAD_VALUE
+DEVICE_FAULTS = (
+    p.ErrorFlag.BAD_CRC | p.ErrorFlag.UNKNOWN_TYPE | p.ErrorFlag.BAD_LENGTH | p.ErrorFlag.BAD_VALUE
+)
 
 SPECS = (
     ParamSpec(
@@ -293,10 +295,10 @@ class MotorNode(LifecycleNode):
                 limits = AxisLimits(self._config.max_velocity, self._config.max_acceleration)
                 self._shaper.set_limits(limits)
                 self._commands.max_velocity = limits.max_velocity
-            status = self._transact(p.CONFIGURE, p.configure_payload(self._config))
-            if status.error & p.ERR_BAD_VALUE:
+            status = self._transact(p.MessageType.CONFIGURE, p.configure_payload(self._config))
+            if status.error & p.ErrorFlag.BAD_VALUE:
                 raise LinkError('the device rejected CONFIGURE')
-            if status.error & p.ERR_CLAMPED:
+            if status.error & p.ErrorFlag.CLAMPED:
                 self.get_logger().warning('the device clamped the configured limits to its maxima')
         except BaseException:
             self._close_port()
@@ -312,7 +314,7 @@ class MotorNode(LifecycleNode):
         """Check with IDENTIFY: the right protocol, and the right unit (see `serial.device_id`)."""
         version = f'not a stage controller of protocol version {p.PROTOCOL_VERSION}'
         try:
-            reply = self._transact(p.IDENTIFY)
+            reply = self._transact(p.MessageType.IDENTIFY)
         except LinkError as exc:
             raise WrongDeviceError(f'no IDENTITY ({exc}): {version}') from None
         if not isinstance(reply, p.Identity):
@@ -345,14 +347,14 @@ class MotorNode(LifecycleNode):
         self._device_id = reply.device_id  # a reconnect must find the same unit
 
     def _enable(self) -> None:
-        self._transact(p.ENABLE)  # _on_status resets the shaper to the reply
+        self._transact(p.MessageType.ENABLE)  # _on_status resets the shaper to the reply
         self._last_cycle = None
 
     def _disable(self) -> None:
         if self._serial is None:
             return
         try:
-            self._transact(p.DISABLE)
+            self._transact(p.MessageType.DISABLE)
         except (serial.SerialException, OSError, LinkError) as exc:
             self.get_logger().warning(f'DISABLE not confirmed on {self._port}: {exc}')
 
@@ -402,7 +404,7 @@ class MotorNode(LifecycleNode):
         for _ in range(attempts):
             seq = self._write(kind, payload)
             deadline = time.monotonic() + self._timeout
-            problem = f'no reply to {p.TYPE_NAMES[kind]} within {self._timeout:g} s'
+            problem = f'no reply to {p.MessageType(kind).name} within {self._timeout:g} s'
             reply = None
             while reply is None and time.monotonic() <= deadline:
                 reply = next((r for r in self._read() if r.seq == seq), None)
@@ -411,12 +413,11 @@ class MotorNode(LifecycleNode):
             if reply is not None:
                 if not (
                     isinstance(reply, p.Status)
-                    and reply.error & (p.ERR_BAD_CRC | p.ERR_BAD_LENGTH)
+                    and reply.error & (p.ErrorFlag.BAD_CRC | p.ErrorFlag.BAD_LENGTH)
                 ):
                     return reply
-                problem = (
-                    f'{p.TYPE_NAMES[kind]} arrived damaged ({p.describe_errors(reply.error)})'
-                )
+                damage = p.describe_errors(reply.error)
+                problem = f'{p.MessageType(kind).name} arrived damaged ({damage})'
         raise LinkError(problem + (f' ({attempts} attempts)' if attempts > 1 else ''))
 
     def _fail(self, reason: str) -> None:
@@ -485,9 +486,9 @@ class MotorNode(LifecycleNode):
 
     def _on_status(self, status: p.Status) -> None:
         self._status = status
-        if status.request == p.ENABLE:  # the device now holds where it is: stream from there
+        if status.request == p.MessageType.ENABLE:  # it holds where it is: stream from there
             self._shaper.reset(status.positions, status.velocities)
-        if status.error & p.ERR_WATCHDOG:
+        if status.error & p.ErrorFlag.WATCHDOG:
             self.counters['watchdog_replies'] += 1
             self._shaper.reset(status.positions, status.velocities)
             self.get_logger().warning(
@@ -501,16 +502,16 @@ class MotorNode(LifecycleNode):
             )
         if (
             self._state() == 'active'
-            and not status.state & p.STATE_ENABLED
-            and status.request == p.SETPOINT
+            and not status.state & p.StateFlag.ENABLED
+            and status.request == p.MessageType.SETPOINT
             and self._serial is not None
         ):
             now = time.monotonic()  # the device lost power or was reset: enable it again
             if now - self._last_reenable > self._reconnect_period:
                 self._last_reenable = now
                 self.get_logger().warning('device is not enabled: sending CONFIGURE and ENABLE')
-                self._write(p.CONFIGURE, p.configure_payload(self._config))
-                self._write(p.ENABLE)
+                self._write(p.MessageType.CONFIGURE, p.configure_payload(self._config))
+                self._write(p.MessageType.ENABLE)
 
     def _check_limits(self, values: dict) -> None:
         """Refuse limits above the hardware maxima the device reported (IDENTITY)."""
@@ -567,7 +568,7 @@ class MotorNode(LifecycleNode):
         if self._shaper.speed > new.max_velocity:
             self._shaper.set_limits(both)  # brake at the acceleration limit first
             return
-        self._write(p.CONFIGURE, p.configure_payload(new))
+        self._write(p.MessageType.CONFIGURE, p.configure_payload(new))
         self._config, self._new_config = new, None
         self._shaper.set_limits(AxisLimits(new.max_velocity, new.max_acceleration))
         self._commands.max_velocity = new.max_velocity
@@ -601,7 +602,8 @@ class MotorNode(LifecycleNode):
                 self._follow_new_limits()
             mono = time.monotonic()
             setpoint = self._next_setpoint(now, mono)
-            self._write(p.SETPOINT, p.setpoint_payload(setpoint), at=mono)  # ... then write
+            payload = p.setpoint_payload(setpoint)
+            self._write(p.MessageType.SETPOINT, payload, at=mono)  # ... then write
         except serial.SerialTimeoutException as exc:
             self.get_logger().warning(
                 f'write to {self._port} timed out: {exc}', throttle_duration_sec=2.0
@@ -658,7 +660,7 @@ class MotorNode(LifecycleNode):
                 f'({self._last_device_error})',
                 **values,
             )
-        elif self._status is not None and self._status.error & p.ERR_WATCHDOG:
+        elif self._status is not None and self._status.error & p.ErrorFlag.WATCHDOG:
             self._diag.set(
                 WARN, f'{self._port}: device watchdog tripped, stages stopped', **values
             )

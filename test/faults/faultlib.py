@@ -78,7 +78,7 @@ class FakeDevice:
 
         def spy(sp, now):
             error = original(sp, now)
-            if not error & (p.ERR_BAD_VALUE | p.ERR_NOT_ENABLED):
+            if not error & (p.ErrorFlag.BAD_VALUE | p.ErrorFlag.NOT_ENABLED):
                 self.executed.append(sp)
             return error
 
@@ -96,12 +96,13 @@ class FakeDevice:
         f = self.faults
         if isinstance(event, p.Frame):
             self.requests[event.type] = self.requests.get(event.type, 0) + 1
-        if isinstance(event, p.Frame) and event.type == p.IDENTIFY and f.identify != 'ok':
+        identify = isinstance(event, p.Frame) and event.type == p.MessageType.IDENTIFY
+        if identify and f.identify != 'ok':
             if f.identify == 'silent':
                 return b''
             if f.identify == 'status':
                 return p.encode_status(
-                    self.device.status(event.seq, event.type, p.ERR_UNKNOWN_TYPE)
+                    self.device.status(event.seq, event.type, p.ErrorFlag.UNKNOWN_TYPE)
                 )
             ident = self.device._identity(event.seq)
             return p.encode_identity(
@@ -115,10 +116,10 @@ class FakeDevice:
                 )
             )
         if isinstance(event, p.Frame) and event.type in f.damaged:
-            return p.encode_status(self.device.status(event.seq, 0, p.ERR_BAD_CRC))
+            return p.encode_status(self.device.status(event.seq, 0, p.ErrorFlag.BAD_CRC))
         data = self.device._answer(event, now)
         frame = p.decode_frame(data)
-        if frame.type != p.STATUS:
+        if frame.type != p.MessageType.STATUS:
             return p.encode_frame(frame.type, (frame.seq + f.seq_offset) & 0xFF, frame.payload)
         st = p.decode_status(frame)
         pos = f.positions if f.positions is not None else st.positions

@@ -49,7 +49,8 @@ def motor_max_velocity(effect, device, harness):
 
     def spy(sp, now):
         error = taken(sp, now)
-        streamed.append((now, max(abs(sp.velocity1), abs(sp.velocity2)), error & p.ERR_CLAMPED))
+        fastest = max(abs(sp.velocity1), abs(sp.velocity2))
+        streamed.append((now, fastest, error & p.ErrorFlag.CLAMPED))
         return error
 
     device.device._setpoint = spy

@@ -305,13 +305,13 @@ def test_command_flood_leaves_the_control_cycle_on_time(tmp_path, graph):
         t0 = time.time()
         # The cycle as the device sees it: one SETPOINT a cycle (the probe's joint states may
         # lag, it shares this process with the flood).
-        cycles = [device.requests.get(p.SETPOINT, 0)]
+        cycles = [device.requests.get(p.MessageType.SETPOINT, 0)]
         while time.time() - t0 < seconds:
             flood.header.stamp = graph.now().to_msg()
             pub.publish(flood)
             sent += 1
             time.sleep(0.0003)
-        cycles.append(device.requests.get(p.SETPOINT, 0))
+        cycles.append(device.requests.get(p.MessageType.SETPOINT, 0))
         spinner.join()
         stamps = [m.header.stamp.sec + 1e-9 * m.header.stamp.nanosec for _, m in states]
         during = [t for t in stamps if t0 + 0.5 <= t <= t0 + seconds]

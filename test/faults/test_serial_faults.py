@@ -97,10 +97,12 @@ def check_no_damage_accepted(relay, device, accepted):
     # frame sent after the log was read is no damage (a setpoint executed between the two
     # reads once failed the check).
     statuses = [r for r in accepted if isinstance(r, p.Status)]
-    sent_status = {(f.seq, f.payload) for f in frames_in(relay.from_device, p.STATUS)}
+    sent_status = {(f.seq, f.payload) for f in frames_in(relay.from_device, p.MessageType.STATUS)}
     bad_status = [s for s in statuses if (s.seq, _status_payload(s)) not in sent_status]
     executed = list(device.executed)
-    sent_setpoints = {p.decode_setpoint(f.payload) for f in frames_in(relay.from_host, p.SETPOINT)}
+    sent_setpoints = {
+        p.decode_setpoint(f.payload) for f in frames_in(relay.from_host, p.MessageType.SETPOINT)
+    }
     bad_setpoints = [sp for sp in executed if sp not in sent_setpoints]
     return statuses, bad_status, bad_setpoints
 
@@ -194,7 +196,7 @@ def test_relay_silence_is_detected_then_recovered(tmp_path, devices, relays, har
 
 def test_device_error_flags_refuse_configure_and_never_enable(devices, harness):
     device = devices()
-    device.faults.error_flags = p.ERR_BAD_VALUE
+    device.faults.error_flags = p.ErrorFlag.BAD_VALUE
     t0 = time.monotonic()
     h = harness(device.link, **PARAMS)
     assert h.spin_until(lambda: h.statuses(DiagnosticStatus.ERROR), 3.0)
@@ -203,7 +205,8 @@ def test_device_error_flags_refuse_configure_and_never_enable(devices, harness):
     assert detect < 0.8, detect
     h.spin_for(0.5)
     assert 'rejected CONFIGURE' in h.statuses(DiagnosticStatus.ERROR)[-1].message
-    assert device.requests.get(p.ENABLE, 0) == 0 and not device.executed and not h.states
+    assert device.requests.get(p.MessageType.ENABLE, 0) == 0
+    assert not device.executed and not h.states
     record_figure('device_error_flags', time_to_detect_s=detect, enables=0, setpoints_executed=0)
 
 
@@ -211,7 +214,7 @@ def test_device_warning_flags_while_streaming_are_counted(devices, harness):
     device = devices()
     h = harness(device.link, **PARAMS)
     assert h.spin_until(lambda: len(h.states) >= 20, 10.0)
-    device.faults.error_flags = p.ERR_BAD_CRC | p.ERR_UNKNOWN_TYPE  # a confused device
+    device.faults.error_flags = p.ErrorFlag.BAD_CRC | p.ErrorFlag.UNKNOWN_TYPE  # a confused device
     h.spin_for(0.5)
     errors = h.node.counters['device_errors']
     assert errors > 50
@@ -227,7 +230,7 @@ def test_late_device_connects_only_with_a_longer_reply_timeout(devices, harness)
     h = harness(device.link, **PARAMS)
     assert h.spin_until(lambda: h.statuses(DiagnosticStatus.ERROR), 3.0)
     assert 'no reply to IDENTIFY within 0.05 s' in h.statuses(DiagnosticStatus.ERROR)[-1].message
-    assert not h.states and device.requests.get(p.ENABLE, 0) == 0
+    assert not h.states and device.requests.get(p.MessageType.ENABLE, 0) == 0
     slow = devices('slow')
     slow.faults.delay = 0.08
     t0 = time.monotonic()
@@ -252,7 +255,8 @@ def test_wrong_seq_replies_are_never_taken(devices, harness):
     h = harness(device.link, **PARAMS)
     assert h.spin_until(lambda: h.statuses(DiagnosticStatus.ERROR), 3.0)
     h.spin_for(0.5)
-    assert not h.states and not device.executed and device.requests.get(p.ENABLE, 0) == 0
+    assert not h.states and not device.executed
+    assert device.requests.get(p.MessageType.ENABLE, 0) == 0
     assert h.node._link.unmatched > 0 and h.node._link.replies == 0
     record_figure('device_wrong_seq', replies_accepted=0, unmatched=h.node._link.unmatched)
 
@@ -309,7 +313,8 @@ def test_device_without_a_valid_identity_is_refused(devices, harness, identify, 
     assert h.spin_until(lambda: h.statuses(DiagnosticStatus.ERROR), 3.0)
     h.spin_for(0.3)
     assert why in h.statuses(DiagnosticStatus.ERROR)[-1].message
-    assert device.requests.get(p.CONFIGURE, 0) == 0 and device.requests.get(p.ENABLE, 0) == 0
+    assert device.requests.get(p.MessageType.CONFIGURE, 0) == 0
+    assert device.requests.get(p.MessageType.ENABLE, 0) == 0
     record_figure(f'device_identity_{identify}', configures=0, enables=0)
 
 
@@ -319,7 +324,7 @@ def test_configured_device_id_must_answer(devices, harness):
     assert h.spin_until(lambda: h.statuses(DiagnosticStatus.ERROR), 3.0)
     message = h.statuses(DiagnosticStatus.ERROR)[-1].message
     assert "'acme RS-2 SN00002' answers, not 'acme RS-2 SN00001'" in message
-    assert device.requests.get(p.ENABLE, 0) == 0 and not device.executed
+    assert device.requests.get(p.MessageType.ENABLE, 0) == 0 and not device.executed
 
 
 def test_another_device_behind_the_same_path_is_never_driven(tmp_path, devices, harness):
@@ -339,8 +344,9 @@ def test_another_device_behind_the_same_path_is_never_driven(tmp_path, devices, 
     other = devices('port', device_id='stage B')  # the same path, another unit
     assert h.spin_until(lambda: h.node.counters['wrong_device'] >= 2, 5.0)
     h.spin_for(0.5)
-    assert other.requests.get(p.IDENTIFY, 0) >= 2
-    assert other.requests.get(p.CONFIGURE, 0) == 0 and other.requests.get(p.ENABLE, 0) == 0
+    assert other.requests.get(p.MessageType.IDENTIFY, 0) >= 2
+    assert other.requests.get(p.MessageType.CONFIGURE, 0) == 0
+    assert other.requests.get(p.MessageType.ENABLE, 0) == 0
     assert not other.executed
     refused = time.monotonic() - t0
     other.close()
@@ -384,7 +390,7 @@ def test_activate_fails_when_the_device_does_not_enable(devices, harness):
     from rclpy.lifecycle import TransitionCallbackReturn as R
 
     device = devices()
-    device.faults.damaged = frozenset({p.ENABLE})
+    device.faults.damaged = frozenset({p.MessageType.ENABLE})
     h = harness(device.link, **PARAMS, autostart=False)
     assert h.node.trigger_configure() == R.SUCCESS
     assert h.node.trigger_activate() == R.FAILURE

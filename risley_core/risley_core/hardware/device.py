@@ -149,26 +149,30 @@ class Device:
         events = parser.feed(frame_bytes)
         if not events:
             self.step(now)
-            return self._reply(0, 0, p.ERR_BAD_LENGTH | p.ERR_RESYNC)
-        extra = p.ERR_RESYNC if parser.take_discarded() else 0
+            return self._reply(0, 0, p.ErrorFlag.BAD_LENGTH | p.ErrorFlag.RESYNC)
+        extra = p.ErrorFlag.RESYNC if parser.take_discarded() else p.ErrorFlag(0)
         return b''.join(self._answer(event, now, extra) for event in events)
 
     def status(self, seq: int = 0, request: int = 0, error: int = 0) -> p.Status:
-        """Return the STATUS the device would send now."""
+        """Return the STATUS the device would send now, with the `error` flags (`ErrorFlag`)."""
         cpt = self.counts_per_turn
         a1, a2 = self.axes
         moving = max(abs(a1.velocity), abs(a2.velocity)) > 2.0 * math.pi / cpt
-        state = (
-            (p.STATE_ENABLED if self.enabled else 0)
-            | (p.STATE_CONFIGURED if self.configured else 0)
-            | (p.STATE_MOVING if moving else 0)
-            | (p.STATE_TRACKING if self.tracking else 0)
-        )
+        state = p.StateFlag(0)
+        for flag, on in (
+            (p.StateFlag.ENABLED, self.enabled),
+            (p.StateFlag.CONFIGURED, self.configured),
+            (p.StateFlag.MOVING, moving),
+            (p.StateFlag.TRACKING, self.tracking),
+        ):
+            if on:
+                state |= flag
+        flags = p.ErrorFlag(error)
         if self.watchdog_tripped:
-            error |= p.ERR_WATCHDOG
+            flags |= p.ErrorFlag.WATCHDOG
         return p.Status(
             seq,
-            error,
+            flags,
             state,
             request,
             cpt,
@@ -179,32 +183,32 @@ class Device:
             a2.velocity,
         )
 
-    def _reply(self, seq: int, request: int, error: int) -> bytes:
+    def _reply(self, seq: int, request: int, error: p.ErrorFlag) -> bytes:
         self.requests += 1
         return p.encode_status(self.status(seq, request, error))
 
     def _answer(self, event: p.Frame | p.BadFrame, now: float, extra: int = 0) -> bytes:
         self.step(now)
-        error = extra | (p.ERR_RESYNC if self.parser.take_discarded() else 0)
+        error = p.ErrorFlag(extra) | (p.ErrorFlag.RESYNC if self.parser.take_discarded() else 0)
         if isinstance(event, p.BadFrame):
-            error |= p.ERR_BAD_CRC if event.reason == 'crc' else p.ERR_BAD_LENGTH
+            error |= p.ErrorFlag.BAD_CRC if event.reason == 'crc' else p.ErrorFlag.BAD_LENGTH
             return self._reply(event.seq, 0, error)
-        kind = event.type
-        if kind not in p.REQUEST_TYPES:
-            return self._reply(event.seq, kind, error | p.ERR_UNKNOWN_TYPE)
+        if event.type not in p.REQUEST_TYPES:
+            return self._reply(event.seq, event.type, error | p.ErrorFlag.UNKNOWN_TYPE)
+        kind = p.MessageType(event.type)
         if len(event.payload) != p.PAYLOAD_SIZE[kind]:
-            return self._reply(event.seq, kind, error | p.ERR_BAD_LENGTH)
-        if kind == p.IDENTIFY:
+            return self._reply(event.seq, kind, error | p.ErrorFlag.BAD_LENGTH)
+        if kind == p.MessageType.IDENTIFY:
             self.requests += 1
             return p.encode_identity(self._identity(event.seq))
-        if kind == p.ENABLE:
+        if kind == p.MessageType.ENABLE:
             self._enable(now)
-        elif kind == p.DISABLE:
+        elif kind == p.MessageType.DISABLE:
             self.enabled = False
             self.watchdog_tripped = False
-        elif kind == p.CONFIGURE:
+        elif kind == p.MessageType.CONFIGURE:
             error |= self._configure(p.decode_configure(event.payload), now)
-        elif kind == p.SETPOINT:
+        elif kind == p.MessageType.SETPOINT:
             error |= self._setpoint(p.decode_setpoint(event.payload), now)
         return self._reply(event.seq, kind, error)
 
@@ -231,10 +235,10 @@ class Device:
         self.watchdog_tripped = False
         self._last_setpoint = now
 
-    def _configure(self, cfg: p.Configure, now: float) -> int:
+    def _configure(self, cfg: p.Configure, now: float) -> p.ErrorFlag:
         values = (cfg.max_velocity, cfg.max_acceleration, cfg.watchdog_timeout)
         if not all(math.isfinite(v) and v > 0.0 for v in values):
-            return p.ERR_BAD_VALUE
+            return p.ErrorFlag.BAD_VALUE
         hw = self.hardware_limits
         vmax = min(cfg.max_velocity, hw.max_velocity)
         amax = min(cfg.max_acceleration, hw.max_acceleration)
@@ -246,14 +250,14 @@ class Device:
         for ref in self.references:
             ref.max_extrapolation = self.watchdog_timeout
         self.configured = True
-        return p.ERR_CLAMPED if clamped else 0
+        return p.ErrorFlag.CLAMPED if clamped else p.ErrorFlag(0)
 
-    def _setpoint(self, sp: p.Setpoint, now: float) -> int:
+    def _setpoint(self, sp: p.Setpoint, now: float) -> p.ErrorFlag:
         values = (sp.position1, sp.velocity1, sp.position2, sp.velocity2)
         if not all(math.isfinite(v) for v in values):
-            return p.ERR_BAD_VALUE
+            return p.ErrorFlag.BAD_VALUE
         if not self.enabled:
-            return p.ERR_NOT_ENABLED
+            return p.ErrorFlag.NOT_ENABLED
         vmax = self.limits.max_velocity
         v1 = min(vmax, max(-vmax, sp.velocity1))
         v2 = min(vmax, max(-vmax, sp.velocity2))
@@ -263,4 +267,5 @@ class Device:
         ]
         self._last_setpoint = now
         self.watchdog_tripped = False
-        return p.ERR_CLAMPED if (v1 != sp.velocity1 or v2 != sp.velocity2) else 0
+        clamped = v1 != sp.velocity1 or v2 != sp.velocity2
+        return p.ErrorFlag.CLAMPED if clamped else p.ErrorFlag(0)

@@ -18,12 +18,10 @@ from risley_core.hardware.protocol import (
     decode_status,
     encode_frame,
     Frame,
-    IDENTIFY,
-    IDENTITY,
     Identity,
+    MessageType,
     ProtocolError,
     Setpoint,
-    STATUS,
     Status,
     StreamParser,
 )
@@ -105,7 +103,8 @@ class HostLink:
         return out
 
     def _match(self, event: Frame | BadFrame) -> Status | Identity | None:
-        if not isinstance(event, Frame) or event.type not in (STATUS, IDENTITY):
+        replies = (MessageType.STATUS, MessageType.IDENTITY)
+        if not isinstance(event, Frame) or event.type not in replies:
             self.unmatched += 1
             return None
         pending = self._pending.get(event.seq)
@@ -114,9 +113,9 @@ class HostLink:
         # protocol version 1 does not know is answered by a STATUS too).
         if (
             pending is None
-            or (event.type == IDENTITY and pending[0] != IDENTIFY)
+            or (event.type == MessageType.IDENTITY and pending[0] != MessageType.IDENTIFY)
             or (
-                event.type == STATUS
+                event.type == MessageType.STATUS
                 and len(event.payload) > 2
                 and event.payload[2] not in (0, pending[0])
             )
@@ -127,7 +126,7 @@ class HostLink:
         try:
             reply: Status | Identity = (
                 check_status(decode_status(event))
-                if event.type == STATUS
+                if event.type == MessageType.STATUS
                 else decode_identity(event)
             )
         except ProtocolError as exc:

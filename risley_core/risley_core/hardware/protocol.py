@@ -11,6 +11,7 @@ it against this module.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from enum import IntEnum, IntFlag
 import math
 import struct
 
@@ -23,31 +24,11 @@ __all__ = [
     'OVERHEAD',
     'PROTOCOL_VERSION',
     'DEVICE_ID_SIZE',
-    'PING',
-    'ENABLE',
-    'DISABLE',
-    'CONFIGURE',
-    'SETPOINT',
-    'READ_STATUS',
-    'IDENTIFY',
-    'STATUS',
-    'IDENTITY',
+    'MessageType',
     'REQUEST_TYPES',
     'PAYLOAD_SIZE',
-    'TYPE_NAMES',
-    'ERR_BAD_CRC',
-    'ERR_UNKNOWN_TYPE',
-    'ERR_BAD_LENGTH',
-    'ERR_WATCHDOG',
-    'ERR_CLAMPED',
-    'ERR_NOT_ENABLED',
-    'ERR_BAD_VALUE',
-    'ERR_RESYNC',
-    'ERROR_NAMES',
-    'STATE_ENABLED',
-    'STATE_CONFIGURED',
-    'STATE_MOVING',
-    'STATE_TRACKING',
+    'ErrorFlag',
+    'StateFlag',
     'ProtocolError',
     'Frame',
     'BadFrame',
@@ -84,28 +65,23 @@ HEADER_SIZE = 5  # SYNC0 SYNC1 LEN TYPE SEQ
 OVERHEAD = HEADER_SIZE + 2  # header + CRC
 
 PROTOCOL_VERSION = 2
-PING, ENABLE, DISABLE, CONFIGURE, SETPOINT, READ_STATUS, IDENTIFY = (
-    0x01,
-    0x02,
-    0x03,
-    0x04,
-    0x05,
-    0x06,
-    0x07,
-)
-STATUS, IDENTITY = 0x81, 0x82
-REQUEST_TYPES = (PING, ENABLE, DISABLE, CONFIGURE, SETPOINT, READ_STATUS, IDENTIFY)
-TYPE_NAMES = {
-    PING: 'PING',
-    ENABLE: 'ENABLE',
-    DISABLE: 'DISABLE',
-    CONFIGURE: 'CONFIGURE',
-    SETPOINT: 'SETPOINT',
-    READ_STATUS: 'READ_STATUS',
-    IDENTIFY: 'IDENTIFY',
-    STATUS: 'STATUS',
-    IDENTITY: 'IDENTITY',
-}
+
+
+class MessageType(IntEnum):
+    """The TYPE byte of a frame: the requests the host sends, the replies the device sends."""
+
+    PING = 0x01
+    ENABLE = 0x02
+    DISABLE = 0x03
+    CONFIGURE = 0x04
+    SETPOINT = 0x05
+    READ_STATUS = 0x06
+    IDENTIFY = 0x07
+    STATUS = 0x81  # device -> host: the reply to every request but IDENTIFY
+    IDENTITY = 0x82  # device -> host: the reply to IDENTIFY
+
+
+REQUEST_TYPES = tuple(t for t in MessageType if t < 0x80)  # what the host may send
 DEVICE_ID_SIZE = 32
 
 _CONFIGURE = struct.Struct('<ddd')
@@ -113,40 +89,38 @@ _SETPOINT = struct.Struct('<dddd')
 _STATUS = struct.Struct('<BBBBIQdddd')
 _IDENTITY = struct.Struct(f'<HHIdd{DEVICE_ID_SIZE}s')
 PAYLOAD_SIZE = {
-    PING: 0,
-    ENABLE: 0,
-    DISABLE: 0,
-    CONFIGURE: _CONFIGURE.size,
-    SETPOINT: _SETPOINT.size,
-    READ_STATUS: 0,
-    IDENTIFY: 0,
-    STATUS: _STATUS.size,
-    IDENTITY: _IDENTITY.size,
+    MessageType.PING: 0,
+    MessageType.ENABLE: 0,
+    MessageType.DISABLE: 0,
+    MessageType.CONFIGURE: _CONFIGURE.size,
+    MessageType.SETPOINT: _SETPOINT.size,
+    MessageType.READ_STATUS: 0,
+    MessageType.IDENTIFY: 0,
+    MessageType.STATUS: _STATUS.size,
+    MessageType.IDENTITY: _IDENTITY.size,
 }
 
-ERR_BAD_CRC = 0x01
-ERR_UNKNOWN_TYPE = 0x02
-ERR_BAD_LENGTH = 0x04
-ERR_WATCHDOG = 0x08
-ERR_CLAMPED = 0x10
-ERR_NOT_ENABLED = 0x20
-ERR_BAD_VALUE = 0x40
-ERR_RESYNC = 0x80
-ERROR_NAMES = {
-    ERR_BAD_CRC: 'bad_crc',
-    ERR_UNKNOWN_TYPE: 'unknown_type',
-    ERR_BAD_LENGTH: 'bad_length',
-    ERR_WATCHDOG: 'watchdog',
-    ERR_CLAMPED: 'clamped',
-    ERR_NOT_ENABLED: 'not_enabled',
-    ERR_BAD_VALUE: 'bad_value',
-    ERR_RESYNC: 'resync',
-}
 
-STATE_ENABLED = 0x01
-STATE_CONFIGURED = 0x02
-STATE_MOVING = 0x04
-STATE_TRACKING = 0x08
+class ErrorFlag(IntFlag):
+    """The error flags of a STATUS (byte 0), concerning the request it answers."""
+
+    BAD_CRC = 0x01
+    UNKNOWN_TYPE = 0x02
+    BAD_LENGTH = 0x04
+    WATCHDOG = 0x08
+    CLAMPED = 0x10
+    NOT_ENABLED = 0x20
+    BAD_VALUE = 0x40
+    RESYNC = 0x80
+
+
+class StateFlag(IntFlag):
+    """The state flags of a STATUS (byte 1)."""
+
+    ENABLED = 0x01
+    CONFIGURED = 0x02
+    MOVING = 0x04
+    TRACKING = 0x08
 
 
 class ProtocolError(ValueError):
@@ -221,9 +195,9 @@ class Status:
     """STATUS payload, plus the SEQ of the frame it answers."""
 
     seq: int
-    error: int
-    state: int
-    request: int
+    error: ErrorFlag
+    state: StateFlag
+    request: int  # the TYPE answered (a MessageType, or 0 for a frame rejected unread)
     counts_per_turn: int
     time: float  # device time [s]
     position1: float
@@ -256,7 +230,8 @@ class Identity:
 
 def describe_errors(error: int) -> str:
     """Return the names of the set error flags, e.g. "bad_crc|resync"; "" when none."""
-    return '|'.join(name for bit, name in ERROR_NAMES.items() if error & bit)
+    # Iterating a flag class gives its single-bit members, each named.
+    return '|'.join(str(flag.name).lower() for flag in ErrorFlag if error & flag)
 
 
 def _byte(name: str, value: int) -> int:
@@ -315,27 +290,27 @@ def _finite(name: str, value: float) -> float:
 
 def encode_ping(seq: int) -> bytes:
     """Return the PING frame with sequence number `seq`."""
-    return encode_frame(PING, seq)
+    return encode_frame(MessageType.PING, seq)
 
 
 def encode_enable(seq: int) -> bytes:
     """Return the ENABLE frame with sequence number `seq`."""
-    return encode_frame(ENABLE, seq)
+    return encode_frame(MessageType.ENABLE, seq)
 
 
 def encode_disable(seq: int) -> bytes:
     """Return the DISABLE frame with sequence number `seq`."""
-    return encode_frame(DISABLE, seq)
+    return encode_frame(MessageType.DISABLE, seq)
 
 
 def encode_read_status(seq: int) -> bytes:
     """Return the READ_STATUS frame with sequence number `seq`."""
-    return encode_frame(READ_STATUS, seq)
+    return encode_frame(MessageType.READ_STATUS, seq)
 
 
 def encode_identify(seq: int) -> bytes:
     """Return the IDENTIFY frame with sequence number `seq`."""
-    return encode_frame(IDENTIFY, seq)
+    return encode_frame(MessageType.IDENTIFY, seq)
 
 
 def encode_identity(identity: Identity) -> bytes:
@@ -361,16 +336,16 @@ def encode_identity(identity: Identity) -> bytes:
         identity.max_acceleration,
         text.encode('ascii'),
     )
-    return encode_frame(IDENTITY, identity.seq, payload)
+    return encode_frame(MessageType.IDENTITY, identity.seq, payload)
 
 
 def decode_identity(frame: Frame) -> Identity:
     """Decode an IDENTITY frame; raise ProtocolError saying what is wrong with it."""
-    if frame.type != IDENTITY:
+    if frame.type != MessageType.IDENTITY:
         raise ProtocolError(
-            f'frame of type 0x{frame.type:02X} is not an IDENTITY (0x{IDENTITY:02X})'
+            f'frame of type 0x{frame.type:02X} is not an IDENTITY (0x{MessageType.IDENTITY:02X})'
         )
-    _check_size(IDENTITY, frame.payload)
+    _check_size(MessageType.IDENTITY, frame.payload)
     version, _, cpt, vmax, amax, raw = _IDENTITY.unpack(frame.payload)
     text = raw.rstrip(b'\0')
     try:
@@ -407,12 +382,12 @@ def setpoint_payload(sp: Setpoint) -> bytes:
 
 def encode_configure(seq: int, cfg: Configure) -> bytes:
     """Return the CONFIGURE frame (`configure_payload`) with sequence number `seq`."""
-    return encode_frame(CONFIGURE, seq, configure_payload(cfg))
+    return encode_frame(MessageType.CONFIGURE, seq, configure_payload(cfg))
 
 
 def encode_setpoint(seq: int, sp: Setpoint) -> bytes:
     """Return the SETPOINT frame (`setpoint_payload`) with sequence number `seq`."""
-    return encode_frame(SETPOINT, seq, setpoint_payload(sp))
+    return encode_frame(MessageType.SETPOINT, seq, setpoint_payload(sp))
 
 
 def encode_status(status: Status) -> bytes:
@@ -435,26 +410,24 @@ def encode_status(status: Status) -> bytes:
         status.position2,
         status.velocity2,
     )
-    return encode_frame(STATUS, status.seq, payload)
+    return encode_frame(MessageType.STATUS, status.seq, payload)
 
 
-def _check_size(type_: int, payload: bytes) -> None:
+def _check_size(type_: MessageType, payload: bytes) -> None:
     want = PAYLOAD_SIZE[type_]
     if len(payload) != want:
-        raise ProtocolError(
-            f'{TYPE_NAMES[type_]} payload of {len(payload)} bytes, expected {want}'
-        )
+        raise ProtocolError(f'{type_.name} payload of {len(payload)} bytes, expected {want}')
 
 
 def decode_configure(payload: bytes) -> Configure:
     """Decode a CONFIGURE payload (values not checked); raise ProtocolError if not 24 bytes."""
-    _check_size(CONFIGURE, payload)
+    _check_size(MessageType.CONFIGURE, payload)
     return Configure(*_CONFIGURE.unpack(payload))
 
 
 def decode_setpoint(payload: bytes) -> Setpoint:
     """Decode a SETPOINT payload (values not checked); raise ProtocolError if not 32 bytes."""
-    _check_size(SETPOINT, payload)
+    _check_size(MessageType.SETPOINT, payload)
     return Setpoint(*_SETPOINT.unpack(payload))
 
 
@@ -464,11 +437,16 @@ def decode_status(frame: Frame) -> Status:
 
     The values are checked by `check_status`.
     """
-    if frame.type != STATUS:
-        raise ProtocolError(f'frame of type 0x{frame.type:02X} is not a STATUS (0x{STATUS:02X})')
-    _check_size(STATUS, frame.payload)
+    if frame.type != MessageType.STATUS:
+        raise ProtocolError(
+            f'frame of type 0x{frame.type:02X} is not a STATUS (0x{MessageType.STATUS:02X})'
+        )
+    _check_size(MessageType.STATUS, frame.payload)
     error, state, request, _, cpt, time_us, p1, v1, p2, v2 = _STATUS.unpack(frame.payload)
-    return Status(frame.seq, error, state, request, cpt, time_us * 1e-6, p1, v1, p2, v2)
+    return Status(
+        frame.seq, ErrorFlag(error), StateFlag(state), request, cpt, time_us * 1e-6,
+        p1, v1, p2, v2,
+    )
 
 
 def check_status(status: Status) -> Status:
