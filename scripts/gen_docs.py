@@ -190,7 +190,7 @@ def specs_of(node: str) -> tuple:
 
 
 def geometry_specs() -> tuple:
-    from risley_core.config.specs import GEOMETRY_SPECS
+    from risley_core.config import GEOMETRY_SPECS
 
     return tuple(GEOMETRY_SPECS)
 

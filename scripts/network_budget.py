@@ -44,9 +44,8 @@ def bandwidth(params: dict) -> None:
 
 def clock_offset(config: Path, params: dict, offset: float = 1e-3) -> None:
     """Print the pixel error of a prism angle error of `offset` s at the top stage speed."""
-    from risley_core.config.files import load_system
-    from risley_core.optics.solve import Solver
-    from risley_core.optics.trace import project
+    from risley_core.config import load_system
+    from risley_core.optics import project, Solver
 
     system = load_system(config)
     solver = Solver(system.prisms)

@@ -13,8 +13,8 @@ try:
 except ImportError:  # plain `pytest` without env.sh: use the source tree
     sys.path.insert(0, str(ROOT / 'risley_core'))
 
-from risley_core.config.files import load_system  # noqa: E402
-from risley_core.optics.solve import Solver  # noqa: E402
+from risley_core.config import load_system  # noqa: E402
+from risley_core.optics import Solver  # noqa: E402
 
 CONFIG = ROOT / 'config' / 'risley.yaml'
 os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')

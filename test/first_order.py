@@ -28,10 +28,8 @@ from dataclasses import dataclass
 import math
 
 import numpy as np
-from risley_core.control.targets import paper_static_points
-from risley_core.optics.geometry import perturbed_from_parameters, System
-from risley_core.optics.solve import Solver
-from risley_core.optics.trace import project
+from risley_core.control import paper_static_points
+from risley_core.optics import perturbed_from_parameters, project, Solver, System
 
 
 @dataclass

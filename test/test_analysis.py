@@ -10,7 +10,7 @@ import math
 import numpy as np
 import pytest
 from risley_core.apps.analysis import write_report
-from risley_core.optics.trace import locate, trace
+from risley_core.optics import locate, trace
 from risley_core.studies.regions import RPM_PAPER, speed_ratios, tracking_region
 from risley_core.studies.sensitivity import sensitivities
 

@@ -2,7 +2,7 @@
 
 import numpy as np
 import pytest
-from risley_core.imaging.annotate import annotate, COLOURS, Marks
+from risley_core.imaging import annotate, COLOURS, Marks
 
 ROWS, COLS = 480, 640
 

@@ -4,11 +4,9 @@ import math
 
 import numpy as np
 import pytest
-from risley_core.control.targets import paper_dynamic_path, TargetPath
-from risley_core.control.tracking import TrackerSettings
-from risley_core.optics.solve import Solver
-from risley_core.optics.trace import project
-from risley_core.simulation.loop import LoopSettings, simulate
+from risley_core.control import paper_dynamic_path, TargetPath, TrackerSettings
+from risley_core.optics import project, Solver
+from risley_core.simulation import LoopSettings, simulate
 from risley_core.studies.bounds import causal_corner_bound, pointing_lower_bound
 
 VMAX, AMAX = math.radians(150.0), math.radians(3000.0)

@@ -14,7 +14,7 @@ from risley_core.calibration.budget import (
     run_budget,
     static_pointing_errors,
 )
-from risley_core.optics.geometry import perturbed_from_parameters
+from risley_core.optics import perturbed_from_parameters
 
 
 def test_a_perfect_model_points_exactly_after_one_adjustment(system):

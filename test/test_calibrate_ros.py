@@ -21,9 +21,8 @@ from risley_core.calibration.camera_file import (
     write_ros_camera_file,
 )
 from risley_core.calibration.errors import BENCH_ERRORS
-from risley_core.config.files import load_parameters, system_from_parameters
-from risley_core.config.specs import GEOMETRY_SPECS
-from risley_core.optics.geometry import perturbed_from_parameters
+from risley_core.config import GEOMETRY_SPECS, load_parameters, system_from_parameters
+from risley_core.optics import perturbed_from_parameters
 from risley_tools.calibrate import DEFAULT_TARGETS
 from risley_tracker_node.tracker_node import SPECS as TRACKER_SPECS
 

@@ -14,7 +14,7 @@ from risley_core.calibration import fit as cal
 from risley_core.calibration.budget import static_pointing_errors
 from risley_core.calibration.camera_file import load_camera_file, write_ros_camera_file
 from risley_core.calibration.errors import REALISTIC_ERRORS
-from risley_core.optics.geometry import perturbed_from_parameters
+from risley_core.optics import perturbed_from_parameters
 
 TARGETS = ((0.06, 0.0), (-0.055, 0.095), (-0.075, -0.13))
 OFFSETS = tuple(math.radians(a) for a in REALISTIC_ERRORS['errors.encoder_offset_deg'])
@@ -128,7 +128,7 @@ def test_risley_calibrate_takes_a_camera_file_and_refuses_a_bad_one(tmp_path, sy
                '--output', str(out))
     assert p.returncode == 0, p.stderr
     assert 'held in the fit' in p.stdout and 'pose_offset_y' in p.stdout
-    from risley_core.config.files import load_parameters
+    from risley_core.config import load_parameters
 
     params = load_parameters(out, 'tracker')
     assert params['camera.focal_length'] == pytest.approx(true.camera.focal_length, rel=1e-12)

@@ -31,7 +31,7 @@ from risley_camera_node.sources import (  # noqa: E402
     SourceError,
     VideoSource,
 )
-from risley_core.config.files import load_parameters  # noqa: E402
+from risley_core.config import load_parameters  # noqa: E402
 from risley_ros.images import image_to_numpy  # noqa: E402
 from sensor_msgs.msg import CameraInfo, Image  # noqa: E402
 

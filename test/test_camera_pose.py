@@ -10,20 +10,20 @@ import math
 
 import numpy as np
 import pytest
-from risley_core.config.files import ConfigError, system_from_parameters
-from risley_core.control.targets import TargetPath
-from risley_core.control.tracking import TrackerSettings
-from risley_core.optics.geometry import CameraPose, GeometryError
-from risley_core.optics.solve import Solver
-from risley_core.optics.trace import (
+from risley_core.config import ConfigError, system_from_parameters
+from risley_core.control import TargetPath, TrackerSettings
+from risley_core.optics import (
     boresight,
     camera_ray,
+    CameraPose,
+    GeometryError,
     locate,
     locate_batch,
     pixel_ray,
     project,
+    Solver,
 )
-from risley_core.simulation.loop import LoopSettings, simulate
+from risley_core.simulation import LoopSettings, simulate
 from scipy.spatial.transform import Rotation
 
 POSE = CameraPose(
@@ -125,7 +125,7 @@ def test_a_tracker_told_the_pose_centres_the_target_one_told_nothing_does_not(po
 
 def test_pose_parameters_are_read_with_zeros_for_older_files(system):
     from conftest import CONFIG
-    from risley_core.config.files import load_parameters
+    from risley_core.config import load_parameters
 
     params = load_parameters(CONFIG)
     assert system_from_parameters(params).camera_pose.is_ideal

@@ -8,8 +8,7 @@ Every key is one a node declares, with an allowed value, and its defaults are th
 from conftest import CONFIG, ROOT
 import pytest
 from risley_camera_node.camera_node import CAMERA_SPECS
-from risley_core.config.files import load_parameters
-from risley_core.config.specs import GEOMETRY_SPECS
+from risley_core.config import GEOMETRY_SPECS, load_parameters
 from risley_motor_node.motor_node import SPECS as MOTOR_SPECS
 from risley_sim_node.sim_node import SPECS as SIM_SPECS
 from risley_tracker_node.tracker_node import SPECS as TRACKER_SPECS
@@ -60,8 +59,7 @@ def test_parameter_files_are_typed_as_rcl_types_them(tmp_path):
     YAML 1.1): 1e-9 is a double, y a boolean, 0x10 an integer, quoted text a string, and a
     malformed date no error.
     """
-    from risley_core.config.files import load_parameters
-    from risley_core.config.rcl_yaml import rcl_scalar
+    from risley_core.config import load_parameters, rcl_scalar
 
     assert rcl_scalar('1e-9') == 1e-9 and rcl_scalar('y') is True and rcl_scalar('0x10') == 16
     assert rcl_scalar('2024-13-01') == '2024-13-01' and rcl_scalar('1e999') == '1e999'
@@ -83,7 +81,7 @@ def test_the_default_config_is_found_one_way(tmp_path, monkeypatch):
     Source tree ($RISLEY_ROOT, then the working directory), then the copy risley_bringup installs
     under an $AMENT_PREFIX_PATH prefix.
     """
-    from risley_core.config.files import default_config_path
+    from risley_core.config import default_config_path
 
     installed = tmp_path / 'prefix' / 'share' / 'risley_bringup' / 'config' / 'risley.yaml'
     installed.parent.mkdir(parents=True)
@@ -101,7 +99,7 @@ def test_the_default_config_is_found_one_way(tmp_path, monkeypatch):
 @pytest.mark.graph  # rclpy reads the file
 def test_section_matching_is_that_of_rcl(tmp_path):
     """node_matches (load_parameters, the start-up checks) against rcl reading the same file."""
-    from risley_core.config.rcl_yaml import node_matches
+    from risley_core.config import node_matches
 
     rclpy = pytest.importorskip('rclpy')
     patterns = ['/**', '/**/tracker', 'tracker', '/tracker', '/*/tracker', '/bench2/*',

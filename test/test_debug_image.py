@@ -9,8 +9,8 @@ import rclpy
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.parameter import Parameter
 from rclpy.qos import QoSProfile
-from risley_core.config.specs import ParameterError
-from risley_core.imaging.annotate import COLOURS
+from risley_core.config import ParameterError
+from risley_core.imaging import COLOURS
 from risley_msgs.msg import TrackerObservation
 from risley_ros.images import image_to_numpy
 from risley_sim_node.sim_node import SimNode

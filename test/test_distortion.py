@@ -6,16 +6,18 @@ import math
 import cv2
 import numpy as np
 import pytest
-from risley_core.optics.geometry import Camera, GeometryError, perturbed, System
-from risley_core.optics.trace import (
+from risley_core.optics import (
+    Camera,
+    GeometryError,
     image_ray,
     locate,
     locate_batch,
+    perturbed,
     pixel_ray,
-    prism_constants,
     project,
-    trace_components,
+    System,
 )
+from risley_core.optics.trace import prism_constants, trace_components
 
 PLUMB_BOB = ('plumb_bob', (-0.25, 0.1, 1e-3, -5e-4, 0.0))
 RATIONAL = ('rational_polynomial', (-0.25, 0.1, 1e-3, -5e-4, 0.02, 0.05, -0.01, 0.003))

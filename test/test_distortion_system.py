@@ -11,14 +11,10 @@ import numpy as np
 import pytest
 from risley_core.calibration import fit as cal
 from risley_core.calibration.errors import REALISTIC_ERRORS
-from risley_core.config.files import ConfigError, load_parameters, system_from_parameters
-from risley_core.config.specs import GEOMETRY_SPECS
-from risley_core.control.targets import TargetPath
-from risley_core.control.tracking import TrackerSettings
-from risley_core.optics.geometry import perturbed_from_parameters
-from risley_core.optics.solve import Solver
-from risley_core.optics.trace import locate, project
-from risley_core.simulation.loop import LoopSettings, simulate
+from risley_core.config import ConfigError, GEOMETRY_SPECS, load_parameters, system_from_parameters
+from risley_core.control import TargetPath, TrackerSettings
+from risley_core.optics import locate, perturbed_from_parameters, project, Solver
+from risley_core.simulation import LoopSettings, simulate
 
 D = [-0.25, 0.1, 1e-3, -5e-4, 0.0]
 RATIONAL = [-0.25, 0.1, 1e-3, -5e-4, 0.02, 0.05, -0.01, 0.003]
@@ -146,8 +142,7 @@ def test_tracker_told_of_the_distortion_centres_the_target_as_without_it(system)
 
 
 def test_rendered_distorted_frame_shows_the_marker_where_project_puts_it():
-    from risley_core.imaging.detect import MarkerDetector
-    from risley_core.imaging.render import Renderer, RenderSettings
+    from risley_core.imaging import MarkerDetector, Renderer, RenderSettings
 
     true = system_from_parameters(with_lens(load_parameters(CONFIG), 'plumb_bob', D))
     renderer = Renderer(true, RenderSettings(noise_sigma=0.0))

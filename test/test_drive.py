@@ -4,8 +4,7 @@ import math
 
 import numpy as np
 import pytest
-from risley_core.control.drive import Backlash, Encoder
-from risley_core.control.motion import advance, Axis, AxisLimits, quantize
+from risley_core.control import advance, Axis, AxisLimits, Backlash, Encoder, quantize
 
 LIMITS = AxisLimits(math.radians(150.0), math.radians(3000.0))
 
@@ -98,10 +97,9 @@ def test_advance_calls_after_at_the_end_of_each_substep():
 def loop_rmse(system, **errors):
     from dataclasses import replace
 
-    from risley_core.control.targets import paper_dynamic_path, TargetPath
-    from risley_core.control.tracking import TrackerSettings
-    from risley_core.optics.solve import Solver
-    from risley_core.simulation.loop import LoopSettings, simulate
+    from risley_core.control import paper_dynamic_path, TargetPath, TrackerSettings
+    from risley_core.optics import Solver
+    from risley_core.simulation import LoopSettings, simulate
 
     path = TargetPath('waypoints', paper_dynamic_path(), speed=0.2, loop=False, acceleration=0.5)
     x, y, _ = path.at(0.0)

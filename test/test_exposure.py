@@ -5,11 +5,15 @@ import time
 
 import numpy as np
 import pytest
-from risley_core.imaging.detect import MarkerDetector
-from risley_core.imaging.exposure import exposure_window, subframe_times
-from risley_core.imaging.render import MAX_SUBFRAMES, Renderer, RenderSettings
-from risley_core.optics.solve import Solver
-from risley_core.optics.trace import project
+from risley_core.imaging import (
+    exposure_window,
+    MarkerDetector,
+    MAX_SUBFRAMES,
+    Renderer,
+    RenderSettings,
+    subframe_times,
+)
+from risley_core.optics import project, Solver
 
 QUIET = RenderSettings(noise_sigma=0.0)
 

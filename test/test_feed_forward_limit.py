@@ -19,10 +19,9 @@ from conftest import CONFIG, record_figure
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 import numpy as np
 import pytest
-from risley_core.control.targets import TargetPath
-from risley_core.control.tracking import Tracker, TrackerSettings
-from risley_core.optics.trace import trace
-from risley_core.simulation.loop import LoopSettings, simulate
+from risley_core.control import TargetPath, Tracker, TrackerSettings
+from risley_core.optics import trace
+from risley_core.simulation import LoopSettings, simulate
 from risley_msgs.msg import PrismCommand
 from risley_ros.topics import stamp_nanoseconds
 from risley_tools.experiment import Listener

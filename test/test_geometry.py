@@ -5,8 +5,8 @@ import math
 
 from conftest import CONFIG
 import pytest
-from risley_core.config.files import ConfigError, load_parameters, system_from_parameters
-from risley_core.optics.geometry import Camera, GeometryError, PrismPair, System
+from risley_core.config import ConfigError, load_parameters, system_from_parameters
+from risley_core.optics import Camera, GeometryError, PrismPair, System
 import yaml
 
 
@@ -140,7 +140,7 @@ def test_node_section_overrides_wildcard(tmp_path):
 
 
 def test_written_overlay_reads_back_as_the_same_parameters(tmp_path):
-    from risley_core.config.files import write_parameters
+    from risley_core.config import write_parameters
 
     params = {
         'target.mode': 'static',

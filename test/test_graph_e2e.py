@@ -13,9 +13,8 @@ import time
 from conftest import CONFIG, record_figure
 import numpy as np
 import pytest
-from risley_core.control.targets import paper_dynamic_path, TargetPath
-from risley_core.control.tracking import AngleHistory
-from risley_core.optics.trace import locate, project
+from risley_core.control import AngleHistory, paper_dynamic_path, TargetPath
+from risley_core.optics import locate, project
 from risley_core.studies.scoring import path_start_time
 from risley_ros.topics import stamp_seconds
 from risley_tools.experiment import Listener
@@ -314,7 +313,7 @@ def test_hardware_graph_runs_with_a_folder_camera_and_the_emulated_motors(tmp_pa
     of rendered frames as the camera and the pty emulator as the stages.
     """
     import cv2
-    from risley_core.imaging.render import Renderer
+    from risley_core.imaging import Renderer
 
     frames = tmp_path / 'frames'
     frames.mkdir()

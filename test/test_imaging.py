@@ -5,9 +5,8 @@ import math
 import cv2
 import numpy as np
 import pytest
-from risley_core.imaging.detect import MarkerDetector
-from risley_core.imaging.render import Renderer
-from risley_core.optics.trace import locate, project
+from risley_core.imaging import MarkerDetector, Renderer
+from risley_core.optics import locate, project
 
 
 @pytest.fixture(scope='module')

@@ -20,8 +20,8 @@ import rclpy
 from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.parameter import Parameter
+from risley_core.hardware import HostLink
 from risley_core.hardware import protocol as p
-from risley_core.hardware.host import HostLink
 from risley_motor_node.motor_node import MotorNode
 from sensor_msgs.msg import JointState
 import serial
@@ -346,7 +346,7 @@ def test_watchdog_shorter_than_two_cycles_is_refused():
     context = Context()
     rclpy.init(context=context, domain_id=DOMAIN)
     try:
-        from risley_core.config.specs import ParameterError
+        from risley_core.config import ParameterError
 
         with pytest.raises(ParameterError, match='motor.watchdog_timeout.*2 / motor.rate'):
             MotorNode(

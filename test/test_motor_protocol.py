@@ -5,10 +5,9 @@ import struct
 
 from conftest import ROOT
 import pytest
-from risley_core.control.motion import AxisLimits
+from risley_core.control import AxisLimits
+from risley_core.hardware import Device, HostLink, SetpointShaper
 from risley_core.hardware import protocol as p
-from risley_core.hardware.device import Device
-from risley_core.hardware.host import HostLink, SetpointShaper
 
 VMAX = math.radians(150.0)
 AMAX = math.radians(3000.0)

@@ -9,7 +9,7 @@ import pytest
 import rclpy
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.parameter import Parameter
-from risley_core.config.specs import ParameterError
+from risley_core.config import ParameterError
 from risley_msgs.msg import PrismCommand, TrackerObservation
 from risley_ros.images import image_to_numpy, numpy_to_image
 from risley_ros.topics import joint_state

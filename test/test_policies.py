@@ -4,15 +4,17 @@ from dataclasses import dataclass, field
 import math
 
 import pytest
-from risley_core.control.estimator import TargetState
-from risley_core.control.policies import (
+from risley_core.control import (
+    Command,
     ContinuousPolicy,
     LostPolicy,
+    Observation,
     OneShotPolicy,
+    TargetState,
+    TrackerSettings,
+    TrackStatus,
 )
-from risley_core.control.status import TrackStatus
-from risley_core.control.tracking import Command, Observation, TrackerSettings
-from risley_core.optics.solve import Solver
+from risley_core.optics import Solver
 
 
 @dataclass

@@ -12,22 +12,22 @@ import math
 
 import numpy as np
 import pytest
-from risley_core.config.files import ConfigError, system_from_parameters
-from risley_core.control.targets import TargetPath
-from risley_core.control.tracking import TrackerSettings
-from risley_core.optics.geometry import GeometryError, perturbed, perturbed_from_parameters
-from risley_core.optics.snell import ARRAY, SCALAR
-from risley_core.optics.solve import Solver
-from risley_core.optics.trace import (
+from risley_core.config import ConfigError, system_from_parameters
+from risley_core.control import TargetPath, TrackerSettings
+from risley_core.optics import (
+    GeometryError,
     locate,
-    prism_constants,
+    perturbed,
+    perturbed_from_parameters,
     project,
+    Solver,
     trace,
     trace_batch,
-    trace_components,
     TraceStatus,
 )
-from risley_core.simulation.loop import LoopSettings, simulate
+from risley_core.optics.snell import ARRAY, SCALAR
+from risley_core.optics.trace import prism_constants, trace_components
+from risley_core.simulation import LoopSettings, simulate
 from scipy.spatial.transform import Rotation
 
 DEG = math.pi / 180.0
@@ -291,7 +291,7 @@ def test_a_tracker_told_of_the_tilts_centres_the_target_one_told_nothing_does_no
 # --- parameters ---------------------------------------------------------------------------
 def test_tilt_parameters_are_read_with_zeros_for_older_files(system):
     from conftest import CONFIG
-    from risley_core.config.files import load_parameters
+    from risley_core.config import load_parameters
 
     params = load_parameters(CONFIG)
     assert not system_from_parameters(params).prisms.tilted
@@ -336,7 +336,7 @@ def test_the_sim_declares_the_tilt_errors_settable_and_the_budget_knows_them():
 
 def test_the_calibration_carries_the_tilts_through(tilted, tmp_path):
     from risley_core.calibration import fit as cal
-    from risley_core.config.files import load_parameters
+    from risley_core.config import load_parameters
 
     p = cal.parameter_vector(tilted, (0.0, 0.0))
     assert cal.system_from_vector(tilted, p) == tilted

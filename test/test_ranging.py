@@ -5,18 +5,17 @@ import math
 import numpy as np
 import pytest
 from risley_core.apps.ranging_study import pair_for_target
-from risley_core.control.ranging import (
+from risley_core.control import (
     distance_jacobian,
     RangeAccumulator,
     RangingError,
+    TargetPath,
+    Tracker,
+    TrackerSettings,
     triangulate,
 )
-from risley_core.control.targets import TargetPath
-from risley_core.control.tracking import Tracker, TrackerSettings
-from risley_core.optics.geometry import perturbed, System
-from risley_core.optics.solve import Solver
-from risley_core.optics.trace import project
-from risley_core.simulation.loop import LoopSettings, simulate
+from risley_core.optics import perturbed, project, Solver, System
+from risley_core.simulation import LoopSettings, simulate
 
 
 def observations(system, point, angle_sets):
@@ -163,7 +162,7 @@ def test_continuous_ranging_keeps_its_estimate_when_a_static_target_starts_movin
     estimate to 3.1 m).
     """
     from risley_core.apps.ranging_study import _HoldThenPath
-    from risley_core.control.targets import paper_dynamic_path
+    from risley_core.control import paper_dynamic_path
 
     true = perturbed(system, target_distance=4.0)
     points = tuple((5 * x, 5 * y) for x, y in paper_dynamic_path())

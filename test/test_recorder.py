@@ -555,8 +555,8 @@ def test_calibration_offline_from_a_recorded_bag(context, tmp_path):
     """
     from geometry_msgs.msg import PointStamped
     from risley_core.calibration import fit as cal
-    from risley_core.config.files import load_system
-    from risley_core.optics.geometry import perturbed
+    from risley_core.config import load_system
+    from risley_core.optics import perturbed
     from risley_tools.calibrate import observations_from_bag
 
     nominal = load_system(CONFIG)

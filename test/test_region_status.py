@@ -13,9 +13,7 @@ import math
 
 import numpy as np
 import pytest
-from risley_core.optics.geometry import CameraPose
-from risley_core.optics.solve import Solver
-from risley_core.optics.trace import boresight, locate, trace_batch
+from risley_core.optics import boresight, CameraPose, locate, Solver, trace_batch
 
 DEG = math.pi / 180.0
 TOL = 1e-7  # the solver's default tolerance [m]

@@ -70,7 +70,7 @@ def test_angles_are_interpolated_only_between_close_samples():
 
 def _run_path(run_dir):
     """Return the target's path of a run (its run.json)."""
-    from risley_core.control.targets import TargetPath
+    from risley_core.control import TargetPath
 
     spec = json.loads((run_dir / 'run.json').read_text())['path']
     return TargetPath(**dict(spec, waypoints=tuple(map(tuple, spec['waypoints'])),
@@ -79,8 +79,8 @@ def _run_path(run_dir):
 
 def _read_run(run_dir):
     """Read a run's true bench, path and streams from its folder: (truth, path, streams)."""
-    from risley_core.config.files import load_parameters, system_from_parameters
-    from risley_core.optics.geometry import perturbed_from_parameters
+    from risley_core.config import load_parameters, system_from_parameters
+    from risley_core.optics import perturbed_from_parameters
     from risley_tools.recorder import make_typestore
     from rosbags.highlevel import AnyReader
 
@@ -111,7 +111,7 @@ def _read_run(run_dir):
 
 def _pointing(truth, target, angles):
     """Return the true target's image from the true optical axis (du, dv) [px], or None."""
-    from risley_core.optics.trace import project
+    from risley_core.optics import project
 
     pixel = project(truth, target, *angles)
     if pixel is None:

@@ -6,12 +6,18 @@ import math
 import numpy as np
 import pytest
 from risley_core.apps.loop_study import jump_study
-from risley_core.control.estimator import KalmanEstimator, LineFitEstimator
-from risley_core.control.search import FieldOfRegard, move_time, Search
-from risley_core.control.targets import paper_dynamic_path, TargetPath
-from risley_core.control.tracking import TrackerSettings
-from risley_core.optics.solve import Solver
-from risley_core.simulation.loop import LoopSettings, simulate
+from risley_core.control import (
+    FieldOfRegard,
+    KalmanEstimator,
+    LineFitEstimator,
+    move_time,
+    paper_dynamic_path,
+    Search,
+    TargetPath,
+    TrackerSettings,
+)
+from risley_core.optics import Solver
+from risley_core.simulation import LoopSettings, simulate
 
 VMAX, AMAX = math.radians(150.0), math.radians(3000.0)
 
@@ -41,7 +47,7 @@ def test_a_wide_camera_sees_the_whole_field_of_regard_from_one_look(system):
     # ... and at full deflection (prisms aligned) not the opposite rim.
     assert field.view(0.0, 0.0).mean() < 0.8
     # A sample the camera sees is imaged inside the margin: check a few by projection.
-    from risley_core.optics.trace import project
+    from risley_core.optics import project
 
     seen = np.flatnonzero(field.view(0.4, 0.4 + 2.0))[::40]
     for i in seen:

@@ -8,9 +8,14 @@ import math
 
 import numpy as np
 import pytest
-from risley_core.optics.geometry import PrismPair
-from risley_core.optics.solve import choose_solution, nearest_equivalent, Solver, wrap_to_pi
-from risley_core.optics.trace import trace
+from risley_core.optics import (
+    choose_solution,
+    nearest_equivalent,
+    PrismPair,
+    Solver,
+    trace,
+    wrap_to_pi,
+)
 
 TOL = 1e-7  # the paper's IRM threshold, 0.1 um
 

@@ -10,12 +10,12 @@ import math
 
 import numpy as np
 import pytest
-from risley_core.optics.geometry import PrismPair
-from risley_core.optics.snell import refract
-from risley_core.optics.trace import (
+from risley_core.optics import (
     locate,
     locate_batch,
     pixel_ray,
+    PrismPair,
+    refract,
     trace,
     trace_batch,
     TraceStatus,

@@ -4,11 +4,20 @@ import math
 
 import numpy as np
 import pytest
-from risley_core.control.motion import Axis, AxisLimits, Reference, unwrap_near
-from risley_core.control.targets import paper_dynamic_path, paper_static_points, TargetPath
-from risley_core.control.tracking import AngleHistory, Tracker, TrackerSettings
-from risley_core.optics.solve import Solver
-from risley_core.simulation.loop import LoopSettings, simulate
+from risley_core.control import (
+    AngleHistory,
+    Axis,
+    AxisLimits,
+    paper_dynamic_path,
+    paper_static_points,
+    Reference,
+    TargetPath,
+    Tracker,
+    TrackerSettings,
+    unwrap_near,
+)
+from risley_core.optics import Solver
+from risley_core.simulation import LoopSettings, simulate
 
 
 def start_at(system, path):
@@ -135,7 +144,7 @@ def test_reference_extrapolates_then_holds():
 
 
 def test_command_input_checks_clamps_and_times_out():
-    from risley_core.control.motion import CommandInput, CommandRejectedError
+    from risley_core.control import CommandInput, CommandRejectedError
 
     ci = CommandInput(max_velocity=2.0, command_timeout=0.25)
     assert ci.references(10.0) is None  # no command yet: stop
@@ -165,7 +174,7 @@ def test_command_input_checks_clamps_and_times_out():
 
 
 def test_tracker_hold_repeats_the_last_command_at_rest(system):
-    from risley_core.control.tracking import Command
+    from risley_core.control import Command
 
     tracker = Tracker(system)
     assert tracker.hold(1.0) is None
@@ -224,8 +233,8 @@ def test_status_codes_are_those_of_the_observation_message():
     import re
 
     from conftest import ROOT
-    from risley_core.control.status import TrackStatus
-    from risley_core.optics.reach import Reach
+    from risley_core.control import TrackStatus
+    from risley_core.optics import Reach
 
     text = (ROOT / 'risley_msgs' / 'msg' / 'TrackerObservation.msg').read_text()
     constants = {
@@ -279,8 +288,8 @@ def test_angle_history_shifts_with_new_offsets():
 def test_the_law_takes_every_tracker_node_parameter_it_has_a_field_for():
     from dataclasses import fields
 
-    from risley_core.config.specs import MAX_ACCELERATION_SPEC, MAX_VELOCITY_SPEC
-    from risley_core.control.tracking import settings_from_parameters
+    from risley_core.config import MAX_ACCELERATION_SPEC, MAX_VELOCITY_SPEC
+    from risley_core.control import settings_from_parameters
     from risley_tracker_node.tracker_node import SPECS
 
     specs = {s.name: s for s in (*SPECS, MAX_VELOCITY_SPEC, MAX_ACCELERATION_SPEC)}

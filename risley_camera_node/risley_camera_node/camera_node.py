@@ -36,7 +36,7 @@ import time
 from rclpy.duration import Duration
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
-from risley_core.config.specs import ParameterError, ParamSpec
+from risley_core.config import ParameterError, ParamSpec
 from risley_ros.diagnostics import Diagnostics, ERROR, OK, Rejections, WARN
 from risley_ros.images import numpy_to_image
 from risley_ros.node_main import run

@@ -8,10 +8,20 @@ inverse solutions (`solve`) and reachability (`reach.Annulus`).  Frames and angl
 conventions are defined once, in `risley_core.optics.geometry`.
 """
 
-from risley_core.optics.geometry import Camera, GeometryError, PrismPair, System
-from risley_core.optics.reach import Annulus
-from risley_core.optics.solve import Solution, Solver
-from risley_core.optics.trace import locate, RayTrace, trace
+from risley_core.optics import (
+    Annulus,
+    Camera,
+    GeometryError,
+    locate,
+    PrismPair,
+    RayTrace,
+    Reach,
+    Solution,
+    Solver,
+    System,
+    trace,
+    TraceStatus,
+)
 
 __all__ = [
     'Camera',
@@ -19,9 +29,11 @@ __all__ = [
     'PrismPair',
     'System',
     'Annulus',
+    'Reach',
     'Solution',
     'Solver',
     'RayTrace',
+    'TraceStatus',
     'locate',
     'trace',
 ]

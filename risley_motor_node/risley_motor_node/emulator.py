@@ -31,7 +31,7 @@ import termios
 import time
 import tty
 
-from risley_core.hardware.device import DEFAULT_COUNTS_PER_TURN, Device
+from risley_core.hardware import DEFAULT_COUNTS_PER_TURN, Device
 
 TICK = 0.001  # [s] device step period
 

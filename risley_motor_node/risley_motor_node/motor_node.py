@@ -38,16 +38,16 @@ import time
 
 from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
 from rclpy.time import Time
-from risley_core.config.specs import (
+from risley_core.config import (
     COMMAND_TIMEOUT_SPEC,
     MAX_ACCELERATION_SPEC,
     MAX_VELOCITY_SPEC,
     ParameterError,
     ParamSpec,
 )
-from risley_core.control.motion import AxisLimits, CommandInput
+from risley_core.control import AxisLimits, CommandInput
+from risley_core.hardware import HostLink, SetpointShaper
 from risley_core.hardware import protocol as p
-from risley_core.hardware.host import HostLink, SetpointShaper
 from risley_msgs.msg import PrismCommand
 from risley_ros.diagnostics import Diagnostics, ERROR, OK, Rejections, WARN
 from risley_ros.node_main import run

@@ -18,8 +18,7 @@ import threading
 import rclpy
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.signals import SignalHandlerOptions
-from risley_core.config.rcl_yaml import load_rcl_yaml
-from risley_core.config.specs import ParameterError
+from risley_core.config import load_rcl_yaml, ParameterError
 from risley_ros.params import set_startup_arguments
 
 

@@ -35,10 +35,16 @@ from rcl_interfaces.msg import (
 from rclpy.exceptions import InvalidParameterValueException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
-from risley_core.config.files import ConfigError, system_from_parameters
-from risley_core.config.rcl_yaml import load_rcl_yaml, node_matches
-from risley_core.config.specs import GEOMETRY_SPECS, ParameterError, ParamSpec
-from risley_core.optics.geometry import System
+from risley_core.config import (
+    ConfigError,
+    GEOMETRY_SPECS,
+    load_rcl_yaml,
+    node_matches,
+    ParameterError,
+    ParamSpec,
+    system_from_parameters,
+)
+from risley_core.optics import System
 import yaml
 
 _BIG = 1e300  # FloatingPointRange needs finite bounds

@@ -7,8 +7,8 @@ import math
 
 from builtin_interfaces.msg import Time as TimeMsg
 from rclpy.qos import QoSProfile, ReliabilityPolicy
-from risley_core.control.motion import check_stage_state, MAX_FUTURE_STAMP
-from risley_core.optics.geometry import Camera
+from risley_core.control import check_stage_state, MAX_FUTURE_STAMP
+from risley_core.optics import Camera
 from sensor_msgs.msg import CameraInfo, JointState
 
 JOINTS = ('prism1', 'prism2')

@@ -28,25 +28,28 @@ from rclpy.clock import Clock as RosClock
 from rclpy.clock import ClockType
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
-from risley_core.config.specs import (
+from risley_core.config import (
     COMMAND_TIMEOUT_SPEC,
     MAX_ACCELERATION_SPEC,
     MAX_VELOCITY_SPEC,
     ParameterError,
     ParamSpec,
 )
-from risley_core.control.drive import (
+from risley_core.control import (
+    advance,
+    AngleHistory,
+    Axis,
+    AxisLimits,
     Backlash,
     backlash_from_parameters,
+    CommandInput,
     Encoder,
     encoders_from_parameters,
+    PATH_MODES,
+    TargetPath,
 )
-from risley_core.control.motion import advance, Axis, AxisLimits, CommandInput
-from risley_core.control.targets import MODES, TargetPath
-from risley_core.control.tracking import AngleHistory
-from risley_core.imaging.exposure import exposure_window, STAMP_AT
-from risley_core.imaging.render import Renderer, RenderSettings
-from risley_core.optics.geometry import perturbed_from_parameters
+from risley_core.imaging import exposure_window, Renderer, RenderSettings, STAMP_AT
+from risley_core.optics import perturbed_from_parameters
 from risley_msgs.msg import PrismCommand
 from risley_ros import diagnostics
 from risley_ros.images import numpy_to_image
@@ -125,7 +128,7 @@ SPECS = (
     COMMAND_TIMEOUT_SPEC,
     ParamSpec('motor.encoder_counts', 65536, 'encoder counts per turn', '', 16, 2**31 - 1),
     ParamSpec('motor.initial_angles_deg', [0.0, 0.0], 'prism angles at start', 'deg', -1e6, 1e6),
-    ParamSpec('target.mode', 'waypoints', 'target motion', choices=MODES, read_only=False),
+    ParamSpec('target.mode', 'waypoints', 'target motion', choices=PATH_MODES, read_only=False),
     ParamSpec(
         'target.waypoints',
         [0.08, -0.05, 0.11, 0.0, 0.08, 0.05],

@@ -44,15 +44,14 @@ import time
 import numpy as np
 from risley_core.calibration import fit as cal
 from risley_core.calibration.errors import ERROR_SETS
-from risley_core.config.files import (
+from risley_core.config import (
     default_config_path,
     load_parameters,
     system_from_parameters,
     write_parameters,
 )
-from risley_core.control.drive import encoder_offsets_from_parameters
-from risley_core.optics.geometry import perturbed_from_parameters, System
-from risley_core.optics.trace import locate_batch
+from risley_core.control import encoder_offsets_from_parameters
+from risley_core.optics import locate_batch, perturbed_from_parameters, System
 
 DEFAULT_TARGETS = cal.SIM_TARGETS  # [m] on the plane at D2
 FREE_POSE = {
@@ -262,7 +261,7 @@ def observe_ros(
 
     Its output goes to a log per target under `out` and, with `echo` (`--verbose`), to stdout.
     """
-    from risley_core.imaging.detect import MarkerDetector
+    from risley_core.imaging import MarkerDetector
     from risley_ros.images import to_gray
     from risley_tools.launcher import Graph
 

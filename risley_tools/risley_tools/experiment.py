@@ -33,20 +33,20 @@ import threading
 import time
 
 from risley_core.calibration.errors import ERROR_SETS
-from risley_core.config.files import (
+from risley_core.config import (
     default_config_path,
     load_parameters,
     strict_json,
     system_from_parameters,
     write_parameters,
 )
-from risley_core.control.targets import (
+from risley_core.control import (
     paper_dynamic_path,
     PAPER_PATH_OFFSET,
     paper_static_points,
     TargetPath,
 )
-from risley_core.optics.solve import Solver
+from risley_core.optics import Solver
 from risley_ros.topics import stamp_nanoseconds
 from risley_tools.arguments import number
 from risley_tools.figures import plot_dynamic, plot_static

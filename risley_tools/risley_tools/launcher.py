@@ -24,7 +24,7 @@ import sys
 import threading
 import time
 
-from risley_core.config.files import default_config_path
+from risley_core.config import default_config_path
 from risley_tools.arguments import number, ros_namespace
 
 GRAPHS = {
@@ -203,7 +203,7 @@ class Graph:
 
 def _first_section(path: str) -> dict:
     """Return the nested ros__parameters of a file's `/**` section ({} if none)."""
-    from risley_core.config.rcl_yaml import load_rcl_yaml
+    from risley_core.config import load_rcl_yaml
     import yaml
 
     try:

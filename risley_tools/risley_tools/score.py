@@ -24,11 +24,9 @@ from pathlib import Path
 import shutil
 
 import numpy as np
-from risley_core.config.files import load_parameters, strict_json, system_from_parameters
-from risley_core.control.drive import encoder_offsets_from_parameters
-from risley_core.control.targets import TargetPath
-from risley_core.optics.geometry import perturbed_from_parameters
-from risley_core.optics.trace import project
+from risley_core.config import load_parameters, strict_json, system_from_parameters
+from risley_core.control import encoder_offsets_from_parameters, TargetPath
+from risley_core.optics import perturbed_from_parameters, project
 from risley_core.studies.scoring import (
     dynamic_errors,
     frame_counts,
@@ -250,7 +248,7 @@ def corner_bounds(system, path: TargetPath, parameters: dict) -> dict:
     instantaneous corner before it happens (`causal_corner_bound`).  The true bench, the
     config's motor limits, on a 1 ms grid over the path and the run's 0.5 s after.
     """
-    from risley_core.optics.solve import Solver
+    from risley_core.optics import Solver
     from risley_core.studies.bounds import causal_corner_bound, pointing_lower_bound
 
     vmax = math.radians(parameters.get('motor.max_velocity_deg', 150.0))

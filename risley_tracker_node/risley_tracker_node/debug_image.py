@@ -16,8 +16,8 @@ import time
 
 from rclpy.node import Node
 from rclpy.qos import QoSProfile
-from risley_core.config.specs import ParamSpec
-from risley_core.imaging.annotate import annotate, Marks
+from risley_core.config import ParamSpec
+from risley_core.imaging import annotate, Marks
 from risley_ros.images import numpy_to_image
 from sensor_msgs.msg import Image
 

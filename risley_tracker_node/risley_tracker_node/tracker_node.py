@@ -29,17 +29,16 @@ import time
 
 from rclpy.node import Node
 from rclpy.qos import QoSProfile
-from risley_core.config.specs import (
-    MAX_ACCELERATION_SPEC,
-    MAX_VELOCITY_SPEC,
-    ParameterError,
-    ParamSpec,
+from risley_core.config import MAX_ACCELERATION_SPEC, MAX_VELOCITY_SPEC, ParameterError, ParamSpec
+from risley_core.control import (
+    AngleHistory,
+    ESTIMATORS,
+    settings_from_parameters,
+    Tracker,
+    TrackStatus,
 )
-from risley_core.control.estimator import ESTIMATORS
-from risley_core.control.status import TrackStatus
-from risley_core.control.tracking import AngleHistory, settings_from_parameters, Tracker
-from risley_core.imaging.detect import DetectorSettings, MarkerDetector
-from risley_core.optics.solve import METHODS, Solver
+from risley_core.imaging import DetectorSettings, MarkerDetector
+from risley_core.optics import METHODS, Solver
 from risley_msgs.msg import PrismCommand, TrackerObservation
 from risley_ros import diagnostics
 from risley_ros.images import ImageError, to_gray

@@ -18,8 +18,8 @@ import threading
 import time
 import tty
 
+from risley_core.hardware import Device
 from risley_core.hardware import protocol as p
-from risley_core.hardware.device import Device
 
 
 def _raw_pty():

@@ -256,15 +256,14 @@ MARKER_PIXEL = (SW / 2 + 30.0, SH / 2 + 15.0)  # [px] where the nominal camera s
 
 def sim_system():
     """Return the nominal system of the sim's camera (its geometry, checked by the specs)."""
-    from risley_core.config.files import system_from_parameters
-    from risley_core.config.specs import check_all, GEOMETRY_SPECS
+    from risley_core.config import check_all, GEOMETRY_SPECS, system_from_parameters
 
     return system_from_parameters(check_all(GEOMETRY_SPECS, SIM_CAMERA))
 
 
 def marker_point():
     """(x, y) [m] on the plane that the nominal camera sees at MARKER_PIXEL at the start."""
-    from risley_core.optics.trace import locate
+    from risley_core.optics import locate
 
     a1, a2 = (math.radians(a) for a in SIM_ANGLES_DEG)
     p = locate(sim_system(), MARKER_PIXEL, a1, a2).target_point

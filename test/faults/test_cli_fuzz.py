@@ -20,8 +20,8 @@ from conftest import CONFIG, record_figure, ROOT
 import pytest
 from risley_core.apps import cli
 from risley_core.apps.cli import _run_batch, COMMANDS, MAX_ANGLE, MAX_LENGTH, MAX_LINE_BYTES
-from risley_core.config.files import load_config
-from risley_core.optics.solve import METHODS
+from risley_core.config import load_config
+from risley_core.optics import METHODS
 
 LINES = 2000
 

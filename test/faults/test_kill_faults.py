@@ -21,9 +21,9 @@ from motor_harness import start_emulator, stop
 import pytest
 import rclpy
 from rclpy.executors import SingleThreadedExecutor
-from risley_core.config.files import write_parameters
-from risley_core.imaging.render import Renderer
-from risley_core.optics.geometry import System
+from risley_core.config import write_parameters
+from risley_core.imaging import Renderer
+from risley_core.optics import System
 from risley_tools.launcher import Graph
 from sensor_msgs.msg import JointState
 

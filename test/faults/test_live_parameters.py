@@ -252,7 +252,7 @@ def test_motor_limits_set_while_inactive_are_the_ones_configured(device, harness
 def test_a_change_the_node_fails_to_apply_is_logged_not_a_crash(context):
     """A bug in a node's apply must not propagate out of the parameter service."""
     import rclpy
-    from risley_core.config.specs import ParamSpec
+    from risley_core.config import ParamSpec
     from risley_ros.params import declare, serve_changes
 
     node = rclpy.create_node('apply_fails', context=context('tracker'))

@@ -23,7 +23,7 @@ import numpy as np
 import pytest
 from rclpy.qos import QoSProfile
 from risley_core.hardware import protocol as p
-from risley_core.imaging.render import Renderer
+from risley_core.imaging import Renderer
 from risley_msgs.msg import PrismCommand, TrackerObservation
 from risley_ros.images import numpy_to_image
 from risley_ros.topics import joint_state

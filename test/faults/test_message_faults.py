@@ -18,8 +18,7 @@ from diagnostic_msgs.msg import DiagnosticStatus
 from faultlib import FakeDevice, InProcess
 import numpy as np
 import pytest
-from risley_core.control.motion import MAX_EXTRAPOLATION
-from risley_core.control.tracking import Observation
+from risley_core.control import MAX_EXTRAPOLATION, Observation
 from risley_msgs.msg import PrismCommand, TrackerObservation
 from risley_ros.images import numpy_to_image
 from risley_ros.topics import joint_state, to_stamp

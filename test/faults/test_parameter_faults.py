@@ -34,8 +34,7 @@ import rclpy
 from rclpy.lifecycle import LifecycleNode
 from rclpy.parameter import Parameter
 from risley_camera_node.camera_node import CAMERA_SPECS, CameraNode
-from risley_core.config.rcl_yaml import load_rcl_yaml
-from risley_core.config.specs import GEOMETRY_SPECS, ParameterError
+from risley_core.config import GEOMETRY_SPECS, load_rcl_yaml, ParameterError
 from risley_motor_node.motor_node import MotorNode
 from risley_motor_node.motor_node import SPECS as MOTOR_SPECS
 from risley_ros.params import set_startup_arguments

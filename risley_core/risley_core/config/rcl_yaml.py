@@ -18,7 +18,7 @@ from typing import Any
 
 import yaml
 
-__all__ = ['load_rcl_yaml', 'rcl_scalar']
+__all__ = ['load_rcl_yaml', 'rcl_scalar', 'node_matches']
 
 # rcl_yaml_param_parser (get_value) types every scalar that is neither quoted nor tagged
 # !!str itself: these words are booleans; text that strtoll (base 0) reads whole is an

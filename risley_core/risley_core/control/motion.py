@@ -29,7 +29,6 @@ __all__ = [
     'Axis',
     'Reference',
     'advance',
-    'clamp',
     'unwrap_near',
     'quantize',
     'CommandInput',
@@ -52,7 +51,7 @@ MAX_STAGE_VELOCITY = 1000.0  # [rad/s]
 MAX_FUTURE_STAMP = 0.05  # [s]
 
 
-def clamp(x: float, lo: float, hi: float) -> float:
+def _clamp(x: float, lo: float, hi: float) -> float:
     """`x` limited to [lo, hi]."""
     return lo if x < lo else hi if x > hi else x
 
@@ -148,8 +147,8 @@ class Axis:
         # target, blended into a linear loop near it; plus the reference's own speed.
         braking = math.sqrt(2.0 * amax * abs(error))
         desired = math.copysign(min(braking, self.gain * abs(error)), error)
-        desired = clamp(desired + clamp(feed_forward, -vmax, vmax), -vmax, vmax)
-        dv = clamp(desired - self.velocity, -amax * dt, amax * dt)
+        desired = _clamp(desired + _clamp(feed_forward, -vmax, vmax), -vmax, vmax)
+        dv = _clamp(desired - self.velocity, -amax * dt, amax * dt)
         new_velocity = self.velocity + dv
         self.position += 0.5 * (self.velocity + new_velocity) * dt
         self.velocity = new_velocity
@@ -157,7 +156,7 @@ class Axis:
     def stop(self, dt: float) -> None:
         """Decelerate towards standstill at the acceleration limit."""
         amax = self.limits.max_acceleration
-        dv = clamp(-self.velocity, -amax * dt, amax * dt)
+        dv = _clamp(-self.velocity, -amax * dt, amax * dt)
         new_velocity = self.velocity + dv
         self.position += 0.5 * (self.velocity + new_velocity) * dt
         self.velocity = new_velocity
@@ -315,7 +314,7 @@ class CommandInput:
                 f'motor.command_timeout = {self.command_timeout:g} s'
             )
         vmax = self.max_velocity
-        v1, v2 = (clamp(v, -vmax, vmax) for v in velocities)
+        v1, v2 = (_clamp(v, -vmax, vmax) for v in velocities)
         a1, a2 = angles
         if measured is not None:
             a1, a2 = unwrap_near(a1, measured[0]), unwrap_near(a2, measured[1])

@@ -14,9 +14,9 @@ from __future__ import annotations
 from dataclasses import dataclass
 import math
 
-__all__ = ['TargetPath', 'MODES', 'paper_static_points', 'paper_dynamic_path']
+__all__ = ['TargetPath', 'PATH_MODES', 'paper_static_points', 'paper_dynamic_path']
 
-MODES = ('static', 'waypoints', 'circle', 'figure_eight')
+PATH_MODES = ('static', 'waypoints', 'circle', 'figure_eight')
 
 
 @dataclass(frozen=True)
@@ -42,8 +42,8 @@ class TargetPath:
     acceleration: float = 0.0  # [m/s^2] of waypoint moves; 0: instant corners
 
     def __post_init__(self) -> None:
-        if self.mode not in MODES:
-            raise ValueError(f'target.mode {self.mode!r} must be one of {", ".join(MODES)}')
+        if self.mode not in PATH_MODES:
+            raise ValueError(f'target.mode {self.mode!r} must be one of {", ".join(PATH_MODES)}')
         if self.mode in ('static', 'waypoints') and not self.waypoints:
             raise ValueError('target.waypoints must hold at least one point (x, y)')
         if self.speed <= 0.0 and self.mode != 'static':

@@ -29,7 +29,7 @@ from __future__ import annotations
 import math
 
 from risley_core.control.motion import advance, Axis, AxisLimits, quantize, Reference
-from risley_core.hardware import protocol as p
+import risley_core.hardware.protocol as p
 
 __all__ = ['Device', 'DEFAULT_COUNTS_PER_TURN']
 

@@ -3,7 +3,29 @@ Images: rendering the target plane through the prisms and detecting the marker.
 
 Rendering the target plane through the prisms (`render`), over an exposure window whose
 stamp convention is `exposure`, detecting the marker in a frame (`detect`) and drawing what
-the tracker made of a frame (`annotate`, the debug image).
+the tracker made of a frame (`annotate`, the debug image).  The public names are imported
+from here (``from risley_core.imaging import MarkerDetector``).
 
 May import `risley_core.optics`.
 """
+
+from risley_core.imaging.annotate import annotate, COLOURS, Marks
+from risley_core.imaging.detect import Detection, DetectorSettings, MarkerDetector
+from risley_core.imaging.exposure import exposure_window, STAMP_AT, subframe_times
+from risley_core.imaging.render import MAX_SUBFRAMES, Renderer, RenderSettings, SUBFRAME_STEP_PX
+
+__all__ = [
+    'RenderSettings',
+    'Renderer',
+    'SUBFRAME_STEP_PX',
+    'MAX_SUBFRAMES',
+    'STAMP_AT',
+    'exposure_window',
+    'subframe_times',
+    'Detection',
+    'DetectorSettings',
+    'MarkerDetector',
+    'COLOURS',
+    'Marks',
+    'annotate',
+]

@@ -34,13 +34,13 @@ from risley_core.optics.trace import camera_ray, locate_batch, project, trace_ba
 
 __all__ = ['RenderSettings', 'Renderer', 'SUBFRAME_STEP_PX', 'MAX_SUBFRAMES']
 
-BACKGROUND_SCALE = 4  # the background is drawn at 1/4 resolution
+_BACKGROUND_SCALE = 4  # the background is drawn at 1/4 resolution
 # Motion blur: the marker's image moves at most this far between two sub-frames (its edge
 # coverage is anti-aliased over one pixel, so a quarter pixel gives a smooth streak) ...
 SUBFRAME_STEP_PX = 0.25
 MAX_SUBFRAMES = 64  # ... and a frame has at most this many (a 16 px streak at full smoothness)
 # The marker's box is traced exactly once per degree of prism rotation over the exposure.
-KEY_STEP = math.radians(1.0)
+_KEY_STEP = math.radians(1.0)
 
 
 @dataclass(frozen=True)
@@ -90,7 +90,7 @@ class Renderer:
         self._grid_rays = camera_ray(system, *np.meshgrid(self._gu, self._gv))
         # The background is drawn at a quarter of the resolution and scaled up: it only
         # has to look like a textured scene.  Pixel u of the small image is at 4u + 1.5.
-        b = BACKGROUND_SCALE
+        b = _BACKGROUND_SCALE
         self._bg_size = (-(-cam.width // b), -(-cam.height // b))
         uu, vv = np.meshgrid(
             b * np.arange(self._bg_size[0], dtype=np.float32) + 0.5 * (b - 1),
@@ -192,7 +192,7 @@ class Renderer:
         y += self._tex_half
         y /= self._texel
         half = cv2.remap(self._texture, x, y, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REFLECT)
-        b = BACKGROUND_SCALE
+        b = _BACKGROUND_SCALE
         frame = np.asarray(
             cv2.resize(
                 half, (b * self._bg_size[0], b * self._bg_size[1]), interpolation=cv2.INTER_LINEAR
@@ -264,7 +264,7 @@ class Renderer:
         Return k -> plane (x, y) [m] of the box's pixels at sub-frame k.
 
         Traced exactly at key instants (one when the prisms stand still, else one per
-        `KEY_STEP` of prism rotation and at least the first and last sub-frame) and linearly
+        `_KEY_STEP` of prism rotation and at least the first and last sub-frame) and linearly
         interpolated in time between them: the pixel-to-plane map is smooth in the angles
         (the interpolation's error is far below a pixel, `test_exposure.py`).
         """
@@ -273,7 +273,7 @@ class Renderer:
         turn = max(
             abs(samples[-1][0] - samples[0][0]), abs(samples[-1][1] - samples[0][1])
         )
-        m = 1 if turn == 0.0 else min(len(times), max(2, math.ceil(turn / KEY_STEP) + 1))
+        m = 1 if turn == 0.0 else min(len(times), max(2, math.ceil(turn / _KEY_STEP) + 1))
         keys = np.linspace(0, len(times) - 1, m).round().astype(int) if m > 1 else [0]
         traced = {}
         for k in keys:

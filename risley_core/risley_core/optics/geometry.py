@@ -69,10 +69,20 @@ from dataclasses import dataclass
 import math
 
 import numpy as np
-from risley_core.optics import distortion as lens
+import risley_core.optics.distortion as lens
 from risley_core.optics.snell import refract
 
-__all__ = ['GeometryError', 'PrismPair', 'Camera', 'CameraPose', 'System']
+__all__ = [
+    'GeometryError',
+    'PrismPair',
+    'Camera',
+    'CameraPose',
+    'System',
+    'MAX_TILT',
+    'max_wedge_angle',
+    'perturbed',
+    'perturbed_from_parameters',
+]
 
 
 MAX_TILT = math.radians(5.0)  # [rad] largest prism axis or face tilt accepted
@@ -476,7 +486,7 @@ class CameraPose:
         return r_z @ r_y @ r_x
 
 
-IDEAL_POSE = CameraPose()
+_IDEAL_POSE = CameraPose()
 
 
 @dataclass(frozen=True)
@@ -494,7 +504,7 @@ class System:
     prisms: PrismPair
     camera: Camera
     target_distance: float
-    camera_pose: CameraPose = IDEAL_POSE
+    camera_pose: CameraPose = _IDEAL_POSE
 
     def __post_init__(self) -> None:
         d2 = _finite('target.distance', self.target_distance)

@@ -32,10 +32,10 @@ from risley_core.optics.numerics import (
 from risley_core.optics.reach import Annulus, design_status, Reach
 from risley_core.optics.snell import ARRAY
 
-__all__ = ['DesignMethods', 'solution_sets']
+__all__ = ['DesignMethods']
 
 
-def solution_sets(u: float, psi0: float, phi: float):
+def _solution_sets(u: float, psi0: float, phi: float):
     """
     Return the two solution sets ((theta_r1, theta_r2), (theta_r1, theta_r2)) [rad].
 
@@ -120,7 +120,7 @@ class DesignMethods:
         # The common rotation puts the hit on the target's azimuth, so only the radius
         # can miss (outside the annulus: the closest reachable point).
         psi0 = math.atan2(out[M5Y], out[M5X])
-        return solution_sets(u, psi0, math.atan2(y, x)), iterations, abs(r - r_target), status
+        return _solution_sets(u, psi0, math.atan2(y, x)), iterations, abs(r - r_target), status
 
     def two_step(self, x, y, z, exit_xy, first_order: bool):
         """
@@ -157,7 +157,7 @@ class DesignMethods:
                 self.max_iterations,
             )
             psi0 = math.atan2(out[A4Y], out[A4X])
-        sets = solution_sets(u, psi0, phi)
+        sets = _solution_sets(u, psi0, phi)
         # Where the boresight really lands, the c = 0 hit rotated by phi - psi0.
         r_hit = math.hypot(out[M5X], out[M5Y])
         psi_hit = math.atan2(out[M5Y], out[M5X])
