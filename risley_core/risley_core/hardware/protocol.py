@@ -259,7 +259,22 @@ def encode_frame(type_: int, seq: int, payload: bytes = b'') -> bytes:
 
 
 def decode_frame(data: bytes) -> Frame:
-    """Decode exactly one frame; raise ProtocolError saying what is wrong with it."""
+    """
+    Decode exactly one frame; raise ProtocolError saying what is wrong with it.
+
+    Examples
+    --------
+    >>> from risley_core.hardware import protocol as p
+    >>> frame = p.decode_frame(bytes.fromhex('a55a000100adff'))
+    >>> p.MessageType(frame.type), frame.seq, frame.payload
+    (<MessageType.PING: 1>, 0, b'')
+    >>> try:
+    ...     p.decode_frame(bytes.fromhex('a55a000100adfe'))
+    ... except p.ProtocolError as exc:
+    ...     print(exc)
+    CRC mismatch: frame carries 0xFEAD, content gives 0xFFAD
+
+    """
     data = bytes(data)
     if len(data) < OVERHEAD:
         raise ProtocolError(
@@ -289,7 +304,18 @@ def _finite(name: str, value: float) -> float:
 
 
 def encode_ping(seq: int) -> bytes:
-    """Return the PING frame with sequence number `seq`."""
+    """
+    Return the PING frame with sequence number `seq`.
+
+    Examples
+    --------
+    The example of docs/protocol.md:
+
+    >>> from risley_core.hardware import protocol as p
+    >>> p.encode_ping(0).hex(' ')
+    'a5 5a 00 01 00 ad ff'
+
+    """
     return encode_frame(MessageType.PING, seq)
 
 
@@ -386,7 +412,21 @@ def encode_configure(seq: int, cfg: Configure) -> bytes:
 
 
 def encode_setpoint(seq: int, sp: Setpoint) -> bytes:
-    """Return the SETPOINT frame (`setpoint_payload`) with sequence number `seq`."""
+    """
+    Return the SETPOINT frame (`setpoint_payload`) with sequence number `seq`.
+
+    Examples
+    --------
+    The example of docs/protocol.md: the header, the four doubles, the CRC.
+
+    >>> from risley_core.hardware import protocol as p
+    >>> frame = p.encode_setpoint(2, p.Setpoint(1.0, 0.5, -1.0, 0.0))
+    >>> frame[:5].hex(' '), frame[-2:].hex(' ')
+    ('a5 5a 20 05 02', 'a1 6d')
+    >>> frame[5:-2].hex(' ', 8)
+    '000000000000f03f 000000000000e03f 000000000000f0bf 0000000000000000'
+
+    """
     return encode_frame(MessageType.SETPOINT, seq, setpoint_payload(sp))
 
 

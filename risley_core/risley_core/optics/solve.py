@@ -266,6 +266,34 @@ class Solver:
         ValueError
             a target that is not three finite numbers beyond surface 4, or an unknown method.
 
+        Examples
+        --------
+        The paper's pair, a target 1 m beyond surface 4 (z = D1 + 1 m):
+
+        >>> import math
+        >>> from risley_core.optics import PrismPair, Solver, trace
+        >>> prisms = PrismPair(1.517, math.radians(10.0), 0.005, 0.080, 0.067)
+        >>> solver = Solver(prisms)
+        >>> sol = solver.solve((0.05, 0.02, 1.067))
+        >>> sol.status, sol.residual < 1e-7
+        (<Reach.OK: 'ok'>, True)
+        >>> round(sol.theta1, 6), round(sol.theta2, 6)
+        (-1.552294, 2.164554)
+        >>> trace(prisms, sol.theta1, sol.theta2, 1.0).target_point.round(9).tolist()
+        [0.05, 0.02, 1.067]
+
+        With `current`, the set needing the least motion, next to the current angles:
+
+        >>> near = solver.solve((0.05, 0.02, 1.067), current=(7.0, 7.0))
+        >>> near.branch, round(near.theta1, 4), round(near.theta2, 4)
+        (2, 8.5965, 4.8796)
+
+        Beyond the outer edge, the closest pointing and its miss [m]:
+
+        >>> far = solver.solve((0.3, 0.0, 1.067))
+        >>> far.status, round(far.residual, 4)
+        (<Reach.OUT_OF_RANGE: 'out_of_range'>, 0.1096)
+
         """
         x, y, z = self._check_target(target)
         candidates: tuple[tuple, tuple]

@@ -325,6 +325,29 @@ def trace(
     ValueError
         `direction` is not finite or has no positive z component.
 
+    Examples
+    --------
+    The paper's pair (n = 1.517, alpha = 10 deg, d0 = 5 mm, Dp = 80 mm, D1 = 67 mm), both
+    prisms at 0: the boresight leaves deviated the most, rho_max, towards theta + pi.
+
+    >>> import math
+    >>> from risley_core.optics import PrismPair, trace
+    >>> prisms = PrismPair(1.517, math.radians(10.0), 0.005, 0.080, 0.067)
+    >>> ray = trace(prisms, 0.0, 0.0, distance=1.0)
+    >>> ray.status
+    <TraceStatus.OK: 0>
+    >>> round(math.degrees(math.acos(ray.direction[2])), 2)  # rho_max [deg]
+    10.48
+    >>> ray.exit_point.round(4).tolist()  # M4 [m], off the axis by d_m
+    [-0.0054, 0.0, 0.067]
+    >>> ray.target_point.round(4).tolist()  # M5 on the plane 1 m beyond surface 4 [m]
+    [-0.1904, 0.0, 1.067]
+
+    A ray that enters outside the clear aperture is reported, not raised:
+
+    >>> trace(prisms, 0.0, 0.0, 1.0, start=(0.041, 0.0)).status.label
+    'vignetted'
+
     """
     ax, ay, az = _unit(direction)
     z5 = math.nan if distance is None else prisms.plane_separation + float(distance)
@@ -486,6 +509,24 @@ def locate(
     ------
     ValueError
         the pixel is not finite.
+
+    Examples
+    --------
+    The paper's bench, D2 = 1 m: the centre pixel sees where the boresight points, and the
+    target a pixel sees projects back onto that pixel (`project`).
+
+    >>> import math
+    >>> from risley_core.optics import Camera, locate, PrismPair, project, System
+    >>> prisms = PrismPair(1.517, math.radians(10.0), 0.005, 0.080, 0.067)
+    >>> camera = Camera(0.016, 6.45e-6, 1360, 1024, (679.5, 511.5), 0.060)
+    >>> system = System(prisms, camera, target_distance=1.0)
+    >>> locate(system, (679.5, 511.5), 0.0, 0.0).target_point.round(4).tolist()
+    [-0.1904, 0.0, 1.067]
+    >>> seen = locate(system, (1000.0, 300.0), 0.5, -0.5)
+    >>> seen.target_point.round(4).tolist()  # M5 [m]
+    [-0.0714, 0.1405, 1.067]
+    >>> [round(c, 6) for c in project(system, seen.target_point, 0.5, -0.5)]
+    [1000.0, 300.0]
 
     """
     u, v = (float(c) for c in pixel)
