@@ -36,6 +36,19 @@ def test_trace_json_has_the_documented_fields():
         10.48, abs=0.005
     )
     assert out['target_point'][2] == pytest.approx(1.067)
+    assert out['status'] == 'ok'
+
+
+def test_batch_locate_prints_each_rays_status_by_its_name():
+    """A ray's status goes out as "ok" or "vignetted" (`TraceStatus.label`), never a code."""
+    lines = [
+        {'pixel': [679.5, 511.5], 'theta1': 0.0, 'theta2': 0.0},
+        # A corner beyond the image: its ray crosses a prism face outside the clear aperture.
+        {'pixel': [-1300.0, -1000.0], 'theta1': 0.0, 'theta2': 0.0},
+    ]
+    p = risley('locate', '--batch', stdin=''.join(json.dumps(line) + '\n' for line in lines))
+    assert p.returncode == 0, p.stderr
+    assert [json.loads(line)['status'] for line in p.stdout.splitlines()] == ['ok', 'vignetted']
 
 
 def test_human_output_names_units():
