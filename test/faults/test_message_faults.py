@@ -403,12 +403,15 @@ def test_sim_driven_by_the_motor_node_skips_bad_joint_states(graph):
     assert sim.measured.newest is None
 
 
-def test_tracker_diagnostics_warn_when_the_target_outruns_the_prisms(graph):
+def test_tracker_diagnostics_warn_for_the_2_s_after_a_frame_that_outran_the_prisms(graph):
     """
-    Check that the tracker's diagnostics warn when the target outruns the prisms.
+    Check the window of the tracker's saturation and error warnings, on observations made here.
 
-    The default config's instantaneous corners need 1904 deg/s: the tracker used to report OK
-    while its error p99 was 227 px.
+    Observations are handed to `_report` as the worker hands them, with a required speed and
+    errors chosen here (the real run, on a path that needs 2.6x the motors' speed, is
+    test_feed_forward_limit.py): one frame that needs more than the motors give keeps the
+    status WARN for 2 s; so does an error p95 above `tracker.warn_error_px` (227 px every third
+    frame: the tracker used to report OK then).
     """
     tracker = graph.add(TrackerNode)
     levels = []
