@@ -154,7 +154,7 @@ def test_calibrate_sim_through_ros_with_a_camera_file_finds_the_bench(tmp_path, 
     for j, name in enumerate(cal.PARAMETERS):
         if name in fitted:
             estimate, se = rows[name]
-            want = truth[j] * cal.DISPLAY[j][0]
+            want = truth[j] * cal.parameter(name).display[0]
             assert abs(estimate - want) < Z_BOUND * se, (name, estimate, se, want)
     rotation = [rows[f'pose_rotation_{a}'] for a in 'xyz']
     assert params['camera.pose_rotation_deg'] == pytest.approx([r[0] for r in rotation],

@@ -29,9 +29,9 @@ that needs more pitch than the prisms give for a target is skipped for one furth
 
 Identifiability: `identifiability` gives the singular values of the pixel Jacobian
 with its columns scaled by the prior sigmas below (the encoder offsets by 0.1 deg,
-c_x and c_y by 10 px: `_SCALES`), so a singular value is the RSS pixel change per
-sigma, with the weakest direction and the data-only correlations; `report` prints
-them.  What the images can and cannot separate, and why:
+c_x and c_y by 10 px: `Parameter.scale` in `PARAMETER_TABLE`), so a singular value is the
+RSS pixel change per sigma, with the weakest direction and the data-only correlations;
+`report` prints them.  What the images can and cannot separate, and why:
 
 * The deviation of a prism is (n - 1) alpha to first order, so n trades against
   alpha; only the exact trace at a 10 deg wedge and pixels spread over the field
@@ -75,23 +75,46 @@ import math
 from pathlib import Path
 
 import numpy as np
+from risley_core.calibration.parameters import (
+    _DISTORTION_SCALES,
+    _DISTORTION_STEPS,
+    _POSE_INDEX,
+    _SCALES,
+    _STEPS,
+    _with_pose,
+    CAMERA_FILE_FREE_POSE,
+    DEFAULT_FREE_POSE,
+    DEFAULT_PRIORS,
+    DISTORTION_NAMES,
+    INDEX,
+    INTRINSICS,
+    offsets_from_vector,
+    parameter,
+    PARAMETER_TABLE,
+    parameter_vector,
+    PARAMETERS,
+    POSE_PARAMETERS,
+    system_from_vector,
+)
 from risley_core.config.files import dump_parameter_document
 from risley_core.optics import distortion as lens
-from risley_core.optics.geometry import Camera, CameraPose, PrismPair, System
+from risley_core.optics.geometry import Camera, System
 from risley_core.optics.snell import ARRAY
 from risley_core.optics.solve import Solver
 from risley_core.optics.trace import project, tilt_constants, trace_components
 
 __all__ = [
+    'PARAMETER_TABLE',
     'PARAMETERS',
-    'UNITS',
-    'DISPLAY',
+    'INDEX',
+    'parameter',
     'DEFAULT_PRIORS',
     'POSE_PARAMETERS',
     'DEFAULT_FREE_POSE',
     'CAMERA_FILE_FREE_POSE',
     'INTRINSICS',
     'DISTORTION_NAMES',
+    'SIM_TARGETS',
     'Held',
     'Observation',
     'Planned',
@@ -112,103 +135,8 @@ __all__ = [
     'report',
 ]
 
-PARAMETERS = (
-    'encoder_offset1',
-    'encoder_offset2',
-    'focal_length',
-    'principal_point_x',
-    'principal_point_y',
-    'wedge_angle',
-    'refractive_index',
-    'plane_separation',
-    'sensor_to_prism',
-    'target_distance',
-    'pose_rotation_x',
-    'pose_rotation_y',
-    'pose_rotation_z',
-    'pose_offset_x',
-    'pose_offset_y',
-)
-# The camera pose (`geometry.CameraPose`).  By default the fit frees its roll only: r_x, r_y
-# are degenerate with the principal point and o_x, o_y with both (data-only correlations
-# 0.9999 and 0.9997, module docstring), r_z is not (0.55 with an encoder zero).  Given the
-# intrinsics (a camera calibration file: f and c held), the tilt and offset separate and all
-# five are freed (`CAMERA_FILE_FREE_POSE`).
-POSE_PARAMETERS = PARAMETERS[10:]
 # [m] on the plane at D2: where `risley calibrate --sim` puts the target, and the budget.
 SIM_TARGETS = ((0.06, 0.0), (-0.055, 0.095), (-0.075, -0.13))
-DEFAULT_FREE_POSE = ('pose_rotation_z',)
-CAMERA_FILE_FREE_POSE = POSE_PARAMETERS
-INTRINSICS = ('focal_length', 'principal_point_x', 'principal_point_y')
-UNITS = ('rad', 'rad', 'm', 'px', 'px', 'rad', '', 'm', 'm', 'm', 'rad', 'rad', 'rad', 'm', 'm')
-# For printing: (factor, unit) from SI.
-DISPLAY = (
-    (180 / math.pi, 'deg'),
-    (180 / math.pi, 'deg'),
-    (1e3, 'mm'),
-    (1.0, 'px'),
-    (1.0, 'px'),
-    (180 / math.pi, 'deg'),
-    (1.0, ''),
-    (1e3, 'mm'),
-    (1e3, 'mm'),
-    (1e3, 'mm'),
-    (180 / math.pi, 'deg'),
-    (180 / math.pi, 'deg'),
-    (180 / math.pi, 'deg'),
-    (1e3, 'mm'),
-    (1e3, 'mm'),
-)
-SHORT = (
-    'off1', 'off2', 'f', 'cx', 'cy', 'alpha', 'n', 'D1', 'dt', 'D2', 'rx', 'ry', 'rz', 'ox', 'oy'
-)
-
-# Prior sigmas (SI/rad) of the parameters the images cannot separate (see the module
-# docstring): mechanical and catalogue tolerances of a bench of the paper's kind.  The pose's
-# (config/tolerances.yaml: 0.1 deg, 0.5 mm) count only for a pose that is freed.
-DEFAULT_PRIORS = {
-    'focal_length': 0.16e-3,  # 1 % of 16 mm (lens tolerance)
-    'wedge_angle': math.radians(0.05),  # 3 arcmin wedge tolerance
-    'refractive_index': 0.002,  # glass melt tolerance
-    'plane_separation': 1.0e-3,  # D1, assembly
-    'sensor_to_prism': 2.0e-3,  # dt, camera mount
-    'target_distance': 5.0e-3,  # D2, measured with a rule
-    'pose_rotation_x': math.radians(0.1),  # camera mount
-    'pose_rotation_y': math.radians(0.1),
-    'pose_rotation_z': math.radians(0.1),
-    'pose_offset_x': 0.5e-3,
-    'pose_offset_y': 0.5e-3,
-}
-# Typical sizes, to scale the Jacobian's columns when no prior is given.
-_SCALES = np.array(
-    [
-        math.radians(0.1),
-        math.radians(0.1),
-        0.16e-3,
-        10.0,
-        10.0,
-        math.radians(0.05),
-        0.002,
-        1.0e-3,
-        2.0e-3,
-        5.0e-3,
-        math.radians(0.1),
-        math.radians(0.1),
-        math.radians(0.1),
-        0.5e-3,
-        0.5e-3,
-    ]
-)
-# Finite-difference steps of the fit's Jacobian (central differences).
-_STEPS = np.array(
-    [1e-6, 1e-6, 1e-7, 1e-3, 1e-3, 1e-6, 1e-6, 1e-6, 1e-6, 1e-5, 1e-6, 1e-6, 1e-6, 1e-6, 1e-6]
-)
-# The lens distortion (plumb_bob k1, k2, p1, p2, k3) is never fitted (an intrinsic calibration
-# of a checkerboard over the whole sensor does it far better); `identify` measures what these
-# images could tell of it, per these sizes (a checkerboard calibration's typical uncertainty).
-DISTORTION_NAMES = ('k1', 'k2', 'p1', 'p2', 'k3')
-DISTORTION_SCALES = np.array([0.01, 0.05, 2e-4, 2e-4, 0.1])
-_DISTORTION_STEPS = np.array([1e-4, 1e-4, 1e-6, 1e-6, 1e-4])
 
 
 @dataclass(frozen=True)
@@ -230,63 +158,6 @@ class Planned:
     theta2: float
     target: int
     pixel: tuple[float, float]  # where the nominal model expects the marker [px]
-
-
-def parameter_vector(system: System, offsets: Sequence[float] = (0.0, 0.0)) -> np.ndarray:
-    """Return the (15,) `PARAMETERS` vector [SI/rad] of `system` with encoder `offsets` [rad]."""
-    cam, pr, pose = system.camera, system.prisms, system.camera_pose
-    return np.array(
-        [
-            offsets[0],
-            offsets[1],
-            cam.focal_length,
-            cam.principal_point[0],
-            cam.principal_point[1],
-            pr.wedge_angle,
-            pr.refractive_index,
-            pr.plane_separation,
-            cam.sensor_to_prism,
-            system.target_distance,
-            *pose.rotation,
-            *pose.offset,
-        ],
-        float,
-    )
-
-
-def system_from_vector(nominal: System, p) -> System:
-    """
-    Return the System of parameter vector `p`.
-
-    Fixed parts, the nominal's: d0, Dp, the prism tilts, pixel size, image size, lens
-    distortion.  A vector of the 10 parameters without the pose keeps the nominal's pose.
-    """
-    p = _with_pose(nominal, p)
-    pr, cam = nominal.prisms, nominal.camera
-    prisms = PrismPair(
-        float(p[6]), float(p[5]), pr.thin_end_thickness, pr.clear_aperture, float(p[7]),
-        pr.axis_tilt, pr.face_tilt,
-    )
-    camera = Camera(
-        float(p[2]), cam.pixel_size, cam.width, cam.height, (float(p[3]), float(p[4])),
-        float(p[8]), cam.distortion_model, cam.distortion,
-    )
-    pose = CameraPose((float(p[10]), float(p[11]), float(p[12])), (float(p[13]), float(p[14])))
-    return System(prisms, camera, float(p[9]), pose)
-
-
-def _with_pose(nominal: System, p) -> np.ndarray:
-    """Return parameter rows `p` (..., 10 or 15) as (..., 15), the nominal's pose appended."""
-    p = np.asarray(p, float)
-    if p.shape[-1] == len(PARAMETERS):
-        return p
-    pose = np.array([*nominal.camera_pose.rotation, *nominal.camera_pose.offset])
-    return np.concatenate([p, np.broadcast_to(pose, p.shape[:-1] + (5,))], axis=-1)
-
-
-def offsets_from_vector(p) -> tuple[float, float]:
-    """Return the encoder offsets [rad] of parameter vector `p`."""
-    return float(p[0]), float(p[1])
 
 
 def predict(
@@ -315,10 +186,14 @@ def predict(
     x, y, theta1, theta2 = (np.asarray(a, float) for a in (x, y, theta1, theta2))
     m = np.broadcast_shapes(params.shape[:1], x.shape, theta1.shape)[0]
     p = np.broadcast_to(params, (m, params.shape[1]))
-    off1, off2, f, cx, cy, alpha, n, d1, dt, d2, rx, ry, rz, ox, oy = (
-        p[:, j] for j in range(15)
-    )
-    posed = bool(np.any(p[:, 10:] != 0.0))
+    col = {name: p[:, j] for name, j in INDEX.items()}
+    off1, off2 = col['encoder_offset1'], col['encoder_offset2']
+    f, cx, cy = col['focal_length'], col['principal_point_x'], col['principal_point_y']
+    alpha, n, d1 = col['wedge_angle'], col['refractive_index'], col['plane_separation']
+    dt, d2 = col['sensor_to_prism'], col['target_distance']
+    rx, ry, rz = col['pose_rotation_x'], col['pose_rotation_y'], col['pose_rotation_z']
+    ox, oy = col['pose_offset_x'], col['pose_offset_y']
+    posed = bool(np.any(p[:, _POSE_INDEX] != 0.0))
     if posed:  # R = R_z R_y R_x (`CameraPose.matrix`), row by row
         cxr, sxr, cyr, syr = np.cos(rx), np.sin(rx), np.cos(ry), np.sin(ry)
         czr, szr = np.cos(rz), np.sin(rz)
@@ -731,14 +606,14 @@ def identify(nominal: System, p, observations, targets, free, sigma: float) -> l
     `free` (one bool per `PARAMETERS` name) marks the fitted ones; `sigma` [px] is the pixel
     noise.  Every held parameter of `PARAMETERS` and the lens coefficients (`DISTORTION_NAMES`,
     plumb_bob's; for a rational_polynomial lens its first five) get a `Held`, their columns
-    scaled by `_SCALES` and `DISTORTION_SCALES`.
+    scaled by their `Parameter.scale`.
     """
     xy, th, uv = _arrays(observations, targets)
     every = list(range(len(PARAMETERS)))
     _, jac = _residuals_and_jacobian(nominal, np.asarray(p, float), xy, th, uv, every)
     jac = np.column_stack([jac, _distortion_columns(nominal, p, xy, th, uv)])
     names = PARAMETERS + DISTORTION_NAMES
-    scales = np.concatenate([_SCALES, DISTORTION_SCALES])
+    scales = np.concatenate([_SCALES, _DISTORTION_SCALES])
     js = jac * scales
     free_idx = [j for j in every if free[j]]
     a = js[:, free_idx]
@@ -980,7 +855,7 @@ def write_parameter_file(result: CalibrationResult, path: str | Path) -> Path:
         '# estimate +- standard error:',
     ]
     for j, name in enumerate(result.names):
-        factor, unit = DISPLAY[j]
+        factor, unit = parameter(name).display
         se = result.standard_error[j] * factor
         lines.append(f'#   {name:<18} {result.estimate[j] * factor:.8g} +- {se:.3g} {unit}')
     text = '\n'.join(lines) + '\n' + dump_parameter_document(parameter_file(result))
@@ -990,10 +865,10 @@ def write_parameter_file(result: CalibrationResult, path: str | Path) -> Path:
 
 def _size(name: str, value: float) -> str:
     """Format `value` [SI/rad] of parameter or lens coefficient `name` in its display unit."""
-    if name in PARAMETERS:
-        factor, unit = DISPLAY[PARAMETERS.index(name)]
+    if name in INDEX:
+        factor, unit = parameter(name).display
         return f'{value * factor:.3g} {unit}'.rstrip()
-    return f'{value:.3g}'
+    return f'{value:.3g}'  # a lens coefficient
 
 
 def unidentifiable_lines(result: CalibrationResult) -> list[str]:
@@ -1055,7 +930,7 @@ def report(result: CalibrationResult, truth: np.ndarray | None = None) -> str:
     head = f'{"parameter":<18} {"nominal":>12} {"estimate":>12} {"SE":>9} {"unit":<4} {"prior":>8}'
     out.append(head + ('' if truth is None else f' {"true":>12} {"z":>6}'))
     for j, name in enumerate(result.names):
-        factor, unit = DISPLAY[j]
+        factor, unit = parameter(name).display
         prior = result.priors.get(name)
         line = (
             f'{name:<18} {result.start[j] * factor:>12.6f} {result.estimate[j] * factor:>12.6f} '
@@ -1066,14 +941,15 @@ def report(result: CalibrationResult, truth: np.ndarray | None = None) -> str:
             line += f' {truth[j] * factor:>12.6f} {z[j]:>6.2f}'
         out.append(line)
     free = [j for j, f in enumerate(result.free) if f]
+    short = [parameter(name).short for name in result.names]
     out.append('posterior correlation (free parameters):')
-    out.append('       ' + ' '.join(f'{SHORT[j]:>6}' for j in free))
+    out.append('       ' + ' '.join(f'{short[j]:>6}' for j in free))
     for i in free:
-        out.append(f'{SHORT[i]:>6} ' + ' '.join(f'{result.correlation[i, j]:>6.2f}' for j in free))
+        out.append(f'{short[i]:>6} ' + ' '.join(f'{result.correlation[i, j]:>6.2f}' for j in free))
     out.append('data-only (no priors) correlation:')
     for i in free:
         out.append(
-            f'{SHORT[i]:>6} ' + ' '.join(f'{result.data_correlation[i, j]:>6.2f}' for j in free)
+            f'{short[i]:>6} ' + ' '.join(f'{result.data_correlation[i, j]:>6.2f}' for j in free)
         )
     out.append(
         'data-only singular values [px per prior sigma / typical size]: '
@@ -1082,7 +958,7 @@ def report(result: CalibrationResult, truth: np.ndarray | None = None) -> str:
     out.append(
         'weakest direction: '
         + ', '.join(
-            f'{SHORT[j]} {c:+.2f}' for j, c in enumerate(result.weakest_direction) if abs(c) > 0.05
+            f'{short[j]} {c:+.2f}' for j, c in enumerate(result.weakest_direction) if abs(c) > 0.05
         )
     )
     out.extend(unidentifiable_lines(result))
