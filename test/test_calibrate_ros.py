@@ -13,7 +13,7 @@ from conftest import CONFIG
 import numpy as np
 import pytest
 from risley_camera_node.camera_node import CAMERA_SPECS
-from risley_core.calibration import fit as cal
+from risley_core import calibration as cal
 from risley_core.calibration.budget import Drive, static_pointing_errors
 from risley_core.calibration.camera_file import (
     lens_calibration_of,

@@ -1,5 +1,5 @@
 """
-Calibration (risley_core.calibration.fit).
+Calibration (risley_core.calibration: the plan, the fit, identifiability, the output).
 
 Recovery of injected errors, standard errors, identifiability, the parameter file, and the
 tracking improvement it buys.
@@ -9,7 +9,7 @@ import math
 
 import numpy as np
 import pytest
-from risley_core.calibration import fit as cal
+from risley_core import calibration as cal
 from risley_core.calibration.errors import REALISTIC_ERRORS
 from risley_core.config.files import ConfigError, load_parameters, system_from_parameters
 from risley_core.control.targets import paper_static_points, TargetPath

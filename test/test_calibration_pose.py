@@ -10,7 +10,7 @@ import math
 
 import numpy as np
 import pytest
-from risley_core.calibration import fit as cal
+from risley_core import calibration as cal
 from risley_core.calibration.budget import static_pointing_errors
 from risley_core.calibration.camera_file import load_camera_file, write_ros_camera_file
 from risley_core.calibration.errors import REALISTIC_ERRORS

@@ -157,7 +157,7 @@ def test_pose_and_lens_distortion_together_round_trip(posed):
 
 
 def test_the_calibration_predicts_the_pixels_of_a_posed_camera_as_project_does(posed):
-    from risley_core.calibration import fit as cal
+    from risley_core import calibration as cal
 
     p = cal.parameter_vector(posed)
     xs, ys = np.array([0.09, -0.05, 0.02]), np.array([0.02, 0.1, -0.12])

@@ -9,7 +9,7 @@ import math
 from conftest import CONFIG
 import numpy as np
 import pytest
-from risley_core.calibration import fit as cal
+from risley_core import calibration as cal
 from risley_core.calibration.errors import REALISTIC_ERRORS
 from risley_core.config.files import ConfigError, load_parameters, system_from_parameters
 from risley_core.config.specs import GEOMETRY_SPECS

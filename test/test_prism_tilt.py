@@ -334,7 +334,7 @@ def test_the_sim_declares_the_tilt_errors_settable_and_the_budget_knows_them():
 
 
 def test_the_calibration_carries_the_tilts_through(tilted, tmp_path):
-    from risley_core.calibration import fit as cal
+    from risley_core import calibration as cal
     from risley_core.config.files import load_parameters
 
     p = cal.parameter_vector(tilted, (0.0, 0.0))

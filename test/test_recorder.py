@@ -554,7 +554,7 @@ def test_calibration_offline_from_a_recorded_bag(context, tmp_path):
     fit recovering the bench.
     """
     from geometry_msgs.msg import PointStamped
-    from risley_core.calibration import fit as cal
+    from risley_core import calibration as cal
     from risley_core.config.files import load_system
     from risley_core.optics.geometry import perturbed
     from risley_tools.calibrate import observations_from_bag

@@ -1,7 +1,7 @@
 """
 `risley calibrate`: calibrate the bench from images of a marker at known positions.
 
-The procedure and the model are `risley_core.calibration.fit` (ROS-free); this module
+The procedure and the model are `risley_core.calibration` (ROS-free); this module
 gets the observations and writes the calibrated parameter file:
 
 * ``--sim``: starts the sim node alone (no tracker) with an error set injected
@@ -42,7 +42,7 @@ import threading
 import time
 
 import numpy as np
-from risley_core.calibration import fit as cal
+from risley_core import calibration as cal
 from risley_core.calibration.errors import ERROR_SETS
 from risley_core.config.files import (
     default_config_path,

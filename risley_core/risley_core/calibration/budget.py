@@ -18,11 +18,12 @@ from the previous one is started from the model's own solution for it (where the
 would hand over).  One sample's figure is the RMS over the 35 points.
 
 Before calibration the tracker's model is the nominal one.  After, it is what
-`fit.fit` finds from `fit.synthesize`d observations of the same true bench (the
-plan of `fit.orientations` for `CALIBRATION_TARGETS`, noise = the detection noise), so a
+`calibration.fit` finds from observations of the same true bench (exact projections through
+its drive trains, the plan of `calibration.orientations` for `CALIBRATION_TARGETS`, noise =
+the detection noise), so a
 source the calibration models is mostly removed and one it does not model (the prism
 tilts) stays; the camera's tilt and offset the images cannot tell from a principal-point
-shift, so the fit moves the principal point instead (`fit` module doc).  With
+shift, so the fit moves the principal point instead (`calibration.identifiability`).  With
 `known_intrinsics` the tracker has f and the principal point of a camera calibration
 (`risley calibrate --camera-file`): the fit holds them and fits the pose.  Each source is
 run alone (the others zero, the detection noise always in) and all together;
@@ -37,7 +38,7 @@ import math
 from pathlib import Path
 
 import numpy as np
-from risley_core.calibration import fit as cal
+from risley_core import calibration as cal
 from risley_core.config.rcl_yaml import load_rcl_yaml
 from risley_core.control.drive import (
     Backlash,
@@ -401,7 +402,7 @@ def run_budget(
     progress
         called with a line of text after each source, if given.
     free_pose
-        the camera pose elements the calibration fits (`fit.fit`'s `free_pose`).
+        the camera pose elements the calibration fits (`calibration.fit`'s `free_pose`).
     known_intrinsics : bool
         the tracker knows the true f and principal point, as from a camera calibration
         (`risley calibrate --camera-file`): the calibration holds them and fits the pose.

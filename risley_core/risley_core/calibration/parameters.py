@@ -63,8 +63,8 @@ _DEG = (180 / math.pi, 'deg')
 _MM = (1e3, 'mm')
 _PX = (1.0, 'px')
 
-# Priors: mechanical and catalogue tolerances of a bench of the paper's kind (`fit` module
-# doc); the pose's (config/tolerances.yaml: 0.1 deg, 0.5 mm) count only for a pose freed.
+# Priors: mechanical and catalogue tolerances of a bench of the paper's kind (`fitting`
+# module doc); the pose's (config/tolerances.yaml: 0.1 deg, 0.5 mm) count only for a pose freed.
 PARAMETER_TABLE = (
     Parameter('encoder_offset1', 'rad', _DEG, 'off1', math.radians(0.1), 1e-6),
     Parameter('encoder_offset2', 'rad', _DEG, 'off2', math.radians(0.1), 1e-6),

@@ -34,8 +34,8 @@ from dataclasses import dataclass, field, replace
 import math
 
 import numpy as np
+from risley_core import calibration as cal
 from risley_core.calibration import budget as bud
-from risley_core.calibration import fit as cal
 from risley_core.control.drive import (
     backlash_from_parameters,
     encoder_offsets_from_parameters,
