@@ -123,7 +123,7 @@ def observations_from_bag(
         positions = sorted({truth[r[0]] for r in kept if r[0] in truth})
         index = {p: i for i, p in enumerate(positions)}
         obs = [
-            cal.Observation(r[4], r[5], r[2], r[3], index[truth[r[0]]])
+            cal.Sighting(r[4], r[5], r[2], r[3], index[truth[r[0]]])
             for r in kept
             if r[0] in truth
         ]
@@ -134,7 +134,7 @@ def observations_from_bag(
         return [], list(targets)
     k = np.array(kept)
     which = assign_targets(nominal, k[:, 2], k[:, 3], k[:, 4], k[:, 5], targets)
-    return [cal.Observation(r[4], r[5], r[2], r[3], int(i)) for r, i in zip(kept, which)], list(
+    return [cal.Sighting(r[4], r[5], r[2], r[3], int(i)) for r, i in zip(kept, which)], list(
         targets
     )
 
@@ -256,7 +256,7 @@ def observe_ros(
     errors: dict,
     echo: bool = False,
     timeout: float = 10.0,
-) -> list[cal.Observation]:
+) -> list[cal.Sighting]:
     """
     Run the sim node (no tracker) once per target and observe the plan.
 
@@ -267,7 +267,7 @@ def observe_ros(
     from risley_tools.launcher import Graph
 
     detector = MarkerDetector()
-    observations: list[cal.Observation] = []
+    observations: list[cal.Sighting] = []
     for index, xy in enumerate(targets):
         steps = [q for q in plan if q.target == index]
         if not steps:
@@ -314,7 +314,7 @@ def observe_ros(
                 if found is None:
                     print(f'  target {index} orientation {i}: no marker', file=sys.stderr)
                     continue
-                observations.append(cal.Observation(enc[0], enc[1], found.u, found.v, index))
+                observations.append(cal.Sighting(enc[0], enc[1], found.u, found.v, index))
             print(
                 f'  target {index} at ({xy[0] * 1e3:.0f}, {xy[1] * 1e3:.0f}) mm: '
                 f'{sum(o.target == index for o in observations)}/{len(steps)} observations',

@@ -9,7 +9,7 @@ module per concern, their public names re-exported here (import them from
   display, scale, step, prior), the parameter vector of a `System` and back;
 * `model`: the pixels at which a candidate bench sees the targets (`predict`);
 * `plan`: the prism orientations to visit (`orientations`, `SIM_TARGETS`);
-* `observe`: the frames at rest (`Observation`), synthesized or rendered as the simulator does;
+* `observe`: the frames at rest (`Sighting`), synthesized or rendered as the simulator does;
 * `fitting`: the least-squares fit with priors (`fit`, `CalibrationResult`);
 * `identifiability`: what the images can and cannot separate (`identify`, `Held`);
 * `output`: the calibrated parameter file and the report;
@@ -36,7 +36,7 @@ from risley_core.calibration.camera_file import (
 from risley_core.calibration.fitting import CalibrationResult, fit
 from risley_core.calibration.identifiability import Held, identifiability, identify
 from risley_core.calibration.model import predict
-from risley_core.calibration.observe import Observation, observe_rendered, synthesize
+from risley_core.calibration.observe import observe_rendered, Sighting, synthesize
 from risley_core.calibration.output import (
     CAMERA_NODE,
     parameter_file,
@@ -88,7 +88,7 @@ __all__ = [
     'Planned',
     'orientations',
     # observe
-    'Observation',
+    'Sighting',
     'synthesize',
     'observe_rendered',
     # fitting

@@ -312,7 +312,7 @@ def _observe(true: System, drive: Drive, plan, noise: float, rng) -> list:
         if not cam.in_image(pixel):
             continue
         du, dv = rng.normal(0.0, noise, 2) if noise > 0 else (0.0, 0.0)
-        out.append(cal.Observation(q.theta1, q.theta2, pixel[0] + du, pixel[1] + dv, q.target))
+        out.append(cal.Sighting(q.theta1, q.theta2, pixel[0] + du, pixel[1] + dv, q.target))
     return out
 
 

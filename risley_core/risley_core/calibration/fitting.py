@@ -29,7 +29,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from risley_core.calibration.identifiability import _correlation, Held, identifiability, identify
 from risley_core.calibration.model import _residuals_and_jacobian
-from risley_core.calibration.observe import _arrays, Observation
+from risley_core.calibration.observe import _arrays, Sighting
 from risley_core.calibration.parameters import (
     _SCALES,
     DEFAULT_FREE_POSE,
@@ -88,7 +88,7 @@ class CalibrationResult:
 
 
 def fit(
-    observations: Sequence[Observation],
+    observations: Sequence[Sighting],
     targets,
     nominal: System,
     priors: dict[str, float] | None = None,
@@ -107,10 +107,10 @@ def fit(
 
     Parameters
     ----------
-    observations : Sequence[Observation]
+    observations : Sequence[Sighting]
         frames at rest (at least 6).
     targets
-        the known positions (x, y) [m] on the plane, indexed by `Observation.target`.
+        the known positions (x, y) [m] on the plane, indexed by `Sighting.target`.
     nominal : System
         the model the fit starts from and the priors are centred on.
     priors : dict[str, float] | None

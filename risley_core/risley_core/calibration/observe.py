@@ -1,10 +1,10 @@
 """
-The calibration's data: one `Observation` per frame at rest, synthesized or rendered.
+The calibration's data: one `Sighting` of a known target per frame at rest.
 
 The marker is fixed at one or more known positions (x, y) [m] of the prism frame on the
 target plane z = D1 + D2 (D2 itself is a parameter).  The prisms are driven to the planned
 orientations (`plan.orientations`); at each, with the prisms at rest, the encoder angles
-(theta1, theta2) [rad] and the detected marker pixel (u, v) are one `Observation`.
+(theta1, theta2) [rad] and the detected marker pixel (u, v) are one `Sighting`.
 `synthesize` makes them from the exact projection plus pixel noise, `observe_rendered` as
 the simulator does (a rendered frame, the marker detected).  `risley calibrate` makes them
 in the node graph or from a bag.
@@ -21,12 +21,16 @@ from risley_core.calibration.parameters import parameter_vector
 from risley_core.calibration.plan import Planned
 from risley_core.optics.geometry import System
 
-__all__ = ['Observation', 'synthesize', 'observe_rendered']
+__all__ = ['Sighting', 'synthesize', 'observe_rendered']
 
 
 @dataclass(frozen=True)
-class Observation:
-    """Encoder angles [rad] at rest, the detected marker pixel [px], which target."""
+class Sighting:
+    """
+    One frame at rest: encoder angles [rad], the detected marker pixel [px], which target.
+
+    (Not `control.tracking.Observation`, the tracker's record of every frame.)
+    """
 
     theta1: float
     theta2: float
@@ -35,7 +39,7 @@ class Observation:
     target: int
 
 
-def _arrays(observations: Sequence[Observation], targets):
+def _arrays(observations: Sequence[Sighting], targets):
     """Return the targets (N, 2) [m], encoder angles (N, 2) [rad], pixels (N, 2) [px]."""
     xy = np.array([targets[o.target] for o in observations], float).reshape(-1, 2)
     th = np.array([(o.theta1, o.theta2) for o in observations], float).reshape(-1, 2)
@@ -50,7 +54,7 @@ def synthesize(
     plan: Sequence[Planned],
     noise: float = 0.1,
     rng: np.random.Generator | None = None,
-) -> list[Observation]:
+) -> list[Sighting]:
     """
     Synthesize observations of the plan on a true bench with encoder `offsets`.
 
@@ -68,7 +72,7 @@ def synthesize(
         if ok[i]:
             du, dv = rng.normal(0.0, noise, 2) if noise > 0 else (0.0, 0.0)
             out.append(
-                Observation(q.theta1, q.theta2, float(u[i] + du), float(v[i] + dv), q.target)
+                Sighting(q.theta1, q.theta2, float(u[i] + du), float(v[i] + dv), q.target)
             )
     return out
 
@@ -83,7 +87,7 @@ def observe_rendered(
     rng: np.random.Generator | None = None,
     renderer=None,
     detector=None,
-) -> list[Observation]:
+) -> list[Sighting]:
     """
     Make observations of the plan as the simulator makes them.
 
@@ -107,5 +111,5 @@ def observe_rendered(
         )
         found = detector.detect(image, near=q.pixel)
         if found is not None:
-            out.append(Observation(enc[0], enc[1], found.u, found.v, q.target))
+            out.append(Sighting(enc[0], enc[1], found.u, found.v, q.target))
     return out
