@@ -136,6 +136,25 @@ def fit(
     ValueError
         an unknown parameter name, or fewer than 6 observations.
 
+    Examples
+    --------
+    A bench whose encoder zeros are 0.05 and -0.04 deg off, the rest as designed, seen at
+    one known target from the planned orientations (exact pixels, no noise):
+
+    >>> import math
+    >>> from risley_core.calibration import fit, orientations, synthesize
+    >>> from risley_core.config.files import load_system
+    >>> nominal = load_system()  # config/risley.yaml: the paper's bench
+    >>> targets = [(0.06, 0.0)]  # [m] on the target plane
+    >>> plan = orientations(nominal, targets, n=7)
+    >>> zeros = (math.radians(0.05), math.radians(-0.04))
+    >>> sightings = synthesize(nominal, zeros, targets, plan, noise=0.0)
+    >>> result = fit(sightings, targets, nominal)
+    >>> [round(math.degrees(o), 6) for o in result.encoder_offsets]
+    [0.05, -0.04]
+    >>> result.residual_rms < 1e-6  # [px]
+    True
+
     """
     from scipy.optimize import least_squares
 
