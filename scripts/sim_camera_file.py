@@ -18,9 +18,9 @@ import sys
 def main() -> int:
     """Write the file; return the exit status."""
     from risley_core.calibration.camera_file import lens_calibration_of, write_ros_camera_file
-    from risley_core.calibration.errors import ERROR_SETS
     from risley_core.config.files import ConfigError, load_config
     from risley_core.optics.geometry import perturbed_from_parameters
+    from risley_core.studies import ERROR_SETS
 
     parser = argparse.ArgumentParser(description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)

@@ -1,7 +1,7 @@
 """
 First-order prediction of the static test's pointing errors, without risley_core.calibration.
 
-The static test (`budget.static_pointing_errors`, module doc of `risley_core.calibration.budget`)
+The static test (`budget.static_pointing_errors`, module doc of `risley_core.studies.budget`)
 visits the 35 points in azimuth order; at each the prisms rest at the previous point's
 command (theta0), the tracker sees the target at a pixel, locates it through its model and
 commands the model's solution (theta1).  For a small bench error, linearise the forward

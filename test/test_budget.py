@@ -7,14 +7,14 @@ import sys
 
 import numpy as np
 import pytest
-from risley_core.calibration.budget import (
+from risley_core.optics.geometry import perturbed_from_parameters
+from risley_core.studies import (
     BudgetError,
     check_tolerances,
     load_tolerances,
     run_budget,
     static_pointing_errors,
 )
-from risley_core.optics.geometry import perturbed_from_parameters
 
 
 def test_a_perfect_model_points_exactly_after_one_adjustment(system):
@@ -138,7 +138,7 @@ def test_known_intrinsics_let_the_calibration_fit_the_camera_tilt(system):
 
 
 def test_the_drive_trains_reach_the_static_test(system):
-    from risley_core.calibration.budget import Drive
+    from risley_core.studies import Drive
 
     ideal = Drive((0.01, -0.02))
     assert ideal.rest((0.3, -0.4)) == (0.3 + 0.01, -0.4 - 0.02)  # encoder + offset, exactly

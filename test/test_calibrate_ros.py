@@ -14,16 +14,15 @@ import numpy as np
 import pytest
 from risley_camera_node.camera_node import CAMERA_SPECS
 from risley_core import calibration as cal
-from risley_core.calibration.budget import Drive, static_pointing_errors
 from risley_core.calibration.camera_file import (
     lens_calibration_of,
     load_camera_file,
     write_ros_camera_file,
 )
-from risley_core.calibration.errors import BENCH_ERRORS
 from risley_core.config.files import load_parameters, system_from_parameters
 from risley_core.config.specs import GEOMETRY_SPECS
 from risley_core.optics.geometry import perturbed_from_parameters
+from risley_core.studies import BENCH_ERRORS, Drive, static_pointing_errors
 from risley_tools.calibrate import DEFAULT_TARGETS
 from risley_tracker_node.tracker_node import SPECS as TRACKER_SPECS
 

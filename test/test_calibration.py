@@ -10,13 +10,13 @@ import math
 import numpy as np
 import pytest
 from risley_core import calibration as cal
-from risley_core.calibration.errors import REALISTIC_ERRORS
 from risley_core.config.files import ConfigError, load_parameters, system_from_parameters
 from risley_core.control.targets import paper_static_points, TargetPath
 from risley_core.control.tracking import TrackerSettings
 from risley_core.optics.geometry import perturbed_from_parameters
 from risley_core.optics.solve import Solver
 from risley_core.simulation.loop import LoopSettings, simulate
+from risley_core.studies import REALISTIC_ERRORS
 
 TARGETS = ((0.06, 0.0), (-0.055, 0.095), (-0.075, -0.13))
 OFFSETS = tuple(math.radians(a) for a in REALISTIC_ERRORS['errors.encoder_offset_deg'])

@@ -11,10 +11,9 @@ import math
 import numpy as np
 import pytest
 from risley_core import calibration as cal
-from risley_core.calibration.budget import static_pointing_errors
 from risley_core.calibration.camera_file import load_camera_file, write_ros_camera_file
-from risley_core.calibration.errors import REALISTIC_ERRORS
 from risley_core.optics.geometry import perturbed_from_parameters
+from risley_core.studies import REALISTIC_ERRORS, static_pointing_errors
 
 TARGETS = ((0.06, 0.0), (-0.055, 0.095), (-0.075, -0.13))
 OFFSETS = tuple(math.radians(a) for a in REALISTIC_ERRORS['errors.encoder_offset_deg'])

@@ -27,6 +27,8 @@ def imported_modules(path):
             yield from (alias.name for alias in node.names)
         elif isinstance(node, ast.ImportFrom) and node.level == 0 and node.module:
             yield node.module
+            if node.module == 'risley_core':  # `from risley_core import calibration`
+                yield from (f'risley_core.{alias.name}' for alias in node.names)
 
 
 def test_risley_core_imports_no_ros_module():
@@ -43,6 +45,13 @@ def test_the_scan_catches_a_ros_import(tmp_path):
     bad = tmp_path / 'bad.py'
     bad.write_text('import os\nfrom sensor_msgs.msg import Image\nimport rclpy.node\n')
     assert list(imported_modules(bad)) == ['os', 'sensor_msgs.msg', 'rclpy.node']
+
+
+def test_the_scan_sees_a_sub_package_imported_from_risley_core(tmp_path):
+    """Check that `from risley_core import calibration` counts as importing the layer."""
+    source = tmp_path / 'source.py'
+    source.write_text('from risley_core import calibration as cal\n')
+    assert 'risley_core.calibration' in list(imported_modules(source))
 
 
 def _tool(name):
@@ -116,9 +125,9 @@ LAYERS = {
     'control': {'optics'},
     'hardware': {'control'},
     'config': {'optics'},
-    'calibration': {'optics', 'imaging', 'control', 'config', 'simulation'},
+    'calibration': {'optics', 'imaging', 'control', 'config'},
     'simulation': {'optics', 'imaging', 'control'},
-    'studies': {'optics'},
+    'studies': {'optics', 'control', 'config', 'calibration', 'simulation'},
     'apps': {'optics', 'imaging', 'control', 'hardware', 'config', 'calibration', 'simulation',
              'studies'},
 }
@@ -218,5 +227,10 @@ def test_the_checks_see_a_wrong_import_and_a_cycle():
         'stray is in no layer',
     ]
     assert layer_violations({'apps.cli': {'optics.trace'}, 'control.x': {'control.y'}}) == []
+    # The calibration is below the simulation; the studies that run the loop are above both.
+    assert layer_violations({'calibration.fitting': {'simulation.loop'},
+                             'studies.shares': {'simulation.loop', 'calibration'}}) == [
+        'calibration.fitting imports simulation.loop',
+    ]
     assert find_cycle({'a': {'b'}, 'b': {'c'}, 'c': {'a'}}) == ['a', 'b', 'c', 'a']
     assert find_cycle({'a': {'b'}, 'b': set()}) == []

@@ -10,7 +10,6 @@ from conftest import CONFIG
 import numpy as np
 import pytest
 from risley_core import calibration as cal
-from risley_core.calibration.errors import REALISTIC_ERRORS
 from risley_core.config.files import ConfigError, load_parameters, system_from_parameters
 from risley_core.config.specs import GEOMETRY_SPECS
 from risley_core.control.targets import TargetPath
@@ -19,6 +18,7 @@ from risley_core.optics.geometry import perturbed_from_parameters
 from risley_core.optics.solve import Solver
 from risley_core.optics.trace import locate, project
 from risley_core.simulation.loop import LoopSettings, simulate
+from risley_core.studies import REALISTIC_ERRORS
 
 D = [-0.25, 0.1, 1e-3, -5e-4, 0.0]
 RATIONAL = [-0.25, 0.1, 1e-3, -5e-4, 0.02, 0.05, -0.01, 0.003]

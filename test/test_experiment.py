@@ -1,7 +1,7 @@
 """risley experiment: the runs it makes (the runs themselves are the e2e tests' graph)."""
 
 from conftest import CONFIG
-from risley_core.calibration.errors import REALISTIC_ERRORS
+from risley_core.studies import REALISTIC_ERRORS
 from risley_tools.experiment import build_runs, main
 
 

@@ -322,7 +322,7 @@ def test_the_sims_errors_make_the_true_tilted_bench(system, tilted):
 
 def test_the_sim_declares_the_tilt_errors_settable_and_the_budget_knows_them():
     from conftest import CONFIG
-    from risley_core.calibration.budget import load_tolerances, SOURCES
+    from risley_core.studies import load_tolerances, SOURCES
     from risley_sim_node.sim_node import SPECS
 
     specs = {s.name: s for s in SPECS}

@@ -8,7 +8,8 @@ import sys
 import first_order
 import numpy as np
 import pytest
-from risley_core.calibration.shares import LOOP, NOISE, run_shares, sources_of, TOTAL
+from risley_core.studies import run_shares, sources_of
+from risley_core.studies.shares import LOOP, NOISE, TOTAL
 
 pytestmark = pytest.mark.slow  # each runs the in-process loop or calibration several times
 

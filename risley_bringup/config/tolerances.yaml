@@ -1,6 +1,6 @@
 # Tolerances of a bench for `risley budget` (1 sigma, normal), under the simulator's
 # errors.* names (see config/risley.yaml, sim node).  The sizes of the experiments'
-# realistic errors (risley_core/calibration/errors.py) plus the camera's pose and the
+# realistic errors (risley_core/studies/error_sets.py) plus the camera's pose and the
 # prisms' tilts.
 tolerances:
   errors.focal_length: 0.048e-3          # [m], 0.3 % of f (intrinsic calibration)

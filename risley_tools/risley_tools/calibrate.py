@@ -43,7 +43,6 @@ import time
 
 import numpy as np
 from risley_core import calibration as cal
-from risley_core.calibration.errors import ERROR_SETS
 from risley_core.config.files import (
     default_config_path,
     load_parameters,
@@ -53,6 +52,7 @@ from risley_core.config.files import (
 from risley_core.control.drive import encoder_offsets_from_parameters
 from risley_core.optics.geometry import perturbed_from_parameters, System
 from risley_core.optics.trace import locate_batch
+from risley_core.studies import ERROR_SETS
 
 DEFAULT_TARGETS = cal.SIM_TARGETS  # [m] on the plane at D2
 FREE_POSE = {
@@ -422,7 +422,7 @@ def register(sub) -> None:
     )
     p.add_argument('--no-errors', action='store_true', help='with --sim: a perfect bench')
     p.add_argument('--errors', choices=sorted(ERROR_SETS), default='realistic',
-                   help='with --sim: the error set injected (risley_core/calibration/errors.py)')
+                   help='with --sim: the error set injected (risley_core/studies/error_sets.py)')
     p.add_argument('--config', default=None, help='parameter file (default config/risley.yaml)')
     p.add_argument(
         '--target',

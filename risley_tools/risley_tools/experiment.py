@@ -14,7 +14,7 @@ figures `risley_tools.figures`):
   continuous mode; RMSE over the frames beside the paper's 8.49 px.
 
 Each once with the perfect model and once with an error set of
-`risley_core.calibration.errors` injected into the simulated bench (`--errors`:
+`risley_core.studies.error_sets` injected into the simulated bench (`--errors`:
 `REALISTIC_ERRORS`, what the calibration fits, or `BENCH_ERRORS`, also what it does not
 model).  With `--calibration FILE` (the parameter file `risley calibrate --sim [--errors
 SET]` wrote for the tracker) those static and dynamic runs are repeated with the tracker
@@ -32,7 +32,6 @@ import shutil
 import threading
 import time
 
-from risley_core.calibration.errors import ERROR_SETS
 from risley_core.config.files import (
     default_config_path,
     load_parameters,
@@ -47,6 +46,7 @@ from risley_core.control.targets import (
     TargetPath,
 )
 from risley_core.optics.solve import Solver
+from risley_core.studies import ERROR_SETS
 from risley_ros.topics import stamp_nanoseconds
 from risley_tools.arguments import number
 from risley_tools.figures import plot_dynamic, plot_static
@@ -397,7 +397,7 @@ def register(sub) -> None:
         default='realistic',
         help='the error set of the second row of each test: realistic (what the calibration '
         'fits) or bench (also the camera pose, lens, encoders, backlash, exposure; '
-        'risley_core/calibration/errors.py)',
+        'risley_core/studies/error_sets.py)',
     )
     p.add_argument(
         '--calibration',

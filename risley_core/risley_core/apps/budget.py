@@ -8,13 +8,13 @@
 
 Reads 1-sigma tolerances of the simulator's error sources (default
 config/tolerances.yaml: the sizes of the experiments' realistic errors plus the camera
-pose), runs the Monte Carlo of `risley_core.calibration.budget` and prints, per source
+pose), runs the Monte Carlo of `risley_core.studies.budget` and prints, per source
 and in total, the static pointing RMS after one adjustment (median and 95th percentile
 over the samples) before and after calibration, and each source's share of what remains.
 Writes DIR/budget.json and DIR/budget.png (a bar chart) unless --output is ''.
 
 With --errors (an error set of the experiments: realistic or bench) it measures the shares
-of that one bench instead (`risley_core.calibration.shares`): the static test and the
+of that one bench instead (`risley_core.studies.shares`): the static test and the
 experiment's dynamic paths through the in-process loop, with each source alone and all
 together, before and after calibration; each source's part of the mean square pointing
 error, with its standard error over the seeds.  Writes DIR/shares.json and DIR/shares.png.
@@ -29,9 +29,6 @@ from pathlib import Path
 import sys
 
 from risley_core.apps.arguments import number
-from risley_core.calibration import shares as bench_shares
-from risley_core.calibration.budget import Budget, BudgetError, load_tolerances, run_budget
-from risley_core.calibration.errors import ERROR_SETS
 from risley_core.config.files import (
     ConfigError,
     default_config_path,
@@ -40,6 +37,8 @@ from risley_core.config.files import (
     strict_json,
 )
 from risley_core.control.tracking import settings_from_parameters
+from risley_core.studies import Budget, BudgetError, ERROR_SETS, load_tolerances, run_budget
+from risley_core.studies import shares as bench_shares
 
 __all__ = ['register', 'main', 'table']
 

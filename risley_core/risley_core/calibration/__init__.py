@@ -15,11 +15,10 @@ module per concern, their public names re-exported here (import them from
 * `output`: the calibrated parameter file and the report;
 * `camera_file`: intrinsics and lens distortion from a camera calibration file.
 
-Beside them, not re-exported: the error budget of a bench (`budget`: Monte Carlo over
-tolerances, static test) and the shares of one bench's errors (`shares`: static and dynamic
-tests through the in-process loop).
+The studies that use it (the error sets of a bench, its error budget, the shares of its
+errors) are `risley_core.studies`.
 
-May import `risley_core.optics`, `.imaging`, `.control`, `.config` and `.simulation`.
+May import `risley_core.optics`, `.imaging`, `.control` and `.config`.
 """
 
 from risley_core.calibration.camera_file import (

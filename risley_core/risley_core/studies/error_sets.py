@@ -1,5 +1,5 @@
 """
-The model errors of a real bench of the paper's kind after a careful but ordinary calibration.
+The error sets of a bench: its model errors after a careful but ordinary calibration.
 
 `REALISTIC_ERRORS` are errors of the quantities the calibration fits.  `BENCH_ERRORS` adds
 the ones a bench has and the calibration does not model: the camera's pose

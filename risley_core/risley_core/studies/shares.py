@@ -34,8 +34,7 @@ from dataclasses import dataclass, field, replace
 import math
 
 import numpy as np
-from risley_core import calibration as cal
-from risley_core.calibration import budget as bud
+from risley_core.calibration import orientations
 from risley_core.control.drive import (
     backlash_from_parameters,
     encoder_offsets_from_parameters,
@@ -46,15 +45,23 @@ from risley_core.control.tracking import TrackerSettings
 from risley_core.optics.geometry import perturbed_from_parameters, System
 from risley_core.optics.solve import Solver
 from risley_core.simulation.loop import LoopSettings, simulate
+from risley_core.studies.budget import (
+    calibrated_model,
+    CALIBRATION_TARGETS,
+    Drive,
+    NOISE,
+    static_pointing_errors,
+    tracker_model,
+)
 
 __all__ = [
-    'TESTS', 'GRAPH_LATENCY', 'LOOP', 'NOISE', 'TOTAL', 'Row', 'Shares', 'sources_of',
+    'TESTS', 'GRAPH_LATENCY', 'LOOP', 'NOISE', 'TOTAL', 'SourceRuns', 'Shares', 'sources_of',
     'run_shares',
 ]
 
 TESTS = ('static', '50mm', '200mm')
 SPEEDS = {'50mm': 0.05, '200mm': 0.2}
-LOOP, NOISE, TOTAL = 'loop', bud.NOISE, 'total'
+LOOP, TOTAL = 'loop', 'total'  # and NOISE: the budget's name of the detection noise
 # [s] exposure -> command at the motors in the node graph: the experiments' exposure ->
 # observation p50 of 12-16 ms (docs/results.md#the-experiments-through-the-node-graph) and
 # about 1 ms for the command to the stages.
@@ -64,8 +71,12 @@ COMPANIONS = {'errors.encoder_periodic_deg': ('errors.encoder_periodic_phase_deg
 
 
 @dataclass
-class Row:
-    """Mean square pointing error [px^2] of one run, per test and seed, before and after."""
+class SourceRuns:
+    """
+    The runs of one source (or the loop, the noise, all together), before and after.
+
+    Their mean square pointing error [px^2] per test and seed.
+    """
 
     name: str
     errors: dict
@@ -86,19 +97,19 @@ class Row:
 class Shares:
     """The runs of one error set: the loop, the noise, each source, and all together."""
 
-    rows: list[Row]
+    rows: list[SourceRuns]
     tests: tuple[str, ...]
     seeds: int
     known_intrinsics: bool
     calibrated: bool  # the runs after calibration were made too
 
-    def row(self, name: str) -> Row:
+    def row(self, name: str) -> SourceRuns:
         """Return the run called `name`."""
         return next(r for r in self.rows if r.name == name)
 
     def _parts_by_seed(self, test: str, calibrated: bool) -> dict[str, np.ndarray]:
         # A run without noise is the same in every seed: it ran once, and counts for each.
-        def ms(row: Row) -> np.ndarray:
+        def ms(row: SourceRuns) -> np.ndarray:
             values = np.array((row.after if calibrated else row.before).get(test, [math.nan]))
             return values if len(values) == self.seeds else np.full(self.seeds, values[0])
 
@@ -186,15 +197,15 @@ def _dynamic_mean_square(model, offsets, true, errors, noise, seed, limits, spee
     return float(np.nanmean(np.square(errors_px)))
 
 
-def _run(row: Row, nominal: System, noise: float, seeds: int, seed: int, tests, limits,
+def _run(row: SourceRuns, nominal: System, noise: float, seeds: int, seed: int, tests, limits,
          latency: float, known: bool, plan, calibrate: bool, law: TrackerSettings) -> None:
     true = perturbed_from_parameters(nominal, row.errors)
     true_offsets = encoder_offsets_from_parameters(row.errors)
-    model = bud.tracker_model(nominal, true, known)
+    model = tracker_model(nominal, true, known)
     for s in range(seeds if noise > 0 else 1):  # without noise every seed is alike
         models = {False: (model, (0.0, 0.0))}
         if calibrate:  # one calibration per seed, its noise drawn as every run's of the seed
-            models[True] = bud.calibrated_model(
+            models[True] = calibrated_model(
                 model, true, row.errors, noise, plan, np.random.default_rng([seed, s, 0]),
                 known_intrinsics=known,
             )
@@ -202,9 +213,9 @@ def _run(row: Row, nominal: System, noise: float, seeds: int, seed: int, tests, 
             into = row.after if calibrated else row.before
             for test in tests:
                 if test == 'static':
-                    px = bud.static_pointing_errors(
+                    px = static_pointing_errors(
                         m, offsets, true, true_offsets, noise,
-                        np.random.default_rng([seed, s, 1]), drive=bud.Drive.of(row.errors),
+                        np.random.default_rng([seed, s, 1]), drive=Drive.of(row.errors),
                     )
                     value = float(np.nanmean(np.square(px)))
                 else:
@@ -236,7 +247,7 @@ def run_shares(
         the bench as designed (the tracker's model before calibration).
     errors : dict
         the error set: the sim node's `errors.*` values and `sim.exposure_time`
-        (`errors.ERROR_SETS`).
+        (`error_sets.ERROR_SETS`).
     tests
         some of `TESTS`.
     seeds : int
@@ -277,12 +288,12 @@ def run_shares(
     law = tracker_settings or TrackerSettings(max_velocity=limits[0], max_acceleration=limits[1])
     law = replace(law, mode='continuous')
     noise = float(errors.get(NOISE, 0.0))
-    plan = cal.orientations(nominal, bud.CALIBRATION_TARGETS) if calibrate else None
-    rows = [Row(LOOP, {})]
+    plan = orientations(nominal, CALIBRATION_TARGETS) if calibrate else None
+    rows = [SourceRuns(LOOP, {})]
     if noise > 0:
-        rows.append(Row(NOISE, {NOISE: noise}))
-    rows += [Row(name, {**subset, NOISE: noise}) for name, subset in sources_of(errors)]
-    rows.append(Row(TOTAL, dict(errors)))
+        rows.append(SourceRuns(NOISE, {NOISE: noise}))
+    rows += [SourceRuns(name, {**subset, NOISE: noise}) for name, subset in sources_of(errors)]
+    rows.append(SourceRuns(TOTAL, dict(errors)))
     for row in rows:
         row_noise = float(row.errors.get(NOISE, 0.0))
         _run(row, nominal, row_noise, seeds, seed, tests, limits, latency, known_intrinsics,

@@ -38,7 +38,15 @@ import math
 from pathlib import Path
 
 import numpy as np
-from risley_core import calibration as cal
+from risley_core.calibration import (
+    CAMERA_FILE_FREE_POSE,
+    DEFAULT_FREE_POSE,
+    fit,
+    INTRINSICS,
+    orientations,
+    Sighting,
+    SIM_TARGETS,
+)
 from risley_core.config.rcl_yaml import load_rcl_yaml
 from risley_core.control.drive import (
     Backlash,
@@ -55,12 +63,14 @@ import yaml
 
 __all__ = [
     'SOURCES',
+    'NOISE',
     'CALIBRATION_TARGETS',
     'BudgetError',
     'SourceResult',
     'Budget',
     'Drive',
     'load_tolerances',
+    'check_tolerances',
     'static_pointing_errors',
     'tracker_model',
     'calibrated_model',
@@ -86,7 +96,7 @@ SOURCES = {
     'errors.backlash_deg': (2, 'deg'),  # each sample's play is |normal|
     'errors.detection_noise': (1, 'px'),  # not drawn: the noise of every detection
 }
-CALIBRATION_TARGETS = cal.SIM_TARGETS  # those of `risley calibrate --sim`
+CALIBRATION_TARGETS = SIM_TARGETS  # those of `risley calibrate --sim`
 NOISE = 'errors.detection_noise'
 
 
@@ -312,7 +322,7 @@ def _observe(true: System, drive: Drive, plan, noise: float, rng) -> list:
         if not cam.in_image(pixel):
             continue
         du, dv = rng.normal(0.0, noise, 2) if noise > 0 else (0.0, 0.0)
-        out.append(cal.Sighting(q.theta1, q.theta2, pixel[0] + du, pixel[1] + dv, q.target))
+        out.append(Sighting(q.theta1, q.theta2, pixel[0] + du, pixel[1] + dv, q.target))
     return out
 
 
@@ -327,7 +337,7 @@ def tracker_model(nominal: System, true: System, known_intrinsics: bool) -> Syst
 
 def calibrated_model(
     model: System, true: System, errors: dict, noise: float, plan, rng,
-    free_pose=cal.DEFAULT_FREE_POSE, known_intrinsics: bool = False,
+    free_pose=DEFAULT_FREE_POSE, known_intrinsics: bool = False,
 ):
     """
     Calibrate `model` on the bench `true` as `risley calibrate --sim` would.
@@ -338,9 +348,9 @@ def calibrated_model(
     """
     fixed: tuple[str, ...] = ()
     if known_intrinsics:
-        fixed, free_pose = cal.INTRINSICS, cal.CAMERA_FILE_FREE_POSE
+        fixed, free_pose = INTRINSICS, CAMERA_FILE_FREE_POSE
     observations = _observe(true, Drive.of(errors), plan, noise, rng)
-    result = cal.fit(
+    result = fit(
         observations, CALIBRATION_TARGETS, model, pixel_sigma=max(noise, 0.01),
         fixed=fixed, free_pose=free_pose,
     )
@@ -381,7 +391,7 @@ def run_budget(
     calibrate: bool = True,
     seed: int = 0,
     progress=None,
-    free_pose=cal.DEFAULT_FREE_POSE,
+    free_pose=DEFAULT_FREE_POSE,
     known_intrinsics: bool = False,
 ) -> Budget:
     """
@@ -417,7 +427,7 @@ def run_budget(
         raise ValueError(f'samples = {samples!r} must be >= 1')
     tolerances = check_tolerances(tolerances)
     noise = tolerances.get(NOISE, [0.0])[0]
-    plan = cal.orientations(nominal, CALIBRATION_TARGETS) if calibrate else None
+    plan = orientations(nominal, CALIBRATION_TARGETS) if calibrate else None
     groups = [(name, {name: tolerances[name]}) for name in tolerances if name != NOISE]
     if noise > 0:
         groups.append((NOISE, {}))  # detection noise alone: no bench error
