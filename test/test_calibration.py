@@ -5,6 +5,7 @@ Recovery of injected errors, standard errors, identifiability, the parameter fil
 tracking improvement it buys.
 """
 
+from dataclasses import replace
 import math
 
 import numpy as np
@@ -13,7 +14,7 @@ from risley_core import calibration as cal
 from risley_core.config.files import ConfigError, load_parameters, system_from_parameters
 from risley_core.control.targets import paper_static_points, TargetPath
 from risley_core.control.tracking import TrackerSettings
-from risley_core.optics.geometry import perturbed_from_parameters
+from risley_core.optics.geometry import CameraPose, perturbed_from_parameters
 from risley_core.optics.solve import Solver
 from risley_core.simulation.loop import LoopSettings, simulate
 from risley_core.studies import REALISTIC_ERRORS
@@ -36,6 +37,33 @@ def fitted(system, plan):
     true = true_bench(system)
     obs = cal.synthesize(true, OFFSETS, TARGETS, plan, noise=0.1, rng=np.random.default_rng(11))
     return cal.fit(obs, TARGETS, system), cal.parameter_vector(true, OFFSETS)
+
+
+def test_each_entry_of_the_parameter_vector_is_the_bench_quantity_it_names(system):
+    """Check the vector against the System's own fields, by name, and the System back from it."""
+    posed = replace(system, camera_pose=CameraPose((0.01, -0.02, 0.03), (1e-4, -2e-4)))
+    p = cal.parameter_vector(posed, (0.1, -0.2))
+    assert len(p) == len(cal.PARAMETERS) == len(cal.PARAMETER_TABLE)
+    named = dict(zip(cal.PARAMETERS, p))
+    pr, cam = posed.prisms, posed.camera
+    assert named == {
+        'encoder_offset1': 0.1, 'encoder_offset2': -0.2,
+        'focal_length': cam.focal_length,
+        'principal_point_x': cam.principal_point[0], 'principal_point_y': cam.principal_point[1],
+        'wedge_angle': pr.wedge_angle, 'refractive_index': pr.refractive_index,
+        'plane_separation': pr.plane_separation, 'sensor_to_prism': cam.sensor_to_prism,
+        'target_distance': posed.target_distance,
+        'pose_rotation_x': 0.01, 'pose_rotation_y': -0.02, 'pose_rotation_z': 0.03,
+        'pose_offset_x': 1e-4, 'pose_offset_y': -2e-4,
+    }
+    assert cal.system_from_vector(system, p) == posed
+    assert cal.offsets_from_vector(p) == (0.1, -0.2)
+    # A vector without the pose keeps the nominal's.
+    without = [v for name, v in named.items() if name not in cal.POSE_PARAMETERS]
+    assert cal.system_from_vector(posed, without) == posed
+    # The encoder zeros and the principal point, which the images determine, have no prior.
+    assert set(cal.DEFAULT_PRIORS).isdisjoint({'encoder_offset1', 'encoder_offset2',
+                                               'principal_point_x', 'principal_point_y'})
 
 
 def test_plan_keeps_the_marker_in_view_spread_over_the_image(system, plan):
