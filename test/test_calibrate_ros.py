@@ -13,17 +13,16 @@ from conftest import CONFIG
 import numpy as np
 import pytest
 from risley_camera_node.camera_node import CAMERA_SPECS
-from risley_core.calibration import fit as cal
-from risley_core.calibration.budget import Drive, static_pointing_errors
+from risley_core import calibration as cal
 from risley_core.calibration.camera_file import (
     lens_calibration_of,
     load_camera_file,
     write_ros_camera_file,
 )
-from risley_core.calibration.errors import BENCH_ERRORS
 from risley_core.config.files import load_parameters, system_from_parameters
 from risley_core.config.specs import GEOMETRY_SPECS
 from risley_core.optics.geometry import perturbed_from_parameters
+from risley_core.studies import BENCH_ERRORS, Drive, static_pointing_errors
 from risley_tools.calibrate import DEFAULT_TARGETS
 from risley_tracker_node.tracker_node import SPECS as TRACKER_SPECS
 
@@ -154,7 +153,7 @@ def test_calibrate_sim_through_ros_with_a_camera_file_finds_the_bench(tmp_path, 
     for j, name in enumerate(cal.PARAMETERS):
         if name in fitted:
             estimate, se = rows[name]
-            want = truth[j] * cal.DISPLAY[j][0]
+            want = truth[j] * cal.parameter(name).display[0]
             assert abs(estimate - want) < Z_BOUND * se, (name, estimate, se, want)
     rotation = [rows[f'pose_rotation_{a}'] for a in 'xyz']
     assert params['camera.pose_rotation_deg'] == pytest.approx([r[0] for r in rotation],
