@@ -9,12 +9,12 @@ import math
 from conftest import CONFIG
 import numpy as np
 import pytest
-from risley_core.calibration import fit as cal
-from risley_core.calibration.errors import REALISTIC_ERRORS
+from risley_core import calibration as cal
 from risley_core.config import ConfigError, GEOMETRY_SPECS, load_parameters, system_from_parameters
 from risley_core.control import TargetPath, TrackerSettings
 from risley_core.optics import locate, perturbed_from_parameters, project, Solver
 from risley_core.simulation import LoopSettings, simulate
+from risley_core.studies import REALISTIC_ERRORS
 
 D = [-0.25, 0.1, 1e-3, -5e-4, 0.0]
 RATIONAL = [-0.25, 0.1, 1e-3, -5e-4, 0.02, 0.05, -0.01, 0.003]

@@ -1,7 +1,7 @@
 """
 `risley calibrate`: calibrate the bench from images of a marker at known positions.
 
-The procedure and the model are `risley_core.calibration.fit` (ROS-free); this module
+The procedure and the model are `risley_core.calibration` (ROS-free); this module
 gets the observations and writes the calibrated parameter file:
 
 * ``--sim``: starts the sim node alone (no tracker) with an error set injected
@@ -42,8 +42,7 @@ import threading
 import time
 
 import numpy as np
-from risley_core.calibration import fit as cal
-from risley_core.calibration.errors import ERROR_SETS
+from risley_core import calibration as cal
 from risley_core.config import (
     default_config_path,
     load_parameters,
@@ -52,6 +51,7 @@ from risley_core.config import (
 )
 from risley_core.control import encoder_offsets_from_parameters
 from risley_core.optics import locate_batch, perturbed_from_parameters, System
+from risley_core.studies import ERROR_SETS
 
 DEFAULT_TARGETS = cal.SIM_TARGETS  # [m] on the plane at D2
 FREE_POSE = {
@@ -122,7 +122,7 @@ def observations_from_bag(
         positions = sorted({truth[r[0]] for r in kept if r[0] in truth})
         index = {p: i for i, p in enumerate(positions)}
         obs = [
-            cal.Observation(r[4], r[5], r[2], r[3], index[truth[r[0]]])
+            cal.Sighting(r[4], r[5], r[2], r[3], index[truth[r[0]]])
             for r in kept
             if r[0] in truth
         ]
@@ -133,7 +133,7 @@ def observations_from_bag(
         return [], list(targets)
     k = np.array(kept)
     which = assign_targets(nominal, k[:, 2], k[:, 3], k[:, 4], k[:, 5], targets)
-    return [cal.Observation(r[4], r[5], r[2], r[3], int(i)) for r, i in zip(kept, which)], list(
+    return [cal.Sighting(r[4], r[5], r[2], r[3], int(i)) for r, i in zip(kept, which)], list(
         targets
     )
 
@@ -255,7 +255,7 @@ def observe_ros(
     errors: dict,
     echo: bool = False,
     timeout: float = 10.0,
-) -> list[cal.Observation]:
+) -> list[cal.Sighting]:
     """
     Run the sim node (no tracker) once per target and observe the plan.
 
@@ -266,7 +266,7 @@ def observe_ros(
     from risley_tools.launcher import Graph
 
     detector = MarkerDetector()
-    observations: list[cal.Observation] = []
+    observations: list[cal.Sighting] = []
     for index, xy in enumerate(targets):
         steps = [q for q in plan if q.target == index]
         if not steps:
@@ -313,7 +313,7 @@ def observe_ros(
                 if found is None:
                     print(f'  target {index} orientation {i}: no marker', file=sys.stderr)
                     continue
-                observations.append(cal.Observation(enc[0], enc[1], found.u, found.v, index))
+                observations.append(cal.Sighting(enc[0], enc[1], found.u, found.v, index))
             print(
                 f'  target {index} at ({xy[0] * 1e3:.0f}, {xy[1] * 1e3:.0f}) mm: '
                 f'{sum(o.target == index for o in observations)}/{len(steps)} observations',
@@ -421,7 +421,7 @@ def register(sub) -> None:
     )
     p.add_argument('--no-errors', action='store_true', help='with --sim: a perfect bench')
     p.add_argument('--errors', choices=sorted(ERROR_SETS), default='realistic',
-                   help='with --sim: the error set injected (risley_core/calibration/errors.py)')
+                   help='with --sim: the error set injected (risley_core/studies/error_sets.py)')
     p.add_argument('--config', default=None, help='parameter file (default config/risley.yaml)')
     p.add_argument(
         '--target',
