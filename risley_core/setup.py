@@ -19,5 +19,17 @@ setup(
     license='Apache-2.0',
     entry_points={
         'console_scripts': ['risley = risley_core.apps.cli:main'],
+        # One module per `risley` subcommand (risley_core.apps.cli says what each provides).
+        'risley.commands': [
+            'trace = risley_core.apps.trace',
+            'locate = risley_core.apps.locate',
+            'solve = risley_core.apps.solve',
+            'demo = risley_core.apps.demo',
+            'budget = risley_core.apps.budget',
+            'bench = risley_core.apps.bench',
+            'analyze = risley_core.apps.analysis',
+            'ranging = risley_core.apps.ranging_study',
+            'loop = risley_core.apps.loop_study',
+        ],
     },
 )

@@ -18,13 +18,14 @@ setup(
     description='ROS-side risley commands: launch, record, experiment, calibrate, score, view.',
     license='Apache-2.0',
     entry_points={
+        # One module per `risley` subcommand, as risley_core's (risley_core.apps.cli).
         'risley.commands': [
-            'launch = risley_tools.launcher:register',
-            'record = risley_tools.recorder:register',
-            'experiment = risley_tools.experiment:register',
-            'calibrate = risley_tools.calibrate:register',
-            'score = risley_tools.score:register',
-            'view = risley_tools.view:register',
+            'launch = risley_tools.launcher',
+            'record = risley_tools.recorder',
+            'experiment = risley_tools.experiment',
+            'calibrate = risley_tools.calibrate',
+            'score = risley_tools.score',
+            'view = risley_tools.view',
         ],
     },
 )

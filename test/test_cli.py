@@ -147,3 +147,96 @@ def test_a_reader_that_goes_away_ends_the_command_quietly():
     p.stdout.close()
     err = p.stderr.read().decode()
     assert p.wait(timeout=60) == 141 and 'Traceback' not in err, err
+
+
+# -- the subcommand contract (risley_core/risley_core/apps/cli.py) -------------------------
+
+IMPORTED = """
+import json, sys
+from risley_core.apps.cli import main
+try:
+    status = main(sys.argv[1:])
+except SystemExit as exc:  # --help
+    status = exc.code
+print(json.dumps({'status': status, 'modules': sorted(sys.modules)}))
+"""
+
+
+def modules_imported_by(*args):
+    """Return (exit status, the modules imported) of `risley ARGS` run in a fresh process."""
+    p = subprocess.run([sys.executable, '-c', IMPORTED, *args], capture_output=True, text=True,
+                       env=dict(os.environ, PYTHONPATH=os.pathsep.join(sys.path)), cwd=ROOT,
+                       timeout=120)
+    report = json.loads(p.stdout.splitlines()[-1])
+    return report['status'], set(report['modules'])
+
+
+def command_modules():
+    from importlib.metadata import entry_points
+
+    return {e.name: e.value for e in entry_points(group='risley.commands')}
+
+
+def test_a_subcommand_imports_its_own_module_only_and_trace_no_ros():
+    """`risley trace` loads no other subcommand's module and no rclpy; `launch` no rclpy."""
+    commands = command_modules()
+    status, modules = modules_imported_by('trace', '--theta1', '0', '--theta2', '0',
+                                          '--config', str(CONFIG))
+    assert status == 0
+    assert not {m for m in modules if m == 'rclpy' or m.startswith('rclpy.')}
+    assert {m for m in commands.values() if m in modules} == {commands['trace']}
+    status, modules = modules_imported_by('launch', '--help')
+    assert status == 0 and 'rclpy' not in modules
+    assert {m for m in commands.values() if m in modules} == {commands['launch']}
+    # The listing needs them all: `risley --help` loads every subcommand's module.
+    status, modules = modules_imported_by('--help')
+    assert status == 0 and set(commands.values()) <= modules
+
+
+def test_every_subcommand_is_one_module_of_the_one_group():
+    """Both packages list each subcommand as a module (no `:attr`), the help order names them."""
+    from risley_core.apps.cli import LISTING_ORDER
+
+    commands = command_modules()
+    assert {'trace', 'locate', 'solve', 'analyze', 'launch', 'experiment', 'view'} <= set(commands)
+    assert all(':' not in value for value in commands.values()), commands
+    assert {v.split('.')[0] for v in commands.values()} == {'risley_core', 'risley_tools'}
+    assert set(LISTING_ORDER) <= set(commands)
+
+
+def test_a_broken_plugin_leaves_the_core_working(tmp_path):
+    """A command whose module is missing or whose flags raise is unavailable; the rest works."""
+    info = tmp_path / 'risley_broken_plugins-0.0.dist-info'
+    info.mkdir()
+    (info / 'METADATA').write_text('Metadata-Version: 2.1\nName: risley-broken-plugins\n'
+                                   'Version: 0.0\n')
+    (info / 'entry_points.txt').write_text('[risley.commands]\n'
+                                           'missing = risley_no_such_module\n'
+                                           'halfway = risley_halfway_plugin\n')
+    (tmp_path / 'risley_halfway_plugin.py').write_text(
+        "HELP = 'imports, then fails adding its flags'\n\n"
+        'def add_arguments(parser):\n'
+        "    raise RuntimeError('no flags today')\n\n"
+        'def main(args):\n'
+        '    return 0\n')
+    exe = [sys.executable, '-m', 'risley_core.apps.cli']
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(tmp_path), *sys.path]))
+
+    def run(*args):
+        return subprocess.run([*exe, *args], capture_output=True, text=True, env=env, cwd=ROOT,
+                              timeout=120)
+
+    listing = run('--help')
+    assert listing.returncode == 0, listing.stderr
+    assert "(unavailable: No module named 'risley_no_such_module')" in listing.stdout
+    assert '(unavailable: no flags today)' in listing.stdout
+    assert 'forward trace of the boresight' in listing.stdout  # the core's are all there
+    p = run('trace', '--theta1', '0', '--theta2', '0', '--json', '--config', str(CONFIG))
+    assert p.returncode == 0 and json.loads(p.stdout)['status'] == 'ok', p.stderr
+    p = run('missing')
+    assert p.returncode == 2
+    assert ("risley: command 'missing' is unavailable: ModuleNotFoundError: No module named "
+            "'risley_no_such_module'") in p.stderr
+    p = run('halfway', '--anything')
+    assert p.returncode == 2
+    assert "command 'halfway' is unavailable: RuntimeError: no flags today" in p.stderr

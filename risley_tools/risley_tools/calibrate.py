@@ -405,13 +405,13 @@ def main(args) -> int:
     return 0
 
 
-def register(sub) -> None:
-    p = sub.add_parser(
-        'calibrate',
-        help='calibrate the bench from a marker at known positions',
-        description=__doc__,
-        formatter_class=_raw(),
-    )
+HELP = 'calibrate the bench from a marker at known positions'
+DESCRIPTION = __doc__
+RAW_DESCRIPTION = True  # its list of modes
+
+
+def add_arguments(p) -> None:
+    """Add the flags of `risley calibrate` to the parser `p`."""
     mode = p.add_mutually_exclusive_group(required=True)
     mode.add_argument(
         '--sim', action='store_true', help='observe in the simulator with an error set injected'
@@ -459,10 +459,3 @@ def register(sub) -> None:
     )
     p.add_argument('--output', default='output/calibration/calibrated.yaml', help='YAML to write')
     p.add_argument('--verbose', action='store_true', help="show the sim node's output")
-    p.set_defaults(func=main)
-
-
-def _raw():
-    import argparse
-
-    return argparse.RawDescriptionHelpFormatter

@@ -377,12 +377,12 @@ def _report(results: list[dict], out: Path) -> None:
     (out / 'summary.json').write_text(json.dumps(strict_json(summary), indent=1))
 
 
-def register(sub) -> None:
-    p = sub.add_parser(
-        'experiment',
-        help="the paper's static and dynamic tests through the sim graph",
-        description=__doc__,
-    )
+HELP = "the paper's static and dynamic tests through the sim graph"
+DESCRIPTION = __doc__
+
+
+def add_arguments(p) -> None:
+    """Add the flags of `risley experiment` to the parser `p`."""
     p.add_argument('--config', default=None, help='parameter file (default config/risley.yaml)')
     p.add_argument('--output', default='output/experiment', help='output folder')
     p.add_argument('--quick', action='store_true', help='8 static points and 50 mm/s only')
@@ -406,4 +406,3 @@ def register(sub) -> None:
         help="the tracker's calibrated parameter file (risley calibrate --sim): repeat the "
         'realistic static and 50 mm/s runs with it',
     )
-    p.set_defaults(func=main)

@@ -253,13 +253,13 @@ def main(args) -> int:
     return 0
 
 
-def register(sub) -> None:
-    p = sub.add_parser(
-        'launch',
-        help='start a node graph (sim, sim-motor, hardware)',
-        description=__doc__,
-        formatter_class=_raw(),
-    )
+HELP = 'start a node graph (sim, sim-motor, hardware)'
+DESCRIPTION = __doc__
+RAW_DESCRIPTION = True  # its list of graphs
+
+
+def add_arguments(p) -> None:
+    """Add the flags of `risley launch` to the parser `p`."""
     p.add_argument('graph', choices=sorted(GRAPHS))
     p.add_argument(
         '--params-file',
@@ -290,10 +290,3 @@ def register(sub) -> None:
         metavar='SECONDS',
         help='stop after this long (default: until Ctrl-C)',
     )
-    p.set_defaults(func=main)
-
-
-def _raw():
-    import argparse
-
-    return argparse.RawDescriptionHelpFormatter

@@ -56,7 +56,10 @@ from risley_tools.arguments import number
 if TYPE_CHECKING:
     from rclpy.node import Node
 
-__all__ = ['BagRecorder', 'RecorderError', 'make_typestore', 'ensure_type', 'read_bag', 'register']
+__all__ = [
+    'BagRecorder', 'RecorderError', 'make_typestore', 'ensure_type', 'read_bag', 'add_arguments',
+    'main',
+]
 
 # Packages whose .msg definitions are registered up front (others on demand).
 RISLEY_PACKAGES = ('risley_msgs',)
@@ -495,12 +498,12 @@ def read_bag(
 
 
 # --- the `risley record` command ---------------------------------------------------------
-def register(subparsers) -> None:
-    """Add the `record` subcommand to the `risley` command (entry-point group risley.commands)."""
-    text = 'record topics into a rosbag2 bag (MCAP storage) that ros2 bag and Foxglove open'
-    p = subparsers.add_parser(
-        'record', help=text, description=text + '. Stop with Ctrl-C or --duration.'
-    )
+HELP = 'record topics into a rosbag2 bag (MCAP storage) that ros2 bag and Foxglove open'
+DESCRIPTION = HELP + '. Stop with Ctrl-C or --duration.'
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    """Add the flags of `risley record` to the parser `p`."""
     p.add_argument(
         '-o',
         '--output',
@@ -525,7 +528,6 @@ def register(subparsers) -> None:
         help='stop with an error if a --topics topic has no publisher after S seconds '
         '(default 10)',
     )
-    p.set_defaults(func=main)
 
 
 def main(args: argparse.Namespace) -> int:

@@ -41,7 +41,7 @@ from risley_core.studies.scoring import (
 )
 from risley_ros.topics import stamp_nanoseconds
 
-__all__ = ['RUN_FILE', 'write_run_files', 'score_run', 'describe', 'register']
+__all__ = ['RUN_FILE', 'write_run_files', 'score_run', 'describe', 'add_arguments', 'main']
 
 RUN_FILE = 'run.json'
 CONFIG_COPY = 'config.yaml'
@@ -316,14 +316,12 @@ def main(args) -> int:
     return 0
 
 
-def register(sub) -> None:
-    """Add the `score` subcommand to the `risley` command (entry-point group risley.commands)."""
-    p = sub.add_parser(
-        'score',
-        help='score recorded runs of risley experiment again, every frame, from their bags',
-        description=__doc__,
-    )
+HELP = 'score recorded runs of risley experiment again, every frame, from their bags'
+DESCRIPTION = __doc__
+
+
+def add_arguments(p) -> None:
+    """Add the flags of `risley score` to the parser `p`."""
     p.add_argument('runs', nargs='+', metavar='RUN',
                    help='run folder (output/experiment/<run>) or its bag folder')
     p.add_argument('--json', default=None, metavar='FILE', help='also write the scores here')
-    p.set_defaults(func=main)

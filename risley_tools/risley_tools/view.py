@@ -38,7 +38,7 @@ from typing import Any
 
 from risley_tools.arguments import number, ros_namespace
 
-__all__ = ['IMAGE_TOPICS', 'JSON_TOPICS', 'json_schema', 'register', 'to_json']
+__all__ = ['IMAGE_TOPICS', 'JSON_TOPICS', 'json_schema', 'add_arguments', 'main', 'to_json']
 
 IMAGE_TOPICS = ('camera/image_raw', 'tracker/debug_image')
 # topic -> message type, as 'package/msg/Name'
@@ -221,11 +221,13 @@ def _host(text: str) -> str:
         ) from None
 
 
-def register(sub) -> None:
-    """Add the `view` subcommand to the `risley` command (entry-point group risley.commands)."""
-    text = 'serve the live graph to the Foxglove app (WebSocket, no ROS GUI needed)'
-    p = sub.add_parser('view', help=text, description=__doc__,
-                       formatter_class=argparse.RawDescriptionHelpFormatter)
+HELP = 'serve the live graph to the Foxglove app (WebSocket, no ROS GUI needed)'
+DESCRIPTION = __doc__
+RAW_DESCRIPTION = True  # its usage line and lists
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    """Add the flags of `risley view` to the parser `p`."""
     p.add_argument('--host', type=_host, default='127.0.0.1',
                    help='address to bind the WebSocket server to (default 127.0.0.1: this '
                    'machine only)')
@@ -237,7 +239,6 @@ def register(sub) -> None:
                    help='images forwarded per image topic and second at most (default 10)')
     p.add_argument('--duration', type=number(1e-3, 1e9, 's'), default=None, metavar='S',
                    help='stop after S seconds (default: until Ctrl-C)')
-    p.set_defaults(func=main)
 
 
 def main(args: argparse.Namespace) -> int:

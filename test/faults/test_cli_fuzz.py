@@ -19,7 +19,7 @@ import time
 from conftest import CONFIG, record_figure, ROOT
 import pytest
 from risley_core.apps import cli
-from risley_core.apps.cli import _run_batch, COMMANDS, MAX_ANGLE, MAX_LENGTH, MAX_LINE_BYTES
+from risley_core.apps.pointing import HANDLERS, MAX_ANGLE, MAX_LENGTH, MAX_LINE_BYTES, run_batch
 from risley_core.config.files import load_config
 from risley_core.optics.solve import METHODS
 
@@ -287,7 +287,7 @@ def test_fuzzed_batch_answers_every_line(name, loaded):
     lines, data = fuzz_lines(name, seed=7 + len(name), system=system)
     out = io.StringIO()
     start = time.perf_counter()
-    status = _run_batch(name, system, solver, io.BytesIO(data), out)
+    status = run_batch(name, system, solver, io.BytesIO(data), out)
     seconds = time.perf_counter() - start
     answers = out.getvalue().split('\n')
     assert answers[-1] == ''  # every answer ends with a line feed
@@ -344,7 +344,7 @@ def test_text_stream_and_known_limits_are_request_errors(loaded):
         + '\r\n'
     )
     out = io.StringIO()
-    assert _run_batch('trace', system, solver, io.StringIO(text), out) == 1
+    assert run_batch('trace', system, solver, io.StringIO(text), out) == 1
     answers = [strict_loads(a) for a in out.getvalue().splitlines()]
     assert len(answers) == 9
     errors = [a.get('error', '') for a in answers]
@@ -362,7 +362,7 @@ def test_text_stream_and_known_limits_are_request_errors(loaded):
         '{"pixel": [1e300, 1], "theta1": 0, "theta2": 0}\n'
         '{"pixel": [100000, 1], "theta1": 0, "theta2": 0}\n'
     )
-    assert _run_batch('locate', system, solver, io.BytesIO(request.encode()), out) == 1
+    assert run_batch('locate', system, solver, io.BytesIO(request.encode()), out) == 1
     for answer in map(strict_loads, out.getvalue().splitlines()):
         assert "'pixel' u" in answer['error'] and '[-1360, 2720] px' in answer['error']
 
@@ -371,7 +371,7 @@ def test_non_finite_results_are_null(loaded, monkeypatch):
     system, solver = loaded
     # Within the allowed input range the optics stay finite, so fake a result that is not.
     monkeypatch.setitem(
-        COMMANDS,
+        HANDLERS,
         'trace',
         lambda request, system, solver: {
             'target_point': [math.nan, math.inf, 1.0],
@@ -380,7 +380,7 @@ def test_non_finite_results_are_null(loaded, monkeypatch):
         },
     )
     out = io.StringIO()
-    assert _run_batch('trace', system, solver, io.BytesIO(b'{}\n'), out) == 0
+    assert run_batch('trace', system, solver, io.BytesIO(b'{}\n'), out) == 0
     assert strict_loads(out.getvalue()) == {
         'target_point': [None, None, 1.0],
         'residual': None,
@@ -390,14 +390,14 @@ def test_non_finite_results_are_null(loaded, monkeypatch):
 
 def test_internal_error_is_contained_and_exits_3(loaded, monkeypatch):
     system, solver = loaded
-    real = COMMANDS['trace']
+    real = HANDLERS['trace']
 
     def flaky(request, system, solver):
         if request.get('theta1') == 0.5:
             raise ZeroDivisionError('float division by zero')
         return real(request, system, solver)
 
-    monkeypatch.setitem(COMMANDS, 'trace', flaky)
+    monkeypatch.setitem(HANDLERS, 'trace', flaky)
     lines = [
         b'{"theta1": 0.1, "theta2": 0}',
         b'{"theta1": 0.5, "theta2": 0}',
@@ -405,7 +405,7 @@ def test_internal_error_is_contained_and_exits_3(loaded, monkeypatch):
         b'{"theta1": 0.2, "theta2": 0}',
     ]
     out = io.StringIO()
-    assert _run_batch('trace', system, solver, io.BytesIO(b'\n'.join(lines) + b'\n'), out) == 3
+    assert run_batch('trace', system, solver, io.BytesIO(b'\n'.join(lines) + b'\n'), out) == 3
     answers = [strict_loads(a) for a in out.getvalue().splitlines()]
     assert len(answers) == 4
     assert answers[1] == {

@@ -14,6 +14,7 @@ import math
 from pathlib import Path
 
 import numpy as np
+from risley_core.apps.arguments import add_common
 from risley_core.optics.geometry import System
 from risley_core.optics.trace import trace_batch
 from risley_core.studies.exit_point import (
@@ -30,7 +31,7 @@ from risley_core.studies.regions import (
 )
 from risley_core.studies.sensitivity import sensitivities
 
-__all__ = ['write_report', 'register']
+__all__ = ['write_report', 'add_arguments', 'main']
 
 BENCH_MOTOR_SPEED = math.radians(150.0)  # [rad/s], Sec. 4
 BENCH_TARGET_SPEED = 0.05  # [m/s], Sec. 4.2
@@ -444,13 +445,11 @@ def main(args) -> int:
     return 0
 
 
-def register(sub, add_common) -> None:
-    """Add the `analyze` subcommand to the subparsers `sub` (`add_common`: --config, --json)."""
-    p = sub.add_parser(
-        'analyze',
-        help="the paper's analyses (Fig. 4-7, 9, 11, 12, Sec. 3.2) as a report",
-        description=__doc__,
-    )
+HELP = "the paper's analyses (Fig. 4-7, 9, 11, 12, Sec. 3.2) as a report"
+DESCRIPTION = __doc__
+
+
+def add_arguments(p) -> None:
+    """Add the flags of `risley analyze` to the parser `p`."""
     add_common(p)
     p.add_argument('--output', default='output/analysis', help='output folder')
-    p.set_defaults(func=main)

@@ -1,8 +1,8 @@
 """
-Argument types of the `risley` subcommands: one check, one message each.
+Arguments of the `risley` subcommands: the common flags, and types with one check each.
 
-Each raises argparse.ArgumentTypeError saying what was given and what is allowed, so
-argparse exits 2 naming the flag.
+`add_common` adds --config and --json.  Each type raises argparse.ArgumentTypeError saying
+what was given and what is allowed, so argparse exits 2 naming the flag.
 """
 
 from __future__ import annotations
@@ -11,7 +11,7 @@ import argparse
 from collections.abc import Callable
 import math
 
-__all__ = ['number']
+__all__ = ['add_common', 'number']
 
 
 def number(low: float, high: float, unit: str = '', integer: bool = False) -> Callable:
@@ -34,3 +34,14 @@ def number(low: float, high: float, unit: str = '', integer: bool = False) -> Ca
 
     parse.__name__ = kind.replace(' ', '_')  # argparse names the type in some messages
     return parse
+
+
+def add_common(parser: argparse.ArgumentParser) -> None:
+    """Add the flags of the subcommands that read the geometry: --config FILE, --json."""
+    parser.add_argument(
+        '--config',
+        metavar='FILE',
+        default=None,
+        help='ROS 2 parameter file (default: config/risley.yaml)',
+    )
+    parser.add_argument('--json', action='store_true', help='print JSON instead of text')

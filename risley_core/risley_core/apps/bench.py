@@ -21,6 +21,7 @@ import sys
 import time
 
 import numpy as np
+from risley_core.apps.arguments import add_common
 
 
 def _median_time(fn, targets, repeats: int) -> float:
@@ -324,9 +325,12 @@ def main(args) -> int:
     return status
 
 
-def register(sub, add_common) -> None:
-    """Add the `bench` subcommand to the subparsers `sub` (`add_common`: --config, --json)."""
-    p = sub.add_parser('bench', help='benchmark of the inverse solvers', description=__doc__)
+HELP = 'benchmark of the inverse solvers'
+DESCRIPTION = __doc__
+
+
+def add_arguments(p) -> None:
+    """Add the flags of `risley bench` to the parser `p`."""
     add_common(p)
     p.add_argument('--targets', type=int, default=50)
     p.add_argument('--repeats', type=int, default=20)
@@ -335,4 +339,3 @@ def register(sub, add_common) -> None:
     p.add_argument('--check', action='store_true',
                    help='exit with status 1 when a figure misses its target (every target is '
                    'printed with its verdict either way)')
-    p.set_defaults(func=main)

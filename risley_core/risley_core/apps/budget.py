@@ -28,7 +28,7 @@ import math
 from pathlib import Path
 import sys
 
-from risley_core.apps.arguments import number
+from risley_core.apps.arguments import add_common, number
 from risley_core.calibration import shares as bench_shares
 from risley_core.calibration.budget import Budget, BudgetError, load_tolerances, run_budget
 from risley_core.calibration.errors import ERROR_SETS
@@ -41,7 +41,7 @@ from risley_core.config.files import (
 )
 from risley_core.control.tracking import settings_from_parameters
 
-__all__ = ['register', 'main', 'table']
+__all__ = ['add_arguments', 'main', 'table']
 
 
 def default_tolerances_path() -> Path:
@@ -302,13 +302,12 @@ def main(args) -> int:
     return 0
 
 
-def register(sub, add_common) -> None:
-    """Add the `budget` subcommand to the subparsers `sub` (`add_common`: --config, --json)."""
-    p = sub.add_parser(
-        'budget',
-        help='error budget: static pointing error per tolerance, before and after calibration',
-        description=__doc__,
-    )
+HELP = 'error budget: static pointing error per tolerance, before and after calibration'
+DESCRIPTION = __doc__
+
+
+def add_arguments(p) -> None:
+    """Add the flags of `risley budget` to the parser `p`."""
     add_common(p)
     p.add_argument('--tolerances', metavar='FILE', default=None,
                    help='tolerance file (default: config/tolerances.yaml)')
@@ -334,4 +333,3 @@ def register(sub, add_common) -> None:
                    'latency)')
     p.add_argument('--output', default='output/budget',
                    help="folder for budget.json and budget.png ('' for none)")
-    p.set_defaults(func=main)

@@ -9,6 +9,7 @@ import statistics
 import time
 
 import numpy as np
+from risley_core.apps.arguments import add_common
 from risley_core.optics.trace import trace
 
 
@@ -121,15 +122,15 @@ def main(args) -> int:
     return 0
 
 
-def register(sub, add_common) -> None:
-    """Add the `demo` subcommand to the subparsers `sub` (`add_common`: --config, --json)."""
-    p = sub.add_parser(
-        'demo', help="the paper's Fig. 9 spiral: two-step vs IRM", description=__doc__
-    )
+HELP = "the paper's Fig. 9 spiral: two-step vs IRM"
+DESCRIPTION = __doc__
+
+
+def add_arguments(p) -> None:
+    """Add the flags of `risley demo` to the parser `p`."""
     add_common(p)
     p.add_argument('--points', type=int, default=200, help='points on the spiral')
     p.add_argument('--turns', type=float, default=4.0, help='turns of the spiral')
     p.add_argument('--inner', type=float, default=None, help='start radius [m]')
     p.add_argument('--outer', type=float, default=None, help='end radius [m]')
     p.add_argument('--csv', metavar='FILE', help='write every point to a CSV file')
-    p.set_defaults(func=main)

@@ -24,7 +24,7 @@ import math
 import sys
 
 import numpy as np
-from risley_core.apps.arguments import number
+from risley_core.apps.arguments import add_common, number
 from risley_core.config.files import strict_json
 from risley_core.control.estimator import ESTIMATORS
 from risley_core.control.search import move_time
@@ -179,10 +179,12 @@ def main(args) -> int:
     return 0
 
 
-def register(sub, add_common) -> None:
-    """Add the `loop` subcommand to the subparsers `sub` (`add_common`: --config, --json)."""
-    p = sub.add_parser('loop', help='the tracking loop in process: estimators, search',
-                       description=__doc__)
+HELP = 'the tracking loop in process: estimators, search'
+DESCRIPTION = __doc__
+
+
+def add_arguments(p) -> None:
+    """Add the flags of `risley loop` to the parser `p`."""
     add_common(p)
     p.add_argument('--estimator', nargs='+', choices=ESTIMATORS, default=list(ESTIMATORS),
                    help='target estimators to compare')
@@ -194,4 +196,3 @@ def register(sub, add_common) -> None:
                    help='only the dynamic paths whose names contain one of these')
     p.add_argument('--jumps', type=number(0.05, 1e3), metavar='D2', default=None,
                    help='instead: the opposite-rim static test at D2 [m]')
-    p.set_defaults(func=main)

@@ -13,6 +13,7 @@ import math
 from typing import Any
 
 import numpy as np
+from risley_core.apps.arguments import add_common
 from risley_core.config.files import default_config_path, load_config, load_system
 from risley_core.control.ranging import observation_rays, triangulate
 from risley_core.control.targets import paper_dynamic_path, paper_static_points, TargetPath
@@ -22,7 +23,7 @@ from risley_core.optics.solve import Solver
 from risley_core.optics.trace import project
 from risley_core.simulation.loop import LoopSettings, simulate
 
-__all__ = ['ranging_study', 'pair_for_target', 'register']
+__all__ = ['ranging_study', 'pair_for_target', 'add_arguments', 'main']
 
 
 def pair_for_target(system: System, solver, point, current=None):
@@ -247,16 +248,14 @@ def main(args) -> int:
     return 0
 
 
-def register(sub, add_common) -> None:
-    """Add the `ranging` subcommand to the subparsers `sub` (`add_common`: --config, --json)."""
-    p = sub.add_parser(
-        'ranging',
-        help='ranging without D2: baseline, sigma(D2) and tracking against distance (0.5-5 m)',
-        description=ranging_study.__doc__,
-    )
+HELP = 'ranging without D2: baseline, sigma(D2) and tracking against distance (0.5-5 m)'
+DESCRIPTION = ranging_study.__doc__
+
+
+def add_arguments(p) -> None:
+    """Add the flags of `risley ranging` to the parser `p`."""
     add_common(p)
     p.add_argument('--sigma-px', type=float, default=0.1, help='detection noise assumed [px]')
     p.add_argument(
         '--quick', action='store_true', help='fewer distances and points (about 1 minute)'
     )
-    p.set_defaults(func=main)
