@@ -42,7 +42,7 @@ NOTE = '<!-- written by scripts/gen_docs.py: edit the specs or ENDPOINTS, then r
 NODES = {
     'sim': ('risley_sim_node.sim_node', 'SPECS', True),
     'tracker': ('risley_tracker_node.tracker_node', 'SPECS', True),
-    'motor_node': ('risley_motor_node.motor_node', 'SPECS', False),
+    'motor': ('risley_motor_node.motor_node', 'SPECS', False),
     'camera': ('risley_camera_node.camera_node', 'CAMERA_SPECS', True),
 }
 
@@ -115,12 +115,12 @@ ENDPOINTS = (
              'only while subscribed; created when `tracker.debug_image` is set (at start or '
              'later)', (('tracker.debug_image', (True,)),)),
     Endpoint('tracker', 'out', *DIAGNOSTICS, 'reliable', 10, 'status and counters'),
-    Endpoint('motor_node', 'out', 'prisms/joint_states', JOINTS, 'reliable', 200,
+    Endpoint('motor', 'out', 'prisms/joint_states', JOINTS, 'reliable', 200,
              'the encoders, joints `prism1`, `prism2` [rad, rad/s], at `motor.rate`, while '
              'active (a lifecycle publisher)'),
-    Endpoint('motor_node', 'in', 'prisms/command', COMMAND, 'best effort', 1,
+    Endpoint('motor', 'in', 'prisms/command', COMMAND, 'best effort', 1,
              'the setpoints'),
-    Endpoint('motor_node', 'out', *DIAGNOSTICS, 'reliable', 10, 'status and counters'),
+    Endpoint('motor', 'out', *DIAGNOSTICS, 'reliable', 10, 'status and counters'),
     Endpoint('camera', 'out', 'camera/image_raw', IMAGE, 'reliable', 10,
              'the frames, `camera.encoding`; stamp: the grab time plus `camera.stamp_offset`'),
     Endpoint('camera', 'out', 'camera/camera_info', INFO, 'reliable', 10,
@@ -258,7 +258,7 @@ def topics_overview() -> str:
 
         def who(direction: str, ends=ends) -> str:
             return ', '.join(
-                f'[{e.node}]({e.node.removesuffix("_node")}.md)'
+                f'[{e.node}]({e.node}.md)'
                 + ('' if not e.when else f' ({_when(e)})')
                 for e in ends if e.direction == direction
             ) or '-'

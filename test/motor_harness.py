@@ -134,7 +134,7 @@ class Harness:
             for status in array.status:
                 if (
                     t > since
-                    and status.name == 'motor_node'
+                    and status.name == 'motor'
                     and (level is None or status.level == level)
                 ):
                     out.append(status)

@@ -83,14 +83,14 @@ VARIANTS = [
     ('tracker', {}),
     ('tracker', {'tracker.camera_info': 'use'}),
     ('tracker', {'tracker.camera_info': 'ignore', 'tracker.debug_image': True}),
-    ('motor_node', {'serial.port': '/nonexistent/risley-docs', 'autostart': False}),
+    ('motor', {'serial.port': '/nonexistent/risley-docs', 'autostart': False}),
     ('camera', {}),
 ]
 
 
 def node_class(node):
     module, _, _ = gen_docs.NODES[node]
-    classes = {'sim': 'SimNode', 'tracker': 'TrackerNode', 'motor_node': 'MotorNode',
+    classes = {'sim': 'SimNode', 'tracker': 'TrackerNode', 'motor': 'MotorNode',
                'camera': 'CameraNode'}
     return getattr(importlib.import_module(module), classes[node])
 

@@ -190,18 +190,18 @@ def test_ros2_launch_sim_tracks_and_the_tools_see_it():
 def test_ros2_lifecycle_drives_the_motor_node_of_the_sim_motor_launch():
     launch = Started('launch', 'risley_bringup', 'sim_motor.launch.py')
     try:
-        launch.wait_for(lambda: '/motor_node' in nodes(), 40.0, '/motor_node up')
-        state = ('lifecycle', 'get', '/motor_node', *NO_DAEMON)
+        launch.wait_for(lambda: '/motor' in nodes(), 40.0, '/motor up')
+        state = ('lifecycle', 'get', '/motor', *NO_DAEMON)
         launch.wait_for(lambda: ros2(*state).stdout.startswith('active'), 30.0,
                         'the motor node active')
-        down = ros2('lifecycle', 'set', '/motor_node', 'deactivate', *NO_DAEMON)
+        down = ros2('lifecycle', 'set', '/motor', 'deactivate', *NO_DAEMON)
         assert down.returncode == 0, down.stdout + down.stderr
-        state = until(lambda: ros2('lifecycle', 'get', '/motor_node', *NO_DAEMON),
+        state = until(lambda: ros2('lifecycle', 'get', '/motor', *NO_DAEMON),
                       lambda p: p.returncode == 0)
         assert state.stdout.startswith('inactive'), state.stdout + state.stderr
-        up = ros2('lifecycle', 'set', '/motor_node', 'activate', *NO_DAEMON)
+        up = ros2('lifecycle', 'set', '/motor', 'activate', *NO_DAEMON)
         assert up.returncode == 0, up.stdout + up.stderr
-        state = until(lambda: ros2('lifecycle', 'get', '/motor_node', *NO_DAEMON),
+        state = until(lambda: ros2('lifecycle', 'get', '/motor', *NO_DAEMON),
                       lambda p: p.returncode == 0)
         assert state.stdout.startswith('active'), state.stdout + state.stderr
         assert launch.interrupt() in (0, -signal.SIGINT, 130), launch.output()

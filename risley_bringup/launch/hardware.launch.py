@@ -11,6 +11,6 @@ from risley_bringup.graph import description, node
 def generate_launch_description():
     return description([
         node('risley_camera_node', 'camera_node', 'camera'),
-        node('risley_motor_node', 'motor_node', 'motor_node'),
+        node('risley_motor_node', 'motor_node', 'motor'),
         node('risley_tracker_node', 'tracker_node', 'tracker'),
     ])

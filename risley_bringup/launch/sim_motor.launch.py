@@ -22,7 +22,7 @@ def generate_launch_description():
         ExecuteProcess(cmd=[emulator, '--link', link], output='screen'),
         # Give the emulator a moment to create its pty before the motor node opens it.
         TimerAction(period=1.0, actions=[
-            node('risley_motor_node', 'motor_node', 'motor_node', {'serial.port': link}),
+            node('risley_motor_node', 'motor_node', 'motor', {'serial.port': link}),
         ]),
         node('risley_sim_node', 'sim_node', 'sim', {'sim.simulate_motors': False}),
         node('risley_tracker_node', 'tracker_node', 'tracker'),

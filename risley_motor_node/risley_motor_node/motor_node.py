@@ -1,5 +1,5 @@
 """
-motor_node: drives the two prism rotation stages over serial (risley_core.hardware.protocol).
+The motor node, `motor`: drives the prism rotation stages over serial (hardware.protocol).
 
 A lifecycle node with ros2_control hardware semantics: configure opens the port
 (with an exclusive lock), checks the device's IDENTITY (protocol version; the
@@ -134,7 +134,7 @@ class WrongDeviceError(LinkError):
 class MotorNode(LifecycleNode):
 
     def __init__(self, **kwargs):
-        super().__init__('motor_node', **kwargs)
+        super().__init__('motor', **kwargs)
         v = declare(self, SPECS)
         if v['motor.watchdog_timeout'] <= 2.0 / v['motor.rate']:
             raise ParameterError(

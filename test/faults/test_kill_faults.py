@@ -201,7 +201,7 @@ def test_kill_tracker_mid_move_the_motor_node_stops_the_stages(tmp_path, probe, 
         warned = probe.wait(
             lambda: any(
                 'no fresh /prisms/command' in s.message
-                for s in probe.status('motor_node', DiagnosticStatus.WARN, t_kill)
+                for s in probe.status('motor', DiagnosticStatus.WARN, t_kill)
             ),
             3.0,
         )

@@ -293,7 +293,7 @@ def test_command_flood_leaves_the_control_cycle_on_time(tmp_path, graph):
     device = FakeDevice(str(tmp_path / 'stage'))
     proc, out = start('risley_motor_node', 'motor_node', '-p', f'serial.port:={device.link}')
     try:
-        values = diagnostic_values(graph, 'motor_node')
+        values = diagnostic_values(graph, 'motor')
         states = graph.collect(JointState, '/prisms/joint_states', 1000)
         pub = graph.publisher(PrismCommand, '/prisms/command', 1)
         assert graph.spin_until(lambda: len(states) > 50, 15.0), out.text()

@@ -50,7 +50,7 @@ pytestmark = pytest.mark.graph
 NODES = {
     'sim': (SimNode, GEOMETRY_SPECS + SIM_SPECS, 'sim'),
     'tracker': (TrackerNode, GEOMETRY_SPECS + TRACKER_SPECS, 'tracker'),
-    'motor': (MotorNode, MOTOR_SPECS, 'motor_node'),
+    'motor': (MotorNode, MOTOR_SPECS, 'motor'),
     'camera': (CameraNode, GEOMETRY_SPECS + CAMERA_SPECS, 'camera'),
 }
 # A small sensor keeps the sim's renderer (built only after every declare) cheap.

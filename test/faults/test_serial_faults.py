@@ -110,7 +110,7 @@ def first_error_after(h, t0):
         t
         for t, array in h.diagnostics
         for s in array.status
-        if t > t0 and s.name == 'motor_node' and s.level == DiagnosticStatus.ERROR
+        if t > t0 and s.name == 'motor' and s.level == DiagnosticStatus.ERROR
     )
 
 
@@ -373,7 +373,7 @@ def transitions(h):
     seen = []
     h.probe.create_subscription(
         TransitionEvent,
-        '/motor_node/transition_event',
+        '/motor/transition_event',
         lambda m: seen.append((m.start_state.label, m.goal_state.label)),
         100,
     )
