@@ -3,15 +3,17 @@
 <package format="3">
   <name>risley_bringup</name>
   <version>0.1.0</version>
-  <description>The risley node graphs: launch files (sim, sim + motor node, hardware) and the
-    parameter file of the paper's system (config/risley.yaml; the repository's top-level
-    config/ points here).</description>
+  <description>The risley node graphs: their one description (risley_bringup.graphs, which
+    `risley launch` reads too), the launch files built from it (sim, sim + motor node,
+    hardware) and the parameter file of the paper's system (config/risley.yaml; the
+    repository's top-level config/ points here).</description>
   <maintainer email="maintainers@users.noreply.risley.example">Risley maintainers</maintainer>
   <license>Apache-2.0</license>
 
   <exec_depend>launch</exec_depend>
   <exec_depend>launch_ros</exec_depend>
   <exec_depend>ament_index_python</exec_depend>
+  <exec_depend>risley_core</exec_depend>
   <exec_depend>risley_sim_node</exec_depend>
   <exec_depend>risley_tracker_node</exec_depend>
   <exec_depend>risley_motor_node</exec_depend>

@@ -124,3 +124,45 @@ def test_section_matching_is_that_of_rcl(tmp_path):
             node.destroy_node()
     finally:
         context.try_shutdown()
+
+
+@pytest.mark.graph  # rclpy reads the files
+def test_files_merge_as_rcl_merges_them(tmp_path):
+    """
+    load_parameters of several files gives a node what rcl gives it from the same files.
+
+    A section is merged across files by its name, and the node's sections apply in the order
+    each first appeared: a later file's `/**` does not override an earlier `/**/sim`.
+    """
+    rclpy = pytest.importorskip('rclpy')
+    texts = {
+        'sim_x1': '/**/sim:\n  ros__parameters:\n    x: 1\n',
+        'all_x2': '/**:\n  ros__parameters:\n    x: 2\n',
+        'sim_then_all': '/**/sim:\n  ros__parameters:\n    x: 3\n/**:\n  ros__parameters:\n'
+                        '    x: 4\n    y: 4\n',
+        'all_x5_y5': '/**:\n  ros__parameters:\n    x: 5\n    y: 5\n',
+        'exact_x6': '/bench2/sim:\n  ros__parameters:\n    x: 6\n',
+    }
+    for name, text in texts.items():
+        (tmp_path / f'{name}.yaml').write_text(text)
+    orders = [['sim_x1', 'all_x2'], ['all_x2', 'sim_x1'], ['sim_then_all'],
+              ['all_x5_y5', 'sim_x1', 'all_x2'], ['sim_x1', 'all_x5_y5'],
+              ['exact_x6', 'all_x5_y5', 'sim_x1'], ['all_x5_y5', 'sim_then_all', 'exact_x6']]
+    seen = set()
+    for order in orders:
+        files = [str(tmp_path / f'{name}.yaml') for name in order]
+        context = rclpy.Context()
+        rclpy.init(context=context,
+                   args=['--ros-args', *(a for f in files for a in ('--params-file', f))])
+        try:
+            for namespace in ('/', '/bench2'):
+                node = rclpy.create_node('sim', namespace=namespace, context=context,
+                                         automatically_declare_parameters_from_overrides=True)
+                rcl = {p: node.get_parameter(p).value for p in ('x', 'y') if node.has_parameter(p)}
+                ours = load_parameters(files, node.get_fully_qualified_name())
+                assert ours == rcl, (order, namespace)
+                seen.add(rcl['x'])
+                node.destroy_node()
+        finally:
+            context.try_shutdown()
+    assert len(seen) >= 4  # the orders do give different answers

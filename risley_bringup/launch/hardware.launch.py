@@ -1,16 +1,13 @@
 """
 ros2 launch risley_bringup hardware.launch.py params_file:=FILE: camera + motors + tracker.
 
-Set camera.source and serial.port in the parameter file.  Arguments as every risley graph's
-(`risley_bringup.graph`): params_file, namespace, use_sim_time.
+Set camera.source and serial.port in the parameter file (over config/risley.yaml).  The graph
+as `risley_bringup.graphs` describes it; arguments params_file, namespace, use_sim_time
+(`risley_bringup.launch_graph`).
 """
 
-from risley_bringup.graph import description, node
+from risley_bringup.launch_graph import launch_description
 
 
 def generate_launch_description():
-    return description([
-        node('risley_camera_node', 'camera_node', 'camera'),
-        node('risley_motor_node', 'motor_node', 'motor'),
-        node('risley_tracker_node', 'tracker_node', 'tracker'),
-    ])
+    return launch_description('hardware')

@@ -1,14 +1,12 @@
 """
 ros2 launch risley_bringup sim.launch.py: sim + tracker.
 
-Arguments: params_file:=FILE, namespace:=NS, use_sim_time:=true|false (`risley_bringup.graph`).
+The graph as `risley_bringup.graphs` describes it; arguments params_file:=FILE (over
+config/risley.yaml), namespace:=NS, use_sim_time:=true|false (`risley_bringup.launch_graph`).
 """
 
-from risley_bringup.graph import description, node
+from risley_bringup.launch_graph import launch_description
 
 
 def generate_launch_description():
-    return description([
-        node('risley_sim_node', 'sim_node', 'sim'),
-        node('risley_tracker_node', 'tracker_node', 'tracker'),
-    ])
+    return launch_description('sim')

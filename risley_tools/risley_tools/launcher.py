@@ -1,20 +1,16 @@
 """
 `risley launch GRAPH`: start a node graph as separate processes and stop it cleanly.
 
-ROS 2 from PyPI wheels has no `ros2 launch`; on a Jazzy install the launch files in
-risley_bringup/launch do the same (docs/running.md).  Every child gets
-ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST, the parameter files in order, and its output prefixed
-with its name.
-
-Graphs:
-  sim        sim (camera + motors simulated) + tracker
-  sim-alone  the sim alone, for a tool that commands the prisms itself (calibrate)
-  sim-motor  motor emulator on a pty + motor node + sim (rendering only) + tracker
-  hardware   camera + motor + tracker
+The graphs are those `risley_bringup.graphs` describes, which the launch files of
+risley_bringup/launch start on a Jazzy install (ROS 2 from PyPI wheels has no `ros2 launch`;
+docs/running.md).  Every child gets ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST, the parameter
+files in order (those given, else the graph's own of config/), and its output prefixed with its
+name.
 """
 
 from __future__ import annotations
 
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 import os
 from pathlib import Path
@@ -24,23 +20,16 @@ import sys
 import threading
 import time
 
+from risley_bringup.graphs import (
+    emulator_angles,
+    EMULATOR_DEVICE,
+    GRAPHS,
+    GraphSpec,
+    NodeSpec,
+    parameter_files,
+)
 from risley_core.config.files import default_config_path
 from risley_tools.arguments import number, ros_namespace
-
-GRAPHS = {
-    'sim': [('risley_sim_node', 'sim_node', []), ('risley_tracker_node', 'tracker_node', [])],
-    'sim-alone': [('risley_sim_node', 'sim_node', [])],
-    'sim-motor': [
-        ('risley_motor_node', 'motor_node', ['-p', 'serial.port:={port}']),
-        ('risley_sim_node', 'sim_node', ['-p', 'sim.simulate_motors:=false']),
-        ('risley_tracker_node', 'tracker_node', []),
-    ],
-    'hardware': [
-        ('risley_camera_node', 'camera_node', []),
-        ('risley_motor_node', 'motor_node', []),
-        ('risley_tracker_node', 'tracker_node', []),
-    ],
-}
 
 
 def executable(package: str, name: str) -> str:
@@ -71,6 +60,46 @@ def ros_env(extra: dict | None = None) -> dict:
     return env
 
 
+def node_command(node: NodeSpec, files: Sequence[str], parameters: Sequence[str] = (),
+                 namespace: str | None = None, device: str | None = None) -> list[str]:
+    """
+    Return the command line that starts `node` of a graph, as `ros2 run` with ROS arguments.
+
+    Its name, `namespace`, the parameter `files` in order, `parameters` (NAME:=VALUE, for every
+    node) and then its own overrides (EMULATOR_DEVICE: `device`), its remaps.
+    """
+    cmd = [executable(node.package, node.executable), '--ros-args', '-r', f'__node:={node.name}']
+    if namespace:  # the nodes' topics are relative: the namespace moves them
+        cmd += ['-r', f'__ns:={namespace}']
+    for f in files:
+        cmd += ['--params-file', str(f)]
+    for p in parameters:
+        cmd += ['-p', p]
+    for key, value in node.overrides.items():
+        cmd += ['-p', f'{key}:={_ros_value(device if value is EMULATOR_DEVICE else value)}']
+    for source, target in node.remaps:
+        cmd += ['-r', f'{source}:={target}']
+    return cmd
+
+
+def emulator_command(spec: GraphSpec, files: Sequence[str], namespace: str = '') -> list[str]:
+    """Return the command line of `spec`'s emulator: it prints its device, then serves it."""
+    emulator = spec.emulator
+    assert emulator is not None
+    cmd = [executable(emulator.package, emulator.executable)]
+    angles = emulator_angles(spec, files, namespace)
+    if angles is not None:  # the stages power on where the files have the sim's start
+        cmd += ['--initial-angles-deg', *(str(float(a)) for a in angles)]
+    return cmd
+
+
+def _ros_value(value) -> str:
+    """Return `value` as a `-p NAME:=VALUE` gives it (YAML, as rcl reads it)."""
+    if isinstance(value, bool):
+        return 'true' if value else 'false'
+    return str(value)
+
+
 @dataclass
 class Child:
     name: str
@@ -84,15 +113,23 @@ class Graph:
     def __init__(
         self,
         graph: str,
-        params_files: list[str],
+        params_files: Sequence[str] = (),
         parameters: list[str] | None = None,
         echo: bool = True,
         log_dir: str | None = None,
         namespace: str | None = None,
+        files: Mapping[str, Sequence[str]] | None = None,
     ):
         if graph not in GRAPHS:
             raise ValueError(f'unknown graph {graph!r}; choose one of {", ".join(GRAPHS)}')
-        for f in params_files:
+        spec = GRAPHS[graph]
+        # `params_files`: the graph's `params_file`; `files`: any of its file arguments.
+        given = {'params_file': list(params_files), **(files or {})}
+        unknown = set(given) - {f.name for f in spec.files} - {'params_file'}
+        if unknown:
+            raise ValueError(f'the {graph} graph takes no {", ".join(sorted(unknown))}')
+        self.files = parameter_files(spec, default_config_path().parent, given)
+        for f in self.files:
             if not Path(f).is_file():
                 raise FileNotFoundError(f'parameter file {f} does not exist')
         self.children: list[Child] = []
@@ -100,24 +137,13 @@ class Graph:
         self.log_dir = Path(log_dir) if log_dir else None
         self._stopping = False
         env = ros_env()
-        port = None
+        device = None
         try:
-            if graph == 'sim-motor':
-                # The emulated stages power on where the parameter files put the sim's.
-                angles = None
-                for f in params_files:
-                    angles = _first_section(f).get('motor', {}).get('initial_angles_deg', angles)
-                port = self._start_emulator(env, angles)
-            for package, name, args in GRAPHS[graph]:
-                cmd = [executable(package, name), '--ros-args']
-                if namespace:  # the nodes' topics are relative: the namespace moves them
-                    cmd += ['-r', f'__ns:={namespace}']
-                for f in params_files:
-                    cmd += ['--params-file', str(f)]
-                for p in parameters or []:
-                    cmd += ['-p', p]
-                cmd += [a.format(port=port) for a in args]
-                self._spawn(name, cmd, env)
+            if spec.emulator is not None:
+                device = self._start_emulator(spec, env, namespace or '')
+            for node in spec.nodes:
+                cmd = node_command(node, self.files, parameters or [], namespace, device)
+                self._spawn(node.executable, cmd, env)
         except BaseException:
             self.stop()
             raise
@@ -137,11 +163,11 @@ class Graph:
         threading.Thread(target=self._pump, args=(child,), daemon=True).start()
         return child
 
-    def _start_emulator(self, env: dict, initial_angles_deg) -> str:
-        cmd = [executable('risley_motor_node', 'motor_emulator')]
-        if initial_angles_deg is not None:
-            cmd += ['--initial-angles-deg', *(str(float(a)) for a in initial_angles_deg)]
-        child = self._spawn('motor_emulator', cmd, env)
+    def _start_emulator(self, spec: GraphSpec, env: dict, namespace: str) -> str:
+        """Start the graph's emulator; return the device path it prints."""
+        assert spec.emulator is not None
+        cmd = emulator_command(spec, self.files, namespace)
+        child = self._spawn(spec.emulator.executable, cmd, env)
         deadline = time.monotonic() + 10.0
         while time.monotonic() < deadline:
             if child.lines:
@@ -201,18 +227,6 @@ class Graph:
         self.stop()
 
 
-def _first_section(path: str) -> dict:
-    """Return the nested ros__parameters of a file's `/**` section ({} if none)."""
-    from risley_core.config.rcl_yaml import load_rcl_yaml
-    import yaml
-
-    try:
-        doc = load_rcl_yaml(Path(path).read_text()) or {}
-        return doc.get('/**', {}).get('ros__parameters', {}) or {}
-    except (OSError, ValueError, yaml.YAMLError, AttributeError):
-        return {}
-
-
 def _signal(process: subprocess.Popen, sig: int) -> None:
     try:
         os.killpg(process.pid, sig)
@@ -222,7 +236,8 @@ def _signal(process: subprocess.Popen, sig: int) -> None:
 
 def main(args) -> int:
     try:
-        graph = Graph(args.graph, args.params_file, args.param, namespace=args.namespace)
+        files = {name: getattr(args, name) for name in FILE_ARGUMENTS if getattr(args, name)}
+        graph = Graph(args.graph, parameters=args.param, namespace=args.namespace, files=files)
     except (ValueError, FileNotFoundError, RuntimeError) as exc:
         print(f'risley launch: {exc}', file=sys.stderr)
         return 2
@@ -254,20 +269,24 @@ def main(args) -> int:
 
 
 HELP = 'start a node graph (sim, sim-motor, hardware)'
-DESCRIPTION = __doc__
+# Every graph's parameter-file arguments, each once: --params-file, ...
+FILE_ARGUMENTS = {f.name: f for graph in GRAPHS.values() for f in graph.files}
+DESCRIPTION = __doc__ + '\nGraphs:\n' + ''.join(
+    f'  {name:<10} {graph.summary}\n' for name, graph in GRAPHS.items())
 RAW_DESCRIPTION = True  # its list of graphs
 
 
 def add_arguments(p) -> None:
     """Add the flags of `risley launch` to the parser `p`."""
     p.add_argument('graph', choices=sorted(GRAPHS))
-    p.add_argument(
-        '--params-file',
-        action='append',
-        required=True,
-        metavar='FILE',
-        help='ROS 2 parameter file; repeat to overlay',
-    )
+    for name, argument in FILE_ARGUMENTS.items():
+        p.add_argument(
+            '--' + name.replace('_', '-'),
+            action='append',
+            default=[],
+            metavar='FILE',
+            help=f'{argument.description} (default: config/{argument.default}); repeat to overlay',
+        )
     p.add_argument(
         '-p',
         '--param',

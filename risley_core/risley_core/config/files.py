@@ -8,6 +8,7 @@ Keys ending in `_deg` hold degrees and are converted here; everything else is SI
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 import math
 import os
 from pathlib import Path
@@ -88,22 +89,50 @@ def _flatten(prefix: str, value: Any, out: dict[str, Any]) -> None:
         out[prefix] = value
 
 
-def load_parameters(path: str | os.PathLike, node_name: str | None = None) -> dict[str, Any]:
+def load_parameters(
+    path: str | os.PathLike | Sequence[str | os.PathLike], node_name: str | None = None
+) -> dict[str, Any]:
     """
-    Return the flat {dotted name: value} parameters of the file at `path`.
+    Return the flat {dotted name: value} parameters the file or files at `path` give a node.
 
-    The file's `/**` section, overlaid by the sections that apply to node `node_name` when
-    given (by rcl's rule, `node_matches`: `tracker`, `/tracker`, `/**/tracker`, ...), in the
-    file's order.  `node_name` may be fully qualified (`/bench2/tracker`).
+    Read as rcl reads a node's `--params-file`s: each section (`/**`, `tracker`,
+    `/**/tracker`, ...) merged across the files by its name, a later file's value over an
+    earlier one's; then the sections that apply to node `node_name` (by rcl's rule,
+    `node_matches`; without a name, the `/**` section alone) in the order each first appeared,
+    a later section over an earlier one.  So a file's `/**` does not override a node's own
+    section of an earlier file: an overlay sets a key in the section that holds it.
+    `node_name` may be fully qualified (`/bench2/tracker`).
 
     Raises
     ------
     ConfigError
-        the file cannot be read or is not UTF-8 or YAML, neither section is there, or one is
-        without `ros__parameters`.
+        a file cannot be read or is not UTF-8 or YAML, no section applies, or one that does
+        is without `ros__parameters`.
 
     """
-    path = Path(path)
+    paths = [Path(path)] if isinstance(path, (str, os.PathLike)) else [Path(p) for p in path]
+    fqn = None if node_name is None else '/' + node_name.lstrip('/')
+    sections: dict[str, dict[str, Any]] = {}  # in the order of first appearance
+    for file in paths:
+        for section, body in _parameter_document(file).items():
+            applies = section == '/**' if fqn is None else (
+                isinstance(section, str) and node_matches(section, fqn))
+            if not applies:
+                continue
+            if not isinstance(body, dict) or 'ros__parameters' not in body:
+                raise ConfigError(f"{file}: section '{section}' has no 'ros__parameters'")
+            _flatten('', body['ros__parameters'], sections.setdefault(section, {}))
+    if not sections:
+        where = ', '.join(str(p) for p in paths)
+        raise ConfigError(f"{where}: no '/**' section with 'ros__parameters'"
+                          + (f' nor one for {fqn}' if fqn else ''))
+    params: dict[str, Any] = {}
+    for flat in sections.values():
+        params.update(flat)
+    return params
+
+
+def _parameter_document(path: Path) -> dict:
     try:
         document = load_rcl_yaml(path.read_text())  # values typed as the nodes get them
     except OSError as exc:
@@ -114,22 +143,7 @@ def load_parameters(path: str | os.PathLike, node_name: str | None = None) -> di
         raise ConfigError(f'parameter file {path} is not valid YAML: {exc}') from exc
     if not isinstance(document, dict):
         raise ConfigError(f"parameter file {path} must map node names to 'ros__parameters'")
-    params: dict[str, Any] = {}
-    fqn = None if node_name is None else '/' + node_name.lstrip('/')
-    sections = ['/**'] * ('/**' in document) + [
-        k for k in document
-        if k != '/**' and fqn is not None and isinstance(k, str) and node_matches(k, fqn)
-    ]
-    found = False
-    for section in sections:
-        body = document[section]
-        if not isinstance(body, dict) or 'ros__parameters' not in body:
-            raise ConfigError(f"{path}: section '{section}' has no 'ros__parameters'")
-        found = True
-        _flatten('', body['ros__parameters'], params)
-    if not found:
-        raise ConfigError(f"{path}: no '/**' section with 'ros__parameters'")
-    return params
+    return document
 
 
 def _number(params: dict[str, Any], key: str) -> float:

@@ -1,0 +1,162 @@
+"""
+The node graphs, described once: `risley launch` and the launch files both start them from here.
+
+A graph (`GRAPHS`) is its nodes, each with its package, executable, node name, the parameter
+overrides it gets beside the parameter files and its remaps; its parameter files, each an
+argument with a default in config/ (given files replace the default: loading a file twice
+would make rcl ignore `-p` for a string it holds); and, for sim-motor, the motor emulator it
+starts first, whose device the motor node opens.  Plain data without ROS or
+launch: `risley_tools.launcher` reads it without a ROS install, `risley_bringup.launch_graph`
+builds each launch file's description from it, and test/test_launch_files.py checks that the
+two start the same processes.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+import os
+from pathlib import Path
+from typing import Any
+
+from risley_core.config.files import ConfigError, load_parameters
+
+__all__ = [
+    'EMULATOR_DEVICE', 'EmulatorSpec', 'FileArgument', 'GRAPHS', 'GraphSpec', 'NodeSpec',
+    'emulator_angles', 'parameter_files',
+]
+
+
+class _EmulatorDevice:
+    """The device of the graph's motor emulator: a path known only once the emulator runs."""
+
+    def __repr__(self) -> str:
+        return 'EMULATOR_DEVICE'
+
+
+EMULATOR_DEVICE = _EmulatorDevice()
+
+
+@dataclass(frozen=True)
+class NodeSpec:
+    """
+    One node of a graph.
+
+    `name` is the node's own default name too (`ros2 run` gives the same), and its section in
+    the parameter files (`/**/<name>`).  `overrides` are set beside the parameter files, over
+    them (a value EMULATOR_DEVICE: the emulator's device); `remaps` are (from, to) names.
+    """
+
+    package: str
+    executable: str
+    name: str
+    overrides: dict[str, Any] = field(default_factory=dict)
+    remaps: tuple[tuple[str, str], ...] = ()
+
+    @property
+    def needs_emulator(self) -> bool:
+        """Whether the node opens the emulator's device, so starts once the device exists."""
+        return any(v is EMULATOR_DEVICE for v in self.overrides.values())
+
+
+@dataclass(frozen=True)
+class EmulatorSpec:
+    """
+    The motor emulator of a graph: the stage controller on a pseudo-terminal.
+
+    It powers on with the stages where node `angles_of` has them start
+    (`motor.initial_angles_deg` of its parameters, as the parameter files give them).
+    """
+
+    package: str
+    executable: str
+    angles_of: str
+
+
+@dataclass(frozen=True)
+class FileArgument:
+    """
+    A parameter-file argument of a graph: the launch files' `name:=FILE`.
+
+    `risley launch` takes it as `--name-with-dashes FILE` (repeat to overlay); without it the
+    graph loads `default`, a file of config/.
+    """
+
+    name: str
+    default: str
+    description: str
+
+
+@dataclass(frozen=True)
+class GraphSpec:
+    """A graph: its nodes in start order, its parameter files in load order, its emulator."""
+
+    name: str
+    summary: str
+    nodes: tuple[NodeSpec, ...]
+    files: tuple[FileArgument, ...]
+    emulator: EmulatorSpec | None = None
+    launch_file: str | None = None  # in risley_bringup/launch; None: `risley launch` only
+
+
+SIM = NodeSpec('risley_sim_node', 'sim_node', 'sim')
+TRACKER = NodeSpec('risley_tracker_node', 'tracker_node', 'tracker')
+MOTOR = NodeSpec('risley_motor_node', 'motor_node', 'motor')
+CAMERA = NodeSpec('risley_camera_node', 'camera_node', 'camera')
+BENCH = (FileArgument('params_file', 'risley.yaml', 'ROS 2 parameter file'),)
+
+GRAPHS = {
+    g.name: g
+    for g in (
+        GraphSpec('sim', 'sim (camera + motors simulated) + tracker', (SIM, TRACKER), BENCH,
+                  launch_file='sim.launch.py'),
+        GraphSpec('sim-alone',
+                  'the sim alone, for a tool that commands the prisms itself (calibrate)',
+                  (SIM,), BENCH),
+        GraphSpec(
+            'sim-motor',
+            'motor emulator on a pty + motor node + sim (rendering only) + tracker',
+            (
+                NodeSpec(MOTOR.package, MOTOR.executable, MOTOR.name,
+                         {'serial.port': EMULATOR_DEVICE}),
+                NodeSpec(SIM.package, SIM.executable, SIM.name, {'sim.simulate_motors': False}),
+                TRACKER,
+            ),
+            BENCH,
+            EmulatorSpec('risley_motor_node', 'motor_emulator', angles_of=SIM.name),
+            launch_file='sim_motor.launch.py',
+        ),
+        GraphSpec('hardware', 'camera + motor + tracker', (CAMERA, MOTOR, TRACKER), BENCH,
+                  launch_file='hardware.launch.py'),
+    )
+}
+
+
+def parameter_files(graph: GraphSpec, config_dir: str | os.PathLike,
+                    given: Mapping[str, Sequence[str | os.PathLike]] | None = None) -> list[str]:
+    """
+    Return the parameter files of `graph`'s nodes, in load order.
+
+    For each of its file arguments the files `given` under its name, else its default in
+    `config_dir`.
+    """
+    files: list[str] = []
+    for argument in graph.files:
+        chosen = (given or {}).get(argument.name) or [Path(config_dir) / argument.default]
+        files += [str(f) for f in chosen]
+    return files
+
+
+def emulator_angles(graph: GraphSpec, files: Sequence[str], namespace: str = '') -> list | None:
+    """
+    Return where `graph`'s emulator powers the stages on [deg], or None (its own default).
+
+    `motor.initial_angles_deg` of node `angles_of` in `namespace`, as `files` give it.
+    """
+    if graph.emulator is None:
+        return None
+    node = f'{namespace.rstrip("/")}/{graph.emulator.angles_of}'
+    try:
+        return load_parameters(files, node).get('motor.initial_angles_deg')
+    except ConfigError:
+        return None  # the node reports the file itself
