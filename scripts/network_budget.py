@@ -24,7 +24,7 @@ def bandwidth(params: dict) -> None:
     from sensor_msgs.msg import CameraInfo, Image, JointState
 
     w, h = params['camera']['width'], params['camera']['height']
-    fps, hz = params['camera']['rate'], params['motor']['rate']
+    fps, hz = params['camera']['rate'], params['motor']['rate']  # the camera's, the motor's
     image = Image(width=w, height=h, encoding='mono8', step=w, data=bytes(w * h))
     joints = JointState(name=['prism1', 'prism2'], position=[0.0] * 2, velocity=[0.0] * 2)
     info = CameraInfo(width=w, height=h, distortion_model='plumb_bob', d=[0.0] * 5)
@@ -68,12 +68,17 @@ def clock_offset(config: Path, params: dict, offset: float = 1e-3) -> None:
 
 def main() -> None:
     """Print both tables for the parameter file given."""
-    import yaml
+    from risley_core.config.files import load_parameters
 
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[1])
     parser.add_argument('--config', type=Path, default=ROOT / 'config' / 'risley.yaml')
     args = parser.parse_args()
-    params = yaml.safe_load(args.config.read_text())['/**']['ros__parameters']
+    # Each value as the node that uses it reads it: the camera's rate, the motor node's.
+    params: dict = {}
+    for node in ('camera', 'motor'):
+        for key, value in load_parameters(args.config, node).items():
+            group, _, name = key.partition('.')
+            params.setdefault(group, {})[name] = value
     bandwidth(params)
     clock_offset(args.config, params)
 

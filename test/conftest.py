@@ -17,6 +17,7 @@ from risley_core.config.files import load_system  # noqa: E402
 from risley_core.optics.solve import Solver  # noqa: E402
 
 CONFIG = ROOT / 'config' / 'risley.yaml'
+SIM_CONFIG = ROOT / 'config' / 'sim.yaml'  # the simulated bench's own keys
 os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
 # scripts/test.sh gives each run a domain; a bare `pytest` gets one too, so the nodes
 # it starts and the probes that listen to them meet (and no other run's).

@@ -1,55 +1,116 @@
 """
-config/risley.yaml against the parameters the nodes declare.
+config/risley.yaml and config/sim.yaml against the parameters the nodes declare.
 
-Every key is one a node declares, with an allowed value, and its defaults are the nodes' defaults
-(so the file documents what runs).
+One section per node (`/**/tracker`, ...), with what several nodes share under `/**/*`
+(every node): each key is one the nodes it reaches declare, with an allowed value that is
+the nodes' default (so the files document what runs); the simulated bench's own keys are in
+config/sim.yaml alone; and the files reach each node as rcl gives them, overlays and `-p`
+included (checked against rclpy).
 """
 
-from conftest import CONFIG, ROOT
+from conftest import CONFIG, ROOT, SIM_CONFIG
 import pytest
 from risley_camera_node.camera_node import CAMERA_SPECS
 from risley_core.config.files import load_parameters
+from risley_core.config.rcl_yaml import every_node, load_rcl_yaml, node_matches
 from risley_core.config.specs import GEOMETRY_SPECS
 from risley_motor_node.motor_node import SPECS as MOTOR_SPECS
 from risley_sim_node.sim_node import SPECS as SIM_SPECS
 from risley_tracker_node.tracker_node import SPECS as TRACKER_SPECS
 
-ALL = {
-    s.name: s
-    for specs in (GEOMETRY_SPECS, SIM_SPECS, TRACKER_SPECS, MOTOR_SPECS, CAMERA_SPECS)
-    for s in specs
+FILES = [str(SIM_CONFIG), str(CONFIG)]  # as the sim graphs load them
+# Each node by its name: the specs it declares.
+NODES = {
+    'sim': {s.name: s for s in (*GEOMETRY_SPECS, *SIM_SPECS)},
+    'tracker': {s.name: s for s in (*GEOMETRY_SPECS, *TRACKER_SPECS)},
+    'motor': {s.name: s for s in MOTOR_SPECS},
+    'camera': {s.name: s for s in (*GEOMETRY_SPECS, *CAMERA_SPECS)},
 }
-SHARED_KEYS = ('motor.max_velocity_deg', 'motor.max_acceleration_deg')
+SHARED_KEYS = ('motor.max_velocity_deg', 'motor.max_acceleration_deg', 'motor.command_timeout')
 
 
-def test_every_key_of_the_file_is_declared_by_a_node_and_allowed():
-    params = load_parameters(CONFIG)
-    unknown = sorted(k for k in params if k not in ALL)
-    assert not unknown, f'keys no node declares (typos?): {unknown}'
-    for key, value in params.items():
-        ALL[key].check(value)
+def sections(path):
+    """Return {section: {dotted name: value}} of a parameter file, as written."""
+    def flat(tree, prefix=''):
+        out = {}
+        for key, value in tree.items():
+            out.update(flat(value, f'{prefix}{key}.') if isinstance(value, dict)
+                       else {f'{prefix}{key}': value})
+        return out
+
+    return {name: flat(body['ros__parameters'])
+            for name, body in load_rcl_yaml(path.read_text()).items()}
+
+
+def test_every_key_of_a_section_is_declared_by_the_nodes_it_reaches_and_allowed():
+    """A node's section holds its own keys; the every-node section only keys nodes share."""
+    for path in (CONFIG, SIM_CONFIG):
+        for section, values in sections(path).items():
+            reached = [n for n in NODES if node_matches(section, f'/{n}')]
+            assert reached, f'{path.name}: section {section} reaches no node'
+            for key, value in values.items():
+                declaring = [n for n in reached if key in NODES[n]]
+                if every_node(section):
+                    assert len(declaring) >= 2, f'{path.name} {section}: {key} is not shared'
+                else:
+                    assert declaring == reached, f'{path.name} {section}: {key} undeclared'
+                for node in declaring:
+                    NODES[node][key].check(value)
+
+
+def test_the_bench_file_holds_no_key_of_the_sim_alone():
+    """config/risley.yaml is the hardware's; what only the sim declares is in config/sim.yaml."""
+    others = {k for n, specs in NODES.items() if n != 'sim' for k in specs}
+    sim_only = set(NODES['sim']) - others
+    bench = {k for values in sections(CONFIG).values() for k in values}
+    assert not bench & sim_only, sorted(bench & sim_only)
+    assert list(sections(SIM_CONFIG)) == ['/**/sim']
+    assert set(sections(SIM_CONFIG)['/**/sim']) <= sim_only
+    assert {'target.mode', 'errors.focal_length', 'sim.camera_rate'} <= set(
+        sections(SIM_CONFIG)['/**/sim'])
+
+
+@pytest.mark.parametrize('namespace', ['', '/bench2'])
+def test_each_node_gets_its_own_keys_and_the_shared_ones_only(namespace):
+    """From both files a node gets keys it declares, and the geometry and stage limits."""
+    shared = set(load_parameters(FILES))  # the every-node sections, as the risley command reads
+    assert 'prism.wedge_angle_deg' in shared and 'tracker.mode' not in shared
+    assert 'sim.camera_rate' not in shared and 'camera.source' not in shared
+    for node, specs in NODES.items():
+        got = load_parameters(FILES, f'{namespace}/{node}')
+        assert set(got) - set(specs) <= shared, (node, sorted(set(got) - set(specs) - shared))
+        assert {k for k in got if k in specs} - shared, node  # and keys of its own
+    assert 'serial.port' not in load_parameters(FILES, 'tracker')
+    assert 'tracker.mode' not in load_parameters(FILES, 'sim')
+    assert 'errors.focal_length' not in load_parameters(FILES, 'tracker')
 
 
 def test_file_values_are_the_node_defaults():
-    params = load_parameters(CONFIG)
-    for key, value in params.items():
-        default = ALL[key].default
-        assert (
-            value == pytest.approx(default)
-            if isinstance(default, (int, float, list)) and not isinstance(default, bool)
-            else value == default
-        ), key
+    for node, specs in NODES.items():
+        for key, value in load_parameters(FILES, node).items():
+            if key not in specs:
+                continue
+            default = specs[key].default
+            assert (
+                value == pytest.approx(default)
+                if isinstance(default, (int, float, list)) and not isinstance(default, bool)
+                else value == default
+            ), (node, key)
 
 
 def test_shared_keys_mean_the_same_in_every_node():
     for key in SHARED_KEYS:
-        found = [
-            specs
-            for specs in (SIM_SPECS, TRACKER_SPECS, MOTOR_SPECS)
-            if any(s.name == key for s in specs)
-        ]
-        defaults = {next(s for s in specs if s.name == key).default for specs in found}
+        found = [specs for specs in NODES.values() if key in specs]
+        defaults = {specs[key].default for specs in found}
         assert len(found) >= 2 and len(defaults) == 1, key
+
+
+def test_every_node_means_what_node_matches_reads():
+    """every_node(pattern): the pattern reaches any name in any namespace."""
+    probes = ['/a', '/tracker', '/a/b', '/bench2/x/sim']
+    for pattern in ('/**', '/**/*', '**', '/*/**', '/**/**', '/*', '/**/tracker', '/*/*',
+                    '/**/*/*', 'sim', '/bench2/*'):
+        assert every_node(pattern) == all(node_matches(pattern, p) for p in probes), pattern
 
 
 def test_parameter_files_are_typed_as_rcl_types_them(tmp_path):
@@ -60,7 +121,6 @@ def test_parameter_files_are_typed_as_rcl_types_them(tmp_path):
     YAML 1.1): 1e-9 is a double, y a boolean, 0x10 an integer, quoted text a string, and a
     malformed date no error.
     """
-    from risley_core.config.files import load_parameters
     from risley_core.config.rcl_yaml import rcl_scalar
 
     assert rcl_scalar('1e-9') == 1e-9 and rcl_scalar('y') is True and rcl_scalar('0x10') == 16
@@ -101,10 +161,8 @@ def test_the_default_config_is_found_one_way(tmp_path, monkeypatch):
 @pytest.mark.graph  # rclpy reads the file
 def test_section_matching_is_that_of_rcl(tmp_path):
     """node_matches (load_parameters, the start-up checks) against rcl reading the same file."""
-    from risley_core.config.rcl_yaml import node_matches
-
     rclpy = pytest.importorskip('rclpy')
-    patterns = ['/**', '/**/tracker', 'tracker', '/tracker', '/*/tracker', '/bench2/*',
+    patterns = ['/**', '/**/*', '/**/tracker', 'tracker', '/tracker', '/*/tracker', '/bench2/*',
                 '/bench2/**']
     doc = '\n'.join(
         f"'{pattern}':\n  ros__parameters:\n    p{i}: {i}" for i, pattern in enumerate(patterns)
@@ -166,3 +224,47 @@ def test_files_merge_as_rcl_merges_them(tmp_path):
         finally:
             context.try_shutdown()
     assert len(seen) >= 4  # the orders do give different answers
+
+
+@pytest.mark.graph  # rclpy reads the files
+@pytest.mark.parametrize('namespace', ['/', '/bench2'])
+def test_the_files_an_overlay_and_p_reach_each_node_as_rcl_gives_them(tmp_path, namespace):
+    """
+    What rclpy gives each node from the shipped files is what load_parameters says.
+
+    With a later file's `/**` (as `risley experiment` writes its runs), a tracker section (as
+    `risley calibrate` writes it) and `-p`: each takes effect over the files' sections.
+    """
+    rclpy = pytest.importorskip('rclpy')
+    overlay = tmp_path / 'overlay.yaml'
+    overlay.write_text('/**:\n  ros__parameters:\n    sim:\n      seed: 5\n'
+                       '    tracker:\n      mode: one_shot\n')
+    calibrated = tmp_path / 'calibrated.yaml'
+    calibrated.write_text('/**/tracker:\n  ros__parameters:\n    prism:\n'
+                          '      wedge_angle_deg: 10.1\n')
+    files = [*FILES, str(overlay), str(calibrated)]
+    given = {'tracker.debug_image': True, 'camera.rate': 10.0}
+    args = ['--ros-args', *(a for f in files for a in ('--params-file', f)),
+            *(a for k, v in given.items() for a in ('-p', f'{k}:={str(v).lower()}'))]
+    context = rclpy.Context()
+    rclpy.init(context=context, args=args)
+    got = {}
+    try:
+        for name in NODES:
+            node = rclpy.create_node(name, namespace=namespace, context=context,
+                                     automatically_declare_parameters_from_overrides=True)
+            rcl = {p: node.get_parameter(p).value for p in node._parameters
+                   if p not in ('use_sim_time', 'start_type_description_service')}
+            rcl = {k: list(v) if type(v).__name__ in ('array', 'ndarray') else v
+                   for k, v in rcl.items()}
+            fqn = node.get_fully_qualified_name()
+            assert rcl == {**load_parameters(files, fqn), **given}, fqn
+            got[name] = rcl
+            node.destroy_node()
+    finally:
+        context.try_shutdown()
+    assert got['sim']['sim.seed'] == 5 and got['tracker']['tracker.mode'] == 'one_shot'
+    assert got['tracker']['tracker.debug_image'] is True and got['camera']['camera.rate'] == 10.0
+    assert got['tracker']['prism.wedge_angle_deg'] == 10.1
+    assert got['sim']['prism.wedge_angle_deg'] == 10.0  # the simulated bench keeps its own
+    assert 'sim.seed' not in load_parameters(FILES, 'tracker')

@@ -6,7 +6,7 @@ The camera model itself is checked in test_distortion.py.
 
 import math
 
-from conftest import CONFIG
+from conftest import CONFIG, SIM_CONFIG
 import numpy as np
 import pytest
 from risley_core.calibration import fit as cal
@@ -32,7 +32,7 @@ def test_yaml_default_is_the_pinhole_and_keys_reach_the_camera():
     params = load_parameters(CONFIG)
     assert params['camera.distortion_model'] == 'none'
     assert params['camera.distortion'] == [0.0] * 5
-    assert params['errors.distortion'] == [0.0] * 5
+    assert load_parameters(SIM_CONFIG, 'sim')['errors.distortion'] == [0.0] * 5
     assert system_from_parameters(params).camera.distortion == ()
     specs = {s.name: s for s in GEOMETRY_SPECS}
     assert specs['camera.distortion_model'].check('plumb_bob') == 'plumb_bob'

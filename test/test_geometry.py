@@ -97,7 +97,7 @@ def test_system_plane_z(system):
 
 def test_config_missing_key_is_named(tmp_path):
     doc = yaml.safe_load(CONFIG.read_text())
-    del doc['/**']['ros__parameters']['prism']['plane_separation']
+    del doc['/**/*']['ros__parameters']['prism']['plane_separation']
     path = tmp_path / 'bad.yaml'
     path.write_text(yaml.safe_dump(doc))
     with pytest.raises(ConfigError, match="'prism.plane_separation' is missing"):
@@ -106,13 +106,13 @@ def test_config_missing_key_is_named(tmp_path):
 
 def test_config_wrong_type_and_bad_value_are_named(tmp_path):
     doc = yaml.safe_load(CONFIG.read_text())
-    doc['/**']['ros__parameters']['camera']['width'] = 'wide'
+    doc['/**/*']['ros__parameters']['camera']['width'] = 'wide'
     path = tmp_path / 'bad.yaml'
     path.write_text(yaml.safe_dump(doc))
     with pytest.raises(ConfigError, match="'camera.width'"):
         system_from_parameters(load_parameters(path))
-    doc['/**']['ros__parameters']['camera']['width'] = 1360
-    doc['/**']['ros__parameters']['prism']['refractive_index'] = 0.9
+    doc['/**/*']['ros__parameters']['camera']['width'] = 1360
+    doc['/**/*']['ros__parameters']['prism']['refractive_index'] = 0.9
     path.write_text(yaml.safe_dump(doc))
     with pytest.raises(ConfigError, match=r'prism.refractive_index = 0.9 .* > 1'):
         system_from_parameters(load_parameters(path))
@@ -124,7 +124,7 @@ def test_config_not_a_parameter_file(tmp_path):
     with pytest.raises(ConfigError, match='not valid YAML'):
         load_parameters(path)
     path.write_text('other: {}\n')
-    with pytest.raises(ConfigError, match="no '/\\*\\*' section"):
+    with pytest.raises(ConfigError, match="no '/\\*\\*' or '/\\*\\*/\\*' section"):
         load_parameters(path)
     with pytest.raises(ConfigError, match='cannot read'):
         load_parameters(tmp_path / 'missing.yaml')

@@ -14,6 +14,7 @@ from dataclasses import replace
 import importlib.util
 import os
 import re
+import subprocess
 
 from conftest import missing, ROOT
 import pytest
@@ -154,6 +155,19 @@ def test_the_launcher_passes_overrides_and_remaps_it_is_given():
                     replace(node, name='sim2'), replace(node, remaps=())):
         assert read_command(node_command(changed, files, (), None, '/dev/pts/9'),
                             '/dev/pts/9') != process
+
+
+def test_risley_launch_loads_the_sim_file_first_and_refuses_one_its_graph_has_not(tmp_path):
+    """The sim graphs: config/sim.yaml, then config/risley.yaml; the hardware has no sim file."""
+    config = default_config_path().parent
+    assert parameter_files(GRAPHS['sim'], config) == [str(config / 'sim.yaml'),
+                                                      str(config / 'risley.yaml')]
+    assert parameter_files(GRAPHS['hardware'], config) == [str(config / 'risley.yaml')]
+    p = subprocess.run(['risley', 'launch', 'hardware', '--sim-params-file',
+                        str(config / 'sim.yaml'), '--duration', '1'],
+                       capture_output=True, text=True, timeout=60)
+    assert p.returncode == 2
+    assert 'the hardware graph takes no sim_params_file (--sim-params-file)' in p.stderr
 
 
 # -- the launch files, built by launch_ros ------------------------------------------------

@@ -215,8 +215,8 @@ def test_ros2_launch_ends_the_graph_when_a_node_it_needs_exits():
     The hardware graph here: no camera, so the camera node exits; the launch ends, saying so.
 
     The camera node refuses its camera.source (no /dev/video0) with one [FATAL] line and
-    code 2 (`node_main`); graph.py's handler names it first and shuts the launch down, which
-    stops the motor and tracker nodes with SIGINT (they exit cleanly, 0) and ends
+    code 2 (`node_main`); launch_graph.py's handler names it first and shuts the launch down,
+    which stops the motor and tracker nodes with SIGINT (they exit cleanly, 0) and ends
     `ros2 launch` as a shutdown does (0).
     """
     launch = Started('launch', 'risley_bringup', 'hardware.launch.py')

@@ -1,11 +1,16 @@
 # risley: the paper's bench (Li et al., Opt. Express 2020, Sec. 2.1 and 4) and the
-# settings of every node.  A ROS 2 parameter file: every node and the `risley`
-# command read it; a node ignores the keys of the others.
+# settings of the nodes that run on it.  A ROS 2 parameter file, one section per node
+# (`/**/tracker`: the node named tracker in any namespace), so a node gets only the keys
+# it declares; what several nodes share is under `/**/*` (every node).  The simulated
+# bench's own keys are in config/sim.yaml, which the sim graphs load as well.
+# `/**/*` and not `/**`: rcl applies a node's sections in the order their names first
+# appear, and `-p NAME:=VALUE` writes to `/**`; a `/**` here would come before the node
+# sections, and every -p (and every later file's `/**:`) would lose to them.
 # SI units: lengths in metres, times in seconds; angles in degrees only under keys
 # ending in _deg.  `ros2 param describe <node> <key>` gives each key's allowed range.
-/**:
+/**/*:
   ros__parameters:
-    # ---- geometry (fixed keys; scripts depend on them) -------------------------
+    # ---- geometry: the tracker, the sim, the camera node and the `risley` command ----
     prism:
       refractive_index: 1.517        # n (K9 / N-BK7-like glass)
       wedge_angle_deg: 10.0          # alpha
@@ -34,45 +39,17 @@
       # | rational_polynomial (k1, k2, p1, p2, k3, k4, k5, k6), of normalized coordinates.
       distortion_model: none
       distortion: [0.0, 0.0, 0.0, 0.0, 0.0]
-      # camera node only: what to read and how to publish it
-      source: "0"                    # V4L2 device number or path, video file, image folder
-      rate: 30.0                     # [Hz] for video files and folders
-      loop: false
-      encoding: mono8
-      frame_id: camera
-      stamp_offset: 0.0              # [s] added to the grab time: -(exposure/2 + readout)
     target:
       distance: 1.0                  # D2 [m], surface 4 to the target plane
-      # sim node only: how the target moves on that plane (prism frame, metres)
-      mode: waypoints                # static | waypoints | circle | figure_eight
-      waypoints: [0.08, -0.05, 0.11, 0.0, 0.08, 0.05]   # x1, y1, x2, y2, ...
-      speed: 0.05                    # [m/s]
-      acceleration: 0.0              # [m/s^2] of waypoint moves; 0: instant corners
-      dwell: 2.0                     # [s] at each point in static mode
-      center: [0.1, 0.0]             # [m] circle and figure_eight
-      radius: 0.03                   # [m]
-      loop: true
-    solver:
-      tolerance: 1.0e-7              # boresight miss allowed on the target plane [m]
-      max_iterations: 50
-    # ---- motors: the sim's simulated stages and the motor node's real ones ------
+    # ---- the stages: the motor node drives them, the sim simulates them, the tracker
+    # plans within their limits
     motor:
       max_velocity_deg: 150.0        # [deg/s], the paper's motors (Sec. 4)
       max_acceleration_deg: 3000.0   # [deg/s^2]
-      encoder_counts: 65536          # per turn (sim)
-      initial_angles_deg: [0.0, 0.0] # (sim)
-      encoder_offset_deg: [0.0, 0.0] # (tracker) true angle = encoder + offset; from `risley calibrate`
-      rate: 200.0                    # [Hz] control cycle and joint states (motor node)
-      watchdog_timeout: 0.2          # [s] device stops the stages without setpoints
       command_timeout: 0.25          # [s] stages decelerate to rest without fresh commands (sim, motor node)
-      reconnect_period: 1.0          # [s] between attempts to reopen a lost port
-    serial:
-      port: /dev/ttyUSB0             # the stage controller (motor node)
-      device_id: ""                  # required IDENTITY device_id ("": any, then always the same unit)
-      baudrate: 1000000
-      timeout: 0.05                  # [s] for a STATUS reply
-      max_missing_replies: 20
-    # ---- tracker node ----------------------------------------------------------
+# ---- tracker node --------------------------------------------------------------------
+/**/tracker:
+  ros__parameters:
     tracker:
       mode: continuous               # continuous (dynamic test) | one_shot (static test)
       method: exact                  # exact | irm | two-step | first-order
@@ -96,41 +73,37 @@
       ranging: false                 # estimate D2 from the prisms' baseline (target.distance = prior)
       debug_image: false             # publish tracker/debug_image: the frame annotated, bgr8
       debug_image_rate: 5.0          # [Hz] at most, with debug_image
+    solver:                          # also the `risley` command's (solve, locate)
+      tolerance: 1.0e-7              # boresight miss allowed on the target plane [m]
+      max_iterations: 50
     detector:
       min_area: 30.0                 # [px]
       max_area: 60000.0              # [px]
       min_contrast: 60.0             # [DN]
       min_fill_ratio: 0.6
       roi_half_size: 160             # [px]
-    # ---- sim node --------------------------------------------------------------
-    sim:
-      camera_rate: 30.0              # [Hz]
-      motor_rate: 200.0              # [Hz] motor simulation and joint states
-      simulate_motors: true          # false: the motor node drives the stages
-      publish_clock: false           # true: run on simulated time (/clock)
-      time_scale: 1.0                # simulated s per wall s with publish_clock
-      noise_sigma: 2.0               # [DN]
-      seed: 0
-      start_delay: 0.0               # [s] before the target starts moving
-      exposure_delay: 0.02           # [s] with the motor node
-      exposure_time: 0.0             # [s] motion blur over the exposure (0: instantaneous)
-      stamp_at: middle               # image stamp at the exposure's start, middle or end
-    marker:
-      diameter: 0.02                 # [m]
-    # Model errors of the simulated bench, unknown to the tracker (sim node).
-    errors:
-      focal_length: 0.0              # [m]
-      principal_point: [0.0, 0.0]    # [px]
-      wedge_angle_deg: 0.0
-      refractive_index: 0.0
-      plane_separation: 0.0          # [m]
-      sensor_to_prism: 0.0           # [m]
-      target_distance: 0.0           # [m]
-      camera_rotation_deg: [0.0, 0.0, 0.0]   # camera pose (camera.pose_rotation_deg)
-      camera_offset: [0.0, 0.0]      # [m] (camera.pose_offset)
-      encoder_offset_deg: [0.0, 0.0]
-      distortion: [0.0, 0.0, 0.0, 0.0, 0.0]  # D, of camera.distortion_model (none: plumb_bob)
-      encoder_periodic_deg: [0.0, 0.0]        # once-per-turn encoder error, amplitude
-      encoder_periodic_phase_deg: [0.0, 0.0]  # its phase
-      backlash_deg: [0.0, 0.0]       # gear play between motor (encoder) and prism
-      detection_noise: 0.0           # [px]
+    motor:
+      encoder_offset_deg: [0.0, 0.0] # true angle = encoder + offset; from `risley calibrate`
+# ---- camera node: what to read and how to publish it ----------------------------------
+/**/camera:
+  ros__parameters:
+    camera:
+      source: "0"                    # V4L2 device number or path, video file, image folder
+      rate: 30.0                     # [Hz] for video files and folders
+      loop: false
+      encoding: mono8
+      frame_id: camera
+      stamp_offset: 0.0              # [s] added to the grab time: -(exposure/2 + readout)
+# ---- motor node: the stage controller over serial --------------------------------------
+/**/motor:
+  ros__parameters:
+    motor:
+      rate: 200.0                    # [Hz] control cycle and joint states
+      watchdog_timeout: 0.2          # [s] device stops the stages without setpoints
+      reconnect_period: 1.0          # [s] between attempts to reopen a lost port
+    serial:
+      port: /dev/ttyUSB0             # the stage controller
+      device_id: ""                  # required IDENTITY device_id ("": any, then always the same unit)
+      baudrate: 1000000
+      timeout: 0.05                  # [s] for a STATUS reply
+      max_missing_replies: 20

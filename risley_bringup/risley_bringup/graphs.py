@@ -103,16 +103,21 @@ SIM = NodeSpec('risley_sim_node', 'sim_node', 'sim')
 TRACKER = NodeSpec('risley_tracker_node', 'tracker_node', 'tracker')
 MOTOR = NodeSpec('risley_motor_node', 'motor_node', 'motor')
 CAMERA = NodeSpec('risley_camera_node', 'camera_node', 'camera')
+# The bench's file and the simulated bench's extras (its section `/**/sim`); the sim's first,
+# so a later file's `/**` overrides the sim's keys too (rcl applies sections in the order
+# their names first appear).
 BENCH = (FileArgument('params_file', 'risley.yaml', 'ROS 2 parameter file'),)
+SIM_BENCH = (FileArgument('sim_params_file', 'sim.yaml',
+                          "parameter file of the simulated bench, the sim's own keys"), *BENCH)
 
 GRAPHS = {
     g.name: g
     for g in (
-        GraphSpec('sim', 'sim (camera + motors simulated) + tracker', (SIM, TRACKER), BENCH,
+        GraphSpec('sim', 'sim (camera + motors simulated) + tracker', (SIM, TRACKER), SIM_BENCH,
                   launch_file='sim.launch.py'),
         GraphSpec('sim-alone',
                   'the sim alone, for a tool that commands the prisms itself (calibrate)',
-                  (SIM,), BENCH),
+                  (SIM,), SIM_BENCH),
         GraphSpec(
             'sim-motor',
             'motor emulator on a pty + motor node + sim (rendering only) + tracker',
@@ -122,7 +127,7 @@ GRAPHS = {
                 NodeSpec(SIM.package, SIM.executable, SIM.name, {'sim.simulate_motors': False}),
                 TRACKER,
             ),
-            BENCH,
+            SIM_BENCH,
             EmulatorSpec('risley_motor_node', 'motor_emulator', angles_of=SIM.name),
             launch_file='sim_motor.launch.py',
         ),

@@ -127,7 +127,8 @@ class Graph:
         given = {'params_file': list(params_files), **(files or {})}
         unknown = set(given) - {f.name for f in spec.files} - {'params_file'}
         if unknown:
-            raise ValueError(f'the {graph} graph takes no {", ".join(sorted(unknown))}')
+            raise ValueError(f'the {graph} graph takes no ' + ', '.join(
+                f'{n} (--{n.replace("_", "-")})' for n in sorted(unknown)))
         self.files = parameter_files(spec, default_config_path().parent, given)
         for f in self.files:
             if not Path(f).is_file():

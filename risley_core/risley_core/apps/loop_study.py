@@ -146,7 +146,7 @@ def main(args) -> int:
 
     config = args.config or default_config_path()
     system, _ = load_config(config)
-    parameters = load_parameters(config)
+    parameters = load_parameters(config, 'tracker')
     limits = (math.radians(parameters.get('motor.max_velocity_deg', 150.0)),
               math.radians(parameters.get('motor.max_acceleration_deg', 3000.0)))
     if args.jumps is not None:

@@ -1,7 +1,7 @@
 """
 Read the system geometry from a ROS 2 parameter file (config/risley.yaml).
 
-The file is an ordinary ROS 2 parameter file (`/**:` or a node name, then
+The file is an ordinary ROS 2 parameter file (`/**/*:`, `/**:` or a node name, then
 `ros__parameters:`); nested mappings become dotted parameter names, as ROS does.
 Keys ending in `_deg` hold degrees and are converted here; everything else is SI.
 """
@@ -14,7 +14,7 @@ import os
 from pathlib import Path
 from typing import Any
 
-from risley_core.config.rcl_yaml import load_rcl_yaml, node_matches
+from risley_core.config.rcl_yaml import every_node, load_rcl_yaml, node_matches
 from risley_core.optics.geometry import Camera, CameraPose, GeometryError, PrismPair, System
 from risley_core.optics.solve import Solver
 import yaml
@@ -95,13 +95,14 @@ def load_parameters(
     """
     Return the flat {dotted name: value} parameters the file or files at `path` give a node.
 
-    Read as rcl reads a node's `--params-file`s: each section (`/**`, `tracker`,
+    Read as rcl reads a node's `--params-file`s: each section (`/**`, `/**/*`, `tracker`,
     `/**/tracker`, ...) merged across the files by its name, a later file's value over an
     earlier one's; then the sections that apply to node `node_name` (by rcl's rule,
-    `node_matches`; without a name, the `/**` section alone) in the order each first appeared,
-    a later section over an earlier one.  So a file's `/**` does not override a node's own
-    section of an earlier file: an overlay sets a key in the section that holds it.
-    `node_name` may be fully qualified (`/bench2/tracker`).
+    `node_matches`; without a name, those that apply to every node, `/**` and `/**/*`) in the
+    order each first appeared, a later section over an earlier one.  So a later file's `/**`
+    does not override a node's own section of an earlier file whose `/**` came first; and
+    `-p NAME:=VALUE`, which rcl writes to `/**`, neither.  `node_name` may be fully qualified
+    (`/bench2/tracker`).
 
     Raises
     ------
@@ -115,8 +116,8 @@ def load_parameters(
     sections: dict[str, dict[str, Any]] = {}  # in the order of first appearance
     for file in paths:
         for section, body in _parameter_document(file).items():
-            applies = section == '/**' if fqn is None else (
-                isinstance(section, str) and node_matches(section, fqn))
+            applies = isinstance(section, str) and (
+                every_node(section) if fqn is None else node_matches(section, fqn))
             if not applies:
                 continue
             if not isinstance(body, dict) or 'ros__parameters' not in body:
@@ -124,7 +125,7 @@ def load_parameters(
             _flatten('', body['ros__parameters'], sections.setdefault(section, {}))
     if not sections:
         where = ', '.join(str(p) for p in paths)
-        raise ConfigError(f"{where}: no '/**' section with 'ros__parameters'"
+        raise ConfigError(f"{where}: no '/**' or '/**/*' section with 'ros__parameters'"
                           + (f' nor one for {fqn}' if fqn else ''))
     params: dict[str, Any] = {}
     for flat in sections.values():
@@ -246,11 +247,11 @@ def load_system(path: str | os.PathLike | None = None) -> System:
 
 def load_config(path: str | os.PathLike | None) -> tuple[System, Solver]:
     """
-    Load the `System` and a `Solver` with the file's `solver.*` settings.
+    Load the `System` and a `Solver` with the file's `solver.*` settings, as the tracker has them.
 
     The default file is config/risley.yaml.
     """
-    params = load_parameters(path or default_config_path())
+    params = load_parameters(path or default_config_path(), 'tracker')
     system = system_from_parameters(params)
     solver = Solver.for_system(
         system,

@@ -18,7 +18,7 @@ from typing import Any
 
 import yaml
 
-__all__ = ['load_rcl_yaml', 'rcl_scalar']
+__all__ = ['every_node', 'load_rcl_yaml', 'node_matches', 'rcl_scalar']
 
 # rcl_yaml_param_parser (get_value) types every scalar that is neither quoted nor tagged
 # !!str itself: these words are booleans; text that strtoll (base 0) reads whole is an
@@ -140,3 +140,14 @@ def node_matches(pattern: str, fqn: str) -> bool:
         for tok in pattern.split('/')[1:]
     )
     return re.fullmatch(regex, fqn) is not None
+
+
+def every_node(pattern: str) -> bool:
+    """
+    Tell whether a parameter-file section applies to every node, whatever its name and namespace.
+
+    `/**` and `/**/*` (and the like: `*` and `**` tokens only, at least one `**`, at most one
+    `*`), as `node_matches` reads them.
+    """
+    tokens = pattern.lstrip('/').split('/')
+    return (set(tokens) <= {'*', '**'} and '**' in tokens and tokens.count('*') <= 1)
