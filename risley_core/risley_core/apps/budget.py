@@ -28,7 +28,7 @@ import math
 from pathlib import Path
 import sys
 
-from risley_core.apps.arguments import number
+from risley_core.apps.arguments import add_common, number
 from risley_core.config.files import (
     ConfigError,
     default_config_path,
@@ -40,7 +40,7 @@ from risley_core.control.tracking import settings_from_parameters
 from risley_core.studies import Budget, BudgetError, ERROR_SETS, load_tolerances, run_budget
 from risley_core.studies import shares as bench_shares
 
-__all__ = ['register', 'main', 'table']
+__all__ = ['add_arguments', 'main', 'table']
 
 
 def default_tolerances_path() -> Path:
@@ -301,13 +301,12 @@ def main(args) -> int:
     return 0
 
 
-def register(sub, add_common) -> None:
-    """Add the `budget` subcommand to the subparsers `sub` (`add_common`: --config, --json)."""
-    p = sub.add_parser(
-        'budget',
-        help='error budget: static pointing error per tolerance, before and after calibration',
-        description=__doc__,
-    )
+HELP = 'error budget: static pointing error per tolerance, before and after calibration'
+DESCRIPTION = __doc__
+
+
+def add_arguments(p) -> None:
+    """Add the flags of `risley budget` to the parser `p`."""
     add_common(p)
     p.add_argument('--tolerances', metavar='FILE', default=None,
                    help='tolerance file (default: config/tolerances.yaml)')
@@ -333,4 +332,3 @@ def register(sub, add_common) -> None:
                    'latency)')
     p.add_argument('--output', default='output/budget',
                    help="folder for budget.json and budget.png ('' for none)")
-    p.set_defaults(func=main)

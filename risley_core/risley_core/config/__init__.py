@@ -21,7 +21,7 @@ from risley_core.config.files import (
     system_from_parameters,
     write_parameters,
 )
-from risley_core.config.rcl_yaml import load_rcl_yaml, node_matches, rcl_scalar
+from risley_core.config.rcl_yaml import every_node, load_rcl_yaml, node_matches, rcl_scalar
 from risley_core.config.specs import (
     check_all,
     COMMAND_TIMEOUT_SPEC,
@@ -41,6 +41,7 @@ __all__ = [
     'MAX_ACCELERATION_SPEC',
     'check_all',
     'load_rcl_yaml',
+    'every_node',
     'node_matches',
     'rcl_scalar',
     'ConfigError',

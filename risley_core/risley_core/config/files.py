@@ -1,19 +1,20 @@
 """
 Read the system geometry from a ROS 2 parameter file (config/risley.yaml).
 
-The file is an ordinary ROS 2 parameter file (`/**:` or a node name, then
+The file is an ordinary ROS 2 parameter file (`/**/*:`, `/**:` or a node name, then
 `ros__parameters:`); nested mappings become dotted parameter names, as ROS does.
 Keys ending in `_deg` hold degrees and are converted here; everything else is SI.
 """
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 import math
 import os
 from pathlib import Path
 from typing import Any
 
-from risley_core.config.rcl_yaml import load_rcl_yaml, node_matches
+from risley_core.config.rcl_yaml import every_node, load_rcl_yaml, node_matches
 from risley_core.optics.geometry import Camera, CameraPose, GeometryError, PrismPair, System
 from risley_core.optics.solve import Solver
 import yaml
@@ -88,22 +89,51 @@ def _flatten(prefix: str, value: Any, out: dict[str, Any]) -> None:
         out[prefix] = value
 
 
-def load_parameters(path: str | os.PathLike, node_name: str | None = None) -> dict[str, Any]:
+def load_parameters(
+    path: str | os.PathLike | Sequence[str | os.PathLike], node_name: str | None = None
+) -> dict[str, Any]:
     """
-    Return the flat {dotted name: value} parameters of the file at `path`.
+    Return the flat {dotted name: value} parameters the file or files at `path` give a node.
 
-    The file's `/**` section, overlaid by the sections that apply to node `node_name` when
-    given (by rcl's rule, `node_matches`: `tracker`, `/tracker`, `/**/tracker`, ...), in the
-    file's order.  `node_name` may be fully qualified (`/bench2/tracker`).
+    Read as rcl reads a node's `--params-file`s: each section (`/**`, `/**/*`, `tracker`,
+    `/**/tracker`, ...) merged across the files by its name, a later file's value over an
+    earlier one's; then the sections that apply to node `node_name` (by rcl's rule,
+    `node_matches`; without a name, those that apply to every node, `/**` and `/**/*`) in the
+    order each first appeared, a later section over an earlier one.  So a later file's `/**`
+    does not override a node's own section of an earlier file whose `/**` came first; and
+    `-p NAME:=VALUE`, which rcl writes to `/**`, neither.  `node_name` may be fully qualified
+    (`/bench2/tracker`).
 
     Raises
     ------
     ConfigError
-        the file cannot be read or is not UTF-8 or YAML, neither section is there, or one is
-        without `ros__parameters`.
+        a file cannot be read or is not UTF-8 or YAML, no section applies, or one that does
+        is without `ros__parameters`.
 
     """
-    path = Path(path)
+    paths = [Path(path)] if isinstance(path, (str, os.PathLike)) else [Path(p) for p in path]
+    fqn = None if node_name is None else '/' + node_name.lstrip('/')
+    sections: dict[str, dict[str, Any]] = {}  # in the order of first appearance
+    for file in paths:
+        for section, body in _parameter_document(file).items():
+            applies = isinstance(section, str) and (
+                every_node(section) if fqn is None else node_matches(section, fqn))
+            if not applies:
+                continue
+            if not isinstance(body, dict) or 'ros__parameters' not in body:
+                raise ConfigError(f"{file}: section '{section}' has no 'ros__parameters'")
+            _flatten('', body['ros__parameters'], sections.setdefault(section, {}))
+    if not sections:
+        where = ', '.join(str(p) for p in paths)
+        raise ConfigError(f"{where}: no '/**' or '/**/*' section with 'ros__parameters'"
+                          + (f' nor one for {fqn}' if fqn else ''))
+    params: dict[str, Any] = {}
+    for flat in sections.values():
+        params.update(flat)
+    return params
+
+
+def _parameter_document(path: Path) -> dict:
     try:
         document = load_rcl_yaml(path.read_text())  # values typed as the nodes get them
     except OSError as exc:
@@ -114,22 +144,7 @@ def load_parameters(path: str | os.PathLike, node_name: str | None = None) -> di
         raise ConfigError(f'parameter file {path} is not valid YAML: {exc}') from exc
     if not isinstance(document, dict):
         raise ConfigError(f"parameter file {path} must map node names to 'ros__parameters'")
-    params: dict[str, Any] = {}
-    fqn = None if node_name is None else '/' + node_name.lstrip('/')
-    sections = ['/**'] * ('/**' in document) + [
-        k for k in document
-        if k != '/**' and fqn is not None and isinstance(k, str) and node_matches(k, fqn)
-    ]
-    found = False
-    for section in sections:
-        body = document[section]
-        if not isinstance(body, dict) or 'ros__parameters' not in body:
-            raise ConfigError(f"{path}: section '{section}' has no 'ros__parameters'")
-        found = True
-        _flatten('', body['ros__parameters'], params)
-    if not found:
-        raise ConfigError(f"{path}: no '/**' section with 'ros__parameters'")
-    return params
+    return document
 
 
 def _number(params: dict[str, Any], key: str) -> float:
@@ -232,11 +247,11 @@ def load_system(path: str | os.PathLike | None = None) -> System:
 
 def load_config(path: str | os.PathLike | None) -> tuple[System, Solver]:
     """
-    Load the `System` and a `Solver` with the file's `solver.*` settings.
+    Load the `System` and a `Solver` with the file's `solver.*` settings, as the tracker has them.
 
     The default file is config/risley.yaml.
     """
-    params = load_parameters(path or default_config_path())
+    params = load_parameters(path or default_config_path(), 'tracker')
     system = system_from_parameters(params)
     solver = Solver.for_system(
         system,
