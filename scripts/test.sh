@@ -16,6 +16,12 @@ bash scripts/setup.sh
 source ./env.sh
 if [ "$quick" = true ]; then
   export ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST  # in case a test starts ROS all the same
+  # The upstream tools where an earlier full run installed them (the launch files' tests use
+  # launch_ros without starting ROS); the quick loop installs nothing.
+  if [ -f "$VIRTUAL_ENV/opt/ros2-tools/setup.sh" ]; then
+    # shellcheck disable=SC1091
+    source "$VIRTUAL_ENV/opt/ros2-tools/setup.sh"
+  fi
   exec python -m pytest -m 'not graph and not slow' "$@"
 fi
 # The upstream ros2 CLI and launch, where the machine has them (`../shared/ros2-tools`; a
