@@ -12,12 +12,12 @@ A page holds hand-written text and generated blocks, each between
   (risley_core/risley_core/config/specs.py and the node's SPECS) with its type, default,
   unit, range and whether `ros2 param set` may change it while the node runs;
 * `topics <node>` and `topics all`: the node's endpoints as declared in ENDPOINTS below
-  (topic, type, direction, QoS, condition); test/test_docs.py checks the declaration
+  (topic, type, direction, QoS, condition); test/project/test_docs.py checks the declaration
   against the endpoints each node creates, so a node and its page cannot part;
 * `options risley <subcommand>` and `options motor_emulator`: the flags of the argument
   parsers.
 
-test/test_docs.py regenerates every page and fails when the bytes differ.
+test/project/test_docs.py regenerates every page and fails when the bytes differ.
 """
 
 from __future__ import annotations

@@ -45,8 +45,9 @@ packages=(risley_msgs risley_core risley_ros risley_camera_node risley_tracker_n
 # test/ is the package risley_tests (the suite, for `colcon test`); only its package files
 # matter to the build, so editing a test does not rebuild the workspace.
 test_package=(test/package.xml test/setup.py test/resource)
+# risley_core/test (the core's tests) is not installed either.
 src_hash="$(find "${packages[@]}" "${test_package[@]}" -type f -not -path '*/__pycache__/*' \
-  -not -name '*.pyc' -not -path '*.egg-info/*' \
+  -not -name '*.pyc' -not -path '*.egg-info/*' -not -path 'risley_core/test/*' \
   -print0 | sort -z | xargs -0 sha256sum | sha256sum | cut -d' ' -f1)"
 if [ "$(cat install/.risley-source 2>/dev/null)" != "$src_hash" ] || [ ! -f install/setup.bash ]; then
   say "building the workspace with colcon"

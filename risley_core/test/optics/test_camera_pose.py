@@ -124,7 +124,7 @@ def test_a_tracker_told_the_pose_centres_the_target_one_told_nothing_does_not(po
 
 
 def test_pose_parameters_are_read_with_zeros_for_older_files(system):
-    from conftest import CONFIG
+    from paper import CONFIG
     from risley_core.config import load_parameters
 
     params = load_parameters(CONFIG)

@@ -155,7 +155,6 @@ def test_degenerate_directions_are_detected_and_held_by_the_priors(system, plan,
     assert null['focal_length'] ** 2 + null['sensor_to_prism'] ** 2 > 0.9
 
 
-@pytest.mark.graph  # rclpy reads the file
 def test_parameter_file_round_trips(tmp_path, system, fitted):
     result, _ = fitted
     path = cal.write_parameter_file(result, tmp_path / 'calibrated.yaml')
@@ -165,7 +164,7 @@ def test_parameter_file_round_trips(tmp_path, system, fitted):
         back, [math.radians(a) for a in params['motor.encoder_offset_deg']]
     ) == pytest.approx(result.estimate, rel=1e-12, abs=1e-15)
     # Overlaid on config/risley.yaml (as a second --params-file) it replaces the geometry.
-    from conftest import CONFIG
+    from paper import CONFIG
 
     base = load_parameters(CONFIG)
     merged = {**base, **params}
@@ -178,12 +177,8 @@ def test_parameter_file_round_trips(tmp_path, system, fitted):
     assert camera['camera.principal_point'] == params['camera.principal_point']
     with pytest.raises(ConfigError):
         load_parameters(path, 'sim')
-    # rcl itself parses it (it refuses YAML aliases, which PyYAML writes for a shared list).
+    # No YAML aliases, which rcl refuses (rcl reads it: test/nodes/test_node_parameters.py).
     assert '&' not in path.read_text() and '*id' not in path.read_text()
-    rclpy = pytest.importorskip('rclpy')
-    context = rclpy.Context()
-    rclpy.init(context=context, args=['--ros-args', '--params-file', str(path)])
-    context.try_shutdown()
 
 
 @pytest.mark.slow

@@ -3,7 +3,7 @@
 import math
 import struct
 
-from conftest import ROOT
+from paper import ROOT
 import pytest
 from risley_core.control import AxisLimits
 from risley_core.hardware import Device, HostLink, SetpointShaper

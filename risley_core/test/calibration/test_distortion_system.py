@@ -6,8 +6,8 @@ The camera model itself is checked in test_distortion.py.
 
 import math
 
-from conftest import CONFIG
 import numpy as np
+from paper import CONFIG
 import pytest
 from risley_core import calibration as cal
 from risley_core.config import ConfigError, GEOMETRY_SPECS, load_parameters, system_from_parameters
@@ -56,16 +56,6 @@ def test_sim_errors_distortion_makes_the_true_bench_plumb_bob(system):
     true = perturbed_from_parameters(system, {'errors.distortion': D})
     assert true.camera.distortion_model == 'plumb_bob' and true.camera.distortion == tuple(D)
     assert perturbed_from_parameters(system, {'errors.distortion': [0.0] * 5}) == system
-
-
-def test_camera_info_publishes_the_model_and_d():
-    topics = pytest.importorskip('risley_ros.topics')
-    params = load_parameters(CONFIG)
-    info = topics.camera_info_from(system_from_parameters(params).camera)
-    assert info.distortion_model == 'plumb_bob' and list(info.d) == [0.0] * 5
-    for model, d in (('plumb_bob', D), ('rational_polynomial', RATIONAL)):
-        info = topics.camera_info_from(system_from_parameters(with_lens(params, model, d)).camera)
-        assert info.distortion_model == model and list(info.d) == d
 
 
 @pytest.mark.slow

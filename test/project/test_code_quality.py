@@ -31,9 +31,10 @@ def imported_modules(path):
                 yield from (f'risley_core.{alias.name}' for alias in node.names)
 
 
-def test_risley_core_imports_no_ros_module():
+def test_risley_core_and_its_tests_import_no_ros_module():
+    """The core and its own tests (risley_core/test, run alone by colcon test) stay ROS-free."""
     offenders = []
-    for path in sorted(CORE.rglob('*.py')):
+    for path in sorted([*CORE.rglob('*.py'), *(ROOT / 'risley_core' / 'test').rglob('*.py')]):
         for name in imported_modules(path):
             top = name.split('.')[0]
             if top in FORBIDDEN or top.endswith('_msgs') or top.endswith('_srvs'):
@@ -85,7 +86,10 @@ def test_every_python_package_has_the_ament_lint_tests():
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize('package', [p for p in PYTHON_PACKAGES if p != 'test'])
+# risley_core's are collected with the core's tests (pyproject.toml's testpaths).
+@pytest.mark.parametrize(
+    'package', [p for p in PYTHON_PACKAGES if p not in ('test', 'risley_core')]
+)
 def test_package_lint_tests_pass_as_colcon_test_runs_them(package):
     """Run the package's own tests the way `colcon test` does: pytest in its folder."""
     p = subprocess.run(

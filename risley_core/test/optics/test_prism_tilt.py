@@ -290,7 +290,7 @@ def test_a_tracker_told_of_the_tilts_centres_the_target_one_told_nothing_does_no
 
 # --- parameters ---------------------------------------------------------------------------
 def test_tilt_parameters_are_read_with_zeros_for_older_files(system):
-    from conftest import CONFIG
+    from paper import CONFIG
     from risley_core.config import load_parameters
 
     params = load_parameters(CONFIG)
@@ -319,19 +319,6 @@ def test_the_sims_errors_make_the_true_tilted_bench(system, tilted):
     assert perturbed(tilted, axis_tilt=(0.0,) * 4) == tilted
     with pytest.raises(GeometryError, match='errors.face_tilt_deg'):
         perturbed(system, face_tilt=(0.0, 0.0))
-
-
-def test_the_sim_declares_the_tilt_errors_settable_and_the_budget_knows_them():
-    from conftest import CONFIG
-    from risley_core.studies import load_tolerances, SOURCES
-    from risley_sim_node.sim_node import SPECS
-
-    specs = {s.name: s for s in SPECS}
-    for name in ('errors.axis_tilt_deg', 'errors.face_tilt_deg'):
-        assert specs[name].default == [0.0] * 4 and not specs[name].read_only
-        assert SOURCES[name] == (4, 'deg')
-    tolerances = load_tolerances(CONFIG.parent / 'tolerances.yaml')
-    assert tolerances['errors.axis_tilt_deg'] == [0.02] * 4
 
 
 def test_the_calibration_carries_the_tilts_through(tilted, tmp_path):

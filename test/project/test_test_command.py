@@ -31,7 +31,7 @@ def run_test_command(tmp_path, ci: str | None):
         env['CI'] = ci
     return subprocess.run(
         ['bash', str(ROOT / 'scripts' / 'test.sh'), '--collect-only', '-q',
-         'test/test_test_command.py'],
+         'test/project/test_test_command.py'],
         capture_output=True, text=True, timeout=300, env=env, cwd=ROOT,
     )
 

@@ -7,7 +7,7 @@ import shutil
 import subprocess
 import sys
 
-from conftest import CONFIG, ROOT
+from paper import CONFIG, ROOT
 import pytest
 
 

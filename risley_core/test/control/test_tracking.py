@@ -232,7 +232,7 @@ def test_status_codes_are_those_of_the_observation_message():
     """
     import re
 
-    from conftest import ROOT
+    from paper import ROOT
     from risley_core.control import TrackStatus
     from risley_core.optics import Reach
 
@@ -283,39 +283,3 @@ def test_angle_history_shifts_with_new_offsets():
     h.add(0.01, 0.11, 0.22, 1.0, 2.0)
     h.shift(0.5, -0.5)
     assert h.at(0.005) == pytest.approx((0.605, -0.29, 1.0, 2.0))
-
-
-def test_the_law_takes_every_tracker_node_parameter_it_has_a_field_for():
-    from dataclasses import fields
-
-    from risley_core.config import MAX_ACCELERATION_SPEC, MAX_VELOCITY_SPEC
-    from risley_core.control import settings_from_parameters
-    from risley_tracker_node.tracker_node import SPECS
-
-    specs = {s.name: s for s in (*SPECS, MAX_VELOCITY_SPEC, MAX_ACCELERATION_SPEC)}
-    defaults = {name: spec.default for name, spec in specs.items()}
-    # The node's defaults are the law's (in SI units), and the file may leave any out.
-    assert settings_from_parameters(defaults) == TrackerSettings()
-    assert settings_from_parameters({}) == TrackerSettings()
-    # Each field but the ranging internals set from a parameter: changing it changes the field.
-    taken = set()
-    for name, spec in specs.items():
-        value = spec.default
-        if isinstance(value, bool):
-            changed = not value
-        elif isinstance(value, str):
-            changed = next((c for c in spec.choices or () if c != value), None)
-        elif isinstance(value, (int, float)):
-            changed = value + 1
-        else:
-            continue  # lists: encoder offsets, stage limits of the joints, not the law's
-        if changed is None or not name.startswith(('tracker.', 'motor.max_')):
-            continue
-        try:
-            got = settings_from_parameters({**defaults, name: changed})
-        except ValueError:
-            continue  # not a value the law takes (a choice of another parameter)
-        taken |= {f.name for f in fields(TrackerSettings)
-                  if getattr(got, f.name) != getattr(TrackerSettings(), f.name)}
-    internal = {'ranging_sigma_px', 'ranging_goal', 'ranging_frames', 'ranging_static_rate'}
-    assert {f.name for f in fields(TrackerSettings)} - taken == internal

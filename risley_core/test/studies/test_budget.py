@@ -92,7 +92,7 @@ def test_bad_tolerances_are_refused_naming_the_key(table, words):
 
 
 def test_the_shipped_tolerance_file_is_valid():
-    from conftest import CONFIG
+    from paper import CONFIG
 
     tolerances = load_tolerances(CONFIG.parent / 'tolerances.yaml')
     assert 'errors.camera_rotation_deg' in tolerances and len(tolerances) >= 10

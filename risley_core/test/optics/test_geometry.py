@@ -3,7 +3,7 @@
 from dataclasses import replace
 import math
 
-from conftest import CONFIG
+from paper import CONFIG
 import pytest
 from risley_core.config import ConfigError, load_parameters, system_from_parameters
 from risley_core.optics import Camera, GeometryError, PrismPair, System

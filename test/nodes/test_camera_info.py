@@ -2,8 +2,10 @@
 
 import math
 
+from conftest import CONFIG
 import pytest
 from rclpy.parameter import Parameter
+from risley_core.config import load_parameters, system_from_parameters
 from risley_ros.topics import camera_from_info, camera_info_from
 from risley_tracker_node.tracker_node import TrackerNode
 
@@ -82,3 +84,18 @@ def test_use_takes_the_camera_info_and_rebuilds_the_model(context, system):
     finally:
         node.close()
         node.destroy_node()
+
+
+# A plumb_bob and a rational_polynomial lens (k1, k2, p1, p2, k3[, k4, k5, k6]).
+D = [-0.25, 0.1, 1e-3, -5e-4, 0.0]
+RATIONAL = [-0.25, 0.1, 1e-3, -5e-4, 0.02, 0.05, -0.01, 0.003]
+
+
+def test_camera_info_publishes_the_lens_model_and_its_d():
+    params = load_parameters(CONFIG)
+    info = camera_info_from(system_from_parameters(params).camera)
+    assert info.distortion_model == 'plumb_bob' and list(info.d) == [0.0] * 5
+    for model, d in (('plumb_bob', D), ('rational_polynomial', RATIONAL)):
+        lens = {**params, 'camera.distortion_model': model, 'camera.distortion': d}
+        info = camera_info_from(system_from_parameters(lens).camera)
+        assert info.distortion_model == model and list(info.d) == d
