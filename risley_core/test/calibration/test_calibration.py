@@ -166,10 +166,11 @@ def test_parameter_file_round_trips(tmp_path, system, fitted):
     # Overlaid on config/risley.yaml (as a second --params-file) it replaces the geometry.
     from paper import CONFIG
 
-    base = load_parameters(CONFIG)
+    base = load_parameters(CONFIG, 'tracker')
     merged = {**base, **params}
     assert system_from_parameters(merged) == back
-    assert set(params) - set(base) == set()  # only keys config/risley.yaml has (and nodes declare)
+    # Only keys config/risley.yaml gives the tracker (and the tracker declares).
+    assert set(params) - set(base) == set()
     # For the tracker and the camera's CameraInfo: the simulator builds its true bench
     # from config/risley.yaml.
     camera = load_parameters(path, 'camera')
