@@ -7,33 +7,19 @@ import sys
 
 import pytest
 
-ROOT = Path(__file__).resolve().parents[1]
 try:
     import risley_core  # noqa: F401  (installed by colcon, on PYTHONPATH via env.sh)
 except ImportError:  # plain `pytest` without env.sh: use the source tree
-    sys.path.insert(0, str(ROOT / 'risley_core'))
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / 'risley_core'))
 
 from risley_core.config import load_system  # noqa: E402
 from risley_core.optics import Solver  # noqa: E402
+from suite import CONFIG, FIGURES, ROOT  # noqa: E402
 
-CONFIG = ROOT / 'config' / 'risley.yaml'
-SIM_CONFIG = ROOT / 'config' / 'sim.yaml'  # the simulated bench's own keys
 os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
 # scripts/test.sh gives each run a domain; a bare `pytest` gets one too, so the nodes
 # it starts and the probes that listen to them meet (and no other run's).
 os.environ.setdefault('ROS_DOMAIN_ID', str(os.getpid() % 100 + 1))
-
-
-def missing(what: str, how: str):
-    """
-    Skip the test for want of `what`, saying `how` to get it; fail it instead under CI=true.
-
-    A user's fresh machine may lack an outside tool the suite checks the product against (the
-    upstream ros2 CLI); CI must not pass without it.
-    """
-    if os.environ.get('CI') == 'true':
-        pytest.fail(f'{what} is missing and CI=true requires it: {how}', pytrace=False)
-    pytest.skip(f'{what} is not installed: {how}')
 
 
 # A test not marked `graph` (the quick loop leaves those out) runs with a ROS_DOMAIN_ID that
@@ -92,17 +78,7 @@ def deg(x):
     return math.radians(x)
 
 
-# -- figures of the fault-injection suite (test/faults) -------------------------------------
-# Each fault case records what it measured (time to detect, to recover, frames accepted,
-# crashes); the run prints them at its end and writes output/faults/figures.json, so
-# the reliability figures of docs/results.md come from `./scripts/test.sh test/faults`.
-FIGURES: dict[str, dict] = {}
-
-
-def record_figure(case: str, **figures) -> None:
-    FIGURES.setdefault(case, {}).update(figures)
-
-
+# -- the figures the tests recorded (suite.record_figure), printed at the end of the run ---
 def _format(value) -> str:
     if isinstance(value, float):
         return f'{value:.3g}'

@@ -11,8 +11,6 @@ from pathlib import Path
 import signal
 import sys
 
-import pytest
-
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE))  # `paper`, for the tests in the sub-folders
 try:
@@ -21,6 +19,7 @@ except ImportError:  # plain `pytest` without env.sh: use the source tree
     sys.path.insert(0, str(HERE.parent))
 
 from paper import CONFIG  # noqa: E402
+import pytest  # noqa: E402
 from risley_core.config import load_system  # noqa: E402
 from risley_core.optics import Solver  # noqa: E402
 

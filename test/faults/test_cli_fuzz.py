@@ -16,12 +16,12 @@ import subprocess
 import sys
 import time
 
-from conftest import CONFIG, record_figure, ROOT
 import pytest
 from risley_core.apps import cli
 from risley_core.apps.pointing import HANDLERS, MAX_ANGLE, MAX_LENGTH, MAX_LINE_BYTES, run_batch
 from risley_core.config import load_config
 from risley_core.optics import METHODS
+from suite import CONFIG, record_figure, ROOT
 
 LINES = 2000
 

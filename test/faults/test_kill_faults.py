@@ -4,7 +4,7 @@ kill -9 of each node of a running graph.
 The nodes run as separate processes over DDS, as `risley launch` starts them: the stages stop,
 the other nodes live on and say what is missing.
 
-Each case records its figures (conftest.record_figure).
+Each case records its figures (suite.record_figure).
 """
 
 import math
@@ -14,7 +14,6 @@ import signal
 import threading
 import time
 
-from conftest import CONFIG, record_figure
 import cv2
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from motor_harness import start_emulator, stop
@@ -26,6 +25,7 @@ from risley_core.imaging import Renderer
 from risley_core.optics import System
 from risley_tools.launcher import Graph
 from sensor_msgs.msg import JointState
+from suite import CONFIG, record_figure
 
 pytestmark = pytest.mark.graph
 

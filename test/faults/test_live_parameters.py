@@ -14,7 +14,7 @@ and checks what then differs in what the node publishes, commands or drives
 observes).  A settable parameter without an entry fails
 `test_every_settable_parameter_has_an_effect_test`.
 
-Each case records its figures (conftest.record_figure).
+Each case records its figures (suite.record_figure).
 """
 
 from collections.abc import Callable
@@ -23,11 +23,11 @@ import importlib
 import math
 from typing import Any
 
-from conftest import record_figure
 from faultlib import InProcess
 import pytest
 from rclpy.lifecycle import TransitionCallbackReturn
 from rclpy.parameter import Parameter
+from suite import record_figure
 import test_message_faults
 import test_parameter_faults
 from test_parameter_faults import (

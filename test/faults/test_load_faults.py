@@ -4,7 +4,7 @@ Floods and oversized input at node processes.
 Memory stays bounded, frames are dropped (not queued), and a stream of bad input is logged at a
 bounded rate.
 
-Each case records its figures (conftest.record_figure).
+Each case records its figures (suite.record_figure).
 """
 
 import math
@@ -15,7 +15,6 @@ import subprocess
 import threading
 import time
 
-from conftest import CONFIG, record_figure, ROOT
 from diagnostic_msgs.msg import DiagnosticArray
 from faultlib import FakeDevice, InProcess, Output, rss_mb
 from motor_harness import stop
@@ -28,6 +27,7 @@ from risley_msgs.msg import PrismCommand, TrackerObservation
 from risley_ros.images import numpy_to_image
 from risley_ros.topics import joint_state
 from sensor_msgs.msg import Image, JointState
+from suite import CONFIG, record_figure, ROOT
 
 pytestmark = pytest.mark.graph
 

@@ -5,7 +5,7 @@ Commands at the sim and the motor node, joint states and images at the tracker. 
 outside may crash a node (an exception in a callback would end the test's spin), move the stages
 beyond their limits, or move them without a fresh command; each rejection is counted.
 
-Each case records its figures (conftest.record_figure).
+Each case records its figures (suite.record_figure).
 """
 
 import math
@@ -13,7 +13,6 @@ import statistics
 import time
 
 from builtin_interfaces.msg import Time as TimeMsg
-from conftest import record_figure
 from diagnostic_msgs.msg import DiagnosticStatus
 from faultlib import FakeDevice, InProcess
 import numpy as np
@@ -25,6 +24,7 @@ from risley_ros.topics import joint_state, to_stamp
 from risley_sim_node.sim_node import SimNode
 from risley_tracker_node.tracker_node import TrackerNode
 from sensor_msgs.msg import Image, JointState
+from suite import record_figure
 
 pytestmark = pytest.mark.graph
 

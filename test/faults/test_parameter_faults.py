@@ -14,7 +14,7 @@ As subprocesses, the installed executables with config/risley.yaml: a bad value 
 `-p` or from a parameter file laid over it stops the node with exit status 2 and one
 [FATAL] line (name, allowed range, source), never a traceback; valid values start it.
 
-Each case records its figures (conftest.record_figure).
+Each case records its figures (suite.record_figure).
 """
 
 import gc
@@ -26,7 +26,6 @@ import subprocess
 import sys
 import time
 
-from conftest import CONFIG, record_figure, ROOT
 import cv2
 import numpy as np
 import pytest
@@ -42,6 +41,7 @@ from risley_sim_node.sim_node import SimNode
 from risley_sim_node.sim_node import SPECS as SIM_SPECS
 from risley_tracker_node.tracker_node import SPECS as TRACKER_SPECS
 from risley_tracker_node.tracker_node import TrackerNode
+from suite import CONFIG, record_figure, ROOT
 
 pytestmark = pytest.mark.graph
 

@@ -10,12 +10,12 @@ import sys
 import threading
 import time
 
-from conftest import CONFIG, record_figure
 import pytest
 import rclpy
 from risley_ros.diagnostics import Diagnostics
 from risley_tools import experiment
 from risley_tools.launcher import Graph
+from suite import CONFIG, record_figure
 
 pytestmark = pytest.mark.graph
 

@@ -5,17 +5,17 @@ The motor node runs in-process (motor_harness.Harness); the device is risley_cor
 on a pty (faultlib.FakeDevice), so what it executed can be compared with what the host really sent.
 
 Each case asserts its outcome with a figure (frames accepted damaged = 0, time to
-detect, time to recover) and records it (conftest.record_figure).
+detect, time to recover) and records it (suite.record_figure).
 """
 
 import math
 import time
 
-from conftest import record_figure
 from diagnostic_msgs.msg import DiagnosticStatus
 from faultlib import FakeDevice, frames_in, Relay
 import pytest
 from risley_core.hardware import protocol as p
+from suite import record_figure
 
 pytestmark = pytest.mark.graph
 

@@ -15,7 +15,6 @@ import math
 import threading
 import time
 
-from conftest import CONFIG
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PointStamped
 from mcap.reader import make_reader
@@ -29,6 +28,7 @@ from risley_msgs.msg import PrismCommand, TrackerObservation
 from risley_tools.launcher import Graph
 from risley_tools.recorder import BagRecorder
 from sensor_msgs.msg import CameraInfo, Image, JointState
+from suite import CONFIG
 import yaml
 
 pytestmark = pytest.mark.graph

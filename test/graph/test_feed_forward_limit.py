@@ -15,7 +15,6 @@ over the tracker's horizon.  Neither the tracker's solver nor its estimator is u
 import math
 import time
 
-from conftest import CONFIG, record_figure
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 import numpy as np
 import pytest
@@ -26,6 +25,7 @@ from risley_msgs.msg import PrismCommand
 from risley_ros.topics import stamp_nanoseconds
 from risley_tools.experiment import Listener
 from risley_tools.launcher import Graph
+from suite import CONFIG, record_figure
 import yaml
 
 # 100 mm/s along y = 15 mm, from x = -60 to +60 mm, with 0.5 m/s^2 at both ends: the pass

@@ -10,7 +10,6 @@ import math
 import subprocess
 import time
 
-from conftest import CONFIG, record_figure
 import numpy as np
 import pytest
 from risley_core.control import AngleHistory, paper_dynamic_path, TargetPath
@@ -20,6 +19,7 @@ from risley_ros.topics import stamp_seconds
 from risley_tools.experiment import Listener
 from risley_tools.launcher import executable, Graph
 from risley_tools.load import busy_processes
+from suite import CONFIG, record_figure
 import yaml
 
 pytestmark = pytest.mark.graph
@@ -31,8 +31,24 @@ pytestmark = pytest.mark.graph
 START_DELAY = 4.0  # [s]
 
 
+def dynamic_path(speed=0.05):
+    """Return the paper's dynamic path once through, its corners braked at 0.5 m/s^2."""
+    return TargetPath('waypoints', paper_dynamic_path(), speed=speed, acceleration=0.5, loop=False)
+
+
+def cruising(path, t, settle=0.2, step=0.005):
+    """Tell whether the target has moved at its cruise speed for the `settle` s before t."""
+    if t < settle:
+        return False
+    for s in np.arange(t - settle, t + 1e-9, step):
+        (x0, y0, _), (x1, y1, _) = path.at(s), path.at(s + step)
+        if abs(math.hypot(x1 - x0, y1 - y0) / step - path.speed) > 0.01 * path.speed:
+            return False
+    return True
+
+
 def overlay(tmp_path, system, solver, speed=0.05, extra=None, start_delay=START_DELAY):
-    path = TargetPath('waypoints', paper_dynamic_path(), speed=speed, acceleration=0.5, loop=False)
+    path = dynamic_path(speed)
     x, y, _ = path.at(0.0)
     start = solver.solve((x, y, system.target_plane_z))
     params = {
@@ -187,16 +203,35 @@ def test_sim_motor_graph_tracks_through_the_serial_emulator(tmp_path, system, so
     Check that the sim-motor graph tracks through the serial emulator.
 
     The same loop with the motors behind the serial protocol: emulator on a pty, motor node, sim
-    rendering from the motor node's joint states, tracker.
+    rendering from the motor node's joint states, tracker.  The camera runs at 15 Hz: at 30 Hz
+    the five processes (sim 62 %, tracker 48 %, motor node 44 %, emulator 22 %, this test's
+    listener 35 % of a core) need more than a 2-core machine has, and the figure measured the
+    machine (RMSE 1.5-10.9 px over 18 runs on one idle machine, 13-50 % of the frames lost).
+    At 15 Hz every frame is scored.  The corners' transients (up to 17 px for 0.3 s, the
+    estimator restarting at each) decide the RMSE; the straight runs tell a broken loop.
     """
-    listener, t0, end, codes = run_graph('sim-motor', tmp_path, system, solver)
+    rate = 15.0  # [Hz]
+    listener, t0, end, codes = run_graph(
+        'sim-motor', tmp_path, system, solver, extra={'sim': {'camera_rate': rate}}
+    )
     errors = truth_errors(listener, system, t0, end)
-    assert len(errors) > 0.6 * 30 * (end - t0), 'too few frames'
+    produced = sum(t0 <= ns * 1e-9 <= end for ns in listener.targets)
+    path = dynamic_path()
+    steady = np.array([
+        cruising(path, ns * 1e-9 - t0)
+        for ns in sorted(listener.targets) if t0 <= ns * 1e-9 <= end
+    ])
     rmse = float(np.sqrt(np.mean(errors**2)))
-    record_figure('e2e_sim_motor_50mm', rmse_px=rmse, frames=len(errors))
-    # Idle 1.05 px here; with the feed-forward velocity halved 2.1 px.
-    assert rmse < 1.6, f'RMSE {rmse:.2f} px'
-    assert np.percentile(errors, 50) < 1.0
+    steady_p95 = float(np.percentile(errors[steady], 95))
+    record_figure('e2e_sim_motor_50mm_15hz', rmse_px=rmse, steady_p95_px=steady_p95,
+                  frames=len(errors), produced=produced)
+    assert len(errors) == produced and produced > 0.9 * rate * (end - t0), (len(errors), produced)
+    # Measured over 5 runs: RMSE 2.64-3.05 px, on the straight runs p95 0.36-0.43 px, median
+    # 0.17-0.21 px.  With the feed-forward velocity halved: RMSE 3.36-3.74 (the corners hide
+    # it), straight runs p95 4.2-4.6, median 3.0-3.4.  Bounds 1.5x and 2x the worst.
+    assert steady_p95 < 0.85, f'p95 on the straight runs {steady_p95:.2f} px'
+    assert np.percentile(errors, 50) < 0.45, f'median {np.percentile(errors, 50):.2f} px'
+    assert rmse < 4.5, f'RMSE {rmse:.2f} px'
     log = (tmp_path / 'logs' / 'motor_node.log').read_text()
     assert 'Traceback' not in log
 

@@ -16,11 +16,11 @@ import os
 import re
 import subprocess
 
-from conftest import missing, ROOT
 import pytest
 from risley_bringup.graphs import EMULATOR_DEVICE, GRAPHS, GraphSpec, NodeSpec, parameter_files
 from risley_core.config import default_config_path, load_parameters, load_rcl_yaml
 from risley_tools.launcher import emulator_command, executable, node_command
+from suite import missing, ROOT
 
 LAUNCH = ROOT / 'risley_bringup' / 'launch'
 DEVICE = '<the emulator device>'  # each side's device path, written as one

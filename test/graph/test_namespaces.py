@@ -3,13 +3,13 @@
 import threading
 import time
 
-from conftest import CONFIG
 import pytest
 import rclpy
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.qos import QoSProfile
 from risley_msgs.msg import TrackerObservation
 from risley_tools.launcher import Graph
+from suite import CONFIG
 
 pytestmark = pytest.mark.graph
 

@@ -13,8 +13,8 @@ import signal
 import subprocess
 import time
 
-from conftest import CONFIG, missing
 import pytest
+from suite import CONFIG, missing
 
 pytestmark = pytest.mark.graph
 

@@ -2,12 +2,12 @@
 
 import math
 
-from conftest import CONFIG
 import pytest
 from rclpy.parameter import Parameter
 from risley_core.config import load_parameters, system_from_parameters
 from risley_ros.topics import camera_from_info, camera_info_from
 from risley_tracker_node.tracker_node import TrackerNode
+from suite import CONFIG
 
 pytestmark = pytest.mark.graph
 

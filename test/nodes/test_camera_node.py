@@ -13,7 +13,6 @@ import sys
 import threading
 import time
 
-from conftest import CONFIG, ROOT
 import cv2
 import numpy as np
 import pytest
@@ -34,6 +33,7 @@ from risley_camera_node.sources import (  # noqa: E402
 from risley_core.config import load_parameters  # noqa: E402
 from risley_ros.images import image_to_numpy  # noqa: E402
 from sensor_msgs.msg import CameraInfo, Image  # noqa: E402
+from suite import CONFIG, ROOT  # noqa: E402
 
 pytestmark = pytest.mark.graph
 

@@ -8,7 +8,6 @@ config/sim.yaml alone; and the files reach each node as rcl gives them, overlays
 included (checked against rclpy).
 """
 
-from conftest import CONFIG, ROOT, SIM_CONFIG
 import pytest
 from risley_camera_node.camera_node import CAMERA_SPECS
 from risley_core.config import (
@@ -21,6 +20,7 @@ from risley_core.config import (
 from risley_motor_node.motor_node import SPECS as MOTOR_SPECS
 from risley_sim_node.sim_node import SPECS as SIM_SPECS
 from risley_tracker_node.tracker_node import SPECS as TRACKER_SPECS
+from suite import CONFIG, ROOT, SIM_CONFIG
 
 FILES = [str(SIM_CONFIG), str(CONFIG)]  # as the sim graphs load them
 # Each node by its name: the specs it declares.

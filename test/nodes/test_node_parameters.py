@@ -7,12 +7,12 @@ errors the budget knows; rcl reads the calibration file the fit writes.
 
 import math
 
-from conftest import CONFIG
 import numpy as np
 import pytest
 from risley_core import calibration as cal
 from risley_core.config import load_parameters, load_system
 from risley_core.control import TrackerSettings
+from suite import CONFIG
 
 
 def test_the_law_takes_every_tracker_node_parameter_it_has_a_field_for():

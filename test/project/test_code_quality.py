@@ -5,8 +5,8 @@ import shutil
 import subprocess
 import sys
 
-from conftest import ROOT
 import pytest
+from suite import ROOT
 
 CORE = ROOT / 'risley_core' / 'risley_core'
 FORBIDDEN = (

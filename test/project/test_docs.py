@@ -13,10 +13,10 @@ from pathlib import Path
 import re
 import sys
 
-from conftest import ROOT
 import cv2
 import numpy as np
 import pytest
+from suite import ROOT
 
 DOCS = ROOT / 'docs'
 README = ROOT / 'README.md'

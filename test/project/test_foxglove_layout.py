@@ -5,12 +5,12 @@ from pathlib import Path
 import re
 
 from ament_index_python.packages import get_package_share_directory
-from conftest import ROOT
 from diagnostic_msgs.msg import DiagnosticArray
 import foxglove.layouts as fl
 import pytest
 from risley_msgs.msg import TrackerObservation
 from sensor_msgs.msg import Image, JointState
+from suite import ROOT
 
 LAYOUT = ROOT / 'config' / 'foxglove_layout.json'
 NODE_SOURCES = [*ROOT.glob('risley_*_node/risley_*_node/*.py'),

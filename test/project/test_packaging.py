@@ -4,8 +4,8 @@ import ast
 import sys
 import xml.etree.ElementTree as ET
 
-from conftest import ROOT
 import pytest
+from suite import ROOT
 
 pytestmark = pytest.mark.graph
 

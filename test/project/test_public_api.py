@@ -9,8 +9,8 @@ import from a module is a kernel the package leaves out (`trace.trace_components
 import ast
 import importlib
 
-from conftest import ROOT
 import pytest
+from suite import ROOT
 
 PACKAGES = ('optics', 'imaging', 'control', 'hardware', 'config', 'simulation')
 OUTSIDE = [

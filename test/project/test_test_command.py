@@ -8,8 +8,8 @@ the run fails instead, naming the reason.
 import os
 import subprocess
 
-from conftest import missing, ROOT
 import pytest
+from suite import missing, ROOT
 
 
 def test_a_missing_tool_skips_saying_how_to_get_it_and_fails_under_ci(monkeypatch):

@@ -3,8 +3,8 @@
 import json
 import subprocess
 
-from conftest import CONFIG
 import pytest
+from suite import CONFIG
 
 
 def _bench(*options):

@@ -9,7 +9,6 @@ import math
 import re
 from types import SimpleNamespace
 
-from conftest import CONFIG
 import numpy as np
 import pytest
 from risley_camera_node.camera_node import CAMERA_SPECS
@@ -24,6 +23,7 @@ from risley_core.optics import perturbed_from_parameters
 from risley_core.studies import BENCH_ERRORS, Drive, static_pointing_errors
 from risley_tools.calibrate import DEFAULT_TARGETS
 from risley_tracker_node.tracker_node import SPECS as TRACKER_SPECS
+from suite import CONFIG
 
 pytestmark = pytest.mark.graph
 

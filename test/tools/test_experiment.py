@@ -1,8 +1,8 @@
 """risley experiment: the runs it makes (the runs themselves are the e2e tests' graph)."""
 
-from conftest import CONFIG
 from risley_core.studies import REALISTIC_ERRORS
 from risley_tools.experiment import build_runs, main
+from suite import CONFIG
 
 
 def test_runs_cover_both_tests_perfect_and_realistic():

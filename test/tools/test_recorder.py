@@ -17,7 +17,6 @@ import struct
 import subprocess
 import time
 
-from conftest import CONFIG, ROOT
 import cv2
 import numpy as np
 import pytest
@@ -39,6 +38,7 @@ from risley_tools.recorder import (  # noqa: E402
 )
 from sensor_msgs.msg import Image, JointState  # noqa: E402
 from std_msgs.msg import String  # noqa: E402
+from suite import CONFIG, ROOT  # noqa: E402
 import yaml  # noqa: E402
 
 N = 20

@@ -12,7 +12,6 @@ import math
 import os
 import subprocess
 
-from conftest import CONFIG, record_figure
 import numpy as np
 import pytest
 from risley_core.studies.scoring import (
@@ -22,6 +21,7 @@ from risley_core.studies.scoring import (
     rmse,
     static_point_pointing,
 )
+from suite import CONFIG, record_figure
 
 NS = 1_000_000_000
 
