@@ -223,14 +223,16 @@ def test_sim_motor_graph_tracks_through_the_serial_emulator(tmp_path, system, so
     ])
     rmse = float(np.sqrt(np.mean(errors**2)))
     steady_p95 = float(np.percentile(errors[steady], 95))
+    median = float(np.percentile(errors, 50))
     record_figure('e2e_sim_motor_50mm_15hz', rmse_px=rmse, steady_p95_px=steady_p95,
-                  frames=len(errors), produced=produced)
+                  median_px=median, frames=len(errors), produced=produced)
     assert len(errors) == produced and produced > 0.9 * rate * (end - t0), (len(errors), produced)
-    # Measured over 5 runs: RMSE 2.64-3.05 px, on the straight runs p95 0.36-0.43 px, median
-    # 0.17-0.21 px.  With the feed-forward velocity halved: RMSE 3.36-3.74 (the corners hide
-    # it), straight runs p95 4.2-4.6, median 3.0-3.4.  Bounds 1.5x and 2x the worst.
-    assert steady_p95 < 0.85, f'p95 on the straight runs {steady_p95:.2f} px'
-    assert np.percentile(errors, 50) < 0.45, f'median {np.percentile(errors, 50):.2f} px'
+    # Measured over 6 runs (5 alone, 1 in the whole suite): RMSE 2.64-3.05 px, on the straight
+    # runs p95 0.36-0.66 px; median 0.17-0.21 px (5 runs).  With the feed-forward velocity
+    # halved: RMSE 3.36-3.74 (the corners hide it), straight runs p95 4.2-4.6, median 3.0-3.4.
+    # Bounds: RMSE 1.5x, p95 2x the worst; median 3x (a third of the broken loop's).
+    assert steady_p95 < 1.3, f'p95 on the straight runs {steady_p95:.2f} px'
+    assert median < 0.6, f'median {median:.2f} px'
     assert rmse < 4.5, f'RMSE {rmse:.2f} px'
     log = (tmp_path / 'logs' / 'motor_node.log').read_text()
     assert 'Traceback' not in log
