@@ -12,10 +12,12 @@
  *   step <time_s>              advance the device (device_step)
  *   encode <type> <seq> <hex>|-               a frame, by the core's encoder
  *   encode_status <seq> <error> <state> <request> <cpt> <time> <p1> <v1> <p2> <v2>
+ *   crc <hex>|-                CRC-16/CCITT-FALSE of the bytes
  * Standard output, one line a directive:
  *   R <reply hex>|- <p1> <v1> <p2> <v2> <enabled> <tracking>   (after a receive)
  *   S <p1> <v1> <p2> <v2> <enabled> <tracking>                 (after a step)
  *   F <frame hex>                                              (encode, encode_status)
+ *   C <crc, 4 hex digits>                                      (crc)
  * positions and velocities are the axes' true state, printed with 17 significant digits
  * (exact round trip).  Exit status 2 for bad arguments or input, with a message on stderr.
  */
@@ -142,6 +144,11 @@ int main(int argc, char **argv)
             printf("F ");
             print_hex(frame, m);
             printf("\n");
+        } else if (!strcmp(word[0], "crc") && n == 2) {
+            uint8_t *data;
+            size_t len = unhex(word[1], &data);
+            printf("C %04x\n", proto_crc16(data, len, PROTO_CRC_INIT));
+            free(data);
         } else if (!strcmp(word[0], "encode_status") && n == 11) {
             proto_status_t s = {
                 (uint8_t)integer(word[1], 255), (uint8_t)integer(word[2], 255),
