@@ -342,7 +342,7 @@ def test_the_watchdog_stops_the_stages_and_flags_every_reply(session_bin):
     script += [step(last + 0.01 * j) for j in range(1, 60)]  # 0.59 s, the watchdog is 0.1 s
     script += [rx(last + 0.6, p.encode_read_status(30)), rx(last + 0.61, p.encode_ping(31))]
     script.append(rx(last + 0.62, p.encode_setpoint(32, p.Setpoint(0.0, 0.0, 0.0, 0.0))))
-    rows = assert_alike(session_bin, {}, script)
+    rows = run_c(session_bin, {}, script)  # the C core's own behaviour first, then Device's
     moving = rows[2 * 20 - 1][1]
     assert abs(moving[1]) > 1.0, moving  # it followed the feed-forward
     after = rows[-3:-1]
@@ -353,6 +353,7 @@ def test_the_watchdog_stops_the_stages_and_flags_every_reply(session_bin):
         assert state[1] == 0.0 and state[3] == 0.0, f'still moving after the watchdog: {state}'
     (cleared,) = statuses(rows[-1][0])
     assert not cleared.error & p.ErrorFlag.WATCHDOG and cleared.state & p.StateFlag.TRACKING
+    assert_alike(session_bin, {}, script)
 
 
 def frames_with_faults():
