@@ -65,7 +65,7 @@ void motion_advance(axis_t *axes, int n_axes, double t_start, double dt, double 
     if (n_axes > MOTION_MAX_AXES) n_axes = MOTION_MAX_AXES;
     /* n = max(1, math.ceil(dt / max_substep)); h = dt / n */
     double q = ceil(dt / max_substep);
-    uint64_t n = q >= 1.0 ? (uint64_t)q : 1u;
+    uint64_t n = q >= 18446744073709551616.0 ? UINT64_MAX : q >= 1.0 ? (uint64_t)q : 1u;
     double h = dt / (double)n;
     double target[MOTION_MAX_AXES], feed_forward[MOTION_MAX_AXES];
     for (uint64_t i = 1; i <= n; i++) {
