@@ -431,6 +431,17 @@ def test_line_faults_are_answered_as_the_device_model_answers_them(session_bin):
             assert seen & flag, f'no reply carried {flag.name}: the script misses a case'
 
 
+@pytest.mark.parametrize('chunk', [1, 8, 64])
+def test_a_stream_fed_in_small_chunks_is_answered_as_the_device_model_answers_it(
+    session_bin, chunk
+):
+    """The fault script's bytes re-cut into chunks of 1, 8 (the STM32 glue's) and 64 bytes."""
+    data = b''.join(item[2] for item in frames_with_faults() if item[0] == 'rx')
+    script = [rx(0.0005 * k, data[i:i + chunk])
+              for k, i in enumerate(range(0, len(data), chunk))]
+    assert_alike(session_bin, {}, [*script, step(script[-1][1] + 0.3)])
+
+
 def test_bad_device_settings_are_refused_as_the_device_model_refuses_them(session_bin):
     """Settings Device's constructor raises for make device_session exit with 2, saying why."""
     for settings in ({'counts_per_turn': 0}, {'watchdog_timeout': 0.0},
