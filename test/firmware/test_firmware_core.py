@@ -52,7 +52,7 @@ def session_bin(tmp_path_factory):
     """Build firmware/host into a temporary directory; return the device_session program."""
     if shutil.which('cc') is None or shutil.which('make') is None:
         missing(
-            'a C compiler (cc) and make',
+            'the C toolchain (cc and make)',
             'install them, e.g. `sudo apt-get install build-essential` (Debian, Ubuntu)',
         )
     out = tmp_path_factory.mktemp('firmware-host')
