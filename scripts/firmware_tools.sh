@@ -1,0 +1,53 @@
+#!/usr/bin/env bash
+# The firmware's tools (firmware/README.md): Debian's ARM cross compiler and C library, and
+# QEMU to run the image (test/firmware/test_firmware_qemu.py).  Installs what is missing with
+# apt-get, as root (run it with sudo otherwise).  Under CI=true a failure exits non-zero naming
+# what is missing; elsewhere it says so and exits 0 (the firmware tests then skip, saying how).
+#
+#   sudo bash scripts/firmware_tools.sh
+set -uo pipefail
+
+say() { printf '[firmware_tools] %s\n' "$*"; }
+
+# package: how to tell it is installed
+have() {
+  case "$1" in
+    gcc-arm-none-eabi) command -v arm-none-eabi-gcc >/dev/null ;;
+    libnewlib-arm-none-eabi) dpkg -s libnewlib-arm-none-eabi >/dev/null 2>&1 \
+      || [ -f /usr/lib/arm-none-eabi/newlib/libc.a ] ;;
+    qemu-system-arm) command -v qemu-system-arm >/dev/null ;;
+  esac
+}
+
+packages=(gcc-arm-none-eabi libnewlib-arm-none-eabi qemu-system-arm)
+missing=()
+for p in "${packages[@]}"; do have "$p" || missing+=("$p"); done
+if [ ${#missing[@]} -eq 0 ]; then
+  say "all present: ${packages[*]}"
+  exit 0
+fi
+
+say "missing: ${missing[*]}"
+if [ "$(id -u)" -ne 0 ]; then
+  say "not root: run 'sudo bash scripts/firmware_tools.sh' (or apt-get install -y ${missing[*]})"
+elif ! command -v apt-get >/dev/null; then
+  say "no apt-get on this system: install ${missing[*]} with its package manager"
+else
+  say "apt-get install -y ${missing[*]} (up to about 335 MB to fetch, 3.3 GB on disk)"
+  export DEBIAN_FRONTEND=noninteractive
+  apt-get update -qq || say "apt-get update failed"
+  apt-get install -y --no-install-recommends "${missing[@]}" || say "apt-get install failed"
+fi
+
+still=()
+for p in "${packages[@]}"; do have "$p" || still+=("$p"); done
+if [ ${#still[@]} -eq 0 ]; then
+  say "installed: ${missing[*]}"
+  exit 0
+fi
+if [ "${CI:-}" = true ]; then
+  say "CI=true: still missing ${still[*]}; failing"
+  exit 1
+fi
+say "still missing ${still[*]}: the firmware cannot be built and its tests will skip"
+exit 0
