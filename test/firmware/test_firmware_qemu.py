@@ -1,0 +1,355 @@
+"""
+The reference firmware's real ARM image in QEMU, talked to by the project's host side.
+
+Builds `make -C firmware qemu` (the STM32F405 image built for QEMU's netduinoplus2 model: the
+same code as the chip's but for the timer rate and the device_id, firmware/stm32/board.h),
+boots it with USART1 on a pty and drives it over protocol version 2 with
+`risley_core.hardware.host.HostLink`: IDENTIFY, CONFIGURE above the maxima, ENABLE, a 200 Hz
+SETPOINT stream whose replies are checked against the reference device model
+(`risley_core.hardware.device.Device`, fed the same frames at the firmware's own times),
+corrupted frames, and host silence past the watchdog.
+
+QEMU is not the chip: it emulates the instructions on a shared host CPU, so the reply
+timeout here is REPLY_TIMEOUT, far looser than the protocol's 5 ms deadline, which only a
+bench can check (firmware/README.md).  The reply times are printed and recorded as figures.
+"""
+
+import math
+import os
+from pathlib import Path
+import re
+import select
+import shutil
+import statistics
+import struct
+import subprocess
+import tempfile
+import time
+import tty
+
+import pytest
+from risley_core.hardware import protocol as p
+from risley_core.hardware.device import Device
+from risley_core.hardware.host import HostLink
+from suite import missing, record_figure, ROOT
+
+pytestmark = pytest.mark.slow  # about 10 s: a build, a boot, seconds of streaming
+
+FIRMWARE = ROOT / 'firmware'
+ELF = FIRMWARE / 'build' / 'qemu' / 'risley.elf'
+QEMU_DEVICE_ID = 'risley qemu-netduinoplus2'  # QEMU_DEVICE_ID of firmware/stm32/board.h
+REPLY_TIMEOUT = 0.25  # [s]; QEMU is not the chip: the 5 ms deadline is not checked here
+HOW = (
+    'sudo bash scripts/firmware_tools.sh (Debian: apt-get install gcc-arm-none-eabi '
+    'libnewlib-arm-none-eabi qemu-system-arm)'
+)
+RATE = 200.0  # [Hz] of the SETPOINT stream, as the motor node's default
+WATCHDOG = 0.2  # [s]
+Q = 2.0 * math.pi / 65536  # one count of the firmware's default COUNTS_PER_TURN
+
+
+class Firmware:
+    """The QEMU process, its pty and the host's end of the link."""
+
+    def __init__(self, qemu: subprocess.Popen, log: Path, fd: int):
+        self.qemu = qemu
+        self.log = log
+        self.fd = fd
+        self.host = HostLink(REPLY_TIMEOUT)
+        self.reply_times: list[float] = []  # [s] request written -> reply parsed
+        self.boot_seconds = math.nan  # [s] pty opened -> first reply
+
+    def write(self, data: bytes) -> None:
+        view = memoryview(data)
+        while view:
+            view = view[os.write(self.fd, view):]
+
+    def exchange(self, type_, payload=b'', mangle=None, prefix=b'', timeout=REPLY_TIMEOUT):
+        """Send one request (its bytes through `mangle`, after `prefix`); return its reply."""
+        sent = time.monotonic()
+        frame = self.host.request(type_, payload, sent)
+        if mangle is not None:
+            frame = mangle(frame)
+        self.write(prefix + frame)
+        deadline = sent + timeout
+        while True:
+            ready, _, _ = select.select([self.fd], [], [], max(0.0, deadline - time.monotonic()))
+            data = os.read(self.fd, 4096) if ready else b''
+            now = time.monotonic()
+            replies = self.host.receive(data, now)
+            if replies:
+                self.reply_times.append(now - sent)
+                return replies[-1]
+            if now >= deadline:
+                raise AssertionError(
+                    f'no reply to 0x{type_:02X} within {timeout} s; QEMU log:\n'
+                    + self.log.read_text(errors='replace')[-2000:]
+                )
+
+    def status(self, type_, payload=b'', **kwargs) -> p.Status:
+        reply = self.exchange(type_, payload, **kwargs)
+        assert isinstance(reply, p.Status), reply
+        return reply
+
+
+def _boot(tmp: Path) -> tuple[subprocess.Popen, Path, str]:
+    log = tmp / 'qemu.log'
+    with open(log, 'wb') as out:
+        qemu = subprocess.Popen(
+            ['qemu-system-arm', '-M', 'netduinoplus2', '-nographic', '-monitor', 'none',
+             '-kernel', str(ELF), '-serial', 'pty'],
+            stdin=subprocess.DEVNULL, stdout=out, stderr=subprocess.STDOUT,
+        )
+    deadline = time.monotonic() + 10.0
+    while time.monotonic() < deadline:
+        match = re.search(r'char device redirected to (\S+)', log.read_text(errors='replace'))
+        if match:
+            return qemu, log, match.group(1)
+        if qemu.poll() is not None:
+            break
+        time.sleep(0.02)
+    qemu.kill()
+    qemu.wait()
+    raise AssertionError('QEMU printed no pty path:\n' + log.read_text(errors='replace'))
+
+
+@pytest.fixture(scope='module')
+def firmware():
+    """Build the QEMU image, boot it, open its USART1; yield a Firmware."""
+    for tool in ('arm-none-eabi-gcc', 'qemu-system-arm'):
+        if shutil.which(tool) is None:
+            missing(tool, HOW)
+    built = subprocess.run(
+        ['make', '-C', str(FIRMWARE), 'qemu'], capture_output=True, text=True, timeout=600
+    )
+    assert built.returncode == 0, f'make -C firmware qemu failed:\n{built.stdout}{built.stderr}'
+    with tempfile.TemporaryDirectory(prefix='risley-fw-') as tmp:
+        qemu, log, pty = _boot(Path(tmp))
+        fd = os.open(pty, os.O_RDWR | os.O_NOCTTY)
+        try:
+            tty.setraw(fd)
+            fw = Firmware(qemu, log, fd)
+            started = time.monotonic()
+            # Bytes sent before QEMU sees the pty opened, or before the firmware enabled
+            # USART1, are lost: IDENTIFY until the first answer.
+            while True:
+                try:
+                    fw.exchange(p.MessageType.IDENTIFY, timeout=0.5)
+                    break
+                except AssertionError:
+                    if time.monotonic() - started > 15.0 or qemu.poll() is not None:
+                        raise
+            fw.boot_seconds = time.monotonic() - started
+            fw.reply_times.clear()
+            yield fw
+        finally:
+            os.close(fd)
+            qemu.terminate()
+            try:
+                qemu.wait(timeout=5)
+            except subprocess.TimeoutExpired:
+                qemu.kill()
+                qemu.wait()
+
+
+def test_identify_answers_identity_of_protocol_2(firmware):
+    reply = firmware.exchange(p.MessageType.IDENTIFY)
+    assert isinstance(reply, p.Identity), reply
+    assert reply.protocol_version == p.PROTOCOL_VERSION == 2
+    assert reply.device_id == QEMU_DEVICE_ID
+    assert reply.counts_per_turn == 65536
+    assert reply.max_velocity == pytest.approx(math.radians(150.0))
+    assert reply.max_acceleration == pytest.approx(math.radians(3000.0))
+    record_figure('firmware_qemu', boot_to_first_reply_s=firmware.boot_seconds)
+    print(f'firmware in QEMU: first reply {firmware.boot_seconds:.2f} s after boot')
+
+
+def test_configure_above_the_maxima_is_clamped_and_flagged(firmware):
+    ident = firmware.exchange(p.MessageType.IDENTIFY)
+    over = p.configure_payload(
+        p.Configure(10.0 * ident.max_velocity, 10.0 * ident.max_acceleration, WATCHDOG)
+    )
+    reply = firmware.status(p.MessageType.CONFIGURE, over)
+    assert reply.error == p.ErrorFlag.CLAMPED, p.describe_errors(reply.error)
+    assert reply.request == p.MessageType.CONFIGURE
+    assert p.StateFlag.CONFIGURED in reply.state
+
+    # not > 0: rejected
+    bad = over[:16] + struct.pack('<d', 0.0)  # watchdog_timeout = 0
+    reply = firmware.status(p.MessageType.CONFIGURE, bad)
+    assert reply.error == p.ErrorFlag.BAD_VALUE, p.describe_errors(reply.error)
+
+    # the limits were clamped to the maxima: a feed-forward above them is clamped too
+    assert p.ErrorFlag.CLAMPED not in firmware.status(p.MessageType.ENABLE).error
+    hold = firmware.status(p.MessageType.READ_STATUS)
+    fast = p.setpoint_payload(
+        p.Setpoint(hold.position1, 2.0 * ident.max_velocity, hold.position2, 0.0)
+    )
+    reply = firmware.status(p.MessageType.SETPOINT, fast)
+    assert reply.error == p.ErrorFlag.CLAMPED, p.describe_errors(reply.error)
+    firmware.status(p.MessageType.DISABLE)
+    time.sleep(0.2)  # standstill after the DISABLE
+
+
+def _setpoint(t: float) -> p.Setpoint:
+    """Return the streamed trajectory at t [s]: a sine on stage 1, a raised cosine on 2."""
+    w1, w2 = 2.0 * math.pi * 0.5, 2.0 * math.pi * 0.4
+    return p.Setpoint(
+        0.5 * math.sin(w1 * t), 0.5 * w1 * math.cos(w1 * t),
+        0.4 * (1.0 - math.cos(w2 * t)), 0.4 * w2 * math.sin(w2 * t),
+    )
+
+
+def test_setpoint_stream_follows_the_law(firmware):
+    ident = firmware.exchange(p.MessageType.IDENTIFY)
+    limits = p.Configure(ident.max_velocity, ident.max_acceleration, WATCHDOG)
+    configure = p.configure_payload(limits)
+    assert firmware.status(p.MessageType.CONFIGURE, configure).error == 0
+    rest = firmware.status(p.MessageType.READ_STATUS)
+    assert rest.velocities == (0.0, 0.0)
+    enabled = firmware.status(p.MessageType.ENABLE)
+    assert p.StateFlag.ENABLED in enabled.state and p.StateFlag.TRACKING in enabled.state
+
+    # The reference model, powered up where the firmware stands, fed the same frames at the
+    # firmware's own times (the STATUS time of each reply).
+    model = Device(
+        ident.max_velocity, ident.max_acceleration, ident.counts_per_turn, WATCHDOG,
+        now=enabled.time, positions=enabled.positions,
+    )
+    model.receive(p.encode_configure(0, limits), enabled.time)
+    model.receive(p.encode_enable(0), enabled.time)
+
+    firmware.reply_times.clear()
+    missing_before = firmware.host.missing
+    deviation, tracking = [], []
+    start = time.monotonic()
+    k = 0
+    while True:
+        t = k / RATE
+        if t > 3.0:
+            break
+        delay = start + t - time.monotonic()
+        if delay > 0:
+            time.sleep(delay)
+        sp = _setpoint(time.monotonic() - start)  # for when it is sent, as the motor node does
+        reply = firmware.status(p.MessageType.SETPOINT, p.setpoint_payload(sp))
+        assert reply.error == 0, p.describe_errors(reply.error)
+        assert p.StateFlag.TRACKING in reply.state
+        expected = p.decode_status(p.decode_frame(
+            model.receive(p.encode_setpoint(reply.seq, sp), reply.time)
+        ))
+        deviation.append(max(abs(a - b) for a, b in zip(reply.positions, expected.positions)))
+        if t > 1.0:  # past the start, the stages follow the setpoints
+            tracking.append(max(abs(reply.position1 - sp.position1),
+                                abs(reply.position2 - sp.position2)))
+        k += 1
+    elapsed = time.monotonic() - start
+    times = sorted(firmware.reply_times)
+    figures = {
+        'setpoints': k,
+        'setpoints_per_s': k / elapsed,
+        'reply_p50_ms': 1e3 * statistics.median(times),
+        'reply_p99_ms': 1e3 * times[min(len(times) - 1, int(0.99 * len(times)))],
+        'reply_max_ms': 1e3 * times[-1],
+        'replies_over_5ms': sum(x > 0.005 for x in times),
+        'law_max_deviation_rad': max(deviation),
+        'tracking_max_error_rad': max(tracking),
+    }
+    record_figure('firmware_qemu', **figures)
+    print('firmware in QEMU, 200 Hz SETPOINT stream: '
+          + ', '.join(f'{key}={value:.4g}' for key, value in figures.items()))
+    assert firmware.host.missing == missing_before
+    assert k / elapsed > 0.9 * RATE, f'only {k / elapsed:.1f} setpoints/s sustained'
+    # the same law, integrated over other substeps: a few encoder counts at most
+    assert max(deviation) < 20 * Q, f'{max(deviation):.2e} rad from the reference model'
+    # the stage lags the setpoint just received by about its velocity times the time the
+    # frame took to arrive (QEMU's, not the chip's): a sanity bound only
+    assert max(tracking) < 0.03
+
+
+def _settle(firmware) -> tuple[bytes, p.Status]:
+    """Hold the stages where they are until they stand; return the hold SETPOINT and the STATUS."""
+    here = firmware.status(p.MessageType.READ_STATUS)
+    hold = p.setpoint_payload(p.Setpoint(here.position1, 0.0, here.position2, 0.0))
+    deadline = time.monotonic() + 2.0
+    while True:
+        reply = firmware.status(p.MessageType.SETPOINT, hold)
+        assert reply.error == 0, p.describe_errors(reply.error)
+        if p.StateFlag.MOVING not in reply.state:
+            return hold, reply
+        assert time.monotonic() < deadline, f'the stages do not come to rest: {reply}'
+        time.sleep(0.02)
+
+
+def test_corrupted_frames_are_answered_with_the_error_and_not_executed(firmware):
+    firmware.status(p.MessageType.ENABLE)
+    _, here = _settle(firmware)
+    far = p.setpoint_payload(p.Setpoint(here.position1 + 1.0, 0.0, here.position2 - 1.0, 0.0))
+
+    def bad_crc(frame: bytes) -> bytes:
+        return frame[:-1] + bytes([frame[-1] ^ 0x40])
+
+    reply = firmware.status(p.MessageType.SETPOINT, far, mangle=bad_crc)
+    assert p.ErrorFlag.BAD_CRC in reply.error, p.describe_errors(reply.error)
+    assert reply.request == 0
+
+    def flipped_payload(frame: bytes) -> bytes:  # a bit flipped on the line: CRC mismatch
+        return frame[:12] + bytes([frame[12] ^ 0x01]) + frame[13:]
+
+    reply = firmware.status(p.MessageType.SETPOINT, far, mangle=flipped_payload)
+    assert p.ErrorFlag.BAD_CRC in reply.error, p.describe_errors(reply.error)
+
+    reply = firmware.status(p.MessageType.SETPOINT, far[:8])  # LEN not a SETPOINT's
+    assert p.ErrorFlag.BAD_LENGTH in reply.error, p.describe_errors(reply.error)
+    reply = firmware.status(0x42)  # no such request
+    assert p.ErrorFlag.UNKNOWN_TYPE in reply.error, p.describe_errors(reply.error)
+    reply = firmware.status(p.MessageType.PING, prefix=b'\x00\xa5\x13garbage')
+    assert p.ErrorFlag.RESYNC in reply.error, p.describe_errors(reply.error)
+
+    time.sleep(0.05)  # inside the watchdog timeout: a far setpoint would have moved them
+    after = firmware.status(p.MessageType.READ_STATUS)
+    assert after.error == 0 and p.StateFlag.TRACKING in after.state
+    assert abs(after.position1 - here.position1) <= 2 * Q
+    assert abs(after.position2 - here.position2) <= 2 * Q
+    assert p.StateFlag.MOVING not in after.state
+
+
+def test_host_silence_past_the_watchdog_stops_the_stages(firmware):
+    ident = firmware.exchange(p.MessageType.IDENTIFY)
+    firmware.status(p.MessageType.ENABLE)
+    _, here = _settle(firmware)
+    v = 1.0  # [rad/s] on both stages
+    start = time.monotonic()
+    last = here
+    for k in range(int(0.5 * RATE)):
+        delay = start + k / RATE - time.monotonic()
+        if delay > 0:
+            time.sleep(delay)
+        t = time.monotonic() - start  # for when it is sent: a late frame is no jump back
+        sp = p.Setpoint(here.position1 + v * t, v, here.position2 - v * t, -v)
+        last = firmware.status(p.MessageType.SETPOINT, p.setpoint_payload(sp))
+        assert last.error == 0, p.describe_errors(last.error)
+    # moving at about v (QEMU's uneven delivery shakes the servo by 40/s x the jitter)
+    assert last.velocity1 > 0.5 * v and last.velocity2 < -0.5 * v, last
+    silent = time.monotonic()
+    time.sleep(3 * WATCHDOG)
+    stopped = firmware.status(p.MessageType.READ_STATUS)
+    assert p.ErrorFlag.WATCHDOG in stopped.error, p.describe_errors(stopped.error)
+    assert p.StateFlag.TRACKING not in stopped.state
+    assert p.StateFlag.ENABLED in stopped.state
+    assert stopped.velocities == (0.0, 0.0)
+    # moved on along the last setpoint for at most the watchdog timeout, then braked
+    reach = v * (WATCHDOG + 0.05) + v * v / (2.0 * ident.max_acceleration) + 0.02
+    assert abs(stopped.position1 - last.position1) < reach
+    assert abs(stopped.position2 - last.position2) < reach
+    time.sleep(0.1)
+    still = firmware.status(p.MessageType.READ_STATUS)
+    assert still.positions == stopped.positions
+    assert p.ErrorFlag.WATCHDOG in still.error
+    record_figure('firmware_qemu', watchdog_silence_s=time.monotonic() - silent)
+
+    # an accepted SETPOINT clears it
+    hold = p.setpoint_payload(p.Setpoint(still.position1, 0.0, still.position2, 0.0))
+    reply = firmware.status(p.MessageType.SETPOINT, hold)
+    assert p.ErrorFlag.WATCHDOG not in reply.error and p.StateFlag.TRACKING in reply.state
+    assert firmware.status(p.MessageType.DISABLE).error == 0
