@@ -89,13 +89,13 @@ int main(void)
             device_step(&device, time_seconds()); /* also extends the time base: >= 1 kHz */
             follow();
         }
-        /* Sleep with interrupts enabled: QEMU 7.2 does not wake a WFI for an interrupt that
-         * PRIMASK masks (measured: with the usual cpsid/check/wfi/cpsie the replies came out
-         * only when more bytes came in).  An interrupt between this check and the WFI is
-         * taken at once; only the wake-up is missed, and the next SysTick (<= 1 ms) or byte
-         * brings the loop round. */
+        /* Check and sleep with interrupts masked: an interrupt that comes after the check
+         * stays pending and ends the WFI at once (PRIMASK masks the handler, not the wake-up),
+         * and runs at the irq_enable. */
+        irq_disable();
         if (!uart_rx_pending() && systicks == seen) {
             wait_for_interrupt();
         }
+        irq_enable();
     }
 }

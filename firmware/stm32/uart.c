@@ -36,9 +36,9 @@ void uart_init(void)
 
 /* Write what the USART takes now; leave TXEIE on while bytes remain.  Called with interrupts
  * off, or from the interrupt.  On the chip TXE clears with each byte, so this writes one and
- * the TXE interrupt the rest; QEMU's TXE never clears, so it writes them all here.  (Waiting
- * for the TXE interrupt alone lost the last reply in QEMU 7.2 until the next received byte:
- * measured, the cause not found.) */
+ * the TXE interrupt the rest.  QEMU 7.2's USART model raises its interrupt for RXNE only, never
+ * for TXE (its TXE bit is always set), so there this writes every byte at once: with TX left
+ * to the TXE interrupt alone, each reply came out only when the next byte was received. */
 static void tx_pump(void)
 {
     while ((USART_SR & USART_SR_TXE) && tx_tail != tx_head) {
@@ -94,10 +94,10 @@ void uart_write(const uint8_t *data, size_t n)
         while (tx_head - tx_tail >= TX_SIZE) { /* full: let the TXE interrupt drain it */
             irq_disable();
             tx_pump();
-            irq_enable();
             if (tx_head - tx_tail >= TX_SIZE) {
-                wait_for_interrupt(); /* woken by TXE, or at the latest by the SysTick */
+                wait_for_interrupt(); /* woken by TXE (pending, taken at the irq_enable) */
             }
+            irq_enable();
         }
         tx_buf[tx_head % TX_SIZE] = data[i];
         tx_head = tx_head + 1u; /* only this loop writes tx_head */
