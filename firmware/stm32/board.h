@@ -228,6 +228,8 @@ void steps_init(void);
 void steps_follow(int axis, double position, double velocity);
 void steps_power(int on);
 int steps_busy(void); /* 1 while a step output lags its reference by a step or more */
+extern volatile int64_t steps_emitted[2]; /* the output position [steps] of each axis */
+extern volatile uint32_t steps_ticks;      /* TIM2 interrupts taken */
 
 /* encoder.c (ENCODER=1) */
 void encoder_init(void);

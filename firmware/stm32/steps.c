@@ -11,7 +11,9 @@
  * (every 1 ms) the steps are spread along the velocity, not bunched.
  *
  * When no axis has anything to do the interrupt switches itself off, and steps_follow turns
- * it back on; writing ARR again is what re-arms QEMU's timer model (harmless on the chip).
+ * it back on: UIE first, then ARR written again, which is what re-arms QEMU's timer model (its
+ * alarm reschedules itself only while UIE is set; the other order lost every interrupt there,
+ * measured); harmless on the chip.
  * The output is open loop: the steps emitted are what the device reports as the position
  * (ENCODER=1 reads the real one, see encoder.c).
  */
@@ -28,12 +30,15 @@ typedef struct {
     int invert;
     int64_t ref;   /* reference [steps << FRAC] */
     int64_t rate;  /* reference velocity [steps << FRAC per tick] */
-    int64_t pos;   /* steps emitted */
     int dir_now;   /* +1 / -1: the DIR output */
     int high;      /* STEP is high this tick */
 } axis_out_t;
 
 static axis_out_t axes[2]; /* the pins are set by steps_init */
+/* Steps emitted per axis since power-up, signed (the output position): for a debugger, and
+ * read by test_firmware_qemu.py through QEMU's monitor. */
+volatile int64_t steps_emitted[2];
+volatile uint32_t steps_ticks; /* the step generator's interrupts taken, likewise */
 static volatile int lagging;
 
 static void set_dir(axis_out_t *a, int dir)
@@ -94,11 +99,11 @@ void steps_follow(int axis, double position, double velocity)
     irq_disable();
     a->ref = ref;
     a->rate = rate;
-    int idle = ((ref + (1 << (FRAC - 1))) >> FRAC) == a->pos && rate == 0;
+    int idle = ((ref + (1 << (FRAC - 1))) >> FRAC) == steps_emitted[axis & 1] && rate == 0;
     if (!idle && !(TIM_DIER(TIM2) & TIM_DIER_UIE)) {
-        TIM_ARR(TIM2) = TICK_ARR; /* re-arms QEMU's timer model */
         TIM_SR(TIM2) = ~TIM_SR_UIF;
         TIM_DIER(TIM2) = TIM_DIER_UIE;
+        TIM_ARR(TIM2) = TICK_ARR; /* after UIE: re-arms QEMU's timer model */
     }
     irq_enable();
 }
@@ -108,6 +113,7 @@ int steps_busy(void) { return lagging; }
 void TIM2_IRQHandler(void)
 {
     TIM_SR(TIM2) = ~TIM_SR_UIF;
+    steps_ticks = steps_ticks + 1u;
     int busy = 0;
     for (int i = 0; i < 2; i++) {
         axis_out_t *a = &axes[i];
@@ -120,19 +126,20 @@ void TIM2_IRQHandler(void)
         }
         /* round to the nearest step: an arithmetic shift floors, also below zero */
         int64_t target = (a->ref + (1 << (FRAC - 1))) >> FRAC;
-        if (target == a->pos) {
+        int64_t pos = steps_emitted[i];
+        if (target == pos) {
             busy |= a->rate != 0;
             continue;
         }
         busy = 1;
-        int want = target > a->pos ? 1 : -1;
+        int want = target > pos ? 1 : -1;
         if (want != a->dir_now) {
             set_dir(a, want); /* the step follows on the next tick */
             continue;
         }
         gpio_write(a->step, 1);
         a->high = 1;
-        a->pos += want;
+        steps_emitted[i] = pos + want;
     }
     lagging = busy;
     if (!busy) {

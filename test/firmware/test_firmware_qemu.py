@@ -20,6 +20,7 @@ from pathlib import Path
 import re
 import select
 import shutil
+import socket
 import statistics
 import struct
 import subprocess
@@ -46,15 +47,65 @@ HOW = (
 RATE = 200.0  # [Hz] of the SETPOINT stream, as the motor node's default
 WATCHDOG = 0.2  # [s]
 Q = 2.0 * math.pi / 65536  # one count of the firmware's default COUNTS_PER_TURN
+STEPS_PER_STAGE_RAD = 200 * 16 / (2.0 * math.pi) * 1.0  # board.h's STEPS_PER_RAD x GEAR_RATIO
+
+
+class Monitor:
+    """QEMU's human monitor on a unix socket: reads the guest's memory."""
+
+    def __init__(self, path: Path):
+        self.sock = socket.socket(socket.AF_UNIX)
+        self.sock.settimeout(5.0)
+        self.sock.connect(str(path))
+        self._until_prompt()
+
+    def _until_prompt(self) -> str:
+        out = b''
+        while not out.endswith(b'(qemu) '):
+            out += self.sock.recv(65536)
+        return out.decode(errors='replace')
+
+    def words(self, address: int, n: int) -> list[int]:
+        """Return n 32-bit words of the guest's memory from `address`."""
+        self.sock.sendall(f'xp /{n}wx {address:#x}\n'.encode())
+        text = self._until_prompt()
+        values = []
+        for line in text.splitlines():
+            match = re.match(r'^[0-9a-f]{8,}:((?:\s+0x[0-9a-f]+)+)', line.strip())
+            if match:
+                values += [int(v, 16) for v in match.group(1).split()]
+        assert len(values) == n, text
+        return values
+
+    def int64s(self, address: int, n: int) -> list[int]:
+        """Return n little-endian int64 of the guest's memory from `address`."""
+        w = self.words(address, 2 * n)
+        return [struct.unpack('<q', struct.pack('<II', w[2 * i], w[2 * i + 1]))[0]
+                for i in range(n)]
+
+    def close(self) -> None:
+        self.sock.close()
+
+
+def _symbol(name: str) -> int:
+    """Return the address of `name` in the QEMU image."""
+    out = subprocess.run(['arm-none-eabi-nm', str(ELF)], capture_output=True, text=True,
+                         check=True).stdout
+    for line in out.splitlines():
+        fields = line.split()
+        if len(fields) == 3 and fields[2] == name:
+            return int(fields[0], 16)
+    raise AssertionError(f'{name} not in {ELF}')
 
 
 class Firmware:
-    """The QEMU process, its pty and the host's end of the link."""
+    """The QEMU process, its pty, its monitor and the host's end of the link."""
 
-    def __init__(self, qemu: subprocess.Popen, log: Path, fd: int):
+    def __init__(self, qemu: subprocess.Popen, log: Path, fd: int, monitor: Monitor):
         self.qemu = qemu
         self.log = log
         self.fd = fd
+        self.monitor = monitor
         self.host = HostLink(REPLY_TIMEOUT)
         self.reply_times: list[float] = []  # [s] request written -> reply parsed
         self.boot_seconds = math.nan  # [s] pty opened -> first reply
@@ -96,7 +147,8 @@ def _boot(tmp: Path) -> tuple[subprocess.Popen, Path, str]:
     log = tmp / 'qemu.log'
     with open(log, 'wb') as out:
         qemu = subprocess.Popen(
-            ['qemu-system-arm', '-M', 'netduinoplus2', '-nographic', '-monitor', 'none',
+            ['qemu-system-arm', '-M', 'netduinoplus2', '-nographic',
+             '-monitor', f'unix:{tmp / "monitor"},server,nowait',
              '-kernel', str(ELF), '-serial', 'pty'],
             stdin=subprocess.DEVNULL, stdout=out, stderr=subprocess.STDOUT,
         )
@@ -126,9 +178,11 @@ def firmware():
     with tempfile.TemporaryDirectory(prefix='risley-fw-') as tmp:
         qemu, log, pty = _boot(Path(tmp))
         fd = os.open(pty, os.O_RDWR | os.O_NOCTTY)
+        monitor = None
         try:
             tty.setraw(fd)
-            fw = Firmware(qemu, log, fd)
+            monitor = Monitor(Path(tmp) / 'monitor')
+            fw = Firmware(qemu, log, fd, monitor)
             started = time.monotonic()
             # Bytes sent before QEMU sees the pty opened, or before the firmware enabled
             # USART1, are lost: IDENTIFY until the first answer.
@@ -143,6 +197,8 @@ def firmware():
             fw.reply_times.clear()
             yield fw
         finally:
+            if monitor is not None:
+                monitor.close()
             os.close(fd)
             qemu.terminate()
             try:
@@ -221,6 +277,8 @@ def test_setpoint_stream_follows_the_law(firmware):
 
     firmware.reply_times.clear()
     missing_before = firmware.host.missing
+    ticks_address = _symbol('steps_ticks')
+    ticks_before = firmware.monitor.words(ticks_address, 1)[0]
     deviation, tracking = [], []
     start = time.monotonic()
     k = 0
@@ -244,6 +302,7 @@ def test_setpoint_stream_follows_the_law(firmware):
                                 abs(reply.position2 - sp.position2)))
         k += 1
     elapsed = time.monotonic() - start
+    ticks = (firmware.monitor.words(ticks_address, 1)[0] - ticks_before) % 2**32
     times = sorted(firmware.reply_times)
     figures = {
         'setpoints': k,
@@ -254,6 +313,7 @@ def test_setpoint_stream_follows_the_law(firmware):
         'replies_over_5ms': sum(x > 0.005 for x in times),
         'law_max_deviation_rad': max(deviation),
         'tracking_max_error_rad': max(tracking),
+        'step_interrupts_per_s': ticks / elapsed,  # 40000 on the chip while a stage moves
     }
     record_figure('firmware_qemu', **figures)
     print('firmware in QEMU, 200 Hz SETPOINT stream: '
@@ -347,6 +407,13 @@ def test_host_silence_past_the_watchdog_stops_the_stages(firmware):
     assert still.positions == stopped.positions
     assert p.ErrorFlag.WATCHDOG in still.error
     record_figure('firmware_qemu', watchdog_silence_s=time.monotonic() - silent)
+
+    # The step generator (TIM2's interrupt) emitted as many steps as the law moved the stages,
+    # at the default STEPS_PER_RAD x GEAR_RATIO (GPIO is not modelled: the count, not the pins)
+    emitted = firmware.monitor.int64s(_symbol('steps_emitted'), 2)
+    expected = [round(x * STEPS_PER_STAGE_RAD) for x in still.positions]
+    assert all(abs(a - b) <= 1 for a, b in zip(emitted, expected)), (emitted, expected)
+    record_figure('firmware_qemu', steps_emitted=emitted)
 
     # an accepted SETPOINT clears it
     hold = p.setpoint_payload(p.Setpoint(still.position1, 0.0, still.position2, 0.0))
