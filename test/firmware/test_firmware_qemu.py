@@ -7,7 +7,8 @@ boots it with USART1 on a pty and drives it over protocol version 2 with
 `risley_core.hardware.host.HostLink`: IDENTIFY, CONFIGURE above the maxima, ENABLE, a 200 Hz
 SETPOINT stream whose replies are checked against the reference device model
 (`risley_core.hardware.device.Device`, fed the same frames at the firmware's own times),
-corrupted frames, and host silence past the watchdog.
+corrupted frames, and host silence past the watchdog; through QEMU's monitor it reads how many
+steps the step generator emitted (GPIO is not modelled: the count, not the pulses).
 
 QEMU is not the chip: it emulates the instructions on a shared host CPU, so the reply
 timeout here is REPLY_TIMEOUT, far looser than the protocol's 5 ms deadline, which only a
