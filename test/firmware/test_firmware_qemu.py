@@ -108,7 +108,6 @@ class Firmware:
         self.fd = fd
         self.monitor = monitor
         self.host = HostLink(REPLY_TIMEOUT)
-        self.reply_times: list[float] = []  # [s] request written -> reply parsed
         self.boot_seconds = math.nan  # [s] pty opened -> first reply
 
     def write(self, data: bytes) -> None:
@@ -130,13 +129,25 @@ class Firmware:
             now = time.monotonic()
             replies = self.host.receive(data, now)
             if replies:
-                self.reply_times.append(now - sent)
                 return replies[-1]
             if now >= deadline:
                 raise AssertionError(
                     f'no reply to 0x{type_:02X} within {timeout} s; QEMU log:\n'
                     + self.log.read_text(errors='replace')[-2000:]
                 )
+
+    def send(self, type_, payload=b'') -> tuple[int, float]:
+        """Write one request without waiting for its reply; return its SEQ and when it went."""
+        sent = time.monotonic()
+        frame = self.host.request(type_, payload, sent)
+        self.write(frame)
+        return frame[4], sent
+
+    def poll(self, timeout: float) -> list:
+        """Return the replies to pending requests that are there within `timeout` s."""
+        ready, _, _ = select.select([self.fd], [], [], max(0.0, timeout))
+        data = os.read(self.fd, 4096) if ready else b''
+        return self.host.receive(data, time.monotonic())
 
     def status(self, type_, payload=b'', **kwargs) -> p.Status:
         reply = self.exchange(type_, payload, **kwargs)
@@ -195,7 +206,6 @@ def firmware():
                     if time.monotonic() - started > 15.0 or qemu.poll() is not None:
                         raise
             fw.boot_seconds = time.monotonic() - started
-            fw.reply_times.clear()
             yield fw
         finally:
             if monitor is not None:
@@ -276,35 +286,48 @@ def test_setpoint_stream_follows_the_law(firmware):
     model.receive(p.encode_configure(0, limits), enabled.time)
     model.receive(p.encode_enable(0), enabled.time)
 
-    firmware.reply_times.clear()
     missing_before = firmware.host.missing
     ticks_address = _symbol('steps_ticks')
     ticks_before = firmware.monitor.words(ticks_address, 1)[0]
-    deviation, tracking = [], []
+    # Streamed as the motor node streams: one SETPOINT per cycle, its reply taken whenever it
+    # comes (the next may go first), so the rate does not wait on QEMU's reply time.
+    sent: dict[int, tuple[float, p.Setpoint]] = {}  # SEQ -> (time written, setpoint)
+    times, deviation, tracking = [], [], []
+
+    def take(timeout: float) -> None:
+        for reply in firmware.poll(timeout):
+            now = time.monotonic()
+            at, sp = sent.pop(reply.seq)
+            times.append(now - at)
+            assert isinstance(reply, p.Status), reply
+            assert reply.error == 0, p.describe_errors(reply.error)
+            assert p.StateFlag.TRACKING in reply.state
+            expected = p.decode_status(p.decode_frame(
+                model.receive(p.encode_setpoint(reply.seq, sp), reply.time)
+            ))
+            deviation.append(
+                max(abs(a - b) for a, b in zip(reply.positions, expected.positions))
+            )
+            if at - start > 1.0:  # past the start, the stages follow the setpoints
+                tracking.append(max(abs(reply.position1 - sp.position1),
+                                    abs(reply.position2 - sp.position2)))
+
     start = time.monotonic()
     k = 0
-    while True:
-        t = k / RATE
-        if t > 3.0:
-            break
-        delay = start + t - time.monotonic()
-        if delay > 0:
-            time.sleep(delay)
+    while k / RATE <= 3.0:
+        while (delay := start + k / RATE - time.monotonic()) > 0:
+            take(delay)
         sp = _setpoint(time.monotonic() - start)  # for when it is sent, as the motor node does
-        reply = firmware.status(p.MessageType.SETPOINT, p.setpoint_payload(sp))
-        assert reply.error == 0, p.describe_errors(reply.error)
-        assert p.StateFlag.TRACKING in reply.state
-        expected = p.decode_status(p.decode_frame(
-            model.receive(p.encode_setpoint(reply.seq, sp), reply.time)
-        ))
-        deviation.append(max(abs(a - b) for a, b in zip(reply.positions, expected.positions)))
-        if t > 1.0:  # past the start, the stages follow the setpoints
-            tracking.append(max(abs(reply.position1 - sp.position1),
-                                abs(reply.position2 - sp.position2)))
+        seq, at = firmware.send(p.MessageType.SETPOINT, p.setpoint_payload(sp))
+        sent[seq] = (at, sp)
         k += 1
     elapsed = time.monotonic() - start
+    deadline = time.monotonic() + REPLY_TIMEOUT
+    while sent and time.monotonic() < deadline:
+        take(deadline - time.monotonic())
+    assert not sent, f'{len(sent)} SETPOINTs unanswered'
     ticks = (firmware.monitor.words(ticks_address, 1)[0] - ticks_before) % 2**32
-    times = sorted(firmware.reply_times)
+    times.sort()
     figures = {
         'setpoints': k,
         'setpoints_per_s': k / elapsed,
