@@ -40,12 +40,16 @@ pytestmark = pytest.mark.slow  # about 10 s: a build, a boot, seconds of streami
 FIRMWARE = ROOT / 'firmware'
 ELF = FIRMWARE / 'build' / 'qemu' / 'risley.elf'
 QEMU_DEVICE_ID = 'risley qemu-netduinoplus2'  # QEMU_DEVICE_ID of firmware/stm32/board.h
-REPLY_TIMEOUT = 0.25  # [s]; QEMU is not the chip: the 5 ms deadline is not checked here
+# [s]; QEMU is not the chip: the 5 ms deadline is not checked here.  1 s is the most the motor
+# node allows (serial.timeout); with both cores of this machine busy beside it QEMU's replies
+# took up to 0.2 s (measured).
+REPLY_TIMEOUT = 1.0
 HOW = (
     'sudo bash scripts/firmware_tools.sh (Debian: apt-get install gcc-arm-none-eabi '
     'libnewlib-arm-none-eabi qemu-system-arm)'
 )
 RATE = 200.0  # [Hz] of the SETPOINT stream, as the motor node's default
+WINDOW = 4  # SETPOINTs in flight at most
 WATCHDOG = 0.2  # [s]
 Q = 2.0 * math.pi / 65536  # one count of the firmware's default COUNTS_PER_TURN
 STEPS_PER_STAGE_RAD = 200 * 16 / (2.0 * math.pi) * 1.0  # board.h's STEPS_PER_RAD x GEAR_RATIO
@@ -116,9 +120,14 @@ class Firmware:
             view = view[os.write(self.fd, view):]
 
     def exchange(self, type_, payload=b'', mangle=None, prefix=b'', timeout=REPLY_TIMEOUT):
-        """Send one request (its bytes through `mangle`, after `prefix`); return its reply."""
+        """
+        Send one request (its bytes through `mangle`, after `prefix`); return its reply.
+
+        A late reply to an earlier request (one this method gave up on) is passed over.
+        """
         sent = time.monotonic()
         frame = self.host.request(type_, payload, sent)
+        seq = frame[4]
         if mangle is not None:
             frame = mangle(frame)
         self.write(prefix + frame)
@@ -127,9 +136,9 @@ class Firmware:
             ready, _, _ = select.select([self.fd], [], [], max(0.0, deadline - time.monotonic()))
             data = os.read(self.fd, 4096) if ready else b''
             now = time.monotonic()
-            replies = self.host.receive(data, now)
-            if replies:
-                return replies[-1]
+            for reply in self.host.receive(data, now):
+                if reply.seq == seq:
+                    return reply
             if now >= deadline:
                 raise AssertionError(
                     f'no reply to 0x{type_:02X} within {timeout} s; QEMU log:\n'
@@ -290,7 +299,8 @@ def test_setpoint_stream_follows_the_law(firmware):
     ticks_address = _symbol('steps_ticks')
     ticks_before = firmware.monitor.words(ticks_address, 1)[0]
     # Streamed as the motor node streams: one SETPOINT per cycle, its reply taken whenever it
-    # comes (the next may go first), so the rate does not wait on QEMU's reply time.
+    # comes (the next may go first), at most WINDOW unanswered: a starved QEMU slows the
+    # stream down instead of piling up requests past the reply timeout.
     sent: dict[int, tuple[float, p.Setpoint]] = {}  # SEQ -> (time written, setpoint)
     times, deviation, tracking = [], [], []
 
@@ -315,8 +325,8 @@ def test_setpoint_stream_follows_the_law(firmware):
     start = time.monotonic()
     k = 0
     while k / RATE <= 3.0:
-        while (delay := start + k / RATE - time.monotonic()) > 0:
-            take(delay)
+        while (delay := start + k / RATE - time.monotonic()) > 0 or len(sent) >= WINDOW:
+            take(delay if delay > 0 else REPLY_TIMEOUT)
         sp = _setpoint(time.monotonic() - start)  # for when it is sent, as the motor node does
         seq, at = firmware.send(p.MessageType.SETPOINT, p.setpoint_payload(sp))
         sent[seq] = (at, sp)
@@ -342,13 +352,14 @@ def test_setpoint_stream_follows_the_law(firmware):
     record_figure('firmware_qemu', **figures)
     print('firmware in QEMU, 200 Hz SETPOINT stream: '
           + ', '.join(f'{key}={value:.4g}' for key, value in figures.items()))
+    # QEMU's timing is the PC's, not the chip's: the rate and reply times are figures, the
+    # checks are that every SETPOINT was answered, in time for the host, and followed the law
     assert firmware.host.missing == missing_before
-    assert k / elapsed > 0.9 * RATE, f'only {k / elapsed:.1f} setpoints/s sustained'
     # the same law, integrated over other substeps: a few encoder counts at most
     assert max(deviation) < 20 * Q, f'{max(deviation):.2e} rad from the reference model'
-    # the stage lags the setpoint just received by about its velocity times the time the
-    # frame took to arrive (QEMU's, not the chip's): a sanity bound only
-    assert max(tracking) < 0.03
+    # the stages move with the setpoints (0.5 and 0.8 rad swings); how closely depends on how
+    # late QEMU delivers them (0.003 rad idle, 0.04 with both cores busy): a sanity bound only
+    assert max(tracking) < 0.1
 
 
 def _settle(firmware) -> tuple[bytes, p.Status]:
@@ -365,7 +376,16 @@ def _settle(firmware) -> tuple[bytes, p.Status]:
         time.sleep(0.02)
 
 
+def _configure(firmware, watchdog: float) -> p.Identity:
+    """CONFIGURE the hardware maxima and `watchdog` [s]; return the IDENTITY."""
+    ident = firmware.exchange(p.MessageType.IDENTIFY)
+    cfg = p.Configure(ident.max_velocity, ident.max_acceleration, watchdog)
+    assert firmware.status(p.MessageType.CONFIGURE, p.configure_payload(cfg)).error == 0
+    return ident
+
+
 def test_corrupted_frames_are_answered_with_the_error_and_not_executed(firmware):
+    _configure(firmware, 5.0)  # no watchdog stop however slowly QEMU answers here
     firmware.status(p.MessageType.ENABLE)
     _, here = _settle(firmware)
     far = p.setpoint_payload(p.Setpoint(here.position1 + 1.0, 0.0, here.position2 - 1.0, 0.0))
@@ -390,7 +410,7 @@ def test_corrupted_frames_are_answered_with_the_error_and_not_executed(firmware)
     reply = firmware.status(p.MessageType.PING, prefix=b'\x00\xa5\x13garbage')
     assert p.ErrorFlag.RESYNC in reply.error, p.describe_errors(reply.error)
 
-    time.sleep(0.05)  # inside the watchdog timeout: a far setpoint would have moved them
+    time.sleep(0.05)  # a far setpoint would have moved them by now
     after = firmware.status(p.MessageType.READ_STATUS)
     assert after.error == 0 and p.StateFlag.TRACKING in after.state
     assert abs(after.position1 - here.position1) <= 2 * Q
@@ -399,7 +419,7 @@ def test_corrupted_frames_are_answered_with_the_error_and_not_executed(firmware)
 
 
 def test_host_silence_past_the_watchdog_stops_the_stages(firmware):
-    ident = firmware.exchange(p.MessageType.IDENTIFY)
+    ident = _configure(firmware, WATCHDOG)
     firmware.status(p.MessageType.ENABLE)
     _, here = _settle(firmware)
     v = 1.0  # [rad/s] on both stages
