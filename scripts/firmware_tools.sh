@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
-# The firmware's tools (firmware/README.md): Debian's ARM cross compiler and C library, and
-# QEMU to run the image (test/firmware/test_firmware_qemu.py).  Installs what is missing with
+# The firmware's tools (firmware/README.md): a host C compiler and make (the core's host build,
+# test/firmware/test_firmware_core.py), Debian's ARM cross compiler and C library, and QEMU to
+# run the image (test/firmware/test_firmware_qemu.py).  Installs what is missing with
 # apt-get, as root (run it with sudo otherwise).  Under CI=true a failure exits non-zero naming
 # what is missing; elsewhere it says so and exits 0 (the firmware tests then skip, saying how).
 #
@@ -12,6 +13,8 @@ say() { printf '[firmware_tools] %s\n' "$*"; }
 # package: how to tell it is installed
 have() {
   case "$1" in
+    gcc) command -v cc >/dev/null ;;
+    make) command -v make >/dev/null ;;
     gcc-arm-none-eabi) command -v arm-none-eabi-gcc >/dev/null ;;
     libnewlib-arm-none-eabi) dpkg -s libnewlib-arm-none-eabi >/dev/null 2>&1 \
       || [ -f /usr/lib/arm-none-eabi/newlib/libc.a ] ;;
@@ -19,7 +22,7 @@ have() {
   esac
 }
 
-packages=(gcc-arm-none-eabi libnewlib-arm-none-eabi qemu-system-arm)
+packages=(gcc make gcc-arm-none-eabi libnewlib-arm-none-eabi qemu-system-arm)
 missing=()
 for p in "${packages[@]}"; do have "$p" || missing+=("$p"); done
 if [ ${#missing[@]} -eq 0 ]; then

@@ -24,6 +24,9 @@ if [ "$quick" = true ]; then
   fi
   exec python -m pytest -m 'not graph and not slow' "$@"
 fi
+# The firmware's tools (a C compiler, the ARM cross compiler, QEMU): apt-get installs what is
+# missing, as root; under CI=true a tool still missing fails the run, naming it.
+bash scripts/firmware_tools.sh
 # The upstream ros2 CLI and launch, where the machine has them (`../shared/ros2-tools`; a
 # user's fresh machine has not): into the venv, never into the project.  Without them the
 # tests that use them skip, saying how to get them; under CI=true their absence fails the run.
