@@ -19,7 +19,7 @@ SIZE := $(CROSS)size
 # The drive's settings: their defaults are in stm32/board.h; only those given here are passed.
 SETTING_NAMES := STEPS_PER_RAD GEAR_RATIO DIR_INVERT_1 DIR_INVERT_2 ENABLE_ACTIVE_LOW \
 	MAX_VELOCITY MAX_ACCELERATION COUNTS_PER_TURN STEP_TICK_HZ ENCODER \
-	ENCODER_COUNTS_PER_TURN HSE_HZ
+	ENCODER_COUNTS_PER_TURN HSE_HZ INITIAL_POSITION_1 INITIAL_POSITION_2
 SETTINGS := $(strip $(foreach v,$(SETTING_NAMES),$(if $($(v)),-D$(v)=$($(v)))))
 
 ARCH := -mcpu=cortex-m4 -mthumb -mfloat-abi=hard -mfpu=fpv4-sp-d16

@@ -74,6 +74,15 @@
 #ifndef HSE_HZ
 #define HSE_HZ 8000000u
 #endif
+/* The stage angles [rad] the firmware calls its power-up position (STATUS reports them until
+ * the stages move); the steps and encoders count from there.  An open-loop stage has no
+ * absolute zero: this names where it stands at power-up (a homed or marked position). */
+#ifndef INITIAL_POSITION_1
+#define INITIAL_POSITION_1 0.0
+#endif
+#ifndef INITIAL_POSITION_2
+#define INITIAL_POSITION_2 0.0
+#endif
 #define UART_BAUD 1000000u
 
 #ifdef RISLEY_QEMU

@@ -15,6 +15,9 @@
 
 #define STEPS_PER_STAGE_RAD ((double)(STEPS_PER_RAD) * (double)(GEAR_RATIO))
 
+/* the power-up angles [rad]: the step generator and encoders count from them */
+static const double initial_position[2] = {INITIAL_POSITION_1, INITIAL_POSITION_2};
+
 static device_t device;
 static uint8_t replies[DEVICE_REPLY_CAP(8)]; /* the worst case of one 8-byte chunk */
 static volatile uint32_t systicks;
@@ -36,10 +39,10 @@ static void follow(void)
     for (int axis = 0; axis < 2; axis++) {
         double position, velocity;
         device_axis_state(&device, axis, &position, &velocity);
-        steps_follow(axis, position, velocity);
+        steps_follow(axis, position - initial_position[axis], velocity);
         moving |= velocity != 0.0;
 #if ENCODER
-        double error = encoder_position(axis) - position;
+        double error = encoder_position(axis) + initial_position[axis] - position;
         error = error < 0.0 ? -error : error;
         if (error > encoder_max_error) {
             encoder_max_error = error;
@@ -63,12 +66,15 @@ int main(void)
     hw.max_velocity = max_velocity();
     hw.max_acceleration = MAX_ACCELERATION;
     hw.counts_per_turn = COUNTS_PER_TURN;
-    if (device_check(&hw, NULL) != DEVICE_OK) {
+    device_options_t options = device_default_options();
+    options.position1 = INITIAL_POSITION_1;
+    options.position2 = INITIAL_POSITION_2;
+    if (device_check(&hw, &options) != DEVICE_OK) {
         for (;;) {
             wait_for_interrupt(); /* a build setting the core refuses: no replies at all */
         }
     }
-    device_init(&device, &hw, time_seconds());
+    (void)device_init_with(&device, &hw, &options, time_seconds());
 
     SYST_RVR = CPU_HZ / 1000u - 1u;
     SYST_CVR = 0u;
