@@ -30,9 +30,8 @@ import time
 import tty
 
 import pytest
+from risley_core.hardware import Device, HostLink
 from risley_core.hardware import protocol as p
-from risley_core.hardware.device import Device
-from risley_core.hardware.host import HostLink
 from suite import missing, record_figure, ROOT
 
 pytestmark = pytest.mark.slow  # about 10 s: a build, a boot, seconds of streaming
