@@ -21,6 +21,7 @@ setup(
         'console_scripts': [
             'motor_node = risley_motor_node.motor_node:main',
             'motor_emulator = risley_motor_node.emulator:main',
+            'firmware_qemu = risley_motor_node.firmware_qemu:main',
         ],
     },
 )

@@ -4,11 +4,11 @@ The node graphs, described once: `risley launch` and the launch files both start
 A graph (`GRAPHS`) is its nodes, each with its package, executable, node name, the parameter
 overrides it gets beside the parameter files and its remaps; its parameter files, each an
 argument with a default in config/ (given files replace the default: loading a file twice
-would make rcl ignore `-p` for a string it holds); and, for sim-motor, the motor emulator it
-starts first, whose device the motor node opens.  Plain data without ROS or
-launch: `risley_tools.launcher` reads it without a ROS install, `risley_bringup.launch_graph`
-builds each launch file's description from it, and test/test_launch_files.py checks that the
-two start the same processes.
+would make rcl ignore `-p` for a string it holds); and, for sim-motor and sim-firmware, the
+motor emulator it starts first (the Python model, or the firmware's image in QEMU), whose
+device the motor node opens.  Plain data without ROS or launch: `risley_tools.launcher` reads
+it without a ROS install, `risley_bringup.launch_graph` builds each launch file's description
+from it, and test/test_launch_files.py checks that the two start the same processes.
 """
 
 from __future__ import annotations
@@ -130,6 +130,19 @@ GRAPHS = {
             SIM_BENCH,
             EmulatorSpec('risley_motor_node', 'motor_emulator', angles_of=SIM.name),
             launch_file='sim_motor.launch.py',
+        ),
+        GraphSpec(
+            'sim-firmware',
+            'the firmware in QEMU on a pty + motor node + sim (rendering only) + tracker',
+            (
+                NodeSpec(MOTOR.package, MOTOR.executable, MOTOR.name,
+                         {'serial.port': EMULATOR_DEVICE}),
+                NodeSpec(SIM.package, SIM.executable, SIM.name, {'sim.simulate_motors': False}),
+                TRACKER,
+            ),
+            SIM_BENCH,
+            # firmware_qemu: the emulator's contract (prints its pty, --initial-angles-deg)
+            EmulatorSpec('risley_motor_node', 'firmware_qemu', angles_of=SIM.name),
         ),
         GraphSpec('hardware', 'camera + motor + tracker', (CAMERA, MOTOR, TRACKER), BENCH,
                   launch_file='hardware.launch.py'),

@@ -269,7 +269,7 @@ def main(args) -> int:
     return 0
 
 
-HELP = 'start a node graph (sim, sim-motor, hardware)'
+HELP = 'start a node graph (sim, sim-motor, sim-firmware, hardware)'
 # Every graph's parameter-file arguments, each once: --params-file, ...
 FILE_ARGUMENTS = {f.name: f for graph in GRAPHS.values() for f in graph.files}
 DESCRIPTION = __doc__ + '\nGraphs:\n' + ''.join(
