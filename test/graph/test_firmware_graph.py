@@ -29,17 +29,17 @@ HOW = (
 RATE = 15.0  # [Hz]: the sim-motor test's camera (at 30 Hz the graph does not fit 2 cores)
 MOTOR_RATE = 100.0  # [Hz] of the SETPOINT stream, both runs (see above)
 # |firmware RMSE - emulator RMSE| [px].  The issue asks for 0.2 px; it does not hold here.
-# Measured over 8 runs of this test (STEP_TICK_HZ 5 kHz, motor.rate 100 Hz, one otherwise idle
+# Measured over 9 runs of this test (STEP_TICK_HZ 5 kHz, motor.rate 100 Hz, one otherwise idle
 # 2-core machine), emulator / firmware:
 #   RMSE     2.40-3.52 / 2.59-14.3 px, difference 0.04-10.8 (0.18 0.25 0.93 3.08 1.21 0.47 0.04
-#            10.8)
+#            10.8 0.08)
 #   p95      0.25-5.39 / 1.04-31.2 px (straight runs)
 #   median   0.10-0.58 / 0.16-2.22 px
 #   frames   126-127 / 89-127 of 127
 # The firmware runs lose frames (the sim renders none without a joint state within 0.01 s of
 # the frame, and QEMU's replies come later than the emulator's), and the tracker's commands
 # then pause for longer than motor.command_timeout (motor node logs); the firmware's law
-# itself matches the model's within 5 counts (test_firmware_qemu.py).  In the 4 firmware runs
+# itself matches the model's within 5 counts (test_firmware_qemu.py).  In the 5 firmware runs
 # that kept all 127 frames the difference was 0.04-0.47 px: the bound is 1.5x that, 0.7 px.
 RMSE_MARGIN = 0.7
 
@@ -90,8 +90,9 @@ def test_firmware_in_qemu_tracks_as_the_emulator_does(tmp_path, system, solver):
     assert runs['firmware'][1]['firmware_qemu'] == 0, runs['firmware'][1]
     # The figures, all checked before failing, so that a failure names each one.  The
     # sim-motor test's bounds (test_graph_e2e.py) for the firmware's straight runs and median:
-    # of the 8 runs above both held in 1, so this test fails on this 2-core machine until the
-    # firmware graph keeps every frame and QEMU answers as fast as the emulator.
+    # of the 9 runs above both held in 1 (the emulator's own p95 was above 1.3 in 3), so this
+    # test fails on this 2-core machine until the firmware graph keeps every frame and QEMU
+    # answers as fast as the emulator.
     problems = [
         text for ok, text in (
             (firmware['produced'] > firmware['min_frames'],
