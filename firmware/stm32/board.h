@@ -27,6 +27,9 @@
  *      runs, 1 GHz in QEMU) that bounds the clock set-up's waits.
  *   2. The device_id: the chip's 96-bit unique ID at 0x1FFF7A10 in hex; QEMU does not map
  *      that address (reading it is a BusFault), so the QEMU build reports QEMU_DEVICE_ID.
+ *   3. USART_TXE_ALWAYS: QEMU 7.2's USART writes each byte at once and keeps TXE set, so the
+ *      QEMU build does not read SR before each byte it sends (in QEMU each SR read wakes
+ *      QEMU's I/O thread; the chip's build waits for TXE per byte).
  * The same code runs the clock set-up (in QEMU RCC reads 0, so every ready-bit wait runs to
  * its bound and the set-up reports CLOCK_FAILED: harmless there, nothing depends on it), the
  * GPIO writes (ignored by QEMU) and the step generator (its outputs go nowhere in QEMU).
@@ -89,7 +92,9 @@
 #define TICK_HZ 1000000000u      /* QEMU's timers: a fixed 1 GHz */
 #define BOOT_TICK_HZ 1000000000u /* the same before the clock set-up */
 #define QEMU_DEVICE_ID "risley qemu-netduinoplus2"
+#define USART_TXE_ALWAYS 1       /* QEMU 7.2's USART: TXE always set, writes synchronous */
 #else
+#define USART_TXE_ALWAYS 0
 #define TICK_HZ 84000000u    /* TIM2/TIM5 on APB1 (42 MHz) x 2 */
 #define BOOT_TICK_HZ 16000000u /* HSI, before the PLL */
 #endif

@@ -16,6 +16,10 @@ static volatile uint32_t rx_head, rx_tail; /* head: the ISR's; tail: the main lo
 static volatile uint8_t tx_buf[TX_SIZE];
 static volatile uint32_t tx_head, tx_tail; /* head: the main loop's; tail: the ISR's */
 volatile uint32_t uart_rx_overruns;
+#define CR1_ON (USART_CR1_UE | USART_CR1_TE | USART_CR1_RE | USART_CR1_RXNEIE)
+/* CR1's TXEIE as last written: the interrupt tests this, not the register (in QEMU every
+ * device register access takes QEMU's global lock, shared with its I/O thread) */
+static volatile uint32_t tx_irq;
 
 void uart_init(void)
 {
@@ -30,7 +34,7 @@ void uart_init(void)
     /* oversampling by 16: BRR = f / baud (mantissa and 4-bit fraction); 84 MHz / 1 Mbaud =
      * 84 = 5.25 x 16, exact */
     USART_BRR = (APB2_HZ + UART_BAUD / 2u) / UART_BAUD;
-    USART_CR1 = USART_CR1_UE | USART_CR1_TE | USART_CR1_RE | USART_CR1_RXNEIE;
+    USART_CR1 = CR1_ON;
     nvic_enable(IRQ_USART1, 1); /* above the step generator: a lost byte costs a frame */
 }
 
@@ -41,21 +45,31 @@ void uart_init(void)
  * to the TXE interrupt alone, each reply came out only when the next byte was received. */
 static void tx_pump(void)
 {
+#if USART_TXE_ALWAYS
+    /* QEMU: TXE is always set, so SR is not read per byte (each read wakes QEMU's I/O
+     * thread: 40 % of the wake-ups of a SETPOINT stream) */
+    while (tx_tail != tx_head) {
+#else
     while ((USART_SR & USART_SR_TXE) && tx_tail != tx_head) {
+#endif
         USART_DR = tx_buf[tx_tail % TX_SIZE];
         tx_tail = tx_tail + 1u;
     }
-    if (tx_tail != tx_head) {
-        USART_CR1 |= USART_CR1_TXEIE;
-    } else {
-        USART_CR1 &= ~USART_CR1_TXEIE;
+    uint32_t want = tx_tail != tx_head ? USART_CR1_TXEIE : 0u;
+    if (want != tx_irq) { /* CR1 is written on a change only, and never read back */
+        tx_irq = want;
+        USART_CR1 = CR1_ON | want;
     }
 }
 
+/* One byte per interrupt: SR is read once and DR once.  On the chip a byte that came in
+ * meanwhile keeps RXNE set and the interrupt is taken again at once; in QEMU every read of SR
+ * or DR wakes QEMU's I/O thread (the model calls qemu_chr_fe_accept_input), so a second SR
+ * read per byte, which never found another byte there (the model holds one), cost host CPU. */
 void USART1_IRQHandler(void)
 {
     uint32_t sr = USART_SR;
-    while (sr & (USART_SR_RXNE | USART_SR_ORE)) {
+    if (sr & (USART_SR_RXNE | USART_SR_ORE)) {
         uint8_t byte = (uint8_t)USART_DR; /* reading SR then DR clears RXNE and ORE */
         if (sr & USART_SR_ORE) {
             uart_rx_overruns++;
@@ -67,9 +81,8 @@ void USART1_IRQHandler(void)
         } else {
             uart_rx_overruns++;
         }
-        sr = USART_SR;
     }
-    if (USART_CR1 & USART_CR1_TXEIE) {
+    if (tx_irq) {
         tx_pump();
     }
 }
