@@ -40,6 +40,10 @@ static axis_out_t axes[2]; /* the pins are set by steps_init */
 volatile int64_t steps_emitted[2];
 volatile uint32_t steps_ticks; /* the step generator's interrupts taken, likewise */
 static volatile int lagging;
+/* TIM2's UIE as last written (the register is not read back: in QEMU every device register
+ * access takes QEMU's global lock, shared with its I/O thread) */
+static volatile int ticking;
+static int powered = -1; /* the ENABLE level last written, -1 before the first */
 
 static void set_dir(axis_out_t *a, int dir)
 {
@@ -50,6 +54,10 @@ static void set_dir(axis_out_t *a, int dir)
 void steps_power(int on)
 {
     int level = (on != 0) != (ENABLE_ACTIVE_LOW != 0);
+    if (level == powered) {
+        return; /* called every SysTick: the pins are written on a change only */
+    }
+    powered = level;
     gpio_write(axes[0].enable, level);
     gpio_write(axes[1].enable, level);
 }
@@ -100,7 +108,8 @@ void steps_follow(int axis, double position, double velocity)
     a->ref = ref;
     a->rate = rate;
     int idle = ((ref + (1 << (FRAC - 1))) >> FRAC) == steps_emitted[axis & 1] && rate == 0;
-    if (!idle && !(TIM_DIER(TIM2) & TIM_DIER_UIE)) {
+    if (!idle && !ticking) {
+        ticking = 1;
         TIM_SR(TIM2) = ~TIM_SR_UIF;
         TIM_DIER(TIM2) = TIM_DIER_UIE;
         TIM_ARR(TIM2) = TICK_ARR; /* after UIE: re-arms QEMU's timer model */
@@ -143,6 +152,7 @@ void TIM2_IRQHandler(void)
     }
     lagging = busy;
     if (!busy) {
+        ticking = 0;
         TIM_DIER(TIM2) = 0u;
     }
 }
