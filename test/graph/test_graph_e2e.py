@@ -221,12 +221,12 @@ def test_sim_motor_graph_tracks_through_the_serial_emulator(tmp_path, system, so
         cruising(path, ns * 1e-9 - t0)
         for ns in sorted(listener.targets) if t0 <= ns * 1e-9 <= end
     ])
+    assert len(errors) == produced and produced > 0.9 * rate * (end - t0), (len(errors), produced)
     rmse = float(np.sqrt(np.mean(errors**2)))
     steady_p95 = float(np.percentile(errors[steady], 95))
     median = float(np.percentile(errors, 50))
     record_figure('e2e_sim_motor_50mm_15hz', rmse_px=rmse, steady_p95_px=steady_p95,
                   median_px=median, frames=len(errors), produced=produced)
-    assert len(errors) == produced and produced > 0.9 * rate * (end - t0), (len(errors), produced)
     # Measured over 6 runs (5 alone, 1 in the whole suite): RMSE 2.64-3.05 px, on the straight
     # runs p95 0.36-0.66 px; median 0.17-0.21 px (5 runs).  With the feed-forward velocity
     # halved: RMSE 3.36-3.74 (the corners hide it), straight runs p95 4.2-4.6, median 3.0-3.4.
