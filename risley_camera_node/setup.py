@@ -18,6 +18,6 @@ setup(
     description='risley camera node.',
     license='Apache-2.0',
     entry_points={
-        'console_scripts': ['camera_node = risley_camera_node.camera_node:main'],
+        'console_scripts': ['camera_node = risley_camera_node:main'],
     },
 )

@@ -19,7 +19,7 @@ setup(
     license='Apache-2.0',
     entry_points={
         'console_scripts': [
-            'motor_node = risley_motor_node.motor_node:main',
+            'motor_node = risley_motor_node:main',
             'motor_emulator = risley_motor_node.emulator:main',
         ],
     },

@@ -18,6 +18,6 @@ setup(
     description='risley tracker node.',
     license='Apache-2.0',
     entry_points={
-        'console_scripts': ['tracker_node = risley_tracker_node.tracker_node:main'],
+        'console_scripts': ['tracker_node = risley_tracker_node:main'],
     },
 )

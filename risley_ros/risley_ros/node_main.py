@@ -5,21 +5,21 @@ SIGINT and SIGTERM only set a flag: the executor stops between callbacks, the no
 `close()` runs (the motor node stops its motors there) while the context is still
 valid, then the node and the context are torn down.  rclpy's own handler would
 invalidate the context under a running callback instead.
+
+The executables enter through `entry_point`, which sets that flag's handlers before the
+node's module (rclpy, numpy, OpenCV: a second or more) is imported, so a launch that
+stops a node still starting ends it cleanly (status 0), not by an uncaught
+KeyboardInterrupt (-2).  This module imports only the standard library at its top.
 """
 
 from __future__ import annotations
 
 from collections.abc import Callable
+import importlib
 from pathlib import Path
 import signal
 import sys
 import threading
-
-import rclpy
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
-from rclpy.signals import SignalHandlerOptions
-from risley_core.config import load_rcl_yaml, ParameterError
-from risley_ros.params import set_startup_arguments
 
 
 def _unreadable_parameter_file(args: list[str]) -> str | None:
@@ -28,6 +28,7 @@ def _unreadable_parameter_file(args: list[str]) -> str | None:
 
     rcl would say it less clearly.
     """
+    from risley_core.config import load_rcl_yaml
     import yaml
 
     for i, arg in enumerate(args[:-1]):
@@ -49,14 +50,52 @@ def _unreadable_parameter_file(args: list[str]) -> str | None:
     return None
 
 
-def run(make_node: Callable[[], object], args=None) -> int:
+def _stop_on_signals() -> threading.Event:
+    """Return an Event that SIGINT and SIGTERM set from now on."""
+    stop = threading.Event()
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, lambda *_: stop.set())
+    return stop
+
+
+def entry_point(target: str) -> Callable[..., int]:
+    """
+    Return the `main(args=None)` of the node class `target` ('module:Class').
+
+    The stop signals are caught before the module is imported; a stop that comes while it
+    imports ends the process with status 0 before rclpy.init.
+    """
+    module_name, _, class_name = target.partition(':')
+
+    def main(args=None) -> int:
+        stop = _stop_on_signals()
+        make_node = getattr(importlib.import_module(module_name), class_name)
+        if stop.is_set():
+            print(f'[INFO] {class_name}: stopped while starting', file=sys.stderr)
+            return 0
+        return run(make_node, args, stop)
+
+    return main
+
+
+def run(
+    make_node: Callable[[], object], args=None, stop: threading.Event | None = None
+) -> int:
     """
     Call rclpy.init, build the node, spin until Ctrl-C or SIGTERM, tear down.
 
     A ParameterError at construction, a parameter file that cannot be read and
     arguments rcl refuses are fatal start-up errors: one [FATAL] line saying what is
-    wrong (for a parameter its name and what is allowed) and exit status 2.
+    wrong (for a parameter its name and what is allowed) and exit status 2.  `stop`:
+    an Event the signals already set (`entry_point`), else the handlers are set here.
     """
+    import rclpy
+    from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+    from rclpy.signals import SignalHandlerOptions
+    from risley_core.config import ParameterError
+    from risley_ros.params import set_startup_arguments
+
+    stop = _stop_on_signals() if stop is None else stop
     args = sys.argv if args is None else args
     problem = _unreadable_parameter_file(args)
     if problem:
@@ -68,9 +107,6 @@ def run(make_node: Callable[[], object], args=None) -> int:
         print(f'[FATAL] cannot start: {exc}', file=sys.stderr)
         return 2
     set_startup_arguments(args)
-    stop = threading.Event()
-    for sig in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(sig, lambda *_: stop.set())
     node = None
     try:
         try:

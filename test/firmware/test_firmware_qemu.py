@@ -214,6 +214,9 @@ def firmware():
                     if time.monotonic() - started > 15.0 or qemu.poll() is not None:
                         raise
             fw.boot_seconds = time.monotonic() - started
+            # The IDENTIFYs that went before USART1 was on are lost, not late: forget them now,
+            # or they expire during a later test and count as missing there.
+            fw.host.expire(math.inf)
             yield fw
         finally:
             if monitor is not None:
@@ -353,7 +356,10 @@ def test_setpoint_stream_follows_the_law(firmware):
           + ', '.join(f'{key}={value:.4g}' for key, value in figures.items()))
     # QEMU's timing is the PC's, not the chip's: the rate and reply times are figures, the
     # checks are that every SETPOINT was answered, in time for the host, and followed the law
-    assert firmware.host.missing == missing_before
+    assert firmware.host.missing == missing_before, (
+        f'{firmware.host.missing - missing_before} SETPOINTs without a reply within '
+        f'{REPLY_TIMEOUT} s; {firmware.host.unmatched} unmatched, {firmware.host.invalid} invalid'
+    )
     # the same law, integrated over other substeps: a few encoder counts at most
     assert max(deviation) < 20 * Q, f'{max(deviation):.2e} rad from the reference model'
     # the stages move with the setpoints (0.5 and 0.8 rad swings); how closely depends on how

@@ -1,0 +1,55 @@
+"""
+A stop signal while a node is still starting ends it cleanly.
+
+`ros2 launch` (and `risley launch`) stops every node with SIGINT when one exits; a node still
+importing rclpy, numpy and OpenCV (about 0.8 s idle, seconds on a busy machine) used to die
+of an uncaught KeyboardInterrupt (status -2, a traceback).  The executables enter through
+`risley_ros.node_main.entry_point`, which sets the handlers first: status 0 from then on.
+Before it, Python itself starts and the console script reads its entry point (about 0.15 s
+idle, measured): a signal then is Python's default, the window no node code can close.
+"""
+
+import os
+import signal
+import subprocess
+import time
+
+import cv2
+import numpy as np
+import pytest
+from suite import CONFIG, ROOT
+
+pytestmark = pytest.mark.graph
+
+NODES = ('camera', 'tracker', 'motor', 'sim')
+
+
+def _executable(node: str) -> str:
+    package = f'risley_{node}_node'
+    return str(ROOT / 'install' / package / 'lib' / package / f'{node}_node')
+
+
+@pytest.mark.parametrize('node', NODES)
+@pytest.mark.parametrize('after', (0.4, 0.9, 1.6))
+def test_sigint_while_starting_exits_0(node, after, tmp_path):
+    # [s] after the start: while importing, while constructing, spinning (on this machine)
+    frame = tmp_path / 'frame.png'
+    assert cv2.imwrite(str(frame), np.zeros((48, 64), np.uint8))
+    # the camera from a folder: the configuration's /dev/video0 is not on a CI machine
+    source = ['-p', f'camera.source:={tmp_path}'] if node == 'camera' else []
+    proc = subprocess.Popen(
+        [_executable(node), '--ros-args', '--params-file', str(CONFIG), *source],
+        stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+        env={**os.environ, 'PYTHONUNBUFFERED': '1'},
+    )
+    try:
+        time.sleep(after)
+        proc.send_signal(signal.SIGINT)
+        out, _ = proc.communicate(timeout=30)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    code = proc.returncode
+    assert code == 0, f'{node}_node, SIGINT {after} s after the start: status {code}\n{out}'
+    assert 'Traceback' not in out, out
