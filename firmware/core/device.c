@@ -140,7 +140,8 @@ static void hold(device_t *d, double now)
 
 static void enable(device_t *d, double now)
 {
-    if (!d->enabled) hold(d, now);  /* power up holding the present position */
+    /* hold the present position at power-up, and after a watchdog stop: its setpoint is stale */
+    if (!d->enabled || d->watchdog_tripped) hold(d, now);
     d->enabled = 1;
     d->watchdog_tripped = 0;
     d->last_setpoint = now;

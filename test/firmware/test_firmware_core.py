@@ -13,6 +13,7 @@ import ast
 import hashlib
 import math
 import random
+import re
 import shutil
 import struct
 import subprocess
@@ -579,3 +580,72 @@ def test_random_sessions_run_as_on_the_device_model(session_bin, seed):
     rng = random.Random(seed)
     settings = random_settings(rng)
     assert_alike(session_bin, settings, random_script(rng, settings))
+
+
+# -- docs/protocol.md's worked session: the page, Device and the C core ---------------------
+
+PROTOCOL_PAGE = ROOT / 'docs' / 'protocol.md'
+
+
+def worked_session():
+    """
+    Return the rows of docs/protocol.md's worked session.
+
+    Each row is (t [s], the request's bytes, the reply's TYPE, the answered request byte, the
+    error flags, the state flags), read from its table.
+    """
+    doc = PROTOCOL_PAGE.read_text()
+    section = doc[doc.index('## A worked session'):]
+    rows = []
+    for t, frame, reply, error, state in re.findall(
+        r'^\| ([\d.]+) \| [^|]+ \| `([0-9a-f ]+)` \| ([^|]+) \| ([^|]+) \| ([^|]+) \|$',
+        section, re.M,
+    ):
+        kind, _, answered = reply.strip().partition(' ')
+        answered = answered.strip('()')
+        request = None
+        if answered:
+            request = int(answered, 16) if answered.startswith('0x') else p.MessageType[answered]
+
+        def flags(text, cls):
+            return cls(0) if text.strip() == '-' else cls(
+                sum(cls[name.strip()] for name in text.split(','))
+            )
+
+        rows.append((
+            float(t), bytes.fromhex(frame), p.MessageType[kind], request,
+            flags(error, p.ErrorFlag), flags(state, p.StateFlag),
+        ))
+    return rows
+
+
+def test_the_worked_session_shows_every_request_and_every_error_flag():
+    rows = worked_session()
+    assert len(rows) >= 15, f'{PROTOCOL_PAGE.name}: {len(rows)} rows of the worked session'
+    requests = {row[3] for row in rows if row[2] == p.MessageType.STATUS} | {
+        p.MessageType.IDENTIFY for row in rows if row[2] == p.MessageType.IDENTITY
+    }
+    assert set(p.REQUEST_TYPES) <= requests, set(p.REQUEST_TYPES) - requests
+    shown = p.ErrorFlag(0)
+    for row in rows:
+        shown |= row[4]
+    assert shown == p.ErrorFlag(sum(p.ErrorFlag)), f'not shown: {p.ErrorFlag(~shown & 0xFF)!r}'
+    times = [row[0] for row in rows]
+    assert times == sorted(times)
+
+
+def test_the_worked_session_gets_the_pages_replies_from_device_and_the_c_core(session_bin):
+    """The page's frames at its times: the replies it gives, the same bytes from both."""
+    rows = worked_session()
+    script = [rx(t, frame) for t, frame, *_ in rows]
+    replies = assert_alike(session_bin, {}, script)  # the defaults: the page's device
+    for (t, frame, kind, request, error, state), (reply, *_) in zip(rows, replies):
+        events = p.StreamParser().feed(reply)
+        assert len(events) == 1 and isinstance(events[0], p.Frame), (t, reply.hex())
+        got = events[0]
+        assert got.type == kind and got.seq == frame[frame.index(p.SYNC) + 4], (t, got)
+        if kind == p.MessageType.STATUS:
+            status = p.decode_status(got)
+            assert (status.request, p.ErrorFlag(status.error), p.StateFlag(status.state)) == (
+                request, error, state,
+            ), f't = {t}: the page says {request!r}, {error!r}, {state!r}; replied {status}'

@@ -15,6 +15,7 @@ timeout here is REPLY_TIMEOUT, far looser than the protocol's 5 ms deadline, whi
 bench can check (firmware/README.md).  The reply times are printed and recorded as figures.
 """
 
+import contextlib
 import math
 import os
 from pathlib import Path
@@ -33,6 +34,7 @@ import pytest
 from risley_core.hardware import Device, HostLink
 from risley_core.hardware import protocol as p
 from suite import missing, record_figure, ROOT
+from test_firmware_core import worked_session
 
 pytestmark = pytest.mark.slow  # about 10 s: a build, a boot, seconds of streaming
 
@@ -186,8 +188,8 @@ def _boot(tmp: Path) -> tuple[subprocess.Popen, Path, str]:
 
 
 @pytest.fixture(scope='module')
-def firmware():
-    """Build the QEMU image, boot it, open its USART1; yield a Firmware."""
+def image():
+    """Build the QEMU image with `make -C firmware qemu`; return the ELF."""
     for tool in ('arm-none-eabi-gcc', 'qemu-system-arm'):
         if shutil.which(tool) is None:
             missing(tool, HOW)
@@ -195,39 +197,51 @@ def firmware():
         ['make', '-C', str(FIRMWARE), 'qemu'], capture_output=True, text=True, timeout=600
     )
     assert built.returncode == 0, f'make -C firmware qemu failed:\n{built.stdout}{built.stderr}'
-    with tempfile.TemporaryDirectory(prefix='risley-fw-') as tmp:
-        qemu, log, pty = _boot(Path(tmp))
-        fd = os.open(pty, os.O_RDWR | os.O_NOCTTY)
-        monitor = None
-        try:
-            tty.setraw(fd)
-            monitor = Monitor(Path(tmp) / 'monitor')
-            fw = Firmware(qemu, log, fd, monitor)
-            started = time.monotonic()
-            # Bytes sent before QEMU sees the pty opened, or before the firmware enabled
-            # USART1, are lost: IDENTIFY until the first answer.
-            while True:
-                try:
-                    fw.exchange(p.MessageType.IDENTIFY, timeout=0.5)
-                    break
-                except AssertionError:
-                    if time.monotonic() - started > 15.0 or qemu.poll() is not None:
-                        raise
-            fw.boot_seconds = time.monotonic() - started
-            # The IDENTIFYs that went before USART1 was on are lost, not late: forget them now,
-            # or they expire during a later test and count as missing there.
-            fw.host.expire(math.inf)
-            yield fw
-        finally:
-            if monitor is not None:
-                monitor.close()
-            os.close(fd)
-            qemu.terminate()
+    return ELF
+
+
+@contextlib.contextmanager
+def running(tmp: Path):
+    """Boot the image, open its USART1; yield a Firmware that has answered an IDENTIFY."""
+    qemu, log, pty = _boot(tmp)
+    fd = os.open(pty, os.O_RDWR | os.O_NOCTTY)
+    monitor = None
+    try:
+        tty.setraw(fd)
+        monitor = Monitor(tmp / 'monitor')
+        fw = Firmware(qemu, log, fd, monitor)
+        started = time.monotonic()
+        # Bytes sent before QEMU sees the pty opened, or before the firmware enabled
+        # USART1, are lost: IDENTIFY until the first answer.
+        while True:
             try:
-                qemu.wait(timeout=5)
-            except subprocess.TimeoutExpired:
-                qemu.kill()
-                qemu.wait()
+                fw.exchange(p.MessageType.IDENTIFY, timeout=0.5)
+                break
+            except AssertionError:
+                if time.monotonic() - started > 15.0 or qemu.poll() is not None:
+                    raise
+        fw.boot_seconds = time.monotonic() - started
+        # The IDENTIFYs that went before USART1 was on are lost, not late: forget them now,
+        # or they expire during a later test and count as missing there.
+        fw.host.expire(math.inf)
+        yield fw
+    finally:
+        if monitor is not None:
+            monitor.close()
+        os.close(fd)
+        qemu.terminate()
+        try:
+            qemu.wait(timeout=5)
+        except subprocess.TimeoutExpired:
+            qemu.kill()
+            qemu.wait()
+
+
+@pytest.fixture(scope='module')
+def firmware(image):
+    """Boot the image once for the module's tests (they leave it configured, enabled...)."""
+    with tempfile.TemporaryDirectory(prefix='risley-fw-') as tmp, running(Path(tmp)) as fw:
+        yield fw
 
 
 def test_identify_answers_identity_of_protocol_2(firmware):
@@ -363,8 +377,9 @@ def test_setpoint_stream_follows_the_law(firmware):
     # the same law, integrated over other substeps: a few encoder counts at most
     assert max(deviation) < 20 * Q, f'{max(deviation):.2e} rad from the reference model'
     # the stages move with the setpoints (0.5 and 0.8 rad swings); how closely depends on how
-    # late QEMU delivers them (0.003 rad idle, 0.04 with both cores busy): a sanity bound only
-    assert max(tracking) < 0.1
+    # late QEMU delivers them (largest error 0.003 rad idle, 0.04 with both cores busy, once
+    # 0.48 when QEMU stalled): a sanity bound on the typical error only
+    assert statistics.median(tracking) < 0.05, f'median {statistics.median(tracking):.3f} rad'
 
 
 def _settle(firmware) -> tuple[bytes, p.Status]:
@@ -469,3 +484,53 @@ def test_host_silence_past_the_watchdog_stops_the_stages(firmware):
     reply = firmware.status(p.MessageType.SETPOINT, hold)
     assert p.ErrorFlag.WATCHDOG not in reply.error and p.StateFlag.TRACKING in reply.state
     assert firmware.status(p.MessageType.DISABLE).error == 0
+
+
+def _next_frame(fw: Firmware, parser: p.StreamParser, timeout: float) -> p.Frame:
+    """Return the next frame the firmware writes within `timeout` s."""
+    deadline = time.monotonic() + timeout
+    while (left := deadline - time.monotonic()) > 0:
+        ready, _, _ = select.select([fw.fd], [], [], left)
+        for event in parser.feed(os.read(fw.fd, 4096) if ready else b''):
+            assert isinstance(event, p.Frame), f'the firmware wrote a damaged frame: {event}'
+            return event
+    raise AssertionError(f'no reply within {timeout} s; QEMU log:\n'
+                         + fw.log.read_text(errors='replace')[-2000:])
+
+
+def test_the_protocol_pages_worked_session_runs_on_the_image(image, tmp_path):
+    """
+    docs/protocol.md's worked session, on a freshly booted image at the page's times.
+
+    Each request goes when the previous reply is in and its time has come.  The replies must
+    carry the page's flags, and be what the device model answers to the same frames at the
+    firmware's own times (its STATUS time); the page's margins (e.g. 0.05 s of a 0.1 s
+    watchdog) absorb QEMU's lateness.
+    """
+    rows = worked_session()
+    replies = []
+    with running(tmp_path) as fw:
+        parser = p.StreamParser()
+        start = time.monotonic()
+        for t, frame, *_ in rows:
+            time.sleep(max(0.0, start + t - time.monotonic()))
+            fw.write(frame)
+            replies.append(_next_frame(fw, parser, REPLY_TIMEOUT))
+    statuses = [p.decode_status(r) if r.type == p.MessageType.STATUS else None for r in replies]
+    model = Device()  # the page's device: the image's maxima (test_identify_...), at power-up
+    for k, ((t, frame, kind, request, error, state), reply) in enumerate(zip(rows, replies)):
+        where = f't = {t} of the page'
+        assert reply.type == kind and reply.seq == frame[frame.index(p.SYNC) + 4], (where, reply)
+        # an IDENTIFY changes nothing: the model takes it at the next reply's time
+        at = next(s.time for s in statuses[k:] if s is not None)
+        expected = p.StreamParser().feed(model.receive(frame, at))[0]
+        if kind != p.MessageType.STATUS:
+            assert p.decode_identity(reply).device_id == QEMU_DEVICE_ID
+            continue
+        got, want = statuses[k], p.decode_status(expected)
+        assert (got.request, p.ErrorFlag(got.error), p.StateFlag(got.state)) == (
+            request, error, state
+        ), f'{where}: it says {request!r}, {error!r}, {state!r}; the image replied {got}'
+        assert (got.error, got.state) == (want.error, want.state), (where, got, want)
+        worst = max(abs(a - b) for a, b in zip(got.positions, want.positions))
+        assert worst < 20 * Q, f'{where}: {worst:.2e} rad from the device model'

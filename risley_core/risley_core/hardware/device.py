@@ -229,8 +229,10 @@ class Device:
         ]
 
     def _enable(self, now: float) -> None:
-        if not self.enabled:
-            self._hold(now)  # power up holding the present position
+        # Hold the present position at power-up, and after a watchdog stop: the setpoint that
+        # stopped coming is stale, and the stages must not resume it.
+        if not self.enabled or self.watchdog_tripped:
+            self._hold(now)
         self.enabled = True
         self.watchdog_tripped = False
         self._last_setpoint = now

@@ -442,6 +442,20 @@ def test_watchdog_flag_ends_with_disable_or_enable_as_the_protocol_says():
         assert not reply(dev.handle(p.encode_ping(3), 0.55)).error & p.ErrorFlag.WATCHDOG
 
 
+def test_enable_after_a_watchdog_stop_holds_and_never_resumes_the_stale_setpoint():
+    dev = enabled_device(watchdog_timeout=0.2)
+    dev.handle(p.encode_setpoint(1, p.Setpoint(100.0, 0.0, -100.0, 0.0)), 0.0)
+    run(dev, 0.0, 0.5)  # tripped at 0.2, stopped far from 100 rad
+    stopped = reply(dev.handle(p.encode_read_status(2), 0.5))
+    assert stopped.error & p.ErrorFlag.WATCHDOG and stopped.velocities == (0.0, 0.0)
+    st = reply(dev.handle(p.encode_enable(3), 0.5))
+    assert st.state & p.StateFlag.TRACKING
+    trace = run(dev, 0.5, 0.65)  # within the new watchdog period: holding, not moving
+    assert max(abs(v) for _, v, _ in trace) == 0.0
+    after = reply(dev.handle(p.encode_read_status(4), 0.65))
+    assert after.positions == stopped.positions and not after.state & p.StateFlag.MOVING
+
+
 def test_disable_stops_and_ignores_setpoints():
     dev = enabled_device()
     dev.handle(p.encode_setpoint(1, p.Setpoint(50.0, 0.0, 0.0, 0.0)), 0.0)
