@@ -1,0 +1,113 @@
+"""
+The reference firmware in the loop: the sim-firmware graph against sim-motor on one path.
+
+The sim-motor loop of test_graph_e2e.py (motor node, sim rendering from its joint states,
+tracker; the paper's 50 mm/s path, the camera at 15 Hz) run twice back to back on the same
+path and overlay: once with the Python motor emulator behind the pty, once with the firmware's
+real ARM image in QEMU (`firmware_qemu`, built with the path's start angles as its power-up
+position: INITIAL_POSITION_1/2 of firmware/README.md, so both runs start on the target).
+Both are scored every frame from the truth.  QEMU's reply times are the PC's, not the chip's
+(firmware/README.md).  Both runs stream SETPOINTs at motor.rate 100 Hz, not the default
+200 Hz: beside this graph on 2 cores QEMU's serial input did not keep up with 200 Hz (replies
+later than serial.timeout, 0.05 s, the link lost in 3 of 3 runs; firmware_qemu's docstring),
+nor with 150 Hz (2 of 2 runs: 62 and 79 frames of 127, RMSE 27-33 px).  Both render each frame
+from the joint states of EXPOSURE_DELAY ago (sim.exposure_delay), not the default 0.02 s: QEMU's
+replies come 5-30 ms late beside the graph, and at 0.02 s the sim found no joint state for 6-30 %
+of the firmware's frames (9 runs), which it does not render.
+"""
+
+import shutil
+
+import numpy as np
+import pytest
+from suite import missing, record_figure
+from test_graph_e2e import cruising, dynamic_path, run_graph, truth_errors
+
+pytestmark = pytest.mark.graph
+
+HOW = (
+    'sudo bash scripts/firmware_tools.sh (Debian: apt-get install gcc-arm-none-eabi '
+    'libnewlib-arm-none-eabi qemu-system-arm)'
+)
+RATE = 15.0  # [Hz]: the sim-motor test's camera (at 30 Hz the graph does not fit 2 cores)
+MOTOR_RATE = 100.0  # [Hz] of the SETPOINT stream, both runs (see above)
+EXPOSURE_DELAY = 0.05  # [s] both runs (see above)
+# Measured over 5 runs of this test (2026-12-21, one otherwise idle 2-core VM), emulator /
+# firmware, every produced frame scored in all (127 of 127):
+#   RMSE       3.94-4.42 / 4.19-4.89 px; |difference| 0.47 0.18 0.04 0.27 0.83
+#   p95        0.69-1.16 / 0.85-1.40 px (straight runs: cruising, test_graph_e2e.cruising)
+#   median     0.35-0.39 / 0.32-0.40 px
+# The issue asks for the firmware's RMSE within 0.2 px of the emulator's; it does not hold here:
+# the RMSE is set by the transients after each corner (up to 17 px for 0.3 s), whose size varies
+# from run to run with the timing of the frames (the emulator's own RMSE spans 0.5 px over these
+# runs), so one pair of runs cannot resolve 0.2 px.  The difference is printed and recorded.
+# What the test bounds tells a working loop from a broken one: with tracker.feed_forward false
+# the firmware run gave p95 17.1 px and median 15.4; with the feed-forward halved (the sim-motor
+# test's mutation, at sim.exposure_delay 0.02) p95 4.2-4.6 and median 3.0-3.4.
+P95_BOUND = 2.5  # [px] straight runs: 1.8x the worst of the 5 runs above
+MEDIAN_BOUND = 0.6  # [px] 1.5x the worst above
+
+
+def figures(graph, tmp_path, system, solver):
+    """Run `graph` on the 50 mm/s path at RATE; return its figures and exit codes."""
+    extra = {
+        'sim': {'camera_rate': RATE, 'exposure_delay': EXPOSURE_DELAY},
+        'motor': {'rate': MOTOR_RATE},
+    }
+    listener, t0, end, codes = run_graph(graph, tmp_path, system, solver, extra=extra)
+    errors = truth_errors(listener, system, t0, end)
+    stamps = [ns * 1e-9 for ns in sorted(listener.targets) if t0 <= ns * 1e-9 <= end]
+    path = dynamic_path()
+    steady = np.array([cruising(path, t - t0) for t in stamps])
+    return {
+        'rmse_px': float(np.sqrt(np.mean(errors**2))),
+        'steady_p95_px': float(np.percentile(errors[steady], 95)),
+        'median_px': float(np.percentile(errors, 50)),
+        'frames': len(errors),
+        'produced': len(stamps),
+        'min_frames': 0.9 * RATE * (end - t0),
+    }, codes
+
+
+def test_firmware_in_qemu_tracks_as_the_emulator_does(tmp_path, system, solver):
+    """Check the firmware's loop against the emulator's: every frame, the same figures."""
+    for tool in ('arm-none-eabi-gcc', 'qemu-system-arm'):
+        if shutil.which(tool) is None:
+            missing(tool, HOW)
+    runs = {}
+    for name, graph in (('emulator', 'sim-motor'), ('firmware', 'sim-firmware')):
+        (tmp_path / name).mkdir()
+        runs[name] = figures(graph, tmp_path / name, system, solver)
+        print(name, runs[name][0])
+    emulator, firmware = runs['emulator'][0], runs['firmware'][0]
+    record_figure('e2e_sim_motor_emulator_50mm_15hz',
+                  **{k: v for k, v in emulator.items() if k != 'min_frames'})
+    record_figure('e2e_sim_firmware_qemu_50mm_15hz',
+                  **{k: v for k, v in firmware.items() if k != 'min_frames'})
+    for name, f in (('emulator', emulator), ('firmware', firmware)):
+        assert f['frames'] == f['produced'], (name, f)  # every produced frame scored
+    assert emulator['produced'] > emulator['min_frames'], emulator
+    for name in ('emulator', 'firmware'):
+        log = (tmp_path / name / 'logs' / 'motor_node.log').read_text()
+        assert 'Traceback' not in log, (name, log[-2000:])
+        assert all(c in (0, -2, 130) for c in runs[name][1].values()), (name, runs[name][1])
+    # QEMU itself stopped on the graph's SIGINT with status 0 (firmware_qemu's own is QEMU's).
+    qemu_log = (tmp_path / 'firmware' / 'logs' / 'firmware_qemu.log').read_text()
+    assert 'QEMU exited with status 0' in qemu_log, qemu_log[-2000:]
+    assert runs['firmware'][1]['firmware_qemu'] == 0, runs['firmware'][1]
+    record_figure('e2e_sim_firmware_qemu_50mm_15hz',
+                  rmse_minus_emulator_px=firmware['rmse_px'] - emulator['rmse_px'])
+    print(f"RMSE firmware {firmware['rmse_px']:.2f} px, emulator {emulator['rmse_px']:.2f} px")
+    # The figures, all checked before failing, so that a failure names each one.
+    problems = [
+        text for ok, text in (
+            (firmware['produced'] > firmware['min_frames'],
+             f"firmware: {firmware['produced']} frames produced, under 90 % of the camera's"),
+            (firmware['steady_p95_px'] < P95_BOUND,
+             f"firmware p95 on the straight runs {firmware['steady_p95_px']:.2f} px "
+             f'>= {P95_BOUND}'),
+            (firmware['median_px'] < MEDIAN_BOUND,
+             f"firmware median {firmware['median_px']:.2f} px >= {MEDIAN_BOUND}"),
+        ) if not ok
+    ]
+    assert not problems, '; '.join(problems)
