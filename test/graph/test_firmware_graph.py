@@ -32,7 +32,7 @@ HOW = (
 RATE = 15.0  # [Hz]: the sim-motor test's camera (at 30 Hz the graph does not fit 2 cores)
 MOTOR_RATE = 100.0  # [Hz] of the SETPOINT stream, both runs (see above)
 EXPOSURE_DELAY = 0.05  # [s] both runs (see above)
-# Measured over 5 runs of this test (2026-12-21, one otherwise idle 2-core VM), emulator /
+# Measured over 5 runs of this test (2026-12-20, one otherwise idle 2-core VM), emulator /
 # firmware, every produced frame scored in all (127 of 127):
 #   RMSE       3.94-4.42 / 4.19-4.89 px; |difference| 0.47 0.18 0.04 0.27 0.83
 #   p95        0.69-1.16 / 0.85-1.40 px (straight runs: cruising, test_graph_e2e.cruising)
