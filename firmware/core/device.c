@@ -102,6 +102,12 @@ void device_axis_state(const device_t *d, int axis, double *position, double *ve
     if (velocity) *velocity = a->velocity;
 }
 
+void device_measure(device_t *d, int axis, double position)
+{
+    d->measured = 1;
+    d->measured_position[axis ? 1 : 0] = position;
+}
+
 void device_status(const device_t *d, uint8_t seq, uint8_t request, uint8_t error,
                    proto_status_t *s)
 {
@@ -122,9 +128,9 @@ void device_status(const device_t *d, uint8_t seq, uint8_t request, uint8_t erro
     s->request = request;
     s->counts_per_turn = cpt;
     s->time = d->last_step - d->t0;
-    s->position1 = motion_quantize(a1->position, cpt);
+    s->position1 = motion_quantize(d->measured ? d->measured_position[0] : a1->position, cpt);
     s->velocity1 = a1->velocity;
-    s->position2 = motion_quantize(a2->position, cpt);
+    s->position2 = motion_quantize(d->measured ? d->measured_position[1] : a2->position, cpt);
     s->velocity2 = a2->velocity;
 }
 

@@ -50,6 +50,8 @@ struct device {
     int enabled;
     int configured;
     int watchdog_tripped;
+    int measured;               /* device_measure was called: STATUS reports the encoders */
+    double measured_position[2];
     double last_step;
     double last_setpoint;
     proto_parser_t parser;
@@ -93,6 +95,14 @@ void device_step(device_t *d, double now);
 void device_axis_state(const device_t *d, int axis, double *position, double *velocity);
 int device_enabled(const device_t *d);
 int device_tracking(const device_t *d);  /* enabled and the watchdog has not stopped it */
+/*
+ * The position [rad] axis 0 or 1's encoder reads now (a firmware with encoders calls it at
+ * the servo rate).  From then on STATUS reports the encoder positions (quantised to
+ * counts_per_turn) in place of the law's, so the host sees where the stages are, steps a drive
+ * lost included; the law, its velocities and the step generator go on as before.  Without it
+ * (no encoders; device.Device) STATUS reports the law's positions: the steps issued.
+ */
+void device_measure(device_t *d, int axis, double position);
 /* The STATUS the device would send now (Device.status), with `error` flags of the request. */
 void device_status(const device_t *d, uint8_t seq, uint8_t request, uint8_t error,
                    proto_status_t *out);

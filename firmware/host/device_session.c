@@ -10,12 +10,13 @@
  * (blank lines and lines starting with '#' are skipped):
  *   <time_s> <hexbytes>|-      bytes received at time_s (device_receive; '-': none)
  *   step <time_s>              advance the device (device_step)
+ *   measure <axis> <position>  axis 0 or 1's encoder reads position [rad] (device_measure)
  *   encode <type> <seq> <hex>|-               a frame, by the core's encoder
  *   encode_status <seq> <error> <state> <request> <cpt> <time> <p1> <v1> <p2> <v2>
  *   crc <hex>|-                CRC-16/CCITT-FALSE of the bytes
  * Standard output, one line a directive:
  *   R <reply hex>|- <p1> <v1> <p2> <v2> <enabled> <tracking>   (after a receive)
- *   S <p1> <v1> <p2> <v2> <enabled> <tracking>                 (after a step)
+ *   S <p1> <v1> <p2> <v2> <enabled> <tracking>                 (after a step, a measure)
  *   F <frame hex>                                              (encode, encode_status)
  *   C <crc, 4 hex digits>                                      (crc)
  * positions and velocities are the axes' true state, printed with 17 significant digits
@@ -131,6 +132,10 @@ int main(int argc, char **argv)
         if (n == 0 || word[0][0] == '#') continue;
         if (!strcmp(word[0], "step") && n == 2) {
             device_step(&dev, number(word[1]));
+            printf("S");
+            print_axes(&dev);
+        } else if (!strcmp(word[0], "measure") && n == 3) {
+            device_measure(&dev, (int)integer(word[1], 1), number(word[2]));
             printf("S");
             print_axes(&dev);
         } else if (!strcmp(word[0], "encode") && n == 4) {

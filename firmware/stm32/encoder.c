@@ -5,8 +5,10 @@
  * The 16-bit counters are extended in software: encoder_position must run at least once per
  * 32767 counts (the main loop calls it every 1 ms).
  *
- * What the reading is for: the core's API (device.h) takes no measured position, so the
- * firmware does not close the loop on it; main.c keeps the largest difference between the
+ * What the reading is for: main.c hands it to the core every 1 ms (device_measure), and STATUS
+ * reports it, so the host sees where the stages are (steps a drive lost included) and the
+ * tracker's trace uses those angles; the step generator still follows the law open loop (a
+ * closed-loop drive closes its own loop).  main.c also keeps the largest difference between the
  * encoder and the stepped position in encoder_max_error for a debugger.  QEMU does not model
  * encoder mode (its timers count at 1 GHz whatever SMCR says): build ENCODER=1 for the chip only.
  */

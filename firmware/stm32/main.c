@@ -42,7 +42,9 @@ static void follow(void)
         steps_follow(axis, position - initial_position[axis], velocity);
         moving |= velocity != 0.0;
 #if ENCODER
-        double error = encoder_position(axis) + initial_position[axis] - position;
+        double measured = encoder_position(axis) + initial_position[axis];
+        device_measure(&device, axis, measured); /* STATUS reports where the stage is */
+        double error = measured - position;
         error = error < 0.0 ? -error : error;
         if (error > encoder_max_error) {
             encoder_max_error = error;

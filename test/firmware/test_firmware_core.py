@@ -19,6 +19,7 @@ import struct
 import subprocess
 
 import pytest
+from risley_core.control import quantize
 from risley_core.hardware import Device
 from risley_core.hardware import protocol as p
 from suite import missing, ROOT
@@ -649,3 +650,46 @@ def test_the_worked_session_gets_the_pages_replies_from_device_and_the_c_core(se
             assert (status.request, p.ErrorFlag(status.error), p.StateFlag(status.state)) == (
                 request, error, state,
             ), f't = {t}: the page says {request!r}, {error!r}, {state!r}; replied {status}'
+
+
+# -- encoders: what device_measure does ------------------------------------------------------
+
+
+def test_with_encoders_status_reports_their_positions_and_the_law_goes_on(session_bin):
+    """
+    device_measure (the firmware's encoders, ENCODER=1): STATUS reports the measured angles.
+
+    The drive lost steps: the encoders read 0.01 and 0.02 rad behind the law.  From the first
+    reading on, every STATUS carries the encoder positions, quantised as the law's would be;
+    the velocities, flags and the law's own trajectory are the device model's, which has no
+    encoders.
+    """
+    lead = [rx(0.0, p.encode_enable(0)),
+            rx(0.001, p.encode_setpoint(1, p.Setpoint(0.5, 0.0, -0.3, 0.0))), step(0.1)]
+    tail = [rx(0.1, p.encode_read_status(2)), step(0.2),
+            rx(0.2, p.encode_setpoint(3, p.Setpoint(0.5, 0.0, -0.3, 0.0)))]
+    model = run_python({}, lead + tail)
+    law = model[2][1]  # the axes at 0.1 s
+    readings = (law[0] - 0.01, law[2] + 0.02)
+    text = script_text(lead) + f'measure 0 {readings[0]!r}\nmeasure 1 {readings[1]!r}\n'
+    text += script_text(tail)
+    code, out, err = run_program(session_bin, arguments({}), text)
+    assert code == 0, err
+    lines = out.splitlines()
+    assert len(lines) == len(lead) + 2 + len(tail)
+    replies = [bytes.fromhex(line.split()[1]) for line in lines if line.startswith('R ')]
+    before, after = statuses(b''.join(replies[:2])), statuses(b''.join(replies[2:]))
+    expected = [reply for reply, *_ in model if reply is not None]
+    assert before == statuses(b''.join(expected[:2]))  # no reading yet: the law's positions
+    for got, want in zip(after, statuses(b''.join(expected[2:]))):
+        assert got.positions == (
+            quantize(readings[0], 65536), quantize(readings[1], 65536)
+        ), got
+        assert got.positions != want.positions
+        assert (got.velocities, got.error, got.state, got.time) == (
+            want.velocities, want.error, want.state, want.time
+        )
+    # the law itself is untouched by the readings
+    c_axes = [tuple(map(float, line.split()[-6:-2])) for line in lines]
+    del c_axes[len(lead):len(lead) + 2]
+    assert c_axes == [row[1] for row in model]
