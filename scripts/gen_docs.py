@@ -14,7 +14,7 @@ A page holds hand-written text and generated blocks, each between
 * `topics <node>` and `topics all`: the node's endpoints as declared in ENDPOINTS below
   (topic, type, direction, QoS, condition); test/project/test_docs.py checks the declaration
   against the endpoints each node creates, so a node and its page cannot part;
-* `options risley <subcommand>` and `options motor_emulator`: the flags of the argument
+* `options risley <subcommand>`, `options motor_emulator` and `options firmware_qemu`: the flags of the argument
   parsers.
 
 test/project/test_docs.py regenerates every page and fails when the bytes differ.
@@ -275,6 +275,10 @@ def _parser(name: str) -> argparse.ArgumentParser:
         from risley_motor_node.emulator import build_parser as emulator_parser
 
         return emulator_parser()
+    if name == 'firmware_qemu':
+        from risley_motor_node.firmware_qemu import build_parser as firmware_parser
+
+        return firmware_parser()
     from risley_core.apps.cli import build_parser
 
     return build_parser()
@@ -334,8 +338,8 @@ def option_table(parser: argparse.ArgumentParser) -> str:
 
 def options(name: str) -> str:
     words = name.split()
-    if words == ['motor_emulator']:
-        return option_table(_parser('motor_emulator'))
+    if words in (['motor_emulator'], ['firmware_qemu']):
+        return option_table(_parser(words[0]))
     if len(words) == 2 and words[0] == 'risley':
         commands = risley_subcommands()
         if words[1] not in commands:
@@ -368,12 +372,12 @@ def keys_in(paths) -> set[str]:
 
 
 def required_keys() -> set[str]:
-    """Return the blocks the docs must hold: every node, every subcommand, the emulator."""
+    """Return the blocks the docs must hold: every node, every subcommand, the emulators."""
     return (
         {f'parameters {n}' for n in (*NODES, 'geometry')}
         | {f'topics {n}' for n in (*NODES, 'all')}
         | {f'options risley {c}' for c in risley_subcommands()}
-        | {'options motor_emulator'}
+        | {'options motor_emulator', 'options firmware_qemu'}
     )
 
 

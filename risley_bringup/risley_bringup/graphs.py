@@ -143,6 +143,7 @@ GRAPHS = {
             SIM_BENCH,
             # firmware_qemu: the emulator's contract (prints its pty, --initial-angles-deg)
             EmulatorSpec('risley_motor_node', 'firmware_qemu', angles_of=SIM.name),
+            launch_file='sim_firmware.launch.py',
         ),
         GraphSpec('hardware', 'camera + motor + tracker', (CAMERA, MOTOR, TRACKER), BENCH,
                   launch_file='hardware.launch.py'),

@@ -48,6 +48,9 @@ BOOT_TIMEOUT = 10.0  # [s] for QEMU to name its pty
 # more while the stages moved (0.9-1.1 core in all at 40 kHz, 0.47 at 5 kHz; measured with a
 # 100 Hz SETPOINT sine): 5 kHz still steps 2500/s, above the 1333 of 150 deg/s at 509.3/rad.
 STEP_TICK_HZ = 5000
+# QEMU's niceness: beside a node graph on 2 cores the scheduler's delays made its replies late
+# (5-30 ms, against 3 ms alone), which a board with its own CPU never sees.
+NICE = -10
 ANSWER_TIMEOUT = 6.0  # [s] for the firmware's first reply on it (QEMU polls once a second)
 
 
@@ -88,6 +91,20 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument(
         '--qemu', default='qemu-system-arm', help='the QEMU binary (default %(default)s)'
     )
+    ap.add_argument(
+        '--link',
+        default=None,
+        help='also make this symlink point at the pty while QEMU runs (as motor_emulator '
+        '--link; ros2 launch passes one); the printed path is then the link',
+    )
+    ap.add_argument(
+        '--nice',
+        type=int,
+        default=NICE,
+        help='the niceness QEMU runs at where the user may set it (root, CAP_SYS_NICE), else '
+        "the inherited one; the emulated chip stands for a board's own CPU (default "
+        '%(default)s)',
+    )
     return ap
 
 
@@ -105,6 +122,26 @@ def build(firmware: Path, angles_rad: tuple[float, float], step_tick_hz: int,
     elf = into / 'risley.elf'
     shutil.copyfile(firmware / 'build' / 'qemu' / 'risley.elf', elf)
     return elf
+
+
+def niceness_setter(nice: int):
+    """Return a preexec_fn that sets the niceness `nice` where permitted."""
+
+    def preexec() -> None:  # in the child, before exec: every QEMU thread inherits it
+        try:
+            os.setpriority(os.PRIO_PROCESS, 0, nice)
+        except OSError:
+            pass  # not permitted: the inherited niceness (main logs it)
+
+    return preexec
+
+
+def niceness(pid: int) -> int | None:
+    """Return the niceness of process `pid`, None if it is gone."""
+    try:
+        return os.getpriority(os.PRIO_PROCESS, pid)
+    except OSError:
+        return None
 
 
 def hold_and_ping(device: str, timeout: float) -> int | None:
@@ -163,7 +200,7 @@ def main(argv: list[str] | None = None) -> int:
             [args.qemu, '-M', 'netduinoplus2', '-nographic', '-monitor', 'none',
              '-kernel', str(elf), '-serial', 'pty'],
             stdin=subprocess.DEVNULL, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
-            text=True, bufsize=1,
+            text=True, bufsize=1, preexec_fn=niceness_setter(args.nice),
         )
         if stop.is_set():  # a signal before QEMU existed
             qemu.send_signal(signal.SIGTERM)
@@ -192,15 +229,24 @@ def main(argv: list[str] | None = None) -> int:
             print(f'firmware_qemu: no reply to PING on {found[0]} within {ANSWER_TIMEOUT} s',
                   file=sys.stderr)
             return 2
-        print(found[0], flush=True)
+        device = found[0]
+        if args.link:
+            device = args.link
+            tmp_link = f'{args.link}.{os.getpid()}.tmp'
+            os.symlink(found[0], tmp_link)
+            os.replace(tmp_link, args.link)  # atomic: a stale link of an earlier run goes
+        print(device, flush=True)
         sys.stderr.writelines(before)
-        log(f'{found[0]}: {elf.name} of {firmware}, power-up angles '
+        log(f'{device} ({found[0]}): {elf.name} of {firmware}, power-up angles '
             f'{args.initial_angles_deg[0]:g} {args.initial_angles_deg[1]:g} deg, '
-            f'STEP_TICK_HZ {args.step_tick_hz}')
+            f'STEP_TICK_HZ {args.step_tick_hz}, niceness {niceness(qemu.pid)}'
+            + ('' if niceness(qemu.pid) == args.nice else f' (--nice {args.nice} not permitted)'))
         for line in qemu.stdout:  # until QEMU exits
             sys.stderr.write(line)
         code = qemu.wait()
         os.close(held)
+        if args.link and os.path.islink(args.link) and os.readlink(args.link) == found[0]:
+            os.unlink(args.link)
     log(f'QEMU exited with status {code}')
     return 0 if code == 0 or (stop.is_set() and code in (-signal.SIGINT, -signal.SIGTERM)) \
         else 1
