@@ -14,8 +14,8 @@ A page holds hand-written text and generated blocks, each between
 * `topics <node>` and `topics all`: the node's endpoints as declared in ENDPOINTS below
   (topic, type, direction, QoS, condition); test/project/test_docs.py checks the declaration
   against the endpoints each node creates, so a node and its page cannot part;
-* `options risley <subcommand>`, `options motor_emulator` and `options firmware_qemu`: the flags of the argument
-  parsers.
+* `options risley <subcommand>`, `options motor_emulator` and `options firmware_qemu`: the
+  flags of the argument parsers.
 
 test/project/test_docs.py regenerates every page and fails when the bytes differ.
 """
