@@ -17,8 +17,9 @@ QEMU is not the chip: it emulates the instructions on the PC's CPU, so its reply
 the PC's (firmware/README.md), not the protocol's 5 ms deadline.  Beside a busy node graph on
 2 cores it did not keep up with the motor node's default 200 Hz SETPOINT stream (7800 bytes/s
 into a USART model that takes one byte at a time): the replies fell behind serial.timeout
-(0.05 s) and the motor node lost the link (3 of 3 runs); at motor.rate 100 Hz it kept up
-(measured, test/graph/test_firmware_graph.py).
+(0.05 s) and the motor node lost the link (3 of 3 runs); at motor.rate 100 Hz it kept up on an
+otherwise idle machine, at 50 Hz also beside a busy process (measured,
+test/graph/test_firmware_graph.py).
 
     firmware_qemu --initial-angles-deg 149.9 61.4
 """

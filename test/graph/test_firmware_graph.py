@@ -7,13 +7,17 @@ path and overlay: once with the Python motor emulator behind the pty, once with 
 real ARM image in QEMU (`firmware_qemu`, built with the path's start angles as its power-up
 position: INITIAL_POSITION_1/2 of firmware/README.md, so both runs start on the target).
 Both are scored every frame from the truth.  QEMU's reply times are the PC's, not the chip's
-(firmware/README.md).  Both runs stream SETPOINTs at motor.rate 100 Hz, not the default
-200 Hz: beside this graph on 2 cores QEMU's serial input did not keep up with 200 Hz (replies
-later than serial.timeout, 0.05 s, the link lost in 3 of 3 runs; firmware_qemu's docstring),
-nor with 150 Hz (2 of 2 runs: 62 and 79 frames of 127, RMSE 27-33 px).  Both render each frame
-from the joint states of EXPOSURE_DELAY ago (sim.exposure_delay), not the default 0.02 s: QEMU's
-replies come 5-30 ms late beside the graph, and at 0.02 s the sim found no joint state for 6-30 %
-of the firmware's frames (9 runs), which it does not render.
+(firmware/README.md), and QEMU takes one USART byte per round trip between its I/O and CPU
+threads: beside this graph on 2 cores the SETPOINT stream (39 bytes a SETPOINT, 55 a reply) is
+what decides whether it keeps up.  Both runs stream at motor.rate MOTOR_RATE, not the default
+200 Hz: at 200 Hz the replies fell later than serial.timeout (0.05 s) and the link was lost (3 of
+3 runs); at 150 Hz 62 and 79 frames of 127 were rendered (2 runs); at 100 Hz every frame was
+rendered idle (9 of 9 runs) but, with one busy process beside the graph, 109 and 114 of 127 (2
+of 3 runs; straight-run p95 12.4-12.7 px); at 50 Hz 126-127 of 127 in all 10 runs, 2 of them
+with the busy process.  Both render each frame from the joint states of EXPOSURE_DELAY ago
+(sim.exposure_delay), not the default 0.02 s: QEMU's replies come 5-30 ms late beside the
+graph, and at 0.02 s the sim found no joint state for 6-30 % of the firmware's frames (9 runs),
+which it does not render.
 """
 
 import shutil
@@ -30,22 +34,25 @@ HOW = (
     'libnewlib-arm-none-eabi qemu-system-arm)'
 )
 RATE = 15.0  # [Hz]: the sim-motor test's camera (at 30 Hz the graph does not fit 2 cores)
-MOTOR_RATE = 100.0  # [Hz] of the SETPOINT stream, both runs (see above)
+MOTOR_RATE = 50.0  # [Hz] of the SETPOINT stream, both runs (see above)
 EXPOSURE_DELAY = 0.05  # [s] both runs (see above)
-# Measured over 5 runs of this test (2026-12-20, one otherwise idle 2-core VM), emulator /
-# firmware, every produced frame scored in all (127 of 127):
-#   RMSE       3.94-4.42 / 4.19-4.89 px; |difference| 0.47 0.18 0.04 0.27 0.83
-#   p95        0.69-1.16 / 0.85-1.40 px (straight runs: cruising, test_graph_e2e.cruising)
-#   median     0.35-0.39 / 0.32-0.40 px
-# The issue asks for the firmware's RMSE within 0.2 px of the emulator's; it does not hold here:
-# the RMSE is set by the transients after each corner (up to 17 px for 0.3 s), whose size varies
-# from run to run with the timing of the frames (the emulator's own RMSE spans 0.5 px over these
-# runs), so one pair of runs cannot resolve 0.2 px.  The difference is printed and recorded.
+# Measured over 8 runs of this test at MOTOR_RATE 50 Hz (2026-12-20, a 2-core VM, 6 runs
+# otherwise idle, 2 beside one busy process), emulator / firmware, every produced frame scored,
+# 127 of 127 produced but once 126 (firmware, busy):
+#   RMSE       4.16-5.13 / 3.97-5.11 px; firmware minus emulator 0.55 -0.57 0.19 0.25 -0.26
+#              0.32 -1.16 0.21: mean -0.06 px, standard deviation 0.55, standard error 0.19
+#   p95        0.83-1.22 / 0.78-1.21 px (straight runs: cruising, test_graph_e2e.cruising)
+#   median     0.32-0.46 / 0.34-0.43 px
+# The issue asks for the firmware's RMSE within 0.2 px of the emulator's.  One pair of runs
+# cannot show it: the RMSE is set by the transients after each corner (up to 17 px for 0.3 s),
+# whose size varies from run to run with the timing of the frames (one run's RMSE scatters by
+# 0.4 px, standard deviation, the emulator's as the firmware's), so the difference is printed
+# and recorded, not checked; over the 8 pairs no difference shows (-0.06 +- 0.19 px).
 # What the test bounds tells a working loop from a broken one: with tracker.feed_forward false
-# the firmware run gave p95 17.1 px and median 15.4; with the feed-forward halved (the sim-motor
-# test's mutation, at sim.exposure_delay 0.02) p95 4.2-4.6 and median 3.0-3.4.
-P95_BOUND = 2.5  # [px] straight runs: 1.8x the worst of the 5 runs above
-MEDIAN_BOUND = 0.6  # [px] 1.5x the worst above
+# the firmware run gave p95 16.0 px and median 15.0 (at 50 Hz); with the feed-forward halved
+# (the sim-motor test's mutation, at sim.exposure_delay 0.02) p95 4.2-4.6 and median 3.0-3.4.
+P95_BOUND = 2.5  # [px] straight runs: 2x the worst of the 8 runs above
+MEDIAN_BOUND = 0.6  # [px] 1.4x the worst above
 
 
 def figures(graph, tmp_path, system, solver):
