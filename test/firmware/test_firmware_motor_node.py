@@ -22,7 +22,7 @@ PARAMS = {
     'motor.max_velocity_deg': 100.0,  # below the image's 150 deg/s
     'motor.max_acceleration_deg': 2000.0,
     'motor.reconnect_period': 0.2,
-    'motor.rate': 100.0,  # [Hz] QEMU beside a ROS node on 2 cores (test_firmware_graph.py)
+    'motor.rate': 50.0,  # [Hz] what QEMU keeps up with beside ROS nodes (test_firmware_graph.py)
     'serial.timeout': 0.2,  # [s] QEMU's replies are the PC's, not the chip's
 }
 COUNT = 2.0 * math.pi / 65536  # [rad] the image's COUNTS_PER_TURN
