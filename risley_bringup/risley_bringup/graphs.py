@@ -110,6 +110,14 @@ BENCH = (FileArgument('params_file', 'risley.yaml', 'ROS 2 parameter file'),)
 SIM_BENCH = (FileArgument('sim_params_file', 'sim.yaml',
                           "parameter file of the simulated bench, the sim's own keys"), *BENCH)
 
+# The serial path closed in simulation: the motor node on the emulator's device (the Python
+# model or the firmware in QEMU), the sim rendering from its joint states, the tracker.
+SERIAL_PATH = (
+    NodeSpec(MOTOR.package, MOTOR.executable, MOTOR.name, {'serial.port': EMULATOR_DEVICE}),
+    NodeSpec(SIM.package, SIM.executable, SIM.name, {'sim.simulate_motors': False}),
+    TRACKER,
+)
+
 GRAPHS = {
     g.name: g
     for g in (
@@ -121,12 +129,7 @@ GRAPHS = {
         GraphSpec(
             'sim-motor',
             'motor emulator on a pty + motor node + sim (rendering only) + tracker',
-            (
-                NodeSpec(MOTOR.package, MOTOR.executable, MOTOR.name,
-                         {'serial.port': EMULATOR_DEVICE}),
-                NodeSpec(SIM.package, SIM.executable, SIM.name, {'sim.simulate_motors': False}),
-                TRACKER,
-            ),
+            SERIAL_PATH,
             SIM_BENCH,
             EmulatorSpec('risley_motor_node', 'motor_emulator', angles_of=SIM.name),
             launch_file='sim_motor.launch.py',
@@ -134,12 +137,7 @@ GRAPHS = {
         GraphSpec(
             'sim-firmware',
             'the firmware in QEMU on a pty + motor node + sim (rendering only) + tracker',
-            (
-                NodeSpec(MOTOR.package, MOTOR.executable, MOTOR.name,
-                         {'serial.port': EMULATOR_DEVICE}),
-                NodeSpec(SIM.package, SIM.executable, SIM.name, {'sim.simulate_motors': False}),
-                TRACKER,
-            ),
+            SERIAL_PATH,
             SIM_BENCH,
             # firmware_qemu: the emulator's contract (prints its pty, --initial-angles-deg)
             EmulatorSpec('risley_motor_node', 'firmware_qemu', angles_of=SIM.name),

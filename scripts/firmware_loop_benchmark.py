@@ -1,0 +1,105 @@
+#!/usr/bin/env python3
+"""
+Print how the firmware in the loop tracks against the emulator, over many pairs of runs.
+
+    . ./env.sh && python scripts/firmware_loop_benchmark.py --pairs 30 [--load 0]
+
+Runs test/graph/test_firmware_graph.py (the sim-motor graph with the Python emulator, then the
+sim-firmware graph with the firmware's ARM image in QEMU, on the same path, every frame scored
+from the truth) `--pairs` times and reads each run's figures from output/faults/figures.json.
+One pair cannot resolve a difference of a few tenths of a pixel (one run's RMSE scatters with
+the frames' timing at the corners), so this prints the mean difference of the RMSEs with its
+standard error and a 95 % interval (t distribution), and both graphs' figures.  A benchmark,
+not a test: its figures are what docs/results.md reports.  `--load N` runs N busy processes
+beside it.  Needs the firmware tools (scripts/firmware_tools.sh) and a built tree.
+"""
+
+import argparse
+import json
+import math
+import os
+from pathlib import Path
+import statistics
+import subprocess
+import sys
+
+ROOT = Path(__file__).resolve().parents[1]
+FIGURES = ROOT / 'output' / 'faults' / 'figures.json'
+TEST = 'test/graph/test_firmware_graph.py'
+EMULATOR = 'e2e_sim_motor_emulator_50mm_15hz'
+FIRMWARE = 'e2e_sim_firmware_qemu_50mm_15hz'
+# two-sided 97.5 % quantiles of Student's t for 1..30 degrees of freedom (then 1.96)
+T975 = (12.706, 4.303, 3.182, 2.776, 2.571, 2.447, 2.365, 2.306, 2.262, 2.228, 2.201, 2.179,
+        2.160, 2.145, 2.131, 2.120, 2.110, 2.101, 2.093, 2.086, 2.080, 2.074, 2.069, 2.064,
+        2.060, 2.056, 2.052, 2.048, 2.045, 2.042)
+
+
+def one_pair(env: dict) -> dict | None:
+    """Run the test once; return its two graphs' figures, None if it wrote none."""
+    if FIGURES.exists():
+        FIGURES.unlink()
+    done = subprocess.run([sys.executable, '-m', 'pytest', '-q', '-p', 'no:cacheprovider', TEST],
+                          cwd=ROOT, env=env, capture_output=True, text=True)
+    if not FIGURES.exists():
+        print(done.stdout[-2000:], done.stderr[-2000:], file=sys.stderr)
+        return None
+    figures = json.loads(FIGURES.read_text())
+    if EMULATOR not in figures or FIRMWARE not in figures:
+        return None
+    return {'emulator': figures[EMULATOR], 'firmware': figures[FIRMWARE],
+            'passed': done.returncode == 0}
+
+
+def summary(values: list[float]) -> str:
+    if len(values) < 2:
+        return ', '.join(f'{v:.3g}' for v in values)
+    mean, sd = statistics.mean(values), statistics.stdev(values)
+    return f'mean {mean:.3f}, sd {sd:.3f}, range {min(values):.3f}..{max(values):.3f}'
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
+    ap.add_argument('--pairs', type=int, default=30, help='pairs of runs (default 30)')
+    ap.add_argument('--load', type=int, default=0, help='busy processes beside (default 0)')
+    args = ap.parse_args()
+    if args.pairs < 2:
+        ap.error('--pairs must be at least 2')
+    env = {**os.environ, 'ROS_AUTOMATIC_DISCOVERY_RANGE': 'LOCALHOST'}
+    env.setdefault('ROS_DOMAIN_ID', str(os.getpid() % 100 + 1))
+    busy = [subprocess.Popen([sys.executable, '-c', 'while True: pass'])
+            for _ in range(args.load)]
+    pairs = []
+    try:
+        for k in range(args.pairs):
+            pair = one_pair(env)
+            if pair is None:
+                print(f'pair {k + 1}: no figures (the test failed before scoring)')
+                continue
+            pairs.append(pair)
+            e, f = pair['emulator'], pair['firmware']
+            print(f"pair {k + 1}: RMSE emulator {e['rmse_px']:.2f} firmware {f['rmse_px']:.2f}"
+                  f" px, frames {e['frames']}/{f['frames']}, test "
+                  + ('passed' if pair['passed'] else 'FAILED'), flush=True)
+    finally:
+        for p in busy:
+            p.kill()
+            p.wait()
+    if len(pairs) < 2:
+        print('fewer than 2 pairs scored')
+        return 1
+    diff = [p['firmware']['rmse_px'] - p['emulator']['rmse_px'] for p in pairs]
+    n = len(diff)
+    mean, se = statistics.mean(diff), statistics.stdev(diff) / math.sqrt(n)
+    t = T975[n - 2] if n - 1 <= len(T975) else 1.96
+    print(f'\n{n} pairs of {args.pairs} scored, {sum(p["passed"] for p in pairs)} tests passed, '
+          f'load {args.load}')
+    for name in ('emulator', 'firmware'):
+        for key in ('rmse_px', 'steady_p95_px', 'median_px', 'frames'):
+            print(f'{name:9s} {key:14s} ' + summary([float(p[name][key]) for p in pairs]))
+    print(f'firmware minus emulator RMSE: mean {mean:.3f} px, standard error {se:.3f}, '
+          f'95 % interval {mean - t * se:.3f} .. {mean + t * se:.3f} px')
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())
