@@ -36,23 +36,24 @@ HOW = (
 RATE = 15.0  # [Hz]: the sim-motor test's camera (at 30 Hz the graph does not fit 2 cores)
 MOTOR_RATE = 50.0  # [Hz] of the SETPOINT stream, both runs (see above)
 EXPOSURE_DELAY = 0.05  # [s] both runs (see above)
-# Measured over 8 runs of this test at MOTOR_RATE 50 Hz (2026-12-20, a 2-core VM, 6 runs
-# otherwise idle, 2 beside one busy process), emulator / firmware, every produced frame scored,
-# 127 of 127 produced but once 126 (firmware, busy):
-#   RMSE       4.16-5.13 / 3.97-5.11 px; firmware minus emulator 0.55 -0.57 0.19 0.25 -0.26
-#              0.32 -1.16 0.21: mean -0.06 px, standard deviation 0.55, standard error 0.19
-#   p95        0.83-1.22 / 0.78-1.21 px (straight runs: cruising, test_graph_e2e.cruising)
-#   median     0.32-0.46 / 0.34-0.43 px
+# Measured at MOTOR_RATE 50 Hz (2026-12-20, a 2-core VM otherwise idle), emulator / firmware:
+# 30 pairs by scripts/firmware_loop_benchmark.py (docs/results.md has the table), 12 more runs
+# and 8 before, all produced frames scored:
+#   RMSE       4.14-5.82 / 3.79-7.68 px; firmware minus emulator over the 30 pairs: mean
+#              0.18 px, standard error 0.15, 95 % interval -0.12 .. 0.48
+#   median     0.32-0.46 / 0.34-0.65 px
+#   p95        0.57-1.33 / 0.78-1.43 px on the straight runs (cruising, test_graph_e2e), but
+#              5-12 px in 4 of the 50 firmware runs: QEMU answered late for about 60 ms a few
+#              times (the tracker: "no joint state for 0.062 s"), the sim rendered none of the
+#              frames then (117-125 of 127 produced) and the loop took up to 0.3 s to settle.
 # The issue asks for the firmware's RMSE within 0.2 px of the emulator's.  One pair of runs
-# cannot show it: the RMSE is set by the transients after each corner (up to 17 px for 0.3 s),
-# whose size varies from run to run with the timing of the frames (one run's RMSE scatters by
-# 0.4 px, standard deviation, the emulator's as the firmware's), so the difference is printed
-# and recorded, not checked; over the 8 pairs no difference shows (-0.06 +- 0.19 px).
-# What the test bounds tells a working loop from a broken one: with tracker.feed_forward false
-# the firmware run gave p95 16.0 px and median 15.0 (at 50 Hz); with the feed-forward halved
-# (the sim-motor test's mutation, at sim.exposure_delay 0.02) p95 4.2-4.6 and median 3.0-3.4.
-P95_BOUND = 2.5  # [px] straight runs: 2x the worst of the 8 runs above
-MEDIAN_BOUND = 0.6  # [px] 1.4x the worst above
+# cannot show it (one run's RMSE scatters by 0.4 px, standard deviation, with the timing of
+# the frames at the corners), and 30 pairs put it at 0.18 +- 0.15 px: not shown.  The
+# difference is printed and recorded, not checked.  What the test bounds tells a working loop
+# from a broken one and is not moved by QEMU's stalls, the median: with the feed-forward halved
+# (a mutation of tracking.aim) the firmware run gave median 3.29-3.36 px (p95 4.3-5.2, RMSE
+# 4.3-5.1: the RMSE cannot tell), with tracker.feed_forward false 15.0 (p95 16.0).
+MEDIAN_BOUND = 1.0  # [px] 1.5x the worst of the 50 runs above, a third of the mutation's
 
 
 def figures(graph, tmp_path, system, solver):
@@ -110,9 +111,6 @@ def test_firmware_in_qemu_tracks_as_the_emulator_does(tmp_path, system, solver):
         text for ok, text in (
             (firmware['produced'] > firmware['min_frames'],
              f"firmware: {firmware['produced']} frames produced, under 90 % of the camera's"),
-            (firmware['steady_p95_px'] < P95_BOUND,
-             f"firmware p95 on the straight runs {firmware['steady_p95_px']:.2f} px "
-             f'>= {P95_BOUND}'),
             (firmware['median_px'] < MEDIAN_BOUND,
              f"firmware median {firmware['median_px']:.2f} px >= {MEDIAN_BOUND}"),
         ) if not ok
