@@ -7,7 +7,8 @@ import sys
 import numpy as np
 from sensor_msgs.msg import Image
 
-# encoding -> (dtype, channels)
+# encoding -> (dtype, channels): the encodings of sensor_msgs/image_encodings that ROS camera
+# drivers publish (usb_cam, v4l2_camera, camera_aravis2, spinnaker_camera_driver)
 ENCODINGS = {
     'mono8': (np.uint8, 1),
     '8UC1': (np.uint8, 1),
@@ -17,7 +18,30 @@ ENCODINGS = {
     'rgb8': (np.uint8, 3),
     'bgra8': (np.uint8, 4),
     'rgba8': (np.uint8, 4),
+    'bgr16': (np.uint16, 3),
+    'rgb16': (np.uint16, 3),
+    # 4:2:2, two bytes a pixel: UYVY ('uyvy', and 'yuv422' as ROS names it) or YUYV
+    'uyvy': (np.uint8, 2),
+    'yuv422': (np.uint8, 2),
+    'yuyv': (np.uint8, 2),
+    'yuv422_yuy2': (np.uint8, 2),
+    **{f'bayer_{p}{bits}': (np.uint8 if bits == 8 else np.uint16, 1)
+       for p in ('rggb', 'bggr', 'gbrg', 'grbg') for bits in (8, 16)},
 }
+# The byte of a 4:2:2 pixel pair that is the pixel's luma: U Y V Y, or Y U Y V.
+LUMA_CHANNEL = {'uyvy': 1, 'yuv422': 1, 'yuyv': 0, 'yuv422_yuy2': 0}
+
+
+def _bayer_to_gray(pattern: str) -> int:
+    """Return OpenCV's code for a ROS Bayer pattern (OpenCV names the second row's: cv_bridge)."""
+    import cv2
+
+    return {
+        'rggb': cv2.COLOR_BayerBG2GRAY,
+        'bggr': cv2.COLOR_BayerRG2GRAY,
+        'gbrg': cv2.COLOR_BayerGR2GRAY,
+        'grbg': cv2.COLOR_BayerGB2GRAY,
+    }[pattern]
 
 
 class ImageError(ValueError):
@@ -49,18 +73,34 @@ def image_to_numpy(msg: Image) -> np.ndarray:
 
 
 def to_gray(msg: Image) -> np.ndarray:
-    """Convert an Image message to a 2-D uint8 or uint16 intensity array."""
+    """
+    Convert an Image message to a 2-D uint8 or uint16 intensity array (luma, BT.601 weights).
+
+    Colour by OpenCV's conversion; 4:2:2 YUV by its Y bytes; a Bayer mosaic demosaiced to
+    gray by OpenCV (bilinear); 16-bit colour and Bayer stay 16-bit.
+    """
     arr = image_to_numpy(msg)
-    if arr.ndim == 2:
-        return arr
+    encoding = msg.encoding
+    if encoding in LUMA_CHANNEL:
+        return np.ascontiguousarray(arr[:, :, LUMA_CHANNEL[encoding]])
     import cv2
 
+    if encoding.startswith('bayer_'):
+        if msg.width < 2 or msg.height < 2:
+            raise ImageError(
+                f'a {encoding} image must be at least 2x2, not {msg.width}x{msg.height}'
+            )
+        return cv2.cvtColor(np.ascontiguousarray(arr), _bayer_to_gray(encoding[6:10]))
+    if arr.ndim == 2:
+        return arr
     code = {
         'bgr8': cv2.COLOR_BGR2GRAY,
         'rgb8': cv2.COLOR_RGB2GRAY,
         'bgra8': cv2.COLOR_BGRA2GRAY,
         'rgba8': cv2.COLOR_RGBA2GRAY,
-    }[msg.encoding]
+        'bgr16': cv2.COLOR_BGR2GRAY,
+        'rgb16': cv2.COLOR_RGB2GRAY,
+    }[encoding]
     return cv2.cvtColor(np.ascontiguousarray(arr), code)
 
 

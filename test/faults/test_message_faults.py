@@ -345,7 +345,7 @@ def bad_images(now, cam):
     out['negative_stamp'].header.stamp = TimeMsg(sec=-3, nanosec=0)
     out['future_stamp'].header.stamp = to_stamp(now.nanoseconds * 1e-9 + 5.0)
     out['wrong_size'] = numpy_to_image(np.zeros((10, 10), np.uint8), 'mono8', now.to_msg())
-    out['encoding'].encoding = 'yuv422'
+    out['encoding'].encoding = '32FC1'  # a depth image: not an intensity the tracker takes
     out['short_data'].data = bytes(good.data[:1000])
     out['zero_size'] = Image(
         header=good.header, height=cam.height, width=cam.width, encoding='mono8', step=0, data=b''

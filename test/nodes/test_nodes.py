@@ -57,7 +57,7 @@ def test_tracker_skips_bad_images_and_rejects_nan_joint_states(context, system):
         images.publish(small)
         assert spin_until(executor, lambda: tracker.skipped >= 1)
         odd = numpy_to_image(np.zeros((1024, 1360), np.uint8), 'mono8', now.to_msg())
-        odd.encoding = 'yuv422'
+        odd.encoding = '32FC1'  # a depth image, no intensity
         images.publish(odd)
         assert spin_until(executor, lambda: tracker.skipped >= 2)
         assert tracker.frames == 0
