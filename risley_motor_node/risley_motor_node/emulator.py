@@ -202,6 +202,9 @@ def main(argv: list[str] | None = None) -> int:
 
     def on_stop(signum, frame):
         flags['stop'] = True
+        # a second SIGINT (Ctrl-C under ros2 launch comes twice) while Python finalizes, which
+        # restores the default handler, would turn the clean exit into status -2
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
 
     def on_unplug(signum, frame):
         flags['unplug'] = True

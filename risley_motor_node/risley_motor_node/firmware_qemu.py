@@ -186,6 +186,7 @@ def main(argv: list[str] | None = None) -> int:
 
     def on_stop(signum, frame):
         stop.set()
+        signal.signal(signal.SIGINT, signal.SIG_IGN)  # a second SIGINT: as motor_emulator's
         if qemu is not None and qemu.poll() is None:
             qemu.send_signal(signum)
 

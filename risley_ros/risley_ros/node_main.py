@@ -51,10 +51,22 @@ def _unreadable_parameter_file(args: list[str]) -> str | None:
 
 
 def _stop_on_signals() -> threading.Event:
-    """Return an Event that SIGINT and SIGTERM set from now on."""
+    """
+    Return an Event that SIGINT and SIGTERM set from now on.
+
+    After the first, further SIGINTs are ignored: Ctrl-C under `ros2 launch` reaches a node
+    twice (from the terminal, to the whole process group, and from launch), and one arriving
+    while Python finalizes, which restores the default handler, would end a clean exit with
+    status -2.  SIGTERM keeps its handler, so launch's escalation still works.
+    """
     stop = threading.Event()
+
+    def on_stop(signum, frame):
+        stop.set()
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
+
     for sig in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(sig, lambda *_: stop.set())
+        signal.signal(sig, on_stop)
     return stop
 
 

@@ -53,3 +53,35 @@ def test_sigint_while_starting_exits_0(node, after, tmp_path):
     code = proc.returncode
     assert code == 0, f'{node}_node, SIGINT {after} s after the start: status {code}\n{out}'
     assert 'Traceback' not in out, out
+
+
+@pytest.mark.parametrize('node', NODES)
+def test_sigint_twice_as_ctrl_c_under_launch_sends_it_exits_0(node, tmp_path):
+    """
+    Ctrl-C under `ros2 launch` reaches a node twice: from the terminal and from launch.
+
+    The first stops the node; SIGINTs keep coming every 5 ms until it has exited, so that one
+    falls while Python finalizes (which restores the default handler): still status 0.
+    """
+    frame = tmp_path / 'frame.png'
+    assert cv2.imwrite(str(frame), np.zeros((48, 64), np.uint8))
+    source = ['-p', f'camera.source:={tmp_path}'] if node == 'camera' else []
+    proc = subprocess.Popen(
+        [_executable(node), '--ros-args', '--params-file', str(CONFIG), *source],
+        stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+        env={**os.environ, 'PYTHONUNBUFFERED': '1'},
+    )
+    try:
+        time.sleep(3.0)  # running
+        assert proc.poll() is None, proc.communicate()[0]
+        deadline = time.monotonic() + 20.0
+        while proc.poll() is None and time.monotonic() < deadline:
+            proc.send_signal(signal.SIGINT)
+            time.sleep(0.005)
+        out, _ = proc.communicate(timeout=10)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    assert proc.returncode == 0, f'{node}_node: status {proc.returncode}\n{out}'
+    assert 'Traceback' not in out, out
