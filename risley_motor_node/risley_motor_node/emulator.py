@@ -32,8 +32,18 @@ import time
 import tty
 
 from risley_core.hardware import DEFAULT_COUNTS_PER_TURN, Device
+from risley_ros.node_main import stop_on_signals
 
 TICK = 0.001  # [s] device step period
+
+
+def point_link(link: str, target: str) -> None:
+    """Make the symlink `link` point at `target`, atomically (a host never sees it missing)."""
+    tmp = f'{link}.{os.getpid()}.tmp'
+    if os.path.lexists(tmp):
+        os.unlink(tmp)
+    os.symlink(target, tmp)
+    os.replace(tmp, link)
 
 
 class PtyPort:
@@ -51,11 +61,7 @@ class PtyPort:
         os.set_blocking(master, False)
         self.master, self.slave = master, slave  # keep the slave open: no EIO on master reads
         self.name = os.ttyname(slave)
-        tmp = f'{self.link}.{os.getpid()}.tmp'
-        if os.path.lexists(tmp):
-            os.unlink(tmp)
-        os.symlink(self.name, tmp)
-        os.replace(tmp, self.link)  # atomic re-point
+        point_link(self.link, self.name)
 
     def close(self) -> None:
         if os.path.islink(self.link):
@@ -198,19 +204,12 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
 
 def main(argv: list[str] | None = None) -> int:
     args = parse_args(argv)
-    flags = {'stop': False, 'unplug': False}
-
-    def on_stop(signum, frame):
-        flags['stop'] = True
-        # a second SIGINT (Ctrl-C under ros2 launch comes twice) while Python finalizes, which
-        # restores the default handler, would turn the clean exit into status -2
-        signal.signal(signal.SIGINT, signal.SIG_IGN)
+    flags = {'unplug': False}
 
     def on_unplug(signum, frame):
         flags['unplug'] = True
 
-    signal.signal(signal.SIGINT, on_stop)
-    signal.signal(signal.SIGTERM, on_stop)
+    stop = stop_on_signals()
     signal.signal(signal.SIGUSR1, on_unplug)
 
     start = time.monotonic()
@@ -234,7 +233,7 @@ def main(argv: list[str] | None = None) -> int:
     log(f'{args.link} -> {port.name}, device_id {args.device_id!r}')
     next_tick = start + TICK
     try:
-        while not flags['stop']:
+        while not stop.is_set():
             now = time.monotonic()
             if args.duration and now - start >= args.duration:
                 break
@@ -243,10 +242,10 @@ def main(argv: list[str] | None = None) -> int:
                 port.close()
                 log(f'unplugged for {args.unplug_seconds:g} s')
                 until = now + args.unplug_seconds
-                while not flags['stop'] and time.monotonic() < until:
+                while not stop.is_set() and time.monotonic() < until:
                     time.sleep(min(0.01, max(0.0, until - time.monotonic())))
                     device.step(time.monotonic())
-                if flags['stop']:
+                if stop.is_set():
                     break
                 port.open_pty()
                 device.parser.reset()

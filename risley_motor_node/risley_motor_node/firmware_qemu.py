@@ -42,6 +42,8 @@ import time
 import tty
 
 from risley_core.hardware import HostLink, MessageType
+from risley_motor_node.emulator import point_link
+from risley_ros.node_main import stop_on_signals
 
 PTY_LINE = re.compile(r'char device redirected to (\S+)')
 BOOT_TIMEOUT = 10.0  # [s] for QEMU to name its pty
@@ -181,17 +183,13 @@ def main(argv: list[str] | None = None) -> int:
             print(f'firmware_qemu: {tool} is not installed: sudo bash scripts/firmware_tools.sh',
                   file=sys.stderr)
             return 2
-    stop = threading.Event()
     qemu: subprocess.Popen | None = None
 
-    def on_stop(signum, frame):
-        stop.set()
-        signal.signal(signal.SIGINT, signal.SIG_IGN)  # a second SIGINT: as motor_emulator's
+    def forward(signum: int) -> None:
         if qemu is not None and qemu.poll() is None:
             qemu.send_signal(signum)
 
-    signal.signal(signal.SIGINT, on_stop)
-    signal.signal(signal.SIGTERM, on_stop)
+    stop = stop_on_signals(forward)
     with tempfile.TemporaryDirectory(prefix='risley-firmware-') as tmp:
         try:
             elf = build(firmware, angles, args.step_tick_hz, Path(tmp))
@@ -234,15 +232,14 @@ def main(argv: list[str] | None = None) -> int:
         device = found[0]
         if args.link:
             device = args.link
-            tmp_link = f'{args.link}.{os.getpid()}.tmp'
-            os.symlink(found[0], tmp_link)
-            os.replace(tmp_link, args.link)  # atomic: a stale link of an earlier run goes
+            point_link(args.link, found[0])  # a stale link of an earlier run is replaced
         print(device, flush=True)
         sys.stderr.writelines(before)
+        nice = niceness(qemu.pid)
         log(f'{device} ({found[0]}): {elf.name} of {firmware}, power-up angles '
             f'{args.initial_angles_deg[0]:g} {args.initial_angles_deg[1]:g} deg, '
-            f'STEP_TICK_HZ {args.step_tick_hz}, niceness {niceness(qemu.pid)}'
-            + ('' if niceness(qemu.pid) == args.nice else f' (--nice {args.nice} not permitted)'))
+            f'STEP_TICK_HZ {args.step_tick_hz}, niceness {nice}'
+            + ('' if nice == args.nice else f' (--nice {args.nice} not permitted)'))
         for line in qemu.stdout:  # until QEMU exits
             sys.stderr.write(line)
         code = qemu.wait()

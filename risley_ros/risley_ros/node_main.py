@@ -50,20 +50,23 @@ def _unreadable_parameter_file(args: list[str]) -> str | None:
     return None
 
 
-def _stop_on_signals() -> threading.Event:
+def stop_on_signals(forward: Callable[[int], None] | None = None) -> threading.Event:
     """
-    Return an Event that SIGINT and SIGTERM set from now on.
+    Return an Event that SIGINT and SIGTERM set from now on (each also passed to `forward`).
 
-    After the first, further SIGINTs are ignored: Ctrl-C under `ros2 launch` reaches a node
+    After the first, further SIGINTs are ignored: Ctrl-C under `ros2 launch` reaches a process
     twice (from the terminal, to the whole process group, and from launch), and one arriving
     while Python finalizes, which restores the default handler, would end a clean exit with
-    status -2.  SIGTERM keeps its handler, so launch's escalation still works.
+    status -2.  SIGTERM keeps its handler, so launch's escalation still works.  The node
+    executables, motor_emulator and firmware_qemu all stop through this.
     """
     stop = threading.Event()
 
     def on_stop(signum, frame):
         stop.set()
         signal.signal(signal.SIGINT, signal.SIG_IGN)
+        if forward is not None:
+            forward(signum)
 
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, on_stop)
@@ -80,7 +83,7 @@ def entry_point(target: str) -> Callable[..., int]:
     module_name, _, class_name = target.partition(':')
 
     def main(args=None) -> int:
-        stop = _stop_on_signals()
+        stop = stop_on_signals()
         make_node = getattr(importlib.import_module(module_name), class_name)
         if stop.is_set():
             print(f'[INFO] {class_name}: stopped while starting', file=sys.stderr)
@@ -107,7 +110,7 @@ def run(
     from risley_core.config import ParameterError
     from risley_ros.params import set_startup_arguments
 
-    stop = _stop_on_signals() if stop is None else stop
+    stop = stop_on_signals() if stop is None else stop
     args = sys.argv if args is None else args
     problem = _unreadable_parameter_file(args)
     if problem:
