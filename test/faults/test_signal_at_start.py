@@ -29,19 +29,23 @@ def _executable(node: str) -> str:
     return str(ROOT / 'install' / package / 'lib' / package / f'{node}_node')
 
 
-@pytest.mark.parametrize('node', NODES)
-@pytest.mark.parametrize('after', (0.4, 0.9, 1.6))
-def test_sigint_while_starting_exits_0(node, after, tmp_path):
-    # [s] after the start: while importing, while constructing, spinning (on this machine)
-    frame = tmp_path / 'frame.png'
-    assert cv2.imwrite(str(frame), np.zeros((48, 64), np.uint8))
+def _start(node: str, folder) -> subprocess.Popen:
+    """Start `node`'s executable with the configuration; the camera reads a frame in `folder`."""
+    assert cv2.imwrite(str(folder / 'frame.png'), np.zeros((48, 64), np.uint8))
     # the camera from a folder: the configuration's /dev/video0 is not on a CI machine
-    source = ['-p', f'camera.source:={tmp_path}'] if node == 'camera' else []
-    proc = subprocess.Popen(
+    source = ['-p', f'camera.source:={folder}'] if node == 'camera' else []
+    return subprocess.Popen(
         [_executable(node), '--ros-args', '--params-file', str(CONFIG), *source],
         stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
         env={**os.environ, 'PYTHONUNBUFFERED': '1'},
     )
+
+
+@pytest.mark.parametrize('node', NODES)
+@pytest.mark.parametrize('after', (0.4, 0.9, 1.6))
+def test_sigint_while_starting_exits_0(node, after, tmp_path):
+    # [s] after the start: while importing, while constructing, spinning (on this machine)
+    proc = _start(node, tmp_path)
     try:
         time.sleep(after)
         proc.send_signal(signal.SIGINT)
@@ -63,14 +67,7 @@ def test_sigint_twice_as_ctrl_c_under_launch_sends_it_exits_0(node, tmp_path):
     The first stops the node; SIGINTs keep coming every 5 ms until it has exited, so that one
     falls while Python finalizes (which restores the default handler): still status 0.
     """
-    frame = tmp_path / 'frame.png'
-    assert cv2.imwrite(str(frame), np.zeros((48, 64), np.uint8))
-    source = ['-p', f'camera.source:={tmp_path}'] if node == 'camera' else []
-    proc = subprocess.Popen(
-        [_executable(node), '--ros-args', '--params-file', str(CONFIG), *source],
-        stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
-        env={**os.environ, 'PYTHONUNBUFFERED': '1'},
-    )
+    proc = _start(node, tmp_path)
     try:
         time.sleep(3.0)  # running
         assert proc.poll() is None, proc.communicate()[0]
@@ -85,3 +82,26 @@ def test_sigint_twice_as_ctrl_c_under_launch_sends_it_exits_0(node, tmp_path):
             proc.wait()
     assert proc.returncode == 0, f'{node}_node: status {proc.returncode}\n{out}'
     assert 'Traceback' not in out, out
+
+
+def test_the_motor_emulator_exits_0_on_sigint_twice_too(tmp_path):
+    link = tmp_path / 'link'
+    proc = subprocess.Popen(
+        [str(ROOT / 'install' / 'risley_motor_node' / 'lib' / 'risley_motor_node'
+             / 'motor_emulator'), '--link', str(link)],
+        stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+        env={**os.environ, 'PYTHONUNBUFFERED': '1'},
+    )
+    try:
+        assert proc.stdout.readline().strip() == str(link)  # serving
+        deadline = time.monotonic() + 20.0
+        while proc.poll() is None and time.monotonic() < deadline:
+            proc.send_signal(signal.SIGINT)
+            time.sleep(0.005)
+        out, _ = proc.communicate(timeout=10)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    assert proc.returncode == 0, f'motor_emulator: status {proc.returncode}\n{out}'
+    assert not link.exists()
