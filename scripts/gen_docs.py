@@ -122,9 +122,11 @@ ENDPOINTS = (
              'the setpoints'),
     Endpoint('motor', 'out', *DIAGNOSTICS, 'reliable', 10, 'status and counters'),
     Endpoint('camera', 'out', 'camera/image_raw', IMAGE, 'reliable', 10,
-             'the frames, `camera.encoding`; stamp: the grab time plus `camera.stamp_offset`'),
+             'the frames, `camera.encoding`, `camera.roi` / `camera.binning` in size; stamp: the '
+             "grab time (GenICam: the exposure's middle by the device's clock) plus "
+             '`camera.stamp_offset`'),
     Endpoint('camera', 'out', 'camera/camera_info', INFO, 'reliable', 10,
-             'the configured camera, with the same header'),
+             'the configured camera, with the same header; `roi` and `binning_x/y` the window'),
     Endpoint('camera', 'out', *DIAGNOSTICS, 'reliable', 10, 'status and counters'),
 )
 # Every node also has rclpy's own /parameter_events and /rosout (and a lifecycle node its

@@ -27,6 +27,9 @@ fi
 # The firmware's tools (a C compiler, the ARM cross compiler, QEMU): apt-get installs what is
 # missing, as root; under CI=true a tool still missing fails the run, naming it.
 bash scripts/firmware_tools.sh
+# Aravis, its simulated GigE Vision camera and PyGObject in the venv, for the GenICam camera
+# source: installed when missing (apt as root, pip); under CI=true still missing fails the run.
+bash scripts/aravis_tools.sh "$VIRTUAL_ENV"
 # The upstream ros2 CLI and launch, where the machine has them (`../shared/ros2-tools`; a
 # user's fresh machine has not): into the venv, never into the project.  Without them the
 # tests that use them skip, saying how to get them; under CI=true their absence fails the run.

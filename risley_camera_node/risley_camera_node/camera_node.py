@@ -1,5 +1,5 @@
 """
-The camera node: frames from a V4L2 camera, a video file or an image folder.
+The camera node: frames from a GenICam camera, a V4L2 camera, a video file or an image folder.
 
 Publishes (relative names, so a namespace or remap moves them):
 
@@ -8,15 +8,19 @@ Publishes (relative names, so a namespace or remap moves them):
 * ``camera/camera_info`` (sensor_msgs/CameraInfo) with the same header, built from the
   geometry of config/risley.yaml: K = [f/p, 0, c_x; 0, f/p, c_y; 0, 0, 1] with f the
   focal length and p the pixel pitch, "plumb_bob" with zero distortion, R = I,
-  P = [K | 0];
-* ``/diagnostics``: source, frames published, measured rate, frame size.
+  P = [K | 0]; its ``roi`` and ``binning_x/y`` are ``camera.roi`` and ``camera.binning``
+  (the region the published images show, in full-sensor pixels);
+* ``/diagnostics``: source, frames published, measured rate, frame size; for a GenICam
+  camera also its incomplete, lost and skipped frames and its clock's offset and drift.
 
 The stamp of a frame is the node clock at the moment it was grabbed (devices: when
 the driver handed the buffer over, before decoding; files: when the file was read) plus
-``camera.stamp_offset``.  The tracker reads the prism angles at the stamp, so it must be
-the middle of the exposure: the grab comes half an exposure, the readout and the transfer
-later (with the simulated bench, a 20 ms exposure stamped 10 ms off its middle raised the
-200 mm/s error from 1.7 to 20 px; docs/theory.md#the-simulated-benchs-error-modes).
+``camera.stamp_offset``; a GenICam camera's is the middle of its exposure as the device's
+own timestamp says (`genicam.py`), plus ``camera.stamp_offset``.  The tracker reads the
+prism angles at the stamp, so it must be the middle of the exposure: the grab comes half
+an exposure, the readout and the transfer later (with the simulated bench, a 20 ms
+exposure stamped 10 ms off its middle raised the 200 mm/s error from 1.7 to 20 px;
+docs/theory.md#the-simulated-benchs-error-modes).
 Frames are read on a capture thread, so a device blocking in its read never blocks the
 executor; files and folders are paced there at ``camera.rate``.  A frame whose size is
 not camera.width x camera.height is published as it is, with a warning (once per size):
@@ -44,21 +48,24 @@ from risley_ros.params import declare, declare_system, serve_changes
 from risley_ros.topics import camera_info_from
 from sensor_msgs.msg import CameraInfo, Image
 
-from .sources import ENCODINGS, FrameError, open_source, SourceError
+from .genicam import GenICamSettings
+from .sources import ENCODINGS, FrameError, open_source, SettingError, SourceError, Window
 
 CAMERA_SPECS = (
     # `-p camera.source:=0` reaches the node as an integer: taken as its text.
     ParamSpec(
         'camera.source',
         '0',
-        "frame source: V4L2 device number ('0') or path ('/dev/video0'), "
-        'a video file, or a folder of png/jpg/bmp/tif images',
+        "frame source: a GenICam camera ('aravis:192.168.1.20', 'aravis:<device id>'), a V4L2 "
+        "device number ('0') or path ('/dev/video0'), a video file, or a folder of "
+        'png/jpg/bmp/tif images',
         coerce_str=True,
     ),
     ParamSpec(
         'camera.rate',
         30.0,
-        'frame rate of video files and image folders (devices run at their own rate)',
+        'frame rate of video files, image folders and GenICam cameras (AcquisitionFrameRate; '
+        'V4L2 devices run at their own rate)',
         'Hz',
         0.01,
         1000.0,
@@ -72,6 +79,56 @@ CAMERA_SPECS = (
         'camera',
         'frame_id of the images and camera_info (as the sim node)',
         coerce_str=True,
+    ),
+    ParamSpec(
+        'camera.roi',
+        [0, 0, 0, 0],
+        'region of interest published, as CameraInfo.roi: x offset, y offset, width, height '
+        'in full-sensor (unbinned) pixels; width or height 0: to the sensor edge. Set on a '
+        'GenICam device, cut from the frames of other sources',
+        'px',
+        0,
+        65535,
+    ),
+    ParamSpec(
+        'camera.binning',
+        [1, 1],
+        "binning x, y as CameraInfo.binning_x/y: the device's on a GenICam camera, block "
+        'means of the frames of other sources',
+        '',
+        1,
+        64,
+    ),
+    ParamSpec(
+        'camera.exposure_time',
+        0.0,
+        'GenICam ExposureTime; 0: the device keeps its own (checked against its range)',
+        's',
+        0.0,
+        100.0,
+    ),
+    ParamSpec(
+        'camera.gain',
+        -1.0,
+        "GenICam Gain in the device's unit (dB on most); negative: the device keeps its own",
+        '',
+        -1.0,
+        1000.0,
+    ),
+    ParamSpec(
+        'camera.pixel_format',
+        '',
+        'GenICam PixelFormat (Mono8, Mono10/12/14/16, RGB8, BGR8, Bayer*8); empty: the best '
+        'the device offers for camera.encoding',
+        coerce_str=True,
+    ),
+    ParamSpec(
+        'camera.buffers',
+        4,
+        'GenICam stream buffers (a frame waiting behind a newer one is skipped, not queued)',
+        '',
+        2,
+        64,
     ),
     ParamSpec(
         'camera.stamp_offset',
@@ -111,17 +168,25 @@ class CameraNode(Node):
         self._stamp_offset = params['camera.stamp_offset']
         serve_changes(self, CAMERA_SPECS, params, self._apply)
         spec = params['camera.source']
+        sensor = (self._camera.width, self._camera.height)
+        settings = _genicam_settings(params, spec)
         try:
             self._source = open_source(
-                spec,
-                self._encoding,
-                params['camera.loop'],
-                size=(self._camera.width, self._camera.height),
+                spec, self._encoding, params['camera.loop'], size=sensor, settings=settings
             )
+        except SettingError as exc:
+            raise ParameterError(str(exc)) from None
         except SourceError as exc:
             raise ParameterError(f"parameter 'camera.source' = {spec!r}: {exc}") from None
+        self._window = Window(settings.roi, settings.binning)
+        self._image_size = self._window.image_size(sensor)
 
         self._info = camera_info_from(self._camera, self._frame_id)
+        if not self._window.is_full(sensor):
+            x, y, w, h = self._window.resolved(sensor)
+            roi = self._info.roi
+            roi.x_offset, roi.y_offset, roi.width, roi.height = x, y, w, h
+        self._info.binning_x, self._info.binning_y = settings.binning
         self._image_pub = self.create_publisher(Image, 'camera/image_raw', DRIVER_QOS)
         self._info_pub = self.create_publisher(CameraInfo, 'camera/camera_info', DRIVER_QOS)
         self._diag = Diagnostics(self, hardware_id=self._source.description)
@@ -135,6 +200,7 @@ class CameraNode(Node):
             rate=0.0,
             size='',
             encoding=self._encoding,
+            **self._source.status(),
         )
         self._frames = 0
         self._sizes_warned: set[tuple[int, int]] = set()
@@ -173,6 +239,8 @@ class CameraNode(Node):
                     self._diag.update(**self._rejected.as_values())
                     continue
                 except SourceError as exc:
+                    if self._stop.is_set():  # interrupted by close()
+                        break
                     self._reconnect(exc)
                     continue
                 if frame is None:
@@ -204,25 +272,24 @@ class CameraNode(Node):
         """Take `camera.stamp_offset` set while running, from the next frame."""
         self._stamp_offset = changes.get('camera.stamp_offset', self._stamp_offset)
 
-    def _publish(self, image, stamp) -> None:
+    def _publish(self, image, stamp, age: float = 0.0) -> None:
+        """Publish a frame; its exposure's middle was `age` s before `stamp` (GenICam)."""
         height, width = image.shape[:2]
-        if (width, height) != (self._camera.width, self._camera.height) and (
-            width,
-            height,
-        ) not in self._sizes_warned:
+        expected = self._image_size
+        if (width, height) != expected and (width, height) not in self._sizes_warned:
             self._sizes_warned.add((width, height))
             self.get_logger().warning(
                 f'frame size {width}x{height} of {self._source.description} differs from '
-                f'camera.width x camera.height = {self._camera.width}x{self._camera.height} of '
-                'the configuration; publishing as is, but the tracker rejects frames of another '
-                'size'
+                f'the {expected[0]}x{expected[1]} of camera.width x camera.height, camera.roi '
+                'and camera.binning; publishing as is, but the tracker rejects frames of '
+                'another size'
             )
             self._diag.set(
                 WARN,
-                f'frame size {width}x{height} is not the configured '
-                f'{self._camera.width}x{self._camera.height}',
+                f'frame size {width}x{height} is not the configured {expected[0]}x{expected[1]}',
             )
-        stamp_msg = (stamp + Duration(nanoseconds=round(self._stamp_offset * 1e9))).to_msg()
+        offset = Duration(nanoseconds=round((self._stamp_offset - age) * 1e9))
+        stamp_msg = (stamp + offset).to_msg()
         self._image_pub.publish(numpy_to_image(image, self._encoding, stamp_msg, self._frame_id))
         self._info.header.stamp = stamp_msg
         self._info_pub.publish(self._info)
@@ -234,7 +301,12 @@ class CameraNode(Node):
             if len(self._rate_window) > 1
             else 0.0
         )
-        self._diag.update(frames=self._frames, rate=f'{rate:.1f}', size=f'{width}x{height}')
+        self._diag.update(
+            frames=self._frames,
+            rate=f'{rate:.1f}',
+            size=f'{width}x{height}',
+            **self._source.status(),
+        )
 
     # --- shutdown -------------------------------------------------------------------
     def close(self) -> None:
@@ -242,6 +314,7 @@ class CameraNode(Node):
         if not hasattr(self, '_thread'):  # the constructor failed before the thread existed
             return
         self._stop.set()
+        self._source.interrupt()
         if self._thread.is_alive() and self._thread is not threading.current_thread():
             self._thread.join(timeout=3.0)
         if self._thread.is_alive():
@@ -254,6 +327,31 @@ class CameraNode(Node):
     def destroy_node(self):
         self.close()
         return super().destroy_node()
+
+
+GENICAM_ONLY = ('camera.exposure_time', 'camera.gain', 'camera.pixel_format')
+
+
+def _genicam_settings(params: dict, spec: str) -> GenICamSettings:
+    """Return the device settings of the parameters; GenICam-only ones refused elsewhere."""
+    genicam = str(spec).strip().startswith('aravis:')
+    defaults = {p.name: p.default for p in CAMERA_SPECS}
+    if not genicam:
+        for name in GENICAM_ONLY:
+            if params[name] != defaults[name]:
+                raise ParameterError(
+                    f"parameter '{name}' = {params[name]!r} is set, but only a GenICam camera "
+                    f"takes it (camera.source 'aravis:<device>', not {spec!r})"
+                )
+    return GenICamSettings(
+        frame_rate=params['camera.rate'] if genicam else 0.0,
+        exposure_time=params['camera.exposure_time'],
+        gain=params['camera.gain'],
+        pixel_format=params['camera.pixel_format'],
+        roi=tuple(int(v) for v in params['camera.roi']),
+        binning=tuple(int(v) for v in params['camera.binning']),
+        buffers=params['camera.buffers'],
+    )
 
 
 def main(argv=None) -> int:

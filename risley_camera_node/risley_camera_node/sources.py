@@ -1,8 +1,9 @@
 """
-Frame sources of the camera node, free of ROS: V4L2 devices, video files, image folders.
+Frame sources of the camera node, free of ROS: cameras, video files, image folders.
 
-`open_source(spec, encoding, loop)` parses the `camera.source` string:
+`open_source(spec, encoding, loop, size, settings)` parses the `camera.source` string:
 
+* ``"aravis:<device>"``: a GigE Vision or USB3 Vision camera through Aravis (`genicam.py`);
 * ``"0"``, ``"1"``, ... : V4L2 device number (``/dev/video0``, ...), through OpenCV
   ``VideoCapture(index, CAP_V4L2)``;
 * ``"/dev/..."``: V4L2 device path;
@@ -11,16 +12,21 @@ Frame sources of the camera node, free of ROS: V4L2 devices, video files, image 
 * any other file: a video file, decoded by OpenCV (FFmpeg).
 
 Every source's `read(now)` returns ``(image, stamp)`` with the image already in the
-requested encoding (``mono8``: 2-D uint8, ``bgr8``: H x W x 3 uint8) and ``stamp = now()``
-taken the moment the frame was grabbed (for a device: when the driver handed the
-buffer over, before decoding), or ``None`` at the end of a file or folder that does not
-loop. Errors are `SourceError` (cannot open; a device that stopped delivering) or
-`FrameError` (one unreadable file in a folder; the next one may be fine).
+requested encoding (``mono8``: 2-D uint8, ``mono16``: 2-D uint16, ``bgr8``: H x W x 3 uint8)
+and ``stamp = now()`` taken the moment the frame was grabbed (for a device: when the driver
+handed the buffer over, before decoding), or ``None`` at the end of a file or folder that
+does not loop.  A GenICam source returns ``(image, stamp, age)``: its frame's exposure was
+`age` seconds before `stamp` (the device says when).  A region of interest and binning
+(`Window`, as CameraInfo gives them) are the device's for GenICam cameras and applied to
+the frames of the other sources (`WindowedSource`).  Errors are `SourceError` (cannot
+open; a device that stopped delivering), `SettingError` (a parameter the source cannot
+take) or `FrameError` (one unreadable file in a folder; the next one may be fine).
 """
 
 from __future__ import annotations
 
 from collections.abc import Callable
+from dataclasses import dataclass
 import os
 from pathlib import Path
 import re
@@ -33,16 +39,19 @@ __all__ = [
     'ENCODINGS',
     'IMAGE_SUFFIXES',
     'SourceError',
+    'SettingError',
     'FrameError',
     'Source',
     'FolderSource',
     'VideoSource',
     'DeviceSource',
+    'Window',
+    'WindowedSource',
     'open_source',
     'convert',
 ]
 
-ENCODINGS = ('mono8', 'bgr8')
+ENCODINGS = ('mono8', 'mono16', 'bgr8')
 IMAGE_SUFFIXES = ('.png', '.jpg', '.jpeg', '.bmp', '.tif', '.tiff')
 
 
@@ -50,26 +59,86 @@ class SourceError(RuntimeError):
     """A source cannot be opened or stopped delivering frames; the message names it."""
 
 
+class SettingError(SourceError):
+    """A setting the source cannot take; the message names the parameter and what is allowed."""
+
+
 class FrameError(RuntimeError):
     """One frame could not be read (e.g. a corrupt file); the source itself is usable."""
 
 
 def convert(image: np.ndarray, encoding: str) -> np.ndarray:
-    """Convert an OpenCV image (gray, BGR or BGRA; 8 or 16 bit) to `encoding` (mono8 or bgr8)."""
+    """
+    Convert an OpenCV image (gray, BGR or BGRA; 8 or 16 bit) to `encoding`.
+
+    mono16 keeps 16-bit samples and widens 8-bit ones (x 257: 255 becomes 65535); mono8 and
+    bgr8 keep the top 8 bits of 16-bit ones.
+    """
     if encoding not in ENCODINGS:
         raise ValueError(f'unsupported encoding {encoding!r} (supported: {", ".join(ENCODINGS)})')
-    if image.dtype == np.uint16:
-        image = (image >> 8).astype(np.uint8)
-    elif image.dtype != np.uint8:
+    if image.dtype not in (np.uint8, np.uint16):
         raise FrameError(f'unsupported pixel type {image.dtype}')
     channels = 1 if image.ndim == 2 else image.shape[2]
-    if encoding == 'mono8':
-        if channels == 1:
-            return image.reshape(image.shape[:2])
-        return cv2.cvtColor(image, cv2.COLOR_BGRA2GRAY if channels == 4 else cv2.COLOR_BGR2GRAY)
-    if channels == 1:
-        return cv2.cvtColor(image.reshape(image.shape[:2]), cv2.COLOR_GRAY2BGR)
-    return cv2.cvtColor(image, cv2.COLOR_BGRA2BGR) if channels == 4 else image
+    if channels != 1:
+        code = cv2.COLOR_BGRA2GRAY if channels == 4 else cv2.COLOR_BGR2GRAY
+        if encoding == 'bgr8':
+            image = image if channels == 3 else cv2.cvtColor(image, cv2.COLOR_BGRA2BGR)
+            return (image >> 8).astype(np.uint8) if image.dtype == np.uint16 else image
+        image = cv2.cvtColor(image, code)
+    gray = image.reshape(image.shape[:2])
+    if encoding == 'mono16':
+        return gray if gray.dtype == np.uint16 else gray.astype(np.uint16) * 257
+    if gray.dtype == np.uint16:
+        gray = (gray >> 8).astype(np.uint8)
+    return gray if encoding == 'mono8' else cv2.cvtColor(gray, cv2.COLOR_GRAY2BGR)
+
+
+@dataclass(frozen=True)
+class Window:
+    """
+    A region of interest and binning, as sensor_msgs/CameraInfo gives them.
+
+    `roi` (x offset, y offset, width, height) in full-sensor, unbinned pixels, width or
+    height 0 meaning "to the sensor's edge"; the image is roi width / binning_x wide.
+    """
+
+    roi: tuple[int, int, int, int] = (0, 0, 0, 0)
+    binning: tuple[int, int] = (1, 1)
+
+    def resolved(self, sensor: tuple[int, int]) -> tuple[int, int, int, int]:
+        """Return the roi with its zero width or height filled in from the sensor size."""
+        x, y, w, h = self.roi
+        return (x, y, w or sensor[0] - x, h or sensor[1] - y)
+
+    def image_size(self, sensor: tuple[int, int]) -> tuple[int, int]:
+        """Return the (width, height) of the images this window gives."""
+        _, _, w, h = self.resolved(sensor)
+        return (w // self.binning[0], h // self.binning[1])
+
+    def is_full(self, sensor: tuple[int, int]) -> bool:
+        """Return True when the window is the whole sensor, unbinned."""
+        return self.resolved(sensor) == (0, 0, *sensor) and self.binning == (1, 1)
+
+    def check(self, sensor: tuple[int, int]) -> None:
+        """Raise SourceError naming the parameter when the window does not fit the sensor."""
+        x, y, w, h = self.resolved(sensor)
+        bx, by = self.binning
+        if w <= 0 or h <= 0 or x + w > sensor[0] or y + h > sensor[1]:
+            raise SettingError(
+                f"parameter 'camera.roi' = {list(self.roi)} does not fit the sensor "
+                f'{sensor[0]}x{sensor[1]} (camera.width x camera.height)'
+            )
+        for name, value, size in (
+            ('x offset', x, bx),
+            ('y offset', y, by),
+            ('width', w, bx),
+            ('height', h, by),
+        ):
+            if value % size:
+                raise SettingError(
+                    f"parameter 'camera.roi' = {list(self.roi)}: its {name} {value} is not a "
+                    f"multiple of the binning {size} (parameter 'camera.binning')"
+                )
 
 
 def _natural_key(path: Path) -> list[Any]:
@@ -94,6 +163,13 @@ class Source:
     def reopen(self) -> None:
         """Try to open the source again after a SourceError (raises SourceError)."""
         raise SourceError(f'{self.description}: cannot be reopened')
+
+    def status(self) -> dict[str, Any]:
+        """Values for /diagnostics beyond the node's own (the same keys every call)."""
+        return {}
+
+    def interrupt(self) -> None:
+        """Make a `read` blocked on the device return soon (with SourceError); for shutdown."""
 
     def close(self) -> None:
         """Release the source; safe to call more than once."""
@@ -123,7 +199,10 @@ class FolderSource(Source):
                 f'folder {self.folder} holds no images ({", ".join(IMAGE_SUFFIXES)})'
             )
         self._next = 0
-        self._flag = cv2.IMREAD_GRAYSCALE if encoding == 'mono8' else cv2.IMREAD_COLOR
+        # 16-bit files keep their depth: mono16 publishes it, the others take the top 8 bits.
+        self._flag = cv2.IMREAD_ANYDEPTH | (
+            cv2.IMREAD_COLOR if encoding == 'bgr8' else cv2.IMREAD_GRAYSCALE
+        )
 
     def read(self, now):
         if self._next >= len(self.files):
@@ -251,20 +330,83 @@ class DeviceSource(_CaptureSource):
         return convert(image, self.encoding), stamp
 
 
+class WindowedSource(Source):
+    """Another source's frames cut to a region of interest and binned (block means)."""
+
+    def __init__(self, source: Source, window: Window, sensor: tuple[int, int]):
+        window.check(sensor)
+        self.source = source
+        self.window = window
+        self.sensor = sensor
+        self.live = source.live
+        self.description = source.description
+
+    def read(self, now):
+        frame = self.source.read(now)
+        if frame is None:
+            return None
+        image = frame[0]
+        if image.shape[1::-1] != self.sensor:
+            raise FrameError(
+                f'{self.description}: a {image.shape[1]}x{image.shape[0]} frame, not the '
+                f'sensor {self.sensor[0]}x{self.sensor[1]} the region of interest is cut from'
+            )
+        x, y, w, h = self.window.resolved(self.sensor)
+        bx, by = self.window.binning
+        rows, cols = slice(y, y + h), slice(x, x + w)
+        image = image[rows, cols]
+        if (bx, by) != (1, 1):
+            blocks = image.reshape(h // by, by, w // bx, bx, *image.shape[2:])
+            image = blocks.mean(axis=(1, 3)).round().astype(image.dtype)
+        return (np.ascontiguousarray(image), *frame[1:])
+
+    def reopen(self) -> None:
+        self.source.reopen()
+
+    def status(self):
+        return self.source.status()
+
+    def interrupt(self) -> None:
+        self.source.interrupt()
+
+    def close(self) -> None:
+        self.source.close()
+
+
 def open_source(
-    spec: str, encoding: str = 'mono8', loop: bool = False, size: tuple[int, int] | None = None
+    spec: str,
+    encoding: str = 'mono8',
+    loop: bool = False,
+    size: tuple[int, int] | None = None,
+    settings=None,
 ) -> Source:
     """
     Open the source named by a `camera.source` string (see the module doc).
 
-    SourceError when it does not exist or cannot be opened.  `size` is requested from
-    devices only.
+    SourceError when it does not exist or cannot be opened.  `size` (the sensor's width and
+    height) is requested from V4L2 devices and checked against GenICam ones; `settings` (a
+    `genicam.GenICamSettings`) are a GenICam camera's, their `roi` and `binning` applied to
+    the frames of any other source.
     """
     if encoding not in ENCODINGS:
         raise SourceError(f'unsupported encoding {encoding!r} (supported: {", ".join(ENCODINGS)})')
     spec = spec.strip()
     if not spec:
         raise SourceError('empty source')
+    if spec.startswith('aravis:'):
+        from .genicam import GenICamSettings, GenICamSource  # Aravis only when asked for
+
+        device = spec.removeprefix('aravis:')
+        return GenICamSource(device, encoding, settings or GenICamSettings(), size)
+    source = _open_plain(spec, encoding, loop, size)
+    if settings is not None and size is not None:
+        window = Window(tuple(settings.roi), tuple(settings.binning))
+        if not window.is_full(size):
+            return WindowedSource(source, window, size)
+    return source
+
+
+def _open_plain(spec, encoding, loop, size) -> Source:
     if spec.isdigit():
         return DeviceSource(int(spec), encoding, size)
     if spec.startswith('/dev/'):
@@ -274,4 +416,6 @@ def open_source(
         return FolderSource(path, encoding, loop)
     if path.is_file():
         return VideoSource(path, encoding, loop)
-    raise SourceError(f'{spec} is no device number, device, file or folder (not found)')
+    raise SourceError(
+        f'{spec} is no device number, device, file, folder or aravis:<camera> (not found)'
+    )

@@ -17,6 +17,7 @@ KEYS = {
     'yaml': 'python3-yaml',
     'matplotlib': 'python3-matplotlib',
     'serial': 'python3-serial',
+    'gi': 'python3-gi',
 }
 ROS = {
     'rclpy', 'sensor_msgs', 'std_msgs', 'geometry_msgs', 'diagnostic_msgs', 'rosgraph_msgs',
