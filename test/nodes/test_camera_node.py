@@ -30,7 +30,7 @@ from risley_camera_node.sources import (  # noqa: E402
     SourceError,
     VideoSource,
 )
-from risley_core.config import load_parameters  # noqa: E402
+from risley_core.config import load_parameters, ParameterError  # noqa: E402
 from risley_ros.images import image_to_numpy  # noqa: E402
 from sensor_msgs.msg import CameraInfo, Image  # noqa: E402
 from suite import CONFIG, ROOT  # noqa: E402
@@ -464,3 +464,45 @@ def test_stamp_offset_moves_the_stamp_from_the_grab_to_the_exposure(context, tmp
     # Grabbed a moment ago (<= 1 s at 30 Hz under load), stamped 0.75 s before the grab.
     assert all(0.75e9 <= now - s < 5.75e9 for s in stamps), [now - s for s in stamps]
     assert {_stamp_ns(i.header.stamp) for i in infos} & set(stamps)
+
+
+def test_roi_and_binning_are_cut_from_folder_frames_and_named_in_camera_info(context, tmp_path):
+    frames = _gray_frames(3)
+    folder = _write_folder(tmp_path / 'frames', frames)
+    roi, binning = [8, 6, 32, 24], [2, 3]
+    images, infos, _ = _run_camera(
+        context,
+        {'camera.source': str(folder), 'camera.loop': True, 'camera.roi': roi,
+         'camera.binning': binning},
+        count=4,
+    )
+    # Each image: the frame's window, each pixel the mean of its 2 x 3 block (rounded).
+    x, y, w, h = roi
+    expected = [
+        np.round(f[y: y + h, x: x + w].reshape(h // 3, 3, w // 2, 2).mean(axis=(1, 3))).astype(
+            np.uint8) for f in frames
+    ]
+    for msg in images:
+        assert (msg.width, msg.height) == (16, 8)
+        _match(image_to_numpy(msg), expected)
+    info = infos[-1]
+    assert (info.width, info.height) == (W, H)
+    assert (info.roi.x_offset, info.roi.y_offset, info.roi.width, info.roi.height) == tuple(roi)
+    assert (info.binning_x, info.binning_y) == (2, 3)
+
+
+@pytest.mark.parametrize(
+    'roi, binning, words',
+    [([0, 0, 65, 0], [1, 1], ['camera.roi', 'does not fit']),
+     ([1, 0, 32, 24], [2, 1], ['camera.roi', 'x offset 1', 'multiple of the binning 2'])],
+)
+def test_a_window_that_does_not_fit_stops_the_node_naming_it(context, tmp_path, roi, binning,
+                                                             words):
+    folder = _write_folder(tmp_path / 'frames', _gray_frames(1))
+    with pytest.raises(ParameterError) as info:
+        CameraNode(context=context, parameter_overrides=[
+            Parameter('camera.width', value=W), Parameter('camera.height', value=H),
+            Parameter('camera.principal_point', value=[31.5, 23.5]),
+            Parameter('camera.source', value=str(folder)), Parameter('camera.roi', value=roi),
+            Parameter('camera.binning', value=binning)])
+    assert all(word in str(info.value) for word in words), str(info.value)
