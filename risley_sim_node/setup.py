@@ -18,6 +18,9 @@ setup(
     description='risley sim node.',
     license='Apache-2.0',
     entry_points={
-        'console_scripts': ['sim_node = risley_sim_node:main'],
+        'console_scripts': [
+            'sim_node = risley_sim_node:main',
+            'controller_standin = risley_sim_node:controller_standin',
+        ],
     },
 )

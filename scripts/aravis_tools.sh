@@ -31,19 +31,9 @@ have() {
 packages=(pkg-config gir1.2-aravis-0.8 aravis-tools libgirepository1.0-dev libcairo2-dev)
 missing=()
 for p in "${packages[@]}"; do have "$p" || missing+=("$p"); done
-if [ ${#missing[@]} -gt 0 ]; then
-  say "missing: ${missing[*]}"
-  if [ "$(id -u)" -ne 0 ]; then
-    say "not root: run 'sudo bash scripts/aravis_tools.sh' (or apt-get install -y ${missing[*]})"
-  elif ! command -v apt-get >/dev/null; then
-    say "no apt-get on this system: install ${missing[*]} with its package manager"
-  else
-    say "apt-get install -y ${missing[*]} (about 40 MB to fetch)"
-    export DEBIAN_FRONTEND=noninteractive
-    apt-get update -qq || say "apt-get update failed"
-    apt-get install -y --no-install-recommends "${missing[@]}" || say "apt-get install failed"
-  fi
-fi
+# shellcheck source=scripts/apt_packages.sh
+source "$root/scripts/apt_packages.sh"
+apt_install aravis_tools.sh 'about 40 MB to fetch' "${missing[@]}"
 still=()
 for p in "${packages[@]}"; do have "$p" || still+=("$p"); done
 

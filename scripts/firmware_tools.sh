@@ -30,17 +30,9 @@ if [ ${#missing[@]} -eq 0 ]; then
   exit 0
 fi
 
-say "missing: ${missing[*]}"
-if [ "$(id -u)" -ne 0 ]; then
-  say "not root: run 'sudo bash scripts/firmware_tools.sh' (or apt-get install -y ${missing[*]})"
-elif ! command -v apt-get >/dev/null; then
-  say "no apt-get on this system: install ${missing[*]} with its package manager"
-else
-  say "apt-get install -y ${missing[*]} (up to about 335 MB to fetch, 3.3 GB on disk)"
-  export DEBIAN_FRONTEND=noninteractive
-  apt-get update -qq || say "apt-get update failed"
-  apt-get install -y --no-install-recommends "${missing[@]}" || say "apt-get install failed"
-fi
+# shellcheck source=scripts/apt_packages.sh
+source "$(dirname "${BASH_SOURCE[0]}")/apt_packages.sh"
+apt_install firmware_tools.sh 'up to about 335 MB to fetch, 3.3 GB on disk' "${missing[@]}"
 
 still=()
 for p in "${packages[@]}"; do have "$p" || still+=("$p"); done

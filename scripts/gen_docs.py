@@ -44,6 +44,7 @@ NODES = {
     'tracker': ('risley_tracker_node.tracker_node', 'SPECS', True),
     'motor': ('risley_motor_node.motor_node', 'SPECS', False),
     'camera': ('risley_camera_node.camera_node', 'CAMERA_SPECS', True),
+    'prism_controller': ('risley_sim_node.controller_standin', 'SPECS', False),
 }
 
 
@@ -107,7 +108,18 @@ ENDPOINTS = (
     Endpoint('tracker', 'in', 'prisms/joint_states', JOINTS, 'best effort', 200,
              "the prism angles, interpolated at each frame's exposure"),
     Endpoint('tracker', 'out', 'prisms/command', COMMAND, 'reliable', 1,
-             'one setpoint per processed frame'),
+             'one setpoint per processed frame',
+             (('tracker.command_output', ('prism_command',)),)),
+    Endpoint('tracker', 'out', 'prism_controller/joint_trajectory',
+             'trajectory_msgs/msg/JointTrajectory', 'reliable', 1,
+             'one two-point trajectory per processed frame, for joint_trajectory_controller '
+             '(remap to its `~/joint_trajectory`)',
+             (('tracker.command_output', ('joint_trajectory',)),)),
+    Endpoint('tracker', 'out', 'prism_controller/commands', 'std_msgs/msg/Float64MultiArray',
+             'reliable', 1,
+             'angles or velocities per processed frame, for a forward_command_controller (remap '
+             'to its `~/commands`)',
+             (('tracker.command_output', ('forward_position', 'forward_velocity')),)),
     Endpoint('tracker', 'out', 'tracker/observation', 'risley_msgs/msg/TrackerObservation',
              'reliable', 100, 'what it saw in each frame and what it did'),
     Endpoint('tracker', 'out', 'tracker/debug_image', IMAGE, 'reliable', 1,
@@ -121,6 +133,16 @@ ENDPOINTS = (
     Endpoint('motor', 'in', 'prisms/command', COMMAND, 'best effort', 1,
              'the setpoints'),
     Endpoint('motor', 'out', *DIAGNOSTICS, 'reliable', 10, 'status and counters'),
+    Endpoint('prism_controller', 'in', '~/joint_trajectory',
+             'trajectory_msgs/msg/JointTrajectory', 'reliable', 10,
+             "joint_trajectory_controller's input", (('controller.type', ('joint_trajectory',)),)),
+    Endpoint('prism_controller', 'in', '~/commands', 'std_msgs/msg/Float64MultiArray',
+             'reliable', 10, "forward_command_controller's input",
+             (('controller.type', ('forward_position', 'forward_velocity')),)),
+    Endpoint('prism_controller', 'out', '/joint_states', JOINTS, 'reliable', 100,
+             "joint_state_broadcaster's: every joint, `controller.extra_joints` first, prism 2 "
+             'before prism 1, at `controller.rate`'),
+    Endpoint('prism_controller', 'out', *DIAGNOSTICS, 'reliable', 10, 'status and counters'),
     Endpoint('camera', 'out', 'camera/image_raw', IMAGE, 'reliable', 10,
              'the frames, `camera.encoding`, `camera.roi` / `camera.binning` in size; stamp: the '
              "grab time (GenICam: the exposure's middle by the device's clock) plus "

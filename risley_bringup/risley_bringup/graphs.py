@@ -118,6 +118,24 @@ SERIAL_PATH = (
     TRACKER,
 )
 
+# The bench under ros2_control, closed in simulation: a stand-in for the lab's controller and
+# joint_state_broadcaster (/joint_states, every joint of the robot) on simulated stages, the sim
+# rendering from those joint states, the tracker sending joint trajectories.
+JOINT_STATES = (('prisms/joint_states', '/joint_states'),)
+ROS2_CONTROL_PATH = (
+    NodeSpec('risley_sim_node', 'controller_standin', 'prism_controller'),
+    NodeSpec(SIM.package, SIM.executable, SIM.name, {'sim.simulate_motors': False},
+             JOINT_STATES),
+    NodeSpec(TRACKER.package, TRACKER.executable, TRACKER.name, remaps=JOINT_STATES),
+)
+# Which controller is played and what the tracker sends it: a file of its own, first, its
+# sections the two nodes' own, so that any later file's `/**` overrides them.
+ROS2_CONTROL_BENCH = (
+    FileArgument('ros2_control_params_file', 'ros2_control.yaml',
+                 "parameter file of the ros2_control stand-in and the tracker's output"),
+    *SIM_BENCH,
+)
+
 GRAPHS = {
     g.name: g
     for g in (
@@ -142,6 +160,14 @@ GRAPHS = {
             # firmware_qemu: the emulator's contract (prints its pty, --initial-angles-deg)
             EmulatorSpec('risley_motor_node', 'firmware_qemu', angles_of=SIM.name),
             launch_file='sim_firmware.launch.py',
+        ),
+        GraphSpec(
+            'sim-ros2-control',
+            'ros2_control stand-in (joint_trajectory_controller, /joint_states) + sim '
+            '(rendering only) + tracker (joint trajectories)',
+            ROS2_CONTROL_PATH,
+            ROS2_CONTROL_BENCH,
+            launch_file='sim_ros2_control.launch.py',
         ),
         GraphSpec('hardware', 'camera + motor + tracker', (CAMERA, MOTOR, TRACKER), BENCH,
                   launch_file='hardware.launch.py'),

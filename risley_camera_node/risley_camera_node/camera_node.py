@@ -40,7 +40,7 @@ import time
 from rclpy.duration import Duration
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
-from risley_core.config import ParameterError, ParamSpec
+from risley_core.config import BINNING_SPEC, ParameterError, ParamSpec, ROI_SPEC
 from risley_ros.diagnostics import Diagnostics, ERROR, OK, Rejections, WARN
 from risley_ros.images import numpy_to_image
 from risley_ros.node_main import run
@@ -49,7 +49,7 @@ from risley_ros.topics import camera_info_from
 from sensor_msgs.msg import CameraInfo, Image
 
 from .genicam import GenICamSettings
-from .sources import ENCODINGS, FrameError, open_source, SettingError, SourceError, Window
+from .sources import ENCODINGS, FrameError, open_source, SettingError, SourceError, window_from
 
 CAMERA_SPECS = (
     # `-p camera.source:=0` reaches the node as an integer: taken as its text.
@@ -80,25 +80,8 @@ CAMERA_SPECS = (
         'frame_id of the images and camera_info (as the sim node)',
         coerce_str=True,
     ),
-    ParamSpec(
-        'camera.roi',
-        [0, 0, 0, 0],
-        'region of interest published, as CameraInfo.roi: x offset, y offset, width, height '
-        'in full-sensor (unbinned) pixels; width or height 0: to the sensor edge. Set on a '
-        'GenICam device, cut from the frames of other sources',
-        'px',
-        0,
-        65535,
-    ),
-    ParamSpec(
-        'camera.binning',
-        [1, 1],
-        "binning x, y as CameraInfo.binning_x/y: the device's on a GenICam camera, block "
-        'means of the frames of other sources',
-        '',
-        1,
-        64,
-    ),
+    ROI_SPEC,  # set on a GenICam device, cut from the frames of other sources
+    BINNING_SPEC,  # the device's on a GenICam camera, block means of other frames
     ParamSpec(
         'camera.exposure_time',
         0.0,
@@ -178,15 +161,9 @@ class CameraNode(Node):
             raise ParameterError(str(exc)) from None
         except SourceError as exc:
             raise ParameterError(f"parameter 'camera.source' = {spec!r}: {exc}") from None
-        self._window = Window(settings.roi, settings.binning)
-        self._image_size = self._window.image_size(sensor)
-
-        self._info = camera_info_from(self._camera, self._frame_id)
-        if not self._window.is_full(sensor):
-            x, y, w, h = self._window.resolved(sensor)
-            roi = self._info.roi
-            roi.x_offset, roi.y_offset, roi.width, roi.height = x, y, w, h
-        self._info.binning_x, self._info.binning_y = settings.binning
+        window = window_from(settings.roi, settings.binning, sensor)  # checked by open_source
+        self._image_size = window.image_size
+        self._info = camera_info_from(self._camera, self._frame_id, window)
         self._image_pub = self.create_publisher(Image, 'camera/image_raw', DRIVER_QOS)
         self._info_pub = self.create_publisher(CameraInfo, 'camera/camera_info', DRIVER_QOS)
         self._diag = Diagnostics(self, hardware_id=self._source.description)

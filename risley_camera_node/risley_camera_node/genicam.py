@@ -41,7 +41,7 @@ import cv2
 import numpy as np
 
 from .device_clock import DeviceClock
-from .sources import FrameError, SettingError, Source, SourceError, Window
+from .sources import FrameError, SettingError, Source, SourceError, window_from
 
 __all__ = ['GenICamSettings', 'GenICamSource', 'PIXEL_FORMATS', 'load_aravis']
 
@@ -245,9 +245,8 @@ class GenICamSource(Source):
                 f"parameter 'camera.binning' = {list(s.binning)}: "
                 f'{self.description} has no binning'
             )
-        window = Window(tuple(s.roi), (bx, by))
-        window.check(sensor)
-        x, y, w, h = window.resolved(sensor)
+        window = window_from(s.roi, s.binning, sensor)
+        x, y, w, h = window.x, window.y, window.width, window.height
         region = (x // bx, y // by, w // bx, h // by)  # GenICam: in binned pixels
         # Offsets to 0 first: the size's range depends on them, theirs on the size.
         if camera.is_region_offset_available():

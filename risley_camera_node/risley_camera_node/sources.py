@@ -17,7 +17,7 @@ and ``stamp = now()`` taken the moment the frame was grabbed (for a device: when
 handed the buffer over, before decoding), or ``None`` at the end of a file or folder that
 does not loop.  A GenICam source returns ``(image, stamp, age)``: its frame's exposure was
 `age` seconds before `stamp` (the device says when).  A region of interest and binning
-(`Window`, as CameraInfo gives them) are the device's for GenICam cameras and applied to
+(`window_from`, as CameraInfo gives them) are the device's for GenICam cameras and applied to
 the frames of the other sources (`WindowedSource`).  Errors are `SourceError` (cannot
 open; a device that stopped delivering), `SettingError` (a parameter the source cannot
 take) or `FrameError` (one unreadable file in a folder; the next one may be fine).
@@ -26,7 +26,6 @@ take) or `FrameError` (one unreadable file in a folder; the next one may be fine
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import dataclass
 import os
 from pathlib import Path
 import re
@@ -34,6 +33,7 @@ from typing import Any
 
 import cv2
 import numpy as np
+from risley_core.imaging import SensorWindow
 
 __all__ = [
     'ENCODINGS',
@@ -45,7 +45,7 @@ __all__ = [
     'FolderSource',
     'VideoSource',
     'DeviceSource',
-    'Window',
+    'window_from',
     'WindowedSource',
     'open_source',
     'convert',
@@ -93,52 +93,16 @@ def convert(image: np.ndarray, encoding: str) -> np.ndarray:
     return gray if encoding == 'mono8' else cv2.cvtColor(gray, cv2.COLOR_GRAY2BGR)
 
 
-@dataclass(frozen=True)
-class Window:
-    """
-    A region of interest and binning, as sensor_msgs/CameraInfo gives them.
-
-    `roi` (x offset, y offset, width, height) in full-sensor, unbinned pixels, width or
-    height 0 meaning "to the sensor's edge"; the image is roi width / binning_x wide.
-    """
-
-    roi: tuple[int, int, int, int] = (0, 0, 0, 0)
-    binning: tuple[int, int] = (1, 1)
-
-    def resolved(self, sensor: tuple[int, int]) -> tuple[int, int, int, int]:
-        """Return the roi with its zero width or height filled in from the sensor size."""
-        x, y, w, h = self.roi
-        return (x, y, w or sensor[0] - x, h or sensor[1] - y)
-
-    def image_size(self, sensor: tuple[int, int]) -> tuple[int, int]:
-        """Return the (width, height) of the images this window gives."""
-        _, _, w, h = self.resolved(sensor)
-        return (w // self.binning[0], h // self.binning[1])
-
-    def is_full(self, sensor: tuple[int, int]) -> bool:
-        """Return True when the window is the whole sensor, unbinned."""
-        return self.resolved(sensor) == (0, 0, *sensor) and self.binning == (1, 1)
-
-    def check(self, sensor: tuple[int, int]) -> None:
-        """Raise SourceError naming the parameter when the window does not fit the sensor."""
-        x, y, w, h = self.resolved(sensor)
-        bx, by = self.binning
-        if w <= 0 or h <= 0 or x + w > sensor[0] or y + h > sensor[1]:
-            raise SettingError(
-                f"parameter 'camera.roi' = {list(self.roi)} does not fit the sensor "
-                f'{sensor[0]}x{sensor[1]} (camera.width x camera.height)'
-            )
-        for name, value, size in (
-            ('x offset', x, bx),
-            ('y offset', y, by),
-            ('width', w, bx),
-            ('height', h, by),
-        ):
-            if value % size:
-                raise SettingError(
-                    f"parameter 'camera.roi' = {list(self.roi)}: its {name} {value} is not a "
-                    f"multiple of the binning {size} (parameter 'camera.binning')"
-                )
+def window_from(roi, binning, sensor: tuple[int, int]) -> SensorWindow:
+    """Return the window of `camera.roi` and `camera.binning`; SettingError naming them."""
+    window = SensorWindow.from_roi(roi, binning, sensor)
+    problem = window.problem(sensor)
+    if problem is not None:
+        raise SettingError(
+            f"parameter 'camera.roi' = {list(roi)} with 'camera.binning' = {list(binning)}: "
+            f'{problem} (camera.width x camera.height)'
+        )
+    return window
 
 
 def _natural_key(path: Path) -> list[Any]:
@@ -333,8 +297,7 @@ class DeviceSource(_CaptureSource):
 class WindowedSource(Source):
     """Another source's frames cut to a region of interest and binned (block means)."""
 
-    def __init__(self, source: Source, window: Window, sensor: tuple[int, int]):
-        window.check(sensor)
+    def __init__(self, source: Source, window: SensorWindow, sensor: tuple[int, int]):
         self.source = source
         self.window = window
         self.sensor = sensor
@@ -351,12 +314,13 @@ class WindowedSource(Source):
                 f'{self.description}: a {image.shape[1]}x{image.shape[0]} frame, not the '
                 f'sensor {self.sensor[0]}x{self.sensor[1]} the region of interest is cut from'
             )
-        x, y, w, h = self.window.resolved(self.sensor)
-        bx, by = self.window.binning
-        rows, cols = slice(y, y + h), slice(x, x + w)
+        win = self.window
+        rows, cols = slice(win.y, win.y + win.height), slice(win.x, win.x + win.width)
         image = image[rows, cols]
+        bx, by = win.binning_x, win.binning_y
         if (bx, by) != (1, 1):
-            blocks = image.reshape(h // by, by, w // bx, bx, *image.shape[2:])
+            w, h = win.image_size
+            blocks = image.reshape(h, by, w, bx, *image.shape[2:])
             image = blocks.mean(axis=(1, 3)).round().astype(image.dtype)
         return (np.ascontiguousarray(image), *frame[1:])
 
@@ -398,11 +362,12 @@ def open_source(
 
         device = spec.removeprefix('aravis:')
         return GenICamSource(device, encoding, settings or GenICamSettings(), size)
-    source = _open_plain(spec, encoding, loop, size)
+    window = None
     if settings is not None and size is not None:
-        window = Window(tuple(settings.roi), tuple(settings.binning))
-        if not window.is_full(size):
-            return WindowedSource(source, window, size)
+        window = window_from(settings.roi, settings.binning, size)  # before opening
+    source = _open_plain(spec, encoding, loop, size)
+    if window is not None and not window.is_full(size):
+        return WindowedSource(source, window, size)
     return source
 
 

@@ -8,6 +8,7 @@ import math
 from builtin_interfaces.msg import Time as TimeMsg
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from risley_core.control import check_stage_state, MAX_FUTURE_STAMP
+from risley_core.imaging import SensorWindow
 from risley_core.optics import Camera
 from sensor_msgs.msg import CameraInfo, JointState
 
@@ -75,29 +76,30 @@ def fresh_stamp(stamp: TimeMsg, now: float, max_future: float = MAX_FUTURE_STAMP
     return t
 
 
-def joint_state(stamp, positions, velocities) -> JointState:
-    """Build a /prisms/joint_states message: joints prism1, prism2 [rad, rad/s]."""
+def joint_state(stamp, positions, velocities, names=JOINTS) -> JointState:
+    """Build a /prisms/joint_states message: joints `names` (prism 1, 2) [rad, rad/s]."""
     msg = JointState()
     msg.header.stamp = stamp
-    msg.name = list(JOINTS)
+    msg.name = list(names)
     msg.position = [float(a) for a in positions]
     msg.velocity = [float(w) for w in velocities]
     return msg
 
 
-def read_joint_state(msg: JointState):
+def read_joint_state(msg: JointState, names=JOINTS):
     """
-    Return (theta1, theta2, omega1, omega2) from a JointState.
+    Return (theta1, theta2, omega1, omega2) of joints `names` (prism 1, 2) from a JointState.
 
-    Or raise ValueError saying what is wrong (missing joints, NaN, implausible values;
-    `check_stage_state`).
+    Other joints and their order do not matter (joint_state_broadcaster publishes every joint
+    of a robot).  Or raise ValueError saying what is wrong (missing joints, NaN, implausible
+    values; `check_stage_state`).
     """
     try:
-        i, j = msg.name.index(JOINTS[0]), msg.name.index(JOINTS[1])
+        i, j = msg.name.index(names[0]), msg.name.index(names[1])
         positions = (msg.position[i], msg.position[j])
     except (ValueError, IndexError):
         raise ValueError(
-            f'joint_states must name {JOINTS[0]} and {JOINTS[1]} with positions, '
+            f'joint_states must name {names[0]} and {names[1]} with positions, '
             f'got names {list(msg.name)}'
         ) from None
     velocities = (
@@ -107,9 +109,11 @@ def read_joint_state(msg: JointState):
     return positions + velocities
 
 
-def camera_info_from(camera: Camera, frame_id: str = 'camera') -> CameraInfo:
+def camera_info_from(
+    camera: Camera, frame_id: str = 'camera', window: SensorWindow | None = None
+) -> CameraInfo:
     """
-    Return the CameraInfo of the camera.
+    Return the CameraInfo of the camera, its images showing `window` (None: the whole sensor).
 
     K from f / pixel size and the principal point; `distortion_model` and D the camera's
     (`camera.distortion_model`, `camera.distortion`), and with none plumb_bob with five zeros
@@ -129,7 +133,24 @@ def camera_info_from(camera: Camera, frame_id: str = 'camera') -> CameraInfo:
     info.k = [fx, 0.0, cx, 0.0, fx, cy, 0.0, 0.0, 1.0]
     info.r = [1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0]
     info.p = [fx, 0.0, cx, 0.0, 0.0, fx, cy, 0.0, 0.0, 0.0, 1.0, 0.0]
+    if window is not None:
+        # REP 104: roi all zeros is the whole sensor; binning 1 and 0 both mean none.
+        if not window.is_full((camera.width, camera.height)):
+            roi = info.roi
+            roi.x_offset, roi.y_offset = window.x, window.y
+            roi.width, roi.height = window.width, window.height
+        info.binning_x, info.binning_y = window.binning_x, window.binning_y
     return info
+
+
+def window_from_info(info: CameraInfo, sensor: tuple[int, int]) -> SensorWindow:
+    """Return the part of the sensor the images of `info` show (REP 104's roi and binning)."""
+    roi = info.roi
+    return SensorWindow.from_roi(
+        (roi.x_offset, roi.y_offset, roi.width, roi.height),
+        (info.binning_x, info.binning_y),
+        sensor,
+    )
 
 
 def camera_from_info(info: CameraInfo, camera: Camera) -> Camera:

@@ -29,11 +29,14 @@ from rclpy.clock import ClockType
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from risley_core.config import (
+    BINNING_SPEC,
     COMMAND_TIMEOUT_SPEC,
+    JOINT_NAMES_SPEC,
     MAX_ACCELERATION_SPEC,
     MAX_VELOCITY_SPEC,
     ParameterError,
     ParamSpec,
+    ROI_SPEC,
 )
 from risley_core.control import (
     advance,
@@ -48,7 +51,13 @@ from risley_core.control import (
     PATH_MODES,
     TargetPath,
 )
-from risley_core.imaging import exposure_window, Renderer, RenderSettings, STAMP_AT
+from risley_core.imaging import (
+    exposure_window,
+    Renderer,
+    RenderSettings,
+    SensorWindow,
+    STAMP_AT,
+)
 from risley_core.optics import perturbed_from_parameters
 from risley_msgs.msg import PrismCommand
 from risley_ros import diagnostics
@@ -123,6 +132,9 @@ SPECS = (
     ParamSpec(
         'marker.diameter', 0.02, 'diameter of the white marker on the target plane', 'm', 1e-4, 1.0
     ),
+    ROI_SPEC,  # rendered alone, at a cost in proportion to its area
+    JOINT_NAMES_SPEC,  # of prisms/joint_states, in and out
+    BINNING_SPEC,
     MAX_VELOCITY_SPEC,
     MAX_ACCELERATION_SPEC,
     COMMAND_TIMEOUT_SPEC,
@@ -294,6 +306,15 @@ class SimNode(Node):
         p = self.p = declare(self, SPECS)
         self.true = self._true_system(p)
         self.path = target_path(p)
+        self.joint_names = tuple(p['prisms.joint_names'])
+        sensor = (nominal.camera.width, nominal.camera.height)
+        self.window = SensorWindow.from_roi(p['camera.roi'], p['camera.binning'], sensor)
+        problem = self.window.problem(sensor)
+        if problem is not None:
+            raise ParameterError(
+                f"parameter 'camera.roi' = {list(p['camera.roi'])} with 'camera.binning' = "
+                f"{list(p['camera.binning'])}: {problem} (camera.width x camera.height)"
+            )
         self.renderer = self._renderer()
         self._rng = np.random.default_rng(p['sim.seed'] + 7)
         limits = self._limits()
@@ -336,7 +357,8 @@ class SimNode(Node):
             )
         self.diag = diagnostics.Diagnostics(self, hardware_id='risley simulator')
         self.rejected = diagnostics.Rejections(self)
-        self.info = camera_info_from(nominal.camera)  # what a calibrated camera would publish
+        # What a calibrated camera would publish, with the window it renders.
+        self.info = camera_info_from(nominal.camera, 'camera', self.window)
         self.dt = 1.0 / p['sim.motor_rate']
         self.frame_period = 1.0 / p['sim.camera_rate']
         self.sim_time = 1.0 if self.pub_clock else None  # simulated clock [s]
@@ -377,6 +399,7 @@ class SimNode(Node):
                 noise_sigma=p['sim.noise_sigma'],
                 seed=p['sim.seed'],
             ),
+            self.window,
         )
 
     @staticmethod
@@ -461,7 +484,7 @@ class SimNode(Node):
     def on_joints(self, msg: JointState) -> None:
         try:
             stamp = fresh_stamp(msg.header.stamp, self.now())
-            angles = read_joint_state(msg)[:2]
+            angles = read_joint_state(msg, self.joint_names)[:2]
         except ValueError as exc:
             self.rejected('joint_state', str(exc))
             return
@@ -518,7 +541,7 @@ class SimNode(Node):
             velocities = [a.velocity for a in self.axes]
             enc = [e.read(a.position) for e, a in zip(self.encoders, self.axes)]
         if self.p['sim.simulate_motors']:
-            self.pub_joints.publish(joint_state(to_stamp(t), enc, velocities))
+            self.pub_joints.publish(joint_state(to_stamp(t), enc, velocities, self.joint_names))
         if t + 1e-9 < self.next_frame:
             return
         late = math.ceil((t - self.next_frame) / self.frame_period)

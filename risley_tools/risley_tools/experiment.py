@@ -106,6 +106,8 @@ class Listener:
         self.observations: list = []
         self.targets: dict[int, tuple[float, float, float]] = {}
         self.joints: dict[int, tuple[float, float]] = {}
+        # The sim's true prism angles at each frame's stamp (/sim/prism_angles).
+        self.true_prisms: dict[int, tuple[float, float]] = {}
         self.first_target_stamp: float | None = None
         self.newest_target_stamp = -math.inf
         q = QoSProfile(depth=200)
@@ -113,6 +115,7 @@ class Listener:
         self.node.create_subscription(PointStamped, '/sim/target', self._target, q)
         # Reliable: scoring wants every sample, late or not.
         self.node.create_subscription(JointState, '/prisms/joint_states', self._joints, q)
+        self.node.create_subscription(JointState, '/sim/prism_angles', self._true_prisms, q)
         self.recorder = None
         if bag_path is not None:
             try:
@@ -147,6 +150,10 @@ class Listener:
     def _joints(self, m) -> None:
         if len(m.position) >= 2:
             self.joints[stamp_nanoseconds(m.header.stamp)] = (m.position[0], m.position[1])
+
+    def _true_prisms(self, m) -> None:
+        if len(m.position) >= 2:
+            self.true_prisms[stamp_nanoseconds(m.header.stamp)] = (m.position[0], m.position[1])
 
     def close(self) -> None:
         self._stop.set()

@@ -75,7 +75,7 @@ class DebugImage:
             )
         self.enabled = enabled
 
-    def publish(self, gray, header, found, near, obs) -> None:
+    def publish(self, gray, header, found, near, obs, window=None) -> None:
         """
         Publish `gray` annotated, unless off, nobody listens or the last one is too recent.
 
@@ -91,6 +91,8 @@ class DebugImage:
             the predicted pixel the detector searched around first [px].
         obs
             the frame's observation (status, pixel error).
+        window : SensorWindow | None
+            the part of the sensor the frame shows; the centre is drawn where it falls in it.
 
         """
         if not self.enabled or self.pub.get_subscription_count() == 0:
@@ -100,7 +102,7 @@ class DebugImage:
             return
         self._last = now
         marks = Marks(
-            centre=self.centre,
+            centre=self.centre if window is None else window.to_image(*self.centre),
             marker=None if found is None else (found.u, found.v),
             marker_radius=10.0 if found is None else math.sqrt(found.area / math.pi) + 4.0,
             window=near,

@@ -4,7 +4,8 @@ risley tracker node: marker detection, inverse trace, inverse solve, prism comma
 Per frame (paper Fig. 8): detect the marker (`risley_core.imaging.detect`), read the prism
 angles at the frame's exposure time from /prisms/joint_states, locate the target on
 the plane at D2 and solve for the prism angles (`risley_core.control.tracking`), publish
-/prisms/command and /tracker/observation.  Frames are processed by a worker thread
+the command (prisms/command, or a ros2_control controller's topic: `command_outputs.py`) and
+/tracker/observation.  Frames are processed by a worker thread
 that always takes the newest frame: when processing cannot keep up, older frames are
 dropped, never queued.  Every processed frame sends a command (the last one again
 when the tracking law needs no new one), since the stages stop when commands stop
@@ -29,7 +30,13 @@ import time
 
 from rclpy.node import Node
 from rclpy.qos import QoSProfile
-from risley_core.config import MAX_ACCELERATION_SPEC, MAX_VELOCITY_SPEC, ParameterError, ParamSpec
+from risley_core.config import (
+    JOINT_NAMES_SPEC,
+    MAX_ACCELERATION_SPEC,
+    MAX_VELOCITY_SPEC,
+    ParameterError,
+    ParamSpec,
+)
 from risley_core.control import (
     AngleHistory,
     ESTIMATORS,
@@ -37,9 +44,9 @@ from risley_core.control import (
     Tracker,
     TrackStatus,
 )
-from risley_core.imaging import DetectorSettings, MarkerDetector
+from risley_core.imaging import DetectorSettings, MarkerDetector, SensorWindow
 from risley_core.optics import METHODS, Solver
-from risley_msgs.msg import PrismCommand, TrackerObservation
+from risley_msgs.msg import TrackerObservation
 from risley_ros import diagnostics
 from risley_ros.images import ImageError, to_gray
 from risley_ros.node_main import run
@@ -47,14 +54,15 @@ from risley_ros.params import declare, declare_system, serve_changes
 from risley_ros.topics import (
     camera_from_info,
     clock_seconds,
-    COMMAND_PUB_QOS,
     fresh_stamp,
     JOINT_STATE_SUB_QOS,
     read_joint_state,
+    stamp_nanoseconds,
     stamp_seconds,
-    to_stamp,
+    window_from_info,
 )
 from risley_tracker_node import debug_image
+from risley_tracker_node.command_outputs import CommandOutput, OUTPUTS
 from sensor_msgs.msg import CameraInfo, Image, JointState
 
 SPECS = (
@@ -219,6 +227,35 @@ SPECS = (
         "distortion: the tracker's model is rebuilt, tracking starts over) or ignore",
         choices=('check', 'use', 'ignore'),
     ),
+    ParamSpec(
+        'tracker.command_output',
+        'prism_command',
+        'what the commands are sent as: prism_command (risley_msgs/PrismCommand on '
+        "prisms/command, for the motor node or the sim), joint_trajectory (for ros2_control's "
+        'joint_trajectory_controller, on prism_controller/joint_trajectory), forward_position or '
+        'forward_velocity (std_msgs/Float64MultiArray for a forward_command_controller, on '
+        "prism_controller/commands); remap the topic to the controller's",
+        choices=OUTPUTS,
+    ),
+    ParamSpec(
+        'tracker.trajectory_horizon',
+        0.1,
+        "joint_trajectory: the trajectory runs at the command's velocities this long past its "
+        'effect time, then slows to rest in as long (the coast when commands stop: twice it)',
+        's',
+        0.001,
+        10.0,
+    ),
+    ParamSpec(
+        'tracker.velocity_gain',
+        20.0,
+        'forward_velocity: velocity sent per radian of angle error at the effect time, '
+        'besides the feed-forward',
+        '1/s',
+        0.0,
+        1000.0,
+    ),
+    JOINT_NAMES_SPEC,
     MAX_VELOCITY_SPEC,
     MAX_ACCELERATION_SPEC,
     ParamSpec(
@@ -308,7 +345,12 @@ class TrackerNode(Node):
             self.system.camera.principal_point, p['detector.roi_half_size'])
         self.angles = AngleHistory()
         self._angles_lock = threading.Lock()
-        self.pub_command = self.create_publisher(PrismCommand, 'prisms/command', COMMAND_PUB_QOS)
+        self.joint_names = tuple(p['prisms.joint_names'])
+        self.output = CommandOutput(
+            self, p['tracker.command_output'], self.joint_names, p['tracker.trajectory_horizon'],
+            p['tracker.velocity_gain'], self.max_velocity, self._encoder_angles_at,
+        )
+        self.pub_command = self.output.pub
         # Reliable, keep last 100 (3 s at 30 Hz): a recorder or scorer starved for a moment by a
         # busy CPU still gets every observation (with 10, under one busy process the bag lost
         # a quarter of them while the tracker processed every frame).
@@ -324,6 +366,11 @@ class TrackerNode(Node):
             JointState, 'prisms/joint_states', self.on_joints, JOINT_STATE_SUB_QOS
         )
         self._camera_info = p['tracker.camera_info']
+        # The window of the sensor each frame shows (camera_info's roi and binning), by the
+        # stamp it shares with its frame, and the newest: a frame whose info has not come yet
+        # is taken with the newest window of its size.
+        self._windows: dict[int, SensorWindow] = {}
+        self._window = SensorWindow.full(self._sensor)
         if self._camera_info != 'ignore':
             self.create_subscription(
                 CameraInfo, 'camera/camera_info', self.on_camera_info, QoSProfile(depth=1)
@@ -371,6 +418,7 @@ class TrackerNode(Node):
                 p['detector.roi_half_size'],
             )
             self.max_velocity = math.radians(p['motor.max_velocity_deg'])
+            self.output.max_velocity = self.max_velocity
             self.warn_error_px = p['tracker.warn_error_px']
             offsets = tuple(math.radians(a) for a in p['motor.encoder_offset_deg'])
             with self._angles_lock:  # the history holds true angles: move it with the offsets
@@ -379,6 +427,19 @@ class TrackerNode(Node):
 
     def _now(self) -> float:
         return clock_seconds(self)
+
+    def _encoder_angles_at(self, t: float):
+        """Return the encoder angles at t from the joint states (a little ahead: extrapolated)."""
+        with self._angles_lock:
+            angles = self.angles.at(t, max_extrapolation=0.2)
+            offsets = self.offsets
+        if angles is None:
+            return None
+        return angles[0] - offsets[0], angles[1] - offsets[1]
+
+    @property
+    def _sensor(self) -> tuple[int, int]:
+        return (self.system.camera.width, self.system.camera.height)
 
     @property
     def skipped(self) -> int:
@@ -389,7 +450,7 @@ class TrackerNode(Node):
     def on_joints(self, msg: JointState) -> None:
         try:
             stamp = fresh_stamp(msg.header.stamp, self._now())
-            t1, t2, w1, w2 = read_joint_state(msg)
+            t1, t2, w1, w2 = read_joint_state(msg, self.joint_names)
         except ValueError as exc:
             self.rejected('joint_state', str(exc))
             return
@@ -418,6 +479,15 @@ class TrackerNode(Node):
         except ValueError as exc:
             self.rejected('camera_info', str(exc))
             return
+        window = window_from_info(msg, self._sensor)
+        problem = window.problem(self._sensor)
+        if problem is not None:
+            self.rejected('camera_info', f'camera_info roi and binning: {problem}')
+            return
+        self._window = window
+        self._windows[stamp_nanoseconds(msg.header.stamp)] = window
+        while len(self._windows) > 64:
+            del self._windows[next(iter(self._windows))]
         if same_camera(camera, current):
             return
         what = (
@@ -444,18 +514,23 @@ class TrackerNode(Node):
         except ValueError as exc:
             self.rejected('frame', str(exc))
             return
-        if (msg.width, msg.height) != (cam.width, cam.height):
-            self.rejected(
-                'frame',
-                f'image of {msg.width}x{msg.height} px, camera.width/height say '
-                f'{cam.width}x{cam.height}',
-            )
-            return
+        window = self._windows.get(stamp_nanoseconds(msg.header.stamp), self._window)
+        if (msg.width, msg.height) != window.image_size:
+            full = SensorWindow.full(self._sensor)
+            if (msg.width, msg.height) != full.image_size:
+                self.rejected(
+                    'frame',
+                    f'image of {msg.width}x{msg.height} px, but camera.width/height say '
+                    f'{cam.width}x{cam.height} and camera_info a window of '
+                    f'{window.image_size[0]}x{window.image_size[1]}',
+                )
+                return
+            window = full  # a full frame before (or without) its camera_info
         self._last_frame_at = time.monotonic()
         with self._wake:
             if self._frame is not None:
                 self.dropped += 1  # the worker is behind: the newest frame wins
-            self._frame = (msg, self._last_frame_at)
+            self._frame = (msg, self._last_frame_at, window)
             self._wake.notify()
 
     def _watch_inputs(self) -> None:
@@ -496,14 +571,17 @@ class TrackerNode(Node):
                     self._wake.wait(0.2)
                 frame, self._frame = self._frame, None
             if frame is not None:
-                msg, arrived = frame
+                msg, arrived, window = frame
                 self.times.add('wait', time.monotonic() - arrived)
                 try:
-                    self.process(msg)
+                    self.process(msg, window)
                 except Exception as exc:  # noqa: BLE001 - one bad frame must not stop tracking
                     self.rejected('frame', f'processing failed: {type(exc).__name__}: {exc}')
 
-    def process(self, msg: Image) -> None:
+    def process(self, msg: Image, window: SensorWindow | None = None) -> None:
+        """Track one frame, which shows `window` of the sensor (None: all of it)."""
+        window = window or SensorWindow.full(self._sensor)
+        full = window.is_full(self._sensor)
         clock = _StageClock(self.times)
         try:
             gray = to_gray(msg)
@@ -522,32 +600,33 @@ class TrackerNode(Node):
             )
             return
         with self._settings_lock:  # one set of settings for the frame
+            # The tracker works in sensor pixels, the detector in the frame's.
+            self.tracker.window_bounds = None if full else window.bounds
             near = self.tracker.predicted_pixel
+            near = None if near is None else window.to_image(*near)
             found = self.detector.detect(gray, near=near)
             clock.lap('detect')
-            command, obs = self.tracker.step(
-                stamp, None if found is None else (found.u, found.v), angles, now=self._now()
-            )
+            pixel = None if found is None else window.to_sensor(found.u, found.v)
+            command, obs = self.tracker.step(stamp, pixel, angles, now=self._now())
             if command is None:
                 # Keeps the stages' command stream fresh.
                 command = self.tracker.hold(self.tracker.effect_time)
         clock.lap('locate_solve')
         if command is not None:
-            out = PrismCommand()
-            out.header.stamp = to_stamp(command.stamp)  # when it takes effect
-            out.header.frame_id = 'prism'
             # Commands are in encoder angles, by the offsets the angles were read with.
-            out.prism1_angle = command.theta1 - offsets[0]
-            out.prism2_angle = command.theta2 - offsets[1]
-            out.prism1_velocity, out.prism2_velocity = command.omega1, command.omega2
-            self.pub_command.publish(out)
+            self.output.publish(
+                (command.theta1 - offsets[0], command.theta2 - offsets[1]),
+                (command.omega1, command.omega2),
+                command.stamp,
+                self._now(),
+            )
         self.frames += 1
         self._last_processed_at, self._skipped_seen = time.monotonic(), self.skipped
         latency = self._now() - stamp
         self.pub_obs.publish(observation_message(obs, msg.header.stamp, latency))
         clock.lap('publish')
         self._report(obs, stamp, latency)
-        self.debug_image.publish(gray, msg.header, found, near, obs)  # after the command
+        self.debug_image.publish(gray, msg.header, found, near, obs, window)  # after the command
 
     def _report(self, obs, stamp: float, latency: float) -> None:
         """Report the last 2 s of frames on /diagnostics: OK only if the target is followed."""

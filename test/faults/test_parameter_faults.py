@@ -135,9 +135,12 @@ def list_bad_values(spec):
     out = [
         ('scalar', e),
         ('string', 'abc'),
-        ('strings', [str(x) for x in d] or ['a']),
         ('bools', [True] * n),
     ]
+    if isinstance(e, str):  # a list of names: numbers, and names that cannot be the joints
+        out += [('numbers', [1.0] * n), ('a name twice', [d[0]] * n), ('empty name', [''] * n)]
+    else:
+        out.append(('strings', [str(x) for x in d] or ['a']))
     if spec.fixed_length:
         out.append(('one more value', [*d, e]))
         if len(d) > 1:
@@ -147,7 +150,8 @@ def list_bad_values(spec):
         out.append(('nan element', [math.nan, *rest]))
         out += [(f'element {label}', [x, *rest]) for label, x in outside(spec, integer=False)]
     elif is_int(e):
-        out.append(('float element', [e + 0.5, *rest]))
+        # A list mixing floats and integers is no ROS parameter value: floats throughout.
+        out.append(('float element', [e + 0.5, *(float(x) for x in rest)]))
         out += [(f'element {label}', [x, *rest]) for label, x in outside(spec, integer=True)]
     return out
 

@@ -169,6 +169,78 @@ def test_sim_graph_tracks_beside_a_busy_process(tmp_path, system, solver):
     assert all(c in (0, -2, 130) for c in codes.values()), codes
 
 
+def test_sim_graph_tracks_through_a_central_region_of_interest(tmp_path, system, solver):
+    """
+    The sim renders only a central 320 x 256 window (CameraInfo.roi), the tracker reads it.
+
+    Scored from the truth in full-sensor pixels, beside a full-frame run on the same path.
+    """
+    rmse, counts = {}, {}
+    for name, extra in (('full', None), ('roi', {'camera': {'roi': [520, 384, 320, 256]}})):
+        (tmp_path / name).mkdir()
+        listener, t0, end, codes = run_graph('sim', tmp_path / name, system, solver, extra=extra)
+        errors = truth_errors(listener, system, t0, end)
+        produced = sum(t0 <= ns * 1e-9 <= end for ns in listener.targets)
+        processed = sum(t0 <= stamp_seconds(o.header.stamp) <= end for o in listener.observations)
+        assert processed >= 0.95 * produced, (name, processed, produced)
+        assert all(c in (0, -2, 130) for c in codes.values()), codes
+        rmse[name] = float(np.sqrt(np.mean(errors**2)))
+        counts[name] = processed
+    record_figure('e2e_sim_50mm_roi', rmse_full_px=rmse['full'], rmse_roi_px=rmse['roi'],
+                  processed_full=counts['full'], processed_roi=counts['roi'])
+    # The idle bound of the full-frame run (0.43 px idle): a tracker that reads the window's
+    # pixels as the sensor's is off by the window's offset, hundreds of pixels.
+    assert rmse['roi'] < 1.0, rmse
+
+
+def true_errors(listener, system, t_from, t_to):
+    """Pixel distance of the true target's image from the centre, at the sim's true angles."""
+    cx, cy = system.camera.principal_point
+    errors = []
+    for ns, target in sorted(listener.targets.items()):
+        angles = listener.true_prisms.get(ns)
+        if angles is None or not (t_from <= ns * 1e-9 <= t_to):
+            continue
+        pix = project(system, target, *angles)
+        errors.append(math.inf if pix is None else math.hypot(pix[0] - cx, pix[1] - cy))
+    return np.array(errors)
+
+
+# Measured on 2026-12-21 on an idle 2-core machine, 3 runs each (docs/results.md): prism_command
+# through the stand-in 0.90-1.15 px, joint_trajectory 0.95-1.27, forward_velocity 0.97-1.10,
+# forward_position 4.41-4.48 (no velocity reaches a position-interface forward controller: the
+# stages lag).  Bounds about 1.4x the worst; a tracker that takes the wrong joint for prism 1,
+# or whose commands do not move the stages, loses the target (about 250 px).
+BOUNDS = {'prism_command': 1.5, 'joint_trajectory': 1.75, 'forward_position': 6.5,
+          'forward_velocity': 1.5}
+
+
+@pytest.mark.parametrize('output', list(BOUNDS))
+def test_ros2_control_outputs_drive_the_simulated_stages(tmp_path, system, solver, output):
+    """
+    The tracker's outputs through the controller stand-in, scored from the truth.
+
+    The stand-in plays joint_trajectory_controller or forward_command_controller (or, for
+    prism_command, the motor node's receiver: the same path with the tracker's own output)
+    and joint_state_broadcaster (/joint_states with a third joint, prism 2 before prism 1,
+    the prisms renamed as a URDF would); the sim renders from those joint states.
+    """
+    names = {'prisms': {'joint_names': ['risley_prism_1', 'risley_prism_2']}}
+    extra = {**names, 'controller': {'type': output}, 'tracker': {'command_output': output}}
+    listener, t0, end, codes = run_graph('sim-ros2-control', tmp_path, system, solver,
+                                         extra=extra)
+    errors = true_errors(listener, system, t0, end)
+    produced = sum(t0 <= ns * 1e-9 <= end for ns in listener.targets)
+    processed = sum(t0 <= stamp_seconds(o.header.stamp) <= end for o in listener.observations)
+    rmse = float(np.sqrt(np.mean(errors**2)))
+    record_figure(f'e2e_ros2_control_{output}', rmse_px=rmse, frames=len(errors),
+                  produced=produced, processed=processed)
+    assert len(errors) >= 0.95 * produced > 0, (len(errors), produced)
+    assert processed >= 0.95 * produced, (processed, produced)
+    assert all(c in (0, -2, 130) for c in codes.values()), codes
+    assert rmse < BOUNDS[output], f'RMSE {rmse:.2f} px'
+
+
 @pytest.mark.graph
 def test_sim_graph_tracks_a_target_at_200_mm_per_s_on_the_sims_clock(tmp_path, system, solver):
     """

@@ -107,7 +107,7 @@ def test_each_launch_file_is_its_graph_from_the_description():
 def test_every_node_is_named_by_its_role_as_its_code_names_it():
     """The description's names are the nodes' own (`ros2 run` gives the same): one per role."""
     nodes = {(n.package, n.executable): n.name for g in GRAPHS.values() for n in g.nodes}
-    assert sorted(nodes.values()) == ['camera', 'motor', 'sim', 'tracker']
+    assert sorted(nodes.values()) == ['camera', 'motor', 'prism_controller', 'sim', 'tracker']
     for (package, executable_name), name in nodes.items():
         assert node_name(package, executable_name) == name, (package, executable_name)
 

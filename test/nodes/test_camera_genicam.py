@@ -290,11 +290,12 @@ def test_settings_reach_the_device_and_the_frames_honour_roi_binning_and_rate(
     # Two cores for the fake camera, the node and this listener: most frames, not all.
     assert received >= 0.85 * sent, counts
     # The stamps come from the device's clock: steadier than the arrivals, and close to them.
-    arrivals = np.array(r.arrivals[:received], dtype=np.int64)
-    stamp_jitter = _robust_jitter(diffs, period)
+    # After the first 20 frames: the first ones wait for the listener's discovery.
+    arrivals = np.array(r.arrivals[20:received], dtype=np.int64)
+    stamp_jitter = _robust_jitter(diffs[20:], period)
     arrival_jitter = _robust_jitter(np.diff(arrivals) * 1e-9, period)
     assert stamp_jitter < 0.5 * arrival_jitter, (stamp_jitter, arrival_jitter)
-    lead = (arrivals - stamps) * 1e-9  # ROS time is the system clock here
+    lead = (arrivals - stamps[20:]) * 1e-9  # ROS time is the system clock here
     assert -exposure < lead.min() and lead.max() < 0.05, (lead.min(), lead.max())
     assert values['stamp_source'] == 'device' and values['pixel_format'] == 'Mono8'
     assert int(values['incomplete']) == 0

@@ -18,6 +18,7 @@ from risley_core.config import (
     node_matches,
 )
 from risley_motor_node.motor_node import SPECS as MOTOR_SPECS
+from risley_sim_node.controller_standin import SPECS as STANDIN_SPECS
 from risley_sim_node.sim_node import SPECS as SIM_SPECS
 from risley_tracker_node.tracker_node import SPECS as TRACKER_SPECS
 from suite import CONFIG, ROOT, SIM_CONFIG
@@ -30,6 +31,7 @@ NODES = {
     'motor': {s.name: s for s in MOTOR_SPECS},
     'camera': {s.name: s for s in (*GEOMETRY_SPECS, *CAMERA_SPECS)},
 }
+ROS2_CONTROL_CONFIG = CONFIG.parent / 'ros2_control.yaml'  # the sim-ros2-control graph's
 SHARED_KEYS = ('motor.max_velocity_deg', 'motor.max_acceleration_deg', 'motor.command_timeout')
 
 
@@ -44,6 +46,21 @@ def sections(path):
 
     return {name: flat(body['ros__parameters'])
             for name, body in load_rcl_yaml(path.read_text()).items()}
+
+
+def test_the_ros2_control_file_holds_the_standins_and_the_trackers_keys_and_they_agree():
+    """Its two sections: the stand-in's controller and the tracker's output, the same kind."""
+    specs = {
+        'prism_controller': {s.name: s for s in STANDIN_SPECS},
+        'tracker': {s.name: s for s in TRACKER_SPECS},
+    }
+    got = {}
+    for section, values in sections(ROS2_CONTROL_CONFIG).items():
+        reached = [n for n in specs if node_matches(section, f'/{n}')]
+        assert len(reached) == 1 and not every_node(section), section
+        for key, value in values.items():
+            got[key] = specs[reached[0]][key].check(value)
+    assert got['controller.type'] == got['tracker.command_output'] == 'joint_trajectory'
 
 
 def test_every_key_of_a_section_is_declared_by_the_nodes_it_reaches_and_allowed():

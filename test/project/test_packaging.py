@@ -22,7 +22,8 @@ KEYS = {
 ROS = {
     'rclpy', 'sensor_msgs', 'std_msgs', 'geometry_msgs', 'diagnostic_msgs', 'rosgraph_msgs',
     'lifecycle_msgs', 'builtin_interfaces', 'rcl_interfaces', 'ament_index_python', 'launch',
-    'launch_ros', 'risley_msgs', 'risley_core', 'risley_ros', 'risley_tools', 'risley_bringup',
+    'launch_ros', 'trajectory_msgs',
+    'risley_msgs', 'risley_core', 'risley_ros', 'risley_tools', 'risley_bringup',
 }
 # No rosdep key: pip only; the package.xml says so in a comment naming them.
 PIP_ONLY = {'rosbags', 'clarabel', 'foxglove'}

@@ -23,13 +23,16 @@ from risley_core.config.files import (
 )
 from risley_core.config.rcl_yaml import every_node, load_rcl_yaml, node_matches, rcl_scalar
 from risley_core.config.specs import (
+    BINNING_SPEC,
     check_all,
     COMMAND_TIMEOUT_SPEC,
     GEOMETRY_SPECS,
+    JOINT_NAMES_SPEC,
     MAX_ACCELERATION_SPEC,
     MAX_VELOCITY_SPEC,
     ParameterError,
     ParamSpec,
+    ROI_SPEC,
 )
 
 __all__ = [
@@ -37,6 +40,9 @@ __all__ = [
     'ParamSpec',
     'GEOMETRY_SPECS',
     'COMMAND_TIMEOUT_SPEC',
+    'ROI_SPEC',
+    'JOINT_NAMES_SPEC',
+    'BINNING_SPEC',
     'MAX_VELOCITY_SPEC',
     'MAX_ACCELERATION_SPEC',
     'check_all',

@@ -51,6 +51,7 @@ class ParamSpec:
     read_only: bool = True  # False: settable while the node runs (`ros2 param set`)
     fixed_length: bool = True
     coerce_str: bool = False
+    distinct: bool = False  # a list of names: different and non-empty
 
     @property
     def _element(self) -> Any:
@@ -91,6 +92,8 @@ class ParamSpec:
             many = ('integers' if integer else 'numbers') + bounds
         if not self.is_list:
             return one
+        if self.distinct:
+            many = f'different, non-empty {many}'
         return (
             f'a list of {len(self.default)} {many}' if self.fixed_length else f'a list of {many}'
         )
@@ -118,7 +121,10 @@ class ParamSpec:
         items = list(value)
         if self.fixed_length and len(items) != len(self.default):
             raise fail(f' (got {len(items)} values)')
-        return [self._check_one(item, fail) for item in items]
+        items = [self._check_one(item, fail) for item in items]
+        if self.distinct and (len(set(items)) != len(items) or not all(items)):
+            raise fail()
+        return items
 
     def _check_one(self, item: Any, fail) -> Any:
         kind = self._element
@@ -248,6 +254,40 @@ MAX_ACCELERATION_SPEC = ParamSpec(
     'motor.max_acceleration_deg', 3000.0, 'acceleration limit of each stage', 'deg/s^2', 0.001,
     1e7, read_only=False,
 )
+
+# The part of the sensor the images show, as CameraInfo (REP 104) gives it: the camera node
+# sets it on a GenICam device or cuts it from other frames, the sim renders only it, the tracker
+# reads it from camera_info.
+ROI_SPEC = ParamSpec(
+    'camera.roi',
+    [0, 0, 0, 0],
+    'region of interest the images show, as CameraInfo.roi: x offset, y offset, width, height '
+    'in full-sensor (unbinned) pixels; width or height 0: to the sensor edge',
+    'px',
+    0,
+    65535,
+)
+BINNING_SPEC = ParamSpec(
+    'camera.binning',
+    [1, 1],
+    'binning x, y as CameraInfo.binning_x/y: an image pixel is the mean of binning_x x '
+    'binning_y sensor pixels',
+    '',
+    1,
+    64,
+)
+
+# The prisms' joints as joint states and commands name them: prism 1's, prism 2's (a ros2_control
+# set-up: the joints of its URDF, as joint_state_broadcaster and the controllers name them).
+JOINT_NAMES_SPEC = ParamSpec(
+    'prisms.joint_names',
+    ['prism1', 'prism2'],
+    "the joint names of prism 1 and prism 2 in joint states and commands (ros2_control: the "
+    "URDF's joints); other joints of a message are ignored, in any order",
+    distinct=True,
+)
+
+
 
 # The receiving end of /prisms/command (sim and motor node;
 # risley_core.control.motion.CommandInput).

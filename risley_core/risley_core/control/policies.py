@@ -343,16 +343,19 @@ class LostPolicy:
         """
         Return the search for the plane in use, with the present settings.
 
-        Made when first needed (it traces looks), again for another plane, margin or solver;
+        Made when first needed (it traces looks), again for another plane, margin, solver or
+        window of the sensor (`Tracker.window_bounds`);
         the stage limits and the dwell set while tracking (`Tracker.reconfigure`) act on the
         running search at once, the dwell from the present look (they were kept as first
         made: a search setting set after the first search did nothing).
         """
         t, cfg = self.t, self.t.settings
-        field_of = (t.distance, cfg.search_margin_px, t.solver)
+        field_of = (t.distance, cfg.search_margin_px, t.solver, t.window_bounds)
         if self._search is None or field_of != self._field_of:
             self._search = Search(
-                FieldOfRegard(t.system, t.solver, t.distance, cfg.search_margin_px),
+                FieldOfRegard(
+                    t.system, t.solver, t.distance, cfg.search_margin_px, t.window_bounds
+                ),
                 cfg.max_velocity,
                 cfg.max_acceleration,
                 cfg.search_dwell_frames,

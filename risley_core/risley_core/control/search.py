@@ -80,6 +80,9 @@ class FieldOfRegard:
         D2 [m] of the plane searched.
     margin_px : float
         footprints end this far inside the image border [px] (a marker's radius and more).
+    bounds : tuple[float, float, float, float] | None
+        the sensor pixels the images show, u0, v0, u1, v1 (`SensorWindow.bounds`: a region
+        of interest); None: the whole sensor.
     samples : int
         points spread over the annulus.
     rings : int
@@ -95,11 +98,14 @@ class FieldOfRegard:
         solver: Solver,
         distance: float,
         margin_px: float = 48.0,
+        bounds: tuple[float, float, float, float] | None = None,
         samples: int = 400,
         rings: int = 5,
         azimuths: int = 12,
     ):
         self.system, self.distance, self.margin_px = system, distance, margin_px
+        cam = system.camera
+        self.bounds = bounds if bounds is not None else (0, 0, cam.width - 1, cam.height - 1)
         self.z = system.prisms.plane_separation + distance
         annulus = solver.annulus(distance)
         self.annulus = annulus
@@ -123,9 +129,11 @@ class FieldOfRegard:
         self.covers = np.array([self.view(*look) for look in looks])
 
     def _grid(self) -> tuple[np.ndarray, np.ndarray]:
-        cam, m = self.system.camera, self.margin_px
-        u = np.linspace(m, cam.width - 1 - m, 17)
-        v = np.linspace(m, cam.height - 1 - m, 13)
+        (u0, v0, u1, v1), m = self.bounds, self.margin_px
+        # A window narrower than twice the margin: its centre line.
+        mu, mv = min(m, (u1 - u0) / 2.0), min(m, (v1 - v0) / 2.0)
+        u = np.linspace(u0 + mu, u1 - mu, 17)
+        v = np.linspace(v0 + mv, v1 - mv, 13)
         uu, vv = np.meshgrid(u, v)
         return uu.ravel(), vv.ravel()
 

@@ -324,6 +324,9 @@ class Tracker:
         self.state = _State()
         cfg = self.settings
         self.distance = system.target_distance  # D2 in use [m]; ranging: the committed estimate
+        # The sensor pixels the frames show (a region of interest), u0, v0, u1, v1; None: all.
+        # The search plans its looks with this footprint.
+        self.window_bounds: tuple[float, float, float, float] | None = None
         self.estimator = self._make_estimator()
         self.ranging = (
             RangingPolicy(

@@ -2,8 +2,9 @@
 Images: rendering the target plane through the prisms and detecting the marker.
 
 Rendering the target plane through the prisms (`render`), over an exposure window whose
-stamp convention is `exposure`, detecting the marker in a frame (`detect`) and drawing what
-the tracker made of a frame (`annotate`, the debug image).  The public names are imported
+stamp convention is `exposure`, detecting the marker in a frame (`detect`), drawing what
+the tracker made of a frame (`annotate`, the debug image) and the part of the sensor a frame
+shows (`window`).  The public names are imported
 from here (``from risley_core.imaging import MarkerDetector``).
 
 May import `risley_core.optics`.
@@ -13,6 +14,7 @@ from risley_core.imaging.annotate import annotate, COLOURS, Marks
 from risley_core.imaging.detect import Detection, DetectorSettings, MarkerDetector
 from risley_core.imaging.exposure import exposure_window, STAMP_AT, subframe_times
 from risley_core.imaging.render import MAX_SUBFRAMES, Renderer, RenderSettings, SUBFRAME_STEP_PX
+from risley_core.imaging.window import SensorWindow
 
 __all__ = [
     'RenderSettings',
@@ -28,4 +30,5 @@ __all__ = [
     'COLOURS',
     'Marks',
     'annotate',
+    'SensorWindow',
 ]

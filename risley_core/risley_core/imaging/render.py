@@ -29,6 +29,7 @@ import math
 import cv2
 import numpy as np
 from risley_core.imaging.exposure import subframe_times
+from risley_core.imaging.window import SensorWindow
 from risley_core.optics.geometry import System
 from risley_core.optics.trace import camera_ray, locate_batch, project, trace_batch
 
@@ -67,31 +68,46 @@ class Renderer:
         the true bench the frames are seen through.
     settings : RenderSettings | None
         what to draw; None: `RenderSettings()`.
+    window : SensorWindow | None
+        the part of the sensor the frames show (a region of interest, binned): only it is
+        traced and drawn, at a cost in proportion to its area; None: the whole sensor.
 
     Raises
     ------
     ValueError
-        `settings.grid_step` < 1 px.
+        `settings.grid_step` < 1 px, or a window that does not fit the sensor.
 
     """
 
-    def __init__(self, system: System, settings: RenderSettings | None = None):
+    def __init__(
+        self,
+        system: System,
+        settings: RenderSettings | None = None,
+        window: SensorWindow | None = None,
+    ):
         self.system = system
         self.settings = settings or RenderSettings()
         cam = system.camera
         s = self.settings
         if s.grid_step < 1:
             raise ValueError(f'grid_step = {s.grid_step} must be >= 1 px')
-        self.width, self.height = cam.width, cam.height
+        window = window or SensorWindow.full((cam.width, cam.height))
+        problem = window.problem((cam.width, cam.height))
+        if problem is not None:
+            raise ValueError(f'render window: {problem}')
+        self.window = window
+        # The window's sensor pixels, unbinned: (u, v) in them is sensor (x0 + u, y0 + v).
+        self.x0, self.y0 = window.x, window.y
+        self.width, self.height = window.width, window.height
         # Coarse grid reaching past the last pixel, so pixel u sits at index u / step.
-        self._gu = np.arange(0, cam.width + s.grid_step, s.grid_step, dtype=float)
-        self._gv = np.arange(0, cam.height + s.grid_step, s.grid_step, dtype=float)
+        self._gu = self.x0 + np.arange(0, self.width + s.grid_step, s.grid_step, dtype=float)
+        self._gv = self.y0 + np.arange(0, self.height + s.grid_step, s.grid_step, dtype=float)
         # The coarse grid's camera rays (A0, M1) do not change from frame to frame.
         self._grid_rays = camera_ray(system, *np.meshgrid(self._gu, self._gv))
         # The background is drawn at a quarter of the resolution and scaled up: it only
         # has to look like a textured scene.  Pixel u of the small image is at 4u + 1.5.
         b = _BACKGROUND_SCALE
-        self._bg_size = (-(-cam.width // b), -(-cam.height // b))
+        self._bg_size = (-(-self.width // b), -(-self.height // b))
         uu, vv = np.meshgrid(
             b * np.arange(self._bg_size[0], dtype=np.float32) + 0.5 * (b - 1),
             b * np.arange(self._bg_size[1], dtype=np.float32) + 0.5 * (b - 1),
@@ -100,7 +116,7 @@ class Renderer:
         self._rng = np.random.default_rng(s.seed)
         # A bank of noise larger than the frame; each frame takes a random window.
         self._noise_bank = self._rng.normal(
-            0.0, s.noise_sigma, (cam.height + 97, cam.width + 89)
+            0.0, s.noise_sigma, (self.height + 97, self.width + 89)
         ).astype(np.float32)
         self._make_texture()
         # Footprint of one pixel on the plane, for the marker's edge coverage.
@@ -157,7 +173,7 @@ class Renderer:
         x = cv2.remap(gx, mu, mv, cv2.INTER_LINEAR)[0]
         y = cv2.remap(gy, mu, mv, cv2.INTER_LINEAR)[0]
         exact = locate_batch(
-            self.system, u.astype(float), v.astype(float), theta1, theta2
+            self.system, u.astype(float) + self.x0, v.astype(float) + self.y0, theta1, theta2
         ).target_point
         err = np.hypot(x - exact[:, 0], y - exact[:, 1])
         return float(err.max() / self._footprint)
@@ -175,7 +191,7 @@ class Renderer:
         Returns
         -------
         np.ndarray
-            A (height, width) uint8 array.
+            A uint8 array of the window's image size (the sensor's, without a window).
 
         """
         frame = self._background(theta1, theta2)
@@ -202,12 +218,17 @@ class Renderer:
         return frame[: self.height, : self.width]
 
     def _finish(self, frame: np.ndarray) -> np.ndarray:
-        """Add the sensor noise, clip and convert to mono8."""
+        """Bin (block means), add the sensor noise, clip and convert to mono8."""
         s = self.settings
+        bx, by = self.window.binning_x, self.window.binning_y
+        if (bx, by) != (1, 1):
+            w, h = self.window.image_size
+            frame = frame.reshape(h, by, w, bx).mean(axis=(1, 3), dtype=np.float32)
+        height, width = frame.shape
         if s.noise_sigma > 0:
-            i = int(self._rng.integers(0, self._noise_bank.shape[0] - self.height + 1))
-            j = int(self._rng.integers(0, self._noise_bank.shape[1] - self.width + 1))
-            frame += self._noise_bank[i:i + self.height, j:j + self.width]
+            i = int(self._rng.integers(0, self._noise_bank.shape[0] - height + 1))
+            j = int(self._rng.integers(0, self._noise_bank.shape[1] - width + 1))
+            frame += self._noise_bank[i:i + height, j:j + width]
         np.clip(frame, 0, 255, out=frame)
         return frame.astype(np.uint8)
 
@@ -230,16 +251,22 @@ class Renderer:
             return None
         radius_px = 0.5 * s.marker_diameter / self._footprint
         half = int(math.ceil(1.3 * radius_px + 3))
-        u0, v0 = int(round(centre[0])), int(round(centre[1]))
+        u0, v0 = int(round(centre[0])) - self.x0, int(round(centre[1])) - self.y0
         ua, ub = max(0, u0 - half), min(self.width, u0 + half + 1)
         va, vb = max(0, v0 - half), min(self.height, v0 + half + 1)
         if ua >= ub or va >= vb:
             return None
-        uu, vv = np.meshgrid(np.arange(ua, ub, dtype=float), np.arange(va, vb, dtype=float))
+        uu, vv = self._sensor_grid(ua, ub, va, vb)
         hits = locate_batch(self.system, uu, vv, theta1, theta2).target_point
         dist = np.hypot(hits[..., 0] - mx, hits[..., 1] - my)
         coverage = np.clip(0.5 + (0.5 * s.marker_diameter - dist) / self._footprint, 0.0, 1.0)
         return (va, vb, ua, ub), coverage
+
+    def _sensor_grid(self, ua, ub, va, vb):
+        """Return the sensor coordinates of the window's pixels [ua, ub) x [va, vb)."""
+        return np.meshgrid(
+            np.arange(ua, ub, dtype=float) + self.x0, np.arange(va, vb, dtype=float) + self.y0
+        )
 
     def _streak_box(self, marks):
         """Return (va, vb, ua, ub) around the marker's images at the first, middle, last mark."""
@@ -251,8 +278,8 @@ class Renderer:
             return None
         radius_px = 0.5 * self.settings.marker_diameter / self._footprint
         half = int(math.ceil(1.3 * radius_px + 3))
-        u0, u1 = (int(round(f([c[0] for c in centres]))) for f in (min, max))
-        v0, v1 = (int(round(f([c[1] for c in centres]))) for f in (min, max))
+        u0, u1 = (int(round(f([c[0] for c in centres]))) - self.x0 for f in (min, max))
+        v0, v1 = (int(round(f([c[1] for c in centres]))) - self.y0 for f in (min, max))
         ua, ub = max(0, u0 - half), min(self.width, u1 + half + 1)
         va, vb = max(0, v0 - half), min(self.height, v1 + half + 1)
         if ua >= ub or va >= vb:
@@ -269,7 +296,7 @@ class Renderer:
         (the interpolation's error is far below a pixel, `test_exposure.py`).
         """
         va, vb, ua, ub = box
-        uu, vv = np.meshgrid(np.arange(ua, ub, dtype=float), np.arange(va, vb, dtype=float))
+        uu, vv = self._sensor_grid(ua, ub, va, vb)
         turn = max(
             abs(samples[-1][0] - samples[0][0]), abs(samples[-1][1] - samples[0][1])
         )

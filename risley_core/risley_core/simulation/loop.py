@@ -103,7 +103,8 @@ def simulate(
     encoder_offsets
         the bench's encoder zero offsets [rad].
     renderer : Renderer | None
-        None: `Renderer(true)`.
+        None: `Renderer(true)`.  One with a window (a region of interest, binning) renders
+        only that; the detector works in its pixels, the tracker in the sensor's.
     model_offsets
         the offsets [rad] the tracker applies.
     tracker : Tracker | None
@@ -133,8 +134,11 @@ def simulate(
         return value - encoder_offsets[i] + model_offsets[i]
     refs = [Reference(a, 0.0, 0.0) for a in settings.start_angles]
     renderer = renderer or Renderer(true)
+    window = renderer.window
     detector = MarkerDetector()
     tracker = tracker or Tracker(nominal, settings=tracker_settings)
+    if not window.is_full((true.camera.width, true.camera.height)):
+        tracker.window_bounds = window.bounds
     cx, cy = true.camera.principal_point
     dt = 1.0 / settings.motor_rate
     frame_period = 1.0 / settings.camera_rate
@@ -174,10 +178,12 @@ def simulate(
                 true_angles = (prisms[0].position, prisms[1].position)
                 motors = (axes[0].position, axes[1].position, axes[0].velocity, axes[1].velocity)
                 image = renderer.render(*true_angles, (tx, ty), marker_shift_px=shift)
-            found = detector.detect(image, near=tracker.predicted_pixel)
+            near = tracker.predicted_pixel
+            found = detector.detect(image, near=None if near is None else window.to_image(*near))
+            detected = None if found is None else window.to_sensor(found.u, found.v)
             command, obs = tracker.step(
                 stamp,
-                None if found is None else (found.u, found.v),
+                detected,
                 (reading(0, motors[0]), reading(1, motors[1]), motors[2], motors[3]),
                 now=t + settings.latency - settings.transport_latency,
             )
@@ -190,7 +196,7 @@ def simulate(
                     stamp,
                     (tx, ty),
                     pix,
-                    None if found is None else (found.u, found.v),
+                    detected,
                     err,
                     obs.status,
                     command is not None,

@@ -45,6 +45,7 @@ class Context:
     distance: float = 1.0
     effect_time: float = 0.0
     ranging: object = None
+    window_bounds: object = None  # the whole sensor
     state: State = field(default_factory=State)
     estimator: LineEstimator = field(default_factory=LineEstimator)
     calls: list = field(default_factory=list)
