@@ -226,6 +226,9 @@ class MotorNode(LifecycleNode):
 
     def on_activate(self, state: LifecycleState) -> TransitionCallbackReturn:
         self._commands.clear()  # start by holding the present position
+        # None since activation is no timeout: warn only when a stream that ran goes stale
+        # (after a reconnect the warning came 1 ms after going active, commands flowing).
+        self._stopping_reported = True
         try:
             self._enable()
         except (serial.SerialException, OSError, LinkError) as exc:
@@ -477,6 +480,11 @@ class MotorNode(LifecycleNode):
             self._rejected('command', str(exc))
             return
         self._stopping_reported = False
+        if msg.header.stamp.sec == 0 and msg.header.stamp.nanosec == 0:
+            self._rejected.note(
+                'unstamped_commands',
+                '/prisms/command stamped 0 (never set): taken as stamped on arrival',
+            )
         if clamped:
             self._rejected.note(
                 'clamped_commands',

@@ -474,6 +474,11 @@ class SimNode(Node):
         except ValueError as exc:  # a malformed stamp, or motion.CommandRejectedError
             self.rejected('command', str(exc))
             return
+        if stamp == 0.0:
+            self.rejected.note(
+                'unstamped_commands',
+                '/prisms/command stamped 0 (never set): taken as stamped on arrival',
+            )
         if clamped:
             self.rejected.note(
                 'clamped_commands',

@@ -402,11 +402,15 @@ def test_activate_fails_when_the_device_does_not_enable(devices, harness):
     )
 
 
-def test_a_lost_port_goes_through_the_error_transition_and_back(tmp_path, devices, harness):
+def test_a_lost_port_goes_through_the_error_transition_and_back(
+    tmp_path, devices, harness, capfd
+):
     device = devices('port', device_id='stage A')
     h = harness(device.link, **PARAMS)
     seen = transitions(h)
     assert h.spin_until(lambda: len(h.states) >= 20, 10.0)
+    h.command(0.0, 0.0)  # held: re-sent, a stream that never stops
+    h.spin_for(0.3)
     device.close()  # unplugged
     assert h.spin_until(lambda: ('errorprocessing', 'unconfigured') in seen, 3.0), seen
     assert h.node._state() == 'unconfigured'
@@ -427,6 +431,8 @@ def test_a_lost_port_goes_through_the_error_transition_and_back(tmp_path, device
     assert h.node.counters['reconnects'] == 1
     t = time.monotonic()
     assert h.spin_until(lambda: len(h.states_after(t)) >= 10, 5.0)
+    # Commands flowed all along: going active again is no command timeout to warn of.
+    assert 'no fresh /prisms/command' not in capfd.readouterr().err
     record_figure(
         'motor_node_lifecycle_on_lost_port',
         transitions=len(seen),

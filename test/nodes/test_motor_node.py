@@ -137,6 +137,19 @@ def test_nan_command_is_rejected(emulator, harness):
     assert list(h.last().position) == pytest.approx([0.3, 0.2], abs=1e-3)
 
 
+def test_a_command_stamped_zero_is_taken_as_stamped_now_and_counted(emulator, harness):
+    from rclpy.time import Time
+
+    _, port = emulator()
+    h = harness(port, **node_params())
+    assert h.spin_until(lambda: len(h.states) >= 10, 10.0)
+    h.command(0.3, 0.2, stamp=Time(seconds=0, clock_type=h.node.get_clock().clock_type))
+    # Followed (a zero stamp is one never set), and counted on /diagnostics.
+    assert h.spin_until(lambda: abs(h.last().position[0] - 0.3) < 1e-3, 5.0)
+    assert h.node._rejected.counts.get('unstamped_commands') == 1
+    assert h.rejected() == 0
+
+
 def test_unplug_and_replug_without_restart(emulator, harness):
     proc, port = emulator('--unplug-seconds', '1.0')
     h = harness(port, **node_params())

@@ -258,6 +258,7 @@ class CommandInput:
         self.accepted = 0
         self.clamped = 0  # accepted with the feed-forward clamped to the limit
         self.timeouts = 0  # times the stream went stale while the stages followed it
+        self.unstamped = 0  # accepted with stamp 0, taken as stamped on arrival
         self._timed_out = True
 
     def accept(
@@ -271,7 +272,9 @@ class CommandInput:
         """
         Take a command; True if its feed-forward had to be clamped.
 
-        `stamp` 0 means "now" (an unstamped command); `measured` angles, when given, unwrap it.
+        `stamp` 0 means "now": in ROS a zero stamp is one never set, so the command is taken as
+        stamped on arrival, and counted (`unstamped`) for the receivers to report; `measured`
+        angles, when given, unwrap it.
 
         Parameters
         ----------
@@ -306,6 +309,7 @@ class CommandInput:
             )
         if stamp == 0.0:
             stamp = now
+            self.unstamped += 1
         if stamp > now + self.max_future:
             raise CommandRejectedError(f'stamped {stamp - now:.3f} s in the future')
         if now - stamp > self.command_timeout:

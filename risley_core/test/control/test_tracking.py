@@ -163,10 +163,11 @@ def test_command_input_checks_clamps_and_times_out():
     ):
         with pytest.raises(CommandRejectedError, match=why):
             ci.accept(angles, velocities, stamp, 20.0)
-    assert ci.accepted == 1
+    assert ci.accepted == 1 and ci.unstamped == 0
     ci.accept(
         (7.0, -7.0), (0.0, 0.0), 0.0, 30.0, measured=(0.5, -0.5)
-    )  # unstamped: now; unwrapped
+    )  # unstamped: now, and counted; unwrapped
+    assert ci.unstamped == 1
     r1, r2 = ci.references(30.1)
     assert (r1.stamp, r1.angle, r2.angle) == pytest.approx(
         (30.0, 7.0 - 2 * math.pi, -7.0 + 2 * math.pi)
