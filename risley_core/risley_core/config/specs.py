@@ -282,11 +282,10 @@ BINNING_SPEC = ParamSpec(
 JOINT_NAMES_SPEC = ParamSpec(
     'prisms.joint_names',
     ['prism1', 'prism2'],
-    "the joint names of prism 1 and prism 2 in joint states and commands (ros2_control: the "
+    'the joint names of prism 1 and prism 2 in joint states and commands (ros2_control: the '
     "URDF's joints); other joints of a message are ignored, in any order",
     distinct=True,
 )
-
 
 
 # The receiving end of /prisms/command (sim and motor node;
