@@ -268,34 +268,40 @@ def test_settings_reach_the_device_and_the_frames_honour_roi_binning_and_rate(
     # sent while no buffer was free (a frame id never seen), or never sent: the fake camera
     # itself lets a frame slot pass now and then on a busy machine (its frame ids run on, its
     # timestamps jump), which nothing on the host can count.
+    # Between two reports: the first after 20 frames had arrived (frames the node published
+    # before this listener matched are in its counts, not in what arrived), one after 450.
+    _, _, first, r0 = next(s for s in r.status if s[3] >= 20)
     _, _, values, received = next(s for s in r.status if s[3] >= 450)
-    stamps = np.array([_ns(m.header.stamp) for m in r.images[:received]], dtype=np.int64)
+    assert received - r0 >= 300, (r0, received)
+    stamps = np.array([_ns(m.header.stamp) for m in r.images[r0:received]], dtype=np.int64)
     assert (np.diff(stamps) > 0).all()
     period = 1.0 / device_rate
     diffs = np.diff(stamps) * 1e-9
     assert statistics.median(diffs) == pytest.approx(period, rel=0.005)
     sent = round((stamps[-1] - stamps[0]) * 1e-9 / period) + 1
-    published, skipped, lost = (int(values[k]) for k in ('frames', 'skipped', 'missing_frames'))
+    published, skipped, lost = (
+        int(values[k]) - int(first[k]) for k in ('frames', 'skipped', 'missing_frames')
+    )
     counts = {
         'sent': sent,
-        'received': received,
+        'received': received - r0,
         'published': published,
         'skipped': skipped,
         'missing_frames': lost,
         'incomplete': int(values['incomplete']),
     }
-    # Frames published after the report's values and before it arrived: 0.1 s of them at most.
-    assert 0 <= published - received <= 0.1 * rate, counts
-    assert published + skipped + lost <= sent + 5, counts
+    # Frames published after a report's values and before it arrived: 0.1 s of them at most.
+    in_flight = 0.1 * rate
+    assert abs(published - counts['received']) <= in_flight, counts
+    assert published + skipped + lost <= sent + in_flight, counts
     # Two cores for the fake camera, the node and this listener: most frames, not all.
-    assert received >= 0.85 * sent, counts
+    assert counts['received'] >= 0.85 * sent, counts
     # The stamps come from the device's clock: steadier than the arrivals, and close to them.
-    # After the first 20 frames: the first ones wait for the listener's discovery.
-    arrivals = np.array(r.arrivals[20:received], dtype=np.int64)
-    stamp_jitter = _robust_jitter(diffs[20:], period)
+    arrivals = np.array(r.arrivals[r0:received], dtype=np.int64)
+    stamp_jitter = _robust_jitter(diffs, period)
     arrival_jitter = _robust_jitter(np.diff(arrivals) * 1e-9, period)
     assert stamp_jitter < 0.5 * arrival_jitter, (stamp_jitter, arrival_jitter)
-    lead = (arrivals - stamps[20:]) * 1e-9  # ROS time is the system clock here
+    lead = (arrivals - stamps) * 1e-9  # ROS time is the system clock here
     assert -exposure < lead.min() and lead.max() < 0.05, (lead.min(), lead.max())
     assert values['stamp_source'] == 'device' and values['pixel_format'] == 'Mono8'
     assert int(values['incomplete']) == 0
