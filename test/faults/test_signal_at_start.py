@@ -59,18 +59,9 @@ def test_sigint_while_starting_exits_0(node, after, tmp_path):
     assert 'Traceback' not in out, out
 
 
-@pytest.mark.parametrize('node', NODES)
-def test_sigint_twice_as_ctrl_c_under_launch_sends_it_exits_0(node, tmp_path):
-    """
-    Ctrl-C under `ros2 launch` reaches a node twice: from the terminal and from launch.
-
-    The first stops the node; SIGINTs keep coming every 5 ms until it has exited, so that one
-    falls while Python finalizes (which restores the default handler): still status 0.
-    """
-    proc = _start(node, tmp_path)
+def _sigint_until_exit(proc) -> str:
+    """SIGINT `proc` every 5 ms until it exits (20 s at most); return its output."""
     try:
-        time.sleep(3.0)  # running
-        assert proc.poll() is None, proc.communicate()[0]
         deadline = time.monotonic() + 20.0
         while proc.poll() is None and time.monotonic() < deadline:
             proc.send_signal(signal.SIGINT)
@@ -80,6 +71,21 @@ def test_sigint_twice_as_ctrl_c_under_launch_sends_it_exits_0(node, tmp_path):
         if proc.poll() is None:
             proc.kill()
             proc.wait()
+    return out
+
+
+@pytest.mark.parametrize('node', NODES)
+def test_sigint_twice_as_ctrl_c_under_launch_sends_it_exits_0(node, tmp_path):
+    """
+    Ctrl-C under `ros2 launch` reaches a node twice: from the terminal and from launch.
+
+    The first stops the node; SIGINTs keep coming every 5 ms until it has exited, so that one
+    falls while Python finalizes (which restores the default handler): still status 0.
+    """
+    proc = _start(node, tmp_path)
+    time.sleep(3.0)  # running
+    assert proc.poll() is None, proc.communicate()[0]
+    out = _sigint_until_exit(proc)
     assert proc.returncode == 0, f'{node}_node: status {proc.returncode}\n{out}'
     assert 'Traceback' not in out, out
 
@@ -94,14 +100,10 @@ def test_the_motor_emulator_exits_0_on_sigint_twice_too(tmp_path):
     )
     try:
         assert proc.stdout.readline().strip() == str(link)  # serving
-        deadline = time.monotonic() + 20.0
-        while proc.poll() is None and time.monotonic() < deadline:
-            proc.send_signal(signal.SIGINT)
-            time.sleep(0.005)
-        out, _ = proc.communicate(timeout=10)
-    finally:
-        if proc.poll() is None:
-            proc.kill()
-            proc.wait()
+    except AssertionError:
+        proc.kill()
+        proc.wait()
+        raise
+    out = _sigint_until_exit(proc)
     assert proc.returncode == 0, f'motor_emulator: status {proc.returncode}\n{out}'
     assert not link.exists()
