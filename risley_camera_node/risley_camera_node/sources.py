@@ -95,14 +95,10 @@ def convert(image: np.ndarray, encoding: str) -> np.ndarray:
 
 def window_from(roi, binning, sensor: tuple[int, int]) -> SensorWindow:
     """Return the window of `camera.roi` and `camera.binning`; SettingError naming them."""
-    window = SensorWindow.from_roi(roi, binning, sensor)
-    problem = window.problem(sensor)
-    if problem is not None:
-        raise SettingError(
-            f"parameter 'camera.roi' = {list(roi)} with 'camera.binning' = {list(binning)}: "
-            f'{problem} (camera.width x camera.height)'
-        )
-    return window
+    try:
+        return SensorWindow.from_parameters(roi, binning, sensor)
+    except ValueError as exc:
+        raise SettingError(str(exc)) from None
 
 
 def _natural_key(path: Path) -> list[Any]:

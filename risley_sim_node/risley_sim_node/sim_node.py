@@ -308,13 +308,12 @@ class SimNode(Node):
         self.path = target_path(p)
         self.joint_names = tuple(p['prisms.joint_names'])
         sensor = (nominal.camera.width, nominal.camera.height)
-        self.window = SensorWindow.from_roi(p['camera.roi'], p['camera.binning'], sensor)
-        problem = self.window.problem(sensor)
-        if problem is not None:
-            raise ParameterError(
-                f"parameter 'camera.roi' = {list(p['camera.roi'])} with 'camera.binning' = "
-                f"{list(p['camera.binning'])}: {problem} (camera.width x camera.height)"
+        try:
+            self.window = SensorWindow.from_parameters(
+                p['camera.roi'], p['camera.binning'], sensor
             )
+        except ValueError as exc:
+            raise ParameterError(str(exc)) from None
         self.renderer = self._renderer()
         self._rng = np.random.default_rng(p['sim.seed'] + 7)
         limits = self._limits()

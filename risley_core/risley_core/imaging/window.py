@@ -46,6 +46,22 @@ class SensorWindow:
         bx, by = (max(1, int(b)) for b in binning)
         return cls(x, y, w or int(sensor[0]) - x, h or int(sensor[1]) - y, bx, by)
 
+    @classmethod
+    def from_parameters(cls, roi, binning, sensor: tuple[int, int]) -> SensorWindow:
+        """
+        Return the window of parameters `camera.roi` and `camera.binning` on `sensor`.
+
+        Raises ValueError naming both parameters and what is wrong (`problem`).
+        """
+        window = cls.from_roi(roi, binning, sensor)
+        problem = window.problem(sensor)
+        if problem is not None:
+            raise ValueError(
+                f"parameter 'camera.roi' = {list(roi)} with 'camera.binning' = "
+                f'{list(binning)}: {problem} (camera.width x camera.height)'
+            )
+        return window
+
     @property
     def image_size(self) -> tuple[int, int]:
         """Return the (width, height) of the images of this window [image px]."""
