@@ -79,7 +79,7 @@ int device_enabled(const device_t *d) { return d->enabled; }
 static int targets_at(void *ctx, double t, double *target, double *feed_forward)
 {
     device_t *d = ctx;
-    if (device_tracking(d) && t - d->last_setpoint > d->watchdog_timeout) {
+    if (device_tracking(d) && t > d->last_setpoint + d->watchdog_timeout) { /* as in device_step */
         d->watchdog_tripped = 1;
     }
     if (!device_tracking(d)) return 0;
@@ -87,12 +87,20 @@ static int targets_at(void *ctx, double t, double *target, double *feed_forward)
     return 1;
 }
 
+static void advance_to(device_t *d, double t)
+{
+    motion_advance(d->axes, 2, d->last_step, t - d->last_step, d->max_substep, targets_at, d);
+    d->last_step = t;
+}
+
+/* Device.step: a step across the watchdog's deadline is split there, so the stages start to
+ * stop at the deadline whatever the step times (the 1 kHz tick, a late one in QEMU). */
 void device_step(device_t *d, double now)
 {
-    double dt = now - d->last_step;
-    if (dt <= 0.0) return;  /* also NaN */
-    motion_advance(d->axes, 2, d->last_step, dt, d->max_substep, targets_at, d);
-    d->last_step = now;
+    if (!(now - d->last_step > 0.0)) return;  /* also NaN */
+    double deadline = d->last_setpoint + d->watchdog_timeout;
+    if (device_tracking(d) && d->last_step < deadline && deadline < now) advance_to(d, deadline);
+    advance_to(d, now);
 }
 
 void device_axis_state(const device_t *d, int axis, double *position, double *velocity)

@@ -110,12 +110,24 @@ class Device:
         return self.enabled and not self.watchdog_tripped
 
     def step(self, now: float) -> None:
-        """Advance the stages to time `now` [s] (in substeps of at most max_substep)."""
-        dt = now - self._last_step
-        if dt <= 0.0:
+        """
+        Advance the stages to time `now` [s] (in substeps of at most max_substep).
+
+        A step across the watchdog's deadline is split there, so the stages start to stop at
+        the deadline itself, whatever the caller's step times (the firmware's 1 kHz tick,
+        the emulator's replies).
+        """
+        if not now - self._last_step > 0.0:  # also NaN
             return
-        advance(self.axes, self._last_step, dt, self.max_substep, self._targets_at)
-        self._last_step = now
+        deadline = self._last_setpoint + self.watchdog_timeout
+        if self.tracking and self._last_step < deadline < now:
+            self._advance_to(deadline)
+        self._advance_to(now)
+
+    def _advance_to(self, t: float) -> None:
+        advance(self.axes, self._last_step, t - self._last_step, self.max_substep,
+                self._targets_at)
+        self._last_step = t
 
     def _targets_at(self, t: float):
         """
@@ -124,7 +136,7 @@ class Device:
         None when disabled, or when the watchdog tripped (no setpoint for
         watchdog_timeout s).
         """
-        if self.tracking and t - self._last_setpoint > self.watchdog_timeout:
+        if self.tracking and t > self._last_setpoint + self.watchdog_timeout:  # as in step
             self.watchdog_tripped = True
         if not self.tracking:
             return None

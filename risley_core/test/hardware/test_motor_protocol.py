@@ -432,6 +432,28 @@ def test_watchdog_stops_the_motors_and_flags_until_next_setpoint():
     assert st.error == 0 and st.state & p.StateFlag.TRACKING
 
 
+def test_the_watchdog_stops_the_stages_at_its_deadline_whatever_the_step_times():
+    """
+    The stop starts at the last SETPOINT + the timeout, not at the tick before or after.
+
+    The firmware steps at 1 kHz with its own phase (late ticks in QEMU), the emulator at each
+    frame: where the stages stop must not depend on it (the firmware in QEMU stopped up to
+    2.2 mrad from the model at 2.6 rad/s).  At the velocity limit (the servo saturated, so
+    the step times change nothing else) it stops at the same place for every phase.
+    """
+    stops = []
+    for phase in [k * 1e-4 for k in range(10)]:
+        dev = enabled_device(watchdog_timeout=0.2)
+        dev.handle(p.encode_setpoint(1, p.Setpoint(0.0, VMAX, 0.0, VMAX)), 0.0)
+        for t in [phase + k * 1e-3 for k in range(1, 400)]:
+            dev.step(t)
+        assert dev.axes[0].velocity == 0.0 and dev.watchdog_tripped
+        stops.append(dev.axes[0].position)
+    assert max(stops) - min(stops) < 2e-5, stops  # 1 ms of a trip tick early: 2.6e-3 rad
+    # v^2 / 2a behind the reference after the start from rest, v^2 / 2a of braking after 0.2 s
+    assert stops[0] == pytest.approx(VMAX * 0.2, abs=2e-5)
+
+
 def test_watchdog_flag_ends_with_disable_or_enable_as_the_protocol_says():
     for request in (p.encode_disable, p.encode_enable):
         dev = enabled_device(watchdog_timeout=0.2)
