@@ -365,6 +365,20 @@ class SimNode(Node):
         self.t_start = None
         self.next_frame = None
         self.frames = 0
+        # On the wall clock the frames are rendered beside the stages, in their own thread
+        # (numpy and OpenCV release the GIL): the stages and their joint states keep their
+        # rate whatever a frame costs.  A frame due while the last one is still rendering is
+        # taken when it is done (a free-running camera exposes the next frame after readout);
+        # the camera-rate slots so lost are counted.  On the sim's own clock the clock waits
+        # for each frame instead (the tick renders it): every frame is rendered.
+        self.frames_skipped = 0
+        self._stop = threading.Event()
+        self._camera_thread = None
+        if not self.pub_clock:
+            self._camera_thread = threading.Thread(
+                target=self._camera_loop, name='sim_camera', daemon=True
+            )
+            self._camera_thread.start()
         if self.pub_clock:
             # The sim is the clock: its own ticks run on the steady wall clock, even when
             # use_sim_time is set for every node of the graph.
@@ -546,10 +560,22 @@ class SimNode(Node):
             enc = [e.read(a.position) for e, a in zip(self.encoders, self.axes)]
         if self.p['sim.simulate_motors']:
             self.pub_joints.publish(joint_state(to_stamp(t), enc, velocities, self.joint_names))
+        if self._camera_thread is None:
+            self._frame_if_due(t, angles)
+
+    def _frame_if_due(self, t: float, angles) -> None:
+        """Expose, render and publish the frame due by t, if one is; `angles` the prisms' at t."""
         if t + 1e-9 < self.next_frame:
             return
         late = math.ceil((t - self.next_frame) / self.frame_period)
         self.next_frame += self.frame_period * max(1, late)
+        if late > 1:
+            self.frames_skipped += late - 1
+            self.get_logger().warning(
+                f'{late - 1} frame(s) of sim.camera_rate = {self.p["sim.camera_rate"]:g} Hz not '
+                'taken: the last one was still rendering',
+                throttle_duration_sec=2.0,
+            )
         end = t  # the exposure is over: the frame is read out now
         if not self.p['sim.simulate_motors']:
             # Expose a little in the past, where the motor node's joint states bracket
@@ -585,6 +611,32 @@ class SimNode(Node):
                 )
         self.render(stamp, draw)
 
+    def _camera_loop(self) -> None:
+        """Run the camera on the wall clock: a frame each period, none before the last is out."""
+        while not self._stop.is_set():
+            t = self.now()
+            if self.next_frame is None or t + 1e-9 < self.next_frame:
+                wait = 0.005 if self.next_frame is None else self.next_frame - t
+                self._stop.wait(min(max(wait, 0.0), 0.005))
+                continue
+            with self._lock:  # the prisms now, moved on from the last tick by their speed
+                pose = self.history.at(t, max_extrapolation=2.0 * self.dt)
+            if pose is None and self.p['sim.simulate_motors']:
+                self._stop.wait(0.001)
+                continue
+            try:
+                self._frame_if_due(t, None if pose is None else list(pose[:2]))
+            except Exception as exc:  # noqa: BLE001 - one bad frame must not stop the camera
+                self.get_logger().error(
+                    f'frame failed: {type(exc).__name__}: {exc}', throttle_duration_sec=2.0
+                )
+
+    def destroy_node(self) -> None:
+        self._stop.set()
+        if self._camera_thread is not None:
+            self._camera_thread.join(timeout=5.0)
+        super().destroy_node()
+
     def _target_at(self, t: float):
         x, y, _ = self.path.at(max(0.0, t - self.t_start - self.p['sim.start_delay']))
         return x, y
@@ -613,6 +665,7 @@ class SimNode(Node):
         elapsed = time.perf_counter() - start
         values = dict(
             frames=self.frames,
+            frames_skipped=self.frames_skipped,
             render_ms=f'{elapsed * 1e3:.1f}',
             commands=self.commands.accepted,
             command_timeouts=self.commands.timeouts,

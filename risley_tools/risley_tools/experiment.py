@@ -237,8 +237,9 @@ def build_runs(
     return runs
 
 
-def execute(run: Run, config: Path, out: Path, echo: bool) -> dict:
-    run_dir = out / run.name
+def execute(run: Run, config: Path, out: Path, echo: bool, run_dir: Path | None = None) -> dict:
+    """Run `run` through the sim graph into `run_dir` (default out/<name>); return its scores."""
+    run_dir = out / run.name if run_dir is None else run_dir
     if run_dir.exists():
         # The run's folder is the experiment's own: a rerun replaces it.
         shutil.rmtree(run_dir)
@@ -316,19 +317,61 @@ def main(args) -> int:
         f"dynamic path: the paper's Q1..Q4 shifted by ({ox * 1e3:+.0f}, {oy * 1e3:+.0f}) mm "
         'into the tracking region'
     )
+    repeat = args.repeat or (1 if args.quick else 5)
+    if repeat > 1:
+        print(f'each run {repeat} times (<run>/1 ... <run>/{repeat}): median and range')
     results = []
     for i, run in enumerate(runs, 1):
         print(
-            f'[{i}/{len(runs)}] {run.name} ({run.path.duration + run.start_delay:.0f} s) ...',
+            f'[{i}/{len(runs)}] {run.name} ({run.path.duration + run.start_delay:.0f} s'
+            f'{f" x {repeat}" if repeat > 1 else ""}) ...',
             flush=True,
         )
-        with busy_processes(args.load):
-            result = execute(run, config, out, args.verbose)
-        result['load'] = args.load
-        results.append(result)
-        print(describe(result), flush=True)
+        repetitions = []
+        for k in range(1, repeat + 1):
+            run_dir = out / run.name / str(k) if repeat > 1 else None
+            if repeat > 1 and k == 1 and (out / run.name).exists():
+                shutil.rmtree(out / run.name)  # the run's folder is the experiment's own
+            with busy_processes(args.load):
+                result = execute(run, config, out, args.verbose, run_dir)
+            result['load'] = args.load
+            repetitions.append(result)
+            if repeat > 1:
+                print(f'    {k}/{repeat}:')
+            print(describe(result), flush=True)
+        results.append(summarize_repetitions(repetitions))
     _report(results, out)
     return 0
+
+
+# What the summary gives the median and range of, over a run's repetitions.
+REPEATED = ('rmse', 'pointing_rmse', 'latency_p50_s', 'latency_p95_s', 'processed_fraction')
+
+
+def summarize_repetitions(repetitions: list[dict]) -> dict:
+    """
+    Return the result of one run measured len(repetitions) times.
+
+    The repetition with the median pointing RMSE (the lower one of the middle two for an even
+    count) stands for the run (its series go to the figures); `repeated` holds each figure of
+    REPEATED over all of them as {median, min, max, values}.
+    """
+    import numpy as np
+
+    for r in repetitions:
+        r['processed_fraction'] = r['frames_processed'] / max(1, r['frames_produced'])
+    order = sorted(range(len(repetitions)), key=lambda k: repetitions[k]['pointing_rmse'])
+    result = dict(repetitions[order[(len(order) - 1) // 2]])
+    result['repetitions'] = len(repetitions)
+    result['repeated'] = {
+        key: {
+            'median': float(np.median(values)), 'min': min(values), 'max': max(values),
+            'values': values,
+        }
+        for key in REPEATED
+        for values in [[float(r[key]) for r in repetitions]]
+    }
+    return result
 
 
 def _report(results: list[dict], out: Path) -> None:
@@ -349,6 +392,7 @@ def _report(results: list[dict], out: Path) -> None:
             PAPER_DYNAMIC_RMSE,
             detail='50mm-realistic',
         )
+    repeated = max(r.get('repetitions', 1) for r in results) > 1
     lines = [
         '',
         "RMSE: image = marker's detected pixel minus the tracker's image centre (the "
@@ -371,9 +415,28 @@ def _report(results: list[dict], out: Path) -> None:
             f'{paper:>11.2f} {r["frames_produced"]:>7} {r["frames_processed"]:>10} '
             f'{r["latency_p95_s"] * 1e3:>17.0f}'
         )
+    if repeated:
+        lines += [
+            '',
+            'over the repetitions, median [min, max] (the rows above: the repetition of the '
+            'median pointing RMSE):',
+            f'{"run":<40} {"N":>2} {"image [px]":>20} {"pointing [px]":>20} '
+            f'{"processed":>18} {"latency p95 [ms]":>18}',
+        ]
+        for r in results:
+            q = r['repeated']
+            lines.append(
+                f'{r["name"]:<40} {r["repetitions"]:>2} {_spread(q["rmse"]):>20} '
+                f'{_spread(q["pointing_rmse"]):>20} '
+                f'{_spread(q["processed_fraction"], 100, 1):>18} '
+                f'{_spread(q["latency_p95_s"], 1e3, 0):>18}'
+            )
+    else:
+        lines += ['', 'one run per row: --repeat 5 gives the median and range of five']
     lines.append('')
     lines.append(f'figures: {out / "fig15_static_errors.png"}, {out / "fig18_dynamic_errors.png"}')
-    lines.append(f'bags and logs: {out}/<run>/bag, {out}/<run>/logs')
+    folder = f'{out}/<run>/<1..N>' if repeated else f'{out}/<run>'
+    lines.append(f'bags and logs: {folder}/bag, {folder}/logs')
     text = '\n'.join(lines)
     print(text)
     (out / 'summary.txt').write_text(text + '\n')
@@ -382,6 +445,12 @@ def _report(results: list[dict], out: Path) -> None:
         for r in results
     ]
     (out / 'summary.json').write_text(json.dumps(strict_json(summary), indent=1))
+
+
+def _spread(v: dict, scale: float = 1.0, digits: int = 3) -> str:
+    """Return 'median [min, max]' of one figure of `repeated`, times `scale`."""
+    return (f'{v["median"] * scale:.{digits}f} [{v["min"] * scale:.{digits}f}, '
+            f'{v["max"] * scale:.{digits}f}]')
 
 
 HELP = "the paper's static and dynamic tests through the sim graph"
@@ -393,6 +462,10 @@ def add_arguments(p) -> None:
     p.add_argument('--config', default=None, help='parameter file (default config/risley.yaml)')
     p.add_argument('--output', default='output/experiment', help='output folder')
     p.add_argument('--quick', action='store_true', help='8 static points and 50 mm/s only')
+    p.add_argument('--repeat', type=number(1, 100, 'repetitions', integer=True), default=None,
+                   metavar='N',
+                   help='run each row N times; the summary gives the median and range '
+                   '(default 5, 1 with --quick)')
     p.add_argument('--only', nargs='*', help='run only the runs whose name contains one of these')
     p.add_argument('--verbose', action='store_true', help="show the nodes' output")
     p.add_argument('--load', type=number(0, 64, 'busy processes', integer=True), default=0,

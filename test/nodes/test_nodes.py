@@ -172,6 +172,51 @@ def test_sim_rejects_a_nan_command(context):
         helper.destroy_node()
 
 
+def test_sim_stages_keep_their_rate_while_frames_cost_more_than_the_frame_period(context):
+    """
+    The stages and their joint states run beside the renderer, not behind it.
+
+    A 2720 x 2048 sensor (4 x the bench's) at 100 Hz costs more to render than a period on any
+    machine: the slots lost are counted; a truth is published for each frame taken; the joint
+    states keep about sim.motor_rate (200 /s; 194-197 /s here).  Behind the renderer, in one
+    thread, they fell to 20 /s with 68 ms gaps.
+    """
+    sim = make(context, SimNode, **{
+        'camera.width': 2720, 'camera.height': 2048, 'camera.principal_point': [1359.5, 1023.5],
+        'sim.camera_rate': 100.0, 'target.mode': 'static',
+    })
+    helper = rclpy.create_node('helper', context=context)
+    joints, truth = [], []
+    helper.create_subscription(JointState, '/prisms/joint_states', joints.append, 400)
+    helper.create_subscription(JointState, '/sim/prism_angles', truth.append, 100)
+    executor = SingleThreadedExecutor(context=context)
+    for n in (sim, helper):
+        executor.add_node(n)
+    try:
+        assert spin_until(executor, lambda: sim.frames >= 2, 20.0), 'no frames'
+        joints.clear()
+        truth.clear()
+        first = sim.frames
+        start = time.monotonic()
+        spin_until(executor, lambda: time.monotonic() - start > 3.0, 5.0)
+        elapsed = time.monotonic() - start
+        assert sim.frames_skipped > 0, 'the frames did not cost more than the period'
+        rate = len(joints) / elapsed
+        assert rate > 0.8 * sim.p['sim.motor_rate'], (f'{rate:.0f} /s', sim.diag.values)
+        gaps = np.diff([j.header.stamp.sec + 1e-9 * j.header.stamp.nanosec for j in joints])
+        assert gaps.max() < 0.05, f'{gaps.max() * 1e3:.0f} ms without a joint state'
+        # a truth for each frame taken (at either end, one may be out before its image)
+        taken = sim.frames - first
+        assert taken >= 10
+        spin_until(executor, lambda: len(truth) >= taken, 1.0)
+        assert abs(len(truth) - taken) <= 1, (len(truth), taken)
+        assert int(sim.diag.values['frames_skipped']) <= sim.frames_skipped
+    finally:
+        executor.shutdown()
+        sim.destroy_node()
+        helper.destroy_node()
+
+
 def test_bad_override_raises_parameter_error_naming_the_range(context):
     with pytest.raises(ParameterError, match=r'sim.motor_rate.*\[10, 5000\] Hz'):
         make(context, SimNode, **{'sim.motor_rate': 1.0})
