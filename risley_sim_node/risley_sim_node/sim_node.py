@@ -18,6 +18,7 @@ moved by one (`-r __ns:=/bench2`).
 
 from __future__ import annotations
 
+from dataclasses import replace
 import math
 import threading
 import time
@@ -94,6 +95,13 @@ SPECS = (
     ),
     ParamSpec('sim.publish_clock', False, 'publish /clock and run on simulated time'),
     ParamSpec(
+        'sim.render_thread',
+        False,
+        'render the frames in a thread of their own beside the stages: joint states at '
+        'sim.motor_rate whatever a frame costs, each frame some ms later (not with '
+        'sim.publish_clock)',
+    ),
+    ParamSpec(
         'sim.time_scale',
         1.0,
         'simulated seconds per wall second with sim.publish_clock',
@@ -132,7 +140,18 @@ SPECS = (
     ParamSpec(
         'marker.diameter', 0.02, 'diameter of the white marker on the target plane', 'm', 1e-4, 1.0
     ),
-    ROI_SPEC,  # rendered alone, at a cost in proportion to its area
+    # rendered alone, at a cost in proportion to its area; settable, as a camera driver's ROI
+    # is (the tracker's acquisition policy sets it), after sim.roi_switch_time without frames
+    replace(ROI_SPEC, read_only=False),
+    ParamSpec(
+        'sim.roi_switch_time',
+        0.05,
+        "a camera's reconfiguration for a new camera.roi: no frames for this long",
+        's',
+        0.0,
+        5.0,
+        read_only=False,
+    ),
     JOINT_NAMES_SPEC,  # of prisms/joint_states, in and out
     BINNING_SPEC,
     MAX_VELOCITY_SPEC,
@@ -307,13 +326,9 @@ class SimNode(Node):
         self.true = self._true_system(p)
         self.path = target_path(p)
         self.joint_names = tuple(p['prisms.joint_names'])
-        sensor = (nominal.camera.width, nominal.camera.height)
-        try:
-            self.window = SensorWindow.from_parameters(
-                p['camera.roi'], p['camera.binning'], sensor
-            )
-        except ValueError as exc:
-            raise ParameterError(str(exc)) from None
+        self.window = self._window_of(p)
+        self._window_change = None  # (window, when its frames start [s]) of a new camera.roi
+        self.frames_reconfiguring = 0  # frames not taken while the camera switched its window
         self.renderer = self._renderer()
         self._rng = np.random.default_rng(p['sim.seed'] + 7)
         limits = self._limits()
@@ -365,16 +380,22 @@ class SimNode(Node):
         self.t_start = None
         self.next_frame = None
         self.frames = 0
-        # On the wall clock the frames are rendered beside the stages, in their own thread
-        # (numpy and OpenCV release the GIL): the stages and their joint states keep their
-        # rate whatever a frame costs.  A frame due while the last one is still rendering is
-        # taken when it is done (a free-running camera exposes the next frame after readout);
-        # the camera-rate slots so lost are counted.  On the sim's own clock the clock waits
-        # for each frame instead (the tick renders it): every frame is rendered.
+        # With sim.render_thread the frames are rendered beside the stages, in their own
+        # thread (numpy and OpenCV release the GIL): the stages and their joint states keep
+        # their rate whatever a frame costs.  Each frame is read out at a tick, at the stages'
+        # state then; one due while the last is still rendering is taken at the newest tick
+        # when that is done (as a camera exposes the next frame during the readout), the
+        # camera-rate slots so lost counted.  Off by default: the GIL hand-offs with the
+        # 200 Hz stage timer made each frame some 6 ms later at 30 Hz (docs/results.md).  On
+        # the sim's own clock the clock waits for each frame (the tick renders it).
         self.frames_skipped = 0
+        self._job = None  # (t, prism angles) of the tick whose frame the camera thread takes
+        self._rendering = False
+        self._waiting = None  # the newest tick a frame fell due at while one was rendering
+        self._jobs = threading.Condition()
         self._stop = threading.Event()
         self._camera_thread = None
-        if not self.pub_clock:
+        if p['sim.render_thread'] and not self.pub_clock:
             self._camera_thread = threading.Thread(
                 target=self._camera_loop, name='sim_camera', daemon=True
             )
@@ -403,7 +424,14 @@ class SimNode(Node):
         except ValueError as exc:  # the errors make an impossible geometry
             raise ParameterError(f'errors.*: {exc}') from None
 
-    def _renderer(self) -> Renderer:
+    def _window_of(self, p: dict) -> SensorWindow:
+        sensor = (self.nominal.camera.width, self.nominal.camera.height)
+        try:
+            return SensorWindow.from_parameters(p['camera.roi'], p['camera.binning'], sensor)
+        except ValueError as exc:
+            raise ParameterError(str(exc)) from None
+
+    def _renderer(self, window: SensorWindow | None = None) -> Renderer:
         p = self.p
         return Renderer(
             self.true,
@@ -412,7 +440,7 @@ class SimNode(Node):
                 noise_sigma=p['sim.noise_sigma'],
                 seed=p['sim.seed'],
             ),
-            self.window,
+            self.window if window is None else window,
         )
 
     @staticmethod
@@ -433,6 +461,7 @@ class SimNode(Node):
         """Refuse values that make no path or an impossible bench (ParameterError)."""
         target_path(p)
         self._true_system(p)
+        self._window_of(p)
         period = 1.0 / p['sim.camera_rate']
         if p['sim.exposure_time'] > period:
             raise ParameterError(
@@ -453,6 +482,9 @@ class SimNode(Node):
                 self.path = target_path(p)
                 if self.t_start is not None:
                     self.t_start = self.now() - p['sim.start_delay']
+            if 'camera.roi' in changes:
+                # As a camera stops, takes the new window and starts again: no frames meanwhile.
+                self._window_change = (self._window_of(p), self.now() + p['sim.roi_switch_time'])
             if any(name.startswith('errors.') or name == 'sim.noise_sigma' for name in changes):
                 self.true = self._true_system(p)
                 self.renderer = self._renderer()
@@ -561,12 +593,23 @@ class SimNode(Node):
         if self.p['sim.simulate_motors']:
             self.pub_joints.publish(joint_state(to_stamp(t), enc, velocities, self.joint_names))
         if self._camera_thread is None:
-            self._frame_if_due(t, angles)
-
-    def _frame_if_due(self, t: float, angles) -> None:
-        """Expose, render and publish the frame due by t, if one is; `angles` the prisms' at t."""
-        if t + 1e-9 < self.next_frame:
+            if self._frame_due(t):
+                self._take_frame(t, angles)
             return
+        with self._jobs:  # the camera thread renders: a frame due meanwhile waits for it
+            if t + 1e-9 < self.next_frame:
+                return
+            if self._job is None and not self._rendering:
+                self._frame_due(t)
+                self._job = (t, angles)
+                self._jobs.notify()
+            else:
+                self._waiting = (t, angles)  # the newest tick a frame is due at
+
+    def _frame_due(self, t: float) -> bool:
+        """Return True when a frame is due by the tick at t (the slots passed are counted)."""
+        if t + 1e-9 < self.next_frame:
+            return False
         late = math.ceil((t - self.next_frame) / self.frame_period)
         self.next_frame += self.frame_period * max(1, late)
         if late > 1:
@@ -576,6 +619,12 @@ class SimNode(Node):
                 'taken: the last one was still rendering',
                 throttle_duration_sec=2.0,
             )
+        return True
+
+    def _take_frame(self, t: float, angles) -> None:
+        """Expose, render and publish the frame read out at the tick at t (prisms at `angles`)."""
+        if self._window_change is not None and not self._switch_window(t):
+            return
         end = t  # the exposure is over: the frame is read out now
         if not self.p['sim.simulate_motors']:
             # Expose a little in the past, where the motor node's joint states bracket
@@ -611,28 +660,50 @@ class SimNode(Node):
                 )
         self.render(stamp, draw)
 
+    def _switch_window(self, t: float) -> bool:
+        """Return True once a new camera.roi is in place (False: still switching; counted)."""
+        with self._lock:
+            window, ready_at = self._window_change
+        if t < ready_at:
+            self.frames_reconfiguring += 1
+            return False
+        renderer = self._renderer(window)  # beside the stages; a frame comes late once
+        with self._lock:
+            if self._window_change is not None and self._window_change[0] == window:
+                self._window_change = None
+            self.window, self.renderer = window, renderer
+            self.info = camera_info_from(self.nominal.camera, 'camera', window)
+        self.get_logger().info(f'camera.roi: now {window.x}, {window.y}, {window.width} x '
+                               f'{window.height}')
+        return True
+
     def _camera_loop(self) -> None:
-        """Run the camera on the wall clock: a frame each period, none before the last is out."""
+        """Render the frames the ticks hand over, one at a time."""
         while not self._stop.is_set():
-            t = self.now()
-            if self.next_frame is None or t + 1e-9 < self.next_frame:
-                wait = 0.005 if self.next_frame is None else self.next_frame - t
-                self._stop.wait(min(max(wait, 0.0), 0.005))
-                continue
-            with self._lock:  # the prisms now, moved on from the last tick by their speed
-                pose = self.history.at(t, max_extrapolation=2.0 * self.dt)
-            if pose is None and self.p['sim.simulate_motors']:
-                self._stop.wait(0.001)
+            with self._jobs:
+                while self._job is None and not self._stop.is_set():
+                    self._jobs.wait(0.2)
+                job, self._job = self._job, None
+                self._rendering = job is not None
+            if job is None:
                 continue
             try:
-                self._frame_if_due(t, None if pose is None else list(pose[:2]))
+                self._take_frame(*job)
             except Exception as exc:  # noqa: BLE001 - one bad frame must not stop the camera
                 self.get_logger().error(
                     f'frame failed: {type(exc).__name__}: {exc}', throttle_duration_sec=2.0
                 )
+            finally:
+                with self._jobs:
+                    self._rendering = False
+                    if self._waiting is not None:  # due meanwhile: read out at its tick now
+                        self._job, self._waiting = self._waiting, None
+                        self._frame_due(self._job[0])
 
     def destroy_node(self) -> None:
         self._stop.set()
+        with self._jobs:
+            self._jobs.notify()
         if self._camera_thread is not None:
             self._camera_thread.join(timeout=5.0)
         super().destroy_node()
@@ -666,6 +737,7 @@ class SimNode(Node):
         values = dict(
             frames=self.frames,
             frames_skipped=self.frames_skipped,
+            frames_reconfiguring=self.frames_reconfiguring,
             render_ms=f'{elapsed * 1e3:.1f}',
             commands=self.commands.accepted,
             command_timeouts=self.commands.timeouts,

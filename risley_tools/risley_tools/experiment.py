@@ -237,8 +237,9 @@ def build_runs(
     return runs
 
 
-def execute(run: Run, config: Path, out: Path, echo: bool, run_dir: Path | None = None) -> dict:
-    """Run `run` through the sim graph into `run_dir` (default out/<name>); return its scores."""
+def execute(run: Run, config: Path, out: Path, echo: bool, run_dir: Path | None = None,
+            graph: str = 'sim') -> dict:
+    """Run `run` through `graph` into `run_dir` (default out/<name>); return its scores."""
     run_dir = out / run.name if run_dir is None else run_dir
     if run_dir.exists():
         # The run's folder is the experiment's own: a rerun replaces it.
@@ -249,7 +250,7 @@ def execute(run: Run, config: Path, out: Path, echo: bool, run_dir: Path | None 
     write_run_files(run_dir, run, config)  # what `risley score` needs besides the bag
     listener = Listener(run_dir / 'bag')
     graph = Graph(
-        'sim',
+        graph,
         [str(config), str(overlay), *run.extra_files],
         echo=echo,
         log_dir=str(run_dir / 'logs'),

@@ -61,7 +61,7 @@ from risley_ros.topics import (
     stamp_seconds,
     window_from_info,
 )
-from risley_tracker_node import debug_image
+from risley_tracker_node import acquisition, debug_image
 from risley_tracker_node.command_outputs import CommandOutput, OUTPUTS
 from sensor_msgs.msg import CameraInfo, Image, JointState
 
@@ -292,7 +292,7 @@ SPECS = (
         100000,
         read_only=False,
     ),
-) + debug_image.SPECS
+) + debug_image.SPECS + acquisition.SPECS
 
 
 def detector_settings(p: dict) -> DetectorSettings:
@@ -365,6 +365,9 @@ class TrackerNode(Node):
         self.create_subscription(
             JointState, 'prisms/joint_states', self.on_joints, JOINT_STATE_SUB_QOS
         )
+        # The whole sensor to acquire, a central window to track (tracker.acquisition: roi).
+        self.camera_window = acquisition.CameraWindow(
+            self, p, self._sensor, self.system.camera.principal_point)
         self._camera_info = p['tracker.camera_info']
         # The window of the sensor each frame shows (camera_info's roi and binning), by the
         # stamp it shares with its frame, and the newest: a frame whose info has not come yet
@@ -561,7 +564,7 @@ class TrackerNode(Node):
     def _counts(self) -> dict:
         return dict(frames=self.frames, dropped=self.dropped,
                     frames_too_late=self.tracker.late_frames, **self.rejected.as_values(),
-                    **self.times.as_values())
+                    **self.camera_window.values(), **self.times.as_values())
 
     # -- the worker ------------------------------------------------------------------
     def _work(self) -> None:
@@ -627,6 +630,7 @@ class TrackerNode(Node):
         clock.lap('publish')
         self._report(obs, stamp, latency)
         self.debug_image.publish(gray, msg.header, found, near, obs, window)  # after the command
+        self.camera_window.frame(stamp, window, pixel)
 
     def _report(self, obs, stamp: float, latency: float) -> None:
         """Report the last 2 s of frames on /diagnostics: OK only if the target is followed."""

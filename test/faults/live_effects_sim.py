@@ -18,6 +18,7 @@ import statistics
 from live_rigs import (
     centroid,
     MARKER_PIXEL,
+    marker_point,
     SIM_ANGLES_DEG,
     SIM_CAMERA,
     SimRig,
@@ -233,6 +234,52 @@ def stamp_at(effect, graph):
     return {}
 
 
+# -- the window ----------------------------------------------------------------------------
+def window_switch(rig, effect, roi):
+    """Set `effect` and then camera.roi = roi; return (frames before, after, the gap [s])."""
+    before = rig.wait(rig.frames, 3)
+    if effect.name != 'camera.roi':
+        set_value(rig, effect)
+    result = rig.sim.set_parameters([Parameter('camera.roi', value=roi)])[0]
+    assert result.successful, result.reason
+    t = rig.now()
+    after = rig.wait(rig.frames, 3, after=t)
+    stamps = sorted(stamp_of(m) for _, m in rig.frames)
+    gap = min(s for s in stamps if s > t) - max(s for s in stamps if s <= t)
+    return before, after, gap
+
+
+def camera_roi(effect, graph):
+    """
+    Check that the frames show the new window: its size, the marker moved by its offset.
+
+    The window alone is rendered, exactly as the same pixels of the whole sensor (the marker's
+    centroid to 0.02 px), after a gap of sim.roi_switch_time without frames.
+    """
+    from sensor_msgs.msg import CameraInfo
+
+    rig = SimRig(graph, effect.base)
+    infos = graph.collect(CameraInfo, '/camera/camera_info')
+    before, after, gap = window_switch(rig, effect, effect.value)
+    x, y, w, h = effect.value
+    image = image_to_numpy(after[0])
+    assert image.shape == (h, w), image.shape
+    c0, c1 = centroid(image_to_numpy(before[-1])), centroid(image)
+    assert math.dist((c1[0] + x, c1[1] + y), c0) < 0.02, (c0, c1)
+    roi = [m.roi for _, m in infos if stamp_of(m) == stamp_of(after[0])][0]
+    assert (roi.x_offset, roi.y_offset, roi.width, roi.height) == tuple(effect.value)
+    switch = rig.sim.p['sim.roi_switch_time']
+    assert switch <= gap < switch + 0.1, gap  # + a frame period and the renderer's rebuild
+    return {'gap_s': gap}
+
+
+def roi_switch_time(effect, graph):
+    """Check that a longer reconfiguration leaves that much longer without frames."""
+    before, after, gap = window_switch(SimRig(graph, effect.base), effect, [32, 24, 64, 48])
+    assert effect.value <= gap < effect.value + 0.1, gap
+    return {'gap_s': gap}
+
+
 # -- the target's path ----------------------------------------------------------------------
 def path_after(rig, effect, seconds=0.4, at_least=5):
     """
@@ -393,6 +440,10 @@ SIM = [
     ('sim.noise_sigma', 6.0, {}, noise_sigma),
     ('sim.exposure_time', 0.008, {}, exposure_time),
     ('sim.stamp_at', 'start', {'sim.exposure_time': 0.008}, stamp_at),
+    # a window that fits the 64 x 48 sensor of the other tests too, the marker moved into it
+    ('camera.roi', [16, 8, 48, 32], {'target.waypoints': list(marker_point((40.0, 24.0)))},
+     camera_roi),
+    ('sim.roi_switch_time', 0.4, {}, roi_switch_time),
     ('motor.max_velocity_deg', 20.0, {}, max_velocity),
     ('motor.max_acceleration_deg', 100.0, {}, max_acceleration),
     ('motor.command_timeout', 1.0, {}, command_timeout),

@@ -261,12 +261,12 @@ def sim_system():
     return system_from_parameters(check_all(GEOMETRY_SPECS, SIM_CAMERA))
 
 
-def marker_point():
-    """(x, y) [m] on the plane that the nominal camera sees at MARKER_PIXEL at the start."""
+def marker_point(pixel=MARKER_PIXEL):
+    """(x, y) [m] on the plane that the nominal camera sees at `pixel` at the start."""
     from risley_core.optics import locate
 
     a1, a2 = (math.radians(a) for a in SIM_ANGLES_DEG)
-    p = locate(sim_system(), MARKER_PIXEL, a1, a2).target_point
+    p = locate(sim_system(), pixel, a1, a2).target_point
     return float(p[0]), float(p[1])
 
 

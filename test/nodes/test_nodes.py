@@ -15,7 +15,7 @@ from risley_ros.images import image_to_numpy, numpy_to_image
 from risley_ros.topics import joint_state
 from risley_sim_node.sim_node import SimNode
 from risley_tracker_node.tracker_node import STAGES, TrackerNode
-from sensor_msgs.msg import Image, JointState
+from sensor_msgs.msg import CameraInfo, Image, JointState
 
 pytestmark = pytest.mark.graph
 
@@ -174,7 +174,7 @@ def test_sim_rejects_a_nan_command(context):
 
 def test_sim_stages_keep_their_rate_while_frames_cost_more_than_the_frame_period(context):
     """
-    The stages and their joint states run beside the renderer, not behind it.
+    With sim.render_thread the stages and their joint states run beside the renderer.
 
     A 2720 x 2048 sensor (4 x the bench's) at 100 Hz costs more to render than a period on any
     machine: the slots lost are counted; a truth is published for each frame taken; the joint
@@ -183,7 +183,7 @@ def test_sim_stages_keep_their_rate_while_frames_cost_more_than_the_frame_period
     """
     sim = make(context, SimNode, **{
         'camera.width': 2720, 'camera.height': 2048, 'camera.principal_point': [1359.5, 1023.5],
-        'sim.camera_rate': 100.0, 'target.mode': 'static',
+        'sim.camera_rate': 100.0, 'target.mode': 'static', 'sim.render_thread': True,
     })
     helper = rclpy.create_node('helper', context=context)
     joints, truth = [], []
@@ -204,7 +204,8 @@ def test_sim_stages_keep_their_rate_while_frames_cost_more_than_the_frame_period
         rate = len(joints) / elapsed
         assert rate > 0.8 * sim.p['sim.motor_rate'], (f'{rate:.0f} /s', sim.diag.values)
         gaps = np.diff([j.header.stamp.sec + 1e-9 * j.header.stamp.nanosec for j in joints])
-        assert gaps.max() < 0.05, f'{gaps.max() * 1e3:.0f} ms without a joint state'
+        # behind the renderer most gaps were a render long (25 ms); the odd one may still be
+        assert np.percentile(gaps, 95) < 0.015, f'gaps p95 {np.percentile(gaps, 95) * 1e3:.0f} ms'
         # a truth for each frame taken (at either end, one may be out before its image)
         taken = sim.frames - first
         assert taken >= 10
@@ -215,6 +216,61 @@ def test_sim_stages_keep_their_rate_while_frames_cost_more_than_the_frame_period
         executor.shutdown()
         sim.destroy_node()
         helper.destroy_node()
+
+
+def test_the_acquisition_policy_tracks_through_a_window_and_reacquires_on_the_whole_sensor(
+    context, solver, system
+):
+    """
+    tracker.acquisition: roi in process: the sim's camera.roi set through its parameters.
+
+    Held at the centre: the sim is asked for the central window and renders only it (after
+    its reconfiguration time, no frames); the target jumps out of the window: back to the
+    whole sensor, found, held, and the window again.
+    """
+    s = solver.solve((0.1, 0.03, system.target_plane_z))
+    sim = make(context, SimNode, **{
+        'target.mode': 'static', 'target.waypoints': [0.1, 0.03], 'sim.camera_rate': 60.0,
+        'sim.roi_switch_time': 0.1,
+        'motor.initial_angles_deg': [math.degrees(s.theta1), math.degrees(s.theta2)],
+    })
+    tracker = make(context, TrackerNode, **{
+        'tracker.mode': 'continuous', 'tracker.acquisition': 'roi', 'tracker.camera_node': 'sim',
+        'tracker.roi_size': [256, 192],
+    })
+    helper = rclpy.create_node('helper', context=context)
+    infos = []
+    helper.create_subscription(CameraInfo, '/camera/camera_info', infos.append, 100)
+    executor = SingleThreadedExecutor(context=context)
+    for n in (sim, tracker, helper):
+        executor.add_node(n)
+    roi = tracker.camera_window.policy.roi
+    assert (roi.width, roi.height) == (256, 192)
+
+    def showing(window):
+        return bool(infos) and (infos[-1].roi.x_offset, infos[-1].roi.y_offset,
+                                infos[-1].roi.width or 1360, infos[-1].roi.height or 1024) == (
+            window.x, window.y, window.width, window.height)
+
+    try:
+        assert spin_until(executor, lambda: showing(roi), 15.0), sim.window
+        assert sim.window == roi and sim.frames_reconfiguring >= 3  # 0.1 s at 60 Hz
+        assert sim.renderer.render(0.0, 0.0, None).shape == (192, 256)
+        frames = tracker.frames
+        assert spin_until(executor, lambda: tracker.frames > frames + 30, 5.0)
+        assert tracker.camera_window.values()['acquisition'] == 'roi'
+        # the target jumps 60 mm: out of the window at once
+        sim.set_parameters([Parameter('target.waypoints', value=[0.16, 0.03])])
+        full = tracker.camera_window.policy.full
+        assert spin_until(executor, lambda: showing(full), 5.0)
+        assert spin_until(executor, lambda: showing(roi), 10.0), 'not held again'
+        values = tracker.camera_window.values()
+        assert values['window_switches'] == 3 and values['window_refusals'] == 0, values
+    finally:
+        tracker.close()
+        executor.shutdown()
+        for n in (sim, tracker, helper):
+            n.destroy_node()
 
 
 def test_bad_override_raises_parameter_error_naming_the_range(context):

@@ -6,11 +6,13 @@ and IRM, beside scipy's least_squares; the tracker's frame pipeline in process (
 locate + solve on a camera-sized frame, the marker's last position known and searching the
 whole frame); image transport between two processes over DDS (`risley_tools.transport_bench`,
 run as a process of its own so this module stays free of ROS; skipped where it is not
-installed).
+installed).  `--graph ...` runs the loop through the node graph instead
+(`risley_tools.graph_bench`, also a process of its own).
 """
 
 from __future__ import annotations
 
+import argparse
 from dataclasses import asdict, dataclass
 import importlib.util
 import json
@@ -254,9 +256,23 @@ def _ms(seconds: float) -> str:
     return f'{seconds * 1e3:7.2f} ms'
 
 
+def graph(args) -> int:
+    """`risley bench --graph ...`: run `risley_tools.graph_bench`, a process of its own."""
+    if importlib.util.find_spec('risley_tools') is None:
+        print('risley bench --graph: needs risley_tools and ROS 2 (source install/setup.sh)')
+        return 2
+    config = ['--config', args.config] if args.config else []
+    return subprocess.run(
+        [sys.executable, '-m', 'risley_tools.graph_bench', *config, *args.graph]
+    ).returncode
+
+
 def main(args) -> int:
     """`risley bench`: run and print the timings; return the exit status."""
     from risley_core.config.files import load_config
+
+    if getattr(args, 'graph', None) is not None:
+        return graph(args)
 
     system, solver = load_config(args.config)
     r = run(system, solver, args.targets, args.repeats)
@@ -334,6 +350,11 @@ def add_arguments(p) -> None:
     add_common(p)
     p.add_argument('--targets', type=int, default=50)
     p.add_argument('--repeats', type=int, default=20)
+    p.add_argument(
+        '--graph', nargs=argparse.REMAINDER, default=None, metavar='...',
+        help='instead: the loop through the node graph per camera rate, window and load '
+        '(risley_tools/graph_bench.py), with its options after it: --rates HZ.. --windows '
+        'full|SIDE.. --loads N.. --through sim|sim-motor --output DIR --verbose')
     p.add_argument('--no-transport', action='store_true',
                    help='skip the image transport between two processes (DDS)')
     p.add_argument('--check', action='store_true',

@@ -3,13 +3,18 @@ Images: rendering the target plane through the prisms and detecting the marker.
 
 Rendering the target plane through the prisms (`render`), over an exposure window whose
 stamp convention is `exposure`, detecting the marker in a frame (`detect`), drawing what
-the tracker made of a frame (`annotate`, the debug image) and the part of the sensor a frame
-shows (`window`).  The public names are imported
-from here (``from risley_core.imaging import MarkerDetector``).
+the tracker made of a frame (`annotate`, the debug image), the part of the sensor a frame
+shows (`window`) and which part to ask the camera for (`acquisition`).  The public names
+are imported from here (``from risley_core.imaging import MarkerDetector``).
 
 May import `risley_core.optics`.
 """
 
+from risley_core.imaging.acquisition import (
+    AcquisitionPolicy,
+    AcquisitionSettings,
+    central_window,
+)
 from risley_core.imaging.annotate import annotate, COLOURS, Marks
 from risley_core.imaging.detect import Detection, DetectorSettings, MarkerDetector
 from risley_core.imaging.exposure import exposure_window, STAMP_AT, subframe_times
@@ -31,4 +36,7 @@ __all__ = [
     'Marks',
     'annotate',
     'SensorWindow',
+    'AcquisitionPolicy',
+    'AcquisitionSettings',
+    'central_window',
 ]

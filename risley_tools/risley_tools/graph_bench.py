@@ -1,0 +1,167 @@
+"""
+`risley bench --graph`: the tracking loop through the node graph, per camera rate and window.
+
+A benchmark, not a test: it prints what it measured and judges nothing.  For each camera rate
+(`--rates`), window (`--windows`: `full`, or the side in px of a central region of interest
+the sim renders and the tracker maps back to the sensor) and load (`--loads`: busy processes
+beside the graph) it runs the 50 mm/s dynamic path of `risley experiment`, perfect model,
+through the `sim` graph (or `--through sim-motor`: the motor node and its emulator drive the
+stages), records it and scores the bag as the experiment does: every frame the camera
+produced against the truth.  Per case: frames produced per second, the fraction the tracker
+processed, the latency from exposure to the observation's arrival in another process (the
+tracker publishes the command just before it) p50 / p95, the joint states per second and the
+longest gap between them, and the pointing RMSE over every frame.
+"""
+
+from __future__ import annotations
+
+import argparse
+from dataclasses import replace
+import json
+from pathlib import Path
+import sys
+
+import numpy as np
+
+# The cases by default: camera rates [Hz], windows (full, or a central ROI's side [px]), loads.
+DEFAULT_RATES = (30.0, 100.0, 200.0)
+DEFAULT_WINDOWS = ('full', '256')
+DEFAULT_LOADS = (0, 1)
+
+
+def central_roi(side: int, width: int, height: int) -> list[int]:
+    """Return [x_offset, y_offset, width, height] of a central side x side window [px]."""
+    w, h = min(side, width), min(side, height)
+    return [(width - w) // 2, (height - h) // 2, w, h]
+
+
+def joint_state_figures(stamps: np.ndarray, start: float, end: float) -> dict:
+    """Return the joint states' rate [1/s] and longest gap [s] within [start, end] [s]."""
+    inside = stamps[(stamps >= start) & (stamps <= end)]
+    if len(inside) < 2:
+        return {'joint_states_per_s': 0.0, 'joint_state_gap_max_s': float('nan')}
+    return {'joint_states_per_s': (len(inside) - 1) / float(inside[-1] - inside[0]),
+            'joint_state_gap_max_s': float(np.diff(inside).max())}
+
+
+def bench_case(config: Path, out: Path, rate: float, window: str, load: int, graph: str,
+               echo: bool = False) -> dict:
+    """Run one case through the graph; return its figures."""
+    from risley_core.config import load_parameters, system_from_parameters
+    from risley_tools.experiment import build_runs, execute
+    from risley_tools.load import busy_processes
+    from risley_tools.score import read_recording
+
+    camera = system_from_parameters(load_parameters(config)).camera
+    base = next(r for r in build_runs(config, quick=True) if r.name == 'dynamic-50mm-perfect')
+    overlay = {**base.overlay, 'sim.camera_rate': float(rate)}
+    if window != 'full':
+        overlay['camera.roi'] = central_roi(int(window), camera.width, camera.height)
+    name = f'{graph}-{rate:g}hz-{window}-load{load}'
+    run = replace(base, name=name, overlay=overlay)
+    with busy_processes(load):
+        result = execute(run, config, out, echo, graph=graph)
+    rec = read_recording(out / name / 'bag')
+    stamps = sorted(ns * 1e-9 for ns, _ in rec['frames'])
+    start, end = stamps[0], stamps[-1]
+    produced = result['frames_produced']
+    return {
+        'graph': graph, 'rate_hz': rate, 'window': window, 'load': load,
+        'frames_per_s': (len(stamps) - 1) / (end - start) if len(stamps) > 1 else 0.0,
+        'frames_produced': produced, 'frames_processed': result['frames_processed'],
+        'processed_fraction': result['frames_processed'] / max(1, produced),
+        'latency_p50_s': result['latency_p50_s'], 'latency_p95_s': result['latency_p95_s'],
+        'pointing_rmse_px': result['pointing_rmse'], 'image_rmse_px': result['rmse'],
+        **joint_state_figures(rec['joint_stamps'], start, end),
+    }
+
+
+def table(rows: list[dict]) -> str:
+    """Return the figures of `rows` as a text table."""
+    lines = [
+        f'{"graph":<10} {"rate":>6} {"window":>7} {"load":>4} {"frames/s":>9} '
+        f'{"processed":>10} {"latency p50/p95 [ms]":>21} {"joint states/s":>15} '
+        f'{"gap max [ms]":>13} {"pointing RMSE [px]":>19}',
+    ]
+    for r in rows:
+        lines.append(
+            f'{r["graph"]:<10} {r["rate_hz"]:>6g} {r["window"]:>7} {r["load"]:>4} '
+            f'{r["frames_per_s"]:>9.1f} {100 * r["processed_fraction"]:>9.1f}% '
+            f'{r["latency_p50_s"] * 1e3:>10.1f} / {r["latency_p95_s"] * 1e3:>8.1f} '
+            f'{r["joint_states_per_s"]:>15.0f} {r["joint_state_gap_max_s"] * 1e3:>13.0f} '
+            f'{r["pointing_rmse_px"]:>19.3f}'
+        )
+    return '\n'.join(lines)
+
+
+def _window(text: str) -> str:
+    if text == 'full':
+        return text
+    try:
+        side = int(text)
+    except ValueError:
+        side = 0
+    if not 16 <= side <= 100000:
+        raise argparse.ArgumentTypeError(f'{text!r}: full, or a ROI side in px (16 .. 100000)')
+    return str(side)
+
+
+def _rate(text: str) -> float:
+    try:
+        rate = float(text)
+    except ValueError:
+        rate = 0.0
+    if not 1.0 <= rate <= 1000.0:
+        raise argparse.ArgumentTypeError(f'{text!r}: a camera rate in Hz (1 .. 1000)')
+    return rate
+
+
+def _load(text: str) -> int:
+    if not text.isdigit() or int(text) > 64:
+        raise argparse.ArgumentTypeError(f'{text!r}: busy processes (0 .. 64)')
+    return int(text)
+
+
+def add_arguments(p) -> None:
+    """Add the flags of the graph benchmark to the parser `p`."""
+    p.add_argument('--rates', nargs='+', type=_rate, default=list(DEFAULT_RATES),
+                   metavar='HZ', help='camera rates [Hz] (default 30 100 200)')
+    p.add_argument('--windows', nargs='+', type=_window, default=list(DEFAULT_WINDOWS),
+                   metavar='W', help='full, or the side [px] of a central ROI (default full 256)')
+    p.add_argument('--loads', nargs='+', type=_load, default=list(DEFAULT_LOADS), metavar='N',
+                   help='busy processes beside the graph, per case (default 0 1)')
+    p.add_argument('--through', choices=('sim', 'sim-motor'), default='sim',
+                   help='the graph: sim (simulated stages) or sim-motor (motor node, emulator)')
+    p.add_argument('--output', default='output/bench-graph', help='output folder')
+    p.add_argument('--verbose', action='store_true', help="show the nodes' output")
+
+
+def main(argv=None) -> int:
+    """Run every case, print the table, write summary.json; return the exit status."""
+    from risley_core.config import default_config_path
+
+    parser = argparse.ArgumentParser(prog='risley bench --graph', description=__doc__)
+    parser.add_argument('--config', default=None,
+                        help='parameter file (default config/risley.yaml)')
+    add_arguments(parser)
+    args = parser.parse_args(argv)
+    config = Path(args.config) if args.config else default_config_path()
+    out = Path(args.output)
+    out.mkdir(parents=True, exist_ok=True)
+    cases = [(r, w, n) for n in args.loads for w in args.windows for r in args.rates]
+    print(f'risley bench --graph: {len(cases)} cases through the {args.through} graph, the '
+          f'50 mm/s path, perfect model; output in {out.resolve()}', flush=True)
+    rows = []
+    for i, (rate, window, load) in enumerate(cases, 1):
+        print(f'[{i}/{len(cases)}] {rate:g} Hz, window {window}, load {load} ...', flush=True)
+        rows.append(bench_case(config, out, rate, window, load, args.through, args.verbose))
+        print(table(rows[-1:]).splitlines()[-1], flush=True)
+    text = table(rows)
+    print('\n' + text)
+    (out / 'summary.txt').write_text(text + '\n')
+    (out / 'summary.json').write_text(json.dumps(rows, indent=1))
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())
