@@ -33,6 +33,7 @@ Run: ``ros2 run risley_camera_node camera_node --ros-args --params-file config/r
 
 from __future__ import annotations
 
+from dataclasses import replace
 import sys
 import threading
 import time
@@ -49,7 +50,15 @@ from risley_ros.topics import camera_info_from
 from sensor_msgs.msg import CameraInfo, Image
 
 from .genicam import GenICamSettings
-from .sources import ENCODINGS, FrameError, open_source, SettingError, SourceError, window_from
+from .sources import (
+    ENCODINGS,
+    FrameError,
+    open_source,
+    SettingError,
+    SourceError,
+    window_from,
+    WindowedSource,
+)
 
 CAMERA_SPECS = (
     # `-p camera.source:=0` reaches the node as an integer: taken as its text.
@@ -80,7 +89,9 @@ CAMERA_SPECS = (
         'frame_id of the images and camera_info (as the sim node)',
         coerce_str=True,
     ),
-    ROI_SPEC,  # set on a GenICam device, cut from the frames of other sources
+    # set on a GenICam device, cut from the frames of other sources; settable (the tracker's
+    # acquisition policy sets it): the capture thread takes it before its next read
+    replace(ROI_SPEC, read_only=False),
     BINNING_SPEC,  # the device's on a GenICam camera, block means of other frames
     ParamSpec(
         'camera.exposure_time',
@@ -149,9 +160,11 @@ class CameraNode(Node):
         self._encoding = params['camera.encoding']
         self._frame_id = params['camera.frame_id']
         self._stamp_offset = params['camera.stamp_offset']
-        serve_changes(self, CAMERA_SPECS, params, self._apply)
         spec = params['camera.source']
-        sensor = (self._camera.width, self._camera.height)
+        sensor = self._sensor = (self._camera.width, self._camera.height)
+        self._binning = params['camera.binning']
+        self._new_window = None  # a camera.roi set while running, for the capture thread
+        serve_changes(self, CAMERA_SPECS, params, self._apply, self._check)
         settings = _genicam_settings(params, spec)
         try:
             self._source = open_source(
@@ -203,6 +216,8 @@ class CameraNode(Node):
         next_time = time.monotonic()
         try:
             while not self._stop.is_set():
+                if self._new_window is not None:
+                    self._take_window()
                 if not self._source.live:
                     delay = next_time - time.monotonic()
                     if delay > 0.0 and self._stop.wait(delay):
@@ -245,9 +260,36 @@ class CameraNode(Node):
             self._diag.set(OK, 'capturing')
             return
 
+    def _check(self, p: dict) -> None:
+        """Refuse a camera.roi that does not fit the sensor with camera.binning."""
+        try:
+            window_from(p['camera.roi'], p['camera.binning'], self._sensor)
+        except SettingError as exc:
+            raise ParameterError(str(exc)) from None
+
     def _apply(self, changes: dict) -> None:
-        """Take `camera.stamp_offset` set while running, from the next frame."""
+        """Take `camera.stamp_offset` from the next frame, `camera.roi` before the next read."""
         self._stamp_offset = changes.get('camera.stamp_offset', self._stamp_offset)
+        if 'camera.roi' in changes:
+            self._new_window = window_from(changes['camera.roi'], self._binning, self._sensor)
+
+    def _take_window(self) -> None:
+        """In the capture thread: make the frames show the camera.roi set while running."""
+        window, self._new_window = self._new_window, None
+        source = self._source
+        try:
+            if isinstance(source, WindowedSource) or source.sets_window:
+                source.set_window(window)  # a GenICam device: stopped, set, started again
+            else:
+                self._source = WindowedSource(source, window, self._sensor)
+        except SettingError as exc:
+            self._rejected('window', f'{source.description} refused camera.roi: {exc}')
+            self._diag.set(WARN, f'camera.roi refused: {exc}', **self._rejected.as_values())
+            return
+        self._image_size = window.image_size
+        self._info = camera_info_from(self._camera, self._frame_id, window)
+        self.get_logger().info(
+            f'camera.roi: now {window.x}, {window.y}, {window.width} x {window.height}')
 
     def _publish(self, image, stamp, age: float = 0.0) -> None:
         """Publish a frame; its exposure's middle was `age` s before `stamp` (GenICam)."""

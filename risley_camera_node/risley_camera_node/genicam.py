@@ -32,7 +32,7 @@ from __future__ import annotations
 
 from collections import deque
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 import threading
 import time
 from typing import Any
@@ -478,6 +478,26 @@ class GenICamSource(Source):
             'stamp_lead': f'{np.median(self._leads) * 1e-9:.6f}' if self._leads else '',
             'late_stamps': self.counts.late_stamps,
         }
+
+    sets_window = True
+
+    def set_window(self, window) -> None:
+        """
+        Stop, write the new region and binning, start again (the GenICam way).
+
+        The device's ranges and increments are checked as at the start; refused, the old
+        region is set again and SettingError says why.
+        """
+        old = self.settings
+        self.settings = replace(old, roi=(window.x, window.y, window.width, window.height),
+                                binning=(window.binning_x, window.binning_y))
+        self.close()
+        try:
+            self._open()
+        except SourceError as exc:
+            self.settings = old
+            self._open()
+            raise SettingError(str(exc)) from None
 
     def interrupt(self) -> None:
         self._interrupted.set()

@@ -120,6 +120,14 @@ class Source:
     def read(self, now: Callable[[], Any]) -> tuple[np.ndarray, Any] | None:
         raise NotImplementedError
 
+    # A source that sets the window on its device (GenICam) says so; the others' frames are
+    # cut by a WindowedSource.
+    sets_window = False
+
+    def set_window(self, window: SensorWindow) -> None:
+        """Make the frames show `window` from the next one (SettingError if the device cannot)."""
+        raise SettingError(f'{self.description} cannot set a region of interest itself')
+
     def reopen(self) -> None:
         """Try to open the source again after a SourceError (raises SourceError)."""
         raise SourceError(f'{self.description}: cannot be reopened')
@@ -319,6 +327,13 @@ class WindowedSource(Source):
             blocks = image.reshape(h, by, w, bx, *image.shape[2:])
             image = blocks.mean(axis=(1, 3)).round().astype(image.dtype)
         return (np.ascontiguousarray(image), *frame[1:])
+
+    def set_window(self, window: SensorWindow) -> None:
+        """Cut `window` from the next frame on (checked against the sensor)."""
+        problem = window.problem(self.sensor)
+        if problem is not None:
+            raise SettingError(f"parameter 'camera.roi': {problem}")
+        self.window = window
 
     def reopen(self) -> None:
         self.source.reopen()

@@ -22,6 +22,7 @@ from pathlib import Path
 import sys
 
 import numpy as np
+from risley_tools.arguments import number
 
 # The cases by default: camera rates [Hz], windows (full, or a central ROI's side [px]), loads.
 DEFAULT_RATES = (30.0, 100.0, 200.0)
@@ -94,41 +95,28 @@ def table(rows: list[dict]) -> str:
     return '\n'.join(lines)
 
 
+_ROI_SIDE = number(16, 100000, 'px', integer=True)
+
+
 def _window(text: str) -> str:
+    """Return 'full', or a ROI side [px] as text; refuse anything else."""
     if text == 'full':
         return text
     try:
-        side = int(text)
-    except ValueError:
-        side = 0
-    if not 16 <= side <= 100000:
-        raise argparse.ArgumentTypeError(f'{text!r}: full, or a ROI side in px (16 .. 100000)')
-    return str(side)
-
-
-def _rate(text: str) -> float:
-    try:
-        rate = float(text)
-    except ValueError:
-        rate = 0.0
-    if not 1.0 <= rate <= 1000.0:
-        raise argparse.ArgumentTypeError(f'{text!r}: a camera rate in Hz (1 .. 1000)')
-    return rate
-
-
-def _load(text: str) -> int:
-    if not text.isdigit() or int(text) > 64:
-        raise argparse.ArgumentTypeError(f'{text!r}: busy processes (0 .. 64)')
-    return int(text)
+        return str(_ROI_SIDE(text))
+    except argparse.ArgumentTypeError as exc:
+        raise argparse.ArgumentTypeError(f'full, or a central ROI side: {exc}') from None
 
 
 def add_arguments(p) -> None:
     """Add the flags of the graph benchmark to the parser `p`."""
-    p.add_argument('--rates', nargs='+', type=_rate, default=list(DEFAULT_RATES),
+    p.add_argument('--rates', nargs='+', type=number(1.0, 1000.0, 'Hz'),
+                   default=list(DEFAULT_RATES),
                    metavar='HZ', help='camera rates [Hz] (default 30 100 200)')
     p.add_argument('--windows', nargs='+', type=_window, default=list(DEFAULT_WINDOWS),
                    metavar='W', help='full, or the side [px] of a central ROI (default full 256)')
-    p.add_argument('--loads', nargs='+', type=_load, default=list(DEFAULT_LOADS), metavar='N',
+    p.add_argument('--loads', nargs='+', type=number(0, 64, 'busy processes', integer=True),
+                   default=list(DEFAULT_LOADS), metavar='N',
                    help='busy processes beside the graph, per case (default 0 1)')
     p.add_argument('--through', choices=('sim', 'sim-motor'), default='sim',
                    help='the graph: sim (simulated stages) or sim-motor (motor node, emulator)')

@@ -10,6 +10,8 @@ says when the switch is done.  `fixed` (the default) never touches the camera.
 
 from __future__ import annotations
 
+import threading
+
 from rclpy.parameter import Parameter
 from risley_core.config import ParamSpec
 from risley_core.imaging import AcquisitionPolicy, AcquisitionSettings, SensorWindow
@@ -56,6 +58,8 @@ class CameraWindow:
             sensor, principal_point,
         )
         self.camera = p['tracker.camera_node']
+        # The worker updates the policy, the executor's thread takes the camera's answers.
+        self._lock = threading.Lock()
         self.client = None
         if self.enabled:
             from rclpy.parameter_client import AsyncParameterClient
@@ -66,13 +70,15 @@ class CameraWindow:
         """Take a processed frame: its window, the marker's sensor pixel or None."""
         if not self.enabled:
             return
-        want = self.policy.update(stamp, window, pixel)
+        with self._lock:
+            want = self.policy.update(stamp, window, pixel)
         if want is None:
             return
         roi = [0, 0, 0, 0] if want == self.policy.full else [
             want.x, want.y, want.width, want.height]
         if not self.client.services_are_ready():
-            self.policy.refused()
+            with self._lock:
+                self.policy.refused()
             self.node.get_logger().warning(
                 f"tracker.acquisition: no parameter service of node '{self.camera}' "
                 '(tracker.camera_node) to set camera.roi on', throttle_duration_sec=5.0)
@@ -88,7 +94,8 @@ class CameraWindow:
         except Exception as exc:  # noqa: BLE001 - a failed call is a refusal, named
             ok, reason = False, f'{type(exc).__name__}: {exc}'
         if not ok:
-            self.policy.refused()
+            with self._lock:
+                self.policy.refused()
             self.node.get_logger().warning(
                 f"tracker.acquisition: '{self.camera}' refused camera.roi = {roi}: {reason}",
                 throttle_duration_sec=5.0)
@@ -98,6 +105,7 @@ class CameraWindow:
         if not self.enabled:
             return {}
         p = self.policy
-        return {'acquisition': 'roi' if p.tracking_window else 'whole sensor',
-                'window_switches': p.switches, 'window_retries': p.retries,
-                'window_refusals': p.refusals}
+        with self._lock:
+            return {'acquisition': 'roi' if p.tracking_window else 'whole sensor',
+                    'window_switches': p.switches, 'window_retries': p.retries,
+                    'window_refusals': p.refusals}

@@ -159,10 +159,37 @@ def camera_stamp_offset(effect, graph, folder):
     return {'stamp_shift_s': shift}
 
 
+def camera_roi(effect, graph, folder):
+    """Check that the frames after the set are the window, their camera_info naming it."""
+    from risley_camera_node.camera_node import CameraNode
+    from sensor_msgs.msg import CameraInfo
+    from test_parameter_faults import SMALL_CAMERA
+
+    camera = graph.add(CameraNode, **SMALL_CAMERA, **{
+        'camera.source': str(folder), 'camera.loop': True, 'camera.rate': 100.0})
+    got = graph.collect(Image, '/camera/image_raw')
+    infos = graph.collect(CameraInfo, '/camera/camera_info')
+    assert graph.spin_until(lambda: len(got) >= 3, 10.0)
+    full = (got[-1][1].width, got[-1][1].height)
+    assert set_one(camera, effect.name, effect.value).successful
+    count = len(got)
+    x, y, w, h = effect.value
+    assert graph.spin_until(lambda: any(m.width == w for _, m in got[count:]), 10.0), full
+    first = next(k for k in range(count, len(got)) if got[k][1].width == w)
+    assert graph.spin_until(lambda: len(got) >= first + 3 and len(infos) >= first + 3, 5.0)
+    assert all((m.width, m.height) == (w, h) for _, m in got[first:])
+    stamps = {stamp_of(m) for _, m in got[first:]}
+    rois = {(i.roi.x_offset, i.roi.y_offset, i.roi.width, i.roi.height)
+            for _, i in infos if stamp_of(i) in stamps}
+    assert rois == {tuple(effect.value)}, rois
+    return {'before': full, 'after': (w, h)}
+
+
 # (node, parameter, new value, base overrides, observe function)
 DEVICES = [
     ('motor', 'motor.max_velocity_deg', 20.0, {}, motor_max_velocity),
     ('motor', 'motor.max_acceleration_deg', 500.0, {}, motor_max_acceleration),
     ('motor', 'motor.command_timeout', 1.0, {}, motor_command_timeout),
     ('camera', 'camera.stamp_offset', 0.3, {}, camera_stamp_offset),
+    ('camera', 'camera.roi', [16, 8, 32, 24], {}, camera_roi),
 ]

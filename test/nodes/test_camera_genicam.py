@@ -417,3 +417,41 @@ def test_a_killed_camera_is_reported_and_rejoined(fake_camera, run):
     assert r.spin_until(lambda: r.status[-1][0] == 0, 3.0), r.status[-1]
     assert r.images[-1].width == 256  # the settings again
     record_figure('genicam_killed', detected_s=round(detected, 2), rejoined_s=round(rejoined, 2))
+
+
+def test_a_roi_set_while_running_is_written_to_the_device_between_two_frames(fake_camera, run):
+    """
+    The acquisition policy's switch on a GenICam device: stopped, the region written, started.
+
+    The device's registers say the new region, the frames and their camera_info show it from
+    the first frame after the switch on; a region that does not fit the sensor is refused at
+    the parameter and the window streams on.  (A region the device itself refuses, as one of
+    a wrong increment, cannot be made on the fake camera: its increments are 1.)
+    """
+    cam = fake_camera()
+    r = run(_params(cam.address, **{'camera.rate': 100.0, 'camera.roi': [512, 512, 1024, 1024],
+                                    'camera.pixel_format': 'Mono8'}))
+    assert r.spin_until(lambda: len(r.images) >= 5, 15.0), 'no frames'
+    assert (r.images[-1].width, r.images[-1].height) == (1024, 1024)
+    roi = [896, 896, 256, 256]
+    assert r.camera.set_parameters([Parameter('camera.roi', value=roi)])[0].successful
+    count = len(r.images)
+    assert r.spin_until(lambda: any(m.width == 256 for m in r.images[count:]), 10.0)
+    first = next(k for k in range(count, len(r.images)) if r.images[k].width == 256)
+    assert r.spin_until(lambda: len(r.images) >= first + 10, 5.0)
+    assert all((m.width, m.height) == (256, 256) for m in r.images[first:])
+    monitor = cam.monitor()
+    region = monitor.get_region()
+    assert (region.x, region.y, region.width, region.height) == tuple(roi)
+    del monitor
+    stamp = _ns(r.images[first].header.stamp)
+    assert r.spin_until(lambda: any(_ns(i.header.stamp) == stamp for i in r.infos), 5.0)
+    info = next(i for i in r.infos if _ns(i.header.stamp) == stamp)
+    assert (info.roi.x_offset, info.roi.y_offset, info.roi.width, info.roi.height) == tuple(roi)
+    # the fake camera's Width increment is 1, its Width at most the sensor: 2049 is refused
+    # at the parameter (it does not fit the sensor), without reaching the device
+    bad = r.camera.set_parameters([Parameter('camera.roi', value=[0, 0, 2049, 256])])[0]
+    assert not bad.successful and 'does not fit' in bad.reason
+    count = len(r.images)
+    assert r.spin_until(lambda: len(r.images) >= count + 5, 5.0)
+    assert all(m.width == 256 for m in r.images[count:])

@@ -491,6 +491,57 @@ def test_roi_and_binning_are_cut_from_folder_frames_and_named_in_camera_info(con
     assert (info.binning_x, info.binning_y) == (2, 3)
 
 
+def test_a_roi_set_while_running_is_cut_from_the_next_frames_and_a_bad_one_refused(
+    context, tmp_path
+):
+    """ros2 param set /camera camera.roi ... (as the tracker's acquisition policy does)."""
+    frames = _gray_frames(3)
+    folder = _write_folder(tmp_path / 'frames', frames)
+    listener = Listener(context)
+    executor = SingleThreadedExecutor(context=context)
+    executor.add_node(listener.node)
+    camera = CameraNode(context=context, parameter_overrides=[
+        Parameter('camera.width', value=W), Parameter('camera.height', value=H),
+        Parameter('camera.principal_point', value=[31.5, 23.5]),
+        Parameter('camera.rate', value=RATE), Parameter('camera.source', value=str(folder)),
+        Parameter('camera.loop', value=True),
+    ])
+    executor.add_node(camera)
+    try:
+        assert _spin_until(executor, lambda: len(listener.images) >= 2, 10.0)
+        assert (listener.images[-1].width, listener.images[-1].height) == (W, H)
+        # does not fit: refused, naming the parameter; nothing changes
+        bad = camera.set_parameters([Parameter('camera.roi', value=[40, 0, 32, 24])])[0]
+        assert not bad.successful and 'camera.roi' in bad.reason and 'does not fit' in bad.reason
+        roi = [8, 6, 32, 24]
+        assert camera.set_parameters([Parameter('camera.roi', value=roi)])[0].successful
+        count = len(listener.images)
+        assert _spin_until(executor, lambda: any(
+            m.width == 32 for m in listener.images[count:]), 10.0)
+        x, y, w, h = roi
+        later = [m for m in listener.images[count:] if m.width == 32]
+        for msg in later:
+            _match(image_to_numpy(msg), [f[y: y + h, x: x + w] for f in frames])
+        # from the first windowed frame on, every frame is the window, its info says so
+        first = listener.images.index(later[0])
+        assert all(m.width == 32 for m in listener.images[first:])
+        stamp = _stamp_ns(later[0].header.stamp)
+        assert _spin_until(executor, lambda: any(
+            _stamp_ns(i.header.stamp) == stamp for i in listener.infos), 5.0)
+        info = next(i for i in listener.infos if _stamp_ns(i.header.stamp) == stamp)
+        assert (info.roi.x_offset, info.roi.y_offset, info.roi.width, info.roi.height) == (
+            8, 6, 32, 24)
+        # and back to the whole sensor
+        assert camera.set_parameters([Parameter('camera.roi', value=[0, 0, 0, 0])])[0].successful
+        count = len(listener.images)
+        assert _spin_until(executor, lambda: any(
+            m.width == W for m in listener.images[count:]), 10.0)
+    finally:
+        executor.shutdown()
+        camera.destroy_node()
+        listener.node.destroy_node()
+
+
 @pytest.mark.parametrize(
     'roi, binning, words',
     [([0, 0, 65, 0], [1, 1], ['camera.roi', 'does not fit']),

@@ -27,8 +27,9 @@ def test_joint_state_figures_count_inside_the_window_and_find_the_longest_gap():
 
 
 def test_bad_options_name_what_is_allowed():
-    for option, value, allowed in (('--rates', '0', '1 .. 1000'), ('--windows', '8', '16'),
-                                   ('--loads', '-1', '0 .. 64')):
+    for option, value, allowed in (('--rates', '0', '[1, 1000] Hz'),
+                                   ('--windows', '8', '[16, 100000] px'),
+                                   ('--loads', '-1', '[0, 64] busy processes')):
         p = subprocess.run(['risley', 'bench', '--graph', option, value], capture_output=True,
                            text=True, timeout=60)
         assert p.returncode == 2 and allowed in p.stderr, (option, p.stderr)
