@@ -32,6 +32,7 @@ from rclpy.qos import QoSProfile, ReliabilityPolicy
 from risley_core.config import (
     BINNING_SPEC,
     COMMAND_TIMEOUT_SPEC,
+    ERROR_SPECS,
     JOINT_NAMES_SPEC,
     MAX_ACCELERATION_SPEC,
     MAX_VELOCITY_SPEC,
@@ -190,107 +191,7 @@ SPECS = (
     ParamSpec('target.radius', 0.03, 'radius of circle and figure_eight', 'm', 1e-6, 100.0,
               read_only=False),
     ParamSpec('target.loop', True, 'start the waypoints over after the last one', read_only=False),
-    # Model errors of the simulated bench, unknown to the tracker (all zero by default).
-    ParamSpec('errors.focal_length', 0.0, 'true minus nominal focal length', 'm', -0.01, 0.01,
-              read_only=False),
-    ParamSpec(
-        'errors.principal_point',
-        [0.0, 0.0],
-        'true minus nominal principal point',
-        'px',
-        -500.0,
-        500.0,
-        read_only=False,
-    ),
-    ParamSpec('errors.wedge_angle_deg', 0.0, 'true minus nominal wedge angle', 'deg', -5.0, 5.0,
-              read_only=False),
-    ParamSpec(
-        'errors.refractive_index', 0.0, 'true minus nominal refractive index', '', -0.2, 0.2,
-        read_only=False
-    ),
-    ParamSpec('errors.plane_separation', 0.0, 'true minus nominal D1', 'm', -0.05, 0.05,
-              read_only=False),
-    ParamSpec('errors.sensor_to_prism', 0.0, 'true minus nominal dt', 'm', -0.05, 0.05,
-              read_only=False),
-    ParamSpec(
-        'errors.camera_rotation_deg', [0.0, 0.0, 0.0],
-        'true minus nominal camera.pose_rotation_deg (tilt of the camera against the prism '
-        'axis, roll)', 'deg', -5.0, 5.0, read_only=False,
-    ),
-    ParamSpec(
-        'errors.camera_offset', [0.0, 0.0],
-        "true minus nominal camera.pose_offset (the camera's optical centre off the prism axis)",
-        'm', -0.01, 0.01, read_only=False,
-    ),
-    ParamSpec(
-        'errors.axis_tilt_deg', [0.0] * 4,
-        "true minus nominal prism.axis_tilt_deg (each prism's rotation axis tilted against "
-        'Z_P about X_P, Y_P: x1, y1, x2, y2)', 'deg', -2.0, 2.0, read_only=False,
-    ),
-    ParamSpec(
-        'errors.face_tilt_deg', [0.0] * 4,
-        "true minus nominal prism.face_tilt_deg (each prism's plane face tilted about its "
-        'own x, y axes, turning with it: x1, y1, x2, y2)', 'deg', -2.0, 2.0, read_only=False,
-    ),
-    ParamSpec('errors.target_distance', 0.0, 'true minus nominal D2', 'm', -10.0, 10.0,
-              read_only=False),
-    ParamSpec(
-        'errors.encoder_offset_deg',
-        [0.0, 0.0],
-        'true prism angle minus encoder reading',
-        'deg',
-        -180.0,
-        180.0,
-        read_only=False,
-    ),
-    ParamSpec(
-        'errors.distortion',
-        [0.0] * 5,
-        'true minus nominal lens distortion coefficients D, in camera.distortion_model '
-        '(plumb_bob, 5, when that is none; rational_polynomial, 8)',
-        '',
-        -10.0,
-        10.0,
-        read_only=False,
-        fixed_length=False,
-    ),
-    ParamSpec(
-        'errors.encoder_periodic_deg',
-        [0.0, 0.0],
-        'once-per-turn (eccentricity) error of each encoder: reading = true - offset + '
-        'A sin(motor + phase), amplitude A',
-        'deg',
-        0.0,
-        5.0,
-        read_only=False,
-    ),
-    ParamSpec(
-        'errors.encoder_periodic_phase_deg',
-        [0.0, 0.0],
-        "phase of each encoder's once-per-turn error",
-        'deg',
-        -360.0,
-        360.0,
-        read_only=False,
-    ),
-    ParamSpec(
-        'errors.backlash_deg',
-        [0.0, 0.0],
-        "play of each stage's gear between motor (encoder) and prism",
-        'deg',
-        0.0,
-        5.0,
-        read_only=False,
-    ),
-    ParamSpec(
-        'errors.detection_noise',
-        0.0,
-        'random shift of the rendered marker per frame, std',
-        'px',
-        0.0,
-        100.0,
-        read_only=False,
-    ),
+    *ERROR_SPECS,  # the simulated bench's model errors, unknown to the tracker
 )
 
 

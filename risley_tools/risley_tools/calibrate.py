@@ -43,6 +43,7 @@ import time
 
 import numpy as np
 from risley_core import calibration as cal
+from risley_core.apps.arguments import error_set_argument, ERRORS_HELP
 from risley_core.config import (
     default_config_path,
     load_parameters,
@@ -51,7 +52,7 @@ from risley_core.config import (
 )
 from risley_core.control import encoder_offsets_from_parameters
 from risley_core.optics import locate_batch, perturbed_from_parameters, System
-from risley_core.studies import ERROR_SETS
+from risley_core.studies import error_set
 
 DEFAULT_TARGETS = cal.SIM_TARGETS  # [m] on the plane at D2
 FREE_POSE = {
@@ -369,7 +370,7 @@ def main(args) -> int:
         print(f'{len(observations)} observations at rest from {args.bag}')
     else:
         targets = [tuple(t) for t in args.target] if args.target else list(DEFAULT_TARGETS)
-        errors = {} if args.no_errors else dict(ERROR_SETS[args.errors])
+        errors = {} if args.no_errors else error_set(args.errors)
         if args.camera_file:  # the bench's intrinsics are the file's
             errors.pop('errors.focal_length', None)
             errors.pop('errors.principal_point', None)
@@ -420,8 +421,8 @@ def add_arguments(p) -> None:
         '--inprocess', action='store_true', help='with --sim: render and detect in this process'
     )
     p.add_argument('--no-errors', action='store_true', help='with --sim: a perfect bench')
-    p.add_argument('--errors', choices=sorted(ERROR_SETS), default='realistic',
-                   help='with --sim: the error set injected (risley_core/studies/error_sets.py)')
+    p.add_argument('--errors', type=error_set_argument, default='realistic', metavar='SET',
+                   help='with --sim: the errors injected: ' + ERRORS_HELP)
     p.add_argument('--config', default=None, help='parameter file (default config/risley.yaml)')
     p.add_argument(
         '--target',

@@ -15,8 +15,8 @@ figures `risley_tools.figures`):
 
 Each once with the perfect model and once with an error set of
 `risley_core.studies.error_sets` injected into the simulated bench (`--errors`:
-`REALISTIC_ERRORS`, what the calibration fits, or `BENCH_ERRORS`, also what it does not
-model).  With `--calibration FILE` (the parameter file `risley calibrate --sim [--errors
+`REALISTIC_ERRORS`, what the calibration fits, `BENCH_ERRORS`, also what it does not
+model, or a parameter file of a bench's own `errors.*`).  With `--calibration FILE` (the parameter file `risley calibrate --sim [--errors
 SET]` wrote for the tracker) those static and dynamic runs are repeated with the tracker
 loading it.  The truth of each frame is /sim/target and /sim/prism_angles (the true prism
 angles: with encoder errors the joint states are not).
@@ -32,6 +32,7 @@ import shutil
 import threading
 import time
 
+from risley_core.apps.arguments import error_set_argument, ERRORS_HELP
 from risley_core.config import (
     default_config_path,
     load_parameters,
@@ -46,7 +47,8 @@ from risley_core.control import (
     TargetPath,
 )
 from risley_core.optics import Solver
-from risley_core.studies import ERROR_SETS
+from risley_core.studies import error_set as resolve_error_set
+from risley_core.studies import error_set_label
 from risley_ros.topics import stamp_nanoseconds
 from risley_tools.arguments import number
 from risley_tools.figures import plot_dynamic, plot_static
@@ -176,7 +178,8 @@ def build_runs(
     dwell = 1.5
     static_path = TargetPath('static', tuple(points), dwell=dwell, loop=False)
     runs = []
-    for label, errors in (('perfect', {}), (error_set, ERROR_SETS[error_set])):
+    for label, errors in (('perfect', {}),
+                          (error_set_label(error_set), resolve_error_set(error_set))):
         runs.append(
             Run(
                 f'static-{label}',
@@ -228,8 +231,8 @@ def build_runs(
                     )
                 )
     if calibration is not None:
-        calibrated = tuple(f'{kind}-{error_set}' for kind in ('static', 'dynamic-50mm',
-                                                              'dynamic-200mm'))
+        calibrated = tuple(f'{kind}-{error_set_label(error_set)}'
+                           for kind in ('static', 'dynamic-50mm', 'dynamic-200mm'))
         for run in [r for r in runs if r.name in calibrated]:
             runs.append(
                 replace(run, name=f'{run.name}-calibrated', extra_files=(str(calibration),))
@@ -474,11 +477,10 @@ def add_arguments(p) -> None:
                    help='N processes keeping a core busy each, beside every run (default 0)')
     p.add_argument(
         '--errors',
-        choices=sorted(ERROR_SETS),
+        type=error_set_argument,
         default='realistic',
-        help='the error set of the second row of each test: realistic (what the calibration '
-        'fits) or bench (also the camera pose, lens, encoders, backlash, exposure; '
-        'risley_core/studies/error_sets.py)',
+        metavar='SET',
+        help='the errors of the second row of each test: ' + ERRORS_HELP,
     )
     p.add_argument(
         '--calibration',

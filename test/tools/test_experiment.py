@@ -1,6 +1,7 @@
 """risley experiment: the runs it makes (the runs themselves are the e2e tests' graph)."""
 
 import json
+import subprocess
 
 from risley_core.studies import REALISTIC_ERRORS
 from risley_tools.experiment import _report, build_runs, main, summarize_repetitions
@@ -81,3 +82,22 @@ def test_repetitions_give_the_median_run_and_each_figures_median_and_range(tmp_p
     assert '0.520 [0.430, 0.610]' in row and '100.0 [98.1, 100.0]' in row and '17 [15, 30]' in row
     summary = json.loads((tmp_path / 'summary.json').read_text())
     assert summary[0]['repeated']['pointing_rmse']['values'] == [0.61, 0.43, 0.52, 0.48, 0.57]
+
+
+def test_a_bench_file_of_errors_names_the_second_rows_and_a_bad_one_is_refused(tmp_path):
+    path = tmp_path / 'lab_bench.yaml'
+    path.write_text('/**:\n  ros__parameters:\n    errors.wedge_angle_deg: 0.05\n')
+    calibration = tmp_path / 'calibrated.yaml'
+    calibration.write_text('/tracker:\n  ros__parameters: {}\n')
+    runs = {r.name: r for r in build_runs(CONFIG, quick=True, calibration=calibration,
+                                          error_set=str(path))}
+    assert runs['static-lab_bench'].errors == {'errors.wedge_angle_deg': 0.05}
+    assert runs['dynamic-50mm-lab_bench'].errors == {'errors.wedge_angle_deg': 0.05}
+    assert 'static-lab_bench-calibrated' in runs
+    bad = tmp_path / 'bad.yaml'
+    bad.write_text('/**:\n  ros__parameters:\n    errors.wedge_angle_deg: 9.0\n')
+    for command in (['experiment'], ['calibrate', '--sim'], ['budget']):
+        p = subprocess.run(['risley', *command, '--errors', str(bad)], capture_output=True,
+                           text=True, timeout=60)
+        assert p.returncode == 2, (command, p.stdout, p.stderr)
+        assert 'argument --errors' in p.stderr and "'errors.wedge_angle_deg' = 9.0" in p.stderr

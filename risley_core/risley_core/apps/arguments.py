@@ -36,6 +36,22 @@ def number(low: float, high: float, unit: str = '', integer: bool = False) -> Ca
     return parse
 
 
+def error_set_argument(text: str) -> str:
+    """Return `text` if it names an error set or a file of errors.* values; else refuse it."""
+    from risley_core.studies import error_set
+
+    try:
+        error_set(text)
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
+    return text
+
+
+ERRORS_HELP = ('realistic (what the calibration fits), bench (also the camera pose, lens, '
+               'encoders, backlash, exposure; risley_core/studies/error_sets.py), or a '
+               "parameter file of the sim node's errors.* values (a bench's own)")
+
+
 def add_common(parser: argparse.ArgumentParser) -> None:
     """Add the flags of the subcommands that read the geometry: --config FILE, --json."""
     parser.add_argument(

@@ -28,7 +28,7 @@ import math
 from pathlib import Path
 import sys
 
-from risley_core.apps.arguments import add_common, number
+from risley_core.apps.arguments import add_common, error_set_argument, ERRORS_HELP, number
 from risley_core.config.files import (
     ConfigError,
     default_config_path,
@@ -37,7 +37,7 @@ from risley_core.config.files import (
     strict_json,
 )
 from risley_core.control.tracking import settings_from_parameters
-from risley_core.studies import Budget, BudgetError, ERROR_SETS, load_tolerances, run_budget
+from risley_core.studies import Budget, BudgetError, error_set, load_tolerances, run_budget
 from risley_core.studies import shares as bench_shares
 
 __all__ = ['add_arguments', 'main', 'table']
@@ -173,7 +173,7 @@ def shares_main(args, nominal, limits, law, progress) -> int:
     if args.seeds < 1:
         print(f'risley budget: --seeds {args.seeds}: must be >= 1', file=sys.stderr)
         return 2
-    errors = ERROR_SETS[args.errors]
+    errors = error_set(args.errors)
     shares = bench_shares.run_shares(
         nominal, errors, args.tests, args.seeds, args.seed, not args.no_calibration,
         args.intrinsics_known, limits, args.latency, progress, law,
@@ -318,9 +318,9 @@ def add_arguments(p) -> None:
     p.add_argument('--intrinsics-known', action='store_true',
                    help='the tracker knows f and the principal point from a camera calibration '
                    '(risley calibrate --camera-file): held, the camera pose fitted')
-    p.add_argument('--errors', choices=sorted(ERROR_SETS), default=None,
-                   help="the shares of one bench, this error set of the experiments', "
-                   'measured in process (instead of the Monte Carlo over tolerances)')
+    p.add_argument('--errors', type=error_set_argument, default=None, metavar='SET',
+                   help='the shares of one bench, measured in process (instead of the Monte '
+                   'Carlo over tolerances), with these errors: ' + ERRORS_HELP)
     p.add_argument('--tests', nargs='+', choices=bench_shares.TESTS, default=None,
                    help='with --errors: the tests to run (default: all)')
     p.add_argument('--seeds', type=int, default=None,

@@ -112,8 +112,14 @@ def jump_points(solver: Solver, distance: float, count: int = 6, radius: float =
     )
 
 
-def jump_study(system, distance: float, limits, dwell: float = 1.8) -> list[dict]:
-    """Return per jump of the opposite-rim static test: in view, settled after, fastest move."""
+def jump_study(system, distance: float, limits, dwell: float = 1.8,
+               acquisition=None) -> list[dict]:
+    """
+    Return per jump of the opposite-rim static test: in view, settled after, fastest move.
+
+    `acquisition`: the tracker's window policy (`AcquisitionSettings`), None: the whole
+    sensor throughout.
+    """
     bench = dataclasses.replace(system, target_distance=distance)
     solver = Solver(bench.prisms)
     vmax, amax = limits
@@ -123,6 +129,7 @@ def jump_study(system, distance: float, limits, dwell: float = 1.8) -> list[dict
         LoopSettings(duration=path.duration - 0.01, max_velocity=vmax, max_acceleration=amax,
                      start_angles=_start(solver, bench, path)),
         TrackerSettings(mode='one_shot', max_velocity=vmax, max_acceleration=amax),
+        acquisition=acquisition,
     )
     z = bench.target_plane_z
     rows = []
@@ -136,7 +143,9 @@ def jump_study(system, distance: float, limits, dwell: float = 1.8) -> list[dict
                       for goal in ((b.theta1, b.theta2), b.alternative))
         rows.append({'jump': i, 'in_view': frames[0].detected is not None,
                      'settled_s': settled, 'fastest_move_s': fastest,
-                     'final_px': frames[-1].error_px})
+                     'final_px': frames[-1].error_px,
+                     'windowed_frames': sum(f.windowed for f in frames),
+                     'ends_windowed': frames[-1].windowed})
     return rows
 
 
@@ -150,11 +159,18 @@ def main(args) -> int:
     limits = (math.radians(parameters.get('motor.max_velocity_deg', 150.0)),
               math.radians(parameters.get('motor.max_acceleration_deg', 3000.0)))
     if args.jumps is not None:
-        rows = jump_study(system, args.jumps, limits)
+        acquisition = None
+        if args.roi is not None:
+            from risley_core.imaging import AcquisitionSettings
+
+            acquisition = AcquisitionSettings(roi_size=(args.roi, args.roi))
+        rows = jump_study(system, args.jumps, limits, acquisition=acquisition)
         if args.json:
             print(json.dumps(strict_json(rows)))
             return 0
-        print(f'one-shot static test, points on opposite rims at D2 = {args.jumps:g} m')
+        window = ('' if acquisition is None else
+                  f', tracking through a central {args.roi} px window once held')
+        print(f'one-shot static test, points on opposite rims at D2 = {args.jumps:g} m{window}')
         print(f'{"jump":>4} {"in view":>8} {"settled [s]":>12} {"fastest move [s]":>17} '
               f'{"final [px]":>11}')
         for r in rows:
@@ -196,3 +212,7 @@ def add_arguments(p) -> None:
                    help='only the dynamic paths whose names contain one of these')
     p.add_argument('--jumps', type=number(0.05, 1e3), metavar='D2', default=None,
                    help='instead: the opposite-rim static test at D2 [m]')
+    p.add_argument('--roi', type=number(16, 65535, 'px', integer=True), metavar='SIDE',
+                   default=None,
+                   help='with --jumps: the acquisition policy (tracker.acquisition: roi), '
+                   'the whole sensor to acquire, a central SIDE x SIDE window once held')

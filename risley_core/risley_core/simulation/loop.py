@@ -18,6 +18,7 @@ from risley_core.control.drive import Backlash
 from risley_core.control.motion import Axis, AxisLimits, quantize, Reference
 from risley_core.control.targets import TargetPath
 from risley_core.control.tracking import AngleHistory, Tracker, TrackerSettings
+from risley_core.imaging.acquisition import AcquisitionPolicy, AcquisitionSettings
 from risley_core.imaging.detect import MarkerDetector
 from risley_core.imaging.exposure import exposure_window
 from risley_core.imaging.render import Renderer
@@ -67,6 +68,7 @@ class FrameRecord:
     error_px: float  # true image point to image centre (nan if not imaged)
     status: str
     commanded: bool  # the tracker sent a command for this frame
+    windowed: bool = False  # the frame shows a window of the sensor, not all of it
 
 
 def simulate(
@@ -79,6 +81,8 @@ def simulate(
     renderer: Renderer | None = None,
     model_offsets=(0.0, 0.0),
     tracker: Tracker | None = None,
+    acquisition: AcquisitionSettings | None = None,
+    switch_time: float = 0.05,
 ) -> list[FrameRecord]:
     """
     Run the loop for `settings.duration` s; one record per camera frame.
@@ -109,6 +113,12 @@ def simulate(
         the offsets [rad] the tracker applies.
     tracker : Tracker | None
         a tracker to run; None: a new one on `nominal`.
+    acquisition : AcquisitionSettings | None
+        the tracker node's `tracker.acquisition: roi` policy on the camera: the window it asks
+        for is rendered from `switch_time` s later (no frames in between, as the sim node's
+        `sim.roi_switch_time`); None: the renderer's window throughout.
+    switch_time : float
+        the camera's reconfiguration time [s] for a new window.
 
     Returns
     -------
@@ -137,8 +147,12 @@ def simulate(
     window = renderer.window
     detector = MarkerDetector()
     tracker = tracker or Tracker(nominal, settings=tracker_settings)
-    if not window.is_full((true.camera.width, true.camera.height)):
+    sensor = (true.camera.width, true.camera.height)
+    if not window.is_full(sensor):
         tracker.window_bounds = window.bounds
+    policy = None if acquisition is None else AcquisitionPolicy(
+        acquisition, sensor, nominal.camera.principal_point)
+    switch = None  # (window, when its first frame comes [s])
     cx, cy = true.camera.principal_point
     dt = 1.0 / settings.motor_rate
     frame_period = 1.0 / settings.camera_rate
@@ -160,7 +174,13 @@ def simulate(
                     sent.theta2 - model_offsets[1] + encoder_offsets[1], sent.omega2, sent.stamp
                 ),
             ]
-        if t + 1e-12 >= next_frame:
+        if switch is not None and t + 1e-12 >= next_frame and t + 1e-12 >= switch[1]:
+            window, switch = switch[0], None  # the camera shows the new window from now
+            renderer = Renderer(true, renderer.settings, window)
+            tracker.window_bounds = None if window.is_full(sensor) else window.bounds
+        if t + 1e-12 >= next_frame and switch is not None:
+            next_frame += frame_period  # reconfiguring: no frame
+        elif t + 1e-12 >= next_frame:
             next_frame += frame_period
             start, end, stamp = exposure_window(t, settings.exposure_time, settings.stamp_at)
             tx, ty, _ = path.at(stamp)
@@ -189,6 +209,9 @@ def simulate(
             )
             if command is not None:
                 pending.append((t + settings.latency, command))
+            wanted = None if policy is None else policy.update(stamp, window, detected)
+            if wanted is not None:
+                switch = (wanted, t + settings.latency + switch_time)
             pix = project(true, (tx, ty, true.target_plane_z), *true_angles)
             err = math.nan if pix is None else math.hypot(pix[0] - cx, pix[1] - cy)
             records.append(
@@ -200,6 +223,7 @@ def simulate(
                     err,
                     obs.status,
                     command is not None,
+                    not window.is_full(sensor),
                 )
             )
         for i, (axis, ref) in enumerate(zip(axes, refs)):

@@ -47,7 +47,13 @@ from risley_core.studies.budget import (
     static_pointing_errors,
     tracker_model,
 )
-from risley_core.studies.error_sets import BENCH_ERRORS, ERROR_SETS, REALISTIC_ERRORS
+from risley_core.studies.error_sets import (
+    BENCH_ERRORS,
+    error_set,
+    error_set_label,
+    ERROR_SETS,
+    REALISTIC_ERRORS,
+)
 from risley_core.studies.exit_point import (
     exit_offset_curve,
     exit_offset_extremes,
@@ -112,6 +118,8 @@ __all__ = [
     'REALISTIC_ERRORS',
     'BENCH_ERRORS',
     'ERROR_SETS',
+    'error_set',
+    'error_set_label',
     # budget
     'SOURCES',
     'NOISE',

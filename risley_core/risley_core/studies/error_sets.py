@@ -14,9 +14,26 @@ What the experiments and `risley calibrate --sim` inject into the simulated benc
 cause is measured by `risley experiment`
 (docs/results.md#the-experiments-through-the-node-graph); the paper's 4.01 px speaks of larger
 ones.
+
+A lab describes its own bench's suspected errors in a parameter file instead (`error_set`):
+the `errors.*` parameters of the sim node, e.g.
+
+    /**:
+      ros__parameters:
+        errors.wedge_angle_deg: 0.05
+        errors.principal_point: [3.0, -2.0]
+
+checked as the sim node checks them (the file also runs the sim node: `--params-file`).
 """
 
-__all__ = ['REALISTIC_ERRORS', 'BENCH_ERRORS', 'ERROR_SETS']
+from __future__ import annotations
+
+from pathlib import Path
+
+from risley_core.config.files import ConfigError, load_parameters
+from risley_core.config.specs import ERROR_SPECS, ParameterError
+
+__all__ = ['REALISTIC_ERRORS', 'BENCH_ERRORS', 'ERROR_SETS', 'error_set', 'error_set_label']
 
 REALISTIC_ERRORS = {
     'errors.focal_length': 0.048e-3,  # +0.3 % of f = 16 mm (intrinsic calibration)
@@ -42,3 +59,43 @@ BENCH_ERRORS = {
 }
 
 ERROR_SETS = {'realistic': REALISTIC_ERRORS, 'bench': BENCH_ERRORS}
+
+
+def error_set(text: str) -> dict:
+    """
+    Return the error set named `text` (`ERROR_SETS`), or the errors.* of the file at `text`.
+
+    Raises
+    ------
+    ValueError
+        neither a set's name nor a readable parameter file; a file with a key that is not one
+        of the sim node's errors.* (named, with those allowed), or a value out of its range
+        (the parameter's name and the range, as the sim node says it).
+
+    """
+    if text in ERROR_SETS:
+        return dict(ERROR_SETS[text])
+    path = Path(text)
+    if not path.is_file():
+        raise ValueError(f'{text!r} is neither an error set ({", ".join(sorted(ERROR_SETS))}) '
+                         'nor a parameter file of errors.* values')
+    try:
+        values = load_parameters(path)
+    except ConfigError as exc:
+        raise ValueError(str(exc)) from None
+    specs = {spec.name: spec for spec in ERROR_SPECS}
+    unknown = sorted(set(values) - set(specs))
+    if unknown:
+        raise ValueError(f'{path}: {", ".join(unknown)} not errors of the simulated bench; '
+                         f'these are: {", ".join(specs)}')
+    if not values:
+        raise ValueError(f'{path}: no errors.* values')
+    try:
+        return {name: specs[name].check(value) for name, value in values.items()}
+    except ParameterError as exc:
+        raise ValueError(f'{path}: {exc}') from None
+
+
+def error_set_label(text: str) -> str:
+    """Return the name a run of error set `text` is called by: the set's, or the file's stem."""
+    return text if text in ERROR_SETS else Path(text).stem

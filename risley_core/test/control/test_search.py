@@ -16,6 +16,7 @@ from risley_core.control import (
     TargetPath,
     TrackerSettings,
 )
+from risley_core.imaging import AcquisitionSettings
 from risley_core.optics import Solver
 from risley_core.simulation import LoopSettings, simulate
 
@@ -92,6 +93,23 @@ def test_one_shot_finds_targets_that_jumped_out_of_view_and_adjusts(system, dist
         assert row['settled_s'] <= row['fastest_move_s'] + 0.5, row
         assert row['final_px'] < 0.3, row
     assert sum(not r['in_view'] for r in rows) >= 3, 'jumps out of view were tried'
+
+
+@pytest.mark.slow
+def test_through_the_acquisition_policy_jumps_out_of_the_window_are_found_as_fast(system):
+    """
+    Check the window policy in the loop: each jump found and adjusted as soon after its move.
+
+    Tracking through a 256 px window once held, the whole sensor again when the marker is
+    lost (0.05 s of reconfiguration each way): every point settled within the stages' fastest
+    move + 0.3 s (measured 0.13-0.23 s after it, the whole sensor throughout 0.07-0.27 s).
+    """
+    rows = jump_study(system, 0.8, (VMAX, AMAX), acquisition=AcquisitionSettings())
+    for row in rows:
+        assert row['settled_s'] <= row['fastest_move_s'] + 0.3, row
+        assert row['final_px'] < 0.3, row
+        # each point held through the window at last, after the whole sensor found it
+        assert row['ends_windowed'] and 0 < row['windowed_frames'] < 54, row
 
 
 def test_kalman_estimator_follows_constant_acceleration_and_restarts_on_a_jump():
