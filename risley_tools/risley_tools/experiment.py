@@ -358,12 +358,19 @@ def summarize_repetitions(repetitions: list[dict]) -> dict:
 
     The repetition with the median pointing RMSE (the lower one of the middle two for an even
     count) stands for the run (its series go to the figures); `repeated` holds each figure of
-    REPEATED over all of them as {median, min, max, values}.
+    REPEATED over all of them as {median, min, max, values}.  One repetition is returned as
+    it is (what `risley score` gives of its bag).
     """
     import numpy as np
 
-    for r in repetitions:
-        r['processed_fraction'] = r['frames_processed'] / max(1, r['frames_produced'])
+    if len(repetitions) == 1:
+        return repetitions[0]
+
+    def figure(r, key):
+        if key == 'processed_fraction':
+            return r['frames_processed'] / max(1, r['frames_produced'])
+        return float(r[key])
+
     order = sorted(range(len(repetitions)), key=lambda k: repetitions[k]['pointing_rmse'])
     result = dict(repetitions[order[(len(order) - 1) // 2]])
     result['repetitions'] = len(repetitions)
@@ -373,7 +380,7 @@ def summarize_repetitions(repetitions: list[dict]) -> dict:
             'values': values,
         }
         for key in REPEATED
-        for values in [[float(r[key]) for r in repetitions]]
+        for values in [[figure(r, key) for r in repetitions]]
     }
     return result
 

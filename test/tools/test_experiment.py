@@ -74,6 +74,8 @@ def test_repetitions_give_the_median_run_and_each_figures_median_and_range(tmp_p
     # an even count: the lower of the middle two stands for the run, the median between them
     even = summarize_repetitions(reps[:4])
     assert even['pointing_rmse'] == 0.48 and even['repeated']['pointing_rmse']['median'] == 0.5
+    # one: the run's own result, nothing added (risley score gives the same of its bag)
+    assert summarize_repetitions(reps[:1]) == reps[0] and 'repeated' not in reps[0]
 
     _report([result], tmp_path)
     text = (tmp_path / 'summary.txt').read_text()
