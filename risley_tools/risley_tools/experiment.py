@@ -16,10 +16,11 @@ figures `risley_tools.figures`):
 Each once with the perfect model and once with an error set of
 `risley_core.studies.error_sets` injected into the simulated bench (`--errors`:
 `REALISTIC_ERRORS`, what the calibration fits, `BENCH_ERRORS`, also what it does not
-model, or a parameter file of a bench's own `errors.*`).  With `--calibration FILE` (the parameter file `risley calibrate --sim [--errors
-SET]` wrote for the tracker) those static and dynamic runs are repeated with the tracker
-loading it.  The truth of each frame is /sim/target and /sim/prism_angles (the true prism
-angles: with encoder errors the joint states are not).
+model, or a parameter file of a bench's own `errors.*`).  With `--calibration FILE` (the
+parameter file `risley calibrate --sim [--errors SET]` wrote for the tracker) those static
+and dynamic runs are repeated with the tracker loading it.  The truth of each frame is
+/sim/target and /sim/prism_angles (the true prism angles: with encoder errors the joint
+states are not).
 """
 
 from __future__ import annotations
