@@ -22,6 +22,7 @@ from pathlib import Path
 import sys
 
 import numpy as np
+from risley_core.imaging import central_window
 from risley_tools.arguments import number
 
 # The cases by default: camera rates [Hz], windows (full, or a central ROI's side [px]), loads.
@@ -31,9 +32,9 @@ DEFAULT_LOADS = (0, 1)
 
 
 def central_roi(side: int, width: int, height: int) -> list[int]:
-    """Return [x_offset, y_offset, width, height] of a central side x side window [px]."""
-    w, h = min(side, width), min(side, height)
-    return [(width - w) // 2, (height - h) // 2, w, h]
+    """Return camera.roi of a side x side window at the sensor's centre [px], on the sensor."""
+    w = central_window((side, side), 1, (width, height), ((width - 1) / 2, (height - 1) / 2))
+    return [w.x, w.y, w.width, w.height]
 
 
 def joint_state_figures(stamps: np.ndarray, start: float, end: float) -> dict:
