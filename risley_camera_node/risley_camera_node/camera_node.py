@@ -217,7 +217,13 @@ class CameraNode(Node):
         try:
             while not self._stop.is_set():
                 if self._new_window is not None:
-                    self._take_window()
+                    try:
+                        self._take_window()
+                    except SourceError as exc:  # the device went away while switching
+                        if self._stop.is_set():
+                            break
+                        self._reconnect(exc)
+                        continue
                 if not self._source.live:
                     delay = next_time - time.monotonic()
                     if delay > 0.0 and self._stop.wait(delay):
@@ -286,6 +292,9 @@ class CameraNode(Node):
             self._rejected('window', f'{source.description} refused camera.roi: {exc}')
             self._diag.set(WARN, f'camera.roi refused: {exc}', **self._rejected.as_values())
             return
+        except SourceError as exc:  # reopened later with the window it had
+            self._rejected('window', f'camera.roi not applied: {exc}')
+            raise
         self._image_size = window.image_size
         self._info = camera_info_from(self._camera, self._frame_id, window)
         self.get_logger().info(

@@ -486,7 +486,8 @@ class GenICamSource(Source):
         Stop, write the new region and binning, start again (the GenICam way).
 
         The device's ranges and increments are checked as at the start; refused, the old
-        region is set again and SettingError says why.
+        region is set again and SettingError says why.  A device that cannot be opened with
+        the old region either has gone: SourceError, and `reopen` tries the old region.
         """
         old = self.settings
         self.settings = replace(old, roi=(window.x, window.y, window.width, window.height),
@@ -496,7 +497,7 @@ class GenICamSource(Source):
             self._open()
         except SourceError as exc:
             self.settings = old
-            self._open()
+            self._open()  # raises SourceError when the device is gone
             raise SettingError(str(exc)) from None
 
     def interrupt(self) -> None:

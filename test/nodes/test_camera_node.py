@@ -542,6 +542,49 @@ def test_a_roi_set_while_running_is_cut_from_the_next_frames_and_a_bad_one_refus
         listener.node.destroy_node()
 
 
+def test_a_camera_gone_during_a_roi_switch_is_reopened_and_streams_on(context, tmp_path):
+    """
+    A camera gone while its region is switched is reopened as one lost mid-stream.
+
+    (A GenICam device unplugged then cannot be opened with the old region either.)  Frames
+    go on, the switch is counted as not applied, the capture thread lives.
+    """
+    frames = _gray_frames(3)
+    folder = _write_folder(tmp_path / 'frames', frames)
+    listener = Listener(context)
+    executor = SingleThreadedExecutor(context=context)
+    executor.add_node(listener.node)
+    camera = CameraNode(context=context, parameter_overrides=[
+        Parameter('camera.width', value=W), Parameter('camera.height', value=H),
+        Parameter('camera.principal_point', value=[31.5, 23.5]),
+        Parameter('camera.rate', value=RATE), Parameter('camera.source', value=str(folder)),
+        Parameter('camera.loop', value=True),
+    ])
+    executor.add_node(camera)
+    source = camera._source
+    reopened = []
+
+    def gone(window):
+        raise SourceError(f'{source.description}: device gone')
+
+    source.sets_window = True  # as a GenICam source: the device itself takes the window
+    source.set_window = gone
+    source.reopen = lambda: reopened.append(time.monotonic())
+    try:
+        assert _spin_until(executor, lambda: len(listener.images) >= 2, 10.0)
+        assert camera.set_parameters([Parameter('camera.roi', value=[8, 6, 32, 24])])[0].successful
+        assert _spin_until(executor, lambda: reopened, 10.0), 'never reopened'
+        count = len(listener.images)
+        assert _spin_until(executor, lambda: len(listener.images) >= count + 3, 10.0)
+        assert all((m.width, m.height) == (W, H) for m in listener.images[count:])
+        assert camera._rejected.counts.get('rejected_window') == 1, camera._rejected.counts
+        assert camera._thread.is_alive()
+    finally:
+        executor.shutdown()
+        camera.destroy_node()
+        listener.node.destroy_node()
+
+
 @pytest.mark.parametrize(
     'roi, binning, words',
     [([0, 0, 65, 0], [1, 1], ['camera.roi', 'does not fit']),
