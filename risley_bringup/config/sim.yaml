@@ -14,7 +14,8 @@
       noise_sigma: 2.0               # [DN]
       seed: 0
       start_delay: 0.0               # [s] before the target starts moving
-      exposure_delay: 0.02           # [s] with the motor node
+      exposure_delay: 0.0            # [s] with the motor node: exposure ends this long before
+      joint_state_wait: 0.05         # [s] longest wait for the motor node's joint states
       exposure_time: 0.0             # [s] motion blur over the exposure (0: instantaneous)
       stamp_at: middle               # image stamp at the exposure's start, middle or end
     marker:

@@ -5,9 +5,11 @@ A lifecycle node with ros2_control hardware semantics: configure opens the port
 (with an exclusive lock), checks the device's IDENTITY (protocol version; the
 `serial.device_id` if set, and after a reconnect the unit seen first) and sends
 CONFIGURE (limits, watchdog); activate sends ENABLE; each cycle (motor.rate)
-reads the STATUS replies, publishes /prisms/joint_states (the latest reply, stamped
-with the time its request was written, when the device sampled its encoders: at most
-one cycle before now), then writes the next SETPOINT; deactivate sends DISABLE;
+reads the STATUS replies, writes the next SETPOINT and waits (serial.reply_wait at most)
+for its reply; /prisms/joint_states is each newest reply, stamped with the device time its
+encoders were sampled at, mapped to ROS time from the requests' and replies' times
+(`risley_core.hardware.RoundTripClock`; offset and uncertainty on /diagnostics); deactivate
+sends DISABLE;
 `close()` (at exit) sends DISABLE and closes the port.  With `autostart` (default)
 it walks configure -> activate by itself.  Topic names are node-relative (but
 /diagnostics): a namespace moves them.
@@ -33,6 +35,7 @@ device answers (visible as transitions on ~/transition_event), without a restart
 from __future__ import annotations
 
 import math
+import select
 import sys
 import time
 
@@ -46,7 +49,7 @@ from risley_core.config import (
     ParamSpec,
 )
 from risley_core.control import AxisLimits, CommandInput
-from risley_core.hardware import HostLink, SetpointShaper
+from risley_core.hardware import HostLink, RoundTripClock, SetpointShaper
 from risley_core.hardware import protocol as p
 from risley_msgs.msg import PrismCommand
 from risley_ros.diagnostics import Diagnostics, ERROR, OK, Rejections, WARN
@@ -92,6 +95,15 @@ SPECS = (
         's',
         0.001,
         1.0,
+    ),
+    ParamSpec(
+        'serial.reply_wait',
+        0.002,
+        "how long a cycle waits for its SETPOINT's reply, to publish it at once (0: it is "
+        'read at the next cycle); must be < 0.5 / motor.rate',
+        's',
+        0.0,
+        0.05,
     ),
     ParamSpec(
         'serial.max_missing_replies',
@@ -145,6 +157,13 @@ class MotorNode(LifecycleNode):
                 f'must be > 2 / motor.rate = {2.0 / v["motor.rate"]:g} s, or the watchdog trips '
                 'between two setpoints'
             )
+        if v['serial.reply_wait'] >= 0.5 / v['motor.rate']:
+            raise ParameterError(
+                f"parameter 'serial.reply_wait' = {v['serial.reply_wait']!r} is not allowed: "
+                f'must be < 0.5 / motor.rate = {0.5 / v["motor.rate"]:g} s, or the cycle waits '
+                'more than half its period'
+            )
+        self._reply_wait = v['serial.reply_wait']
         self._port = v['serial.port']
         self._required_device_id = v['serial.device_id']
         self._device_id = self._required_device_id  # required, or the first one seen
@@ -175,7 +194,9 @@ class MotorNode(LifecycleNode):
         self._missing_reported = 0
         self._device_errors_reported = 0
         self._last_device_error = ''
-        self._sent_at: dict[int, Time] = {}  # SEQ -> when the request was written (256 at most)
+        self._sent_at: dict[int, float] = {}  # SEQ -> when the request was written [ROS s]
+        self._device_clock = RoundTripClock()
+        self._published_time = -math.inf  # device time of the newest STATUS published
         self._values = v
         serve_changes(self, SPECS, v, self._apply, self._check_limits)
         self._closed = False
@@ -290,6 +311,8 @@ class MotorNode(LifecycleNode):
             rtscts=False,
         )
         self._link.reset()
+        self._sent_at.clear()
+        self._published_time = -math.inf  # the device may have restarted: its time from 0
         try:
             self._serial.reset_input_buffer()  # what an earlier session left on the line
             self._identify()
@@ -373,16 +396,21 @@ class MotorNode(LifecycleNode):
         """Send a request, sent at monotonic time `at` (default: now); return its SEQ."""
         assert self._serial is not None
         frame = self._link.request(kind, payload, time.monotonic() if at is None else at)
-        self._sent_at[frame[4]] = self.get_clock().now()
         self._serial.write(frame)
+        self._sent_at[frame[4]] = self._now()  # the write returned: on its way
         return frame[4]
 
     def _read(self) -> list[p.Status | p.Identity]:
         assert self._serial is not None
         missing, invalid = self._link.missing, self._link.invalid
-        replies = self._link.receive(self._serial.read(4096), time.monotonic())
+        data = self._serial.read(4096)
+        received = self._now()
+        replies = self._link.receive(data, time.monotonic())
         for reply in replies:
             if isinstance(reply, p.Status):
+                sent = self._sent_at.pop(reply.seq, None)
+                if sent is not None and sent <= received:
+                    self._device_clock.add(sent, reply.time, received)
                 self._on_status(reply)
         if self._link.missing > missing:
             self.get_logger().warning(
@@ -600,10 +628,9 @@ class MotorNode(LifecycleNode):
                     else 'missing'
                 )
                 raise LinkError(f'{self._link.consecutive_missing} STATUS replies {what} in a row')
-            stamp = self.get_clock().now()
-            if statuses:  # stamped when its request was written: the device samples on receipt
-                self._publish(statuses[-1], self._sent_at.get(statuses[-1].seq, stamp).to_msg())
-            now = stamp.nanoseconds * 1e-9
+            if statuses:  # replies that came after the last cycle's wait
+                self._publish(statuses[-1])
+            now = self._now()
             # One monotonic time for the shaper's step and the request, so the streamed
             # steps keep to max velocity over the times the requests carry.
             if self._new_config is not None:
@@ -611,7 +638,11 @@ class MotorNode(LifecycleNode):
             mono = time.monotonic()
             setpoint = self._next_setpoint(now, mono)
             payload = p.setpoint_payload(setpoint)
-            self._write(p.MessageType.SETPOINT, payload, at=mono)  # ... then write
+            seq = self._write(p.MessageType.SETPOINT, payload, at=mono)  # ... then write
+            if self._reply_wait > 0.0:
+                replies = self._await_reply(seq, self._reply_wait)
+                if replies:
+                    self._publish(replies[-1])
         except serial.SerialTimeoutException as exc:
             self.get_logger().warning(
                 f'write to {self._port} timed out: {exc}', throttle_duration_sec=2.0
@@ -635,8 +666,31 @@ class MotorNode(LifecycleNode):
         (t1, f1), (t2, f2) = refs[0].at(now), refs[1].at(now)
         return self._shaper.step(dt, (t1, t2), (f1, f2))
 
-    def _publish(self, status: p.Status, stamp) -> None:
-        self._pub.publish(joint_state(stamp, status.positions, status.velocities))
+    def _await_reply(self, seq: int, wait: float) -> list[p.Status]:
+        """Read until the reply to `seq` came or `wait` s passed; return the STATUS read."""
+        deadline = time.monotonic() + wait
+        statuses: list[p.Status] = []
+        while True:
+            remaining = deadline - time.monotonic()
+            if remaining <= 0.0:
+                return statuses
+            try:
+                select.select([self._serial.fileno()], [], [], remaining)
+            except (AttributeError, ValueError):  # no file descriptor: poll
+                time.sleep(min(remaining, 0.0002))
+            read = [r for r in self._read() if isinstance(r, p.Status)]
+            statuses += read
+            if any(r.seq == seq for r in read):
+                return statuses
+
+    def _publish(self, status: p.Status) -> None:
+        """Publish a STATUS newer than the last, stamped with its device time in ROS time."""
+        if status.time < self._published_time:
+            return
+        self._published_time = status.time
+        host = self._device_clock.to_host(status.time)
+        stamp = Time(nanoseconds=round((self._now() if host is None else host) * 1e9))
+        self._pub.publish(joint_state(stamp.to_msg(), status.positions, status.velocities))
         self.counters['published'] += 1
 
     def _report(self) -> None:
@@ -651,6 +705,9 @@ class MotorNode(LifecycleNode):
             invalid_replies=link.invalid,
             commands=self._commands.accepted,
             command_timeouts=self._commands.timeouts,
+            clock_offset_s=_rounded(self._device_clock.offset, 6),
+            clock_uncertainty_ms=_rounded(self._device_clock.uncertainty, 3, 1e3),
+            clock_restarts=self._device_clock.restarts,
             **self.counters,
             **self._rejected.as_values(),
         )
@@ -680,6 +737,10 @@ class MotorNode(LifecycleNode):
             self._diag.set(OK, f'streaming setpoints to {self._port}', **values)
         else:
             self._diag.set(OK, f'{state} ({self._port})', **values)
+
+
+def _rounded(value: float | None, digits: int, scale: float = 1.0) -> str:
+    return '' if value is None else f'{value * scale:.{digits}f}'
 
 
 def main(argv=None) -> int:

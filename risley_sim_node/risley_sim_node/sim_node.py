@@ -116,8 +116,17 @@ SPECS = (
     ParamSpec('sim.start_delay', 0.0, 'time before the target starts moving', 's', 0.0, 3600.0),
     ParamSpec(
         'sim.exposure_delay',
-        0.02,
-        'with the motor node: frames show the joint states of this long ago',
+        0.0,
+        'with the motor node: the exposure ends this long before the frame falls due',
+        's',
+        0.0,
+        1.0,
+    ),
+    ParamSpec(
+        'sim.joint_state_wait',
+        0.05,
+        "with the motor node: the longest a frame waits for joint states past its exposure's "
+        'end (then extrapolated by 0.01 s at most, or not rendered)',
         's',
         0.0,
         1.0,
@@ -230,6 +239,10 @@ class SimNode(Node):
         self.window = self._window_of(p)
         self._window_change = None  # (window, when its frames start [s]) of a new camera.roi
         self.frames_reconfiguring = 0  # frames not taken while the camera switched its window
+        # With the motor node a frame is rendered when its joint states have come (a camera
+        # exposes at once; only the simulation needs the angles): the tick it fell due at.
+        self._exposed = None
+        self.frames_without_joint_states = 0
         self.renderer = self._renderer()
         self._rng = np.random.default_rng(p['sim.seed'] + 7)
         limits = self._limits()
@@ -445,6 +458,32 @@ class SimNode(Node):
                 motors = [e.motor_angle(a) for e, a in zip(self.encoders, angles)]
                 play = [b.update(m) - m for b, m in zip(self.prisms, motors)]
                 self.play.add(stamp, *play)
+        if self._exposed is not None:
+            self._take_exposed(self.now())
+
+    def _exposure_end(self, t: float) -> float:
+        return t - self.p['sim.exposure_delay']
+
+    def _joint_states_cover(self, end: float) -> bool:
+        with self._lock:
+            newest = self.measured.newest
+        return newest is not None and newest >= end
+
+    def _take_exposed(self, now: float, due: bool = False) -> None:
+        """
+        Render the frame exposed at the tick `self._exposed` once joint states cover it.
+
+        Or when it has waited sim.joint_state_wait, or another frame falls due (`due`).
+        """
+        t = self._exposed
+        if not (
+            due
+            or self._joint_states_cover(self._exposure_end(t))
+            or now - t >= self.p['sim.joint_state_wait']
+        ):
+            return
+        self._exposed = None
+        self._take_frame(t, None)
 
     def _servo_targets(self, t: float):
         """
@@ -494,8 +533,16 @@ class SimNode(Node):
         if self.p['sim.simulate_motors']:
             self.pub_joints.publish(joint_state(to_stamp(t), enc, velocities, self.joint_names))
         if self._camera_thread is None:
+            if self.p['sim.simulate_motors']:
+                if self._frame_due(t):
+                    self._take_frame(t, angles)
+                return
             if self._frame_due(t):
-                self._take_frame(t, angles)
+                if self._exposed is not None:  # still waiting: it is read out now
+                    self._take_exposed(t, due=True)
+                self._exposed = t
+            if self._exposed is not None:
+                self._take_exposed(t)
             return
         with self._jobs:  # the camera thread renders: a frame due meanwhile waits for it
             if t + 1e-9 < self.next_frame:
@@ -528,14 +575,20 @@ class SimNode(Node):
             return
         end = t  # the exposure is over: the frame is read out now
         if not self.p['sim.simulate_motors']:
-            # Expose a little in the past, where the motor node's joint states bracket
-            # the exposure time, so the frame shows the angles they report for it.
-            end = t - self.p['sim.exposure_delay']
+            # The angles the motor node's joint states report for the exposure: waited for
+            # (`_take_exposed`, or here in the camera thread), else extrapolated 0.01 s at most.
+            end = self._exposure_end(t)
+            if self._camera_thread is not None:
+                deadline = time.monotonic() + self.p['sim.joint_state_wait']
+                while not self._joint_states_cover(end) and time.monotonic() < deadline:
+                    self._stop.wait(0.0005)
             with self._lock:
                 angles = self._prism_angles_measured(end)
             if angles is None:
+                self.frames_without_joint_states += 1
                 self.get_logger().warning(
-                    'no joint states from the motor node: frame not rendered',
+                    f'no joint states from the motor node within 0.01 s of a frame '
+                    f'({self.frames_without_joint_states} in all): frame not rendered',
                     throttle_duration_sec=2.0,
                 )
                 return
@@ -639,6 +692,7 @@ class SimNode(Node):
             frames=self.frames,
             frames_skipped=self.frames_skipped,
             frames_reconfiguring=self.frames_reconfiguring,
+            frames_without_joint_states=self.frames_without_joint_states,
             render_ms=f'{elapsed * 1e3:.1f}',
             commands=self.commands.accepted,
             command_timeouts=self.commands.timeouts,

@@ -377,3 +377,101 @@ def test_watchdog_shorter_than_two_cycles_is_refused():
 
 if __name__ == '__main__':
     sys.exit(pytest.main([__file__, '-v']))
+
+
+class _SlowSamplingDevice:
+    """
+    The device model on a pty, served from a thread, sampling a random 0-3 ms after a request.
+
+    As a controller busy with its control loop (or a USB latency timer on the way in) does;
+    the reply follows the sample at once.  Its clock runs from its own power-up, 200 ppm fast.
+    `sampled` maps each reply's positions to the ROS (system) time the device sampled them.
+    """
+
+    def __init__(self, rng):
+        import pty
+
+        self.master, slave = pty.openpty()
+        self.port = os.ttyname(slave)
+        self._slave = slave
+        self._rng = rng
+        self._power_up = time.monotonic() - 1000.0
+        self.t0 = self._device_now()  # the device's time counts from here
+        self.device = p_device(now=self.t0)
+        self.sampled = {}
+        self._stop = False
+        self._parser = p.StreamParser()
+        import threading
+
+        self._thread = threading.Thread(target=self._serve, daemon=True)
+        self._thread.start()
+
+    def _device_now(self):
+        return (time.monotonic() - self._power_up) * (1.0 + 200e-6)
+
+    def _serve(self):
+        while not self._stop:
+            ready, _, _ = select.select([self.master], [], [], 0.001)
+            if ready:
+                data = os.read(self.master, 4096)
+                time.sleep(self._rng.uniform(0.0, 0.003))
+                sampled_at = time.time()
+                reply = self.device.receive(data, self._device_now())
+                for event in self._parser.feed(reply):
+                    if isinstance(event, p.Frame) and event.type == p.MessageType.STATUS:
+                        status = p.decode_status(event)
+                        self.sampled[tuple(status.positions)] = sampled_at
+                os.write(self.master, reply)
+            self.device.step(self._device_now())
+
+    def close(self):
+        self._stop = True
+        self._thread.join(2.0)
+        os.close(self.master)
+        os.close(self._slave)
+
+
+def p_device(now):
+    from risley_core.hardware import Device
+
+    return Device(math.radians(400.0), math.radians(4000.0), now=now)
+
+
+def test_joint_states_are_stamped_when_the_device_sampled_them(harness):
+    """
+    The stamps are the device's sample times in ROS time (its clock mapped by round trips).
+
+    Against the truth the device thread records: each stamp within 0.5 ms (median 0.25 ms)
+    of when its positions were sampled, where the request's own write time, which the node
+    stamped with before, is 1.5 ms early on average (the device samples 0-3 ms late); the
+    offset on /diagnostics is the device clock's (it counts from its power-up, 200 ppm fast).
+    """
+    import numpy as np
+
+    device = _SlowSamplingDevice(np.random.default_rng(11))
+    try:
+        h = harness(device.port, **node_params())
+        assert h.spin_until(lambda: len(h.states) >= 20, 10.0)
+        start = h.node.get_clock().now()
+        base = h.last().position[0]
+        t_end = time.monotonic() + 3.0
+        while time.monotonic() < t_end:  # moving: each sample's positions are its own
+            tau = (h.node.get_clock().now() - start).nanoseconds * 1e-9
+            h.command(base + 0.5 * tau, 0.3 * tau, 0.5, 0.3, stamp=h.node.get_clock().now())
+            h.spin_for(0.02)
+        errors = []
+        for _, m in h.states[-300:]:
+            truth = device.sampled.get(tuple(m.position))
+            if truth is not None:
+                errors.append(m.header.stamp.sec + 1e-9 * m.header.stamp.nanosec - truth)
+        errors = np.abs(errors)
+        assert len(errors) > 200, len(errors)
+        assert np.median(errors) < 0.25e-3 and np.percentile(errors, 95) < 0.5e-3, (
+            np.median(errors), np.percentile(errors, 95), errors.max())
+        status = h.statuses()[-1]
+        values = {kv.key: kv.value for kv in status.values}
+        assert float(values['clock_uncertainty_ms']) < 1.5, values
+        assert float(values['clock_offset_s']) == pytest.approx(
+            time.time() - (device._device_now() - device.t0), abs=0.01)
+    finally:
+        device.close()
