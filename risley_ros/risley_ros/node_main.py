@@ -93,6 +93,38 @@ def entry_point(target: str) -> Callable[..., int]:
     return main
 
 
+EXECUTOR_ENV = 'RISLEY_EXECUTOR'
+EXECUTORS = ('events', 'single')
+
+
+def executor_choice() -> str:
+    """Return RISLEY_EXECUTOR's value, `events` when unset (ValueError if unknown)."""
+    import os
+
+    choice = os.environ.get(EXECUTOR_ENV, 'events')
+    if choice not in EXECUTORS:
+        raise ValueError(f'{EXECUTOR_ENV}={choice!r} is not allowed: must be events or single')
+    return choice
+
+
+def make_executor(single):
+    """
+    Return the executor a node spins in: rclpy's EventsExecutor, or `single` (one thread).
+
+    The EventsExecutor (rclpy.experimental, in Jazzy since rclpy 7.1.4) waits in C++ instead
+    of rebuilding the wait set in Python at every wake: the motor node's 200 Hz cycle took 16 %
+    of a core with it against 36 % (docs/results.md).  RISLEY_EXECUTOR=single chooses the
+    SingleThreadedExecutor; an rclpy without the EventsExecutor gets it too.
+    """
+    if executor_choice() == 'events':
+        try:
+            from rclpy.experimental import EventsExecutor
+        except ImportError:
+            return single()
+        return EventsExecutor()
+    return single()
+
+
 def run(
     make_node: Callable[[], object], args=None, stop: threading.Event | None = None
 ) -> int:
@@ -113,6 +145,10 @@ def run(
     stop = stop_on_signals() if stop is None else stop
     args = sys.argv if args is None else args
     problem = _unreadable_parameter_file(args)
+    try:
+        executor_choice()
+    except ValueError as exc:
+        problem = str(exc)
     if problem:
         print(f'[FATAL] {problem}', file=sys.stderr)
         return 2
@@ -131,7 +167,7 @@ def run(
             return 2
         # One thread: rclpy's MultiThreadedExecutor spun at more than a core in the
         # tracker; the nodes keep callbacks short and do heavy work in their own threads.
-        executor = SingleThreadedExecutor()
+        executor = make_executor(SingleThreadedExecutor)
         executor.add_node(node)
         try:
             while not stop.is_set() and rclpy.ok():

@@ -18,6 +18,7 @@ moved by one (`-r __ns:=/bench2`).
 
 from __future__ import annotations
 
+from collections import deque
 from dataclasses import replace
 import math
 import threading
@@ -240,8 +241,8 @@ class SimNode(Node):
         self._window_change = None  # (window, when its frames start [s]) of a new camera.roi
         self.frames_reconfiguring = 0  # frames not taken while the camera switched its window
         # With the motor node a frame is rendered when its joint states have come (a camera
-        # exposes at once; only the simulation needs the angles): the tick it fell due at.
-        self._exposed = None
+        # exposes at once; only the simulation needs the angles): the ticks they fell due at.
+        self._exposed: deque[float] = deque()
         self.frames_without_joint_states = 0
         self.renderer = self._renderer()
         self._rng = np.random.default_rng(p['sim.seed'] + 7)
@@ -458,7 +459,7 @@ class SimNode(Node):
                 motors = [e.motor_angle(a) for e, a in zip(self.encoders, angles)]
                 play = [b.update(m) - m for b, m in zip(self.prisms, motors)]
                 self.play.add(stamp, *play)
-        if self._exposed is not None:
+        if self._exposed:
             self._take_exposed(self.now())
 
     def _exposure_end(self, t: float) -> float:
@@ -469,21 +470,21 @@ class SimNode(Node):
             newest = self.measured.newest
         return newest is not None and newest >= end
 
-    def _take_exposed(self, now: float, due: bool = False) -> None:
+    def _take_exposed(self, now: float) -> None:
         """
-        Render the frame exposed at the tick `self._exposed` once joint states cover it.
+        Render the frames exposed at the ticks `_exposed`, in order, as joint states cover them.
 
-        Or when it has waited sim.joint_state_wait, or another frame falls due (`due`).
+        Or once one has waited sim.joint_state_wait (then extrapolated, or not rendered).
         """
-        t = self._exposed
-        if not (
-            due
-            or self._joint_states_cover(self._exposure_end(t))
-            or now - t >= self.p['sim.joint_state_wait']
-        ):
-            return
-        self._exposed = None
-        self._take_frame(t, None)
+        while self._exposed:
+            t = self._exposed[0]
+            if not (
+                self._joint_states_cover(self._exposure_end(t))
+                or now - t >= self.p['sim.joint_state_wait']
+            ):
+                return
+            self._exposed.popleft()
+            self._take_frame(t, None)
 
     def _servo_targets(self, t: float):
         """
@@ -538,11 +539,8 @@ class SimNode(Node):
                     self._take_frame(t, angles)
                 return
             if self._frame_due(t):
-                if self._exposed is not None:  # still waiting: it is read out now
-                    self._take_exposed(t, due=True)
-                self._exposed = t
-            if self._exposed is not None:
-                self._take_exposed(t)
+                self._exposed.append(t)
+            self._take_exposed(t)
             return
         with self._jobs:  # the camera thread renders: a frame due meanwhile waits for it
             if t + 1e-9 < self.next_frame:

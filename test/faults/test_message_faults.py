@@ -402,6 +402,52 @@ def test_sim_driven_by_the_motor_node_skips_bad_joint_states(graph):
     assert sim.measured.newest is None
 
 
+def test_sim_driven_by_the_motor_node_renders_each_frame_when_its_joint_states_came(graph):
+    """
+    With the motor node, a frame exposed at a tick waits for joint states past its exposure.
+
+    Joint states are published here 30 ms behind their stamps (a slow serial path), the
+    angles moving linearly: every frame is published only after a joint state stamped at or
+    after its exposure, shows the angles interpolated at it, and none is lost.  When they stop,
+    frames are not rendered after sim.joint_state_wait, and counted.
+    """
+    sim = graph.add(SimNode, **{'sim.simulate_motors': False, 'sim.camera_rate': 20.0,
+                                'sim.joint_state_wait': 0.2})
+    truths = graph.collect(JointState, '/sim/prism_angles')
+    images = graph.collect(Image, '/camera/image_raw')
+    joints = graph.publisher(JointState, '/prisms/joint_states')
+    t0 = graph.now().nanoseconds * 1e-9
+    sent = []  # (monotonic time published, stamp)
+
+    def angles(t):
+        return [0.1 + 0.5 * (t - t0), -0.2 + 0.25 * (t - t0)]
+
+    start = time.monotonic()
+    lost = None  # frames not rendered before the joint states came: not counted here
+    while time.monotonic() < start + 1.8:
+        stamp = graph.now().nanoseconds * 1e-9 - 0.03
+        joints.publish(joint_state(to_stamp(stamp), angles(stamp), [0.5, 0.25]))
+        sent.append((time.monotonic(), stamp))
+        graph.spin_for(0.005)
+        if lost is None and time.monotonic() > start + 0.3:
+            lost, first = sim.frames_without_joint_states, len(images)
+    assert sim.frames_without_joint_states == lost
+    graph.spin_for(0.3)  # the frames exposed before they stopped: sim.joint_state_wait passes
+    rendered = [(at, m.header.stamp.sec + 1e-9 * m.header.stamp.nanosec) for at, m in images]
+    assert len(rendered) - first >= 25, len(rendered) - first  # 1.5 s at 20 Hz: 30
+    for at, stamp in rendered:
+        covering = [s for when, s in sent if when <= at]
+        assert covering and covering[-1] >= stamp, (stamp, covering[-1:])
+    for _, m in truths:
+        t = m.header.stamp.sec + 1e-9 * m.header.stamp.nanosec
+        assert list(m.position) == pytest.approx(angles(t), abs=1e-6)  # stamps: float s
+    # the joint states stop: each frame due waits 0.2 s, then is counted, not rendered
+    count = len(images)
+    graph.spin_for(1.0)
+    assert len(images) == count
+    assert sim.frames_without_joint_states >= 3, sim.frames_without_joint_states
+
+
 def test_tracker_diagnostics_warn_for_the_2_s_after_a_frame_that_outran_the_prisms(graph):
     """
     Check the window of the tracker's saturation and error warnings, on observations made here.
