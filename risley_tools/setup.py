@@ -15,7 +15,8 @@ setup(
     zip_safe=True,
     maintainer='Risley maintainers',
     maintainer_email='maintainers@users.noreply.risley.example',
-    description='ROS-side risley commands: launch, record, experiment, calibrate, score, view.',
+    description='ROS-side risley commands: launch, record, experiment, calibrate, score, '
+                'view, soak.',
     license='Apache-2.0',
     entry_points={
         # One module per `risley` subcommand, as risley_core's (risley_core.apps.cli).
@@ -26,6 +27,7 @@ setup(
             'calibrate = risley_tools.calibrate',
             'score = risley_tools.score',
             'view = risley_tools.view',
+            'soak = risley_tools.soak',
         ],
     },
 )

@@ -98,10 +98,10 @@ SPECS = (
     ParamSpec('sim.publish_clock', False, 'publish /clock and run on simulated time'),
     ParamSpec(
         'sim.render_thread',
-        False,
+        True,
         'render the frames in a thread of their own beside the stages: joint states at '
-        'sim.motor_rate whatever a frame costs, each frame some ms later (not with '
-        'sim.publish_clock)',
+        'sim.motor_rate whatever a frame costs (not with sim.publish_clock; false: in the '
+        'stage timer)',
     ),
     ParamSpec(
         'sim.time_scale',
@@ -300,14 +300,16 @@ class SimNode(Node):
         # their rate whatever a frame costs.  Each frame is read out at a tick, at the stages'
         # state then; one due while the last is still rendering is taken at the newest tick
         # when that is done (as a camera exposes the next frame during the readout), the
-        # camera-rate slots so lost counted.  Off by default: the GIL hand-offs with the
-        # 200 Hz stage timer made each frame some 6 ms later at 30 Hz (docs/results.md).  On
-        # the sim's own clock the clock waits for each frame (the tick renders it).
+        # camera-rate slots so lost counted.  On by default since the nodes spin in the
+        # EventsExecutor: beside the SingleThreadedExecutor's Python wait loop the GIL's
+        # hand-offs made each frame some 6 ms later at 30 Hz (docs/results.md).  On the sim's
+        # own clock the clock waits for each frame (the tick renders it).
         self.frames_skipped = 0
         self._job = None  # (t, prism angles) of the tick whose frame the camera thread takes
         self._rendering = False
         self._waiting = None  # the newest tick a frame fell due at while one was rendering
         self._jobs = threading.Condition()
+        self._joints_came = threading.Condition()  # the camera thread waits on it (motor node)
         self._stop = threading.Event()
         self._camera_thread = None
         if p['sim.render_thread'] and not self.pub_clock:
@@ -459,7 +461,10 @@ class SimNode(Node):
                 motors = [e.motor_angle(a) for e, a in zip(self.encoders, angles)]
                 play = [b.update(m) - m for b, m in zip(self.prisms, motors)]
                 self.play.add(stamp, *play)
-        if self._exposed:
+        if self._camera_thread is not None:
+            with self._joints_came:
+                self._joints_came.notify()
+        elif self._exposed:
             self._take_exposed(self.now())
 
     def _exposure_end(self, t: float) -> float:
@@ -578,8 +583,12 @@ class SimNode(Node):
             end = self._exposure_end(t)
             if self._camera_thread is not None:
                 deadline = time.monotonic() + self.p['sim.joint_state_wait']
-                while not self._joint_states_cover(end) and time.monotonic() < deadline:
-                    self._stop.wait(0.0005)
+                with self._joints_came:
+                    while not self._joint_states_cover(end) and not self._stop.is_set():
+                        remaining = deadline - time.monotonic()
+                        if remaining <= 0.0:
+                            break
+                        self._joints_came.wait(remaining)
             with self._lock:
                 angles = self._prism_angles_measured(end)
             if angles is None:
@@ -656,6 +665,8 @@ class SimNode(Node):
         self._stop.set()
         with self._jobs:
             self._jobs.notify()
+        with self._joints_came:
+            self._joints_came.notify()
         if self._camera_thread is not None:
             self._camera_thread.join(timeout=5.0)
         super().destroy_node()

@@ -4,7 +4,7 @@ The `risley` command: one module per subcommand, every one found through one ent
 A subcommand is a module listed in the entry-point group `risley.commands` of the package
 that holds it (`NAME = package.module` in its setup.py): the library's here in
 `risley_core.apps` (trace, locate, solve, demo, budget, bench, analyze, ranging, loop), and
-those that need ROS in `risley_tools` (launch, record, experiment, calibrate, score, view),
+those that need ROS in `risley_tools` (launch, record, experiment, calibrate, score, view, soak),
 so this core stays free of ROS.  The module provides:
 
     HELP                 str, its line in `risley --help`
