@@ -720,3 +720,17 @@ def test_executables_start_with_an_integer_and_an_exponent_float_and_stop_on_sig
     record_figure(
         'parameters_executables', started_and_stopped=stopped, start_tracebacks=tracebacks
     )
+
+
+def test_the_executor_is_chosen_by_risley_executor_and_a_bad_choice_named(monkeypatch):
+    """RISLEY_EXECUTOR: events (default) or single both run a node; anything else is FATAL."""
+    config = ['--params-file', str(CONFIG)]
+    monkeypatch.setenv('RISLEY_EXECUTOR', 'multi')
+    code, out = run_to_exit('sim_node', *config)
+    fatal = [line for line in out.splitlines() if '[FATAL]' in line]
+    assert code == 2 and len(fatal) == 1 and 'Traceback' not in out, out
+    assert "RISLEY_EXECUTOR='multi'" in fatal[0] and 'events or single' in fatal[0], fatal
+    for choice in ('single', 'events'):
+        monkeypatch.setenv('RISLEY_EXECUTOR', choice)
+        code, out = start_and_interrupt('sim_node', *config, wanted=['simulating'])
+        assert code == 0 and 'Traceback' not in out, f'{choice}: exit {code}\n{out}'
