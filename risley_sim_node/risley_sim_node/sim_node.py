@@ -228,6 +228,10 @@ def target_path(p: dict) -> TargetPath:
         raise ParameterError(str(exc)) from None
 
 
+# With the motor node: exposures waiting to be rendered at most (older ones are not taken).
+MAX_EXPOSED = 3
+
+
 class SimNode(Node):
 
     def __init__(self, **kwargs):
@@ -241,7 +245,8 @@ class SimNode(Node):
         self._window_change = None  # (window, when its frames start [s]) of a new camera.roi
         self.frames_reconfiguring = 0  # frames not taken while the camera switched its window
         # With the motor node a frame is rendered when its joint states have come (a camera
-        # exposes at once; only the simulation needs the angles): the ticks they fell due at.
+        # exposes at once; only the simulation needs the angles): the ticks they fell due at,
+        # each rendered in turn (by the camera thread, or by the tick and on_joints).
         self._exposed: deque[float] = deque()
         self.frames_without_joint_states = 0
         self.renderer = self._renderer()
@@ -544,8 +549,14 @@ class SimNode(Node):
                     self._take_frame(t, angles)
                 return
             if self._frame_due(t):
-                self._exposed.append(t)
+                self._expose(t)
             self._take_exposed(t)
+            return
+        if not self.p['sim.simulate_motors']:
+            if self._frame_due(t):  # each exposure waits its turn, and its joint states
+                with self._jobs:
+                    self._expose(t)
+                    self._jobs.notify()
             return
         with self._jobs:  # the camera thread renders: a frame due meanwhile waits for it
             if t + 1e-9 < self.next_frame:
@@ -556,6 +567,18 @@ class SimNode(Node):
                 self._jobs.notify()
             else:
                 self._waiting = (t, angles)  # the newest tick a frame is due at
+
+    def _expose(self, t: float) -> None:
+        """Queue the exposure of the tick at t; the oldest goes when the camera is behind."""
+        self._exposed.append(t)
+        if len(self._exposed) > MAX_EXPOSED:
+            self._exposed.popleft()
+            self.frames_skipped += 1
+            self.get_logger().warning(
+                f'a frame of sim.camera_rate = {self.p["sim.camera_rate"]:g} Hz not taken: '
+                f'{MAX_EXPOSED} exposures waited for their joint states or the renderer',
+                throttle_duration_sec=2.0,
+            )
 
     def _frame_due(self, t: float) -> bool:
         """Return True when a frame is due by the tick at t (the slots passed are counted)."""
@@ -642,9 +665,12 @@ class SimNode(Node):
         """Render the frames the ticks hand over, one at a time."""
         while not self._stop.is_set():
             with self._jobs:
-                while self._job is None and not self._stop.is_set():
+                while self._job is None and not self._exposed and not self._stop.is_set():
                     self._jobs.wait(0.2)
-                job, self._job = self._job, None
+                if self._exposed:  # with the motor node: in order, none dropped
+                    job = (self._exposed.popleft(), None)
+                else:
+                    job, self._job = self._job, None
                 self._rendering = job is not None
             if job is None:
                 continue
