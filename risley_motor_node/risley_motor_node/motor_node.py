@@ -100,7 +100,7 @@ SPECS = (
         'serial.reply_wait',
         0.002,
         "how long a cycle waits for its SETPOINT's reply, to publish it at once (0: it is "
-        'read at the next cycle); must be < 0.5 / motor.rate',
+        'read at the next cycle); at most a quarter of the cycle is waited',
         's',
         0.0,
         0.05,
@@ -157,13 +157,14 @@ class MotorNode(LifecycleNode):
                 f'must be > 2 / motor.rate = {2.0 / v["motor.rate"]:g} s, or the watchdog trips '
                 'between two setpoints'
             )
-        if v['serial.reply_wait'] >= 0.5 / v['motor.rate']:
-            raise ParameterError(
-                f"parameter 'serial.reply_wait' = {v['serial.reply_wait']!r} is not allowed: "
-                f'must be < 0.5 / motor.rate = {0.5 / v["motor.rate"]:g} s, or the cycle waits '
-                'more than half its period'
+        # A quarter of the cycle at most: the commands and the rest wait while it waits.
+        self._reply_wait = min(v['serial.reply_wait'], 0.25 / v['motor.rate'])
+        if self._reply_wait < v['serial.reply_wait']:
+            self.get_logger().info(
+                f"serial.reply_wait = {v['serial.reply_wait']:g} s is more than a quarter of "
+                f"the cycle at motor.rate = {v['motor.rate']:g} Hz: waiting "
+                f'{self._reply_wait:g} s'
             )
-        self._reply_wait = v['serial.reply_wait']
         self._port = v['serial.port']
         self._required_device_id = v['serial.device_id']
         self._device_id = self._required_device_id  # required, or the first one seen

@@ -249,6 +249,7 @@ class SimNode(Node):
         # each rendered in turn (by the camera thread, or by the tick and on_joints).
         self._exposed: deque[float] = deque()
         self.frames_without_joint_states = 0
+        self.frames_before_joint_states = 0  # frames due before the motor node's first one
         self.renderer = self._renderer()
         self._rng = np.random.default_rng(p['sim.seed'] + 7)
         limits = self._limits()
@@ -614,6 +615,14 @@ class SimNode(Node):
                         self._joints_came.wait(remaining)
             with self._lock:
                 angles = self._prism_angles_measured(end)
+                first = self.measured.newest is None
+            if angles is None and first:  # the motor node is not streaming yet: no fault
+                self.frames_before_joint_states += 1
+                self.get_logger().info(
+                    'no joint states from the motor node yet: frames from its first one on',
+                    once=True,
+                )
+                return
             if angles is None:
                 self.frames_without_joint_states += 1
                 self.get_logger().warning(
@@ -728,6 +737,7 @@ class SimNode(Node):
             frames_skipped=self.frames_skipped,
             frames_reconfiguring=self.frames_reconfiguring,
             frames_without_joint_states=self.frames_without_joint_states,
+            frames_before_joint_states=self.frames_before_joint_states,
             render_ms=f'{elapsed * 1e3:.1f}',
             commands=self.commands.accepted,
             command_timeouts=self.commands.timeouts,
