@@ -148,7 +148,7 @@ def run(
     try:
         executor_choice()
     except ValueError as exc:
-        problem = str(exc)
+        problem = problem or str(exc)
     if problem:
         print(f'[FATAL] {problem}', file=sys.stderr)
         return 2

@@ -477,9 +477,10 @@ class SimNode(Node):
         return t - self.p['sim.exposure_delay']
 
     def _joint_states_cover(self, end: float) -> bool:
+        """Return True when the joint states reach `end`, or none came yet (no wait for them)."""
         with self._lock:
             newest = self.measured.newest
-        return newest is not None and newest >= end
+        return newest is None or newest >= end
 
     def _take_exposed(self, now: float) -> None:
         """
@@ -676,7 +677,7 @@ class SimNode(Node):
             with self._jobs:
                 while self._job is None and not self._exposed and not self._stop.is_set():
                     self._jobs.wait(0.2)
-                if self._exposed:  # with the motor node: in order, none dropped
+                if self._exposed:  # with the motor node: in order
                     job = (self._exposed.popleft(), None)
                 else:
                     job, self._job = self._job, None

@@ -491,12 +491,8 @@ def test_roi_and_binning_are_cut_from_folder_frames_and_named_in_camera_info(con
     assert (info.binning_x, info.binning_y) == (2, 3)
 
 
-def test_a_roi_set_while_running_is_cut_from_the_next_frames_and_a_bad_one_refused(
-    context, tmp_path
-):
-    """ros2 param set /camera camera.roi ... (as the tracker's acquisition policy does)."""
-    frames = _gray_frames(3)
-    folder = _write_folder(tmp_path / 'frames', frames)
+def _looping_folder_camera(context, folder):
+    """Return (listener, executor, camera node) of a W x H folder looped at RATE, spun together."""
     listener = Listener(context)
     executor = SingleThreadedExecutor(context=context)
     executor.add_node(listener.node)
@@ -507,6 +503,16 @@ def test_a_roi_set_while_running_is_cut_from_the_next_frames_and_a_bad_one_refus
         Parameter('camera.loop', value=True),
     ])
     executor.add_node(camera)
+    return listener, executor, camera
+
+
+def test_a_roi_set_while_running_is_cut_from_the_next_frames_and_a_bad_one_refused(
+    context, tmp_path
+):
+    """ros2 param set /camera camera.roi ... (as the tracker's acquisition policy does)."""
+    frames = _gray_frames(3)
+    folder = _write_folder(tmp_path / 'frames', frames)
+    listener, executor, camera = _looping_folder_camera(context, folder)
     try:
         assert _spin_until(executor, lambda: len(listener.images) >= 2, 10.0)
         assert (listener.images[-1].width, listener.images[-1].height) == (W, H)
@@ -551,16 +557,7 @@ def test_a_camera_gone_during_a_roi_switch_is_reopened_and_streams_on(context, t
     """
     frames = _gray_frames(3)
     folder = _write_folder(tmp_path / 'frames', frames)
-    listener = Listener(context)
-    executor = SingleThreadedExecutor(context=context)
-    executor.add_node(listener.node)
-    camera = CameraNode(context=context, parameter_overrides=[
-        Parameter('camera.width', value=W), Parameter('camera.height', value=H),
-        Parameter('camera.principal_point', value=[31.5, 23.5]),
-        Parameter('camera.rate', value=RATE), Parameter('camera.source', value=str(folder)),
-        Parameter('camera.loop', value=True),
-    ])
-    executor.add_node(camera)
+    listener, executor, camera = _looping_folder_camera(context, folder)
     source = camera._source
     reopened = []
 
