@@ -14,6 +14,11 @@ import pytest
 ROOT = Path(__file__).resolve().parents[1]
 CONFIG = ROOT / 'config' / 'risley.yaml'
 SIM_CONFIG = ROOT / 'config' / 'sim.yaml'  # the simulated bench's own keys
+# The sim beside the tracker in one test process: the sim renders in its stage timer, since
+# its render thread (the default, for a sim in a process of its own) competes there for the
+# GIL with the tracker's worker: the tracker processed 70-85 of 91 frames in 3 s with it (54
+# once in CI), 91 without (test_debug_image's graph, 3 runs each, 2026-12-21).
+IN_ONE_PROCESS = {'sim.render_thread': False}
 
 
 def missing(what: str, how: str):

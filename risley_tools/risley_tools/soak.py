@@ -20,6 +20,7 @@ import argparse
 import json
 from pathlib import Path
 import re
+import shutil
 import subprocess
 import sys
 import threading
@@ -220,6 +221,7 @@ def soak(config: Path, out: Path, minutes: float, graph: str, joiners: bool,
                     raise RuntimeError(f'{run.failed()[0].name} exited; see {out / "logs"}')
                 time.sleep(0.2)
             joined = joiner_results(procs) if procs else []
+            shutil.rmtree(out / f'joiner-bag-{minute:03d}', ignore_errors=True)  # only timed
             got = monitor.take()
             rate, gap = gap_figures(np.sort(got['joints']), last_joint)
             if len(got['joints']):

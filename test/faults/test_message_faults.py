@@ -24,7 +24,7 @@ from risley_ros.topics import joint_state, to_stamp
 from risley_sim_node.sim_node import SimNode
 from risley_tracker_node.tracker_node import TrackerNode
 from sensor_msgs.msg import Image, JointState
-from suite import record_figure
+from suite import IN_ONE_PROCESS, record_figure
 
 pytestmark = pytest.mark.graph
 
@@ -284,6 +284,7 @@ def test_tracker_ignores_a_joint_state_from_the_future(graph, solver, system):
         **{
             'target.speed': 0.05,
             'motor.initial_angles_deg': [math.degrees(s.theta1), math.degrees(s.theta2)],
+            **IN_ONE_PROCESS,
         },
     )
     tracker = graph.add(TrackerNode)

@@ -16,6 +16,7 @@ from risley_ros.images import image_to_numpy
 from risley_sim_node.sim_node import SimNode
 from risley_tracker_node.tracker_node import TrackerNode
 from sensor_msgs.msg import Image
+from suite import IN_ONE_PROCESS
 
 pytestmark = pytest.mark.graph
 
@@ -36,6 +37,7 @@ def run_graph(context, solver, system, seconds, set_later=None, **tracker_params
         'target.mode': 'static',
         'target.waypoints': [0.11, 0.04],
         'motor.initial_angles_deg': [math.degrees(s.theta1), math.degrees(s.theta2)],
+        **IN_ONE_PROCESS,
     })
     tracker = make(context, TrackerNode, **tracker_params)
     helper = rclpy.create_node('helper', context=context)
