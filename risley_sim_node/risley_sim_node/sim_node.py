@@ -228,7 +228,8 @@ def target_path(p: dict) -> TargetPath:
         raise ParameterError(str(exc)) from None
 
 
-# With the motor node: exposures waiting to be rendered at most (older ones are not taken).
+# With the motor node: exposures waiting at most; an older one is read out at once (in the
+# stage timer) or not taken (the render thread behind).
 MAX_EXPOSED = 3
 
 
@@ -551,13 +552,21 @@ class SimNode(Node):
                     self._take_frame(t, angles)
                 return
             if self._frame_due(t):
-                self._expose(t)
+                oldest = self._expose(t)
+                if oldest is not None:  # waited while MAX_EXPOSED frames fell due: now
+                    self._take_frame(oldest, None)
             self._take_exposed(t)
             return
         if not self.p['sim.simulate_motors']:
             if self._frame_due(t):  # each exposure waits its turn, and its joint states
                 with self._jobs:
-                    self._expose(t)
+                    if self._expose(t) is not None:  # the camera thread is behind
+                        self.frames_skipped += 1
+                        self.get_logger().warning(
+                            f'a frame of sim.camera_rate = {self.p["sim.camera_rate"]:g} Hz '
+                            f'not taken: {MAX_EXPOSED} exposures waited for the renderer',
+                            throttle_duration_sec=2.0,
+                        )
                     self._jobs.notify()
             return
         with self._jobs:  # the camera thread renders: a frame due meanwhile waits for it
@@ -570,17 +579,10 @@ class SimNode(Node):
             else:
                 self._waiting = (t, angles)  # the newest tick a frame is due at
 
-    def _expose(self, t: float) -> None:
-        """Queue the exposure of the tick at t; the oldest goes when the camera is behind."""
+    def _expose(self, t: float) -> float | None:
+        """Queue the exposure of the tick at t; return the oldest if more than MAX_EXPOSED wait."""
         self._exposed.append(t)
-        if len(self._exposed) > MAX_EXPOSED:
-            self._exposed.popleft()
-            self.frames_skipped += 1
-            self.get_logger().warning(
-                f'a frame of sim.camera_rate = {self.p["sim.camera_rate"]:g} Hz not taken: '
-                f'{MAX_EXPOSED} exposures waited for their joint states or the renderer',
-                throttle_duration_sec=2.0,
-            )
+        return self._exposed.popleft() if len(self._exposed) > MAX_EXPOSED else None
 
     def _frame_due(self, t: float) -> bool:
         """Return True when a frame is due by the tick at t (the slots passed are counted)."""

@@ -322,8 +322,12 @@ class InProcess:
         self.nodes: list = []
 
     def add(self, cls, **params):
+        """Add a node of `cls` with `params`; a sim renders in its timer (suite.IN_ONE_PROCESS)."""
         from rclpy.parameter import Parameter
+        from suite import IN_ONE_PROCESS
 
+        if cls.__name__ == 'SimNode':
+            params = {**IN_ONE_PROCESS, **params}
         overrides = [Parameter(k, value=v) for k, v in params.items()]
         node = cls(context=self.context, parameter_overrides=overrides)
         self.nodes.append(node)

@@ -403,7 +403,10 @@ def test_sim_driven_by_the_motor_node_skips_bad_joint_states(graph):
     assert sim.measured.newest is None
 
 
-def test_sim_driven_by_the_motor_node_renders_each_frame_when_its_joint_states_came(graph):
+@pytest.mark.parametrize('render_thread', [True, False], ids=['render_thread', 'in_timer'])
+def test_sim_driven_by_the_motor_node_renders_each_frame_when_its_joint_states_came(
+    graph, render_thread
+):
     """
     With the motor node, a frame exposed at a tick waits for joint states past its exposure.
 
@@ -413,7 +416,7 @@ def test_sim_driven_by_the_motor_node_renders_each_frame_when_its_joint_states_c
     frames are not rendered after sim.joint_state_wait, and counted.
     """
     sim = graph.add(SimNode, **{'sim.simulate_motors': False, 'sim.camera_rate': 20.0,
-                                'sim.joint_state_wait': 0.2})
+                                'sim.joint_state_wait': 0.2, 'sim.render_thread': render_thread})
     truths = graph.collect(JointState, '/sim/prism_angles')
     images = graph.collect(Image, '/camera/image_raw')
     joints = graph.publisher(JointState, '/prisms/joint_states')

@@ -16,6 +16,7 @@ from risley_ros.topics import joint_state
 from risley_sim_node.sim_node import SimNode
 from risley_tracker_node.tracker_node import STAGES, TrackerNode
 from sensor_msgs.msg import CameraInfo, Image, JointState
+from suite import IN_ONE_PROCESS
 
 pytestmark = pytest.mark.graph
 
@@ -30,6 +31,9 @@ def spin_until(executor, condition, timeout=5.0):
 
 
 def make(context, cls, **overrides):
+    """Make a node of `cls`; a sim renders in its stage timer unless told (IN_ONE_PROCESS)."""
+    if cls is SimNode:
+        overrides = {**IN_ONE_PROCESS, **overrides}
     params = [Parameter(k, value=v) for k, v in overrides.items()]
     return cls(context=context, parameter_overrides=params)
 
