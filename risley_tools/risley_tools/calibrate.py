@@ -53,6 +53,7 @@ from risley_core.config import (
 from risley_core.control import encoder_offsets_from_parameters
 from risley_core.optics import locate_batch, perturbed_from_parameters, System
 from risley_core.studies import error_set
+from risley_tools.background import BackgroundNode
 
 DEFAULT_TARGETS = cal.SIM_TARGETS  # [m] on the plane at D2
 FREE_POSE = {
@@ -140,20 +141,16 @@ def observations_from_bag(
 
 
 # --- the ROS simulation -------------------------------------------------------------------
-class _Driver:
+class _Driver(BackgroundNode):
     """Publishes prism commands, listens to joint states and camera frames."""
 
     def __init__(self):
-        import rclpy
-        from rclpy.executors import SingleThreadedExecutor
         from rclpy.qos import QoSProfile
         from risley_msgs.msg import PrismCommand
         from risley_ros.topics import COMMAND_PUB_QOS, JOINT_STATE_SUB_QOS
         from sensor_msgs.msg import Image, JointState
 
-        self.context = rclpy.Context()
-        rclpy.init(context=self.context)
-        self.node = rclpy.create_node('risley_calibrate', context=self.context)
+        super().__init__('risley_calibrate')
         self.lock = threading.Lock()
         self.joints: list[tuple[float, float, float, float, float]] = []  # t, th1, th2, w1, w2
         self.frame = None  # (stamp [s], msg)
@@ -163,15 +160,7 @@ class _Driver:
             JointState, '/prisms/joint_states', self._joint, JOINT_STATE_SUB_QOS
         )
         self.node.create_subscription(Image, '/camera/image_raw', self._image, QoSProfile(depth=2))
-        self.executor = SingleThreadedExecutor(context=self.context)
-        self.executor.add_node(self.node)
-        self._stop = threading.Event()
-        self._thread = threading.Thread(target=self._spin, daemon=True)
-        self._thread.start()
-
-    def _spin(self):
-        while not self._stop.is_set():
-            self.executor.spin_once(timeout_sec=0.05)
+        self.start()
 
     def _joint(self, m):
         from risley_ros.topics import read_joint_state, stamp_seconds
@@ -238,13 +227,6 @@ class _Driver:
                 rest_since = None
             time.sleep(0.01)
         return None
-
-    def close(self):
-        self._stop.set()
-        self._thread.join(timeout=2.0)
-        self.executor.shutdown()
-        self.node.destroy_node()
-        self.context.try_shutdown()
 
 
 def observe_ros(

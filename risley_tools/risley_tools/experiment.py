@@ -30,7 +30,6 @@ import json
 import math
 from pathlib import Path
 import shutil
-import threading
 import time
 
 from risley_core.apps.arguments import error_set_argument, ERRORS_HELP
@@ -52,6 +51,7 @@ from risley_core.studies import error_set as resolve_error_set
 from risley_core.studies import error_set_label
 from risley_ros.topics import stamp_nanoseconds
 from risley_tools.arguments import number
+from risley_tools.background import BackgroundNode
 from risley_tools.figures import plot_dynamic, plot_static
 from risley_tools.launcher import Graph
 from risley_tools.load import busy_processes
@@ -89,22 +89,17 @@ class Run:
     extra_files: tuple[str, ...] = ()  # parameter files after the overlay (the calibration)
 
 
-class Listener:
+class Listener(BackgroundNode):
     """Collects what the experiment scores, in the experiment's own process."""
 
     def __init__(self, bag_path: Path | None):
         from geometry_msgs.msg import PointStamped
-        import rclpy
-        from rclpy.executors import SingleThreadedExecutor
+        from rclpy.logging import LoggingSeverity
         from rclpy.qos import QoSProfile
         from risley_msgs.msg import TrackerObservation
         from sensor_msgs.msg import JointState
 
-        self.context = rclpy.Context()
-        rclpy.init(context=self.context)
-        self.node = rclpy.create_node('risley_experiment', context=self.context)
-        from rclpy.logging import LoggingSeverity
-
+        super().__init__('risley_experiment')
         self.node.get_logger().set_level(LoggingSeverity.WARN)  # the recorder's per-topic notes
         self.observations: list = []
         self.targets: dict[int, tuple[float, float, float]] = {}
@@ -130,15 +125,7 @@ class Listener:
                                             types=RECORDED)
             except ImportError as exc:
                 self.node.get_logger().warning(f'no bag: {exc}')
-        self.executor = SingleThreadedExecutor(context=self.context)
-        self.executor.add_node(self.node)
-        self._thread = threading.Thread(target=self._spin, daemon=True)
-        self._stop = threading.Event()
-        self._thread.start()
-
-    def _spin(self) -> None:
-        while not self._stop.is_set():
-            self.executor.spin_once(timeout_sec=0.05)
+        self.start()
 
     def _obs(self, m) -> None:
         self.observations.append(m)
@@ -159,13 +146,10 @@ class Listener:
             self.true_prisms[stamp_nanoseconds(m.header.stamp)] = (m.position[0], m.position[1])
 
     def close(self) -> None:
-        self._stop.set()
-        self._thread.join(timeout=2.0)
+        self.stop_spinning()
         if self.recorder is not None:
             self.recorder.close()
-        self.executor.shutdown()
-        self.node.destroy_node()
-        self.context.try_shutdown()
+        super().close()
 
 
 def build_runs(

@@ -28,6 +28,7 @@ import time
 
 import numpy as np
 from risley_tools.arguments import number
+from risley_tools.background import BackgroundNode
 
 HELP = ('run a graph for minutes on a moving target; print per minute its rates, gaps, '
         'stops, memory and joiners')
@@ -39,22 +40,18 @@ STAGE_NODES = {'sim': 'sim', 'sim-motor': 'motor'}  # the node whose stages time
 _LEVEL = re.compile(r'^\[(WARN|ERROR|FATAL)\]')
 
 
-class Monitor:
+class Monitor(BackgroundNode):
     """What the soak counts, received in its own process (own context, own thread)."""
 
     def __init__(self):
         from diagnostic_msgs.msg import DiagnosticArray
         from geometry_msgs.msg import PointStamped
-        import rclpy
-        from rclpy.executors import SingleThreadedExecutor
         from rclpy.qos import QoSProfile
         from risley_msgs.msg import TrackerObservation
         from risley_ros.topics import stamp_seconds
         from sensor_msgs.msg import JointState
 
-        self.context = rclpy.Context()
-        rclpy.init(context=self.context)
-        self.node = rclpy.create_node('risley_soak', context=self.context)
+        super().__init__('risley_soak')
         self._lock = threading.Lock()
         self.joint_stamps: list[float] = []
         self.frame_stamps: list[float] = []
@@ -79,15 +76,7 @@ class Monitor:
         self.node.create_subscription(TrackerObservation, '/tracker/observation',
                                       keep(self.observation_stamps), q)
         self.node.create_subscription(DiagnosticArray, '/diagnostics', diagnostics, q)
-        self.executor = SingleThreadedExecutor(context=self.context)
-        self.executor.add_node(self.node)
-        self._stop = threading.Event()
-        self._thread = threading.Thread(target=self._spin, daemon=True)
-        self._thread.start()
-
-    def _spin(self) -> None:
-        while not self._stop.is_set():
-            self.executor.spin_once(timeout_sec=0.05)
+        self.start()
 
     def now(self) -> float:
         """Return the ROS time [s] the nodes stamp with."""
@@ -106,13 +95,6 @@ class Monitor:
             self.frame_stamps.clear()
             self.observation_stamps.clear()
         return taken
-
-    def close(self) -> None:
-        self._stop.set()
-        self._thread.join(timeout=2.0)
-        self.executor.shutdown()
-        self.node.destroy_node()
-        self.context.try_shutdown()
 
 
 def rss_mb(pid: int) -> float | None:
