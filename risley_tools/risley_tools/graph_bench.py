@@ -11,6 +11,14 @@ produced against the truth.  Per case: frames produced per second, the fraction 
 processed, the latency from exposure to the observation's arrival in another process (the
 tracker publishes the command just before it) p50 / p95, the joint states per second and the
 longest gap between them, and the pointing RMSE over every frame.
+
+`--jumps`: instead, the re-acquisition: a one-shot static test whose points alternate between
+near-opposite rims of the field of regard (`risley loop --jumps`, now through the graph), so
+that each jump leaves the view; per case how long after each jump the true pointing error
+stayed below 1 px, against the least time the stages need for the move.  Through a window
+(`--windows 256`) the tracker runs its acquisition policy (`tracker.acquisition: roi`): the
+whole sensor to find the marker, the window once it is held, each switch with the sim's
+reconfiguration time.
 """
 
 from __future__ import annotations
@@ -78,6 +86,81 @@ def bench_case(config: Path, out: Path, rate: float, window: str, load: int, gra
     }
 
 
+JUMP_DWELL = 1.8  # [s] per point: the fastest opposite-rim move (about 1 s) and a hold
+
+
+def jump_case(config: Path, out: Path, rate: float, window: str, load: int, graph: str,
+              echo: bool = False) -> dict:
+    """Run the opposite-rim jumps through the graph in one case; return its figures."""
+    import math
+
+    from risley_core.apps.loop_study import jump_points
+    from risley_core.config import load_parameters, system_from_parameters
+    from risley_core.control import TargetPath
+    from risley_core.control.search import move_time
+    from risley_core.optics.solve import Solver
+    from risley_tools.experiment import execute, Run, START_DELAY
+    from risley_tools.load import busy_processes
+
+    parameters = load_parameters(config, 'tracker')
+    system = system_from_parameters(load_parameters(config))
+    solver = Solver(system.prisms)
+    z = system.target_plane_z
+    points = jump_points(solver, system.target_distance)
+    path = TargetPath('static', points, dwell=JUMP_DWELL, loop=False)
+    first = solver.solve((*points[0], z))
+    overlay = {
+        'tracker.mode': 'one_shot', 'target.mode': 'static',
+        'target.waypoints': [c for p in points for c in p], 'target.dwell': JUMP_DWELL,
+        'target.loop': False, 'sim.start_delay': START_DELAY, 'sim.camera_rate': float(rate),
+        'motor.initial_angles_deg': [math.degrees(first.theta1), math.degrees(first.theta2)],
+    }
+    if window != 'full':
+        overlay.update({'tracker.acquisition': 'roi', 'tracker.camera_node': 'sim',
+                        'tracker.roi_size': [int(window), int(window)]})
+    name = f'{graph}-jumps-{rate:g}hz-{window}-load{load}'
+    with busy_processes(load):
+        result = execute(Run(name, 'static', overlay, path, START_DELAY, {}), config, out,
+                         echo, graph=graph)
+    limits = (math.radians(parameters.get('motor.max_velocity_deg', 150.0)),
+              math.radians(parameters.get('motor.max_acceleration_deg', 3000.0)))
+    fastest = []
+    for a, b in zip(points, points[1:]):
+        start, goal = solver.solve((*a, z)), solver.solve((*b, z))
+        fastest.append(min(move_time((start.theta1, start.theta2), g, *limits)
+                           for g in ((goal.theta1, goal.theta2), goal.alternative)))
+    settled = result['settled_s']
+    margins = [s - f for s, f in zip(settled, fastest)]
+    finals = [math.hypot(*p) for p in result['pointing_points'][1:] if p is not None]
+    produced = result['frames_produced']
+    return {
+        'graph': graph, 'rate_hz': rate, 'window': window, 'load': load, 'jumps': len(settled),
+        'settled': sum(map(math.isfinite, settled)), 'settled_s': settled,
+        'fastest_move_s': fastest, 'after_fastest_move_s': margins,
+        'final_px': finals, 'frames_produced': produced,
+        'processed_fraction': result['frames_processed'] / max(1, produced),
+    }
+
+
+def jump_table(rows: list[dict]) -> str:
+    """Return the figures of jump cases `rows` as a text table."""
+    def span(values, digits=2):
+        v = [x for x in values if x == x]
+        return f'{min(v):.{digits}f}-{max(v):.{digits}f}' if v else 'n/a'
+
+    lines = [f'{"graph":<10} {"rate":>6} {"window":>7} {"load":>4} {"processed":>10} '
+             f'{"settled":>8} {"settled after [s]":>18} {"after fastest move [s]":>23} '
+             f'{"final [px]":>11}']
+    for r in rows:
+        lines.append(
+            f'{r["graph"]:<10} {r["rate_hz"]:>6g} {r["window"]:>7} {r["load"]:>4} '
+            f'{100 * r["processed_fraction"]:>9.1f}% {r["settled"]:>4}/{r["jumps"]:<3} '
+            f'{span(r["settled_s"]):>18} {span(r["after_fastest_move_s"]):>23} '
+            f'{span(r["final_px"]):>11}'
+        )
+    return '\n'.join(lines)
+
+
 def table(rows: list[dict]) -> str:
     """Return the figures of `rows` as a text table."""
     lines = [
@@ -121,6 +204,9 @@ def add_arguments(p) -> None:
                    help='busy processes beside the graph, per case (default 0 1)')
     p.add_argument('--through', choices=('sim', 'sim-motor'), default='sim',
                    help='the graph: sim (simulated stages) or sim-motor (motor node, emulator)')
+    p.add_argument('--jumps', action='store_true',
+                   help='instead of the 50 mm/s path: jumps between opposite rims, re-acquired '
+                   '(through a window: the acquisition policy); settle times per jump')
     p.add_argument('--output', default='output/bench-graph', help='output folder')
     p.add_argument('--verbose', action='store_true', help="show the nodes' output")
 
@@ -138,14 +224,16 @@ def main(argv=None) -> int:
     out = Path(args.output)
     out.mkdir(parents=True, exist_ok=True)
     cases = [(r, w, n) for n in args.loads for w in args.windows for r in args.rates]
-    print(f'risley bench --graph: {len(cases)} cases through the {args.through} graph, the '
-          f'50 mm/s path, perfect model; output in {out.resolve()}', flush=True)
+    what = ('jumps between opposite rims' if args.jumps else 'the 50 mm/s path')
+    print(f'risley bench --graph: {len(cases)} cases through the {args.through} graph, '
+          f'{what}, perfect model; output in {out.resolve()}', flush=True)
+    case, show = (jump_case, jump_table) if args.jumps else (bench_case, table)
     rows = []
     for i, (rate, window, load) in enumerate(cases, 1):
         print(f'[{i}/{len(cases)}] {rate:g} Hz, window {window}, load {load} ...', flush=True)
-        rows.append(bench_case(config, out, rate, window, load, args.through, args.verbose))
-        print(table(rows[-1:]).splitlines()[-1], flush=True)
-    text = table(rows)
+        rows.append(case(config, out, rate, window, load, args.through, args.verbose))
+        print(show(rows[-1:]).splitlines()[-1], flush=True)
+    text = show(rows)
     print('\n' + text)
     (out / 'summary.txt').write_text(text + '\n')
     (out / 'summary.json').write_text(json.dumps(rows, indent=1))

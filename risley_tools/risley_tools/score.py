@@ -33,6 +33,7 @@ from risley_core.studies.scoring import (
     frame_rows,
     interpolate_angles,
     path_start_time,
+    point_settle_times,
     rmse,
     static_point_errors,
     static_point_pointing,
@@ -217,6 +218,8 @@ def score_run(path: Path) -> dict:
             rmse=rmse(math.hypot(*p) for p in good),
             pointing_points=pointing_points,
             pointing_rmse=rmse(math.hypot(*p) for p in pointing_points if p is not None),
+            # After each jump, when the true pointing error stayed below 1 px [s].
+            settled_s=point_settle_times(rows, t0, target_path.dwell, count),
         )
     else:
         processed = [r for r in rows if r.processed]

@@ -374,6 +374,7 @@ class TrackerNode(Node):
         # is taken with the newest window of its size.
         self._windows: dict[int, SensorWindow] = {}
         self._window = SensorWindow.full(self._sensor)
+        self._info_came = threading.Condition()  # a camera_info taken (`_window_of`)
         if self._camera_info != 'ignore':
             self.create_subscription(
                 CameraInfo, 'camera/camera_info', self.on_camera_info, QoSProfile(depth=1)
@@ -390,6 +391,7 @@ class TrackerNode(Node):
         self._last_frame_at = self._last_joints_at = self._last_processed_at = time.monotonic()
         self._skipped_seen = 0  # frames skipped before the last processed one
         self._frame = None
+        self._prepared = None  # the tracker whose search is prepared (`_prepare_search`)
         self._wake = threading.Condition()
         self._stop = threading.Event()
         self._worker = threading.Thread(target=self._work, name='tracker_worker', daemon=True)
@@ -487,10 +489,12 @@ class TrackerNode(Node):
         if problem is not None:
             self.rejected('camera_info', f'camera_info roi and binning: {problem}')
             return
-        self._window = window
-        self._windows[stamp_nanoseconds(msg.header.stamp)] = window
-        while len(self._windows) > 64:
-            del self._windows[next(iter(self._windows))]
+        with self._info_came:
+            self._window = window
+            self._windows[stamp_nanoseconds(msg.header.stamp)] = window
+            while len(self._windows) > 64:
+                del self._windows[next(iter(self._windows))]
+            self._info_came.notify_all()
         if same_camera(camera, current):
             return
         what = (
@@ -511,7 +515,6 @@ class TrackerNode(Node):
         self.get_logger().info(f'the camera model now is that of {what}')
 
     def on_image(self, msg: Image) -> None:
-        cam = self.system.camera
         try:
             fresh_stamp(msg.header.stamp, self._now())
         except ValueError as exc:
@@ -520,21 +523,43 @@ class TrackerNode(Node):
         window = self._windows.get(stamp_nanoseconds(msg.header.stamp), self._window)
         if (msg.width, msg.height) != window.image_size:
             full = SensorWindow.full(self._sensor)
-            if (msg.width, msg.height) != full.image_size:
-                self.rejected(
-                    'frame',
-                    f'image of {msg.width}x{msg.height} px, but camera.width/height say '
-                    f'{cam.width}x{cam.height} and camera_info a window of '
-                    f'{window.image_size[0]}x{window.image_size[1]}',
-                )
+            if (msg.width, msg.height) == full.image_size:
+                window = full  # a full frame before (or without) its camera_info
+            elif self._camera_info == 'ignore':
+                self._reject_size(msg, window)
                 return
-            window = full  # a full frame before (or without) its camera_info
+            else:
+                # A new window's first frame: drivers publish the image, then its
+                # camera_info, so the info may come just after it; the worker waits for it.
+                window = None
         self._last_frame_at = time.monotonic()
         with self._wake:
             if self._frame is not None:
                 self.dropped += 1  # the worker is behind: the newest frame wins
             self._frame = (msg, self._last_frame_at, window)
             self._wake.notify()
+
+    def _reject_size(self, msg: Image, window: SensorWindow) -> None:
+        cam = self.system.camera
+        self.rejected(
+            'frame',
+            f'image of {msg.width}x{msg.height} px, but camera.width/height say '
+            f'{cam.width}x{cam.height} and camera_info a window of '
+            f'{window.image_size[0]}x{window.image_size[1]}',
+        )
+
+    def _window_of(self, msg: Image) -> SensorWindow | None:
+        """Return the window of a frame whose camera_info had not come, once it comes."""
+        ns = stamp_nanoseconds(msg.header.stamp)
+        deadline = time.monotonic() + CAMERA_INFO_WAIT
+        with self._info_came:
+            while ns not in self._windows and time.monotonic() < deadline:
+                self._info_came.wait(deadline - time.monotonic())
+            window = self._windows.get(ns, self._window)
+        if (msg.width, msg.height) != window.image_size:
+            self._reject_size(msg, window)
+            return None
+        return window
 
     def _watch_inputs(self) -> None:
         """Say on /diagnostics when an input stream has stopped, or every frame is skipped."""
@@ -567,8 +592,21 @@ class TrackerNode(Node):
                     **self.camera_window.values(), **self.times.as_values())
 
     # -- the worker ------------------------------------------------------------------
+    def _prepare_search(self) -> None:
+        """Trace a new tracker's fields of regard before a frame needs them (not at a loss)."""
+        tracker = self.tracker
+        if tracker is self._prepared:
+            return
+        windows = [None]
+        if self.camera_window.enabled:
+            windows.append(self.camera_window.policy.roi.bounds)
+        with self._settings_lock:
+            tracker.prepare_search(windows)
+        self._prepared = tracker
+
     def _work(self) -> None:
         while not self._stop.is_set():
+            self._prepare_search()
             with self._wake:
                 while self._frame is None and not self._stop.is_set():
                     self._wake.wait(0.2)
@@ -577,6 +615,10 @@ class TrackerNode(Node):
                 msg, arrived, window = frame
                 self.times.add('wait', time.monotonic() - arrived)
                 try:
+                    if window is None:
+                        window = self._window_of(msg)
+                        if window is None:
+                            continue
                     self.process(msg, window)
                 except Exception as exc:  # noqa: BLE001 - one bad frame must not stop tracking
                     self.rejected('frame', f'processing failed: {type(exc).__name__}: {exc}')
@@ -705,6 +747,8 @@ STAGES = ('wait', 'to_array', 'joint_states', 'detect', 'locate_solve', 'publish
 # A hole in the joint states longer than this is counted: a frame exposed in it waits for
 # them (`_angles_at`), then extrapolates 0.01 s at most or is skipped.
 JOINT_STATE_GAP = 0.05  # [s]
+# [s] a window's first frame waits this long for its camera_info (published just after it).
+CAMERA_INFO_WAIT = 0.02
 
 
 class _StageClock:

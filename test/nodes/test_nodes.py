@@ -72,6 +72,73 @@ def test_tracker_skips_bad_images_and_rejects_nan_joint_states(context, system):
         helper.destroy_node()
 
 
+def test_a_windows_first_frame_waits_for_its_camera_info_published_just_after_it(
+    context, system, monkeypatch
+):
+    """
+    Take a new window's first frame with the window of its camera_info, which comes after it.
+
+    Drivers publish the image, then its camera_info; with no camera_info at all the frame is
+    skipped, naming the sizes.  (Taken on arrival, the first frame of each switch to the
+    tracking window was skipped as "image of 256x256 px, but ... camera_info a window of
+    1360x1024": one frame per switch.)
+    """
+    from risley_core.imaging import SensorWindow
+    from risley_ros.topics import camera_info_from
+    from risley_tracker_node import tracker_node
+
+    monkeypatch.setattr(tracker_node, 'CAMERA_INFO_WAIT', 3.0)  # a busy machine's delivery
+    tracker = make(context, TrackerNode)
+    helper = rclpy.create_node('helper', context=context)
+    executor = SingleThreadedExecutor(context=context)
+    for n in (tracker, helper):
+        executor.add_node(n)
+    observations = []
+    helper.create_subscription(TrackerObservation, '/tracker/observation', observations.append,
+                               10)
+    try:
+        images = helper.create_publisher(Image, '/camera/image_raw', 2)
+        infos = helper.create_publisher(CameraInfo, '/camera/camera_info', 2)
+        joints = helper.create_publisher(JointState, '/prisms/joint_states', 10)
+        assert spin_until(executor, lambda: min(
+            images.get_subscription_count(), infos.get_subscription_count(),
+            joints.get_subscription_count()) > 0)
+        now = tracker.get_clock().now().nanoseconds * 1e-9
+        for t in (now - 0.05, now + 0.05):
+            sec = int(t)
+            joints.publish(joint_state(Time(sec=sec, nanosec=int((t - sec) * 1e9)),
+                                       [0.3, 2.0], [0.0, 0.0]))
+        window = SensorWindow(552, 384, 256, 256)
+        frame = np.zeros((256, 256), np.uint8)
+        frame[98:108, 58:68] = 255  # a marker centred at image (62.5, 102.5)
+        stamp = Time(sec=int(now), nanosec=int((now - int(now)) * 1e9))
+        arrived = tracker._last_frame_at
+        images.publish(numpy_to_image(frame, 'mono8', stamp))
+        # The image alone first: taken, the worker waits for its camera_info.
+        assert spin_until(executor, lambda: tracker._last_frame_at != arrived, 2.0), (
+            tracker.rejected.last)
+        assert tracker.frames == 0 and tracker.skipped == 0
+        info = camera_info_from(system.camera, 'camera', window)
+        info.header.stamp = stamp
+        infos.publish(info)
+        assert spin_until(executor, lambda: observations, 5.0), tracker.rejected.last
+        assert tracker.skipped == 0
+        obs = observations[-1]
+        assert obs.detected and abs(obs.u - 614.5) < 0.05 and abs(obs.v - 486.5) < 0.05
+        # A window's frame whose camera_info never comes: skipped after the wait, named.
+        monkeypatch.setattr(tracker_node, 'CAMERA_INFO_WAIT', 0.05)
+        later = Time(sec=stamp.sec, nanosec=stamp.nanosec + 1000)
+        images.publish(numpy_to_image(np.zeros((192, 256), np.uint8), 'mono8', later))
+        assert spin_until(executor, lambda: tracker.skipped == 1, 5.0)
+        assert '256x192' in tracker.rejected.last['rejected_frame']
+        assert tracker.frames == 1
+    finally:
+        tracker.close()
+        executor.shutdown()
+        tracker.destroy_node()
+        helper.destroy_node()
+
+
 def test_tracker_counts_joint_states_out_of_order_and_holes(context):
     """Count, not silently ignore, joint states older than the newest and holes in the stream."""
     tracker = make(context, TrackerNode)

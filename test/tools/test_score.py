@@ -18,7 +18,9 @@ from risley_core.studies.scoring import (
     frame_counts,
     frame_rows,
     interpolate_angles,
+    point_settle_times,
     rmse,
+    settle_time,
     static_point_pointing,
 )
 from suite import CONFIG, record_figure
@@ -55,6 +57,23 @@ def test_a_static_dwell_is_where_the_truth_shows_the_target_at_one_place():
     rows = frame_rows(frames, {}, lambda ns, target: errors[ns])
     # Tail 0.25 s: frames 2-4 for point a, 7-9 for point b (not the jump frame 5).
     assert static_point_pointing(rows, 3, tail=0.25) == [(1.0, 0.0), (0.0, 2.0), None]
+
+
+def test_the_settle_time_is_from_the_jump_to_the_first_frame_below_the_threshold_for_good():
+    """A dip below the threshold that does not last is no settling; unknown frames say nothing."""
+    stamps = [1.0, 1.1, 1.2, 1.3, 1.4, 1.5, 1.6]
+    assert settle_time(stamps, [900, 0.5, 40, 0.9, math.nan, 0.2, 0.1], 0.95) == (
+        pytest.approx(0.35))
+    assert math.isnan(settle_time(stamps, [900, 0.5, 0.4, 0.3, 0.2, 0.1, 1.5], 0.95))
+    assert math.isnan(settle_time(stamps, [math.nan] * 7, 0.95))
+    assert settle_time(stamps, [3.0] * 7, 0.95, threshold=5.0) == pytest.approx(0.05)
+    # Per point after the first, its frames found from the truth: the jump frame 5 is b's.
+    a, b, c = (0.01, 0.0, 1.0), (0.02, 0.0, 1.0), (0.03, 0.0, 1.0)
+    frames = [(k * NS // 10, a if k < 5 else b if k < 10 else c) for k in range(15)]
+    errors = [0.1] * 5 + [300, 90, 0.5, 0.4, 0.3] + [500, 0.2, 7, 0.3, 0.1]
+    rows = frame_rows(frames, {}, lambda ns, target: (errors[ns * 10 // NS], 0.0))
+    settled = point_settle_times(rows, 0.0, 0.5, 4)
+    assert settled[:2] == [pytest.approx(0.2), pytest.approx(0.3)] and math.isnan(settled[2])
 
 
 def test_angles_are_interpolated_only_between_close_samples():

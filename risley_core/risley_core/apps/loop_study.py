@@ -33,6 +33,7 @@ from risley_core.control.tracking import TrackerSettings
 from risley_core.optics.solve import Solver
 from risley_core.simulation.loop import LoopSettings, simulate
 from risley_core.studies.bounds import causal_corner_bound
+from risley_core.studies.scoring import settle_time
 
 __all__ = ['study_paths', 'dynamic_study', 'jump_points', 'jump_study']
 
@@ -135,8 +136,8 @@ def jump_study(system, distance: float, limits, dwell: float = 1.8,
     rows = []
     for i in range(1, len(path.waypoints)):
         frames = [r for r in records if i * dwell <= r.stamp < (i + 1) * dwell]
-        settled = next((r.stamp - i * dwell for k, r in enumerate(frames)
-                        if all(f.error_px < 1.0 for f in frames[k:])), math.nan)
+        settled = settle_time([r.stamp for r in frames], [r.error_px for r in frames],
+                              i * dwell)
         a = solver.solve((*path.waypoints[i - 1], z))
         b = solver.solve((*path.waypoints[i], z))
         fastest = min(move_time((a.theta1, a.theta2), goal, vmax, amax)

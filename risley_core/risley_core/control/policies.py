@@ -293,6 +293,9 @@ class LostPolicy:
         self.search_since: float | None = None  # exposure of the first frame searched
         self._search: Search | None = None
         self._field_of: tuple = ()  # what the search's field of regard was made for
+        # Fields of regard by what they were made for: tracing one takes 0.1-0.3 s, which a
+        # search made at the first loss spent before its first look (`prepare`).
+        self._fields: dict[tuple, FieldOfRegard] = {}
 
     def found(self) -> bool:
         """Tell whether the marker, now in view, was being searched for (and stop)."""
@@ -339,6 +342,26 @@ class LostPolicy:
         )
         return self.t.command_angles(t1, t2, obs)
 
+    def prepare(self, windows) -> None:
+        """Make the fields of regard for the present plane and each of `windows` (bounds)."""
+        for bounds in windows:
+            self._field(self._key(bounds))
+
+    def _key(self, bounds) -> tuple:
+        t = self.t
+        return (t.distance, t.settings.search_margin_px, t.solver,
+                None if bounds is None else tuple(bounds))
+
+    def _field(self, key: tuple) -> FieldOfRegard:
+        field = self._fields.get(key)
+        if field is None:
+            distance, margin, solver, bounds = key
+            field = FieldOfRegard(self.t.system, solver, distance, margin, bounds)
+            if len(self._fields) >= 4:  # e.g. ranging's planes: keep the newest few
+                self._fields.pop(next(iter(self._fields)))
+            self._fields[key] = field
+        return field
+
     def _policy(self) -> Search:
         """
         Return the search for the plane in use, with the present settings.
@@ -350,14 +373,10 @@ class LostPolicy:
         made: a search setting set after the first search did nothing).
         """
         t, cfg = self.t, self.t.settings
-        field_of = (t.distance, cfg.search_margin_px, t.solver, t.window_bounds)
+        field_of = self._key(t.window_bounds)
         if self._search is None or field_of != self._field_of:
             self._search = Search(
-                FieldOfRegard(
-                    t.system, t.solver, t.distance, cfg.search_margin_px, t.window_bounds
-                ),
-                cfg.max_velocity,
-                cfg.max_acceleration,
+                self._field(field_of), cfg.max_velocity, cfg.max_acceleration,
                 cfg.search_dwell_frames,
             )
             self._field_of = field_of

@@ -355,6 +355,16 @@ class Tracker:
             cfg.estimator_gate,
         )
 
+    def prepare_search(self, windows=(None,)) -> None:
+        """
+        Trace the search's fields of regard now rather than at the first loss.
+
+        `windows`: the sensor bounds (u0, v0, u1, v1) the frames may show, None for the whole
+        sensor.  For a live tracker: each takes 0.1-0.3 s of CPU, which the first search
+        otherwise spends between losing the marker and its first look.
+        """
+        self.lost.prepare(windows)
+
     def reconfigure(self, settings: TrackerSettings) -> None:
         """
         Take new settings between two frames (a parameter set on the running tracker).

@@ -29,6 +29,9 @@ __all__ = [
     'rmse',
     'static_point_errors',
     'static_point_pointing',
+    'truth_dwells',
+    'settle_time',
+    'point_settle_times',
     'dynamic_errors',
     'least_squares_circle',
     'path_start_time',
@@ -169,6 +172,17 @@ def static_point_errors(
     return out
 
 
+def truth_dwells(rows: list[Row]) -> list[list[Row]]:
+    """Return the frames in runs showing the target at one place, in time order."""
+    dwells: list[list[Row]] = []
+    for r in sorted((r for r in rows if r.target is not None), key=lambda r: r.stamp):
+        if dwells and dwells[-1][-1].target == r.target:
+            dwells[-1].append(r)
+        else:
+            dwells.append([r])
+    return dwells
+
+
 def static_point_pointing(
     rows: list[Row], count: int, tail: float = 0.3
 ) -> list[tuple[float, float] | None]:
@@ -181,12 +195,7 @@ def static_point_pointing(
     `tail` s of a dwell counts, processed by the tracker or not (`static_point_errors` takes
     the tracker's own held frames); None for a point never shown or without a known truth.
     """
-    dwells: list[list[Row]] = []
-    for r in sorted((r for r in rows if r.target is not None), key=lambda r: r.stamp):
-        if dwells and dwells[-1][-1].target == r.target:
-            dwells[-1].append(r)
-        else:
-            dwells.append([r])
+    dwells = truth_dwells(rows)
     out: list[tuple[float, float] | None] = []
     for i in range(count):
         if i >= len(dwells):
@@ -196,6 +205,49 @@ def static_point_pointing(
         held = [r for r in dwells[i] if r.stamp > end - tail and math.isfinite(r.truth_u)]
         out.append((float(np.mean([r.truth_u for r in held])),
                     float(np.mean([r.truth_v for r in held]))) if held else None)
+    return out
+
+
+def settle_time(stamps, errors, start: float, threshold: float = 1.0) -> float:
+    """
+    Return how long after `start` [s] the error stayed below `threshold` for good [s].
+
+    `stamps` [s] ascending and `errors` [px] of the frames after `start`; the time of the first
+    frame from which every later finite error is below `threshold` (frames of unknown error
+    say nothing either way).  NaN if the last finite error is not below it, or none is known.
+    """
+    t = np.asarray(stamps, float)
+    e = np.asarray(errors, float)
+    known = np.isfinite(e)
+    t, e = t[known], e[known]
+    if not e.size or e[-1] >= threshold:
+        return math.nan
+    above = np.flatnonzero(e >= threshold)
+    first = 0 if not above.size else int(above[-1]) + 1
+    return float(t[first] - start)
+
+
+def point_settle_times(rows: list[Row], start: float, dwell: float, count: int,
+                       threshold: float = 1.0) -> list[float]:
+    """
+    Return per target point after the first how long the true pointing error took to settle.
+
+    Point i (1 .. count - 1) is shown from its jump at start + i dwell; its frames are found
+    from the truth (`truth_dwells`: the i-th run of frames showing the target at one place), so
+    a frame exposed just after the next jump never counts for it.  Each entry is
+    `settle_time` of the true pointing error of every frame of that dwell, processed by the
+    tracker or not; NaN for a point never shown.
+    """
+    dwells = truth_dwells(rows)
+    out = []
+    for i in range(1, count):
+        if i >= len(dwells):
+            out.append(math.nan)
+            continue
+        jump = min(start + i * dwell, dwells[i][0].stamp)
+        out.append(settle_time([r.stamp for r in dwells[i]],
+                               [math.hypot(r.truth_u, r.truth_v) for r in dwells[i]],
+                               jump, threshold))
     return out
 
 

@@ -176,3 +176,41 @@ def test_search_settings_set_while_tracking_act_on_the_running_search(system):
     ctx.settings = replace(ctx.settings, search_margin_px=10.0)
     policy.step(1.0, Observation(stamp=1.0, detected=False), None, angles)
     assert policy._search.field is not field and policy._search.field.margin_px == 10.0
+
+
+def test_a_prepared_search_traces_no_field_of_regard_when_the_marker_is_lost(system, monkeypatch):
+    """
+    Check that `prepare` makes the fields of regard, for each window, before a loss needs them.
+
+    Tracing one takes 0.1-0.3 s; made at the first loss (as before), it delayed the first look
+    of the live tracker by that much (the first jump of `risley bench --graph --jumps`
+    re-acquired 0.3 s later than the others).
+    """
+    from risley_core.control import policies
+
+    made = []
+
+    class Counted(policies.FieldOfRegard):
+        def __init__(self, *args, **kwargs):
+            made.append(args[-1] if len(args) > 4 else kwargs.get('bounds'))
+            super().__init__(*args, **kwargs)
+
+    monkeypatch.setattr(policies, 'FieldOfRegard', Counted)
+    ctx = Context(TrackerSettings(lost_hold_time=0.0), system=system,
+                  solver=Solver(system.prisms), distance=system.target_distance)
+    policy = LostPolicy(ctx)
+    roi = (552.0, 384.0, 807.0, 639.0)
+    policy.prepare([None, roi])
+    assert made == [None, roi]
+    angles = (0.0, math.pi, 0.0, 0.0)
+    for k, bounds in enumerate((None, roi, None, roi)):
+        ctx.window_bounds = bounds
+        obs = Observation(stamp=k / 30, detected=False)
+        assert policy.step(obs.stamp, obs, None, angles) is not None
+        assert obs.status is TrackStatus.SEARCHING
+        cam = system.camera
+        assert policy._search.field.bounds == (bounds or (0, 0, cam.width - 1, cam.height - 1))
+    assert made == [None, roi]  # no field traced at the loss, none traced twice
+    ctx.distance = 2.0 * system.target_distance  # another plane: a field of its own
+    policy.step(1.0, Observation(stamp=1.0, detected=False), None, angles)
+    assert len(made) == 3 and policy._search.field.distance == ctx.distance
