@@ -39,7 +39,7 @@ def main(argv=None) -> int:
     start = time.monotonic()
     node = rclpy.create_node(f'risley_joiner_{args.kind}_{os.getpid()}')
     created = time.monotonic()  # the participant exists: discovery starts
-    first = None
+    first = found = None  # [s] after the node's creation: first message, topic seen (echo)
     received = 0
     recorder = None
     if args.kind == 'echo':
@@ -57,6 +57,7 @@ def main(argv=None) -> int:
             if first is None:
                 first = time.monotonic() - created
 
+        found = time.monotonic() - created if msgtype is not None else None
         if msgtype is not None:
             node.create_subscription(_message_class(msgtype), args.topic, on_message,
                                      QoSProfile(depth=10))
@@ -80,7 +81,8 @@ def main(argv=None) -> int:
         node.destroy_node()
         rclpy.try_shutdown()
     print(json.dumps({'kind': args.kind, 'topic': args.topic, 'first_message_s': first,
-                      'participant_s': created - start, 'messages': received}), flush=True)
+                      'participant_s': created - start, 'topic_found_s': found,
+                      'messages': received}), flush=True)
     return 0
 
 

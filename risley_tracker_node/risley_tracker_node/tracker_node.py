@@ -382,8 +382,8 @@ class TrackerNode(Node):
         self.diag = diagnostics.Diagnostics(self, hardware_id='risley tracker')
         self.rejected = diagnostics.Rejections(self)
         self.frames = self.dropped = 0
-        # Where each frame's time goes: waiting for the worker, Image -> array, the joint-state
-        # lookup (it may wait for late ones), detection, locate + solve, publishing.
+        # Where each frame's time goes: waiting for the worker, Image -> array, detection, the
+        # joint-state lookup (it may wait for late ones), locate + solve, publishing.
         self.times = diagnostics.StageTimes(STAGES)
         self._recent: deque[tuple[float, float, float]] = (
             deque()
@@ -635,22 +635,24 @@ class TrackerNode(Node):
             return
         clock.lap('to_array')
         stamp = stamp_seconds(msg.header.stamp)  # checked on arrival
-        angles, offsets = self._angles_at(stamp)
-        clock.lap('joint_states')
-        if angles is None:
-            self.rejected(
-                'frame',
-                "no prism angles at the frame's exposure time (is /prisms/joint_states "
-                'published?)',
-            )
-            return
         with self._settings_lock:  # one set of settings for the frame
             # The tracker works in sensor pixels, the detector in the frame's.
             self.tracker.window_bounds = None if full else window.bounds
             near = self.tracker.predicted_pixel
             near = None if near is None else window.to_image(*near)
+            # Detection needs no angles: the joint states of the exposure (the next one at
+            # most a joint-state period after it) come meanwhile instead of being waited for.
             found = self.detector.detect(gray, near=near)
             clock.lap('detect')
+            angles, offsets = self._angles_at(stamp)
+            clock.lap('joint_states')
+            if angles is None:
+                self.rejected(
+                    'frame',
+                    "no prism angles at the frame's exposure time (is /prisms/joint_states "
+                    'published?)',
+                )
+                return
             pixel = None if found is None else window.to_sensor(found.u, found.v)
             command, obs = self.tracker.step(stamp, pixel, angles, now=self._now())
             if command is None:
@@ -743,7 +745,7 @@ class TrackerNode(Node):
         self._worker.join(timeout=2.0)
 
 
-STAGES = ('wait', 'to_array', 'joint_states', 'detect', 'locate_solve', 'publish')
+STAGES = ('wait', 'to_array', 'detect', 'joint_states', 'locate_solve', 'publish')
 # A hole in the joint states longer than this is counted: a frame exposed in it waits for
 # them (`_angles_at`), then extrapolates 0.01 s at most or is skipped.
 JOINT_STATE_GAP = 0.05  # [s]
