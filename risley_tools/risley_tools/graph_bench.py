@@ -94,15 +94,13 @@ def jump_case(config: Path, out: Path, rate: float, window: str, load: int, grap
     """Run the opposite-rim jumps through the graph in one case; return its figures."""
     import math
 
-    from risley_core.apps.loop_study import jump_points
+    from risley_core.apps.loop_study import fastest_move, jump_points, stage_limits
     from risley_core.config import load_parameters, system_from_parameters
     from risley_core.control import TargetPath
-    from risley_core.control.search import move_time
-    from risley_core.optics.solve import Solver
+    from risley_core.optics import Solver
     from risley_tools.experiment import execute, Run, START_DELAY
     from risley_tools.load import busy_processes
 
-    parameters = load_parameters(config, 'tracker')
     system = system_from_parameters(load_parameters(config))
     solver = Solver(system.prisms)
     z = system.target_plane_z
@@ -122,13 +120,8 @@ def jump_case(config: Path, out: Path, rate: float, window: str, load: int, grap
     with busy_processes(load):
         result = execute(Run(name, 'static', overlay, path, START_DELAY, {}), config, out,
                          echo, graph=graph)
-    limits = (math.radians(parameters.get('motor.max_velocity_deg', 150.0)),
-              math.radians(parameters.get('motor.max_acceleration_deg', 3000.0)))
-    fastest = []
-    for a, b in zip(points, points[1:]):
-        start, goal = solver.solve((*a, z)), solver.solve((*b, z))
-        fastest.append(min(move_time((start.theta1, start.theta2), g, *limits)
-                           for g in ((goal.theta1, goal.theta2), goal.alternative)))
+    limits = stage_limits(load_parameters(config, 'tracker'))
+    fastest = [fastest_move(solver, a, b, z, limits) for a, b in zip(points, points[1:])]
     settled = result['settled_s']
     margins = [s - f for s, f in zip(settled, fastest)]
     finals = [math.hypot(*p) for p in result['pointing_points'][1:] if p is not None]

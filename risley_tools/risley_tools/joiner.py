@@ -7,9 +7,10 @@ graph is) creates its node, subscribes to TOPIC (echo: a plain subscription; rec
 project's `BagRecorder` into DIR) and prints one JSON line: the seconds from its node's
 creation to its first message (null if none came within S), how long creating the node (its
 DDS participant) took, and how many messages came in S.  The first time is discovery, matching
-and the first delivery; the interpreter's start and the participant's creation (0.3-0.6 s on a
-2-core PC beside a graph, the joiner's own CPU) are not in it.  `risley soak` starts these
-every minute.
+and the first delivery; the interpreter's start, the participant's creation (0.3-0.6 s on a
+2-core PC beside a graph, the joiner's own CPU) and the recorder's type definitions (built
+before the participant, as `risley record` does) are not in it; the echo also says when it
+saw the topic.  `risley soak` starts these every minute.
 """
 
 from __future__ import annotations
@@ -33,8 +34,11 @@ def main(argv=None) -> int:
     import rclpy
     from rclpy.executors import SingleThreadedExecutor
     from rclpy.qos import QoSProfile
-    from risley_tools.recorder import _message_class, BagRecorder
+    from risley_tools.recorder import _message_class, BagRecorder, make_typestore
 
+    # The recorder's type definitions (0.4 s) before its participant exists, as `risley
+    # record` builds them: discovery starts when everything is ready to take messages.
+    typestore = make_typestore() if args.kind == 'record' else None
     rclpy.init(args=[])
     start = time.monotonic()
     node = rclpy.create_node(f'risley_joiner_{args.kind}_{os.getpid()}')
@@ -62,7 +66,8 @@ def main(argv=None) -> int:
             node.create_subscription(_message_class(msgtype), args.topic, on_message,
                                      QoSProfile(depth=10))
     else:
-        recorder = BagRecorder(node, args.output, [args.topic], poll_period=0.01)
+        recorder = BagRecorder(node, args.output, [args.topic], poll_period=0.01,
+                               typestore=typestore)
     executor = SingleThreadedExecutor()
     executor.add_node(node)
     end = created + args.seconds

@@ -545,6 +545,9 @@ def main(args: argparse.Namespace) -> int:
     import rclpy
     from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 
+    # The type definitions (0.4 s) before the participant: once it exists, discovery runs and
+    # the recorder is ready to subscribe to what it finds.
+    typestore = make_typestore()
     rclpy.init(args=[])
     node = rclpy.create_node('risley_recorder')
     executor = SingleThreadedExecutor()
@@ -556,6 +559,7 @@ def main(args: argparse.Namespace) -> int:
             node,
             output,
             None if args.all else args.topics,
+            typestore=typestore,
             end_ns=time.time_ns() + int(args.duration * 1e9) if args.duration else None,
         )
         start = time.monotonic()

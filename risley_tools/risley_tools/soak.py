@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 from pathlib import Path
 import re
 import shutil
@@ -108,6 +109,15 @@ def rss_mb(pid: int) -> float | None:
     return None
 
 
+def steal_seconds() -> float:
+    """Return the CPU seconds the hypervisor took from this machine so far (0 on bare metal)."""
+    try:
+        fields = Path('/proc/stat').read_text().splitlines()[0].split()
+        return int(fields[8]) / os.sysconf('SC_CLK_TCK')  # cpu user nice system idle ... steal
+    except (OSError, IndexError, ValueError):
+        return 0.0
+
+
 def gap_figures(stamps: np.ndarray, before: float | None) -> tuple[float, float]:
     """Return (rate [1/s], longest gap [s]) of sorted stamps; `before`: the previous one."""
     if before is not None:
@@ -156,7 +166,12 @@ def row_text(row: dict) -> str:
         f'{row["minute"]:>4} {row["joint_states_per_s"]:>7.1f} '
         f'{row["joint_state_gap_max_s"] * 1e3:>7.1f} {row["frames"]:>6} '
         f'{100 * row["processed_fraction"]:>8.2f}% {row["command_timeout_stops"]:>5} '
-        f'{row["warn_lines"]:>4}/{row["error_lines"]:<4}  rss [MB] {rss}'
+        f'{row["warn_lines"]:>4}/{row["error_lines"]:<4}'
+        + (f'  the soak itself paused {row["soak_paused_s"]:.2f} s'
+           if row.get('soak_paused_s', 0.0) > 0.1 else '')
+        + (f'  steal {100 * row["steal_fraction"]:.0f} %'
+           if row.get('steal_fraction', 0.0) >= 0.01 else '')
+        + f'  rss [MB] {rss}'
         + (f'  joiners {joiners}' if row['joiners'] else '')
     )
 
@@ -198,10 +213,15 @@ def soak(config: Path, out: Path, minutes: float, graph: str, joiners: bool,
             minute += 1
             minute_end = start + min(minute * 60.0, minutes * 60.0)
             procs = start_joiners(out, minute) if joiners else []
+            # The soak's own 0.2 s loop: a long wake-up means this process did not run either
+            # (a machine paused: a VM snapshot, swapping), not something of the graph alone.
+            began, pause, stolen = time.monotonic(), 0.0, steal_seconds()
+            woke = began
             while time.monotonic() < minute_end:
                 if run.failed():
                     raise RuntimeError(f'{run.failed()[0].name} exited; see {out / "logs"}')
                 time.sleep(0.2)
+                pause, woke = max(pause, time.monotonic() - woke - 0.2), time.monotonic()
             joined = joiner_results(procs) if procs else []
             shutil.rmtree(out / f'joiner-bag-{minute:03d}', ignore_errors=True)  # only timed
             got = monitor.take()
@@ -237,6 +257,11 @@ def soak(config: Path, out: Path, minutes: float, graph: str, joiners: bool,
                 'warn_lines': warn,
                 'error_lines': err,
                 'rss_mb': {c.name: rss_mb(c.process.pid) for c in run.children},
+                'soak_paused_s': pause,  # the longest its loop overslept
+                # CPU the hypervisor gave other machines, per core of this one (a VM's
+                # neighbours): a graph starved by it is not starved by itself.
+                'steal_fraction': (steal_seconds() - stolen)
+                / ((time.monotonic() - began) * (os.cpu_count() or 1)),
                 'joiners': {r['kind']: r['first_message_s'] for r in joined},
                 'joiner_participants_s': {r['kind']: r['participant_s'] for r in joined},
             }

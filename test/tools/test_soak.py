@@ -40,6 +40,8 @@ def test_a_row_prints_every_figure():
     for part in ('3', '199.6', '12.3', '1800', '99.94%', '1/0', 'sim_node 140', 'echo 0.12s',
                  'record -'):
         assert part in text, (part, text)
+    assert 'paused' not in text
+    assert 'the soak itself paused 8.73 s' in row_text({**row, 'soak_paused_s': 8.729})
 
 
 def test_bad_options_name_what_is_allowed():
@@ -67,8 +69,12 @@ def test_a_minute_of_the_sim_motor_graph_with_joiners(tmp_path):
                                             if k not in ('rss_mb', 'joiner_participants_s')})
     assert row['frames'] >= 0.9 * 60 * 30, row
     assert row['processed_fraction'] >= 0.98, row
-    assert row['command_timeout_stops'] == 0, row
-    assert row['joint_state_gap_max_s'] < 0.1, row
+    # A machine that paused the soak's own process as long (a VM snapshot: the kernel logs
+    # "virtual machine fork"; one paused every process for 8.7 s in a 30-minute soak) stops
+    # the stages rightly: that minute's stop and gap are the machine's.
+    paused = row['soak_paused_s'] >= 0.25
+    assert row['command_timeout_stops'] == 0 or paused, row
+    assert row['joint_state_gap_max_s'] < 0.1 or paused, row
     assert row['error_lines'] == 0, row
     assert set(row['joiners']) == {'echo', 'record'}, row
     assert all(v is not None and v < 2.5 for v in row['joiners'].values()), row

@@ -35,7 +35,8 @@ from risley_core.simulation.loop import LoopSettings, simulate
 from risley_core.studies.bounds import causal_corner_bound
 from risley_core.studies.scoring import settle_time
 
-__all__ = ['study_paths', 'dynamic_study', 'jump_points', 'jump_study']
+__all__ = ['study_paths', 'dynamic_study', 'jump_points', 'fastest_move', 'stage_limits',
+           'jump_study']
 
 
 def study_paths() -> dict[str, TargetPath]:
@@ -113,6 +114,19 @@ def jump_points(solver: Solver, distance: float, count: int = 6, radius: float =
     )
 
 
+def fastest_move(solver: Solver, a, b, z: float, limits) -> float:
+    """Return the least time [s] the stages need from pointing at a to b (x, y [m]) at z."""
+    start, goal = solver.solve((*a, z)), solver.solve((*b, z))
+    return min(move_time((start.theta1, start.theta2), g, *limits)
+               for g in ((goal.theta1, goal.theta2), goal.alternative))
+
+
+def stage_limits(parameters: dict) -> tuple[float, float]:
+    """Return the stages' velocity [rad/s] and acceleration [rad/s^2] limits of `parameters`."""
+    return (math.radians(parameters.get('motor.max_velocity_deg', 150.0)),
+            math.radians(parameters.get('motor.max_acceleration_deg', 3000.0)))
+
+
 def jump_study(system, distance: float, limits, dwell: float = 1.8,
                acquisition=None) -> list[dict]:
     """
@@ -138,10 +152,7 @@ def jump_study(system, distance: float, limits, dwell: float = 1.8,
         frames = [r for r in records if i * dwell <= r.stamp < (i + 1) * dwell]
         settled = settle_time([r.stamp for r in frames], [r.error_px for r in frames],
                               i * dwell)
-        a = solver.solve((*path.waypoints[i - 1], z))
-        b = solver.solve((*path.waypoints[i], z))
-        fastest = min(move_time((a.theta1, a.theta2), goal, vmax, amax)
-                      for goal in ((b.theta1, b.theta2), b.alternative))
+        fastest = fastest_move(solver, path.waypoints[i - 1], path.waypoints[i], z, limits)
         rows.append({'jump': i, 'in_view': frames[0].detected is not None,
                      'settled_s': settled, 'fastest_move_s': fastest,
                      'final_px': frames[-1].error_px,
@@ -157,8 +168,7 @@ def main(args) -> int:
     config = args.config or default_config_path()
     system, _ = load_config(config)
     parameters = load_parameters(config, 'tracker')
-    limits = (math.radians(parameters.get('motor.max_velocity_deg', 150.0)),
-              math.radians(parameters.get('motor.max_acceleration_deg', 3000.0)))
+    limits = stage_limits(parameters)
     if args.jumps is not None:
         acquisition = None
         if args.roi is not None:
