@@ -20,8 +20,9 @@
   missed the graph's answer to its first announcements and found the nodes only at the
   next periodic one: a new node saw the sim graph's /tracker/observation publisher after
   0.0-2.6 s (median 2.6 s, 8 tries) with 3 s, after 0.1-0.7 s (median 0.12 s, 16 tries)
-  with 0.2 s.  The cost is a few hundred bytes per participant and announcement on
-  loopback.
+  with 0.2 s.  The cost, measured beside the running sim graph (docs/results.md, "Joining a
+  running graph"): 0.73 MB/s on loopback against 0.04 MB/s with 3 s; a joiner then hears the
+  graph within 0.5 s 85-95 % of the time, the rest within 1.1 s.
 -->
 <dds xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles">
   <profiles>

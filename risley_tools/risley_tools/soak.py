@@ -11,7 +11,9 @@ the joint states' rate and the longest gap between their stamps, the frames the 
 produced (/sim/target, one per frame) and the share the tracker processed
 (/tracker/observation), the stops on the command timeout (the `command_timeouts` the stages'
 node reports on /diagnostics), the resident memory of every node, each joiner's first message,
-and the WARN and ERROR lines the nodes logged.  `summary.json` in `--output` holds it all.
+and the WARN and ERROR lines the nodes logged, and what the machine did to all of them: the
+longest its own loop overslept (every process paused: a VM snapshot) and the hypervisor's
+steal time.  `summary.json` in `--output` holds it all.
 """
 
 from __future__ import annotations

@@ -100,6 +100,10 @@ class CameraWindow:
                 f"tracker.acquisition: '{self.camera}' refused camera.roi = {roi}: {reason}",
                 throttle_duration_sec=5.0)
 
+    def expects(self, width: int, height: int) -> bool:
+        """Tell whether a frame of this size may be the window the policy asks for."""
+        return self.enabled and (width, height) == self.policy.roi.image_size
+
     def values(self) -> dict:
         """Return the policy's state and counts for /diagnostics."""
         if not self.enabled:

@@ -525,13 +525,14 @@ class TrackerNode(Node):
             full = SensorWindow.full(self._sensor)
             if (msg.width, msg.height) == full.image_size:
                 window = full  # a full frame before (or without) its camera_info
-            elif self._camera_info == 'ignore':
+            elif self._camera_info != 'ignore' and self.camera_window.expects(
+                    msg.width, msg.height):
+                # The first frame of the window the acquisition policy asked for: drivers
+                # publish the image, then its camera_info, so the worker waits for that.
+                window = None
+            else:
                 self._reject_size(msg, window)
                 return
-            else:
-                # A new window's first frame: drivers publish the image, then its
-                # camera_info, so the info may come just after it; the worker waits for it.
-                window = None
         self._last_frame_at = time.monotonic()
         with self._wake:
             if self._frame is not None:
@@ -597,12 +598,17 @@ class TrackerNode(Node):
         tracker = self.tracker
         if tracker is self._prepared:
             return
+        self._prepared = tracker  # once, whatever happens: a failure is retried at a loss
         windows = [None]
         if self.camera_window.enabled:
             windows.append(self.camera_window.policy.roi.bounds)
-        with self._settings_lock:
-            tracker.prepare_search(windows)
-        self._prepared = tracker
+        try:
+            with self._settings_lock:
+                tracker.prepare_search(windows)
+        except Exception as exc:  # noqa: BLE001 - the worker must live; the search says more
+            self.get_logger().warning(
+                f"could not trace the search's field of regard ahead: {type(exc).__name__}: "
+                f'{exc}')
 
     def _work(self) -> None:
         while not self._stop.is_set():
@@ -622,6 +628,8 @@ class TrackerNode(Node):
                     self.process(msg, window)
                 except Exception as exc:  # noqa: BLE001 - one bad frame must not stop tracking
                     self.rejected('frame', f'processing failed: {type(exc).__name__}: {exc}')
+                finally:
+                    frame = msg = None  # not kept while the worker waits for the next
 
     def process(self, msg: Image, window: SensorWindow | None = None) -> None:
         """Track one frame, which shows `window` of the sensor (None: all of it)."""

@@ -88,7 +88,9 @@ def test_a_windows_first_frame_waits_for_its_camera_info_published_just_after_it
     from risley_tracker_node import tracker_node
 
     monkeypatch.setattr(tracker_node, 'CAMERA_INFO_WAIT', 3.0)  # a busy machine's delivery
-    tracker = make(context, TrackerNode)
+    tracker = make(context, TrackerNode, **{
+        'tracker.acquisition': 'roi', 'tracker.camera_node': 'no_such_camera',
+        'tracker.roi_size': [256, 256]})
     helper = rclpy.create_node('helper', context=context)
     executor = SingleThreadedExecutor(context=context)
     for n in (tracker, helper):
@@ -108,7 +110,8 @@ def test_a_windows_first_frame_waits_for_its_camera_info_published_just_after_it
             sec = int(t)
             joints.publish(joint_state(Time(sec=sec, nanosec=int((t - sec) * 1e9)),
                                        [0.3, 2.0], [0.0, 0.0]))
-        window = SensorWindow(552, 384, 256, 256)
+        window = tracker.camera_window.policy.roi  # the window the policy asks for
+        assert window.image_size == (256, 256)
         frame = np.zeros((256, 256), np.uint8)
         frame[98:108, 58:68] = 255  # a marker centred at image (62.5, 102.5)
         stamp = Time(sec=int(now), nanosec=int((now - int(now)) * 1e9))
@@ -124,14 +127,56 @@ def test_a_windows_first_frame_waits_for_its_camera_info_published_just_after_it
         assert spin_until(executor, lambda: observations, 5.0), tracker.rejected.last
         assert tracker.skipped == 0
         obs = observations[-1]
-        assert obs.detected and abs(obs.u - 614.5) < 0.05 and abs(obs.v - 486.5) < 0.05
-        # A window's frame whose camera_info never comes: skipped after the wait, named.
-        monkeypatch.setattr(tracker_node, 'CAMERA_INFO_WAIT', 0.05)
+        u, v = window.to_sensor(62.5, 102.5)
+        assert obs.detected and abs(obs.u - u) < 0.05 and abs(obs.v - v) < 0.05
+        # A frame of no window the policy asks for is skipped at once, naming the sizes.
         later = Time(sec=stamp.sec, nanosec=stamp.nanosec + 1000)
         images.publish(numpy_to_image(np.zeros((192, 256), np.uint8), 'mono8', later))
         assert spin_until(executor, lambda: tracker.skipped == 1, 5.0)
         assert '256x192' in tracker.rejected.last['rejected_frame']
+        # The policy's window size whose camera_info never comes: skipped after the wait.
+        monkeypatch.setattr(tracker_node, 'CAMERA_INFO_WAIT', 0.05)
+        latest = Time(sec=stamp.sec, nanosec=stamp.nanosec + 2000)
+        odd = camera_info_from(system.camera, 'camera', SensorWindow(0, 0, 256, 192))
+        odd.header.stamp = later
+        infos.publish(odd)  # the newest window now 256 x 192: a 256 x 256 frame is none of it
+        assert spin_until(executor, lambda: tracker._window.image_size == (256, 192), 5.0)
+        images.publish(numpy_to_image(np.zeros((256, 256), np.uint8), 'mono8', latest))
+        assert spin_until(executor, lambda: tracker.skipped == 2, 5.0)
         assert tracker.frames == 1
+    finally:
+        tracker.close()
+        executor.shutdown()
+        tracker.destroy_node()
+        helper.destroy_node()
+
+
+def test_a_search_that_cannot_be_traced_ahead_leaves_the_worker_tracking(context, monkeypatch):
+    """A failure of the search's preparation (made in the worker) is logged, not fatal."""
+    from risley_core.control import Tracker
+
+    def fail(self, windows=(None,)):
+        raise RuntimeError('no field of regard here')
+
+    monkeypatch.setattr(Tracker, 'prepare_search', fail)
+    tracker = make(context, TrackerNode)
+    helper = rclpy.create_node('helper', context=context)
+    executor = SingleThreadedExecutor(context=context)
+    for n in (tracker, helper):
+        executor.add_node(n)
+    try:
+        images = helper.create_publisher(Image, '/camera/image_raw', 2)
+        joints = helper.create_publisher(JointState, '/prisms/joint_states', 10)
+        assert spin_until(executor, lambda: min(
+            images.get_subscription_count(), joints.get_subscription_count()) > 0)
+        now = tracker.get_clock().now().nanoseconds * 1e-9
+        for t in (now - 0.05, now + 0.05):
+            joints.publish(joint_state(Time(sec=int(t), nanosec=int((t - int(t)) * 1e9)),
+                                       [0.3, 2.0], [0.0, 0.0]))
+        stamp = Time(sec=int(now), nanosec=int((now - int(now)) * 1e9))
+        images.publish(numpy_to_image(np.zeros((1024, 1360), np.uint8), 'mono8', stamp))
+        assert spin_until(executor, lambda: tracker.frames == 1, 5.0), tracker.rejected.last
+        assert tracker._worker.is_alive() and tracker._prepared is tracker.tracker
     finally:
         tracker.close()
         executor.shutdown()
