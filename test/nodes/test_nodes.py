@@ -1,5 +1,6 @@
 """In-process node tests: fresh Context per test, executor spun with a deadline."""
 
+from contextlib import contextmanager
 import math
 import time
 
@@ -36,6 +37,28 @@ def make(context, cls, **overrides):
         overrides = {**IN_ONE_PROCESS, **overrides}
     params = [Parameter(k, value=v) for k, v in overrides.items()]
     return cls(context=context, parameter_overrides=params)
+
+
+@contextmanager
+def tracker_beside_a_helper(context, **overrides):
+    """Yield a tracker node, a helper node and the executor spinning both; tear all down."""
+    tracker = make(context, TrackerNode, **overrides)
+    helper = rclpy.create_node('helper', context=context)
+    executor = SingleThreadedExecutor(context=context)
+    for n in (tracker, helper):
+        executor.add_node(n)
+    try:
+        yield tracker, helper, executor
+    finally:
+        tracker.close()
+        executor.shutdown()
+        tracker.destroy_node()
+        helper.destroy_node()
+
+
+def stamp_at(t: float) -> Time:
+    """Return the message stamp of time t [s]."""
+    return Time(sec=int(t), nanosec=int((t - int(t)) * 1e9))
 
 
 def test_tracker_skips_bad_images_and_rejects_nan_joint_states(context, system):
@@ -88,17 +111,12 @@ def test_a_windows_first_frame_waits_for_its_camera_info_published_just_after_it
     from risley_tracker_node import tracker_node
 
     monkeypatch.setattr(tracker_node, 'CAMERA_INFO_WAIT', 3.0)  # a busy machine's delivery
-    tracker = make(context, TrackerNode, **{
-        'tracker.acquisition': 'roi', 'tracker.camera_node': 'no_such_camera',
-        'tracker.roi_size': [256, 256]})
-    helper = rclpy.create_node('helper', context=context)
-    executor = SingleThreadedExecutor(context=context)
-    for n in (tracker, helper):
-        executor.add_node(n)
-    observations = []
-    helper.create_subscription(TrackerObservation, '/tracker/observation', observations.append,
-                               10)
-    try:
+    policy = {'tracker.acquisition': 'roi', 'tracker.camera_node': 'no_such_camera',
+              'tracker.roi_size': [256, 256]}
+    with tracker_beside_a_helper(context, **policy) as (tracker, helper, executor):
+        observations = []
+        helper.create_subscription(TrackerObservation, '/tracker/observation',
+                                   observations.append, 10)
         images = helper.create_publisher(Image, '/camera/image_raw', 2)
         infos = helper.create_publisher(CameraInfo, '/camera/camera_info', 2)
         joints = helper.create_publisher(JointState, '/prisms/joint_states', 10)
@@ -107,14 +125,12 @@ def test_a_windows_first_frame_waits_for_its_camera_info_published_just_after_it
             joints.get_subscription_count()) > 0)
         now = tracker.get_clock().now().nanoseconds * 1e-9
         for t in (now - 0.05, now + 0.05):
-            sec = int(t)
-            joints.publish(joint_state(Time(sec=sec, nanosec=int((t - sec) * 1e9)),
-                                       [0.3, 2.0], [0.0, 0.0]))
+            joints.publish(joint_state(stamp_at(t), [0.3, 2.0], [0.0, 0.0]))
         window = tracker.camera_window.policy.roi  # the window the policy asks for
         assert window.image_size == (256, 256)
         frame = np.zeros((256, 256), np.uint8)
         frame[98:108, 58:68] = 255  # a marker centred at image (62.5, 102.5)
-        stamp = Time(sec=int(now), nanosec=int((now - int(now)) * 1e9))
+        stamp = stamp_at(now)
         arrived = tracker._last_frame_at
         images.publish(numpy_to_image(frame, 'mono8', stamp))
         # The image alone first: taken, the worker waits for its camera_info.
@@ -144,11 +160,6 @@ def test_a_windows_first_frame_waits_for_its_camera_info_published_just_after_it
         images.publish(numpy_to_image(np.zeros((256, 256), np.uint8), 'mono8', latest))
         assert spin_until(executor, lambda: tracker.skipped == 2, 5.0)
         assert tracker.frames == 1
-    finally:
-        tracker.close()
-        executor.shutdown()
-        tracker.destroy_node()
-        helper.destroy_node()
 
 
 def test_a_search_that_cannot_be_traced_ahead_leaves_the_worker_tracking(context, monkeypatch):
@@ -159,29 +170,18 @@ def test_a_search_that_cannot_be_traced_ahead_leaves_the_worker_tracking(context
         raise RuntimeError('no field of regard here')
 
     monkeypatch.setattr(Tracker, 'prepare_search', fail)
-    tracker = make(context, TrackerNode)
-    helper = rclpy.create_node('helper', context=context)
-    executor = SingleThreadedExecutor(context=context)
-    for n in (tracker, helper):
-        executor.add_node(n)
-    try:
+    with tracker_beside_a_helper(context) as (tracker, helper, executor):
         images = helper.create_publisher(Image, '/camera/image_raw', 2)
         joints = helper.create_publisher(JointState, '/prisms/joint_states', 10)
         assert spin_until(executor, lambda: min(
             images.get_subscription_count(), joints.get_subscription_count()) > 0)
         now = tracker.get_clock().now().nanoseconds * 1e-9
         for t in (now - 0.05, now + 0.05):
-            joints.publish(joint_state(Time(sec=int(t), nanosec=int((t - int(t)) * 1e9)),
-                                       [0.3, 2.0], [0.0, 0.0]))
-        stamp = Time(sec=int(now), nanosec=int((now - int(now)) * 1e9))
-        images.publish(numpy_to_image(np.zeros((1024, 1360), np.uint8), 'mono8', stamp))
+            joints.publish(joint_state(stamp_at(t), [0.3, 2.0], [0.0, 0.0]))
+        images.publish(numpy_to_image(np.zeros((1024, 1360), np.uint8), 'mono8',
+                                      stamp_at(now)))
         assert spin_until(executor, lambda: tracker.frames == 1, 5.0), tracker.rejected.last
         assert tracker._worker.is_alive() and tracker._prepared is tracker.tracker
-    finally:
-        tracker.close()
-        executor.shutdown()
-        tracker.destroy_node()
-        helper.destroy_node()
 
 
 def test_tracker_counts_joint_states_out_of_order_and_holes(context):
