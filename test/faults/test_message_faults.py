@@ -439,9 +439,17 @@ def test_sim_driven_by_the_motor_node_renders_each_frame_when_its_joint_states_c
     graph.spin_for(0.3)  # the frames exposed before they stopped: sim.joint_state_wait passes
     rendered = [(at, m.header.stamp.sec + 1e-9 * m.header.stamp.nanosec) for at, m in images]
     assert len(rendered) - first >= 25, len(rendered) - first  # 1.5 s at 20 Hz: 30
+    # Each frame waits for a joint state at or after its exposure, unless this process was
+    # starved so long that MAX_EXPOSED exposures queued: then the oldest is read out with its
+    # angles extrapolated 0.01 s at most (seen once in a fresh-clone CI run on a VM whose host
+    # stole CPU: 2.7 ms).
+    early = 0
     for at, stamp in rendered:
         covering = [s for when, s in sent if when <= at]
-        assert covering and covering[-1] >= stamp, (stamp, covering[-1:])
+        assert covering and covering[-1] >= stamp - 0.01, (stamp, covering[-1:])
+        early += covering[-1] < stamp
+    record_figure(f'sim_motor_node_frames_before_their_joint_states_{render_thread}',
+                  frames=len(rendered) - first, read_out_early=early)
     for _, m in truths:
         t = m.header.stamp.sec + 1e-9 * m.header.stamp.nanosec
         assert list(m.position) == pytest.approx(angles(t), abs=1e-6)  # stamps: float s

@@ -191,6 +191,7 @@ def test_a_prepared_search_traces_no_field_of_regard_when_the_marker_is_lost(sys
     made = []
 
     class Counted(policies.FieldOfRegard):
+
         def __init__(self, *args, **kwargs):
             made.append(args[-1] if len(args) > 4 else kwargs.get('bounds'))
             super().__init__(*args, **kwargs)
