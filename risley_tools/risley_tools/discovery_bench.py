@@ -18,12 +18,12 @@ import json
 import os
 from pathlib import Path
 import re
-import subprocess
 import sys
 import tempfile
 import time
 
 import numpy as np
+from risley_tools import joiner
 
 # Discovery settings tried: (leaseAnnouncement period [s], initialAnnouncements count,
 # initialAnnouncements period [s]); None: Fast DDS's default (3 s; 5 at 0.1 s).
@@ -76,12 +76,8 @@ def loopback_bytes() -> int:
 
 
 def join_once(seconds: float = 3.0) -> dict:
-    """Start one echo joiner on /tracker/observation; return its report."""
-    p = subprocess.run([sys.executable, '-m', 'risley_tools.joiner', 'echo',
-                        '/tracker/observation', '--seconds', str(seconds)],
-                       capture_output=True, text=True, timeout=seconds + 60)
-    line = (p.stdout.strip().splitlines() or ['{}'])[-1]
-    return json.loads(line)
+    """Start one echo joiner on /tracker/observation; return its report ({} if none)."""
+    return joiner.report(joiner.start('echo', '/tracker/observation', seconds), seconds) or {}
 
 
 def measure(name: str, profile: Path, config: Path, out: Path, joiners: int,

@@ -152,6 +152,26 @@ class Listener(BackgroundNode):
         super().close()
 
 
+def static_run(name: str, points, dwell: float, initial_angles_deg, errors: dict) -> Run:
+    """Return the one-shot static test of `points` [m], each shown `dwell` s, as a Run."""
+    return Run(
+        name,
+        'static',
+        {
+            'tracker.mode': 'one_shot',
+            'target.mode': 'static',
+            'target.waypoints': [c for p in points for c in p],
+            'target.dwell': dwell,
+            'target.loop': False,
+            'sim.start_delay': START_DELAY,
+            'motor.initial_angles_deg': list(initial_angles_deg),
+        },
+        TargetPath('static', tuple(points), dwell=dwell, loop=False),
+        START_DELAY,
+        errors,
+    )
+
+
 def build_runs(
     config: Path, quick: bool, calibration: Path | None = None, error_set: str = 'realistic'
 ) -> list[Run]:
@@ -161,28 +181,10 @@ def build_runs(
     count = 8 if quick else 35
     points = sorted(paper_static_points(count), key=lambda p: math.atan2(p[1], p[0]))
     dwell = 1.5
-    static_path = TargetPath('static', tuple(points), dwell=dwell, loop=False)
     runs = []
     for label, errors in (('perfect', {}),
                           (error_set_label(error_set), resolve_error_set(error_set))):
-        runs.append(
-            Run(
-                f'static-{label}',
-                'static',
-                {
-                    'tracker.mode': 'one_shot',
-                    'target.mode': 'static',
-                    'target.waypoints': [c for p in points for c in p],
-                    'target.dwell': dwell,
-                    'target.loop': False,
-                    'sim.start_delay': START_DELAY,
-                    'motor.initial_angles_deg': [0.0, 180.0],
-                },
-                static_path,
-                START_DELAY,
-                errors,
-            )
-        )
+        runs.append(static_run(f'static-{label}', points, dwell, (0.0, 180.0), errors))
         speeds = (0.05,) if quick else (0.05, 0.2)
         corners = (0.5,) if label != 'perfect' or quick else (0.5, 0.0)
         for speed in speeds:

@@ -96,30 +96,23 @@ def jump_case(config: Path, out: Path, rate: float, window: str, load: int, grap
 
     from risley_core.apps.loop_study import fastest_move, jump_points, stage_limits
     from risley_core.config import load_parameters, system_from_parameters
-    from risley_core.control import TargetPath
     from risley_core.optics import Solver
-    from risley_tools.experiment import execute, Run, START_DELAY
+    from risley_tools.experiment import execute, static_run
     from risley_tools.load import busy_processes
 
     system = system_from_parameters(load_parameters(config))
     solver = Solver(system.prisms)
     z = system.target_plane_z
     points = jump_points(solver, system.target_distance)
-    path = TargetPath('static', points, dwell=JUMP_DWELL, loop=False)
     first = solver.solve((*points[0], z))
-    overlay = {
-        'tracker.mode': 'one_shot', 'target.mode': 'static',
-        'target.waypoints': [c for p in points for c in p], 'target.dwell': JUMP_DWELL,
-        'target.loop': False, 'sim.start_delay': START_DELAY, 'sim.camera_rate': float(rate),
-        'motor.initial_angles_deg': [math.degrees(first.theta1), math.degrees(first.theta2)],
-    }
+    run = static_run(f'{graph}-jumps-{rate:g}hz-{window}-load{load}', points, JUMP_DWELL,
+                     (math.degrees(first.theta1), math.degrees(first.theta2)), {})
+    run.overlay['sim.camera_rate'] = float(rate)
     if window != 'full':
-        overlay.update({'tracker.acquisition': 'roi', 'tracker.camera_node': 'sim',
-                        'tracker.roi_size': [int(window), int(window)]})
-    name = f'{graph}-jumps-{rate:g}hz-{window}-load{load}'
+        run.overlay.update({'tracker.acquisition': 'roi', 'tracker.camera_node': 'sim',
+                            'tracker.roi_size': [int(window), int(window)]})
     with busy_processes(load):
-        result = execute(Run(name, 'static', overlay, path, START_DELAY, {}), config, out,
-                         echo, graph=graph)
+        result = execute(run, config, out, echo, graph=graph)
     limits = stage_limits(load_parameters(config, 'tracker'))
     fastest = [fastest_move(solver, a, b, z, limits) for a, b in zip(points, points[1:])]
     settled = result['settled_s']

@@ -18,8 +18,24 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import subprocess
 import sys
 import time
+
+
+def start(kind: str, topic: str, seconds: float, output=None) -> subprocess.Popen:
+    """Start a joiner (`kind` echo or record, into `output`) as a process of its own."""
+    cmd = [sys.executable, '-m', 'risley_tools.joiner', kind, topic, '--seconds', str(seconds)]
+    if output is not None:
+        cmd += ['--output', str(output)]
+    return subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
+
+
+def report(proc: subprocess.Popen, seconds: float) -> dict | None:
+    """Wait for a joiner started for `seconds`; return its JSON report, None if it gave none."""
+    out, _ = proc.communicate(timeout=seconds + 30.0)
+    lines = [line for line in out.splitlines() if line.startswith('{')]
+    return json.loads(lines[-1]) if lines else None
 
 
 def main(argv=None) -> int:

@@ -30,6 +30,7 @@ import threading
 import time
 
 import numpy as np
+from risley_tools import joiner
 from risley_tools.arguments import number
 from risley_tools.background import BackgroundNode
 
@@ -139,24 +140,15 @@ def processed_fraction(frames: np.ndarray, observations: set) -> float:
 
 def start_joiners(out: Path, minute: int) -> list[subprocess.Popen]:
     """Start the minute's joiners (an echo and a recorder) as processes of their own."""
-    procs = []
-    for kind, topic in JOINER_TOPICS.items():
-        cmd = [sys.executable, '-m', 'risley_tools.joiner', kind, topic,
-               '--seconds', str(JOINER_SECONDS)]
-        if kind == 'record':
-            cmd += ['--output', str(out / f'joiner-bag-{minute:03d}')]
-        procs.append(subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL,
-                                      text=True))
-    return procs
+    return [joiner.start(kind, topic, JOINER_SECONDS,
+                         out / f'joiner-bag-{minute:03d}' if kind == 'record' else None)
+            for kind, topic in JOINER_TOPICS.items()]
 
 
 def joiner_results(procs: list[subprocess.Popen]) -> list[dict]:
     """Return the reports of finished joiners (`risley_tools.joiner`'s JSON lines)."""
-    reports = []
-    for proc in procs:
-        out, _ = proc.communicate(timeout=JOINER_SECONDS + 30.0)
-        reports += [json.loads(line) for line in out.splitlines() if line.startswith('{')]
-    return reports
+    reports = [joiner.report(proc, JOINER_SECONDS) for proc in procs]
+    return [r for r in reports if r is not None]
 
 
 def row_text(row: dict) -> str:
