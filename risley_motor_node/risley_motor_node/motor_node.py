@@ -52,7 +52,7 @@ from risley_core.control import AxisLimits, CommandInput
 from risley_core.hardware import HostLink, RoundTripClock, SetpointShaper
 from risley_core.hardware import protocol as p
 from risley_msgs.msg import PrismCommand
-from risley_ros.diagnostics import Diagnostics, ERROR, OK, Rejections, WARN
+from risley_ros.diagnostics import Diagnostics, ERROR, OK, Rejections, ThrottledLog, WARN
 from risley_ros.node_main import run
 from risley_ros.params import declare, serve_changes
 from risley_ros.topics import (
@@ -210,6 +210,7 @@ class MotorNode(LifecycleNode):
             'wrong_device': 0,
         }
         self._rejected = Rejections(self)
+        self._log = ThrottledLog(self.get_logger(), period=2.0)
 
         self._diag = Diagnostics(self, hardware_id=self._port, period=0.5)
         self._pub = self.create_lifecycle_publisher(
@@ -414,9 +415,9 @@ class MotorNode(LifecycleNode):
                     self._device_clock.add(sent, reply.time, received)
                 self._on_status(reply)
         if self._link.missing > missing:
-            self.get_logger().warning(
+            self._log.warning(
+                'status_missing',
                 f'{self._link.missing} STATUS replies missing so far on {self._port}',
-                throttle_duration_sec=2.0,
             )
         for _ in range(self._link.invalid - invalid):
             self._rejected(
@@ -470,7 +471,7 @@ class MotorNode(LifecycleNode):
             self.counters['port_failures'] += 1
             self.get_logger().error(message)
         else:
-            self.get_logger().warning(message, throttle_duration_sec=10.0)
+            self._log.warning('port_failure', message, period=10.0)
         self._fault = reason
         self._diag.set(ERROR, message, port=self._port)
         self._diag.publish()
@@ -528,15 +529,11 @@ class MotorNode(LifecycleNode):
         if status.error & p.ErrorFlag.WATCHDOG:
             self.counters['watchdog_replies'] += 1
             self._shaper.reset(status.positions, status.velocities)
-            self.get_logger().warning(
-                'device watchdog tripped: stages stopped', throttle_duration_sec=2.0
-            )
+            self._log.warning('watchdog', 'device watchdog tripped: stages stopped')
         if status.error & DEVICE_FAULTS:
             self.counters['device_errors'] += 1
             self._last_device_error = p.describe_errors(status.error & DEVICE_FAULTS)
-            self.get_logger().warning(
-                f'device reports {p.describe_errors(status.error)}', throttle_duration_sec=2.0
-            )
+            self._log.warning('device_error', f'device reports {p.describe_errors(status.error)}')
         if (
             self._state() == 'active'
             and not status.state & p.StateFlag.ENABLED
@@ -645,9 +642,7 @@ class MotorNode(LifecycleNode):
                 if replies:
                     self._publish(replies[-1])
         except serial.SerialTimeoutException as exc:
-            self.get_logger().warning(
-                f'write to {self._port} timed out: {exc}', throttle_duration_sec=2.0
-            )
+            self._log.warning('write_timeout', f'write to {self._port} timed out: {exc}')
         except (serial.SerialException, OSError, LinkError) as exc:
             self._fail(str(exc))
             self.trigger_deactivate()  # ERROR: on_error, then unconfigured until _supervise

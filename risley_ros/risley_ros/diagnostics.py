@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 import threading
 import time
 
@@ -68,6 +69,46 @@ class Diagnostics:
         msg.header.stamp = self._node.get_clock().now().to_msg()
         msg.status = [status]
         self._pub.publish(msg)
+
+
+class ThrottledLog:
+    """
+    A logger's lines at most one per `period` s for each key, decided before rclpy is called.
+
+    rclpy's own `throttle_duration_sec` and `once` filter only after finding the caller,
+    which reads its source file through `inspect` (0.6 ms a call on the development
+    machine): on a 200 Hz path a suppressed line cost as much as a logged one, and a node
+    that fell behind logged its way further behind.  Safe from any thread.
+    """
+
+    def __init__(self, logger, period: float = 2.0):
+        self._logger = logger
+        self._period = period
+        self._lock = threading.Lock()
+        self._last: dict[str, float] = {}
+
+    def _due(self, key: str, period: float) -> bool:
+        now = time.monotonic()
+        with self._lock:
+            if now - self._last.get(key, -math.inf) < period:
+                return False
+            self._last[key] = now
+            return True
+
+    def warning(self, key: str, message: str, period: float | None = None) -> None:
+        """Log `message` as a warning unless a line of `key` went out less than `period` ago."""
+        if self._due(key, self._period if period is None else period):
+            self._logger.warning(message)
+
+    def error(self, key: str, message: str, period: float | None = None) -> None:
+        """Log `message` as an error unless a line of `key` went out less than `period` ago."""
+        if self._due(key, self._period if period is None else period):
+            self._logger.error(message)
+
+    def info_once(self, key: str, message: str) -> None:
+        """Log `message` the first time `key` is seen."""
+        if self._due(key, math.inf):
+            self._logger.info(message)
 
 
 class Rejections:

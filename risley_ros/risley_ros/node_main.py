@@ -15,6 +15,7 @@ KeyboardInterrupt (-2).  This module imports only the standard library at its to
 from __future__ import annotations
 
 from collections.abc import Callable
+import gc
 import importlib
 from pathlib import Path
 import signal
@@ -107,22 +108,23 @@ def executor_choice() -> str:
     return choice
 
 
-def make_executor(single):
+def make_executor(single, context=None):
     """
     Return the executor a node spins in: rclpy's EventsExecutor, or `single` (one thread).
 
     The EventsExecutor (rclpy.experimental, in Jazzy since rclpy 7.1.4) waits in C++ instead
     of rebuilding the wait set in Python at every wake: the motor node's 200 Hz cycle took 16 %
     of a core with it against 36 % (docs/results.md).  RISLEY_EXECUTOR=single chooses the
-    SingleThreadedExecutor; an rclpy without the EventsExecutor gets it too.
+    SingleThreadedExecutor; an rclpy without the EventsExecutor gets it too.  `context`: the
+    context to spin in (None: rclpy's default).
     """
     if executor_choice() == 'events':
         try:
             from rclpy.experimental import EventsExecutor
         except ImportError:
-            return single()
-        return EventsExecutor()
-    return single()
+            return single(context=context)
+        return EventsExecutor(context=context)
+    return single(context=context)
 
 
 def run(
@@ -165,6 +167,11 @@ def run(
         except ParameterError as exc:
             print(f'[FATAL] {exc}', file=sys.stderr)
             return 2
+        # What start-up made (modules, the node, its models: some 45 000 objects) lives as
+        # long as the process: out of the collector's reach, a full collection scans only what
+        # came since (a pause of 37-197 ms in the 200 Hz loop before, measured in
+        # docs/results.md, "The loop at the camera's speed").
+        gc.freeze()
         # One thread: rclpy's MultiThreadedExecutor spun at more than a core in the
         # tracker; the nodes keep callbacks short and do heavy work in their own threads.
         executor = make_executor(SingleThreadedExecutor)

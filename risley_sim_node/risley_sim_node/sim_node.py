@@ -293,6 +293,7 @@ class SimNode(Node):
             )
         self.diag = diagnostics.Diagnostics(self, hardware_id='risley simulator')
         self.rejected = diagnostics.Rejections(self)
+        self.log = diagnostics.ThrottledLog(self.get_logger(), period=2.0)
         # What a calibrated camera would publish, with the window it renders.
         self.info = camera_info_from(nominal.camera, 'camera', self.window)
         self.dt = 1.0 / p['sim.motor_rate']
@@ -562,10 +563,10 @@ class SimNode(Node):
                 with self._jobs:
                     if self._expose(t) is not None:  # the camera thread is behind
                         self.frames_skipped += 1
-                        self.get_logger().warning(
+                        self.log.warning(
+                            'renderer_behind',
                             f'a frame of sim.camera_rate = {self.p["sim.camera_rate"]:g} Hz '
                             f'not taken: {MAX_EXPOSED} exposures waited for the renderer',
-                            throttle_duration_sec=2.0,
                         )
                     self._jobs.notify()
             return
@@ -592,10 +593,10 @@ class SimNode(Node):
         self.next_frame += self.frame_period * max(1, late)
         if late > 1:
             self.frames_skipped += late - 1
-            self.get_logger().warning(
+            self.log.warning(
+                'frames_not_taken',
                 f'{late - 1} frame(s) of sim.camera_rate = {self.p["sim.camera_rate"]:g} Hz not '
-                'taken: the last one was still rendering',
-                throttle_duration_sec=2.0,
+                f'taken: the last one was still rendering ({self.frames_skipped} in all)',
             )
         return True
 
@@ -621,17 +622,17 @@ class SimNode(Node):
                 first = self.measured.newest is None
             if angles is None and first:  # the motor node is not streaming yet: no fault
                 self.frames_before_joint_states += 1
-                self.get_logger().info(
+                self.log.info_once(
+                    'before_joint_states',
                     'no joint states from the motor node yet: frames from its first one on',
-                    once=True,
                 )
                 return
             if angles is None:
                 self.frames_without_joint_states += 1
-                self.get_logger().warning(
+                self.log.warning(
+                    'without_joint_states',
                     f'no joint states from the motor node within 0.01 s of a frame '
                     f'({self.frames_without_joint_states} in all): frame not rendered',
-                    throttle_duration_sec=2.0,
                 )
                 return
         window = exposure_window(end, self.p['sim.exposure_time'], self.p['sim.stamp_at'])
@@ -689,9 +690,7 @@ class SimNode(Node):
             try:
                 self._take_frame(*job)
             except Exception as exc:  # noqa: BLE001 - one bad frame must not stop the camera
-                self.get_logger().error(
-                    f'frame failed: {type(exc).__name__}: {exc}', throttle_duration_sec=2.0
-                )
+                self.log.error('frame_failed', f'frame failed: {type(exc).__name__}: {exc}')
             finally:
                 with self._jobs:
                     self._rendering = False

@@ -14,16 +14,27 @@ __all__ = ['BackgroundNode']
 
 
 class BackgroundNode:
-    """`node` in a fresh context; `start()` spins it in a thread until `close()`."""
+    """
+    `node` in a fresh context; `start()` spins it in a thread until `close()`.
 
-    def __init__(self, name: str):
+    `events`: spin in the EventsExecutor as the nodes do (RISLEY_EXECUTOR), which waits in
+    C++; the SingleThreadedExecutor rebuilt its wait set in Python at every message (about
+    20 % of a core for the soak's monitor).  False for a node with a recorder: rclpy's
+    EventsExecutor (7.1) fails with "SystemError: null argument to internal routine" on a
+    subscription whose callback takes the MessageInfo, which holds the reception time the
+    bag is stamped with.
+    """
+
+    def __init__(self, name: str, events: bool = True):
         import rclpy
         from rclpy.executors import SingleThreadedExecutor
+        from risley_ros.node_main import make_executor
 
         self.context = rclpy.Context()
         rclpy.init(context=self.context)
         self.node = rclpy.create_node(name, context=self.context)
-        self.executor = SingleThreadedExecutor(context=self.context)
+        self.executor = (make_executor(SingleThreadedExecutor, context=self.context) if events
+                         else SingleThreadedExecutor(context=self.context))
         self.executor.add_node(self.node)
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._spin, daemon=True)

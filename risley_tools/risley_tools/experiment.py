@@ -99,7 +99,7 @@ class Listener(BackgroundNode):
         from risley_msgs.msg import TrackerObservation
         from sensor_msgs.msg import JointState
 
-        super().__init__('risley_experiment')
+        super().__init__('risley_experiment', events=False)  # the recorder's MessageInfo
         self.node.get_logger().set_level(LoggingSeverity.WARN)  # the recorder's per-topic notes
         self.observations: list = []
         self.targets: dict[int, tuple[float, float, float]] = {}

@@ -10,7 +10,10 @@ stages), records it and scores the bag as the experiment does: every frame the c
 produced against the truth.  Per case: frames produced per second, the fraction the tracker
 processed, the latency from exposure to the observation's arrival in another process (the
 tracker publishes the command just before it) p50 / p95, the joint states per second and the
-longest gap between them, and the pointing RMSE over every frame.
+longest gap between them, the longest gap between processed frames (a stall of the
+loop), the pointing RMSE over every frame, and the share of the machine's CPU its hypervisor
+gave to other machines meanwhile (steal: a VM's figures carry it).  `--repeat N` runs each
+case N times and adds the median and range of each figure: single runs spread widely.
 
 `--jumps`: instead, the re-acquisition: a one-shot static test whose points alternate between
 near-opposite rims of the field of regard (`risley loop --jumps`, now through the graph), so
@@ -54,12 +57,21 @@ def joint_state_figures(stamps: np.ndarray, start: float, end: float) -> dict:
             'joint_state_gap_max_s': float(np.diff(inside).max())}
 
 
+def processed_gap_max(observation_stamps, start: float, end: float) -> float:
+    """Return the longest time [s] between processed frames' stamps within [start, end] [s]."""
+    inside = np.sort([s for s in observation_stamps if start <= s <= end])
+    return float(np.diff(inside).max()) if len(inside) > 1 else float('nan')
+
+
 def bench_case(config: Path, out: Path, rate: float, window: str, load: int, graph: str,
-               echo: bool = False) -> dict:
+               echo: bool = False, suffix: str = '') -> dict:
     """Run one case through the graph; return its figures."""
+    import os
+    import time
+
     from risley_core.config import load_parameters, system_from_parameters
     from risley_tools.experiment import build_runs, execute
-    from risley_tools.load import busy_processes
+    from risley_tools.load import busy_processes, steal_seconds
     from risley_tools.score import read_recording
 
     camera = system_from_parameters(load_parameters(config)).camera
@@ -67,10 +79,12 @@ def bench_case(config: Path, out: Path, rate: float, window: str, load: int, gra
     overlay = {**base.overlay, 'sim.camera_rate': float(rate)}
     if window != 'full':
         overlay['camera.roi'] = central_roi(int(window), camera.width, camera.height)
-    name = f'{graph}-{rate:g}hz-{window}-load{load}'
+    name = f'{graph}-{rate:g}hz-{window}-load{load}{suffix}'
     run = replace(base, name=name, overlay=overlay)
+    began, stolen = time.monotonic(), steal_seconds()
     with busy_processes(load):
         result = execute(run, config, out, echo, graph=graph)
+    steal = (steal_seconds() - stolen) / ((time.monotonic() - began) * (os.cpu_count() or 1))
     rec = read_recording(out / name / 'bag')
     stamps = sorted(ns * 1e-9 for ns, _ in rec['frames'])
     start, end = stamps[0], stamps[-1]
@@ -82,6 +96,9 @@ def bench_case(config: Path, out: Path, rate: float, window: str, load: int, gra
         'processed_fraction': result['frames_processed'] / max(1, produced),
         'latency_p50_s': result['latency_p50_s'], 'latency_p95_s': result['latency_p95_s'],
         'pointing_rmse_px': result['pointing_rmse'], 'image_rmse_px': result['rmse'],
+        'processed_gap_max_s': processed_gap_max(
+            [ns * 1e-9 for ns in rec['observations']], start, end),
+        'steal_fraction': steal,
         **joint_state_figures(rec['joint_stamps'], start, end),
     }
 
@@ -90,7 +107,7 @@ JUMP_DWELL = 1.8  # [s] per point: the fastest opposite-rim move (about 1 s) and
 
 
 def jump_case(config: Path, out: Path, rate: float, window: str, load: int, graph: str,
-              echo: bool = False) -> dict:
+              echo: bool = False, suffix: str = '') -> dict:
     """Run the opposite-rim jumps through the graph in one case; return its figures."""
     import math
 
@@ -105,7 +122,7 @@ def jump_case(config: Path, out: Path, rate: float, window: str, load: int, grap
     z = system.target_plane_z
     points = jump_points(solver, system.target_distance)
     first = solver.solve((*points[0], z))
-    run = static_run(f'{graph}-jumps-{rate:g}hz-{window}-load{load}', points, JUMP_DWELL,
+    run = static_run(f'{graph}-jumps-{rate:g}hz-{window}-load{load}{suffix}', points, JUMP_DWELL,
                      (math.degrees(first.theta1), math.degrees(first.theta2)), {})
     run.overlay['sim.camera_rate'] = float(rate)
     if window != 'full':
@@ -152,7 +169,7 @@ def table(rows: list[dict]) -> str:
     lines = [
         f'{"graph":<10} {"rate":>6} {"window":>7} {"load":>4} {"frames/s":>9} '
         f'{"processed":>10} {"latency p50/p95 [ms]":>21} {"joint states/s":>15} '
-        f'{"gap max [ms]":>13} {"pointing RMSE [px]":>19}',
+        f'{"gap max [ms]":>13} {"pointing RMSE [px]":>19} {"stall [ms]":>11} {"steal":>6}',
     ]
     for r in rows:
         lines.append(
@@ -160,8 +177,36 @@ def table(rows: list[dict]) -> str:
             f'{r["frames_per_s"]:>9.1f} {100 * r["processed_fraction"]:>9.1f}% '
             f'{r["latency_p50_s"] * 1e3:>10.1f} / {r["latency_p95_s"] * 1e3:>8.1f} '
             f'{r["joint_states_per_s"]:>15.0f} {r["joint_state_gap_max_s"] * 1e3:>13.0f} '
-            f'{r["pointing_rmse_px"]:>19.3f}'
+            f'{r["pointing_rmse_px"]:>19.3f} {r["processed_gap_max_s"] * 1e3:>11.0f} '
+            f'{100 * r["steal_fraction"]:>5.1f}%'
         )
+    return '\n'.join(lines)
+
+
+# The figures `repeats` summarises: (key, heading, scale, format).
+REPEATED = (
+    ('processed_fraction', 'processed [%]', 100.0, '.1f'),
+    ('latency_p50_s', 'p50 [ms]', 1e3, '.1f'),
+    ('latency_p95_s', 'p95 [ms]', 1e3, '.1f'),
+    ('pointing_rmse_px', 'RMSE [px]', 1.0, '.3f'),
+    ('processed_gap_max_s', 'stall [ms]', 1e3, '.0f'),
+)
+
+
+def repeats(rows: list[dict]) -> str:
+    """Return, per case of `rows` run more than once, each figure's median [min-max]."""
+    cases: dict[tuple, list[dict]] = {}
+    for r in rows:
+        cases.setdefault((r['graph'], r['rate_hz'], r['window'], r['load']), []).append(r)
+    lines = [f'{"graph":<10} {"rate":>6} {"window":>7} {"load":>4} {"runs":>4} '
+             + ' '.join(f'{h:>24}' for _, h, _, _ in REPEATED)]
+    for (graph, rate, window, load), runs in cases.items():
+        cells = []
+        for key, _, scale, fmt in REPEATED:
+            v = np.array([r[key] for r in runs], dtype=float) * scale
+            cells.append(f'{np.median(v):{fmt}} [{v.min():{fmt}}-{v.max():{fmt}}]')
+        lines.append(f'{graph:<10} {rate:>6g} {window:>7} {load:>4} {len(runs):>4} '
+                     + ' '.join(f'{c:>24}' for c in cells))
     return '\n'.join(lines)
 
 
@@ -193,6 +238,9 @@ def add_arguments(p) -> None:
     p.add_argument('--jumps', action='store_true',
                    help='instead of the 50 mm/s path: jumps between opposite rims, re-acquired '
                    '(through a window: the acquisition policy); settle times per jump')
+    p.add_argument('--repeat', type=number(1, 100, 'runs', integer=True), default=1,
+                   metavar='N', help='runs of each case (default 1); N > 1 adds each '
+                   "figure's median and range")
     p.add_argument('--output', default='output/bench-graph', help='output folder')
     p.add_argument('--verbose', action='store_true', help="show the nodes' output")
 
@@ -209,17 +257,21 @@ def main(argv=None) -> int:
     config = Path(args.config) if args.config else default_config_path()
     out = Path(args.output)
     out.mkdir(parents=True, exist_ok=True)
-    cases = [(r, w, n) for n in args.loads for w in args.windows for r in args.rates]
+    cases = [(r, w, n, i) for n in args.loads for w in args.windows for r in args.rates
+             for i in range(args.repeat)]
     what = ('jumps between opposite rims' if args.jumps else 'the 50 mm/s path')
     print(f'risley bench --graph: {len(cases)} cases through the {args.through} graph, '
           f'{what}, perfect model; output in {out.resolve()}', flush=True)
     case, show = (jump_case, jump_table) if args.jumps else (bench_case, table)
     rows = []
-    for i, (rate, window, load) in enumerate(cases, 1):
+    for i, (rate, window, load, run) in enumerate(cases, 1):
         print(f'[{i}/{len(cases)}] {rate:g} Hz, window {window}, load {load} ...', flush=True)
-        rows.append(case(config, out, rate, window, load, args.through, args.verbose))
+        suffix = f'-run{run + 1}' if args.repeat > 1 else ''
+        rows.append(case(config, out, rate, window, load, args.through, args.verbose, suffix))
         print(show(rows[-1:]).splitlines()[-1], flush=True)
     text = show(rows)
+    if args.repeat > 1 and not args.jumps:
+        text += '\n\nmedian [range] of each case\n' + repeats(rows)
     print('\n' + text)
     (out / 'summary.txt').write_text(text + '\n')
     (out / 'summary.json').write_text(json.dumps(rows, indent=1))

@@ -10,10 +10,11 @@ from __future__ import annotations
 
 from contextlib import contextmanager
 import os
+from pathlib import Path
 import subprocess
 import sys
 
-__all__ = ['busy_processes']
+__all__ = ['busy_processes', 'steal_seconds']
 
 # Spin; every 0.1 s check that the parent lives and the time limit is not reached.
 _SPIN = """
@@ -56,3 +57,12 @@ def busy_processes(n: int, max_seconds: float = 3600.0):
             except subprocess.TimeoutExpired:
                 p.kill()
                 p.wait()
+
+
+def steal_seconds() -> float:
+    """Return the CPU seconds the hypervisor took from this machine so far (0 on bare metal)."""
+    try:
+        fields = Path('/proc/stat').read_text().splitlines()[0].split()
+        return int(fields[8]) / os.sysconf('SC_CLK_TCK')  # cpu user nice system idle ... steal
+    except (OSError, IndexError, ValueError):
+        return 0.0

@@ -33,6 +33,7 @@ import numpy as np
 from risley_tools import joiner
 from risley_tools.arguments import number
 from risley_tools.background import BackgroundNode
+from risley_tools.load import steal_seconds
 
 HELP = ('run a graph for minutes on a moving target; print per minute its rates, gaps, '
         'stops, memory and joiners')
@@ -110,15 +111,6 @@ def rss_mb(pid: int) -> float | None:
     except OSError:
         return None
     return None
-
-
-def steal_seconds() -> float:
-    """Return the CPU seconds the hypervisor took from this machine so far (0 on bare metal)."""
-    try:
-        fields = Path('/proc/stat').read_text().splitlines()[0].split()
-        return int(fields[8]) / os.sysconf('SC_CLK_TCK')  # cpu user nice system idle ... steal
-    except (OSError, IndexError, ValueError):
-        return 0.0
 
 
 def gap_figures(stamps: np.ndarray, before: float | None) -> tuple[float, float]:

@@ -15,6 +15,7 @@ import threading
 from rclpy.parameter import Parameter
 from risley_core.config import ParamSpec
 from risley_core.imaging import AcquisitionPolicy, AcquisitionSettings, SensorWindow
+from risley_ros.diagnostics import ThrottledLog
 
 SPECS = (
     ParamSpec(
@@ -58,6 +59,7 @@ class CameraWindow:
             sensor, principal_point,
         )
         self.camera = p['tracker.camera_node']
+        self.log = ThrottledLog(node.get_logger(), period=5.0)
         # The worker updates the policy, the executor's thread takes the camera's answers.
         self._lock = threading.Lock()
         self.client = None
@@ -79,9 +81,10 @@ class CameraWindow:
         if not self.client.services_are_ready():
             with self._lock:
                 self.policy.refused()
-            self.node.get_logger().warning(
+            self.log.warning(
+                'no_camera_node',
                 f"tracker.acquisition: no parameter service of node '{self.camera}' "
-                '(tracker.camera_node) to set camera.roi on', throttle_duration_sec=5.0)
+                '(tracker.camera_node) to set camera.roi on')
             return
         future = self.client.set_parameters(
             [Parameter('camera.roi', Parameter.Type.INTEGER_ARRAY, roi)])
@@ -96,9 +99,9 @@ class CameraWindow:
         if not ok:
             with self._lock:
                 self.policy.refused()
-            self.node.get_logger().warning(
-                f"tracker.acquisition: '{self.camera}' refused camera.roi = {roi}: {reason}",
-                throttle_duration_sec=5.0)
+            self.log.warning(
+                'refused',
+                f"tracker.acquisition: '{self.camera}' refused camera.roi = {roi}: {reason}")
 
     def expects(self, width: int, height: int) -> bool:
         """Tell whether a frame of this size may be the window the policy asks for."""
