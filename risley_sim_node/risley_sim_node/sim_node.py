@@ -250,6 +250,8 @@ class SimNode(Node):
         # each rendered in turn (by the camera thread, or by the tick and on_joints).
         self._exposed: deque[float] = deque()
         self.frames_without_joint_states = 0
+        # rendered with the angles extrapolated past the newest joint state (<= 0.01 s)
+        self.frames_extrapolated = 0
         self.frames_before_joint_states = 0  # frames due before the motor node's first one
         self.renderer = self._renderer()
         self._rng = np.random.default_rng(p['sim.seed'] + 7)
@@ -619,7 +621,8 @@ class SimNode(Node):
                         self._joints_came.wait(remaining)
             with self._lock:
                 angles = self._prism_angles_measured(end)
-                first = self.measured.newest is None
+                newest = self.measured.newest
+                first = newest is None
             if angles is None and first:  # the motor node is not streaming yet: no fault
                 self.frames_before_joint_states += 1
                 self.log.info_once(
@@ -635,6 +638,8 @@ class SimNode(Node):
                     f'({self.frames_without_joint_states} in all): frame not rendered',
                 )
                 return
+            if newest < end:  # read out before a joint state covered its exposure
+                self.frames_extrapolated += 1
         window = exposure_window(end, self.p['sim.exposure_time'], self.p['sim.stamp_at'])
         stamp = to_stamp(window[2])
         # The truth goes out with each frame, under the frame's stamp: the target then.
@@ -739,6 +744,7 @@ class SimNode(Node):
             frames_skipped=self.frames_skipped,
             frames_reconfiguring=self.frames_reconfiguring,
             frames_without_joint_states=self.frames_without_joint_states,
+            frames_extrapolated=self.frames_extrapolated,
             frames_before_joint_states=self.frames_before_joint_states,
             render_ms=f'{elapsed * 1e3:.1f}',
             commands=self.commands.accepted,

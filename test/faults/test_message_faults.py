@@ -442,14 +442,17 @@ def test_sim_driven_by_the_motor_node_renders_each_frame_when_its_joint_states_c
     # Each frame waits for a joint state at or after its exposure, unless this process was
     # starved so long that MAX_EXPOSED exposures queued: then the oldest is read out with its
     # angles extrapolated 0.01 s at most (seen once in a fresh-clone CI run on a VM whose host
-    # stole CPU: 2.7 ms).
+    # stole CPU: 2.7 ms), and counted.  A joint state the sim had when it rendered was sent
+    # before the frame came here, so every frame uncovered here is one the sim counted.
     early = 0
     for at, stamp in rendered:
         covering = [s for when, s in sent if when <= at]
         assert covering and covering[-1] >= stamp - 0.01, (stamp, covering[-1:])
         early += covering[-1] < stamp
+    assert early <= sim.frames_extrapolated, (early, sim.frames_extrapolated)
     record_figure(f'sim_motor_node_frames_before_their_joint_states_{render_thread}',
-                  frames=len(rendered) - first, read_out_early=early)
+                  frames=len(rendered) - first, read_out_early=early,
+                  extrapolated=sim.frames_extrapolated)
     for _, m in truths:
         t = m.header.stamp.sec + 1e-9 * m.header.stamp.nanosec
         assert list(m.position) == pytest.approx(angles(t), abs=1e-6)  # stamps: float s
@@ -458,6 +461,39 @@ def test_sim_driven_by_the_motor_node_renders_each_frame_when_its_joint_states_c
     graph.spin_for(1.0)
     assert len(images) == count
     assert sim.frames_without_joint_states >= 3, sim.frames_without_joint_states
+
+
+@pytest.mark.parametrize('render_thread', [True, False], ids=['render_thread', 'in_timer'])
+def test_sim_counts_each_frame_it_rendered_with_extrapolated_angles(graph, render_thread):
+    """
+    Frames read out before a joint state covers their exposure are counted, none else.
+
+    Joint states come every 2 ms stamped 3 ms in the past and no frame waits for them
+    (sim.joint_state_wait 0): each frame due at a tick takes the angles extrapolated from a
+    joint state a few ms old, so every rendered frame is one extrapolated.  A starved moment
+    can leave the newest more than 0.01 s behind: that frame is not rendered, nor counted.
+    """
+    sim = graph.add(SimNode, **{'sim.simulate_motors': False, 'sim.camera_rate': 20.0,
+                                'sim.joint_state_wait': 0.0, 'sim.render_thread': render_thread})
+    joints = graph.publisher(JointState, '/prisms/joint_states')
+    start = time.monotonic()
+    while time.monotonic() < start + 1.5:
+        stamp = graph.now().nanoseconds * 1e-9 - 0.003
+        joints.publish(joint_state(to_stamp(stamp), [0.1, -0.2], [0.0, 0.0]))
+        graph.spin_for(0.002)
+    graph.spin_for(0.3)  # no joint states: no frame is rendered, the counts settle
+    rendered = sim.frames
+    assert rendered >= 10, (rendered, sim.frames_without_joint_states)  # 30 due in 1.5 s
+    assert sim.frames_extrapolated == rendered, (sim.frames_extrapolated, rendered)
+    # Joint states stamped 20 ms ahead cover every exposure: rendered, none counted.
+    start = time.monotonic()
+    while time.monotonic() < start + 1.0:
+        stamp = graph.now().nanoseconds * 1e-9 + 0.02
+        joints.publish(joint_state(to_stamp(stamp), [0.1, -0.2], [0.0, 0.0]))
+        graph.spin_for(0.002)
+    graph.spin_for(0.3)
+    assert sim.frames >= rendered + 10, (sim.frames, rendered)
+    assert sim.frames_extrapolated == rendered, (sim.frames_extrapolated, rendered)
 
 
 def test_tracker_diagnostics_warn_for_the_2_s_after_a_frame_that_outran_the_prisms(graph):
