@@ -355,7 +355,8 @@ def add_arguments(p) -> None:
         help='instead: the loop through the node graph per camera rate, window and load '
         '(risley_tools/graph_bench.py), with its options after it: --rates HZ.. --windows '
         'full|SIDE.. --loads N.. --through sim|sim-motor --jumps (re-acquisition after '
-        'jumps out of view) --output DIR --verbose')
+        'jumps out of view) --repeat N (each case N times: median and range) --output DIR '
+        '--verbose')
     p.add_argument('--no-transport', action='store_true',
                    help='skip the image transport between two processes (DDS)')
     p.add_argument('--check', action='store_true',
