@@ -219,18 +219,33 @@ def stamp_offsets(rig, effect, offsets):
     return found(before), found(after)
 
 
+def unambiguous(offsets):
+    """
+    Return the offsets that name one tick, checking that most do.
+
+    A tick stamped late can land at another offset of `offsets` too (seen once in a
+    fresh-clone CI run: a joint state at the frame's stamp as well as at its tick); such a
+    frame tells nothing.
+    """
+    clear = [d for d in offsets if not isinstance(d, tuple)]
+    assert len(clear) >= 3, offsets
+    return clear
+
+
 def exposure_time(effect, graph):
     """Stamped at the middle of an exposure of the new length: half of it before its end."""
     half = effect.value / 2
     before, after = stamp_offsets(SimRig(graph, effect.base), effect, (0.0, half))
-    assert set(before) == {0.0} and set(after) == {half}, (before, after)
+    assert set(unambiguous(before)) == {0.0} and set(unambiguous(after)) == {half}, (
+        before, after)
     return {}
 
 
 def stamp_at(effect, graph):
     """Stamped at the start of the 8 ms exposure instead of its middle."""
     before, after = stamp_offsets(SimRig(graph, effect.base), effect, (0.004, 0.008))
-    assert set(before) == {0.004} and set(after) == {0.008}, (before, after)
+    assert set(unambiguous(before)) == {0.004} and set(unambiguous(after)) == {0.008}, (
+        before, after)
     return {}
 
 
