@@ -146,8 +146,10 @@ def test_sim_graph_tracks_a_target_at_50_mm_per_s(tmp_path, system, solver):
     rmse = float(np.sqrt(np.mean(errors**2)))
     record_figure('e2e_sim_50mm', rmse_px=rmse, frames=len(errors))
     # Idle 0.43 px here; with the feed-forward velocity halved 1.9 px: the bound tells a
-    # broken loop from a busy machine.
-    assert rmse < 1.0, f'RMSE {rmse:.2f} px'
+    # broken loop from a busy machine. 1.05 px once in a fresh-clone CI run on a VM whose
+    # graph stalls (docs/results.md, "Three runs of each case"): 1.5 keeps 0.4 px below the
+    # broken loop's figure.
+    assert rmse < 1.5, f'RMSE {rmse:.2f} px'
     assert np.percentile(errors, 50) < 1.0
     assert len(listener.observations) > 0 and all(
         o.status == 0 for o in listener.observations[-20:]
