@@ -66,12 +66,11 @@ def processed_gap_max(observation_stamps, start: float, end: float) -> float:
 def bench_case(config: Path, out: Path, rate: float, window: str, load: int, graph: str,
                echo: bool = False, suffix: str = '') -> dict:
     """Run one case through the graph; return its figures."""
-    import os
     import time
 
     from risley_core.config import load_parameters, system_from_parameters
     from risley_tools.experiment import build_runs, execute
-    from risley_tools.load import busy_processes, steal_seconds
+    from risley_tools.load import busy_processes, steal_fraction, steal_seconds
     from risley_tools.score import read_recording
 
     camera = system_from_parameters(load_parameters(config)).camera
@@ -84,7 +83,7 @@ def bench_case(config: Path, out: Path, rate: float, window: str, load: int, gra
     began, stolen = time.monotonic(), steal_seconds()
     with busy_processes(load):
         result = execute(run, config, out, echo, graph=graph)
-    steal = (steal_seconds() - stolen) / ((time.monotonic() - began) * (os.cpu_count() or 1))
+    steal = steal_fraction(began, stolen)
     rec = read_recording(out / name / 'bag')
     stamps = sorted(ns * 1e-9 for ns, _ in rec['frames'])
     start, end = stamps[0], stamps[-1]

@@ -14,7 +14,7 @@ from pathlib import Path
 import subprocess
 import sys
 
-__all__ = ['busy_processes', 'steal_seconds']
+__all__ = ['busy_processes', 'steal_fraction', 'steal_seconds']
 
 # Spin; every 0.1 s check that the parent lives and the time limit is not reached.
 _SPIN = """
@@ -66,3 +66,14 @@ def steal_seconds() -> float:
         return int(fields[8]) / os.sysconf('SC_CLK_TCK')  # cpu user nice system idle ... steal
     except (OSError, IndexError, ValueError):
         return 0.0
+
+
+def steal_fraction(began: float, stolen: float) -> float:
+    """
+    Return the share of this machine's CPU the hypervisor took since (`began`, `stolen`).
+
+    `began`: time.monotonic() then, `stolen`: steal_seconds() then; per core, 0 to 1.
+    """
+    import time
+
+    return (steal_seconds() - stolen) / ((time.monotonic() - began) * (os.cpu_count() or 1))

@@ -20,7 +20,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
 from pathlib import Path
 import re
 import shutil
@@ -33,7 +32,7 @@ import numpy as np
 from risley_tools import joiner
 from risley_tools.arguments import number
 from risley_tools.background import BackgroundNode
-from risley_tools.load import steal_seconds
+from risley_tools.load import steal_fraction, steal_seconds
 
 HELP = ('run a graph for minutes on a moving target; print per minute its rates, gaps, '
         'stops, memory and joiners')
@@ -246,8 +245,7 @@ def soak(config: Path, out: Path, minutes: float, graph: str, joiners: bool,
                 'soak_paused_s': pause,  # the longest its loop overslept
                 # CPU the hypervisor gave other machines, per core of this one (a VM's
                 # neighbours): a graph starved by it is not starved by itself.
-                'steal_fraction': (steal_seconds() - stolen)
-                / ((time.monotonic() - began) * (os.cpu_count() or 1)),
+                'steal_fraction': steal_fraction(began, stolen),
                 'joiners': {r['kind']: r['first_message_s'] for r in joined},
                 'joiner_participants_s': {r['kind']: r['participant_s'] for r in joined},
             }
