@@ -40,9 +40,9 @@ NOTE = '<!-- written by scripts/gen_docs.py: edit the specs or ENDPOINTS, then r
 
 # Node name -> (module, its spec tuple, whether it declares the geometry keys too).
 NODES = {
-    'sim': ('risley_sim_node.sim_node', 'SPECS', True),
-    'tracker': ('risley_tracker_node.tracker_node', 'SPECS', True),
-    'motor': ('risley_motor_node.motor_node', 'SPECS', False),
+    'sim': ('risley_sim_node.parameters', 'SPECS', True),
+    'tracker': ('risley_tracker_node.parameters', 'SPECS', True),
+    'motor': ('risley_motor_node.parameters', 'SPECS', False),
     'camera': ('risley_camera_node.camera_node', 'CAMERA_SPECS', True),
     'prism_controller': ('risley_sim_node.controller_standin', 'SPECS', False),
 }

@@ -35,11 +35,11 @@ from rclpy.parameter import Parameter
 from risley_camera_node.camera_node import CAMERA_SPECS, CameraNode
 from risley_core.config import GEOMETRY_SPECS, load_rcl_yaml, ParameterError
 from risley_motor_node.motor_node import MotorNode
-from risley_motor_node.motor_node import SPECS as MOTOR_SPECS
+from risley_motor_node.parameters import SPECS as MOTOR_SPECS
 from risley_ros.params import set_startup_arguments
+from risley_sim_node.parameters import SPECS as SIM_SPECS
 from risley_sim_node.sim_node import SimNode
-from risley_sim_node.sim_node import SPECS as SIM_SPECS
-from risley_tracker_node.tracker_node import SPECS as TRACKER_SPECS
+from risley_tracker_node.parameters import SPECS as TRACKER_SPECS
 from risley_tracker_node.tracker_node import TrackerNode
 from suite import CONFIG, record_figure, ROOT
 

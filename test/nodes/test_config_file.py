@@ -17,10 +17,10 @@ from risley_core.config import (
     load_rcl_yaml,
     node_matches,
 )
-from risley_motor_node.motor_node import SPECS as MOTOR_SPECS
+from risley_motor_node.parameters import SPECS as MOTOR_SPECS
 from risley_sim_node.controller_standin import SPECS as STANDIN_SPECS
-from risley_sim_node.sim_node import SPECS as SIM_SPECS
-from risley_tracker_node.tracker_node import SPECS as TRACKER_SPECS
+from risley_sim_node.parameters import SPECS as SIM_SPECS
+from risley_tracker_node.parameters import SPECS as TRACKER_SPECS
 from suite import CONFIG, ROOT, SIM_CONFIG
 
 FILES = [str(SIM_CONFIG), str(CONFIG)]  # as the sim graphs load them

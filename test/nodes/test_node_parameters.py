@@ -20,7 +20,7 @@ def test_the_law_takes_every_tracker_node_parameter_it_has_a_field_for():
 
     from risley_core.config import MAX_ACCELERATION_SPEC, MAX_VELOCITY_SPEC
     from risley_core.control import settings_from_parameters
-    from risley_tracker_node.tracker_node import SPECS
+    from risley_tracker_node.parameters import SPECS
 
     specs = {s.name: s for s in (*SPECS, MAX_VELOCITY_SPEC, MAX_ACCELERATION_SPEC)}
     defaults = {name: spec.default for name, spec in specs.items()}
@@ -53,7 +53,7 @@ def test_the_law_takes_every_tracker_node_parameter_it_has_a_field_for():
 
 def test_the_sim_declares_the_tilt_errors_settable_and_the_budget_knows_them():
     from risley_core.studies import load_tolerances, SOURCES
-    from risley_sim_node.sim_node import SPECS
+    from risley_sim_node.parameters import SPECS
 
     specs = {s.name: s for s in SPECS}
     for name in ('errors.axis_tilt_deg', 'errors.face_tilt_deg'):

@@ -45,14 +45,14 @@ def test_a_changed_spec_makes_its_page_stale(monkeypatch):
     """Check the check: a new default of one tracker parameter changes the tracker page."""
     import dataclasses
 
-    from risley_tracker_node import tracker_node
+    from risley_tracker_node import parameters
 
     page = DOCS / 'nodes' / 'tracker.md'
     before = gen_docs.render(page.read_text())
-    specs = list(tracker_node.SPECS)
+    specs = list(parameters.SPECS)
     i = next(i for i, s in enumerate(specs) if s.name == 'tracker.command_latency')
     specs[i] = dataclasses.replace(specs[i], default=0.006)
-    monkeypatch.setattr(tracker_node, 'SPECS', tuple(specs))
+    monkeypatch.setattr(parameters, 'SPECS', tuple(specs))
     after = gen_docs.render(page.read_text())
     assert before == page.read_text() and after != before
     assert '| `tracker.command_latency` | double | `0.006` |' in after

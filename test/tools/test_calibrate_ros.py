@@ -22,7 +22,7 @@ from risley_core.config import GEOMETRY_SPECS, load_parameters, system_from_para
 from risley_core.optics import perturbed_from_parameters
 from risley_core.studies import BENCH_ERRORS, Drive, static_pointing_errors
 from risley_tools.calibrate import DEFAULT_TARGETS
-from risley_tracker_node.tracker_node import SPECS as TRACKER_SPECS
+from risley_tracker_node.parameters import SPECS as TRACKER_SPECS
 from suite import CONFIG
 
 pytestmark = pytest.mark.graph
