@@ -202,9 +202,12 @@ def test_image_flood_is_dropped_not_queued(graph, system, solver):
     tracker reports: the round trip of each frame (published -> its observation received),
     first at 10 Hz, one frame at a time.  The tracker processes at least one flood frame per
     unhurried round trip (half of that as the bound: the round trip includes the transport,
-    which overlaps the processing of the frame before), and no frame waits behind others: the
-    round trip's p95 under the flood stays within the spread measured over runs (with the
-    worker queueing every frame instead: 210 ms).
+    which overlaps the processing of the frame before), and the round trip's p95 under the
+    flood stays within the spread measured over runs.  That the worker drops rather than
+    queues is checked where it can be told apart, in
+    test/nodes/test_nodes.py::test_a_worker_behind_takes_the_newest_frame_and_drops_the_rest:
+    here the tracker keeps up with 200 Hz (a worker queueing every frame passed this test,
+    1000 of 1000 frames answered, p95 8 ms, 2026-12-21).
     """
     proc, out = start('risley_tracker_node', 'tracker_node')
     try:

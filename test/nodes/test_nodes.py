@@ -184,6 +184,52 @@ def test_a_search_that_cannot_be_traced_ahead_leaves_the_worker_tracking(context
         assert tracker._worker.is_alive() and tracker._prepared is tracker.tracker
 
 
+def test_a_worker_behind_takes_the_newest_frame_and_drops_the_rest(context):
+    """
+    Process the newest frame only when frames come faster than the worker: none queued.
+
+    The worker is held inside its first frame (the test takes the lock it needs for a frame's
+    settings) while ten more frames arrive through DDS, one at a time; released, it answers
+    the first and the last, and counts the nine between as dropped.  (A tracker that queued
+    its frames answered all eleven; on this machine the tracker keeps up with a 200 Hz flood,
+    so the load test's round trip cannot tell the two apart.)
+    """
+    with tracker_beside_a_helper(context) as (tracker, helper, executor):
+        observations = []
+        helper.create_subscription(TrackerObservation, '/tracker/observation',
+                                   observations.append, 100)
+        images = helper.create_publisher(Image, '/camera/image_raw', 2)
+        joints = helper.create_publisher(JointState, '/prisms/joint_states', 10)
+        assert spin_until(executor, lambda: min(
+            images.get_subscription_count(), joints.get_subscription_count()) > 0)
+        # The search is traced ahead under the same lock: let that finish first.
+        assert spin_until(executor, lambda: tracker._prepared is tracker.tracker)
+        now = tracker.get_clock().now().nanoseconds * 1e-9
+        for t in (now - 0.05, now + 0.05):
+            joints.publish(joint_state(stamp_at(t), [0.3, 2.0], [0.0, 0.0]))
+        assert spin_until(executor, lambda: tracker.angles.at(now) is not None)
+        frame = np.zeros((1024, 1360), np.uint8)
+        stamps = [stamp_at(now - 0.02 + 0.001 * k) for k in range(11)]
+
+        def deliver(stamp):
+            arrived = tracker._last_frame_at
+            images.publish(numpy_to_image(frame, 'mono8', stamp))
+            assert spin_until(executor, lambda: tracker._last_frame_at != arrived), (
+                tracker.rejected.last)
+
+        with tracker._settings_lock:
+            deliver(stamps[0])
+            with tracker._wake:  # the worker took the first frame and waits for the lock
+                assert tracker._wake.wait_for(lambda: tracker._frame is None, 5.0)
+            for stamp in stamps[1:]:
+                deliver(stamp)
+        assert spin_until(executor, lambda: len(observations) >= 2, 5.0), tracker.rejected.last
+        spin_until(executor, lambda: False, 0.5)  # a queued frame would be answered by now
+        answered = [(o.header.stamp.sec, o.header.stamp.nanosec) for o in observations]
+        assert answered == [(s.sec, s.nanosec) for s in (stamps[0], stamps[-1])]
+        assert tracker.dropped == 9 and tracker.frames == 2
+
+
 def test_tracker_counts_joint_states_out_of_order_and_holes(context):
     """Count, not silently ignore, joint states older than the newest and holes in the stream."""
     tracker = make(context, TrackerNode)
