@@ -328,6 +328,44 @@ def test_the_quick_experiments_rows_point_within_their_bounds(quick_experiment):
     assert not outside, outside
 
 
+# The headline static rows as docs/results.md gives them (35 points, `risley experiment` without
+# --quick), pointing RMSE [px] re-scored from their bags; five runs there, idle, 2026-12-20:
+# perfect 0.045 [0.045, 0.045], realistic 2.689 [2.685, 2.697], calibrated 0.172 [0.172, 0.173].
+HEADLINE_STATIC_BOUNDS = {
+    'static-perfect': (0.0, 0.1),  # 2.2x the figure
+    'static-realistic': (2.3, 3.1),  # +-15 %: the injected errors must reach the bench
+    'static-realistic-calibrated': (0.0, 0.35),  # 2x the figure, below the uncalibrated row
+}
+
+
+@pytest.mark.graph
+def test_the_headline_static_rows_point_within_their_bounds(quick_experiment, tmp_path):
+    """
+    Run the three static rows of the published table, 35 points each, and bound them.
+
+    The quick rows above hold 8 points; these are the rows docs/results.md publishes, with the
+    quick experiment's calibration file.  Every point must be held and shown.
+    """
+    out, _, _ = quick_experiment
+    calibration = out.parent / 'calibrated.yaml'
+    p = subprocess.run(
+        ['risley', 'experiment', '--calibration', str(calibration), '--only', 'static',
+         '--repeat', '1', '--config', str(CONFIG), '--output', str(tmp_path)],
+        capture_output=True, text=True, timeout=600,
+    )
+    assert p.returncode == 0, p.stdout[-3000:] + p.stderr[-3000:]
+    summaries = {row['name']: row for row in json.loads((tmp_path / 'summary.json').read_text())}
+    assert sorted(summaries) == sorted(HEADLINE_STATIC_BOUNDS), tuple(summaries)
+    figures = {}
+    for name, row in summaries.items():
+        shown, figures[name] = _rescore_static(tmp_path / name)
+        assert shown == row['count'] == row['reached'] == 35, (name, shown, row)
+    record_figure('headline_static_pointing_rmse', **figures)
+    outside = {name: f'{figures[name]:.3f} px not in {bounds}'
+               for name, bounds in HEADLINE_STATIC_BOUNDS.items()
+               if not bounds[0] <= figures[name] <= bounds[1]}
+    assert not outside, outside
+
 def test_score_names_a_folder_that_is_no_run(tmp_path):
     """Refuse a folder without run.json with a clear message, exit status 2."""
     p = subprocess.run(['risley', 'score', str(tmp_path)], capture_output=True, text=True,
