@@ -366,6 +366,7 @@ def test_the_headline_static_rows_point_within_their_bounds(quick_experiment, tm
                if not bounds[0] <= figures[name] <= bounds[1]}
     assert not outside, outside
 
+
 def test_score_names_a_folder_that_is_no_run(tmp_path):
     """Refuse a folder without run.json with a clear message, exit status 2."""
     p = subprocess.run(['risley', 'score', str(tmp_path)], capture_output=True, text=True,
