@@ -217,6 +217,20 @@ BOUNDS = {'prism_command': 1.5, 'joint_trajectory': 1.75, 'forward_position': 6.
           'forward_velocity': 1.5}
 
 
+def position_lead(camera_rate: float) -> float:
+    """
+    Return `tracker.command_latency` for a position-only controller [s].
+
+    As docs/actuators/ros2_control.md derives it: the transport (the default 5 ms), half the
+    command period (a position held for one period is best the target's at its middle) and
+    the stages' lag on a ramp without feed-forward, 1 / the position-loop gain (the stand-in's
+    stages are `Axis`, gain 40 /s).
+    """
+    from risley_core.control import Axis, AxisLimits
+
+    return 0.005 + 0.5 / camera_rate + 1.0 / Axis(AxisLimits(1.0, 1.0)).gain
+
+
 @pytest.mark.parametrize('output', list(BOUNDS))
 def test_ros2_control_outputs_drive_the_simulated_stages(tmp_path, system, solver, output):
     """
@@ -228,7 +242,11 @@ def test_ros2_control_outputs_drive_the_simulated_stages(tmp_path, system, solve
     the prisms renamed as a URDF would); the sim renders from those joint states.
     """
     names = {'prisms': {'joint_names': ['risley_prism_1', 'risley_prism_2']}}
-    extra = {**names, 'controller': {'type': output}, 'tracker': {'command_output': output}}
+    tracker = {'command_output': output}
+    if output == 'forward_position':
+        sim = yaml.safe_load((CONFIG.parent / 'sim.yaml').read_text())['/**/sim']
+        tracker['command_latency'] = position_lead(sim['ros__parameters']['sim']['camera_rate'])
+    extra = {**names, 'controller': {'type': output}, 'tracker': tracker}
     listener, t0, end, codes = run_graph('sim-ros2-control', tmp_path, system, solver,
                                          extra=extra)
     errors = true_errors(listener, system, t0, end)
