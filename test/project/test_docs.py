@@ -89,10 +89,12 @@ VARIANTS = [
 
 
 def node_class(node):
-    module, _, _ = gen_docs.NODES[node]
-    classes = {'sim': 'SimNode', 'tracker': 'TrackerNode', 'motor': 'MotorNode',
-               'camera': 'CameraNode'}
-    return getattr(importlib.import_module(module), classes[node])
+    classes = {'sim': ('risley_sim_node.sim_node', 'SimNode'),
+               'tracker': ('risley_tracker_node.tracker_node', 'TrackerNode'),
+               'motor': ('risley_motor_node.motor_node', 'MotorNode'),
+               'camera': ('risley_camera_node.camera_node', 'CameraNode')}
+    module, name = classes[node]
+    return getattr(importlib.import_module(module), name)
 
 
 def endpoint_of(entity, direction):
