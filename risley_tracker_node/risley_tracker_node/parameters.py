@@ -91,7 +91,8 @@ SPECS = (
         'tracker.command_latency',
         0.005,
         'from publishing a command to its effect at the motors (transport and the motor '
-        'cycle); commands are computed and stamped for then',
+        "cycle; with forward_position the stages' whole lag: docs/actuators/ros2_control.md); "
+        'commands are computed and stamped for then',
         's',
         0.0,
         1.0,

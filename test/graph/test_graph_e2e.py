@@ -208,12 +208,14 @@ def true_errors(listener, system, t_from, t_to):
     return np.array(errors)
 
 
-# Measured on 2026-12-21 on an idle 2-core machine, 3 runs each (docs/results.md): prism_command
-# through the stand-in 0.90-1.15 px, joint_trajectory 0.95-1.27, forward_velocity 0.97-1.10,
-# forward_position 4.41-4.48 (no velocity reaches a position-interface forward controller: the
-# stages lag).  Bounds about 1.4x the worst; a tracker that takes the wrong joint for prism 1,
-# or whose commands do not move the stages, loses the target (about 250 px).
-BOUNDS = {'prism_command': 1.5, 'joint_trajectory': 1.75, 'forward_position': 6.5,
+# Measured on 2026-12-21 on an idle 2-core machine, 3 runs each (docs/actuators/ros2_control.md):
+# prism_command through the stand-in 0.90-1.15 px, joint_trajectory 0.95-1.27, forward_velocity
+# 0.97-1.10.  Bounds about 1.4x the worst; a tracker that takes the wrong joint for prism 1, or
+# whose commands do not move the stages, loses the target (about 250 px).  forward_position with
+# `position_lead` (no velocity reaches a position-interface forward controller): 0.67-0.78 px
+# in three runs later that day, when prism_command gave 0.48-0.54; bound 1.75 (2.2x: that day's
+# machine was twice as fast as the morning's); with the default 5 ms latency 4.41-4.48 px.
+BOUNDS = {'prism_command': 1.5, 'joint_trajectory': 1.75, 'forward_position': 1.75,
           'forward_velocity': 1.5}
 
 
