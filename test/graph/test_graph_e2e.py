@@ -213,8 +213,8 @@ def true_errors(listener, system, t_from, t_to):
 # 0.97-1.10.  Bounds about 1.4x the worst; a tracker that takes the wrong joint for prism 1, or
 # whose commands do not move the stages, loses the target (about 250 px).  forward_position with
 # `position_lead` (no velocity reaches a position-interface forward controller): 0.67-0.78 px
-# in three runs later that day, when prism_command gave 0.48-0.54; bound 1.75 (2.2x: that day's
-# machine was twice as fast as the morning's); with the default 5 ms latency 4.41-4.48 px.
+# in three runs later that day, when prism_command gave 0.48-0.54 (half the morning's figures);
+# bound 1.75, 2.2x the worst; with the default 5 ms latency 4.41-4.48 px.
 BOUNDS = {'prism_command': 1.5, 'joint_trajectory': 1.75, 'forward_position': 1.75,
           'forward_velocity': 1.5}
 
