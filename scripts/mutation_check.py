@@ -9,7 +9,7 @@ uncommitted changes is refused.  Prints one line per mutation: caught (the tests
 SURVIVED (they passed: the claim is not checked) or ERROR (pytest could not run them).
 
     . ./env.sh && . "$VIRTUAL_ENV/opt/ros2-tools/setup.sh"
-    python scripts/mutation_check.py            # all, ~10 min on a 2-core machine
+    python scripts/mutation_check.py            # all, about 4 min on a 2-core machine
     python scripts/mutation_check.py --only feed-forward-not-clipped --list
 
 Exit status 1 when any mutation survived or errored.  docs/results.md#mutations quotes a run.
