@@ -199,6 +199,10 @@ def _ns(stamp):
     return stamp.sec * 1_000_000_000 + stamp.nanosec
 
 
+# [s] the fake camera's own timer jitter and then some (0.11 ms measured once, see below).
+STAMP_JITTER_FLOOR = 0.25e-3
+
+
 def _robust_jitter(diffs, period):
     """Spread of the frame intervals about the period, frames lost in between not counted [s]."""
     diffs = np.asarray(diffs, dtype=float)
@@ -297,10 +301,14 @@ def test_settings_reach_the_device_and_the_frames_honour_roi_binning_and_rate(
     # Two cores for the fake camera, the node and this listener: most frames, not all.
     assert counts['received'] >= 0.85 * sent, counts
     # The stamps come from the device's clock: steadier than the arrivals, and close to them.
+    # The fake camera times its frames by a software timer on this host, so its stamps jitter
+    # too (0.11 ms in a fresh-clone CI run whose arrivals jittered only 0.09 ms: the check
+    # failed there); below STAMP_JITTER_FLOOR the two cannot be told apart.
     arrivals = np.array(r.arrivals[r0:received], dtype=np.int64)
     stamp_jitter = _robust_jitter(diffs, period)
     arrival_jitter = _robust_jitter(np.diff(arrivals) * 1e-9, period)
-    assert stamp_jitter < 0.5 * arrival_jitter, (stamp_jitter, arrival_jitter)
+    assert stamp_jitter < max(0.5 * arrival_jitter, STAMP_JITTER_FLOOR), (
+        stamp_jitter, arrival_jitter)
     lead = (arrivals - stamps) * 1e-9  # ROS time is the system clock here
     assert -exposure < lead.min() and lead.max() < 0.05, (lead.min(), lead.max())
     assert values['stamp_source'] == 'device' and values['pixel_format'] == 'Mono8'
