@@ -41,9 +41,7 @@ import time
 
 from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
 from rclpy.time import Time
-from risley_core.config import (
-    ParameterError,
-)
+from risley_core.config import ParameterError
 from risley_core.control import AxisLimits, CommandInput
 from risley_core.hardware import HostLink, RoundTripClock, SetpointShaper
 from risley_core.hardware import protocol as p

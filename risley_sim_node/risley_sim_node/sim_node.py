@@ -29,9 +29,7 @@ from rclpy.clock import Clock as RosClock
 from rclpy.clock import ClockType
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
-from risley_core.config import (
-    ParameterError,
-)
+from risley_core.config import ParameterError
 from risley_core.control import (
     advance,
     AngleHistory,

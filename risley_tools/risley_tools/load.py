@@ -13,6 +13,7 @@ import os
 from pathlib import Path
 import subprocess
 import sys
+import time
 
 __all__ = ['busy_processes', 'steal_fraction', 'steal_seconds']
 
@@ -74,6 +75,4 @@ def steal_fraction(began: float, stolen: float) -> float:
 
     `began`: time.monotonic() then, `stolen`: steal_seconds() then; per core, 0 to 1.
     """
-    import time
-
     return (steal_seconds() - stolen) / ((time.monotonic() - began) * (os.cpu_count() or 1))

@@ -12,6 +12,7 @@ import time
 
 import numpy as np
 import pytest
+from risley_core.config import load_parameters
 from risley_core.control import AngleHistory, paper_dynamic_path, TargetPath
 from risley_core.optics import locate, project
 from risley_core.studies.scoring import path_start_time
@@ -19,7 +20,7 @@ from risley_ros.topics import stamp_seconds
 from risley_tools.experiment import Listener
 from risley_tools.launcher import executable, Graph
 from risley_tools.load import busy_processes
-from suite import CONFIG, record_figure
+from suite import CONFIG, record_figure, SIM_CONFIG
 import yaml
 
 pytestmark = pytest.mark.graph
@@ -246,8 +247,8 @@ def test_ros2_control_outputs_drive_the_simulated_stages(tmp_path, system, solve
     names = {'prisms': {'joint_names': ['risley_prism_1', 'risley_prism_2']}}
     tracker = {'command_output': output}
     if output == 'forward_position':
-        sim = yaml.safe_load((CONFIG.parent / 'sim.yaml').read_text())['/**/sim']
-        tracker['command_latency'] = position_lead(sim['ros__parameters']['sim']['camera_rate'])
+        camera_rate = load_parameters([SIM_CONFIG, CONFIG], 'sim')['sim.camera_rate']
+        tracker['command_latency'] = position_lead(camera_rate)
     extra = {**names, 'controller': {'type': output}, 'tracker': tracker}
     listener, t0, end, codes = run_graph('sim-ros2-control', tmp_path, system, solver,
                                          extra=extra)

@@ -280,6 +280,12 @@ QUICK_BOUNDS = {
 }
 
 
+def _outside(figures, bounds):
+    """Return {row: what is wrong} for each row of `bounds` whose figure [px] lies outside."""
+    return {name: f'{figures[name]:.3f} px not in {(lo, hi)}'
+            for name, (lo, hi) in bounds.items() if not lo <= figures[name] <= hi}
+
+
 # A real-time run kept up when the sim produced and the tracker processed 95 % of its frames
 # (the target of docs/results.md) and the latency p95 stayed below 50 ms (14-22 ms there, idle
 # and beside one busy process).
@@ -309,8 +315,7 @@ def test_the_quick_experiments_rows_point_within_their_bounds(quick_experiment):
     record_figure('quick_experiment_pointing_rmse', **figures, dynamic_frames=frames,
                   dynamic_processed=processed,
                   dynamic_latency_p95_ms=dynamic['latency_p95_s'] * 1e3)
-    outside = {name: f'{figures[name]:.3f} px not in {QUICK_BOUNDS[name]}' for name in QUICK_RUNS
-               if not QUICK_BOUNDS[name][0] <= figures[name] <= QUICK_BOUNDS[name][1]}
+    outside = _outside(figures, QUICK_BOUNDS)
     expected = 30.0 * (_run_path(out / 'dynamic-50mm-perfect').duration + 0.5)  # the window
     share, p95 = KEPT_UP
     if not (frames >= share * expected and processed >= share * frames
@@ -361,9 +366,7 @@ def test_the_headline_static_rows_point_within_their_bounds(quick_experiment, tm
         shown, figures[name] = _rescore_static(tmp_path / name)
         assert shown == row['count'] == row['reached'] == 35, (name, shown, row)
     record_figure('headline_static_pointing_rmse', **figures)
-    outside = {name: f'{figures[name]:.3f} px not in {bounds}'
-               for name, bounds in HEADLINE_STATIC_BOUNDS.items()
-               if not bounds[0] <= figures[name] <= bounds[1]}
+    outside = _outside(figures, HEADLINE_STATIC_BOUNDS)
     assert not outside, outside
 
 
