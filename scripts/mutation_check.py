@@ -214,6 +214,13 @@ MUTATIONS = (
           '    if ops is None:\n        ops = SCALAR\n    if len(k) != 7:\n'),),
         ('risley_core/test/optics/test_prism_tilt.py', '-k', 'bit_for_bit'),
     ),
+    Mutation(
+        'setpoints-not-led',
+        "the motor node leads each setpoint by the link's request delay",
+        'risley_motor_node/risley_motor_node/motor_node.py',
+        (('        applied = now + self._request_delay()\n', '        applied = now\n'),),
+        ('test/nodes/test_motor_node.py', '-k', 'lead_by'),
+    ),
 )
 
 

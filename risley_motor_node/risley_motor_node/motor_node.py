@@ -22,7 +22,11 @@ motor.command_timeout the stages decelerate to rest.  Angles are unwrapped again
 the measured ones, so a command 2 pi k away never spins a full turn; each cycle the
 command's reference (extrapolated along its feed-forward velocity) is followed by a
 `SetpointShaper` inside the velocity and acceleration limits, and only that is
-streamed.  A STATUS with values outside the documented ranges is never published.
+streamed.  The reference is taken for when the device will take the SETPOINT: the write time
+plus the request delay (serial.measure_request_delay: the round trips' median write-to-sample
+time, `RoundTripClock.request_delay`; else serial.request_delay), so a slow link (a USB
+adapter, an emulator) does not leave the stages behind a moving command by velocity x delay.
+A STATUS with values outside the documented ranges is never published.
 The lifecycle is the state machine's own: a transition that cannot do its part fails
 (configure without a valid device, activate without ENABLE).  One error path: a port
 that fails while active (SerialException / OSError, or serial.max_missing_replies
@@ -104,6 +108,8 @@ class MotorNode(LifecycleNode):
         self._baudrate = v['serial.baudrate']
         self._timeout = v['serial.timeout']
         self._max_missing = v['serial.max_missing_replies']
+        self._measure_request_delay = bool(v['serial.measure_request_delay'])
+        self._fixed_request_delay = v['serial.request_delay']
         self._reconnect_period = v['motor.reconnect_period']
         self._config = p.Configure(
             math.radians(v['motor.max_velocity_deg']),
@@ -592,8 +598,17 @@ class MotorNode(LifecycleNode):
                     f'{self._commands.command_timeout:g} s: decelerating the stages to rest'
                 )
             return self._shaper.step(dt, None)
-        (t1, f1), (t2, f2) = refs[0].at(now), refs[1].at(now)
+        applied = now + self._request_delay()
+        (t1, f1), (t2, f2) = refs[0].at(applied), refs[1].at(applied)
         return self._shaper.step(dt, (t1, t2), (f1, f2))
+
+    def _request_delay(self) -> float:
+        """How long [s] the next SETPOINT will take to reach the device."""
+        if not self._measure_request_delay:
+            return self._fixed_request_delay
+        measured = self._device_clock.request_delay
+        # A reply later than serial.timeout counts as missing: no delay beyond it is believed.
+        return 0.0 if measured is None else min(max(measured, 0.0), self._timeout)
 
     def _await_reply(self, seq: int, wait: float) -> list[p.Status]:
         """Read until the reply to `seq` came or `wait` s passed; return the STATUS read."""
@@ -637,6 +652,7 @@ class MotorNode(LifecycleNode):
             clock_offset_s=_rounded(self._device_clock.offset, 6),
             clock_uncertainty_ms=_rounded(self._device_clock.uncertainty, 3, 1e3),
             clock_restarts=self._device_clock.restarts,
+            request_delay_ms=f'{1e3 * self._request_delay():.3f}',
             **self.counters,
             **self._rejected.as_values(),
         )

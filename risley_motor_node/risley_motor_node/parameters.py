@@ -41,6 +41,23 @@ SPECS = (
         0.05,
     ),
     ParamSpec(
+        'serial.measure_request_delay',
+        True,
+        'lead each SETPOINT by the median time from a write to the device sampling, measured '
+        'from the round trips (half the round trip on a link as fast each way); false: by '
+        'serial.request_delay',
+    ),
+    ParamSpec(
+        'serial.request_delay',
+        0.0,
+        'time from writing a SETPOINT to the device taking it, which each setpoint leads by '
+        'when serial.measure_request_delay is false (for a link slower one way, e.g. a USB '
+        "adapter's latency timer on the replies)",
+        's',
+        0.0,
+        0.05,
+    ),
+    ParamSpec(
         'serial.max_missing_replies',
         20,
         'replies missing in a row after which the port counts as lost and is reopened',

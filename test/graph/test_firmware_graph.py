@@ -21,9 +21,11 @@ which it does not render.
 """
 
 import shutil
+import time
 
 import numpy as np
 import pytest
+from risley_tools.load import steal_fraction, steal_seconds
 from suite import missing, record_figure
 from test_graph_e2e import cruising, dynamic_path, run_graph, truth_errors
 
@@ -54,6 +56,17 @@ EXPOSURE_DELAY = 0.05  # [s] both runs (see above)
 # (a mutation of tracking.aim) the firmware run gave median 3.29-3.36 px (p95 4.3-5.2, RMSE
 # 4.3-5.1: the RMSE cannot tell), with tracker.feed_forward false 15.0 (p95 16.0).
 MEDIAN_BOUND = 1.0  # [px] 1.5x the worst of the 50 runs above, a third of the mutation's
+# 2026-12-21, with the hypervisor taking 11-29 % of the CPU (top's "st"), QEMU answered 200
+# SETPOINTs/s at 20 ms p50 (2.8-4.4 ms on 2026-12-20): the firmware's median was 0.94 here and
+# 1.04 in a fresh-clone CI run while the emulator's stayed 0.33, the stages a request's
+# delay behind the command.  The motor node now leads each SETPOINT by the measured request
+# delay (serial.measure_request_delay; 1-2.4 ms on /diagnostics in this graph): medians
+# 0.36-0.44 in 5 runs, 0.96 and 1.35 with the lead off (2 runs).  In 1 of those 5 and in both
+# without the lead QEMU went silent for 0.4-1.2 s (20 replies missing in a row: the motor node
+# reopened the port; 80-111 frames of 127, median 2.5 px): a starved emulator, which a chip
+# with its own core does not meet.  Such a run is run again, once, said so and recorded.
+FIRMWARE_ATTEMPTS = 2
+STOPPED_ANSWERING = 'STATUS replies missing in a row'  # the motor node's log when it loses a port
 
 
 def figures(graph, tmp_path, system, solver):
@@ -62,6 +75,7 @@ def figures(graph, tmp_path, system, solver):
         'sim': {'camera_rate': RATE, 'exposure_delay': EXPOSURE_DELAY},
         'motor': {'rate': MOTOR_RATE},
     }
+    began, stolen = time.monotonic(), steal_seconds()
     listener, t0, end, codes = run_graph(graph, tmp_path, system, solver, extra=extra)
     errors = truth_errors(listener, system, t0, end)
     stamps = [ns * 1e-9 for ns in sorted(listener.targets) if t0 <= ns * 1e-9 <= end]
@@ -74,7 +88,13 @@ def figures(graph, tmp_path, system, solver):
         'frames': len(errors),
         'produced': len(stamps),
         'min_frames': 0.9 * RATE * (end - t0),
+        'steal_fraction': steal_fraction(began, stolen),
     }, codes
+
+
+def qemu_stopped_answering(run_dir) -> bool:
+    """Return whether the motor node lost the port to QEMU's silence in this run."""
+    return STOPPED_ANSWERING in (run_dir / 'logs' / 'motor_node.log').read_text()
 
 
 def test_firmware_in_qemu_tracks_as_the_emulator_does(tmp_path, system, solver):
@@ -83,10 +103,22 @@ def test_firmware_in_qemu_tracks_as_the_emulator_does(tmp_path, system, solver):
         if shutil.which(tool) is None:
             missing(tool, HOW)
     runs = {}
-    for name, graph in (('emulator', 'sim-motor'), ('firmware', 'sim-firmware')):
-        (tmp_path / name).mkdir()
-        runs[name] = figures(graph, tmp_path / name, system, solver)
-        print(name, runs[name][0])
+    (tmp_path / 'emulator').mkdir()
+    runs['emulator'] = figures('sim-motor', tmp_path / 'emulator', system, solver)
+    print('emulator', runs['emulator'][0])
+    stalls = 0
+    for attempt in range(1, FIRMWARE_ATTEMPTS + 1):
+        run_dir = tmp_path / f'firmware-{attempt}'
+        run_dir.mkdir()
+        runs['firmware'] = figures('sim-firmware', run_dir, system, solver)
+        print(f'firmware (attempt {attempt})', runs['firmware'][0])
+        if not qemu_stopped_answering(run_dir):
+            break
+        stalls += 1
+        print(f'attempt {attempt}: QEMU stopped answering ({STOPPED_ANSWERING!r} in the motor '
+              f"node's log), the hypervisor took {runs['firmware'][0]['steal_fraction']:.0%} "
+              'of the CPU: not a measurement of the loop')
+    record_figure('e2e_sim_firmware_qemu_50mm_15hz', attempts=attempt, qemu_stalls=stalls)
     emulator, firmware = runs['emulator'][0], runs['firmware'][0]
     record_figure('e2e_sim_motor_emulator_50mm_15hz',
                   **{k: v for k, v in emulator.items() if k != 'min_frames'})
@@ -95,12 +127,12 @@ def test_firmware_in_qemu_tracks_as_the_emulator_does(tmp_path, system, solver):
     for name, f in (('emulator', emulator), ('firmware', firmware)):
         assert f['frames'] == f['produced'], (name, f)  # every produced frame scored
     assert emulator['produced'] > emulator['min_frames'], emulator
-    for name in ('emulator', 'firmware'):
-        log = (tmp_path / name / 'logs' / 'motor_node.log').read_text()
+    for name, where in (('emulator', tmp_path / 'emulator'), ('firmware', run_dir)):
+        log = (where / 'logs' / 'motor_node.log').read_text()
         assert 'Traceback' not in log, (name, log[-2000:])
         assert all(c in (0, -2, 130) for c in runs[name][1].values()), (name, runs[name][1])
     # QEMU itself stopped on the graph's SIGINT with status 0 (firmware_qemu's own is QEMU's).
-    qemu_log = (tmp_path / 'firmware' / 'logs' / 'firmware_qemu.log').read_text()
+    qemu_log = (run_dir / 'logs' / 'firmware_qemu.log').read_text()
     assert 'QEMU exited with status 0' in qemu_log, qemu_log[-2000:]
     assert runs['firmware'][1]['firmware_qemu'] == 0, runs['firmware'][1]
     record_figure('e2e_sim_firmware_qemu_50mm_15hz',
@@ -113,6 +145,9 @@ def test_firmware_in_qemu_tracks_as_the_emulator_does(tmp_path, system, solver):
              f"firmware: {firmware['produced']} frames produced, under 90 % of the camera's"),
             (firmware['median_px'] < MEDIAN_BOUND,
              f"firmware median {firmware['median_px']:.2f} px >= {MEDIAN_BOUND}"),
+            (not qemu_stopped_answering(run_dir),
+             f'QEMU stopped answering in all {FIRMWARE_ATTEMPTS} attempts (the hypervisor '
+             f"took {firmware['steal_fraction']:.0%} of the CPU in the last)"),
         ) if not ok
     ]
     assert not problems, '; '.join(problems)

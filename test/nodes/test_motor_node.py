@@ -475,3 +475,103 @@ def test_joint_states_are_stamped_when_the_device_sampled_them(harness):
             time.time() - (device._device_now() - device.t0), abs=0.01)
     finally:
         device.close()
+
+
+class _DelayedLinkDevice:
+    """
+    The device model behind a link that holds every byte `delay` s each way, from a thread.
+
+    As a slow USB adapter or an emulated controller does; each request is taken `delay` after
+    it was written, its reply read `delay` after that.  `sampled` maps each reply's positions
+    to the ROS (system) time the device took its request and sampled them.
+    """
+
+    def __init__(self, delay):
+        import collections
+        import pty
+        import threading
+
+        self.master, slave = pty.openpty()
+        self.port = os.ttyname(slave)
+        self._slave = slave
+        self.delay = delay
+        self.device = p_device(now=time.monotonic())
+        self.sampled = {}
+        self._inbound, self._outbound = collections.deque(), collections.deque()
+        self._parser = p.StreamParser()
+        self._stop = False
+        self._thread = threading.Thread(target=self._serve, daemon=True)
+        self._thread.start()
+
+    def _serve(self):
+        while not self._stop:
+            ready, _, _ = select.select([self.master], [], [], 0.0002)
+            now = time.monotonic()
+            if ready:
+                self._inbound.append((now + self.delay, os.read(self.master, 4096)))
+            while self._inbound and self._inbound[0][0] <= now:
+                reply = self.device.receive(self._inbound.popleft()[1], time.monotonic())
+                sampled_at = time.time()
+                for event in self._parser.feed(reply):
+                    if isinstance(event, p.Frame) and event.type == p.MessageType.STATUS:
+                        self.sampled[tuple(p.decode_status(event).positions)] = sampled_at
+                self._outbound.append((now + self.delay, reply))
+            while self._outbound and self._outbound[0][0] <= now:
+                os.write(self.master, self._outbound.popleft()[1])
+            self.device.step(time.monotonic())
+
+    def close(self):
+        self._stop = True
+        self._thread.join(2.0)
+        os.close(self.master)
+        os.close(self._slave)
+
+
+@pytest.mark.parametrize('measure, fixed, lag_low, lag_high', [
+    (True, 0.0, -1.5e-3, 1.5e-3),  # measured: 8 ms each way, the estimate's own case
+    (False, 0.008, -1.5e-3, 1.5e-3),  # told
+    (False, 0.0, 6.5e-3, 9.5e-3),  # not led: the stages a request delay behind
+])
+def test_setpoints_lead_by_the_request_delay_of_a_slow_link(
+    harness, measure, fixed, lag_low, lag_high
+):
+    """
+    A ramp followed through a link 8 ms each way: the stages where the command is, not 8 ms late.
+
+    The device's positions at the true times it sampled them (the device thread's record)
+    against the commanded ramp at those times; the lag is that error over the ramp's speed.
+    """
+    import numpy as np
+
+    speed, delay = 0.5, 0.008  # [rad/s], [s]
+    device = _DelayedLinkDevice(delay)
+    try:
+        h = harness(device.port, **node_params(**{
+            'motor.rate': 100.0,
+            'serial.measure_request_delay': measure,
+            'serial.request_delay': fixed,
+        }))
+        assert h.spin_until(lambda: len(h.states) >= 20, 10.0)
+        start = h.node.get_clock().now()
+        base = h.last().position[0]
+        t_end = time.monotonic() + 3.0
+        while time.monotonic() < t_end:  # commands stamped now, every 20 ms, as a tracker
+            tau = (h.node.get_clock().now() - start).nanoseconds * 1e-9
+            h.command(base + speed * tau, 0.0, speed, 0.0, stamp=h.node.get_clock().now())
+            h.spin_for(0.02)
+        t0 = start.nanoseconds * 1e-9
+        lags = []
+        for _, m in h.states[-150:-10]:  # the ramp's steady part
+            truth = device.sampled.get(tuple(m.position))
+            if truth is not None:
+                lags.append((base + speed * (truth - t0) - m.position[0]) / speed)
+        assert len(lags) > 100, len(lags)
+        lag = float(np.median(lags))
+        values = {kv.key: kv.value for kv in h.statuses()[-1].values}
+        print(f'measure={measure} fixed={fixed}: lag {1e3 * lag:.2f} ms, request delay '
+              f"{values['request_delay_ms']} ms on /diagnostics")
+        assert lag_low < lag < lag_high, (lag, values['request_delay_ms'])
+        expected = (delay if measure else fixed) * 1e3
+        assert float(values['request_delay_ms']) == pytest.approx(expected, abs=1.0), values
+    finally:
+        device.close()

@@ -7,8 +7,12 @@ so each exchange bounds the offset host - device to [sent - time, received - tim
 short window every exchange's bounds hold at once (the clocks drift by some 1e-4 at most,
 0.1 ms a second); their intersection is the offset's estimate, its midpoint the value and
 half its width the uncertainty.  So the bound is as tight as the fastest round trip in the
-window, whatever the host's scheduling does to the others.  Bounds that do not intersect
-(the device restarted, a clock jumped, drift beyond the window's width) start the window over.
+window, whatever the host's scheduling does to the others.  With the offset, each exchange
+also tells how long its request took to reach the device (write to sample, `request_delay`):
+what a host leads its next setpoint by, so that it holds when the device takes it.  Round
+trips cannot tell one way from the other: on a link slower back than forth by d the delay
+comes out d / 2 long (and the sample times d / 2 late).  Bounds that do not intersect (the
+device restarted, a clock jumped, drift beyond the window's width) start the window over.
 A camera's frames come one way only: `risley_camera_node.device_clock` fits their lower
 envelope instead.
 """
@@ -89,6 +93,21 @@ class RoundTripClock:
         if not self._bounds:
             return None
         return 0.5 * (self._highs[0].high - self._lows[0].low)
+
+    @property
+    def request_delay(self) -> float | None:
+        """
+        Return the median time [s] from a request's write to the device's sample, over the window.
+
+        Each exchange's is `device_time + offset - sent`: at least 0 and, like the offset, known
+        to within `uncertainty`.  None before the first exchange.
+        """
+        offset = self.offset
+        if offset is None:
+            return None
+        delays = sorted(offset - b.low for b in self._bounds)
+        n = len(delays)
+        return delays[n // 2] if n % 2 else 0.5 * (delays[n // 2 - 1] + delays[n // 2])
 
     def to_host(self, device_time: float) -> float | None:
         """Return the host time of a device time, or None before the first exchange."""

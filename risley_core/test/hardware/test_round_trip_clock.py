@@ -49,6 +49,34 @@ def test_sample_times_are_found_within_the_fastest_round_trip(drift_ppm):
     assert np.median(np.abs(errors)) < 0.5 * np.median(naive)
 
 
+@pytest.mark.parametrize('forward_extra, return_extra', [
+    (0.0, 0.0), (0.006, 0.006), (0.012, 0.012), (0.006, 0.0), (0.0, 0.006),
+])
+def test_the_request_delay_is_the_median_write_to_sample_time(forward_extra, return_extra):
+    """
+    A link that holds each request and reply longer (a slow emulator, a USB latency timer).
+
+    Round trips cannot tell one way from the other: the estimate is the truth's median within
+    the clock's uncertainty, and on a link as fast each way within 0.5 ms of it; where one
+    way is slower by `d` it is off by about d / 2 (the bias docs/nodes/motor.md states).
+    """
+    rng = np.random.default_rng(7)
+    sent, device, received, truth = _exchanges(5.0, -20.0, 100.0, rng)
+    sampled = truth + forward_extra
+    device = (sampled + 20.0) / (1.0 + 100e-6)
+    received = received + forward_extra + return_extra
+    clock = RoundTripClock()
+    for s, d, r in zip(sent, device, received):
+        clock.add(s, d, r)
+    window = device > device[-1] - clock.window
+    expected = np.median((sampled - sent)[window])
+    error = clock.request_delay - expected
+    assert abs(error) <= clock.uncertainty + 1e-9, (clock.request_delay, expected)
+    bias = 0.5 * (return_extra - forward_extra)
+    assert abs(error - bias) < 0.5e-3, (clock.request_delay, expected, bias)
+    assert RoundTripClock().request_delay is None
+
+
 def test_a_restarted_device_or_a_clock_jump_starts_the_window_over():
     rng = np.random.default_rng(5)
     sent, device, received, truth = _exchanges(4.0, 50.0, 0.0, rng)
