@@ -107,5 +107,5 @@
       baudrate: 1000000
       timeout: 0.05                  # [s] for a STATUS reply
       max_missing_replies: 20
-      measure_request_delay: true    # lead setpoints by the link's delay, from the round trips
-      request_delay: 0.0             # [s] the delay as told, with measure_request_delay false
+      measure_request_delay: false   # true: lead setpoints by half the round trip (docs/nodes/motor.md)
+      request_delay: 0.0             # [s] else the delay the setpoints lead by, as told

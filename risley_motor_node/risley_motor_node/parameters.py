@@ -42,10 +42,11 @@ SPECS = (
     ),
     ParamSpec(
         'serial.measure_request_delay',
-        True,
+        False,
         'lead each SETPOINT by the median time from a write to the device sampling, measured '
-        'from the round trips (half the round trip on a link as fast each way); false: by '
-        'serial.request_delay',
+        'from the round trips: half the round trip, right on a link as fast each way (native '
+        'USB, an emulator), too long behind a USB adapter whose latency timer holds the '
+        'replies; false: by serial.request_delay',
     ),
     ParamSpec(
         'serial.request_delay',

@@ -60,7 +60,7 @@ MEDIAN_BOUND = 1.0  # [px] 1.5x the worst of the 50 runs above, a third of the m
 # SETPOINTs/s at 20 ms p50 (2.8-4.4 ms on 2026-12-20): the firmware's median was 0.94 here and
 # 1.04 in a fresh-clone CI run while the emulator's stayed 0.33, the stages a request's
 # delay behind the command.  The motor node now leads each SETPOINT by the measured request
-# delay (serial.measure_request_delay; 1-2.4 ms on /diagnostics in this graph): medians
+# delay (serial.measure_request_delay true; 1-2.4 ms on /diagnostics in this graph): medians
 # 0.36-0.44 in 5 runs, 0.96 and 1.35 with the lead off (2 runs).  In 1 of those 5 and in both
 # without the lead QEMU went silent for 0.4-1.2 s (20 replies missing in a row: the motor node
 # reopened the port; 80-111 frames of 127, median 2.5 px): a starved emulator, which a chip
@@ -74,6 +74,9 @@ def figures(graph, tmp_path, system, solver):
     extra = {
         'sim': {'camera_rate': RATE, 'exposure_delay': EXPOSURE_DELAY},
         'motor': {'rate': MOTOR_RATE},
+        # QEMU's link is slow both ways alike (a byte per round trip): half the round trip is
+        # the way in, which the motor node then leads each SETPOINT by (see below)
+        'serial': {'measure_request_delay': True},
     }
     began, stolen = time.monotonic(), steal_seconds()
     listener, t0, end, codes = run_graph(graph, tmp_path, system, solver, extra=extra)
