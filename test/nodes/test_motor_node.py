@@ -483,7 +483,9 @@ class _DelayedLinkDevice:
 
     As a slow USB adapter or an emulated controller does; each request is taken `delay` after
     it was written, its reply read `delay` after that.  `sampled` maps each reply's positions
-    to the ROS (system) time the device took its request and sampled them.
+    to the ROS (system) time the device took its request and sampled them; `taken_after` holds
+    each request's true time from being read off the pty to being taken (`delay` and what this
+    thread, sharing the node's process and a busy machine, adds to it).
     """
 
     def __init__(self, delay):
@@ -497,6 +499,7 @@ class _DelayedLinkDevice:
         self.delay = delay
         self.device = p_device(now=time.monotonic())
         self.sampled = {}
+        self.taken_after = []
         self._inbound, self._outbound = collections.deque(), collections.deque()
         self._parser = p.StreamParser()
         self._stop = False
@@ -508,9 +511,11 @@ class _DelayedLinkDevice:
             ready, _, _ = select.select([self.master], [], [], 0.0002)
             now = time.monotonic()
             if ready:
-                self._inbound.append((now + self.delay, os.read(self.master, 4096)))
+                self._inbound.append((now + self.delay, now, os.read(self.master, 4096)))
             while self._inbound and self._inbound[0][0] <= now:
-                reply = self.device.receive(self._inbound.popleft()[1], time.monotonic())
+                _, arrived, data = self._inbound.popleft()
+                reply = self.device.receive(data, time.monotonic())
+                self.taken_after.append(time.monotonic() - arrived)
                 sampled_at = time.time()
                 for event in self._parser.feed(reply):
                     if isinstance(event, p.Frame) and event.type == p.MessageType.STATUS:
@@ -527,19 +532,20 @@ class _DelayedLinkDevice:
         os.close(self._slave)
 
 
-@pytest.mark.parametrize('measure, fixed, lag_low, lag_high', [
-    (True, 0.0, -1.5e-3, 1.5e-3),  # measured: 8 ms each way, the estimate's own case
-    (False, 0.008, -1.5e-3, 1.5e-3),  # told
-    (False, 0.0, 6.5e-3, 9.5e-3),  # not led: the stages a request delay behind
+@pytest.mark.parametrize('measure, fixed', [
+    (True, 0.0),  # measured: 8 ms each way, the estimate's own case
+    (False, 0.008),  # told
+    (False, 0.0),  # not led: the stages a request delay behind
 ])
-def test_setpoints_lead_by_the_request_delay_of_a_slow_link(
-    harness, measure, fixed, lag_low, lag_high
-):
+def test_setpoints_lead_by_the_request_delay_of_a_slow_link(harness, measure, fixed):
     """
     A ramp followed through a link 8 ms each way: the stages where the command is, not 8 ms late.
 
     The device's positions at the true times it sampled them (the device thread's record)
     against the commanded ramp at those times; the lag is that error over the ramp's speed.
+    Against the link's true delay (the thread's record: 8 ms and, on a busy machine, up to a
+    few more), the lag is that delay less the lead, within 1.5 ms: ~0 measured, the delay's
+    excess over 8 ms told, the whole delay not led.
     """
     import numpy as np
 
@@ -567,11 +573,18 @@ def test_setpoints_lead_by_the_request_delay_of_a_slow_link(
                 lags.append((base + speed * (truth - t0) - m.position[0]) / speed)
         assert len(lags) > 100, len(lags)
         lag = float(np.median(lags))
+        true_delay = float(np.median(device.taken_after))
         values = {kv.key: kv.value for kv in h.statuses()[-1].values}
+        reported = float(values['request_delay_ms']) * 1e-3
         print(f'measure={measure} fixed={fixed}: lag {1e3 * lag:.2f} ms, request delay '
-              f"{values['request_delay_ms']} ms on /diagnostics")
-        assert lag_low < lag < lag_high, (lag, values['request_delay_ms'])
-        expected = (delay if measure else fixed) * 1e3
-        assert float(values['request_delay_ms']) == pytest.approx(expected, abs=1.0), values
+              f'{1e3 * reported:.3f} ms on /diagnostics, {1e3 * true_delay:.3f} ms true')
+        expected_lag = 0.0 if measure else true_delay - fixed
+        assert abs(lag - expected_lag) < 1.5e-3, (lag, expected_lag, reported, true_delay)
+        # what /diagnostics says the node led by is the lead the stages show (true delay - lag)
+        led_by = true_delay - lag
+        if measure:
+            assert reported == pytest.approx(led_by, abs=1.5e-3), (reported, led_by)
+        else:
+            assert reported == pytest.approx(fixed, abs=1e-6), reported
     finally:
         device.close()
