@@ -652,7 +652,7 @@ class MotorNode(LifecycleNode):
             clock_offset_s=_rounded(self._device_clock.offset, 6),
             clock_uncertainty_ms=_rounded(self._device_clock.uncertainty, 3, 1e3),
             clock_restarts=self._device_clock.restarts,
-            request_delay_ms=f'{1e3 * self._request_delay():.3f}',
+            request_delay_ms=_rounded(self._request_delay(), 3, 1e3),
             **self.counters,
             **self._rejected.as_values(),
         )

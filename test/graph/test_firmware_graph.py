@@ -148,7 +148,7 @@ def test_firmware_in_qemu_tracks_as_the_emulator_does(tmp_path, system, solver):
              f"firmware: {firmware['produced']} frames produced, under 90 % of the camera's"),
             (firmware['median_px'] < MEDIAN_BOUND,
              f"firmware median {firmware['median_px']:.2f} px >= {MEDIAN_BOUND}"),
-            (not qemu_stopped_answering(run_dir),
+            (stalls < FIRMWARE_ATTEMPTS,
              f'QEMU stopped answering in all {FIRMWARE_ATTEMPTS} attempts (the hypervisor '
              f"took {firmware['steal_fraction']:.0%} of the CPU in the last)"),
         ) if not ok

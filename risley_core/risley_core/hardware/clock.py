@@ -21,6 +21,7 @@ from __future__ import annotations
 
 from collections import deque
 from dataclasses import dataclass
+import statistics
 
 __all__ = ['RoundTripClock']
 
@@ -105,9 +106,7 @@ class RoundTripClock:
         offset = self.offset
         if offset is None:
             return None
-        delays = sorted(offset - b.low for b in self._bounds)
-        n = len(delays)
-        return delays[n // 2] if n % 2 else 0.5 * (delays[n // 2 - 1] + delays[n // 2])
+        return statistics.median(offset - b.low for b in self._bounds)
 
     def to_host(self, device_time: float) -> float | None:
         """Return the host time of a device time, or None before the first exchange."""
