@@ -5,10 +5,12 @@ A lifecycle node with ros2_control hardware semantics: configure opens the port
 (with an exclusive lock), checks the device's IDENTITY (protocol version; the
 `serial.device_id` if set, and after a reconnect the unit seen first) and sends
 CONFIGURE (limits, watchdog); activate sends ENABLE; each cycle (motor.rate)
-reads the STATUS replies, writes the next SETPOINT and waits (serial.reply_wait at most)
-for its reply; /prisms/joint_states is each newest reply, stamped with the device time its
-encoders were sampled at, mapped to ROS time from the requests' and replies' times
-(`risley_core.hardware.RoundTripClock`; offset and uncertainty on /diagnostics); deactivate
+takes the STATUS replies read since the last, writes the next SETPOINT and waits
+(serial.reply_wait at most) for its reply; /prisms/joint_states is each newest reply, stamped
+with the device time its encoders were sampled at, mapped to ROS time from the requests'
+write times and the replies' arrival times (a thread reads the port and stamps what arrives:
+`port_reader.PortReader`; `risley_core.hardware.RoundTripClock`; offset and uncertainty on
+/diagnostics); deactivate
 sends DISABLE;
 `close()` (at exit) sends DISABLE and closes the port.  With `autostart` (default)
 it walks configure -> activate by itself.  Topic names are node-relative (but
@@ -39,7 +41,6 @@ device answers (visible as transitions on ~/transition_event), without a restart
 from __future__ import annotations
 
 import math
-import select
 import sys
 import time
 
@@ -50,6 +51,7 @@ from risley_core.control import AxisLimits, CommandInput
 from risley_core.hardware import HostLink, RoundTripClock, SetpointShaper
 from risley_core.hardware import protocol as p
 from risley_motor_node.parameters import SPECS
+from risley_motor_node.port_reader import PortReader
 from risley_msgs.msg import PrismCommand
 from risley_ros.diagnostics import Diagnostics, ERROR, OK, Rejections, ThrottledLog, WARN
 from risley_ros.node_main import run
@@ -121,6 +123,7 @@ class MotorNode(LifecycleNode):
         )
         self._link = HostLink(self._timeout)
         self._serial: serial.Serial | None = None
+        self._reader: PortReader | None = None  # stamps the replies as they arrive
         self._autostart = bool(v['autostart'])
         self._want_active = False  # activated and not deactivated by the user: reconnect to active
         self._fault: str | None = None
@@ -256,6 +259,7 @@ class MotorNode(LifecycleNode):
         self._published_time = -math.inf  # the device may have restarted: its time from 0
         try:
             self._serial.reset_input_buffer()  # what an earlier session left on the line
+            self._reader = PortReader(self._serial, self._now)
             self._identify()
             if self._new_config is not None:  # set while active, not sent before deactivation
                 self._config, self._new_config = self._new_config, None
@@ -326,6 +330,9 @@ class MotorNode(LifecycleNode):
             self.get_logger().warning(f'DISABLE not confirmed on {self._port}: {exc}')
 
     def _close_port(self) -> None:
+        if self._reader is not None:
+            self._reader.stop()
+            self._reader = None
         if self._serial is not None:
             try:
                 self._serial.close()
@@ -342,17 +349,19 @@ class MotorNode(LifecycleNode):
         return frame[4]
 
     def _read(self) -> list[p.Status | p.Identity]:
-        assert self._serial is not None
+        """Take what arrived; each reply's round trip ends when its bytes arrived."""
+        assert self._reader is not None
         missing, invalid = self._link.missing, self._link.invalid
-        data = self._serial.read(4096)
-        received = self._now()
-        replies = self._link.receive(data, time.monotonic())
-        for reply in replies:
-            if isinstance(reply, p.Status):
-                sent = self._sent_at.pop(reply.seq, None)
-                if sent is not None and sent <= received:
-                    self._device_clock.add(sent, reply.time, received)
-                self._on_status(reply)
+        replies: list[p.Status | p.Identity] = []
+        for received, mono, data in self._reader.take() or [(self._now(), time.monotonic(), b'')]:
+            new = self._link.receive(data, mono)
+            for reply in new:
+                if isinstance(reply, p.Status):
+                    sent = self._sent_at.pop(reply.seq, None)
+                    if sent is not None and sent <= received:
+                        self._device_clock.add(sent, reply.time, received)
+                    self._on_status(reply)
+            replies += new
         if self._link.missing > missing:
             self._log.warning(
                 'status_missing',
@@ -381,7 +390,7 @@ class MotorNode(LifecycleNode):
             while reply is None and time.monotonic() <= deadline:
                 reply = next((r for r in self._read() if r.seq == seq), None)
                 if reply is None:
-                    time.sleep(0.0005)
+                    self._reader.wait(deadline - time.monotonic())
             if reply is not None:
                 if not (
                     isinstance(reply, p.Status)
@@ -618,10 +627,7 @@ class MotorNode(LifecycleNode):
             remaining = deadline - time.monotonic()
             if remaining <= 0.0:
                 return statuses
-            try:
-                select.select([self._serial.fileno()], [], [], remaining)
-            except (AttributeError, ValueError):  # no file descriptor: poll
-                time.sleep(min(remaining, 0.0002))
+            self._reader.wait(remaining)
             read = [r for r in self._read() if isinstance(r, p.Status)]
             statuses += read
             if any(r.seq == seq for r in read):

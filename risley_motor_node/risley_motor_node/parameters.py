@@ -35,7 +35,8 @@ SPECS = (
         'serial.reply_wait',
         0.002,
         "how long a cycle waits for its SETPOINT's reply, to publish it at once (0: it is "
-        'read at the next cycle); at most a quarter of the cycle is waited',
+        'published at the next cycle; stamped when it arrived either way); at most a quarter '
+        'of the cycle is waited',
         's',
         0.0,
         0.05,

@@ -209,15 +209,17 @@ def true_errors(listener, system, t_from, t_to):
     return np.array(errors)
 
 
-# Measured on 2026-12-21 on an idle 2-core machine, 3 runs each (docs/actuators/ros2_control.md):
-# prism_command through the stand-in 0.90-1.15 px, joint_trajectory 0.95-1.27, forward_velocity
-# 0.97-1.10.  Bounds about 1.4x the worst; a tracker that takes the wrong joint for prism 1, or
-# whose commands do not move the stages, loses the target (about 250 px).  forward_position with
-# `position_lead` (no velocity reaches a position-interface forward controller): 0.67-0.78 px
-# in three runs later that day, when prism_command gave 0.48-0.54 (half the morning's figures);
-# bound 1.75, 2.2x the worst; with the default 5 ms latency 4.41-4.48 px.
-BOUNDS = {'prism_command': 1.5, 'joint_trajectory': 1.75, 'forward_position': 1.75,
-          'forward_velocity': 1.5}
+# Each output is run beside the tracker's own PrismCommand through the same stand-in, the
+# baseline, just before it: this VM's speed moves every output's figure together (idle on
+# 2026-12-21, docs/actuators/ros2_control.md: baseline 0.48-1.15 px, joint_trajectory +3 to
+# +10 %, forward_velocity +4 %, forward_position with `position_lead` x 1.2-1.6; with both
+# cores kept busy on 2026-12-22 all four 1.2-1.3 px; in a fresh-clone CI run joint_trajectory
+# 1.76 and forward_position 1.94 beside a baseline that passed 1.5).  An output is held to
+# twice its baseline; forward_position without its lead scores x 9 (4.4 px), a tracker that
+# takes the wrong joint for prism 1, or whose commands do not move the stages, loses the target
+# (about 250 px).  Every run is also held to 3 px, under the 4.4 px of the unled position.
+RATIO_BOUND = 2.0
+RMSE_BOUND = 3.0  # [px]
 
 
 def position_lead(camera_rate: float) -> float:
@@ -234,34 +236,55 @@ def position_lead(camera_rate: float) -> float:
     return 0.005 + 0.5 / camera_rate + 1.0 / Axis(AxisLimits(1.0, 1.0)).gain
 
 
-@pytest.mark.parametrize('output', list(BOUNDS))
-def test_ros2_control_outputs_drive_the_simulated_stages(tmp_path, system, solver, output):
-    """
-    The tracker's outputs through the controller stand-in, scored from the truth.
-
-    The stand-in plays joint_trajectory_controller or forward_command_controller (or, for
-    prism_command, the motor node's receiver: the same path with the tracker's own output)
-    and joint_state_broadcaster (/joint_states with a third joint, prism 2 before prism 1,
-    the prisms renamed as a URDF would); the sim renders from those joint states.
-    """
+def ros2_control_run(tmp_path, system, solver, output):
+    """Run sim-ros2-control with the tracker's `output`; return its figures, checked for losses."""
     names = {'prisms': {'joint_names': ['risley_prism_1', 'risley_prism_2']}}
     tracker = {'command_output': output}
     if output == 'forward_position':
         camera_rate = load_parameters([SIM_CONFIG, CONFIG], 'sim')['sim.camera_rate']
         tracker['command_latency'] = position_lead(camera_rate)
     extra = {**names, 'controller': {'type': output}, 'tracker': tracker}
-    listener, t0, end, codes = run_graph('sim-ros2-control', tmp_path, system, solver,
+    (tmp_path / output).mkdir()
+    listener, t0, end, codes = run_graph('sim-ros2-control', tmp_path / output, system, solver,
                                          extra=extra)
     errors = true_errors(listener, system, t0, end)
     produced = sum(t0 <= ns * 1e-9 <= end for ns in listener.targets)
     processed = sum(t0 <= stamp_seconds(o.header.stamp) <= end for o in listener.observations)
-    rmse = float(np.sqrt(np.mean(errors**2)))
-    record_figure(f'e2e_ros2_control_{output}', rmse_px=rmse, frames=len(errors),
-                  produced=produced, processed=processed)
-    assert len(errors) >= 0.95 * produced > 0, (len(errors), produced)
-    assert processed >= 0.95 * produced, (processed, produced)
-    assert all(c in (0, -2, 130) for c in codes.values()), codes
-    assert rmse < BOUNDS[output], f'RMSE {rmse:.2f} px'
+    assert len(errors) >= 0.95 * produced > 0, (output, len(errors), produced)
+    assert processed >= 0.95 * produced, (output, processed, produced)
+    assert all(c in (0, -2, 130) for c in codes.values()), (output, codes)
+    finite = errors[np.isfinite(errors)]
+    return {
+        'rmse_px': float(np.sqrt(np.mean(errors**2))),
+        'p95_px': float(np.percentile(finite, 95)) if len(finite) else math.inf,
+        'max_px': float(errors.max()),
+        'frames': len(errors),
+        'produced': produced,
+        'processed': processed,
+    }
+
+
+@pytest.mark.parametrize('output', ['joint_trajectory', 'forward_position', 'forward_velocity'])
+def test_ros2_control_outputs_drive_the_simulated_stages(tmp_path, system, solver, output):
+    """
+    The tracker's outputs through the controller stand-in, each beside its baseline.
+
+    Scored from the truth; the baseline is the tracker's own PrismCommand through the same
+    stand-in, run just before.
+
+    The stand-in plays joint_trajectory_controller or forward_command_controller (for the
+    baseline, prism_command, the motor node's receiver: the same path with the tracker's own
+    output) and joint_state_broadcaster (/joint_states with a third joint, prism 2 before
+    prism 1, the prisms renamed as a URDF would); the sim renders from those joint states.
+    """
+    baseline = ros2_control_run(tmp_path, system, solver, 'prism_command')
+    run = ros2_control_run(tmp_path, system, solver, output)
+    ratio = run['rmse_px'] / baseline['rmse_px']
+    record_figure(f'e2e_ros2_control_{output}', **run, ratio_to_prism_command=ratio,
+                  prism_command_rmse_px=baseline['rmse_px'])
+    assert baseline['rmse_px'] < RMSE_BOUND, baseline
+    assert run['rmse_px'] < RMSE_BOUND, run
+    assert ratio < RATIO_BOUND, (ratio, run, baseline)
 
 
 @pytest.mark.graph

@@ -545,7 +545,9 @@ def test_setpoints_lead_by_the_request_delay_of_a_slow_link(harness, measure, fi
     against the commanded ramp at those times; the lag is that error over the ramp's speed.
     Against the link's true delay (the thread's record: 8 ms and, on a busy machine, up to a
     few more), the lag is that delay less the lead, within 1.5 ms: ~0 measured, the delay's
-    excess over 8 ms told, the whole delay not led.
+    excess over 8 ms told, the whole delay not led.  The measured delay is within 0.5 ms of the
+    true one: every reply comes after `serial.reply_wait`, and stamped when the next cycle read
+    it the delay came out 0.5-1.1 ms long.
     """
     import numpy as np
 
@@ -578,6 +580,8 @@ def test_setpoints_lead_by_the_request_delay_of_a_slow_link(harness, measure, fi
         reported = float(values['request_delay_ms']) * 1e-3
         print(f'measure={measure} fixed={fixed}: lag {1e3 * lag:.2f} ms, request delay '
               f'{1e3 * reported:.3f} ms on /diagnostics, {1e3 * true_delay:.3f} ms true')
+        if measure:  # the estimate against the truth: the replies stamped as they arrive
+            assert abs(reported - true_delay) < 0.5e-3, (reported, true_delay)
         expected_lag = 0.0 if measure else true_delay - fixed
         assert abs(lag - expected_lag) < 1.5e-3, (lag, expected_lag, reported, true_delay)
         # what /diagnostics says the node led by is the lead the stages show (true delay - lag)

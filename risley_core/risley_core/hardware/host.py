@@ -10,6 +10,8 @@ line are `risley_core.hardware.protocol`.
 
 from __future__ import annotations
 
+import math
+
 from risley_core.control.motion import advance, Axis, AxisLimits
 from risley_core.hardware.protocol import (
     BadFrame,
@@ -200,7 +202,17 @@ class SetpointShaper:
         With targets None, decelerate to rest at the acceleration limit (a stale command
         stream).
         """
-        refs = None if targets is None else tuple(zip(targets, feed_forward))
-        advance(self.axes, 0.0, dt, self.max_substep, lambda t: refs)
+        if targets is None:
+            advance(self.axes, 0.0, dt, self.max_substep, lambda t: None)
+        else:
+            # The reference moves on along its feed-forward through the step, as the device
+            # moves a setpoint on, and is at `targets` at the step's end: held there, the
+            # substeps before would chase a target ahead of them (the stream ~dt/2 ahead of
+            # a ramp).  And the law takes each substep's target at the substep's end, which
+            # puts it one substep h ahead of the reference: each target is taken h earlier.
+            h = dt / max(1, math.ceil(dt / self.max_substep))  # advance's substep
+            refs = tuple(zip(targets, feed_forward))
+            advance(self.axes, 0.0, dt, self.max_substep,
+                    lambda t: [(x + v * (t - dt - h), v) for x, v in refs])
         a1, a2 = self.axes
         return Setpoint(a1.position, a1.velocity, a2.position, a2.velocity)

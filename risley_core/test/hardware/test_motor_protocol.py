@@ -545,6 +545,24 @@ def test_setpoint_shaper_streams_inside_the_limits():
     shaper.reset((0.0, 0.0), (100.0, -100.0))
     assert shaper.axes[0].velocity == VMAX and shaper.axes[1].velocity == -VMAX
 
+@pytest.mark.parametrize('rate', [30.0, 100.0, 200.0, 1000.0])
+def test_setpoint_shaper_streams_a_ramp_on_the_reference_not_ahead_of_it(rate):
+    """
+    On a ramp with its feed-forward the streamed setpoints are the reference, at every rate.
+
+    The reference taken at each step's end and held through its substeps put the stream ahead
+    of a ramp by about half a step plus one substep (5.6 ms at 100 Hz, 3.3 ms at 200 Hz).
+    """
+    speed, dt = 0.5, 1.0 / rate
+    shaper = SetpointShaper(AxisLimits(VMAX, AMAX))
+    shaper.reset((0.0, 1.0), (speed, -speed))
+    leads = []
+    for k in range(1, round(2.0 * rate)):
+        t = k * dt
+        sp = shaper.step(dt, (speed * t, 1.0 - speed * t), (speed, -speed))
+        leads += [(sp.position1 - speed * t) / speed, (1.0 - speed * t - sp.position2) / speed]
+    assert max(abs(x) for x in leads[len(leads) // 2:]) < 1e-6  # [s]
+
 
 # -- docs/protocol.md is the firmware writer's spec: its examples and tables must hold -------
 PROTOCOL_PAGE = ROOT / 'docs' / 'protocol.md'
