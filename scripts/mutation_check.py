@@ -221,6 +221,22 @@ MUTATIONS = (
         (('        applied = now + self._request_delay()\n', '        applied = now\n'),),
         ('test/nodes/test_motor_node.py', '-k', 'lead_by'),
     ),
+    Mutation(
+        'replies-stamped-when-taken',
+        'the round trips end when the replies arrived, not when a cycle takes them',
+        'risley_motor_node/risley_motor_node/port_reader.py',
+        (('                return chunks\n',
+          '                return [(self._clock(), time.monotonic(), '
+          "b''.join(c[2] for c in chunks))]\n"),),
+        ('test/nodes/test_motor_node.py', '-k', 'lead_by and True'),
+    ),
+    Mutation(
+        'shaper-reference-held',
+        'the setpoint shaper streams a ramp on its reference',
+        'risley_core/risley_core/hardware/host.py',
+        (('lambda t: [(x + v * (t - dt - h), v) for x, v in refs]', 'lambda t: refs'),),
+        ('risley_core/test/hardware/test_motor_protocol.py', '-k', 'ramp_on_the_reference'),
+    ),
 )
 
 
