@@ -228,7 +228,7 @@ MUTATIONS = (
         (('                return chunks\n',
           '                return [(self._clock(), time.monotonic(), '
           "b''.join(c[2] for c in chunks))]\n"),),
-        ('test/nodes/test_motor_node.py', '-k', 'lead_by and True'),
+        ('test/nodes/test_port_reader.py',),
     ),
     Mutation(
         'shaper-reference-held',
