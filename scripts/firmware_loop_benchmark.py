@@ -15,46 +15,22 @@ beside it.  Needs the firmware tools (scripts/firmware_tools.sh) and a built tre
 """
 
 import argparse
-import json
-import math
-import os
-from pathlib import Path
-import statistics
-import subprocess
 import sys
 
-ROOT = Path(__file__).resolve().parents[1]
-FIGURES = ROOT / 'output' / 'faults' / 'figures.json'
+from pairs import busy_processes, graph_env, mean_interval, run_test, summary
+
 TEST = 'test/graph/test_firmware_graph.py'
 EMULATOR = 'e2e_sim_motor_emulator_50mm_15hz'
 FIRMWARE = 'e2e_sim_firmware_qemu_50mm_15hz'
-# two-sided 97.5 % quantiles of Student's t for 1..30 degrees of freedom (then 1.96)
-T975 = (12.706, 4.303, 3.182, 2.776, 2.571, 2.447, 2.365, 2.306, 2.262, 2.228, 2.201, 2.179,
-        2.160, 2.145, 2.131, 2.120, 2.110, 2.101, 2.093, 2.086, 2.080, 2.074, 2.069, 2.064,
-        2.060, 2.056, 2.052, 2.048, 2.045, 2.042)
 
 
 def one_pair(env: dict) -> dict | None:
     """Run the test once; return its two graphs' figures, None if it wrote none."""
-    if FIGURES.exists():
-        FIGURES.unlink()
-    done = subprocess.run([sys.executable, '-m', 'pytest', '-q', '-p', 'no:cacheprovider', TEST],
-                          cwd=ROOT, env=env, capture_output=True, text=True)
-    if not FIGURES.exists():
-        print(done.stdout[-2000:], done.stderr[-2000:], file=sys.stderr)
-        return None
-    figures = json.loads(FIGURES.read_text())
+    figures, passed, tail = run_test([TEST], env)
     if EMULATOR not in figures or FIRMWARE not in figures:
+        print(tail, file=sys.stderr)
         return None
-    return {'emulator': figures[EMULATOR], 'firmware': figures[FIRMWARE],
-            'passed': done.returncode == 0}
-
-
-def summary(values: list[float]) -> str:
-    if len(values) < 2:
-        return ', '.join(f'{v:.3g}' for v in values)
-    mean, sd = statistics.mean(values), statistics.stdev(values)
-    return f'mean {mean:.3f}, sd {sd:.3f}, range {min(values):.3f}..{max(values):.3f}'
+    return {'emulator': figures[EMULATOR], 'firmware': figures[FIRMWARE], 'passed': passed}
 
 
 def main() -> int:
@@ -64,10 +40,8 @@ def main() -> int:
     args = ap.parse_args()
     if args.pairs < 2:
         ap.error('--pairs must be at least 2')
-    env = {**os.environ, 'ROS_AUTOMATIC_DISCOVERY_RANGE': 'LOCALHOST'}
-    env.setdefault('ROS_DOMAIN_ID', str(os.getpid() % 100 + 1))
-    busy = [subprocess.Popen([sys.executable, '-c', 'while True: pass'])
-            for _ in range(args.load)]
+    env = graph_env()
+    busy = busy_processes(args.load)
     pairs = []
     try:
         for k in range(args.pairs):
@@ -89,15 +63,14 @@ def main() -> int:
         return 1
     diff = [p['firmware']['rmse_px'] - p['emulator']['rmse_px'] for p in pairs]
     n = len(diff)
-    mean, se = statistics.mean(diff), statistics.stdev(diff) / math.sqrt(n)
-    t = T975[n - 2] if n - 1 <= len(T975) else 1.96
+    mean, se, low, high = mean_interval(diff)
     print(f'\n{n} pairs of {args.pairs} scored, {sum(p["passed"] for p in pairs)} tests passed, '
           f'load {args.load}')
     for name in ('emulator', 'firmware'):
         for key in ('rmse_px', 'steady_p95_px', 'median_px', 'frames'):
             print(f'{name:9s} {key:14s} ' + summary([float(p[name][key]) for p in pairs]))
     print(f'firmware minus emulator RMSE: mean {mean:.3f} px, standard error {se:.3f}, '
-          f'95 % interval {mean - t * se:.3f} .. {mean + t * se:.3f} px')
+          f'95 % interval {low:.3f} .. {high:.3f} px')
     return 0
 
 
