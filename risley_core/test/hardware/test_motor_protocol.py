@@ -545,6 +545,7 @@ def test_setpoint_shaper_streams_inside_the_limits():
     shaper.reset((0.0, 0.0), (100.0, -100.0))
     assert shaper.axes[0].velocity == VMAX and shaper.axes[1].velocity == -VMAX
 
+
 @pytest.mark.parametrize('rate', [30.0, 100.0, 200.0, 1000.0])
 def test_setpoint_shaper_streams_a_ramp_on_the_reference_not_ahead_of_it(rate):
     """
