@@ -140,6 +140,7 @@ class MotorNode(LifecycleNode):
         self._sent_at: dict[int, float] = {}  # SEQ -> when the request was written [ROS s]
         self._device_clock = RoundTripClock()
         self._published_time = -math.inf  # device time of the newest STATUS published
+        self._published_stamp_ns = -1  # its stamp [ns of ROS time]; kept across reconnects
         self._values = v
         serve_changes(self, SPECS, v, self._apply, self._check_limits)
         self._closed = False
@@ -150,6 +151,7 @@ class MotorNode(LifecycleNode):
             'device_errors': 0,
             'watchdog_replies': 0,
             'wrong_device': 0,
+            'stamps_behind': 0,
         }
         self._rejected = Rejections(self)
         self._log = ThrottledLog(self.get_logger(), period=2.0)
@@ -634,12 +636,31 @@ class MotorNode(LifecycleNode):
                 return statuses
 
     def _publish(self, status: p.Status) -> None:
-        """Publish a STATUS newer than the last, stamped with its device time in ROS time."""
-        if status.time < self._published_time:
+        """
+        Publish a STATUS newer than the last, stamped with its device time in ROS time.
+
+        The stamps increase strictly: a sample the device took at the time of the last (two
+        requests taken at once) is the same sample, and one whose stamp would not be after the
+        last published (the clock's offset stepped back by more than the samples' spacing) is
+        counted (`stamps_behind`) and not published, so that no subscriber meets joint states
+        out of order.
+        """
+        if status.time <= self._published_time:
             return
         self._published_time = status.time
         host = self._device_clock.to_host(status.time)
-        stamp = Time(nanoseconds=round((self._now() if host is None else host) * 1e9))
+        stamp_ns = round((self._now() if host is None else host) * 1e9)
+        if stamp_ns <= self._published_stamp_ns:
+            self.counters['stamps_behind'] += 1
+            self._log.warning(
+                'stamps_behind',
+                f'a STATUS stamped {(self._published_stamp_ns - stamp_ns) * 1e-9:.4f} s before '
+                f"the last published (the device clock's offset stepped back): not published "
+                f'({self.counters["stamps_behind"]} in all)',
+            )
+            return
+        self._published_stamp_ns = stamp_ns
+        stamp = Time(nanoseconds=stamp_ns)
         self._pub.publish(joint_state(stamp.to_msg(), status.positions, status.velocities))
         self.counters['published'] += 1
 

@@ -23,6 +23,7 @@ from rclpy.parameter import Parameter
 from risley_core.hardware import HostLink
 from risley_core.hardware import protocol as p
 from risley_motor_node.motor_node import MotorNode
+from risley_ros.topics import stamp_seconds
 from sensor_msgs.msg import JointState
 import serial
 
@@ -148,6 +149,44 @@ def test_a_command_stamped_zero_is_taken_as_stamped_now_and_counted(emulator, ha
     assert h.spin_until(lambda: abs(h.last().position[0] - 0.3) < 1e-3, 5.0)
     assert h.node._rejected.counts.get('unstamped_commands') == 1
     assert h.rejected() == 0
+
+
+def test_joint_state_stamps_increase_strictly(emulator, harness):
+    """
+    A sample published once, and none stamped at or before the last published.
+
+    Two requests the device took at one time give the same sample twice; a clock offset that
+    stepped back by more than the samples' spacing would stamp a sample before the last one
+    (the tracker then ignores it, "stamped ... before the newest"). Crafted STATUS replies, far
+    ahead of the device's own in device time, go through the node's publishing step.
+    """
+    _, port = emulator()
+    h = harness(port, **node_params())
+    assert h.spin_until(lambda: len(h.states) >= 10, 10.0)
+    node = h.node
+    base = node._published_time + 100.0  # the device's own replies are older from now on
+
+    def status(t):
+        return p.Status(0, p.ErrorFlag(0), p.StateFlag(0), p.MessageType.SETPOINT, 65536, t,
+                        0.1, 0.0, 0.2, 0.0)
+
+    def published(t):
+        n = len(h.states)
+        node._publish(status(t))
+        h.spin_for(0.2)
+        # the crafted ones only, stamped some 100 s ahead (the device's own may be in flight)
+        return [stamp_seconds(m.header.stamp) for _, m in h.states[n:]
+                if stamp_seconds(m.header.stamp) > time.time() + 50.0]
+
+    first = published(base)
+    assert len(first) == 1
+    assert published(base) == []  # the same sample again
+    offset = node._device_clock.offset
+    node._device_clock.to_host = lambda t: t + offset - 0.05  # the offset steps back 50 ms
+    assert published(base + 0.01) == []  # it would be stamped 40 ms before the last
+    assert node.counters['stamps_behind'] == 1
+    later = published(base + 0.1)  # 50 ms after the last: published
+    assert len(later) == 1 and later[0] > first[0]
 
 
 def test_unplug_and_replug_without_restart(emulator, harness):
