@@ -218,7 +218,11 @@ def true_errors(listener, system, t_from, t_to):
 # twice its baseline; forward_position without its lead scores x 9 (4.4 px), a tracker that
 # takes the wrong joint for prism 1, or whose commands do not move the stages, loses the target
 # (about 250 px).  Every run is also held to 3 px, under the 4.4 px of the unled position.
-RATIO_BOUND = 2.0
+# forward_position's ratio over 12 pairs on 2026-12-22 (scripts/ros2_control_benchmark.py, 6 on
+# main, 6 on the update-loop branch) was 1.18-1.64, and 1.71 in a fresh-clone CI run beside a
+# baseline of 0.41 px: its bound is 2.5, still far under the unled x 9.  joint_trajectory
+# 0.75-1.17, forward_velocity 0.88-1.47.
+RATIO_BOUNDS = {'joint_trajectory': 2.0, 'forward_velocity': 2.0, 'forward_position': 2.5}
 RMSE_BOUND = 3.0  # [px]
 
 
@@ -264,7 +268,7 @@ def ros2_control_run(tmp_path, system, solver, output):
     }
 
 
-@pytest.mark.parametrize('output', ['joint_trajectory', 'forward_position', 'forward_velocity'])
+@pytest.mark.parametrize('output', list(RATIO_BOUNDS))
 def test_ros2_control_outputs_drive_the_simulated_stages(tmp_path, system, solver, output):
     """
     The tracker's outputs through the controller stand-in, each beside its baseline.
@@ -284,7 +288,7 @@ def test_ros2_control_outputs_drive_the_simulated_stages(tmp_path, system, solve
                   prism_command_rmse_px=baseline['rmse_px'])
     assert baseline['rmse_px'] < RMSE_BOUND, baseline
     assert run['rmse_px'] < RMSE_BOUND, run
-    assert ratio < RATIO_BOUND, (ratio, run, baseline)
+    assert ratio < RATIO_BOUNDS[output], (ratio, run, baseline)
 
 
 @pytest.mark.graph
