@@ -355,11 +355,14 @@ def test_decoded_content_is_the_graphs(run, system):
     # CameraInfo and the truth carry the stamp of their frame, whose image is in the bag
     # unless the middleware reported it lost (test above) -- or it is the last: the sim
     # stopped while its 1.4 MB went out (the truth goes before the frame is rendered, the
-    # camera info after the image, in one datagram).
+    # camera info after the image, in one datagram) -- or it came before the recorder's image
+    # subscription was matched (a fresh-clone CI run: the first camera info, 0 images lost,
+    # its image not recorded): stamps before the bag's first image are not counted.
     lost = probe.recorder.lost['/camera/image_raw']
+    first_image = min(image_stamps)
     for topic in ('/camera/camera_info', '/sim/target'):
         stamps = [_stamp_ns(m) for _, m in by_topic[topic]]
-        alone = [i for i, s in enumerate(stamps[:-1]) if s not in image_stamps]
+        alone = [i for i, s in enumerate(stamps[:-1]) if s not in image_stamps and s > first_image]
         assert len(alone) <= lost, (topic, alone, lost, len(stamps))
     for _, joints in by_topic['/prisms/joint_states']:
         assert list(joints.name) == ['prism1', 'prism2']

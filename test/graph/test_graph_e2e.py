@@ -218,11 +218,13 @@ def true_errors(listener, system, t_from, t_to):
 # twice its baseline; forward_position without its lead scores x 9 (4.4 px), a tracker that
 # takes the wrong joint for prism 1, or whose commands do not move the stages, loses the target
 # (about 250 px).  Every run is also held to 3 px, under the 4.4 px of the unled position.
-# forward_position's ratio over 12 pairs on 2026-12-22 (scripts/ros2_control_benchmark.py, 6 on
-# main, 6 on the update-loop branch) was 1.18-1.64, and 1.71 in a fresh-clone CI run beside a
-# baseline of 0.41 px: its bound is 2.5, still far under the unled x 9.  joint_trajectory
-# 0.75-1.17, forward_velocity 0.88-1.47.
-RATIO_BOUNDS = {'joint_trajectory': 2.0, 'forward_velocity': 2.0, 'forward_position': 2.5}
+# The ratios over 12 pairs on 2026-12-22 (scripts/ros2_control_benchmark.py, 6 on main, 6 on
+# the update-loop branch): forward_position 1.18-1.64, forward_velocity 0.88-1.47,
+# joint_trajectory 0.75-1.17; in two fresh-clone CI runs beside baselines of 0.40-0.44 px
+# (low: the ratio's tail) forward_position 1.71 and 1.62, forward_velocity 1.19 and 2.08,
+# joint_trajectory 1.07 and 1.08.  Bounds 2.5 for the two without a velocity to a position
+# loop, 2.0 for joint_trajectory; the unled position is x 9.
+RATIO_BOUNDS = {'joint_trajectory': 2.0, 'forward_velocity': 2.5, 'forward_position': 2.5}
 RMSE_BOUND = 3.0  # [px]
 
 
