@@ -214,10 +214,10 @@ def true_errors(listener, system, t_from, t_to):
 # 2026-12-21, docs/actuators/ros2_control.md: baseline 0.48-1.15 px, joint_trajectory +3 to
 # +10 %, forward_velocity +4 %, forward_position with `position_lead` x 1.2-1.6; with both
 # cores kept busy on 2026-12-22 all four 1.2-1.3 px; in a fresh-clone CI run joint_trajectory
-# 1.76 and forward_position 1.94 beside a baseline that passed 1.5).  An output is held to
-# twice its baseline; forward_position without its lead scores x 9 (4.4 px), a tracker that
-# takes the wrong joint for prism 1, or whose commands do not move the stages, loses the target
-# (about 250 px).  Every run is also held to 3 px, under the 4.4 px of the unled position.
+# 1.76 and forward_position 1.94 beside a baseline that passed 1.5).  An output is held to a
+# multiple of its baseline (below); forward_position without its lead scores x 9 (4.4 px), a
+# tracker that takes the wrong joint for prism 1, or whose commands do not move the stages,
+# loses the target (about 250 px).  Every run is also held to 3 px, under the 4.4 px of the unled position.
 # The ratios over 12 pairs on 2026-12-22 (scripts/ros2_control_benchmark.py, 6 on main, 6 on
 # the update-loop branch): forward_position 1.18-1.64, forward_velocity 0.88-1.47,
 # joint_trajectory 0.75-1.17; in two fresh-clone CI runs beside baselines of 0.40-0.44 px
