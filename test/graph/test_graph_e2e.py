@@ -217,7 +217,8 @@ def true_errors(listener, system, t_from, t_to):
 # 1.76 and forward_position 1.94 beside a baseline that passed 1.5).  An output is held to a
 # multiple of its baseline (below); forward_position without its lead scores x 9 (4.4 px), a
 # tracker that takes the wrong joint for prism 1, or whose commands do not move the stages,
-# loses the target (about 250 px).  Every run is also held to 3 px, under the 4.4 px of the unled position.
+# loses the target (about 250 px).  Every run is also held to 3 px, under the 4.4 px of the
+# unled position.
 # The ratios over 12 pairs on 2026-12-22 (scripts/ros2_control_benchmark.py, 6 on main, 6 on
 # the update-loop branch): forward_position 1.18-1.64, forward_velocity 0.88-1.47,
 # joint_trajectory 0.75-1.17; in two fresh-clone CI runs beside baselines of 0.40-0.44 px
