@@ -17,7 +17,8 @@ beside it.  Needs the firmware tools (scripts/firmware_tools.sh) and a built tre
 import argparse
 import sys
 
-from pairs import busy_processes, graph_env, mean_interval, run_test, summary
+from pairs import BUSY_SECONDS, graph_env, mean_interval, parse_args, run_test, summary
+from risley_tools.load import busy_processes
 
 TEST = 'test/graph/test_firmware_graph.py'
 EMULATOR = 'e2e_sim_motor_emulator_50mm_15hz'
@@ -34,16 +35,10 @@ def one_pair(env: dict) -> dict | None:
 
 
 def main() -> int:
-    ap = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
-    ap.add_argument('--pairs', type=int, default=30, help='pairs of runs (default 30)')
-    ap.add_argument('--load', type=int, default=0, help='busy processes beside (default 0)')
-    args = ap.parse_args()
-    if args.pairs < 2:
-        ap.error('--pairs must be at least 2')
+    args = parse_args(argparse.ArgumentParser(description=__doc__.split('\n\n')[0]), 30)
     env = graph_env()
-    busy = busy_processes(args.load)
     pairs = []
-    try:
+    with busy_processes(args.load, max_seconds=BUSY_SECONDS):
         for k in range(args.pairs):
             pair = one_pair(env)
             if pair is None:
@@ -54,10 +49,6 @@ def main() -> int:
             print(f"pair {k + 1}: RMSE emulator {e['rmse_px']:.2f} firmware {f['rmse_px']:.2f}"
                   f" px, frames {e['frames']}/{f['frames']}, test "
                   + ('passed' if pair['passed'] else 'FAILED'), flush=True)
-    finally:
-        for p in busy:
-            p.kill()
-            p.wait()
     if len(pairs) < 2:
         print('fewer than 2 pairs scored')
         return 1

@@ -9,6 +9,7 @@ the differences asked about.
 
 from __future__ import annotations
 
+import argparse
 import json
 import math
 import os
@@ -21,6 +22,8 @@ from scipy import stats
 
 ROOT = Path(__file__).resolve().parents[1]
 FIGURES = ROOT / 'output' / 'faults' / 'figures.json'
+# [s] the busy processes (risley_tools.load) end by themselves after this: longer than any run
+BUSY_SECONDS = 24 * 3600.0
 
 
 def graph_env() -> dict:
@@ -40,9 +43,15 @@ def run_test(args: list[str], env: dict) -> tuple[dict, bool, str]:
     return figures, done.returncode == 0, (done.stdout[-2000:] + done.stderr[-2000:])
 
 
-def busy_processes(n: int) -> list[subprocess.Popen]:
-    """Start `n` processes that keep a core busy each (kill them when done)."""
-    return [subprocess.Popen([sys.executable, '-c', 'while True: pass']) for _ in range(n)]
+def parse_args(ap: argparse.ArgumentParser, pairs: int, per: str = '') -> argparse.Namespace:
+    """Add `--pairs` (default `pairs`) and `--load` to `ap`; parse, at least 2 pairs."""
+    ap.add_argument('--pairs', type=int, default=pairs,
+                    help=f'pairs of runs{per} (default {pairs})')
+    ap.add_argument('--load', type=int, default=0, help='busy processes beside (default 0)')
+    args = ap.parse_args()
+    if args.pairs < 2:
+        ap.error('--pairs must be at least 2')
+    return args
 
 
 def summary(values: list[float]) -> str:

@@ -17,7 +17,8 @@ beside it.  Needs a built tree.
 import argparse
 import sys
 
-from pairs import busy_processes, graph_env, mean_interval, run_test, summary
+from pairs import BUSY_SECONDS, graph_env, mean_interval, parse_args, run_test, summary
+from risley_tools.load import busy_processes
 
 TEST = 'test/graph/test_graph_e2e.py::test_ros2_control_outputs_drive_the_simulated_stages'
 OUTPUTS = ('joint_trajectory', 'forward_velocity', 'forward_position')
@@ -25,16 +26,11 @@ OUTPUTS = ('joint_trajectory', 'forward_velocity', 'forward_position')
 
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
-    ap.add_argument('--pairs', type=int, default=10, help='pairs of runs per output (default 10)')
     ap.add_argument('--outputs', nargs='+', choices=OUTPUTS, default=list(OUTPUTS))
-    ap.add_argument('--load', type=int, default=0, help='busy processes beside (default 0)')
-    args = ap.parse_args()
-    if args.pairs < 2:
-        ap.error('--pairs must be at least 2')
+    args = parse_args(ap, 10, ' per output')
     env = graph_env()
-    busy = busy_processes(args.load)
     runs: dict[str, list[dict]] = {o: [] for o in args.outputs}
-    try:
+    with busy_processes(args.load, max_seconds=BUSY_SECONDS):
         for k in range(args.pairs):  # outputs interleaved: the machine's hours fall on each
             for output in args.outputs:
                 figures, passed, tail = run_test([f'{TEST}[{output}]'], env)
@@ -48,10 +44,6 @@ def main() -> int:
                       f"{row['prism_command_rmse_px']:.3f}, ratio "
                       f"{row['ratio_to_prism_command']:.3f}, frames {row['frames']}, test "
                       + ('passed' if passed else 'FAILED'), flush=True)
-    finally:
-        for p in busy:
-            p.kill()
-            p.wait()
     status = 0
     print(f'\nload {args.load}')
     for output, rows in runs.items():
