@@ -29,6 +29,7 @@ __all__ = [
     'Axis',
     'Reference',
     'advance',
+    'substeps',
     'unwrap_near',
     'quantize',
     'CommandInput',
@@ -162,6 +163,11 @@ class Axis:
         self.velocity = new_velocity
 
 
+def substeps(dt: float, max_substep: float) -> int:
+    """Return how many equal substeps `advance` takes over dt [s]: each at most max_substep."""
+    return max(1, math.ceil(dt / max_substep))
+
+
 def advance(axes, t_start: float, dt: float, max_substep: float, targets, after=None) -> None:
     """
     Integrate the servo law of `axes` from t_start over dt [s], in equal substeps.
@@ -177,7 +183,7 @@ def advance(axes, t_start: float, dt: float, max_substep: float, targets, after=
     """
     if dt <= 0.0:
         return
-    n = max(1, math.ceil(dt / max_substep))
+    n = substeps(dt, max_substep)
     h = dt / n
     for i in range(1, n + 1):
         refs = targets(t_start + h * i)

@@ -10,9 +10,7 @@ line are `risley_core.hardware.protocol`.
 
 from __future__ import annotations
 
-import math
-
-from risley_core.control.motion import advance, Axis, AxisLimits
+from risley_core.control.motion import advance, Axis, AxisLimits, substeps
 from risley_core.hardware.protocol import (
     BadFrame,
     check_status,
@@ -210,7 +208,7 @@ class SetpointShaper:
             # substeps before would chase a target ahead of them (the stream ~dt/2 ahead of
             # a ramp).  And the law takes each substep's target at the substep's end, which
             # puts it one substep h ahead of the reference: each target is taken h earlier.
-            h = dt / max(1, math.ceil(dt / self.max_substep))  # advance's substep
+            h = dt / substeps(dt, self.max_substep)  # advance's substep
             refs = tuple(zip(targets, feed_forward))
             advance(self.axes, 0.0, dt, self.max_substep,
                     lambda t: [(x + v * (t - dt - h), v) for x, v in refs])
