@@ -355,7 +355,10 @@ class MotorNode(LifecycleNode):
         assert self._reader is not None
         missing, invalid = self._link.missing, self._link.invalid
         replies: list[p.Status | p.Identity] = []
-        for received, mono, data in self._reader.take() or [(self._now(), time.monotonic(), b'')]:
+        chunks = self._reader.take()
+        if not chunks:  # nothing came: the requests past the timeout still count as missing
+            self._link.expire(time.monotonic())
+        for received, mono, data in chunks:
             new = self._link.receive(data, mono)
             for reply in new:
                 if isinstance(reply, p.Status):
